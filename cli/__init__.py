@@ -1,0 +1,1 @@
+"""The retinakit command line: a thin Typer layer over the library (see ``cli.main``)."""

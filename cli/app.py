@@ -1,0 +1,72 @@
+"""The Typer applications every command module registers on, and the shared error handling.
+
+A command module in ``cli/commands/`` defines ``register(app)`` and is picked up by
+``cli.main``; it parses options into the stage's config dataclass and calls one library
+function. User errors (RetinakitError) print one line and exit 1; Ctrl-C or a kill prints where
+the partial work is and exits 130.
+"""
+
+from __future__ import annotations
+
+import functools
+import sys
+from collections.abc import Callable
+from typing import Any, TypeVar
+
+import typer
+from rich.console import Console
+
+from retinakit.errors import RetinakitError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+err_console = Console(stderr=True, highlight=False, soft_wrap=True)
+out_console = Console(highlight=False, soft_wrap=True)
+
+app = typer.Typer(
+    name="retinakit",
+    help=(
+        "Software-retina hand-eye coordination, from the paper 'Deep Reinforcement Learning "
+        "Control of Hand-Eye Coordination with a Software Retina'.\n\n"
+        "Pipeline: collect (camera images) -> convert (cortical images through the retina) -> "
+        "train-vision (ResNet predicts the object's position) -> train-agent (DDPG centres the "
+        "camera) -> evaluate -> export. Every stage reads and writes versioned HDF5 artifacts; "
+        "`retinakit inspect FILE` shows what any of them holds."
+    ),
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode="rich",
+)
+
+bench_app = typer.Typer(
+    help="Measure speed and memory of each stage on this machine (figures as ratios in one run).",
+    no_args_is_help=True,
+)
+
+
+def fail(message: str, code: int = 1) -> None:
+    """Print one error line on stderr and exit."""
+    err_console.print(f"[bold red]error:[/] {message}", markup=True, highlight=False)
+    raise typer.Exit(code)
+
+
+def handle_errors(func: F) -> F:
+    """Wrap a command so user errors print one line instead of a traceback."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except RetinakitError as exc:
+            fail(str(exc))
+        except KeyboardInterrupt:
+            err_console.print(
+                "[yellow]interrupted:[/] what was written is kept; rerun the same command "
+                "with --resume to continue",
+                markup=True,
+            )
+            sys.stderr.flush()
+            raise typer.Exit(130) from None
+
+    return wrapper  # type: ignore[return-value]

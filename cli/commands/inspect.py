@@ -1,0 +1,73 @@
+"""``retinakit inspect``: what an artifact holds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import handle_errors, out_console
+from retinakit.inspection import describe
+
+
+def _fmt_bytes(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:,.0f} {unit}" if unit == "B" else f"{n:,.1f} {unit}"
+        n /= 1024
+    return str(n)
+
+
+@handle_errors
+def inspect(
+    file: Path = typer.Argument(..., help="An artifact (.h5) written by any retinakit stage."),
+    as_json: bool = typer.Option(False, "--json", help="Print the description as JSON."),
+) -> None:
+    """Show an artifact's kind, schema, id, config, parents and datasets."""
+    info = describe(file)
+    if as_json:
+        typer.echo(json.dumps(info, indent=2, sort_keys=True))
+        return
+    head = Table(title=f"{info['path']}", show_header=False, title_justify="left")
+    head.add_column(style="bold")
+    head.add_column()
+    for key in ("kind", "schema_version", "id", "created_utc", "seed"):
+        head.add_row(key, str(info[key]))
+    head.add_row("size", _fmt_bytes(info["size_bytes"]))
+    software = info["software"]
+    head.add_row("software", ", ".join(f"{k} {v}" for k, v in software.items() if v and k != "platform"))
+    for key, value in info["attributes"].items():
+        head.add_row(key, str(value))
+    out_console.print(head)
+
+    config = Table(title="config", title_justify="left")
+    config.add_column("field", style="bold")
+    config.add_column("value")
+    for key, value in sorted(info["config"].items()):
+        config.add_row(key, json.dumps(value))
+    out_console.print(config)
+
+    if info["parents"]:
+        parents = Table(title="parents", title_justify="left")
+        for col in ("kind", "id", "path", "sha256"):
+            parents.add_column(col)
+        for p in info["parents"]:
+            parents.add_row(p.get("kind", ""), p.get("id", ""), p.get("path", ""), p.get("sha256", "")[:16] + "…")
+        out_console.print(parents)
+
+    data = Table(title="datasets", title_justify="left")
+    for col in ("name", "shape", "dtype", "chunks", "compression", "stored"):
+        data.add_column(col)
+    for d in info["datasets"]:
+        data.add_row(
+            d["name"], "x".join(map(str, d["shape"])) or "scalar", d["dtype"],
+            "-" if d["chunks"] is None else "x".join(map(str, d["chunks"])),
+            d["compression"] or "-", _fmt_bytes(d["stored_bytes"]),
+        )
+    out_console.print(data)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("inspect")(inspect)

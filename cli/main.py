@@ -1,0 +1,60 @@
+"""Entry point of the ``retinakit`` console script.
+
+Command modules live in ``cli/commands/``; each defines ``register(app)``. They are registered
+in pipeline order (``COMMAND_ORDER``) so ``retinakit --help`` reads like the paper's pipeline.
+"""
+
+from __future__ import annotations
+
+import importlib
+import pkgutil
+
+import typer
+
+import cli.commands
+from cli.app import app, bench_app
+from retinakit import __version__
+
+#: Pipeline order of the command modules; modules not listed come after, alphabetically.
+COMMAND_ORDER = [
+    "collect", "convert", "retina", "train_vision", "train_agent", "evaluate", "export",
+    "zoo", "inspect",
+]
+
+
+def _version_callback(value: bool) -> None:
+    if value:
+        typer.echo(f"retinakit {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(
+    version: bool = typer.Option(
+        False, "--version", callback=_version_callback, is_eager=True,
+        help="Print the version and exit.",
+    ),
+) -> None:
+    """Software-retina hand-eye coordination toolkit."""
+
+
+def _register_commands() -> None:
+    names = [m.name for m in pkgutil.iter_modules(cli.commands.__path__) if not m.name.startswith("_")]
+    rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
+    for name in sorted(names, key=lambda n: (rank.get(n, len(rank)), n)):
+        module = importlib.import_module(f"cli.commands.{name}")
+        module.register(app)
+    if bench_app.registered_commands or bench_app.registered_groups:
+        app.add_typer(bench_app, name="bench")
+
+
+_register_commands()
+
+
+def main() -> None:
+    """Run the CLI (the ``retinakit`` console script)."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,451 @@
+"""The one place that writes and reads retinakit's versioned HDF5 artifacts.
+
+Every artifact is an HDF5 file whose root attributes follow one contract (see DESIGN.md):
+``format`` ("retinakit"), ``kind``, ``schema_version``, ``id``, ``created_utc``, ``config``
+(JSON), ``software`` (JSON), ``parents`` (JSON list of ``{kind, id, path, sha256}``) and ``seed``.
+
+Writing goes through :class:`ArtifactWriter`, which builds the file under a ``.partial`` name in
+the same folder and renames it into place only when the stage finished, so a crash never leaves
+a half-written file that looks whole. Long stages open it with ``resumable=True``: the partial
+file survives an interruption and ``resume=True`` continues it.
+
+Reading goes through :func:`open_artifact` / :func:`read_info`, which check format, kind and
+schema version and raise :class:`~retinakit.errors.ArtifactError` with one clear line otherwise.
+
+Large arrays are stored as row datasets (``create_rows``) that grow by ``append_rows`` and are
+read back block by block with ``iter_rows``: no stage needs a whole dataset in memory.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import platform
+import subprocess
+import uuid
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from retinakit.config import config_to_dict
+from retinakit.errors import ArtifactError, ConfigError
+
+FORMAT = "retinakit"
+
+#: Current schema version of each artifact kind. Bump a kind's version when its layout changes
+#: incompatibly; readers refuse files newer than they know.
+SCHEMA_VERSIONS: dict[str, int] = {
+    "images": 1,
+    "cortical": 1,
+    "retina": 1,
+    "vision_model": 1,
+    "agent": 1,
+    "evaluation": 1,
+}
+
+#: Default lossless compression of row datasets. gzip is readable by every HDF5 tool; level 1
+#: keeps the writer ahead of the renderer (see ``retinakit bench artifacts``).
+DEFAULT_COMPRESSION = "gzip"
+DEFAULT_COMPRESSION_LEVEL = 1
+
+_PACKAGES = ("retinakit", "torch", "pybullet", "numpy", "h5py", "stable-baselines3", "gymnasium")
+
+
+@dataclass(frozen=True)
+class ArtifactInfo:
+    """The root attributes of an artifact, decoded."""
+
+    path: Path
+    kind: str
+    schema_version: int
+    id: str
+    created_utc: str
+    config: dict[str, Any]
+    software: dict[str, Any]
+    parents: list[dict[str, Any]]
+    seed: int | None
+    complete: bool = True
+    attrs: dict[str, Any] = field(default_factory=dict)
+
+
+# --------------------------------------------------------------------------------------------
+# Provenance
+# --------------------------------------------------------------------------------------------
+
+
+@functools.lru_cache(maxsize=1)
+def _git_commit() -> str | None:
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(here), "rev-parse", "HEAD"],
+            capture_output=True, text=True, timeout=5, check=True,
+        )
+        commit = out.stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, timeout=5, check=True,
+        ).stdout.strip()
+        return commit + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+@functools.lru_cache(maxsize=1)
+def software_versions() -> dict[str, str | None]:
+    """Versions of Python and the packages that shape an artifact's contents, and the git commit.
+
+    Read from package metadata, so it does not import torch or pybullet.
+    """
+    versions: dict[str, str | None] = {"python": platform.python_version()}
+    for name in _PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    versions["git_commit"] = _git_commit()
+    versions["platform"] = platform.platform()
+    return versions
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a file, read in 1 MiB blocks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def parent_record(path: str | os.PathLike) -> dict[str, str]:
+    """The ``parents`` entry of an input artifact: its kind, id, path and sha256."""
+    info = read_info(path)
+    return {
+        "kind": info.kind,
+        "id": info.id,
+        "path": str(Path(path).resolve()),
+        "sha256": file_sha256(path),
+    }
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+# --------------------------------------------------------------------------------------------
+
+
+def _expected_text(kind: str | Iterable[str] | None) -> str:
+    if kind is None:
+        return "a retinakit artifact"
+    if isinstance(kind, str):
+        return f"a retinakit '{kind}' artifact"
+    return "a retinakit " + " or ".join(f"'{k}'" for k in kind) + " artifact"
+
+
+def _open_h5(path: Path, expected: str, mode: str = "r") -> h5py.File:
+    if not path.exists():
+        raise ArtifactError(f"{path}: no such file (expected {expected})")
+    if path.is_dir():
+        raise ArtifactError(f"{path}: is a folder (expected {expected})")
+    if not h5py.is_hdf5(str(path)):
+        raise ArtifactError(f"{path}: not an HDF5 file (expected {expected})")
+    try:
+        return h5py.File(path, mode)
+    except OSError as exc:
+        reason = str(exc).split("(")[-1].rstrip(")") if "(" in str(exc) else str(exc)
+        raise ArtifactError(
+            f"{path}: truncated or corrupt HDF5 file ({reason}) (expected {expected})"
+        ) from None
+
+
+def _decode_json(path: Path, attrs: h5py.AttributeManager, name: str, default: Any) -> Any:
+    if name not in attrs:
+        return default
+    raw = attrs[name]
+    if isinstance(raw, bytes):
+        raw = raw.decode()
+    try:
+        return json.loads(raw)
+    except (TypeError, json.JSONDecodeError):
+        raise ArtifactError(f"{path}: attribute '{name}' is not valid JSON") from None
+
+
+def _info_from_file(path: Path, fh: h5py.File, kind: str | Iterable[str] | None) -> ArtifactInfo:
+    expected = _expected_text(kind)
+    attrs = fh.attrs
+    found_format = attrs.get("format")
+    if isinstance(found_format, bytes):
+        found_format = found_format.decode()
+    if found_format != FORMAT:
+        found = "no 'format' attribute" if found_format is None else f"format {found_format!r}"
+        raise ArtifactError(f"{path}: not a retinakit artifact (expected {expected}, found {found})")
+    found_kind = str(attrs.get("kind", ""))
+    kinds = None if kind is None else ({kind} if isinstance(kind, str) else set(kind))
+    if kinds is not None and found_kind not in kinds:
+        raise ArtifactError(f"{path}: wrong kind of artifact (expected {expected}, found '{found_kind}')")
+    if found_kind not in SCHEMA_VERSIONS:
+        raise ArtifactError(f"{path}: unknown artifact kind '{found_kind}' (expected {expected})")
+    version = int(attrs.get("schema_version", -1))
+    supported = SCHEMA_VERSIONS[found_kind]
+    if version > supported:
+        raise ArtifactError(
+            f"{path}: '{found_kind}' schema version {version} is newer than this retinakit "
+            f"supports ({supported}); upgrade retinakit"
+        )
+    if version < 1:
+        raise ArtifactError(f"{path}: invalid schema version {version} for '{found_kind}'")
+    seed = attrs.get("seed", -1)
+    other = {
+        k: (v.item() if hasattr(v, "item") else v)
+        for k, v in attrs.items()
+        if k not in {"format", "kind", "schema_version", "id", "created_utc", "config",
+                     "software", "parents", "seed", "complete"}
+    }
+    return ArtifactInfo(
+        path=path,
+        kind=found_kind,
+        schema_version=version,
+        id=str(attrs.get("id", "")),
+        created_utc=str(attrs.get("created_utc", "")),
+        config=_decode_json(path, attrs, "config", {}),
+        software=_decode_json(path, attrs, "software", {}),
+        parents=_decode_json(path, attrs, "parents", []),
+        seed=None if int(seed) < 0 else int(seed),
+        complete=bool(attrs.get("complete", True)),
+        attrs=other,
+    )
+
+
+def read_info(path: str | os.PathLike, kind: str | Iterable[str] | None = None) -> ArtifactInfo:
+    """Validate an artifact and return its root attributes.
+
+    Raises ArtifactError (one line: file, expected, found) for a missing file, a file that is
+    not HDF5, a truncated file, a plain HDF5 file, another kind or a newer schema.
+    """
+    path = Path(path)
+    with _open_h5(path, _expected_text(kind)) as fh:
+        return _info_from_file(path, fh, kind)
+
+
+@contextmanager
+def open_artifact(
+    path: str | os.PathLike, kind: str | Iterable[str] | None = None
+) -> Iterator[h5py.File]:
+    """Open an artifact read-only after validating it (see :func:`read_info`)."""
+    path = Path(path)
+    fh = _open_h5(path, _expected_text(kind))
+    try:
+        _info_from_file(path, fh, kind)
+        yield fh
+    finally:
+        fh.close()
+
+
+def info_of(fh: h5py.File) -> ArtifactInfo:
+    """The root attributes of an artifact opened with :func:`open_artifact`."""
+    return _info_from_file(Path(fh.filename), fh, None)
+
+
+def require_dataset(fh: h5py.File, name: str) -> h5py.Dataset:
+    """A dataset of an open artifact, or a one-line error naming what is missing."""
+    if name not in fh or not isinstance(fh[name], h5py.Dataset):
+        raise ArtifactError(f"{fh.filename}: missing dataset '{name}' (file is incomplete or damaged)")
+    return fh[name]
+
+
+# --------------------------------------------------------------------------------------------
+# Writing
+# --------------------------------------------------------------------------------------------
+
+
+def partial_path_for(path: str | os.PathLike) -> Path:
+    """Where an artifact is built before it is renamed into place."""
+    path = Path(path)
+    return path.with_name(path.name + ".partial")
+
+
+class ArtifactWriter:
+    """Create an artifact atomically.
+
+    ``with ArtifactWriter(out, "images", config=cfg, seed=0, parents=[...]) as writer:``
+    gives ``writer.file`` (an open h5py.File with the root attributes set). When the block ends
+    normally the file is marked complete, closed and renamed to ``out``. When it raises, the
+    partial file is deleted, unless ``resumable=True``: then it is kept (flushed) so that a
+    later ``ArtifactWriter(..., resume=True)`` reopens it and ``writer.resumed`` is True. A
+    resumed file must have been started with the same kind and config, or ConfigError is raised.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        kind: str,
+        *,
+        config: Any,
+        seed: int | None = None,
+        parents: Iterable[dict[str, str]] = (),
+        resumable: bool = False,
+        resume: bool = False,
+    ) -> None:
+        if kind not in SCHEMA_VERSIONS:
+            raise ValueError(f"unknown artifact kind {kind!r}")
+        self.path = Path(path)
+        self.kind = kind
+        self.config = config_to_dict(config)
+        self.seed = seed
+        self.parents = list(parents)
+        self.resumable = resumable
+        self.resume = resume
+        self.partial_path = partial_path_for(self.path)
+        self.resumed = False
+        self.file: h5py.File | None = None
+
+    def __enter__(self) -> ArtifactWriter:
+        folder = self.path.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise ArtifactError(f"{self.path}: cannot create folder {folder} ({exc.strerror})") from None
+        if not os.access(folder, os.W_OK):
+            raise ArtifactError(f"{self.path}: folder {folder} is not writable")
+        if self.resume and self.partial_path.exists():
+            self.file = self._reopen_partial()
+            self.resumed = True
+        else:
+            try:
+                self.file = h5py.File(self.partial_path, "w")
+            except OSError as exc:
+                raise ArtifactError(f"{self.path}: cannot write ({exc})") from None
+            self._write_root_attributes(self.file)
+        return self
+
+    def _reopen_partial(self) -> h5py.File:
+        try:
+            fh = h5py.File(self.partial_path, "a")
+        except OSError:
+            raise ArtifactError(
+                f"{self.partial_path}: partial file is damaged and cannot be resumed; delete it "
+                "and start again"
+            ) from None
+        found_kind = fh.attrs.get("kind")
+        found_config = _decode_json(self.partial_path, fh.attrs, "config", None)
+        if found_kind != self.kind or found_config != json.loads(json.dumps(self.config)):
+            fh.close()
+            raise ConfigError(
+                f"{self.partial_path}: was started with a different configuration; rerun with the "
+                "same options, or without --resume to start again"
+            )
+        return fh
+
+    def _write_root_attributes(self, fh: h5py.File) -> None:
+        fh.attrs["format"] = FORMAT
+        fh.attrs["kind"] = self.kind
+        fh.attrs["schema_version"] = SCHEMA_VERSIONS[self.kind]
+        fh.attrs["id"] = uuid.uuid4().hex[:16]
+        fh.attrs["created_utc"] = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
+        fh.attrs["software"] = json.dumps(software_versions(), sort_keys=True)
+        fh.attrs["parents"] = json.dumps(self.parents)
+        fh.attrs["seed"] = -1 if self.seed is None else int(self.seed)
+        fh.attrs["complete"] = False
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self.file is not None
+        if exc_type is None:
+            self.file.attrs["complete"] = True
+            self.file.close()
+            os.replace(self.partial_path, self.path)
+            return
+        try:
+            if self.file.id.valid:
+                self.file.flush()
+                self.file.close()
+        finally:
+            if not self.resumable and self.partial_path.exists():
+                self.partial_path.unlink()
+
+
+# --------------------------------------------------------------------------------------------
+# Streamed row datasets
+# --------------------------------------------------------------------------------------------
+
+
+def create_rows(
+    group: h5py.Group,
+    name: str,
+    row_shape: tuple[int, ...],
+    dtype: Any,
+    *,
+    rows_per_chunk: int | None = None,
+    compression: str | None = DEFAULT_COMPRESSION,
+    compression_level: int | None = DEFAULT_COMPRESSION_LEVEL,
+) -> h5py.Dataset:
+    """An empty, growable dataset of rows of ``row_shape``, chunked and losslessly compressed.
+
+    ``rows_per_chunk`` defaults to one row per chunk for rows of 64 KiB or more (images: one
+    image per chunk, so reading one decompresses one) and to ~64 KiB chunks for small rows.
+    """
+    dtype = np.dtype(dtype)
+    row_bytes = int(np.prod(row_shape, dtype=np.int64)) * dtype.itemsize
+    if rows_per_chunk is None:
+        rows_per_chunk = max(1, min(4096, (1 << 16) // max(row_bytes, 1)))
+    options: dict[str, Any] = {}
+    if compression is not None:
+        options["compression"] = compression
+        if compression == "gzip" and compression_level is not None:
+            options["compression_opts"] = compression_level
+    return group.create_dataset(
+        name,
+        shape=(0, *row_shape),
+        maxshape=(None, *row_shape),
+        dtype=dtype,
+        chunks=(rows_per_chunk, *row_shape),
+        **options,
+    )
+
+
+def append_rows(dataset: h5py.Dataset, rows: np.ndarray) -> int:
+    """Append rows at the end of a growable dataset; returns its new length."""
+    rows = np.asarray(rows, dtype=dataset.dtype)
+    if rows.shape[1:] != dataset.shape[1:]:
+        raise ValueError(
+            f"{dataset.name}: rows of shape {dataset.shape[1:]} expected, got {rows.shape[1:]}"
+        )
+    start = dataset.shape[0]
+    dataset.resize(start + rows.shape[0], axis=0)
+    dataset[start:] = rows
+    return start + rows.shape[0]
+
+
+def truncate_rows(dataset: h5py.Dataset, length: int) -> None:
+    """Cut a growable dataset back to ``length`` rows (used when resuming)."""
+    if dataset.shape[0] > length:
+        dataset.resize(length, axis=0)
+
+
+def iter_rows(
+    dataset: h5py.Dataset, block_size: int, start: int = 0, stop: int | None = None
+) -> Iterator[tuple[int, np.ndarray]]:
+    """Yield ``(first_index, block)`` over rows ``start:stop`` in blocks of ``block_size``."""
+    stop = dataset.shape[0] if stop is None else min(stop, dataset.shape[0])
+    for first in range(start, stop, block_size):
+        yield first, dataset[first : min(first + block_size, stop)]
+
+
+def write_json(group: h5py.Group, name: str, value: Any) -> None:
+    """Store a JSON-serialisable value as a string attribute of ``group``."""
+    group.attrs[name] = json.dumps(value, sort_keys=True)
+
+
+def read_json(group: h5py.Group, name: str, default: Any = None) -> Any:
+    """Read a value stored by :func:`write_json`."""
+    if name not in group.attrs:
+        return default
+    return json.loads(group.attrs[name])

@@ -1,0 +1,48 @@
+"""Describe an artifact: its root attributes and every dataset's shape, dtype and chunks."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from retinakit.artifacts import info_of, open_artifact
+
+
+def describe(path: str | os.PathLike) -> dict[str, Any]:
+    """A JSON-ready description of a validated artifact (raises ArtifactError otherwise)."""
+    path = Path(path)
+    with open_artifact(path) as fh:
+        info = info_of(fh)
+        datasets: list[dict[str, Any]] = []
+
+        def visit(name: str, obj: Any) -> None:
+            if isinstance(obj, h5py.Dataset):
+                datasets.append(
+                    {
+                        "name": "/" + name,
+                        "shape": list(obj.shape),
+                        "dtype": str(obj.dtype),
+                        "chunks": None if obj.chunks is None else list(obj.chunks),
+                        "compression": obj.compression,
+                        "stored_bytes": int(obj.id.get_storage_size()),
+                    }
+                )
+
+        fh.visititems(visit)
+    return {
+        "path": str(path),
+        "size_bytes": path.stat().st_size,
+        "kind": info.kind,
+        "schema_version": info.schema_version,
+        "id": info.id,
+        "created_utc": info.created_utc,
+        "seed": info.seed,
+        "config": info.config,
+        "software": info.software,
+        "parents": info.parents,
+        "attributes": info.attrs,
+        "datasets": datasets,
+    }
