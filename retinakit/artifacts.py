@@ -411,6 +411,13 @@ def create_rows(
     )
 
 
+def create_images(
+    group: h5py.Group, name: str, height: int, width: int, channels: int = 3
+) -> h5py.Dataset:
+    """An empty, growable uint8 image dataset (N, H, W, C), one image per chunk, compressed."""
+    return create_rows(group, name, (height, width, channels), np.uint8, rows_per_chunk=1)
+
+
 def append_rows(dataset: h5py.Dataset, rows: np.ndarray) -> int:
     """Append rows at the end of a growable dataset; returns its new length."""
     rows = np.asarray(rows, dtype=dataset.dtype)

@@ -1,0 +1,38 @@
+"""``retinakit bench artifacts``: image streaming rate per lossless compression."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import bench_app, handle_errors, out_console
+from retinakit.benchmarks.artifacts import (
+    DEFAULT_SETTINGS,
+    bench_compression,
+    frames_from_artifact,
+    synthetic_frames,
+)
+
+
+@handle_errors
+def bench_artifacts(
+    n: int = typer.Option(24, "--n", min=1, help="Frames written and read per setting."),
+    width: int = typer.Option(1280, help="Frame width (synthetic frames)."),
+    height: int = typer.Option(800, help="Frame height (synthetic frames)."),
+    images: Path = typer.Option(None, help="Use the first frames of this images artifact instead."),
+) -> None:
+    """Write/read images per second and compression ratio of gzip levels and lzf."""
+    frames = frames_from_artifact(images, n) if images else synthetic_frames(n, height, width)
+    source = str(images) if images else "synthetic camera-like frames"
+    table = Table(title=f"{len(frames)} frames {frames.shape[2]}x{frames.shape[1]} ({source})")
+    for col in ("compression", "write img/s", "read img/s", "ratio"):
+        table.add_column(col, justify="right")
+    for r in bench_compression(frames, DEFAULT_SETTINGS):
+        table.add_row(r.compression, f"{r.write_images_per_s:.1f}", f"{r.read_images_per_s:.1f}", f"{r.ratio:.2f}")
+    out_console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    bench_app.command("artifacts")(bench_artifacts)

@@ -1,0 +1,22 @@
+"""Shared test settings: small thread counts keep the suite steady on a 2-core machine."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+#: The shared reference data (RetinaVision tables), present beside the project on dev machines.
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+@pytest.fixture
+def shared_reference() -> Path:
+    """Path of ../shared/reference/retinavision, or skip when ../shared is absent."""
+    path = SHARED / "reference" / "retinavision"
+    if not path.is_dir():
+        pytest.skip("../shared/reference/retinavision is not present")
+    return path

@@ -1,0 +1,83 @@
+"""The CLI skeleton: --help, --version, and `inspect` with its error cases."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import h5py
+import numpy as np
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit import __version__
+from tests.test_artifacts import write_toy
+
+runner = CliRunner()
+
+
+def test_help_lists_commands() -> None:
+    result = runner.invoke(app, ["--help"])
+    assert result.exit_code == 0
+    assert "inspect" in result.output
+
+
+def test_version() -> None:
+    result = runner.invoke(app, ["--version"])
+    assert result.exit_code == 0
+    assert result.output.strip() == f"retinakit {__version__}"
+
+
+def test_inspect_table(tmp_path: Path) -> None:
+    path = tmp_path / "a.h5"
+    write_toy(path)
+    result = runner.invoke(app, ["inspect", str(path)])
+    assert result.exit_code == 0, result.output
+    for text in ("images", "schema_version", "/images", "5x4x5x3", "uint8", "1x4x5x3", "gzip"):
+        assert text in result.output
+
+
+def test_inspect_json(tmp_path: Path) -> None:
+    path = tmp_path / "a.h5"
+    write_toy(path)
+    result = runner.invoke(app, ["inspect", str(path), "--json"])
+    assert result.exit_code == 0
+    info = json.loads(result.stdout)
+    assert info["kind"] == "images"
+    assert info["seed"] == 7
+    by_name = {d["name"]: d for d in info["datasets"]}
+    assert by_name["/images"]["shape"] == [5, 4, 5, 3]
+    assert by_name["/images"]["chunks"] == [1, 4, 5, 3]
+    assert by_name["/labels/target_uv"]["dtype"] == "float32"
+
+
+def _one_line_error(args: list[str]) -> str:
+    """Run the real console entry point and check: non-zero exit, one line, no traceback."""
+    proc = subprocess.run(
+        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 1
+    assert "Traceback" not in proc.stderr + proc.stdout
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    return lines[0]
+
+
+def test_inspect_missing_file(tmp_path: Path) -> None:
+    line = _one_line_error(["inspect", str(tmp_path / "nope.h5")])
+    assert line.startswith("error: ") and "no such file" in line
+
+
+def test_inspect_not_hdf5(tmp_path: Path) -> None:
+    path = tmp_path / "x.txt"
+    path.write_text("not hdf5")
+    assert "not an HDF5 file" in _one_line_error(["inspect", str(path)])
+
+
+def test_inspect_plain_hdf5(tmp_path: Path) -> None:
+    path = tmp_path / "plain.h5"
+    with h5py.File(path, "w") as fh:
+        fh["x"] = np.zeros(2)
+    assert "not a retinakit artifact" in _one_line_error(["inspect", str(path)])
