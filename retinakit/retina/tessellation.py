@@ -3,7 +3,7 @@
 A tessellation is an ``(N, 2)`` float array of node positions in the unit disk, sorted by
 eccentricity (distance from the centre), like RetinaVision's node tables.
 
-The SSNN starts from N uniform points in the disk. Each iteration makes an input stimulus from a
+The SSNN starts from N random points in the disk (radius uniform in [0, 1)). Each iteration makes an input stimulus from a
 copy of the nodes: dilated by ``exp(U(-1, 1) * ln 8)``, translated by ``U(0, fov)`` in a random
 direction, rotated by a random angle, and culled to the unit disk. Every input is assigned to
 its nearest node (a KD-tree), and each node moves towards the mean of the inputs it won with a
@@ -68,8 +68,10 @@ def learning_rate(iteration: int, config: SSNNConfig) -> float:
     return config.alpha_start + t * (config.alpha_end - config.alpha_start)
 
 
-def _uniform_disk(rng: np.random.Generator, n: int) -> np.ndarray:
-    r = np.sqrt(rng.uniform(0.0, 1.0, n))
+def _initial_nodes(rng: np.random.Generator, n: int) -> np.ndarray:
+    # Radius uniform in [0, 1) (not sqrt-uniform): density ~ 1/r, the foveated start that the
+    # reference implementations use; the SSNN then regularises it locally.
+    r = rng.uniform(0.0, 1.0, n)
     t = rng.uniform(0.0, 2 * np.pi, n)
     return np.stack([r * np.cos(t), r * np.sin(t)], axis=1)
 
@@ -123,7 +125,7 @@ def generate_ssnn(
     require(config.iterations >= 1, f"SSNN: iterations must be >= 1, got {config.iterations}")
     require(0 < config.fov < 1, f"SSNN: fov must be in (0, 1), got {config.fov}")
     rng = np.random.default_rng(config.seed)
-    nodes = _uniform_disk(rng, config.nodes)
+    nodes = _initial_nodes(rng, config.nodes)
     if show_progress and progress is None:
         from retinakit.progress import progress_bar
 

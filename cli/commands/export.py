@@ -1,0 +1,41 @@
+"""``retinakit export``: TorchScript / ONNX exports with a model card, checked against PyTorch."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from cli.app import handle_errors, out_console
+from retinakit.zoo.export import ExportConfig, export_model
+
+
+@handle_errors
+def export(
+    artifact: Path = typer.Argument(..., help="A vision_model or agent artifact."),
+    format: str = typer.Option("torchscript", "--format", "-f", help="torchscript or onnx."),
+    out: Path = typer.Option(Path("exported"), "--out", "-o", help="Folder for the export and its card."),
+    output: str = typer.Option("uv", help="Vision models: 'uv' (position) or 'features'."),
+    with_retina: bool = typer.Option(
+        False, "--with-retina", help="Vision models: camera image in (the retina in front)."),
+    tolerance: float = typer.Option(1e-4, help="Largest accepted difference to PyTorch."),
+) -> None:
+    """Export a model for use outside retinakit, and write its model card next to it.
+
+    A vision model becomes cortical image -> (u, v) or features (camera image -> ... with
+    --with-retina); an agent becomes state -> action with its state normaliser folded in. The
+    export is run against the PyTorch model on sample inputs first; the largest difference is
+    printed, and nothing is written if it exceeds --tolerance.
+    """
+    cfg = ExportConfig(artifact=str(artifact), format=format, out=str(out), output=output,
+                       with_retina=with_retina, tolerance=tolerance)
+    result = export_model(cfg)
+    out_console.print(
+        f"wrote {result.path} (input {tuple(result.input_shape)} -> output "
+        f"{tuple(result.output_shape)}); max |difference| to PyTorch: {result.max_abs_diff:.3g}"
+    )
+    out_console.print(f"wrote {result.card}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("export")(export)

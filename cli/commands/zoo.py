@@ -1,0 +1,69 @@
+"""``retinakit zoo``: the reference models shipped in model_cards/ (works offline)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import handle_errors, out_console
+from retinakit.zoo.registry import add_model, get_model, list_models
+
+zoo_app = typer.Typer(help="The model zoo: list, fetch and add reference models.", no_args_is_help=True)
+
+
+def _fmt_metrics(metrics: dict) -> str:
+    parts = []
+    for key, value in metrics.items():
+        if key.endswith("_std"):
+            continue
+        std = metrics.get(f"{key}_std")
+        parts.append(f"{key} {value:.4g}" + (f" ± {std:.3g}" if std is not None else ""))
+    return ", ".join(parts)
+
+
+@zoo_app.command("list")
+@handle_errors
+def zoo_list(root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/).")) -> None:
+    """Show the zoo's models with their headline metrics."""
+    entries = list_models(root)
+    if not entries:
+        out_console.print("the zoo is empty (run `make zoo` to build it)")
+        return
+    table = Table(title="retinakit model zoo")
+    for col in ("name", "kind", "metrics", "description"):
+        table.add_column(col)
+    for e in entries:
+        table.add_row(e.name, e.kind, _fmt_metrics(e.metrics), e.description)
+    out_console.print(table)
+
+
+@zoo_app.command("get")
+@handle_errors
+def zoo_get(
+    name: str = typer.Argument(..., help="A name from `retinakit zoo list`."),
+    out: Path = typer.Option(Path("models"), "--out", "-o", help="Folder to copy into."),
+    root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+) -> None:
+    """Copy a zoo model (checkpoint and card) into a folder."""
+    for path in get_model(name, out, root):
+        out_console.print(f"wrote {path}")
+
+
+@zoo_app.command("add")
+@handle_errors
+def zoo_add(
+    name: str = typer.Argument(..., help="Name of the zoo entry."),
+    artifact: Path = typer.Argument(..., help="The vision_model or agent artifact."),
+    evaluation: list[Path] = typer.Option(None, "--evaluation", "-e", help="Evaluation artifacts (repeatable)."),
+    description: str = typer.Option("", help="One line describing the model."),
+    root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+) -> None:
+    """Add (or replace) a model in the zoo, with a card generated from its artifacts."""
+    entry = add_model(name, artifact, evaluation or [], description, root)
+    out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(zoo_app, name="zoo")

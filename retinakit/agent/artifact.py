@@ -1,0 +1,134 @@
+"""The ``agent`` artifact: trained DDPG agents, their state statistics and learning curves.
+
+Layout (schema version 1)::
+
+    /agents/seed_<S>/model            uint8 (n,)  the SB3 model zip (``model.save`` bytes)
+    /agents/seed_<S>/normaliser/mean  float64 (d,)  running mean of the state
+    /agents/seed_<S>/normaliser/var   float64 (d,)  running variance
+    /agents/seed_<S>/normaliser/mask  bool (d,)     standardised dimensions (features: x, y)
+        attrs count, clip, epsilon; group attrs steps, wall_s, final_eval_reward
+    /curve/steps    int64 (E,)      steps at which the agent was evaluated
+    /curve/rewards  float32 (S, E)  mean noiseless episode reward per seed and evaluation
+    /curve/mean, /curve/std  float32 (E,)  over seeds
+    root attrs: state, locator, obs_dim, action_dim, feature_dim, seeds (JSON), primary_seed,
+    image_width, image_height, episode_steps
+
+``config`` is the TrainAgentConfig; ``parents`` the vision model for feature states.
+:func:`load` returns an :class:`AgentModel`: the SB3 model with the saved statistics applied.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+from retinakit.artifacts import info_of, open_artifact, require_dataset
+from retinakit.errors import ArtifactError
+from retinakit.agent.normalise import NormaliserStats
+
+
+@dataclass
+class AgentModel:
+    """A trained agent ready to act: ``predict(state)`` standardises, then runs the actor."""
+
+    model: Any  # PaperDDPG
+    normaliser: NormaliserStats
+    state: str
+    locator: str
+    seed: int
+    config: dict[str, Any] = field(default_factory=dict)
+    attrs: dict[str, Any] = field(default_factory=dict)
+    path: Path | None = None
+
+    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        """The action for a raw state (or a batch of them), SB3-style ``(action, None)``."""
+        action, _ = self.model.predict(self.normaliser.normalise(observation), deterministic=deterministic)
+        return action, None
+
+    def act(self, observation: np.ndarray) -> np.ndarray:
+        """The noiseless action for one raw state."""
+        return self.predict(observation)[0]
+
+    @property
+    def obs_dim(self) -> int:
+        return int(self.normaliser.mean.shape[0])
+
+
+def model_to_bytes(model: Any) -> np.ndarray:
+    """The SB3 model as zip bytes in a uint8 array (``model.save`` to memory)."""
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return np.frombuffer(buffer.getvalue(), dtype=np.uint8).copy()
+
+
+def model_from_bytes(data: np.ndarray, device: str = "cpu") -> Any:
+    """Rebuild the SB3 model from :func:`model_to_bytes`."""
+    from retinakit.agent.policies import PaperDDPG
+
+    return PaperDDPG.load(io.BytesIO(np.asarray(data, dtype=np.uint8).tobytes()), device=device)
+
+
+def write_seed_group(group: h5py.Group, model_bytes: np.ndarray, stats: NormaliserStats,
+                     attrs: dict[str, Any]) -> None:
+    """Store one seed's model and statistics under ``group``."""
+    group.create_dataset("model", data=model_bytes, dtype=np.uint8)
+    norm = group.create_group("normaliser")
+    arrays = stats.to_arrays()
+    for name in ("mean", "var", "mask"):
+        norm.create_dataset(name, data=arrays[name])
+    for name in ("count", "clip", "epsilon"):
+        norm.attrs[name] = float(arrays[name])
+    for key, value in attrs.items():
+        group.attrs[key] = value
+
+
+def read_stats(group: h5py.Group) -> NormaliserStats:
+    norm = group["normaliser"]
+    return NormaliserStats(
+        mean=norm["mean"][()], var=norm["var"][()], count=float(norm.attrs["count"]),
+        mask=norm["mask"][()].astype(bool), clip=float(norm.attrs["clip"]),
+        epsilon=float(norm.attrs["epsilon"]),
+    )
+
+
+def agent_seeds(fh: h5py.File) -> list[int]:
+    """The seeds stored in an open agent artifact, in training order."""
+    return [int(s) for s in json.loads(fh.attrs.get("seeds", "[]"))]
+
+
+def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") -> AgentModel:
+    """Load an ``agent`` artifact: the primary seed's model (or ``seed``'s), ready to predict."""
+    path = Path(path)
+    with open_artifact(path, "agent") as fh:
+        info = info_of(fh)
+        seeds = agent_seeds(fh)
+        chosen = int(fh.attrs.get("primary_seed", seeds[0] if seeds else 0)) if seed is None else seed
+        name = f"agents/seed_{chosen}"
+        if name not in fh:
+            raise ArtifactError(
+                f"{path}: no agent for seed {chosen} (expected one of {', '.join(map(str, seeds))})"
+            )
+        group = fh[name]
+        model_bytes = require_dataset(fh, f"{name}/model")[()]
+        stats = read_stats(group)
+        attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in fh.attrs.items()
+                 if k in ("state", "locator", "obs_dim", "action_dim", "feature_dim",
+                          "image_width", "image_height", "episode_steps", "primary_seed")}
+        attrs.update({f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()})
+    model = model_from_bytes(model_bytes, device=device)
+    return AgentModel(model=model, normaliser=stats, state=str(attrs.get("state", "dynamics")),
+                      locator=str(attrs.get("locator", "oracle")), seed=chosen,
+                      config=info.config, attrs=attrs, path=path)
+
+
+def read_curve(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The learning curve(s) of an agent artifact: steps, rewards (seeds x evals), mean, std."""
+    with open_artifact(path, "agent") as fh:
+        return {name: require_dataset(fh, f"curve/{name}")[()] for name in ("steps", "rewards", "mean", "std")}

@@ -1,0 +1,231 @@
+"""The paper's DDPG actor (Table III) and critic (Table IV) as a stable-baselines3 policy.
+
+SB3's stock TD3/DDPG networks have no LayerNorm and feed the action into the critic's first
+layer. The paper (after He et al.) uses::
+
+    actor : state -> Fc400 ReLU -> LayerNorm -> Fc300 ReLU -> LayerNorm -> Fc(action) tanh
+    critic: state -> Fc400 ReLU -> LayerNorm -> [., action] -> Fc300 ReLU -> LayerNorm -> Fc 1
+
+:class:`PaperPolicy` subclasses :class:`~stable_baselines3.td3.policies.TD3Policy` and only
+overrides ``make_actor`` / ``make_critic`` (plus the critic's own optimiser: lr 1e-3 with L2
+decay 0.01, where SB3 would give both networks one learning rate and one weight decay), so
+``save`` / ``load`` work unchanged. :class:`PaperDDPG` is SB3's DDPG with the two learning
+rates kept apart and the warm-up phase drawing its actions from the noise function.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3 import DDPG
+from stable_baselines3.common.noise import ActionNoise
+from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
+from stable_baselines3.common.preprocessing import get_action_dim
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.td3.policies import Actor, TD3Policy
+from torch import nn
+
+
+def _hidden_block(n_in: int, n_out: int, layer_norm: bool) -> list[nn.Module]:
+    """Fc -> ReLU -> LayerNorm, in the paper's order (the norm comes after the activation)."""
+    layers: list[nn.Module] = [nn.Linear(n_in, n_out), nn.ReLU()]
+    if layer_norm:
+        layers.append(nn.LayerNorm(n_out))
+    return layers
+
+
+class LayerNormActor(Actor):
+    """Table III: Fc400 ReLU -> LayerNorm -> Fc300 ReLU -> LayerNorm -> Fc(action) tanh."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: nn.Module,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        layer_norm: bool = True,
+    ):
+        # Skip Actor.__init__ (it builds SB3's plain MLP); set up what it would have set.
+        BasePolicy.__init__(
+            self,
+            observation_space,
+            action_space,
+            features_extractor=features_extractor,
+            normalize_images=normalize_images,
+            squash_output=True,
+        )
+        self.net_arch = list(net_arch)
+        self.features_dim = features_dim
+        self.activation_fn = activation_fn
+        self.layer_norm = layer_norm
+        layers: list[nn.Module] = []
+        n_in = features_dim
+        for width in self.net_arch:
+            layers += _hidden_block(n_in, width, layer_norm)
+            n_in = width
+        layers += [nn.Linear(n_in, get_action_dim(action_space)), nn.Tanh()]
+        self.mu = nn.Sequential(*layers)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["layer_norm"] = self.layer_norm
+        return data
+
+
+class LateActionQNetwork(nn.Module):
+    """Table IV: the state goes through Fc400 ReLU LayerNorm, then the action joins at Fc300."""
+
+    def __init__(self, state_dim: int, action_dim: int, net_arch: list[int], layer_norm: bool):
+        super().__init__()
+        if len(net_arch) < 2:
+            raise ValueError(f"the critic needs at least 2 hidden layers, got net_arch={net_arch}")
+        self.state_net = nn.Sequential(*_hidden_block(state_dim, net_arch[0], layer_norm))
+        layers: list[nn.Module] = []
+        n_in = net_arch[0] + action_dim
+        for width in net_arch[1:]:
+            layers += _hidden_block(n_in, width, layer_norm)
+            n_in = width
+        layers.append(nn.Linear(n_in, 1))
+        self.joint_net = nn.Sequential(*layers)
+
+    def forward(self, state: th.Tensor, action: th.Tensor) -> th.Tensor:
+        hidden = self.state_net(state)
+        return self.joint_net(th.cat([hidden, action], dim=1))
+
+
+class LateActionCritic(ContinuousCritic):
+    """SB3's ContinuousCritic with :class:`LateActionQNetwork` heads (``n_critics`` of them)."""
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+        n_critics: int = 1,
+        share_features_extractor: bool = False,
+        layer_norm: bool = True,
+    ):
+        from stable_baselines3.common.policies import BaseModel
+
+        # Skip ContinuousCritic.__init__ (it builds action-at-the-input MLPs).
+        BaseModel.__init__(
+            self,
+            observation_space,
+            action_space,
+            features_extractor=features_extractor,
+            normalize_images=normalize_images,
+        )
+        action_dim = get_action_dim(action_space)
+        self.share_features_extractor = share_features_extractor
+        self.n_critics = n_critics
+        self.layer_norm = layer_norm
+        self.q_networks: list[nn.Module] = []
+        for idx in range(n_critics):
+            q_net = LateActionQNetwork(features_dim, action_dim, list(net_arch), layer_norm)
+            self.add_module(f"qf{idx}", q_net)
+            self.q_networks.append(q_net)
+
+    def forward(self, obs: th.Tensor, actions: th.Tensor) -> tuple[th.Tensor, ...]:
+        with th.set_grad_enabled(not self.share_features_extractor):
+            features = self.extract_features(obs, self.features_extractor)
+        return tuple(q_net(features, actions) for q_net in self.q_networks)
+
+    def q1_forward(self, obs: th.Tensor, actions: th.Tensor) -> th.Tensor:
+        with th.no_grad():
+            features = self.extract_features(obs, self.features_extractor)
+        return self.q_networks[0](features, actions)
+
+
+class PaperPolicy(TD3Policy):
+    """TD3/DDPG policy with the paper's LayerNorm actor and late-action critic.
+
+    Extra keyword arguments (all saved with the model):
+
+    - ``layer_norm``: LayerNorm after each hidden ReLU (True, as Tables III/IV).
+    - ``critic_learning_rate``: the critic's Adam learning rate (1e-3); the actor uses the
+      algorithm's ``learning_rate`` (1e-4).
+    - ``critic_weight_decay``: L2 decay on the critic only (0.01).
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        layer_norm: bool = True,
+        critic_learning_rate: float = 1e-3,
+        critic_weight_decay: float = 0.01,
+        **kwargs: Any,
+    ):
+        self.layer_norm = layer_norm
+        self.critic_learning_rate = float(critic_learning_rate)
+        self.critic_weight_decay = float(critic_weight_decay)
+        kwargs.setdefault("net_arch", [400, 300])
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        # SB3 gives both networks one optimizer_kwargs: the L2 decay belongs to the critic only.
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(),
+            lr=self.critic_learning_rate,
+            **{**self.optimizer_kwargs, "weight_decay": self.critic_weight_decay},
+        )
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> LayerNormActor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LayerNormActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> LateActionCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LateActionCritic(**critic_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            layer_norm=self.layer_norm,
+            critic_learning_rate=self.critic_learning_rate,
+            critic_weight_decay=self.critic_weight_decay,
+        )
+        return data
+
+
+class PaperDDPG(DDPG):
+    """SB3 DDPG as the paper trains it.
+
+    - The actor follows ``learning_rate``; the critic keeps its policy's ``critic_learning_rate``
+      (SB3 would reset both optimisers to one rate before every update).
+    - ``warmup="noise"``: during the first ``learning_starts`` steps the action is drawn from
+      the action-noise function (the paper's "random exploration using actions drawn from the
+      noise function"), not uniformly; ``warmup="uniform"`` keeps SB3's behaviour.
+    """
+
+    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+        if warmup not in ("noise", "uniform"):
+            raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
+        self.warmup = warmup
+        super().__init__(*args, **kwargs)
+
+    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+        actor_lr = self.lr_schedule(self._current_progress_remaining)
+        self.logger.record("train/learning_rate", actor_lr)
+        update_learning_rate(self.actor.optimizer, actor_lr)
+        update_learning_rate(self.critic.optimizer, self.policy.critic_learning_rate)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        if self.warmup == "noise" and action_noise is not None and self.num_timesteps < learning_starts:
+            noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
+            buffer_action = np.clip(noise, -1.0, 1.0)
+            return self.policy.unscale_action(buffer_action), buffer_action
+        return super()._sample_action(learning_starts, action_noise, n_envs)

@@ -1,0 +1,132 @@
+"""The agent's state: what the environment observation becomes before the policy sees it.
+
+- ``dynamics``: the environment's ``[u, v, x, y]`` with (u, v) from a locator (``oracle``,
+  ``threshold``, or ``vision``: a trained ResNet's prediction, for evaluating a dynamics agent
+  with the vision system in place of the oracle, paper IV.B).
+- ``features``: the camera image goes through the vision model (retina -> cortical image ->
+  ResNet) at every step and the pooled ResNet features are joined with the end effector's
+  (x, y), paper IV.C. Only this vector reaches the replay buffer, never the image.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from retinakit.config import require
+from retinakit.errors import ConfigError
+
+STATES = ("dynamics", "features")
+LOCATORS = ("oracle", "threshold", "vision")
+
+
+class FeatureState(gym.ObservationWrapper):
+    """Image observation ``{"image", "ee_xy"}`` -> ``[ResNet features..., x, y]`` (float32)."""
+
+    def __init__(self, env: gym.Env, vision_model: Any) -> None:
+        super().__init__(env)
+        self.vision_model = vision_model
+        self.feature_dim = int(vision_model.feature_dim)
+        dim = self.feature_dim + 2
+        self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
+
+    def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
+        image = np.asarray(observation["image"])[None]
+        features = np.asarray(self.vision_model.features_images(image), dtype=np.float32)[0]
+        xy = np.asarray(observation["ee_xy"], dtype=np.float32)
+        return np.concatenate([features.reshape(-1), xy])
+
+
+def normalise_mask(state: str, obs_dim: int) -> np.ndarray:
+    """Which state dimensions are standardised: all for dynamics, only (x, y) for features."""
+    if state == "features":
+        mask = np.zeros(obs_dim, dtype=bool)
+        mask[-2:] = True
+        return mask
+    return np.ones(obs_dim, dtype=bool)
+
+
+def load_vision_model(path: str | Path) -> Any:
+    """A ``vision_model`` artifact loaded for inference (``retinakit.vision.load``)."""
+    try:
+        from retinakit.vision import load
+    except ImportError as exc:  # the vision package is a later stage of the pipeline
+        raise ConfigError(f"{path}: the vision package is not available ({exc})") from None
+    return load(path)
+
+
+def vision_image_size(vision_model: Any) -> tuple[int, int] | None:
+    """(width, height) of the camera images the vision model's retina was built for."""
+    for name in ("image_size", "input_size"):
+        size = getattr(vision_model, name, None)
+        if size is not None and len(size) == 2 and all(size):
+            return int(size[0]), int(size[1])
+    width = getattr(vision_model, "image_width", None)
+    height = getattr(vision_model, "image_height", None)
+    if width and height:
+        return int(width), int(height)
+    return None
+
+
+def check_vision_matches(vision_model: Any, width: int, height: int, source: str) -> None:
+    """One-line error when the model's retina was made for another camera image size."""
+    size = vision_image_size(vision_model)
+    if size is not None and size != (width, height):
+        raise ConfigError(
+            f"{source}: the vision model expects {size[0]}x{size[1]} camera images but the "
+            f"environment renders {width}x{height}; pass --width {size[0]} --height {size[1]} "
+            "or use a vision model made for this image size"
+        )
+
+
+def env_config(state: str, locator: str, *, width: int | None, height: int | None,
+               episode_steps: int, obj: str = "cube", second_object: str | None = None,
+               extra: dict[str, Any] | None = None):
+    """The HandEyeConfig of a state: image observations for features, dynamics otherwise."""
+    from retinakit.sim import HandEyeConfig
+
+    kwargs: dict[str, Any] = dict(extra or {})
+    if width is not None:
+        kwargs["width"] = int(width)
+    if height is not None:
+        kwargs["height"] = int(height)
+    kwargs.update(
+        observation="image" if state == "features" else "dynamics",
+        locator=locator if locator in ("oracle", "threshold") else "oracle",
+        max_episode_steps=int(episode_steps),
+        object=obj,
+        second_object=second_object,
+    )
+    return HandEyeConfig(**kwargs)
+
+
+def make_state_env(state: str, locator: str = "oracle", vision_model: Any = None, *,
+                   width: int | None = None, height: int | None = None, episode_steps: int = 5,
+                   obj: str = "cube", second_object: str | None = None,
+                   extra: dict[str, Any] | None = None) -> gym.Env:
+    """One environment that yields the agent's state vector.
+
+    ``locator="vision"`` (dynamics state) uses ``VisionLocator(vision_model)`` for (u, v);
+    ``state="features"`` wraps the image environment in :class:`FeatureState`.
+    """
+    from retinakit.sim import make_env
+
+    require(state in STATES, f"state: expected one of {', '.join(STATES)}, found {state!r}")
+    require(locator in LOCATORS, f"locator: expected one of {', '.join(LOCATORS)}, found {locator!r}")
+    cfg = env_config(state, locator, width=width, height=height, episode_steps=episode_steps,
+                     obj=obj, second_object=second_object, extra=extra)
+    if state == "features" or locator == "vision":
+        require(vision_model is not None,
+                f"{'--state features' if state == 'features' else '--locator vision'} needs a "
+                "vision model (--vision vision.h5)")
+        check_vision_matches(vision_model, cfg.width, cfg.height, "--vision")
+    if state == "features":
+        return FeatureState(make_env(cfg), vision_model)
+    if locator == "vision":
+        from retinakit.vision import VisionLocator
+
+        return make_env(cfg, locator=VisionLocator(vision_model))
+    return make_env(cfg)

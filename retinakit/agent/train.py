@@ -1,0 +1,474 @@
+"""``train-agent``: DDPG on the hand-eye environment, as the paper trains it (III.C, IV).
+
+One run per seed: ``learning_starts`` steps of noise-driven exploration, then one environment
+step and one gradient step at a time; every ``eval_every`` steps ``eval_episodes`` noiseless
+episodes on a separate environment give one point of the learning curve. A checkpoint (model,
+replay buffer, state statistics, curve, step) is kept in ``<out>.checkpoint/`` at every
+evaluation and on an interruption, so ``resume=True`` continues a run where it stopped (a
+resumed run is not bit-identical to an uninterrupted one: the environments restart their
+episode). The result is one ``agent`` artifact holding every seed (see
+:mod:`retinakit.agent.artifact`) and a Fig. 5/8-style PNG of the curve(s).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retinakit.agent.artifact import model_to_bytes, write_seed_group
+from retinakit.agent.episodes import mean_episode_reward
+from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
+from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats, stats_of
+from retinakit.agent.states import (
+    STATES,
+    load_vision_model,
+    make_state_env,
+    normalise_mask,
+)
+from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.config import config_to_dict, require
+from retinakit.errors import ConfigError
+from retinakit.progress import progress_bar, terminate_as_interrupt
+
+#: Evaluation episodes use these seeds (plus 0, 1, ...), the same for every seed and period.
+EVAL_SEED = 1_000_000
+TRAIN_LOCATORS = ("oracle", "threshold")
+
+
+@dataclass
+class TrainAgentConfig:
+    """Options of :func:`train_agent` (defaults: the paper's, DESIGN.md "Agent")."""
+
+    #: "dynamics" ([u, v, x, y] from a locator) or "features" (ResNet features + x, y).
+    state: str = "dynamics"
+    #: Locator of (u, v) for dynamics states: "oracle" or "threshold".
+    locator: str = "oracle"
+    #: A ``vision_model`` artifact (required for features states).
+    vision: str | None = None
+    #: Environment steps per seed (the paper: 100k).
+    steps: int = 100_000
+    #: Seeds, one agent each; the first is the artifact's primary agent.
+    seeds: tuple[int, ...] = (0,)
+    #: Evaluate every this many steps (and at step 0 and at the end).
+    eval_every: int = 5000
+    #: Noiseless episodes per evaluation (the paper: 20).
+    eval_episodes: int = 20
+    #: Steps per episode (the paper: 5).
+    episode_steps: int = 5
+    #: Camera image size; None: the environment's default (1280 x 800).
+    width: int | None = None
+    height: int | None = None
+    #: Training object (cube as the paper).
+    object: str = "cube"
+    #: Adam learning rate of the actor.
+    actor_lr: float = 1e-4
+    #: Adam learning rate of the critic.
+    critic_lr: float = 1e-3
+    #: L2 weight decay of the critic only.
+    critic_weight_decay: float = 0.01
+    #: Soft target update coefficient.
+    tau: float = 0.001
+    #: Discount factor.
+    gamma: float = 0.99
+    #: Replay buffer capacity (transitions).
+    buffer_size: int = 100_000
+    #: Minibatch size.
+    batch_size: int = 128
+    #: Environment steps between updates, and gradient steps per update.
+    train_freq: int = 1
+    gradient_steps: int = 1
+    #: Gaussian action noise standard deviation.
+    noise_sigma: float = 0.2
+    #: Noise multiplier: linear from initial to final over the first noise_decay_fraction.
+    noise_initial: float = 1.0
+    noise_final: float = 0.02
+    noise_decay_fraction: float = 0.75
+    #: Steps of exploration before the first update (the paper: 2k).
+    learning_starts: int = 2000
+    #: Warm-up actions: "noise" (drawn from the noise function, the paper) or "uniform".
+    warmup: str = "noise"
+    #: Standardise the state by a running mean/std (features: only x, y).
+    normalise: bool = True
+    #: Clip standardised dimensions to +-this.
+    clip_obs: float = 5.0
+    #: Hidden layer widths of actor and critic (Tables III/IV: 400, 300) and LayerNorm.
+    hidden: tuple[int, ...] = (400, 300)
+    layer_norm: bool = True
+    #: Parallel training environments (DummyVecEnv); the paper: 1.
+    n_envs: int = 1
+    #: torch threads (1 is fastest for these small networks on a CPU).
+    torch_threads: int = 1
+    #: torch device for the networks.
+    device: str = "cpu"
+
+    def __post_init__(self) -> None:
+        self.seeds = tuple(int(s) for s in self.seeds)
+        self.hidden = tuple(int(h) for h in self.hidden)
+        self.validate()
+
+    def validate(self) -> None:
+        """One-line ConfigError for an invalid or inconsistent option."""
+        require(self.state in STATES,
+                f"--state: expected one of {', '.join(STATES)}, found {self.state!r}")
+        if self.state == "dynamics":
+            require(self.locator in TRAIN_LOCATORS,
+                    f"--locator: expected one of {', '.join(TRAIN_LOCATORS)} for training, found "
+                    f"{self.locator!r} (agents are trained on dynamics and evaluated with vision)")
+            require(self.vision is None,
+                    "--vision: only used with --state features (evaluate a dynamics agent with "
+                    "the vision system by `retinakit evaluate AGENT --locator vision --vision V`)")
+        else:
+            require(self.vision is not None,
+                    "--state features needs a vision model: pass --vision vision.h5")
+        require(len(self.seeds) >= 1 and len(set(self.seeds)) == len(self.seeds),
+                f"--seeds: expected distinct seeds, found {list(self.seeds)}")
+        require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
+        require(self.eval_every >= 1, f"--eval-every: expected >= 1, found {self.eval_every}")
+        require(self.eval_episodes >= 1, f"--eval-episodes: expected >= 1, found {self.eval_episodes}")
+        require(self.episode_steps >= 1, f"episode_steps: expected >= 1, found {self.episode_steps}")
+        require(0 <= self.learning_starts, f"learning_starts: expected >= 0, found {self.learning_starts}")
+        require(self.batch_size >= 1 and self.buffer_size >= self.batch_size,
+                f"batch_size/buffer_size: expected 1 <= batch <= buffer, found "
+                f"{self.batch_size}/{self.buffer_size}")
+        require(0 < self.tau <= 1, f"tau: expected (0, 1], found {self.tau}")
+        require(0 <= self.gamma <= 1, f"gamma: expected [0, 1], found {self.gamma}")
+        require(self.noise_sigma >= 0, f"noise_sigma: expected >= 0, found {self.noise_sigma}")
+        require(0 < self.noise_decay_fraction <= 1,
+                f"noise_decay_fraction: expected (0, 1], found {self.noise_decay_fraction}")
+        require(self.warmup in ("noise", "uniform"),
+                f"warmup: expected 'noise' or 'uniform', found {self.warmup!r}")
+        require(len(self.hidden) >= 2, f"hidden: expected >= 2 layers, found {list(self.hidden)}")
+        require(self.n_envs >= 1, f"n_envs: expected >= 1, found {self.n_envs}")
+        require(self.torch_threads >= 1, f"torch_threads: expected >= 1, found {self.torch_threads}")
+
+
+@dataclass
+class SeedRun:
+    """What one seed's training produced."""
+
+    seed: int
+    model_bytes: np.ndarray
+    stats: NormaliserStats
+    curve_steps: list[int]
+    curve_rewards: list[float]
+    wall_s: float
+    updates: int
+
+
+@dataclass
+class TrainAgentResult:
+    """The artifact written and its curves."""
+
+    path: Path
+    plot: Path | None
+    steps: np.ndarray
+    rewards: np.ndarray  # (seeds, evaluations)
+    wall_s: dict[int, float] = field(default_factory=dict)
+
+    @property
+    def final_mean(self) -> float:
+        return float(np.mean(self.rewards[:, -1]))
+
+
+def checkpoint_dir(out: str | Path) -> Path:
+    """Where ``train_agent`` keeps its checkpoints while training ``out``."""
+    out = Path(out)
+    return out.with_name(out.name + ".checkpoint")
+
+
+def curve_plot_path(out: str | Path) -> Path:
+    """The learning-curve PNG written next to the artifact."""
+    out = Path(out)
+    return out.with_name(out.stem + "_curve.png")
+
+
+# --------------------------------------------------------------------------------------------
+# Environments and model
+# --------------------------------------------------------------------------------------------
+
+
+def _env_kwargs(config: TrainAgentConfig) -> dict[str, Any]:
+    return dict(width=config.width, height=config.height, episode_steps=config.episode_steps,
+                obj=config.object)
+
+
+def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNormalize:
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def factory():
+        return make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+
+    venv = DummyVecEnv([factory] * config.n_envs)
+    dim = int(np.prod(venv.observation_space.shape))
+    mask = normalise_mask(config.state, dim) if config.normalise else np.zeros(dim, dtype=bool)
+    return MaskedVecNormalize(venv, mask, clip_obs=config.clip_obs)
+
+
+def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
+    from retinakit.agent.policies import PaperDDPG, PaperPolicy
+
+    action_dim = int(np.prod(venv.action_space.shape))
+    noise = ScaledNormalNoise(np.zeros(action_dim), config.noise_sigma * np.ones(action_dim),
+                              scale=config.noise_initial)
+    return PaperDDPG(
+        PaperPolicy, venv,
+        learning_rate=config.actor_lr, buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
+        gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
+        action_noise=noise, warmup=config.warmup, seed=seed, device=config.device,
+        policy_kwargs=dict(
+            net_arch=list(config.hidden), layer_norm=config.layer_norm,
+            critic_learning_rate=config.critic_lr, critic_weight_decay=config.critic_weight_decay,
+            optimizer_kwargs=dict(foreach=True),
+        ),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Checkpoints
+# --------------------------------------------------------------------------------------------
+
+
+def _save_checkpoint(folder: Path, model, venv: MaskedVecNormalize, state: dict[str, Any]) -> None:
+    """Write model, replay buffer, statistics and progress; replace the old copy atomically."""
+    tmp = folder.with_name(folder.name + ".tmp")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    model.save(tmp / "model.zip")
+    model.save_replay_buffer(tmp / "replay_buffer.pkl")
+    np.savez(tmp / "normaliser.npz", **stats_of(venv).to_arrays())
+    (tmp / "state.json").write_text(json.dumps(state))
+    old = folder.with_name(folder.name + ".old")
+    if folder.exists():
+        if old.exists():
+            shutil.rmtree(old)
+        folder.rename(old)
+    tmp.rename(folder)
+    if old.exists():
+        shutil.rmtree(old)
+
+
+def _find_checkpoint(folder: Path) -> Path | None:
+    for candidate in (folder, folder.with_name(folder.name + ".old")):
+        if (candidate / "state.json").exists():
+            return candidate
+    return None
+
+
+# --------------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------------
+
+
+def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_root: Path,
+                resume: bool, show_progress: bool) -> SeedRun:
+    import torch
+    from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+
+    from retinakit.agent.policies import PaperDDPG
+
+    torch.set_num_threads(config.torch_threads)
+    folder = ckpt_root / f"seed_{seed}"
+    found = _find_checkpoint(folder) if resume else None
+    venv = _make_vec_env(config, vision_model)
+    eval_env = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+    if found is not None:
+        state = json.loads((found / "state.json").read_text())
+        if state.get("finished"):
+            return SeedRun(seed, np.load(found / "model_bytes.npy"),
+                           NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))),
+                           state["curve_steps"], state["curve_rewards"], state["wall_s"],
+                           state["updates"])
+        model = PaperDDPG.load(found / "model.zip", env=venv, device=config.device)
+        model.load_replay_buffer(found / "replay_buffer.pkl")
+        venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
+        # Start fresh episodes in the new environments (deterministically from the step).
+        venv.seed(seed + int(model.num_timesteps))
+        model._last_obs = None
+    else:
+        state = {"curve_steps": [], "curve_rewards": [], "wall_s": 0.0}
+        model = _new_model(config, venv, seed)
+    curve_steps: list[int] = list(state["curve_steps"])
+    curve_rewards: list[float] = list(state["curve_rewards"])
+    wall_before = float(state["wall_s"])
+    started = time.perf_counter()
+
+    def evaluate_now() -> float:
+        stats = stats_of(venv)
+        return mean_episode_reward(
+            eval_env, lambda obs: model.predict(stats.normalise(obs), deterministic=True)[0],
+            config.eval_episodes, EVAL_SEED,
+        )
+
+    def progress_state(finished: bool = False) -> dict[str, Any]:
+        return {"curve_steps": curve_steps, "curve_rewards": curve_rewards, "seed": seed,
+                "steps_done": int(model.num_timesteps), "finished": finished,
+                "wall_s": wall_before + time.perf_counter() - started,
+                "updates": int(model._n_updates)}
+
+    class Monitor(BaseCallback):
+        """Progress bar, periodic evaluation and checkpoints."""
+
+        def __init__(self, bar) -> None:
+            super().__init__()
+            self.bar = bar
+            self.next_eval = (int(model.num_timesteps) // config.eval_every + 1) * config.eval_every
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.num_timesteps)
+            if self.num_timesteps >= self.next_eval:
+                curve_steps.append(int(self.num_timesteps))
+                curve_rewards.append(evaluate_now())
+                self.bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
+                _save_checkpoint(folder, model, venv, progress_state())
+                self.next_eval += config.eval_every
+            return True
+
+    done = int(model.num_timesteps)
+    if not curve_steps:
+        curve_steps.append(0)
+        curve_rewards.append(evaluate_now())
+    remaining = config.steps - done
+    decay = NoiseDecayCallback(config.steps, config.noise_initial, config.noise_final,
+                               config.noise_decay_fraction)
+    desc = f"train-agent seed {seed}" if len(config.seeds) > 1 else "train-agent"
+    with progress_bar(config.steps, desc, unit="steps", completed=done,
+                      disable=not show_progress) as bar:
+        bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
+        if remaining > 0:
+            try:
+                model.learn(remaining, callback=CallbackList([decay, Monitor(bar)]),
+                            reset_num_timesteps=False)
+            except KeyboardInterrupt:
+                _save_checkpoint(folder, model, venv, progress_state())
+                raise
+        if curve_steps[-1] != int(model.num_timesteps):
+            curve_steps.append(int(model.num_timesteps))
+            curve_rewards.append(evaluate_now())
+            bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
+    model_bytes = model_to_bytes(model)
+    stats = stats_of(venv)
+    final = progress_state(finished=True)
+    # A finished seed keeps only its result, so a resumed multi-seed run skips it.
+    done_dir = folder.with_name(folder.name + ".tmp")
+    if done_dir.exists():
+        shutil.rmtree(done_dir)
+    done_dir.mkdir(parents=True)
+    np.save(done_dir / "model_bytes.npy", model_bytes)
+    np.savez(done_dir / "normaliser.npz", **stats.to_arrays())
+    (done_dir / "state.json").write_text(json.dumps(final))
+    if folder.exists():
+        shutil.rmtree(folder)
+    done_dir.rename(folder)
+    venv.close()
+    eval_env.close()
+    return SeedRun(seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"],
+                   final["updates"])
+
+
+def _curve_arrays(runs: list[SeedRun]) -> tuple[np.ndarray, np.ndarray]:
+    steps = np.asarray(runs[0].curve_steps, dtype=np.int64)
+    for run in runs[1:]:
+        if list(run.curve_steps) != list(steps):
+            raise ConfigError("seeds were evaluated at different steps; rerun without --resume")
+    rewards = np.asarray([run.curve_rewards for run in runs], dtype=np.float32)
+    return steps, rewards
+
+
+def plot_curve(steps: np.ndarray, rewards: np.ndarray, out: Path, title: str) -> Path:
+    """Figs. 5/8 style: mean noiseless episode reward against timesteps (± std over seeds)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
+    mean = rewards.mean(axis=0)
+    ax.plot(steps, mean, lw=1.5, label=f"mean of {rewards.shape[0]} seeds" if rewards.shape[0] > 1 else None)
+    if rewards.shape[0] > 1:
+        std = rewards.std(axis=0)
+        ax.fill_between(steps, mean - std, mean + std, alpha=0.25, lw=0, label="± std")
+        ax.legend(loc="lower right")
+    ax.set_xlabel("Timesteps")
+    ax.set_ylabel("Mean episode reward")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return out
+
+
+def train_agent(config: TrainAgentConfig, out: str | Path, *, resume: bool = False,
+                show_progress: bool = True, plot: bool = True) -> TrainAgentResult:
+    """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG)."""
+    config.validate()
+    out = Path(out)
+    ckpt_root = checkpoint_dir(out)
+    config_json = json.dumps(config_to_dict(config), sort_keys=True)
+    if resume and (ckpt_root / "config.json").exists():
+        if (ckpt_root / "config.json").read_text() != config_json:
+            raise ConfigError(
+                f"{ckpt_root}: was started with a different configuration; rerun with the same "
+                "options, or without --resume to start again"
+            )
+    elif ckpt_root.exists():
+        shutil.rmtree(ckpt_root)
+    ckpt_root.mkdir(parents=True, exist_ok=True)
+    (ckpt_root / "config.json").write_text(config_json)
+
+    vision_model = None
+    parents = []
+    if config.vision is not None:
+        vision_model = load_vision_model(config.vision)
+        parents.append(parent_record(config.vision))
+    # Fail on a bad environment/vision combination before any training.
+    probe = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+    obs_dim = int(np.prod(probe.observation_space.shape))
+    action_dim = int(np.prod(probe.action_space.shape))
+    base = probe.unwrapped
+    image_size = (int(getattr(base.config, "width", 0)), int(getattr(base.config, "height", 0))) \
+        if hasattr(base, "config") else (0, 0)
+    probe.close()
+
+    runs = []
+    with terminate_as_interrupt():
+        for seed in config.seeds:
+            runs.append(_train_seed(config, seed, vision_model, ckpt_root, resume, show_progress))
+    steps, rewards = _curve_arrays(runs)
+
+    with ArtifactWriter(out, "agent", config=config, seed=config.seeds[0], parents=parents) as writer:
+        fh = writer.file
+        fh.attrs.update({
+            "state": config.state, "locator": config.locator if config.state == "dynamics" else "",
+            "obs_dim": obs_dim, "action_dim": action_dim,
+            "feature_dim": obs_dim - 2 if config.state == "features" else 0,
+            "seeds": json.dumps(list(config.seeds)), "primary_seed": config.seeds[0],
+            "image_width": image_size[0], "image_height": image_size[1],
+            "episode_steps": config.episode_steps,
+        })
+        agents = fh.create_group("agents")
+        for run in runs:
+            write_seed_group(agents.create_group(f"seed_{run.seed}"), run.model_bytes, run.stats, {
+                "steps": int(steps[-1]), "wall_s": float(run.wall_s), "updates": int(run.updates),
+                "final_eval_reward": float(run.curve_rewards[-1]),
+            })
+        curve = fh.create_group("curve")
+        curve.create_dataset("steps", data=steps)
+        curve.create_dataset("rewards", data=rewards)
+        curve.create_dataset("mean", data=rewards.mean(axis=0).astype(np.float32))
+        curve.create_dataset("std", data=rewards.std(axis=0).astype(np.float32))
+        curve.attrs["eval_episodes"] = config.eval_episodes
+    shutil.rmtree(ckpt_root, ignore_errors=True)
+    png = None
+    if plot:
+        label = config.state if config.state == "features" else f"dynamics ({config.locator})"
+        png = plot_curve(steps, rewards, curve_plot_path(out), f"DDPG, {label} state")
+    return TrainAgentResult(out, png, steps, rewards, {r.seed: r.wall_s for r in runs})

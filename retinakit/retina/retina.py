@@ -1,0 +1,436 @@
+"""The software retina: sampling, backprojection and the cortical image as sparse products.
+
+:class:`Retina` holds a node table (receptive fields in px around a fixation point), the sparse
+``(N, pixels)`` sampling matrix over the lens's bounding box in the image, and the cortical map
+(a sparse ``(Hc * Wc, N)`` splat matrix). Every transform is one or two sparse x dense products
+run by torch, with the batch and the channels as the dense columns (``(pixels, B * C)``), on
+the CPU or on CUDA.
+
+The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
+
+- ``/nodes`` float64 (N, 5) ``[x, y, dist_5, sigma, width]`` (px, relative to the fixation)
+- ``/sampling/{indptr,indices,data}`` the CSR sampling matrix over the lens box
+- ``/cortical/nodes`` float64 (N, 5) ``[col, row, dist_5, sigma, width]`` and
+  ``/cortical/hemifield`` int8 (N,), from which the splat matrix is rebuilt exactly
+- root attributes ``image_width``, ``image_height``, ``fixation_x``, ``fixation_y``,
+  ``lens_box`` (x0, y0, x1, y1), ``nodes``, ``cortical_height``, ``cortical_width``,
+  ``cortical_scale``, ``source``; the config holds every build parameter.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import scipy.sparse as sp
+import torch
+
+from retinakit.artifacts import ArtifactWriter, open_artifact, read_info, require_dataset
+from retinakit.config import config_from_dict, require
+from retinakit.errors import ArtifactError, ConfigError
+from retinakit.retina.cortical import CorticalMap, CorticalRules, cortical_map, matrix_from_nodes
+from retinakit.retina.receptive_fields import FieldRules, node_table, sampling_matrix
+
+
+@dataclass(frozen=True)
+class RetinaConfig:
+    """Every parameter of a built retina (stored in the artifact's config)."""
+
+    #: Image width in px the retina samples.
+    image_width: int = 1280
+    #: Image height in px.
+    image_height: int = 800
+    #: Fixation point (column, row) in px; None = the image centre ((W - 1) / 2, (H - 1) / 2).
+    fixation_x: float | None = None
+    fixation_y: float | None = None
+    #: Where the nodes came from: a shipped name, a file, "array" or "retinavision:<file>".
+    source: str = "array"
+    #: Seed of the tessellation when known (else None).
+    seed: int | None = None
+    #: Receptive-field rules (ignored for imported node tables, which carry sigma and width).
+    min_dist5: float = 1.0
+    central_nodes: int = 20
+    sigma_factor: float = 0.5
+    width_factor: float = 2.4
+    min_width: int = 3
+    #: Cortical map parameters (see :class:`~retinakit.retina.cortical.CorticalRules`).
+    alpha: float = 15.0
+    cortical_scale: float = 1.0
+    cortical_sigma_factor: float = 1.0
+    cortical_width_factor: float = 4.0
+    cortical_min_width: int = 3
+
+    @property
+    def field_rules(self) -> FieldRules:
+        return FieldRules(self.min_dist5, self.central_nodes, self.sigma_factor,
+                          self.width_factor, self.min_width)
+
+    @property
+    def cortical_rules(self) -> CorticalRules:
+        return CorticalRules(self.alpha, self.cortical_scale, self.cortical_sigma_factor,
+                             self.cortical_width_factor, self.cortical_min_width)
+
+
+def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
+    # int32 indices when they fit: less memory traffic, ~20% faster CSR @ dense on the CPU.
+    itype = np.int32 if max(mat.nnz, max(mat.shape)) < 2**31 else np.int64
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)  # "sparse CSR is in beta" noise
+        return torch.sparse_csr_tensor(
+            torch.from_numpy(mat.indptr.astype(itype)),
+            torch.from_numpy(mat.indices.astype(itype)),
+            torch.from_numpy(mat.data.astype(np.float32)),
+            size=mat.shape,
+            device=device,
+        )
+
+
+_FLOAT_DTYPES = (np.float32, np.float64, np.float16)
+
+
+class Retina:
+    """A software retina for one image size and fixation.
+
+    Build with :meth:`Retina.build` or read with :meth:`Retina.load`. All transforms accept
+    numpy arrays or torch tensors, batched ``(B, H, W, C)`` or single ``(H, W, C)`` images of
+    dtype uint8 or float, and return the same kind (numpy float32, or a torch tensor on the
+    retina's device).
+    """
+
+    def __init__(
+        self,
+        table: np.ndarray,
+        config: RetinaConfig,
+        sampling: sp.csr_matrix,
+        box: tuple[int, int, int, int],
+        cortex: CorticalMap,
+    ) -> None:
+        self.table = table
+        self.config = config
+        self.sampling_matrix = sampling
+        self.box = tuple(int(b) for b in box)
+        self.cortex = cortex
+        self.device = torch.device("cpu")
+        self._cache: dict[tuple[str, str], torch.Tensor] = {}
+
+    # ---------------------------------------------------------------- construction
+
+    @classmethod
+    def build(
+        cls,
+        tessellation: Any,
+        image_size: tuple[int, int] = (1280, 800),
+        fixation: tuple[float, float] | None = None,
+        *,
+        rules: FieldRules = FieldRules(),
+        cortical: CorticalRules = CorticalRules(),
+        source: str | None = None,
+        seed: int | None = None,
+    ) -> Retina:
+        """Build a retina from a tessellation for images of ``image_size = (W, H)``.
+
+        ``tessellation``: a shipped name (``"50k"``, ``"8k"``), a file (``.npy``/``.npz``/
+        RetinaVision ``.pkl``/``.mat``), an (N, 2) array of unit-disk points (scaled by the
+        receptive-field ``rules``), or a node table: (N, 5) ``[x, y, dist_5, sigma, width]`` or
+        RetinaVision's (N, 7) ``[x, y, ecc, angle, dist_5, sigma, width]`` in px, used as is.
+        ``fixation``: (column, row) in px, default the image centre.
+        """
+        from retinakit.retina.tessellation import load_tessellation
+
+        if isinstance(tessellation, (str, os.PathLike)):
+            name = str(tessellation)
+            path = Path(name)
+            if path.suffix.lower() == ".pkl":
+                from retinakit.retina.interop import import_retinavision
+
+                tessellation = import_retinavision(path)
+                source = source or f"retinavision:{path.name}"
+            else:
+                tessellation = load_tessellation(name)
+                source = source or name
+        arr = np.asarray(tessellation, dtype=np.float64)
+        require(arr.ndim == 2 and arr.shape[1] in (2, 5, 7) and len(arr) >= 8,
+                "tessellation: expected (N, 2) points, an (N, 5) node table or an (N, 7) "
+                f"RetinaVision table with N >= 8, found shape {arr.shape}")
+        if arr.shape[1] == 2:
+            table = node_table(arr, rules)
+        elif arr.shape[1] == 7:
+            table = arr[:, [0, 1, 4, 5, 6]].copy()
+        else:
+            table = arr.copy()
+        require(bool(np.all(table[:, 3] > 0)) and bool(np.all(table[:, 4] >= 1)),
+                "node table: sigma must be > 0 and width >= 1 for every node")
+        w, h = (int(v) for v in image_size)
+        require(w >= 1 and h >= 1, f"image size must be positive, found {w}x{h}")
+        if fixation is None:
+            fixation = ((w - 1) / 2.0, (h - 1) / 2.0)
+        config = RetinaConfig(
+            image_width=w, image_height=h,
+            fixation_x=float(fixation[0]), fixation_y=float(fixation[1]),
+            source=source or "array", seed=seed,
+            min_dist5=rules.min_dist5, central_nodes=rules.central_nodes,
+            sigma_factor=rules.sigma_factor, width_factor=rules.width_factor,
+            min_width=rules.min_width,
+            alpha=cortical.alpha, cortical_scale=cortical.scale,
+            cortical_sigma_factor=cortical.sigma_factor,
+            cortical_width_factor=cortical.width_factor, cortical_min_width=cortical.min_width,
+        )
+        sampling, box, _ = sampling_matrix(table, (config.fixation_x, config.fixation_y), (w, h))
+        cortex = cortical_map(table[:, 0], table[:, 1], cortical)
+        return cls(table, config, sampling, box, cortex)
+
+    def with_cortical_scale(self, scale: float) -> Retina:
+        """The same retina rendering its cortical image at another ``scale`` (rebuilt directly,
+        not resized). Shares the sampling matrix."""
+        if scale == self.config.cortical_scale:
+            return self
+        config = RetinaConfig(**{**asdict(self.config), "cortical_scale": float(scale)})
+        cortex = cortical_map(self.table[:, 0], self.table[:, 1], config.cortical_rules)
+        other = Retina(self.table, config, self.sampling_matrix, self.box, cortex)
+        return other.to(self.device)
+
+    def to(self, device: str | torch.device) -> Retina:
+        """Run the transforms on ``device`` ("cpu", "cuda"); returns self."""
+        device = torch.device(device)
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ConfigError("device 'cuda' requested but CUDA is not available here")
+        self.device = device
+        return self
+
+    # ---------------------------------------------------------------- properties
+
+    @property
+    def n_nodes(self) -> int:
+        """Number of receptive fields."""
+        return len(self.table)
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """(width, height) in px of the images this retina samples."""
+        return (self.config.image_width, self.config.image_height)
+
+    @property
+    def fixation(self) -> tuple[float, float]:
+        """(column, row) of the fixation point in px."""
+        return (float(self.config.fixation_x), float(self.config.fixation_y))
+
+    @property
+    def cortical_shape(self) -> tuple[int, int]:
+        """(Hc, Wc) of the cortical image."""
+        return self.cortex.shape
+
+    @property
+    def nnz(self) -> int:
+        """Number of receptive-field weights (non-zeros of the sampling matrix)."""
+        return int(self.sampling_matrix.nnz)
+
+    def __repr__(self) -> str:
+        w, h = self.image_size
+        hc, wc = self.cortical_shape
+        return (f"Retina({self.n_nodes} nodes, image {w}x{h}, fixation {self.fixation}, "
+                f"cortex {wc}x{hc}, {self.nnz:,} weights)")
+
+    # ---------------------------------------------------------------- matrices
+
+    def _matrix(self, name: str) -> torch.Tensor:
+        key = (name, str(self.device))
+        if key not in self._cache:
+            if name == "S":
+                mat = self.sampling_matrix
+            elif name == "ST":
+                mat = self.sampling_matrix.T.tocsr()
+                mat.sort_indices()
+            elif name == "C":
+                mat = self.cortex.matrix
+            else:  # pragma: no cover - internal names only
+                raise KeyError(name)
+            self._cache[key] = _torch_csr(mat, self.device)
+        return self._cache[key]
+
+    def _backproject_norm(self) -> torch.Tensor:
+        key = ("norm", str(self.device))
+        if key not in self._cache:
+            norm = np.asarray(self.sampling_matrix.sum(axis=0)).ravel().astype(np.float32)
+            self._cache[key] = torch.from_numpy(norm).to(self.device)
+        return self._cache[key]
+
+    # ---------------------------------------------------------------- input checks
+
+    def _as_batch(self, images: Any) -> tuple[torch.Tensor, bool, bool]:
+        """(B, H, W, C) tensor of the images, whether input was numpy, whether it was single."""
+        is_numpy = not isinstance(images, torch.Tensor)
+        if is_numpy:
+            arr = np.asarray(images)
+            if arr.dtype != np.uint8 and arr.dtype not in _FLOAT_DTYPES:
+                raise ConfigError(f"images: expected dtype uint8 or float, found {arr.dtype}")
+            if not arr.flags.writeable:
+                arr = arr.copy()
+            t = torch.from_numpy(arr)
+        else:
+            t = images
+            if t.dtype != torch.uint8 and not t.is_floating_point():
+                raise ConfigError(f"images: expected dtype uint8 or float, found {t.dtype}")
+        single = t.ndim == 3
+        if single:
+            t = t.unsqueeze(0)
+        w, h = self.image_size
+        if t.ndim != 4 or tuple(t.shape[1:3]) != (h, w):
+            raise ConfigError(
+                f"images: expected shape (B, {h}, {w}, C) or ({h}, {w}, C) for this retina "
+                f"({w}x{h}), found {tuple(images.shape)}"
+            )
+        return t, is_numpy, single
+
+    def _columns(self, images: torch.Tensor) -> torch.Tensor:
+        """Crop to the lens box and lay out as (pixels, B * C) float32 on the device."""
+        x0, y0, x1, y1 = self.box
+        crop = images[:, y0:y1, x0:x1, :]
+        if crop.device != self.device:
+            crop = crop.to(self.device)
+        b, hh, ww, c = crop.shape
+        if b == 1:
+            cols = crop[0].to(torch.float32, memory_format=torch.contiguous_format)
+            return cols.reshape(hh * ww, c)
+        # One strided pass does the uint8 -> float32 conversion and the batch transpose.
+        cols = torch.empty((hh, ww, b, c), dtype=torch.float32, device=self.device)
+        cols.copy_(crop.permute(1, 2, 0, 3))
+        return cols.view(hh * ww, b * c)
+
+    @staticmethod
+    def _finish(out: torch.Tensor, is_numpy: bool, single: bool, dtype: Any) -> Any:
+        if dtype is not None and np.dtype(dtype) == np.uint8:
+            out = out.clamp(0, 255).round_().to(torch.uint8)
+        if single:
+            out = out[0]
+        if is_numpy:
+            return out.cpu().numpy()
+        return out
+
+    # ---------------------------------------------------------------- transforms
+
+    @torch.no_grad()
+    def sample(self, images: Any) -> Any:
+        """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image)."""
+        t, is_numpy, single = self._as_batch(images)
+        b, c = t.shape[0], t.shape[3]
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C)
+        out = values.view(self.n_nodes, b, c).permute(1, 0, 2).contiguous()
+        return self._finish(out, is_numpy, single, None)
+
+    def _values_columns(self, values: Any) -> tuple[torch.Tensor, bool, bool, int, int]:
+        is_numpy = not isinstance(values, torch.Tensor)
+        t = torch.from_numpy(np.ascontiguousarray(values, dtype=np.float32)) if is_numpy else values
+        single = t.ndim == 2
+        if single:
+            t = t.unsqueeze(0)
+        if t.ndim != 3 or t.shape[1] != self.n_nodes:
+            raise ConfigError(
+                f"values: expected shape (B, {self.n_nodes}, C) or ({self.n_nodes}, C), "
+                f"found {tuple(values.shape)}"
+            )
+        b, _, c = t.shape
+        cols = t.to(self.device, torch.float32).permute(1, 0, 2).reshape(self.n_nodes, b * c)
+        return cols, is_numpy, single, b, c
+
+    @torch.no_grad()
+    def backproject(self, values: Any) -> Any:
+        """The blurred retinal image ``(B, H, W, C)`` float32 of samples ``(B, N, C)``:
+        the transpose product divided by the normalisation image (0 outside the lens)."""
+        cols, is_numpy, single, b, c = self._values_columns(values)
+        x0, y0, x1, y1 = self.box
+        w, h = self.image_size
+        acc = self._matrix("ST") @ cols                             # (pixels, B * C)
+        norm = self._backproject_norm()
+        acc = torch.where(norm[:, None] > 0, acc / norm.clamp_min(1e-30)[:, None], 0.0)
+        crop = acc.view(y1 - y0, x1 - x0, b, c).permute(2, 0, 1, 3)
+        out = torch.zeros((b, h, w, c), dtype=torch.float32, device=self.device)
+        out[:, y0:y1, x0:x1, :] = crop
+        return self._finish(out, is_numpy, single, None)
+
+    def _cortex_from_columns(self, cols: torch.Tensor, b: int, c: int) -> torch.Tensor:
+        hc, wc = self.cortical_shape
+        img = self._matrix("C") @ cols                              # (Hc * Wc, B * C)
+        return img.view(hc, wc, b, c).permute(2, 0, 1, 3).contiguous()
+
+    @torch.no_grad()
+    def cortical(self, values: Any, *, dtype: Any = None) -> Any:
+        """The cortical image ``(B, Hc, Wc, C)`` of retinal samples ``(B, N, C)``.
+
+        ``dtype=np.uint8`` rounds and clips to 0..255.
+        """
+        cols, is_numpy, single, b, c = self._values_columns(values)
+        return self._finish(self._cortex_from_columns(cols, b, c), is_numpy, single, dtype)
+
+    @torch.no_grad()
+    def to_cortical(self, images: Any, *, dtype: Any = None) -> Any:
+        """Images ``(B, H, W, C)`` straight to cortical images ``(B, Hc, Wc, C)`` (fused path:
+        two sparse products with no intermediate reshuffle). ``dtype=np.uint8`` rounds/clips."""
+        t, is_numpy, single = self._as_batch(images)
+        b, c = t.shape[0], t.shape[3]
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C)
+        return self._finish(self._cortex_from_columns(values, b, c), is_numpy, single, dtype)
+
+    # ---------------------------------------------------------------- persistence
+
+    def save(self, path: str | os.PathLike, *, parents: list[dict] | None = None) -> Path:
+        """Write the ``retina`` artifact (see the module docstring); returns its path."""
+        path = Path(path)
+        with ArtifactWriter(path, "retina", config=self.config, seed=self.config.seed,
+                            parents=parents or []) as writer:
+            f = writer.file
+            ds = f.create_dataset("nodes", data=self.table, compression="gzip", compression_opts=4)
+            ds.attrs["columns"] = ",".join(("x", "y", "dist_5", "sigma", "width"))
+            g = f.create_group("sampling")
+            m = self.sampling_matrix
+            for name, arr in (("indptr", m.indptr), ("indices", m.indices), ("data", m.data)):
+                g.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+            g.attrs["shape"] = np.asarray(m.shape, dtype=np.int64)
+            cg = f.create_group("cortical")
+            ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip", compression_opts=4)
+            ds.attrs["columns"] = "col,row,dist_5,sigma,width"
+            cg.create_dataset("hemifield", data=self.cortex.hemifield, compression="gzip")
+            for key, value in self.attributes().items():
+                f.attrs[key] = value
+        return path
+
+    def attributes(self) -> dict[str, Any]:
+        """The root attributes a retina artifact carries (besides the common ones)."""
+        w, h = self.image_size
+        hc, wc = self.cortical_shape
+        return {
+            "image_width": w, "image_height": h,
+            "fixation_x": self.fixation[0], "fixation_y": self.fixation[1],
+            "lens_box": np.asarray(self.box, dtype=np.int64),
+            "nodes": self.n_nodes, "nnz": self.nnz,
+            "cortical_height": hc, "cortical_width": wc,
+            "cortical_scale": float(self.config.cortical_scale), "source": self.config.source,
+        }
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> Retina:
+        """Read a ``retina`` artifact written by :meth:`save` (validated; exact round trip)."""
+        path = Path(path)
+        info = read_info(path, "retina")
+        with open_artifact(path, "retina") as f:
+            table = require_dataset(f, "nodes")[()]
+            indptr = require_dataset(f, "sampling/indptr")[()]
+            indices = require_dataset(f, "sampling/indices")[()]
+            data = require_dataset(f, "sampling/data")[()]
+            shape = tuple(int(s) for s in f["sampling"].attrs["shape"])
+            cnodes = require_dataset(f, "cortical/nodes")[()]
+            hemifield = require_dataset(f, "cortical/hemifield")[()]
+            attrs = dict(f.attrs)
+        config = config_from_dict(RetinaConfig, info.config)
+        box = tuple(int(v) for v in attrs["lens_box"])
+        if table.ndim != 2 or table.shape[1] != 5 or shape[0] != len(table):
+            raise ArtifactError(f"{path}: node table and sampling matrix disagree "
+                                f"(nodes {table.shape}, matrix {shape})")
+        sampling = sp.csr_matrix((data, indices, indptr), shape=shape)
+        cshape = (int(attrs["cortical_height"]), int(attrs["cortical_width"]))
+        matrix, coverage = matrix_from_nodes(cnodes, cshape)
+        cortex = CorticalMap(cnodes, hemifield, cshape, matrix, coverage)
+        return cls(table, config, sampling, box, cortex)

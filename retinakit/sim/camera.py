@@ -1,0 +1,169 @@
+"""The in-wrist camera: its matrices, the oracle projection and rendering (EGL or TinyRenderer).
+
+Image coordinates: ``u`` is the horizontal offset of a point from the image centre divided by
+half the width (positive to the right), ``v`` the vertical offset divided by half the height
+(positive downwards, like image rows); both lie in [-1, 1] inside the view. A pixel's centre
+``(col + 0.5, row + 0.5)`` maps to ``u = (col + 0.5) / (W / 2) - 1``, so the oracle projection
+and an image-moment centroid use the same convention.
+"""
+
+from __future__ import annotations
+
+import os
+import pkgutil
+import sys
+import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+import numpy as np
+import pybullet as p
+
+#: Near and far clipping planes, metres.
+NEAR, FAR = 0.01, 5.0
+
+_warned_fallback = False
+
+
+@contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence C-level stdout (the EGL plugin prints GL details), so CLI output stays clean."""
+    try:
+        sys.stdout.flush()
+        fd = sys.stdout.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stdout (e.g. captured): nothing to do
+        yield
+        return
+    saved = os.dup(fd)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, fd)
+        yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+        os.close(devnull)
+
+
+def _warn_fallback(reason: str) -> None:
+    global _warned_fallback
+    if not _warned_fallback:
+        warnings.warn(f"EGL renderer unavailable ({reason}); using TinyRenderer", stacklevel=3)
+        _warned_fallback = True
+
+
+class Camera:
+    """A pinhole camera fixed to a link, looking along the link's z axis.
+
+    ``update(position, orientation)`` sets the pose (the link's world frame); ``project`` maps
+    world points to (u, v); ``render`` draws the current view. The renderer is chosen on the
+    first render (``"auto"``/``"egl"``: load the EGL plugin, fall back to TinyRenderer with one
+    warning if it fails), so environments that never render never load a GL context.
+    """
+
+    def __init__(self, client: int, width: int, height: int, fov_deg: float,
+                 renderer: str = "auto", shadows: bool = True) -> None:
+        self.client = client
+        self.width = int(width)
+        self.height = int(height)
+        self.fov_deg = float(fov_deg)
+        self.requested_renderer = renderer
+        self.shadows = shadows
+        #: "egl" or "tiny" once resolved, "none" before the first render.
+        self.renderer = "none"
+        self._plugin: int | None = None
+        self.projection = p.computeProjectionMatrixFOV(
+            self.fov_deg, self.width / self.height, NEAR, FAR, physicsClientId=client
+        )
+        # Column-major 4x4 from PyBullet -> row-major numpy for projecting points.
+        self._proj = np.asarray(self.projection, dtype=np.float64).reshape(4, 4).T
+        self.view: tuple[float, ...] = ()
+        self._view = np.eye(4)
+        self._pv = self._proj.copy()
+        self.eye = np.zeros(3)
+        self.up = np.array([1.0, 0.0, 0.0])
+        self.forward = np.array([0.0, 0.0, -1.0])
+
+    # ------------------------------------------------------------------ pose and projection
+    def update(self, position, orientation) -> None:
+        """Place the camera at a link frame: looking along its z axis, image up = its x axis."""
+        rot = np.asarray(p.getMatrixFromQuaternion(orientation), dtype=np.float64).reshape(3, 3)
+        self.eye = np.asarray(position, dtype=np.float64)
+        self.forward = rot[:, 2]
+        self.up = rot[:, 0]
+        self.view = p.computeViewMatrix(
+            self.eye.tolist(), (self.eye + self.forward).tolist(), self.up.tolist(),
+            physicsClientId=self.client,
+        )
+        self._view = np.asarray(self.view, dtype=np.float64).reshape(4, 4).T
+        self._pv = self._proj @ self._view
+
+    def project(self, point) -> np.ndarray:
+        """(u, v) of a world point, float64; outside [-1, 1] when out of view."""
+        clip = self._pv @ np.array([point[0], point[1], point[2], 1.0])
+        return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
+
+    def half_extent_at(self, distance: float) -> tuple[float, float]:
+        """Half-extent of the view (along image height, along image width) at a distance."""
+        half_h = distance * np.tan(np.radians(self.fov_deg) / 2)
+        return half_h, half_h * self.width / self.height
+
+    def matrices(self) -> dict[str, np.ndarray]:
+        """Intrinsics/extrinsics needed to reproduce the labels (stored in datasets)."""
+        return {
+            "view_matrix": self._view.astype(np.float64),
+            "projection_matrix": self._proj.astype(np.float64),
+            "eye": self.eye.copy(),
+            "forward": self.forward.copy(),
+            "up": self.up.copy(),
+        }
+
+    # ------------------------------------------------------------------ rendering
+    def _resolve_renderer(self) -> None:
+        if self.requested_renderer == "tiny":
+            self.renderer = "tiny"
+            return
+        try:
+            loader = pkgutil.get_loader("eglRenderer")
+            if loader is None:
+                raise RuntimeError("pybullet's eglRenderer module is missing")
+            with quiet_stdout():
+                plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin",
+                                      physicsClientId=self.client)
+            if plugin < 0:
+                raise RuntimeError("loadPlugin returned -1")
+            self._plugin = plugin
+            self.renderer = "egl"
+            with quiet_stdout():  # the first frame prints the GL vendor
+                self._grab(self.width, self.height)
+        except Exception as exc:  # noqa: BLE001 - any failure means: use TinyRenderer
+            if self._plugin is not None:
+                p.unloadPlugin(self._plugin, physicsClientId=self.client)
+                self._plugin = None
+            _warn_fallback(str(exc))
+            self.renderer = "tiny"
+
+    def _grab(self, width: int, height: int) -> np.ndarray:
+        flag = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
+        _, _, rgba, _, _ = p.getCameraImage(
+            width, height, self.view, self.projection,
+            shadow=int(self.shadows), renderer=flag, flags=p.ER_NO_SEGMENTATION_MASK,
+            physicsClientId=self.client,
+        )
+        return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
+
+    def render(self) -> np.ndarray:
+        """The current view as uint8 (height, width, 3), RGB."""
+        if self.renderer == "none":
+            self._resolve_renderer()
+        return np.ascontiguousarray(self._grab(self.width, self.height))
+
+    def close(self) -> None:
+        """Unload the EGL plugin (if loaded)."""
+        if self._plugin is not None:
+            try:
+                with quiet_stdout():
+                    p.unloadPlugin(self._plugin, physicsClientId=self.client)
+            except p.error:
+                pass
+            self._plugin = None

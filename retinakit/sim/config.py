@@ -1,0 +1,146 @@
+"""Configuration of the hand-eye environment (one dataclass, every field documented).
+
+The geometry defaults are chosen together (see ``scene.py``): the camera sits on the Panda's
+grasp frame ``camera_height`` m above the table and looks straight down with a vertical field of
+view ``fov_deg``; at the cube's top face the view's half-extent is ~0.31 m along world x (image
+height) and ~0.50 m along world y (image width), a bit more than the largest move
+``action_scale`` = (0.26, 0.40) m plus the object's size. Because every target is clamped to
+within ``action_scale`` of the object, the object never leaves the view, and one move can
+centre any visible object.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from retinakit.config import require
+
+OBSERVATIONS = ("dynamics", "image")
+MOTIONS = ("teleport", "simulate")
+RENDERERS = ("auto", "egl", "tiny")
+OBJECTS = ("cube", "duck", "teddy", "random")
+LOCATORS = ("oracle", "threshold")
+
+#: The paper's blue cube.
+BLUE = (0.0, 0.0, 1.0)
+
+
+@dataclass
+class HandEyeConfig:
+    """Options of :class:`~retinakit.sim.env.HandEyeEnv`."""
+
+    #: Camera image width in pixels (Baxter's hand camera: 1280). The long image axis follows
+    #: world y, the axis of the 0.40 m move.
+    width: int = 1280
+    #: Camera image height in pixels (800); the short axis follows world x (the 0.26 m move).
+    height: int = 800
+    #: "dynamics": Box [u, v, x, y] with (u, v) from the locator; "image": Dict with "image"
+    #: (uint8 H x W x 3) and "ee_xy" (float32 (2,)).
+    observation: str = "dynamics"
+    #: Name of the locator giving (u, v) in "dynamics" mode: "oracle" (projection, no render)
+    #: or "threshold" (HSV threshold + moments on the rendered image). ``make_env(cfg, locator=)``
+    #: may pass a locator object instead (e.g. a trained ResNet).
+    locator: str = "oracle"
+    #: "teleport": joints reset to the IK solution (fast, deterministic); "simulate": position
+    #: control and physics steps until the arm settles.
+    motion: str = "teleport"
+    #: "egl" (PyBullet's EGL plugin; Mesa on a CPU), "tiny" (TinyRenderer) or "auto" (EGL with
+    #: a TinyRenderer fallback). The renderer used is reported in ``info["renderer"]``.
+    renderer: str = "auto"
+    #: The target: "cube" (the paper's), "duck" (duck_vhacd.urdf), "teddy" (teddy_vhacd.urdf) or
+    #: "random" (one of pybullet_data's random_urdfs, drawn per episode).
+    object: str = "cube"
+    #: RGB colour (0-1) of the target; None keeps the object's own colours (the cube is blue).
+    #: Colour thresholding is only promised for the blue cube.
+    colour: tuple[float, float, float] | None = None
+    #: A second object shown beside the target (same names as ``object``), or None. The oracle,
+    #: the reward and the clamp follow the target only.
+    second_object: str | None = None
+    #: RGB colour of the second object (None: its own colours; the cube default is blue).
+    second_colour: tuple[float, float, float] | None = (1.0, 0.0, 0.0)
+    #: Steps per episode before truncation (the paper evaluates 5-step episodes).
+    max_episode_steps: int = 5
+    #: Largest move per step in metres along world (x, y): the paper's (0.26, 0.40). Also the
+    #: clamp: the end effector stays within this distance of the target object.
+    action_scale: tuple[float, float] = (0.26, 0.40)
+    #: Height of the camera (grasp frame) above the table top, metres.
+    camera_height: float = 0.45
+    #: Vertical field of view of the camera, degrees (horizontal follows from width/height).
+    fov_deg: float = 77.0
+    #: Object spawn region on the table, world (x_min, x_max, y_min, y_max), metres.
+    spawn_region: tuple[float, float, float, float] = (0.30, 0.50, -0.20, 0.20)
+    #: Reachable end-effector region: distance from the arm's base axis, (min, max) metres.
+    #: Targets outside are moved inside (not an error) before the object clamp.
+    reach: tuple[float, float] = (0.25, 0.60)
+    #: Random yaw of the object at spawn.
+    random_yaw: bool = True
+    #: |u| and |v| below this count as centred (info["centred"]).
+    centred_tolerance: float = 0.05
+    #: Most IK refinements per move (each: calculateInverseKinematics from the current joints).
+    ik_iterations: int = 6
+    #: Stop refining when the reached position is this close to the target, metres.
+    ik_tolerance: float = 1e-3
+    #: "simulate" only: most physics steps (240 Hz) to wait for the arm to settle.
+    settle_steps: int = 480
+    #: Render shadows (EGL and TinyRenderer both support them).
+    shadows: bool = True
+
+    def __post_init__(self) -> None:
+        # JSON round trips give lists; keep tuples so configs compare equal.
+        self.action_scale = tuple(float(a) for a in self.action_scale)  # type: ignore[assignment]
+        self.spawn_region = tuple(float(a) for a in self.spawn_region)  # type: ignore[assignment]
+        self.reach = tuple(float(a) for a in self.reach)  # type: ignore[assignment]
+        if self.colour is not None:
+            self.colour = tuple(float(c) for c in self.colour)  # type: ignore[assignment]
+        if self.second_colour is not None:
+            self.second_colour = tuple(float(c) for c in self.second_colour)  # type: ignore
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ConfigError (one line, expected vs found) for an invalid option."""
+        require(isinstance(self.width, int) and self.width >= 8,
+                f"width: expected an integer >= 8, found {self.width!r}")
+        require(isinstance(self.height, int) and self.height >= 8,
+                f"height: expected an integer >= 8, found {self.height!r}")
+        require(self.observation in OBSERVATIONS,
+                f"observation: expected one of {', '.join(OBSERVATIONS)}, found {self.observation!r}")
+        require(isinstance(self.locator, str) and bool(self.locator),
+                f"locator: expected a locator name, found {self.locator!r}")
+        require(self.motion in MOTIONS,
+                f"motion: expected one of {', '.join(MOTIONS)}, found {self.motion!r}")
+        require(self.renderer in RENDERERS,
+                f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+        require(self.object in OBJECTS,
+                f"object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
+        require(self.second_object is None or self.second_object in OBJECTS,
+                f"second_object: expected None or one of {', '.join(OBJECTS)}, "
+                f"found {self.second_object!r}")
+        for name in ("colour", "second_colour"):
+            value = getattr(self, name)
+            require(value is None or (len(value) == 3 and all(0.0 <= c <= 1.0 for c in value)),
+                    f"{name}: expected None or 3 values in [0, 1], found {value!r}")
+        require(isinstance(self.max_episode_steps, int) and self.max_episode_steps >= 1,
+                f"max_episode_steps: expected an integer >= 1, found {self.max_episode_steps!r}")
+        require(len(self.action_scale) == 2 and all(a > 0 for a in self.action_scale),
+                f"action_scale: expected two positive values, found {self.action_scale!r}")
+        require(0.1 <= self.camera_height <= 0.8,
+                f"camera_height: expected 0.1-0.8 m, found {self.camera_height!r}")
+        require(10.0 <= self.fov_deg <= 150.0,
+                f"fov_deg: expected 10-150 degrees, found {self.fov_deg!r}")
+        x0, x1, y0, y1 = self.spawn_region if len(self.spawn_region) == 4 else (1, 0, 1, 0)
+        require(len(self.spawn_region) == 4 and x0 <= x1 and y0 <= y1,
+                f"spawn_region: expected (x_min, x_max, y_min, y_max), found {self.spawn_region!r}")
+        require(len(self.reach) == 2 and 0 <= self.reach[0] < self.reach[1],
+                f"reach: expected (min, max) with 0 <= min < max, found {self.reach!r}")
+        require(self.centred_tolerance > 0,
+                f"centred_tolerance: expected > 0, found {self.centred_tolerance!r}")
+        require(isinstance(self.ik_iterations, int) and self.ik_iterations >= 1,
+                f"ik_iterations: expected an integer >= 1, found {self.ik_iterations!r}")
+        require(self.settle_steps >= 1, f"settle_steps: expected >= 1, found {self.settle_steps!r}")
+
+    @property
+    def target_colour(self) -> tuple[float, float, float] | None:
+        """The target's colour: the configured one, or blue for the cube."""
+        if self.colour is not None:
+            return self.colour
+        return BLUE if self.object == "cube" else None

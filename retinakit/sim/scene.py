@@ -1,0 +1,245 @@
+"""The PyBullet world: a Franka Panda on a table, its wrist camera frame, and the objects.
+
+Geometry (metres, world frame): the table (``table/table.urdf``, turned 90 degrees so its long
+side runs along y) has its top at z = 0.625 and spans x in [-0.05, 0.95], y in [-0.75, 0.75].
+The Panda stands on it at the origin (``useFixedBase``). The end effector is the grasp frame
+(``panda_grasptarget``), held ``camera_height`` above the table top, pointing straight down with
+its x axis along world +x; the camera sits there. With the fixed orientation the image's right
+is world -y and its top world +x. The arm reaches the annulus ``reach`` around its base at
+that height (IK residual < 1 mm); objects spawn inside it (``spawn_region``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pybullet_data
+
+from retinakit.sim.config import HandEyeConfig
+
+TABLE_TOP = 0.625
+TABLE_POSITION = (0.45, 0.0, 0.0)
+BASE_POSITION = (0.0, 0.0, TABLE_TOP)
+#: The gripper points down (world -z) with its x axis along world +x.
+DOWN = p.getQuaternionFromEuler([np.pi, 0.0, 0.0])
+ARM_JOINTS = tuple(range(7))
+FINGER_JOINTS = (9, 10)
+#: A comfortable elbow-up pose near the workspace; IK's null space pulls towards it.
+REST_POSE = (0.0, -0.3, 0.0, -2.2, 0.0, 2.0, np.pi / 4)
+LOWER = (-2.9671, -1.8326, -2.9671, -3.1416, -2.9671, -0.0873, -2.9671)
+UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
+#: Light damping: with a good seed the solver converges in one call.
+IK_DAMPING = [1e-3] * 9
+MAX_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+CUBE_HALF = 0.025
+OBJECT_FILES = {"duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}
+#: Extra rotation applied at spawn so the mesh objects stand upright (their meshes are y-up).
+OBJECT_UPRIGHT = {"cube": 0.0, "duck": np.pi / 2, "teddy": np.pi / 2, "random": 0.0}
+N_RANDOM_URDFS = 1000
+
+
+class Scene:
+    """Builds the world in a PyBullet client and moves the arm.
+
+    Objects: ``objects[0]`` is the target (what the oracle, the reward and the clamp follow),
+    ``objects[1]`` the optional second object.
+    """
+
+    def __init__(self, client: int, config: HandEyeConfig) -> None:
+        self.client = client
+        self.config = config
+        c = {"physicsClientId": client}
+        p.setAdditionalSearchPath(pybullet_data.getDataPath(), **c)
+        p.setGravity(0, 0, -9.81, **c)
+        self.table = p.loadURDF(
+            "table/table.urdf", TABLE_POSITION, p.getQuaternionFromEuler([0, 0, np.pi / 2]),
+            useFixedBase=True, **c,
+        )
+        self.arm = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True,
+                              **c)
+        self.ee_link = next(
+            j for j in range(p.getNumJoints(self.arm, **c))
+            if p.getJointInfo(self.arm, j, **c)[12] == b"panda_grasptarget"
+        )
+        self.ee_height = TABLE_TOP + config.camera_height
+        self.kinds: list[str] = [config.object]
+        self.colours: list[tuple[float, float, float] | None] = [config.target_colour]
+        if config.second_object is not None:
+            self.kinds.append(config.second_object)
+            colour = config.second_colour
+            if colour is None and config.second_object == "cube":
+                colour = (0.0, 0.0, 1.0)
+            self.colours.append(colour)
+        self.objects: list[int] = [-1] * len(self.kinds)
+        self.centres = np.zeros((len(self.kinds), 3))
+        self.reset_arm()
+
+    # ------------------------------------------------------------------ objects
+    def _load_object(self, kind: str, rng: np.random.Generator) -> int:
+        c = {"physicsClientId": self.client}
+        if kind == "cube":
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3, **c)
+            visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3,
+                                         rgbaColor=[0, 0, 1, 1], **c)
+            # Mass 0: the objects never move, so teleport and simulate see the same scene.
+            return p.createMultiBody(0.0, shape, visual, [0, 0, -1], **c)
+        if kind == "random":
+            index = int(rng.integers(N_RANDOM_URDFS))
+            name = f"random_urdfs/{index:03d}/{index:03d}.urdf"
+        else:
+            name = OBJECT_FILES[kind]
+        return p.loadURDF(name, [0, 0, -1], useFixedBase=True, **c)
+
+    def _colour(self, body: int, colour: tuple[float, float, float] | None) -> None:
+        if colour is None:
+            return
+        c = {"physicsClientId": self.client}
+        for link in range(-1, p.getNumJoints(body, **c)):
+            p.changeVisualShape(body, link, rgbaColor=[*colour, 1.0], **c)
+
+    def _place(self, index: int, xy: np.ndarray, yaw: float) -> None:
+        """Put an object on the table top at (x, y) and record its centre (AABB centre)."""
+        c = {"physicsClientId": self.client}
+        body = self.objects[index]
+        orn = p.getQuaternionFromEuler([OBJECT_UPRIGHT[self.kinds[index]], 0.0, yaw])
+        p.resetBasePositionAndOrientation(body, [xy[0], xy[1], 1.0], orn, **c)
+        lo, hi = self._aabb(body)
+        dz = TABLE_TOP - lo[2] + 1e-4
+        base = np.array([xy[0], xy[1], 1.0 + dz])
+        p.resetBasePositionAndOrientation(body, base.tolist(), orn, **c)
+        if self.kinds[index] == "cube":
+            self.centres[index] = base
+        else:
+            lo, hi = self._aabb(body)
+            centre = (lo + hi) / 2
+            # Centre the mesh's bounding box on the spawn point, so (x, y) is what we drew.
+            base[:2] += xy - centre[:2]
+            p.resetBasePositionAndOrientation(body, base.tolist(), orn, **c)
+            lo, hi = self._aabb(body)
+            self.centres[index] = (lo + hi) / 2
+
+    def _aabb(self, body: int) -> tuple[np.ndarray, np.ndarray]:
+        c = {"physicsClientId": self.client}
+        boxes = [p.getAABB(body, link, **c) for link in range(-1, p.getNumJoints(body, **c))]
+        lo = np.min([b[0] for b in boxes], axis=0)
+        hi = np.max([b[1] for b in boxes], axis=0)
+        return lo, hi
+
+    def spawn(self, rng: np.random.Generator) -> None:
+        """Draw and place the objects uniformly in the spawn region (the second one >= 0.12 m
+        from the target), loading them on first use ("random" draws a new model each time)."""
+        x0, x1, y0, y1 = self.config.spawn_region
+        placed: list[np.ndarray] = []
+        for i, kind in enumerate(self.kinds):
+            if self.objects[i] < 0 or kind == "random":
+                if self.objects[i] >= 0:
+                    p.removeBody(self.objects[i], physicsClientId=self.client)
+                self.objects[i] = self._load_object(kind, rng)
+                self._colour(self.objects[i], self.colours[i])
+            for _ in range(100):
+                xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
+                if all(np.linalg.norm(xy - q) >= 0.12 for q in placed):
+                    break
+            yaw = float(rng.uniform(-np.pi, np.pi)) if self.config.random_yaw else 0.0
+            self._place(i, xy, yaw)
+            placed.append(xy)
+
+    @property
+    def target_centre(self) -> np.ndarray:
+        """World position of the target object's centre."""
+        return self.centres[0]
+
+    # ------------------------------------------------------------------ the arm
+    def reset_arm(self) -> None:
+        """Joints to the rest pose, fingers open, motors idle."""
+        c = {"physicsClientId": self.client}
+        for j, q in zip(ARM_JOINTS, REST_POSE):
+            p.resetJointState(self.arm, j, q, 0.0, **c)
+        for j in FINGER_JOINTS:
+            p.resetJointState(self.arm, j, 0.04, 0.0, **c)
+        p.setJointMotorControlArray(self.arm, list(ARM_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=list(REST_POSE), forces=list(MAX_FORCES), **c)
+        p.setJointMotorControlArray(self.arm, list(FINGER_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=[0.04, 0.04], forces=[20.0, 20.0], **c)
+
+    def ee_pose(self) -> tuple[np.ndarray, tuple[float, ...]]:
+        """World position and orientation (quaternion) of the grasp frame."""
+        state = p.getLinkState(self.arm, self.ee_link, computeForwardKinematics=True,
+                               physicsClientId=self.client)
+        return np.asarray(state[4]), state[5]
+
+    def joint_positions(self) -> np.ndarray:
+        states = p.getJointStates(self.arm, list(ARM_JOINTS), physicsClientId=self.client)
+        return np.array([s[0] for s in states])
+
+    def _set_joints(self, q) -> None:
+        for j in ARM_JOINTS:
+            p.resetJointState(self.arm, j, q[j], 0.0, physicsClientId=self.client)
+
+    def solve_ik(self, target: np.ndarray) -> tuple[np.ndarray, float]:
+        """Iterated IK from a seed pose; leaves the arm at the solution.
+
+        The seed is the rest pose turned about the base towards the target (joint 1 = the
+        target's azimuth, joint 7 compensating so the hand keeps its yaw): from there
+        calculateInverseKinematics (lightly damped) converges in one round to an elbow-up
+        solution, and the solution depends on the target only, not on the arm's history.
+        Further rounds (from the joints the last one reached) run until the reached position
+        is within ``ik_tolerance``. Returns (joint positions, distance reached-to-target).
+        """
+        cfg = self.config
+        azimuth = float(np.arctan2(target[1], target[0]))
+        seed = list(REST_POSE)
+        seed[0] = azimuth
+        seed[6] = REST_POSE[6] + azimuth
+        self._set_joints(np.clip(seed, LOWER, UPPER))
+        err = np.inf
+        q = np.asarray(seed)
+        for _ in range(cfg.ik_iterations):
+            q = np.asarray(p.calculateInverseKinematics(
+                self.arm, self.ee_link, target.tolist(), DOWN, jointDamping=IK_DAMPING,
+                maxNumIterations=20, residualThreshold=1e-5, physicsClientId=self.client,
+            )[:7])
+            q = np.clip(q, LOWER, UPPER)
+            self._set_joints(q)
+            err = float(np.linalg.norm(self.ee_pose()[0] - target))
+            if err < cfg.ik_tolerance:
+                break
+        return q, err
+
+    def move_to(self, target: np.ndarray) -> float:
+        """Move the grasp frame to ``target`` (teleport or simulate); returns the reached
+        pose's distance from the target."""
+        if self.config.motion == "teleport":
+            _, err = self.solve_ik(target)
+            return err
+        c = {"physicsClientId": self.client}
+        start = self.joint_positions()
+        goal, _ = self.solve_ik(target)
+        self._set_joints(start)  # IK moved the joints: put them back, then drive there
+        p.setJointMotorControlArray(self.arm, list(ARM_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=goal.tolist(), forces=list(MAX_FORCES), **c)
+        for _ in range(self.config.settle_steps):
+            p.stepSimulation(**c)
+            states = p.getJointStates(self.arm, list(ARM_JOINTS), **c)
+            q = np.array([s[0] for s in states])
+            qd = np.array([s[1] for s in states])
+            if np.max(np.abs(q - goal)) < 2e-3 and np.max(np.abs(qd)) < 1e-2:
+                break
+        return float(np.linalg.norm(self.ee_pose()[0] - target))
+
+    def clamp_target(self, target_xy: np.ndarray) -> np.ndarray:
+        """The reachable point within ``action_scale`` of the target object nearest the
+        request: alternate projections onto the reach annulus and the box around the object,
+        ending with the box (the object must stay in view)."""
+        scale = np.asarray(self.config.action_scale)
+        centre = self.target_centre[:2]
+        lo_r, hi_r = self.config.reach
+        xy = np.asarray(target_xy, dtype=np.float64)
+        for _ in range(4):
+            r = float(np.hypot(xy[0], xy[1]))
+            if r > hi_r:
+                xy = xy * (hi_r / r)
+            elif r < lo_r:
+                xy = xy * (lo_r / max(r, 1e-9)) if r > 1e-9 else np.array([lo_r, 0.0])
+            xy = np.clip(xy, centre - scale, centre + scale)
+        return xy

@@ -1,0 +1,194 @@
+"""Load a trained ``vision_model`` artifact and predict (u, v) or features, in batches.
+
+``model = retinakit.vision.load("vision.h5")`` gives a :class:`VisionModel`:
+
+- ``predict_cortical(cortical)`` / ``features_cortical(cortical)``: from cortical images
+  (uint8, ``(B, Hc, Wc, 3)`` or one ``(Hc, Wc, 3)``), as stored in a ``cortical`` artifact;
+- ``predict_images(images)`` / ``features_images(images)``: from camera images (uint8
+  ``(B, H, W, 3)``), first turned into cortical images the way the training data was made: through
+  the retina recorded among the artifact's parents (transform "retina") or by an area resize to the
+  cortical size (transform "downscale").
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from retinakit.artifacts import info_of, open_artifact
+from retinakit.errors import ArtifactError, ConfigError
+from retinakit.vision.models import CorticalResNet, build_model, to_input
+from retinakit.vision.store import read_weights
+
+
+@dataclass
+class VisionModel:
+    """A trained network with what is needed to feed it (see the module docstring)."""
+
+    net: CorticalResNet = field(repr=False)
+    architecture: str
+    transform: str
+    cortical_shape: tuple[int, int]
+    image_size: tuple[int, int]
+    path: Path
+    best_epoch: int = -1
+    parents: list[dict[str, Any]] = field(default_factory=list)
+    cortical_config: dict[str, Any] = field(default_factory=dict)
+    device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    _camera_to_cortical: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
+
+    @property
+    def feature_dim(self) -> int:
+        """Length of the feature vector (64 or 128)."""
+        return self.net.feature_dim
+
+    @property
+    def retina_path(self) -> str | None:
+        """Path of the retina artifact the training data was converted with (None: downscale)."""
+        for parent in self.parents:
+            if parent.get("kind") == "retina":
+                return parent.get("path")
+        return None
+
+    def _check_cortical(self, cortical: np.ndarray) -> np.ndarray:
+        cortical = np.asarray(cortical)
+        if cortical.ndim == 3:
+            cortical = cortical[None]
+        if cortical.ndim != 4 or cortical.shape[-1] != 3 or cortical.dtype != np.uint8:
+            raise ConfigError(
+                f"cortical images must be uint8 (B, H, W, 3), found {cortical.dtype} {cortical.shape}"
+            )
+        if tuple(cortical.shape[1:3]) != self.cortical_shape:
+            raise ConfigError(
+                f"cortical images must be {self.cortical_shape[0]}x{self.cortical_shape[1]} "
+                f"(the model's training size), found {cortical.shape[1]}x{cortical.shape[2]}"
+            )
+        return cortical
+
+    @torch.no_grad()
+    def _run(self, cortical: np.ndarray, batch_size: int, features: bool) -> np.ndarray:
+        cortical = self._check_cortical(cortical)
+        self.net.eval()
+        fn = self.net.features if features else self.net
+        width = self.feature_dim if features else 2
+        out = np.empty((len(cortical), width), np.float32)
+        for first in range(0, len(cortical), batch_size):
+            x = to_input(cortical[first : first + batch_size], self.device)
+            out[first : first + batch_size] = fn(x).float().cpu().numpy()
+        return out
+
+    def predict_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
+        """(u, v) in [-1, 1], float32 (B, 2), from cortical images."""
+        return self._run(cortical, batch_size, features=False)
+
+    def features_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
+        """The pooled feature vectors, float32 (B, feature_dim), from cortical images."""
+        return self._run(cortical, batch_size, features=True)
+
+    def to_cortical(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
+        """Camera images uint8 (B, H, W, 3) -> cortical images as the training data was made."""
+        images = np.asarray(images)
+        if images.ndim == 3:
+            images = images[None]
+        if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
+            raise ConfigError(f"camera images must be uint8 (B, H, W, 3), found {images.dtype} {images.shape}")
+        if self.image_size[0] and tuple(images.shape[2:0:-1]) != self.image_size:
+            raise ConfigError(
+                f"camera images must be {self.image_size[0]}x{self.image_size[1]} (width x height "
+                f"of the training data), found {images.shape[2]}x{images.shape[1]}"
+            )
+        if self._camera_to_cortical is None:
+            self._camera_to_cortical = camera_transform(self)
+        parts = [self._camera_to_cortical(images[i : i + batch_size])
+                 for i in range(0, len(images), batch_size)]
+        return np.concatenate(parts)
+
+    def _from_images(self, images: np.ndarray, batch_size: int, features: bool) -> np.ndarray:
+        images = np.asarray(images)
+        if images.ndim == 3:
+            images = images[None]
+        run = self.features_cortical if features else self.predict_cortical
+        return np.concatenate([run(self.to_cortical(images[i : i + batch_size], batch_size), batch_size)
+                               for i in range(0, len(images), batch_size)])
+
+    def predict_images(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
+        """(u, v) in [-1, 1], float32 (B, 2), from camera images (through the retina)."""
+        return self._from_images(images, batch_size, features=False)
+
+    def features_images(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
+        """Feature vectors, float32 (B, feature_dim), from camera images (through the retina)."""
+        return self._from_images(images, batch_size, features=True)
+
+
+def camera_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+    """The camera image -> cortical image function the model's training data was made with."""
+    height, width = model.cortical_shape
+    if model.transform == "downscale":
+        import cv2
+
+        def downscale(images: np.ndarray) -> np.ndarray:
+            return np.stack([cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
+                             for img in images])
+
+        return downscale
+    return _retina_transform(model)
+
+
+def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+    path = model.retina_path
+    if path is None or not Path(path).exists():
+        raise ArtifactError(
+            f"{model.path}: the retina its training data was converted with "
+            f"({path or 'not recorded'}) is not available; predict from cortical images instead"
+        )
+    try:
+        from retinakit.retina import Retina  # type: ignore[attr-defined]
+    except ImportError:
+        raise ArtifactError("retinakit.retina.Retina is not available in this installation") from None
+    retina = Retina.load(path)
+    scale = model.cortical_config.get("scale")
+
+    def through_retina(images: np.ndarray) -> np.ndarray:
+        out = retina.to_cortical(images) if scale is None else retina.to_cortical(images, scale=scale)
+        out = np.asarray(out)
+        if tuple(out.shape[1:3]) != model.cortical_shape:
+            raise ArtifactError(
+                f"{path}: gives cortical images of {out.shape[1]}x{out.shape[2]}, but the model "
+                f"expects {model.cortical_shape[0]}x{model.cortical_shape[1]}"
+            )
+        return out
+
+    return through_retina
+
+
+def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> VisionModel:
+    """Load a ``vision_model`` artifact (its best weights) onto ``device``."""
+    path = Path(path)
+    device = torch.device(device)
+    with open_artifact(path, "vision_model") as fh:
+        info = info_of(fh)
+        if "weights" not in fh:
+            raise ArtifactError(f"{path}: has no weights (training did not finish an epoch)")
+        attrs = fh.attrs
+        net = build_model(str(attrs["architecture"]))
+        net.load_state_dict(read_weights(fh["weights"]))
+        model = VisionModel(
+            net=net.to(device).eval(),
+            architecture=str(attrs["architecture"]),
+            transform=str(attrs["transform"]),
+            cortical_shape=(int(attrs["cortical_height"]), int(attrs["cortical_width"])),
+            image_size=(int(attrs.get("image_width", 0)), int(attrs.get("image_height", 0))),
+            path=path,
+            best_epoch=int(attrs.get("best_epoch", -1)),
+            parents=list(info.parents),
+            cortical_config=json.loads(attrs.get("cortical_config", "{}")),
+            device=device,
+        )
+    return model

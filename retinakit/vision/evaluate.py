@@ -1,0 +1,261 @@
+"""``retinakit evaluate`` for a ``vision_model``: test-set errors, error by eccentricity, plots.
+
+The test set is the model's recorded held-out split when the data is the artifact it was
+trained on (same id), and every image of the file otherwise. Metrics:
+
+- ``mse``: mean squared error over both coordinates (the training loss);
+- ``mae_u``, ``mae_v``, ``mae``: mean absolute error of u, of v, and of both together;
+- ``mean_error_uv``: mean Euclidean error in (u, v) units;
+- ``mae_px_u``, ``mae_px_v``, ``mean_error_px``: the same in pixels of the camera image
+  (``u * W/2``, ``v * H/2`` with the camera size recorded in the cortical artifact);
+- per eccentricity bin of the target's ``|(u, v)|``: count, mean Euclidean error (uv and px).
+
+The ``evaluation`` artifact holds them as the JSON attribute ``metrics`` (and one attribute per
+scalar), ``/predictions`` and ``/targets`` (N, 2) float32, ``/index`` (rows of the data file) and
+``/eccentricity/{edges, count, mean_error_uv, mean_error_px}``; attribute ``subject`` is
+"vision_model". Figures (with ``figures``): ``loss_curve.png`` (train/validation loss per epoch,
+like the paper's Fig. 4), ``error_scatter.png`` and ``error_vs_eccentricity.png``.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record
+from retinakit.config import require
+from retinakit.errors import ConfigError
+from retinakit.progress import progress_bar
+from retinakit.vision.api import load
+from retinakit.vision.data import CorticalData
+from retinakit.vision.train import read_history, resolve_device, set_threads
+
+#: Default eccentricity bin edges of |(u, v)| (the corner of the image is at sqrt(2)).
+ECCENTRICITY_EDGES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5)
+
+
+@dataclass
+class EvaluateVisionConfig:
+    """Options of ``retinakit evaluate`` for a vision model."""
+
+    model: str = ""
+    """Path of the ``vision_model`` artifact."""
+    data: str = ""
+    """Path of the ``cortical`` artifact to evaluate on."""
+    out: str | None = None
+    """Where to write the ``evaluation`` artifact (None: do not write one)."""
+    figures: str | None = None
+    """Folder for the PNG figures (None: no figures)."""
+    batch_size: int = 128
+    """Images per forward pass."""
+    limit: int = 0
+    """Evaluate on the first ``limit`` test images only (0: all)."""
+    eccentricity_edges: tuple[float, ...] = ECCENTRICITY_EDGES
+    """Bin edges of the target's |(u, v)| for the error-by-eccentricity table."""
+    device: str = "auto"
+    """"auto" (CUDA when available), "cpu" or "cuda"."""
+    num_threads: int = 0
+    """CPU threads for torch (0: all cores)."""
+
+
+@dataclass
+class VisionEvaluation:
+    """Metrics of a vision model on a test set (see the module docstring)."""
+
+    metrics: dict[str, Any]
+    predictions: np.ndarray
+    targets: np.ndarray
+    index: np.ndarray
+    eccentricity: dict[str, list[float]]
+    history: dict[str, list[float]] = field(default_factory=dict)
+    out: Path | None = None
+    figures: list[Path] = field(default_factory=list)
+
+
+def uv_metrics(
+    pred: np.ndarray, target: np.ndarray, image_size: tuple[int, int],
+    edges: tuple[float, ...] = ECCENTRICITY_EDGES,
+) -> tuple[dict[str, Any], dict[str, list[float]]]:
+    """Scalar metrics and the per-eccentricity table of predictions vs targets (both (N, 2))."""
+    width, height = image_size
+    err = pred.astype(np.float64) - target.astype(np.float64)
+    err_px = err * np.array([width / 2.0, height / 2.0])
+    euclid = np.hypot(err[:, 0], err[:, 1])
+    euclid_px = np.hypot(err_px[:, 0], err_px[:, 1])
+    metrics: dict[str, Any] = {
+        "n": int(len(pred)),
+        "mse": float(np.mean(err**2)),
+        "mae_u": float(np.mean(np.abs(err[:, 0]))),
+        "mae_v": float(np.mean(np.abs(err[:, 1]))),
+        "mae": float(np.mean(np.abs(err))),
+        "mean_error_uv": float(np.mean(euclid)),
+        "mae_px_u": float(np.mean(np.abs(err_px[:, 0]))),
+        "mae_px_v": float(np.mean(np.abs(err_px[:, 1]))),
+        "mean_error_px": float(np.mean(euclid_px)),
+        "median_error_px": float(np.median(euclid_px)),
+        "image_width": int(width),
+        "image_height": int(height),
+    }
+    ecc = np.hypot(target[:, 0], target[:, 1])
+    bins = np.clip(np.digitize(ecc, edges[1:-1]), 0, len(edges) - 2)
+    table: dict[str, list[float]] = {"edges": list(map(float, edges)), "count": [],
+                                     "mean_error_uv": [], "mean_error_px": []}
+    for b in range(len(edges) - 1):
+        sel = bins == b
+        table["count"].append(int(sel.sum()))
+        table["mean_error_uv"].append(float(euclid[sel].mean()) if sel.any() else float("nan"))
+        table["mean_error_px"].append(float(euclid_px[sel].mean()) if sel.any() else float("nan"))
+    return metrics, table
+
+
+def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) -> VisionEvaluation:
+    """Evaluate a vision model on a cortical artifact; write the evaluation artifact and figures.
+
+    Refuses (ConfigError) data whose cortical size or transform differs from the model's.
+    """
+    require(bool(cfg.model), "model: a vision_model artifact path is required")
+    require(bool(cfg.data), "data: a cortical artifact path is required")
+    require(cfg.batch_size >= 1, f"batch_size must be >= 1, found {cfg.batch_size}")
+    require(cfg.limit >= 0, f"limit must be >= 0 (0: all), found {cfg.limit}")
+    edges = tuple(float(e) for e in cfg.eccentricity_edges)
+    require(len(edges) >= 2 and all(a < b for a, b in zip(edges, edges[1:])),
+            f"eccentricity_edges must be increasing and at least 2, found {list(edges)}")
+    set_threads(cfg.num_threads)
+    device = resolve_device(cfg.device)
+    model = load(cfg.model, device=device)
+    with open_artifact(cfg.model, "vision_model") as fh:
+        history = read_history(fh)
+        test_index = np.array(fh["split/test_index"]) if "split/test_index" in fh else None
+        split_data_id = str(fh["split"].attrs.get("data_id", "")) if "split" in fh else ""
+        split_rows = int(fh["split"].attrs.get("n_rows", 0)) if "split" in fh else 0
+
+    with CorticalData(cfg.data, cache_max_mb=0) as data:
+        meta = data.meta
+        if (meta.height, meta.width) != model.cortical_shape:
+            raise ConfigError(
+                f"{cfg.data}: cortical images are {meta.height}x{meta.width} but the model "
+                f"{cfg.model} was trained on {model.cortical_shape[0]}x{model.cortical_shape[1]}; "
+                "evaluate on data converted with the same retina and scale"
+            )
+        if meta.transform != model.transform:
+            raise ConfigError(
+                f"{cfg.data}: transform is '{meta.transform}' but the model {cfg.model} was "
+                f"trained on '{model.transform}' images"
+            )
+        if meta.id == split_data_id and test_index is not None:
+            index = test_index[test_index < data.n_rows]
+            subset = "test split"
+        else:
+            index = np.arange(data.n_rows)
+            subset = "whole file"
+        if cfg.limit:
+            index = index[: cfg.limit]
+        require(len(index) > 0, f"{cfg.data}: no images to evaluate")
+        image_size = (meta.image_width or 0, meta.image_height or 0)
+        preds, targets = [], []
+        with progress_bar(len(index), "evaluate", unit="img", disable=not show_progress) as bar:
+            for images, tgt in data.batches(index, cfg.batch_size):
+                preds.append(model.predict_cortical(images, batch_size=cfg.batch_size))
+                targets.append(tgt)
+                bar.advance(len(images))
+    pred = np.concatenate(preds).astype(np.float32)
+    target = np.concatenate(targets).astype(np.float32)
+    metrics, table = uv_metrics(pred, target, image_size, edges)
+    metrics.update(subset=subset, architecture=model.architecture, transform=model.transform,
+                   best_epoch=model.best_epoch, split_rows=split_rows)
+    if not image_size[0]:
+        for k in ("mae_px_u", "mae_px_v", "mean_error_px", "median_error_px"):
+            metrics[k] = float("nan")  # no camera size recorded in the data
+    result = VisionEvaluation(metrics=metrics, predictions=pred, targets=target, index=index,
+                              eccentricity=table, history=history)
+    if cfg.figures:
+        result.figures = write_figures(result, Path(cfg.figures), title=f"{model.architecture} "
+                                       f"({model.transform})")
+    if cfg.out:
+        result.out = write_evaluation(cfg, result)
+    return result
+
+
+def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation) -> Path:
+    """Write the ``evaluation`` artifact of a vision model (layout in the module docstring)."""
+    out = Path(cfg.out or "eval.h5")
+    config = {k: v for k, v in vars(cfg).items() if k not in ("device", "num_threads")}
+    with ArtifactWriter(out, "evaluation", config=config,
+                        parents=[parent_record(cfg.model), parent_record(cfg.data)]) as w:
+        f = w.file
+        f.attrs["subject"] = "vision_model"
+        f.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
+        for key, value in result.metrics.items():
+            f.attrs[key] = value
+        f.create_dataset("predictions", data=result.predictions)
+        f.create_dataset("targets", data=result.targets)
+        f.create_dataset("index", data=result.index.astype(np.int64))
+        g = f.create_group("eccentricity")
+        for key, values in result.eccentricity.items():
+            g.create_dataset(key, data=np.asarray(values))
+    return out
+
+
+def write_figures(result: VisionEvaluation, folder: Path, title: str = "") -> list[Path]:
+    """The loss curve (Fig. 4 style), error scatter and error-by-eccentricity PNGs."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder.mkdir(parents=True, exist_ok=True)
+    paths: list[Path] = []
+    hist = result.history
+    if hist.get("epoch"):
+        fig, ax = plt.subplots(figsize=(6, 4))
+        ax.plot(hist["epoch"], hist["train_loss"], label="train")
+        ax.plot(hist["epoch"], hist["val_loss"], label="validation")
+        ax.set_yscale("log")
+        ax.set_xlabel("epoch")
+        ax.set_ylabel("MSE loss")
+        ax.set_title(f"{title} training")
+        ax.legend()
+        fig.tight_layout()
+        paths.append(folder / "loss_curve.png")
+        fig.savefig(paths[-1], dpi=120)
+        plt.close(fig)
+
+    err = np.hypot(*(result.predictions - result.targets).T)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
+    sc = axes[0].scatter(result.targets[:, 0], result.targets[:, 1], c=err, s=6, cmap="viridis")
+    axes[0].set_xlim(-1, 1)
+    axes[0].set_ylim(1, -1)  # image coordinates: v grows downwards
+    axes[0].set_xlabel("target u")
+    axes[0].set_ylabel("target v")
+    axes[0].set_title("error |pred - target| by position")
+    fig.colorbar(sc, ax=axes[0])
+    for k, name in enumerate("uv"):
+        axes[1].scatter(result.targets[:, k], result.predictions[:, k], s=4, label=name, alpha=0.6)
+    axes[1].plot([-1, 1], [-1, 1], "k--", lw=1)
+    axes[1].set_xlabel("target")
+    axes[1].set_ylabel("prediction")
+    axes[1].set_title(f"{title}: MSE {result.metrics['mse']:.2e}")
+    axes[1].legend()
+    fig.tight_layout()
+    paths.append(folder / "error_scatter.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+
+    table = result.eccentricity
+    edges = np.array(table["edges"])
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.bar((edges[:-1] + edges[1:]) / 2, table["mean_error_uv"], width=np.diff(edges) * 0.9)
+    ax.set_xlabel("eccentricity |(u, v)| of the target")
+    ax.set_ylabel("mean error (u, v units)")
+    ax.set_title(f"{title}: error vs eccentricity")
+    fig.tight_layout()
+    paths.append(folder / "error_vs_eccentricity.png")
+    fig.savefig(paths[-1], dpi=120)
+    plt.close(fig)
+    return paths
+
+

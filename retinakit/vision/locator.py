@@ -1,0 +1,41 @@
+"""``VisionLocator``: the environment's Locator interface backed by a trained ResNet.
+
+It turns the rendered camera image into a cortical image (through the retina, or by a resize for
+a "downscale" model) and returns the network's (u, v); see :class:`retinakit.vision.VisionModel`.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from retinakit.errors import ConfigError
+from retinakit.vision.api import VisionModel, load
+
+
+class VisionLocator:
+    """Locates the object with a trained vision model: ``locate(image, env) -> (u, v)``.
+
+    ``model`` is a :class:`VisionModel` or the path of a ``vision_model`` artifact.
+    """
+
+    needs_image = True
+
+    def __init__(self, model: VisionModel | str | os.PathLike, name: str = "vision",
+                 device: str = "cpu") -> None:
+        self.model = model if isinstance(model, VisionModel) else load(model, device=device)
+        self.name = name
+
+    def reset(self) -> None:
+        """Nothing to reset: the network has no state between steps."""
+
+    def locate(self, image: np.ndarray | None, env: Any = None) -> np.ndarray:  # noqa: ARG002
+        """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3))."""
+        if image is None:
+            raise ConfigError("the vision locator needs the camera image (got None); render it")
+        return self.model.predict_images(np.asarray(image)[None])[0].astype(np.float32)
+
+    def __repr__(self) -> str:
+        return f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path})"

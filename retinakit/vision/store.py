@@ -1,0 +1,78 @@
+"""How a ``vision_model`` artifact stores a network (the kind's layout).
+
+``vision_model`` layout:
+
+- ``/weights/<name>``: the best (lowest validation loss) state dict, one plain dataset per tensor
+  (float32 parameters and batch-norm statistics, int64 counters; readable by any HDF5 tool);
+  attribute ``keys`` lists the state-dict order. The input normalisation is there too
+  (``mean``, ``std``: per-channel, of raw 0-255 pixels) and repeated in ``/normalisation``.
+- ``/checkpoint/state``: uint8 bytes of ``torch.save`` of the last epoch's model, optimiser and
+  scheduler state (what ``--resume`` continues from); overwritten in place each epoch.
+- ``/history/{epoch, train_loss, val_loss, lr, seconds}``: one row per finished epoch.
+- ``/split/{train_index, test_index}``: int64 row indices of the cortical artifact; attributes
+  ``seed``, ``val_fraction``, ``split_by``, ``n_rows``, ``data_id``.
+- ``/normalisation/{mean, std}``: float32 (3,).
+- root attributes: ``architecture``, ``feature_dim``, ``n_parameters``, ``transform`` ("retina"
+  or "downscale"), ``cortical_height``, ``cortical_width``, ``image_width``, ``image_height``,
+  ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``n_train``, ``n_test``, ``device``,
+  ``cortical_config`` (JSON of the cortical artifact's config, to rebuild its transform),
+  Parents: the cortical artifact, then its own parents (the images
+  artifact and, for "retina", the retina) so the camera -> retina -> network path can be rebuilt.
+"""
+
+from __future__ import annotations
+
+import io
+from collections import OrderedDict
+
+import h5py
+import numpy as np
+import torch
+
+from retinakit.errors import ArtifactError
+
+
+def write_weights(group: h5py.Group, state: dict[str, torch.Tensor]) -> None:
+    """Store a state dict as one dataset per tensor, overwriting same-shaped ones in place."""
+    for key, tensor in state.items():
+        arr = tensor.detach().cpu().numpy()
+        if key in group and group[key].shape == arr.shape and group[key].dtype == arr.dtype:
+            group[key][...] = arr
+        else:
+            if key in group:
+                del group[key]
+            group.create_dataset(key, data=arr)
+    group.attrs["keys"] = np.array(list(state.keys()), dtype=h5py.string_dtype())
+
+
+def read_weights(group: h5py.Group) -> OrderedDict[str, torch.Tensor]:
+    """The state dict written by :func:`write_weights`."""
+    if "keys" not in group.attrs:
+        raise ArtifactError(f"{group.file.filename}: {group.name} holds no weights (file damaged?)")
+    state: OrderedDict[str, torch.Tensor] = OrderedDict()
+    for key in group.attrs["keys"]:
+        key = key.decode() if isinstance(key, bytes) else str(key)
+        if key not in group:
+            raise ArtifactError(f"{group.file.filename}: missing weight '{group.name}/{key}'")
+        state[key] = torch.from_numpy(np.array(group[key]))
+    return state
+
+
+def write_blob(group: h5py.Group, name: str, obj: object) -> None:
+    """``torch.save`` an object into a growable uint8 dataset (rewritten in place when it fits)."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    data = np.frombuffer(buf.getvalue(), dtype=np.uint8)
+    if name not in group:
+        group.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.uint8, chunks=(1 << 20,))
+    ds = group[name]
+    ds.resize(len(data), axis=0)
+    ds[...] = data
+
+
+def read_blob(group: h5py.Group, name: str) -> object:
+    """The object stored by :func:`write_blob`."""
+    if name not in group:
+        raise ArtifactError(f"{group.file.filename}: missing dataset '{group.name}/{name}'")
+    data = np.array(group[name]).tobytes()
+    return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)

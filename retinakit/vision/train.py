@@ -1,0 +1,323 @@
+"""``retinakit train-vision``: the paper's recipe for ResNet64/ResNet128 on cortical images.
+
+MSE on the object's (u, v); SGD (lr 0.01, momentum 0.9, weight decay 1e-5), batch 32; the
+learning rate is divided by 10 when the validation loss has not improved for 10 epochs
+(ReduceLROnPlateau); 20% of the data (by episode) held out by a seeded split. Batches stream
+from the HDF5 file (see :mod:`retinakit.vision.data`). Every epoch is checkpointed into the
+partial output file, so ``resume=True`` continues an interrupted run and gives the same weights
+as an uninterrupted one (the epoch's row order is drawn from ``(seed, epoch)``; the model,
+optimiser and scheduler states are restored exactly). The best weights (lowest validation loss)
+are what the artifact's ``/weights`` holds; layout in :mod:`retinakit.vision.store`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from retinakit.artifacts import (
+    ArtifactWriter, append_rows, create_rows, open_artifact, parent_record, partial_path_for,
+    read_info, truncate_rows,
+)
+from retinakit.config import config_to_dict, require
+from retinakit.progress import console, progress_bar, terminate_as_interrupt
+from retinakit.vision.data import CorticalData, split_indices
+from retinakit.vision.models import ARCHITECTURES, CorticalResNet, build_model, count_parameters, to_input
+from retinakit.vision.store import read_blob, write_blob, write_weights
+
+#: Config fields that only say how to run, not what is computed: not part of the stored config,
+#: so a run may be resumed with other values.
+RUNTIME_FIELDS = ("device", "num_threads", "data", "out")
+
+
+@dataclass
+class TrainVisionConfig:
+    """Options of ``retinakit train-vision`` (defaults: the paper's recipe)."""
+
+    data: str = ""
+    """Path of the ``cortical`` artifact to train on."""
+    out: str = "vision.h5"
+    """Path of the ``vision_model`` artifact to write."""
+    arch: str = "resnet64"
+    """Network: "resnet64" (Table I) or "resnet128" (Table II)."""
+    epochs: int = 50
+    """Number of passes over the training split."""
+    batch_size: int = 32
+    """Images per SGD step (the paper: 32)."""
+    lr: float = 0.01
+    """Initial SGD learning rate."""
+    momentum: float = 0.9
+    """SGD momentum."""
+    weight_decay: float = 1e-5
+    """L2 weight decay of SGD."""
+    lr_factor: float = 0.1
+    """Factor applied to the learning rate when the validation loss plateaus."""
+    lr_patience: int = 10
+    """Epochs without improvement of the validation loss before the learning rate drops."""
+    val_fraction: float = 0.2
+    """Fraction held out for validation/test (the paper: 20k of 100k)."""
+    split_by: str = "episode"
+    """Hold out whole "episode"s (no near-duplicates across the split) or single "row"s."""
+    limit: int = 0
+    """Use only the first ``limit`` images of the dataset (0: all), for quick runs."""
+    seed: int = 0
+    """Seed of the split, the initial weights and the batch order."""
+    block_rows: int = 256
+    """Rows read from HDF5 in one contiguous block."""
+    blocks_per_buffer: int = 4
+    """Blocks pooled and shuffled together (the shuffle buffer is block_rows x this)."""
+    cache_max_mb: float = 1024
+    """Read the used rows into memory once when they take at most this many MiB."""
+    norm_rows: int = 2048
+    """Training images (evenly spaced) used to compute the per-channel mean/std."""
+    device: str = "auto"
+    """"auto" (CUDA when available), "cpu" or "cuda"."""
+    num_threads: int = 0
+    """CPU threads for torch (0: all cores)."""
+
+
+def validate_config(cfg: TrainVisionConfig) -> None:
+    """Check every field's range; one-line ConfigError otherwise."""
+    require(bool(cfg.data), "data: a cortical artifact path is required")
+    require(cfg.arch in ARCHITECTURES, f"arch must be one of {sorted(ARCHITECTURES)}, found {cfg.arch!r}")
+    require(cfg.epochs >= 1, f"epochs must be >= 1, found {cfg.epochs}")
+    require(cfg.batch_size >= 2, f"batch_size must be >= 2 (batch norm), found {cfg.batch_size}")
+    require(cfg.lr > 0, f"lr must be > 0, found {cfg.lr}")
+    require(0 <= cfg.momentum < 1, f"momentum must be in [0, 1), found {cfg.momentum}")
+    require(cfg.weight_decay >= 0, f"weight_decay must be >= 0, found {cfg.weight_decay}")
+    require(0 < cfg.lr_factor < 1, f"lr_factor must be in (0, 1), found {cfg.lr_factor}")
+    require(cfg.lr_patience >= 0, f"lr_patience must be >= 0, found {cfg.lr_patience}")
+    require(0 < cfg.val_fraction < 1, f"val_fraction must be in (0, 1), found {cfg.val_fraction}")
+    require(cfg.split_by in ("episode", "row"), f"split_by must be 'episode' or 'row', found {cfg.split_by!r}")
+    require(cfg.limit >= 0, f"limit must be >= 0 (0: all), found {cfg.limit}")
+    require(cfg.block_rows >= 1, f"block_rows must be >= 1, found {cfg.block_rows}")
+    require(cfg.blocks_per_buffer >= 1, f"blocks_per_buffer must be >= 1, found {cfg.blocks_per_buffer}")
+    require(cfg.norm_rows >= 1, f"norm_rows must be >= 1, found {cfg.norm_rows}")
+    require(cfg.device in ("auto", "cpu", "cuda"), f"device must be auto, cpu or cuda, found {cfg.device!r}")
+    require(cfg.num_threads >= 0, f"num_threads must be >= 0 (0: all cores), found {cfg.num_threads}")
+
+
+def resolve_device(name: str) -> torch.device:
+    """"auto" -> CUDA when available else CPU; "cuda" without a GPU is a ConfigError."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    require(name != "cuda" or torch.cuda.is_available(), "device 'cuda' requested but no CUDA GPU is available")
+    return torch.device(name)
+
+
+def set_threads(num_threads: int) -> int:
+    """Use ``num_threads`` CPU threads in torch (0: every core); returns the number set."""
+    n = num_threads or os.cpu_count() or 1
+    torch.set_num_threads(n)
+    return n
+
+
+@dataclass
+class TrainVisionResult:
+    """What a run produced."""
+
+    path: Path
+    epochs_done: int
+    best_epoch: int
+    best_val_loss: float
+    history: dict[str, list[float]]
+
+
+def _run_epoch(
+    model: CorticalResNet, batches, device: torch.device, optimizer: torch.optim.Optimizer | None,
+    on_batch: Callable[[int, float], None] | None = None,
+) -> float:
+    """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE."""
+    loss_fn = nn.MSELoss()
+    model.train(optimizer is not None)
+    total, count = 0.0, 0
+    with torch.set_grad_enabled(optimizer is not None):
+        for images, targets in batches:
+            x = to_input(images, device)
+            y = torch.from_numpy(targets).to(device)
+            loss = loss_fn(model(x), y)
+            if optimizer is not None:
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                optimizer.step()
+            value = float(loss.detach())
+            total += value * len(images)
+            count += len(images)
+            if on_batch is not None:
+                on_batch(len(images), value)
+    return total / max(count, 1)
+
+
+def _stored_config(cfg: TrainVisionConfig) -> dict[str, Any]:
+    return {k: v for k, v in config_to_dict(cfg).items() if k not in RUNTIME_FIELDS}
+
+
+def _parents(data: str) -> list[dict[str, Any]]:
+    info = read_info(data, "cortical")
+    own = parent_record(data)
+    # the cortical artifact's own parents (images, retina) follow, so the path can be rebuilt
+    return [own] + [p for p in info.parents if p.get("id") != own["id"]]
+
+
+def train_vision(
+    cfg: TrainVisionConfig,
+    *,
+    resume: bool = False,
+    show_progress: bool = True,
+    epoch_callback: Callable[[int, dict[str, float]], None] | None = None,
+) -> TrainVisionResult:
+    """Train ``cfg.arch`` on ``cfg.data`` and write the ``vision_model`` artifact ``cfg.out``.
+
+    ``resume=True`` continues ``<out>.partial`` left by an interrupted run with the same options
+    (a finished ``out`` is returned as is). ``epoch_callback(epoch, row)`` is called after each
+    epoch has been checkpointed (``row``: that epoch's history); an exception it raises stops the
+    run and keeps the partial file, as a Ctrl-C would.
+    """
+    validate_config(cfg)
+    out = Path(cfg.out)
+    if resume and out.exists() and not partial_path_for(out).exists():
+        info = read_info(out, "vision_model")
+        if info.config != json.loads(json.dumps(_stored_config(cfg))):
+            require(False, f"{out}: is finished and was made with other options; rerun without --resume")
+        return _result_of(out)
+    threads = set_threads(cfg.num_threads)
+    device = resolve_device(cfg.device)
+    if device.type == "cuda":
+        torch.backends.cudnn.benchmark = True
+    parents = _parents(cfg.data)
+
+    with terminate_as_interrupt(), CorticalData(
+        cfg.data, limit=cfg.limit, cache_max_mb=cfg.cache_max_mb, block_rows=cfg.block_rows,
+        blocks_per_buffer=cfg.blocks_per_buffer,
+    ) as data, ArtifactWriter(
+        out, "vision_model", config=_stored_config(cfg), seed=cfg.seed, parents=parents,
+        resumable=True, resume=resume,
+    ) as writer:
+        f = writer.file
+        meta = data.meta
+        if writer.resumed and "split" in f and f["split"].attrs.get("data_id") != meta.id:
+            require(False, f"{writer.partial_path}: was started on another dataset than {cfg.data}")
+        if not writer.resumed or "split" not in f:
+            train_idx, test_idx = split_indices(
+                data.n_rows, cfg.val_fraction, cfg.seed,
+                data.episodes() if cfg.split_by == "episode" else None,
+            )
+            split = f.require_group("split")
+            for name, arr in (("train_index", train_idx), ("test_index", test_idx)):
+                if name in split:
+                    del split[name]
+                split.create_dataset(name, data=arr)
+            split.attrs.update(seed=cfg.seed, val_fraction=cfg.val_fraction, split_by=cfg.split_by,
+                               n_rows=data.n_rows, data_id=meta.id)
+            mean, std = data.channel_stats(train_idx, cfg.norm_rows)
+            norm = f.require_group("normalisation")
+            for name, arr in (("mean", mean), ("std", std)):
+                if name in norm:
+                    del norm[name]
+                norm.create_dataset(name, data=arr)
+            hist = f.require_group("history")
+            for name, dtype in (("epoch", "int32"), ("train_loss", "float64"), ("val_loss", "float64"),
+                                ("lr", "float64"), ("seconds", "float64")):
+                if name not in hist:
+                    create_rows(hist, name, (), dtype, compression=None)
+            f.attrs.update(
+                architecture=cfg.arch, transform=meta.transform, cortical_height=meta.height,
+                cortical_width=meta.width, image_width=meta.image_width,
+                image_height=meta.image_height, n_train=len(train_idx), n_test=len(test_idx),
+                cortical_config=json.dumps(meta.config, sort_keys=True), epochs_done=0,
+                best_epoch=-1, best_val_loss=float("inf"),
+            )
+            f.flush()
+        train_idx = np.array(f["split/train_index"])
+        test_idx = np.array(f["split/test_index"])
+        f.attrs["device"] = str(device)
+        f.attrs["num_threads"] = threads
+
+        torch.manual_seed(cfg.seed)
+        model = build_model(cfg.arch)
+        model.set_normalisation(np.array(f["normalisation/mean"]), np.array(f["normalisation/std"]))
+        f.attrs["feature_dim"] = model.feature_dim
+        f.attrs["n_parameters"] = count_parameters(model)
+        model.to(device)
+        optimizer = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=cfg.momentum,
+                                    weight_decay=cfg.weight_decay)
+        scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
+            optimizer, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience)
+        epochs_done = int(f.attrs["epochs_done"])
+        if epochs_done > 0:
+            state = read_blob(f["checkpoint"], "state")
+            model.load_state_dict(state["model"])
+            optimizer.load_state_dict(state["optimizer"])
+            scheduler.load_state_dict(state["scheduler"])
+            console.print(f"resuming {writer.partial_path} after epoch {epochs_done}")
+        best_val = float(f.attrs["best_val_loss"])
+        history = f["history"]
+        for name in history:  # rows of an epoch interrupted before its checkpoint
+            truncate_rows(history[name], epochs_done)
+        n_train = len(train_idx)
+
+        with progress_bar(cfg.epochs * n_train, f"train {cfg.arch}", unit="img",
+                          completed=epochs_done * n_train, disable=not show_progress) as bar:
+            for epoch in range(epochs_done, cfg.epochs):
+                started = time.perf_counter()
+                lr = optimizer.param_groups[0]["lr"]
+                running = [0.0, 0]
+
+                def on_batch(n: int, loss: float, epoch: int = epoch, running: list = running) -> None:
+                    running[0] += loss * n
+                    running[1] += n
+                    bar.advance(n)
+                    bar.status(f"epoch {epoch + 1}/{cfg.epochs} train {running[0] / running[1]:.4f}"
+                               f" val {best_val:.4f}")
+
+                rng = np.random.default_rng([cfg.seed, epoch])
+                train_loss = _run_epoch(
+                    model, data.batches(train_idx, cfg.batch_size, rng, min_batch=2), device,
+                    optimizer, on_batch)
+                val_loss = _run_epoch(model, data.batches(test_idx, 256), device, None)
+                scheduler.step(val_loss)
+                if val_loss < best_val:
+                    best_val = val_loss
+                    write_weights(f.require_group("weights"), model.state_dict())
+                    f.attrs["best_epoch"] = epoch + 1
+                    f.attrs["best_val_loss"] = best_val
+                row = {"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss, "lr": lr,
+                       "seconds": time.perf_counter() - started}
+                for name, value in row.items():
+                    append_rows(history[name], np.array([value]))
+                write_blob(f.require_group("checkpoint"), "state", {
+                    "model": model.state_dict(), "optimizer": optimizer.state_dict(),
+                    "scheduler": scheduler.state_dict(), "epoch": epoch + 1,
+                })
+                f.attrs["epochs_done"] = epoch + 1
+                f.flush()
+                bar.status(f"epoch {epoch + 1}/{cfg.epochs} train {train_loss:.4f} val {val_loss:.4f}")
+                if epoch_callback is not None:
+                    epoch_callback(epoch + 1, row)
+    return _result_of(out)
+
+
+def read_history(fh) -> dict[str, list[float]]:
+    """The per-epoch history of an open vision_model artifact."""
+    if "history" not in fh:
+        return {}
+    return {name: [float(v) for v in np.array(fh["history"][name])] for name in fh["history"]}
+
+
+def _result_of(path: Path) -> TrainVisionResult:
+    with open_artifact(path, "vision_model") as fh:
+        return TrainVisionResult(
+            path=path, epochs_done=int(fh.attrs["epochs_done"]), best_epoch=int(fh.attrs["best_epoch"]),
+            best_val_loss=float(fh.attrs["best_val_loss"]), history=read_history(fh),
+        )
+
+

@@ -1,0 +1,285 @@
+"""Model cards generated from artifacts (never hand-edited numbers).
+
+A card follows the Hugging Face model-card layout: YAML front matter, then model details,
+intended use and limits, how to get started, training data, training procedure, evaluation,
+compute, how to reproduce, citation. Every figure in it is read from the model artifact, its
+parents (the datasets it was trained on) and the ``evaluation`` artifacts given.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+from retinakit.artifacts import ArtifactInfo, open_artifact, read_info
+from retinakit.errors import ArtifactError
+
+CITATION = """@inproceedings{boyd2020retina,
+  author    = {Boyd, Lewis and Popovic, Vladimir and Siebert, J. Paul},
+  title     = {Deep Reinforcement Learning Control of Hand-Eye Coordination with a Software Retina},
+  booktitle = {International Joint Conference on Neural Networks (IJCNN)},
+  year      = {2020}
+}"""
+
+#: Config fields of each training stage that its CLI takes as options, in the order shown.
+_OPTIONS = {
+    "vision_model": ("arch", "epochs", "batch_size", "lr", "val_fraction", "split_by", "limit", "seed"),
+    "agent": ("state", "locator", "steps", "seed", "eval_every", "eval_episodes", "width", "height"),
+}
+_COMMANDS = {"vision_model": "train-vision", "agent": "train-agent"}
+
+
+def _attrs(path: Path) -> dict[str, Any]:
+    with open_artifact(path) as fh:
+        out = {}
+        for key, value in fh.attrs.items():
+            out[key] = value.item() if hasattr(value, "item") else value
+        if "rows_done" not in out:
+            for name in ("images", "cortical"):
+                if name in fh:
+                    out["rows"] = int(fh[name].shape[0])
+        return out
+
+
+def reproduce_command(info: ArtifactInfo, out: str | None = None) -> str:
+    """The ``retinakit`` command that makes this artifact again from its parents."""
+    command = _COMMANDS.get(info.kind)
+    if command is None:
+        raise ArtifactError(f"{info.path}: no training command makes a '{info.kind}' artifact")
+    parts = ["retinakit", command]
+    config = info.config
+    if info.kind == "vision_model":
+        parts.append(str(config.get("data", "cortical.h5")))
+    if info.kind == "agent" and config.get("vision"):
+        parts += ["--vision", str(config["vision"])]
+    for key in _OPTIONS[info.kind]:
+        value = config.get(key)
+        # Unset options are left to their defaults; the seed is always spelled out.
+        if value in (None, "", 0) and key != "seed":
+            continue
+        if value is not None:
+            if isinstance(value, (list, tuple)):
+                value = ",".join(map(str, value))
+            parts += [f"--{key.replace('_', '-')}", str(value)]
+    parts += ["--out", out or Path(config.get("out") or info.path.name).name]
+    return " ".join(parts)
+
+
+def _parent_chain(info: ArtifactInfo) -> list[tuple[dict[str, Any], ArtifactInfo | None]]:
+    """Each parent record with its decoded info when the file is still there."""
+    chain = []
+    for record in info.parents:
+        path = Path(record.get("path", ""))
+        try:
+            chain.append((record, read_info(path)))
+        except ArtifactError:
+            chain.append((record, None))
+    return chain
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    if isinstance(value, (list, dict)):
+        return "`" + json.dumps(value) + "`"
+    return str(value)
+
+
+def _table(rows: list[tuple[str, Any]], head: tuple[str, str] = ("field", "value")) -> str:
+    lines = [f"| {head[0]} | {head[1]} |", "| --- | --- |"]
+    lines += [f"| {k} | {_fmt(v)} |" for k, v in rows]
+    return "\n".join(lines)
+
+
+def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
+    """Scalar metrics, with ``X`` and ``X_std`` shown together as mean ± std."""
+    rows = []
+    for key in sorted(metrics):
+        value = metrics[key]
+        if key.endswith("_std") or not isinstance(value, (int, float)):
+            continue
+        std = metrics.get(f"{key}_std")
+        rows.append((key, f"{value:.4g} ± {std:.4g}" if isinstance(std, (int, float)) else _fmt(value)))
+    return rows
+
+
+def _evaluation_section(paths: list[Path]) -> str:
+    if not paths:
+        return "No evaluation artifact was given when this card was generated."
+    parts = []
+    for path in paths:
+        info = read_info(path, "evaluation")
+        attrs = _attrs(path)
+        metrics = json.loads(attrs.get("metrics", "{}"))
+        protocol = {k: v for k, v in info.config.items() if k not in ("out", "figures", "video")}
+        parts.append(
+            f"**{attrs.get('subject', 'evaluation')}** — evaluation artifact `{info.id}` "
+            f"({path.name}, {info.created_utc})\n\nProtocol: `{json.dumps(protocol, sort_keys=True)}`\n\n"
+            + _table(_metrics_rows(metrics), ("metric", "value"))
+        )
+    return "\n\n".join(parts)
+
+
+def _details(info: ArtifactInfo, attrs: dict[str, Any]) -> list[tuple[str, Any]]:
+    keys = ("architecture", "n_parameters", "feature_dim", "transform", "cortical_height",
+            "cortical_width", "image_width", "image_height", "best_epoch", "best_val_loss",
+            "epochs_done", "n_train", "n_test", "state", "state_dim", "timesteps", "device")
+    rows: list[tuple[str, Any]] = [("artifact kind", info.kind), ("artifact id", info.id),
+                                   ("schema version", info.schema_version),
+                                   ("created (UTC)", info.created_utc), ("seed", info.seed)]
+    rows += [(k, attrs[k]) for k in keys if k in attrs]
+    rows.append(("retinakit", info.software.get("retinakit")))
+    rows.append(("git commit", info.software.get("git_commit")))
+    return rows
+
+
+def _wall_time_s(path: Path, attrs: dict[str, Any]) -> float | None:
+    for key in ("wall_time_s", "train_seconds"):
+        if key in attrs:
+            return float(attrs[key])
+    with open_artifact(path) as fh:
+        if "history/seconds" in fh:
+            return float(fh["history/seconds"][:].sum())
+    return None
+
+
+def _get_started(kind: str, name: str) -> str:
+    if kind == "vision_model":
+        return f"""```bash
+retinakit zoo get {name} --out models/
+retinakit evaluate models/{name}.h5 --data cortical.h5      # on your own cortical dataset
+retinakit export models/{name}.h5 --format torchscript --out exported/
+```
+
+```python
+import retinakit.vision as rv
+model = rv.load("models/{name}.h5")
+uv = model.predict_cortical(cortical_uint8)        # (B, Hc, Wc, 3) -> (B, 2) in [-1, 1]
+features = model.features_cortical(cortical_uint8)  # (B, feature_dim)
+```"""
+    return f"""```bash
+retinakit zoo get {name} --out models/
+retinakit evaluate models/{name}.h5 --episodes 100 --steps 5
+retinakit export models/{name}.h5 --format onnx --out exported/
+```
+
+```python
+import retinakit.agent as ra
+agent = ra.load("models/{name}.h5")
+action, _ = agent.predict(state, deterministic=True)
+```"""
+
+
+_INTENDED = {
+    "vision_model": (
+        "Predicts the normalised image position (u, v) of the target object, or gives a feature "
+        "vector, from a cortical image made by the software retina (or, for the downscaled "
+        "baseline, from a plainly resized camera image). Intended for research on retina-based "
+        "vision for hand-eye coordination in the retinakit simulator.",
+        "Trained on simulated images of one object class (by default a blue cube) on a table seen "
+        "from a downward camera; expect it to fail on real images, other scenes, other camera "
+        "geometries and cortical images from a different retina or scale (refused by the loader).",
+    ),
+    "agent": (
+        "A DDPG policy that moves the end effector in x/y to centre the wrist camera over the "
+        "object, from the state it was trained on (dynamics [u, v, x, y] or ResNet features + x, y).",
+        "Trained in simulation with teleported arm motion; the action scale (0.26 m, 0.40 m) and "
+        "the clamp around the object are part of the environment it expects.",
+    ),
+}
+
+
+def model_card(
+    model_path: str | os.PathLike,
+    evaluations: list[str | os.PathLike] = (),
+    *,
+    name: str | None = None,
+    out: str | os.PathLike | None = None,
+) -> str:
+    """Markdown model card of a ``vision_model`` or ``agent`` artifact; written to ``out`` if given."""
+    model_path = Path(model_path)
+    info = read_info(model_path, ("vision_model", "agent"))
+    attrs = _attrs(model_path)
+    name = name or model_path.stem
+    eval_paths = [Path(p) for p in evaluations]
+    intended, limits = _INTENDED[info.kind]
+
+    data_rows: list[tuple[str, Any]] = []
+    for record, parent in _parent_chain(info):
+        label = f"{record.get('kind')} `{record.get('id')}`"
+        if parent is None:
+            data_rows.append((label, f"{Path(record.get('path', '')).name} (file not present)"))
+            continue
+        summary = {k: v for k, v in parent.config.items()
+                   if k in ("n", "seed", "width", "height", "renderer", "object", "nodes",
+                            "scale", "episode_length", "source", "image_width", "image_height")}
+        rows = _attrs(parent.path).get("rows_done", _attrs(parent.path).get("rows"))
+        if rows is not None:
+            summary["rows"] = rows
+        data_rows.append((label, summary))
+
+    wall = _wall_time_s(model_path, attrs)
+    compute = [("platform", info.software.get("platform")), ("device", attrs.get("device", "cpu")),
+               ("python", info.software.get("python")), ("torch", info.software.get("torch")),
+               ("pybullet", info.software.get("pybullet")),
+               ("wall time", "unknown" if wall is None else f"{wall / 60:.1f} min")]
+    tags = ["software-retina", "hand-eye-coordination", "pybullet", "retinakit"]
+    tags += ["ddpg", "reinforcement-learning"] if info.kind == "agent" else ["resnet", "regression"]
+
+    card = f"""---
+library_name: retinakit
+license: mit
+tags: [{", ".join(tags)}]
+---
+
+# {name}
+
+## Model details
+
+{_table(_details(info, attrs))}
+
+## Intended use and limits
+
+**Intended use.** {intended}
+
+**Limits.** {limits}
+
+## How to get started
+
+{_get_started(info.kind, name)}
+
+## Training data
+
+{_table(data_rows, ("parent artifact", "generation config"))}
+
+## Training procedure and hyperparameters
+
+{_table(sorted(info.config.items()), ("hyperparameter", "value"))}
+
+## Evaluation
+
+{_evaluation_section(eval_paths)}
+
+## Compute
+
+{_table(compute)}
+
+## How to reproduce
+
+```bash
+{reproduce_command(info, out=f"{name}.h5")}
+```
+
+## Citation
+
+```bibtex
+{CITATION}
+```
+
+Card generated by `retinakit export` / `retinakit zoo` from artifact `{info.id}`; do not edit by hand.
+"""
+    if out is not None:
+        Path(out).write_text(card)
+    return card

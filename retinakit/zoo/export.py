@@ -1,0 +1,186 @@
+"""Export a vision model or an agent's actor to TorchScript or ONNX, checked before writing.
+
+- ``vision_model``: the network on cortical images (uint8 ``(B, Hc, Wc, 3)`` in, ``(B, 2)`` (u, v)
+  or ``(B, feature_dim)`` features out); with ``with_retina`` the retina goes in front, so the
+  exported module takes camera images (uint8 ``(B, H, W, 3)``).
+- ``agent``: the actor with the state normaliser folded in (raw state in, action in [-1, 1] out).
+
+The exported file is loaded back and run on sample inputs next to the PyTorch model; the export is
+refused (nothing written) when the outputs differ by more than ``tolerance``. A model card is
+written next to it.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from retinakit.artifacts import read_info
+from retinakit.config import require
+from retinakit.errors import ConfigError
+from retinakit.zoo.cards import model_card
+
+FORMATS = ("torchscript", "onnx")
+_SUFFIX = {"torchscript": ".pt", "onnx": ".onnx"}
+
+
+@dataclass
+class ExportConfig:
+    """Options of ``retinakit export``."""
+
+    artifact: str = ""
+    """The ``vision_model`` or ``agent`` artifact to export."""
+    format: str = "torchscript"
+    """``torchscript`` or ``onnx``."""
+    out: str = "exported"
+    """Folder to write the exported model and its card into."""
+    output: str = "uv"
+    """Vision models: ``uv`` (the position) or ``features`` (the pooled vector)."""
+    with_retina: bool = False
+    """Vision models: put the retina in front (camera images in)."""
+    batch: int = 4
+    """Sample batch used to check the export."""
+    tolerance: float = 1e-4
+    """Largest absolute difference to the PyTorch model that is accepted."""
+    seed: int = 0
+    """Seed of the sample inputs."""
+
+
+@dataclass
+class ExportResult:
+    """What was written and how closely it matches PyTorch."""
+
+    path: Path
+    card: Path
+    max_abs_diff: float
+    input_shape: tuple[int, ...]
+    output_shape: tuple[int, ...]
+
+
+class _VisionHead(nn.Module):
+    """Channel-last uint8 images -> (u, v) or features, optionally through the retina first."""
+
+    def __init__(self, net: nn.Module, features: bool, retina: nn.Module | None) -> None:
+        super().__init__()
+        self.net = net
+        self.features = features
+        self.retina = retina
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        x = images
+        if self.retina is not None:
+            x = self.retina(x)  # camera image -> cortical image, float, channel-last
+        x = x.permute(0, 3, 1, 2)
+        return self.net.features(x) if self.features else self.net(x)
+
+
+def _vision_module(cfg: ExportConfig) -> tuple[nn.Module, torch.Tensor]:
+    from retinakit.vision import load
+
+    model = load(cfg.artifact)
+    require(cfg.output in ("uv", "features"), f"--output must be uv or features, found {cfg.output!r}")
+    rng = np.random.default_rng(cfg.seed)
+    retina = None
+    if cfg.with_retina:
+        require(model.transform == "retina",
+                f"{cfg.artifact}: --with-retina needs a model trained on retina images, this one "
+                f"was trained on '{model.transform}' images")
+        from retinakit.retina import Retina, RetinaModule
+
+        retina_path = model.retina_path
+        require(retina_path is not None and Path(retina_path).exists(),
+                f"{cfg.artifact}: its retina ({retina_path}) is not available for --with-retina")
+        scale = model.cortical_config.get("scale")
+        base = Retina.load(retina_path)
+        retina = RetinaModule(base if scale is None else base.with_cortical_scale(scale))
+        width, height = model.image_size
+        sample = rng.integers(0, 256, (cfg.batch, height, width, 3), dtype=np.uint8)
+    else:
+        h, w = model.cortical_shape
+        sample = rng.integers(0, 256, (cfg.batch, h, w, 3), dtype=np.uint8)
+    module = _VisionHead(model.net.eval(), cfg.output == "features", retina).eval()
+    return module, torch.from_numpy(sample)
+
+
+def _agent_module(cfg: ExportConfig) -> tuple[nn.Module, torch.Tensor]:
+    from retinakit.agent import actor_module
+
+    module, state_dim = actor_module(cfg.artifact)
+    rng = np.random.default_rng(cfg.seed)
+    sample = rng.normal(0.0, 1.0, (cfg.batch, state_dim)).astype(np.float32)
+    return module.eval(), torch.from_numpy(sample)
+
+
+def _run_exported(fmt: str, path: Path, sample: torch.Tensor) -> np.ndarray:
+    if fmt == "torchscript":
+        loaded = torch.jit.load(str(path))
+        with torch.no_grad():
+            return loaded(sample).numpy()
+    try:
+        import onnxruntime as ort
+    except ImportError:
+        raise ConfigError("checking an ONNX export needs onnxruntime: pip install onnxruntime") from None
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    name = session.get_inputs()[0].name
+    return session.run(None, {name: sample.numpy()})[0]
+
+
+def _write(fmt: str, module: nn.Module, sample: torch.Tensor, path: Path) -> None:
+    with torch.no_grad():
+        if fmt == "torchscript":
+            traced = torch.jit.trace(module, (sample,), check_trace=False)
+            traced.save(str(path))
+            return
+        try:
+            import onnx  # noqa: F401
+        except ImportError:
+            raise ConfigError("ONNX export needs the onnx package: pip install onnx") from None
+        torch.onnx.export(
+            module, (sample,), str(path), dynamo=False, input_names=["input"],
+            output_names=["output"], dynamic_axes={"input": {0: "batch"}, "output": {0: "batch"}},
+            opset_version=17,
+        )
+
+
+def export_model(cfg: ExportConfig) -> ExportResult:
+    """Export, check against PyTorch on sample inputs, then write the file and its model card."""
+    require(cfg.format in FORMATS, f"--format must be one of {', '.join(FORMATS)}, found {cfg.format!r}")
+    info = read_info(cfg.artifact, ("vision_model", "agent"))
+    if info.kind == "agent":
+        require(not cfg.with_retina, "--with-retina applies to vision models, not agents")
+        module, sample = _agent_module(cfg)
+    else:
+        module, sample = _vision_module(cfg)
+    with torch.no_grad():
+        expected = module(sample).numpy()
+
+    out_dir = Path(cfg.out)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stem = Path(cfg.artifact).stem + ("_retina" if cfg.with_retina else "")
+    stem += "_features" if info.kind == "vision_model" and cfg.output == "features" else ""
+    target = out_dir / (stem + _SUFFIX[cfg.format])
+    # Write next to the target, check, then rename: a failed check leaves nothing behind.
+    fd, tmp_name = tempfile.mkstemp(dir=out_dir, suffix=_SUFFIX[cfg.format] + ".partial")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        _write(cfg.format, module, sample, tmp)
+        got = _run_exported(cfg.format, tmp, sample)
+        diff = float(np.max(np.abs(got - expected))) if got.shape == expected.shape else float("inf")
+        require(
+            diff <= cfg.tolerance,
+            f"{cfg.format} export differs from PyTorch by {diff:.3g} (> tolerance "
+            f"{cfg.tolerance:g}); nothing written",
+        )
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+    card = out_dir / (stem + ".md")
+    model_card(cfg.artifact, name=stem, out=card)
+    return ExportResult(target, card, diff, tuple(sample.shape), tuple(expected.shape))

@@ -1,0 +1,137 @@
+"""The zoo shipped in ``model_cards/``: reference models with their cards and small checkpoints.
+
+``model_cards/zoo.json`` lists the entries: name, kind, description, the checkpoint and card files
+(relative to ``model_cards/``) and headline metrics read from evaluation artifacts. Everything is
+in the repository, so listing and fetching work offline. :func:`add_model` (used by ``make zoo``)
+copies an artifact into the zoo without its resumable checkpoint state, writes its card and
+records its headline metrics.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+
+from retinakit.artifacts import read_info
+from retinakit.errors import ConfigError
+from retinakit.zoo.cards import model_card
+
+#: The zoo folder of a source checkout (``model_cards/`` next to the package).
+ZOO_DIR = Path(__file__).resolve().parents[2] / "model_cards"
+INDEX = "zoo.json"
+
+#: Metrics shown by ``zoo list``, per kind, in order (the first that exist).
+HEADLINE = {
+    "vision_model": ("mae", "mean_error_px", "mse"),
+    "agent": ("mean_reward", "success_rate", "mean_moves"),
+}
+#: Groups left out of zoo copies: resumable training state, not needed to use the model.
+_DROP = ("checkpoint", "replay_buffer")
+
+
+@dataclass
+class ZooEntry:
+    """One model of the zoo."""
+
+    name: str
+    kind: str
+    description: str
+    checkpoint: str
+    card: str
+    artifact_id: str
+    metrics: dict[str, Any] = field(default_factory=dict)
+
+
+def zoo_dir(root: str | os.PathLike | None = None) -> Path:
+    """The zoo folder: ``root``, $RETINAKIT_ZOO, or the repository's ``model_cards/``."""
+    return Path(root or os.environ.get("RETINAKIT_ZOO") or ZOO_DIR)
+
+
+def list_models(root: str | os.PathLike | None = None) -> list[ZooEntry]:
+    """The zoo's entries (empty when it has none yet)."""
+    index = zoo_dir(root) / INDEX
+    if not index.exists():
+        return []
+    return [ZooEntry(**entry) for entry in json.loads(index.read_text())["models"]]
+
+
+def get_model(name: str, out: str | os.PathLike, root: str | os.PathLike | None = None) -> list[Path]:
+    """Copy a zoo model's checkpoint and card into ``out``; returns the written paths."""
+    entries = {e.name: e for e in list_models(root)}
+    if name not in entries:
+        known = ", ".join(sorted(entries)) or "none"
+        raise ConfigError(f"no model {name!r} in the zoo (known: {known})")
+    entry = entries[name]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+    for rel in (entry.checkpoint, entry.card):
+        src = zoo_dir(root) / rel
+        dst = out / Path(rel).name
+        shutil.copyfile(src, dst)
+        written.append(dst)
+    return written
+
+
+def _slim_copy(src: Path, dst: Path) -> None:
+    """Copy an artifact without its resumable-training groups (same root attributes)."""
+    tmp = dst.with_name(dst.name + ".partial")
+    with h5py.File(src, "r") as fin, h5py.File(tmp, "w") as fout:
+        for key, value in fin.attrs.items():
+            fout.attrs[key] = value
+        for name in fin:
+            if name not in _DROP:
+                fin.copy(fin[name], fout, name=name)
+    os.replace(tmp, dst)
+
+
+def headline_metrics(kind: str, evaluations: list[Path]) -> dict[str, Any]:
+    """The first evaluation's headline metrics (with their ``_std`` where recorded)."""
+    for path in evaluations:
+        with h5py.File(path, "r") as fh:
+            metrics = json.loads(fh.attrs.get("metrics", "{}"))
+        picked = {}
+        for key in HEADLINE[kind]:
+            if key in metrics:
+                picked[key] = metrics[key]
+                if f"{key}_std" in metrics:
+                    picked[f"{key}_std"] = metrics[f"{key}_std"]
+        return picked
+    return {}
+
+
+def add_model(
+    name: str,
+    artifact: str | os.PathLike,
+    evaluations: list[str | os.PathLike] = (),
+    description: str = "",
+    root: str | os.PathLike | None = None,
+) -> ZooEntry:
+    """Put a model into the zoo: slim checkpoint, generated card, index entry (replaced if present)."""
+    artifact = Path(artifact)
+    info = read_info(artifact, ("vision_model", "agent"))
+    folder = zoo_dir(root) / name
+    folder.mkdir(parents=True, exist_ok=True)
+    checkpoint = folder / f"{name}.h5"
+    _slim_copy(artifact, checkpoint)
+    card = folder / "README.md"
+    evals = [Path(p) for p in evaluations]
+    model_card(artifact, evals, name=name, out=card)
+    entry = ZooEntry(
+        name=name, kind=info.kind, description=description,
+        checkpoint=str(checkpoint.relative_to(zoo_dir(root))),
+        card=str(card.relative_to(zoo_dir(root))), artifact_id=info.id,
+        metrics=headline_metrics(info.kind, evals),
+    )
+    entries = {e.name: e for e in list_models(root)}
+    entries[name] = entry
+    index = zoo_dir(root) / INDEX
+    index.write_text(json.dumps({"models": [asdict(e) for e in sorted(entries.values(), key=lambda e: e.name)]},
+                                indent=2) + "\n")
+    return entry

@@ -1,0 +1,95 @@
+"""Tests of retinakit.vision.models: the paper's ResNet64 and ResNet128."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from retinakit.vision import (
+    ARCHITECTURES, CorticalResNet, ResNet64, ResNet128, count_parameters, resnet64, resnet128, to_input,
+)
+from retinakit.vision.models import PAPER_PARAMETERS, build_model
+
+torch.set_num_threads(1)
+
+
+@pytest.mark.parametrize("factory,paper", [(resnet64, 155_000), (resnet128, 174_000)])
+def test_parameter_counts_match_the_paper_within_3_percent(factory, paper):
+    model = factory()
+    n = count_parameters(model)
+    assert abs(n - paper) / paper < 0.03
+    assert PAPER_PARAMETERS[model.architecture] == paper
+
+
+def test_exact_parameter_counts():
+    # conv weights (no bias: BN follows) + BN affine + 1x1 projection + fc
+    r64 = 27 * 64 + 4 * 9 * 64 * 64 + 64 * 64 + 6 * 2 * 64 + 64 * 2 + 2
+    r128 = 27 * 18 + 2 * 9 * 18 * 18 + 9 * 18 * 128 + 9 * 128 * 128 + 18 * 128 + 2 * (3 * 18 + 3 * 128) + 128 * 2 + 2
+    assert count_parameters(resnet64()) == r64 == 154_178
+    assert count_parameters(resnet128()) == r128 == 177_948
+
+
+def test_layers_follow_tables_i_and_ii():
+    for model, c1, c3 in ((resnet64(), 64, 64), (resnet128(), 18, 128)):
+        convs = [m for m in model.modules() if isinstance(m, torch.nn.Conv2d)]
+        three = [c for c in convs if c.kernel_size == (3, 3)]
+        assert len(three) == 5
+        assert [c.out_channels for c in three] == [c1, c1, c1, c3, c3]
+        assert [c.stride for c in three] == [(1, 1)] * 3 + [(2, 2), (1, 1)]
+        (proj,) = [c for c in convs if c.kernel_size == (1, 1)]
+        assert proj.stride == (2, 2) and (proj.in_channels, proj.out_channels) == (c1, c3)
+        assert sum(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules()) == 6
+        assert model.fc.in_features == c3 and model.fc.out_features == 2
+
+
+@pytest.mark.parametrize("factory,dim", [(resnet64, 64), (resnet128, 128)])
+@pytest.mark.parametrize("size", [(16, 24), (21, 37)])
+def test_output_and_feature_shapes_any_input_size(factory, dim, size):
+    model = factory().eval()
+    x = torch.randint(0, 256, (3, 3, *size), dtype=torch.uint8)
+    out = model(x)
+    assert out.shape == (3, 2)
+    assert torch.all(out.abs() <= 1)
+    assert model.features(x).shape == (3, dim)
+    assert model.feature_dim == dim
+
+
+def test_uint8_and_float_inputs_agree_and_normalisation_is_applied():
+    model = resnet128().eval()
+    x = torch.randint(0, 256, (2, 3, 16, 24), dtype=torch.uint8)
+    assert torch.equal(model(x), model(x.float()))
+    before = model(x)
+    model.set_normalisation([10.0, 20.0, 30.0], [40.0, 50.0, 60.0])
+    assert torch.equal(model.mean, torch.tensor([10.0, 20.0, 30.0]))
+    assert not torch.allclose(before, model(x))
+    # the normalisation travels in the state dict
+    other = resnet128().eval()
+    other.load_state_dict(model.state_dict())
+    assert torch.equal(other(x), model(x))
+
+
+def test_features_are_the_network_without_fc():
+    model = resnet64().eval()
+    x = torch.randint(0, 256, (2, 3, 16, 24), dtype=torch.uint8)
+    assert torch.allclose(torch.tanh(model.fc(model.features(x))), model(x))
+
+
+def test_to_input_makes_channel_first():
+    images = np.arange(2 * 4 * 5 * 3, dtype=np.uint8).reshape(2, 4, 5, 3)
+    x = to_input(images)
+    assert x.shape == (2, 3, 4, 5) and x.dtype == torch.uint8
+    assert x[1, 2, 3, 4] == images[1, 3, 4, 2]
+    assert to_input(images[0]).shape == (1, 3, 4, 5)
+    with pytest.raises(ValueError, match=r"\(B, H, W, 3\)"):
+        to_input(np.zeros((2, 4, 5), np.uint8))
+
+
+def test_factories_and_classes():
+    assert isinstance(resnet64(), ResNet64) and isinstance(resnet128(), ResNet128)
+    assert isinstance(build_model("resnet128"), CorticalResNet)
+    assert set(ARCHITECTURES) == {"resnet64", "resnet128"}
+    with pytest.raises(ValueError, match="unknown architecture 'resnet50'"):
+        build_model("resnet50")
+    with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
+        resnet64()(torch.zeros(1, 1, 8, 8))

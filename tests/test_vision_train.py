@@ -1,0 +1,186 @@
+"""Tests of retinakit.vision.train (train-vision) and retinakit.vision.data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from retinakit.artifacts import ArtifactWriter, append_rows, create_rows
+
+
+def write_blob_cortical(
+    path: Path, n: int = 96, size: tuple[int, int] = (24, 40), seed: int = 0,
+    transform: str = "retina", image_size: tuple[int, int] = (160, 100), episode_len: int = 4,
+) -> Path:
+    """A cortical artifact of blue blobs at known (u, v) (the blob's centre), layout of CONTRIBUTING."""
+    rng = np.random.default_rng(seed)
+    h, w = size
+    uv = rng.uniform(-0.8, 0.8, size=(n, 2)).astype(np.float32)
+    yy, xx = np.mgrid[0:h, 0:w]
+    images = np.empty((n, h, w, 3), np.uint8)
+    for i, (u, v) in enumerate(uv):
+        cx, cy = (u + 1) * w / 2, (v + 1) * h / 2
+        blob = np.exp(-((xx - cx) ** 2 + (yy - cy) ** 2) / (2 * (0.12 * w) ** 2))
+        img = np.full((h, w, 3), 180.0) + rng.normal(0, 5, (h, w, 3))
+        img[..., 0] -= 150 * blob
+        img[..., 1] -= 120 * blob
+        img[..., 2] += 60 * blob
+        images[i] = np.clip(img, 0, 255).astype(np.uint8)
+    with ArtifactWriter(path, "cortical", config={"synthetic": True, "seed": seed}, seed=seed) as wr:
+        f = wr.file
+        append_rows(create_rows(f, "cortical", (h, w, 3), "uint8"), images)
+        labels = f.create_group("labels")
+        append_rows(create_rows(labels, "target_uv", (2,), "float32"), uv)
+        append_rows(create_rows(labels, "episode", (), "int32"), np.arange(n) // episode_len)
+        append_rows(create_rows(labels, "step", (), "int32"), np.arange(n) % episode_len)
+        f.attrs.update(transform=transform, rows_done=n, image_width=image_size[0],
+                       image_height=image_size[1])
+    return path
+
+
+import h5py  # noqa: E402
+import pytest  # noqa: E402
+import torch  # noqa: E402
+
+from retinakit.artifacts import open_artifact, parent_record, partial_path_for, read_info  # noqa: E402
+from retinakit.errors import ConfigError  # noqa: E402
+from retinakit.vision import CorticalData, TrainVisionConfig, split_indices, train_vision  # noqa: E402
+from retinakit.vision.store import read_weights  # noqa: E402
+
+torch.set_num_threads(1)
+
+
+def tiny_config(data: Path, out: Path, **kw) -> TrainVisionConfig:
+    base = dict(data=str(data), out=str(out), arch="resnet128", epochs=2, batch_size=16,
+                num_threads=1, device="cpu")
+    base.update(kw)
+    return TrainVisionConfig(**base)
+
+
+@pytest.fixture(scope="module")
+def blobs(tmp_path_factory) -> Path:
+    folder = tmp_path_factory.mktemp("vision_train")
+    with ArtifactWriter(folder / "retina.h5", "retina", config={"nodes": 10}, seed=0) as w:
+        w.file.create_dataset("nodes", data=np.zeros((10, 2)))
+    with ArtifactWriter(folder / "images.h5", "images", config={"n": 80}, seed=0) as w:
+        w.file.attrs["rows_done"] = 0
+    path = write_blob_cortical(folder / "cortical.h5", n=80, size=(16, 24))
+    # give it the parents convert writes: the images artifact and the retina
+    with h5py.File(path, "a") as f:
+        import json
+
+        f.attrs["parents"] = json.dumps([parent_record(folder / "images.h5"),
+                                         parent_record(folder / "retina.h5")])
+    return path
+
+
+def test_split_is_seeded_by_episode_and_disjoint():
+    episodes = np.arange(100) // 5
+    train, test = split_indices(100, 0.2, 3, episodes)
+    assert len(test) == 20 and len(train) == 80
+    assert not set(episodes[train]) & set(episodes[test])
+    assert np.array_equal(np.sort(np.concatenate([train, test])), np.arange(100))
+    again = split_indices(100, 0.2, 3, episodes)
+    assert np.array_equal(again[1], test)
+    assert not np.array_equal(split_indices(100, 0.2, 4, episodes)[1], test)
+    rows_train, rows_test = split_indices(10, 0.2, 0)
+    assert len(rows_test) == 2 and len(rows_train) == 8
+    with pytest.raises(ConfigError, match=r"val_fraction must be in \(0, 1\), found 1.5"):
+        split_indices(10, 1.5, 0)
+
+
+@pytest.mark.parametrize("cache_mb", [0, 64])
+def test_batches_visit_each_row_once_and_cache_does_not_change_order(blobs, cache_mb):
+    idx = np.arange(3, 77, 2)
+    with CorticalData(blobs, cache_max_mb=cache_mb, block_rows=8, blocks_per_buffer=2) as data:
+        assert data.cached == (cache_mb > 0)
+        got = list(data.batches(idx, 5, np.random.default_rng(1)))
+        plain = list(data.batches(idx, 5))
+        with h5py.File(blobs) as f:
+            targets = f["labels/target_uv"][:]
+    seen = np.concatenate([t for _, t in got])
+    assert len(seen) == len(idx)
+    assert all(len(t) == 5 for _, t in got[:-1])
+    # every row exactly once: compare targets (unique per row)
+    assert np.array_equal(np.sort(seen[:, 0]), np.sort(targets[idx, 0]))
+    assert np.array_equal(np.concatenate([t for _, t in plain]), targets[idx])  # file order
+    assert not np.array_equal(seen, targets[idx])  # shuffled
+    with CorticalData(blobs, cache_max_mb=0 if cache_mb else 64, block_rows=8, blocks_per_buffer=2) as data:
+        other = list(data.batches(idx, 5, np.random.default_rng(1)))
+    for (ia, ta), (ib, tb) in zip(got, other):
+        assert np.array_equal(ia, ib) and np.array_equal(ta, tb)
+
+
+def test_training_writes_a_complete_vision_model_artifact(blobs, tmp_path):
+    out = tmp_path / "vision.h5"
+    result = train_vision(tiny_config(blobs, out), show_progress=False)
+    assert result.epochs_done == 2 and out.exists() and not partial_path_for(out).exists()
+    info = read_info(out, "vision_model")
+    kinds = [p["kind"] for p in info.parents]
+    assert kinds == ["cortical", "images", "retina"]
+    assert info.parents[0]["id"] == read_info(blobs).id
+    assert info.seed == 0 and info.config["arch"] == "resnet128" and "device" not in info.config
+    with open_artifact(out, "vision_model") as f:
+        assert f.attrs["architecture"] == "resnet128" and f.attrs["transform"] == "retina"
+        assert (f.attrs["cortical_height"], f.attrs["cortical_width"]) == (16, 24)
+        assert (f.attrs["image_width"], f.attrs["image_height"]) == (160, 100)
+        assert f.attrs["feature_dim"] == 128 and f.attrs["n_parameters"] == 177_948
+        train, test = f["split/train_index"][:], f["split/test_index"][:]
+        assert len(train) + len(test) == 80 and len(test) == 16  # 4 of 20 episodes
+        assert f.attrs["n_train"] == 64 and f.attrs["n_test"] == 16
+        assert list(f["history/epoch"][:]) == [1, 2]
+        assert np.all(f["history/lr"][:] == 0.01)
+        val = f["history/val_loss"][:]
+        assert f.attrs["best_val_loss"] == val.min() and f.attrs["best_epoch"] == val.argmin() + 1
+        with h5py.File(blobs) as c:
+            pix = c["cortical"][:][train].reshape(-1, 3).astype(np.float64)
+        assert np.allclose(f["normalisation/mean"][:], pix.mean(0), atol=1e-3)
+        assert np.allclose(f["normalisation/std"][:], pix.std(0), atol=1e-3)
+        state = read_weights(f["weights"])
+        assert np.allclose(state["mean"].numpy(), pix.mean(0), atol=1e-3)
+
+
+def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+
+    cut = tmp_path / "cut.h5"
+
+    def stop_after_first(epoch, row):
+        if epoch == 1:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_vision(tiny_config(blobs, cut, epochs=3), show_progress=False,
+                     epoch_callback=stop_after_first)
+    partial = partial_path_for(cut)
+    assert partial.exists() and not cut.exists()
+    with h5py.File(partial) as f:
+        assert f.attrs["epochs_done"] == 1 and not f.attrs["complete"]
+    with pytest.raises(ConfigError, match="different configuration"):
+        train_vision(tiny_config(blobs, cut, epochs=3, lr=0.02), resume=True, show_progress=False)
+    result = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
+    assert result.epochs_done == 3 and cut.exists()
+    with open_artifact(full) as a, open_artifact(cut) as b:
+        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
+        assert list(wa) == list(wb)
+        for key in wa:
+            assert torch.equal(wa[key], wb[key]), key
+        for name in ("train_loss", "val_loss", "lr", "epoch"):
+            assert np.array_equal(a["history"][name][:], b["history"][name][:]), name
+        assert np.array_equal(a["split/test_index"][:], b["split/test_index"][:])
+    # resuming a finished run returns it unchanged
+    again = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
+    assert again.best_val_loss == result.best_val_loss
+
+
+def test_bad_options_are_refused(blobs, tmp_path):
+    with pytest.raises(ConfigError, match="arch must be one of"):
+        train_vision(tiny_config(blobs, tmp_path / "x.h5", arch="vgg"), show_progress=False)
+    with pytest.raises(ConfigError, match="batch_size must be >= 2"):
+        train_vision(tiny_config(blobs, tmp_path / "x.h5", batch_size=1), show_progress=False)
+    from retinakit.errors import ArtifactError
+
+    with pytest.raises(ArtifactError, match="expected a retinakit 'cortical' artifact"):
+        train_vision(tiny_config(tmp_path / "missing.h5", tmp_path / "x.h5"), show_progress=False)
