@@ -7,7 +7,14 @@ import pytest
 import torch
 
 from retinakit.vision import (
-    ARCHITECTURES, CorticalResNet, ResNet64, ResNet128, count_parameters, resnet64, resnet128, to_input,
+    ARCHITECTURES,
+    CorticalResNet,
+    ResNet64,
+    ResNet128,
+    count_parameters,
+    resnet64,
+    resnet128,
+    to_input,
 )
 from retinakit.vision.models import PAPER_PARAMETERS, build_model
 
@@ -25,7 +32,16 @@ def test_parameter_counts_match_the_paper_within_3_percent(factory, paper):
 def test_exact_parameter_counts():
     # conv weights (no bias: BN follows) + BN affine + 1x1 projection + fc
     r64 = 27 * 64 + 4 * 9 * 64 * 64 + 64 * 64 + 6 * 2 * 64 + 64 * 2 + 2
-    r128 = 27 * 18 + 2 * 9 * 18 * 18 + 9 * 18 * 128 + 9 * 128 * 128 + 18 * 128 + 2 * (3 * 18 + 3 * 128) + 128 * 2 + 2
+    r128 = (
+        27 * 18
+        + 2 * 9 * 18 * 18
+        + 9 * 18 * 128
+        + 9 * 128 * 128
+        + 18 * 128
+        + 2 * (3 * 18 + 3 * 128)
+        + 128 * 2
+        + 2
+    )
     assert count_parameters(resnet64()) == r64 == 154_178
     assert count_parameters(resnet128()) == r128 == 177_948
 

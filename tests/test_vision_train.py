@@ -2,18 +2,43 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
+import h5py
 import numpy as np
+import pytest
+import torch
 
-from retinakit.artifacts import ArtifactWriter, append_rows, create_rows
+from retinakit.artifacts import (
+    ArtifactWriter,
+    append_rows,
+    create_rows,
+    open_artifact,
+    parent_record,
+    partial_path_for,
+    read_info,
+)
+from retinakit.errors import ArtifactError, ConfigError
+from retinakit.vision import CorticalData, TrainVisionConfig, split_indices, train_vision
+from retinakit.vision.store import read_weights
+
+torch.set_num_threads(1)
+
+#: Camera size of the tiny real pipeline (the env renders it; a 400-node retina samples it).
+TINY_CAMERA = (96, 64)
 
 
 def write_blob_cortical(
-    path: Path, n: int = 96, size: tuple[int, int] = (24, 40), seed: int = 0,
-    transform: str = "retina", image_size: tuple[int, int] = (160, 100), episode_len: int = 4,
+    path: Path,
+    n: int = 96,
+    size: tuple[int, int] = (24, 40),
+    seed: int = 0,
+    transform: str = "retina",
+    image_size: tuple[int, int] = (160, 100),
+    episode_len: int = 4,
 ) -> Path:
-    """A cortical artifact of blue blobs at known (u, v) (the blob's centre), layout of CONTRIBUTING."""
+    """A cortical artifact of blue blobs at known (u, v), in the layout of CONTRIBUTING.md."""
     rng = np.random.default_rng(seed)
     h, w = size
     uv = rng.uniform(-0.8, 0.8, size=(n, 2)).astype(np.float32)
@@ -27,33 +52,78 @@ def write_blob_cortical(
         img[..., 1] -= 120 * blob
         img[..., 2] += 60 * blob
         images[i] = np.clip(img, 0, 255).astype(np.uint8)
-    with ArtifactWriter(path, "cortical", config={"synthetic": True, "seed": seed}, seed=seed) as wr:
+    with ArtifactWriter(
+        path, "cortical", config={"synthetic": True, "seed": seed}, seed=seed
+    ) as wr:
         f = wr.file
         append_rows(create_rows(f, "cortical", (h, w, 3), "uint8"), images)
         labels = f.create_group("labels")
         append_rows(create_rows(labels, "target_uv", (2,), "float32"), uv)
         append_rows(create_rows(labels, "episode", (), "int32"), np.arange(n) // episode_len)
         append_rows(create_rows(labels, "step", (), "int32"), np.arange(n) % episode_len)
-        f.attrs.update(transform=transform, rows_done=n, image_width=image_size[0],
-                       image_height=image_size[1])
+        f.attrs.update(
+            transform=transform, rows_done=n, image_width=image_size[0], image_height=image_size[1]
+        )
     return path
 
 
-import h5py  # noqa: E402
-import pytest  # noqa: E402
-import torch  # noqa: E402
+def collect_and_convert(folder: Path, episodes: int = 48, steps: int = 5, seed: int = 0) -> Path:
+    """A real tiny pipeline: camera images rendered by the PyBullet environment under random
+    exploration (the collect stage's layout), a 400-node retina, and `convert`. Returns the
+    cortical artifact."""
+    from retinakit.convert import ConvertConfig, convert
+    from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+    from retinakit.sim import HandEyeConfig, HandEyeEnv
 
-from retinakit.artifacts import open_artifact, parent_record, partial_path_for, read_info  # noqa: E402
-from retinakit.errors import ConfigError  # noqa: E402
-from retinakit.vision import CorticalData, TrainVisionConfig, split_indices, train_vision  # noqa: E402
-from retinakit.vision.store import read_weights  # noqa: E402
+    width, height = TINY_CAMERA
+    n = episodes * steps
+    env = HandEyeEnv(HandEyeConfig(width=width, height=height))
+    rng = np.random.default_rng(seed)
+    images = np.empty((n, height, width, 3), np.uint8)
+    uv = np.empty((n, 2), np.float32)
+    ee = np.empty((n, 2), np.float32)
+    try:
+        for ep in range(episodes):
+            env.reset(seed=seed * 100_000 + ep)
+            for step in range(steps):
+                i = ep * steps + step
+                images[i], uv[i], ee[i] = env.render_camera(), env.oracle_uv(), env.ee_xy
+                env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+    finally:
+        env.close()
+    with ArtifactWriter(folder / "images.h5", "images", config={"tiny": n}, seed=seed) as w:
+        f = w.file
+        append_rows(create_rows(f, "images", (height, width, 3), "uint8"), images)
+        labels = f.create_group("labels")
+        append_rows(create_rows(labels, "target_uv", (2,), "float32"), uv)
+        append_rows(create_rows(labels, "ee_xy", (2,), "float32"), ee)
+        append_rows(create_rows(labels, "episode", (), "int32"), np.arange(n) // steps)
+        append_rows(create_rows(labels, "step", (), "int32"), np.arange(n) % steps)
+        f.attrs.update(width=width, height=height, rows_done=n, renderer="test")
+    points = generate_ssnn(SSNNConfig(nodes=400, iterations=300, seed=0))
+    Retina.build(points, image_size=TINY_CAMERA, seed=0).save(folder / "retina.h5")
+    cfg = ConvertConfig(
+        images=str(folder / "images.h5"), out=str(folder / "cortical.h5"),
+        retina=str(folder / "retina.h5"), scale=0.7, batch_size=64,
+    )
+    return convert(cfg, show_progress=False)
 
-torch.set_num_threads(1)
+
+@pytest.fixture(scope="module")
+def real_cortical(tmp_path_factory) -> Path:
+    return collect_and_convert(tmp_path_factory.mktemp("vision_real"))
 
 
 def tiny_config(data: Path, out: Path, **kw) -> TrainVisionConfig:
-    base = dict(data=str(data), out=str(out), arch="resnet128", epochs=2, batch_size=16,
-                num_threads=1, device="cpu")
+    base = dict(
+        data=str(data),
+        out=str(out),
+        arch="resnet128",
+        epochs=2,
+        batch_size=16,
+        num_threads=1,
+        device="cpu",
+    )
     base.update(kw)
     return TrainVisionConfig(**base)
 
@@ -68,10 +138,9 @@ def blobs(tmp_path_factory) -> Path:
     path = write_blob_cortical(folder / "cortical.h5", n=80, size=(16, 24))
     # give it the parents convert writes: the images artifact and the retina
     with h5py.File(path, "a") as f:
-        import json
-
-        f.attrs["parents"] = json.dumps([parent_record(folder / "images.h5"),
-                                         parent_record(folder / "retina.h5")])
+        f.attrs["parents"] = json.dumps(
+            [parent_record(folder / "images.h5"), parent_record(folder / "retina.h5")]
+        )
     return path
 
 
@@ -106,9 +175,11 @@ def test_batches_visit_each_row_once_and_cache_does_not_change_order(blobs, cach
     assert np.array_equal(np.sort(seen[:, 0]), np.sort(targets[idx, 0]))
     assert np.array_equal(np.concatenate([t for _, t in plain]), targets[idx])  # file order
     assert not np.array_equal(seen, targets[idx])  # shuffled
-    with CorticalData(blobs, cache_max_mb=0 if cache_mb else 64, block_rows=8, blocks_per_buffer=2) as data:
+    with CorticalData(
+        blobs, cache_max_mb=0 if cache_mb else 64, block_rows=8, blocks_per_buffer=2
+    ) as data:
         other = list(data.batches(idx, 5, np.random.default_rng(1)))
-    for (ia, ta), (ib, tb) in zip(got, other):
+    for (ia, ta), (ib, tb) in zip(got, other, strict=True):
         assert np.array_equal(ia, ib) and np.array_equal(ta, tb)
 
 
@@ -152,8 +223,9 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train_vision(tiny_config(blobs, cut, epochs=3), show_progress=False,
-                     epoch_callback=stop_after_first)
+        train_vision(
+            tiny_config(blobs, cut, epochs=3), show_progress=False, epoch_callback=stop_after_first
+        )
     partial = partial_path_for(cut)
     assert partial.exists() and not cut.exists()
     with h5py.File(partial) as f:
@@ -175,12 +247,41 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
     assert again.best_val_loss == result.best_val_loss
 
 
+def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
+    with open_artifact(real_cortical, "cortical") as f:
+        assert f.attrs["transform"] == "retina" and f["cortical"].shape[1:] == (28, 49, 3)
+        targets = f["labels/target_uv"][:]
+        cortical = f["cortical"][:8]
+    cfg = tiny_config(real_cortical, tmp_path / "real.h5", epochs=10)
+    result = train_vision(cfg, show_progress=False)
+    val = result.history["val_loss"]
+    # batch-norm statistics of so few steps make single epochs noisy; the best one must be clear
+    assert min(val) < 0.75 * val[0]
+    with open_artifact(result.path) as f:
+        test_index = f["split/test_index"][:]
+        assert f.attrs["cortical_scale"] == pytest.approx(0.7)
+    baseline = np.mean((targets[test_index] - targets.mean(0)) ** 2)  # always answer the mean
+    assert result.best_val_loss < 0.75 * baseline
+    assert [p["kind"] for p in read_info(result.path).parents] == ["cortical", "images", "retina"]
+
+    # camera images through the recorded retina give the cortical images convert wrote
+    from retinakit.vision import VisionLocator, load
+
+    model = load(result.path)
+    assert model.retina_path == str((real_cortical.parent / "retina.h5").resolve())
+    with open_artifact(real_cortical.parent / "images.h5", "images") as f:
+        camera = f["images"][:8]
+    assert np.array_equal(model.to_cortical(camera), cortical)
+    assert np.array_equal(model.predict_images(camera), model.predict_cortical(cortical))
+    assert model.features_images(camera).shape == (8, 128)
+    uv = VisionLocator(result.path).locate(camera[0], None)
+    assert np.array_equal(uv, model.predict_cortical(cortical[:1])[0])
+
+
 def test_bad_options_are_refused(blobs, tmp_path):
     with pytest.raises(ConfigError, match="arch must be one of"):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", arch="vgg"), show_progress=False)
     with pytest.raises(ConfigError, match="batch_size must be >= 2"):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", batch_size=1), show_progress=False)
-    from retinakit.errors import ArtifactError
-
     with pytest.raises(ArtifactError, match="expected a retinakit 'cortical' artifact"):
         train_vision(tiny_config(tmp_path / "missing.h5", tmp_path / "x.h5"), show_progress=False)

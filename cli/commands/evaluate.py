@@ -25,19 +25,34 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
     if options.get("data") is None:
         raise ConfigError("--data: a cortical artifact is required to evaluate a vision model")
     cfg = EvaluateVisionConfig(
-        model=str(model), data=str(options["data"]),
+        model=str(model),
+        data=str(options["data"]),
         out=None if options.get("out") is None else str(options["out"]),
         figures=None if options.get("figures") is None else str(options["figures"]),
-        batch_size=options["batch_size"], limit=options["limit"], device=options["device"],
+        batch_size=options["batch_size"],
+        limit=options["limit"],
+        device=options["device"],
     )
     result = evaluate_vision(cfg)
     m = result.metrics
-    table = Table(title=f"{model} on {cfg.data} ({m['subset']}, {m['n']} images)", show_header=False,
-                  title_justify="left")
+    table = Table(
+        title=f"{model} on {cfg.data} ({m['subset']}, {m['n']} images)",
+        show_header=False,
+        title_justify="left",
+    )
     table.add_column(style="bold")
     table.add_column(justify="right")
-    for key in ("mse", "mae_u", "mae_v", "mae", "mean_error_uv", "mae_px_u", "mae_px_v",
-                "mean_error_px", "median_error_px"):
+    for key in (
+        "mse",
+        "mae_u",
+        "mae_v",
+        "mae",
+        "mean_error_uv",
+        "mae_px_u",
+        "mae_px_v",
+        "mean_error_px",
+        "median_error_px",
+    ):
         table.add_row(key, f"{m[key]:.2f}" if "px" in key else f"{m[key]:.5f}")
     out_console.print(table)
     ecc = Table(title="error by eccentricity |(u, v)| of the target", title_justify="left")
@@ -46,8 +61,12 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
     t = result.eccentricity
     for i, count in enumerate(t["count"]):
         uv, px = t["mean_error_uv"][i], t["mean_error_px"][i]
-        ecc.add_row(f"{t['edges'][i]:.2f}-{t['edges'][i + 1]:.2f}", str(count),
-                    "-" if math.isnan(uv) else f"{uv:.4f}", "-" if math.isnan(px) else f"{px:.2f}")
+        ecc.add_row(
+            f"{t['edges'][i]:.2f}-{t['edges'][i + 1]:.2f}",
+            str(count),
+            "-" if math.isnan(uv) else f"{uv:.4f}",
+            "-" if math.isnan(px) else f"{px:.2f}",
+        )
     out_console.print(ecc)
     if result.out:
         out_console.print(f"wrote {result.out}")
@@ -55,35 +74,101 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         out_console.print(f"wrote {fig}")
 
 
+def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
+    from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent, write_agent_evaluation
+
+    if options.get("data") is not None:
+        raise ConfigError(
+            "--data: only used for vision models (an agent is evaluated in the environment)"
+        )
+    cfg = EvaluateAgentConfig(
+        agent=str(agent), locator=options["locator"],
+        vision=None if options.get("vision") is None else str(options["vision"]),
+        episodes=options["episodes"], steps=options["steps"], object=options["object"],
+        second_object=options["second_object"], seed=options["seed"],
+        agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
+        video=None if options.get("video") is None else str(options["video"]),
+    )
+    result = evaluate_agent(cfg)
+    m = result.metrics
+    what = m["locator"] or "features"
+    table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
+                  f"episodes x {m['steps']} steps", show_header=False, title_justify="left")
+    table.add_column(style="bold")
+    table.add_column(justify="right")
+    table.add_row("episode reward (Table V)", f"{m['mean_reward']:.3f} ± {m['std_reward']:.3f}")
+    table.add_row("success rate (centred at the end)", f"{m['success_rate']:.1%}")
+    table.add_row("moves needed (successful episodes)", f"{m['mean_moves_needed']:.2f}")
+    table.add_row("final error (px, mean / median)",
+                  f"{m['final_error_px_mean']:.1f} / {m['final_error_px_median']:.1f}")
+    out_console.print(table)
+    if options.get("out") is not None:
+        out_console.print(f"wrote {write_agent_evaluation(cfg, result, options['out'])}")
+    if result.video is not None:
+        out_console.print(f"wrote {result.video}")
+
+
 #: Artifact kind -> evaluator(artifact path, options of the command).
 EVALUATORS: dict[str, Callable[[Path, dict[str, Any]], None]] = {
     "vision_model": _evaluate_vision_model,
+    "agent": _evaluate_agent,
 }
 
 
 @handle_errors
 def evaluate(
-    artifact: Path = typer.Argument(..., help="A trained artifact: vision_model (agents: next)."),
-    data: Path = typer.Option(None, "--data", help="vision_model: the cortical artifact to test on."),
+    artifact: Path = typer.Argument(..., help="A trained artifact: vision_model or agent."),
+    data: Path = typer.Option(
+        None, "--data", help="vision_model: the cortical artifact to test on."
+    ),
     out: Path = typer.Option(None, "--out", "-o", help="Write an evaluation artifact here."),
     figures: Path = typer.Option(None, "--figures", help="Write PNG figures into this folder."),
     batch_size: int = typer.Option(128, help="Images per forward pass."),
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
+    locator: str = typer.Option(None, "--locator", help="agent: oracle, threshold or vision "
+                                "(default: as trained)."),
+    vision: Path = typer.Option(None, "--vision",
+                                help="agent: the vision_model for --locator vision."),
+    episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
+    steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
+    object_: str = typer.Option("cube", "--object", help="agent: cube, duck, teddy or random."),
+    second_object: str = typer.Option(None, "--second-object", help="agent: a second object too."),
+    seed: int = typer.Option(2_000_000, "--seed", help="agent: episode i uses seed + i."),
+    agent_seed: int = typer.Option(None, "--agent-seed",
+                                   help="agent: which trained seed (default: the first)."),
+    width: int = typer.Option(None, "--width", help="agent: camera width (default: as trained)."),
+    height: int = typer.Option(None, "--height", help="agent: camera height (as trained)."),
+    video: Path = typer.Option(None, "--video",
+                               help="agent: a video (.mp4) or image strip (.png) of episode 1."),
 ) -> None:
     """Evaluate a trained artifact; what is measured depends on its kind.
 
     vision_model: test-split MSE, mean absolute (u, v) error, error in camera pixels, error by
     eccentricity, loss-curve and error-scatter figures (the split recorded in the model is used
     when --data is its training dataset; the whole file otherwise).
+
+    agent: the paper's Table V protocol, mean ± std episode reward over --episodes noiseless
+    episodes of --steps steps, plus the success rate (centred within 0.05 at the end), the moves
+    needed and the final pixel error; --locator vision runs a dynamics agent on a ResNet's (u, v).
     """
     kind = read_info(artifact).kind
     if kind not in EVALUATORS:
         raise ConfigError(
-            f"{artifact}: cannot evaluate a '{kind}' artifact (expected one of: {', '.join(sorted(EVALUATORS))})"
+            f"{artifact}: cannot evaluate a '{kind}' artifact "
+            f"(expected one of: {', '.join(sorted(EVALUATORS))})"
         )
-    EVALUATORS[kind](artifact, {"data": data, "out": out, "figures": figures,
-                                "batch_size": batch_size, "limit": limit, "device": device})
+    EVALUATORS[kind](
+        artifact,
+        {
+            "data": data,
+            "out": out,
+            "figures": figures,
+            "batch_size": batch_size,
+            "limit": limit,
+            "device": device,
+        },
+    )
 
 
 def register(app: typer.Typer) -> None:

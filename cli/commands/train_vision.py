@@ -16,8 +16,12 @@ from retinakit.vision.train import TrainVisionConfig, train_vision
 @handle_errors
 def train_vision_command(
     data: Path = typer.Argument(..., help="The cortical artifact (from `retinakit convert`)."),
-    arch: str = typer.Option("resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II)."),
-    out: Path = typer.Option(Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."),
+    arch: str = typer.Option(
+        "resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II)."
+    ),
+    out: Path = typer.Option(
+        Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."
+    ),
     epochs: int = typer.Option(50, help="Passes over the training split."),
     limit: int = typer.Option(0, help="Use only the first N images (0: all), for quick runs."),
     batch_size: int = typer.Option(32, help="Images per SGD step (the paper: 32)."),
@@ -26,8 +30,11 @@ def train_vision_command(
     split_by: str = typer.Option("episode", help="Hold out whole 'episode's or single 'row's."),
     seed: int = typer.Option(0, help="Seed of the split, initial weights and batch order."),
     cache_max_mb: float = typer.Option(
-        1024, help="Keep the images in memory when they take at most this many MiB; else stream."),
-    resume: bool = typer.Option(False, "--resume", help="Continue an interrupted run (OUT.partial)."),
+        1024, help="Keep the images in memory when they take at most this many MiB; else stream."
+    ),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue an interrupted run (OUT.partial)."
+    ),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
 ) -> None:
@@ -38,9 +45,19 @@ def train_vision_command(
     --resume continues. The artifact keeps the best (lowest validation loss) weights.
     """
     cfg = TrainVisionConfig(
-        data=str(data), out=str(out), arch=arch, epochs=epochs, limit=limit, batch_size=batch_size,
-        lr=lr, val_fraction=val_fraction, split_by=split_by, seed=seed, cache_max_mb=cache_max_mb,
-        device=device, num_threads=num_threads,
+        data=str(data),
+        out=str(out),
+        arch=arch,
+        epochs=epochs,
+        limit=limit,
+        batch_size=batch_size,
+        lr=lr,
+        val_fraction=val_fraction,
+        split_by=split_by,
+        seed=seed,
+        cache_max_mb=cache_max_mb,
+        device=device,
+        num_threads=num_threads,
     )
     result = train_vision(cfg, resume=resume)
     out_console.print(
@@ -51,25 +68,45 @@ def train_vision_command(
 
 @handle_errors
 def bench_vision_command(
-    height: int = typer.Option(DEFAULT_CORTICAL_SHAPE[0], help="Cortical image height (50k retina x 0.7)."),
-    width: int = typer.Option(DEFAULT_CORTICAL_SHAPE[1], help="Cortical image width (50k retina x 0.7)."),
+    height: int = typer.Option(
+        DEFAULT_CORTICAL_SHAPE[0], help="Cortical image height (50k retina x 0.7)."
+    ),
+    width: int = typer.Option(
+        DEFAULT_CORTICAL_SHAPE[1], help="Cortical image width (50k retina x 0.7)."
+    ),
     batch_size: int = typer.Option(32, help="Images per step."),
     steps: int = typer.Option(3, min=1, help="Timed steps per figure."),
     warmup: int = typer.Option(1, min=0, help="Untimed steps first."),
-    arch: list[str] = typer.Option(["resnet64", "resnet128"], "--arch", help="Architectures (repeatable)."),
-    device: list[str] = typer.Option(None, "--device", help="cpu and/or cuda (default: cpu, and cuda when present)."),
+    arch: list[str] = typer.Option(
+        ["resnet64", "resnet128"], "--arch", help="Architectures (repeatable)."
+    ),
+    device: list[str] = typer.Option(
+        None, "--device", help="cpu and/or cuda (default: cpu, and cuda when present)."
+    ),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
 ) -> None:
     """Training and inference images/s of ResNet64 and ResNet128 at a cortical size."""
     require(height >= 8 and width >= 8, f"height and width must be >= 8, found {height}x{width}")
-    results = bench_vision(tuple(arch), (height, width), batch_size, steps, warmup,
-                           tuple(device) if device else None, num_threads)
+    results = bench_vision(
+        tuple(arch),
+        (height, width),
+        batch_size,
+        steps,
+        warmup,
+        tuple(device) if device else None,
+        num_threads,
+    )
     table = Table(title=f"vision: {height}x{width} cortical images, batch {batch_size}")
     for col in ("architecture", "params", "device", "train img/s", "inference img/s"):
         table.add_column(col, justify="right")
     for r in results:
-        table.add_row(r.architecture, f"{r.n_parameters:,}", r.device, f"{r.train_images_per_s:.1f}",
-                      f"{r.infer_images_per_s:.1f}")
+        table.add_row(
+            r.architecture,
+            f"{r.n_parameters:,}",
+            r.device,
+            f"{r.train_images_per_s:.1f}",
+            f"{r.infer_images_per_s:.1f}",
+        )
     out_console.print(table)
 
 

@@ -29,9 +29,9 @@ from typing import Any
 import h5py
 import numpy as np
 
+from retinakit.agent.normalise import NormaliserStats
 from retinakit.artifacts import info_of, open_artifact, require_dataset
 from retinakit.errors import ArtifactError
-from retinakit.agent.normalise import NormaliserStats
 
 
 @dataclass
@@ -47,9 +47,13 @@ class AgentModel:
     attrs: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
 
-    def predict(self, observation: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    def predict(
+        self, observation: np.ndarray, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
         """The action for a raw state (or a batch of them), SB3-style ``(action, None)``."""
-        action, _ = self.model.predict(self.normaliser.normalise(observation), deterministic=deterministic)
+        action, _ = self.model.predict(
+            self.normaliser.normalise(observation), deterministic=deterministic
+        )
         return action, None
 
     def act(self, observation: np.ndarray) -> np.ndarray:
@@ -75,8 +79,9 @@ def model_from_bytes(data: np.ndarray, device: str = "cpu") -> Any:
     return PaperDDPG.load(io.BytesIO(np.asarray(data, dtype=np.uint8).tobytes()), device=device)
 
 
-def write_seed_group(group: h5py.Group, model_bytes: np.ndarray, stats: NormaliserStats,
-                     attrs: dict[str, Any]) -> None:
+def write_seed_group(
+    group: h5py.Group, model_bytes: np.ndarray, stats: NormaliserStats, attrs: dict[str, Any]
+) -> None:
     """Store one seed's model and statistics under ``group``."""
     group.create_dataset("model", data=model_bytes, dtype=np.uint8)
     norm = group.create_group("normaliser")
@@ -92,8 +97,11 @@ def write_seed_group(group: h5py.Group, model_bytes: np.ndarray, stats: Normalis
 def read_stats(group: h5py.Group) -> NormaliserStats:
     norm = group["normaliser"]
     return NormaliserStats(
-        mean=norm["mean"][()], var=norm["var"][()], count=float(norm.attrs["count"]),
-        mask=norm["mask"][()].astype(bool), clip=float(norm.attrs["clip"]),
+        mean=norm["mean"][()],
+        var=norm["var"][()],
+        count=float(norm.attrs["count"]),
+        mask=norm["mask"][()].astype(bool),
+        clip=float(norm.attrs["clip"]),
         epsilon=float(norm.attrs["epsilon"]),
     )
 
@@ -109,7 +117,9 @@ def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") 
     with open_artifact(path, "agent") as fh:
         info = info_of(fh)
         seeds = agent_seeds(fh)
-        chosen = int(fh.attrs.get("primary_seed", seeds[0] if seeds else 0)) if seed is None else seed
+        chosen = (
+            int(fh.attrs.get("primary_seed", seeds[0] if seeds else 0)) if seed is None else seed
+        )
         name = f"agents/seed_{chosen}"
         if name not in fh:
             raise ArtifactError(
@@ -118,17 +128,42 @@ def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") 
         group = fh[name]
         model_bytes = require_dataset(fh, f"{name}/model")[()]
         stats = read_stats(group)
-        attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in fh.attrs.items()
-                 if k in ("state", "locator", "obs_dim", "action_dim", "feature_dim",
-                          "image_width", "image_height", "episode_steps", "primary_seed")}
-        attrs.update({f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()})
+        attrs = {
+            k: (v.item() if hasattr(v, "item") else v)
+            for k, v in fh.attrs.items()
+            if k
+            in (
+                "state",
+                "locator",
+                "obs_dim",
+                "action_dim",
+                "feature_dim",
+                "image_width",
+                "image_height",
+                "episode_steps",
+                "primary_seed",
+            )
+        }
+        attrs.update(
+            {f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
+        )
     model = model_from_bytes(model_bytes, device=device)
-    return AgentModel(model=model, normaliser=stats, state=str(attrs.get("state", "dynamics")),
-                      locator=str(attrs.get("locator", "oracle")), seed=chosen,
-                      config=info.config, attrs=attrs, path=path)
+    return AgentModel(
+        model=model,
+        normaliser=stats,
+        state=str(attrs.get("state", "dynamics")),
+        locator=str(attrs.get("locator", "oracle")),
+        seed=chosen,
+        config=info.config,
+        attrs=attrs,
+        path=path,
+    )
 
 
 def read_curve(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """The learning curve(s) of an agent artifact: steps, rewards (seeds x evals), mean, std."""
     with open_artifact(path, "agent") as fh:
-        return {name: require_dataset(fh, f"curve/{name}")[()] for name in ("steps", "rewards", "mean", "std")}
+        return {
+            name: require_dataset(fh, f"curve/{name}")[()]
+            for name in ("steps", "rewards", "mean", "std")
+        }

@@ -36,8 +36,12 @@ class EpisodeRecord:
         return 0
 
 
-def run_episode(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int | None,
-                frame: Callable[[gym.Env], np.ndarray | None] | None = None) -> EpisodeRecord:
+def run_episode(
+    env: gym.Env,
+    act: Callable[[np.ndarray], np.ndarray],
+    seed: int | None,
+    frame: Callable[[gym.Env], np.ndarray | None] | None = None,
+) -> EpisodeRecord:
     """Run one episode with ``act(state) -> action`` until the environment ends it."""
     obs, info = env.reset(seed=seed)
     frames = []
@@ -62,7 +66,8 @@ def run_episode(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], seed: int
     return EpisodeRecord(float(np.sum(rewards)), rewards, uvs, centred, actions, frames)
 
 
-def mean_episode_reward(env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int,
-                        seed: int) -> float:
+def mean_episode_reward(
+    env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int
+) -> float:
     """Mean reward of ``episodes`` episodes with seeds ``seed, seed + 1, ...`` (the curve)."""
     return float(np.mean([run_episode(env, act, seed + i).reward for i in range(episodes)]))

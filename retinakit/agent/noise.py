@@ -12,8 +12,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.noise import ActionNoise, VectorizedActionNoise
 
 
-def linear_noise_scale(step: int, total_steps: int, initial: float = 1.0, final: float = 0.02,
-                       fraction: float = 0.75) -> float:
+def linear_noise_scale(
+    step: int, total_steps: int, initial: float = 1.0, final: float = 0.02, fraction: float = 0.75
+) -> float:
     """The noise multiplier at ``step``: linear from ``initial`` to ``final`` over the first
     ``fraction`` of ``total_steps``, then held at ``final``."""
     horizon = max(1.0, fraction * total_steps)
@@ -28,8 +29,9 @@ class ScaledNormalNoise(ActionNoise):
     model's seed), so the deep copies made for several environments draw different values.
     """
 
-    def __init__(self, mean: np.ndarray, sigma: np.ndarray, scale: float = 1.0,
-                 dtype: type = np.float32) -> None:
+    def __init__(
+        self, mean: np.ndarray, sigma: np.ndarray, scale: float = 1.0, dtype: type = np.float32
+    ) -> None:
         super().__init__()
         self.mean = np.asarray(mean, dtype=np.float64)
         self.sigma = np.asarray(sigma, dtype=np.float64)
@@ -67,8 +69,9 @@ class NoiseDecayCallback(BaseCallback):
     only on ``model.num_timesteps``.
     """
 
-    def __init__(self, total_steps: int, initial: float = 1.0, final: float = 0.02,
-                 fraction: float = 0.75) -> None:
+    def __init__(
+        self, total_steps: int, initial: float = 1.0, final: float = 0.02, fraction: float = 0.75
+    ) -> None:
         super().__init__()
         self.total_steps = int(total_steps)
         self.initial = initial
@@ -77,8 +80,9 @@ class NoiseDecayCallback(BaseCallback):
         self.scale = initial
 
     def _update(self) -> None:
-        self.scale = linear_noise_scale(self.num_timesteps, self.total_steps, self.initial,
-                                        self.final, self.fraction)
+        self.scale = linear_noise_scale(
+            self.num_timesteps, self.total_steps, self.initial, self.final, self.fraction
+        )
         set_noise_scale(self.model.action_noise, self.scale)
 
     def _on_training_start(self) -> None:

@@ -23,10 +23,23 @@ class MaskedVecNormalize(VecNormalize):
     Rewards are left alone (the episode reward is the paper's metric). ``mask=None`` means all.
     """
 
-    def __init__(self, venv: VecEnv, mask: np.ndarray | None = None, *, training: bool = True,
-                 clip_obs: float = 5.0, epsilon: float = 1e-8) -> None:
-        super().__init__(venv, training=training, norm_obs=True, norm_reward=False,
-                         clip_obs=clip_obs, epsilon=epsilon)
+    def __init__(
+        self,
+        venv: VecEnv,
+        mask: np.ndarray | None = None,
+        *,
+        training: bool = True,
+        clip_obs: float = 5.0,
+        epsilon: float = 1e-8,
+    ) -> None:
+        super().__init__(
+            venv,
+            training=training,
+            norm_obs=True,
+            norm_reward=False,
+            clip_obs=clip_obs,
+            epsilon=epsilon,
+        )
         dim = int(np.prod(self.observation_space.shape))
         self.mask = np.ones(dim, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
         if self.mask.shape != (dim,):
@@ -61,7 +74,9 @@ class NormaliserStats:
 
     def normalise(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float32)
-        scaled = np.clip((obs - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip)
+        scaled = np.clip(
+            (obs - self.mean) / np.sqrt(self.var + self.epsilon), -self.clip, self.clip
+        )
         return np.where(self.mask, scaled, obs).astype(np.float32)
 
     def unnormalise(self, obs: np.ndarray) -> np.ndarray:

@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import DDPG
 from stable_baselines3.common.noise import ActionNoise
@@ -185,9 +186,18 @@ class PaperPolicy(TD3Policy):
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
         return LayerNormActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
 
-    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> LateActionCritic:
+    def make_critic(
+        self, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> LateActionCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
         return LateActionCritic(**critic_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def set_training_mode(self, mode: bool) -> None:
+        # SB3 flips the mode twice per environment step (predict, then train); walking every
+        # module each time costs ~1 ms here, so only walk when the mode really changes.
+        if self.training == mode and self.actor.training == mode and self.critic.training == mode:
+            return
+        super().set_training_mode(mode)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -215,16 +225,75 @@ class PaperDDPG(DDPG):
         self.warmup = warmup
         super().__init__(*args, **kwargs)
 
-    def _update_learning_rate(self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer) -> None:
+    def _update_learning_rate(
+        self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
+    ) -> None:
         actor_lr = self.lr_schedule(self._current_progress_remaining)
         self.logger.record("train/learning_rate", actor_lr)
         update_learning_rate(self.actor.optimizer, actor_lr)
         update_learning_rate(self.critic.optimizer, self.policy.critic_learning_rate)
 
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
+
+        Same maths as SB3's TD3.train with DDPG's settings (one critic, no target smoothing,
+        actor updated every step), written out so it reads like the paper, and leaner: the
+        critic's weights are frozen while the actor's loss is back-propagated through it, and
+        the soft target updates are one fused ``lerp`` per network.
+        """
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        critic_params = list(self.critic.parameters())
+        critic_losses, actor_losses = [], []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            batch = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
+            discount = batch.discounts if batch.discounts is not None else self.gamma
+
+            # Critic: regress Q(s, a) on y = r + gamma * (1 - done) * Q'(s', mu'(s')).
+            with th.no_grad():
+                next_action = self.actor_target(batch.next_observations)
+                next_q = self.critic_target.q1_forward(batch.next_observations, next_action)
+                target_q = batch.rewards + (1.0 - batch.dones) * discount * next_q
+            current_q = self.critic(batch.observations, batch.actions)
+            critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
+            self.critic.optimizer.zero_grad(set_to_none=True)
+            critic_loss.backward()  # type: ignore[union-attr]
+            self.critic.optimizer.step()
+            critic_losses.append(float(critic_loss.detach()))  # type: ignore[union-attr]
+
+            # Actor: ascend Q(s, mu(s)); the critic only passes the gradient on.
+            for param in critic_params:
+                param.requires_grad_(False)
+            actor_loss = -self.critic.q1_forward(
+                batch.observations, self.actor(batch.observations)
+            ).mean()
+            self.actor.optimizer.zero_grad(set_to_none=True)
+            actor_loss.backward()
+            self.actor.optimizer.step()
+            for param in critic_params:
+                param.requires_grad_(True)
+            actor_losses.append(float(actor_loss.detach()))
+
+            # Soft target updates: theta' <- (1 - tau) theta' + tau theta.
+            with th.no_grad():
+                for net, target in (
+                    (self.critic, self.critic_target),
+                    (self.actor, self.actor_target),
+                ):
+                    th._foreach_lerp_(list(target.parameters()), list(net.parameters()), self.tau)
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
+        self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        if self.warmup == "noise" and action_noise is not None and self.num_timesteps < learning_starts:
+        if (
+            self.warmup == "noise"
+            and action_noise is not None
+            and self.num_timesteps < learning_starts
+        ):
             noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
             buffer_action = np.clip(noise, -1.0, 1.0)
             return self.policy.unscale_action(buffer_action), buffer_action

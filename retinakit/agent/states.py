@@ -82,9 +82,17 @@ def check_vision_matches(vision_model: Any, width: int, height: int, source: str
         )
 
 
-def env_config(state: str, locator: str, *, width: int | None, height: int | None,
-               episode_steps: int, obj: str = "cube", second_object: str | None = None,
-               extra: dict[str, Any] | None = None):
+def env_config(
+    state: str,
+    locator: str,
+    *,
+    width: int | None,
+    height: int | None,
+    episode_steps: int,
+    obj: str = "cube",
+    second_object: str | None = None,
+    extra: dict[str, Any] | None = None,
+):
     """The HandEyeConfig of a state: image observations for features, dynamics otherwise."""
     from retinakit.sim import HandEyeConfig
 
@@ -103,10 +111,18 @@ def env_config(state: str, locator: str, *, width: int | None, height: int | Non
     return HandEyeConfig(**kwargs)
 
 
-def make_state_env(state: str, locator: str = "oracle", vision_model: Any = None, *,
-                   width: int | None = None, height: int | None = None, episode_steps: int = 5,
-                   obj: str = "cube", second_object: str | None = None,
-                   extra: dict[str, Any] | None = None) -> gym.Env:
+def make_state_env(
+    state: str,
+    locator: str = "oracle",
+    vision_model: Any = None,
+    *,
+    width: int | None = None,
+    height: int | None = None,
+    episode_steps: int = 5,
+    obj: str = "cube",
+    second_object: str | None = None,
+    extra: dict[str, Any] | None = None,
+) -> gym.Env:
     """One environment that yields the agent's state vector.
 
     ``locator="vision"`` (dynamics state) uses ``VisionLocator(vision_model)`` for (u, v);
@@ -115,13 +131,25 @@ def make_state_env(state: str, locator: str = "oracle", vision_model: Any = None
     from retinakit.sim import make_env
 
     require(state in STATES, f"state: expected one of {', '.join(STATES)}, found {state!r}")
-    require(locator in LOCATORS, f"locator: expected one of {', '.join(LOCATORS)}, found {locator!r}")
-    cfg = env_config(state, locator, width=width, height=height, episode_steps=episode_steps,
-                     obj=obj, second_object=second_object, extra=extra)
+    require(
+        locator in LOCATORS, f"locator: expected one of {', '.join(LOCATORS)}, found {locator!r}"
+    )
+    cfg = env_config(
+        state,
+        locator,
+        width=width,
+        height=height,
+        episode_steps=episode_steps,
+        obj=obj,
+        second_object=second_object,
+        extra=extra,
+    )
     if state == "features" or locator == "vision":
-        require(vision_model is not None,
-                f"{'--state features' if state == 'features' else '--locator vision'} needs a "
-                "vision model (--vision vision.h5)")
+        require(
+            vision_model is not None,
+            f"{'--state features' if state == 'features' else '--locator vision'} needs a "
+            "vision model (--vision vision.h5)",
+        )
         check_vision_matches(vision_model, cfg.width, cfg.height, "--vision")
     if state == "features":
         return FeatureState(make_env(cfg), vision_model)

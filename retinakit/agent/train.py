@@ -114,38 +114,63 @@ class TrainAgentConfig:
 
     def validate(self) -> None:
         """One-line ConfigError for an invalid or inconsistent option."""
-        require(self.state in STATES,
-                f"--state: expected one of {', '.join(STATES)}, found {self.state!r}")
+        require(
+            self.state in STATES,
+            f"--state: expected one of {', '.join(STATES)}, found {self.state!r}",
+        )
         if self.state == "dynamics":
-            require(self.locator in TRAIN_LOCATORS,
-                    f"--locator: expected one of {', '.join(TRAIN_LOCATORS)} for training, found "
-                    f"{self.locator!r} (agents are trained on dynamics and evaluated with vision)")
-            require(self.vision is None,
-                    "--vision: only used with --state features (evaluate a dynamics agent with "
-                    "the vision system by `retinakit evaluate AGENT --locator vision --vision V`)")
+            require(
+                self.locator in TRAIN_LOCATORS,
+                f"--locator: expected one of {', '.join(TRAIN_LOCATORS)} for training, found "
+                f"{self.locator!r} (agents are trained on dynamics and evaluated with vision)",
+            )
+            require(
+                self.vision is None,
+                "--vision: only used with --state features (evaluate a dynamics agent with "
+                "the vision system by `retinakit evaluate AGENT --locator vision --vision V`)",
+            )
         else:
-            require(self.vision is not None,
-                    "--state features needs a vision model: pass --vision vision.h5")
-        require(len(self.seeds) >= 1 and len(set(self.seeds)) == len(self.seeds),
-                f"--seeds: expected distinct seeds, found {list(self.seeds)}")
+            require(
+                self.vision is not None,
+                "--state features needs a vision model: pass --vision vision.h5",
+            )
+        require(
+            len(self.seeds) >= 1 and len(set(self.seeds)) == len(self.seeds),
+            f"--seeds: expected distinct seeds, found {list(self.seeds)}",
+        )
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
         require(self.eval_every >= 1, f"--eval-every: expected >= 1, found {self.eval_every}")
-        require(self.eval_episodes >= 1, f"--eval-episodes: expected >= 1, found {self.eval_episodes}")
-        require(self.episode_steps >= 1, f"episode_steps: expected >= 1, found {self.episode_steps}")
-        require(0 <= self.learning_starts, f"learning_starts: expected >= 0, found {self.learning_starts}")
-        require(self.batch_size >= 1 and self.buffer_size >= self.batch_size,
-                f"batch_size/buffer_size: expected 1 <= batch <= buffer, found "
-                f"{self.batch_size}/{self.buffer_size}")
+        require(
+            self.eval_episodes >= 1, f"--eval-episodes: expected >= 1, found {self.eval_episodes}"
+        )
+        require(
+            self.episode_steps >= 1, f"episode_steps: expected >= 1, found {self.episode_steps}"
+        )
+        require(
+            0 <= self.learning_starts,
+            f"learning_starts: expected >= 0, found {self.learning_starts}",
+        )
+        require(
+            self.batch_size >= 1 and self.buffer_size >= self.batch_size,
+            f"batch_size/buffer_size: expected 1 <= batch <= buffer, found "
+            f"{self.batch_size}/{self.buffer_size}",
+        )
         require(0 < self.tau <= 1, f"tau: expected (0, 1], found {self.tau}")
         require(0 <= self.gamma <= 1, f"gamma: expected [0, 1], found {self.gamma}")
         require(self.noise_sigma >= 0, f"noise_sigma: expected >= 0, found {self.noise_sigma}")
-        require(0 < self.noise_decay_fraction <= 1,
-                f"noise_decay_fraction: expected (0, 1], found {self.noise_decay_fraction}")
-        require(self.warmup in ("noise", "uniform"),
-                f"warmup: expected 'noise' or 'uniform', found {self.warmup!r}")
+        require(
+            0 < self.noise_decay_fraction <= 1,
+            f"noise_decay_fraction: expected (0, 1], found {self.noise_decay_fraction}",
+        )
+        require(
+            self.warmup in ("noise", "uniform"),
+            f"warmup: expected 'noise' or 'uniform', found {self.warmup!r}",
+        )
         require(len(self.hidden) >= 2, f"hidden: expected >= 2 layers, found {list(self.hidden)}")
         require(self.n_envs >= 1, f"n_envs: expected >= 1, found {self.n_envs}")
-        require(self.torch_threads >= 1, f"torch_threads: expected >= 1, found {self.torch_threads}")
+        require(
+            self.torch_threads >= 1, f"torch_threads: expected >= 1, found {self.torch_threads}"
+        )
 
 
 @dataclass
@@ -194,8 +219,12 @@ def curve_plot_path(out: str | Path) -> Path:
 
 
 def _env_kwargs(config: TrainAgentConfig) -> dict[str, Any]:
-    return dict(width=config.width, height=config.height, episode_steps=config.episode_steps,
-                obj=config.object)
+    return dict(
+        width=config.width,
+        height=config.height,
+        episode_steps=config.episode_steps,
+        obj=config.object,
+    )
 
 
 def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNormalize:
@@ -214,17 +243,29 @@ def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
     from retinakit.agent.policies import PaperDDPG, PaperPolicy
 
     action_dim = int(np.prod(venv.action_space.shape))
-    noise = ScaledNormalNoise(np.zeros(action_dim), config.noise_sigma * np.ones(action_dim),
-                              scale=config.noise_initial)
+    noise = ScaledNormalNoise(
+        np.zeros(action_dim), config.noise_sigma * np.ones(action_dim), scale=config.noise_initial
+    )
     return PaperDDPG(
-        PaperPolicy, venv,
-        learning_rate=config.actor_lr, buffer_size=config.buffer_size,
-        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=config.tau,
-        gamma=config.gamma, train_freq=config.train_freq, gradient_steps=config.gradient_steps,
-        action_noise=noise, warmup=config.warmup, seed=seed, device=config.device,
+        PaperPolicy,
+        venv,
+        learning_rate=config.actor_lr,
+        buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts,
+        batch_size=config.batch_size,
+        tau=config.tau,
+        gamma=config.gamma,
+        train_freq=config.train_freq,
+        gradient_steps=config.gradient_steps,
+        action_noise=noise,
+        warmup=config.warmup,
+        seed=seed,
+        device=config.device,
         policy_kwargs=dict(
-            net_arch=list(config.hidden), layer_norm=config.layer_norm,
-            critic_learning_rate=config.critic_lr, critic_weight_decay=config.critic_weight_decay,
+            net_arch=list(config.hidden),
+            layer_norm=config.layer_norm,
+            critic_learning_rate=config.critic_lr,
+            critic_weight_decay=config.critic_weight_decay,
             optimizer_kwargs=dict(foreach=True),
         ),
     )
@@ -267,8 +308,14 @@ def _find_checkpoint(folder: Path) -> Path | None:
 # --------------------------------------------------------------------------------------------
 
 
-def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_root: Path,
-                resume: bool, show_progress: bool) -> SeedRun:
+def _train_seed(
+    config: TrainAgentConfig,
+    seed: int,
+    vision_model: Any,
+    ckpt_root: Path,
+    resume: bool,
+    show_progress: bool,
+) -> SeedRun:
     import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -282,10 +329,15 @@ def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_roo
     if found is not None:
         state = json.loads((found / "state.json").read_text())
         if state.get("finished"):
-            return SeedRun(seed, np.load(found / "model_bytes.npy"),
-                           NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))),
-                           state["curve_steps"], state["curve_rewards"], state["wall_s"],
-                           state["updates"])
+            return SeedRun(
+                seed,
+                np.load(found / "model_bytes.npy"),
+                NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))),
+                state["curve_steps"],
+                state["curve_rewards"],
+                state["wall_s"],
+                state["updates"],
+            )
         model = PaperDDPG.load(found / "model.zip", env=venv, device=config.device)
         model.load_replay_buffer(found / "replay_buffer.pkl")
         venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
@@ -303,15 +355,22 @@ def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_roo
     def evaluate_now() -> float:
         stats = stats_of(venv)
         return mean_episode_reward(
-            eval_env, lambda obs: model.predict(stats.normalise(obs), deterministic=True)[0],
-            config.eval_episodes, EVAL_SEED,
+            eval_env,
+            lambda obs: model.predict(stats.normalise(obs), deterministic=True)[0],
+            config.eval_episodes,
+            EVAL_SEED,
         )
 
     def progress_state(finished: bool = False) -> dict[str, Any]:
-        return {"curve_steps": curve_steps, "curve_rewards": curve_rewards, "seed": seed,
-                "steps_done": int(model.num_timesteps), "finished": finished,
-                "wall_s": wall_before + time.perf_counter() - started,
-                "updates": int(model._n_updates)}
+        return {
+            "curve_steps": curve_steps,
+            "curve_rewards": curve_rewards,
+            "seed": seed,
+            "steps_done": int(model.num_timesteps),
+            "finished": finished,
+            "wall_s": wall_before + time.perf_counter() - started,
+            "updates": int(model._n_updates),
+        }
 
     class Monitor(BaseCallback):
         """Progress bar, periodic evaluation and checkpoints."""
@@ -323,9 +382,11 @@ def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_roo
 
         def _on_step(self) -> bool:
             self.bar.update(self.num_timesteps)
-            if self.num_timesteps >= self.next_eval:
+            # The last point is taken after learn() returns, on the model that is saved.
+            if self.next_eval <= self.num_timesteps < config.steps:
+                reward = evaluate_now()
                 curve_steps.append(int(self.num_timesteps))
-                curve_rewards.append(evaluate_now())
+                curve_rewards.append(reward)
                 self.bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
                 _save_checkpoint(folder, model, venv, progress_state())
                 self.next_eval += config.eval_every
@@ -333,25 +394,32 @@ def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_roo
 
     done = int(model.num_timesteps)
     if not curve_steps:
+        reward = evaluate_now()
         curve_steps.append(0)
-        curve_rewards.append(evaluate_now())
+        curve_rewards.append(reward)
     remaining = config.steps - done
-    decay = NoiseDecayCallback(config.steps, config.noise_initial, config.noise_final,
-                               config.noise_decay_fraction)
+    decay = NoiseDecayCallback(
+        config.steps, config.noise_initial, config.noise_final, config.noise_decay_fraction
+    )
     desc = f"train-agent seed {seed}" if len(config.seeds) > 1 else "train-agent"
-    with progress_bar(config.steps, desc, unit="steps", completed=done,
-                      disable=not show_progress) as bar:
+    with progress_bar(
+        config.steps, desc, unit="steps", completed=done, disable=not show_progress
+    ) as bar:
         bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
         if remaining > 0:
             try:
-                model.learn(remaining, callback=CallbackList([decay, Monitor(bar)]),
-                            reset_num_timesteps=False)
+                model.learn(
+                    remaining,
+                    callback=CallbackList([decay, Monitor(bar)]),
+                    reset_num_timesteps=False,
+                )
             except KeyboardInterrupt:
                 _save_checkpoint(folder, model, venv, progress_state())
                 raise
         if curve_steps[-1] != int(model.num_timesteps):
+            reward = evaluate_now()
             curve_steps.append(int(model.num_timesteps))
-            curve_rewards.append(evaluate_now())
+            curve_rewards.append(reward)
             bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
     model_bytes = model_to_bytes(model)
     stats = stats_of(venv)
@@ -369,8 +437,9 @@ def _train_seed(config: TrainAgentConfig, seed: int, vision_model: Any, ckpt_roo
     done_dir.rename(folder)
     venv.close()
     eval_env.close()
-    return SeedRun(seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"],
-                   final["updates"])
+    return SeedRun(
+        seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"], final["updates"]
+    )
 
 
 def _curve_arrays(runs: list[SeedRun]) -> tuple[np.ndarray, np.ndarray]:
@@ -391,7 +460,12 @@ def plot_curve(steps: np.ndarray, rewards: np.ndarray, out: Path, title: str) ->
 
     fig, ax = plt.subplots(figsize=(6.4, 4.0), dpi=120)
     mean = rewards.mean(axis=0)
-    ax.plot(steps, mean, lw=1.5, label=f"mean of {rewards.shape[0]} seeds" if rewards.shape[0] > 1 else None)
+    ax.plot(
+        steps,
+        mean,
+        lw=1.5,
+        label=f"mean of {rewards.shape[0]} seeds" if rewards.shape[0] > 1 else None,
+    )
     if rewards.shape[0] > 1:
         std = rewards.std(axis=0)
         ax.fill_between(steps, mean - std, mean + std, alpha=0.25, lw=0, label="± std")
@@ -406,11 +480,34 @@ def plot_curve(steps: np.ndarray, rewards: np.ndarray, out: Path, title: str) ->
     return out
 
 
-def train_agent(config: TrainAgentConfig, out: str | Path, *, resume: bool = False,
-                show_progress: bool = True, plot: bool = True) -> TrainAgentResult:
+def train_agent(
+    config: TrainAgentConfig,
+    out: str | Path,
+    *,
+    resume: bool = False,
+    show_progress: bool = True,
+    plot: bool = True,
+) -> TrainAgentResult:
     """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG)."""
     config.validate()
     out = Path(out)
+    vision_model = None
+    parents = []
+    if config.vision is not None:
+        vision_model = load_vision_model(config.vision)
+        parents.append(parent_record(config.vision))
+    # Fail on a bad environment/vision combination before any training.
+    probe = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+    obs_dim = int(np.prod(probe.observation_space.shape))
+    action_dim = int(np.prod(probe.action_space.shape))
+    base = probe.unwrapped
+    image_size = (
+        (int(getattr(base.config, "width", 0)), int(getattr(base.config, "height", 0)))
+        if hasattr(base, "config")
+        else (0, 0)
+    )
+    probe.close()
+
     ckpt_root = checkpoint_dir(out)
     config_json = json.dumps(config_to_dict(config), sort_keys=True)
     if resume and (ckpt_root / "config.json").exists():
@@ -424,19 +521,6 @@ def train_agent(config: TrainAgentConfig, out: str | Path, *, resume: bool = Fal
     ckpt_root.mkdir(parents=True, exist_ok=True)
     (ckpt_root / "config.json").write_text(config_json)
 
-    vision_model = None
-    parents = []
-    if config.vision is not None:
-        vision_model = load_vision_model(config.vision)
-        parents.append(parent_record(config.vision))
-    # Fail on a bad environment/vision combination before any training.
-    probe = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
-    obs_dim = int(np.prod(probe.observation_space.shape))
-    action_dim = int(np.prod(probe.action_space.shape))
-    base = probe.unwrapped
-    image_size = (int(getattr(base.config, "width", 0)), int(getattr(base.config, "height", 0))) \
-        if hasattr(base, "config") else (0, 0)
-    probe.close()
 
     runs = []
     with terminate_as_interrupt():
@@ -444,22 +528,37 @@ def train_agent(config: TrainAgentConfig, out: str | Path, *, resume: bool = Fal
             runs.append(_train_seed(config, seed, vision_model, ckpt_root, resume, show_progress))
     steps, rewards = _curve_arrays(runs)
 
-    with ArtifactWriter(out, "agent", config=config, seed=config.seeds[0], parents=parents) as writer:
+    with ArtifactWriter(
+        out, "agent", config=config, seed=config.seeds[0], parents=parents
+    ) as writer:
         fh = writer.file
-        fh.attrs.update({
-            "state": config.state, "locator": config.locator if config.state == "dynamics" else "",
-            "obs_dim": obs_dim, "action_dim": action_dim,
-            "feature_dim": obs_dim - 2 if config.state == "features" else 0,
-            "seeds": json.dumps(list(config.seeds)), "primary_seed": config.seeds[0],
-            "image_width": image_size[0], "image_height": image_size[1],
-            "episode_steps": config.episode_steps,
-        })
+        fh.attrs.update(
+            {
+                "state": config.state,
+                "locator": config.locator if config.state == "dynamics" else "",
+                "obs_dim": obs_dim,
+                "action_dim": action_dim,
+                "feature_dim": obs_dim - 2 if config.state == "features" else 0,
+                "seeds": json.dumps(list(config.seeds)),
+                "primary_seed": config.seeds[0],
+                "image_width": image_size[0],
+                "image_height": image_size[1],
+                "episode_steps": config.episode_steps,
+            }
+        )
         agents = fh.create_group("agents")
         for run in runs:
-            write_seed_group(agents.create_group(f"seed_{run.seed}"), run.model_bytes, run.stats, {
-                "steps": int(steps[-1]), "wall_s": float(run.wall_s), "updates": int(run.updates),
-                "final_eval_reward": float(run.curve_rewards[-1]),
-            })
+            write_seed_group(
+                agents.create_group(f"seed_{run.seed}"),
+                run.model_bytes,
+                run.stats,
+                {
+                    "steps": int(steps[-1]),
+                    "wall_s": float(run.wall_s),
+                    "updates": int(run.updates),
+                    "final_eval_reward": float(run.curve_rewards[-1]),
+                },
+            )
         curve = fh.create_group("curve")
         curve.create_dataset("steps", data=steps)
         curve.create_dataset("rewards", data=rewards)

@@ -41,14 +41,22 @@ def _sync(device: torch.device) -> None:
 
 
 def bench_architecture(
-    architecture: str, device: torch.device, height: int, width: int, batch_size: int = 32,
-    steps: int = 3, warmup: int = 1, seed: int = 0,
+    architecture: str,
+    device: torch.device,
+    height: int,
+    width: int,
+    batch_size: int = 32,
+    steps: int = 3,
+    warmup: int = 1,
+    seed: int = 0,
 ) -> VisionBenchResult:
     """Images per second of training and of inference for one architecture on one device."""
     torch.manual_seed(seed)
     model = build_model(architecture).to(device)
     gen = torch.Generator().manual_seed(seed)
-    x = torch.randint(0, 256, (batch_size, 3, height, width), dtype=torch.uint8, generator=gen).to(device)
+    x = torch.randint(0, 256, (batch_size, 3, height, width), dtype=torch.uint8, generator=gen).to(
+        device
+    )
     y = (torch.rand(batch_size, 2, generator=gen) * 2 - 1).to(device)
     opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9, weight_decay=1e-5)
     loss_fn = nn.MSELoss()
@@ -75,8 +83,16 @@ def bench_architecture(
             step()
         _sync(device)
         rates.append(steps * batch_size / (time.perf_counter() - start))
-    return VisionBenchResult(architecture, str(device), height, width, batch_size,
-                             count_parameters(model), rates[0], rates[1])
+    return VisionBenchResult(
+        architecture,
+        str(device),
+        height,
+        width,
+        batch_size,
+        count_parameters(model),
+        rates[0],
+        rates[1],
+    )
 
 
 def bench_vision(
@@ -94,5 +110,6 @@ def bench_vision(
         devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
     return [
         bench_architecture(arch, torch.device(dev), shape[0], shape[1], batch_size, steps, warmup)
-        for dev in devices for arch in architectures
+        for dev in devices
+        for arch in architectures
     ]

@@ -94,8 +94,12 @@ def polar_coordinates(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.nd
     return theta, r, right
 
 
-def cortical_map(x: np.ndarray, y: np.ndarray, rules: CorticalRules = CorticalRules()) -> CorticalMap:
-    """Build the cortical map of nodes at retinal positions ``x``, ``y`` (px from the fixation)."""
+def cortical_map(
+    x: np.ndarray, y: np.ndarray, rules: CorticalRules = CorticalRules(),
+    active: np.ndarray | None = None,
+) -> CorticalMap:
+    """Build the cortical map of nodes at retinal positions ``x``, ``y`` (px from the fixation);
+    only ``active`` nodes (those that see the image) are rendered."""
     require(rules.scale > 0, f"cortical scale must be > 0, found {rules.scale}")
     require(rules.alpha >= 0, f"cortical alpha must be >= 0, found {rules.alpha}")
     x = np.asarray(x, dtype=np.float64)
@@ -135,16 +139,26 @@ def cortical_map(x: np.ndarray, y: np.ndarray, rules: CorticalRules = CorticalRu
     shape = (int(np.ceil(row.max() + margin)), width_left + width_right)
 
     nodes = np.stack([col, row, d5, sigma, width], axis=1)
-    matrix, coverage = matrix_from_nodes(nodes, shape)
+    matrix, coverage = matrix_from_nodes(nodes, shape, active)
     return CorticalMap(nodes, right.astype(np.int8), shape, matrix, coverage)
 
 
-def matrix_from_nodes(nodes: np.ndarray, shape: tuple[int, int]) -> tuple[sp.csr_matrix, np.ndarray]:
-    """Rebuild the splat matrix and coverage from stored cortical node positions and shape."""
-    col, row, _d5, sigma, width = nodes.T
+def matrix_from_nodes(
+    nodes: np.ndarray, shape: tuple[int, int], active: np.ndarray | None = None
+) -> tuple[sp.csr_matrix, np.ndarray]:
+    """The splat matrix and coverage from cortical node positions and the image shape.
+
+    Only ``active`` nodes (default all) are splatted and normalised over, so a retina whose
+    lens overhangs the image (nodes that see nothing) still gives a constant cortical image
+    for a constant input wherever the cortex is covered.
+    """
+    n = len(nodes)
+    idx = np.arange(n) if active is None else np.flatnonzero(active)
+    col, row, _d5, sigma, width = nodes[idx].T
     kernels = gaussian_kernels(col, row, sigma, width, shape, renormalise=False, dtype=np.float64)
     norm = np.bincount(kernels.cols, weights=kernels.vals, minlength=shape[0] * shape[1])
     vals = (kernels.vals / norm[kernels.cols]).astype(np.float32)
-    matrix = sp.csr_matrix((vals, (kernels.cols, kernels.rows)), shape=(shape[0] * shape[1], len(nodes)))
+    matrix = sp.csr_matrix((vals, (kernels.cols, idx[kernels.rows])),
+                           shape=(shape[0] * shape[1], n))
     matrix.sort_indices()
     return matrix, (norm > 0).reshape(shape)

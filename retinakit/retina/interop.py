@@ -27,6 +27,8 @@ _ALLOWED = {
     ("numpy", "dtype"),
     ("numpy.core.multiarray", "scalar"),
     ("numpy._core.multiarray", "scalar"),
+    # Python 3 protocol-2 pickles encode the array's raw bytes with it (a pure function).
+    ("_codecs", "encode"),
 }
 
 
@@ -46,7 +48,9 @@ class _ArrayUnpickler(pickle.Unpickler):
         )
 
     def persistent_load(self, pid):  # pragma: no cover - numpy pickles never use it
-        raise ArtifactError(f"{self._path}: refused a persistent id in the pickle (expected numpy arrays)")
+        raise ArtifactError(
+            f"{self._path}: refused a persistent id in the pickle (expected numpy arrays)"
+        )
 
 
 def load_array_pickle(path: str | os.PathLike) -> np.ndarray:
@@ -60,9 +64,13 @@ def load_array_pickle(path: str | os.PathLike) -> np.ndarray:
     except ArtifactError:
         raise
     except Exception as exc:  # noqa: BLE001 - any decoding failure is a damaged file
-        raise ArtifactError(f"{path}: not a readable pickle of numpy arrays ({type(exc).__name__}: {exc})") from None
+        raise ArtifactError(
+            f"{path}: not a readable pickle of numpy arrays ({type(exc).__name__}: {exc})"
+        ) from None
     if not isinstance(obj, np.ndarray):
-        raise ArtifactError(f"{path}: expected a numpy array in the pickle, found {type(obj).__name__}")
+        raise ArtifactError(
+            f"{path}: expected a numpy array in the pickle, found {type(obj).__name__}"
+        )
     if obj.dtype == object:
         raise ArtifactError(f"{path}: expected a numeric array in the pickle, found dtype object")
     return obj

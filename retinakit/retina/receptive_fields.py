@@ -157,7 +157,8 @@ def kernels_to_csr(kernels: KernelSet, n_rows: int, n_cols: int) -> sp.csr_matri
 def lens_box(
     table: np.ndarray, fixation: tuple[float, float], image_size: tuple[int, int]
 ) -> tuple[int, int, int, int]:
-    """Pixel box ``(x0, y0, x1, y1)`` (end-exclusive) covering every kernel, clipped to the image."""
+    """Pixel box ``(x0, y0, x1, y1)`` (end-exclusive) covering every kernel, clipped to the
+    image."""
     w_img, h_img = image_size
     cx = fixation[0] + table[:, 0]
     cy = fixation[1] + table[:, 1]
@@ -197,8 +198,9 @@ def sample_reference(
 ) -> np.ndarray:
     """Per-node reference loop: sample one (H, W, C) image by the node table, one node at a time.
 
-    Deliberately plain (no shared code with the vectorised path) so tests can compare the two.
-    Returns (N, C) float64.
+    The way RetinaVision's Python retina samples (a kernel per node, patch x kernel, edge
+    renormalisation), written independently of the vectorised path so tests can compare the
+    two and ``bench retina`` can measure the speed-up. Returns (N, C) float64.
     """
     image = np.asarray(image, dtype=np.float64)
     if image.ndim == 2:
@@ -210,14 +212,16 @@ def sample_reference(
         cx, cy = fixation[0] + x, fixation[1] + y
         u0 = int(np.floor(cx - (width - 1) / 2.0 + 0.5))
         v0 = int(np.floor(cy - (width - 1) / 2.0 + 0.5))
-        inside = 0.0
-        acc = np.zeros(image.shape[2])
-        for dv in range(width):
-            for du in range(width):
-                u, v = u0 + du, v0 + dv
-                g = np.exp(-((u - cx) ** 2 + (v - cy) ** 2) / (2 * sigma * sigma))
-                if 0 <= u < w and 0 <= v < h:
-                    inside += g
-                    acc += g * image[v, u]
-        out[i] = acc / inside if inside > 0 else 0.0
+        us = np.arange(u0, u0 + width)
+        vs = np.arange(v0, v0 + width)
+        kernel = np.exp(-((us[None, :] - cx) ** 2 + (vs[:, None] - cy) ** 2) / (2 * sigma * sigma))
+        kernel /= kernel.sum()
+        # Keep the part of the kernel inside the image; renormalise by its weight.
+        a, b = max(0, -v0), min(width, h - v0)
+        c, d = max(0, -u0), min(width, w - u0)
+        if a >= b or c >= d:
+            continue
+        k = kernel[a:b, c:d]
+        patch = image[v0 + a : v0 + b, u0 + c : u0 + d]
+        out[i] = (patch * k[:, :, None]).sum(axis=(0, 1)) / k.sum()
     return out

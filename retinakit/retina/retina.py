@@ -13,18 +13,21 @@ The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
 - ``/cortical/nodes`` float64 (N, 5) ``[col, row, dist_5, sigma, width]`` and
   ``/cortical/hemifield`` int8 (N,), from which the splat matrix is rebuilt exactly
 - root attributes ``image_width``, ``image_height``, ``fixation_x``, ``fixation_y``,
-  ``lens_box`` (x0, y0, x1, y1), ``nodes``, ``cortical_height``, ``cortical_width``,
+  ``lens_box`` (JSON [x0, y0, x1, y1], end-exclusive), ``nodes``, ``cortical_height``,
+  ``cortical_width``,
   ``cortical_scale``, ``source``; the config holds every build parameter.
 """
 
 from __future__ import annotations
 
+import json
 import os
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import scipy.sparse as sp
 import torch
@@ -90,6 +93,9 @@ def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
 
 
 _FLOAT_DTYPES = (np.float32, np.float64, np.float16)
+
+#: Images per cv2.merge call (OpenCV allows at most 512 channels per array).
+_MERGE_MAX_IMAGES = 64
 
 
 class Retina:
@@ -180,7 +186,7 @@ class Retina:
             cortical_width_factor=cortical.width_factor, cortical_min_width=cortical.min_width,
         )
         sampling, box, _ = sampling_matrix(table, (config.fixation_x, config.fixation_y), (w, h))
-        cortex = cortical_map(table[:, 0], table[:, 1], cortical)
+        cortex = cortical_map(table[:, 0], table[:, 1], cortical, np.diff(sampling.indptr) > 0)
         return cls(table, config, sampling, box, cortex)
 
     def with_cortical_scale(self, scale: float) -> Retina:
@@ -189,7 +195,8 @@ class Retina:
         if scale == self.config.cortical_scale:
             return self
         config = RetinaConfig(**{**asdict(self.config), "cortical_scale": float(scale)})
-        cortex = cortical_map(self.table[:, 0], self.table[:, 1], config.cortical_rules)
+        cortex = cortical_map(self.table[:, 0], self.table[:, 1], config.cortical_rules,
+                              self.visible)
         other = Retina(self.table, config, self.sampling_matrix, self.box, cortex)
         return other.to(self.device)
 
@@ -224,6 +231,12 @@ class Retina:
         return self.cortex.shape
 
     @property
+    def visible(self) -> np.ndarray:
+        """(N,) bool: nodes whose receptive field overlaps the image. The others (a lens larger
+        than the image overhangs it) have empty kernels and sample 0."""
+        return np.diff(self.sampling_matrix.indptr) > 0
+
+    @property
     def nnz(self) -> int:
         """Number of receptive-field weights (non-zeros of the sampling matrix)."""
         return int(self.sampling_matrix.nnz)
@@ -236,16 +249,34 @@ class Retina:
 
     # ---------------------------------------------------------------- matrices
 
+    def _raster_order(self) -> np.ndarray:
+        """Nodes in image raster order of their centres. The hot products run in this order:
+        neighbouring rows of the sampling matrix then read overlapping pixels while they are in
+        cache (~2x faster than the eccentricity order of the node table)."""
+        if not hasattr(self, "_order"):
+            cx = self.fixation[0] + self.table[:, 0]
+            cy = np.floor(self.fixation[1] + self.table[:, 1])
+            self._order = np.lexsort((cx, cy))
+        return self._order
+
     def _matrix(self, name: str) -> torch.Tensor:
         key = (name, str(self.device))
         if key not in self._cache:
-            if name == "S":
-                mat = self.sampling_matrix
-            elif name == "ST":
+            if name == "S":          # sampling, rows in raster order
+                mat = self.sampling_matrix[self._raster_order()]
+            elif name == "ST":       # backprojection (node order)
                 mat = self.sampling_matrix.T.tocsr()
                 mat.sort_indices()
-            elif name == "C":
+            elif name == "C":        # cortex from node-order values
                 mat = self.cortex.matrix
+            elif name == "Craster":  # cortex from raster-order values (fused path)
+                mat = self.cortex.matrix[:, self._raster_order()].tocsr()
+                mat.sort_indices()
+            elif name == "unraster":
+                inverse = np.empty(self.n_nodes, dtype=np.int64)
+                inverse[self._raster_order()] = np.arange(self.n_nodes)
+                self._cache[key] = torch.from_numpy(inverse).to(self.device)
+                return self._cache[key]
             else:  # pragma: no cover - internal names only
                 raise KeyError(name)
             self._cache[key] = _torch_csr(mat, self.device)
@@ -295,9 +326,20 @@ class Retina:
         if b == 1:
             cols = crop[0].to(torch.float32, memory_format=torch.contiguous_format)
             return cols.reshape(hh * ww, c)
-        # One strided pass does the uint8 -> float32 conversion and the batch transpose.
+        if self.device.type == "cpu" and crop.dtype in (torch.uint8, torch.float32) and c <= 8:
+            # Interleave the batch into the channels with OpenCV's SIMD merge (uint8, before
+            # the float conversion: 4x less memory traffic), then convert contiguously. ~2x
+            # faster than torch's strided permute-copy (see `retinakit bench retina`).
+            arr = crop.numpy()
+            parts = []
+            for start in range(0, b, _MERGE_MAX_IMAGES):
+                stop = min(b, start + _MERGE_MAX_IMAGES)
+                merged = cv2.merge([arr[i] for i in range(start, stop)])
+                parts.append(torch.from_numpy(merged.reshape(hh * ww, -1)))
+            cols = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+            return cols.to(torch.float32)
         cols = torch.empty((hh, ww, b, c), dtype=torch.float32, device=self.device)
-        cols.copy_(crop.permute(1, 2, 0, 3))
+        cols.copy_(crop.permute(1, 2, 0, 3))  # conversion and batch transpose in one pass
         return cols.view(hh * ww, b * c)
 
     @staticmethod
@@ -317,7 +359,8 @@ class Retina:
         """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image)."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
-        values = self._matrix("S") @ self._columns(t)              # (N, B * C)
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
+        values = values.index_select(0, self._matrix("unraster"))  # back to node order
         out = values.view(self.n_nodes, b, c).permute(1, 0, 2).contiguous()
         return self._finish(out, is_numpy, single, None)
 
@@ -351,9 +394,11 @@ class Retina:
         out[:, y0:y1, x0:x1, :] = crop
         return self._finish(out, is_numpy, single, None)
 
-    def _cortex_from_columns(self, cols: torch.Tensor, b: int, c: int) -> torch.Tensor:
+    def _cortex_from_columns(
+        self, cols: torch.Tensor, b: int, c: int, matrix: str = "C"
+    ) -> torch.Tensor:
         hc, wc = self.cortical_shape
-        img = self._matrix("C") @ cols                              # (Hc * Wc, B * C)
+        img = self._matrix(matrix) @ cols                           # (Hc * Wc, B * C)
         return img.view(hc, wc, b, c).permute(2, 0, 1, 3).contiguous()
 
     @torch.no_grad()
@@ -371,8 +416,9 @@ class Retina:
         two sparse products with no intermediate reshuffle). ``dtype=np.uint8`` rounds/clips."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
-        values = self._matrix("S") @ self._columns(t)              # (N, B * C)
-        return self._finish(self._cortex_from_columns(values, b, c), is_numpy, single, dtype)
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
+        cort = self._cortex_from_columns(values, b, c, "Craster")
+        return self._finish(cort, is_numpy, single, dtype)
 
     # ---------------------------------------------------------------- persistence
 
@@ -387,10 +433,12 @@ class Retina:
             g = f.create_group("sampling")
             m = self.sampling_matrix
             for name, arr in (("indptr", m.indptr), ("indices", m.indices), ("data", m.data)):
-                g.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+                g.create_dataset(name, data=arr, compression="gzip", compression_opts=4,
+                                 shuffle=True)
             g.attrs["shape"] = np.asarray(m.shape, dtype=np.int64)
             cg = f.create_group("cortical")
-            ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip", compression_opts=4)
+            ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip",
+                                   compression_opts=4)
             ds.attrs["columns"] = "col,row,dist_5,sigma,width"
             cg.create_dataset("hemifield", data=self.cortex.hemifield, compression="gzip")
             for key, value in self.attributes().items():
@@ -404,7 +452,7 @@ class Retina:
         return {
             "image_width": w, "image_height": h,
             "fixation_x": self.fixation[0], "fixation_y": self.fixation[1],
-            "lens_box": np.asarray(self.box, dtype=np.int64),
+            "lens_box": json.dumps(list(self.box)),  # JSON: read_info takes scalar attrs only
             "nodes": self.n_nodes, "nnz": self.nnz,
             "cortical_height": hc, "cortical_width": wc,
             "cortical_scale": float(self.config.cortical_scale), "source": self.config.source,
@@ -425,12 +473,12 @@ class Retina:
             hemifield = require_dataset(f, "cortical/hemifield")[()]
             attrs = dict(f.attrs)
         config = config_from_dict(RetinaConfig, info.config)
-        box = tuple(int(v) for v in attrs["lens_box"])
+        box = tuple(int(v) for v in json.loads(attrs["lens_box"]))
         if table.ndim != 2 or table.shape[1] != 5 or shape[0] != len(table):
             raise ArtifactError(f"{path}: node table and sampling matrix disagree "
                                 f"(nodes {table.shape}, matrix {shape})")
         sampling = sp.csr_matrix((data, indices, indptr), shape=shape)
         cshape = (int(attrs["cortical_height"]), int(attrs["cortical_width"]))
-        matrix, coverage = matrix_from_nodes(cnodes, cshape)
+        matrix, coverage = matrix_from_nodes(cnodes, cshape, np.diff(sampling.indptr) > 0)
         cortex = CorticalMap(cnodes, hemifield, cshape, matrix, coverage)
         return cls(table, config, sampling, box, cortex)

@@ -3,13 +3,14 @@
 A tessellation is an ``(N, 2)`` float array of node positions in the unit disk, sorted by
 eccentricity (distance from the centre), like RetinaVision's node tables.
 
-The SSNN starts from N random points in the disk (radius uniform in [0, 1)). Each iteration makes an input stimulus from a
-copy of the nodes: dilated by ``exp(U(-1, 1) * ln 8)``, translated by ``U(0, fov)`` in a random
-direction, rotated by a random angle, and culled to the unit disk. Every input is assigned to
-its nearest node (a KD-tree), and each node moves towards the mean of the inputs it won with a
-learning rate that is 0.1 for the first 25% of iterations and then falls linearly to 0.0005.
-Because the dilation is log-uniform the fixed point is self-similar: a dense, nearly uniform
-fovea and a density that falls as 1/r^2 towards the periphery.
+The SSNN starts from N random points in the disk (radius uniform in [0, 1)). Each iteration
+makes an input stimulus from a copy of the nodes: dilated by ``exp(U(-1, 1) * ln 8)``,
+translated by ``U(0, fov)`` in a random direction, rotated by a random angle, and culled to the
+unit disk. Every input is assigned to its nearest node (a KD-tree), and each node moves towards
+the mean of the inputs it won (the batch form of the per-input update), with a learning rate
+that is 0.1 for the first 25% of iterations and then falls linearly to 0.0005. The result is
+self-similar: a dense fovea, node spacing growing with eccentricity (about 7x from the centre
+to the rim, as in RetinaVision's 50k tessellation) and a locally regular, hexagon-like packing.
 
 Generating 50k nodes takes a while, so generated tessellations are shipped in
 ``datasets/tessellations/`` and read with :func:`load_tessellation`.
@@ -170,7 +171,9 @@ def load_tessellation(name_or_path: str | os.PathLike) -> np.ndarray:
     elif suffix == ".npz":
         with np.load(path, allow_pickle=False) as z:
             if "nodes" not in z:
-                raise ArtifactError(f"{path}: expected an array 'nodes' in the .npz, found {list(z)}")
+                raise ArtifactError(
+                    f"{path}: expected an array 'nodes' in the .npz, found {list(z)}"
+                )
             data = z["nodes"]
     elif suffix in (".mat", ".pkl"):
         from retinakit.retina.interop import import_retinavision
@@ -178,10 +181,14 @@ def load_tessellation(name_or_path: str | os.PathLike) -> np.ndarray:
         table = import_retinavision(path)
         data = table[:, :2]
     else:
-        raise ArtifactError(f"{path}: unknown tessellation format (expected .npy, .npz, .mat or .pkl)")
+        raise ArtifactError(
+            f"{path}: unknown tessellation format (expected .npy, .npz, .mat or .pkl)"
+        )
     data = np.asarray(data, dtype=np.float64)
     if data.ndim != 2 or data.shape[1] < 2 or len(data) < 8:
-        raise ArtifactError(f"{path}: expected an (N, 2) array of node positions, found {data.shape}")
+        raise ArtifactError(
+            f"{path}: expected an (N, 2) array of node positions, found {data.shape}"
+        )
     return data[:, :2].copy()
 
 

@@ -9,6 +9,7 @@ and an image-moment centroid use the same convention.
 
 from __future__ import annotations
 
+import ctypes
 import os
 import pkgutil
 import sys
@@ -23,26 +24,35 @@ import pybullet as p
 NEAR, FAR = 0.01, 5.0
 
 _warned_fallback = False
+#: The camera holding the EGL plugin in this process. Two EGL plugin instances in one process
+#: draw into each other's GL context (blank images), so only one environment per process
+#: renders with EGL at a time; others fall back to TinyRenderer (with a warning).
+_egl_owner: Camera | None = None
+_libc = ctypes.CDLL(None)
 
 
 @contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence C-level stdout (the EGL plugin prints GL details), so CLI output stays clean."""
-    try:
-        sys.stdout.flush()
-        fd = sys.stdout.fileno()
-    except (AttributeError, OSError, ValueError):  # no real stdout (e.g. captured): nothing to do
-        yield
-        return
-    saved = os.dup(fd)
+def quiet_output() -> Iterator[None]:
+    """Silence C-level stdout and stderr (the EGL plugin prints GL details to both), so CLI
+    output stays clean."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (AttributeError, OSError, ValueError):
+            pass
+    _libc.fflush(None)
+    saved = [os.dup(1), os.dup(2)]
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(devnull, fd)
+        os.dup2(devnull, 1)
+        os.dup2(devnull, 2)
         yield
     finally:
-        os.dup2(saved, fd)
-        os.close(saved)
-        os.close(devnull)
+        _libc.fflush(None)  # C-level buffers must drain into /dev/null, not later into stdout
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in (*saved, devnull):
+            os.close(fd)
 
 
 def _warn_fallback(reason: str) -> None:
@@ -57,8 +67,9 @@ class Camera:
 
     ``update(position, orientation)`` sets the pose (the link's world frame); ``project`` maps
     world points to (u, v); ``render`` draws the current view. The renderer is chosen on the
-    first render (``"auto"``/``"egl"``: load the EGL plugin, fall back to TinyRenderer with one
-    warning if it fails), so environments that never render never load a GL context.
+    :meth:`prepare` (``"auto"``/``"egl"``: load the EGL plugin, fall back to TinyRenderer with
+    one warning if that fails), which environments call only when they render, so those that
+    never render never create a GL context.
     """
 
     def __init__(self, client: int, width: int, height: int, fov_deg: float,
@@ -72,11 +83,18 @@ class Camera:
         #: "egl" or "tiny" once resolved, "none" before the first render.
         self.renderer = "none"
         self._plugin: int | None = None
+        self._quiet_frames = 0
         self.projection = p.computeProjectionMatrixFOV(
             self.fov_deg, self.width / self.height, NEAR, FAR, physicsClientId=client
         )
         # Column-major 4x4 from PyBullet -> row-major numpy for projecting points.
         self._proj = np.asarray(self.projection, dtype=np.float64).reshape(4, 4).T
+        # TinyRenderer samples pixels half a pixel off OpenGL's convention (its images sit
+        # +0.5 px right and up of EGL's); shifting its projection by half a pixel makes both
+        # renderers agree with `project` (checked with the threshold locator).
+        shift = np.eye(4)
+        shift[0, 3], shift[1, 3] = -1.0 / self.width, -1.0 / self.height
+        self._tiny_projection = tuple((shift @ self._proj).T.reshape(-1))
         self.view: tuple[float, ...] = ()
         self._view = np.eye(4)
         self._pv = self._proj.copy()
@@ -119,51 +137,75 @@ class Camera:
         }
 
     # ------------------------------------------------------------------ rendering
-    def _resolve_renderer(self) -> None:
+    def prepare(self) -> bool:
+        """Choose the renderer (once). Returns True when the EGL plugin was loaded now.
+
+        The EGL plugin only draws visual shapes created after it was loaded, so call this
+        before building the scene, or rebuild the scene when it returns True.
+        """
+        if self.renderer != "none":
+            return False
         if self.requested_renderer == "tiny":
             self.renderer = "tiny"
-            return
+            return False
+        global _egl_owner
         try:
+            if _egl_owner is not None:
+                raise RuntimeError("another environment in this process holds the EGL renderer")
             loader = pkgutil.get_loader("eglRenderer")
             if loader is None:
                 raise RuntimeError("pybullet's eglRenderer module is missing")
-            with quiet_stdout():
+            with quiet_output():
                 plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin",
                                       physicsClientId=self.client)
             if plugin < 0:
                 raise RuntimeError("loadPlugin returned -1")
-            self._plugin = plugin
-            self.renderer = "egl"
-            with quiet_stdout():  # the first frame prints the GL vendor
-                self._grab(self.width, self.height)
         except Exception as exc:  # noqa: BLE001 - any failure means: use TinyRenderer
-            if self._plugin is not None:
-                p.unloadPlugin(self._plugin, physicsClientId=self.client)
-                self._plugin = None
             _warn_fallback(str(exc))
             self.renderer = "tiny"
+            return False
+        self._plugin = plugin
+        _egl_owner = self
+        self.renderer = "egl"
+        self._quiet_frames = 2  # the plugin prints GL details during its first frames
+        return True
 
     def _grab(self, width: int, height: int) -> np.ndarray:
-        flag = p.ER_BULLET_HARDWARE_OPENGL if self.renderer == "egl" else p.ER_TINY_RENDERER
+        egl = self.renderer == "egl"
         _, _, rgba, _, _ = p.getCameraImage(
-            width, height, self.view, self.projection,
-            shadow=int(self.shadows), renderer=flag, flags=p.ER_NO_SEGMENTATION_MASK,
+            width, height, self.view, self.projection if egl else self._tiny_projection,
+            shadow=int(self.shadows),
+            renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
     def render(self) -> np.ndarray:
-        """The current view as uint8 (height, width, 3), RGB."""
+        """The current view as uint8 (height, width, 3), RGB. Call :meth:`prepare` first."""
         if self.renderer == "none":
-            self._resolve_renderer()
+            raise RuntimeError("Camera.prepare() must run before render()")
+        if self.renderer == "egl" and self._quiet_frames > 0:
+            try:
+                with quiet_output():
+                    image = self._grab(self.width, self.height)
+            except p.error as exc:
+                self.close()
+                _warn_fallback(str(exc))
+                self.renderer = "tiny"
+                return self.render()
+            self._quiet_frames -= 1
+            return np.ascontiguousarray(image)
         return np.ascontiguousarray(self._grab(self.width, self.height))
 
     def close(self) -> None:
-        """Unload the EGL plugin (if loaded)."""
+        """Unload the EGL plugin (if loaded), so another environment may use it."""
+        global _egl_owner
         if self._plugin is not None:
             try:
-                with quiet_stdout():
+                with quiet_output():
                     p.unloadPlugin(self._plugin, physicsClientId=self.client)
             except p.error:
                 pass
             self._plugin = None
+        if _egl_owner is self:
+            _egl_owner = None

@@ -55,9 +55,14 @@ class HandEyeEnv(gym.Env):
         # Imported here: scene.py loads pybullet_data paths, cheap but only needed with a client.
         from retinakit.sim.scene import Scene
 
-        self.scene = Scene(self.client, config)
         self.camera = Camera(self.client, config.width, config.height, config.fov_deg,
                              renderer=config.renderer, shadows=config.shadows)
+        # Observations that need images choose the renderer now (the EGL plugin must exist
+        # before the scene's shapes); others only if render_camera() is ever called.
+        self._needs_image = config.observation == "image" or self.locator.needs_image
+        if self._needs_image:
+            self.camera.prepare()
+        self.scene = Scene(self.client, config)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         ee_space = spaces.Box(-XY_BOUND, XY_BOUND, shape=(2,), dtype=np.float32)
         if config.observation == "image":
@@ -76,9 +81,6 @@ class HandEyeEnv(gym.Env):
         self._ik_error = 0.0
         self._target_xy = np.zeros(2)
         self._ready = False
-        # Render up front when observations need images, so info["renderer"] is known from
-        # the first reset; otherwise only on render_camera().
-        self._needs_image = config.observation == "image" or self.locator.needs_image
 
     # ------------------------------------------------------------------ state access
     @property
@@ -102,6 +104,9 @@ class HandEyeEnv(gym.Env):
 
     def render_camera(self) -> np.ndarray:
         """Render the current camera view: uint8 (height, width, 3), RGB."""
+        if self.camera.renderer == "none" and self.camera.prepare():
+            self.scene.reload()  # the EGL plugin arrived after the scene's shapes
+            self._sync_camera()
         return self.camera.render()
 
     def render(self) -> np.ndarray | None:

@@ -51,16 +51,7 @@ class Scene:
         c = {"physicsClientId": client}
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), **c)
         p.setGravity(0, 0, -9.81, **c)
-        self.table = p.loadURDF(
-            "table/table.urdf", TABLE_POSITION, p.getQuaternionFromEuler([0, 0, np.pi / 2]),
-            useFixedBase=True, **c,
-        )
-        self.arm = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True,
-                              **c)
-        self.ee_link = next(
-            j for j in range(p.getNumJoints(self.arm, **c))
-            if p.getJointInfo(self.arm, j, **c)[12] == b"panda_grasptarget"
-        )
+        self._load_world()
         self.ee_height = TABLE_TOP + config.camera_height
         self.kinds: list[str] = [config.object]
         self.colours: list[tuple[float, float, float] | None] = [config.target_colour]
@@ -71,23 +62,59 @@ class Scene:
                 colour = (0.0, 0.0, 1.0)
             self.colours.append(colour)
         self.objects: list[int] = [-1] * len(self.kinds)
+        #: The URDF (or "cube") of each loaded object, to reload it identically.
+        self.object_names: list[str] = [""] * len(self.kinds)
         self.centres = np.zeros((len(self.kinds), 3))
         self.reset_arm()
 
-    # ------------------------------------------------------------------ objects
-    def _load_object(self, kind: str, rng: np.random.Generator) -> int:
+    def _load_world(self) -> None:
         c = {"physicsClientId": self.client}
-        if kind == "cube":
+        self.table = p.loadURDF(
+            "table/table.urdf", TABLE_POSITION, p.getQuaternionFromEuler([0, 0, np.pi / 2]),
+            useFixedBase=True, **c,
+        )
+        self.arm = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True, **c)
+        self.ee_link = next(
+            j for j in range(p.getNumJoints(self.arm, **c))
+            if p.getJointInfo(self.arm, j, **c)[12] == b"panda_grasptarget"
+        )
+
+    def reload(self) -> None:
+        """Remove and load every body again, keeping joints and object poses.
+
+        Needed when the EGL plugin is loaded after the scene was built: the plugin only sees
+        visual shapes created after it.
+        """
+        c = {"physicsClientId": self.client}
+        q = self.joint_positions()
+        poses = [p.getBasePositionAndOrientation(b, **c) for b in self.objects if b >= 0]
+        for body in (self.table, self.arm, *[b for b in self.objects if b >= 0]):
+            p.removeBody(body, **c)
+        self._load_world()
+        self.reset_arm()
+        self._set_joints(q)
+        for i, name in enumerate(self.object_names):
+            if self.objects[i] < 0:
+                continue
+            self.objects[i] = self._load_object(name)
+            self._colour(self.objects[i], self.colours[i])
+            p.resetBasePositionAndOrientation(self.objects[i], *poses[i], **c)
+
+    # ------------------------------------------------------------------ objects
+    def _object_name(self, kind: str, rng: np.random.Generator) -> str:
+        if kind == "random":
+            index = int(rng.integers(N_RANDOM_URDFS))
+            return f"random_urdfs/{index:03d}/{index:03d}.urdf"
+        return OBJECT_FILES.get(kind, kind)
+
+    def _load_object(self, name: str) -> int:
+        c = {"physicsClientId": self.client}
+        if name == "cube":
             shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3, **c)
             visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3,
                                          rgbaColor=[0, 0, 1, 1], **c)
             # Mass 0: the objects never move, so teleport and simulate see the same scene.
             return p.createMultiBody(0.0, shape, visual, [0, 0, -1], **c)
-        if kind == "random":
-            index = int(rng.integers(N_RANDOM_URDFS))
-            name = f"random_urdfs/{index:03d}/{index:03d}.urdf"
-        else:
-            name = OBJECT_FILES[kind]
         return p.loadURDF(name, [0, 0, -1], useFixedBase=True, **c)
 
     def _colour(self, body: int, colour: tuple[float, float, float] | None) -> None:
@@ -134,7 +161,8 @@ class Scene:
             if self.objects[i] < 0 or kind == "random":
                 if self.objects[i] >= 0:
                     p.removeBody(self.objects[i], physicsClientId=self.client)
-                self.objects[i] = self._load_object(kind, rng)
+                self.object_names[i] = self._object_name(kind, rng)
+                self.objects[i] = self._load_object(self.object_names[i])
                 self._colour(self.objects[i], self.colours[i])
             for _ in range(100):
                 xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])

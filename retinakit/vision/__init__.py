@@ -12,13 +12,35 @@ from retinakit.vision.data import CorticalData, split_indices
 from retinakit.vision.evaluate import EvaluateVisionConfig, VisionEvaluation, evaluate_vision
 from retinakit.vision.locator import VisionLocator
 from retinakit.vision.models import (
-    ARCHITECTURES, CorticalResNet, ResNet64, ResNet128, count_parameters, resnet64, resnet128, to_input,
+    ARCHITECTURES,
+    CorticalResNet,
+    ResNet64,
+    ResNet128,
+    count_parameters,
+    resnet64,
+    resnet128,
+    to_input,
 )
 from retinakit.vision.train import TrainVisionConfig, TrainVisionResult, train_vision
 
 __all__ = [
-    "ARCHITECTURES", "CorticalData", "CorticalResNet", "EvaluateVisionConfig", "ResNet64",
-    "ResNet128", "TrainVisionConfig", "TrainVisionResult", "VisionEvaluation", "VisionLocator",
-    "VisionModel", "count_parameters", "evaluate_vision", "load", "resnet64", "resnet128",
-    "split_indices", "to_input", "train_vision",
+    "ARCHITECTURES",
+    "CorticalData",
+    "CorticalResNet",
+    "EvaluateVisionConfig",
+    "ResNet64",
+    "ResNet128",
+    "TrainVisionConfig",
+    "TrainVisionResult",
+    "VisionEvaluation",
+    "VisionLocator",
+    "VisionModel",
+    "count_parameters",
+    "evaluate_vision",
+    "load",
+    "resnet64",
+    "resnet128",
+    "split_indices",
+    "to_input",
+    "train_vision",
 ]

@@ -39,6 +39,7 @@ class VisionModel:
     image_size: tuple[int, int]
     path: Path
     best_epoch: int = -1
+    cortical_scale: float = 0.0
     parents: list[dict[str, Any]] = field(default_factory=list)
     cortical_config: dict[str, Any] = field(default_factory=dict)
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
@@ -63,7 +64,8 @@ class VisionModel:
             cortical = cortical[None]
         if cortical.ndim != 4 or cortical.shape[-1] != 3 or cortical.dtype != np.uint8:
             raise ConfigError(
-                f"cortical images must be uint8 (B, H, W, 3), found {cortical.dtype} {cortical.shape}"
+                "cortical images must be uint8 (B, H, W, 3), "
+                f"found {cortical.dtype} {cortical.shape}"
             )
         if tuple(cortical.shape[1:3]) != self.cortical_shape:
             raise ConfigError(
@@ -98,7 +100,9 @@ class VisionModel:
         if images.ndim == 3:
             images = images[None]
         if images.ndim != 4 or images.shape[-1] != 3 or images.dtype != np.uint8:
-            raise ConfigError(f"camera images must be uint8 (B, H, W, 3), found {images.dtype} {images.shape}")
+            raise ConfigError(
+                f"camera images must be uint8 (B, H, W, 3), found {images.dtype} {images.shape}"
+            )
         if self.image_size[0] and tuple(images.shape[2:0:-1]) != self.image_size:
             raise ConfigError(
                 f"camera images must be {self.image_size[0]}x{self.image_size[1]} (width x height "
@@ -106,8 +110,10 @@ class VisionModel:
             )
         if self._camera_to_cortical is None:
             self._camera_to_cortical = camera_transform(self)
-        parts = [self._camera_to_cortical(images[i : i + batch_size])
-                 for i in range(0, len(images), batch_size)]
+        parts = [
+            self._camera_to_cortical(images[i : i + batch_size])
+            for i in range(0, len(images), batch_size)
+        ]
         return np.concatenate(parts)
 
     def _from_images(self, images: np.ndarray, batch_size: int, features: bool) -> np.ndarray:
@@ -115,8 +121,12 @@ class VisionModel:
         if images.ndim == 3:
             images = images[None]
         run = self.features_cortical if features else self.predict_cortical
-        return np.concatenate([run(self.to_cortical(images[i : i + batch_size], batch_size), batch_size)
-                               for i in range(0, len(images), batch_size)])
+        return np.concatenate(
+            [
+                run(self.to_cortical(images[i : i + batch_size], batch_size), batch_size)
+                for i in range(0, len(images), batch_size)
+            ]
+        )
 
     def predict_images(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
         """(u, v) in [-1, 1], float32 (B, 2), from camera images (through the retina)."""
@@ -134,8 +144,9 @@ def camera_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
         import cv2
 
         def downscale(images: np.ndarray) -> np.ndarray:
-            return np.stack([cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA)
-                             for img in images])
+            return np.stack(
+                [cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA) for img in images]
+            )
 
         return downscale
     return _retina_transform(model)
@@ -148,16 +159,16 @@ def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
             f"{model.path}: the retina its training data was converted with "
             f"({path or 'not recorded'}) is not available; predict from cortical images instead"
         )
-    try:
-        from retinakit.retina import Retina  # type: ignore[attr-defined]
-    except ImportError:
-        raise ArtifactError("retinakit.retina.Retina is not available in this installation") from None
+    from retinakit.retina.retina import Retina
+
     retina = Retina.load(path)
-    scale = model.cortical_config.get("scale")
+    # the scale convert rendered the cortex at: the data's attribute, else its config
+    scale = model.cortical_scale or model.cortical_config.get("scale")
+    if scale:
+        retina = retina.with_cortical_scale(float(scale))
 
     def through_retina(images: np.ndarray) -> np.ndarray:
-        out = retina.to_cortical(images) if scale is None else retina.to_cortical(images, scale=scale)
-        out = np.asarray(out)
+        out = np.asarray(retina.to_cortical(images, dtype=np.uint8))
         if tuple(out.shape[1:3]) != model.cortical_shape:
             raise ArtifactError(
                 f"{path}: gives cortical images of {out.shape[1]}x{out.shape[2]}, but the model "
@@ -187,6 +198,7 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> VisionM
             image_size=(int(attrs.get("image_width", 0)), int(attrs.get("image_height", 0))),
             path=path,
             best_epoch=int(attrs.get("best_epoch", -1)),
+            cortical_scale=float(attrs.get("cortical_scale", 0.0)),
             parents=list(info.parents),
             cortical_config=json.loads(attrs.get("cortical_config", "{}")),
             device=device,

@@ -42,6 +42,7 @@ class CorticalMeta:
     width: int
     image_width: int
     image_height: int
+    cortical_scale: float
     parents: list[dict[str, Any]]
     config: dict[str, Any]
 
@@ -58,22 +59,30 @@ def read_cortical_meta(fh: h5py.File) -> CorticalMeta:
         )
     if targets.shape != (images.shape[0], 2):
         raise ArtifactError(
-            f"{fh.filename}: /labels/target_uv must be ({images.shape[0]}, 2), found {targets.shape}"
+            f"{fh.filename}: /labels/target_uv must be ({images.shape[0]}, 2), "
+            f"found {targets.shape}"
         )
     transform = str(info.attrs.get("transform", "retina"))
     if transform not in ("retina", "downscale"):
         raise ArtifactError(
-            f"{fh.filename}: attribute 'transform' must be 'retina' or 'downscale', found {transform!r}"
+            f"{fh.filename}: attribute 'transform' must be 'retina' or 'downscale', "
+            f"found {transform!r}"
         )
     n_rows = images.shape[0]
     if "rows_done" in fh.attrs:
         n_rows = min(n_rows, int(fh.attrs["rows_done"]))
     return CorticalMeta(
-        path=str(fh.filename), id=info.id, transform=transform, n_rows=n_rows,
-        height=int(images.shape[1]), width=int(images.shape[2]),
+        path=str(fh.filename),
+        id=info.id,
+        transform=transform,
+        n_rows=n_rows,
+        height=int(images.shape[1]),
+        width=int(images.shape[2]),
         image_width=int(info.attrs.get("image_width", 0)),
         image_height=int(info.attrs.get("image_height", 0)),
-        parents=list(info.parents), config=dict(info.config),
+        cortical_scale=float(info.attrs.get("cortical_scale", 0.0)),
+        parents=list(info.parents),
+        config=dict(info.config),
     )
 
 
@@ -96,7 +105,9 @@ def split_indices(
         is_val = np.isin(episodes, held)
     else:
         if n_rows < 2:
-            raise ConfigError(f"need at least 2 images to split into train and test, found {n_rows}")
+            raise ConfigError(
+                f"need at least 2 images to split into train and test, found {n_rows}"
+            )
         n_val = min(n_rows - 1, max(1, round(val_fraction * n_rows)))
         is_val = np.zeros(n_rows, dtype=bool)
         is_val[rng.permutation(n_rows)[:n_val]] = True
@@ -110,8 +121,13 @@ class CorticalData:
     """
 
     def __init__(
-        self, path: str | os.PathLike, *, limit: int = 0, cache_max_mb: float = 1024,
-        block_rows: int = 256, blocks_per_buffer: int = 4,
+        self,
+        path: str | os.PathLike,
+        *,
+        limit: int = 0,
+        cache_max_mb: float = 1024,
+        block_rows: int = 256,
+        blocks_per_buffer: int = 4,
     ) -> None:
         self.path = path
         self.limit = limit
@@ -156,8 +172,12 @@ class CorticalData:
         return self._images[first:last], np.asarray(self._targets[first:last], dtype=np.float32)
 
     def batches(
-        self, indices: np.ndarray, batch_size: int, rng: np.random.Generator | None = None,
-        *, min_batch: int = 1,
+        self,
+        indices: np.ndarray,
+        batch_size: int,
+        rng: np.random.Generator | None = None,
+        *,
+        min_batch: int = 1,
     ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
         """Batches of the rows ``indices``; shuffled by blocks and within pools when ``rng``.
 
@@ -189,7 +209,9 @@ class CorticalData:
             tgt = np.concatenate(carry_tgt + pool_tgt)
             if rng is not None:
                 # shuffle only the new pool: the carried rows were already shuffled
-                perm = np.concatenate([np.arange(carried), carried + rng.permutation(len(img) - carried)])
+                perm = np.concatenate(
+                    [np.arange(carried), carried + rng.permutation(len(img) - carried)]
+                )
                 img, tgt = img[perm], tgt[perm]
             n_full = len(img) // batch_size * batch_size
             for b in range(0, n_full, batch_size):
@@ -199,7 +221,9 @@ class CorticalData:
         if carried >= max(1, min_batch):
             yield carry_img[0], carry_tgt[0]
 
-    def channel_stats(self, indices: np.ndarray, max_rows: int = 2048) -> tuple[np.ndarray, np.ndarray]:
+    def channel_stats(
+        self, indices: np.ndarray, max_rows: int = 2048
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Per-channel mean and std of raw pixels over up to ``max_rows`` evenly spaced rows."""
         indices = np.sort(np.asarray(indices, dtype=np.int64))
         if len(indices) > max_rows:

@@ -77,7 +77,9 @@ class VisionEvaluation:
 
 
 def uv_metrics(
-    pred: np.ndarray, target: np.ndarray, image_size: tuple[int, int],
+    pred: np.ndarray,
+    target: np.ndarray,
+    image_size: tuple[int, int],
     edges: tuple[float, ...] = ECCENTRICITY_EDGES,
 ) -> tuple[dict[str, Any], dict[str, list[float]]]:
     """Scalar metrics and the per-eccentricity table of predictions vs targets (both (N, 2))."""
@@ -102,8 +104,12 @@ def uv_metrics(
     }
     ecc = np.hypot(target[:, 0], target[:, 1])
     bins = np.clip(np.digitize(ecc, edges[1:-1]), 0, len(edges) - 2)
-    table: dict[str, list[float]] = {"edges": list(map(float, edges)), "count": [],
-                                     "mean_error_uv": [], "mean_error_px": []}
+    table: dict[str, list[float]] = {
+        "edges": list(map(float, edges)),
+        "count": [],
+        "mean_error_uv": [],
+        "mean_error_px": [],
+    }
     for b in range(len(edges) - 1):
         sel = bins == b
         table["count"].append(int(sel.sum()))
@@ -122,8 +128,10 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
     require(cfg.batch_size >= 1, f"batch_size must be >= 1, found {cfg.batch_size}")
     require(cfg.limit >= 0, f"limit must be >= 0 (0: all), found {cfg.limit}")
     edges = tuple(float(e) for e in cfg.eccentricity_edges)
-    require(len(edges) >= 2 and all(a < b for a, b in zip(edges, edges[1:])),
-            f"eccentricity_edges must be increasing and at least 2, found {list(edges)}")
+    require(
+        len(edges) >= 2 and all(a < b for a, b in zip(edges[:-1], edges[1:], strict=True)),
+        f"eccentricity_edges must be increasing and at least 2, found {list(edges)}",
+    )
     set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
     model = load(cfg.model, device=device)
@@ -165,16 +173,28 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
     pred = np.concatenate(preds).astype(np.float32)
     target = np.concatenate(targets).astype(np.float32)
     metrics, table = uv_metrics(pred, target, image_size, edges)
-    metrics.update(subset=subset, architecture=model.architecture, transform=model.transform,
-                   best_epoch=model.best_epoch, split_rows=split_rows)
+    metrics.update(
+        subset=subset,
+        architecture=model.architecture,
+        transform=model.transform,
+        best_epoch=model.best_epoch,
+        split_rows=split_rows,
+    )
     if not image_size[0]:
         for k in ("mae_px_u", "mae_px_v", "mean_error_px", "median_error_px"):
             metrics[k] = float("nan")  # no camera size recorded in the data
-    result = VisionEvaluation(metrics=metrics, predictions=pred, targets=target, index=index,
-                              eccentricity=table, history=history)
+    result = VisionEvaluation(
+        metrics=metrics,
+        predictions=pred,
+        targets=target,
+        index=index,
+        eccentricity=table,
+        history=history,
+    )
     if cfg.figures:
-        result.figures = write_figures(result, Path(cfg.figures), title=f"{model.architecture} "
-                                       f"({model.transform})")
+        result.figures = write_figures(
+            result, Path(cfg.figures), title=f"{model.architecture} ({model.transform})"
+        )
     if cfg.out:
         result.out = write_evaluation(cfg, result)
     return result
@@ -184,8 +204,12 @@ def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation) -> Pat
     """Write the ``evaluation`` artifact of a vision model (layout in the module docstring)."""
     out = Path(cfg.out or "eval.h5")
     config = {k: v for k, v in vars(cfg).items() if k not in ("device", "num_threads")}
-    with ArtifactWriter(out, "evaluation", config=config,
-                        parents=[parent_record(cfg.model), parent_record(cfg.data)]) as w:
+    with ArtifactWriter(
+        out,
+        "evaluation",
+        config=config,
+        parents=[parent_record(cfg.model), parent_record(cfg.data)],
+    ) as w:
         f = w.file
         f.attrs["subject"] = "vision_model"
         f.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
@@ -257,5 +281,3 @@ def write_figures(result: VisionEvaluation, folder: Path, title: str = "") -> li
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     return paths
-
-

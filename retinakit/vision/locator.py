@@ -23,8 +23,9 @@ class VisionLocator:
 
     needs_image = True
 
-    def __init__(self, model: VisionModel | str | os.PathLike, name: str = "vision",
-                 device: str = "cpu") -> None:
+    def __init__(
+        self, model: VisionModel | str | os.PathLike, name: str = "vision", device: str = "cpu"
+    ) -> None:
         self.model = model if isinstance(model, VisionModel) else load(model, device=device)
         self.name = name
 
@@ -38,4 +39,6 @@ class VisionLocator:
         return self.model.predict_images(np.asarray(image)[None])[0].astype(np.float32)
 
     def __repr__(self) -> str:
-        return f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path})"
+        return (
+            f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path})"
+        )

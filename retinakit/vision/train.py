@@ -25,13 +25,25 @@ import torch
 from torch import nn
 
 from retinakit.artifacts import (
-    ArtifactWriter, append_rows, create_rows, open_artifact, parent_record, partial_path_for,
-    read_info, truncate_rows,
+    ArtifactWriter,
+    append_rows,
+    create_rows,
+    open_artifact,
+    parent_record,
+    partial_path_for,
+    read_info,
+    truncate_rows,
 )
 from retinakit.config import config_to_dict, require
 from retinakit.progress import console, progress_bar, terminate_as_interrupt
 from retinakit.vision.data import CorticalData, split_indices
-from retinakit.vision.models import ARCHITECTURES, CorticalResNet, build_model, count_parameters, to_input
+from retinakit.vision.models import (
+    ARCHITECTURES,
+    CorticalResNet,
+    build_model,
+    count_parameters,
+    to_input,
+)
 from retinakit.vision.store import read_blob, write_blob, write_weights
 
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
@@ -88,7 +100,10 @@ class TrainVisionConfig:
 def validate_config(cfg: TrainVisionConfig) -> None:
     """Check every field's range; one-line ConfigError otherwise."""
     require(bool(cfg.data), "data: a cortical artifact path is required")
-    require(cfg.arch in ARCHITECTURES, f"arch must be one of {sorted(ARCHITECTURES)}, found {cfg.arch!r}")
+    require(
+        cfg.arch in ARCHITECTURES,
+        f"arch must be one of {sorted(ARCHITECTURES)}, found {cfg.arch!r}",
+    )
     require(cfg.epochs >= 1, f"epochs must be >= 1, found {cfg.epochs}")
     require(cfg.batch_size >= 2, f"batch_size must be >= 2 (batch norm), found {cfg.batch_size}")
     require(cfg.lr > 0, f"lr must be > 0, found {cfg.lr}")
@@ -97,20 +112,33 @@ def validate_config(cfg: TrainVisionConfig) -> None:
     require(0 < cfg.lr_factor < 1, f"lr_factor must be in (0, 1), found {cfg.lr_factor}")
     require(cfg.lr_patience >= 0, f"lr_patience must be >= 0, found {cfg.lr_patience}")
     require(0 < cfg.val_fraction < 1, f"val_fraction must be in (0, 1), found {cfg.val_fraction}")
-    require(cfg.split_by in ("episode", "row"), f"split_by must be 'episode' or 'row', found {cfg.split_by!r}")
+    require(
+        cfg.split_by in ("episode", "row"),
+        f"split_by must be 'episode' or 'row', found {cfg.split_by!r}",
+    )
     require(cfg.limit >= 0, f"limit must be >= 0 (0: all), found {cfg.limit}")
     require(cfg.block_rows >= 1, f"block_rows must be >= 1, found {cfg.block_rows}")
-    require(cfg.blocks_per_buffer >= 1, f"blocks_per_buffer must be >= 1, found {cfg.blocks_per_buffer}")
+    require(
+        cfg.blocks_per_buffer >= 1, f"blocks_per_buffer must be >= 1, found {cfg.blocks_per_buffer}"
+    )
     require(cfg.norm_rows >= 1, f"norm_rows must be >= 1, found {cfg.norm_rows}")
-    require(cfg.device in ("auto", "cpu", "cuda"), f"device must be auto, cpu or cuda, found {cfg.device!r}")
-    require(cfg.num_threads >= 0, f"num_threads must be >= 0 (0: all cores), found {cfg.num_threads}")
+    require(
+        cfg.device in ("auto", "cpu", "cuda"),
+        f"device must be auto, cpu or cuda, found {cfg.device!r}",
+    )
+    require(
+        cfg.num_threads >= 0, f"num_threads must be >= 0 (0: all cores), found {cfg.num_threads}"
+    )
 
 
 def resolve_device(name: str) -> torch.device:
-    """"auto" -> CUDA when available else CPU; "cuda" without a GPU is a ConfigError."""
+    """ "auto" -> CUDA when available else CPU; "cuda" without a GPU is a ConfigError."""
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    require(name != "cuda" or torch.cuda.is_available(), "device 'cuda' requested but no CUDA GPU is available")
+    require(
+        name != "cuda" or torch.cuda.is_available(),
+        "device 'cuda' requested but no CUDA GPU is available",
+    )
     return torch.device(name)
 
 
@@ -133,7 +161,10 @@ class TrainVisionResult:
 
 
 def _run_epoch(
-    model: CorticalResNet, batches, device: torch.device, optimizer: torch.optim.Optimizer | None,
+    model: CorticalResNet,
+    batches,
+    device: torch.device,
+    optimizer: torch.optim.Optimizer | None,
     on_batch: Callable[[int, float], None] | None = None,
 ) -> float:
     """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE."""
@@ -187,7 +218,9 @@ def train_vision(
     if resume and out.exists() and not partial_path_for(out).exists():
         info = read_info(out, "vision_model")
         if info.config != json.loads(json.dumps(_stored_config(cfg))):
-            require(False, f"{out}: is finished and was made with other options; rerun without --resume")
+            require(
+                False, f"{out}: is finished and was made with other options; rerun without --resume"
+            )
         return _result_of(out)
     threads = set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
@@ -195,20 +228,34 @@ def train_vision(
         torch.backends.cudnn.benchmark = True
     parents = _parents(cfg.data)
 
-    with terminate_as_interrupt(), CorticalData(
-        cfg.data, limit=cfg.limit, cache_max_mb=cfg.cache_max_mb, block_rows=cfg.block_rows,
-        blocks_per_buffer=cfg.blocks_per_buffer,
-    ) as data, ArtifactWriter(
-        out, "vision_model", config=_stored_config(cfg), seed=cfg.seed, parents=parents,
-        resumable=True, resume=resume,
-    ) as writer:
+    with (
+        terminate_as_interrupt(),
+        CorticalData(
+            cfg.data,
+            limit=cfg.limit,
+            cache_max_mb=cfg.cache_max_mb,
+            block_rows=cfg.block_rows,
+            blocks_per_buffer=cfg.blocks_per_buffer,
+        ) as data,
+        ArtifactWriter(
+            out,
+            "vision_model",
+            config=_stored_config(cfg),
+            seed=cfg.seed,
+            parents=parents,
+            resumable=True,
+            resume=resume,
+        ) as writer,
+    ):
         f = writer.file
         meta = data.meta
         if writer.resumed and "split" in f and f["split"].attrs.get("data_id") != meta.id:
             require(False, f"{writer.partial_path}: was started on another dataset than {cfg.data}")
         if not writer.resumed or "split" not in f:
             train_idx, test_idx = split_indices(
-                data.n_rows, cfg.val_fraction, cfg.seed,
+                data.n_rows,
+                cfg.val_fraction,
+                cfg.seed,
                 data.episodes() if cfg.split_by == "episode" else None,
             )
             split = f.require_group("split")
@@ -216,8 +263,13 @@ def train_vision(
                 if name in split:
                     del split[name]
                 split.create_dataset(name, data=arr)
-            split.attrs.update(seed=cfg.seed, val_fraction=cfg.val_fraction, split_by=cfg.split_by,
-                               n_rows=data.n_rows, data_id=meta.id)
+            split.attrs.update(
+                seed=cfg.seed,
+                val_fraction=cfg.val_fraction,
+                split_by=cfg.split_by,
+                n_rows=data.n_rows,
+                data_id=meta.id,
+            )
             mean, std = data.channel_stats(train_idx, cfg.norm_rows)
             norm = f.require_group("normalisation")
             for name, arr in (("mean", mean), ("std", std)):
@@ -225,16 +277,29 @@ def train_vision(
                     del norm[name]
                 norm.create_dataset(name, data=arr)
             hist = f.require_group("history")
-            for name, dtype in (("epoch", "int32"), ("train_loss", "float64"), ("val_loss", "float64"),
-                                ("lr", "float64"), ("seconds", "float64")):
+            for name, dtype in (
+                ("epoch", "int32"),
+                ("train_loss", "float64"),
+                ("val_loss", "float64"),
+                ("lr", "float64"),
+                ("seconds", "float64"),
+            ):
                 if name not in hist:
                     create_rows(hist, name, (), dtype, compression=None)
             f.attrs.update(
-                architecture=cfg.arch, transform=meta.transform, cortical_height=meta.height,
-                cortical_width=meta.width, image_width=meta.image_width,
-                image_height=meta.image_height, n_train=len(train_idx), n_test=len(test_idx),
-                cortical_config=json.dumps(meta.config, sort_keys=True), epochs_done=0,
-                best_epoch=-1, best_val_loss=float("inf"),
+                architecture=cfg.arch,
+                transform=meta.transform,
+                cortical_height=meta.height,
+                cortical_width=meta.width,
+                cortical_scale=meta.cortical_scale,
+                image_width=meta.image_width,
+                image_height=meta.image_height,
+                n_train=len(train_idx),
+                n_test=len(test_idx),
+                cortical_config=json.dumps(meta.config, sort_keys=True),
+                epochs_done=0,
+                best_epoch=-1,
+                best_val_loss=float("inf"),
             )
             f.flush()
         train_idx = np.array(f["split/train_index"])
@@ -248,10 +313,12 @@ def train_vision(
         f.attrs["feature_dim"] = model.feature_dim
         f.attrs["n_parameters"] = count_parameters(model)
         model.to(device)
-        optimizer = torch.optim.SGD(model.parameters(), lr=cfg.lr, momentum=cfg.momentum,
-                                    weight_decay=cfg.weight_decay)
+        optimizer = torch.optim.SGD(
+            model.parameters(), lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay
+        )
         scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
-            optimizer, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience)
+            optimizer, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience
+        )
         epochs_done = int(f.attrs["epochs_done"])
         if epochs_done > 0:
             state = read_blob(f["checkpoint"], "state")
@@ -265,24 +332,41 @@ def train_vision(
             truncate_rows(history[name], epochs_done)
         n_train = len(train_idx)
 
-        with progress_bar(cfg.epochs * n_train, f"train {cfg.arch}", unit="img",
-                          completed=epochs_done * n_train, disable=not show_progress) as bar:
+        with progress_bar(
+            cfg.epochs * n_train,
+            f"train {cfg.arch}",
+            unit="img",
+            completed=epochs_done * n_train,
+            disable=not show_progress,
+        ) as bar:
             for epoch in range(epochs_done, cfg.epochs):
                 started = time.perf_counter()
                 lr = optimizer.param_groups[0]["lr"]
                 running = [0.0, 0]
 
-                def on_batch(n: int, loss: float, epoch: int = epoch, running: list = running) -> None:
+                def on_batch(
+                    n: int,
+                    loss: float,
+                    epoch: int = epoch,
+                    running: list = running,
+                    best: float = best_val,
+                ) -> None:
                     running[0] += loss * n
                     running[1] += n
                     bar.advance(n)
-                    bar.status(f"epoch {epoch + 1}/{cfg.epochs} train {running[0] / running[1]:.4f}"
-                               f" val {best_val:.4f}")
+                    bar.status(
+                        f"epoch {epoch + 1}/{cfg.epochs} train {running[0] / running[1]:.4f}"
+                        f" best val {best:.4f}"
+                    )
 
                 rng = np.random.default_rng([cfg.seed, epoch])
                 train_loss = _run_epoch(
-                    model, data.batches(train_idx, cfg.batch_size, rng, min_batch=2), device,
-                    optimizer, on_batch)
+                    model,
+                    data.batches(train_idx, cfg.batch_size, rng, min_batch=2),
+                    device,
+                    optimizer,
+                    on_batch,
+                )
                 val_loss = _run_epoch(model, data.batches(test_idx, 256), device, None)
                 scheduler.step(val_loss)
                 if val_loss < best_val:
@@ -290,17 +374,30 @@ def train_vision(
                     write_weights(f.require_group("weights"), model.state_dict())
                     f.attrs["best_epoch"] = epoch + 1
                     f.attrs["best_val_loss"] = best_val
-                row = {"epoch": epoch + 1, "train_loss": train_loss, "val_loss": val_loss, "lr": lr,
-                       "seconds": time.perf_counter() - started}
+                row = {
+                    "epoch": epoch + 1,
+                    "train_loss": train_loss,
+                    "val_loss": val_loss,
+                    "lr": lr,
+                    "seconds": time.perf_counter() - started,
+                }
                 for name, value in row.items():
                     append_rows(history[name], np.array([value]))
-                write_blob(f.require_group("checkpoint"), "state", {
-                    "model": model.state_dict(), "optimizer": optimizer.state_dict(),
-                    "scheduler": scheduler.state_dict(), "epoch": epoch + 1,
-                })
+                write_blob(
+                    f.require_group("checkpoint"),
+                    "state",
+                    {
+                        "model": model.state_dict(),
+                        "optimizer": optimizer.state_dict(),
+                        "scheduler": scheduler.state_dict(),
+                        "epoch": epoch + 1,
+                    },
+                )
                 f.attrs["epochs_done"] = epoch + 1
                 f.flush()
-                bar.status(f"epoch {epoch + 1}/{cfg.epochs} train {train_loss:.4f} val {val_loss:.4f}")
+                bar.status(
+                    f"epoch {epoch + 1}/{cfg.epochs} train {train_loss:.4f} val {val_loss:.4f}"
+                )
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
     return _result_of(out)
@@ -316,8 +413,9 @@ def read_history(fh) -> dict[str, list[float]]:
 def _result_of(path: Path) -> TrainVisionResult:
     with open_artifact(path, "vision_model") as fh:
         return TrainVisionResult(
-            path=path, epochs_done=int(fh.attrs["epochs_done"]), best_epoch=int(fh.attrs["best_epoch"]),
-            best_val_loss=float(fh.attrs["best_val_loss"]), history=read_history(fh),
+            path=path,
+            epochs_done=int(fh.attrs["epochs_done"]),
+            best_epoch=int(fh.attrs["best_epoch"]),
+            best_val_loss=float(fh.attrs["best_val_loss"]),
+            history=read_history(fh),
         )
-
-

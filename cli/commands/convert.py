@@ -1,0 +1,66 @@
+"""``retinakit convert``: camera images -> cortical images (or the plain downscale baseline)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from cli.app import handle_errors, out_console
+from retinakit.config import require
+
+
+def _parse_size(text: str | None) -> tuple[int, int] | None:
+    if text is None:
+        return None
+    parts = text.lower().split("x")
+    require(len(parts) == 2 and all(p.strip().isdigit() for p in parts),
+            f"--size: expected WxH such as 328x172, found {text!r}")
+    return int(parts[0]), int(parts[1])
+
+
+@handle_errors
+def convert_command(
+    images: Path = typer.Argument(..., help="The images artifact (from `retinakit collect`)."),
+    retina: Path = typer.Option(
+        None, "--retina", help="The retina artifact (retinakit retina build)."
+    ),
+    out: Path = typer.Option(
+        Path("cortical.h5"), "--out", "-o", help="Cortical artifact to write."
+    ),
+    scale: float = typer.Option(
+        0.7, help="Cortical image size factor (0.7: the paper's 30% downscale)."
+    ),
+    downscale: bool = typer.Option(
+        False, "--downscale", help="Baseline: resize the images (INTER_AREA) instead of the retina."
+    ),
+    like: Path = typer.Option(
+        None, "--like", help="With --downscale: match this cortical artifact's size."
+    ),
+    size: str = typer.Option(None, "--size", help="With --downscale: target size WxH."),
+    batch_size: int = typer.Option(8, min=1, help="Images per batch (memory ~ batch x image)."),
+    device: str = typer.Option("cpu", help="cpu or cuda for the retina transform."),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue an interrupted run (OUT.partial)."
+    ),
+) -> None:
+    """Convert an images artifact into a cortical artifact, streamed in batches.
+
+    With --retina: every image through the retina (labels copied; parents: images + retina).
+    With --downscale --like CORTICAL.h5 (or --size WxH): the same pixel budget by plain resizing,
+    the baseline that shows what the retina buys. Interrupted runs continue with --resume.
+    """
+    from retinakit.convert import ConvertConfig, convert
+
+    cfg = ConvertConfig(
+        images=str(images), out=str(out), retina=str(retina) if retina else None,
+        transform="downscale" if downscale else "retina", scale=scale,
+        size=_parse_size(size), like=str(like) if like else None, batch_size=batch_size,
+        device=device,
+    )
+    path = convert(cfg, resume=resume)
+    out_console.print(f"wrote {path}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("convert")(convert_command)

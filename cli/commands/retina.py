@@ -1,0 +1,169 @@
+"""``retinakit retina build | import | show | tessellate`` and ``retinakit bench retina``."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import bench_app, handle_errors, out_console
+from retinakit.config import require
+
+retina_app = typer.Typer(
+    help=(
+        "The software retina: build one from an SSNN tessellation (shipped 50k/8k, or "
+        "generated), import a RetinaVision node table, draw it (the paper's Fig. 1 and 2)."
+    ),
+    no_args_is_help=True,
+)
+
+
+def _summary(path: Path, retina) -> None:
+    w, h = retina.image_size
+    hc, wc = retina.cortical_shape
+    out_console.print(
+        f"wrote {path}: {retina.n_nodes:,} nodes for {w}x{h} images, fixation "
+        f"({retina.fixation[0]:g}, {retina.fixation[1]:g}), {retina.nnz:,} weights, "
+        f"cortical image {wc}x{hc} (scale {retina.config.cortical_scale:g})"
+    )
+
+
+@retina_app.command("build")
+@handle_errors
+def build(
+    nodes: int = typer.Option(50000, help="Number of receptive fields (the paper: 50000)."),
+    seed: int = typer.Option(0, help="Tessellation seed."),
+    iterations: int = typer.Option(20000, help="SSNN iterations if it has to be generated."),
+    width: int = typer.Option(1280, help="Width in px of the images to sample."),
+    height: int = typer.Option(800, help="Height in px of the images to sample."),
+    fixation_x: float = typer.Option(None, help="Fixation column in px (default: centre)."),
+    fixation_y: float = typer.Option(None, help="Fixation row in px (default: centre)."),
+    scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
+    tessellation: Path = typer.Option(
+        None, help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."
+    ),
+    out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+) -> None:
+    """Build a retina artifact for an image size.
+
+    Uses the shipped tessellation (datasets/tessellations/) when --nodes/--seed/--iterations
+    match one (50000 or 8000 nodes, seed 0, 20000 iterations); otherwise generates the SSNN
+    (deterministic by seed; 50k nodes take ~15-30 min).
+    """
+    from retinakit.retina.build import RetinaBuildConfig, build_retina
+
+    cfg = RetinaBuildConfig(
+        out=str(out), nodes=nodes, seed=seed, iterations=iterations, width=width,
+        height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
+        tessellation=str(tessellation) if tessellation else None,
+    )
+    path, retina = build_retina(cfg)
+    _summary(path, retina)
+
+
+@retina_app.command("import")
+@handle_errors
+def import_(
+    file: Path = typer.Argument(
+        ..., help="RetinaVision ret50k_loc.pkl / 8k_loc.pkl (node table) or 50k_tessellation.mat."
+    ),
+    width: int = typer.Option(1280, help="Width in px of the images to sample."),
+    height: int = typer.Option(800, help="Height in px of the images to sample."),
+    fixation_x: float = typer.Option(None, help="Fixation column in px (default: centre)."),
+    fixation_y: float = typer.Option(None, help="Fixation row in px (default: centre)."),
+    scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
+    out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+) -> None:
+    """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
+
+    A node table is used as is (x, y, sigma, width), so sampling matches the Glasgow retina.
+    """
+    from retinakit.retina.build import RetinaImportConfig, import_retina
+
+    cfg = RetinaImportConfig(file=str(file), out=str(out), width=width, height=height,
+                             fixation_x=fixation_x, fixation_y=fixation_y, scale=scale)
+    path, retina = import_retina(cfg)
+    _summary(path, retina)
+
+
+@retina_app.command("show")
+@handle_errors
+def show(
+    retina_file: Path = typer.Argument(..., help="A retina artifact."),
+    image: Path = typer.Option(..., "--image", help="An image (PNG/JPEG), resized if needed."),
+    out: Path = typer.Option(Path("retina.png"), "--out", "-o", help="PNG to write."),
+    scale: float = typer.Option(None, help="Cortical scale to draw (default: the retina's)."),
+) -> None:
+    """Draw the paper's Fig. 2 (input with fixation, backprojection, cortical image) and a
+    Fig. 1-style tessellation with receptive fields, into one PNG."""
+    from retinakit.retina.figures import figure_2, read_image
+    from retinakit.retina.retina import Retina
+
+    retina = Retina.load(retina_file)
+    if scale is not None:
+        require(scale > 0, f"--scale must be > 0, found {scale}")
+        retina = retina.with_cortical_scale(scale)
+    path = figure_2(retina, read_image(image), out)
+    out_console.print(f"wrote {path}")
+
+
+@retina_app.command("tessellate")
+@handle_errors
+def tessellate(
+    nodes: int = typer.Option(50000, help="Number of nodes."),
+    seed: int = typer.Option(0, help="Seed (same seed, same tessellation)."),
+    iterations: int = typer.Option(20000, help="SSNN iterations."),
+    out: Path = typer.Option(..., "--out", "-o", help="The .npy file to write (float32 N x 2)."),
+) -> None:
+    """Generate an SSNN tessellation (Balasuriya) and save it as .npy, with a progress bar."""
+    from retinakit.retina.tessellation import SSNNConfig, generate_ssnn, save_tessellation
+
+    points = generate_ssnn(SSNNConfig(nodes=nodes, iterations=iterations, seed=seed),
+                           show_progress=True)
+    save_tessellation(out, points)
+    out_console.print(f"wrote {out}: {len(points)} nodes")
+
+
+@handle_errors
+def bench_retina_command(
+    tessellation: str = typer.Option("50k", help="Shipped name (50k, 8k) or tessellation file."),
+    width: int = typer.Option(1280, help="Image width."),
+    height: int = typer.Option(800, help="Image height."),
+    scale: float = typer.Option(0.7, help="Cortical scale (0.7 = the paper's training size)."),
+    repeats: int = typer.Option(5, min=1, help="Timed runs per figure (median reported)."),
+    as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
+) -> None:
+    """Retina speed: build time; sample and image->cortical ms/frame at batch 1 and 8 on one
+    thread, all threads and CUDA; speed-up over the per-node reference loop (same run)."""
+    from retinakit.benchmarks.retina import bench_retina
+
+    res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
+                       log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
+    if as_json:
+        typer.echo(json.dumps({**asdict(res), "speedup": res.speedup()}, indent=2))
+        return
+    hc, wc = res.cortical_shape
+    table = Table(title=(
+        f"retina {res.nodes:,} nodes, RGB {res.image_width}x{res.image_height} -> cortex "
+        f"{wc}x{hc} (scale {res.cortical_scale:g}); build {res.build_s:.2f} s; "
+        f"{res.nnz:,} weights; {res.cpu_count} CPUs"
+    ), title_justify="left")
+    for col in ("device", "threads", "batch", "sample ms/frame", "image->cortical ms/frame"):
+        table.add_column(col)
+    for r in res.rows:
+        table.add_row(r["device"], str(r["threads"] or "-"), str(r["batch"]),
+                      f"{r['sample_ms']:.2f}", f"{r['to_cortical_ms']:.2f}")
+    out_console.print(table)
+    out_console.print(
+        f"reference per-node loop: {res.reference_ms:,.0f} ms/frame (timed on "
+        f"{res.reference_nodes_timed} nodes, scaled); speed-up of sampling (1 thread, batch 8): "
+        f"{res.speedup():,.0f}x"
+    )
+
+
+def register(app: typer.Typer) -> None:
+    app.add_typer(retina_app, name="retina")
+    bench_app.command("retina")(bench_retina_command)

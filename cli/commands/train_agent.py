@@ -1,0 +1,158 @@
+"""``retinakit train-agent`` (and ``retinakit bench agent``): DDPG on the hand-eye task."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import bench_app, handle_errors, out_console
+from retinakit.config import require
+
+
+def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
+    """``--seeds 0,1,2`` (or the single ``--seed``) as a tuple of ints."""
+    if not text:
+        return (seed,)
+    try:
+        seeds = tuple(int(s) for s in text.split(",") if s.strip())
+    except ValueError:
+        seeds = ()
+    require(
+        bool(seeds), f"--seeds: expected comma-separated integers such as 0,1,2, found {text!r}"
+    )
+    return seeds
+
+
+@handle_errors
+def train_agent_command(
+    state: str = typer.Option(
+        "dynamics", "--state", help="dynamics ([u, v, x, y]) or features (ResNet features + x, y)."
+    ),
+    locator: str = typer.Option(
+        "oracle", "--locator", help="dynamics: where (u, v) comes from: oracle or threshold."
+    ),
+    vision: Path = typer.Option(
+        None, "--vision", help="features: the vision_model artifact (retina + ResNet)."
+    ),
+    steps: int = typer.Option(
+        100_000, "--steps", help="Environment steps per seed (the paper: 100k)."
+    ),
+    seed: int = typer.Option(0, "--seed", help="Seed of one run."),
+    seeds: str = typer.Option(
+        None, "--seeds", help="Several seeds, e.g. 0,1,2: a mean ± std curve."
+    ),
+    out: Path = typer.Option(Path("agent.h5"), "--out", "-o", help="The agent artifact to write."),
+    eval_every: int = typer.Option(5000, "--eval-every", help="Evaluate every N steps."),
+    eval_episodes: int = typer.Option(
+        20, "--eval-episodes", help="Noiseless episodes per evaluation."
+    ),
+    episode_steps: int = typer.Option(
+        5, "--episode-steps", help="Steps per episode (the paper: 5)."
+    ),
+    width: int = typer.Option(
+        None, "--width", help="Camera image width (default: the environment's, 1280)."
+    ),
+    height: int = typer.Option(None, "--height", help="Camera image height (default: 800)."),
+    learning_starts: int = typer.Option(
+        2000, "--learning-starts", help="Steps of noise-driven exploration before updates."
+    ),
+    buffer_size: int = typer.Option(100_000, "--buffer-size", help="Replay buffer capacity."),
+    batch_size: int = typer.Option(128, "--batch-size", help="Minibatch size."),
+    n_envs: int = typer.Option(1, "--n-envs", help="Parallel training environments."),
+    torch_threads: int = typer.Option(1, "--threads", help="torch threads (1 is fastest here)."),
+    device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
+    resume: bool = typer.Option(
+        False, "--resume", help="Continue from OUT.checkpoint (same options) after an interruption."
+    ),
+) -> None:
+    """Train a DDPG agent to centre the camera over the cube (the paper's III.C and IV).
+
+    Actor/critic of Tables III/IV (LayerNorm; the action joins the critic at layer 2), Adam
+    1e-4/1e-3, L2 0.01 on the critic, tau 0.001, gamma 0.99, buffer 100k, batch 128, Gaussian
+    noise sigma 0.2 scaled 1.0 -> 0.02 over the first 3/4 of training, a running mean/std of the
+    state (features: x, y only). Every --eval-every steps, --eval-episodes noiseless episodes
+    give a point of the learning curve (saved in the artifact and plotted to OUT_curve.png).
+    Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume.
+    """
+    from retinakit.agent.train import TrainAgentConfig, train_agent
+
+    cfg = TrainAgentConfig(
+        state=state,
+        locator=locator,
+        vision=None if vision is None else str(vision),
+        steps=steps,
+        seeds=parse_seeds(seeds, seed),
+        eval_every=eval_every,
+        eval_episodes=eval_episodes,
+        episode_steps=episode_steps,
+        width=width,
+        height=height,
+        learning_starts=learning_starts,
+        buffer_size=buffer_size,
+        batch_size=batch_size,
+        n_envs=n_envs,
+        torch_threads=torch_threads,
+        device=device,
+    )
+    result = train_agent(cfg, out, resume=resume)
+    final = result.rewards[:, -1]
+    spread = f" ± {final.std():.3f} over {len(final)} seeds" if len(final) > 1 else ""
+    minutes = ", ".join(f"seed {s}: {w / 60:.1f} min" for s, w in result.wall_s.items())
+    out_console.print(
+        f"wrote {result.path}: final mean episode reward {final.mean():+.3f}{spread} "
+        f"after {int(result.steps[-1]):,} steps ({minutes})"
+    )
+    if result.plot:
+        out_console.print(f"wrote {result.plot}")
+
+
+@handle_errors
+def bench_agent_command(
+    vision: Path = typer.Option(
+        None, "--vision", help="A vision_model artifact: also time features."
+    ),
+    env_steps: int = typer.Option(200, "--env-steps", min=1, help="Timed environment steps."),
+    updates: int = typer.Option(200, "--updates", min=1, help="Timed gradient updates."),
+    train_steps: int = typer.Option(300, "--train-steps", min=1, help="Timed training-loop steps."),
+    image_width: int = typer.Option(
+        160, "--image-width", help="Camera width for the threshold run."
+    ),
+    image_height: int = typer.Option(
+        100, "--image-height", help="Camera height for the threshold run."
+    ),
+    torch_threads: int = typer.Option(1, "--threads", help="torch threads."),
+) -> None:
+    """Environment steps/s, updates/s and training steps/s per state, and minutes per 100k steps."""
+    from retinakit.agent.states import load_vision_model
+    from retinakit.benchmarks.agent import bench_agent
+
+    model = None if vision is None else load_vision_model(vision)
+    results = bench_agent(
+        model,
+        image_width=image_width,
+        image_height=image_height,
+        env_steps=env_steps,
+        updates=updates,
+        train_steps=train_steps,
+        torch_threads=torch_threads,
+    )
+    table = Table(title=f"DDPG training rates (batch 128, torch threads {torch_threads})")
+    for col in ("state", "dim", "env steps/s", "updates/s", "train steps/s", "min / 100k"):
+        table.add_column(col, justify="right")
+    for r in results:
+        table.add_row(
+            r.name,
+            str(r.obs_dim),
+            f"{r.env_steps_per_s:,.0f}",
+            f"{r.updates_per_s:,.0f}",
+            f"{r.train_steps_per_s:,.1f}",
+            f"{r.minutes_per_100k:,.1f}",
+        )
+    out_console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("train-agent")(train_agent_command)
+    bench_app.command("agent")(bench_agent_command)

@@ -1,0 +1,59 @@
+"""The DDPG agent (paper III.C, IV): the policy, its exploration noise, state statistics,
+states (dynamics, features), training, the agent artifact and evaluation.
+
+- :class:`PaperPolicy`, :class:`PaperDDPG`: Tables III/IV actor and critic on SB3's DDPG;
+- :class:`ScaledNormalNoise`, :class:`NoiseDecayCallback`: Gaussian noise, scale 1.0 -> 0.02;
+- :class:`MaskedVecNormalize`, :class:`NormaliserStats`: running mean/std of (part of) the state;
+- :func:`make_state_env`, :class:`FeatureState`: the agent's state from the environment;
+- :func:`train_agent` with :class:`TrainAgentConfig`: ``retinakit train-agent``;
+- :func:`load` -> :class:`AgentModel` (``.predict(state)``), :func:`read_curve`;
+- :func:`evaluate_agent` with :class:`EvaluateAgentConfig`: ``retinakit evaluate AGENT``.
+"""
+
+from retinakit.agent.artifact import AgentModel, load, read_curve
+from retinakit.agent.episodes import EpisodeRecord, mean_episode_reward, run_episode
+from retinakit.agent.evaluate import (
+    AgentEvaluation,
+    EvaluateAgentConfig,
+    evaluate_agent,
+    write_agent_evaluation,
+)
+from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise, linear_noise_scale
+from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats
+from retinakit.agent.policies import (
+    LateActionCritic,
+    LateActionQNetwork,
+    LayerNormActor,
+    PaperDDPG,
+    PaperPolicy,
+)
+from retinakit.agent.states import FeatureState, make_state_env
+from retinakit.agent.train import TrainAgentConfig, TrainAgentResult, train_agent
+
+__all__ = [
+    "AgentEvaluation",
+    "AgentModel",
+    "EpisodeRecord",
+    "EvaluateAgentConfig",
+    "FeatureState",
+    "LateActionCritic",
+    "LateActionQNetwork",
+    "LayerNormActor",
+    "MaskedVecNormalize",
+    "NoiseDecayCallback",
+    "NormaliserStats",
+    "PaperDDPG",
+    "PaperPolicy",
+    "ScaledNormalNoise",
+    "TrainAgentConfig",
+    "TrainAgentResult",
+    "evaluate_agent",
+    "linear_noise_scale",
+    "load",
+    "make_state_env",
+    "mean_episode_reward",
+    "read_curve",
+    "run_episode",
+    "train_agent",
+    "write_agent_evaluation",
+]

@@ -1,0 +1,289 @@
+"""Evaluate a trained agent by the paper's protocol (Table V), plus what the paper only describes.
+
+Table V: mean ± std of the episode reward over 100 noiseless episodes of 5 steps. Also: the
+success rate (the target centred, |u| and |v| < 0.05 by the oracle, after the last step), the
+moves needed (the first step after which it was centred, over successful episodes) and the
+final error in camera pixels. ``locator`` swaps what the agent sees: a dynamics agent trained
+on the oracle can run on the threshold locator or on a ResNet (``vision``, paper IV.B); objects
+it never saw (duck, teddy, random) or a second object test how it generalises.
+
+The ``evaluation`` artifact (schema 1)::
+
+    /episode_rewards  float32 (N,)    one reward per episode
+    /success          bool (N,)       centred after the last step
+    /moves_needed     int32 (N,)      first centred step (1-based), 0 = never
+    /final_uv         float32 (N, 2)  oracle (u, v) after the last step
+    /final_error_px   float32 (N,)    |final (u, v)| in camera pixels
+    root attrs: evaluated ("agent"), metrics (JSON), state, locator, object
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from retinakit.agent.artifact import AgentModel, load
+from retinakit.agent.episodes import EpisodeRecord, run_episode
+from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
+from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.config import require
+
+#: Evaluation episodes are seeded from here unless told otherwise (unlike training's).
+DEFAULT_EVAL_SEED = 2_000_000
+OBJECTS = ("cube", "duck", "teddy", "random")
+
+
+@dataclass
+class EvaluateAgentConfig:
+    """Options of :func:`evaluate_agent`."""
+
+    #: The ``agent`` artifact.
+    agent: str
+    #: What gives (u, v) to a dynamics agent: "oracle", "threshold" or "vision"; None: the one
+    #: it was trained with. Features agents take none (they read the images themselves).
+    locator: str | None = None
+    #: A ``vision_model`` artifact: for ``locator="vision"``; for a features agent, overrides
+    #: the vision model it was trained with.
+    vision: str | None = None
+    #: Episodes and steps per episode (the paper: 100 x 5).
+    episodes: int = 100
+    steps: int = 5
+    #: The target object (cube, duck, teddy, random) and an optional second object.
+    object: str = "cube"
+    second_object: str | None = None
+    #: Episode i uses seed + i.
+    seed: int = DEFAULT_EVAL_SEED
+    #: Which of the artifact's seeds to evaluate (None: the primary one).
+    agent_seed: int | None = None
+    #: Camera image size; None: the agent's training size (or the environment default).
+    width: int | None = None
+    height: int | None = None
+    #: Write a video (.mp4) or an image strip (.png) of the first episode here.
+    video: str | None = None
+
+    def validate(self) -> None:
+        require(
+            self.locator is None or self.locator in LOCATORS,
+            f"--locator: expected one of {', '.join(LOCATORS)}, found {self.locator!r}",
+        )
+        require(
+            self.locator != "vision" or self.vision is not None,
+            "--locator vision needs a vision model: pass --vision vision.h5",
+        )
+        require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
+        require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
+        require(
+            self.object in OBJECTS,
+            f"--object: expected one of {', '.join(OBJECTS)}, found {self.object!r}",
+        )
+        require(
+            self.second_object is None or self.second_object in OBJECTS,
+            f"--second-object: expected one of {', '.join(OBJECTS)}, found {self.second_object!r}",
+        )
+        require(
+            self.video is None or Path(self.video).suffix.lower() in (".mp4", ".png"),
+            f"--video: expected a .mp4 or .png path, found {self.video!r}",
+        )
+
+
+@dataclass
+class AgentEvaluation:
+    """Per-episode results and the summary metrics."""
+
+    episode_rewards: np.ndarray
+    success: np.ndarray
+    moves_needed: np.ndarray
+    final_uv: np.ndarray
+    final_error_px: np.ndarray
+    metrics: dict[str, Any]
+    video: Path | None = None
+    records: list[EpisodeRecord] = field(default_factory=list, repr=False)
+
+
+def summarise(records: list[EpisodeRecord], image_size: tuple[int, int]) -> dict[str, Any]:
+    """Table V's mean ± std episode reward, success rate, moves needed, final pixel error."""
+    rewards = np.asarray([r.reward for r in records], dtype=np.float64)
+    success = np.asarray([r.success for r in records], dtype=bool)
+    moves = np.asarray([r.moves_needed for r in records], dtype=np.int32)
+    final_uv = np.asarray([r.uv[-1] for r in records], dtype=np.float64)
+    err_px = np.linalg.norm(final_uv * np.array([image_size[0] / 2, image_size[1] / 2]), axis=1)
+    ok = moves[success]
+    return {
+        "episodes": len(records),
+        "steps": len(records[0].rewards) if records else 0,
+        "mean_reward": float(rewards.mean()),
+        "std_reward": float(rewards.std()),
+        "success_rate": float(success.mean()),
+        "mean_moves_needed": float(ok.mean()) if ok.size else float("nan"),
+        "final_error_px_mean": float(err_px.mean()),
+        "final_error_px_median": float(np.median(err_px)),
+        "final_error_uv_mean": float(np.abs(final_uv).sum(axis=1).mean()),
+        "image_width": int(image_size[0]),
+        "image_height": int(image_size[1]),
+    }
+
+
+def _agent_env_options(agent: AgentModel, cfg: EvaluateAgentConfig) -> tuple[str, Any, list]:
+    """The locator and vision model the evaluation runs with (checked against the agent)."""
+    parents = []
+    if agent.state == "features":
+        require(
+            cfg.locator is None,
+            f"--locator: a features agent reads the images itself; found --locator {cfg.locator}",
+        )
+        vision_path = cfg.vision
+        if vision_path is None:
+            trained = agent.config.get("vision")
+            require(
+                bool(trained) and Path(trained).exists(),
+                f"{agent.path}: the vision model it was trained with ({trained or '?'}) "
+                "is not available; pass --vision vision.h5",
+            )
+            vision_path = trained
+        parents.append(parent_record(vision_path))
+        return "oracle", load_vision_model(vision_path), parents
+    locator = cfg.locator or agent.locator or "oracle"
+    if locator == "vision":
+        parents.append(parent_record(cfg.vision))
+        return locator, load_vision_model(cfg.vision), parents
+    require(
+        cfg.vision is None, "--vision: only used with --locator vision (or for a features agent)"
+    )
+    return locator, None, parents
+
+
+def _frame_fn(env_base: Any):
+    def frame(env) -> np.ndarray:  # noqa: ARG001
+        return env_base.render_camera()
+
+    return frame
+
+
+def write_video(frames: list[np.ndarray], path: Path, fps: int = 2) -> Path:
+    """A video (.mp4, mp4v) or a horizontal image strip (.png) of an episode's frames."""
+    import cv2
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".png":
+        gap = np.full((frames[0].shape[0], 4, 3), 255, np.uint8)
+        strip = np.concatenate([x for f in frames for x in (f, gap)][:-1], axis=1)
+        cv2.imwrite(str(path), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
+        return path
+    height, width = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
+    try:
+        for f in frames:
+            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    finally:
+        writer.release()
+    return path
+
+
+def _mark_centre(image: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
+    """The frame with a cross at the image centre (and a dot at the target, when known)."""
+    import cv2
+
+    img = np.ascontiguousarray(image.copy())
+    h, w = img.shape[:2]
+    s = max(3, min(h, w) // 30)
+    cv2.line(img, (w // 2 - s, h // 2), (w // 2 + s, h // 2), (255, 255, 255), 1)
+    cv2.line(img, (w // 2, h // 2 - s), (w // 2, h // 2 + s), (255, 255, 255), 1)
+    if uv is not None and np.all(np.isfinite(uv)):
+        x, y = int((uv[0] + 1) * w / 2), int((uv[1] + 1) * h / 2)
+        cv2.circle(img, (x, y), max(2, s // 2), (255, 0, 0), -1)
+    return img
+
+
+def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> AgentEvaluation:
+    """Run ``cfg.episodes`` noiseless episodes and measure them (see the module docstring)."""
+    from retinakit.progress import progress_bar
+
+    cfg.validate()
+    agent = load(cfg.agent, seed=cfg.agent_seed)
+    locator, vision_model, _ = _agent_env_options(agent, cfg)
+    width = cfg.width or int(agent.attrs.get("image_width") or 0) or None
+    height = cfg.height or int(agent.attrs.get("image_height") or 0) or None
+    env = make_state_env(
+        agent.state,
+        locator,
+        vision_model,
+        width=width,
+        height=height,
+        episode_steps=cfg.steps,
+        obj=cfg.object,
+        second_object=cfg.second_object,
+    )
+    require(
+        int(np.prod(env.observation_space.shape)) == agent.obs_dim,
+        f"{cfg.agent}: the agent expects a {agent.obs_dim}-d state but this environment gives "
+        f"{int(np.prod(env.observation_space.shape))}-d (a vision model with other features?)",
+    )
+    base = env.unwrapped
+    image_size = (base.config.width, base.config.height)
+    records = []
+    video = None
+    try:
+        with progress_bar(
+            cfg.episodes, "evaluate", unit="episodes", disable=not show_progress
+        ) as bar:
+            for i in range(cfg.episodes):
+                frame = _frame_fn(base) if (cfg.video and i == 0) else None
+                record = run_episode(env, agent.act, cfg.seed + i, frame=frame)
+                records.append(record)
+                bar.advance(1)
+                rewards = [r.reward for r in records]
+                bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
+                if frame is not None and record.frames:
+                    uvs = [None, *record.uv]
+                    frames = [
+                        _mark_centre(f, uv) for f, uv in zip(record.frames, uvs, strict=False)
+                    ]
+                    video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
+    finally:
+        env.close()
+    metrics = summarise(records, image_size)
+    metrics.update(
+        state=agent.state,
+        locator=locator if agent.state == "dynamics" else "",
+        object=cfg.object,
+        second_object=cfg.second_object or "",
+        agent_seed=agent.seed,
+    )
+    final_uv = np.asarray([r.uv[-1] for r in records], dtype=np.float32)
+    return AgentEvaluation(
+        episode_rewards=np.asarray([r.reward for r in records], dtype=np.float32),
+        success=np.asarray([r.success for r in records], dtype=bool),
+        moves_needed=np.asarray([r.moves_needed for r in records], dtype=np.int32),
+        final_uv=final_uv,
+        final_error_px=np.linalg.norm(
+            final_uv * np.array([image_size[0] / 2, image_size[1] / 2], dtype=np.float32), axis=1
+        ).astype(np.float32),
+        metrics=metrics,
+        video=video,
+        records=records,
+    )
+
+
+def write_agent_evaluation(
+    cfg: EvaluateAgentConfig, result: AgentEvaluation, out: str | Path
+) -> Path:
+    """Write the ``evaluation`` artifact of an agent (layout in the module docstring)."""
+    parents = [parent_record(cfg.agent)]
+    if cfg.vision is not None:
+        parents.append(parent_record(cfg.vision))
+    with ArtifactWriter(out, "evaluation", config=cfg, seed=cfg.seed, parents=parents) as writer:
+        fh = writer.file
+        fh.attrs["evaluated"] = "agent"
+        fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
+        for key in ("state", "locator", "object"):
+            fh.attrs[key] = str(result.metrics.get(key, ""))
+        fh.create_dataset("episode_rewards", data=result.episode_rewards)
+        fh.create_dataset("success", data=result.success)
+        fh.create_dataset("moves_needed", data=result.moves_needed)
+        fh.create_dataset("final_uv", data=result.final_uv)
+        fh.create_dataset("final_error_px", data=result.final_error_px)
+    return Path(out)

@@ -1,0 +1,340 @@
+"""``retinakit collect``: the paper's dataset of full-size camera images and their labels.
+
+Random-noise exploration: each episode starts from a fresh ``reset`` (random object and end
+effector, the object in view) and then takes ``episode_length - 1`` actions drawn from the
+agent's noise process (Gaussian, sigma ``noise_sigma``, clipped to [-1, 1]). Every state
+reached is one sample: the camera image and its labels (oracle (u, v), end effector (x, y),
+object position, episode and step index, the camera's view matrix).
+
+Reproducibility: episode ``e`` is seeded from ``SeedSequence(seed, spawn_key=(e,))`` alone,
+so a sample's content depends only on (seed, sample index): any number of workers, or an
+interrupted run resumed with ``--resume``, gives the same file contents. Workers are processes
+(one PyBullet DIRECT client each) producing whole episodes; the main process writes them in
+order, one block per episode, flushes and records ``rows_done`` after each; at most
+``2 * workers`` episodes are in flight, so memory stays flat whatever ``n``.
+
+Writing goes through a *sink* (:class:`ImageSink` here): ``kind``, ``open(file, resumed)``,
+``write_block(file, block)``, ``close(file)``. A sink that turns each block into cortical
+images (``collect --retina``) can replace it without touching the loop.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from collections import deque
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Protocol
+
+import h5py
+import numpy as np
+
+from retinakit.artifacts import ArtifactWriter, append_rows, create_rows, truncate_rows
+from retinakit.config import config_to_dict, require
+from retinakit.errors import ConfigError, RetinakitError
+from retinakit.progress import progress_bar, terminate_as_interrupt
+from retinakit.sim.config import OBJECTS, RENDERERS
+
+
+@dataclass
+class CollectConfig:
+    """Options of :func:`collect` (all but ``workers`` are stored in the artifact)."""
+
+    #: Number of samples (images) to write.
+    n: int = 1000
+    #: Seed of the whole run; episode e uses SeedSequence(seed, spawn_key=(e,)).
+    seed: int = 0
+    #: Image width and height, pixels (the paper's 1280 x 800).
+    width: int = 1280
+    height: int = 800
+    #: "egl", "tiny" or "auto" (EGL, TinyRenderer if that fails); recorded in the file.
+    renderer: str = "auto"
+    #: Target object: "cube" (the blue cube), "duck", "teddy" or "random".
+    object: str = "cube"
+    #: Samples per episode: the reset state plus ``episode_length - 1`` noisy moves.
+    episode_length: int = 10
+    #: Standard deviation of the Gaussian action noise (the agent's; clipped to [-1, 1]).
+    noise_sigma: float = 0.2
+    #: Worker processes (does not change the contents).
+    workers: int = 1
+
+    def validate(self) -> None:
+        """Raise ConfigError (one line) for an invalid option."""
+        require(isinstance(self.n, int) and self.n > 0, f"n: expected an integer > 0, found {self.n!r}")
+        require(isinstance(self.seed, int) and self.seed >= 0,
+                f"seed: expected an integer >= 0, found {self.seed!r}")
+        require(isinstance(self.width, int) and self.width >= 8,
+                f"width: expected an integer >= 8, found {self.width!r}")
+        require(isinstance(self.height, int) and self.height >= 8,
+                f"height: expected an integer >= 8, found {self.height!r}")
+        require(self.renderer in RENDERERS,
+                f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+        require(self.object in OBJECTS,
+                f"object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
+        require(isinstance(self.episode_length, int) and self.episode_length >= 1,
+                f"episode_length: expected an integer >= 1, found {self.episode_length!r}")
+        require(self.noise_sigma >= 0, f"noise_sigma: expected >= 0, found {self.noise_sigma!r}")
+        require(isinstance(self.workers, int) and self.workers >= 1,
+                f"workers: expected an integer >= 1, found {self.workers!r}")
+
+    def content(self) -> dict[str, Any]:
+        """The fields that determine the file's contents (stored; checked on resume)."""
+        data = config_to_dict(self)
+        data.pop("workers")
+        return data
+
+
+@dataclass
+class SampleBlock:
+    """Consecutive samples ``start .. start + len - 1`` (one episode, or its first part)."""
+
+    start: int
+    images: np.ndarray       # uint8 (k, H, W, 3)
+    target_uv: np.ndarray    # float32 (k, 2) oracle (u, v)
+    ee_xy: np.ndarray        # float32 (k, 2)
+    object_xyz: np.ndarray   # float32 (k, 3)
+    episode: np.ndarray      # int32 (k,)
+    step: np.ndarray         # int32 (k,)
+    view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
+    renderer: str
+
+    def __len__(self) -> int:
+        return int(self.images.shape[0])
+
+
+class Sink(Protocol):
+    """Where collected samples go (see the module docstring)."""
+
+    kind: str
+
+    def open(self, fh: h5py.File, resumed: bool) -> int:
+        """Create the datasets (or cut them back to ``rows_done`` when resumed); returns the
+        number of samples already written."""
+
+    def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
+        """Append one block of samples."""
+
+    def close(self, fh: h5py.File) -> None:
+        """Last touches before the file is closed."""
+
+
+_LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
+           ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"))
+
+
+class ImageSink:
+    """Writes the ``images`` artifact layout (see CONTRIBUTING.md)."""
+
+    kind = "images"
+
+    def __init__(self, config: CollectConfig, camera: dict[str, Any]) -> None:
+        self.config = config
+        self.camera = camera
+
+    def _rows(self, fh: h5py.File) -> list[h5py.Dataset]:
+        return [fh["images"], *(fh["labels"][name] for name, _, _ in _LABELS),
+                fh["camera"]["view_matrix"]]
+
+    def open(self, fh: h5py.File, resumed: bool) -> int:
+        cfg = self.config
+        if resumed and "images" in fh:
+            done = int(fh.attrs.get("rows_done", 0))
+            for dataset in self._rows(fh):
+                truncate_rows(dataset, done)
+            return done
+        create_rows(fh, "images", (cfg.height, cfg.width, 3), "uint8")
+        labels = fh.create_group("labels")
+        for name, shape, dtype in _LABELS:
+            create_rows(labels, name, shape, dtype)
+        camera = fh.create_group("camera")
+        create_rows(camera, "view_matrix", (4, 4), "float32")
+        camera.create_dataset("projection_matrix", data=self.camera["projection_matrix"])
+        for key in ("fov_deg", "near", "far", "camera_height", "table_top"):
+            camera.attrs[key] = self.camera[key]
+        camera.attrs["convention"] = (
+            "clip = projection_matrix @ view_matrix @ [x, y, z, 1]; u = clip[0] / clip[3], "
+            "v = -clip[1] / clip[3] (row-major matrices; v grows downwards)"
+        )
+        fh.attrs["width"] = cfg.width
+        fh.attrs["height"] = cfg.height
+        fh.attrs["n"] = cfg.n
+        fh.attrs["episode_length"] = cfg.episode_length
+        fh.attrs["rows_done"] = 0
+        return 0
+
+    def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
+        found = str(fh.attrs.get("renderer", ""))
+        if found and found != block.renderer:
+            raise RetinakitError(
+                f"{fh.filename}: renderer changed from '{found}' to '{block.renderer}' during "
+                "the run (EGL failed in a worker?); use --renderer tiny for a uniform dataset"
+            )
+        fh.attrs["renderer"] = block.renderer
+        append_rows(fh["images"], block.images)
+        for name, _, _ in _LABELS:
+            append_rows(fh["labels"][name], getattr(block, name))
+        append_rows(fh["camera"]["view_matrix"], block.view_matrix)
+
+    def close(self, fh: h5py.File) -> None:  # noqa: ARG002 - nothing left to write
+        return None
+
+
+# --------------------------------------------------------------------------------------------
+# Episodes (run in workers or in-process)
+# --------------------------------------------------------------------------------------------
+
+_worker_env = None
+
+
+def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
+    """The environment seed and the action-noise generator of one episode."""
+    env_seq, noise_seq = np.random.SeedSequence(seed, spawn_key=(episode,)).spawn(2)
+    return int(env_seq.generate_state(1)[0]), np.random.default_rng(noise_seq)
+
+
+def _make_env(config: CollectConfig):
+    from retinakit.sim import HandEyeConfig, make_env
+
+    return make_env(HandEyeConfig(
+        width=config.width, height=config.height, observation="image",
+        renderer=config.renderer, object=config.object,
+        max_episode_steps=config.episode_length,
+    ))
+
+
+def _init_worker(config: CollectConfig) -> None:
+    global _worker_env
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    _worker_env = _make_env(config)
+
+
+def run_episode(env, config: CollectConfig, episode: int, first: int, count: int) -> SampleBlock:
+    """Samples ``first .. first + count - 1`` (steps within the episode) of one episode."""
+    env_seed, noise = episode_seeds(config.seed, episode)
+    k_total = first + count
+    images = np.empty((count, config.height, config.width, 3), dtype=np.uint8)
+    labels = {name: np.empty((count, *shape), dtype=dtype) for name, shape, dtype in _LABELS}
+    views = np.empty((count, 4, 4), dtype=np.float32)
+    obs, info = env.reset(seed=env_seed)
+    for k in range(k_total):
+        if k > 0:
+            action = np.clip(noise.normal(0.0, config.noise_sigma, size=2), -1.0, 1.0)
+            obs, _, _, _, info = env.step(action.astype(np.float32))
+        if k < first:
+            continue
+        i = k - first
+        images[i] = obs["image"]
+        labels["target_uv"][i] = info["oracle_uv"]
+        labels["ee_xy"][i] = info["ee_xy"]
+        labels["object_xyz"][i] = info["object_xyz"]
+        labels["episode"][i] = episode
+        labels["step"][i] = k
+        views[i] = env.camera.matrices()["view_matrix"]
+    return SampleBlock(start=episode * config.episode_length + first, images=images,
+                       view_matrix=views, renderer=env.renderer, **labels)
+
+
+def _worker_episode(args: tuple[CollectConfig, int, int, int]) -> SampleBlock:
+    config, episode, first, count = args
+    return run_episode(_worker_env, config, episode, first, count)
+
+
+def _episode_plan(config: CollectConfig, done: int) -> list[tuple[int, int, int]]:
+    """(episode, first step, count) of every block still to write, in order."""
+    length = config.episode_length
+    plan = []
+    index = done
+    while index < config.n:
+        episode, first = divmod(index, length)
+        count = min(length - first, config.n - index)
+        plan.append((episode, first, count))
+        index += count
+    return plan
+
+
+def camera_description(config: CollectConfig) -> dict[str, Any]:
+    """Fixed camera parameters stored under /camera (computed without a PyBullet client)."""
+    from retinakit.sim import HandEyeConfig
+    from retinakit.sim.camera import FAR, NEAR
+    from retinakit.sim.scene import TABLE_TOP
+
+    sim = HandEyeConfig(width=config.width, height=config.height)
+    f = 1.0 / np.tan(np.radians(sim.fov_deg) / 2)
+    aspect = config.width / config.height
+    # PyBullet's computeProjectionMatrixFOV, row-major.
+    projection = np.array([
+        [f / aspect, 0, 0, 0],
+        [0, f, 0, 0],
+        [0, 0, (FAR + NEAR) / (NEAR - FAR), 2 * FAR * NEAR / (NEAR - FAR)],
+        [0, 0, -1, 0],
+    ])
+    return {"projection_matrix": projection, "fov_deg": sim.fov_deg, "near": NEAR, "far": FAR,
+            "camera_height": sim.camera_height, "table_top": TABLE_TOP}
+
+
+def collect(config: CollectConfig, out: Path, resume: bool = False, *,
+            sink: Sink | None = None,
+            on_block: Callable[[int], None] | None = None,
+            progress: bool = True) -> Path:
+    """Write ``config.n`` samples to ``out`` (an ``images`` artifact); returns ``out``.
+
+    ``resume=True`` continues ``out.partial`` left by an interrupted run with the same
+    options. ``on_block(rows_done)`` is called after each block is flushed (tests use it to
+    interrupt). ``sink`` replaces the image writer (see the module docstring).
+    """
+    config.validate()
+    out = Path(out)
+    if out.is_dir():
+        raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
+    sink = sink if sink is not None else ImageSink(config, camera_description(config))
+    with ArtifactWriter(out, sink.kind, config=config.content(), seed=config.seed,
+                        resumable=True, resume=resume) as writer:
+        fh = writer.file
+        assert fh is not None
+        done = sink.open(fh, writer.resumed)
+        plan = _episode_plan(config, done)
+        with terminate_as_interrupt(), progress_bar(
+            config.n, "collect", unit="img", completed=done, disable=not progress
+        ) as bar:
+            for block in _blocks(config, plan):
+                sink.write_block(fh, block)
+                done = block.start + len(block)
+                fh.attrs["rows_done"] = done
+                fh.flush()
+                bar.advance(len(block))
+                if on_block is not None:
+                    on_block(done)
+        sink.close(fh)
+    return out
+
+
+def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]]):
+    """Blocks in order: in-process for one worker, else a process pool with a bounded window."""
+    if not plan:
+        return
+    if config.workers == 1:
+        env = _make_env(config)
+        try:
+            for episode, first, count in plan:
+                yield run_episode(env, config, episode, first, count)
+        finally:
+            env.close()
+        return
+    # spawn: workers must not inherit a parent's PyBullet client or GL context.
+    context = mp.get_context("spawn")
+    window = 2 * config.workers
+    with context.Pool(config.workers, initializer=_init_worker, initargs=(config,)) as pool:
+        pending: deque = deque()
+        todo = iter(plan)
+        for item in todo:
+            pending.append(pool.apply_async(_worker_episode, ((config, *item),)))
+            if len(pending) >= window:
+                break
+        while pending:
+            block = pending.popleft().get()
+            nxt = next(todo, None)
+            if nxt is not None:
+                pending.append(pool.apply_async(_worker_episode, ((config, *nxt),)))
+            yield block

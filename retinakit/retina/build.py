@@ -1,0 +1,114 @@
+"""Library functions behind ``retinakit retina build`` and ``retinakit retina import``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from retinakit.config import require
+from retinakit.retina.cortical import CorticalRules
+from retinakit.retina.retina import Retina
+from retinakit.retina.tessellation import (
+    SHIPPED,
+    TESSELLATION_DIR,
+    SSNNConfig,
+    generate_ssnn,
+    load_tessellation,
+    shipped_card,
+)
+
+
+@dataclass(frozen=True)
+class RetinaBuildConfig:
+    """Options of ``retinakit retina build``."""
+
+    #: Where the retina artifact is written.
+    out: str
+    #: Number of SSNN nodes (the paper: 50000).
+    nodes: int = 50000
+    #: Tessellation seed.
+    seed: int = 0
+    #: SSNN iterations when the tessellation has to be generated.
+    iterations: int = 20000
+    #: Image size the retina samples.
+    width: int = 1280
+    height: int = 800
+    #: Fixation (column, row) in px; None = image centre.
+    fixation_x: float | None = None
+    fixation_y: float | None = None
+    #: Cortical image size factor stored with the retina (convert can override it).
+    scale: float = 1.0
+    #: A tessellation file (.npy/.npz/.mat) to use instead of the SSNN.
+    tessellation: str | None = None
+
+
+def shipped_name(nodes: int, seed: int, iterations: int) -> str | None:
+    """The shipped tessellation generated with these parameters, if any."""
+    card = shipped_card()
+    for name, entry in card.items():
+        cfg = entry.get("config", {})
+        if (cfg.get("nodes"), cfg.get("seed"), cfg.get("iterations")) == (nodes, seed, iterations) \
+                and (TESSELLATION_DIR / SHIPPED.get(name, "-")).exists():
+            return name
+    return None
+
+
+def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tuple[Path, Retina]:
+    """Build a retina (shipped tessellation when nodes/seed/iterations match, else a freshly
+    generated SSNN) and write it; returns the path and the retina."""
+    require(config.width >= 8 and config.height >= 8,
+            f"--width/--height must be >= 8, found {config.width}x{config.height}")
+    fixation = None
+    if config.fixation_x is not None or config.fixation_y is not None:
+        require(config.fixation_x is not None and config.fixation_y is not None,
+                "give both --fixation-x and --fixation-y (found one)")
+        fixation = (config.fixation_x, config.fixation_y)
+    if config.tessellation:
+        points = load_tessellation(config.tessellation)
+        source, seed = config.tessellation, None
+    else:
+        name = shipped_name(config.nodes, config.seed, config.iterations)
+        if name is not None:
+            points, source = load_tessellation(name), f"shipped:{name}"
+        else:
+            points = generate_ssnn(
+                SSNNConfig(nodes=config.nodes, iterations=config.iterations, seed=config.seed),
+                show_progress=show_progress,
+            )
+            source = f"ssnn:nodes={config.nodes},seed={config.seed},iterations={config.iterations}"
+        seed = config.seed
+    retina = Retina.build(points, (config.width, config.height), fixation,
+                          cortical=CorticalRules(scale=config.scale), source=source, seed=seed)
+    return retina.save(config.out), retina
+
+
+@dataclass(frozen=True)
+class RetinaImportConfig:
+    """Options of ``retinakit retina import``."""
+
+    #: A RetinaVision node table (.pkl, used as is) or tessellation (.mat, scaled by our rules).
+    file: str
+    #: Where the retina artifact is written.
+    out: str
+    width: int = 1280
+    height: int = 800
+    fixation_x: float | None = None
+    fixation_y: float | None = None
+    scale: float = 1.0
+
+
+def import_retina(config: RetinaImportConfig) -> tuple[Path, Retina]:
+    """Build a retina from a RetinaVision file and write it."""
+    from retinakit.retina.interop import import_retinavision
+
+    require(config.width >= 8 and config.height >= 8,
+            f"--width/--height must be >= 8, found {config.width}x{config.height}")
+    fixation = None
+    if config.fixation_x is not None and config.fixation_y is not None:
+        fixation = (config.fixation_x, config.fixation_y)
+    path = Path(config.file)
+    table = import_retinavision(path)
+    retina = Retina.build(table, (config.width, config.height), fixation,
+                          cortical=CorticalRules(scale=config.scale),
+                          source=f"retinavision:{path.name}")
+    return retina.save(config.out), retina

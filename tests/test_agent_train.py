@@ -1,0 +1,236 @@
+"""Tests of `train-agent`: learning on the real environment, resume, feature states, bad options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.agent import TrainAgentConfig, load, make_state_env, mean_episode_reward, read_curve
+from retinakit.agent.train import EVAL_SEED, checkpoint_dir, curve_plot_path, train_agent
+from retinakit.artifacts import (
+    ArtifactWriter,
+    append_rows,
+    create_rows,
+    open_artifact,
+    parent_record,
+    read_info,
+)
+from retinakit.errors import ConfigError
+from retinakit.progress import Interrupted
+from retinakit.sim import HandEyeConfig, make_env
+
+torch.set_num_threads(1)
+runner = CliRunner()
+
+#: Tiny camera images for the vision pieces (the retina's lens covers them).
+TINY = (64, 40)
+
+
+def tiny_config(**kw) -> TrainAgentConfig:
+    """A short dynamics run: small buffer, batch and evaluation."""
+    args = dict(steps=400, learning_starts=100, eval_every=200, eval_episodes=3,
+                buffer_size=1000, batch_size=32)
+    args.update(kw)
+    return TrainAgentConfig(**args)
+
+
+def build_tiny_vision(folder: Path, n_images: int = 48, seed: int = 0) -> Path:
+    """A real (tiny) vision_model: SSNN retina -> env images -> cortical artifact -> 1 epoch."""
+    from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+    from retinakit.vision import TrainVisionConfig, train_vision
+
+    folder.mkdir(parents=True, exist_ok=True)
+    retina = Retina.build(generate_ssnn(SSNNConfig(nodes=300, iterations=200, seed=seed)),
+                          image_size=TINY)
+    retina_path = retina.save(folder / "retina.h5")
+    env = make_env(HandEyeConfig(width=TINY[0], height=TINY[1], observation="image"))
+    rng = np.random.default_rng(seed)
+    images, uv, episode = [], [], []
+    for i in range(n_images // 4):
+        obs, info = env.reset(seed=seed * 1000 + i)
+        for _ in range(4):
+            images.append(obs["image"])
+            uv.append(info["oracle_uv"])
+            episode.append(i)
+            obs, _, _, _, info = env.step(rng.uniform(-0.5, 0.5, 2).astype(np.float32))
+    env.close()
+    frames = np.stack(images)
+    # batches of 16, as `convert` does (a batch of 48 RGB images exceeds OpenCV's channel limit)
+    cortical = np.concatenate([np.asarray(retina.to_cortical(frames[i : i + 16]), np.uint8)
+                               for i in range(0, len(frames), 16)])
+    data = folder / "cortical.h5"
+    with ArtifactWriter(data, "cortical", config={"transform": "retina"}, seed=seed,
+                        parents=[parent_record(retina_path)]) as writer:
+        f = writer.file
+        append_rows(create_rows(f, "cortical", cortical.shape[1:], "uint8"), cortical)
+        labels = f.create_group("labels")
+        append_rows(create_rows(labels, "target_uv", (2,), "float32"),
+                    np.clip(np.asarray(uv, np.float32), -1, 1))
+        append_rows(create_rows(labels, "episode", (), "int32"), np.asarray(episode, np.int32))
+        append_rows(create_rows(labels, "step", (), "int32"),
+                    np.arange(len(episode), dtype=np.int32) % 4)
+        f.attrs.update(transform="retina", rows_done=len(images), image_width=TINY[0],
+                       image_height=TINY[1])
+    cfg = TrainVisionConfig(data=str(data), out=str(folder / "vision.h5"), arch="resnet64",
+                            epochs=1, batch_size=16, num_threads=1, device="cpu")
+    return train_vision(cfg, show_progress=False).path
+
+
+@pytest.fixture(scope="module")
+def tiny_vision(tmp_path_factory) -> Path:
+    return build_tiny_vision(tmp_path_factory.mktemp("agent_vision"))
+
+
+def test_short_dynamics_training_beats_a_random_policy(tmp_path):
+    cfg = TrainAgentConfig(steps=2000, learning_starts=300, eval_every=1000, eval_episodes=20,
+                           buffer_size=5000, batch_size=64)
+    out = tmp_path / "agent.h5"
+    result = train_agent(cfg, out, show_progress=False)
+    env = make_state_env("dynamics", "oracle")
+    rng = np.random.default_rng(0)
+    random_reward = mean_episode_reward(env, lambda obs: rng.uniform(-1, 1, 2), 20, EVAL_SEED)
+    still_reward = mean_episode_reward(env, lambda obs: np.zeros(2), 20, EVAL_SEED)
+    agent = load(out)
+    trained_reward = mean_episode_reward(env, agent.act, 20, EVAL_SEED)
+    env.close()
+    assert trained_reward == pytest.approx(result.rewards[0, -1], abs=1e-5)  # same episodes
+    assert trained_reward > random_reward + 1.5, (trained_reward, random_reward)
+    assert trained_reward > still_reward + 1.0, (trained_reward, still_reward)
+    # The artifact: curve, statistics, config; the PNG next to it; no checkpoint left.
+    info = read_info(out, "agent")
+    assert info.config["steps"] == 2000 and info.seed == 0 and info.parents == []
+    curve = read_curve(out)
+    np.testing.assert_array_equal(curve["steps"], [0, 1000, 2000])
+    assert curve["rewards"].shape == (1, 3)
+    with open_artifact(out, "agent") as fh:
+        assert fh.attrs["state"] == "dynamics" and fh.attrs["obs_dim"] == 4
+        assert fh["agents/seed_0/model"].dtype == np.uint8
+        np.testing.assert_array_equal(fh["agents/seed_0/normaliser/mask"][()], [True] * 4)
+        assert fh["agents/seed_0/normaliser"].attrs["count"] > 2000
+    assert agent.normaliser.count > 2000
+    assert curve_plot_path(out).exists() and not checkpoint_dir(out).exists()
+
+
+def test_same_seed_same_agent(tmp_path):
+    a = train_agent(tiny_config(steps=200, eval_every=200), tmp_path / "a.h5", show_progress=False)
+    b = train_agent(tiny_config(steps=200, eval_every=200), tmp_path / "b.h5", show_progress=False)
+    np.testing.assert_array_equal(a.rewards, b.rewards)
+    obs = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
+    np.testing.assert_array_equal(load(a.path).predict(obs)[0], load(b.path).predict(obs)[0])
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path):
+    out = tmp_path / "agent.h5"
+    cfg = tiny_config()
+
+    calls = {"n": 0}
+    import retinakit.agent.train as train_module
+
+    original = train_module.mean_episode_reward
+
+    def interrupting(*args, **kwargs):
+        # Interrupt at the second evaluation (step 200), as SIGTERM would mid-run.
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise Interrupted()
+        return original(*args, **kwargs)
+
+    train_module.mean_episode_reward = interrupting
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            train_agent(cfg, out, show_progress=False)
+    finally:
+        train_module.mean_episode_reward = original
+    folder = checkpoint_dir(out) / "seed_0"
+    state = json.loads((folder / "state.json").read_text())
+    assert state["steps_done"] == 200 and state["curve_steps"] == [0] and not state["finished"]
+    assert (folder / "replay_buffer.pkl").exists() and not out.exists()
+
+    with pytest.raises(ConfigError, match="different configuration"):
+        train_agent(tiny_config(steps=600), out, resume=True, show_progress=False)
+    result = train_agent(cfg, out, resume=True, show_progress=False)
+    np.testing.assert_array_equal(result.steps, [0, 400])  # 200 was interrupted, 400 is new
+    with open_artifact(out, "agent") as fh:
+        # one update per step after the 100 warm-up steps; the interrupted step 200 was not
+        # stored (SB3 stores a transition after the callbacks) and is not repeated
+        assert fh["agents/seed_0"].attrs["updates"] == 99 + 200
+    assert not checkpoint_dir(out).exists()
+
+
+def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
+    out = tmp_path / "agents.h5"
+    result = train_agent(tiny_config(steps=200, eval_every=100, seeds=(0, 1)), out,
+                         show_progress=False)
+    curve = read_curve(out)
+    assert curve["rewards"].shape == (2, 3)
+    np.testing.assert_allclose(curve["mean"], result.rewards.mean(axis=0), rtol=1e-6)
+    np.testing.assert_allclose(curve["std"], result.rewards.std(axis=0), rtol=1e-6)
+    assert load(out).seed == 0 and load(out, seed=1).seed == 1
+    assert curve_plot_path(out).stat().st_size > 0
+
+
+def test_feature_state_trains_end_to_end(tiny_vision, tmp_path):
+    out = tmp_path / "features.h5"
+    cfg = tiny_config(state="features", vision=str(tiny_vision), width=TINY[0], height=TINY[1],
+                      steps=200, learning_starts=80, eval_every=100, eval_episodes=2)
+    result = train_agent(cfg, out, show_progress=False)
+    assert result.rewards.shape == (1, 3)
+    info = read_info(out, "agent")
+    assert [p["kind"] for p in info.parents] == ["vision_model"]
+    agent = load(out)
+    assert agent.state == "features" and agent.obs_dim == 64 + 2
+    mask = agent.normaliser.mask
+    assert mask[-2:].all() and not mask[:-2].any()  # only (x, y) standardised
+    assert agent.normaliser.count > 200
+    env = make_state_env("features", "oracle", _load_vision(tiny_vision), width=TINY[0],
+                         height=TINY[1])
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (66,) and obs.dtype == np.float32
+    assert agent.act(obs).shape == (2,)
+    env.close()
+
+
+def _load_vision(path: Path):
+    from retinakit.vision import load as load_vision
+
+    return load_vision(path)
+
+
+def test_bad_options_get_one_line_errors(tiny_vision, tmp_path):
+    with pytest.raises(ConfigError, match="--state features needs a vision model"):
+        TrainAgentConfig(state="features")
+    with pytest.raises(ConfigError, match="--state: expected one of dynamics, features"):
+        TrainAgentConfig(state="pixels")
+    with pytest.raises(ConfigError, match="--locator: expected one of oracle, threshold"):
+        TrainAgentConfig(locator="vision")
+    with pytest.raises(ConfigError, match="--vision: only used with --state features"):
+        TrainAgentConfig(vision=str(tiny_vision))
+    cfg = tiny_config(state="features", vision=str(tiny_vision), width=80, height=50)
+    with pytest.raises(ConfigError, match="expects 64x40 camera images .* renders 80x50"):
+        train_agent(cfg, tmp_path / "x.h5", show_progress=False)
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_cli_train_agent_and_its_errors(tmp_path):
+    out = tmp_path / "cli.h5"
+    res = runner.invoke(app, ["train-agent", "--steps", "150", "--learning-starts", "100",
+                              "--eval-every", "150", "--eval-episodes", "2", "--batch-size", "16",
+                              "--buffer-size", "500", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "wrote" in res.output and out.exists()
+    res = runner.invoke(app, ["train-agent", "--state", "features", "--out", str(out)])
+    assert res.exit_code == 1
+    assert "--state features needs a vision model" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+    res = runner.invoke(app, ["train-agent", "--locator", "sonar"])
+    assert res.exit_code == 1 and "--locator: expected one of oracle, threshold" in res.output
+    res = runner.invoke(app, ["train-agent", "--seeds", "a,b"])
+    assert res.exit_code == 1 and "--seeds: expected comma-separated integers" in res.output
+    res = runner.invoke(app, ["train-agent", "--help"])
+    assert res.exit_code == 0 and "--resume" in res.output

@@ -1,0 +1,175 @@
+"""retinakit convert: images -> cortical artifacts (retina and downscale), resume, refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from retinakit.artifacts import ArtifactWriter, append_rows, create_rows, open_artifact, read_info
+from retinakit.convert import ConvertConfig, convert
+from retinakit.errors import ConfigError
+from retinakit.inspection import describe
+from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+
+W, H, N = 72, 56, 11
+
+
+def write_images(path, n=N, width=W, height=H, seed=0):
+    """A small images artifact in the layout of CONTRIBUTING.md (as `retinakit collect`)."""
+    rng = np.random.default_rng(seed)
+    with ArtifactWriter(path, "images", config={"n": n}, seed=seed) as w:
+        f = w.file
+        imgs = create_rows(f, "images", (height, width, 3), "uint8")
+        append_rows(imgs, rng.integers(0, 256, (n, height, width, 3), dtype=np.uint8))
+        labels = f.create_group("labels")
+        for name, shape, dtype in (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
+                                   ("object_xyz", (3,), "float32"), ("episode", (), "int32"),
+                                   ("step", (), "int32")):
+            ds = create_rows(labels, name, shape, dtype)
+            append_rows(ds, rng.normal(size=(n, *shape)).astype(dtype) if dtype == "float32"
+                        else np.arange(n, dtype=dtype))
+        cam = f.create_group("camera")
+        cam.attrs["fov"] = 60.0
+        f.attrs.update({"renderer": "tiny", "width": width, "height": height, "rows_done": n})
+    return path
+
+
+@pytest.fixture(scope="module")
+def retina_file(tmp_path_factory):
+    pts = generate_ssnn(SSNNConfig(nodes=400, iterations=200, seed=2))
+    path = tmp_path_factory.mktemp("r") / "retina.h5"
+    Retina.build(pts, image_size=(W, H)).save(path)
+    return path
+
+
+@pytest.fixture
+def images_file(tmp_path):
+    return write_images(tmp_path / "images.h5")
+
+
+def test_convert_round_trip(tmp_path, images_file, retina_file):
+    out = convert(ConvertConfig(images=str(images_file), retina=str(retina_file),
+                                out=str(tmp_path / "c.h5"), scale=0.7, batch_size=4),
+                  show_progress=False)
+    retina = Retina.load(retina_file).with_cortical_scale(0.7)
+    hc, wc = retina.cortical_shape
+    info = read_info(out, "cortical")
+    assert info.attrs["transform"] == "retina" and info.attrs["rows_done"] == N
+    assert (info.attrs["image_width"], info.attrs["image_height"]) == (W, H)
+    assert [p["kind"] for p in info.parents] == ["images", "retina"]
+    assert info.parents[0]["id"] == read_info(images_file).id
+    with open_artifact(out, "cortical") as f, open_artifact(images_file, "images") as src:
+        cort = f["cortical"][()]
+        assert cort.shape == (N, hc, wc, 3) and cort.dtype == np.uint8
+        np.testing.assert_array_equal(cort, retina.to_cortical(src["images"][()], dtype=np.uint8))
+        for name in src["labels"]:
+            np.testing.assert_array_equal(f["labels"][name][()], src["labels"][name][()])
+        assert f["camera"].attrs["fov"] == 60.0
+        assert f.attrs["renderer"] == "tiny"
+    described = describe(out)
+    assert described["kind"] == "cortical"
+    assert json.loads(json.dumps(described, default=str))["attributes"]["transform"] == "retina"
+
+
+def test_resume_equals_uninterrupted(tmp_path, images_file, retina_file):
+    cfg = ConvertConfig(images=str(images_file), retina=str(retina_file),
+                        out=str(tmp_path / "a.h5"), batch_size=3)
+    full = convert(cfg, show_progress=False)
+
+    part_cfg = ConvertConfig(**{**cfg.__dict__, "out": str(tmp_path / "b.h5")})
+
+    def stop(rows):
+        if rows >= 6:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        convert(part_cfg, show_progress=False, on_batch=stop)
+    partial = tmp_path / "b.h5.partial"
+    assert partial.exists() and not (tmp_path / "b.h5").exists()
+    with __import__("h5py").File(partial, "r") as f:
+        assert f.attrs["rows_done"] == 6
+    resumed = convert(part_cfg, resume=True, show_progress=False)
+    with open_artifact(full, "cortical") as a, open_artifact(resumed, "cortical") as b:
+        np.testing.assert_array_equal(a["cortical"][()], b["cortical"][()])
+        for name in a["labels"]:
+            np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
+        assert b.attrs["rows_done"] == N
+
+
+def test_size_mismatch_refused(tmp_path, retina_file):
+    other = write_images(tmp_path / "big.h5", n=2, width=W + 8, height=H)
+    with pytest.raises(ConfigError, match=rf"retina built for {W}x{H} images, but .* holds "
+                                          rf"{W + 8}x{H} images"):
+        convert(ConvertConfig(images=str(other), retina=str(retina_file),
+                              out=str(tmp_path / "c.h5")), show_progress=False)
+    assert not (tmp_path / "c.h5").exists()
+
+
+def test_downscale_baseline_like_cortical(tmp_path, images_file, retina_file):
+    import cv2
+
+    cort = convert(ConvertConfig(images=str(images_file), retina=str(retina_file),
+                                 out=str(tmp_path / "c.h5")), show_progress=False)
+    down = convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "d.h5"),
+                                 transform="downscale", like=str(cort)), show_progress=False)
+    info = read_info(down, "cortical")
+    assert info.attrs["transform"] == "downscale"
+    assert [p["kind"] for p in info.parents] == ["images"]
+    with open_artifact(down) as f, open_artifact(cort) as c, open_artifact(images_file) as src:
+        assert f["cortical"].shape == c["cortical"].shape
+        hc, wc = c["cortical"].shape[1:3]
+        img = src["images"][4]
+        np.testing.assert_array_equal(f["cortical"][4],
+                                      cv2.resize(img, (wc, hc), interpolation=cv2.INTER_AREA))
+    sized = convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "e.h5"),
+                                  transform="downscale", size=(20, 10)), show_progress=False)
+    with open_artifact(sized) as f:
+        assert f["cortical"].shape == (N, 10, 20, 3)
+
+
+def test_bad_options_refused(tmp_path, images_file, retina_file):
+    with pytest.raises(ConfigError, match="needs --retina"):
+        convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "x.h5")),
+                show_progress=False)
+    with pytest.raises(ConfigError, match="--size WxH or --like"):
+        convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "x.h5"),
+                              transform="downscale"), show_progress=False)
+    with pytest.raises(ConfigError, match="would overwrite the input"):
+        convert(ConvertConfig(images=str(images_file), out=str(images_file),
+                              retina=str(retina_file)), show_progress=False)
+
+
+def test_cli_retina_build_show_and_convert(tmp_path):
+    import cv2
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    runner = CliRunner()
+    retina = tmp_path / "r.h5"
+    res = runner.invoke(app, ["retina", "build", "--nodes", "300", "--iterations", "60",
+                              "--width", str(W), "--height", str(H), "--out", str(retina)])
+    assert res.exit_code == 0, res.output
+    assert "300 nodes" in res.output
+    info = read_info(retina, "retina")
+    assert info.attrs["source"] == "ssnn:nodes=300,seed=0,iterations=60"
+    img = tmp_path / "img.png"
+    cv2.imwrite(str(img), np.random.default_rng(0).integers(0, 256, (H, W, 3), dtype=np.uint8))
+    res = runner.invoke(app, ["retina", "show", str(retina), "--image", str(img),
+                              "--out", str(tmp_path / "fig.png")])
+    assert res.exit_code == 0, res.output
+    assert cv2.imread(str(tmp_path / "fig.png")) is not None
+    images = write_images(tmp_path / "images.h5", n=3)
+    res = runner.invoke(app, ["convert", str(images), "--retina", str(retina),
+                              "--out", str(tmp_path / "c.h5")])
+    assert res.exit_code == 0, res.output
+    res = runner.invoke(app, ["convert", str(images), "--downscale", "--like",
+                              str(tmp_path / "c.h5"), "--out", str(tmp_path / "d.h5")])
+    assert res.exit_code == 0, res.output
+    other = write_images(tmp_path / "other.h5", n=2, width=W * 2, height=H)
+    res = runner.invoke(app, ["convert", str(other), "--retina", str(retina),
+                              "--out", str(tmp_path / "x.h5")])
+    assert res.exit_code == 1
+    assert "retina built for" in res.output and "Traceback" not in res.output

@@ -1,0 +1,231 @@
+"""Tests of retinakit.vision.evaluate, the `evaluate` command, load() and VisionLocator."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import h5py
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.artifacts import open_artifact, read_info
+from retinakit.errors import ConfigError
+from retinakit.sim.locators import Locator
+from retinakit.vision import (
+    EvaluateVisionConfig,
+    TrainVisionConfig,
+    VisionLocator,
+    evaluate_vision,
+    load,
+    train_vision,
+)
+from retinakit.vision.evaluate import uv_metrics
+from tests.test_vision_train import write_blob_cortical
+
+torch.set_num_threads(1)
+runner = CliRunner()
+
+
+def _train(data: Path, out: Path) -> Path:
+    cfg = TrainVisionConfig(
+        data=str(data),
+        out=str(out),
+        arch="resnet128",
+        epochs=2,
+        batch_size=16,
+        num_threads=1,
+        device="cpu",
+    )
+    return train_vision(cfg, show_progress=False).path
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("vision_eval")
+    data = write_blob_cortical(folder / "cortical.h5", n=64, size=(16, 24))
+    return data, _train(data, folder / "vision.h5")
+
+
+def test_uv_metrics_exact():
+    pred = np.array([[0.1, 0.0], [0.5, -0.5], [0.0, 0.9]], np.float32)
+    target = np.array([[0.0, 0.0], [0.5, -0.3], [0.0, 0.5]], np.float32)
+    m, table = uv_metrics(pred, target, (200, 100), edges=(0.0, 0.3, 0.55, 1.5))
+    err = (pred - target).astype(np.float64)
+    assert m["n"] == 3
+    assert m["mse"] == pytest.approx(np.mean(err**2))
+    assert m["mae_u"] == pytest.approx(0.1 / 3) and m["mae_v"] == pytest.approx(0.6 / 3)
+    assert m["mae"] == pytest.approx(0.7 / 6)
+    assert m["mae_px_u"] == pytest.approx(10 / 3) and m["mae_px_v"] == pytest.approx(30 / 3)
+    assert m["mean_error_px"] == pytest.approx((10 + 10 + 20) / 3, rel=1e-5)
+    assert table["count"] == [1, 1, 1]  # |target| = 0, 0.583, 0.5
+    assert table["mean_error_uv"] == pytest.approx([0.1, 0.4, 0.2], rel=1e-5)
+    assert table["mean_error_px"] == pytest.approx([10.0, 20.0, 10.0], rel=1e-5)
+
+
+def test_evaluate_on_the_training_data_uses_the_test_split(trained, tmp_path):
+    data, model = trained
+    res = evaluate_vision(
+        EvaluateVisionConfig(
+            model=str(model),
+            data=str(data),
+            out=str(tmp_path / "e.h5"),
+            figures=str(tmp_path / "fig"),
+            device="cpu",
+            num_threads=1,
+        ),
+        show_progress=False,
+    )
+    with open_artifact(model) as f:
+        test_index = f["split/test_index"][:]
+        best = float(f.attrs["best_val_loss"])
+    assert res.metrics["subset"] == "test split"
+    assert np.array_equal(res.index, test_index) and res.metrics["n"] == len(test_index)
+    assert res.metrics["mse"] == pytest.approx(best, rel=1e-4)  # same images, same weights
+    with h5py.File(data) as f:
+        assert np.array_equal(res.targets, f["labels/target_uv"][:][test_index])
+    assert sorted(p.name for p in res.figures) == [
+        "error_scatter.png",
+        "error_vs_eccentricity.png",
+        "loss_curve.png",
+    ]
+    assert all(p.stat().st_size > 1000 for p in res.figures)
+    info = read_info(tmp_path / "e.h5", "evaluation")
+    assert info.attrs["subject"] == "vision_model"
+    assert info.attrs["mse"] == pytest.approx(res.metrics["mse"])
+    assert [p["kind"] for p in info.parents] == ["vision_model", "cortical"]
+    with open_artifact(tmp_path / "e.h5") as f:
+        assert np.array_equal(f["predictions"][:], res.predictions)
+        assert np.array_equal(f["eccentricity/count"][:], res.eccentricity["count"])
+    # the model's predictions, through load(), are what was evaluated
+    with h5py.File(data) as f:
+        cortical = f["cortical"][:][test_index]
+    assert np.array_equal(load(model).predict_cortical(cortical, batch_size=128), res.predictions)
+    assert np.allclose(
+        load(model).predict_cortical(cortical, batch_size=5), res.predictions, atol=1e-5
+    )
+
+
+def test_other_data_is_evaluated_whole(trained, tmp_path):
+    _, model = trained
+    other = write_blob_cortical(tmp_path / "other.h5", n=20, size=(16, 24), seed=5)
+    res = evaluate_vision(
+        EvaluateVisionConfig(model=str(model), data=str(other), device="cpu"), show_progress=False
+    )
+    assert res.metrics["subset"] == "whole file" and res.metrics["n"] == 20
+    assert np.array_equal(res.index, np.arange(20))
+
+
+def test_a_different_cortical_size_is_refused(trained, tmp_path):
+    _, model = trained
+    other = write_blob_cortical(tmp_path / "big.h5", n=8, size=(18, 24))
+    with pytest.raises(
+        ConfigError, match=r"cortical images are 18x24 but the model .* was trained on 16x24"
+    ):
+        evaluate_vision(
+            EvaluateVisionConfig(model=str(model), data=str(other)), show_progress=False
+        )
+    down = write_blob_cortical(tmp_path / "down.h5", n=8, size=(16, 24), transform="downscale")
+    with pytest.raises(ConfigError, match="transform is 'downscale' but the model .* 'retina'"):
+        evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(down)), show_progress=False)
+
+
+def test_load_round_trip_predicts_identically(trained):
+    data, model = trained
+    a, b = load(model), load(model)
+    with h5py.File(data) as f:
+        cortical = f["cortical"][:10]
+    assert np.array_equal(a.predict_cortical(cortical), b.predict_cortical(cortical))
+    assert a.predict_cortical(cortical).shape == (10, 2)
+    feats = a.features_cortical(cortical, batch_size=3)
+    assert feats.shape == (10, 128) and feats.dtype == np.float32
+    assert np.array_equal(a.predict_cortical(cortical[0]), a.predict_cortical(cortical[:1]))
+    with torch.no_grad():
+        direct = a.net(torch.from_numpy(cortical).permute(0, 3, 1, 2)).numpy()
+    assert np.array_equal(direct, a.predict_cortical(cortical, batch_size=10))
+    assert (a.architecture, a.transform, a.cortical_shape, a.image_size) == (
+        "resnet128",
+        "retina",
+        (16, 24),
+        (160, 100),
+    )
+    with pytest.raises(ConfigError, match="cortical images must be 16x24 .* found 12x24"):
+        a.predict_cortical(cortical[:, :12])
+
+
+def test_downscale_model_predicts_from_camera_images_and_locates(tmp_path):
+    data = write_blob_cortical(
+        tmp_path / "down.h5", n=48, size=(16, 24), transform="downscale", image_size=(96, 64)
+    )
+    model = load(_train(data, tmp_path / "down_vision.h5"))
+    assert model.transform == "downscale" and model.retina_path is None
+    rng = np.random.default_rng(0)
+    camera = rng.integers(0, 256, (3, 64, 96, 3), dtype=np.uint8)
+    resized = np.stack([cv2.resize(c, (24, 16), interpolation=cv2.INTER_AREA) for c in camera])
+    assert np.array_equal(model.to_cortical(camera), resized)
+    assert np.array_equal(model.predict_images(camera), model.predict_cortical(resized))
+    assert np.allclose(
+        model.predict_images(camera, batch_size=2), model.predict_cortical(resized), atol=1e-5
+    )
+    assert np.array_equal(model.features_images(camera), model.features_cortical(resized))
+    with pytest.raises(ConfigError, match="camera images must be 96x64 .* found 48x64"):
+        model.predict_images(camera[:, :, :48])
+
+    locator = VisionLocator(model)
+    assert isinstance(locator, Locator) and locator.needs_image and locator.name == "vision"
+    locator.reset()
+    uv = locator.locate(camera[1], None)
+    assert uv.shape == (2,) and uv.dtype == np.float32
+    assert np.array_equal(uv, model.predict_cortical(resized[1:2])[0])
+    with pytest.raises(ConfigError, match="needs the camera image"):
+        locator.locate(None, None)
+
+
+def test_evaluate_command(trained, tmp_path):
+    data, model = trained
+    result = runner.invoke(
+        app,
+        [
+            "evaluate",
+            str(model),
+            "--data",
+            str(data),
+            "--out",
+            str(tmp_path / "e.h5"),
+            "--figures",
+            str(tmp_path / "figs"),
+            "--device",
+            "cpu",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    assert "mean_error_px" in result.output and "test split" in result.output
+    assert (tmp_path / "e.h5").exists() and (tmp_path / "figs" / "loss_curve.png").exists()
+    refused = runner.invoke(app, ["evaluate", str(data)])
+    assert refused.exit_code == 1
+    assert "cannot evaluate a 'cortical' artifact (expected one of: vision_model)" in refused.output
+    missing = runner.invoke(app, ["evaluate", str(model)])
+    assert missing.exit_code == 1 and "--data" in missing.output
+
+
+def test_vision_locator_drives_the_environment(tmp_path):
+    from retinakit.sim import HandEyeConfig, HandEyeEnv
+
+    data = write_blob_cortical(
+        tmp_path / "env_down.h5", n=32, size=(16, 24), transform="downscale", image_size=(96, 64)
+    )
+    model = load(_train(data, tmp_path / "env_vision.h5"))
+    env = HandEyeEnv(HandEyeConfig(width=96, height=64), locator=VisionLocator(model))
+    try:
+        obs, _ = env.reset(seed=3)
+        image = env.render_camera()
+        assert image.shape == (64, 96, 3)
+        expected = np.clip(model.predict_images(image), -1, 1)[0]
+        assert np.array_equal(obs[:2], expected)
+        obs, *_ = env.step(np.zeros(2, np.float32))
+        assert obs.shape == (4,) and np.all(np.abs(obs[:2]) <= 1)
+    finally:
+        env.close()
