@@ -15,7 +15,8 @@ order, one block per episode, flushes and records ``rows_done`` after each; at m
 
 Writing goes through a *sink* (:class:`ImageSink` here): ``kind``, ``open(file, resumed)``,
 ``write_block(file, block)``, ``close(file)``. A sink that turns each block into cortical
-images (``collect --retina``) can replace it without touching the loop.
+images (``collect --retina``: :class:`retinakit.convert.CorticalSink`) replaces it without touching
+the loop.
 """
 
 from __future__ import annotations
@@ -62,22 +63,22 @@ class CollectConfig:
 
     def validate(self) -> None:
         """Raise ConfigError (one line) for an invalid option."""
-        require(isinstance(self.n, int) and self.n > 0, f"n: expected an integer > 0, found {self.n!r}")
+        require(isinstance(self.n, int) and self.n > 0, f"--n: expected an integer > 0, found {self.n!r}")
         require(isinstance(self.seed, int) and self.seed >= 0,
-                f"seed: expected an integer >= 0, found {self.seed!r}")
+                f"--seed: expected an integer >= 0, found {self.seed!r}")
         require(isinstance(self.width, int) and self.width >= 8,
-                f"width: expected an integer >= 8, found {self.width!r}")
+                f"--width: expected an integer >= 8, found {self.width!r}")
         require(isinstance(self.height, int) and self.height >= 8,
-                f"height: expected an integer >= 8, found {self.height!r}")
+                f"--height: expected an integer >= 8, found {self.height!r}")
         require(self.renderer in RENDERERS,
-                f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+                f"--renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
         require(self.object in OBJECTS,
-                f"object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
+                f"--object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
         require(isinstance(self.episode_length, int) and self.episode_length >= 1,
-                f"episode_length: expected an integer >= 1, found {self.episode_length!r}")
-        require(self.noise_sigma >= 0, f"noise_sigma: expected >= 0, found {self.noise_sigma!r}")
+                f"--episode-length: expected an integer >= 1, found {self.episode_length!r}")
+        require(self.noise_sigma >= 0, f"--noise-sigma: expected >= 0, found {self.noise_sigma!r}")
         require(isinstance(self.workers, int) and self.workers >= 1,
-                f"workers: expected an integer >= 1, found {self.workers!r}")
+                f"--workers: expected an integer >= 1, found {self.workers!r}")
 
     def content(self) -> dict[str, Any]:
         """The fields that determine the file's contents (stored; checked on resume)."""
@@ -105,7 +106,11 @@ class SampleBlock:
 
 
 class Sink(Protocol):
-    """Where collected samples go (see the module docstring)."""
+    """Where collected samples go (see the module docstring).
+
+    A sink may also carry ``parents`` (list of parent records, e.g. the retina) and
+    ``config_extra`` (dict merged into the stored config); both are optional.
+    """
 
     kind: str
 
@@ -122,6 +127,19 @@ class Sink(Protocol):
 
 _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
            ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"))
+
+
+def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
+    """Create ``/camera``: growable ``view_matrix`` rows, the projection matrix and attrs."""
+    group = fh.create_group("camera")
+    create_rows(group, "view_matrix", (4, 4), "float32")
+    group.create_dataset("projection_matrix", data=camera["projection_matrix"])
+    for key in ("fov_deg", "near", "far", "camera_height", "table_top"):
+        group.attrs[key] = camera[key]
+    group.attrs["convention"] = (
+        "clip = projection_matrix @ view_matrix @ [x, y, z, 1]; u = clip[0] / clip[3], "
+        "v = -clip[1] / clip[3] (row-major matrices; v grows downwards)"
+    )
 
 
 class ImageSink:
@@ -148,15 +166,7 @@ class ImageSink:
         labels = fh.create_group("labels")
         for name, shape, dtype in _LABELS:
             create_rows(labels, name, shape, dtype)
-        camera = fh.create_group("camera")
-        create_rows(camera, "view_matrix", (4, 4), "float32")
-        camera.create_dataset("projection_matrix", data=self.camera["projection_matrix"])
-        for key in ("fov_deg", "near", "far", "camera_height", "table_top"):
-            camera.attrs[key] = self.camera[key]
-        camera.attrs["convention"] = (
-            "clip = projection_matrix @ view_matrix @ [x, y, z, 1]; u = clip[0] / clip[3], "
-            "v = -clip[1] / clip[3] (row-major matrices; v grows downwards)"
-        )
+        write_camera_group(fh, self.camera)
         fh.attrs["width"] = cfg.width
         fh.attrs["height"] = cfg.height
         fh.attrs["n"] = cfg.n
@@ -289,8 +299,10 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
-    with ArtifactWriter(out, sink.kind, config=config.content(), seed=config.seed,
-                        resumable=True, resume=resume) as writer:
+    stored = {**config.content(), **getattr(sink, "config_extra", {})}
+    with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
+                        parents=getattr(sink, "parents", []), resumable=True,
+                        resume=resume) as writer:
         fh = writer.file
         assert fh is not None
         done = sink.open(fh, writer.resumed)

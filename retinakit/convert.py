@@ -15,6 +15,7 @@ same pixel budget without the retina.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -225,3 +226,65 @@ def convert(
                     if on_batch is not None:
                         on_batch(last)
     return out
+
+
+class CorticalSink:
+    """The ``collect --retina`` sink: writes the cortical artifact directly while collecting.
+
+    Follows :class:`retinakit.collect.Sink`. Each block of camera images goes through the
+    retina and only the cortical images are kept; labels, ``/camera`` and the root attributes
+    are those ``convert`` writes, so ``collect --retina`` gives the same content as ``collect``
+    followed by ``convert`` (the config and parents name what was actually run).
+    """
+
+    kind = "cortical"
+
+    def __init__(self, config: Any, camera: dict[str, Any], retina: str | os.PathLike,
+                 scale: float = 0.7, device: str = "cpu") -> None:
+        from retinakit.retina.retina import Retina
+
+        require(scale > 0, f"--scale must be > 0, found {scale}")
+        self.config = config
+        self.camera = camera
+        self.retina_path = Path(retina)
+        loaded = Retina.load(self.retina_path)
+        check_retina_fits(loaded, config.width, config.height, self.retina_path,
+                          f"--width/--height ({config.width}x{config.height})")
+        self.retina = loaded.with_cortical_scale(scale).to(device)
+        self.scale = float(scale)
+        self.parents = [parent_record(self.retina_path)]
+        self.config_extra = {"transform": "retina", "retina": str(self.retina_path),
+                             "scale": self.scale}
+        self.rows: CorticalRows | None = None
+
+    def open(self, fh: h5py.File, resumed: bool) -> int:
+        from retinakit.collect import _LABELS, write_camera_group
+
+        labels = {name: (shape, dtype) for name, shape, dtype in _LABELS}
+        resumed = resumed and "cortical" in fh
+        self.rows = CorticalRows(fh, self.retina.cortical_shape, labels, retina=self.retina,
+                                 resumed=resumed)
+        if resumed:
+            truncate_rows(fh["camera"]["view_matrix"], self.rows.rows_done)
+            return self.rows.rows_done
+        write_camera_group(fh, self.camera)
+        hc, wc = self.retina.cortical_shape
+        fh.attrs.update({"transform": "retina", "image_width": self.config.width,
+                         "image_height": self.config.height, "cortical_height": hc,
+                         "cortical_width": wc, "cortical_scale": self.scale})
+        return 0
+
+    def write_block(self, fh: h5py.File, block: Any) -> None:
+        found = str(fh.attrs.get("renderer", ""))
+        if found and found != block.renderer:
+            raise ConfigError(
+                f"{fh.filename}: renderer changed from '{found}' to '{block.renderer}' during "
+                "the run (EGL failed in a worker?); use --renderer tiny for a uniform dataset"
+            )
+        fh.attrs["renderer"] = block.renderer
+        assert self.rows is not None
+        self.rows.append(block.images, {name: getattr(block, name) for name in self.rows.labels})
+        append_rows(fh["camera"]["view_matrix"], block.view_matrix)
+
+    def close(self, fh: h5py.File) -> None:  # noqa: ARG002 - nothing left to write
+        return None

@@ -32,15 +32,24 @@ torch.set_num_threads(1)
 
 
 def _venv(n_envs: int = 1, mask: np.ndarray | None = None) -> MaskedVecNormalize:
-    return MaskedVecNormalize(DummyVecEnv([lambda: make_state_env("dynamics", "oracle")] * n_envs),
-                              mask)
+    return MaskedVecNormalize(
+        DummyVecEnv([lambda: make_state_env("dynamics", "oracle")] * n_envs), mask
+    )
 
 
 def _model(venv, **kw) -> PaperDDPG:
     noise = ScaledNormalNoise(np.zeros(2), 0.2 * np.ones(2))
-    args = dict(learning_rate=1e-4, buffer_size=2000, learning_starts=50, batch_size=32,
-                tau=0.001, action_noise=noise, seed=0, device="cpu",
-                policy_kwargs=dict(critic_learning_rate=1e-3, critic_weight_decay=0.01))
+    args = dict(
+        learning_rate=1e-4,
+        buffer_size=2000,
+        learning_starts=50,
+        batch_size=32,
+        tau=0.001,
+        action_noise=noise,
+        seed=0,
+        device="cpu",
+        policy_kwargs=dict(critic_learning_rate=1e-3, critic_weight_decay=0.01),
+    )
     args.update(kw)
     return PaperDDPG(PaperPolicy, venv, **args)
 
@@ -68,9 +77,14 @@ def _layers(seq: nn.Sequential) -> list[tuple[str, tuple[int, ...]]]:
 def test_actor_is_table_iii(model):
     for actor in (model.actor, model.actor_target):
         assert _layers(actor.mu) == [
-            ("Linear", (4, 400)), ("ReLU", ()), ("LayerNorm", (400,)),
-            ("Linear", (400, 300)), ("ReLU", ()), ("LayerNorm", (300,)),
-            ("Linear", (300, 2)), ("Tanh", ()),
+            ("Linear", (4, 400)),
+            ("ReLU", ()),
+            ("LayerNorm", (400,)),
+            ("Linear", (400, 300)),
+            ("ReLU", ()),
+            ("LayerNorm", (300,)),
+            ("Linear", (300, 2)),
+            ("Tanh", ()),
         ]
 
 
@@ -80,7 +94,10 @@ def test_critic_is_table_iv_with_the_action_at_layer_2(model):
     assert isinstance(q, LateActionQNetwork)
     assert _layers(q.state_net) == [("Linear", (4, 400)), ("ReLU", ()), ("LayerNorm", (400,))]
     assert _layers(q.joint_net) == [
-        ("Linear", (400 + 2, 300)), ("ReLU", ()), ("LayerNorm", (300,)), ("Linear", (300, 1)),
+        ("Linear", (400 + 2, 300)),
+        ("ReLU", ()),
+        ("LayerNorm", (300,)),
+        ("Linear", (300, 1)),
     ]
     # The action enters at the second layer only: changing it leaves layer 1's output alone.
     obs = torch.randn(3, 4)
@@ -118,8 +135,9 @@ def test_save_load_gives_identical_actions_and_parameters(model, tmp_path):
     assert loaded.critic.optimizer.param_groups[0]["weight_decay"] == pytest.approx(0.01)
     assert loaded.critic.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)
     assert loaded.warmup == "noise"
-    for a, b in zip(model.policy.state_dict().values(), loaded.policy.state_dict().values(),
-                    strict=True):
+    for a, b in zip(
+        model.policy.state_dict().values(), loaded.policy.state_dict().values(), strict=True
+    ):
         assert torch.equal(a, b)
 
 
@@ -175,8 +193,14 @@ def test_masked_normaliser_standardises_only_the_masked_dimensions():
     mask = normalise_mask("features", 6)
     np.testing.assert_array_equal(mask, [False, False, False, False, True, True])
     np.testing.assert_array_equal(normalise_mask("dynamics", 4), [True] * 4)
-    stats = NormaliserStats(mean=np.array([1.0, 2.0, 3.0]), var=np.array([4.0, 4.0, 0.25]),
-                            count=10.0, mask=np.array([False, True, True]), clip=5.0, epsilon=0.0)
+    stats = NormaliserStats(
+        mean=np.array([1.0, 2.0, 3.0]),
+        var=np.array([4.0, 4.0, 0.25]),
+        count=10.0,
+        mask=np.array([False, True, True]),
+        clip=5.0,
+        epsilon=0.0,
+    )
     out = stats.normalise(np.array([[5.0, 6.0, 3.5], [1.0, -100.0, 3.0]]))
     np.testing.assert_allclose(out, [[5.0, 2.0, 1.0], [1.0, -5.0, 0.0]])
     np.testing.assert_allclose(stats.unnormalise(np.array([[5.0, 2.0, 1.0]])), [[5.0, 6.0, 3.5]])

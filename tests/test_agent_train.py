@@ -34,8 +34,14 @@ TINY = (64, 40)
 
 def tiny_config(**kw) -> TrainAgentConfig:
     """A short dynamics run: small buffer, batch and evaluation."""
-    args = dict(steps=400, learning_starts=100, eval_every=200, eval_episodes=3,
-                buffer_size=1000, batch_size=32)
+    args = dict(
+        steps=400,
+        learning_starts=100,
+        eval_every=200,
+        eval_episodes=3,
+        buffer_size=1000,
+        batch_size=32,
+    )
     args.update(kw)
     return TrainAgentConfig(**args)
 
@@ -46,8 +52,9 @@ def build_tiny_vision(folder: Path, n_images: int = 48, seed: int = 0) -> Path:
     from retinakit.vision import TrainVisionConfig, train_vision
 
     folder.mkdir(parents=True, exist_ok=True)
-    retina = Retina.build(generate_ssnn(SSNNConfig(nodes=300, iterations=200, seed=seed)),
-                          image_size=TINY)
+    retina = Retina.build(
+        generate_ssnn(SSNNConfig(nodes=300, iterations=200, seed=seed)), image_size=TINY
+    )
     retina_path = retina.save(folder / "retina.h5")
     env = make_env(HandEyeConfig(width=TINY[0], height=TINY[1], observation="image"))
     rng = np.random.default_rng(seed)
@@ -62,23 +69,43 @@ def build_tiny_vision(folder: Path, n_images: int = 48, seed: int = 0) -> Path:
     env.close()
     frames = np.stack(images)
     # batches of 16, as `convert` does (a batch of 48 RGB images exceeds OpenCV's channel limit)
-    cortical = np.concatenate([np.asarray(retina.to_cortical(frames[i : i + 16]), np.uint8)
-                               for i in range(0, len(frames), 16)])
+    cortical = np.concatenate(
+        [
+            np.asarray(retina.to_cortical(frames[i : i + 16]), np.uint8)
+            for i in range(0, len(frames), 16)
+        ]
+    )
     data = folder / "cortical.h5"
-    with ArtifactWriter(data, "cortical", config={"transform": "retina"}, seed=seed,
-                        parents=[parent_record(retina_path)]) as writer:
+    with ArtifactWriter(
+        data,
+        "cortical",
+        config={"transform": "retina"},
+        seed=seed,
+        parents=[parent_record(retina_path)],
+    ) as writer:
         f = writer.file
         append_rows(create_rows(f, "cortical", cortical.shape[1:], "uint8"), cortical)
         labels = f.create_group("labels")
-        append_rows(create_rows(labels, "target_uv", (2,), "float32"),
-                    np.clip(np.asarray(uv, np.float32), -1, 1))
+        append_rows(
+            create_rows(labels, "target_uv", (2,), "float32"),
+            np.clip(np.asarray(uv, np.float32), -1, 1),
+        )
         append_rows(create_rows(labels, "episode", (), "int32"), np.asarray(episode, np.int32))
-        append_rows(create_rows(labels, "step", (), "int32"),
-                    np.arange(len(episode), dtype=np.int32) % 4)
-        f.attrs.update(transform="retina", rows_done=len(images), image_width=TINY[0],
-                       image_height=TINY[1])
-    cfg = TrainVisionConfig(data=str(data), out=str(folder / "vision.h5"), arch="resnet64",
-                            epochs=1, batch_size=16, num_threads=1, device="cpu")
+        append_rows(
+            create_rows(labels, "step", (), "int32"), np.arange(len(episode), dtype=np.int32) % 4
+        )
+        f.attrs.update(
+            transform="retina", rows_done=len(images), image_width=TINY[0], image_height=TINY[1]
+        )
+    cfg = TrainVisionConfig(
+        data=str(data),
+        out=str(folder / "vision.h5"),
+        arch="resnet64",
+        epochs=1,
+        batch_size=16,
+        num_threads=1,
+        device="cpu",
+    )
     return train_vision(cfg, show_progress=False).path
 
 
@@ -88,8 +115,14 @@ def tiny_vision(tmp_path_factory) -> Path:
 
 
 def test_short_dynamics_training_beats_a_random_policy(tmp_path):
-    cfg = TrainAgentConfig(steps=2000, learning_starts=300, eval_every=1000, eval_episodes=20,
-                           buffer_size=5000, batch_size=64)
+    cfg = TrainAgentConfig(
+        steps=2000,
+        learning_starts=300,
+        eval_every=1000,
+        eval_episodes=20,
+        buffer_size=5000,
+        batch_size=64,
+    )
     out = tmp_path / "agent.h5"
     result = train_agent(cfg, out, show_progress=False)
     env = make_state_env("dynamics", "oracle")
@@ -165,8 +198,9 @@ def test_resume_continues_from_the_checkpoint(tmp_path):
 
 def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
     out = tmp_path / "agents.h5"
-    result = train_agent(tiny_config(steps=200, eval_every=100, seeds=(0, 1)), out,
-                         show_progress=False)
+    result = train_agent(
+        tiny_config(steps=200, eval_every=100, seeds=(0, 1)), out, show_progress=False
+    )
     curve = read_curve(out)
     assert curve["rewards"].shape == (2, 3)
     np.testing.assert_allclose(curve["mean"], result.rewards.mean(axis=0), rtol=1e-6)
@@ -177,8 +211,16 @@ def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
 
 def test_feature_state_trains_end_to_end(tiny_vision, tmp_path):
     out = tmp_path / "features.h5"
-    cfg = tiny_config(state="features", vision=str(tiny_vision), width=TINY[0], height=TINY[1],
-                      steps=200, learning_starts=80, eval_every=100, eval_episodes=2)
+    cfg = tiny_config(
+        state="features",
+        vision=str(tiny_vision),
+        width=TINY[0],
+        height=TINY[1],
+        steps=200,
+        learning_starts=80,
+        eval_every=100,
+        eval_episodes=2,
+    )
     result = train_agent(cfg, out, show_progress=False)
     assert result.rewards.shape == (1, 3)
     info = read_info(out, "agent")
@@ -188,12 +230,23 @@ def test_feature_state_trains_end_to_end(tiny_vision, tmp_path):
     mask = agent.normaliser.mask
     assert mask[-2:].all() and not mask[:-2].any()  # only (x, y) standardised
     assert agent.normaliser.count > 200
-    env = make_state_env("features", "oracle", _load_vision(tiny_vision), width=TINY[0],
-                         height=TINY[1])
+    env = make_state_env(
+        "features", "oracle", _load_vision(tiny_vision), width=TINY[0], height=TINY[1]
+    )
     obs, _ = env.reset(seed=0)
     assert obs.shape == (66,) and obs.dtype == np.float32
     assert agent.act(obs).shape == (2,)
     env.close()
+    # Evaluation finds the vision model among the agent's parents and reads images itself.
+    from retinakit.agent import EvaluateAgentConfig, evaluate_agent
+
+    result = evaluate_agent(
+        EvaluateAgentConfig(agent=str(out), episodes=2, steps=2), show_progress=False
+    )
+    assert result.metrics["state"] == "features" and result.episode_rewards.shape == (2,)
+    assert result.metrics["image_width"] == TINY[0]  # the training image size is kept
+    with pytest.raises(ConfigError, match="a features agent reads the images itself"):
+        evaluate_agent(EvaluateAgentConfig(agent=str(out), locator="oracle"))
 
 
 def _load_vision(path: Path):
@@ -219,9 +272,26 @@ def test_bad_options_get_one_line_errors(tiny_vision, tmp_path):
 
 def test_cli_train_agent_and_its_errors(tmp_path):
     out = tmp_path / "cli.h5"
-    res = runner.invoke(app, ["train-agent", "--steps", "150", "--learning-starts", "100",
-                              "--eval-every", "150", "--eval-episodes", "2", "--batch-size", "16",
-                              "--buffer-size", "500", "--out", str(out)])
+    res = runner.invoke(
+        app,
+        [
+            "train-agent",
+            "--steps",
+            "150",
+            "--learning-starts",
+            "100",
+            "--eval-every",
+            "150",
+            "--eval-episodes",
+            "2",
+            "--batch-size",
+            "16",
+            "--buffer-size",
+            "500",
+            "--out",
+            str(out),
+        ],
+    )
     assert res.exit_code == 0, res.output
     assert "wrote" in res.output and out.exists()
     res = runner.invoke(app, ["train-agent", "--state", "features", "--out", str(out)])

@@ -173,3 +173,42 @@ def test_cli_retina_build_show_and_convert(tmp_path):
                               "--out", str(tmp_path / "x.h5")])
     assert res.exit_code == 1
     assert "retina built for" in res.output and "Traceback" not in res.output
+
+
+def test_collect_with_retina_equals_collect_then_convert(tmp_path):
+    """`collect --retina` (the CorticalSink) writes what collect followed by convert writes."""
+    from retinakit.collect import CollectConfig, camera_description, collect
+    from retinakit.convert import CorticalSink
+
+    cw, ch = 64, 40
+    pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
+    retina = Retina.build(pts, image_size=(cw, ch)).save(tmp_path / "r.h5")
+    cfg = CollectConfig(n=5, seed=3, width=cw, height=ch, renderer="tiny", episode_length=3)
+    images = collect(cfg, tmp_path / "images.h5", progress=False)
+    two_step = convert(ConvertConfig(images=str(images), retina=str(retina),
+                                     out=str(tmp_path / "a.h5"), batch_size=2),
+                       show_progress=False)
+    sink = CorticalSink(cfg, camera_description(cfg), retina, 0.7)
+    direct = collect(cfg, tmp_path / "b.h5", sink=sink, progress=False)
+    info = read_info(direct, "cortical")
+    assert [p["kind"] for p in info.parents] == ["retina"]
+    assert info.config["retina"] == str(retina) and info.config["scale"] == 0.7
+    with open_artifact(two_step, "cortical") as a, open_artifact(direct, "cortical") as b:
+        assert "images" not in b
+        np.testing.assert_array_equal(a["cortical"][()], b["cortical"][()])
+        assert sorted(a["labels"]) == sorted(b["labels"])
+        for name in a["labels"]:
+            np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
+        np.testing.assert_array_equal(a["camera"]["view_matrix"][()], b["camera"]["view_matrix"][()])
+        for key in ("transform", "rows_done", "image_width", "image_height", "cortical_height",
+                    "cortical_width", "cortical_scale", "renderer"):
+            assert a.attrs[key] == b.attrs[key], key
+
+
+def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
+    from retinakit.collect import CollectConfig, camera_description
+    from retinakit.convert import CorticalSink
+
+    cfg = CollectConfig(n=2, width=W + 2, height=H, renderer="tiny")
+    with pytest.raises(ConfigError, match=rf"retina built for {W}x{H} images"):
+        CorticalSink(cfg, camera_description(cfg), retina_file)

@@ -103,8 +103,11 @@ def collect_and_convert(folder: Path, episodes: int = 48, steps: int = 5, seed: 
     points = generate_ssnn(SSNNConfig(nodes=400, iterations=300, seed=0))
     Retina.build(points, image_size=TINY_CAMERA, seed=0).save(folder / "retina.h5")
     cfg = ConvertConfig(
-        images=str(folder / "images.h5"), out=str(folder / "cortical.h5"),
-        retina=str(folder / "retina.h5"), scale=0.7, batch_size=64,
+        images=str(folder / "images.h5"),
+        out=str(folder / "cortical.h5"),
+        retina=str(folder / "retina.h5"),
+        scale=0.7,
+        batch_size=16,
     )
     return convert(cfg, show_progress=False)
 
@@ -271,11 +274,13 @@ def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
     assert model.retina_path == str((real_cortical.parent / "retina.h5").resolve())
     with open_artifact(real_cortical.parent / "images.h5", "images") as f:
         camera = f["images"][:8]
-    assert np.array_equal(model.to_cortical(camera), cortical)
-    assert np.array_equal(model.predict_images(camera), model.predict_cortical(cortical))
+    through = model.to_cortical(camera)
+    # the retina's float sums may round one level apart for another batch size than convert's
+    assert np.abs(through.astype(int) - cortical).max() <= 1
+    assert np.array_equal(model.predict_images(camera), model.predict_cortical(through))
     assert model.features_images(camera).shape == (8, 128)
     uv = VisionLocator(result.path).locate(camera[0], None)
-    assert np.array_equal(uv, model.predict_cortical(cortical[:1])[0])
+    assert np.array_equal(uv, model.predict_cortical(model.to_cortical(camera[:1]))[0])
 
 
 def test_bad_options_are_refused(blobs, tmp_path):
@@ -285,3 +290,57 @@ def test_bad_options_are_refused(blobs, tmp_path):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", batch_size=1), show_progress=False)
     with pytest.raises(ArtifactError, match="expected a retinakit 'cortical' artifact"):
         train_vision(tiny_config(tmp_path / "missing.h5", tmp_path / "x.h5"), show_progress=False)
+
+
+def test_train_vision_and_bench_commands(blobs, tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    runner = CliRunner()
+    out = tmp_path / "cli.h5"
+    args = [
+        "train-vision",
+        str(blobs),
+        "--arch",
+        "resnet128",
+        "--out",
+        str(out),
+        "--epochs",
+        "1",
+        "--batch-size",
+        "16",
+        "--device",
+        "cpu",
+        "--num-threads",
+        "1",
+    ]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert f"wrote {out}: 1 epochs" in result.output
+    assert read_info(out, "vision_model").config["epochs"] == 1
+    bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
+    assert bad.exit_code == 1 and "arch must be one of ['resnet128', 'resnet64']" in bad.output
+    bench = runner.invoke(
+        app,
+        [
+            "bench",
+            "vision",
+            "--height",
+            "16",
+            "--width",
+            "24",
+            "--batch-size",
+            "4",
+            "--steps",
+            "1",
+            "--warmup",
+            "0",
+            "--device",
+            "cpu",
+            "--num-threads",
+            "1",
+        ],
+    )
+    assert bench.exit_code == 0, bench.output
+    assert "resnet64" in bench.output and "resnet128" in bench.output and "154,178" in bench.output

@@ -167,6 +167,18 @@ def evaluate(
             "batch_size": batch_size,
             "limit": limit,
             "device": device,
+            # agent options
+            "locator": locator,
+            "vision": vision,
+            "episodes": episodes,
+            "steps": steps,
+            "object": object_,
+            "second_object": second_object,
+            "seed": seed,
+            "agent_seed": agent_seed,
+            "width": width,
+            "height": height,
+            "video": video,
         },
     )
 

@@ -97,8 +97,11 @@ def show(
     out: Path = typer.Option(Path("retina.png"), "--out", "-o", help="PNG to write."),
     scale: float = typer.Option(None, help="Cortical scale to draw (default: the retina's)."),
 ) -> None:
-    """Draw the paper's Fig. 2 (input with fixation, backprojection, cortical image) and a
-    Fig. 1-style tessellation with receptive fields, into one PNG."""
+    """Draw the paper's Fig. 2 and a Fig. 1-style tessellation into one PNG.
+
+    Panels: the tessellation with receptive fields; C the input with the fixation and the lens;
+    B the backprojected retinal image; A the cortical image.
+    """
     from retinakit.retina.figures import figure_2, read_image
     from retinakit.retina.retina import Retina
 
@@ -136,8 +139,11 @@ def bench_retina_command(
     repeats: int = typer.Option(5, min=1, help="Timed runs per figure (median reported)."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
 ) -> None:
-    """Retina speed: build time; sample and image->cortical ms/frame at batch 1 and 8 on one
-    thread, all threads and CUDA; speed-up over the per-node reference loop (same run)."""
+    """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
+
+    For the 50k retina on RGB 1280x800: batch 1 and 8, one CPU thread and all threads (and
+    CUDA when present), and the per-node reference loop timed in the same run.
+    """
     from retinakit.benchmarks.retina import bench_retina
 
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,

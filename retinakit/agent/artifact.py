@@ -46,6 +46,7 @@ class AgentModel:
     config: dict[str, Any] = field(default_factory=dict)
     attrs: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
+    parents: list[dict[str, Any]] = field(default_factory=list)
 
     def predict(
         self, observation: np.ndarray, deterministic: bool = True
@@ -157,6 +158,7 @@ def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") 
         config=info.config,
         attrs=attrs,
         path=path,
+        parents=list(info.parents),
     )
 
 

@@ -137,7 +137,8 @@ def _agent_env_options(agent: AgentModel, cfg: EvaluateAgentConfig) -> tuple[str
         )
         vision_path = cfg.vision
         if vision_path is None:
-            trained = agent.config.get("vision")
+            recorded = [p["path"] for p in agent.parents if p.get("kind") == "vision_model"]
+            trained = recorded[0] if recorded else agent.config.get("vision")
             require(
                 bool(trained) and Path(trained).exists(),
                 f"{agent.path}: the vision model it was trained with ({trained or '?'}) "

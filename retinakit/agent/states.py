@@ -158,3 +158,33 @@ def make_state_env(
 
         return make_env(cfg, locator=VisionLocator(vision_model))
     return make_env(cfg)
+
+
+def needs_images(state: str, locator: str) -> bool:
+    """Whether the state renders camera images at every step."""
+    return state == "features" or locator in ("threshold", "vision")
+
+
+class SubprocessEnv:
+    """One environment in its own process, driven through the plain Gymnasium calls.
+
+    PyBullet's EGL renderer serves one environment per process (a second one falls back to
+    TinyRenderer, whose colours differ), so where images are rendered the evaluation
+    environment runs in a subprocess and renders exactly like the training one.
+    """
+
+    def __init__(self, factory) -> None:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        self._venv = SubprocVecEnv([factory])
+        self.observation_space = self._venv.observation_space
+        self.action_space = self._venv.action_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        return self._venv.env_method("reset", seed=seed, options=options)[0]
+
+    def step(self, action):
+        return self._venv.env_method("step", action)[0]
+
+    def close(self) -> None:
+        self._venv.close()

@@ -27,8 +27,10 @@ from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
 from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats, stats_of
 from retinakit.agent.states import (
     STATES,
+    SubprocessEnv,
     load_vision_model,
     make_state_env,
+    needs_images,
     normalise_mask,
 )
 from retinakit.artifacts import ArtifactWriter, parent_record
@@ -227,16 +229,36 @@ def _env_kwargs(config: TrainAgentConfig) -> dict[str, Any]:
     )
 
 
-def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNormalize:
-    from stable_baselines3.common.vec_env import DummyVecEnv
+def _env_factory(config: TrainAgentConfig, vision_model: Any):
+    """A picklable factory of the state environment; in a subprocess it loads the vision
+    model from ``config.vision`` itself (``vision_model=None``)."""
 
     def factory():
-        return make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+        model = vision_model
+        if model is None and config.vision is not None:
+            model = load_vision_model(config.vision)
+        return make_state_env(config.state, config.locator, model, **_env_kwargs(config))
 
-    venv = DummyVecEnv([factory] * config.n_envs)
+    return factory
+
+
+def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNormalize:
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    if needs_images(config.state, config.locator) and config.n_envs > 1:
+        # One EGL renderer per process: every rendering environment gets its own.
+        venv = SubprocVecEnv([_env_factory(config, None)] * config.n_envs)
+    else:
+        venv = DummyVecEnv([_env_factory(config, vision_model)] * config.n_envs)
     dim = int(np.prod(venv.observation_space.shape))
     mask = normalise_mask(config.state, dim) if config.normalise else np.zeros(dim, dtype=bool)
     return MaskedVecNormalize(venv, mask, clip_obs=config.clip_obs)
+
+
+def _make_eval_env(config: TrainAgentConfig, vision_model: Any):
+    if needs_images(config.state, config.locator):
+        return SubprocessEnv(_env_factory(config, None))
+    return make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
 
 
 def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
@@ -324,20 +346,20 @@ def _train_seed(
     torch.set_num_threads(config.torch_threads)
     folder = ckpt_root / f"seed_{seed}"
     found = _find_checkpoint(folder) if resume else None
+    state = json.loads((found / "state.json").read_text()) if found is not None else {}
+    if found is not None and state.get("finished"):
+        return SeedRun(
+            seed,
+            np.load(found / "model_bytes.npy"),
+            NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))),
+            state["curve_steps"],
+            state["curve_rewards"],
+            state["wall_s"],
+            state["updates"],
+        )
     venv = _make_vec_env(config, vision_model)
-    eval_env = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
+    eval_env = _make_eval_env(config, vision_model)
     if found is not None:
-        state = json.loads((found / "state.json").read_text())
-        if state.get("finished"):
-            return SeedRun(
-                seed,
-                np.load(found / "model_bytes.npy"),
-                NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))),
-                state["curve_steps"],
-                state["curve_rewards"],
-                state["wall_s"],
-                state["updates"],
-            )
         model = PaperDDPG.load(found / "model.zip", env=venv, device=config.device)
         model.load_replay_buffer(found / "replay_buffer.pkl")
         venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
@@ -520,7 +542,6 @@ def train_agent(
         shutil.rmtree(ckpt_root)
     ckpt_root.mkdir(parents=True, exist_ok=True)
     (ckpt_root / "config.json").write_text(config_json)
-
 
     runs = []
     with terminate_as_interrupt():

@@ -69,6 +69,8 @@ def figure_2(retina: Retina, image: np.ndarray, out: str | os.PathLike, *, dpi: 
     radius = float(np.hypot(t[:, 0], t[:, 1]).max())
     ax.add_patch(Circle((fx, fy), radius, fill=False, lw=1, color="yellow"))
     ax.plot([fx], [fy], marker="+", color="red", markersize=14, mew=2)
+    ax.set_xlim(-0.5, image.shape[1] - 0.5)
+    ax.set_ylim(image.shape[0] - 0.5, -0.5)
     ax.set_title("C: input with the fixation and the lens")
     ax = axes[1, 0]
     ax.imshow(back)

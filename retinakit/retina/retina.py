@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -122,6 +123,7 @@ class Retina:
         self.cortex = cortex
         self.device = torch.device("cpu")
         self._cache: dict[tuple[str, str], torch.Tensor] = {}
+        self._local = threading.local()
 
     # ---------------------------------------------------------------- construction
 
@@ -316,6 +318,16 @@ class Retina:
             )
         return t, is_numpy, single
 
+    def _workspace(self, shape: tuple[int, ...]) -> torch.Tensor:
+        """A float32 CPU buffer of ``shape``, kept per thread and reused while the shape holds
+        (the input columns are consumed by the next product, never returned)."""
+        local = self._local
+        buf = getattr(local, "buf", None)
+        if buf is None or tuple(buf.shape) != shape:
+            buf = torch.empty(shape, dtype=torch.float32)
+            local.buf = buf
+        return buf
+
     def _columns(self, images: torch.Tensor) -> torch.Tensor:
         """Crop to the lens box and lay out as (pixels, B * C) float32 on the device."""
         x0, y0, x1, y1 = self.box
@@ -323,9 +335,12 @@ class Retina:
         if crop.device != self.device:
             crop = crop.to(self.device)
         b, hh, ww, c = crop.shape
+        if b == 1 and self.device.type == "cpu":
+            cols = self._workspace((hh * ww, c))
+            cols.view(hh, ww, c).copy_(crop[0])
+            return cols
         if b == 1:
-            cols = crop[0].to(torch.float32, memory_format=torch.contiguous_format)
-            return cols.reshape(hh * ww, c)
+            return crop[0].to(torch.float32, memory_format=torch.contiguous_format).reshape(-1, c)
         if self.device.type == "cpu" and crop.dtype in (torch.uint8, torch.float32) and c <= 8:
             # Interleave the batch into the channels with OpenCV's SIMD merge (uint8, before
             # the float conversion: 4x less memory traffic), then convert contiguously. ~2x
@@ -336,16 +351,18 @@ class Retina:
                 stop = min(b, start + _MERGE_MAX_IMAGES)
                 merged = cv2.merge([arr[i] for i in range(start, stop)])
                 parts.append(torch.from_numpy(merged.reshape(hh * ww, -1)))
-            cols = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
-            return cols.to(torch.float32)
+            merged = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
+            # Convert into a reused buffer: a fresh 70 MB float tensor per batch costs more in
+            # page faults than the conversion itself (3x slower measured here).
+            cols = self._workspace(tuple(merged.shape))
+            cols.copy_(merged)
+            return cols
         cols = torch.empty((hh, ww, b, c), dtype=torch.float32, device=self.device)
         cols.copy_(crop.permute(1, 2, 0, 3))  # conversion and batch transpose in one pass
         return cols.view(hh * ww, b * c)
 
     @staticmethod
-    def _finish(out: torch.Tensor, is_numpy: bool, single: bool, dtype: Any) -> Any:
-        if dtype is not None and np.dtype(dtype) == np.uint8:
-            out = out.clamp(0, 255).round_().to(torch.uint8)
+    def _finish(out: torch.Tensor, is_numpy: bool, single: bool) -> Any:
         if single:
             out = out[0]
         if is_numpy:
@@ -362,7 +379,7 @@ class Retina:
         values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
         values = values.index_select(0, self._matrix("unraster"))  # back to node order
         out = values.view(self.n_nodes, b, c).permute(1, 0, 2).contiguous()
-        return self._finish(out, is_numpy, single, None)
+        return self._finish(out, is_numpy, single)
 
     def _values_columns(self, values: Any) -> tuple[torch.Tensor, bool, bool, int, int]:
         is_numpy = not isinstance(values, torch.Tensor)
@@ -392,13 +409,16 @@ class Retina:
         crop = acc.view(y1 - y0, x1 - x0, b, c).permute(2, 0, 1, 3)
         out = torch.zeros((b, h, w, c), dtype=torch.float32, device=self.device)
         out[:, y0:y1, x0:x1, :] = crop
-        return self._finish(out, is_numpy, single, None)
+        return self._finish(out, is_numpy, single)
 
     def _cortex_from_columns(
-        self, cols: torch.Tensor, b: int, c: int, matrix: str = "C"
+        self, cols: torch.Tensor, b: int, c: int, matrix: str = "C", dtype: Any = None
     ) -> torch.Tensor:
         hc, wc = self.cortical_shape
         img = self._matrix(matrix) @ cols                           # (Hc * Wc, B * C)
+        if dtype is not None and np.dtype(dtype) == np.uint8:
+            # Round in the product's contiguous layout; transpose the 4x smaller uint8 result.
+            img = img.clamp_(0, 255).round_().to(torch.uint8)
         return img.view(hc, wc, b, c).permute(2, 0, 1, 3).contiguous()
 
     @torch.no_grad()
@@ -408,7 +428,7 @@ class Retina:
         ``dtype=np.uint8`` rounds and clips to 0..255.
         """
         cols, is_numpy, single, b, c = self._values_columns(values)
-        return self._finish(self._cortex_from_columns(cols, b, c), is_numpy, single, dtype)
+        return self._finish(self._cortex_from_columns(cols, b, c, "C", dtype), is_numpy, single)
 
     @torch.no_grad()
     def to_cortical(self, images: Any, *, dtype: Any = None) -> Any:
@@ -417,8 +437,8 @@ class Retina:
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
         values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
-        cort = self._cortex_from_columns(values, b, c, "Craster")
-        return self._finish(cort, is_numpy, single, dtype)
+        cort = self._cortex_from_columns(values, b, c, "Craster", dtype)
+        return self._finish(cort, is_numpy, single)
 
     # ---------------------------------------------------------------- persistence
 

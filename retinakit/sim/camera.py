@@ -9,16 +9,12 @@ and an image-moment centroid use the same convention.
 
 from __future__ import annotations
 
-import ctypes
-import os
 import pkgutil
-import sys
 import warnings
-from collections.abc import Iterator
-from contextlib import contextmanager
 
 import numpy as np
-import pybullet as p
+
+from retinakit.sim._bullet import p, quiet_output
 
 #: Near and far clipping planes, metres.
 NEAR, FAR = 0.01, 5.0
@@ -28,31 +24,6 @@ _warned_fallback = False
 #: draw into each other's GL context (blank images), so only one environment per process
 #: renders with EGL at a time; others fall back to TinyRenderer (with a warning).
 _egl_owner: Camera | None = None
-_libc = ctypes.CDLL(None)
-
-
-@contextmanager
-def quiet_output() -> Iterator[None]:
-    """Silence C-level stdout and stderr (the EGL plugin prints GL details to both), so CLI
-    output stays clean."""
-    for stream in (sys.stdout, sys.stderr):
-        try:
-            stream.flush()
-        except (AttributeError, OSError, ValueError):
-            pass
-    _libc.fflush(None)
-    saved = [os.dup(1), os.dup(2)]
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        os.dup2(devnull, 2)
-        yield
-    finally:
-        _libc.fflush(None)  # C-level buffers must drain into /dev/null, not later into stdout
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
-        for fd in (*saved, devnull):
-            os.close(fd)
 
 
 def _warn_fallback(reason: str) -> None:

@@ -15,12 +15,13 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-import pybullet as p
 from gymnasium import spaces
 
+from retinakit.sim._bullet import p
 from retinakit.sim.camera import Camera
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.locators import Locator, make_locator
+from retinakit.sim.scene import Scene
 
 #: Bound of the (x, y) part of observations, metres (the reach is well inside).
 XY_BOUND = 1.0
@@ -52,9 +53,6 @@ class HandEyeEnv(gym.Env):
         self.render_mode = render_mode
         self.locator: Locator = locator if locator is not None else make_locator(config.locator)
         self.client = p.connect(p.DIRECT)
-        # Imported here: scene.py loads pybullet_data paths, cheap but only needed with a client.
-        from retinakit.sim.scene import Scene
-
         self.camera = Camera(self.client, config.width, config.height, config.fov_deg,
                              renderer=config.renderer, shadows=config.shadows)
         # Observations that need images choose the renderer now (the EGL plugin must exist

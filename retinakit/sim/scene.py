@@ -12,8 +12,9 @@ that height (IK residual < 1 mm); objects spawn inside it (``spawn_region``).
 from __future__ import annotations
 
 import numpy as np
-import pybullet as p
 import pybullet_data
+
+from retinakit.sim._bullet import p
 
 from retinakit.sim.config import HandEyeConfig
 

@@ -1,0 +1,96 @@
+"""``retinakit collect`` (camera images + labels from random-noise exploration) and
+``retinakit bench env``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import bench_app, handle_errors, out_console
+
+
+@handle_errors
+def collect_command(
+    n: int = typer.Option(1000, "--n", help="Number of samples (images) to collect."),
+    seed: int = typer.Option(0, "--seed", help="Seed: same seed and n, same file contents."),
+    out: Path = typer.Option(Path("images.h5"), "--out", "-o", help="Output images artifact (.h5)."),
+    width: int = typer.Option(1280, "--width", help="Image width, pixels."),
+    height: int = typer.Option(800, "--height", help="Image height, pixels."),
+    workers: int = typer.Option(1, "--workers", "-w",
+                                help="Worker processes (one PyBullet client each); the contents "
+                                     "do not depend on it."),
+    renderer: str = typer.Option("auto", "--renderer",
+                                 help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
+    object_: str = typer.Option("cube", "--object", help="cube (blue), duck, teddy or random."),
+    episode_length: int = typer.Option(10, "--episode-length",
+                                       help="Samples per episode: the reset plus noisy moves."),
+    resume: bool = typer.Option(False, "--resume",
+                                help="Continue an interrupted run (OUT.partial) with the same "
+                                     "options."),
+    retina: Path = typer.Option(None, "--retina",
+                                help="Write a cortical artifact directly through this retina "
+                                     "(no full-size images kept)."),
+    scale: float = typer.Option(0.7, "--scale",
+                                help="With --retina: cortical image size factor (0.7: the "
+                                     "paper's 30% downscale)."),
+) -> None:
+    """Collect camera images and labels by random-noise exploration of the hand-eye scene.
+
+    Writes an `images` artifact: /images (N, H, W, 3) uint8, /labels (target_uv, ee_xy,
+    object_xyz, episode, step) and /camera. Ctrl-C or a kill keeps what was written; rerun the
+    same command with --resume to finish it. With --retina RETINA.h5 it writes the `cortical`
+    artifact instead (same content as collect followed by convert), for datasets too large to
+    keep at full size.
+    """
+    # Imported here so `retinakit --help` does not load PyBullet.
+    from retinakit.collect import CollectConfig, collect
+
+    config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
+                           object=object_, episode_length=episode_length, workers=workers)
+    sink = None
+    if retina is not None:
+        from retinakit.collect import camera_description
+        from retinakit.convert import CorticalSink
+
+        config.validate()
+        sink = CorticalSink(config, camera_description(config), retina, scale)
+    path = collect(config, out, resume=resume, sink=sink)
+    if sink is None:
+        out_console.print(f"wrote {path} ({n} images {width}x{height})")
+    else:
+        hc, wc = sink.retina.cortical_shape
+        out_console.print(f"wrote {path} ({n} cortical images {wc}x{hc} from {width}x{height})")
+
+
+@handle_errors
+def bench_env(
+    steps: int = typer.Option(2000, "--steps", min=1, help="Steps of dynamics + oracle."),
+    image_steps: int = typer.Option(10, "--image-steps", min=1,
+                                    help="Steps per renderer in image mode."),
+    collect_n: int = typer.Option(20, "--collect-n", min=1, help="Images per collect run."),
+    width: int = typer.Option(1280, "--width", help="Image width, pixels."),
+    height: int = typer.Option(800, "--height", help="Image height, pixels."),
+    as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
+) -> None:
+    """Environment steps/s (no render; image mode per renderer) and collect images/s."""
+    from retinakit.benchmarks.env import bench_env as run
+
+    results = run(dynamics_steps=steps, image_steps=image_steps, collect_n=collect_n,
+                  width=width, height=height)
+    if as_json:
+        typer.echo(json.dumps([r.__dict__ for r in results], indent=2))
+        return
+    table = Table(title="hand-eye environment")
+    for col in ("measure", "rate", "unit", "detail"):
+        table.add_column(col)
+    for r in results:
+        table.add_row(r.name, f"{r.rate:,.1f}", f"{r.unit}/s", r.detail)
+    out_console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("collect")(collect_command)
+    bench_app.command("env")(bench_env)

@@ -1,0 +1,172 @@
+"""Tests of agent evaluation (Table V protocol, metrics, video, locators) and `evaluate AGENT`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.agent import (
+    EpisodeRecord,
+    EvaluateAgentConfig,
+    evaluate_agent,
+    train_agent,
+    write_agent_evaluation,
+)
+from retinakit.agent.evaluate import summarise
+from retinakit.artifacts import open_artifact, read_info
+from retinakit.errors import ConfigError
+from tests.test_agent_train import TINY, build_tiny_vision, tiny_config
+
+torch.set_num_threads(1)
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def agent(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("agent_eval") / "agent.h5"
+    train_agent(tiny_config(steps=300, eval_every=300, eval_episodes=2), out, show_progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_vision(tmp_path_factory) -> Path:
+    return build_tiny_vision(tmp_path_factory.mktemp("agent_eval_vision"), n_images=32)
+
+
+def _record(rewards, uvs, centred) -> EpisodeRecord:
+    return EpisodeRecord(
+        float(np.sum(rewards)),
+        list(rewards),
+        [np.array(uv, np.float32) for uv in uvs],
+        list(centred),
+        [np.zeros(2, np.float32)] * len(rewards),
+    )
+
+
+def test_summarise_is_exact():
+    records = [
+        _record([-0.5, -0.02, -0.01], [(0.3, 0.2), (0.01, 0.01), (0.0, 0.01)], [False, True, True]),
+        _record([-1.0, -0.6, -0.5], [(0.5, 0.5), (0.3, 0.3), (0.25, -0.25)], [False] * 3),
+        _record([-0.04, -0.04, -0.04], [(0.02, 0.02)] * 3, [True] * 3),
+    ]
+    m = summarise(records, image_size=(200, 100))
+    rewards = np.array([-0.53, -2.1, -0.12])
+    assert m["episodes"] == 3 and m["steps"] == 3
+    assert m["mean_reward"] == pytest.approx(rewards.mean())
+    assert m["std_reward"] == pytest.approx(rewards.std())
+    assert m["success_rate"] == pytest.approx(2 / 3)
+    assert m["mean_moves_needed"] == pytest.approx((2 + 1) / 2)  # successful episodes only
+    px = [np.hypot(0.0, 0.01 * 50), np.hypot(0.25 * 100, 0.25 * 50), np.hypot(2.0, 1.0)]
+    assert m["final_error_px_mean"] == pytest.approx(np.mean(px), rel=1e-5)
+    assert m["final_error_px_median"] == pytest.approx(np.median(px), rel=1e-5)
+    assert records[1].moves_needed == 0 and not records[1].success
+
+
+def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
+    cfg = EvaluateAgentConfig(agent=str(agent), episodes=12, steps=5, seed=7)
+    result = evaluate_agent(cfg, show_progress=False)
+    m = result.metrics
+    assert result.episode_rewards.shape == (12,) and m["episodes"] == 12 and m["steps"] == 5
+    assert m["mean_reward"] == pytest.approx(
+        float(result.episode_rewards.astype(np.float64).mean()), abs=1e-6
+    )
+    assert all(len(r.rewards) == 5 for r in result.records)
+    # success = centred (|u|, |v| < 0.05 by the oracle) after the last step
+    np.testing.assert_array_equal(result.success, np.all(np.abs(result.final_uv) < 0.05, axis=1))
+    assert set(result.moves_needed.tolist()) <= set(range(6))
+    assert np.all(result.moves_needed[result.success] >= 1)
+    np.testing.assert_allclose(
+        result.final_error_px,
+        np.hypot(result.final_uv[:, 0] * 640, result.final_uv[:, 1] * 400),
+        rtol=1e-5,
+    )
+    assert m["locator"] == "oracle" and m["state"] == "dynamics"
+    again = evaluate_agent(cfg, show_progress=False)  # same seed, same episodes
+    np.testing.assert_array_equal(again.episode_rewards, result.episode_rewards)
+
+    out = write_agent_evaluation(cfg, result, tmp_path / "eval.h5")
+    info = read_info(out, "evaluation")
+    assert [p["kind"] for p in info.parents] == ["agent"]
+    with open_artifact(out, "evaluation") as fh:
+        np.testing.assert_array_equal(fh["episode_rewards"][()], result.episode_rewards)
+        assert fh["success"].shape == (12,) and fh["final_uv"].shape == (12, 2)
+        assert json.loads(fh.attrs["metrics"])["mean_reward"] == pytest.approx(m["mean_reward"])
+        assert fh.attrs["evaluated"] == "agent"
+
+
+def test_video_and_strip_of_one_episode(agent, tmp_path):
+    strip = tmp_path / "episode.png"
+    cfg = EvaluateAgentConfig(
+        agent=str(agent), episodes=1, steps=3, width=TINY[0], height=TINY[1], video=str(strip)
+    )
+    result = evaluate_agent(cfg, show_progress=False)
+    assert result.video == strip
+    image = cv2.imread(str(strip))
+    assert image.shape == (TINY[1], 4 * TINY[0] + 3 * 4, 3)  # reset + 3 steps, 4 px gaps
+    movie = tmp_path / "episode.mp4"
+    evaluate_agent(
+        EvaluateAgentConfig(
+            agent=str(agent), episodes=2, steps=3, width=TINY[0], height=TINY[1], video=str(movie)
+        ),
+        show_progress=False,
+    )
+    capture = cv2.VideoCapture(str(movie))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 4
+    assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == TINY[0]
+    capture.release()
+
+
+def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
+    small = dict(agent=str(agent), episodes=2, steps=2, width=TINY[0], height=TINY[1])
+    threshold = evaluate_agent(
+        EvaluateAgentConfig(locator="threshold", **small), show_progress=False
+    )
+    assert threshold.metrics["locator"] == "threshold"
+    vision = evaluate_agent(
+        EvaluateAgentConfig(locator="vision", vision=str(tiny_vision), **small), show_progress=False
+    )
+    assert vision.metrics["locator"] == "vision" and vision.episode_rewards.shape == (2,)
+    duck = evaluate_agent(
+        EvaluateAgentConfig(object="duck", second_object="cube", **small), show_progress=False
+    )
+    assert duck.metrics["object"] == "duck" and duck.metrics["second_object"] == "cube"
+
+
+def test_bad_options_get_one_line_errors(agent, tiny_vision):
+    with pytest.raises(ConfigError, match="--locator vision needs a vision model"):
+        evaluate_agent(EvaluateAgentConfig(agent=str(agent), locator="vision"))
+    with pytest.raises(ConfigError, match="--locator: expected one of oracle, threshold, vision"):
+        evaluate_agent(EvaluateAgentConfig(agent=str(agent), locator="sonar"))
+    with pytest.raises(ConfigError, match="--video: expected a .mp4 or .png"):
+        evaluate_agent(EvaluateAgentConfig(agent=str(agent), video="x.gif"))
+    with pytest.raises(ConfigError, match="expects 64x40 camera images .* renders 1280x800"):
+        evaluate_agent(
+            EvaluateAgentConfig(agent=str(agent), locator="vision", vision=str(tiny_vision))
+        )
+
+
+def test_cli_evaluate_agent(agent, tmp_path):
+    out = tmp_path / "eval.h5"
+    res = runner.invoke(
+        app, ["evaluate", str(agent), "--episodes", "3", "--steps", "2", "--out", str(out)]
+    )
+    assert res.exit_code == 0, res.output
+    assert "episode reward (Table V)" in res.output and "success rate" in res.output
+    with open_artifact(out, "evaluation") as fh:
+        assert fh["episode_rewards"].shape == (3,)
+    res = runner.invoke(app, ["evaluate", str(agent), "--locator", "vision"])
+    assert res.exit_code == 1
+    assert res.output.strip().splitlines() == [
+        "error: --locator vision needs a vision model: pass --vision vision.h5"
+    ]
+    res = runner.invoke(app, ["evaluate", str(agent), "--data", str(agent)])
+    assert res.exit_code == 1 and "--data: only used for vision models" in res.output
+    res = runner.invoke(app, ["evaluate", "--help"])
+    assert res.exit_code == 0 and "--locator" in res.output and "Table V" in res.output
