@@ -1,16 +1,21 @@
 # retinakit entry points. `make demo` and `make test` each set everything up on a fresh machine.
+#
+#   make demo    the whole pipeline at a tiny scale (minutes on 2 CPU cores), into runs/demo
+#   make paper   the paper's scale (100k images, 50k retina, 100k agent steps), into runs/paper;
+#                resumable: rerun it after an interruption and it continues where it stopped
+#   make test    the test suite          make bench   every benchmark          make lint
 VENV ?= .venv
 PY := $(VENV)/bin/python
 RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo bench clean
+.PHONY: install test lint demo paper pipeline zoo bench clean
 
 install: $(STAMP)
 
 # CPU torch 2.13.0 goes in first when no torch is present: a bare torch requirement would pull
-# a multi-GB CUDA build. Users with GPUs install their own torch before `make install`.
+# a multi-GB CUDA build. Users with GPUs install their own torch into .venv before this.
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
@@ -26,10 +31,82 @@ lint: install
 
 bench: install
 	$(RK) bench artifacts
+	$(RK) bench env
+	$(RK) bench retina
+	$(RK) bench vision
+	$(RK) bench agent
 
+# ---------------------------------------------------------------------------------------------
+# Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up
+# where it stopped (long stages also get --resume, which continues their .partial file).
+# ---------------------------------------------------------------------------------------------
 demo: install
-	mkdir -p $(RUNS)/demo
-	$(RK) --help
+	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/demo N=600 WIDTH=320 HEIGHT=200 NODES=8000 \
+	    SCALE=0.7 EPOCHS=6 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
+	    VISION_EPISODES=20 KEEP_IMAGES=1
+	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
+
+paper: install
+	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/paper N=100000 WIDTH=1280 HEIGHT=800 NODES=50000 \
+	    SCALE=0.7 EPOCHS=50 AGENT_STEPS=100000 EVAL_EVERY=5000 LEARNING_STARTS=2000 EPISODES=100 \
+	    VISION_EPISODES=100 KEEP_IMAGES=0
+	@echo "paper-scale artifacts, figures and cards: $(RUNS)/paper"
+
+RUN ?= $(RUNS)/demo
+SEED ?= 0
+WORKERS ?= 2
+ARCH ?= resnet64
+
+pipeline: $(RUN)/exported/.done
+	@$(RK) zoo list --root $(RUN)/zoo
+
+$(RUN)/retina.h5:
+	$(RK) retina build --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --out $@
+
+ifeq ($(KEEP_IMAGES),1)
+# Small scale: keep the camera images, convert them, and make the plain-downscale baseline too.
+$(RUN)/images.h5:
+	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
+	    --out $@ --resume
+$(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
+	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) --out $@ --resume
+$(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
+	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 --out $@ --resume
+BASELINE := $(RUN)/baseline_eval.h5
+else
+# Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly.
+$(RUN)/cortical.h5: $(RUN)/retina.h5
+	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
+	    --retina $< --scale $(SCALE) --out $@ --resume
+BASELINE :=
+endif
+
+$(RUN)/vision.h5: $(RUN)/cortical.h5
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --out $@ --resume
+$(RUN)/vision_eval.h5: $(RUN)/vision.h5
+	$(RK) evaluate $< --data $(RUN)/cortical.h5 --out $@ --figures $(RUN)/figures/vision
+$(RUN)/baseline.h5: $(RUN)/downscaled.h5
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --out $@ --resume
+$(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
+	$(RK) evaluate $< --data $(RUN)/downscaled.h5 --out $@ --figures $(RUN)/figures/baseline
+
+$(RUN)/agent.h5:
+	$(RK) train-agent --state dynamics --steps $(AGENT_STEPS) --seed $(SEED) --eval-every $(EVAL_EVERY) \
+	    --learning-starts $(LEARNING_STARTS) --out $@ --resume
+$(RUN)/agent_eval.h5: $(RUN)/agent.h5
+	$(RK) evaluate $< --episodes $(EPISODES) --steps 5 --out $@ --video $(RUN)/figures/agent_episode.png
+$(RUN)/agent_vision_eval.h5: $(RUN)/agent.h5 $(RUN)/vision.h5
+	$(RK) evaluate $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
+	    --episodes $(VISION_EPISODES) --steps 5 --out $@
+
+$(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_vision_eval.h5 $(BASELINE)
+	$(RK) export $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported
+	$(RK) export $(RUN)/agent.h5 --format onnx --out $(RUN)/exported
+	$(RK) zoo add resnet64_retina $(RUN)/vision.h5 -e $(RUN)/vision_eval.h5 --root $(RUN)/zoo \
+	    --description "ResNet64 on cortical images"
+	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
+	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
+	touch $@
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info

@@ -10,8 +10,10 @@ Reproducibility: episode ``e`` is seeded from ``SeedSequence(seed, spawn_key=(e,
 so a sample's content depends only on (seed, sample index): any number of workers, or an
 interrupted run resumed with ``--resume``, gives the same file contents. Workers are processes
 (one PyBullet DIRECT client each) producing whole episodes; the main process writes them in
-order, one block per episode, flushes and records ``rows_done`` after each; at most
-``2 * workers`` episodes are in flight, so memory stays flat whatever ``n``.
+order, one block per episode (long episodes in blocks of ``BLOCK_SAMPLES``), flushes and
+records ``rows_done`` after each; at most ``2 * workers`` blocks are in flight, so memory stays
+flat whatever ``n``. A block that starts mid-episode replays the episode's earlier moves
+without rendering (teleport IK depends on the target only, so the replay is exact).
 
 Writing goes through a *sink* (:class:`ImageSink` here): ``kind``, ``open(file, resumed)``,
 ``write_block(file, block)``, ``close(file)``. A sink that turns each block into cortical
@@ -21,6 +23,7 @@ the loop.
 
 from __future__ import annotations
 
+import json
 import multiprocessing as mp
 import os
 from collections import deque
@@ -32,7 +35,14 @@ from typing import Any, Protocol
 import h5py
 import numpy as np
 
-from retinakit.artifacts import ArtifactWriter, append_rows, create_rows, truncate_rows
+from retinakit.artifacts import (
+    ArtifactWriter,
+    append_rows,
+    create_rows,
+    partial_path_for,
+    read_info,
+    truncate_rows,
+)
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -63,7 +73,8 @@ class CollectConfig:
 
     def validate(self) -> None:
         """Raise ConfigError (one line) for an invalid option."""
-        require(isinstance(self.n, int) and self.n > 0, f"--n: expected an integer > 0, found {self.n!r}")
+        require(isinstance(self.n, int) and self.n > 0,
+                f"--n: expected an integer > 0, found {self.n!r}")
         require(isinstance(self.seed, int) and self.seed >= 0,
                 f"--seed: expected an integer >= 0, found {self.seed!r}")
         require(isinstance(self.width, int) and self.width >= 8,
@@ -162,7 +173,8 @@ class ImageSink:
             for dataset in self._rows(fh):
                 truncate_rows(dataset, done)
             return done
-        create_rows(fh, "images", (cfg.height, cfg.width, 3), "uint8")
+        # One image per chunk whatever the size: reading one image decompresses one.
+        create_rows(fh, "images", (cfg.height, cfg.width, 3), "uint8", rows_per_chunk=1)
         labels = fh.create_group("labels")
         for name, shape, dtype in _LABELS:
             create_rows(labels, name, shape, dtype)
@@ -196,6 +208,8 @@ class ImageSink:
 # --------------------------------------------------------------------------------------------
 
 _worker_env = None
+#: Most samples per written block (and per task sent to a worker).
+BLOCK_SAMPLES = 16
 
 
 def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
@@ -207,8 +221,10 @@ def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
 def _make_env(config: CollectConfig):
     from retinakit.sim import HandEyeConfig, make_env
 
+    # "dynamics" + oracle: steps never render; samples are rendered with render_camera(), so
+    # replaying the start of an episode (a block that begins mid-episode) costs no frames.
     return make_env(HandEyeConfig(
-        width=config.width, height=config.height, observation="image",
+        width=config.width, height=config.height, observation="dynamics", locator="oracle",
         renderer=config.renderer, object=config.object,
         max_episode_steps=config.episode_length,
     ))
@@ -227,15 +243,15 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
     images = np.empty((count, config.height, config.width, 3), dtype=np.uint8)
     labels = {name: np.empty((count, *shape), dtype=dtype) for name, shape, dtype in _LABELS}
     views = np.empty((count, 4, 4), dtype=np.float32)
-    obs, info = env.reset(seed=env_seed)
+    _, info = env.reset(seed=env_seed)
     for k in range(k_total):
         if k > 0:
             action = np.clip(noise.normal(0.0, config.noise_sigma, size=2), -1.0, 1.0)
-            obs, _, _, _, info = env.step(action.astype(np.float32))
+            _, _, _, _, info = env.step(action.astype(np.float32))
         if k < first:
             continue
         i = k - first
-        images[i] = obs["image"]
+        images[i] = env.render_camera()
         labels["target_uv"][i] = info["oracle_uv"]
         labels["ee_xy"][i] = info["ee_xy"]
         labels["object_xyz"][i] = info["object_xyz"]
@@ -252,13 +268,14 @@ def _worker_episode(args: tuple[CollectConfig, int, int, int]) -> SampleBlock:
 
 
 def _episode_plan(config: CollectConfig, done: int) -> list[tuple[int, int, int]]:
-    """(episode, first step, count) of every block still to write, in order."""
+    """(episode, first step, count) of every block still to write, in order: whole episodes,
+    split into blocks of at most BLOCK_SAMPLES so long episodes do not fill memory."""
     length = config.episode_length
     plan = []
     index = done
     while index < config.n:
         episode, first = divmod(index, length)
-        count = min(length - first, config.n - index)
+        count = min(length - first, config.n - index, BLOCK_SAMPLES)
         plan.append((episode, first, count))
         index += count
     return plan
@@ -298,6 +315,10 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
+    if resume and out.is_file() and not partial_path_for(out).exists():
+        info = read_info(out)
+        if info.complete and info.config == json.loads(json.dumps(config.content())):
+            return out  # finished already: nothing to resume
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
     stored = {**config.content(), **getattr(sink, "config_extra", {})}
     with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,

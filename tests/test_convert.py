@@ -199,7 +199,8 @@ def test_collect_with_retina_equals_collect_then_convert(tmp_path):
         assert sorted(a["labels"]) == sorted(b["labels"])
         for name in a["labels"]:
             np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
-        np.testing.assert_array_equal(a["camera"]["view_matrix"][()], b["camera"]["view_matrix"][()])
+        np.testing.assert_array_equal(a["camera"]["view_matrix"][()],
+                                      b["camera"]["view_matrix"][()])
         for key in ("transform", "rows_done", "image_width", "image_height", "cortical_height",
                     "cortical_width", "cortical_scale", "renderer"):
             assert a.attrs[key] == b.attrs[key], key
@@ -212,3 +213,23 @@ def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
     cfg = CollectConfig(n=2, width=W + 2, height=H, renderer="tiny")
     with pytest.raises(ConfigError, match=rf"retina built for {W}x{H} images"):
         CorticalSink(cfg, camera_description(cfg), retina_file)
+
+
+def test_cli_collect_with_retina(tmp_path):
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
+    retina = Retina.build(pts, image_size=(64, 40)).save(tmp_path / "r.h5")
+    res = CliRunner().invoke(app, ["collect", "--n", "3", "--width", "64", "--height", "40",
+                                   "--renderer", "tiny", "--episode-length", "3",
+                                   "--retina", str(retina), "--out", str(tmp_path / "c.h5")])
+    assert res.exit_code == 0, res.output
+    assert "3 cortical images" in res.output
+    with open_artifact(tmp_path / "c.h5", "cortical") as f:
+        assert f["cortical"].shape[0] == 3 and f.attrs["transform"] == "retina"
+    res = CliRunner().invoke(app, ["collect", "--n", "3", "--width", "80", "--height", "40",
+                                   "--renderer", "tiny", "--retina", str(retina),
+                                   "--out", str(tmp_path / "x.h5")])
+    assert res.exit_code == 1 and "retina built for 64x40 images" in res.output

@@ -206,3 +206,23 @@ def test_bad_config_is_a_one_line_error(kwargs: dict, text: str) -> None:
 def test_unknown_locator_name() -> None:
     with pytest.raises(ConfigError, match="locator: expected one of oracle, threshold"):
         make_env(HandEyeConfig(locator="resnet"))
+
+
+def test_egl_images_depend_on_state_only() -> None:
+    """EGL's first frames lack shadows; the camera warms up so that the same state gives the
+    same image first or later, in image mode (plugin before the scene) and in dynamics mode
+    (plugin loaded on the first render_camera(), scene reloaded)."""
+    first = {}
+    for observation in ("image", "dynamics"):
+        cfg = HandEyeConfig(observation=observation, renderer="egl", width=96, height=60)
+        with closing(make_env(cfg)) as env:
+            env.reset(seed=5)
+            image = env.render_camera()
+            if env.renderer != "egl":
+                pytest.skip("EGL is not available here")
+            for _ in range(3):
+                env.step(env.action_space.sample())
+            env.reset(seed=5)
+            np.testing.assert_array_equal(env.render_camera(), image)
+            first[observation] = image
+    np.testing.assert_array_equal(first["image"], first["dynamics"])

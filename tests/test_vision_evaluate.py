@@ -206,7 +206,8 @@ def test_evaluate_command(trained, tmp_path):
     assert (tmp_path / "e.h5").exists() and (tmp_path / "figs" / "loss_curve.png").exists()
     refused = runner.invoke(app, ["evaluate", str(data)])
     assert refused.exit_code == 1
-    assert "cannot evaluate a 'cortical' artifact (expected one of: vision_model)" in refused.output
+    assert "cannot evaluate a 'cortical' artifact (expected one of: " in refused.output
+    assert "vision_model" in refused.output
     missing = runner.invoke(app, ["evaluate", str(model)])
     assert missing.exit_code == 1 and "--data" in missing.output
 

@@ -67,49 +67,23 @@ def write_blob_cortical(
     return path
 
 
-def collect_and_convert(folder: Path, episodes: int = 48, steps: int = 5, seed: int = 0) -> Path:
-    """A real tiny pipeline: camera images rendered by the PyBullet environment under random
-    exploration (the collect stage's layout), a 400-node retina, and `convert`. Returns the
-    cortical artifact."""
+def collect_and_convert(folder: Path, n: int = 240, seed: int = 0) -> Path:
+    """The real tiny pipeline: `collect` (PyBullet renders, random-noise exploration, episodes of
+    5), a 400-node retina, and `convert`. Returns the cortical artifact."""
+    from retinakit.collect import CollectConfig, collect
     from retinakit.convert import ConvertConfig, convert
     from retinakit.retina import Retina, SSNNConfig, generate_ssnn
-    from retinakit.sim import HandEyeConfig, HandEyeEnv
 
     width, height = TINY_CAMERA
-    n = episodes * steps
-    env = HandEyeEnv(HandEyeConfig(width=width, height=height))
-    rng = np.random.default_rng(seed)
-    images = np.empty((n, height, width, 3), np.uint8)
-    uv = np.empty((n, 2), np.float32)
-    ee = np.empty((n, 2), np.float32)
-    try:
-        for ep in range(episodes):
-            env.reset(seed=seed * 100_000 + ep)
-            for step in range(steps):
-                i = ep * steps + step
-                images[i], uv[i], ee[i] = env.render_camera(), env.oracle_uv(), env.ee_xy
-                env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-    finally:
-        env.close()
-    with ArtifactWriter(folder / "images.h5", "images", config={"tiny": n}, seed=seed) as w:
-        f = w.file
-        append_rows(create_rows(f, "images", (height, width, 3), "uint8"), images)
-        labels = f.create_group("labels")
-        append_rows(create_rows(labels, "target_uv", (2,), "float32"), uv)
-        append_rows(create_rows(labels, "ee_xy", (2,), "float32"), ee)
-        append_rows(create_rows(labels, "episode", (), "int32"), np.arange(n) // steps)
-        append_rows(create_rows(labels, "step", (), "int32"), np.arange(n) % steps)
-        f.attrs.update(width=width, height=height, rows_done=n, renderer="test")
+    cfg = CollectConfig(n=n, seed=seed, width=width, height=height, episode_length=5)
+    collect(cfg, folder / "images.h5", progress=False)
     points = generate_ssnn(SSNNConfig(nodes=400, iterations=300, seed=0))
     Retina.build(points, image_size=TINY_CAMERA, seed=0).save(folder / "retina.h5")
-    cfg = ConvertConfig(
-        images=str(folder / "images.h5"),
-        out=str(folder / "cortical.h5"),
-        retina=str(folder / "retina.h5"),
-        scale=0.7,
-        batch_size=16,
+    convert_cfg = ConvertConfig(
+        images=str(folder / "images.h5"), out=str(folder / "cortical.h5"),
+        retina=str(folder / "retina.h5"), scale=0.7, batch_size=16,
     )
-    return convert(cfg, show_progress=False)
+    return convert(convert_cfg, show_progress=False)
 
 
 @pytest.fixture(scope="module")

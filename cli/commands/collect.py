@@ -16,7 +16,8 @@ from cli.app import bench_app, handle_errors, out_console
 def collect_command(
     n: int = typer.Option(1000, "--n", help="Number of samples (images) to collect."),
     seed: int = typer.Option(0, "--seed", help="Seed: same seed and n, same file contents."),
-    out: Path = typer.Option(Path("images.h5"), "--out", "-o", help="Output images artifact (.h5)."),
+    out: Path = typer.Option(Path("images.h5"), "--out", "-o",
+                             help="Output images artifact (.h5)."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
     workers: int = typer.Option(1, "--workers", "-w",
@@ -70,7 +71,7 @@ def bench_env(
     steps: int = typer.Option(2000, "--steps", min=1, help="Steps of dynamics + oracle."),
     image_steps: int = typer.Option(10, "--image-steps", min=1,
                                     help="Steps per renderer in image mode."),
-    collect_n: int = typer.Option(20, "--collect-n", min=1, help="Images per collect run."),
+    collect_n: int = typer.Option(40, "--collect-n", min=1, help="Images per collect run."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),

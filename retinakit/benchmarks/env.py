@@ -2,7 +2,8 @@
 
 Figures: steps/s for "dynamics" + oracle (no render, the agent's training loop), steps/s for
 "image" observations at full size with each renderer that works here, and collect images/s
-with 1 and 2 workers on a small N. Numbers are wall-clock on this machine in one run.
+with 1 and 2 workers on a small N (steady rate after the first block, and the rate
+including worker start-up). Numbers are wall-clock on this machine in one run.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def _steps_per_s(config: HandEyeConfig, steps: int, seed: int = 0) -> tuple[floa
 def bench_env(dynamics_steps: int = 2000, image_steps: int = 10, collect_n: int = 20,
               width: int = 1280, height: int = 800,
               renderers: tuple[str, ...] = ("egl", "tiny"),
-              workers: tuple[int, ...] = (1, 2)) -> list[EnvBenchResult]:
+              workers: tuple[int, ...] = (1, 2),
+              episode_length: int = 5) -> list[EnvBenchResult]:
     """Measure every figure; renderers that fall back are reported under their real name."""
     results = []
     rate, _ = _steps_per_s(HandEyeConfig(), dynamics_steps)
@@ -62,10 +64,22 @@ def bench_env(dynamics_steps: int = 2000, image_steps: int = 10, collect_n: int 
                                       f"{image_steps} steps"))
     with tempfile.TemporaryDirectory() as tmp:
         for w in workers:
-            cfg = CollectConfig(n=collect_n, seed=0, width=width, height=height, workers=w)
+            cfg = CollectConfig(n=collect_n, seed=0, width=width, height=height, workers=w,
+                                episode_length=episode_length)
+            marks: list[tuple[float, int]] = []
+
+            def mark(done: int, marks: list = marks) -> None:
+                marks.append((time.perf_counter(), done))
+
             start = time.perf_counter()
-            collect(cfg, Path(tmp) / f"w{w}.h5", progress=False)
-            rate = collect_n / (time.perf_counter() - start)
-            results.append(EnvBenchResult(f"collect {width}x{height}, {w} worker(s)", rate, "img",
-                                          f"n={collect_n}, incl. start-up"))
+            collect(cfg, Path(tmp) / f"w{w}.h5", progress=False, on_block=mark)
+            total = collect_n / (time.perf_counter() - start)
+            # Steady rate: from the first block written to the last (start-up excluded).
+            steady = float("nan")
+            if len(marks) > 1:
+                (t0, d0), (t1, d1) = marks[0], marks[-1]
+                steady = (d1 - d0) / (t1 - t0)
+            results.append(EnvBenchResult(f"collect {width}x{height}, {w} worker(s)", steady,
+                                          "img", f"n={collect_n}; {total:.1f} img/s incl. "
+                                          "start-up"))
     return results

@@ -18,6 +18,8 @@ from retinakit.sim._bullet import p, quiet_output
 
 #: Near and far clipping planes, metres.
 NEAR, FAR = 0.01, 5.0
+#: Frames rendered and discarded after the EGL plugin starts (see Camera.render).
+EGL_WARMUP_FRAMES = 3
 
 _warned_fallback = False
 #: The camera holding the EGL plugin in this process. Two EGL plugin instances in one process
@@ -37,7 +39,7 @@ class Camera:
     """A pinhole camera fixed to a link, looking along the link's z axis.
 
     ``update(position, orientation)`` sets the pose (the link's world frame); ``project`` maps
-    world points to (u, v); ``render`` draws the current view. The renderer is chosen on the
+    world points to (u, v); ``render`` draws the current view. The renderer is chosen by
     :meth:`prepare` (``"auto"``/``"egl"``: load the EGL plugin, fall back to TinyRenderer with
     one warning if that fails), which environments call only when they render, so those that
     never render never create a GL context.
@@ -54,7 +56,7 @@ class Camera:
         #: "egl" or "tiny" once resolved, "none" before the first render.
         self.renderer = "none"
         self._plugin: int | None = None
-        self._quiet_frames = 0
+        self._warmup_pending = False
         self.projection = p.computeProjectionMatrixFOV(
             self.fov_deg, self.width / self.height, NEAR, FAR, physicsClientId=client
         )
@@ -138,7 +140,7 @@ class Camera:
         self._plugin = plugin
         _egl_owner = self
         self.renderer = "egl"
-        self._quiet_frames = 2  # the plugin prints GL details during its first frames
+        self._warmup_pending = True
         return True
 
     def _grab(self, width: int, height: int) -> np.ndarray:
@@ -146,7 +148,8 @@ class Camera:
         _, _, rgba, _, _ = p.getCameraImage(
             width, height, self.view, self.projection if egl else self._tiny_projection,
             shadow=int(self.shadows),
-            renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER, flags=p.ER_NO_SEGMENTATION_MASK,
+            renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER,
+            flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
         )
         return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
@@ -155,16 +158,21 @@ class Camera:
         """The current view as uint8 (height, width, 3), RGB. Call :meth:`prepare` first."""
         if self.renderer == "none":
             raise RuntimeError("Camera.prepare() must run before render()")
-        if self.renderer == "egl" and self._quiet_frames > 0:
+        if self.renderer == "egl" and self._warmup_pending:
+            # The plugin's first frames lack the shadows of later ones (one or two frames,
+            # depending on when the shapes were created): render a few throwaway frames, so
+            # the same state always gives the same image, first frame or hundredth.
             try:
-                with quiet_output():
+                with quiet_output():  # the plugin prints GL details on its first frame
+                    for _ in range(EGL_WARMUP_FRAMES):
+                        self._grab(self.width, self.height)
                     image = self._grab(self.width, self.height)
             except p.error as exc:
                 self.close()
                 _warn_fallback(str(exc))
                 self.renderer = "tiny"
                 return self.render()
-            self._quiet_frames -= 1
+            self._warmup_pending = False
             return np.ascontiguousarray(image)
         return np.ascontiguousarray(self._grab(self.width, self.height))
 

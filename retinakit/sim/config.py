@@ -82,7 +82,7 @@ class HandEyeConfig:
     ik_tolerance: float = 1e-3
     #: "simulate" only: most physics steps (240 Hz) to wait for the arm to settle.
     settle_steps: int = 480
-    #: Render shadows (EGL and TinyRenderer both support them).
+    #: TinyRenderer: draw shadows. (PyBullet's EGL plugin always draws them.)
     shadows: bool = True
 
     def __post_init__(self) -> None:
@@ -103,7 +103,8 @@ class HandEyeConfig:
         require(isinstance(self.height, int) and self.height >= 8,
                 f"height: expected an integer >= 8, found {self.height!r}")
         require(self.observation in OBSERVATIONS,
-                f"observation: expected one of {', '.join(OBSERVATIONS)}, found {self.observation!r}")
+                f"observation: expected one of {', '.join(OBSERVATIONS)}, "
+                f"found {self.observation!r}")
         require(isinstance(self.locator, str) and bool(self.locator),
                 f"locator: expected a locator name, found {self.locator!r}")
         require(self.motion in MOTIONS,

@@ -49,6 +49,9 @@ class HandEyeEnv(gym.Env):
         config = config if config is not None else HandEyeConfig()
         if overrides:
             config = dataclasses.replace(config, **overrides)
+        if locator is not None and getattr(locator, "name", None):
+            # Record what really gives (u, v), so configs stored by later stages say so.
+            config = dataclasses.replace(config, locator=str(locator.name))
         self.config = config
         self.render_mode = render_mode
         self.locator: Locator = locator if locator is not None else make_locator(config.locator)

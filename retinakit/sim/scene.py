@@ -15,7 +15,6 @@ import numpy as np
 import pybullet_data
 
 from retinakit.sim._bullet import p
-
 from retinakit.sim.config import HandEyeConfig
 
 TABLE_TOP = 0.625
@@ -182,7 +181,7 @@ class Scene:
     def reset_arm(self) -> None:
         """Joints to the rest pose, fingers open, motors idle."""
         c = {"physicsClientId": self.client}
-        for j, q in zip(ARM_JOINTS, REST_POSE):
+        for j, q in zip(ARM_JOINTS, REST_POSE, strict=True):
             p.resetJointState(self.arm, j, q, 0.0, **c)
         for j in FINGER_JOINTS:
             p.resetJointState(self.arm, j, 0.04, 0.0, **c)

@@ -1,0 +1,197 @@
+"""`retinakit collect`: the images artifact, its labels, workers, resume and bad options."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.artifacts import open_artifact, partial_path_for, read_info
+from retinakit.collect import BLOCK_SAMPLES, CollectConfig, collect, episode_seeds
+from retinakit.errors import ConfigError
+
+runner = CliRunner()
+
+#: Tiny images; n = 7 with episodes of 3 ends in a partial episode.
+SMALL = {"n": 7, "seed": 3, "width": 64, "height": 40, "renderer": "tiny", "episode_length": 3}
+ROWS = ("images", "labels/target_uv", "labels/ee_xy", "labels/object_xyz", "labels/episode",
+        "labels/step", "camera/view_matrix", "camera/projection_matrix")
+
+
+def _contents(path: Path) -> dict:
+    """Every dataset and the attributes that must match (ids and timestamps aside)."""
+    with h5py.File(path, "r") as fh:
+        data = {name: fh[name][()] for name in ROWS}
+        attrs = {k: fh.attrs[k] for k in ("config", "seed", "renderer", "width", "height",
+                                          "rows_done", "kind", "complete")}
+        attrs.update({f"camera.{k}": v for k, v in fh["camera"].attrs.items()})
+    return {"data": data, "attrs": attrs}
+
+
+def _assert_same(a: dict, b: dict) -> None:
+    assert a["attrs"] == b["attrs"]
+    for name in ROWS:
+        np.testing.assert_array_equal(a["data"][name], b["data"][name], err_msg=name)
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """An uninterrupted run with one worker."""
+    out = tmp_path_factory.mktemp("ref") / "images.h5"
+    return collect(CollectConfig(**SMALL), out, progress=False)
+
+
+def test_layout_and_labels(reference: Path) -> None:
+    info = read_info(reference, "images")
+    assert info.seed == 3 and info.config["n"] == 7 and "workers" not in info.config
+    with open_artifact(reference, "images") as fh:
+        assert fh["images"].shape == (7, 40, 64, 3) and fh["images"].dtype == np.uint8
+        assert fh["images"].chunks == (1, 40, 64, 3) and fh["images"].compression == "gzip"
+        assert fh["labels/target_uv"].dtype == np.float32
+        assert fh["labels/object_xyz"].shape == (7, 3)
+        np.testing.assert_array_equal(fh["labels/episode"][:], [0, 0, 0, 1, 1, 1, 2])
+        np.testing.assert_array_equal(fh["labels/step"][:], [0, 1, 2, 0, 1, 2, 0])
+        assert (fh.attrs["renderer"], fh.attrs["width"], fh.attrs["height"]) == ("tiny", 64, 40)
+        assert fh.attrs["rows_done"] == 7
+        # The camera matrices reproduce the (u, v) labels from the object positions.
+        proj = fh["camera/projection_matrix"][:]
+        views = fh["camera/view_matrix"][:].astype(np.float64)
+        xyz1 = np.c_[fh["labels/object_xyz"][:], np.ones(7)]
+        clip = np.einsum("ij,njk,nk->ni", proj, views, xyz1)
+        uv = np.c_[clip[:, 0] / clip[:, 3], -clip[:, 1] / clip[:, 3]]
+        np.testing.assert_allclose(uv, fh["labels/target_uv"][:], atol=1e-4)
+        assert np.all(np.abs(fh["labels/target_uv"][:]) < 1)
+        # An episode's object stays put; the next one moves it.
+        xyz = fh["labels/object_xyz"][:]
+        np.testing.assert_array_equal(xyz[0], xyz[2])
+        assert not np.array_equal(xyz[2], xyz[3])
+
+
+def test_episode_seeds_depend_on_seed_and_episode_only() -> None:
+    a, ra = episode_seeds(3, 5)
+    b, rb = episode_seeds(3, 5)
+    assert a == b and ra.normal() == rb.normal()
+    assert episode_seeds(3, 6)[0] != a and episode_seeds(4, 5)[0] != a
+
+
+def test_two_workers_give_identical_file(reference: Path, tmp_path: Path) -> None:
+    out = collect(CollectConfig(**SMALL, workers=2), tmp_path / "w2.h5", progress=False)
+    _assert_same(_contents(reference), _contents(out))
+
+
+class _Stop(KeyboardInterrupt):
+    pass
+
+
+def test_resume_after_interrupt_gives_same_contents(reference: Path, tmp_path: Path) -> None:
+    out = tmp_path / "images.h5"
+
+    def stop_after_first_block(rows_done: int) -> None:
+        if rows_done >= 3:
+            raise _Stop()
+
+    with pytest.raises(_Stop):
+        collect(CollectConfig(**SMALL), out, on_block=stop_after_first_block, progress=False)
+    partial = partial_path_for(out)
+    assert partial.exists() and not out.exists()
+    with h5py.File(partial, "r") as fh:
+        assert fh.attrs["rows_done"] == 3 and fh["images"].shape[0] == 3
+    # Simulate rows written after the last flush (killed mid-block): resume cuts them off.
+    with h5py.File(partial, "a") as fh:
+        fh["images"].resize(5, axis=0)
+    collect(CollectConfig(**SMALL), out, resume=True, progress=False)
+    assert not partial.exists()
+    _assert_same(_contents(reference), _contents(out))
+
+
+def test_resume_with_other_options_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "images.h5"
+
+    def stop(rows_done: int) -> None:
+        raise _Stop()
+
+    with pytest.raises(_Stop):
+        collect(CollectConfig(**SMALL), out, on_block=stop, progress=False)
+    with pytest.raises(ConfigError, match="different configuration"):
+        collect(CollectConfig(**{**SMALL, "seed": 4}), out, resume=True, progress=False)
+
+
+def test_collect_inspect_round_trip(tmp_path: Path) -> None:
+    out = tmp_path / "cli.h5"
+    args = ["collect", "--n", "4", "--seed", "1", "--width", "48", "--height", "32",
+            "--renderer", "tiny", "--episode-length", "2", "--out", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert out.exists()
+    result = runner.invoke(app, ["inspect", "--json", str(out)])
+    assert result.exit_code == 0, result.output
+    info = json.loads(result.output)
+    assert info["kind"] == "images" and info["seed"] == 1
+    assert info["config"]["width"] == 48 and info["config"]["renderer"] == "tiny"
+    shapes = {d["name"]: d["shape"] for d in info["datasets"]}
+    assert shapes["/images"] == [4, 32, 48, 3]
+    assert shapes["/labels/target_uv"] == [4, 2]
+    assert shapes["/camera/view_matrix"] == [4, 4, 4]
+    assert info["attributes"]["renderer"] == "tiny"
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--n", "0"], "error: --n: expected an integer > 0, found 0"),
+    (["--n", "-5"], "error: --n: expected an integer > 0, found -5"),
+    (["--renderer", "opengl"],
+     "error: --renderer: expected one of auto, egl, tiny, found 'opengl'"),
+    (["--object", "ball"], "error: --object: expected one of cube, duck, teddy, random"),
+    (["--workers", "0"], "error: --workers: expected an integer >= 1, found 0"),
+])
+def test_bad_options_get_one_line_error(args: list[str], message: str, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["collect", "--out", str(tmp_path / "x.h5"), *args])
+    assert result.exit_code == 1
+    lines = result.output.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(message), result.output
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_unwritable_output_path(tmp_path: Path) -> None:
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    result = runner.invoke(app, ["collect", "--n", "1", "--out", str(blocker / "x.h5")])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines() == [
+        f"error: {blocker / 'x.h5'}: cannot create folder {blocker} (File exists)"
+    ]
+    result = runner.invoke(app, ["collect", "--n", "1", "--out", str(tmp_path)])
+    assert result.exit_code == 1
+    assert "is a folder (expected a file path" in result.output
+
+
+def test_long_episode_blocks_and_resume_mid_episode(tmp_path: Path) -> None:
+    """An episode longer than BLOCK_SAMPLES is written in blocks; resuming after the first
+    block replays the episode's first moves and continues to the same contents."""
+    cfg = {**SMALL, "n": BLOCK_SAMPLES + 3, "episode_length": BLOCK_SAMPLES + 3}
+    whole = collect(CollectConfig(**cfg), tmp_path / "whole.h5", progress=False)
+    blocks: list[int] = []
+
+    def stop_after_first_block(rows_done: int) -> None:
+        blocks.append(rows_done)
+        raise _Stop()
+
+    out = tmp_path / "resumed.h5"
+    with pytest.raises(_Stop):
+        collect(CollectConfig(**cfg), out, on_block=stop_after_first_block, progress=False)
+    assert blocks == [BLOCK_SAMPLES]
+    collect(CollectConfig(**cfg), out, resume=True, on_block=blocks.append, progress=False)
+    assert blocks == [BLOCK_SAMPLES, BLOCK_SAMPLES + 3]
+    _assert_same(_contents(whole), _contents(out))
+    with h5py.File(out, "r") as fh:
+        np.testing.assert_array_equal(fh["labels/step"][:], np.arange(BLOCK_SAMPLES + 3))
+
+
+def test_resume_of_a_finished_file_does_nothing(reference: Path) -> None:
+    before = read_info(reference).id
+    assert collect(CollectConfig(**SMALL), reference, resume=True, progress=False) == reference
+    assert read_info(reference).id == before
