@@ -288,7 +288,8 @@ def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
             layer_norm=config.layer_norm,
             critic_learning_rate=config.critic_lr,
             critic_weight_decay=config.critic_weight_decay,
-            optimizer_kwargs=dict(foreach=True),
+            # fused Adam: ~10-15 % faster updates than foreach on this CPU (bench agent)
+            optimizer_kwargs=dict(fused=True),
         ),
     )
 

@@ -13,6 +13,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+import h5py
+
 from retinakit.artifacts import ArtifactInfo, open_artifact, read_info
 from retinakit.errors import ArtifactError
 
@@ -38,7 +40,7 @@ def _attrs(path: Path) -> dict[str, Any]:
             out[key] = value.item() if hasattr(value, "item") else value
         if "rows_done" not in out:
             for name in ("images", "cortical"):
-                if name in fh:
+                if isinstance(fh.get(name), h5py.Dataset):
                     out["rows"] = int(fh[name].shape[0])
         return out
 

@@ -63,6 +63,41 @@ class ExportResult:
     output_shape: tuple[int, ...]
 
 
+class TraceableRetina(nn.Module):
+    """The retina's image -> cortical image transform in plain gather / index-add ops.
+
+    :class:`~retinakit.retina.Retina` runs its sparse products through OpenCV and torch's CSR
+    kernels, which tracing cannot follow; this holds the same two matrices (sampling over the
+    lens box, then the cortical splat) as COO buffers, so TorchScript and ONNX can carry them.
+    Output: float32 ``(B, Hc, Wc, C)`` rounded and clipped to 0..255 like the uint8 cortical
+    images the network was trained on.
+    """
+
+    def __init__(self, retina) -> None:
+        super().__init__()
+        sampling = retina.sampling_matrix.tocoo()
+        cortex = retina.cortex.matrix.tocoo()
+        for name, mat in (("s", sampling), ("c", cortex)):
+            self.register_buffer(f"{name}_rows", torch.from_numpy(mat.row.astype(np.int64)))
+            self.register_buffer(f"{name}_cols", torch.from_numpy(mat.col.astype(np.int64)))
+            self.register_buffer(f"{name}_vals", torch.from_numpy(mat.data.astype(np.float32)))
+        self.box = tuple(int(b) for b in retina.box)
+        self.n_nodes = int(retina.n_nodes)
+        self.cortical_shape = tuple(int(s) for s in retina.cortical_shape)
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        x0, y0, x1, y1 = self.box
+        crop = images[:, y0:y1, x0:x1, :].to(torch.float32)
+        b, c = crop.shape[0], crop.shape[3]
+        pixels = crop.reshape(b, -1, c)
+        weighted = pixels.index_select(1, self.s_cols) * self.s_vals.view(1, -1, 1)
+        nodes = torch.zeros(b, self.n_nodes, c, dtype=torch.float32).index_add(1, self.s_rows, weighted)
+        hc, wc = self.cortical_shape
+        splat = nodes.index_select(1, self.c_cols) * self.c_vals.view(1, -1, 1)
+        cortex = torch.zeros(b, hc * wc, c, dtype=torch.float32).index_add(1, self.c_rows, splat)
+        return cortex.clamp(0, 255).round().reshape(b, hc, wc, c)
+
+
 class _VisionHead(nn.Module):
     """Channel-last uint8 images -> (u, v) or features, optionally through the retina first."""
 
@@ -91,14 +126,14 @@ def _vision_module(cfg: ExportConfig) -> tuple[nn.Module, torch.Tensor]:
         require(model.transform == "retina",
                 f"{cfg.artifact}: --with-retina needs a model trained on retina images, this one "
                 f"was trained on '{model.transform}' images")
-        from retinakit.retina import Retina, RetinaModule
+        from retinakit.retina import Retina
 
         retina_path = model.retina_path
         require(retina_path is not None and Path(retina_path).exists(),
                 f"{cfg.artifact}: its retina ({retina_path}) is not available for --with-retina")
-        scale = model.cortical_config.get("scale")
+        scale = model.cortical_scale or model.cortical_config.get("scale")
         base = Retina.load(retina_path)
-        retina = RetinaModule(base if scale is None else base.with_cortical_scale(scale))
+        retina = TraceableRetina(base.with_cortical_scale(float(scale)) if scale else base)
         width, height = model.image_size
         sample = rng.integers(0, 256, (cfg.batch, height, width, 3), dtype=np.uint8)
     else:
@@ -157,6 +192,8 @@ def export_model(cfg: ExportConfig) -> ExportResult:
         module, sample = _agent_module(cfg)
     else:
         module, sample = _vision_module(cfg)
+    # Exports are for inference: frozen weights, so outputs are plain tensors.
+    module.requires_grad_(False)
     with torch.no_grad():
         expected = module(sample).numpy()
 

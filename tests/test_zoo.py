@@ -1,0 +1,127 @@
+"""Model zoo: exports match PyTorch, cards hold the evaluation's metrics, zoo list/get offline."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import onnxruntime as ort
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.artifacts import read_info
+from retinakit.errors import ConfigError
+from retinakit.vision import EvaluateVisionConfig, TrainVisionConfig, evaluate_vision, load, train_vision
+from retinakit.zoo import ExportConfig, export_model, get_model, list_models, model_card
+from retinakit.zoo.registry import add_model
+from tests.test_vision_train import collect_and_convert
+
+torch.set_num_threads(1)
+runner = CliRunner()
+
+
+@pytest.fixture(scope="module")
+def vision(tmp_path_factory) -> dict[str, Path]:
+    """A tiny real ResNet128 trained on a tiny collect + convert, and its evaluation."""
+    folder = tmp_path_factory.mktemp("zoo")
+    cortical = collect_and_convert(folder, n=120)
+    cfg = TrainVisionConfig(data=str(cortical), out=str(folder / "vision.h5"), arch="resnet128",
+                            epochs=1, batch_size=16, num_threads=1, device="cpu")
+    model = train_vision(cfg, show_progress=False).path
+    evaluation = folder / "vision_eval.h5"
+    evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(cortical), out=str(evaluation),
+                                         device="cpu", num_threads=1), show_progress=False)
+    return {"folder": folder, "cortical": cortical, "model": model, "evaluation": evaluation}
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_vision_export_matches_pytorch(vision, tmp_path, fmt):
+    result = export_model(ExportConfig(artifact=str(vision["model"]), format=fmt, out=str(tmp_path)))
+    assert result.path.exists() and result.card.exists()
+    assert result.max_abs_diff <= 1e-5
+    # Independently: the exported file on fresh inputs against the loaded PyTorch model.
+    model = load(vision["model"])
+    h, w = model.cortical_shape
+    x = np.random.default_rng(5).integers(0, 256, (3, h, w, 3), dtype=np.uint8)
+    expected = model.predict_cortical(x)
+    if fmt == "torchscript":
+        got = torch.jit.load(str(result.path))(torch.from_numpy(x)).numpy()
+    else:
+        session = ort.InferenceSession(str(result.path), providers=["CPUExecutionProvider"])
+        got = session.run(None, {"input": x})[0]
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+
+
+def test_vision_export_of_features(vision, tmp_path):
+    result = export_model(ExportConfig(artifact=str(vision["model"]), output="features",
+                                       out=str(tmp_path)))
+    assert result.output_shape == (4, 128)
+    assert result.path.name.endswith("_features.pt")
+
+
+def test_vision_export_with_retina_takes_camera_images(vision, tmp_path):
+    result = export_model(ExportConfig(artifact=str(vision["model"]), with_retina=True,
+                                       out=str(tmp_path)))
+    model = load(vision["model"])
+    width, height = model.image_size
+    assert result.input_shape == (4, height, width, 3)
+    images = np.random.default_rng(1).integers(0, 256, (2, height, width, 3), dtype=np.uint8)
+    got = torch.jit.load(str(result.path))(torch.from_numpy(images)).numpy()
+    # Gather/index-add sums in another order than the sparse kernels, so a rounded cortical
+    # pixel may differ by one grey level: close, not bit-equal, to the library's path.
+    np.testing.assert_allclose(got, model.predict_images(images), atol=2e-3)
+
+
+def test_export_refuses_a_bad_format(vision, tmp_path):
+    with pytest.raises(ConfigError, match="--format must be one of torchscript, onnx"):
+        export_model(ExportConfig(artifact=str(vision["model"]), format="tflite", out=str(tmp_path)))
+
+
+def test_card_holds_the_evaluation_metrics(vision, tmp_path):
+    metrics = json.loads(__import__("h5py").File(vision["evaluation"], "r").attrs["metrics"])
+    card = model_card(vision["model"], [vision["evaluation"]], name="tiny", out=tmp_path / "c.md")
+    assert (tmp_path / "c.md").read_text() == card
+    info = read_info(vision["model"])
+    assert card.startswith("---\nlibrary_name: retinakit")
+    for section in ("## Model details", "## Intended use and limits", "## How to get started",
+                    "## Training data", "## Training procedure and hyperparameters",
+                    "## Evaluation", "## Compute", "## How to reproduce", "## Citation"):
+        assert section in card
+    assert info.id in card
+    assert f"| mae | {metrics['mae']:.4g} |" in card
+    assert f"| mse | {metrics['mse']:.4g} |" in card
+    cortical = read_info(vision["cortical"])
+    assert cortical.id in card
+    assert "retinakit train-vision" in card and "--arch resnet128 --epochs 1" in card
+
+
+def test_zoo_add_list_get_offline(vision, tmp_path):
+    root = tmp_path / "zoo"
+    entry = add_model("tiny_resnet128", vision["model"], [vision["evaluation"]], "test model", root)
+    assert entry.kind == "vision_model"
+    assert set(entry.metrics) == {"mae", "mean_error_px", "mse"}
+    assert [e.name for e in list_models(root)] == ["tiny_resnet128"]
+    # The zoo copy has no resumable checkpoint, but loads and predicts identically.
+    copied = get_model("tiny_resnet128", tmp_path / "out", root)
+    assert [p.name for p in copied] == ["tiny_resnet128.h5", "README.md"]
+    original, copy = load(vision["model"]), load(copied[0])
+    x = np.random.default_rng(0).integers(0, 256, (2, *original.cortical_shape, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(original.predict_cortical(x), copy.predict_cortical(x))
+    with pytest.raises(ConfigError, match="no model 'nope' in the zoo"):
+        get_model("nope", tmp_path, root)
+
+    listed = runner.invoke(app, ["zoo", "list", "--root", str(root)])
+    assert listed.exit_code == 0 and "tiny_resnet128" in listed.output and "mae" in listed.output
+    got = runner.invoke(app, ["zoo", "get", "tiny_resnet128", "--out", str(tmp_path / "o2"),
+                              "--root", str(root)])
+    assert got.exit_code == 0 and (tmp_path / "o2" / "tiny_resnet128.h5").exists()
+
+
+def test_export_command_prints_the_difference(vision, tmp_path):
+    result = runner.invoke(app, ["export", str(vision["model"]), "--format", "onnx",
+                                 "--out", str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "max |difference| to PyTorch" in result.output
