@@ -98,7 +98,7 @@ def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
         np.testing.assert_array_equal(fh["episode_rewards"][()], result.episode_rewards)
         assert fh["success"].shape == (12,) and fh["final_uv"].shape == (12, 2)
         assert json.loads(fh.attrs["metrics"])["mean_reward"] == pytest.approx(m["mean_reward"])
-        assert fh.attrs["evaluated"] == "agent"
+        assert fh.attrs["subject"] == "agent"
 
 
 def test_video_and_strip_of_one_episode(agent, tmp_path):

@@ -9,6 +9,7 @@ import torch
 from retinakit.artifacts import read_info
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.retina import (
+    FieldRules,
     Retina,
     RetinaModule,
     SSNNConfig,
@@ -237,3 +238,9 @@ def test_bad_values_refused(retina):
 def test_bad_tessellation_refused():
     with pytest.raises(ConfigError, match=r"found shape \(10, 3\)"):
         Retina.build(np.zeros((10, 3)), image_size=(32, 32))
+
+
+def test_lens_width_rule(points):
+    r = Retina.build(points, image_size=(W, H), rules=FieldRules(lens_width=60.0))
+    assert 2 * np.hypot(r.table[:, 0], r.table[:, 1]).max() == pytest.approx(60.0)
+    assert r.config.lens_width == 60.0

@@ -125,3 +125,48 @@ def test_export_command_prints_the_difference(vision, tmp_path):
                                  "--out", str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert "max |difference| to PyTorch" in result.output
+
+
+@pytest.fixture(scope="module")
+def agent(tmp_path_factory) -> dict[str, Path]:
+    """A short real DDPG run on dynamics and its Table V-protocol evaluation."""
+    from retinakit.agent import EvaluateAgentConfig, TrainAgentConfig, evaluate_agent, train_agent
+    from retinakit.agent.evaluate import write_agent_evaluation
+
+    folder = tmp_path_factory.mktemp("zoo_agent")
+    cfg = TrainAgentConfig(steps=300, learning_starts=100, eval_every=300, eval_episodes=2,
+                           buffer_size=1000, batch_size=32)
+    path = train_agent(cfg, folder / "agent.h5", show_progress=False).path
+    evaluation = folder / "agent_eval.h5"
+    eval_cfg = EvaluateAgentConfig(agent=str(path), episodes=5)
+    result = evaluate_agent(eval_cfg, show_progress=False)
+    write_agent_evaluation(eval_cfg, result, evaluation)
+    return {"model": path, "evaluation": evaluation}
+
+
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_agent_export_folds_the_normaliser(agent, tmp_path, fmt):
+    from retinakit.agent import load as load_agent
+
+    result = export_model(ExportConfig(artifact=str(agent["model"]), format=fmt, out=str(tmp_path)))
+    assert result.max_abs_diff <= 1e-5
+    assert result.input_shape == (4, 4) and result.output_shape == (4, 2)
+    states = np.random.default_rng(3).uniform(-1, 1, (6, 4)).astype(np.float32)
+    expected, _ = load_agent(agent["model"]).predict(states)
+    if fmt == "torchscript":
+        got = torch.jit.load(str(result.path))(torch.from_numpy(states)).numpy()
+    else:
+        session = ort.InferenceSession(str(result.path), providers=["CPUExecutionProvider"])
+        got = session.run(None, {"input": states})[0]
+    np.testing.assert_allclose(got, expected, atol=1e-5)
+
+
+def test_agent_card_and_zoo_entry(agent, tmp_path):
+    metrics = json.loads(__import__("h5py").File(agent["evaluation"], "r").attrs["metrics"])
+    card = model_card(agent["model"], [agent["evaluation"]], name="ddpg")
+    assert "retinakit train-agent" in card and "--steps 300" in card
+    assert f"| mean_reward | {metrics['mean_reward']:.4g} ± {metrics['std_reward']:.4g} |" in card
+    entry = add_model("ddpg", agent["model"], [agent["evaluation"]], root=tmp_path)
+    assert entry.metrics["mean_reward"] == metrics["mean_reward"]
+    assert entry.metrics["mean_reward_std"] == metrics["std_reward"]
+    assert "success_rate" in entry.metrics

@@ -45,6 +45,10 @@ def build(
     tessellation: Path = typer.Option(
         None, help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."
     ),
+    lens_width: float = typer.Option(
+        None, help="Scale the lens to this width in px (926: the paper's 50k lens) instead of "
+        "the smallest central dist_5 = 1 px rule."
+    ),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
 ) -> None:
     """Build a retina artifact for an image size.
@@ -58,7 +62,7 @@ def build(
     cfg = RetinaBuildConfig(
         out=str(out), nodes=nodes, seed=seed, iterations=iterations, width=width,
         height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
-        tessellation=str(tessellation) if tessellation else None,
+        tessellation=str(tessellation) if tessellation else None, lens_width=lens_width,
     )
     path, retina = build_retina(cfg)
     _summary(path, retina)

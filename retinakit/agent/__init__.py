@@ -7,9 +7,11 @@ states (dynamics, features), training, the agent artifact and evaluation.
 - :func:`make_state_env`, :class:`FeatureState`: the agent's state from the environment;
 - :func:`train_agent` with :class:`TrainAgentConfig`: ``retinakit train-agent``;
 - :func:`load` -> :class:`AgentModel` (``.predict(state)``), :func:`read_curve`;
+- :func:`actor_module`: the actor with the normaliser folded in (what ``export`` writes);
 - :func:`evaluate_agent` with :class:`EvaluateAgentConfig`: ``retinakit evaluate AGENT``.
 """
 
+from retinakit.agent.actor import NormalisedActor, actor_module
 from retinakit.agent.artifact import AgentModel, load, read_curve
 from retinakit.agent.episodes import EpisodeRecord, mean_episode_reward, run_episode
 from retinakit.agent.evaluate import (
@@ -31,6 +33,8 @@ from retinakit.agent.states import FeatureState, make_state_env
 from retinakit.agent.train import TrainAgentConfig, TrainAgentResult, train_agent
 
 __all__ = [
+    "NormalisedActor",
+    "actor_module",
     "AgentEvaluation",
     "AgentModel",
     "EpisodeRecord",

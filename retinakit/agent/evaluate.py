@@ -14,7 +14,7 @@ The ``evaluation`` artifact (schema 1)::
     /moves_needed     int32 (N,)      first centred step (1-based), 0 = never
     /final_uv         float32 (N, 2)  oracle (u, v) after the last step
     /final_error_px   float32 (N,)    |final (u, v)| in camera pixels
-    root attrs: evaluated ("agent"), metrics (JSON), state, locator, object
+    root attrs: subject ("agent"), metrics (JSON), state, locator, object
 """
 
 from __future__ import annotations
@@ -278,7 +278,7 @@ def write_agent_evaluation(
         parents.append(parent_record(cfg.vision))
     with ArtifactWriter(out, "evaluation", config=cfg, seed=cfg.seed, parents=parents) as writer:
         fh = writer.file
-        fh.attrs["evaluated"] = "agent"
+        fh.attrs["subject"] = "agent"
         fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
         for key in ("state", "locator", "object"):
             fh.attrs[key] = str(result.metrics.get(key, ""))

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from retinakit.config import require
 from retinakit.retina.cortical import CorticalRules
+from retinakit.retina.receptive_fields import FieldRules
 from retinakit.retina.retina import Retina
 from retinakit.retina.tessellation import (
     SHIPPED,
@@ -40,6 +41,8 @@ class RetinaBuildConfig:
     scale: float = 1.0
     #: A tessellation file (.npy/.npz/.mat) to use instead of the SSNN.
     tessellation: str | None = None
+    #: Lens width in px (None: smallest central dist_5 = 1 px, the DESIGN rule).
+    lens_width: float | None = None
 
 
 def shipped_name(nodes: int, seed: int, iterations: int) -> str | None:
@@ -78,6 +81,7 @@ def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tu
             source = f"ssnn:nodes={config.nodes},seed={config.seed},iterations={config.iterations}"
         seed = config.seed
     retina = Retina.build(points, (config.width, config.height), fixation,
+                          rules=FieldRules(lens_width=config.lens_width),
                           cortical=CorticalRules(scale=config.scale), source=source, seed=seed)
     return retina.save(config.out), retina
 

@@ -43,6 +43,9 @@ class FieldRules:
     width_factor: float = 2.4
     #: Smallest kernel width in px.
     min_width: int = 3
+    #: If set, scale instead so the lens (twice the largest eccentricity) is this many px wide
+    #: (926 reproduces the paper's 50k lens on any tessellation).
+    lens_width: float | None = None
 
 
 def dist5(points: np.ndarray) -> np.ndarray:
@@ -59,7 +62,11 @@ def node_table(points: np.ndarray, rules: FieldRules = FieldRules()) -> np.ndarr
     d5 = dist5(points)
     ecc = np.hypot(points[:, 0], points[:, 1])
     central = np.argsort(ecc, kind="stable")[: min(rules.central_nodes, len(points))]
-    scale = rules.min_dist5 / d5[central].min()
+    if rules.lens_width is not None:
+        require(rules.lens_width > 0, f"lens width must be > 0, found {rules.lens_width}")
+        scale = rules.lens_width / (2 * ecc.max())
+    else:
+        scale = rules.min_dist5 / d5[central].min()
     table = np.empty((len(points), 5), dtype=np.float64)
     table[:, :2] = points * scale
     table[:, 2] = d5 * scale

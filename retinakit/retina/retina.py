@@ -61,6 +61,8 @@ class RetinaConfig:
     sigma_factor: float = 0.5
     width_factor: float = 2.4
     min_width: int = 3
+    #: Lens width in px replacing the min_dist5 scaling when set (see FieldRules.lens_width).
+    lens_width: float | None = None
     #: Cortical map parameters (see :class:`~retinakit.retina.cortical.CorticalRules`).
     alpha: float = 15.0
     cortical_scale: float = 1.0
@@ -71,7 +73,7 @@ class RetinaConfig:
     @property
     def field_rules(self) -> FieldRules:
         return FieldRules(self.min_dist5, self.central_nodes, self.sigma_factor,
-                          self.width_factor, self.min_width)
+                          self.width_factor, self.min_width, self.lens_width)
 
     @property
     def cortical_rules(self) -> CorticalRules:
@@ -182,7 +184,7 @@ class Retina:
             source=source or "array", seed=seed,
             min_dist5=rules.min_dist5, central_nodes=rules.central_nodes,
             sigma_factor=rules.sigma_factor, width_factor=rules.width_factor,
-            min_width=rules.min_width,
+            min_width=rules.min_width, lens_width=rules.lens_width,
             alpha=cortical.alpha, cortical_scale=cortical.scale,
             cortical_sigma_factor=cortical.sigma_factor,
             cortical_width_factor=cortical.width_factor, cortical_min_width=cortical.min_width,

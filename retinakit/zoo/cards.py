@@ -95,14 +95,23 @@ def _table(rows: list[tuple[str, Any]], head: tuple[str, str] = ("field", "value
     return "\n".join(lines)
 
 
+def std_key(metrics: dict[str, Any], key: str) -> str | None:
+    """The key of ``key``'s standard deviation: ``X_std``, or ``std_Y`` for ``mean_Y``."""
+    for candidate in (f"{key}_std", key.replace("mean_", "std_", 1) if key.startswith("mean_") else None):
+        if candidate and candidate in metrics:
+            return candidate
+    return None
+
+
 def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
-    """Scalar metrics, with ``X`` and ``X_std`` shown together as mean ± std."""
+    """Scalar metrics, with a mean and its standard deviation shown together as mean ± std."""
+    stds = {std_key(metrics, k) for k in metrics} - {None}
     rows = []
     for key in sorted(metrics):
         value = metrics[key]
-        if key.endswith("_std") or not isinstance(value, (int, float)):
+        if key in stds or not isinstance(value, (int, float)):
             continue
-        std = metrics.get(f"{key}_std")
+        std = metrics.get(std_key(metrics, key) or "")
         rows.append((key, f"{value:.4g} ± {std:.4g}" if isinstance(std, (int, float)) else _fmt(value)))
     return rows
 

@@ -20,7 +20,7 @@ import h5py
 
 from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
-from retinakit.zoo.cards import model_card
+from retinakit.zoo.cards import model_card, std_key
 
 #: The zoo folder of a source checkout (``model_cards/`` next to the package).
 ZOO_DIR = Path(__file__).resolve().parents[2] / "model_cards"
@@ -29,7 +29,7 @@ INDEX = "zoo.json"
 #: Metrics shown by ``zoo list``, per kind, in order (the first that exist).
 HEADLINE = {
     "vision_model": ("mae", "mean_error_px", "mse"),
-    "agent": ("mean_reward", "success_rate", "mean_moves"),
+    "agent": ("mean_reward", "success_rate", "mean_moves_needed", "final_error_px_mean"),
 }
 #: Groups left out of zoo copies: resumable training state, not needed to use the model.
 _DROP = ("checkpoint", "replay_buffer")
@@ -100,8 +100,9 @@ def headline_metrics(kind: str, evaluations: list[Path]) -> dict[str, Any]:
         for key in HEADLINE[kind]:
             if key in metrics:
                 picked[key] = metrics[key]
-                if f"{key}_std" in metrics:
-                    picked[f"{key}_std"] = metrics[f"{key}_std"]
+                std = std_key(metrics, key)
+                if std is not None:
+                    picked[f"{key}_std"] = metrics[std]
         return picked
     return {}
 
