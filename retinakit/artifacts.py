@@ -178,6 +178,17 @@ def _decode_json(path: Path, attrs: h5py.AttributeManager, name: str, default: A
         raise ArtifactError(f"{path}: attribute '{name}' is not valid JSON") from None
 
 
+def _plain(value: Any) -> Any:
+    """An HDF5 attribute value as plain Python (scalars, lists, str)."""
+    if isinstance(value, np.ndarray):
+        return value.item() if value.size == 1 and value.ndim == 0 else value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, bytes):
+        return value.decode()
+    return value
+
+
 def _info_from_file(path: Path, fh: h5py.File, kind: str | Iterable[str] | None) -> ArtifactInfo:
     expected = _expected_text(kind)
     attrs = fh.attrs
@@ -204,7 +215,7 @@ def _info_from_file(path: Path, fh: h5py.File, kind: str | Iterable[str] | None)
         raise ArtifactError(f"{path}: invalid schema version {version} for '{found_kind}'")
     seed = attrs.get("seed", -1)
     other = {
-        k: (v.item() if hasattr(v, "item") else v)
+        k: _plain(v)
         for k, v in attrs.items()
         if k not in {"format", "kind", "schema_version", "id", "created_utc", "config",
                      "software", "parents", "seed", "complete"}

@@ -236,3 +236,14 @@ def test_software_versions_names_the_stack() -> None:
     versions = software_versions()
     for key in ("python", "retinakit", "torch", "pybullet", "numpy", "h5py", "git_commit"):
         assert key in versions
+
+
+def test_array_attributes_are_decoded(tmp_path: Path) -> None:
+    path = tmp_path / "a.h5"
+    write_toy(path)
+    with h5py.File(path, "a") as fh:
+        fh.attrs["lens_box"] = np.array([1, 2, 3, 4])
+        fh.attrs["scale"] = np.float32(0.5)
+    info = read_info(path)
+    assert info.attrs["lens_box"] == [1, 2, 3, 4]
+    assert info.attrs["scale"] == 0.5

@@ -141,6 +141,7 @@ def bench_retina_command(
     height: int = typer.Option(800, help="Image height."),
     scale: float = typer.Option(0.7, help="Cortical scale (0.7 = the paper's training size)."),
     repeats: int = typer.Option(5, min=1, help="Timed runs per figure (median reported)."),
+    lens_width: float = typer.Option(None, help="Lens width in px (926: the paper's lens)."),
     as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
 ) -> None:
     """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
@@ -151,6 +152,7 @@ def bench_retina_command(
     from retinakit.benchmarks.retina import bench_retina
 
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
+                       lens_width=lens_width,
                        log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
     if as_json:
         typer.echo(json.dumps({**asdict(res), "speedup": res.speedup()}, indent=2))

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 import torch
 
-from retinakit.retina.receptive_fields import sample_reference
+from retinakit.retina.receptive_fields import FieldRules, sample_reference
 from retinakit.retina.retina import Retina
 from retinakit.retina.tessellation import load_tessellation
 
@@ -76,13 +76,14 @@ def bench_retina(
     repeats: int = 5,
     reference_nodes: int = 400,
     cuda: bool = True,
+    lens_width: float | None = None,
     log: Callable[[str], None] | None = None,
 ) -> RetinaBenchResult:
     """Run the retina benchmark; see the module docstring."""
     say = log or (lambda _msg: None)
     points = load_tessellation(tessellation)
     t0 = time.perf_counter()
-    retina = Retina.build(points, (width, height))
+    retina = Retina.build(points, (width, height), rules=FieldRules(lens_width=lens_width))
     build_s = time.perf_counter() - t0
     retina = retina.with_cortical_scale(scale)
     say(f"built {retina!r} in {build_s:.2f} s")
