@@ -42,7 +42,7 @@ bench: install
 # ---------------------------------------------------------------------------------------------
 demo: install
 	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/demo N=600 WIDTH=320 HEIGHT=200 NODES=8000 \
-	    SCALE=0.7 EPOCHS=6 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
+	    SCALE=0.35 EPOCHS=4 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
 	    VISION_EPISODES=20 KEEP_IMAGES=1
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
 

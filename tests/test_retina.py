@@ -172,6 +172,15 @@ def test_batch_equals_single_and_uint8_equals_float(retina, image):
                                rtol=1e-6, atol=1e-4)
 
 
+def test_large_batches_are_merged_in_chunks(retina, image):
+    # OpenCV merges at most 128 channels at once: 64 RGB images take several merges.
+    rng = np.random.default_rng(3)
+    batch = rng.integers(0, 256, (64, H, W, 3), dtype=np.uint8)
+    big = retina.to_cortical(batch)
+    small = np.concatenate([retina.to_cortical(batch[i : i + 8]) for i in range(0, 64, 8)])
+    np.testing.assert_allclose(big, small, rtol=1e-5, atol=1e-3)
+
+
 def test_torch_in_torch_out(retina, image):
     t = torch.from_numpy(image).unsqueeze(0)
     out = retina.to_cortical(t)

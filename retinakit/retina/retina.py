@@ -97,8 +97,8 @@ def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
 
 _FLOAT_DTYPES = (np.float32, np.float64, np.float16)
 
-#: Images per cv2.merge call (OpenCV allows at most 512 channels per array).
-_MERGE_MAX_IMAGES = 64
+#: Channels per cv2.merge call: OpenCV 5 allows at most 128 channels per array (OpenCV 4: 512).
+_MERGE_MAX_CHANNELS = 128
 
 
 class Retina:
@@ -349,8 +349,9 @@ class Retina:
             # faster than torch's strided permute-copy (see `retinakit bench retina`).
             arr = crop.numpy()
             parts = []
-            for start in range(0, b, _MERGE_MAX_IMAGES):
-                stop = min(b, start + _MERGE_MAX_IMAGES)
+            per_merge = max(1, _MERGE_MAX_CHANNELS // c)
+            for start in range(0, b, per_merge):
+                stop = min(b, start + per_merge)
                 merged = cv2.merge([arr[i] for i in range(start, stop)])
                 parts.append(torch.from_numpy(merged.reshape(hh * ww, -1)))
             merged = parts[0] if len(parts) == 1 else torch.cat(parts, dim=1)
