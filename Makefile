@@ -70,6 +70,7 @@ $(RUN)/images.h5:
 	    --out $@ --resume
 $(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
 	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) --out $@ --resume
+	$(RK) retina show $(RUN)/retina.h5 --image $< --index 3 --scale $(SCALE) --out $(RUN)/figures/retina.png
 $(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
 	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 --out $@ --resume
 BASELINE := $(RUN)/baseline_eval.h5

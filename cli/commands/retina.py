@@ -97,7 +97,9 @@ def import_(
 @handle_errors
 def show(
     retina_file: Path = typer.Argument(..., help="A retina artifact."),
-    image: Path = typer.Option(..., "--image", help="An image (PNG/JPEG), resized if needed."),
+    image: Path = typer.Option(
+        ..., "--image", help="An image (PNG/JPEG) or an images artifact (.h5); resized if needed."),
+    index: int = typer.Option(0, help="With an images artifact: which frame to draw."),
     out: Path = typer.Option(Path("retina.png"), "--out", "-o", help="PNG to write."),
     scale: float = typer.Option(None, help="Cortical scale to draw (default: the retina's)."),
 ) -> None:
@@ -113,7 +115,7 @@ def show(
     if scale is not None:
         require(scale > 0, f"--scale must be > 0, found {scale}")
         retina = retina.with_cortical_scale(scale)
-    path = figure_2(retina, read_image(image), out)
+    path = figure_2(retina, read_image(image, index), out)
     out_console.print(f"wrote {path}")
 
 

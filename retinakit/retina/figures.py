@@ -12,13 +12,21 @@ from retinakit.errors import ArtifactError
 from retinakit.retina.retina import Retina
 
 
-def read_image(path: str | os.PathLike) -> np.ndarray:
-    """An image file as (H, W, 3) uint8 RGB."""
+def read_image(path: str | os.PathLike, index: int = 0) -> np.ndarray:
+    """An image file as (H, W, 3) uint8 RGB, or frame ``index`` of an ``images`` artifact (.h5)."""
     import cv2
 
     path = Path(path)
     if not path.exists():
         raise ArtifactError(f"{path}: no such image file")
+    if path.suffix in (".h5", ".hdf5"):
+        from retinakit.artifacts import open_artifact, require_dataset
+
+        with open_artifact(path, "images") as fh:
+            frames = require_dataset(fh, "images")
+            if not 0 <= index < frames.shape[0]:
+                raise ArtifactError(f"{path}: no frame {index} (it holds {frames.shape[0]})")
+            return frames[index]
     img = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if img is None:
         raise ArtifactError(f"{path}: not a readable image (expected PNG, JPEG, ...)")

@@ -28,7 +28,8 @@ CITATION = """@inproceedings{boyd2020retina,
 #: Config fields of each training stage that its CLI takes as options, in the order shown.
 _OPTIONS = {
     "vision_model": ("arch", "epochs", "batch_size", "lr", "val_fraction", "split_by", "limit", "seed"),
-    "agent": ("state", "locator", "steps", "seed", "eval_every", "eval_episodes", "width", "height"),
+    "agent": ("state", "locator", "steps", "seeds", "eval_every", "eval_episodes", "learning_starts",
+              "width", "height"),
 }
 _COMMANDS = {"vision_model": "train-vision", "agent": "train-agent"}
 
@@ -59,7 +60,7 @@ def reproduce_command(info: ArtifactInfo, out: str | None = None) -> str:
     for key in _OPTIONS[info.kind]:
         value = config.get(key)
         # Unset options are left to their defaults; the seed is always spelled out.
-        if value in (None, "", 0) and key != "seed":
+        if value in (None, "", 0) and key not in ("seed", "seeds"):
             continue
         if value is not None:
             if isinstance(value, (list, tuple)):
@@ -151,8 +152,10 @@ def _wall_time_s(path: Path, attrs: dict[str, Any]) -> float | None:
         if key in attrs:
             return float(attrs[key])
     with open_artifact(path) as fh:
-        if "history/seconds" in fh:
+        if "history/seconds" in fh:  # vision models: seconds per epoch
             return float(fh["history/seconds"][:].sum())
+        if "agents" in fh:  # agents: wall time per trained seed
+            return float(sum(float(g.attrs.get("wall_s", 0.0)) for g in fh["agents"].values()))
     return None
 
 
@@ -218,6 +221,10 @@ def model_card(
     intended, limits = _INTENDED[info.kind]
 
     data_rows: list[tuple[str, Any]] = []
+    if not info.parents:
+        env = {k: v for k, v in info.config.items()
+               if k in ("state", "locator", "object", "width", "height", "episode_steps", "steps")}
+        data_rows.append(("no dataset", f"trained online in the simulator (retinakit/HandEye-v0): {json.dumps(env)}"))
     for record, parent in _parent_chain(info):
         label = f"{record.get('kind')} `{record.get('id')}`"
         if parent is None:
