@@ -17,8 +17,15 @@ from retinakit import __version__
 
 #: Pipeline order of the command modules; modules not listed come after, alphabetically.
 COMMAND_ORDER = [
-    "collect", "convert", "retina", "train_vision", "train_agent", "evaluate", "export",
-    "zoo", "inspect",
+    "collect",
+    "convert",
+    "retina",
+    "train_vision",
+    "train_agent",
+    "evaluate",
+    "export",
+    "zoo",
+    "inspect",
 ]
 
 
@@ -31,7 +38,10 @@ def _version_callback(value: bool) -> None:
 @app.callback()
 def _root(
     version: bool = typer.Option(
-        False, "--version", callback=_version_callback, is_eager=True,
+        False,
+        "--version",
+        callback=_version_callback,
+        is_eager=True,
         help="Print the version and exit.",
     ),
 ) -> None:
@@ -39,7 +49,9 @@ def _root(
 
 
 def _register_commands() -> None:
-    names = [m.name for m in pkgutil.iter_modules(cli.commands.__path__) if not m.name.startswith("_")]
+    names = [
+        m.name for m in pkgutil.iter_modules(cli.commands.__path__) if not m.name.startswith("_")
+    ]
     rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
     for name in sorted(names, key=lambda n: (rank.get(n, len(rank)), n)):
         module = importlib.import_module(f"cli.commands.{name}")

@@ -88,12 +88,18 @@ def _git_commit() -> str | None:
     try:
         out = subprocess.run(
             ["git", "-C", str(here), "rev-parse", "HEAD"],
-            capture_output=True, text=True, timeout=5, check=True,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
         )
         commit = out.stdout.strip()
         dirty = subprocess.run(
             ["git", "-C", str(here), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, timeout=5, check=True,
+            capture_output=True,
+            text=True,
+            timeout=5,
+            check=True,
         ).stdout.strip()
         return commit + ("-dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
@@ -197,11 +203,15 @@ def _info_from_file(path: Path, fh: h5py.File, kind: str | Iterable[str] | None)
         found_format = found_format.decode()
     if found_format != FORMAT:
         found = "no 'format' attribute" if found_format is None else f"format {found_format!r}"
-        raise ArtifactError(f"{path}: not a retinakit artifact (expected {expected}, found {found})")
+        raise ArtifactError(
+            f"{path}: not a retinakit artifact (expected {expected}, found {found})"
+        )
     found_kind = str(attrs.get("kind", ""))
     kinds = None if kind is None else ({kind} if isinstance(kind, str) else set(kind))
     if kinds is not None and found_kind not in kinds:
-        raise ArtifactError(f"{path}: wrong kind of artifact (expected {expected}, found '{found_kind}')")
+        raise ArtifactError(
+            f"{path}: wrong kind of artifact (expected {expected}, found '{found_kind}')"
+        )
     if found_kind not in SCHEMA_VERSIONS:
         raise ArtifactError(f"{path}: unknown artifact kind '{found_kind}' (expected {expected})")
     version = int(attrs.get("schema_version", -1))
@@ -217,8 +227,19 @@ def _info_from_file(path: Path, fh: h5py.File, kind: str | Iterable[str] | None)
     other = {
         k: _plain(v)
         for k, v in attrs.items()
-        if k not in {"format", "kind", "schema_version", "id", "created_utc", "config",
-                     "software", "parents", "seed", "complete"}
+        if k
+        not in {
+            "format",
+            "kind",
+            "schema_version",
+            "id",
+            "created_utc",
+            "config",
+            "software",
+            "parents",
+            "seed",
+            "complete",
+        }
     }
     return ArtifactInfo(
         path=path,
@@ -268,7 +289,9 @@ def info_of(fh: h5py.File) -> ArtifactInfo:
 def require_dataset(fh: h5py.File, name: str) -> h5py.Dataset:
     """A dataset of an open artifact, or a one-line error naming what is missing."""
     if name not in fh or not isinstance(fh[name], h5py.Dataset):
-        raise ArtifactError(f"{fh.filename}: missing dataset '{name}' (file is incomplete or damaged)")
+        raise ArtifactError(
+            f"{fh.filename}: missing dataset '{name}' (file is incomplete or damaged)"
+        )
     return fh[name]
 
 
@@ -323,7 +346,9 @@ class ArtifactWriter:
         try:
             folder.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
-            raise ArtifactError(f"{self.path}: cannot create folder {folder} ({exc.strerror})") from None
+            raise ArtifactError(
+                f"{self.path}: cannot create folder {folder} ({exc.strerror})"
+            ) from None
         if not os.access(folder, os.W_OK):
             raise ArtifactError(f"{self.path}: folder {folder} is not writable")
         if self.resume and self.partial_path.exists():

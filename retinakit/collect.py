@@ -153,6 +153,17 @@ def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
     )
 
 
+def record_renderer(fh: h5py.File, renderer: str) -> None:
+    """Record the renderer in the dataset; refuse a block made by another one (colours differ)."""
+    found = str(fh.attrs.get("renderer", ""))
+    if found and found != renderer:
+        raise RetinakitError(
+            f"{fh.filename}: renderer changed from '{found}' to '{renderer}' during "
+            "the run (EGL failed in a worker?); use --renderer tiny for a uniform dataset"
+        )
+    fh.attrs["renderer"] = renderer
+
+
 class ImageSink:
     """Writes the ``images`` artifact layout (see CONTRIBUTING.md)."""
 
@@ -187,13 +198,7 @@ class ImageSink:
         return 0
 
     def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
-        found = str(fh.attrs.get("renderer", ""))
-        if found and found != block.renderer:
-            raise RetinakitError(
-                f"{fh.filename}: renderer changed from '{found}' to '{block.renderer}' during "
-                "the run (EGL failed in a worker?); use --renderer tiny for a uniform dataset"
-            )
-        fh.attrs["renderer"] = block.renderer
+        record_renderer(fh, block.renderer)
         append_rows(fh["images"], block.images)
         for name, _, _ in _LABELS:
             append_rows(fh["labels"][name], getattr(block, name))

@@ -34,6 +34,7 @@ from retinakit.artifacts import (
     require_dataset,
     truncate_rows,
 )
+from retinakit.collect import record_renderer
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -275,13 +276,7 @@ class CorticalSink:
         return 0
 
     def write_block(self, fh: h5py.File, block: Any) -> None:
-        found = str(fh.attrs.get("renderer", ""))
-        if found and found != block.renderer:
-            raise ConfigError(
-                f"{fh.filename}: renderer changed from '{found}' to '{block.renderer}' during "
-                "the run (EGL failed in a worker?); use --renderer tiny for a uniform dataset"
-            )
-        fh.attrs["renderer"] = block.renderer
+        record_renderer(fh, block.renderer)
         assert self.rows is not None
         self.rows.append(block.images, {name: getattr(block, name) for name in self.rows.labels})
         append_rows(fh["camera"]["view_matrix"], block.view_matrix)

@@ -7,7 +7,6 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 
 from rich.console import Console
-from rich.text import Text
 from rich.progress import (
     BarColumn,
     MofNCompleteColumn,
@@ -18,6 +17,7 @@ from rich.progress import (
     TimeElapsedColumn,
     TimeRemainingColumn,
 )
+from rich.text import Text
 
 #: Progress and status go to stderr, so stdout stays clean for --json output and pipes.
 console = Console(stderr=True)
@@ -58,7 +58,11 @@ class _Rate(ProgressColumn):
 
 @contextmanager
 def progress_bar(
-    total: float | None, description: str, *, unit: str = "it", completed: float = 0,
+    total: float | None,
+    description: str,
+    *,
+    unit: str = "it",
+    completed: float = 0,
     disable: bool = False,
 ) -> Iterator[ProgressBar]:
     """A progress bar on stderr showing count, rate, elapsed time, ETA and a status text."""

@@ -119,7 +119,9 @@ def test_plain_hdf5_is_not_an_artifact(tmp_path: Path) -> None:
 def test_wrong_kind(tmp_path: Path) -> None:
     path = tmp_path / "a.h5"
     write_toy(path)
-    with pytest.raises(ArtifactError, match=r"expected a retinakit 'cortical' artifact, found 'images'"):
+    with pytest.raises(
+        ArtifactError, match=r"expected a retinakit 'cortical' artifact, found 'images'"
+    ):
         read_info(path, "cortical")
     with pytest.raises(ArtifactError, match=r"'retina' or 'cortical'"):
         read_info(path, ("retina", "cortical"))

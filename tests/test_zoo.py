@@ -14,7 +14,13 @@ from typer.testing import CliRunner
 from cli.main import app
 from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
-from retinakit.vision import EvaluateVisionConfig, TrainVisionConfig, evaluate_vision, load, train_vision
+from retinakit.vision import (
+    EvaluateVisionConfig,
+    TrainVisionConfig,
+    evaluate_vision,
+    load,
+    train_vision,
+)
 from retinakit.zoo import ExportConfig, export_model, get_model, list_models, model_card
 from retinakit.zoo.registry import add_model
 from tests.test_vision_train import collect_and_convert
@@ -28,18 +34,31 @@ def vision(tmp_path_factory) -> dict[str, Path]:
     """A tiny real ResNet128 trained on a tiny collect + convert, and its evaluation."""
     folder = tmp_path_factory.mktemp("zoo")
     cortical = collect_and_convert(folder, n=120)
-    cfg = TrainVisionConfig(data=str(cortical), out=str(folder / "vision.h5"), arch="resnet128",
-                            epochs=1, batch_size=16, num_threads=1, device="cpu")
+    cfg = TrainVisionConfig(
+        data=str(cortical),
+        out=str(folder / "vision.h5"),
+        arch="resnet128",
+        epochs=1,
+        batch_size=16,
+        num_threads=1,
+        device="cpu",
+    )
     model = train_vision(cfg, show_progress=False).path
     evaluation = folder / "vision_eval.h5"
-    evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(cortical), out=str(evaluation),
-                                         device="cpu", num_threads=1), show_progress=False)
+    evaluate_vision(
+        EvaluateVisionConfig(
+            model=str(model), data=str(cortical), out=str(evaluation), device="cpu", num_threads=1
+        ),
+        show_progress=False,
+    )
     return {"folder": folder, "cortical": cortical, "model": model, "evaluation": evaluation}
 
 
 @pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
 def test_vision_export_matches_pytorch(vision, tmp_path, fmt):
-    result = export_model(ExportConfig(artifact=str(vision["model"]), format=fmt, out=str(tmp_path)))
+    result = export_model(
+        ExportConfig(artifact=str(vision["model"]), format=fmt, out=str(tmp_path))
+    )
     assert result.path.exists() and result.card.exists()
     assert result.max_abs_diff <= 1e-5
     # Independently: the exported file on fresh inputs against the loaded PyTorch model.
@@ -56,15 +75,17 @@ def test_vision_export_matches_pytorch(vision, tmp_path, fmt):
 
 
 def test_vision_export_of_features(vision, tmp_path):
-    result = export_model(ExportConfig(artifact=str(vision["model"]), output="features",
-                                       out=str(tmp_path)))
+    result = export_model(
+        ExportConfig(artifact=str(vision["model"]), output="features", out=str(tmp_path))
+    )
     assert result.output_shape == (4, 128)
     assert result.path.name.endswith("_features.pt")
 
 
 def test_vision_export_with_retina_takes_camera_images(vision, tmp_path):
-    result = export_model(ExportConfig(artifact=str(vision["model"]), with_retina=True,
-                                       out=str(tmp_path)))
+    result = export_model(
+        ExportConfig(artifact=str(vision["model"]), with_retina=True, out=str(tmp_path))
+    )
     model = load(vision["model"])
     width, height = model.image_size
     assert result.input_shape == (4, height, width, 3)
@@ -77,7 +98,9 @@ def test_vision_export_with_retina_takes_camera_images(vision, tmp_path):
 
 def test_export_refuses_a_bad_format(vision, tmp_path):
     with pytest.raises(ConfigError, match="--format must be one of torchscript, onnx"):
-        export_model(ExportConfig(artifact=str(vision["model"]), format="tflite", out=str(tmp_path)))
+        export_model(
+            ExportConfig(artifact=str(vision["model"]), format="tflite", out=str(tmp_path))
+        )
 
 
 def test_card_holds_the_evaluation_metrics(vision, tmp_path):
@@ -86,9 +109,17 @@ def test_card_holds_the_evaluation_metrics(vision, tmp_path):
     assert (tmp_path / "c.md").read_text() == card
     info = read_info(vision["model"])
     assert card.startswith("---\nlibrary_name: retinakit")
-    for section in ("## Model details", "## Intended use and limits", "## How to get started",
-                    "## Training data", "## Training procedure and hyperparameters",
-                    "## Evaluation", "## Compute", "## How to reproduce", "## Citation"):
+    for section in (
+        "## Model details",
+        "## Intended use and limits",
+        "## How to get started",
+        "## Training data",
+        "## Training procedure and hyperparameters",
+        "## Evaluation",
+        "## Compute",
+        "## How to reproduce",
+        "## Citation",
+    ):
         assert section in card
     assert info.id in card
     assert f"| mae | {metrics['mae']:.4g} |" in card
@@ -115,14 +146,16 @@ def test_zoo_add_list_get_offline(vision, tmp_path):
 
     listed = runner.invoke(app, ["zoo", "list", "--root", str(root)])
     assert listed.exit_code == 0 and "tiny_resnet128" in listed.output and "mae" in listed.output
-    got = runner.invoke(app, ["zoo", "get", "tiny_resnet128", "--out", str(tmp_path / "o2"),
-                              "--root", str(root)])
+    got = runner.invoke(
+        app, ["zoo", "get", "tiny_resnet128", "--out", str(tmp_path / "o2"), "--root", str(root)]
+    )
     assert got.exit_code == 0 and (tmp_path / "o2" / "tiny_resnet128.h5").exists()
 
 
 def test_export_command_prints_the_difference(vision, tmp_path):
-    result = runner.invoke(app, ["export", str(vision["model"]), "--format", "onnx",
-                                 "--out", str(tmp_path)])
+    result = runner.invoke(
+        app, ["export", str(vision["model"]), "--format", "onnx", "--out", str(tmp_path)]
+    )
     assert result.exit_code == 0, result.output
     assert "max |difference| to PyTorch" in result.output
 
@@ -134,8 +167,14 @@ def agent(tmp_path_factory) -> dict[str, Path]:
     from retinakit.agent.evaluate import write_agent_evaluation
 
     folder = tmp_path_factory.mktemp("zoo_agent")
-    cfg = TrainAgentConfig(steps=300, learning_starts=100, eval_every=300, eval_episodes=2,
-                           buffer_size=1000, batch_size=32)
+    cfg = TrainAgentConfig(
+        steps=300,
+        learning_starts=100,
+        eval_every=300,
+        eval_episodes=2,
+        buffer_size=1000,
+        batch_size=32,
+    )
     path = train_agent(cfg, folder / "agent.h5", show_progress=False).path
     evaluation = folder / "agent_eval.h5"
     eval_cfg = EvaluateAgentConfig(agent=str(path), episodes=5)

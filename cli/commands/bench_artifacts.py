@@ -30,7 +30,12 @@ def bench_artifacts(
     for col in ("compression", "write img/s", "read img/s", "ratio"):
         table.add_column(col, justify="right")
     for r in bench_compression(frames, DEFAULT_SETTINGS):
-        table.add_row(r.compression, f"{r.write_images_per_s:.1f}", f"{r.read_images_per_s:.1f}", f"{r.ratio:.2f}")
+        table.add_row(
+            r.compression,
+            f"{r.write_images_per_s:.1f}",
+            f"{r.read_images_per_s:.1f}",
+            f"{r.ratio:.2f}",
+        )
     out_console.print(table)
 
 

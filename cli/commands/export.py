@@ -14,10 +14,13 @@ from retinakit.zoo.export import ExportConfig, export_model
 def export(
     artifact: Path = typer.Argument(..., help="A vision_model or agent artifact."),
     format: str = typer.Option("torchscript", "--format", "-f", help="torchscript or onnx."),
-    out: Path = typer.Option(Path("exported"), "--out", "-o", help="Folder for the export and its card."),
+    out: Path = typer.Option(
+        Path("exported"), "--out", "-o", help="Folder for the export and its card."
+    ),
     output: str = typer.Option("uv", help="Vision models: 'uv' (position) or 'features'."),
     with_retina: bool = typer.Option(
-        False, "--with-retina", help="Vision models: camera image in (the retina in front)."),
+        False, "--with-retina", help="Vision models: camera image in (the retina in front)."
+    ),
     tolerance: float = typer.Option(1e-4, help="Largest accepted difference to PyTorch."),
 ) -> None:
     """Export a model for use outside retinakit, and write its model card next to it.
@@ -27,8 +30,14 @@ def export(
     export is run against the PyTorch model on sample inputs first; the largest difference is
     printed, and nothing is written if it exceeds --tolerance.
     """
-    cfg = ExportConfig(artifact=str(artifact), format=format, out=str(out), output=output,
-                       with_retina=with_retina, tolerance=tolerance)
+    cfg = ExportConfig(
+        artifact=str(artifact),
+        format=format,
+        out=str(out),
+        output=output,
+        with_retina=with_retina,
+        tolerance=tolerance,
+    )
     result = export_model(cfg)
     out_console.print(
         f"wrote {result.path} (input {tuple(result.input_shape)} -> output "

@@ -37,7 +37,9 @@ def inspect(
         head.add_row(key, str(info[key]))
     head.add_row("size", _fmt_bytes(info["size_bytes"]))
     software = info["software"]
-    head.add_row("software", ", ".join(f"{k} {v}" for k, v in software.items() if v and k != "platform"))
+    head.add_row(
+        "software", ", ".join(f"{k} {v}" for k, v in software.items() if v and k != "platform")
+    )
     for key, value in info["attributes"].items():
         head.add_row(key, str(value))
     out_console.print(head)
@@ -54,7 +56,12 @@ def inspect(
         for col in ("kind", "id", "path", "sha256"):
             parents.add_column(col)
         for p in info["parents"]:
-            parents.add_row(p.get("kind", ""), p.get("id", ""), p.get("path", ""), p.get("sha256", "")[:16] + "…")
+            parents.add_row(
+                p.get("kind", ""),
+                p.get("id", ""),
+                p.get("path", ""),
+                p.get("sha256", "")[:16] + "…",
+            )
         out_console.print(parents)
 
     data = Table(title="datasets", title_justify="left")
@@ -62,9 +69,12 @@ def inspect(
         data.add_column(col)
     for d in info["datasets"]:
         data.add_row(
-            d["name"], "x".join(map(str, d["shape"])) or "scalar", d["dtype"],
+            d["name"],
+            "x".join(map(str, d["shape"])) or "scalar",
+            d["dtype"],
             "-" if d["chunks"] is None else "x".join(map(str, d["chunks"])),
-            d["compression"] or "-", _fmt_bytes(d["stored_bytes"]),
+            d["compression"] or "-",
+            _fmt_bytes(d["stored_bytes"]),
         )
     out_console.print(data)
 

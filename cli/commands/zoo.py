@@ -10,7 +10,9 @@ from rich.table import Table
 from cli.app import handle_errors, out_console
 from retinakit.zoo.registry import add_model, get_model, list_models
 
-zoo_app = typer.Typer(help="The model zoo: list, fetch and add reference models.", no_args_is_help=True)
+zoo_app = typer.Typer(
+    help="The model zoo: list, fetch and add reference models.", no_args_is_help=True
+)
 
 
 def _fmt_metrics(metrics: dict) -> str:
@@ -25,7 +27,9 @@ def _fmt_metrics(metrics: dict) -> str:
 
 @zoo_app.command("list")
 @handle_errors
-def zoo_list(root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/).")) -> None:
+def zoo_list(
+    root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+) -> None:
     """Show the zoo's models with their headline metrics."""
     entries = list_models(root)
     if not entries:
@@ -56,7 +60,9 @@ def zoo_get(
 def zoo_add(
     name: str = typer.Argument(..., help="Name of the zoo entry."),
     artifact: Path = typer.Argument(..., help="The vision_model or agent artifact."),
-    evaluation: list[Path] = typer.Option(None, "--evaluation", "-e", help="Evaluation artifacts (repeatable)."),
+    evaluation: list[Path] = typer.Option(
+        None, "--evaluation", "-e", help="Evaluation artifacts (repeatable)."
+    ),
     description: str = typer.Option("", help="One line describing the model."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
 ) -> None:

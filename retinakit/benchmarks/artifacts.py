@@ -36,7 +36,10 @@ def synthetic_frames(n: int, height: int, width: int, seed: int = 0) -> np.ndarr
     for i in range(n):
         shade = 120 + 60 * (xx / width) + 20 * (yy / height)
         frame = np.stack([shade, shade * 0.85, shade * 0.6], axis=-1)
-        cy, cx = rng.integers(height // 4, 3 * height // 4), rng.integers(width // 4, 3 * width // 4)
+        cy, cx = (
+            rng.integers(height // 4, 3 * height // 4),
+            rng.integers(width // 4, 3 * width // 4),
+        )
         half = height // 12
         frame[cy - half : cy + half, cx - half : cx + half] = (20, 40, 200)
         frames[i] = np.clip(frame, 0, 255).astype(np.uint8)
@@ -49,7 +52,9 @@ def frames_from_artifact(path: Path, n: int) -> np.ndarray:
         return fh["images"][:n]
 
 
-def bench_compression(frames: np.ndarray, settings: list[tuple[str, int | None]]) -> list[CompressionResult]:
+def bench_compression(
+    frames: np.ndarray, settings: list[tuple[str, int | None]]
+) -> list[CompressionResult]:
     """Write then read ``frames`` once per (compression, level) setting."""
     results = []
     raw = frames.nbytes
@@ -58,7 +63,11 @@ def bench_compression(frames: np.ndarray, settings: list[tuple[str, int | None]]
             path = Path(tmp) / f"{compression}{level}.h5"
             with h5py.File(path, "w") as fh:
                 dset = create_rows(
-                    fh, "images", frames.shape[1:], np.uint8, rows_per_chunk=1,
+                    fh,
+                    "images",
+                    frames.shape[1:],
+                    np.uint8,
+                    rows_per_chunk=1,
                     compression=None if compression == "none" else compression,
                     compression_level=level,
                 )
@@ -75,11 +84,17 @@ def bench_compression(frames: np.ndarray, settings: list[tuple[str, int | None]]
                 read_s = time.perf_counter() - start
             name = compression if level is None else f"{compression}-{level}"
             results.append(
-                CompressionResult(name, len(frames) / write_s, len(frames) / read_s, raw / max(stored, 1))
+                CompressionResult(
+                    name, len(frames) / write_s, len(frames) / read_s, raw / max(stored, 1)
+                )
             )
     return results
 
 
 DEFAULT_SETTINGS: list[tuple[str, int | None]] = [
-    ("none", None), ("lzf", None), ("gzip", 1), ("gzip", 4), ("gzip", 9),
+    ("none", None),
+    ("lzf", None),
+    ("gzip", 1),
+    ("gzip", 4),
+    ("gzip", 9),
 ]

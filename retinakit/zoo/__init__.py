@@ -11,6 +11,12 @@ from retinakit.zoo.export import ExportConfig, ExportResult, export_model
 from retinakit.zoo.registry import ZooEntry, get_model, list_models
 
 __all__ = [
-    "ExportConfig", "ExportResult", "ZooEntry", "export_model", "get_model", "list_models",
-    "model_card", "reproduce_command",
+    "ExportConfig",
+    "ExportResult",
+    "ZooEntry",
+    "export_model",
+    "get_model",
+    "list_models",
+    "model_card",
+    "reproduce_command",
 ]

@@ -27,9 +27,27 @@ CITATION = """@inproceedings{boyd2020retina,
 
 #: Config fields of each training stage that its CLI takes as options, in the order shown.
 _OPTIONS = {
-    "vision_model": ("arch", "epochs", "batch_size", "lr", "val_fraction", "split_by", "limit", "seed"),
-    "agent": ("state", "locator", "steps", "seeds", "eval_every", "eval_episodes", "learning_starts",
-              "width", "height"),
+    "vision_model": (
+        "arch",
+        "epochs",
+        "batch_size",
+        "lr",
+        "val_fraction",
+        "split_by",
+        "limit",
+        "seed",
+    ),
+    "agent": (
+        "state",
+        "locator",
+        "steps",
+        "seeds",
+        "eval_every",
+        "eval_episodes",
+        "learning_starts",
+        "width",
+        "height",
+    ),
 }
 _COMMANDS = {"vision_model": "train-vision", "agent": "train-agent"}
 
@@ -98,7 +116,10 @@ def _table(rows: list[tuple[str, Any]], head: tuple[str, str] = ("field", "value
 
 def std_key(metrics: dict[str, Any], key: str) -> str | None:
     """The key of ``key``'s standard deviation: ``X_std``, or ``std_Y`` for ``mean_Y``."""
-    for candidate in (f"{key}_std", key.replace("mean_", "std_", 1) if key.startswith("mean_") else None):
+    for candidate in (
+        f"{key}_std",
+        key.replace("mean_", "std_", 1) if key.startswith("mean_") else None,
+    ):
         if candidate and candidate in metrics:
             return candidate
     return None
@@ -113,7 +134,9 @@ def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
         if key in stds or not isinstance(value, (int, float)):
             continue
         std = metrics.get(std_key(metrics, key) or "")
-        rows.append((key, f"{value:.4g} ± {std:.4g}" if isinstance(std, (int, float)) else _fmt(value)))
+        rows.append(
+            (key, f"{value:.4g} ± {std:.4g}" if isinstance(std, (int, float)) else _fmt(value))
+        )
     return rows
 
 
@@ -128,19 +151,40 @@ def _evaluation_section(paths: list[Path]) -> str:
         protocol = {k: v for k, v in info.config.items() if k not in ("out", "figures", "video")}
         parts.append(
             f"**{attrs.get('subject', 'evaluation')}** — evaluation artifact `{info.id}` "
-            f"({path.name}, {info.created_utc})\n\nProtocol: `{json.dumps(protocol, sort_keys=True)}`\n\n"
+            f"({path.name}, {info.created_utc})\n\n"
+            f"Protocol: `{json.dumps(protocol, sort_keys=True)}`\n\n"
             + _table(_metrics_rows(metrics), ("metric", "value"))
         )
     return "\n\n".join(parts)
 
 
 def _details(info: ArtifactInfo, attrs: dict[str, Any]) -> list[tuple[str, Any]]:
-    keys = ("architecture", "n_parameters", "feature_dim", "transform", "cortical_height",
-            "cortical_width", "image_width", "image_height", "best_epoch", "best_val_loss",
-            "epochs_done", "n_train", "n_test", "state", "state_dim", "timesteps", "device")
-    rows: list[tuple[str, Any]] = [("artifact kind", info.kind), ("artifact id", info.id),
-                                   ("schema version", info.schema_version),
-                                   ("created (UTC)", info.created_utc), ("seed", info.seed)]
+    keys = (
+        "architecture",
+        "n_parameters",
+        "feature_dim",
+        "transform",
+        "cortical_height",
+        "cortical_width",
+        "image_width",
+        "image_height",
+        "best_epoch",
+        "best_val_loss",
+        "epochs_done",
+        "n_train",
+        "n_test",
+        "state",
+        "state_dim",
+        "timesteps",
+        "device",
+    )
+    rows: list[tuple[str, Any]] = [
+        ("artifact kind", info.kind),
+        ("artifact id", info.id),
+        ("schema version", info.schema_version),
+        ("created (UTC)", info.created_utc),
+        ("seed", info.seed),
+    ]
     rows += [(k, attrs[k]) for k in keys if k in attrs]
     rows.append(("retinakit", info.software.get("retinakit")))
     rows.append(("git commit", info.software.get("git_commit")))
@@ -198,7 +242,8 @@ _INTENDED = {
     ),
     "agent": (
         "A DDPG policy that moves the end effector in x/y to centre the wrist camera over the "
-        "object, from the state it was trained on (dynamics [u, v, x, y] or ResNet features + x, y).",
+        "object, from the state it was trained on (dynamics [u, v, x, y] or ResNet features "
+        "+ x, y).",
         "Trained in simulation with teleported arm motion; the action scale (0.26 m, 0.40 m) and "
         "the clamp around the object are part of the environment it expects.",
     ),
@@ -212,7 +257,7 @@ def model_card(
     name: str | None = None,
     out: str | os.PathLike | None = None,
 ) -> str:
-    """Markdown model card of a ``vision_model`` or ``agent`` artifact; written to ``out`` if given."""
+    """Markdown model card of a ``vision_model`` or ``agent`` artifact (written to ``out``)."""
     model_path = Path(model_path)
     info = read_info(model_path, ("vision_model", "agent"))
     attrs = _attrs(model_path)
@@ -222,27 +267,55 @@ def model_card(
 
     data_rows: list[tuple[str, Any]] = []
     if not info.parents:
-        env = {k: v for k, v in info.config.items()
-               if k in ("state", "locator", "object", "width", "height", "episode_steps", "steps")}
-        data_rows.append(("no dataset", f"trained online in the simulator (retinakit/HandEye-v0): {json.dumps(env)}"))
+        env = {
+            k: v
+            for k, v in info.config.items()
+            if k in ("state", "locator", "object", "width", "height", "episode_steps", "steps")
+        }
+        data_rows.append(
+            (
+                "no dataset",
+                f"trained online in the simulator (retinakit/HandEye-v0): {json.dumps(env)}",
+            )
+        )
     for record, parent in _parent_chain(info):
         label = f"{record.get('kind')} `{record.get('id')}`"
         if parent is None:
             data_rows.append((label, f"{Path(record.get('path', '')).name} (file not present)"))
             continue
-        summary = {k: v for k, v in parent.config.items()
-                   if k in ("n", "seed", "width", "height", "renderer", "object", "nodes",
-                            "scale", "episode_length", "source", "image_width", "image_height")}
+        summary = {
+            k: v
+            for k, v in parent.config.items()
+            if k
+            in (
+                "n",
+                "seed",
+                "width",
+                "height",
+                "renderer",
+                "object",
+                "nodes",
+                "scale",
+                "episode_length",
+                "source",
+                "image_width",
+                "image_height",
+            )
+        }
         rows = _attrs(parent.path).get("rows_done", _attrs(parent.path).get("rows"))
         if rows is not None:
             summary["rows"] = rows
         data_rows.append((label, summary))
 
     wall = _wall_time_s(model_path, attrs)
-    compute = [("platform", info.software.get("platform")), ("device", attrs.get("device", "cpu")),
-               ("python", info.software.get("python")), ("torch", info.software.get("torch")),
-               ("pybullet", info.software.get("pybullet")),
-               ("wall time", "unknown" if wall is None else f"{wall / 60:.1f} min")]
+    compute = [
+        ("platform", info.software.get("platform")),
+        ("device", attrs.get("device", "cpu")),
+        ("python", info.software.get("python")),
+        ("torch", info.software.get("torch")),
+        ("pybullet", info.software.get("pybullet")),
+        ("wall time", "unknown" if wall is None else f"{wall / 60:.1f} min"),
+    ]
     tags = ["software-retina", "hand-eye-coordination", "pybullet", "retinakit"]
     tags += ["ddpg", "reinforcement-learning"] if info.kind == "agent" else ["resnet", "regression"]
 
@@ -296,7 +369,7 @@ tags: [{", ".join(tags)}]
 {CITATION}
 ```
 
-Card generated by `retinakit export` / `retinakit zoo` from artifact `{info.id}`; do not edit by hand.
+Generated by retinakit from artifact `{info.id}`; do not edit by hand.
 """
     if out is not None:
         Path(out).write_text(card)

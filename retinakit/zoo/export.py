@@ -91,7 +91,9 @@ class TraceableRetina(nn.Module):
         b, c = crop.shape[0], crop.shape[3]
         pixels = crop.reshape(b, -1, c)
         weighted = pixels.index_select(1, self.s_cols) * self.s_vals.view(1, -1, 1)
-        nodes = torch.zeros(b, self.n_nodes, c, dtype=torch.float32).index_add(1, self.s_rows, weighted)
+        nodes = torch.zeros(b, self.n_nodes, c, dtype=torch.float32).index_add(
+            1, self.s_rows, weighted
+        )
         hc, wc = self.cortical_shape
         splat = nodes.index_select(1, self.c_cols) * self.c_vals.view(1, -1, 1)
         cortex = torch.zeros(b, hc * wc, c, dtype=torch.float32).index_add(1, self.c_rows, splat)
@@ -119,18 +121,24 @@ def _vision_module(cfg: ExportConfig) -> tuple[nn.Module, torch.Tensor]:
     from retinakit.vision import load
 
     model = load(cfg.artifact)
-    require(cfg.output in ("uv", "features"), f"--output must be uv or features, found {cfg.output!r}")
+    require(
+        cfg.output in ("uv", "features"), f"--output must be uv or features, found {cfg.output!r}"
+    )
     rng = np.random.default_rng(cfg.seed)
     retina = None
     if cfg.with_retina:
-        require(model.transform == "retina",
-                f"{cfg.artifact}: --with-retina needs a model trained on retina images, this one "
-                f"was trained on '{model.transform}' images")
+        require(
+            model.transform == "retina",
+            f"{cfg.artifact}: --with-retina needs a model trained on retina images, this one "
+            f"was trained on '{model.transform}' images",
+        )
         from retinakit.retina import Retina
 
         retina_path = model.retina_path
-        require(retina_path is not None and Path(retina_path).exists(),
-                f"{cfg.artifact}: its retina ({retina_path}) is not available for --with-retina")
+        require(
+            retina_path is not None and Path(retina_path).exists(),
+            f"{cfg.artifact}: its retina ({retina_path}) is not available for --with-retina",
+        )
         scale = model.cortical_scale or model.cortical_config.get("scale")
         base = Retina.load(retina_path)
         retina = TraceableRetina(base.with_cortical_scale(float(scale)) if scale else base)
@@ -160,7 +168,9 @@ def _run_exported(fmt: str, path: Path, sample: torch.Tensor) -> np.ndarray:
     try:
         import onnxruntime as ort
     except ImportError:
-        raise ConfigError("checking an ONNX export needs onnxruntime: pip install onnxruntime") from None
+        raise ConfigError(
+            "checking an ONNX export needs onnxruntime: pip install onnxruntime"
+        ) from None
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     name = session.get_inputs()[0].name
     return session.run(None, {name: sample.numpy()})[0]
@@ -177,15 +187,22 @@ def _write(fmt: str, module: nn.Module, sample: torch.Tensor, path: Path) -> Non
         except ImportError:
             raise ConfigError("ONNX export needs the onnx package: pip install onnx") from None
         torch.onnx.export(
-            module, (sample,), str(path), dynamo=False, input_names=["input"],
-            output_names=["output"], dynamic_axes={"input": {0: "batch"}, "output": {0: "batch"}},
+            module,
+            (sample,),
+            str(path),
+            dynamo=False,
+            input_names=["input"],
+            output_names=["output"],
+            dynamic_axes={"input": {0: "batch"}, "output": {0: "batch"}},
             opset_version=17,
         )
 
 
 def export_model(cfg: ExportConfig) -> ExportResult:
     """Export, check against PyTorch on sample inputs, then write the file and its model card."""
-    require(cfg.format in FORMATS, f"--format must be one of {', '.join(FORMATS)}, found {cfg.format!r}")
+    require(
+        cfg.format in FORMATS, f"--format must be one of {', '.join(FORMATS)}, found {cfg.format!r}"
+    )
     info = read_info(cfg.artifact, ("vision_model", "agent"))
     if info.kind == "agent":
         require(not cfg.with_retina, "--with-retina applies to vision models, not agents")
@@ -209,7 +226,9 @@ def export_model(cfg: ExportConfig) -> ExportResult:
     try:
         _write(cfg.format, module, sample, tmp)
         got = _run_exported(cfg.format, tmp, sample)
-        diff = float(np.max(np.abs(got - expected))) if got.shape == expected.shape else float("inf")
+        diff = (
+            float(np.max(np.abs(got - expected))) if got.shape == expected.shape else float("inf")
+        )
         require(
             diff <= cfg.tolerance,
             f"{cfg.format} export differs from PyTorch by {diff:.3g} (> tolerance "

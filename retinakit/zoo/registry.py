@@ -61,7 +61,9 @@ def list_models(root: str | os.PathLike | None = None) -> list[ZooEntry]:
     return [ZooEntry(**entry) for entry in json.loads(index.read_text())["models"]]
 
 
-def get_model(name: str, out: str | os.PathLike, root: str | os.PathLike | None = None) -> list[Path]:
+def get_model(
+    name: str, out: str | os.PathLike, root: str | os.PathLike | None = None
+) -> list[Path]:
     """Copy a zoo model's checkpoint and card into ``out``; returns the written paths."""
     entries = {e.name: e for e in list_models(root)}
     if name not in entries:
@@ -114,7 +116,7 @@ def add_model(
     description: str = "",
     root: str | os.PathLike | None = None,
 ) -> ZooEntry:
-    """Put a model into the zoo: slim checkpoint, generated card, index entry (replaced if present)."""
+    """Put a model into the zoo: slim checkpoint, generated card, index entry (replacing one)."""
     artifact = Path(artifact)
     info = read_info(artifact, ("vision_model", "agent"))
     folder = zoo_dir(root) / name
@@ -125,14 +127,22 @@ def add_model(
     evals = [Path(p) for p in evaluations]
     model_card(artifact, evals, name=name, out=card)
     entry = ZooEntry(
-        name=name, kind=info.kind, description=description,
+        name=name,
+        kind=info.kind,
+        description=description,
         checkpoint=str(checkpoint.relative_to(zoo_dir(root))),
-        card=str(card.relative_to(zoo_dir(root))), artifact_id=info.id,
+        card=str(card.relative_to(zoo_dir(root))),
+        artifact_id=info.id,
         metrics=headline_metrics(info.kind, evals),
     )
     entries = {e.name: e for e in list_models(root)}
     entries[name] = entry
     index = zoo_dir(root) / INDEX
-    index.write_text(json.dumps({"models": [asdict(e) for e in sorted(entries.values(), key=lambda e: e.name)]},
-                                indent=2) + "\n")
+    index.write_text(
+        json.dumps(
+            {"models": [asdict(e) for e in sorted(entries.values(), key=lambda e: e.name)]},
+            indent=2,
+        )
+        + "\n"
+    )
     return entry
