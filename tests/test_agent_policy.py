@@ -141,6 +141,12 @@ def test_save_load_gives_identical_actions_and_parameters(model, tmp_path):
         assert torch.equal(a, b)
 
 
+def test_subnormal_floats_are_flushed_for_fast_updates(model):
+    # The critic's weight decay makes subnormal weights; left alone they slow updates ~100x.
+    subnormal = torch.tensor([1e-40], dtype=torch.float32)
+    assert (subnormal * 1.0).item() == 0.0
+
+
 def test_linear_noise_scale():
     assert linear_noise_scale(0, 1000) == pytest.approx(1.0)
     assert linear_noise_scale(375, 1000) == pytest.approx(1.0 - 0.98 * 0.5)
