@@ -10,7 +10,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo paper pipeline zoo bench clean
+.PHONY: install test lint demo paper pipeline results bench clean
 
 install: $(STAMP)
 
@@ -47,7 +47,7 @@ demo: install
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
 
 paper: install
-	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/paper N=100000 WIDTH=1280 HEIGHT=800 NODES=50000 \
+	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/paper N=100000 WIDTH=1280 HEIGHT=800 NODES=50000 LENS=926 \
 	    SCALE=0.7 EPOCHS=50 AGENT_STEPS=100000 EVAL_EVERY=5000 LEARNING_STARTS=2000 EPISODES=100 \
 	    VISION_EPISODES=100 KEEP_IMAGES=0
 	@echo "paper-scale artifacts, figures and cards: $(RUNS)/paper"
@@ -60,8 +60,10 @@ ARCH ?= resnet64
 pipeline: $(RUN)/exported/.done
 	@$(RK) zoo list --root $(RUN)/zoo
 
+# LENS: the lens width in px (the paper's 50k retina: ~926 px); empty = DESIGN.md's dist_5 rule.
 $(RUN)/retina.h5:
-	$(RK) retina build --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --out $@
+	$(RK) retina build --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) \
+	    $(if $(LENS),--lens-width $(LENS)) --out $@
 
 ifeq ($(KEEP_IMAGES),1)
 # Small scale: keep the camera images, convert them, and make the plain-downscale baseline too.
@@ -108,6 +110,15 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
+
+# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about an hour): prints its tables.
+results: install
+	scripts/results_vision.sh
+	$(RK) train-agent --state dynamics --locator oracle --steps 100000 --seed 0 \
+	    --out runs/results/agent_dynamics.h5 --resume
+	scripts/results_stage2.sh
+	scripts/results_tablev.sh
+	$(PY) scripts/results_tables.py runs/results
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info

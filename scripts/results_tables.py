@@ -1,0 +1,80 @@
+"""Print RESULTS.md's tables from the evaluation artifacts in runs/results (no hand-typed numbers).
+
+Usage: .venv/bin/python scripts/results_tables.py [runs/results]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import h5py
+
+from retinakit.artifacts import read_info
+
+
+def metrics(path: Path) -> dict:
+    with h5py.File(path, "r") as fh:
+        return json.loads(fh.attrs["metrics"])
+
+
+def agent_row(label: str, path: Path) -> str:
+    if not path.exists():
+        return f"| {label} | (not run) | | | |"
+    m = metrics(path)
+    return (
+        f"| {label} | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} | {m['success_rate']:.0%} | "
+        f"{m['mean_moves_needed']:.2f} | {m['final_error_px_mean']:.1f} px "
+        f"({m['image_width']}x{m['image_height']}) |"
+    )
+
+
+def vision_row(label: str, path: Path) -> str:
+    if not path.exists():
+        return f"| {label} | (not run) | | | |"
+    m = metrics(path)
+    info = read_info(path)
+    n = m.get("n", m.get("count", ""))
+    return (
+        f"| {label} | {m['mse']:.4f} | {m['mae']:.3f} | {m['mean_error_px']:.1f} | {n} "
+        f"(`{info.id}`) |"
+    )
+
+
+def main(root: Path) -> None:
+    print("| state vector (100 episodes x 5 steps) | episode reward | success | moves | final error |")
+    print("| --- | --- | --- | --- | --- |")
+    print("| paper: dynamics | -0.163 ± 0.062 | | | |")
+    print("| paper: ResNet64 with retina | -0.200 ± 0.074 | | | |")
+    for label, name in [
+        ("dynamics (oracle)", "tablev_oracle.h5"),
+        ("dynamics (colour threshold, as the paper)", "tablev_threshold.h5"),
+        ("ResNet64 with retina (vision locator)", "tablev_resnet64_retina.h5"),
+        ("ResNet64 on downscaled images", "tablev_resnet64_downscale.h5"),
+        ("ResNet64 features (agent trained on features)", "agent_features_eval.h5"),
+    ]:
+        print(agent_row(label, root / name))
+    print()
+    print("| vision model (held-out test split) | test MSE | mean abs (u, v) error | mean error (px) | evaluation |")
+    print("| --- | --- | --- | --- | --- |")
+    for label, name in [
+        ("ResNet64, retina", "resnet64_retina_eval.h5"),
+        ("ResNet128, retina", "resnet128_retina_eval.h5"),
+        ("ResNet64, downscaled baseline", "resnet64_downscale_eval.h5"),
+    ]:
+        print(vision_row(label, root / name))
+    print()
+    print("| generalisation (ResNet64 retina locator) | episode reward | success | moves | final error |")
+    print("| --- | --- | --- | --- | --- |")
+    for label, name in [
+        ("blue cube (trained on)", "tablev_resnet64_retina.h5"),
+        ("duck (unseen)", "gen_duck.h5"),
+        ("teddy (unseen)", "gen_teddy.h5"),
+        ("two cubes", "gen_two_cubes.h5"),
+    ]:
+        print(agent_row(label, root / name))
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/results"))
