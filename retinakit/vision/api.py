@@ -43,6 +43,7 @@ class VisionModel:
     parents: list[dict[str, Any]] = field(default_factory=list)
     cortical_config: dict[str, Any] = field(default_factory=dict)
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
+    retina_override: str | None = None
     _camera_to_cortical: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
 
     @property
@@ -52,7 +53,13 @@ class VisionModel:
 
     @property
     def retina_path(self) -> str | None:
-        """Path of the retina artifact the training data was converted with (None: downscale)."""
+        """Path of the retina artifact the training data was converted with (None: downscale).
+
+        ``load(..., retina=PATH)`` overrides the recorded path, e.g. for a model from the zoo
+        whose retina was rebuilt with ``retinakit retina build`` on another machine.
+        """
+        if self.retina_override is not None:
+            return self.retina_override
         for parent in self.parents:
             if parent.get("kind") == "retina":
                 return parent.get("path")
@@ -179,8 +186,15 @@ def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
     return through_retina
 
 
-def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> VisionModel:
-    """Load a ``vision_model`` artifact (its best weights) onto ``device``."""
+def load(
+    path: str | os.PathLike,
+    device: str | torch.device = "cpu",
+    retina: str | os.PathLike | None = None,
+) -> VisionModel:
+    """Load a ``vision_model`` artifact (its best weights) onto ``device``.
+
+    ``retina``: the retina artifact to use for camera images instead of the recorded parent.
+    """
     path = Path(path)
     device = torch.device(device)
     with open_artifact(path, "vision_model") as fh:
@@ -202,5 +216,6 @@ def load(path: str | os.PathLike, device: str | torch.device = "cpu") -> VisionM
             parents=list(info.parents),
             cortical_config=json.loads(attrs.get("cortical_config", "{}")),
             device=device,
+            retina_override=None if retina is None else str(retina),
         )
     return model
