@@ -27,7 +27,7 @@ test: install
 	$(PY) -m pytest
 
 lint: install
-	$(VENV)/bin/ruff check retinakit cli tests
+	$(VENV)/bin/ruff check retinakit cli tests scripts
 
 bench: install
 	$(RK) bench artifacts

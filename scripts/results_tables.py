@@ -43,8 +43,10 @@ def vision_row(label: str, path: Path) -> str:
 
 
 def main(root: Path) -> None:
-    print("| state vector (100 episodes x 5 steps) | episode reward | success | moves | final error |")
-    print("| --- | --- | --- | --- | --- |")
+    agent_head = (
+        "| {} | episode reward | success | moves | final error |\n| --- | --- | --- | --- | --- |"
+    )
+    print(agent_head.format("state vector (100 episodes x 5 steps)"))
     print("| paper: dynamics | -0.163 ± 0.062 | | | |")
     print("| paper: ResNet64 with retina | -0.200 ± 0.074 | | | |")
     for label, name in [
@@ -56,7 +58,8 @@ def main(root: Path) -> None:
     ]:
         print(agent_row(label, root / name))
     print()
-    print("| vision model (held-out test split) | test MSE | mean abs (u, v) error | mean error (px) | evaluation |")
+    print("| vision model (held-out test split) | test MSE | mean abs (u, v) error "
+          "| mean error (px) | evaluation |")
     print("| --- | --- | --- | --- | --- |")
     for label, name in [
         ("ResNet64, retina", "resnet64_retina_eval.h5"),
@@ -65,8 +68,7 @@ def main(root: Path) -> None:
     ]:
         print(vision_row(label, root / name))
     print()
-    print("| generalisation (ResNet64 retina locator) | episode reward | success | moves | final error |")
-    print("| --- | --- | --- | --- | --- |")
+    print(agent_head.format("generalisation (ResNet64 retina locator)"))
     for label, name in [
         ("blue cube (trained on)", "tablev_resnet64_retina.h5"),
         ("duck (unseen)", "gen_duck.h5"),

@@ -49,7 +49,8 @@ def tiny_config(**kw) -> TrainAgentConfig:
 def build_tiny_vision(folder: Path, n_images: int = 48, seed: int = 0) -> Path:
     """A real (tiny) vision_model: SSNN retina -> env images -> cortical artifact -> 1 epoch."""
     from retinakit.retina import Retina, SSNNConfig, generate_ssnn
-    from retinakit.vision import TrainVisionConfig, train_vision
+    from retinakit.vision import train_vision
+    from tests.test_vision_train import tiny_config
 
     folder.mkdir(parents=True, exist_ok=True)
     retina = Retina.build(
@@ -97,15 +98,7 @@ def build_tiny_vision(folder: Path, n_images: int = 48, seed: int = 0) -> Path:
         f.attrs.update(
             transform="retina", rows_done=len(images), image_width=TINY[0], image_height=TINY[1]
         )
-    cfg = TrainVisionConfig(
-        data=str(data),
-        out=str(folder / "vision.h5"),
-        arch="resnet64",
-        epochs=1,
-        batch_size=16,
-        num_threads=1,
-        device="cpu",
-    )
+    cfg = tiny_config(data, folder / "vision.h5", arch="resnet64", epochs=1)
     return train_vision(cfg, show_progress=False).path
 
 

@@ -17,30 +17,20 @@ from retinakit.errors import ConfigError
 from retinakit.sim.locators import Locator
 from retinakit.vision import (
     EvaluateVisionConfig,
-    TrainVisionConfig,
     VisionLocator,
     evaluate_vision,
     load,
     train_vision,
 )
 from retinakit.vision.evaluate import uv_metrics
-from tests.test_vision_train import write_blob_cortical
+from tests.test_vision_train import tiny_config, write_blob_cortical
 
 torch.set_num_threads(1)
 runner = CliRunner()
 
 
 def _train(data: Path, out: Path) -> Path:
-    cfg = TrainVisionConfig(
-        data=str(data),
-        out=str(out),
-        arch="resnet128",
-        epochs=2,
-        batch_size=16,
-        num_threads=1,
-        device="cpu",
-    )
-    return train_vision(cfg, show_progress=False).path
+    return train_vision(tiny_config(data, out), show_progress=False).path
 
 
 @pytest.fixture(scope="module")

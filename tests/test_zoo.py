@@ -16,14 +16,13 @@ from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
 from retinakit.vision import (
     EvaluateVisionConfig,
-    TrainVisionConfig,
     evaluate_vision,
     load,
     train_vision,
 )
 from retinakit.zoo import ExportConfig, export_model, get_model, list_models, model_card
 from retinakit.zoo.registry import add_model
-from tests.test_vision_train import collect_and_convert
+from tests.test_vision_train import collect_and_convert, tiny_config
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -34,16 +33,9 @@ def vision(tmp_path_factory) -> dict[str, Path]:
     """A tiny real ResNet128 trained on a tiny collect + convert, and its evaluation."""
     folder = tmp_path_factory.mktemp("zoo")
     cortical = collect_and_convert(folder, n=120)
-    cfg = TrainVisionConfig(
-        data=str(cortical),
-        out=str(folder / "vision.h5"),
-        arch="resnet128",
-        epochs=1,
-        batch_size=16,
-        num_threads=1,
-        device="cpu",
-    )
-    model = train_vision(cfg, show_progress=False).path
+    model = train_vision(
+        tiny_config(cortical, folder / "vision.h5", epochs=1), show_progress=False
+    ).path
     evaluation = folder / "vision_eval.h5"
     evaluate_vision(
         EvaluateVisionConfig(
