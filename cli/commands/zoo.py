@@ -33,7 +33,7 @@ def zoo_list(
     """Show the zoo's models with their headline metrics."""
     entries = list_models(root)
     if not entries:
-        out_console.print("the zoo is empty (add one: `retinakit zoo add NAME MODEL.h5 -e EVAL.h5`)")
+        out_console.print("the zoo is empty (add one: retinakit zoo add NAME MODEL.h5 -e EVAL.h5)")
         return
     table = Table(title="retinakit model zoo")
     for col in ("name", "kind", "metrics", "description"):

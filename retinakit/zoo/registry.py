@@ -3,8 +3,8 @@
 ``model_cards/zoo.json`` lists the entries: name, kind, description, the checkpoint and card files
 (relative to ``model_cards/``) and headline metrics read from evaluation artifacts. Everything is
 in the repository, so listing and fetching work offline. :func:`add_model` (``retinakit zoo
-add``, used by the pipelines) copies an artifact into the zoo without its resumable checkpoint state, writes its card and
-records its headline metrics.
+add``, used by the pipelines) copies an artifact into the zoo without its resumable checkpoint
+state, writes its card and records its headline metrics.
 """
 
 from __future__ import annotations
