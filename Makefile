@@ -118,6 +118,7 @@ results: install
 	    --out runs/results/agent_dynamics.h5 --resume
 	scripts/results_stage2.sh
 	scripts/results_tablev.sh
+	scripts/results_longer.sh
 	$(PY) scripts/results_tables.py runs/results
 
 clean:

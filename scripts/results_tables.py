@@ -52,7 +52,8 @@ def main(root: Path) -> None:
     for label, name in [
         ("dynamics (oracle)", "tablev_oracle.h5"),
         ("dynamics (colour threshold, as the paper)", "tablev_threshold.h5"),
-        ("ResNet64 with retina (vision locator)", "tablev_resnet64_retina.h5"),
+        ("ResNet64 with retina (vision locator), 10 epochs", "tablev_resnet64_retina.h5"),
+        ("ResNet64 with retina (vision locator), 30 epochs", "tablev_resnet64_retina_e30.h5"),
         ("ResNet64 on downscaled images", "tablev_resnet64_downscale.h5"),
         ("ResNet64 features (agent trained on features)", "agent_features_eval.h5"),
     ]:
@@ -62,13 +63,14 @@ def main(root: Path) -> None:
           "| mean error (px) | evaluation |")
     print("| --- | --- | --- | --- | --- |")
     for label, name in [
-        ("ResNet64, retina", "resnet64_retina_eval.h5"),
-        ("ResNet128, retina", "resnet128_retina_eval.h5"),
-        ("ResNet64, downscaled baseline", "resnet64_downscale_eval.h5"),
+        ("ResNet64, retina, 10 epochs", "resnet64_retina_eval.h5"),
+        ("ResNet64, retina, 30 epochs", "resnet64_retina_e30_eval.h5"),
+        ("ResNet128, retina, 10 epochs", "resnet128_retina_eval.h5"),
+        ("ResNet64, downscaled baseline, 10 epochs", "resnet64_downscale_eval.h5"),
     ]:
         print(vision_row(label, root / name))
     print()
-    print(agent_head.format("generalisation (ResNet64 retina locator)"))
+    print(agent_head.format("generalisation (ResNet64 retina locator, 10 epochs)"))
     for label, name in [
         ("blue cube (trained on)", "tablev_resnet64_retina.h5"),
         ("duck (unseen)", "gen_duck.h5"),
