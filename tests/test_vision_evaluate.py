@@ -220,3 +220,10 @@ def test_vision_locator_drives_the_environment(tmp_path):
         assert obs.shape == (4,) and np.all(np.abs(obs[:2]) <= 1)
     finally:
         env.close()
+
+
+def test_load_can_take_another_retina(trained, tmp_path):
+    _, model_path = trained
+    recorded = load(model_path).retina_path
+    other = load(model_path, retina=tmp_path / "rebuilt_retina.h5")
+    assert other.retina_path == str(tmp_path / "rebuilt_retina.h5") != recorded
