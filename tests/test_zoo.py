@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import h5py
 import numpy as np
 import onnxruntime as ort
 import pytest
@@ -26,6 +27,20 @@ from tests.test_vision_train import collect_and_convert, tiny_config
 
 torch.set_num_threads(1)
 runner = CliRunner()
+
+
+def read_metrics(path: Path) -> dict:
+    """The metrics an evaluation artifact records."""
+    with h5py.File(path, "r") as fh:
+        return json.loads(fh.attrs["metrics"])
+
+
+def run_exported(fmt: str, path: Path, inputs: np.ndarray) -> np.ndarray:
+    """Run an exported file the way a user outside retinakit would."""
+    if fmt == "torchscript":
+        return torch.jit.load(str(path))(torch.from_numpy(inputs)).numpy()
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    return session.run(None, {"input": inputs})[0]
 
 
 @pytest.fixture(scope="module")
@@ -58,11 +73,7 @@ def test_vision_export_matches_pytorch(vision, tmp_path, fmt):
     h, w = model.cortical_shape
     x = np.random.default_rng(5).integers(0, 256, (3, h, w, 3), dtype=np.uint8)
     expected = model.predict_cortical(x)
-    if fmt == "torchscript":
-        got = torch.jit.load(str(result.path))(torch.from_numpy(x)).numpy()
-    else:
-        session = ort.InferenceSession(str(result.path), providers=["CPUExecutionProvider"])
-        got = session.run(None, {"input": x})[0]
+    got = run_exported(fmt, result.path, x)
     np.testing.assert_allclose(got, expected, atol=1e-5)
 
 
@@ -96,7 +107,7 @@ def test_export_refuses_a_bad_format(vision, tmp_path):
 
 
 def test_card_holds_the_evaluation_metrics(vision, tmp_path):
-    metrics = json.loads(__import__("h5py").File(vision["evaluation"], "r").attrs["metrics"])
+    metrics = read_metrics(vision["evaluation"])
     card = model_card(vision["model"], [vision["evaluation"]], name="tiny", out=tmp_path / "c.md")
     assert (tmp_path / "c.md").read_text() == card
     info = read_info(vision["model"])
@@ -184,16 +195,12 @@ def test_agent_export_folds_the_normaliser(agent, tmp_path, fmt):
     assert result.input_shape == (4, 4) and result.output_shape == (4, 2)
     states = np.random.default_rng(3).uniform(-1, 1, (6, 4)).astype(np.float32)
     expected, _ = load_agent(agent["model"]).predict(states)
-    if fmt == "torchscript":
-        got = torch.jit.load(str(result.path))(torch.from_numpy(states)).numpy()
-    else:
-        session = ort.InferenceSession(str(result.path), providers=["CPUExecutionProvider"])
-        got = session.run(None, {"input": states})[0]
+    got = run_exported(fmt, result.path, states)
     np.testing.assert_allclose(got, expected, atol=1e-5)
 
 
 def test_agent_card_and_zoo_entry(agent, tmp_path):
-    metrics = json.loads(__import__("h5py").File(agent["evaluation"], "r").attrs["metrics"])
+    metrics = read_metrics(agent["evaluation"])
     card = model_card(agent["model"], [agent["evaluation"]], name="ddpg")
     assert "retinakit train-agent" in card and "--steps 300" in card
     assert f"| mean_reward | {metrics['mean_reward']:.4g} ± {metrics['std_reward']:.4g} |" in card
