@@ -25,7 +25,8 @@ import os
 import platform
 import subprocess
 import uuid
-from collections.abc import Iterable, Iterator
+import zlib
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -465,6 +466,31 @@ def append_rows(dataset: h5py.Dataset, rows: np.ndarray) -> int:
     dataset.resize(start + rows.shape[0], axis=0)
     dataset[start:] = rows
     return start + rows.shape[0]
+
+
+def compress_row(row: np.ndarray, level: int = DEFAULT_COMPRESSION_LEVEL) -> bytes:
+    """One row as the gzip filter stores a one-row chunk of it (a zlib stream of its bytes).
+
+    Lets worker processes compress images in parallel; the writer then only copies the bytes
+    with :func:`append_compressed_rows`. Reading gives back exactly ``row``.
+    """
+    return zlib.compress(np.ascontiguousarray(row).tobytes(), level)
+
+
+def append_compressed_rows(dataset: h5py.Dataset, chunks: Sequence[bytes]) -> int:
+    """Append rows given as :func:`compress_row` chunks; returns the dataset's new length.
+
+    The dataset must hold one row per chunk and use gzip (what :func:`create_rows` makes for
+    images).
+    """
+    if dataset.chunks is None or dataset.chunks[0] != 1 or dataset.compression != "gzip":
+        raise ValueError(f"{dataset.name}: expected gzip compression and one row per chunk")
+    start = dataset.shape[0]
+    dataset.resize(start + len(chunks), axis=0)
+    origin = (0,) * (dataset.ndim - 1)
+    for i, chunk in enumerate(chunks):
+        dataset.id.write_direct_chunk((start + i, *origin), chunk)
+    return start + len(chunks)
 
 
 def truncate_rows(dataset: h5py.Dataset, length: int) -> None:

@@ -37,7 +37,9 @@ import numpy as np
 
 from retinakit.artifacts import (
     ArtifactWriter,
+    append_compressed_rows,
     append_rows,
+    compress_row,
     create_rows,
     partial_path_for,
     read_info,
@@ -46,7 +48,7 @@ from retinakit.artifacts import (
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
-from retinakit.sim.config import OBJECTS, RENDERERS
+from retinakit.sim.config import ARM_MESHES, OBJECTS, RENDERERS
 
 
 @dataclass
@@ -68,6 +70,8 @@ class CollectConfig:
     episode_length: int = 10
     #: Standard deviation of the Gaussian action noise (the agent's; clipped to [-1, 1]).
     noise_sigma: float = 0.2
+    #: Arm meshes drawn: "collision" (low-poly, fast) or "visual"; see HandEyeConfig.arm_mesh.
+    arm_mesh: str = "collision"
     #: Worker processes (does not change the contents).
     workers: int = 1
 
@@ -85,6 +89,8 @@ class CollectConfig:
                 f"--renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
         require(self.object in OBJECTS,
                 f"--object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
+        require(self.arm_mesh in ARM_MESHES,
+                f"--arm-mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
         require(isinstance(self.episode_length, int) and self.episode_length >= 1,
                 f"--episode-length: expected an integer >= 1, found {self.episode_length!r}")
         require(self.noise_sigma >= 0, f"--noise-sigma: expected >= 0, found {self.noise_sigma!r}")
@@ -103,7 +109,7 @@ class SampleBlock:
     """Consecutive samples ``start .. start + len - 1`` (one episode, or its first part)."""
 
     start: int
-    images: np.ndarray       # uint8 (k, H, W, 3)
+    images: np.ndarray | None  # uint8 (k, H, W, 3); None when image_chunks holds them
     target_uv: np.ndarray    # float32 (k, 2) oracle (u, v)
     ee_xy: np.ndarray        # float32 (k, 2)
     object_xyz: np.ndarray   # float32 (k, 3)
@@ -111,9 +117,11 @@ class SampleBlock:
     step: np.ndarray         # int32 (k,)
     view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
     renderer: str
+    #: The images compressed in the worker (artifacts.compress_row), when the sink asked so.
+    image_chunks: list[bytes] | None = None
 
     def __len__(self) -> int:
-        return int(self.images.shape[0])
+        return int(self.episode.shape[0])
 
 
 class Sink(Protocol):
@@ -168,6 +176,8 @@ class ImageSink:
     """Writes the ``images`` artifact layout (see CONTRIBUTING.md)."""
 
     kind = "images"
+    #: Workers compress the images (in parallel); the writer only copies the bytes.
+    compressed_images = True
 
     def __init__(self, config: CollectConfig, camera: dict[str, Any]) -> None:
         self.config = config
@@ -199,7 +209,10 @@ class ImageSink:
 
     def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
         record_renderer(fh, block.renderer)
-        append_rows(fh["images"], block.images)
+        if block.image_chunks is not None:
+            append_compressed_rows(fh["images"], block.image_chunks)
+        else:
+            append_rows(fh["images"], block.images)
         for name, _, _ in _LABELS:
             append_rows(fh["labels"][name], getattr(block, name))
         append_rows(fh["camera"]["view_matrix"], block.view_matrix)
@@ -230,7 +243,7 @@ def _make_env(config: CollectConfig):
     # replaying the start of an episode (a block that begins mid-episode) costs no frames.
     return make_env(HandEyeConfig(
         width=config.width, height=config.height, observation="dynamics", locator="oracle",
-        renderer=config.renderer, object=config.object,
+        renderer=config.renderer, object=config.object, arm_mesh=config.arm_mesh,
         max_episode_steps=config.episode_length,
     ))
 
@@ -241,8 +254,10 @@ def _init_worker(config: CollectConfig) -> None:
     _worker_env = _make_env(config)
 
 
-def run_episode(env, config: CollectConfig, episode: int, first: int, count: int) -> SampleBlock:
-    """Samples ``first .. first + count - 1`` (steps within the episode) of one episode."""
+def run_episode(env, config: CollectConfig, episode: int, first: int, count: int,
+                compress: bool = False) -> SampleBlock:
+    """Samples ``first .. first + count - 1`` (steps within the episode) of one episode;
+    ``compress``: return the images as compressed chunks (``SampleBlock.image_chunks``)."""
     env_seed, noise = episode_seeds(config.seed, episode)
     k_total = first + count
     images = np.empty((count, config.height, config.width, 3), dtype=np.uint8)
@@ -263,13 +278,15 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
         labels["episode"][i] = episode
         labels["step"][i] = k
         views[i] = env.camera.matrices()["view_matrix"]
-    return SampleBlock(start=episode * config.episode_length + first, images=images,
+    chunks = [compress_row(image) for image in images] if compress else None
+    return SampleBlock(start=episode * config.episode_length + first,
+                       images=None if compress else images, image_chunks=chunks,
                        view_matrix=views, renderer=env.renderer, **labels)
 
 
-def _worker_episode(args: tuple[CollectConfig, int, int, int]) -> SampleBlock:
-    config, episode, first, count = args
-    return run_episode(_worker_env, config, episode, first, count)
+def _worker_episode(args: tuple[CollectConfig, int, int, int, bool]) -> SampleBlock:
+    config, episode, first, count, compress = args
+    return run_episode(_worker_env, config, episode, first, count, compress)
 
 
 def _episode_plan(config: CollectConfig, done: int) -> list[tuple[int, int, int]]:
@@ -336,7 +353,7 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
         with terminate_as_interrupt(), progress_bar(
             config.n, "collect", unit="img", completed=done, disable=not progress
         ) as bar:
-            for block in _blocks(config, plan):
+            for block in _blocks(config, plan, getattr(sink, "compressed_images", False)):
                 sink.write_block(fh, block)
                 done = block.start + len(block)
                 fh.attrs["rows_done"] = done
@@ -348,7 +365,7 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     return out
 
 
-def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]]):
+def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]], compress: bool):
     """Blocks in order: in-process for one worker, else a process pool with a bounded window."""
     if not plan:
         return
@@ -356,7 +373,7 @@ def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]]):
         env = _make_env(config)
         try:
             for episode, first, count in plan:
-                yield run_episode(env, config, episode, first, count)
+                yield run_episode(env, config, episode, first, count, compress)
         finally:
             env.close()
         return
@@ -367,12 +384,12 @@ def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]]):
         pending: deque = deque()
         todo = iter(plan)
         for item in todo:
-            pending.append(pool.apply_async(_worker_episode, ((config, *item),)))
+            pending.append(pool.apply_async(_worker_episode, ((config, *item, compress),)))
             if len(pending) >= window:
                 break
         while pending:
             block = pending.popleft().get()
             nxt = next(todo, None)
             if nxt is not None:
-                pending.append(pool.apply_async(_worker_episode, ((config, *nxt),)))
+                pending.append(pool.apply_async(_worker_episode, ((config, *nxt, compress),)))
             yield block

@@ -14,7 +14,9 @@ from retinakit.artifacts import (
     FORMAT,
     SCHEMA_VERSIONS,
     ArtifactWriter,
+    append_compressed_rows,
     append_rows,
+    compress_row,
     create_images,
     create_rows,
     file_sha256,
@@ -219,6 +221,22 @@ def test_append_rows_checks_shape(tmp_path: Path) -> None:
         dset = create_rows(fh, "r", (2,), np.float32)
         with pytest.raises(ValueError, match=r"rows of shape \(2,\) expected, got \(3,\)"):
             append_rows(dset, np.zeros((1, 3)))
+
+
+def test_rows_compressed_elsewhere_read_back_exactly(tmp_path: Path) -> None:
+    rng = np.random.default_rng(0)
+    images = rng.integers(0, 256, (3, 20, 30, 3), dtype=np.uint8)
+    images[1] = 7  # compressible
+    with h5py.File(tmp_path / "x.h5", "w") as fh:
+        dset = create_images(fh, "img", 20, 30)
+        append_rows(dset, images[:1])
+        assert append_compressed_rows(dset, [compress_row(im) for im in images[1:]]) == 3
+        np.testing.assert_array_equal(dset[:], images)
+        labels = create_rows(fh, "labels", (2,), np.float32)
+        with pytest.raises(ValueError, match="one row per chunk"):
+            append_compressed_rows(labels, [compress_row(np.zeros(2, np.float32))])
+    with h5py.File(tmp_path / "x.h5", "r") as fh:  # a fresh reader decodes them as gzip chunks
+        np.testing.assert_array_equal(fh["img"][1:], images[1:])
 
 
 def test_small_rows_get_larger_chunks(tmp_path: Path) -> None:

@@ -196,6 +196,7 @@ def test_other_objects_spawn_in_view(kwargs: dict) -> None:
     ({"object": "sphere"}, "object: expected one of cube, duck, teddy, random"),
     ({"width": 0}, "width: expected an integer >= 8, found 0"),
     ({"max_episode_steps": 0}, "max_episode_steps: expected an integer >= 1"),
+    ({"arm_mesh": "cad"}, "arm_mesh: expected one of collision, visual, found 'cad'"),
 ])
 def test_bad_config_is_a_one_line_error(kwargs: dict, text: str) -> None:
     with pytest.raises(ConfigError) as err:
@@ -226,3 +227,19 @@ def test_egl_images_depend_on_state_only() -> None:
             np.testing.assert_array_equal(env.render_camera(), image)
             first[observation] = image
     np.testing.assert_array_equal(first["image"], first["dynamics"])
+
+
+def test_low_poly_arm_draws_nearly_the_same_images() -> None:
+    """The camera sees the arm by its shadow: the low-poly arm changes only a shadow's edge."""
+    from retinakit.sim.scene import arm_urdf
+
+    text = open(arm_urdf("collision")).read()
+    assert "meshes/visual/" not in text and "meshes/collision/link6.obj" in text
+    images = {}
+    for arm_mesh in ("collision", "visual"):
+        cfg = HandEyeConfig(renderer="tiny", arm_mesh=arm_mesh, **SMALL)
+        with closing(make_env(cfg)) as env:
+            env.reset(seed=1)
+            images[arm_mesh] = env.render_camera().astype(int)
+    changed = np.abs(images["collision"] - images["visual"]).sum(-1) > 0
+    assert 0 < changed.mean() < 0.05

@@ -257,11 +257,26 @@ def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
     assert np.array_equal(uv, model.predict_cortical(model.to_cortical(camera[:1]))[0])
 
 
+def test_bf16_mixed_precision_trains_and_is_recorded(blobs, tmp_path):
+    out = tmp_path / "bf16.h5"
+    result = train_vision(tiny_config(blobs, out, precision="bf16"), show_progress=False)
+    assert read_info(out).config["precision"] == "bf16"
+    assert np.isfinite(result.history["train_loss"]).all()
+    fp32 = train_vision(tiny_config(blobs, tmp_path / "fp32.h5"), show_progress=False)
+    # same seed, same data: the runs differ only by rounding, so the losses stay close
+    assert result.history["train_loss"][0] == pytest.approx(fp32.history["train_loss"][0], rel=0.1)
+    with open_artifact(out) as f:  # master weights stay fp32
+        assert all(t.dtype == torch.float32 for t in read_weights(f["weights"]).values()
+                   if t.is_floating_point())
+
+
 def test_bad_options_are_refused(blobs, tmp_path):
     with pytest.raises(ConfigError, match="arch must be one of"):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", arch="vgg"), show_progress=False)
     with pytest.raises(ConfigError, match="batch_size must be >= 2"):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", batch_size=1), show_progress=False)
+    with pytest.raises(ConfigError, match="precision must be one of fp32, bf16, found 'fp8'"):
+        train_vision(tiny_config(blobs, tmp_path / "x.h5", precision="fp8"), show_progress=False)
     with pytest.raises(ArtifactError, match="expected a retinakit 'cortical' artifact"):
         train_vision(tiny_config(tmp_path / "missing.h5", tmp_path / "x.h5"), show_progress=False)
 
@@ -293,6 +308,7 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     assert result.exit_code == 0, result.output
     assert f"wrote {out}: 1 epochs" in result.output
     assert read_info(out, "vision_model").config["epochs"] == 1
+    assert read_info(out, "vision_model").config["lr_patience"] == 10
     bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
     assert bad.exit_code == 1 and "arch must be one of ['resnet128', 'resnet64']" in bad.output
     bench = runner.invoke(
@@ -318,3 +334,4 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     )
     assert bench.exit_code == 0, bench.output
     assert "resnet64" in bench.output and "resnet128" in bench.output and "154,178" in bench.output
+    assert "fp32" in bench.output and "bf16" in bench.output

@@ -28,6 +28,9 @@ def collect_command(
     object_: str = typer.Option("cube", "--object", help="cube (blue), duck, teddy or random."),
     episode_length: int = typer.Option(10, "--episode-length",
                                        help="Samples per episode: the reset plus noisy moves."),
+    arm_mesh: str = typer.Option("collision", "--arm-mesh",
+                                 help="Arm meshes drawn: collision (low-poly; the camera sees "
+                                      "the arm only by its shadow; ~35% faster) or visual."),
     resume: bool = typer.Option(False, "--resume",
                                 help="Continue an interrupted run (OUT.partial) with the same "
                                      "options."),
@@ -50,7 +53,8 @@ def collect_command(
     from retinakit.collect import CollectConfig, collect
 
     config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
-                           object=object_, episode_length=episode_length, workers=workers)
+                           object=object_, episode_length=episode_length, arm_mesh=arm_mesh,
+                           workers=workers)
     sink = None
     if retina is not None:
         from retinakit.collect import camera_description

@@ -26,6 +26,10 @@ def train_vision_command(
     limit: int = typer.Option(0, help="Use only the first N images (0: all), for quick runs."),
     batch_size: int = typer.Option(32, help="Images per SGD step (the paper: 32)."),
     lr: float = typer.Option(0.01, help="Initial SGD learning rate (÷10 on a 10-epoch plateau)."),
+    lr_patience: int = typer.Option(
+        10, help="Epochs without a better validation loss before the learning rate drops ÷10 "
+        "(the paper: 10; fewer suits short runs)."
+    ),
     val_fraction: float = typer.Option(0.2, help="Fraction held out for validation/testing."),
     split_by: str = typer.Option("episode", help="Hold out whole 'episode's or single 'row's."),
     seed: int = typer.Option(0, help="Seed of the split, initial weights and batch order."),
@@ -37,6 +41,10 @@ def train_vision_command(
     ),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
+    precision: str = typer.Option(
+        "fp32", help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
+        "and recent GPUs)."
+    ),
 ) -> None:
     """Train a ResNet to predict the object's (u, v) from cortical images (the paper's recipe).
 
@@ -52,12 +60,14 @@ def train_vision_command(
         limit=limit,
         batch_size=batch_size,
         lr=lr,
+        lr_patience=lr_patience,
         val_fraction=val_fraction,
         split_by=split_by,
         seed=seed,
         cache_max_mb=cache_max_mb,
         device=device,
         num_threads=num_threads,
+        precision=precision,
     )
     result = train_vision(cfg, resume=resume)
     out_console.print(
@@ -84,6 +94,9 @@ def bench_vision_command(
         None, "--device", help="cpu and/or cuda (default: cpu, and cuda when present)."
     ),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
+    precision: list[str] = typer.Option(
+        ["fp32", "bf16"], "--precision", help="fp32 and/or bf16 (repeatable)."
+    ),
 ) -> None:
     """Training and inference images/s of ResNet64 and ResNet128 at a cortical size."""
     require(height >= 8 and width >= 8, f"height and width must be >= 8, found {height}x{width}")
@@ -95,15 +108,17 @@ def bench_vision_command(
         warmup,
         tuple(device) if device else None,
         num_threads,
+        tuple(precision),
     )
     table = Table(title=f"vision: {height}x{width} cortical images, batch {batch_size}")
-    for col in ("architecture", "params", "device", "train img/s", "inference img/s"):
+    for col in ("architecture", "params", "device", "precision", "train img/s", "inference img/s"):
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(
             r.architecture,
             f"{r.n_parameters:,}",
             r.device,
+            r.precision,
             f"{r.train_images_per_s:.1f}",
             f"{r.infer_images_per_s:.1f}",
         )

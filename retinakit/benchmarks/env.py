@@ -62,6 +62,13 @@ def bench_env(dynamics_steps: int = 2000, image_steps: int = 10, collect_n: int 
         note = "" if used == renderer else f" (fell back to {used})"
         results.append(EnvBenchResult(f"image {width}x{height} {renderer}{note}", rate, "steps",
                                       f"{image_steps} steps"))
+    if "egl" in renderers:
+        # The detailed arm meshes, for comparison with the low-poly default.
+        rate, used = _steps_per_s(
+            HandEyeConfig(observation="image", width=width, height=height, renderer="egl",
+                          arm_mesh="visual"), image_steps)
+        results.append(EnvBenchResult(f"image {width}x{height} {used}, visual arm meshes", rate,
+                                      "steps", f"{image_steps} steps"))
     with tempfile.TemporaryDirectory() as tmp:
         for w in workers:
             cfg = CollectConfig(n=collect_n, seed=0, width=width, height=height, workers=w,

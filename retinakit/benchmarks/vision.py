@@ -2,7 +2,9 @@
 
 Training: SGD steps (forward, MSE, backward, update) on batches of random uint8 cortical images;
 inference: ``eval()`` forward passes without gradients. Each figure is images per second after
-``warmup`` untimed steps, on CPU (all threads) and on CUDA when available. The default size is
+``warmup`` untimed steps, on CPU (all threads) and on CUDA when available, in fp32 and in bf16
+mixed precision (what ``train-vision --precision`` runs: channels-last weights, bf16 autocast).
+The default size is
 the paper's: the 50k-node retina's cortical image (~246 x 468) scaled by 0.7, about 172 x 328.
 """
 
@@ -15,7 +17,7 @@ import torch
 from torch import nn
 
 from retinakit.vision.models import build_model, count_parameters
-from retinakit.vision.train import set_threads
+from retinakit.vision.train import PRECISIONS, autocast, set_threads
 
 #: Cortical image (height, width) of the 50k-node retina scaled by 0.7 (the paper's training size).
 DEFAULT_CORTICAL_SHAPE = (172, 328)
@@ -33,6 +35,7 @@ class VisionBenchResult:
     n_parameters: int
     train_images_per_s: float
     infer_images_per_s: float
+    precision: str = "fp32"
 
 
 def _sync(device: torch.device) -> None:
@@ -49,14 +52,15 @@ def bench_architecture(
     steps: int = 3,
     warmup: int = 1,
     seed: int = 0,
+    precision: str = "fp32",
 ) -> VisionBenchResult:
     """Images per second of training and of inference for one architecture on one device."""
     torch.manual_seed(seed)
-    model = build_model(architecture).to(device)
+    model = build_model(architecture).to(device, memory_format=torch.channels_last)
     gen = torch.Generator().manual_seed(seed)
-    x = torch.randint(0, 256, (batch_size, 3, height, width), dtype=torch.uint8, generator=gen).to(
-        device
-    )
+    # NHWC pixels seen as NCHW, like retinakit.vision.models.to_input gives them.
+    x = torch.randint(0, 256, (batch_size, height, width, 3), dtype=torch.uint8, generator=gen)
+    x = x.to(device).permute(0, 3, 1, 2)
     y = (torch.rand(batch_size, 2, generator=gen) * 2 - 1).to(device)
     opt = torch.optim.SGD(model.parameters(), lr=0.01, momentum=0.9, weight_decay=1e-5)
     loss_fn = nn.MSELoss()
@@ -65,11 +69,13 @@ def bench_architecture(
 
     def train_step() -> None:
         opt.zero_grad(set_to_none=True)
-        loss_fn(model(x), y).backward()
+        with autocast(device, precision):
+            prediction = model(x)
+        loss_fn(prediction.float(), y).backward()
         opt.step()
 
     def infer_step() -> None:
-        with torch.no_grad():
+        with torch.no_grad(), autocast(device, precision):
             model(x)
 
     rates = []
@@ -92,6 +98,7 @@ def bench_architecture(
         count_parameters(model),
         rates[0],
         rates[1],
+        precision,
     )
 
 
@@ -103,13 +110,17 @@ def bench_vision(
     warmup: int = 1,
     devices: tuple[str, ...] | None = None,
     num_threads: int = 0,
+    precisions: tuple[str, ...] = PRECISIONS,
 ) -> list[VisionBenchResult]:
-    """Benchmark every architecture on every device (default: CPU, and CUDA when available)."""
+    """Benchmark every architecture on every device (default: CPU, and CUDA when available)
+    in every precision."""
     set_threads(num_threads)
     if devices is None:
         devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
     return [
-        bench_architecture(arch, torch.device(dev), shape[0], shape[1], batch_size, steps, warmup)
+        bench_architecture(arch, torch.device(dev), shape[0], shape[1], batch_size, steps, warmup,
+                           precision=precision)
         for dev in devices
+        for precision in precisions
         for arch in architectures
     ]

@@ -20,6 +20,7 @@ MOTIONS = ("teleport", "simulate")
 RENDERERS = ("auto", "egl", "tiny")
 OBJECTS = ("cube", "duck", "teddy", "random")
 LOCATORS = ("oracle", "threshold")
+ARM_MESHES = ("collision", "visual")
 
 #: The paper's blue cube.
 BLUE = (0.0, 0.0, 1.0)
@@ -84,6 +85,11 @@ class HandEyeConfig:
     settle_steps: int = 480
     #: TinyRenderer: draw shadows. (PyBullet's EGL plugin always draws them.)
     shadows: bool = True
+    #: Meshes drawn for the arm. The wrist camera sees the arm almost only through its shadow
+    #: on the table, so "collision" (pybullet_data's low-poly collision meshes, ~3k triangles)
+    #: gives nearly the same images (2% of pixels differ, along the shadow's edge) and renders
+    #: ~35% faster on a CPU than "visual" (the detailed meshes, ~100k triangles).
+    arm_mesh: str = "collision"
 
     def __post_init__(self) -> None:
         # JSON round trips give lists; keep tuples so configs compare equal.
@@ -111,6 +117,8 @@ class HandEyeConfig:
                 f"motion: expected one of {', '.join(MOTIONS)}, found {self.motion!r}")
         require(self.renderer in RENDERERS,
                 f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+        require(self.arm_mesh in ARM_MESHES,
+                f"arm_mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
         require(self.object in OBJECTS,
                 f"object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
         require(self.second_object is None or self.second_object in OBJECTS,

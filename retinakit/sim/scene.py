@@ -11,6 +11,12 @@ that height (IK residual < 1 mm); objects spawn inside it (``spawn_region``).
 
 from __future__ import annotations
 
+import hashlib
+import os
+import re
+import tempfile
+from pathlib import Path
+
 import numpy as np
 import pybullet_data
 
@@ -36,6 +42,29 @@ OBJECT_FILES = {"duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}
 #: Extra rotation applied at spawn so the mesh objects stand upright (their meshes are y-up).
 OBJECT_UPRIGHT = {"cube": 0.0, "duck": np.pi / 2, "teddy": np.pi / 2, "random": 0.0}
 N_RANDOM_URDFS = 1000
+PANDA_URDF = "franka_panda/panda.urdf"
+
+
+def arm_urdf(arm_mesh: str) -> str:
+    """The Panda URDF to load: pybullet_data's own ("visual"), or a copy whose visual meshes
+    are the collision meshes ("collision"; see ``HandEyeConfig.arm_mesh``).
+
+    The copy is written once per pybullet_data version into the temp directory (atomically, so
+    parallel collect workers can race), with absolute mesh paths so it loads from anywhere.
+    """
+    if arm_mesh == "visual":
+        return PANDA_URDF
+    data = Path(pybullet_data.getDataPath())
+    source = (data / PANDA_URDF).read_text()
+    text = re.sub(r"meshes/visual/(\w+)\.obj", r"meshes/collision/\1.obj", source)
+    text = text.replace("package://meshes/", f"{data / 'franka_panda' / 'meshes'}/")
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    path = Path(tempfile.gettempdir()) / f"retinakit-panda-collision-{digest}.urdf"
+    if not path.exists():
+        scratch = path.with_suffix(f".{os.getpid()}.tmp")
+        scratch.write_text(text)
+        os.replace(scratch, path)
+    return str(path)
 
 
 class Scene:
@@ -73,7 +102,8 @@ class Scene:
             "table/table.urdf", TABLE_POSITION, p.getQuaternionFromEuler([0, 0, np.pi / 2]),
             useFixedBase=True, **c,
         )
-        self.arm = p.loadURDF("franka_panda/panda.urdf", BASE_POSITION, useFixedBase=True, **c)
+        self.arm = p.loadURDF(arm_urdf(self.config.arm_mesh), BASE_POSITION, useFixedBase=True,
+                              **c)
         self.ee_link = next(
             j for j in range(p.getNumJoints(self.arm, **c))
             if p.getJointInfo(self.arm, j, **c)[12] == b"panda_grasptarget"

@@ -49,6 +49,7 @@ from retinakit.vision.store import read_blob, write_blob, write_weights
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
 RUNTIME_FIELDS = ("device", "num_threads", "data", "out")
+PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass
@@ -95,6 +96,9 @@ class TrainVisionConfig:
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
     """CPU threads for torch (0: all cores)."""
+    precision: str = "fp32"
+    """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
+    training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""
 
 
 def validate_config(cfg: TrainVisionConfig) -> None:
@@ -128,6 +132,10 @@ def validate_config(cfg: TrainVisionConfig) -> None:
     )
     require(
         cfg.num_threads >= 0, f"num_threads must be >= 0 (0: all cores), found {cfg.num_threads}"
+    )
+    require(
+        cfg.precision in PRECISIONS,
+        f"precision must be one of {', '.join(PRECISIONS)}, found {cfg.precision!r}",
     )
 
 
@@ -166,6 +174,7 @@ def _run_epoch(
     device: torch.device,
     optimizer: torch.optim.Optimizer | None,
     on_batch: Callable[[int, float], None] | None = None,
+    precision: str = "fp32",
 ) -> float:
     """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE."""
     loss_fn = nn.MSELoss()
@@ -175,7 +184,9 @@ def _run_epoch(
         for images, targets in batches:
             x = to_input(images, device)
             y = torch.from_numpy(targets).to(device)
-            loss = loss_fn(model(x), y)
+            with autocast(device, precision):
+                prediction = model(x)
+            loss = loss_fn(prediction.float(), y)
             if optimizer is not None:
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -186,6 +197,11 @@ def _run_epoch(
             if on_batch is not None:
                 on_batch(len(images), value)
     return total / max(count, 1)
+
+
+def autocast(device: torch.device, precision: str):
+    """The autocast context of ``precision`` ("bf16": bfloat16 mixed precision; "fp32": off)."""
+    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
 def _stored_config(cfg: TrainVisionConfig) -> dict[str, Any]:
@@ -312,7 +328,8 @@ def train_vision(
         model.set_normalisation(np.array(f["normalisation/mean"]), np.array(f["normalisation/std"]))
         f.attrs["feature_dim"] = model.feature_dim
         f.attrs["n_parameters"] = count_parameters(model)
-        model.to(device)
+        # Channels-last weights match to_input's layout (NHWC pixels): faster oneDNN kernels.
+        model.to(device, memory_format=torch.channels_last)
         optimizer = torch.optim.SGD(
             model.parameters(), lr=cfg.lr, momentum=cfg.momentum, weight_decay=cfg.weight_decay
         )
@@ -366,8 +383,11 @@ def train_vision(
                     device,
                     optimizer,
                     on_batch,
+                    cfg.precision,
                 )
-                val_loss = _run_epoch(model, data.batches(test_idx, 256), device, None)
+                val_loss = _run_epoch(
+                    model, data.batches(test_idx, 256), device, None, precision=cfg.precision
+                )
                 scheduler.step(val_loss)
                 if val_loss < best_val:
                     best_val = val_loss
