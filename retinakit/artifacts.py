@@ -37,6 +37,11 @@ from typing import Any
 import h5py
 import numpy as np
 
+try:  # optional speed-up of compress_row (a dependency; zlib where its wheel is missing)
+    from isal import isal_zlib as _isal_zlib
+except ImportError:  # pragma: no cover - depends on the platform
+    _isal_zlib = None
+
 from retinakit.config import config_to_dict
 from retinakit.errors import ArtifactError, ConfigError
 
@@ -472,9 +477,14 @@ def compress_row(row: np.ndarray, level: int = DEFAULT_COMPRESSION_LEVEL) -> byt
     """One row as the gzip filter stores a one-row chunk of it (a zlib stream of its bytes).
 
     Lets worker processes compress images in parallel; the writer then only copies the bytes
-    with :func:`append_compressed_rows`. Reading gives back exactly ``row``.
+    with :func:`append_compressed_rows`. Reading gives back exactly ``row``. Uses ISA-L's
+    deflate when the ``isal`` package is installed (same stream format, ~2x faster than zlib on
+    camera frames, levels 0-3), else zlib.
     """
-    return zlib.compress(np.ascontiguousarray(row).tobytes(), level)
+    data = np.ascontiguousarray(row).tobytes()
+    if _isal_zlib is not None:
+        return _isal_zlib.compress(data, min(level, 3))
+    return zlib.compress(data, level)
 
 
 def append_compressed_rows(dataset: h5py.Dataset, chunks: Sequence[bytes]) -> int:

@@ -137,11 +137,13 @@ def test_split_is_seeded_by_episode_and_disjoint():
 
 
 @pytest.mark.parametrize("cache_mb", [0, 64])
-def test_batches_visit_each_row_once_and_cache_does_not_change_order(blobs, cache_mb):
+def test_batches_visit_each_row_once_shuffled_by_rows_when_cached(blobs, cache_mb):
     idx = np.arange(3, 77, 2)
     with CorticalData(blobs, cache_max_mb=cache_mb, block_rows=8, blocks_per_buffer=2) as data:
         assert data.cached == (cache_mb > 0)
+        assert data.shuffle_mode == ("rows" if cache_mb else "blocks")
         got = list(data.batches(idx, 5, np.random.default_rng(1)))
+        again = list(data.batches(idx, 5, np.random.default_rng(1)))
         plain = list(data.batches(idx, 5))
         with h5py.File(blobs) as f:
             targets = f["labels/target_uv"][:]
@@ -152,12 +154,14 @@ def test_batches_visit_each_row_once_and_cache_does_not_change_order(blobs, cach
     assert np.array_equal(np.sort(seen[:, 0]), np.sort(targets[idx, 0]))
     assert np.array_equal(np.concatenate([t for _, t in plain]), targets[idx])  # file order
     assert not np.array_equal(seen, targets[idx])  # shuffled
-    with CorticalData(
-        blobs, cache_max_mb=0 if cache_mb else 64, block_rows=8, blocks_per_buffer=2
-    ) as data:
-        other = list(data.batches(idx, 5, np.random.default_rng(1)))
-    for (ia, ta), (ib, tb) in zip(got, other, strict=True):
+    for (ia, ta), (ib, tb) in zip(got, again, strict=True):  # the same rng, the same batches
         assert np.array_equal(ia, ib) and np.array_equal(ta, tb)
+    # which 8-row file block each of the first 10 rows served came from
+    blocks = [int(np.argmin(np.abs(targets[:, 0] - t))) // 8 for t in seen[:10, 0]]
+    if cache_mb:
+        assert len(set(blocks)) > 4  # drawn from the whole split
+    else:
+        assert len(set(blocks[:5])) <= 2  # the first batch comes from one pool of 2 blocks
 
 
 def test_training_writes_a_complete_vision_model_artifact(blobs, tmp_path):

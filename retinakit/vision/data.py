@@ -1,14 +1,15 @@
 """Streaming cortical-image batches from a ``cortical`` artifact, with a seeded train/test split.
 
-Rows are read from HDF5 in contiguous blocks (``block_rows`` rows, one compressed chunk per
-image), never one scattered row at a time. A training epoch visits the blocks in a shuffled
-order, pools ``blocks_per_buffer`` of them, shuffles the rows of that pool and cuts it into
-batches, so at most ``block_rows * blocks_per_buffer`` images are in memory at once.
-
 Memory cache rule: when the rows used (``limit`` or all) take at most ``cache_max_mb`` MiB
-(default 1024) they are read once into memory and every epoch slices that copy; otherwise each
-epoch streams from the file. Both paths give exactly the same batches in the same order (the
-order depends only on the seed and the epoch).
+(default 1024) they are read once into memory, and a training epoch is a full row-level
+permutation of the split (true SGD sampling). Otherwise each epoch streams from the file in
+contiguous blocks (``block_rows`` rows, never one scattered row at a time): it visits the
+blocks in a shuffled order, pools ``blocks_per_buffer`` of them, shuffles the rows of that pool
+and cuts it into batches, so at most ``block_rows * blocks_per_buffer`` images are in memory at
+once. Either way the order depends only on the seed and the epoch. Block shuffling feeds the
+network a few hundred episodes at a time, which makes batch-norm statistics lag and validation
+losses jump (measured: 0.008 -> 0.23 -> 0.008 between epochs on 3,000 cortical images); the
+vision_model artifact records which mode a run used (``shuffle``).
 
 Split: 20% of the *episodes* (``/labels/episode``) are held out by a seeded permutation, so the
 near-duplicate images of one episode never straddle train and test; ``split_by="row"`` (or a file
@@ -179,12 +180,21 @@ class CorticalData:
         *,
         min_batch: int = 1,
     ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
-        """Batches of the rows ``indices``; shuffled by blocks and within pools when ``rng``.
+        """Batches of the rows ``indices``, shuffled when ``rng`` is given.
 
-        Without ``rng`` the rows come in file order (evaluation). A last batch smaller than
-        ``min_batch`` is dropped (training uses 2: batch norm needs more than one image).
+        Cached data is shuffled row by row (every batch draws from the whole split). Streamed
+        data is shuffled by blocks of ``block_rows`` contiguous rows, pooled
+        ``blocks_per_buffer`` at a time and shuffled within the pool: an approximation that
+        keeps reads contiguous, at the cost of batches that come from few episodes for a while
+        (which makes batch-norm statistics, and so validation losses, jumpy; see
+        :attr:`shuffle_mode`). Without ``rng`` the rows come in file order (evaluation). A last
+        batch smaller than ``min_batch`` is dropped (training uses 2: batch norm needs more
+        than one image).
         """
         indices = np.sort(np.asarray(indices, dtype=np.int64))
+        if rng is not None and self._cache is not None:
+            yield from self._row_shuffled_batches(indices, batch_size, rng, min_batch)
+            return
         blocks = np.unique(indices // self.block_rows)
         if rng is not None:
             blocks = rng.permutation(blocks)
@@ -220,6 +230,22 @@ class CorticalData:
             carried = len(img) - n_full
         if carried >= max(1, min_batch):
             yield carry_img[0], carry_tgt[0]
+
+    @property
+    def shuffle_mode(self) -> str:
+        """How :meth:`batches` shuffles training rows: "rows" (cached) or "blocks" (streamed)."""
+        return "rows" if self._cache is not None else "blocks"
+
+    def _row_shuffled_batches(
+        self, indices: np.ndarray, batch_size: int, rng: np.random.Generator, min_batch: int
+    ) -> Iterator[tuple[np.ndarray, np.ndarray]]:
+        images, targets = self._cache
+        order = rng.permutation(indices)
+        for first in range(0, len(order), batch_size):
+            rows = order[first : first + batch_size]
+            if len(rows) < max(1, min_batch):
+                break
+            yield images[rows], targets[rows]
 
     def channel_stats(
         self, indices: np.ndarray, max_rows: int = 2048

@@ -322,6 +322,7 @@ def train_vision(
         test_idx = np.array(f["split/test_index"])
         f.attrs["device"] = str(device)
         f.attrs["num_threads"] = threads
+        f.attrs["shuffle"] = data.shuffle_mode  # "rows" when the split fits the cache
 
         torch.manual_seed(cfg.seed)
         model = build_model(cfg.arch)
