@@ -119,6 +119,7 @@ results: install
 	scripts/results_stage2.sh
 	scripts/results_tablev.sh
 	scripts/results_longer.sh
+	scripts/results_large.sh
 	$(PY) scripts/results_tables.py runs/results
 
 clean:

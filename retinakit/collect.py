@@ -127,8 +127,10 @@ class SampleBlock:
 class Sink(Protocol):
     """Where collected samples go (see the module docstring).
 
-    A sink may also carry ``parents`` (list of parent records, e.g. the retina) and
-    ``config_extra`` (dict merged into the stored config); both are optional.
+    A sink may also carry ``parents`` (list of parent records, e.g. the retina),
+    ``config_extra`` (dict merged into the stored config) and ``compressed_images`` (True: the
+    workers send images as :func:`~retinakit.artifacts.compress_row` chunks in
+    ``SampleBlock.image_chunks``, compressed in parallel); all are optional.
     """
 
     kind: str

@@ -56,6 +56,9 @@ def main(root: Path) -> None:
         ("ResNet64 with retina (vision locator), 30 epochs", "tablev_resnet64_retina_e30.h5"),
         ("ResNet64 on downscaled images", "tablev_resnet64_downscale.h5"),
         ("ResNet64 features (agent trained on features)", "agent_features_eval.h5"),
+        ("12.5k images: ResNet64 with retina (vision locator)",
+         "large/tablev_resnet64_retina.h5"),
+        ("12.5k images: ResNet64 on downscaled images", "large/tablev_resnet64_downscale.h5"),
     ]:
         print(agent_row(label, root / name))
     print()
@@ -67,6 +70,9 @@ def main(root: Path) -> None:
         ("ResNet64, retina, 30 epochs", "resnet64_retina_e30_eval.h5"),
         ("ResNet128, retina, 10 epochs", "resnet128_retina_eval.h5"),
         ("ResNet64, downscaled baseline, 10 epochs", "resnet64_downscale_eval.h5"),
+        ("12.5k images: ResNet64, retina, 30 epochs bf16", "large/resnet64_retina_eval.h5"),
+        ("12.5k images: ResNet64, downscaled, 30 epochs bf16",
+         "large/resnet64_downscale_eval.h5"),
     ]:
         print(vision_row(label, root / name))
     print()
