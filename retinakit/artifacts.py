@@ -43,7 +43,7 @@ except ImportError:  # pragma: no cover - depends on the platform
     _isal_zlib = None
 
 from retinakit.config import config_to_dict
-from retinakit.errors import ArtifactError, ConfigError
+from retinakit.errors import ArtifactError, ConfigError, RetinakitError
 
 FORMAT = "retinakit"
 
@@ -147,6 +147,23 @@ def parent_record(path: str | os.PathLike) -> dict[str, str]:
         "path": str(Path(path).resolve()),
         "sha256": file_sha256(path),
     }
+
+
+def locate_parent(record: dict[str, Any], near: str | os.PathLike) -> Path | None:
+    """Where a parent artifact is now: its recorded path when that file exists, else a file of
+    the same name and id in the folder ``near`` (a run folder moved or copied as a whole);
+    None when neither is there."""
+    recorded = Path(str(record.get("path", "")))
+    if recorded.is_file():
+        return recorded
+    moved = Path(near) / recorded.name
+    if recorded.name and moved.is_file():
+        try:
+            if read_info(moved).id == record.get("id"):
+                return moved
+        except RetinakitError:
+            pass
+    return None
 
 
 # --------------------------------------------------------------------------------------------

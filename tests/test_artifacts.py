@@ -21,6 +21,7 @@ from retinakit.artifacts import (
     create_rows,
     file_sha256,
     iter_rows,
+    locate_parent,
     open_artifact,
     parent_record,
     partial_path_for,
@@ -96,6 +97,20 @@ def test_parents_record_kind_id_path_and_sha(tmp_path: Path) -> None:
             "sha256": file_sha256(first),
         }
     ]
+
+
+def test_parents_are_found_in_a_moved_run_folder(tmp_path: Path) -> None:
+    run = tmp_path / "run"
+    run.mkdir()
+    write_toy(run / "first.h5")
+    record = parent_record(run / "first.h5")
+    assert locate_parent(record, run) == Path(record["path"])
+    moved = tmp_path / "moved"
+    run.rename(moved)
+    assert locate_parent(record, moved) == moved / "first.h5"
+    assert locate_parent(record, tmp_path) is None
+    write_toy(tmp_path / "first.h5")  # same name, another artifact: not the parent
+    assert locate_parent(record, tmp_path) is None
 
 
 def test_missing_file(tmp_path: Path) -> None:

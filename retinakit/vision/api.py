@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from retinakit.artifacts import info_of, open_artifact
+from retinakit.artifacts import info_of, locate_parent, open_artifact
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.vision.models import CorticalResNet, build_model, to_input
 from retinakit.vision.store import read_weights
@@ -55,6 +55,9 @@ class VisionModel:
     def retina_path(self) -> str | None:
         """Path of the retina artifact the training data was converted with (None: downscale).
 
+        The recorded path, or the same retina (same name and id) beside the model when the run
+        folder was moved.
+
         ``load(..., retina=PATH)`` overrides the recorded path, e.g. for a model from the zoo
         whose retina was rebuilt with ``retinakit retina build`` on another machine.
         """
@@ -62,7 +65,8 @@ class VisionModel:
             return self.retina_override
         for parent in self.parents:
             if parent.get("kind") == "retina":
-                return parent.get("path")
+                found = locate_parent(parent, self.path.parent)
+                return str(found) if found is not None else parent.get("path")
         return None
 
     def _check_cortical(self, cortical: np.ndarray) -> np.ndarray:
