@@ -56,6 +56,8 @@ RUN ?= $(RUNS)/demo
 SEED ?= 0
 WORKERS ?= 2
 ARCH ?= resnet64
+# fp32 (the paper's), or bf16: mixed precision, ~2x faster on CPUs with AMX/AVX512-BF16 and GPUs.
+PRECISION ?= fp32
 
 pipeline: $(RUN)/exported/.done
 	@$(RK) zoo list --root $(RUN)/zoo
@@ -85,11 +87,13 @@ BASELINE :=
 endif
 
 $(RUN)/vision.h5: $(RUN)/cortical.h5
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --out $@ --resume
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
+	    --out $@ --resume
 $(RUN)/vision_eval.h5: $(RUN)/vision.h5
 	$(RK) evaluate $< --data $(RUN)/cortical.h5 --out $@ --figures $(RUN)/figures/vision
 $(RUN)/baseline.h5: $(RUN)/downscaled.h5
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --out $@ --resume
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
+	    --out $@ --resume
 $(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
 	$(RK) evaluate $< --data $(RUN)/downscaled.h5 --out $@ --figures $(RUN)/figures/baseline
 
@@ -111,7 +115,8 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
 
-# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about an hour): prints its tables.
+# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about three hours): prints its
+# tables.
 results: install
 	scripts/results_vision.sh
 	$(RK) train-agent --state dynamics --locator oracle --steps 100000 --seed 0 \
