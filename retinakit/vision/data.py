@@ -6,10 +6,11 @@ permutation of the split (true SGD sampling). Otherwise each epoch streams from 
 contiguous blocks (``block_rows`` rows, never one scattered row at a time): it visits the
 blocks in a shuffled order, pools ``blocks_per_buffer`` of them, shuffles the rows of that pool
 and cuts it into batches, so at most ``block_rows * blocks_per_buffer`` images are in memory at
-once. Either way the order depends only on the seed and the epoch. Block shuffling feeds the
-network a few hundred episodes at a time, which makes batch-norm statistics lag and validation
-losses jump (measured: 0.008 -> 0.23 -> 0.008 between epochs on 3,000 cortical images); the
-vision_model artifact records which mode a run used (``shuffle``).
+once. Either way the order depends only on the seed and the epoch; the vision_model artifact
+records which mode a run used (``shuffle``). Block shuffling feeds the network a few hundred
+episodes at a time; row shuffling is the plain SGD the recipe assumes. (Neither calms the
+epoch-to-epoch jumps of the validation loss at lr 0.01 on cortical images: those end when the
+learning rate drops.)
 
 Split: 20% of the *episodes* (``/labels/episode``) are held out by a seeded permutation, so the
 near-duplicate images of one episode never straddle train and test; ``split_by="row"`` (or a file
@@ -186,8 +187,7 @@ class CorticalData:
         data is shuffled by blocks of ``block_rows`` contiguous rows, pooled
         ``blocks_per_buffer`` at a time and shuffled within the pool: an approximation that
         keeps reads contiguous, at the cost of batches that come from few episodes for a while
-        (which makes batch-norm statistics, and so validation losses, jumpy; see
-        :attr:`shuffle_mode`). Without ``rng`` the rows come in file order (evaluation). A last
+        (see :attr:`shuffle_mode`). Without ``rng`` the rows come in file order (evaluation). A last
         batch smaller than ``min_batch`` is dropped (training uses 2: batch norm needs more
         than one image).
         """
