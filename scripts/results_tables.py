@@ -56,9 +56,10 @@ def main(root: Path) -> None:
         ("ResNet64 with retina (vision locator), 30 epochs", "tablev_resnet64_retina_e30.h5"),
         ("ResNet64 on downscaled images", "tablev_resnet64_downscale.h5"),
         ("ResNet64 features (agent trained on features)", "agent_features_eval.h5"),
-        ("12.5k images: ResNet64 with retina (vision locator)",
+        ("12.5k images: ResNet64 with retina, cortex x 0.35 (vision locator)",
          "large/tablev_resnet64_retina.h5"),
-        ("12.5k images: ResNet64 on downscaled images", "large/tablev_resnet64_downscale.h5"),
+        ("12.5k images: ResNet64 with retina, cortex x 0.7 (vision locator)",
+         "large/tablev_resnet64_retina_s07.h5"),
     ]:
         print(agent_row(label, root / name))
     print()
@@ -70,9 +71,10 @@ def main(root: Path) -> None:
         ("ResNet64, retina, 30 epochs", "resnet64_retina_e30_eval.h5"),
         ("ResNet128, retina, 10 epochs", "resnet128_retina_eval.h5"),
         ("ResNet64, downscaled baseline, 10 epochs", "resnet64_downscale_eval.h5"),
-        ("12.5k images: ResNet64, retina, 30 epochs bf16", "large/resnet64_retina_eval.h5"),
-        ("12.5k images: ResNet64, downscaled, 30 epochs bf16",
-         "large/resnet64_downscale_eval.h5"),
+        ("12.5k images: ResNet64, retina, cortex x 0.35 (42x76), 30 epochs bf16",
+         "large/resnet64_retina_eval.h5"),
+        ("12.5k images: ResNet64, retina, cortex x 0.7 (82x146), 10 epochs bf16",
+         "large/resnet64_retina_s07_eval.h5"),
     ]:
         print(vision_row(label, root / name))
     print()
