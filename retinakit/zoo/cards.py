@@ -15,7 +15,7 @@ from typing import Any
 
 import h5py
 
-from retinakit.artifacts import ArtifactInfo, open_artifact, read_info
+from retinakit.artifacts import ArtifactInfo, locate_parent, open_artifact, read_info
 from retinakit.errors import ArtifactError
 
 CITATION = """@inproceedings{boyd2020retina,
@@ -32,9 +32,11 @@ _OPTIONS = {
         "epochs",
         "batch_size",
         "lr",
+        "lr_patience",
         "val_fraction",
         "split_by",
         "limit",
+        "precision",
         "seed",
     ),
     "agent": (
@@ -89,12 +91,13 @@ def reproduce_command(info: ArtifactInfo, out: str | None = None) -> str:
 
 
 def _parent_chain(info: ArtifactInfo) -> list[tuple[dict[str, Any], ArtifactInfo | None]]:
-    """Each parent record with its decoded info when the file is still there."""
+    """Each parent record with its decoded info when the file is still there (or beside the
+    artifact, when the run folder moved)."""
     chain = []
     for record in info.parents:
-        path = Path(record.get("path", ""))
+        path = locate_parent(record, Path(info.path).parent)
         try:
-            chain.append((record, read_info(path)))
+            chain.append((record, None if path is None else read_info(path)))
         except ArtifactError:
             chain.append((record, None))
     return chain
