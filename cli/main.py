@@ -19,6 +19,7 @@ from retinakit import __version__
 COMMAND_ORDER = [
     "collect",
     "convert",
+    "merge",
     "retina",
     "train_vision",
     "train_agent",

@@ -4,7 +4,15 @@ Random-noise exploration: each episode starts from a fresh ``reset`` (random obj
 effector, the object in view) and then takes ``episode_length - 1`` actions drawn from the
 agent's noise process (Gaussian, sigma ``noise_sigma``, clipped to [-1, 1]). Every state
 reached is one sample: the camera image and its labels (oracle (u, v), end effector (x, y),
-object position, episode and step index, the camera's view matrix).
+object position, episode and step index, whether the episode was guided, the camera's view
+matrix).
+
+Guided episodes (``policy``: a trained dynamics agent): a seeded ``policy_fraction`` of the
+episodes follow the agent's action on the oracle state plus Gaussian noise of sigma
+``policy_noise_sigma``. Random exploration rarely puts the object near the image centre
+(about 1 sample in 14 within 0.2 of it), which is where an agent spends every step after its
+first move; guided episodes fill that region, so a vision model trained on them sees the
+states it will be asked about (the idea of DAgger, Ross et al. 2011, with the oracle labels).
 
 Reproducibility: episode ``e`` is seeded from ``SeedSequence(seed, spawn_key=(e,))`` alone,
 so a sample's content depends only on (seed, sample index): any number of workers, or an
@@ -41,6 +49,7 @@ from retinakit.artifacts import (
     append_rows,
     compress_row,
     create_rows,
+    parent_record,
     partial_path_for,
     read_info,
     truncate_rows,
@@ -72,6 +81,12 @@ class CollectConfig:
     noise_sigma: float = 0.2
     #: Arm meshes drawn: "collision" (low-poly, fast) or "visual"; see HandEyeConfig.arm_mesh.
     arm_mesh: str = "collision"
+    #: An ``agent`` artifact (dynamics state) that guides some episodes; None: all random.
+    policy: str | None = None
+    #: Fraction of the episodes the policy guides (drawn per episode from the seed).
+    policy_fraction: float = 0.5
+    #: Sigma of the Gaussian noise added to the policy's actions in guided episodes.
+    policy_noise_sigma: float = 0.05
     #: Worker processes (does not change the contents).
     workers: int = 1
 
@@ -96,6 +111,10 @@ class CollectConfig:
         require(self.noise_sigma >= 0, f"--noise-sigma: expected >= 0, found {self.noise_sigma!r}")
         require(isinstance(self.workers, int) and self.workers >= 1,
                 f"--workers: expected an integer >= 1, found {self.workers!r}")
+        require(0.0 <= self.policy_fraction <= 1.0,
+                f"--policy-fraction: expected 0..1, found {self.policy_fraction!r}")
+        require(self.policy_noise_sigma >= 0,
+                f"--policy-noise: expected >= 0, found {self.policy_noise_sigma!r}")
 
     def content(self) -> dict[str, Any]:
         """The fields that determine the file's contents (stored; checked on resume)."""
@@ -115,6 +134,7 @@ class SampleBlock:
     object_xyz: np.ndarray   # float32 (k, 3)
     episode: np.ndarray      # int32 (k,)
     step: np.ndarray         # int32 (k,)
+    guided: np.ndarray       # uint8 (k,) 1 where the episode followed the policy
     view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
     renderer: str
     #: The images compressed in the worker (artifacts.compress_row), when the sink asked so.
@@ -147,7 +167,8 @@ class Sink(Protocol):
 
 
 _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
-           ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"))
+           ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"),
+           ("guided", (), "uint8"))
 
 
 def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
@@ -228,6 +249,7 @@ class ImageSink:
 # --------------------------------------------------------------------------------------------
 
 _worker_env = None
+_worker_policy = None
 #: Most samples per written block (and per task sent to a worker).
 BLOCK_SAMPLES = 16
 
@@ -236,6 +258,29 @@ def episode_seeds(seed: int, episode: int) -> tuple[int, np.random.Generator]:
     """The environment seed and the action-noise generator of one episode."""
     env_seq, noise_seq = np.random.SeedSequence(seed, spawn_key=(episode,)).spawn(2)
     return int(env_seq.generate_state(1)[0]), np.random.default_rng(noise_seq)
+
+
+def guided_episode(config: CollectConfig, episode: int) -> bool:
+    """Whether ``episode`` follows ``config.policy``: a draw from its own seed stream (the third
+    child; the first two are :func:`episode_seeds`', so random episodes are unchanged)."""
+    if config.policy is None or config.policy_fraction <= 0:
+        return False
+    draw_seq = np.random.SeedSequence(config.seed, spawn_key=(episode,)).spawn(3)[2]
+    return bool(np.random.default_rng(draw_seq).random() < config.policy_fraction)
+
+
+def load_policy(config: CollectConfig) -> Any:
+    """The guiding agent of ``config.policy`` (None without one); it must act on the
+    dynamics state, which collect's environment observes."""
+    if config.policy is None:
+        return None
+    from retinakit.agent import load
+
+    agent = load(config.policy)
+    require(agent.state == "dynamics" and agent.obs_dim == 4,
+            f"--policy {config.policy}: expected an agent on the dynamics state [u, v, x, y], "
+            f"found state {agent.state!r} with {agent.obs_dim} inputs")
+    return agent
 
 
 def _make_env(config: CollectConfig):
@@ -251,25 +296,34 @@ def _make_env(config: CollectConfig):
 
 
 def _init_worker(config: CollectConfig) -> None:
-    global _worker_env
+    global _worker_env, _worker_policy
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     _worker_env = _make_env(config)
+    _worker_policy = load_policy(config)
 
 
 def run_episode(env, config: CollectConfig, episode: int, first: int, count: int,
-                compress: bool = False) -> SampleBlock:
+                compress: bool = False, policy: Any = None) -> SampleBlock:
     """Samples ``first .. first + count - 1`` (steps within the episode) of one episode;
-    ``compress``: return the images as compressed chunks (``SampleBlock.image_chunks``)."""
+    ``compress``: return the images as compressed chunks (``SampleBlock.image_chunks``);
+    ``policy``: the loaded ``config.policy`` (:func:`load_policy`), for guided episodes."""
     env_seed, noise = episode_seeds(config.seed, episode)
+    guided = guided_episode(config, episode)
+    if guided and policy is None:
+        raise ConfigError(f"episode {episode} is guided but no policy was loaded")
     k_total = first + count
     images = np.empty((count, config.height, config.width, 3), dtype=np.uint8)
     labels = {name: np.empty((count, *shape), dtype=dtype) for name, shape, dtype in _LABELS}
     views = np.empty((count, 4, 4), dtype=np.float32)
-    _, info = env.reset(seed=env_seed)
+    obs, info = env.reset(seed=env_seed)
     for k in range(k_total):
         if k > 0:
-            action = np.clip(noise.normal(0.0, config.noise_sigma, size=2), -1.0, 1.0)
-            _, _, _, _, info = env.step(action.astype(np.float32))
+            if guided:
+                action = policy.act(obs) + noise.normal(0.0, config.policy_noise_sigma, size=2)
+            else:
+                action = noise.normal(0.0, config.noise_sigma, size=2)
+            action = np.clip(action, -1.0, 1.0)
+            obs, _, _, _, info = env.step(action.astype(np.float32))
         if k < first:
             continue
         i = k - first
@@ -279,6 +333,7 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
         labels["object_xyz"][i] = info["object_xyz"]
         labels["episode"][i] = episode
         labels["step"][i] = k
+        labels["guided"][i] = guided
         views[i] = env.camera.matrices()["view_matrix"]
     chunks = [compress_row(image) for image in images] if compress else None
     return SampleBlock(start=episode * config.episode_length + first,
@@ -288,7 +343,7 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
 
 def _worker_episode(args: tuple[CollectConfig, int, int, int, bool]) -> SampleBlock:
     config, episode, first, count, compress = args
-    return run_episode(_worker_env, config, episode, first, count, compress)
+    return run_episode(_worker_env, config, episode, first, count, compress, _worker_policy)
 
 
 def _episode_plan(config: CollectConfig, done: int) -> list[tuple[int, int, int]]:
@@ -345,8 +400,12 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
             return out  # finished already: nothing to resume
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
     stored = {**config.content(), **getattr(sink, "config_extra", {})}
+    parents = list(getattr(sink, "parents", []))
+    if config.policy is not None:
+        load_policy(config)  # a bad --policy fails here, in one line, before any work
+        parents.append(parent_record(config.policy))
     with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
-                        parents=getattr(sink, "parents", []), resumable=True,
+                        parents=parents, resumable=True,
                         resume=resume) as writer:
         fh = writer.file
         assert fh is not None
@@ -373,9 +432,10 @@ def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]], compress: b
         return
     if config.workers == 1:
         env = _make_env(config)
+        policy = load_policy(config)
         try:
             for episode, first, count in plan:
-                yield run_episode(env, config, episode, first, count, compress)
+                yield run_episode(env, config, episode, first, count, compress, policy)
         finally:
             env.close()
         return

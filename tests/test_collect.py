@@ -12,7 +12,13 @@ from typer.testing import CliRunner
 
 from cli.main import app
 from retinakit.artifacts import open_artifact, partial_path_for, read_info
-from retinakit.collect import BLOCK_SAMPLES, CollectConfig, collect, episode_seeds
+from retinakit.collect import (
+    BLOCK_SAMPLES,
+    CollectConfig,
+    collect,
+    episode_seeds,
+    guided_episode,
+)
 from retinakit.errors import ConfigError
 
 runner = CliRunner()
@@ -20,7 +26,9 @@ runner = CliRunner()
 #: Tiny images; n = 7 with episodes of 3 ends in a partial episode.
 SMALL = {"n": 7, "seed": 3, "width": 64, "height": 40, "renderer": "tiny", "episode_length": 3}
 ROWS = ("images", "labels/target_uv", "labels/ee_xy", "labels/object_xyz", "labels/episode",
-        "labels/step", "camera/view_matrix", "camera/projection_matrix")
+        "labels/step", "labels/guided", "camera/view_matrix", "camera/projection_matrix")
+#: The zoo's dynamics agent (100k steps): a policy that really centres the camera.
+ZOO_AGENT = Path(__file__).resolve().parents[1] / "model_cards/ddpg_dynamics/ddpg_dynamics.h5"
 
 
 def _contents(path: Path) -> dict:
@@ -195,3 +203,46 @@ def test_resume_of_a_finished_file_does_nothing(reference: Path) -> None:
     before = read_info(reference).id
     assert collect(CollectConfig(**SMALL), reference, resume=True, progress=False) == reference
     assert read_info(reference).id == before
+
+
+def test_guided_episodes_follow_the_policy_and_leave_random_ones_unchanged(
+    tmp_path: Path,
+) -> None:
+    """--policy: the drawn fraction of episodes follows the zoo agent to the image centre; the
+    other episodes are exactly those of a collect without a policy; two workers, same file."""
+    cfg = {**SMALL, "n": 24, "episode_length": 4}
+    plain = collect(CollectConfig(**cfg), tmp_path / "plain.h5", progress=False)
+    guided_cfg = CollectConfig(**cfg, policy=str(ZOO_AGENT), policy_fraction=0.5)
+    guided = collect(guided_cfg, tmp_path / "guided.h5", progress=False)
+    with h5py.File(plain, "r") as a, h5py.File(guided, "r") as b:
+        episode = b["labels/episode"][:]
+        flags = b["labels/guided"][:].astype(bool)
+        expected = np.array([guided_episode(guided_cfg, int(e)) for e in episode])
+        np.testing.assert_array_equal(flags, expected)
+        assert flags.any() and not flags.all()
+        assert not a["labels/guided"][:].any()
+        for name in ("images", "labels/target_uv", "labels/ee_xy", "labels/object_xyz"):
+            np.testing.assert_array_equal(a[name][:][~flags], b[name][:][~flags], err_msg=name)
+        # After the agent's first move the object is near the centre: random moves are not.
+        uv = b["labels/target_uv"][:]
+        moved = b["labels/step"][:] > 0
+        guided_error = np.abs(uv[moved & flags]).sum(axis=1).mean()
+        random_error = np.abs(uv[moved & ~flags]).sum(axis=1).mean()
+        assert guided_error < 0.15 < random_error
+    info = read_info(guided)
+    assert info.config["policy"] == str(ZOO_AGENT)
+    assert [p["kind"] for p in info.parents] == ["agent"]
+    two = collect(CollectConfig(**cfg, policy=str(ZOO_AGENT), workers=2), tmp_path / "two.h5",
+                  progress=False)
+    _assert_same(_contents(guided), _contents(two))
+
+
+def test_policy_must_be_a_dynamics_agent(reference: Path, tmp_path: Path) -> None:
+    result = runner.invoke(app, ["collect", "--n", "2", "--width", "64", "--height", "40",
+                                 "--renderer", "tiny", "--policy", str(reference),
+                                 "--out", str(tmp_path / "x.h5")])
+    assert result.exit_code == 1
+    assert "expected a retinakit 'agent' artifact, found 'images'" in result.output
+    assert "Traceback" not in result.output
+    with pytest.raises(ConfigError, match="--policy-fraction"):
+        CollectConfig(policy=str(ZOO_AGENT), policy_fraction=1.5).validate()

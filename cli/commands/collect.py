@@ -31,6 +31,18 @@ def collect_command(
     arm_mesh: str = typer.Option("collision", "--arm-mesh",
                                  help="Arm meshes drawn: collision (low-poly; the camera sees "
                                       "the arm only by its shadow; ~35% faster) or visual."),
+    noise_sigma: float = typer.Option(0.2, "--noise-sigma",
+                                      help="Sigma of the random-exploration action noise (the "
+                                           "agent's 0.2; actions are in [-1, 1])."),
+    policy: Path = typer.Option(None, "--policy",
+                                help="A dynamics agent (agent.h5) that guides a fraction of the "
+                                     "episodes: its action plus --policy-noise. Fills the "
+                                     "near-centre states an agent visits, which random "
+                                     "exploration rarely reaches."),
+    policy_fraction: float = typer.Option(0.5, "--policy-fraction",
+                                          help="With --policy: fraction of guided episodes."),
+    policy_noise: float = typer.Option(0.05, "--policy-noise",
+                                       help="With --policy: sigma of the noise on its actions."),
     resume: bool = typer.Option(False, "--resume",
                                 help="Continue an interrupted run (OUT.partial) with the same "
                                      "options."),
@@ -44,7 +56,9 @@ def collect_command(
     """Collect camera images and labels by random-noise exploration of the hand-eye scene.
 
     Writes an `images` artifact: /images (N, H, W, 3) uint8, /labels (target_uv, ee_xy,
-    object_xyz, episode, step) and /camera. Ctrl-C or a kill keeps what was written; rerun the
+    object_xyz, episode, step, guided) and /camera. With --policy AGENT.h5 a fraction of the
+    episodes follow that agent (plus noise) instead: data for a vision model that an agent
+    will use near the image centre. Ctrl-C or a kill keeps what was written; rerun the
     same command with --resume to finish it. With --retina RETINA.h5 it writes the `cortical`
     artifact instead (same content as collect followed by convert), for datasets too large to
     keep at full size.
@@ -54,6 +68,9 @@ def collect_command(
 
     config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
                            object=object_, episode_length=episode_length, arm_mesh=arm_mesh,
+                           noise_sigma=noise_sigma,
+                           policy=None if policy is None else str(policy),
+                           policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
                            workers=workers)
     sink = None
     if retina is not None:

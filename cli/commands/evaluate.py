@@ -68,6 +68,14 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
             "-" if math.isnan(px) else f"{px:.2f}",
         )
     out_console.print(ecc)
+    if m.get("by_source"):
+        src = Table(title="by input of the merged dataset", title_justify="left")
+        for col in ("input", "images", "mse", "mae", "mean error (px)"):
+            src.add_column(col, justify="right")
+        for row in m["by_source"]:
+            src.add_row(row["input"], str(row["n"]), f"{row['mse']:.5f}", f"{row['mae']:.5f}",
+                        f"{row['mean_error_px']:.2f}")
+        out_console.print(src)
     if result.out:
         out_console.print(f"wrote {result.out}")
     for fig in result.figures:

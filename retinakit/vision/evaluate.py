@@ -8,7 +8,12 @@ trained on (same id), and every image of the file otherwise. Metrics:
 - ``mean_error_uv``: mean Euclidean error in (u, v) units;
 - ``mae_px_u``, ``mae_px_v``, ``mean_error_px``: the same in pixels of the camera image
   (``u * W/2``, ``v * H/2`` with the camera size recorded in the cortical artifact);
-- per eccentricity bin of the target's ``|(u, v)|``: count, mean Euclidean error (uv and px).
+- per eccentricity bin of the target's ``|(u, v)|``: count, mean Euclidean error (uv and px);
+- ``by_source`` (data made by ``retinakit merge``): the main metrics per input file, e.g. the
+  random-exploration and the guided episodes of a mixed dataset, each on its held-out part.
+
+A file that went into a merged training set is refused as test data ("whole file" would
+include training images): evaluate on the merged file, whose ``by_source`` covers it.
 
 The ``evaluation`` artifact holds them as the JSON attribute ``metrics`` (and one attribute per
 scalar), ``/predictions`` and ``/targets`` (N, 2) float32, ``/index`` (rows of the data file) and
@@ -26,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record
+from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record, read_info
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar
@@ -34,6 +39,8 @@ from retinakit.vision.api import load
 from retinakit.vision.data import CorticalData
 from retinakit.vision.train import read_history, resolve_device, set_threads
 
+#: Metrics repeated per input file of a merged dataset (``by_source``).
+SOURCE_METRICS = ("n", "mse", "mae", "mean_error_uv", "mean_error_px", "median_error_px")
 #: Default eccentricity bin edges of |(u, v)| (the corner of the image is at sqrt(2)).
 ECCENTRICITY_EDGES = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.5)
 
@@ -118,6 +125,30 @@ def uv_metrics(
     return metrics, table
 
 
+def metrics_by_source(
+    pred: np.ndarray, target: np.ndarray, source: np.ndarray, inputs: list[str],
+    image_size: tuple[int, int],
+) -> list[dict[str, Any]]:
+    """:data:`SOURCE_METRICS` of the rows from each input of a merged dataset."""
+    rows = []
+    for k in np.unique(source):
+        sel = source == k
+        metrics, _ = uv_metrics(pred[sel], target[sel], image_size)
+        name = inputs[int(k)] if int(k) < len(inputs) else f"input {int(k)}"
+        rows.append({"source": int(k), "input": name,
+                     **{key: metrics[key] for key in SOURCE_METRICS}})
+    return rows
+
+
+def _source_labels(path: str, index: np.ndarray) -> tuple[np.ndarray | None, list[str]]:
+    """``labels/source`` of ``index`` and the merged inputs, or (None, []) for unmerged data."""
+    with open_artifact(path, "cortical") as fh:
+        if "labels/source" not in fh:
+            return None, []
+        source = np.asarray(fh["labels/source"][:])[index]
+    return source, [str(p) for p in read_info(path).config.get("inputs", [])]
+
+
 def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) -> VisionEvaluation:
     """Evaluate a vision model on a cortical artifact; write the evaluation artifact and figures.
 
@@ -157,6 +188,12 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
         if meta.id == split_data_id and test_index is not None:
             index = test_index[test_index < data.n_rows]
             subset = "test split"
+        elif any(p.get("kind") == "cortical" and p.get("id") == meta.id for p in model.parents):
+            raise ConfigError(
+                f"{cfg.data}: part of the model's training data (an input of the merged file it "
+                "was trained on); evaluate on that merged file: its held-out split is reported "
+                "per input file"
+            )
         else:
             index = np.arange(data.n_rows)
             subset = "whole file"
@@ -173,6 +210,9 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
     pred = np.concatenate(preds).astype(np.float32)
     target = np.concatenate(targets).astype(np.float32)
     metrics, table = uv_metrics(pred, target, image_size, edges)
+    source, inputs = _source_labels(cfg.data, index)
+    if source is not None:
+        metrics["by_source"] = metrics_by_source(pred, target, source, inputs, image_size)
     metrics.update(
         subset=subset,
         architecture=model.architecture,
@@ -214,7 +254,8 @@ def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation) -> Pat
         f.attrs["subject"] = "vision_model"
         f.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
         for key, value in result.metrics.items():
-            f.attrs[key] = value
+            if not isinstance(value, (list, dict)):  # by_source lives in the JSON only
+                f.attrs[key] = value
         f.create_dataset("predictions", data=result.predictions)
         f.create_dataset("targets", data=result.targets)
         f.create_dataset("index", data=result.index.astype(np.int64))
