@@ -125,6 +125,7 @@ results: install
 	scripts/results_tablev.sh
 	scripts/results_longer.sh
 	scripts/results_large.sh
+	scripts/results_guided.sh
 	$(PY) scripts/results_tables.py runs/results
 
 clean:

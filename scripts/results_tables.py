@@ -60,6 +60,8 @@ def main(root: Path) -> None:
          "large/tablev_resnet64_retina.h5"),
         ("12.5k images: ResNet64 with retina, cortex x 0.7 (vision locator)",
          "large/tablev_resnet64_retina_s07.h5"),
+        ("12.5k random + 5k guided images: ResNet64 with retina (vision locator)",
+         "large/tablev_resnet64_mixed.h5"),
     ]:
         print(agent_row(label, root / name))
     print()
@@ -75,8 +77,15 @@ def main(root: Path) -> None:
          "large/resnet64_retina_eval.h5"),
         ("12.5k images: ResNet64, retina, cortex x 0.7 (82x146), 10 epochs bf16",
          "large/resnet64_retina_s07_eval.h5"),
+        ("12.5k random + 5k guided images: ResNet64, retina, x 0.35, 55 epochs bf16 (all)",
+         "large/resnet64_mixed_eval.h5"),
     ]:
         print(vision_row(label, root / name))
+    mixed = root / "large/resnet64_mixed_eval.h5"
+    if mixed.exists():
+        for row in metrics(mixed).get("by_source", []):
+            print(f"| ... held-out episodes of {Path(row['input']).name} | {row['mse']:.4f} | "
+                  f"{row['mae']:.3f} | {row['mean_error_px']:.1f} | {row['n']} |")
     print()
     print(agent_head.format("generalisation (ResNet64 retina locator, 10 epochs)"))
     for label, name in [

@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Results, stage 6: data where the agent looks. Random exploration puts 1 sample in 14 within
+# 0.2 of the image centre, but after its first move the agent asks the locator about nothing
+# else. 5,000 images of episodes guided by the 100k dynamics agent (its action + noise sigma
+# 0.05; 10% are resets, the rest near the centre) are merged with the 12,500 random-exploration
+# images of results_large.sh; ResNet64 is trained on the mix by the paper's recipe (patience
+# 10), evaluated per input (the random-exploration held-out episodes are the paper's test set)
+# and run as the agent's locator (Table V). Runs after results_large.sh.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RK=.venv/bin/retinakit
+R=runs/results/large
+A=runs/results/agent_dynamics.h5
+export OMP_WAIT_POLICY=PASSIVE
+$RK collect --n 5000 --seed 3 --width 320 --height 200 --workers 2 --policy $A \
+    --policy-fraction 1 --retina $R/retina.h5 --scale 0.35 --out $R/guided_cortical.h5 --resume
+[ -f $R/mixed_cortical.h5 ] || $RK merge $R/cortical.h5 $R/guided_cortical.h5 --out $R/mixed_cortical.h5
+$RK train-vision $R/mixed_cortical.h5 --arch resnet64 --epochs 55 --lr-patience 10 \
+    --precision bf16 --seed 0 --out $R/resnet64_mixed.h5 --resume
+$RK evaluate $R/resnet64_mixed.h5 --data $R/mixed_cortical.h5 --out $R/resnet64_mixed_eval.h5 \
+    --figures $R/figures/resnet64_mixed
+$RK evaluate $A --locator vision --vision $R/resnet64_mixed.h5 --width 320 --height 200 \
+    --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed.h5 \
+    --video $R/figures/agent_vision_mixed.png
