@@ -208,3 +208,18 @@ def test_agent_card_and_zoo_entry(agent, tmp_path):
     assert entry.metrics["mean_reward"] == metrics["mean_reward"]
     assert entry.metrics["mean_reward_std"] == metrics["std_reward"]
     assert "success_rate" in entry.metrics
+
+
+def test_card_metrics_show_each_input_of_a_merged_dataset():
+    from retinakit.zoo.cards import _metrics_rows
+
+    rows = dict(_metrics_rows({
+        "mae": 0.02, "by_source": [
+            {"source": 0, "input": "runs/a/cortical.h5", "n": 10, "mae": 0.0125,
+             "mean_error_px": 3.5},
+            {"source": 1, "input": "runs/a/guided.h5", "n": 4, "mae": 0.5, "mean_error_px": 1.0},
+        ],
+    }))
+    assert rows["mae"] == "0.02" and "by_source" not in rows
+    assert rows["mae (cortical.h5)"] == "0.0125" and rows["n (guided.h5)"] == "4"
+    assert rows["mean_error_px (guided.h5)"] == "1"

@@ -140,6 +140,10 @@ def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
         rows.append(
             (key, f"{value:.4g} ± {std:.4g}" if isinstance(std, (int, float)) else _fmt(value))
         )
+    for row in metrics.get("by_source", []):  # a merged dataset: each input's held-out part
+        name = Path(str(row.get("input", row.get("source")))).name
+        rows += [(f"{key} ({name})", _fmt(row[key])) for key in ("n", "mae", "mean_error_px")
+                 if key in row]
     return rows
 
 
