@@ -307,8 +307,14 @@ def model_card(
                 "source",
                 "image_width",
                 "image_height",
+                "policy_fraction",
+                "policy_noise_sigma",
             )
         }
+        if parent.config.get("policy"):  # guided episodes: name the agent, not its path
+            summary["policy"] = Path(str(parent.config["policy"])).name
+        if parent.config.get("inputs"):  # made by `retinakit merge`
+            summary["merged"] = [Path(str(p)).name for p in parent.config["inputs"]]
         rows = _attrs(parent.path).get("rows_done", _attrs(parent.path).get("rows"))
         if rows is not None:
             summary["rows"] = rows
