@@ -24,6 +24,7 @@ import h5py
 import numpy as np
 
 from retinakit.artifacts import (
+    ArtifactInfo,
     ArtifactWriter,
     append_compressed_rows,
     append_rows,
@@ -44,6 +45,8 @@ GEOMETRY = {
     "cortical": ("cortical_height", "cortical_width", "cortical_scale", "image_width",
                  "image_height", "transform"),
 }
+#: Most inputs (``labels/source`` is uint8).
+MAX_INPUTS = 255
 #: Rows copied per read (cortical rows are small; full-size images are copied chunk by chunk).
 BLOCK_ROWS = 1024
 
@@ -56,10 +59,11 @@ def _retina_id(parents: Sequence[dict[str, Any]]) -> str | None:
     return next((p.get("id") for p in parents if p.get("kind") == "retina"), None)
 
 
-def check_mergeable(inputs: Sequence[str | os.PathLike]) -> str:
-    """The common kind of ``inputs``, or ConfigError (one line) naming what differs."""
-    if len(inputs) < 2:
-        raise ConfigError(f"merge: expected at least two input files, found {len(inputs)}")
+def check_mergeable(inputs: Sequence[str | os.PathLike]) -> list[ArtifactInfo]:
+    """The infos of ``inputs`` when they can be merged, or ConfigError (one line) naming what
+    differs."""
+    if not 2 <= len(inputs) <= MAX_INPUTS:
+        raise ConfigError(f"merge: expected 2 to {MAX_INPUTS} input files, found {len(inputs)}")
     infos = [read_info(path, tuple(ROW_DATASET)) for path in inputs]
     first = infos[0]
     for path, info in zip(inputs[1:], infos[1:], strict=True):
@@ -74,14 +78,16 @@ def check_mergeable(inputs: Sequence[str | os.PathLike]) -> str:
         if first.kind == "cortical" and _retina_id(info.parents) != _retina_id(first.parents):
             raise ConfigError(f"{path}: converted with another retina than {inputs[0]} "
                               "(their cortical pixels do not mean the same)")
-    return first.kind
+    return infos
 
 
 def _label_rows(files: Sequence[h5py.File]) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
-    """Labels every input has (plus ``guided``, zero where absent), name -> (shape, dtype)."""
+    """Labels every input has (plus ``guided``, zero where absent), name -> (shape, dtype);
+    ``source`` is made anew (an input may itself be a merge)."""
     names = set(files[0]["labels"].keys())
     for fh in files[1:]:
         names &= set(fh["labels"].keys())
+    names.discard("source")
     if any("guided" in fh["labels"] for fh in files):
         names.add("guided")
     labels = {}
@@ -108,11 +114,11 @@ def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
 def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *,
           progress: bool = True) -> Path:
     """Write the rows of ``inputs`` (in order) to one artifact ``out``; returns ``out``."""
-    kind = check_mergeable(inputs)
+    infos = check_mergeable(inputs)
+    kind = infos[0].kind
     out = Path(out)
     if any(Path(p).resolve() == out.resolve() for p in inputs):
         raise ConfigError(f"--out {out}: is one of the inputs (write the merge to a new file)")
-    infos = [read_info(path) for path in inputs]
     parents = [parent_record(path) for path in inputs]
     seen = {p["id"] for p in parents}
     for info in infos:  # the inputs' own parents (images, retina) too, so the chain is one level

@@ -67,6 +67,12 @@ def test_a_label_missing_from_one_input(tmp_path) -> None:
         np.testing.assert_array_equal(fo["labels/guided"][:], [0] * 8 + [1] * 4)
         np.testing.assert_array_equal(fo["labels/episode"][:], np.r_[np.arange(8) // 4,
                                                                      2 + np.arange(4) // 4])
+    # A merge of a merge: sources are those of the new inputs.
+    again = merge([out, a], tmp_path / "aba.h5", progress=False)
+    with h5py.File(again, "r") as fo:
+        np.testing.assert_array_equal(fo["labels/source"][:], [0] * 12 + [1] * 8)
+        np.testing.assert_array_equal(fo["labels/guided"][:], [0] * 8 + [1] * 4 + [0] * 8)
+        np.testing.assert_array_equal(np.unique(fo["labels/episode"][:]), np.arange(5))
 
 
 def test_datasets_that_do_not_match_are_refused(two_collects, tmp_path) -> None:
@@ -85,7 +91,7 @@ def test_datasets_that_do_not_match_are_refused(two_collects, tmp_path) -> None:
         merge([small, small], small)
     result = runner.invoke(app, ["merge", str(a), "--out", str(tmp_path / "x.h5")])
     assert result.exit_code == 1
-    assert result.output.strip() == "error: merge: expected at least two input files, found 1"
+    assert result.output.strip() == "error: merge: expected 2 to 255 input files, found 1"
     result = runner.invoke(app, ["merge", str(a), str(tmp_path / "missing.h5"), "--out",
                                  str(tmp_path / "x.h5")])
     assert result.exit_code == 1 and "missing.h5" in result.output
