@@ -60,6 +60,8 @@ def main(root: Path) -> None:
          "large/tablev_resnet64_retina.h5"),
         ("12.5k images: ResNet64 with retina, cortex x 0.7 (vision locator)",
          "large/tablev_resnet64_retina_s07.h5"),
+        ("12.5k images: ResNet64 on downscaled images (vision locator)",
+         "large/tablev_resnet64_downscale.h5"),
         ("12.5k random + 5k guided images: ResNet64 with retina (vision locator)",
          "large/tablev_resnet64_mixed.h5"),
     ]:
@@ -77,6 +79,8 @@ def main(root: Path) -> None:
          "large/resnet64_retina_eval.h5"),
         ("12.5k images: ResNet64, retina, cortex x 0.7 (82x146), 10 epochs bf16",
          "large/resnet64_retina_s07_eval.h5"),
+        ("12.5k images: ResNet64, downscaled baseline (42x76), 30 epochs bf16",
+         "large/resnet64_downscale_eval.h5"),
         ("12.5k random + 5k guided images: ResNet64, retina, x 0.35, 55 epochs bf16 (all)",
          "large/resnet64_mixed_eval.h5"),
     ]:
