@@ -51,10 +51,6 @@ MAX_INPUTS = 255
 BLOCK_ROWS = 1024
 
 
-def _plain(value: Any) -> Any:
-    return value.item() if hasattr(value, "item") else value
-
-
 def _retina_id(parents: Sequence[dict[str, Any]]) -> str | None:
     return next((p.get("id") for p in parents if p.get("kind") == "retina"), None)
 
@@ -71,7 +67,7 @@ def check_mergeable(inputs: Sequence[str | os.PathLike]) -> list[ArtifactInfo]:
             raise ConfigError(f"{path}: a {info.kind!r} artifact cannot be merged with the "
                               f"{first.kind!r} artifact {inputs[0]}")
         for key in GEOMETRY[first.kind]:
-            mine, theirs = _plain(info.attrs.get(key)), _plain(first.attrs.get(key))
+            mine, theirs = info.attrs.get(key), first.attrs.get(key)  # plain already
             if mine != theirs:
                 raise ConfigError(f"{path}: {key} is {mine!r}, {inputs[0]} has {theirs!r} "
                                   "(only datasets of the same geometry can be merged)")
