@@ -39,6 +39,11 @@ def train_vision_command(
     resume: bool = typer.Option(
         False, "--resume", help="Continue an interrupted run (OUT.partial)."
     ),
+    init_from: Path = typer.Option(
+        None, "--init-from", help="Fine-tune: start from this vision_model's best weights (same "
+        "--arch and cortical images). Its held-out rows stay held out when the data is its "
+        "file or a merge of it with new data.", show_default=False,
+    ),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
     precision: str = typer.Option(
@@ -51,6 +56,10 @@ def train_vision_command(
     MSE loss, SGD lr 0.01 momentum 0.9 weight decay 1e-5, batch 32, lr ÷10 when the validation
     loss has not improved for 10 epochs, 20% held out. Checkpoints every epoch into OUT.partial;
     --resume continues. The artifact keeps the best (lowest validation loss) weights.
+
+    More data later? `retinakit merge old.h5 new.h5 --out all.h5`, then
+    `train-vision all.h5 --init-from model.h5 --lr 0.001 --epochs 20` goes on from the trained
+    model and never tests on images it learnt from.
     """
     cfg = TrainVisionConfig(
         data=str(data),
@@ -68,6 +77,7 @@ def train_vision_command(
         device=device,
         num_threads=num_threads,
         precision=precision,
+        init_from=str(init_from) if init_from else "",
     )
     result = train_vision(cfg, resume=resume)
     out_console.print(

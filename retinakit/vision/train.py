@@ -16,6 +16,7 @@ import json
 import os
 import time
 from collections.abc import Callable
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +38,12 @@ from retinakit.artifacts import (
 from retinakit.config import config_to_dict, require
 from retinakit.progress import console, progress_bar, terminate_as_interrupt
 from retinakit.vision.data import CorticalData, split_indices
+from retinakit.vision.finetune import (
+    InitModel,
+    check_compatible,
+    inherited_split,
+    load_init_model,
+)
 from retinakit.vision.models import (
     ARCHITECTURES,
     CorticalResNet,
@@ -96,6 +103,10 @@ class TrainVisionConfig:
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
     """CPU threads for torch (0: all cores)."""
+    init_from: str = ""
+    """A ``vision_model`` artifact whose best weights and input normalisation start the run
+    (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
+    :mod:`retinakit.vision.finetune`)."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""
@@ -215,6 +226,21 @@ def _parents(data: str) -> list[dict[str, Any]]:
     return [own] + [p for p in info.parents if p.get("id") != own["id"]]
 
 
+def _initial_split(
+    cfg: TrainVisionConfig, data: CorticalData, init: InitModel | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """The (train, test) rows of a new run: seeded by episode, or inherited from ``init``."""
+    episodes = data.episodes() if cfg.split_by == "episode" else None
+    if init is None:
+        return split_indices(data.n_rows, cfg.val_fraction, cfg.seed, episodes)
+    check_compatible(init, cfg.arch, data.meta)
+    train, test, how = inherited_split(
+        init, cfg.data, data.meta, data.n_rows, cfg.val_fraction, cfg.seed, episodes
+    )
+    console.print(f"starting from {cfg.init_from}: held out by {how}")
+    return train, test
+
+
 def train_vision(
     cfg: TrainVisionConfig,
     *,
@@ -243,37 +269,45 @@ def train_vision(
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
     parents = _parents(cfg.data)
+    init = load_init_model(cfg.init_from) if cfg.init_from else None
+    if init is not None:
+        # the starting model, and the data it learnt from: evaluate refuses to test on that
+        known = {p.get("id") for p in parents}
+        for record in [init.record, *init.cortical_parents]:
+            if record.get("id") not in known:
+                parents.append(record)
+                known.add(record.get("id"))
 
-    with (
-        terminate_as_interrupt(),
-        CorticalData(
-            cfg.data,
-            limit=cfg.limit,
-            cache_max_mb=cfg.cache_max_mb,
-            block_rows=cfg.block_rows,
-            blocks_per_buffer=cfg.blocks_per_buffer,
-        ) as data,
-        ArtifactWriter(
-            out,
-            "vision_model",
-            config=_stored_config(cfg),
-            seed=cfg.seed,
-            parents=parents,
-            resumable=True,
-            resume=resume,
-        ) as writer,
-    ):
+    with ExitStack() as stack:
+        stack.enter_context(terminate_as_interrupt())
+        data = stack.enter_context(
+            CorticalData(
+                cfg.data,
+                limit=cfg.limit,
+                cache_max_mb=cfg.cache_max_mb,
+                block_rows=cfg.block_rows,
+                blocks_per_buffer=cfg.blocks_per_buffer,
+            )
+        )
+        # Computed before the output exists, so bad --init-from data fails without a partial file.
+        new_split = _initial_split(cfg, data, init)
+        writer = stack.enter_context(
+            ArtifactWriter(
+                out,
+                "vision_model",
+                config=_stored_config(cfg),
+                seed=cfg.seed,
+                parents=parents,
+                resumable=True,
+                resume=resume,
+            )
+        )
         f = writer.file
         meta = data.meta
         if writer.resumed and "split" in f and f["split"].attrs.get("data_id") != meta.id:
             require(False, f"{writer.partial_path}: was started on another dataset than {cfg.data}")
         if not writer.resumed or "split" not in f:
-            train_idx, test_idx = split_indices(
-                data.n_rows,
-                cfg.val_fraction,
-                cfg.seed,
-                data.episodes() if cfg.split_by == "episode" else None,
-            )
+            train_idx, test_idx = new_split
             split = f.require_group("split")
             for name, arr in (("train_index", train_idx), ("test_index", test_idx)):
                 if name in split:
@@ -286,7 +320,11 @@ def train_vision(
                 n_rows=data.n_rows,
                 data_id=meta.id,
             )
-            mean, std = data.channel_stats(train_idx, cfg.norm_rows)
+            if init is None:
+                mean, std = data.channel_stats(train_idx, cfg.norm_rows)
+            else:  # the starting weights were learnt on inputs normalised this way
+                mean, std = init.mean, init.std
+                split.attrs["inherited_from"] = init.record["id"]
             norm = f.require_group("normalisation")
             for name, arr in (("mean", mean), ("std", std)):
                 if name in norm:
@@ -338,6 +376,8 @@ def train_vision(
             optimizer, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience
         )
         epochs_done = int(f.attrs["epochs_done"])
+        if init is not None and epochs_done == 0:
+            model.load_state_dict(init.weights)
         if epochs_done > 0:
             state = read_blob(f["checkpoint"], "state")
             model.load_state_dict(state["model"])

@@ -37,6 +37,7 @@ _OPTIONS = {
         "split_by",
         "limit",
         "precision",
+        "init_from",
         "seed",
     ),
     "agent": (

@@ -1,0 +1,169 @@
+"""Starting ``train-vision`` from a trained model (``--init-from``): checks and the held-out split.
+
+Fine-tuning on more data must not test on images the starting model learnt from. So the new
+run inherits the starting model's split wherever its training data reappears:
+
+- the same cortical file: the same train/test rows;
+- a merge (``retinakit merge``) that has that file as one input, or all of that file's own
+  merge inputs as inputs: those rows are mapped through ``labels/source``; the rows of the other
+  inputs get a fresh seeded split by episode;
+- a file that shares only some inputs with it is refused (its rows cannot be mapped);
+- data unrelated to it: a fresh split, as without ``--init-from``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from retinakit.artifacts import open_artifact, parent_record
+from retinakit.config import require
+from retinakit.errors import ConfigError
+from retinakit.vision.data import CorticalMeta, split_indices
+from retinakit.vision.store import read_weights
+
+
+@dataclass
+class InitModel:
+    """What a fine-tuning run takes from its starting ``vision_model`` artifact."""
+
+    path: str
+    record: dict[str, str]
+    """Its ``parents`` entry in the new model."""
+    architecture: str
+    weights: dict[str, torch.Tensor]
+    mean: np.ndarray
+    std: np.ndarray
+    data_id: str
+    """Id of the cortical artifact it was trained (and split) on."""
+    data_inputs: list[str]
+    """Ids of that artifact's merge inputs, in order (empty when it is not a merge)."""
+    cortical_parents: list[dict[str, Any]]
+    """Its cortical parents: data a fine-tuned model must not be tested on either."""
+    train_index: np.ndarray
+    test_index: np.ndarray
+    n_rows: int
+    geometry: tuple[str, int, int, float]
+    """(transform, cortical height, width, scale) of its inputs."""
+    retina_id: str | None
+    """Id of the retina its data was converted with (None: downscale)."""
+
+
+def load_init_model(path: str | os.PathLike) -> InitModel:
+    """Read the starting model ``path`` (a ``vision_model`` artifact with a recorded split)."""
+    with open_artifact(path, "vision_model") as fh:
+        require("split/test_index" in fh and "weights" in fh,
+                f"{path}: has no finished weights or split to start from (still training?)")
+        parents = json.loads(fh.attrs.get("parents", "[]"))
+        data_config = json.loads(str(fh.attrs.get("cortical_config", "{}")) or "{}")
+        n_inputs = len(data_config.get("inputs", []))
+        return InitModel(
+            path=str(path),
+            record=parent_record(path),
+            architecture=str(fh.attrs["architecture"]),
+            weights=dict(read_weights(fh["weights"])),
+            mean=np.array(fh["normalisation/mean"]),
+            std=np.array(fh["normalisation/std"]),
+            data_id=str(fh["split"].attrs["data_id"]),
+            data_inputs=[str(p.get("id")) for p in parents[1 : 1 + n_inputs]],
+            cortical_parents=[p for p in parents if p.get("kind") == "cortical"],
+            train_index=np.array(fh["split/train_index"]),
+            test_index=np.array(fh["split/test_index"]),
+            n_rows=int(fh["split"].attrs["n_rows"]),
+            geometry=(
+                str(fh.attrs["transform"]),
+                int(fh.attrs["cortical_height"]),
+                int(fh.attrs["cortical_width"]),
+                float(fh.attrs.get("cortical_scale", 0.0)),
+            ),
+            retina_id=_retina_id(parents),
+        )
+
+
+def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
+    """ConfigError unless ``init`` has architecture ``arch`` and was trained on images like
+    ``meta``'s (same transform, cortical size and scale)."""
+    require(init.architecture == arch,
+            f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
+            f"{init.architecture})")
+    mine = (meta.transform, meta.height, meta.width, meta.cortical_scale)
+    if mine[:3] != init.geometry[:3] or not np.isclose(mine[3], init.geometry[3]):
+        raise ConfigError(
+            f"--init-from {init.path}: was trained on {init.geometry[0]} images "
+            f"{init.geometry[1]}x{init.geometry[2]} (scale {init.geometry[3]:g}), the data is "
+            f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with the same retina "
+            "and scale"
+        )
+    require(_retina_id(meta.parents) == init.retina_id,
+            f"--init-from {init.path}: was trained on images of another retina than the data's")
+
+
+def inherited_split(
+    init: InitModel,
+    data_path: str | os.PathLike,
+    meta: CorticalMeta,
+    n_rows: int,
+    val_fraction: float,
+    seed: int,
+    episodes: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray, str]:
+    """(train, test, how) rows of the first ``n_rows`` rows of ``data_path`` for a run that
+    starts from ``init`` (see the module docstring); ``how`` says which case applied."""
+    inputs = [str(p.get("id")) for p in meta.parents[: len(meta.config.get("inputs", []))]]
+    if meta.id == init.data_id:
+        keep = init.n_rows
+        covered, how = np.arange(min(keep, n_rows)), "the starting model's split"
+        train, test = init.train_index, init.test_index
+    else:
+        blocks = _source_blocks(data_path, inputs)
+        if init.data_id in blocks:
+            rows = blocks[init.data_id]
+        elif init.data_inputs and all(i in blocks for i in init.data_inputs):
+            rows = np.concatenate([blocks[i] for i in init.data_inputs])
+        else:
+            shared = set(init.data_inputs) & ({meta.id} | set(blocks))
+            require(
+                not shared,
+                f"{data_path}: shares some but not all input files with the data "
+                f"{init.path} was trained on, so its held-out images cannot be kept out; merge "
+                "that file itself (or all of its inputs) with the new data",
+            )
+            train, test = split_indices(n_rows, val_fraction, seed, episodes)
+            return train, test, "a fresh split (no data in common with the starting model)"
+        require(len(rows) == init.n_rows,
+                f"{data_path}: holds {len(rows)} rows of the data {init.path} was trained on, "
+                f"which had {init.n_rows}")
+        train, test = rows[init.train_index], rows[init.test_index]
+        covered, how = rows, "the starting model's split, then a fresh one of the new inputs"
+    rest = np.setdiff1d(np.arange(n_rows), covered)
+    if len(rest) >= 2:
+        rest_train, rest_test = split_indices(
+            len(rest), val_fraction, seed, None if episodes is None else episodes[rest])
+        train = np.concatenate([train, rest[rest_train]])
+        test = np.concatenate([test, rest[rest_test]])
+    elif len(rest):
+        train = np.concatenate([train, rest])
+    train, test = np.sort(train[train < n_rows]), np.sort(test[test < n_rows])
+    require(len(train) > 0 and len(test) > 0,
+            f"{data_path}: too few rows ({n_rows}) to keep both a training and a held-out part")
+    return train.astype(np.int64), test.astype(np.int64), how
+
+
+def _retina_id(parents: list[dict[str, Any]]) -> str | None:
+    return next((str(p.get("id")) for p in parents if p.get("kind") == "retina"), None)
+
+
+def _source_blocks(data_path: str | os.PathLike, inputs: list[str]) -> dict[str, np.ndarray]:
+    """Rows of each merge input of ``data_path`` (input id -> row indices); {} when the file
+    is not a merge."""
+    if not inputs:
+        return {}
+    with open_artifact(data_path, "cortical") as fh:
+        require("labels/source" in fh, f"{data_path}: a merge without labels/source (damaged?)")
+        source = np.asarray(fh["labels/source"][:])
+    return {input_id: np.flatnonzero(source == k) for k, input_id in enumerate(inputs)}

@@ -1,0 +1,138 @@
+"""`train-vision --init-from`: starting weights, normalisation, the inherited held-out split,
+refusals, and evaluation that will not test on the starting model's training images."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.artifacts import partial_path_for, read_info
+from retinakit.errors import ConfigError
+from retinakit.merge import merge
+from retinakit.vision import EvaluateVisionConfig, evaluate_vision, train_vision
+from retinakit.vision.store import read_weights
+from tests.test_vision_train import tiny_config, write_blob_cortical
+
+torch.set_num_threads(1)
+runner = CliRunner()
+SIZE = (16, 24)
+
+
+@pytest.fixture(scope="module")
+def started(tmp_path_factory) -> dict[str, Path]:
+    """Three small cortical files and a model trained on the merge of the first two."""
+    folder = tmp_path_factory.mktemp("finetune")
+    a = write_blob_cortical(folder / "a.h5", n=48, size=SIZE)
+    b = write_blob_cortical(folder / "b.h5", n=32, size=SIZE, seed=1)
+    c = write_blob_cortical(folder / "c.h5", n=40, size=SIZE, seed=2)
+    ab = merge([a, b], folder / "ab.h5", progress=False)
+    model = train_vision(tiny_config(ab, folder / "ab_model.h5", epochs=1),
+                         show_progress=False).path
+    return {"a": a, "b": b, "c": c, "ab": ab, "model": model, "folder": folder}
+
+
+def _split(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    with h5py.File(path, "r") as fh:
+        return fh["split/train_index"][:], fh["split/test_index"][:]
+
+
+def _rows(path: Path, index: np.ndarray) -> np.ndarray:
+    """The cortical images at ``index`` (to compare rows across files)."""
+    with h5py.File(path, "r") as fh:
+        return fh["cortical"][:][index]
+
+
+def test_same_data_keeps_split_normalisation_and_starts_from_the_weights(started, tmp_path):
+    # lr ~ 0, no momentum or decay: the trained weights come out (batch-norm statistics aside)
+    cfg = tiny_config(started["ab"], tmp_path / "ft.h5", epochs=1, lr=1e-12, momentum=0.0,
+                      weight_decay=0.0, init_from=str(started["model"]))
+    out = train_vision(cfg, show_progress=False).path
+    for old, new in zip(_split(started["model"]), _split(out), strict=True):
+        np.testing.assert_array_equal(old, new)
+    with h5py.File(started["model"], "r") as fa, h5py.File(out, "r") as fb:
+        np.testing.assert_array_equal(fa["normalisation/mean"][:], fb["normalisation/mean"][:])
+        assert fb["split"].attrs["inherited_from"] == read_info(started["model"]).id
+        before, after = read_weights(fa["weights"]), read_weights(fb["weights"])
+    convs = [k for k in before if k.endswith("weight") and before[k].ndim == 4]
+    assert convs
+    for key in convs:
+        torch.testing.assert_close(after[key], before[key], atol=1e-6, rtol=0)
+    fresh = train_vision(tiny_config(started["ab"], tmp_path / "fresh.h5", epochs=1, lr=1e-12,
+                                     momentum=0.0, weight_decay=0.0), show_progress=False).path
+    with h5py.File(fresh, "r") as fh:
+        assert not torch.allclose(read_weights(fh["weights"])[convs[0]], before[convs[0]])
+    parents = [p["id"] for p in read_info(out).parents]
+    assert read_info(started["model"]).id in parents
+
+
+@pytest.mark.parametrize("layout", ["nested", "flat"])
+def test_merged_with_new_data_keeps_the_old_held_out_images_out(started, tmp_path, layout):
+    # nested: merge(ab, c); flat: merge(a, b, c) (ab's own inputs)
+    inputs = [started["ab"], started["c"]] if layout == "nested" else [
+        started["a"], started["b"], started["c"]]
+    abc = merge(inputs, tmp_path / "abc.h5", progress=False)
+    out = train_vision(tiny_config(abc, tmp_path / "ft.h5", epochs=1,
+                                   init_from=str(started["model"])), show_progress=False).path
+    old_train, old_test = _split(started["model"])
+    new_train, new_test = _split(out)
+    n_ab = 80  # ab's rows come first in either layout
+    np.testing.assert_array_equal(new_test[new_test < n_ab], old_test)
+    np.testing.assert_array_equal(new_train[new_train < n_ab], old_train)
+    np.testing.assert_array_equal(_rows(abc, old_test), _rows(started["ab"], old_test))
+    # c's rows are split by episode, some held out, no episode on both sides
+    with h5py.File(abc, "r") as fh:
+        episode = fh["labels/episode"][:]
+    c_test, c_train = new_test[new_test >= n_ab], new_train[new_train >= n_ab]
+    assert len(c_test) > 0 and len(c_train) > 0
+    assert not set(episode[c_test]) & set(episode[c_train])
+    assert len(new_train) + len(new_test) == 120
+    # the starting model's data (ab) was learnt from: evaluate refuses it as a test set
+    with pytest.raises(ConfigError, match="part of the model's training data"):
+        evaluate_vision(EvaluateVisionConfig(model=str(out), data=str(started["ab"])),
+                        show_progress=False)
+
+
+def test_data_sharing_only_some_inputs_is_refused_without_a_partial_file(started, tmp_path):
+    ac = merge([started["a"], started["c"]], tmp_path / "ac.h5", progress=False)
+    out = tmp_path / "ft.h5"
+    with pytest.raises(ConfigError, match="shares some but not all"):
+        train_vision(tiny_config(ac, out, init_from=str(started["model"])), show_progress=False)
+    assert not out.exists() and not partial_path_for(out).exists()
+
+
+def test_unrelated_data_gets_a_fresh_split(started, tmp_path):
+    out = train_vision(tiny_config(started["c"], tmp_path / "ft.h5", epochs=1,
+                                   init_from=str(started["model"])), show_progress=False).path
+    fresh = train_vision(tiny_config(started["c"], tmp_path / "fresh.h5", epochs=1),
+                         show_progress=False).path
+    for ours, theirs in zip(_split(out), _split(fresh), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+
+
+def test_another_architecture_or_image_size_is_refused(started, tmp_path):
+    with pytest.raises(ConfigError, match="is a resnet128, not a resnet64"):
+        train_vision(tiny_config(started["ab"], tmp_path / "x.h5", arch="resnet64",
+                                 init_from=str(started["model"])), show_progress=False)
+    other = write_blob_cortical(tmp_path / "big.h5", n=24, size=(20, 32))
+    with pytest.raises(ConfigError, match="was trained on retina images 16x24"):
+        train_vision(tiny_config(other, tmp_path / "y.h5", init_from=str(started["model"])),
+                     show_progress=False)
+
+
+def test_cli_init_from(started, tmp_path):
+    out = tmp_path / "ft.h5"
+    common = [str(started["ab"]), "--arch", "resnet128", "--epochs", "1", "--batch-size", "16",
+              "--num-threads", "1", "--device", "cpu", "--out", str(out)]
+    missing = runner.invoke(app, ["train-vision", *common, "--init-from", str(tmp_path / "no.h5")])
+    assert missing.exit_code != 0
+    assert "no.h5" in missing.output and "Traceback" not in missing.output
+    done = runner.invoke(app, ["train-vision", *common, "--init-from", str(started["model"])])
+    assert done.exit_code == 0, done.output
+    assert "held out by the starting model's split" in " ".join(done.output.split())
+    assert read_info(out).config["init_from"] == str(started["model"])
