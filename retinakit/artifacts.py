@@ -149,6 +149,12 @@ def parent_record(path: str | os.PathLike) -> dict[str, str]:
     }
 
 
+def parent_id(parents: Iterable[dict[str, Any]], kind: str) -> str | None:
+    """Id of the first record of ``kind`` in ``parents`` (e.g. the retina of a cortical file),
+    None when there is none."""
+    return next((str(p.get("id")) for p in parents if p.get("kind") == kind), None)
+
+
 def locate_parent(record: dict[str, Any], near: str | os.PathLike) -> Path | None:
     """Where a parent artifact is now: its recorded path when that file exists, else a file of
     the same name and id in the folder ``near`` (a run folder moved or copied as a whole);

@@ -18,7 +18,6 @@ import os
 from collections.abc import Sequence
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
@@ -30,6 +29,7 @@ from retinakit.artifacts import (
     append_rows,
     create_rows,
     open_artifact,
+    parent_id,
     parent_record,
     read_info,
     require_dataset,
@@ -51,10 +51,6 @@ MAX_INPUTS = 255
 BLOCK_ROWS = 1024
 
 
-def _retina_id(parents: Sequence[dict[str, Any]]) -> str | None:
-    return next((p.get("id") for p in parents if p.get("kind") == "retina"), None)
-
-
 def check_mergeable(inputs: Sequence[str | os.PathLike]) -> list[ArtifactInfo]:
     """The infos of ``inputs`` when they can be merged, or ConfigError (one line) naming what
     differs."""
@@ -71,7 +67,8 @@ def check_mergeable(inputs: Sequence[str | os.PathLike]) -> list[ArtifactInfo]:
             if mine != theirs:
                 raise ConfigError(f"{path}: {key} is {mine!r}, {inputs[0]} has {theirs!r} "
                                   "(only datasets of the same geometry can be merged)")
-        if first.kind == "cortical" and _retina_id(info.parents) != _retina_id(first.parents):
+        retinas = parent_id(info.parents, "retina"), parent_id(first.parents, "retina")
+        if first.kind == "cortical" and retinas[0] != retinas[1]:
             raise ConfigError(f"{path}: converted with another retina than {inputs[0]} "
                               "(their cortical pixels do not mean the same)")
     return infos

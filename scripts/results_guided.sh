@@ -22,3 +22,18 @@ $RK evaluate $R/resnet64_mixed.h5 --data $R/mixed_cortical.h5 --out $R/resnet64_
 $RK evaluate $A --locator vision --vision $R/resnet64_mixed.h5 --width 320 --height 200 \
     --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed.h5 \
     --video $R/figures/agent_vision_mixed.png
+# More of the same: 10,000 further guided images (seed 4), all three files merged (the first two
+# are resnet64_mixed's data, so its held-out images stay held out), and resnet64_mixed
+# fine-tuned on the lot at lr 0.001 (patience 3).
+$RK collect --n 10000 --seed 4 --width 320 --height 200 --workers 2 --policy $A \
+    --policy-fraction 1 --retina $R/retina.h5 --scale 0.35 --out $R/guided2_cortical.h5 --resume
+[ -f $R/mixed2_cortical.h5 ] || $RK merge $R/cortical.h5 $R/guided_cortical.h5 \
+    $R/guided2_cortical.h5 --out $R/mixed2_cortical.h5
+$RK train-vision $R/mixed2_cortical.h5 --arch resnet64 --init-from $R/resnet64_mixed.h5 \
+    --epochs 24 --lr 0.001 --lr-patience 3 --precision bf16 --seed 0 \
+    --out $R/resnet64_mixed2.h5 --resume
+$RK evaluate $R/resnet64_mixed2.h5 --data $R/mixed2_cortical.h5 \
+    --out $R/resnet64_mixed2_eval.h5 --figures $R/figures/resnet64_mixed2
+$RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 --width 320 --height 200 \
+    --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed2.h5 \
+    --video $R/figures/agent_vision_mixed2.png

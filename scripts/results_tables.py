@@ -64,6 +64,8 @@ def main(root: Path) -> None:
          "large/tablev_resnet64_downscale.h5"),
         ("12.5k random + 5k guided images: ResNet64 with retina (vision locator)",
          "large/tablev_resnet64_mixed.h5"),
+        ("... fine-tuned with 10k more guided images (vision locator)",
+         "large/tablev_resnet64_mixed2.h5"),
     ]:
         print(agent_row(label, root / name))
     print()
@@ -83,13 +85,15 @@ def main(root: Path) -> None:
          "large/resnet64_downscale_eval.h5"),
         ("12.5k random + 5k guided images: ResNet64, retina, x 0.35, 55 epochs bf16 (all)",
          "large/resnet64_mixed_eval.h5"),
+        ("... fine-tuned on it + 10k more guided images, 24 epochs from lr 0.001 (all)",
+         "large/resnet64_mixed2_eval.h5"),
     ]:
         print(vision_row(label, root / name))
-    mixed = root / "large/resnet64_mixed_eval.h5"
-    if mixed.exists():
-        for row in metrics(mixed).get("by_source", []):
-            print(f"| ... held-out episodes of {Path(row['input']).name} | {row['mse']:.4f} | "
-                  f"{row['mae']:.3f} | {row['mean_error_px']:.1f} | {row['n']} |")
+        path = root / name
+        if path.exists():  # merged data: each input's held-out part
+            for row in metrics(path).get("by_source", []):
+                print(f"| ... held-out episodes of {Path(row['input']).name} | {row['mse']:.4f} "
+                      f"| {row['mae']:.3f} | {row['mean_error_px']:.1f} | {row['n']} |")
     print()
     print(agent_head.format("generalisation (ResNet64 retina locator, 10 epochs)"))
     for label, name in [

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from retinakit.artifacts import open_artifact, parent_record
+from retinakit.artifacts import open_artifact, parent_id, parent_record
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.vision.data import CorticalMeta, split_indices
@@ -81,7 +81,7 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
                 int(fh.attrs["cortical_width"]),
                 float(fh.attrs.get("cortical_scale", 0.0)),
             ),
-            retina_id=_retina_id(parents),
+            retina_id=parent_id(parents, "retina"),
         )
 
 
@@ -99,7 +99,7 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
             f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with the same retina "
             "and scale"
         )
-    require(_retina_id(meta.parents) == init.retina_id,
+    require(parent_id(meta.parents, "retina") == init.retina_id,
             f"--init-from {init.path}: was trained on images of another retina than the data's")
 
 
@@ -152,10 +152,6 @@ def inherited_split(
     require(len(train) > 0 and len(test) > 0,
             f"{data_path}: too few rows ({n_rows}) to keep both a training and a held-out part")
     return train.astype(np.int64), test.astype(np.int64), how
-
-
-def _retina_id(parents: list[dict[str, Any]]) -> str | None:
-    return next((str(p.get("id")) for p in parents if p.get("kind") == "retina"), None)
 
 
 def _source_blocks(data_path: str | os.PathLike, inputs: list[str]) -> dict[str, np.ndarray]:
