@@ -67,6 +67,17 @@ def test_summarise_is_exact():
     assert m["final_error_px_mean"] == pytest.approx(np.mean(px), rel=1e-5)
     assert m["final_error_px_median"] == pytest.approx(np.median(px), rel=1e-5)
     assert records[1].moves_needed == 0 and not records[1].success
+    assert m["mean_reward_by_step"] == pytest.approx([-1.54 / 3, -0.66 / 3, -0.55 / 3])
+    assert "locator_error_uv_start" not in m  # no seen (u, v) recorded: not a dynamics state
+
+
+def test_summarise_measures_the_locator_on_the_states_visited():
+    record = _record([-0.5, -0.02], [(0.3, 0.2), (0.01, 0.01)], [False, True])
+    record.start_uv = np.array([0.9, -1.4], np.float32)  # the locator sees it clipped to -1
+    record.seen_uv = [np.array(uv, np.float32) for uv in [(0.8, -1.0), (0.3, 0.1), (0.0, 0.0)]]
+    m = summarise([record], image_size=(200, 100))
+    assert m["locator_error_uv_start"] == pytest.approx(0.1)
+    assert m["locator_error_uv_after_moves"] == pytest.approx((0.1 + 0.02) / 2)
 
 
 def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
@@ -99,6 +110,15 @@ def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
         assert fh["success"].shape == (12,) and fh["final_uv"].shape == (12, 2)
         assert json.loads(fh.attrs["metrics"])["mean_reward"] == pytest.approx(m["mean_reward"])
         assert fh.attrs["subject"] == "agent"
+        step_rewards, step_uv, seen = fh["step_rewards"][()], fh["step_uv"][()], fh["seen_uv"][()]
+    assert step_rewards.shape == (12, 5) and step_uv.shape == seen.shape == (12, 6, 2)
+    # the reward of a step is -(|u| + |v|) of the state it reaches
+    np.testing.assert_allclose(step_rewards, -np.abs(step_uv[:, 1:]).sum(axis=2), atol=1e-6)
+    np.testing.assert_allclose(step_rewards.sum(axis=1), result.episode_rewards, atol=1e-5)
+    np.testing.assert_array_equal(step_uv[:, -1], result.final_uv)
+    # the oracle locator is the oracle: the agent saw exactly the (clipped) truth
+    np.testing.assert_allclose(seen, np.clip(step_uv, -1, 1), atol=1e-6)
+    assert m["locator_error_uv_after_moves"] == pytest.approx(0.0, abs=1e-6)
 
 
 def test_video_and_strip_of_one_episode(agent, tmp_path):
@@ -129,6 +149,7 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
         EvaluateAgentConfig(locator="threshold", **small), show_progress=False
     )
     assert threshold.metrics["locator"] == "threshold"
+    assert 0 < threshold.metrics["locator_error_uv_start"] < 2  # the colour threshold errs a bit
     vision = evaluate_agent(
         EvaluateAgentConfig(locator="vision", vision=str(tiny_vision), **small), show_progress=False
     )
@@ -159,6 +180,7 @@ def test_cli_evaluate_agent(agent, tmp_path):
     )
     assert res.exit_code == 0, res.output
     assert "episode reward (Table V)" in res.output and "success rate" in res.output
+    assert "reward by step" in res.output
     with open_artifact(out, "evaluation") as fh:
         assert fh["episode_rewards"].shape == (3,)
     res = runner.invoke(app, ["evaluate", str(agent), "--locator", "vision"])

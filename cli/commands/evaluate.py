@@ -109,6 +109,11 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
     table.add_row("moves needed (successful episodes)", f"{m['mean_moves_needed']:.2f}")
     table.add_row("final error (px, mean / median)",
                   f"{m['final_error_px_mean']:.1f} / {m['final_error_px_median']:.1f}")
+    table.add_row("reward by step", " ".join(f"{r:.3f}" for r in m["mean_reward_by_step"]))
+    if "locator_error_uv_start" in m and m["locator"] != "oracle":
+        table.add_row("locator error |u|+|v| (start / after moves)",
+                      f"{m['locator_error_uv_start']:.3f} / "
+                      f"{m['locator_error_uv_after_moves']:.3f}")
     out_console.print(table)
     if options.get("out") is not None:
         out_console.print(f"wrote {write_agent_evaluation(cfg, result, options['out'])}")

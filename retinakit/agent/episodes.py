@@ -21,6 +21,13 @@ class EpisodeRecord:
     centred: list[bool]
     actions: list[np.ndarray]
     frames: list[np.ndarray] = field(default_factory=list)
+    #: Oracle (u, v) at the reset, before the first move.
+    start_uv: np.ndarray | None = None
+    #: The (u, v) in the state the policy was given: at the reset, then after each step (only
+    #: when ``run_episode(..., uv_in_state=True)``: dynamics states, whose first two entries
+    #: are the locator's (u, v)). Against ``start_uv`` + ``uv`` it is the locator's error on the
+    #: states the agent visits.
+    seen_uv: list[np.ndarray] = field(default_factory=list)
 
     @property
     def success(self) -> bool:
@@ -41,9 +48,17 @@ def run_episode(
     act: Callable[[np.ndarray], np.ndarray],
     seed: int | None,
     frame: Callable[[gym.Env], np.ndarray | None] | None = None,
+    *,
+    uv_in_state: bool = False,
 ) -> EpisodeRecord:
-    """Run one episode with ``act(state) -> action`` until the environment ends it."""
+    """Run one episode with ``act(state) -> action`` until the environment ends it.
+
+    ``uv_in_state``: the state starts with the locator's (u, v) (dynamics states); it is kept
+    in ``seen_uv``.
+    """
     obs, info = env.reset(seed=seed)
+    start_uv = np.asarray(info.get("oracle_uv", (np.nan, np.nan)), dtype=np.float32)
+    seen = [np.array(obs[:2], dtype=np.float32)] if uv_in_state else []
     frames = []
     if frame is not None:
         image = frame(env)
@@ -58,12 +73,16 @@ def run_episode(
         actions.append(action)
         uvs.append(np.asarray(info.get("oracle_uv", (np.nan, np.nan)), dtype=np.float32))
         centred.append(bool(info.get("centred", False)))
+        if uv_in_state:
+            seen.append(np.array(obs[:2], dtype=np.float32))
         if frame is not None:
             image = frame(env)
             if image is not None:
                 frames.append(image)
         done = bool(terminated or truncated)
-    return EpisodeRecord(float(np.sum(rewards)), rewards, uvs, centred, actions, frames)
+    return EpisodeRecord(
+        float(np.sum(rewards)), rewards, uvs, centred, actions, frames, start_uv, seen
+    )
 
 
 def mean_episode_reward(

@@ -14,6 +14,9 @@ The ``evaluation`` artifact (schema 1)::
     /moves_needed     int32 (N,)      first centred step (1-based), 0 = never
     /final_uv         float32 (N, 2)  oracle (u, v) after the last step
     /final_error_px   float32 (N,)    |final (u, v)| in camera pixels
+    /step_rewards     float32 (N, T)  the reward of each of the T steps
+    /step_uv          float32 (N, T+1, 2)  oracle (u, v) at the reset and after each step
+    /seen_uv          float32 (N, T+1, 2)  (u, v) the agent was given (dynamics states only)
     root attrs: subject ("agent"), metrics (JSON), state, locator, object
 """
 
@@ -105,7 +108,9 @@ class AgentEvaluation:
 
 
 def summarise(records: list[EpisodeRecord], image_size: tuple[int, int]) -> dict[str, Any]:
-    """Table V's mean ± std episode reward, success rate, moves needed, final pixel error."""
+    """Table V's mean ± std episode reward, success rate, moves needed, final pixel error; the
+    mean reward of each step; for dynamics states, the locator's error on the states visited
+    (mean |seen - oracle| of u plus v: at the reset, and after the moves)."""
     rewards = np.asarray([r.reward for r in records], dtype=np.float64)
     success = np.asarray([r.success for r in records], dtype=bool)
     moves = np.asarray([r.moves_needed for r in records], dtype=np.int32)
@@ -124,6 +129,31 @@ def summarise(records: list[EpisodeRecord], image_size: tuple[int, int]) -> dict
         "final_error_uv_mean": float(np.abs(final_uv).sum(axis=1).mean()),
         "image_width": int(image_size[0]),
         "image_height": int(image_size[1]),
+        "mean_reward_by_step": [float(r) for r in np.mean(step_rewards(records), axis=0)]
+        if records else [],
+        **_locator_errors(records),
+    }
+
+
+def step_rewards(records: list[EpisodeRecord]) -> np.ndarray:
+    """(episodes, steps) rewards."""
+    return np.asarray([r.rewards for r in records], dtype=np.float32)
+
+
+def step_uv(records: list[EpisodeRecord]) -> np.ndarray:
+    """(episodes, steps + 1, 2) oracle (u, v): at the reset, then after each step."""
+    return np.asarray([[r.start_uv, *r.uv] for r in records], dtype=np.float32)
+
+
+def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
+    if not records or any(not r.seen_uv or r.start_uv is None for r in records):
+        return {}
+    # the locator sees clipped (u, v): compare with the oracle clipped the same way
+    error = np.abs(np.asarray([r.seen_uv for r in records]) - np.clip(step_uv(records), -1, 1))
+    error = error.sum(axis=-1)
+    return {
+        "locator_error_uv_start": float(error[:, 0].mean()),
+        "locator_error_uv_after_moves": float(error[:, 1:].mean()),
     }
 
 
@@ -233,7 +263,9 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
         ) as bar:
             for i in range(cfg.episodes):
                 frame = _frame_fn(base) if (cfg.video and i == 0) else None
-                record = run_episode(env, agent.act, cfg.seed + i, frame=frame)
+                record = run_episode(
+                    env, agent.act, cfg.seed + i, frame=frame, uv_in_state=agent.state == "dynamics"
+                )
                 records.append(record)
                 bar.advance(1)
                 rewards = [r.reward for r in records]
@@ -287,4 +319,9 @@ def write_agent_evaluation(
         fh.create_dataset("moves_needed", data=result.moves_needed)
         fh.create_dataset("final_uv", data=result.final_uv)
         fh.create_dataset("final_error_px", data=result.final_error_px)
+        fh.create_dataset("step_rewards", data=step_rewards(result.records))
+        fh.create_dataset("step_uv", data=step_uv(result.records))
+        if result.records and result.records[0].seen_uv:
+            seen = np.asarray([r.seen_uv for r in result.records], dtype=np.float32)
+            fh.create_dataset("seen_uv", data=seen)
     return Path(out)
