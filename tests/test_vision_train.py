@@ -20,7 +20,8 @@ from retinakit.artifacts import (
     read_info,
 )
 from retinakit.errors import ArtifactError, ConfigError
-from retinakit.vision import CorticalData, TrainVisionConfig, split_indices, train_vision
+from retinakit.vision import CorticalData, TrainVisionConfig, load, split_indices, train_vision
+from retinakit.vision.models import autocast, to_input
 from retinakit.vision.store import read_weights
 
 torch.set_num_threads(1)
@@ -246,7 +247,7 @@ def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
     assert [p["kind"] for p in read_info(result.path).parents] == ["cortical", "images", "retina"]
 
     # camera images through the recorded retina give the cortical images convert wrote
-    from retinakit.vision import VisionLocator, load
+    from retinakit.vision import VisionLocator
 
     model = load(result.path)
     assert model.retina_path == str((real_cortical.parent / "retina.h5").resolve())
@@ -272,6 +273,22 @@ def test_bf16_mixed_precision_trains_and_is_recorded(blobs, tmp_path):
     with open_artifact(out) as f:  # master weights stay fp32
         assert all(t.dtype == torch.float32 for t in read_weights(f["weights"]).values()
                    if t.is_floating_point())
+        images = f["split/test_index"][:8]
+    with h5py.File(blobs, "r") as fh:
+        images = fh["cortical"][np.sort(images)]
+    # inference runs in the numerics the model was trained (and validated) in
+    model = load(out)
+    assert model.precision == "bf16" and load(fp32.path).precision == "fp32"
+    with torch.no_grad(), autocast(torch.device("cpu"), "bf16"):
+        expected = model.net.eval()(to_input(images)).float().numpy()
+    np.testing.assert_array_equal(model.predict_cortical(images), expected)
+    as_fp32 = load(out, precision="fp32")
+    with torch.no_grad():
+        np.testing.assert_array_equal(as_fp32.predict_cortical(images),
+                                      as_fp32.net.eval()(to_input(images)).numpy())
+    assert not np.array_equal(as_fp32.predict_cortical(images), expected)
+    with pytest.raises(ConfigError, match="precision must be one of fp32, bf16"):
+        load(out, precision="fp16")
 
 
 def test_bad_options_are_refused(blobs, tmp_path):

@@ -32,6 +32,7 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         batch_size=options["batch_size"],
         limit=options["limit"],
         device=options["device"],
+        precision=options["precision"] or "",
     )
     result = evaluate_vision(cfg)
     m = result.metrics
@@ -96,6 +97,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         second_object=options["second_object"], seed=options["seed"],
         agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
+        precision=options["precision"] or "",
     )
     result = evaluate_agent(cfg)
     m = result.metrics
@@ -139,6 +141,10 @@ def evaluate(
     batch_size: int = typer.Option(128, help="Images per forward pass."),
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
+    precision: str = typer.Option(
+        None, "--precision", help="the vision model's numerics, fp32 or bf16 (default: those it "
+        "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).", show_default=False,
+    ),
     locator: str = typer.Option(None, "--locator", help="agent: oracle, threshold or vision "
                                 "(default: as trained)."),
     vision: Path = typer.Option(None, "--vision",
@@ -180,6 +186,7 @@ def evaluate(
             "batch_size": batch_size,
             "limit": limit,
             "device": device,
+            "precision": precision,
             # agent options
             "locator": locator,
             "vision": vision,

@@ -67,6 +67,8 @@ class EvaluateAgentConfig:
     height: int | None = None
     #: Write a video (.mp4) or an image strip (.png) of the first episode here.
     video: str | None = None
+    #: Numerics of the vision model ("fp32" or "bf16"); "": those it was trained in.
+    precision: str = ""
 
     def validate(self) -> None:
         require(
@@ -176,11 +178,11 @@ def _agent_env_options(agent: AgentModel, cfg: EvaluateAgentConfig) -> tuple[str
             )
             vision_path = trained
         parents.append(parent_record(vision_path))
-        return "oracle", load_vision_model(vision_path), parents
+        return "oracle", load_vision_model(vision_path, cfg.precision or None), parents
     locator = cfg.locator or agent.locator or "oracle"
     if locator == "vision":
         parents.append(parent_record(cfg.vision))
-        return locator, load_vision_model(cfg.vision), parents
+        return locator, load_vision_model(cfg.vision, cfg.precision or None), parents
     require(
         cfg.vision is None, "--vision: only used with --locator vision (or for a features agent)"
     )

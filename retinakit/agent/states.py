@@ -49,13 +49,14 @@ def normalise_mask(state: str, obs_dim: int) -> np.ndarray:
     return np.ones(obs_dim, dtype=bool)
 
 
-def load_vision_model(path: str | Path) -> Any:
-    """A ``vision_model`` artifact loaded for inference (``retinakit.vision.load``)."""
+def load_vision_model(path: str | Path, precision: str | None = None) -> Any:
+    """A ``vision_model`` artifact loaded for inference (``retinakit.vision.load``; numerics:
+    ``precision``, or those it was trained in)."""
     try:
         from retinakit.vision import load
     except ImportError as exc:  # the vision package is a later stage of the pipeline
         raise ConfigError(f"{path}: the vision package is not available ({exc})") from None
-    return load(path)
+    return load(path, precision=precision)
 
 
 def vision_image_size(vision_model: Any) -> tuple[int, int] | None:

@@ -24,7 +24,7 @@ import torch
 
 from retinakit.artifacts import info_of, locate_parent, open_artifact
 from retinakit.errors import ArtifactError, ConfigError
-from retinakit.vision.models import CorticalResNet, build_model, to_input
+from retinakit.vision.models import PRECISIONS, CorticalResNet, autocast, build_model, to_input
 from retinakit.vision.store import read_weights
 
 
@@ -44,6 +44,10 @@ class VisionModel:
     cortical_config: dict[str, Any] = field(default_factory=dict)
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
     retina_override: str | None = None
+    precision: str = "fp32"
+    """Numerics of inference: those the model was trained in. A bf16-trained network computes
+    another function in fp32 (measured: (u, v) shifted by ~0.01, test MSE 0.00054 vs 0.00044),
+    and its validation, hence its best epoch, was in bf16."""
     _camera_to_cortical: Callable[[np.ndarray], np.ndarray] | None = field(default=None, repr=False)
 
     @property
@@ -94,7 +98,8 @@ class VisionModel:
         out = np.empty((len(cortical), width), np.float32)
         for first in range(0, len(cortical), batch_size):
             x = to_input(cortical[first : first + batch_size], self.device)
-            out[first : first + batch_size] = fn(x).float().cpu().numpy()
+            with autocast(self.device, self.precision):
+                out[first : first + batch_size] = fn(x).float().cpu().numpy()
         return out
 
     def predict_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
@@ -194,10 +199,12 @@ def load(
     path: str | os.PathLike,
     device: str | torch.device = "cpu",
     retina: str | os.PathLike | None = None,
+    precision: str | None = None,
 ) -> VisionModel:
     """Load a ``vision_model`` artifact (its best weights) onto ``device``.
 
     ``retina``: the retina artifact to use for camera images instead of the recorded parent.
+    ``precision``: "fp32" or "bf16" numerics for inference instead of those it was trained in.
     """
     path = Path(path)
     device = torch.device(device)
@@ -221,5 +228,10 @@ def load(
             cortical_config=json.loads(attrs.get("cortical_config", "{}")),
             device=device,
             retina_override=None if retina is None else str(retina),
+            precision=precision or str(info.config.get("precision", "fp32")),
+        )
+    if model.precision not in PRECISIONS:
+        raise ConfigError(
+            f"precision must be one of {', '.join(PRECISIONS)}, found {model.precision!r}"
         )
     return model

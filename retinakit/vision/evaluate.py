@@ -67,6 +67,8 @@ class EvaluateVisionConfig:
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
     """CPU threads for torch (0: all cores)."""
+    precision: str = ""
+    """Numerics of inference, "fp32" or "bf16"; "": those the model was trained in."""
 
 
 @dataclass
@@ -165,7 +167,7 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
     )
     set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
-    model = load(cfg.model, device=device)
+    model = load(cfg.model, device=device, precision=cfg.precision or None)
     with open_artifact(cfg.model, "vision_model") as fh:
         history = read_history(fh)
         test_index = np.array(fh["split/test_index"]) if "split/test_index" in fh else None

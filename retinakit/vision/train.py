@@ -46,7 +46,9 @@ from retinakit.vision.finetune import (
 )
 from retinakit.vision.models import (
     ARCHITECTURES,
+    PRECISIONS,
     CorticalResNet,
+    autocast,
     build_model,
     count_parameters,
     to_input,
@@ -56,7 +58,6 @@ from retinakit.vision.store import read_blob, write_blob, write_weights
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
 RUNTIME_FIELDS = ("device", "num_threads", "data", "out")
-PRECISIONS = ("fp32", "bf16")
 
 
 @dataclass
@@ -208,11 +209,6 @@ def _run_epoch(
             if on_batch is not None:
                 on_batch(len(images), value)
     return total / max(count, 1)
-
-
-def autocast(device: torch.device, precision: str):
-    """The autocast context of ``precision`` ("bf16": bfloat16 mixed precision; "fp32": off)."""
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")
 
 
 def _stored_config(cfg: TrainVisionConfig) -> dict[str, Any]:
