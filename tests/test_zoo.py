@@ -77,6 +77,16 @@ def test_vision_export_matches_pytorch(vision, tmp_path, fmt):
     np.testing.assert_allclose(got, expected, atol=1e-5)
 
 
+def test_export_of_a_bf16_model_says_how_far_it_is_from_bf16_inference(vision, tmp_path):
+    model = train_vision(tiny_config(vision["cortical"], tmp_path / "bf16.h5", epochs=1,
+                                     precision="bf16"), show_progress=False).path
+    result = export_model(ExportConfig(artifact=str(model), out=str(tmp_path / "x")))
+    assert result.max_abs_diff <= 1e-5  # the export is the fp32 network, exactly
+    assert result.trained_precision_diff is not None and result.trained_precision_diff > 0
+    fp32 = export_model(ExportConfig(artifact=str(vision["model"]), out=str(tmp_path / "y")))
+    assert fp32.trained_precision_diff is None
+
+
 def test_vision_export_of_features(vision, tmp_path):
     result = export_model(
         ExportConfig(artifact=str(vision["model"]), output="features", out=str(tmp_path))

@@ -43,6 +43,11 @@ def export(
         f"wrote {result.path} (input {tuple(result.input_shape)} -> output "
         f"{tuple(result.output_shape)}); max |difference| to PyTorch: {result.max_abs_diff:.3g}"
     )
+    if result.trained_precision_diff is not None:
+        out_console.print(
+            "note: trained in bf16, exported in fp32: max |difference| to its bf16 inference "
+            f"{result.trained_precision_diff:.3g} on the sample (retinakit runs it in bf16)"
+        )
     out_console.print(f"wrote {result.card}")
 
 

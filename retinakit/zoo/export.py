@@ -24,6 +24,7 @@ from torch import nn
 from retinakit.artifacts import read_info
 from retinakit.config import require
 from retinakit.errors import ConfigError
+from retinakit.vision.models import autocast
 from retinakit.zoo.cards import model_card
 
 FORMATS = ("torchscript", "onnx")
@@ -61,6 +62,9 @@ class ExportResult:
     max_abs_diff: float
     input_shape: tuple[int, ...]
     output_shape: tuple[int, ...]
+    trained_precision_diff: float | None = None
+    """For a model trained in bf16: max |difference| of the (fp32) export to its bf16 inference
+    on the sample (the export computes in fp32, which shifts such a model's outputs a little)."""
 
 
 class TraceableRetina(nn.Module):
@@ -213,6 +217,11 @@ def export_model(cfg: ExportConfig) -> ExportResult:
     module.requires_grad_(False)
     with torch.no_grad():
         expected = module(sample).numpy()
+    trained_diff = None
+    if info.kind == "vision_model" and info.config.get("precision", "fp32") == "bf16":
+        with torch.no_grad(), autocast(torch.device("cpu"), "bf16"):
+            as_trained = module(sample).float().numpy()
+        trained_diff = float(np.max(np.abs(as_trained - expected)))
 
     out_dir = Path(cfg.out)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -239,4 +248,6 @@ def export_model(cfg: ExportConfig) -> ExportResult:
         tmp.unlink(missing_ok=True)
     card = out_dir / (stem + ".md")
     model_card(cfg.artifact, name=stem, out=card)
-    return ExportResult(target, card, diff, tuple(sample.shape), tuple(expected.shape))
+    return ExportResult(
+        target, card, diff, tuple(sample.shape), tuple(expected.shape), trained_diff
+    )
