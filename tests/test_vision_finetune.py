@@ -1,5 +1,5 @@
-"""`train-vision --init-from`: starting weights, normalisation, the inherited held-out split,
-refusals, and evaluation that will not test on the starting model's training images."""
+"""A model's held-out rows in files made from its data: `train-vision --init-from` (starting
+weights, normalisation, the inherited split, refusals) and `evaluate` on such files."""
 
 from __future__ import annotations
 
@@ -92,6 +92,11 @@ def test_merged_with_new_data_keeps_the_old_held_out_images_out(started, tmp_pat
     assert len(c_test) > 0 and len(c_train) > 0
     assert not set(episode[c_test]) & set(episode[c_train])
     assert len(new_train) + len(new_test) == 120
+    # the starting model tested on the bigger file: its own held-out rows and all of c
+    res = evaluate_vision(EvaluateVisionConfig(model=str(started["model"]), data=str(abc)),
+                          show_progress=False)
+    assert res.metrics["subset"] == "test split + new inputs"
+    np.testing.assert_array_equal(res.index, np.concatenate([old_test, np.arange(n_ab, 120)]))
     # the starting model's data (ab) was learnt from: evaluate refuses it as a test set
     with pytest.raises(ConfigError, match="part of the model's training data"):
         evaluate_vision(EvaluateVisionConfig(model=str(out), data=str(started["ab"])),
@@ -104,6 +109,9 @@ def test_data_sharing_only_some_inputs_is_refused_without_a_partial_file(started
     with pytest.raises(ConfigError, match="shares some but not all"):
         train_vision(tiny_config(ac, out, init_from=str(started["model"])), show_progress=False)
     assert not out.exists() and not partial_path_for(out).exists()
+    with pytest.raises(ConfigError, match="shares some but not all"):
+        evaluate_vision(EvaluateVisionConfig(model=str(started["model"]), data=str(ac)),
+                        show_progress=False)
 
 
 def test_unrelated_data_gets_a_fresh_split(started, tmp_path):

@@ -1,7 +1,9 @@
 """``retinakit evaluate`` for a ``vision_model``: test-set errors, error by eccentricity, plots.
 
 The test set is the model's recorded held-out split when the data is the artifact it was
-trained on (same id), and every image of the file otherwise. Metrics:
+trained on (same id); for a merge of that artifact (or of all its inputs) with new data, its
+held-out rows there plus every row of the new inputs; every image of the file otherwise.
+Metrics:
 
 - ``mse``: mean squared error over both coordinates (the training loss);
 - ``mae_u``, ``mae_v``, ``mae``: mean absolute error of u, of v, and of both together;
@@ -37,6 +39,7 @@ from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar
 from retinakit.vision.api import load
 from retinakit.vision.data import CorticalData
+from retinakit.vision.heldout import read_model_split, rows_of_model_data
 from retinakit.vision.train import read_history, resolve_device, set_threads
 
 #: Metrics repeated per input file of a merged dataset (``by_source``).
@@ -170,9 +173,8 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
     model = load(cfg.model, device=device, precision=cfg.precision or None)
     with open_artifact(cfg.model, "vision_model") as fh:
         history = read_history(fh)
-        test_index = np.array(fh["split/test_index"]) if "split/test_index" in fh else None
-        split_data_id = str(fh["split"].attrs.get("data_id", "")) if "split" in fh else ""
-        split_rows = int(fh["split"].attrs.get("n_rows", 0)) if "split" in fh else 0
+        split = read_model_split(fh)
+    split_rows = split.n_rows if split is not None else 0
 
     with CorticalData(cfg.data, cache_max_mb=0) as data:
         meta = data.meta
@@ -187,18 +189,25 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
                 f"{cfg.data}: transform is '{meta.transform}' but the model {cfg.model} was "
                 f"trained on '{model.transform}' images"
             )
-        if meta.id == split_data_id and test_index is not None:
-            index = test_index[test_index < data.n_rows]
-            subset = "test split"
-        elif any(p.get("kind") == "cortical" and p.get("id") == meta.id for p in model.parents):
+        trained_on = split is not None and meta.id == split.data_id
+        if not trained_on and any(
+            p.get("kind") == "cortical" and p.get("id") == meta.id for p in model.parents
+        ):
             raise ConfigError(
                 f"{cfg.data}: part of the model's training data (an input of the merged file it "
                 "was trained on); evaluate on that merged file: its held-out split is reported "
                 "per input file"
             )
-        else:
-            index = np.arange(data.n_rows)
-            subset = "whole file"
+        own = None if split is None else rows_of_model_data(split, cfg.data, meta)
+        if own is None:
+            index, subset = np.arange(data.n_rows), "whole file"
+        elif trained_on:
+            index, subset = split.test_index, "test split"
+        else:  # a merge of its data with more: its held-out rows and all the new ones
+            others = np.setdiff1d(np.arange(data.n_rows), own)
+            index = np.sort(np.concatenate([own[split.test_index], others]))
+            subset = "test split + new inputs"
+        index = index[index < data.n_rows]
         if cfg.limit:
             index = index[: cfg.limit]
         require(len(index) > 0, f"{cfg.data}: no images to evaluate")

@@ -38,7 +38,7 @@ from retinakit.artifacts import (
 from retinakit.config import config_to_dict, require
 from retinakit.progress import console, progress_bar, terminate_as_interrupt
 from retinakit.vision.data import CorticalData, split_indices
-from retinakit.vision.finetune import (
+from retinakit.vision.heldout import (
     InitModel,
     check_compatible,
     inherited_split,
@@ -107,7 +107,7 @@ class TrainVisionConfig:
     init_from: str = ""
     """A ``vision_model`` artifact whose best weights and input normalisation start the run
     (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
-    :mod:`retinakit.vision.finetune`)."""
+    :mod:`retinakit.vision.heldout`)."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""

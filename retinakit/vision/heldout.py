@@ -1,4 +1,8 @@
-"""Starting ``train-vision`` from a trained model (``--init-from``): checks and the held-out split.
+"""A trained model's held-out rows in files made from its data; fine-tuning (``--init-from``).
+
+``rows_of_model_data`` finds a model's training data inside another cortical file (the same
+file, or a ``retinakit merge`` of it with more); ``evaluate`` then tests on its held-out rows
+and the new ones, and ``train-vision --init-from`` keeps them held out.
 
 Fine-tuning on more data must not test on images the starting model learnt from. So the new
 run inherits the starting model's split wherever its training data reappears:
@@ -18,6 +22,7 @@ import os
 from dataclasses import dataclass
 from typing import Any
 
+import h5py
 import numpy as np
 import torch
 
@@ -26,6 +31,67 @@ from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.vision.data import CorticalMeta, split_indices
 from retinakit.vision.store import read_weights
+
+
+@dataclass
+class ModelSplit:
+    """Which rows of its data a ``vision_model`` trained on and which it held out."""
+
+    path: str
+    """The model artifact."""
+    data_id: str
+    """Id of the cortical artifact it was trained (and split) on."""
+    data_inputs: list[str]
+    """Ids of that artifact's merge inputs, in order (empty when it is not a merge)."""
+    train_index: np.ndarray
+    test_index: np.ndarray
+    n_rows: int
+
+
+def read_model_split(fh: h5py.File) -> ModelSplit | None:
+    """The split of an open ``vision_model`` artifact (None when it has none yet)."""
+    if "split/test_index" not in fh:
+        return None
+    parents = json.loads(fh.attrs.get("parents", "[]"))
+    data_config = json.loads(str(fh.attrs.get("cortical_config", "{}")) or "{}")
+    n_inputs = len(data_config.get("inputs", []))
+    return ModelSplit(
+        path=str(fh.filename),
+        data_id=str(fh["split"].attrs["data_id"]),
+        data_inputs=[str(p.get("id")) for p in parents[1 : 1 + n_inputs]],
+        train_index=np.array(fh["split/train_index"]),
+        test_index=np.array(fh["split/test_index"]),
+        n_rows=int(fh["split"].attrs["n_rows"]),
+    )
+
+
+def rows_of_model_data(
+    split: ModelSplit, data_path: str | os.PathLike, meta: CorticalMeta
+) -> np.ndarray | None:
+    """The rows of ``data_path`` that are the model's data, in that data's order: all of them
+    for the file itself, its block for a merge of it (or of all its inputs) with more; None
+    when the file holds none of it. ConfigError when it holds only part of it (some of its
+    inputs): those rows cannot be matched to the model's split."""
+    if meta.id == split.data_id:
+        return np.arange(split.n_rows)
+    inputs = [str(p.get("id")) for p in meta.parents[: len(meta.config.get("inputs", []))]]
+    blocks = _source_blocks(data_path, inputs)
+    if split.data_id in blocks:
+        rows = blocks[split.data_id]
+    elif split.data_inputs and all(i in blocks for i in split.data_inputs):
+        rows = np.concatenate([blocks[i] for i in split.data_inputs])
+    else:
+        require(
+            not set(split.data_inputs) & ({meta.id} | set(blocks)),
+            f"{data_path}: shares some but not all input files with the data {split.path} was "
+            "trained on, so its held-out images cannot be told apart; merge that file itself "
+            "(or all of its inputs) with the new data",
+        )
+        return None
+    require(len(rows) == split.n_rows,
+            f"{data_path}: holds {len(rows)} rows of the data {split.path} was trained on, "
+            f"which had {split.n_rows}")
+    return rows
 
 
 @dataclass
@@ -39,15 +105,9 @@ class InitModel:
     weights: dict[str, torch.Tensor]
     mean: np.ndarray
     std: np.ndarray
-    data_id: str
-    """Id of the cortical artifact it was trained (and split) on."""
-    data_inputs: list[str]
-    """Ids of that artifact's merge inputs, in order (empty when it is not a merge)."""
+    split: ModelSplit
     cortical_parents: list[dict[str, Any]]
     """Its cortical parents: data a fine-tuned model must not be tested on either."""
-    train_index: np.ndarray
-    test_index: np.ndarray
-    n_rows: int
     geometry: tuple[str, int, int, float]
     """(transform, cortical height, width, scale) of its inputs."""
     retina_id: str | None
@@ -57,11 +117,11 @@ class InitModel:
 def load_init_model(path: str | os.PathLike) -> InitModel:
     """Read the starting model ``path`` (a ``vision_model`` artifact with a recorded split)."""
     with open_artifact(path, "vision_model") as fh:
-        require("split/test_index" in fh and "weights" in fh,
+        split = read_model_split(fh)
+        require(split is not None and "weights" in fh,
                 f"{path}: has no finished weights or split to start from (still training?)")
+        assert split is not None
         parents = json.loads(fh.attrs.get("parents", "[]"))
-        data_config = json.loads(str(fh.attrs.get("cortical_config", "{}")) or "{}")
-        n_inputs = len(data_config.get("inputs", []))
         return InitModel(
             path=str(path),
             record=parent_record(path),
@@ -69,12 +129,8 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
             weights=dict(read_weights(fh["weights"])),
             mean=np.array(fh["normalisation/mean"]),
             std=np.array(fh["normalisation/std"]),
-            data_id=str(fh["split"].attrs["data_id"]),
-            data_inputs=[str(p.get("id")) for p in parents[1 : 1 + n_inputs]],
+            split=split,
             cortical_parents=[p for p in parents if p.get("kind") == "cortical"],
-            train_index=np.array(fh["split/train_index"]),
-            test_index=np.array(fh["split/test_index"]),
-            n_rows=int(fh["split"].attrs["n_rows"]),
             geometry=(
                 str(fh.attrs["transform"]),
                 int(fh.attrs["cortical_height"]),
@@ -114,32 +170,14 @@ def inherited_split(
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """(train, test, how) rows of the first ``n_rows`` rows of ``data_path`` for a run that
     starts from ``init`` (see the module docstring); ``how`` says which case applied."""
-    inputs = [str(p.get("id")) for p in meta.parents[: len(meta.config.get("inputs", []))]]
-    if meta.id == init.data_id:
-        keep = init.n_rows
-        covered, how = np.arange(min(keep, n_rows)), "the starting model's split"
-        train, test = init.train_index, init.test_index
-    else:
-        blocks = _source_blocks(data_path, inputs)
-        if init.data_id in blocks:
-            rows = blocks[init.data_id]
-        elif init.data_inputs and all(i in blocks for i in init.data_inputs):
-            rows = np.concatenate([blocks[i] for i in init.data_inputs])
-        else:
-            shared = set(init.data_inputs) & ({meta.id} | set(blocks))
-            require(
-                not shared,
-                f"{data_path}: shares some but not all input files with the data "
-                f"{init.path} was trained on, so its held-out images cannot be kept out; merge "
-                "that file itself (or all of its inputs) with the new data",
-            )
-            train, test = split_indices(n_rows, val_fraction, seed, episodes)
-            return train, test, "a fresh split (no data in common with the starting model)"
-        require(len(rows) == init.n_rows,
-                f"{data_path}: holds {len(rows)} rows of the data {init.path} was trained on, "
-                f"which had {init.n_rows}")
-        train, test = rows[init.train_index], rows[init.test_index]
-        covered, how = rows, "the starting model's split, then a fresh one of the new inputs"
+    rows = rows_of_model_data(init.split, data_path, meta)
+    if rows is None:
+        train, test = split_indices(n_rows, val_fraction, seed, episodes)
+        return train, test, "a fresh split (no data in common with the starting model)"
+    train, test = rows[init.split.train_index], rows[init.split.test_index]
+    how = ("the starting model's split" if meta.id == init.split.data_id
+           else "the starting model's split, then a fresh one of the new inputs")
+    covered = rows
     rest = np.setdiff1d(np.arange(n_rows), covered)
     if len(rest) >= 2:
         rest_train, rest_test = split_indices(
