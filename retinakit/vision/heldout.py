@@ -143,7 +143,7 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
 
 def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
     """ConfigError unless ``init`` has architecture ``arch`` and was trained on images like
-    ``meta``'s (same transform, cortical size and scale)."""
+    ``meta``'s (same transform, cortical size, scale and retina)."""
     require(init.architecture == arch,
             f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
             f"{init.architecture})")
@@ -177,8 +177,7 @@ def inherited_split(
     train, test = rows[init.split.train_index], rows[init.split.test_index]
     how = ("the starting model's split" if meta.id == init.split.data_id
            else "the starting model's split, then a fresh one of the new inputs")
-    covered = rows
-    rest = np.setdiff1d(np.arange(n_rows), covered)
+    rest = np.setdiff1d(np.arange(n_rows), rows)  # rows of the new inputs
     if len(rest) >= 2:
         rest_train, rest_test = split_indices(
             len(rest), val_fraction, seed, None if episodes is None else episodes[rest])
