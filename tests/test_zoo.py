@@ -140,6 +140,7 @@ def test_card_holds_the_evaluation_metrics(vision, tmp_path):
     cortical = read_info(vision["cortical"])
     assert cortical.id in card
     assert "retinakit train-vision" in card and "--arch resnet128 --epochs 1" in card
+    assert f"retinakit train-vision {vision['cortical'].name} --arch" in card  # its data file
 
 
 def test_zoo_add_list_get_offline(vision, tmp_path):

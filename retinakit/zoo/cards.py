@@ -74,8 +74,9 @@ def reproduce_command(info: ArtifactInfo, out: str | None = None) -> str:
         raise ArtifactError(f"{info.path}: no training command makes a '{info.kind}' artifact")
     parts = ["retinakit", command]
     config = info.config
-    if info.kind == "vision_model":
-        parts.append(str(config.get("data", "cortical.h5")))
+    if info.kind == "vision_model":  # its data: the first parent (the path is not config)
+        data = info.parents[0].get("path") if info.parents else None
+        parts.append(Path(data).name if data else "cortical.h5")
     if info.kind == "agent" and config.get("vision"):
         parts += ["--vision", str(config["vision"])]
     for key in _OPTIONS[info.kind]:
