@@ -115,7 +115,7 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
 
-# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about three hours): prints its
+# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about six and a half hours): prints its
 # tables.
 results: install
 	scripts/results_vision.sh

@@ -37,3 +37,11 @@ $RK evaluate $R/resnet64_mixed2.h5 --data $R/mixed2_cortical.h5 \
 $RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 --width 320 --height 200 \
     --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed2.h5 \
     --video $R/figures/agent_vision_mixed2.png
+# The generalisation runs of results_tablev.sh again, with this locator.
+E="--width 320 --height 200 --episodes 100 --steps 5"
+for o in duck teddy; do
+    $RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 $E --object $o \
+        --out $R/gen_${o}_mixed2.h5
+done
+$RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 $E --second-object cube \
+    --out $R/gen_two_cubes_mixed2.h5 --video $R/figures/agent_two_cubes_mixed2.png

@@ -103,6 +103,15 @@ def main(root: Path) -> None:
         ("two cubes", "gen_two_cubes.h5"),
     ]:
         print(agent_row(label, root / name))
+    print()
+    print(agent_head.format("generalisation (fine-tuned ResNet64 retina locator)"))
+    for label, name in [
+        ("blue cube (trained on)", "large/tablev_resnet64_mixed2.h5"),
+        ("duck (unseen)", "large/gen_duck_mixed2.h5"),
+        ("teddy (unseen)", "large/gen_teddy_mixed2.h5"),
+        ("two cubes", "large/gen_two_cubes_mixed2.h5"),
+    ]:
+        print(agent_row(label, root / name))
 
 
 if __name__ == "__main__":
