@@ -94,25 +94,21 @@ def main(root: Path) -> None:
             for row in metrics(path).get("by_source", []):
                 print(f"| ... held-out episodes of {Path(row['input']).name} | {row['mse']:.4f} "
                       f"| {row['mae']:.3f} | {row['mean_error_px']:.1f} | {row['n']} |")
-    print()
-    print(agent_head.format("generalisation (ResNet64 retina locator, 10 epochs)"))
-    for label, name in [
-        ("blue cube (trained on)", "tablev_resnet64_retina.h5"),
-        ("duck (unseen)", "gen_duck.h5"),
-        ("teddy (unseen)", "gen_teddy.h5"),
-        ("two cubes", "gen_two_cubes.h5"),
+    # the generalisation runs, with the first locator and with the fine-tuned one
+    for title, cube, suffix in [
+        ("ResNet64 retina locator, 10 epochs", "tablev_resnet64_retina.h5", ""),
+        ("fine-tuned ResNet64 retina locator", "large/tablev_resnet64_mixed2.h5", "_mixed2"),
     ]:
-        print(agent_row(label, root / name))
-    print()
-    print(agent_head.format("generalisation (fine-tuned ResNet64 retina locator)"))
-    for label, name in [
-        ("blue cube (trained on)", "large/tablev_resnet64_mixed2.h5"),
-        ("duck (unseen)", "large/gen_duck_mixed2.h5"),
-        ("teddy (unseen)", "large/gen_teddy_mixed2.h5"),
-        ("two cubes", "large/gen_two_cubes_mixed2.h5"),
-    ]:
-        print(agent_row(label, root / name))
-
+        folder = "large/" if suffix else ""
+        print()
+        print(agent_head.format(f"generalisation ({title})"))
+        for label, name in [
+            ("blue cube (trained on)", cube),
+            ("duck (unseen)", f"{folder}gen_duck{suffix}.h5"),
+            ("teddy (unseen)", f"{folder}gen_teddy{suffix}.h5"),
+            ("two cubes", f"{folder}gen_two_cubes{suffix}.h5"),
+        ]:
+            print(agent_row(label, root / name))
 
 if __name__ == "__main__":
     main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/results"))
