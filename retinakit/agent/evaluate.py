@@ -147,11 +147,19 @@ def step_uv(records: list[EpisodeRecord]) -> np.ndarray:
     return np.asarray([[r.start_uv, *r.uv] for r in records], dtype=np.float32)
 
 
-def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
+def seen_uv(records: list[EpisodeRecord]) -> np.ndarray | None:
+    """(episodes, steps + 1, 2) (u, v) the agent was given; None when not recorded (features)."""
     if not records or any(not r.seen_uv or r.start_uv is None for r in records):
+        return None
+    return np.asarray([r.seen_uv for r in records], dtype=np.float32)
+
+
+def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
+    seen = seen_uv(records)
+    if seen is None:
         return {}
     # the locator sees clipped (u, v): compare with the oracle clipped the same way
-    error = np.abs(np.asarray([r.seen_uv for r in records]) - np.clip(step_uv(records), -1, 1))
+    error = np.abs(seen - np.clip(step_uv(records), -1, 1))
     error = error.sum(axis=-1)
     return {
         "locator_error_uv_start": float(error[:, 0].mean()),
@@ -323,7 +331,7 @@ def write_agent_evaluation(
         fh.create_dataset("final_error_px", data=result.final_error_px)
         fh.create_dataset("step_rewards", data=step_rewards(result.records))
         fh.create_dataset("step_uv", data=step_uv(result.records))
-        if result.records and result.records[0].seen_uv:
-            seen = np.asarray([r.seen_uv for r in result.records], dtype=np.float32)
+        seen = seen_uv(result.records)
+        if seen is not None:
             fh.create_dataset("seen_uv", data=seen)
     return Path(out)
