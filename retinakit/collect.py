@@ -57,7 +57,8 @@ from retinakit.artifacts import (
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
-from retinakit.sim.config import ARM_MESHES, OBJECTS, RENDERERS
+from retinakit.sim.config import ARM_MESHES, RENDERERS
+from retinakit.sim.objects import check_objects
 
 
 @dataclass
@@ -73,8 +74,19 @@ class CollectConfig:
     height: int = 800
     #: "egl", "tiny" or "auto" (EGL, TinyRenderer if that fails); recorded in the file.
     renderer: str = "auto"
-    #: Target object: "cube" (the blue cube), "duck", "teddy" or "random".
+    #: Target object: a built-in name (cube, duck, teddy), a URDF/OBJ/STL file, a set drawn per
+    #: episode (primitives, random-train, random-test, random, mesh-objects, train) or a comma
+    #: list of these; see ``retinakit.sim.objects``.
     object: str = "cube"
+    #: Uniform scale of a URDF or mesh file named by ``object``.
+    object_scale: float = 1.0
+    #: RGB colour (0-1) of the target; None: its own (the cube and primitives are blue).
+    colour: tuple[float, float, float] | None = None
+    #: Domain randomisation factors drawn per episode (objects, colours, table, light, camera;
+    #: see ``retinakit.sim.appearance``).
+    randomise: tuple[str, ...] = ()
+    #: The table top: default, train, test, a texture name or file, or R,G,B.
+    table: str = "default"
     #: Samples per episode: the reset state plus ``episode_length - 1`` noisy moves.
     episode_length: int = 10
     #: Standard deviation of the Gaussian action noise (the agent's; clipped to [-1, 1]).
@@ -102,8 +114,6 @@ class CollectConfig:
                 f"--height: expected an integer >= 8, found {self.height!r}")
         require(self.renderer in RENDERERS,
                 f"--renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
-        require(self.object in OBJECTS,
-                f"--object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
         require(self.arm_mesh in ARM_MESHES,
                 f"--arm-mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
         require(isinstance(self.episode_length, int) and self.episode_length >= 1,
@@ -115,11 +125,21 @@ class CollectConfig:
                 f"--policy-fraction: expected 0..1, found {self.policy_fraction!r}")
         require(self.policy_noise_sigma >= 0,
                 f"--policy-noise: expected >= 0, found {self.policy_noise_sigma!r}")
+        sim_config(self)  # objects, colour, randomise and table, checked by the environment
+
+    def __post_init__(self) -> None:
+        # JSON round trips (resume, configs read back) give lists; keep tuples.
+        self.randomise = tuple(self.randomise)
+        if self.colour is not None:
+            self.colour = tuple(float(c) for c in self.colour)  # type: ignore[assignment]
 
     def content(self) -> dict[str, Any]:
         """The fields that determine the file's contents (stored; checked on resume)."""
         data = config_to_dict(self)
         data.pop("workers")
+        scene = scene_record(sim_config(self))
+        if scene:
+            data["scene"] = scene  # the sets drawn from and their splits, spelled out
         return data
 
 
@@ -135,6 +155,7 @@ class SampleBlock:
     episode: np.ndarray      # int32 (k,)
     step: np.ndarray         # int32 (k,)
     guided: np.ndarray       # uint8 (k,) 1 where the episode followed the policy
+    object: np.ndarray       # bytes (k,) what the target is (labels/object)
     view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
     renderer: str
     #: The images compressed in the worker (artifacts.compress_row), when the sink asked so.
@@ -166,9 +187,11 @@ class Sink(Protocol):
         """Last touches before the file is closed."""
 
 
+#: Longest object name kept in ``labels/object`` (bytes).
+OBJECT_NAME_BYTES = 64
 _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
            ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"),
-           ("guided", (), "uint8"))
+           ("guided", (), "uint8"), ("object", (), f"S{OBJECT_NAME_BYTES}"))
 
 
 def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
@@ -283,16 +306,42 @@ def load_policy(config: CollectConfig) -> Any:
     return agent
 
 
-def _make_env(config: CollectConfig):
-    from retinakit.sim import HandEyeConfig, make_env
+def sim_config(config: CollectConfig):
+    """The environment's config for a collect run (validates the scene options)."""
+    from retinakit.sim import HandEyeConfig
 
     # "dynamics" + oracle: steps never render; samples are rendered with render_camera(), so
     # replaying the start of an episode (a block that begins mid-episode) costs no frames.
-    return make_env(HandEyeConfig(
+    return HandEyeConfig(
         width=config.width, height=config.height, observation="dynamics", locator="oracle",
-        renderer=config.renderer, object=config.object, arm_mesh=config.arm_mesh,
-        max_episode_steps=config.episode_length,
-    ))
+        renderer=config.renderer, object=config.object, object_scale=config.object_scale,
+        colour=config.colour, randomise=config.randomise, table=config.table,
+        arm_mesh=config.arm_mesh, max_episode_steps=config.episode_length,
+    )
+
+
+def scene_record(sim) -> dict[str, Any]:
+    """What the sets a collect draws from contain (object sets, table textures), for the
+    artifact's config: the random_urdfs split rule, the texture names of a table set."""
+    from retinakit.sim.appearance import TABLE_SETS
+    from retinakit.sim.objects import set_descriptions
+    from retinakit.sim.textures import texture_names
+
+    record: dict[str, Any] = {}
+    sets = set_descriptions(sim.object_spec)
+    if sets:
+        record["object_sets"] = sets
+    table = "train" if ("table" in sim.randomise and sim.table == "default") else sim.table
+    if table in TABLE_SETS:
+        record["table_set"] = {"name": table, "description": TABLE_SETS[table],
+                               "textures": texture_names(table)}
+    return record
+
+
+def _make_env(config: CollectConfig):
+    from retinakit.sim import make_env
+
+    return make_env(sim_config(config))
 
 
 def _init_worker(config: CollectConfig) -> None:
@@ -334,6 +383,7 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
         labels["episode"][i] = episode
         labels["step"][i] = k
         labels["guided"][i] = guided
+        labels["object"][i] = info["object"].encode()[:OBJECT_NAME_BYTES]
         views[i] = env.camera.matrices()["view_matrix"]
     chunks = [compress_row(image) for image in images] if compress else None
     return SampleBlock(start=episode * config.episode_length + first,
@@ -404,6 +454,8 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     if config.policy is not None:
         load_policy(config)  # a bad --policy fails here, in one line, before any work
         parents.append(parent_record(config.policy))
+    # a file that does not load or does not fit the view fails here too
+    check_objects(sim_config(config).object_spec, config.object_scale)
     with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
                         parents=parents, resumable=True,
                         resume=resume) as writer:

@@ -153,7 +153,7 @@ def test_collect_inspect_round_trip(tmp_path: Path) -> None:
     (["--n", "-5"], "error: --n: expected an integer > 0, found -5"),
     (["--renderer", "opengl"],
      "error: --renderer: expected one of auto, egl, tiny, found 'opengl'"),
-    (["--object", "ball"], "error: --object: expected one of cube, duck, teddy, random"),
+    (["--object", "ball"], "error: object 'ball': no such file (as a path or in pybullet_data)"),
     (["--workers", "0"], "error: --workers: expected an integer >= 1, found 0"),
 ])
 def test_bad_options_get_one_line_error(args: list[str], message: str, tmp_path: Path) -> None:

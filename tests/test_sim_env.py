@@ -193,7 +193,7 @@ def test_other_objects_spawn_in_view(kwargs: dict) -> None:
     ({"observation": "pixels"}, "observation: expected one of dynamics, image, found 'pixels'"),
     ({"renderer": "opengl"}, "renderer: expected one of auto, egl, tiny"),
     ({"motion": "fly"}, "motion: expected one of teleport, simulate"),
-    ({"object": "sphere"}, "object: expected one of cube, duck, teddy, random"),
+    ({"object": "sphere"}, "object 'sphere': no such file (as a path or in pybullet_data)"),
     ({"width": 0}, "width: expected an integer >= 8, found 0"),
     ({"max_episode_steps": 0}, "max_episode_steps: expected an integer >= 1"),
     ({"arm_mesh": "cad"}, "arm_mesh: expected one of collision, visual, found 'cad'"),

@@ -10,6 +10,14 @@ import typer
 from rich.table import Table
 
 from cli.app import bench_app, handle_errors, out_console
+from cli.scene_options import (
+    colour_option,
+    object_option,
+    object_scale_option,
+    parse_colour_option,
+    parse_factors,
+    table_option,
+)
 
 
 @handle_errors
@@ -25,7 +33,16 @@ def collect_command(
                                      "do not depend on it."),
     renderer: str = typer.Option("auto", "--renderer",
                                  help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
-    object_: str = typer.Option("cube", "--object", help="cube (blue), duck, teddy or random."),
+    object_: str = object_option(None),
+    object_scale: float = object_scale_option(),
+    colour: str = colour_option(),
+    randomise: str = typer.Option(
+        None, "--randomise",
+        help="Domain randomisation, the factors drawn per episode (comma list): objects (the "
+             "target from --object's set, default the train pool), colours (any hue, or the "
+             "object's own), table (from --table's set, default train), light (direction and "
+             "intensity), camera (height jitter of ±2 cm). Labels stay the target's (u, v)."),
+    table: str = table_option(),
     episode_length: int = typer.Option(10, "--episode-length",
                                        help="Samples per episode: the reset plus noisy moves."),
     arm_mesh: str = typer.Option("collision", "--arm-mesh",
@@ -56,18 +73,27 @@ def collect_command(
     """Collect camera images and labels by random-noise exploration of the hand-eye scene.
 
     Writes an `images` artifact: /images (N, H, W, 3) uint8, /labels (target_uv, ee_xy,
-    object_xyz, episode, step, guided) and /camera. With --policy AGENT.h5 a fraction of the
+    object_xyz, episode, step, guided, object) and /camera. With --policy AGENT.h5 a fraction of the
     episodes follow that agent (plus noise) instead: data for a vision model that an agent
     will use near the image centre. Ctrl-C or a kill keeps what was written; rerun the
     same command with --resume to finish it. With --retina RETINA.h5 it writes the `cortical`
     artifact instead (same content as collect followed by convert), for datasets too large to
     keep at full size.
+
+    For a locator that generalises (domain randomisation), e.g.:
+    `retinakit collect --n 20000 --randomise objects,colours,table,light,camera --retina R.h5`
+    draws every episode's object (primitives and 800 random_urdfs), colours, table top and
+    light from its seed; `--object random-test --table test` gives test data of objects and
+    tables it never saw. `labels/object` names each row's object.
     """
     # Imported here so `retinakit --help` does not load PyBullet.
     from retinakit.collect import CollectConfig, collect
 
     config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
-                           object=object_, episode_length=episode_length, arm_mesh=arm_mesh,
+                           object=object_ or "cube", object_scale=object_scale,
+                           colour=parse_colour_option(colour),
+                           randomise=parse_factors(randomise), table=table,
+                           episode_length=episode_length, arm_mesh=arm_mesh,
                            noise_sigma=noise_sigma,
                            policy=None if policy is None else str(policy),
                            policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,

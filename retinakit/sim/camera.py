@@ -69,6 +69,11 @@ class Camera:
         shift = np.eye(4)
         shift[0, 3], shift[1, 3] = -1.0 / self.width, -1.0 / self.height
         self._tiny_projection = tuple((shift @ self._proj).T.reshape(-1))
+        #: Direction towards the light (world), None: PyBullet's default (appearance.py).
+        self.light_direction: tuple[float, float, float] | None = None
+        #: Gain applied to rendered images: the light's intensity as the camera's exposure
+        #: (the EGL renderer ignores light colour and coefficients).
+        self.exposure = 1.0
         self.view: tuple[float, ...] = ()
         self._view = np.eye(4)
         self._pv = self._proj.copy()
@@ -146,17 +151,23 @@ class Camera:
 
     def _grab(self, width: int, height: int) -> np.ndarray:
         egl = self.renderer == "egl"
+        light = {} if self.light_direction is None else {
+            "lightDirection": list(self.light_direction)}
         _, _, rgba, _, _ = p.getCameraImage(
             width, height, self.view, self.projection if egl else self._tiny_projection,
             shadow=int(self.shadows),
             renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER,
             flags=p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=self.client,
+            **light,
         )
         # OpenCV drops the alpha channel ~30x faster than a numpy slice copy (0.2 vs 7 ms at
         # 1280x800) and returns a contiguous array.
-        return cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
-                            cv2.COLOR_RGBA2RGB)
+        image = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
+                             cv2.COLOR_RGBA2RGB)
+        if self.exposure != 1.0:
+            image = cv2.convertScaleAbs(image, alpha=self.exposure)  # saturates at 255
+        return image
 
     def render(self) -> np.ndarray:
         """The current view as uint8 (height, width, 3), RGB. Call :meth:`prepare` first."""

@@ -14,16 +14,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from retinakit.config import require
+from retinakit.errors import ConfigError
+from retinakit.sim.appearance import FACTORS, TABLE_SETS, parse_table
+from retinakit.sim.objects import BLUE, parse_objects
 
 OBSERVATIONS = ("dynamics", "image")
 MOTIONS = ("teleport", "simulate")
 RENDERERS = ("auto", "egl", "tiny")
-OBJECTS = ("cube", "duck", "teddy", "random")
 LOCATORS = ("oracle", "threshold")
 ARM_MESHES = ("collision", "visual")
-
-#: The paper's blue cube.
-BLUE = (0.0, 0.0, 1.0)
 
 
 @dataclass
@@ -48,17 +47,29 @@ class HandEyeConfig:
     #: "egl" (PyBullet's EGL plugin; Mesa on a CPU), "tiny" (TinyRenderer) or "auto" (EGL with
     #: a TinyRenderer fallback). The renderer used is reported in ``info["renderer"]``.
     renderer: str = "auto"
-    #: The target: "cube" (the paper's), "duck" (duck_vhacd.urdf), "teddy" (teddy_vhacd.urdf) or
-    #: "random" (one of pybullet_data's random_urdfs, drawn per episode).
+    #: The target (see ``objects.py``): "cube" (the paper's), "duck", "teddy", a URDF or
+    #: OBJ/STL file (a path, or relative to pybullet_data), a set drawn from per episode
+    #: ("primitives", "random-train", "random-test", "random", "mesh-objects", "train"), or a
+    #: comma list of these (one entry drawn per episode).
     object: str = "cube"
-    #: RGB colour (0-1) of the target; None keeps the object's own colours (the cube is blue).
-    #: Colour thresholding is only promised for the blue cube.
+    #: Uniform scale of a URDF or mesh file named by ``object`` (members of sets are scaled
+    #: to 2-15 cm by themselves).
+    object_scale: float = 1.0
+    #: RGB colour (0-1) of the target; None keeps the object's own colours (the cube and the
+    #: primitives are blue). Colour thresholding is only promised for the blue cube.
     colour: tuple[float, float, float] | None = None
-    #: A second object shown beside the target (same names as ``object``), or None. The oracle,
+    #: A second object shown beside the target (same specs as ``object``), or None. The oracle,
     #: the reward and the clamp follow the target only.
     second_object: str | None = None
     #: RGB colour of the second object (None: its own colours; the cube default is blue).
     second_colour: tuple[float, float, float] | None = (1.0, 0.0, 0.0)
+    #: Domain randomisation: the factors drawn per episode, a subset of "objects", "colours",
+    #: "table", "light", "camera" (see ``appearance.py``). Empty: the paper's scene.
+    randomise: tuple[str, ...] = ()
+    #: The table top: "default" (pybullet_data's wood), a set drawn per episode ("train",
+    #: "test": shipped textures never trained on), a shipped texture name ("wood-1"), an image
+    #: file, or a flat colour "R,G,B".
+    table: str = "default"
     #: Steps per episode before truncation (the paper evaluates 5-step episodes).
     max_episode_steps: int = 5
     #: Largest move per step in metres along world (x, y): the paper's (0.26, 0.40). Also the
@@ -100,6 +111,9 @@ class HandEyeConfig:
             self.colour = tuple(float(c) for c in self.colour)  # type: ignore[assignment]
         if self.second_colour is not None:
             self.second_colour = tuple(float(c) for c in self.second_colour)  # type: ignore
+        if isinstance(self.randomise, str):
+            self.randomise = tuple(f for f in self.randomise.split(",") if f)
+        self.randomise = tuple(str(f) for f in self.randomise)
         self.validate()
 
     def validate(self) -> None:
@@ -119,11 +133,13 @@ class HandEyeConfig:
                 f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
         require(self.arm_mesh in ARM_MESHES,
                 f"arm_mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
-        require(self.object in OBJECTS,
-                f"object: expected one of {', '.join(OBJECTS)}, found {self.object!r}")
-        require(self.second_object is None or self.second_object in OBJECTS,
-                f"second_object: expected None or one of {', '.join(OBJECTS)}, "
-                f"found {self.second_object!r}")
+        unknown = [f for f in self.randomise if f not in FACTORS]
+        require(not unknown, f"randomise: expected factors among {', '.join(FACTORS)}, "
+                             f"found {', '.join(map(repr, unknown))}")
+        parse_objects(self.object_spec, self.object_scale)
+        if self.second_object is not None:
+            parse_objects(self.second_object, self.object_scale)
+        parse_table(self.table)
         for name in ("colour", "second_colour"):
             value = getattr(self, name)
             require(value is None or (len(value) == 3 and all(0.0 <= c <= 1.0 for c in value)),
@@ -148,8 +164,26 @@ class HandEyeConfig:
         require(self.settle_steps >= 1, f"settle_steps: expected >= 1, found {self.settle_steps!r}")
 
     @property
-    def target_colour(self) -> tuple[float, float, float] | None:
-        """The target's colour: the configured one, or blue for the cube."""
-        if self.colour is not None:
-            return self.colour
-        return BLUE if self.object == "cube" else None
+    def object_spec(self) -> str:
+        """What the target is drawn from: ``object``, or the ``train`` pool when "objects" is
+        randomised and ``object`` is the default cube (another single object is an error)."""
+        if "objects" not in self.randomise or parse_objects(self.object).is_set:
+            return self.object
+        if self.object != "cube":
+            raise ConfigError(
+                f"randomise objects draws the target from a set, but object names one object "
+                f"({self.object!r}): name a set (e.g. primitives,random-train) or drop 'objects'"
+            )
+        return "train"
+
+    @property
+    def randomises_look(self) -> bool:
+        """Whether anything besides the objects' shapes is drawn per episode."""
+        return bool(set(self.randomise) - {"objects"}) or self.table in TABLE_SETS
+
+    @property
+    def second_colour_or_default(self) -> tuple[float, float, float] | None:
+        """The second object's configured colour (blue for a cube given None)."""
+        if self.second_colour is None and self.second_object == "cube":
+            return BLUE
+        return self.second_colour

@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 
 from retinakit.sim._bullet import p
+from retinakit.sim.appearance import Look, draw_look, draw_table
 from retinakit.sim.camera import Camera
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.locators import Locator, make_locator
@@ -38,7 +39,8 @@ class HandEyeEnv(gym.Env):
     effector); "image" -> {"image": uint8 (H, W, 3), "ee_xy": float32 (2,)}.
     ``info``: "oracle_uv", "object_xyz", "ee_xy", "centred", "in_view", "renderer",
     "ik_error" (metres between the reached and the requested position), "target_xy" (the
-    clamped request), "step".
+    clamped request), "step", "object" (what the target is this episode), "table" (the table
+    top's label).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -147,7 +149,20 @@ class HandEyeEnv(gym.Env):
             "renderer": self.renderer,
             "ik_error": float(self._ik_error),
             "step": self._steps,
+            "object": self.scene.target_name,
+            "table": self.scene.look.table.label,
         }
+
+    def _apply_look(self, rng: np.random.Generator) -> None:
+        """The episode's look (appearance.py): drawn from a child of ``rng``, so it leaves the
+        spawn and start draws as they are without randomisation."""
+        cfg = self.config
+        n = len(self.scene.sources)
+        look = (draw_look(cfg.randomise, cfg.table, n, rng.spawn(1)[0]) if cfg.randomises_look
+                else Look(colours=(None,) * n, table=draw_table(cfg.table, rng)))
+        self.scene.apply_look(look)
+        self.camera.light_direction = look.light_direction
+        self.camera.exposure = look.exposure
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """New episode: spawn the object(s), put the end effector at a random point within
@@ -156,6 +171,7 @@ class HandEyeEnv(gym.Env):
         rng = self.np_random
         self.scene.reset_arm()
         self.scene.spawn(rng)
+        self._apply_look(rng)
         offset = rng.uniform(-1.0, 1.0, size=2) * self._scale
         self._move(self.scene.target_centre[:2] + offset)
         self._steps = 0

@@ -21,7 +21,17 @@ import numpy as np
 import pybullet_data
 
 from retinakit.sim._bullet import p
+from retinakit.sim.appearance import Look, TableLook
 from retinakit.sim.config import HandEyeConfig
+from retinakit.sim.objects import (
+    ObjectDraw,
+    ObjectSource,
+    body_aabb,
+    load_object,
+    parse_objects,
+    remove_object,
+)
+from retinakit.sim.textures import cloth_mesh
 
 TABLE_TOP = 0.625
 TABLE_POSITION = (0.45, 0.0, 0.0)
@@ -37,11 +47,12 @@ UPPER = (2.9671, 1.8326, 2.9671, 0.0, 2.9671, 3.8223, 2.9671)
 #: Light damping: with a good seed the solver converges in one call.
 IK_DAMPING = [1e-3] * 9
 MAX_FORCES = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
-CUBE_HALF = 0.025
-OBJECT_FILES = {"duck": "duck_vhacd.urdf", "teddy": "teddy_vhacd.urdf"}
-#: Extra rotation applied at spawn so the mesh objects stand upright (their meshes are y-up).
-OBJECT_UPRIGHT = {"cube": 0.0, "duck": np.pi / 2, "teddy": np.pi / 2, "random": 0.0}
-N_RANDOM_URDFS = 1000
+#: Height of a table cloth (textures.py) above the table top. Mesa's EGL depth buffer resolves
+#: ~0.3 mm at the table, so less than this flickers with the table top; the objects' lowest
+#: 2 mm sink into it, which the camera looking down cannot see (labels are unchanged).
+CLOTH_LIFT = 2e-3
+#: Where unused cloths wait: below the table, beyond the far plane.
+CLOTH_HIDDEN = [0.0, 0.0, -10.0]
 PANDA_URDF = "franka_panda/panda.urdf"
 
 
@@ -71,7 +82,9 @@ class Scene:
     """Builds the world in a PyBullet client and moves the arm.
 
     Objects: ``objects[0]`` is the target (what the oracle, the reward and the clamp follow),
-    ``objects[1]`` the optional second object.
+    ``objects[1]`` the optional second object; ``draws[i]`` is what each one is (drawn per
+    episode from its :class:`~retinakit.sim.objects.ObjectSource`). :meth:`apply_look` sets an
+    episode's colours, table top and camera height (``appearance.py``).
     """
 
     def __init__(self, client: int, config: HandEyeConfig) -> None:
@@ -82,18 +95,20 @@ class Scene:
         p.setGravity(0, 0, -9.81, **c)
         self._load_world()
         self.ee_height = TABLE_TOP + config.camera_height
-        self.kinds: list[str] = [config.object]
-        self.colours: list[tuple[float, float, float] | None] = [config.target_colour]
+        self.sources: list[ObjectSource] = [parse_objects(config.object_spec, config.object_scale)]
+        #: The configured colour of each object (None: the object's own, or its default).
+        self.colours: list[tuple[float, float, float] | None] = [config.colour]
         if config.second_object is not None:
-            self.kinds.append(config.second_object)
-            colour = config.second_colour
-            if colour is None and config.second_object == "cube":
-                colour = (0.0, 0.0, 1.0)
-            self.colours.append(colour)
-        self.objects: list[int] = [-1] * len(self.kinds)
-        #: The URDF (or "cube") of each loaded object, to reload it identically.
-        self.object_names: list[str] = [""] * len(self.kinds)
-        self.centres = np.zeros((len(self.kinds), 3))
+            self.sources.append(parse_objects(config.second_object, config.object_scale))
+            self.colours.append(config.second_colour_or_default)
+        self.objects: list[int] = [-1] * len(self.sources)
+        self.draws: list[ObjectDraw | None] = [None] * len(self.sources)
+        #: Each object's own link colours, restored when a look keeps them.
+        self._own_rgba: list[list[tuple[int, list[float]]]] = [[] for _ in self.sources]
+        self.centres = np.zeros((len(self.sources), 3))
+        self.look = Look(colours=(None,) * len(self.sources))
+        self._cloths: dict[str, int] = {}
+        self._cloth_shown: str | None = None
         self.reset_arm()
 
     def _load_world(self) -> None:
@@ -110,47 +125,48 @@ class Scene:
         )
 
     def reload(self) -> None:
-        """Remove and load every body again, keeping joints and object poses.
+        """Remove and load every body again, keeping joints, object poses and the look.
 
         Needed when the EGL plugin is loaded after the scene was built: the plugin only sees
         visual shapes created after it.
         """
         c = {"physicsClientId": self.client}
         q = self.joint_positions()
-        poses = [p.getBasePositionAndOrientation(b, **c) for b in self.objects if b >= 0]
-        for body in (self.table, self.arm, *[b for b in self.objects if b >= 0]):
+        poses = [p.getBasePositionAndOrientation(b, **c) if b >= 0 else None
+                 for b in self.objects]
+        for body in (self.table, self.arm, *self._cloths.values(),
+                     *[b for b in self.objects if b >= 0]):
             p.removeBody(body, **c)
+        self._cloths, self._cloth_shown = {}, None
+        self.objects = [-1] * len(self.objects)  # ids are reused: never remove these again
         self._load_world()
         self.reset_arm()
         self._set_joints(q)
-        for i, name in enumerate(self.object_names):
-            if self.objects[i] < 0:
+        for i, draw in enumerate(self.draws):
+            if draw is None:
                 continue
-            self.objects[i] = self._load_object(name)
-            self._colour(self.objects[i], self.colours[i])
+            self._load(i, draw)
             p.resetBasePositionAndOrientation(self.objects[i], *poses[i], **c)
+        self.apply_look(self.look)
 
     # ------------------------------------------------------------------ objects
-    def _object_name(self, kind: str, rng: np.random.Generator) -> str:
-        if kind == "random":
-            index = int(rng.integers(N_RANDOM_URDFS))
-            return f"random_urdfs/{index:03d}/{index:03d}.urdf"
-        return OBJECT_FILES.get(kind, kind)
-
-    def _load_object(self, name: str) -> int:
+    def _load(self, index: int, draw: ObjectDraw) -> None:
         c = {"physicsClientId": self.client}
-        if name == "cube":
-            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3, **c)
-            visual = p.createVisualShape(p.GEOM_BOX, halfExtents=[CUBE_HALF] * 3,
-                                         rgbaColor=[0, 0, 1, 1], **c)
-            # Mass 0: the objects never move, so teleport and simulate see the same scene.
-            return p.createMultiBody(0.0, shape, visual, [0, 0, -1], **c)
-        return p.loadURDF(name, [0, 0, -1], useFixedBase=True, **c)
+        if self.objects[index] >= 0:
+            remove_object(self.objects[index], self.client)
+        body = load_object(draw, self.client)
+        self.objects[index] = body
+        self.draws[index] = draw
+        self._own_rgba[index] = [(s[1], list(s[7])) for s in p.getVisualShapeData(body, **c)]
 
-    def _colour(self, body: int, colour: tuple[float, float, float] | None) -> None:
+    def _colour(self, index: int, colour: tuple[float, float, float] | None) -> None:
+        """Paint every link of an object, or restore its own colours (None)."""
+        c = {"physicsClientId": self.client}
+        body = self.objects[index]
         if colour is None:
+            for link, rgba in self._own_rgba[index]:
+                p.changeVisualShape(body, link, rgbaColor=rgba, **c)
             return
-        c = {"physicsClientId": self.client}
         for link in range(-1, p.getNumJoints(body, **c)):
             p.changeVisualShape(body, link, rgbaColor=[*colour, 1.0], **c)
 
@@ -158,42 +174,32 @@ class Scene:
         """Put an object on the table top at (x, y) and record its centre (AABB centre)."""
         c = {"physicsClientId": self.client}
         body = self.objects[index]
-        orn = p.getQuaternionFromEuler([OBJECT_UPRIGHT[self.kinds[index]], 0.0, yaw])
+        draw = self.draws[index]
+        orn = p.getQuaternionFromEuler([draw.roll, 0.0, yaw])
         p.resetBasePositionAndOrientation(body, [xy[0], xy[1], 1.0], orn, **c)
-        lo, hi = self._aabb(body)
+        lo, hi = body_aabb(body, self.client)
         dz = TABLE_TOP - lo[2] + 1e-4
         base = np.array([xy[0], xy[1], 1.0 + dz])
         p.resetBasePositionAndOrientation(body, base.tolist(), orn, **c)
-        if self.kinds[index] == "cube":
+        if draw.kind == "cube":
             self.centres[index] = base
         else:
-            lo, hi = self._aabb(body)
+            lo, hi = body_aabb(body, self.client)
             centre = (lo + hi) / 2
             # Centre the mesh's bounding box on the spawn point, so (x, y) is what we drew.
             base[:2] += xy - centre[:2]
             p.resetBasePositionAndOrientation(body, base.tolist(), orn, **c)
-            lo, hi = self._aabb(body)
+            lo, hi = body_aabb(body, self.client)
             self.centres[index] = (lo + hi) / 2
-
-    def _aabb(self, body: int) -> tuple[np.ndarray, np.ndarray]:
-        c = {"physicsClientId": self.client}
-        boxes = [p.getAABB(body, link, **c) for link in range(-1, p.getNumJoints(body, **c))]
-        lo = np.min([b[0] for b in boxes], axis=0)
-        hi = np.max([b[1] for b in boxes], axis=0)
-        return lo, hi
 
     def spawn(self, rng: np.random.Generator) -> None:
         """Draw and place the objects uniformly in the spawn region (the second one >= 0.12 m
-        from the target), loading them on first use ("random" draws a new model each time)."""
+        from the target). A single object is loaded once; a set draws a member per episode."""
         x0, x1, y0, y1 = self.config.spawn_region
         placed: list[np.ndarray] = []
-        for i, kind in enumerate(self.kinds):
-            if self.objects[i] < 0 or kind == "random":
-                if self.objects[i] >= 0:
-                    p.removeBody(self.objects[i], physicsClientId=self.client)
-                self.object_names[i] = self._object_name(kind, rng)
-                self.objects[i] = self._load_object(self.object_names[i])
-                self._colour(self.objects[i], self.colours[i])
+        for i, source in enumerate(self.sources):
+            if self.objects[i] < 0 or source.is_set:
+                self._load(i, source.draw(rng))
             for _ in range(100):
                 xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
                 if all(np.linalg.norm(xy - q) >= 0.12 for q in placed):
@@ -202,10 +208,47 @@ class Scene:
             self._place(i, xy, yaw)
             placed.append(xy)
 
+    # ------------------------------------------------------------------ the look
+    def apply_look(self, look: Look) -> None:
+        """An episode's colours, table top and camera height (call after :meth:`spawn`)."""
+        self.look = look
+        for i in range(len(self.objects)):
+            drawn = look.colours[i] if i < len(look.colours) else None
+            draw = self.draws[i]
+            colour = drawn or self.colours[i] or (draw.default_colour if draw else None)
+            if self.objects[i] >= 0:
+                self._colour(i, colour)
+        self._show_table(look.table)
+        self.ee_height = TABLE_TOP + self.config.camera_height + look.camera_offset
+
+    def _show_table(self, table: TableLook) -> None:
+        """Show one cloth on the table top (none for the default wood); see textures.py."""
+        c = {"physicsClientId": self.client}
+        key = "" if table.kind == "default" else (table.texture or "flat")
+        if key and key not in self._cloths:
+            mesh = str(cloth_mesh(Path(table.texture) if table.texture else None))
+            visual = p.createVisualShape(p.GEOM_MESH, fileName=mesh, **c)
+            self._cloths[key] = p.createMultiBody(0.0, -1, visual, CLOTH_HIDDEN, **c)
+        if self._cloth_shown is not None and self._cloth_shown != key:
+            p.resetBasePositionAndOrientation(self._cloths[self._cloth_shown], CLOTH_HIDDEN,
+                                              [0, 0, 0, 1], **c)
+            self._cloth_shown = None
+        if key:
+            p.resetBasePositionAndOrientation(self._cloths[key], [0, 0, TABLE_TOP + CLOTH_LIFT],
+                                              [0, 0, 0, 1], **c)
+            rgba = [*table.colour, 1.0] if table.kind == "colour" else [1, 1, 1, 1]
+            p.changeVisualShape(self._cloths[key], -1, rgbaColor=rgba, **c)
+            self._cloth_shown = key
+
     @property
     def target_centre(self) -> np.ndarray:
         """World position of the target object's centre."""
         return self.centres[0]
+
+    @property
+    def target_name(self) -> str:
+        """What the target is this episode (e.g. "cube", "random_urdfs/017/017.urdf")."""
+        return self.draws[0].name if self.draws[0] is not None else ""
 
     # ------------------------------------------------------------------ the arm
     def reset_arm(self) -> None:

@@ -1,0 +1,52 @@
+"""Options that describe the scene, shared by ``collect`` and ``evaluate`` (one wording)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+OBJECT_HELP = (
+    "The target: cube (the paper's blue cube), duck, teddy; a URDF or OBJ/STL file (a path, or "
+    "relative to pybullet_data, e.g. sphere_small.urdf); a set drawn from per episode: "
+    "primitives (boxes, cylinders, spheres, capsules of 2-12 cm), random-train / random-test "
+    "(pybullet_data's random_urdfs split 80/20 by index), random (all), mesh-objects (duck, "
+    "teddy), train (primitives + random-train); or a comma list of these."
+)
+TABLE_HELP = (
+    "The table top: default (pybullet_data's wood), train or test (sets drawn per episode: the "
+    "shipped training textures with the wood and flat colours, or the test textures never "
+    "trained on), a texture name (wood-1; see datasets/textures), an image file, or R,G,B."
+)
+
+
+def object_option(default: str | None = "cube") -> Any:
+    return typer.Option(default, "--object", help=OBJECT_HELP, show_default=default is not None)
+
+
+def object_scale_option() -> Any:
+    return typer.Option(1.0, "--object-scale",
+                        help="Uniform scale of a URDF or mesh file given to --object.")
+
+
+def colour_option() -> Any:
+    return typer.Option(None, "--colour", help="The target's colour R,G,B (0-1 or 0-255); "
+                        "default: its own (the cube and primitives are blue).")
+
+
+def table_option() -> Any:
+    return typer.Option("default", "--table", help=TABLE_HELP)
+
+
+def parse_colour_option(text: str | None) -> tuple[float, float, float] | None:
+    """--colour R,G,B -> RGB in 0-1 (one-line error for anything else)."""
+    if text is None:
+        return None
+    from retinakit.sim.appearance import parse_colour
+
+    return parse_colour(text)
+
+
+def parse_factors(text: str | None) -> tuple[str, ...]:
+    """--randomise a,b,c -> ("a", "b", "c") (validated by the environment's config)."""
+    return tuple(f.strip() for f in (text or "").split(",") if f.strip())
