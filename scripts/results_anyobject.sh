@@ -1,0 +1,35 @@
+#!/usr/bin/env bash
+# Results, any object (issue "Any object"): a locator trained by domain randomisation.
+# Every episode draws its target from the train pool (procedural primitives + the 800
+# random_urdfs of random-train), its colours, table top (the default wood, a shipped training
+# texture or a flat colour), light and camera height from its seed. 30,000 random-exploration
+# images and 15,000 from episodes guided by the zoo's dynamics agent (as the cube run did), at
+# 320x200 through the 8k retina (cortex x 0.35, the cube locator's geometry); ResNet64 by the
+# paper's recipe (SGD 0.01, momentum 0.9, batch 32, lr / 10 on a plateau: patience 4 to fit
+# the CPU's time), bf16. Test data is collected apart, from objects, tables and seeds never
+# trained on. Every stage resumes where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RK=.venv/bin/retinakit
+R=runs/results/anyobject
+A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
+export OMP_WAIT_POLICY=PASSIVE
+mkdir -p $R
+[ -f $R/retina.h5 ] || $RK retina build --nodes 8000 --seed 0 --width 320 --height 200 --out $R/retina.h5
+C="--width 320 --height 200 --workers 2 --retina $R/retina.h5 --scale 0.35"
+DR="--randomise objects,colours,table,light,camera"
+$RK collect --n 30000 --seed 10 $C $DR --out $R/random_cortical.h5 --resume
+$RK collect --n 15000 --seed 11 $C $DR --policy $A --policy-fraction 1 \
+    --out $R/guided_cortical.h5 --resume
+# Test sets (never trained on): unseen random_urdfs on the default table in their own colours;
+# the same with random colours and light on the unseen test tables; the paper's blue cube;
+# duck and teddy.
+$RK collect --n 2000 --seed 30 $C --object random-test --out $R/test_random_test.h5 --resume
+$RK collect --n 2000 --seed 31 $C --object random-test --randomise colours,light,camera \
+    --table test --out $R/test_random_test_tables.h5 --resume
+$RK collect --n 2000 --seed 32 $C --object cube --out $R/test_cube.h5 --resume
+$RK collect --n 2000 --seed 33 $C --object mesh-objects --out $R/test_mesh_objects.h5 --resume
+[ -f $R/anyobject_cortical.h5 ] || $RK merge $R/random_cortical.h5 $R/guided_cortical.h5 \
+    --out $R/anyobject_cortical.h5
+$RK train-vision $R/anyobject_cortical.h5 --arch resnet64 --epochs 36 --lr-patience 4 \
+    --precision bf16 --seed 0 --out $R/resnet64_anyobject.h5 --resume
