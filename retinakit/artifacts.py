@@ -315,12 +315,12 @@ def info_of(fh: h5py.File) -> ArtifactInfo:
     return _info_from_file(Path(fh.filename), fh, None)
 
 
-def require_dataset(fh: h5py.File, name: str) -> h5py.Dataset:
-    """A dataset of an open artifact, or a one-line error naming what is missing."""
+def require_dataset(fh: h5py.Group, name: str) -> h5py.Dataset:
+    """A dataset of an open artifact (or of a group in it), or a one-line error naming what is
+    missing."""
     if name not in fh or not isinstance(fh[name], h5py.Dataset):
-        raise ArtifactError(
-            f"{fh.filename}: missing dataset '{name}' (file is incomplete or damaged)"
-        )
+        where = fh.file.filename + ("" if fh.name == "/" else f":{fh.name}")
+        raise ArtifactError(f"{where}: missing dataset '{name}' (file is incomplete or damaged)")
     return fh[name]
 
 

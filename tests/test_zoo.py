@@ -151,7 +151,7 @@ def test_zoo_add_list_get_offline(vision, tmp_path):
     assert [e.name for e in list_models(root)] == ["tiny_resnet128"]
     # The zoo copy has no resumable checkpoint, but loads and predicts identically.
     copied = get_model("tiny_resnet128", tmp_path / "out", root)
-    assert [p.name for p in copied] == ["tiny_resnet128.h5", "README.md"]
+    assert [p.name for p in copied] == ["tiny_resnet128.h5", "tiny_resnet128.md"]
     original, copy = load(vision["model"]), load(copied[0])
     x = np.random.default_rng(0).integers(0, 256, (2, *original.cortical_shape, 3), dtype=np.uint8)
     np.testing.assert_array_equal(original.predict_cortical(x), copy.predict_cortical(x))
@@ -164,6 +164,55 @@ def test_zoo_add_list_get_offline(vision, tmp_path):
         app, ["zoo", "get", "tiny_resnet128", "--out", str(tmp_path / "o2"), "--root", str(root)]
     )
     assert got.exit_code == 0 and (tmp_path / "o2" / "tiny_resnet128.h5").exists()
+
+
+def test_zoo_vision_model_is_self_contained(vision, tmp_path, monkeypatch):
+    """`zoo get` + the vision locator in an empty folder, with the training run's files gone:
+    the zoo copy carries its retina. A second model's card does not replace the first's."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(vision["model"].parent, run)
+    root = tmp_path / "zoo"
+    add_model("tiny", run / "vision.h5", [run / "vision_eval.h5"], "", root)
+    add_model("tiny_again", run / "vision.h5", [], "", root)
+    shutil.rmtree(run)  # the retina, the data and the original model are gone now
+    empty = tmp_path / "empty"
+    for name in ("tiny", "tiny_again"):
+        assert runner.invoke(app, ["zoo", "get", name, "--out", str(empty), "--root",
+                                   str(root)]).exit_code == 0
+    assert sorted(p.name for p in empty.iterdir()) == [
+        "tiny.h5", "tiny.md", "tiny_again.h5", "tiny_again.md"]
+    assert "\n# tiny\n" in (empty / "tiny.md").read_text()
+    assert "\n# tiny_again\n" in (empty / "tiny_again.md").read_text()
+    model = load(empty / "tiny.h5")
+    assert model.carries_retina
+    images = np.random.default_rng(1).integers(0, 256, (2, 64, 96, 3), dtype=np.uint8)
+    assert model.predict_images(images).shape == (2, 2)
+    # the agent evaluation with the vision locator, run from the empty folder
+    from retinakit.agent import TrainAgentConfig, train_agent
+
+    agent = train_agent(TrainAgentConfig(steps=60, learning_starts=30, eval_every=60,
+                                         eval_episodes=1, buffer_size=200, batch_size=16),
+                        tmp_path / "agent.h5", show_progress=False).path
+    monkeypatch.chdir(empty)
+    result = runner.invoke(app, ["evaluate", str(agent), "--locator", "vision", "--vision",
+                                 "tiny.h5", "--width", "96", "--height", "64", "--episodes", "2"])
+    assert result.exit_code == 0, result.output
+    assert "episode reward (Table V)" in result.output
+
+
+def test_zoo_add_needs_the_retina(vision, tmp_path):
+    retina = vision["model"].parent / "retina.h5"
+    hidden = tmp_path / "rebuilt_retina.h5"
+    retina.rename(hidden)  # the recorded retina is gone (put back below)
+    try:
+        with pytest.raises(ConfigError, match="a zoo model must carry it; pass --retina"):
+            add_model("tiny", vision["model"], [], "", tmp_path / "zoo")
+        add_model("tiny", vision["model"], [], "", tmp_path / "zoo", retina=hidden)
+    finally:
+        hidden.rename(retina)
+    assert load(tmp_path / "zoo" / "tiny" / "tiny.h5").carries_retina
 
 
 def test_export_command_prints_the_difference(vision, tmp_path):

@@ -50,7 +50,8 @@ def zoo_get(
     out: Path = typer.Option(Path("models"), "--out", "-o", help="Folder to copy into."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
 ) -> None:
-    """Copy a zoo model (checkpoint and card) into a folder."""
+    """Copy a zoo model into a folder: OUT/NAME.h5 (self-contained: a vision model carries its
+    retina) and its card OUT/NAME.md."""
     for path in get_model(name, out, root):
         out_console.print(f"wrote {path}")
 
@@ -65,9 +66,15 @@ def zoo_add(
     ),
     description: str = typer.Option("", help="One line describing the model."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+    retina: Path = typer.Option(None, "--retina",
+                                help="vision_model: the retina to carry into the zoo when the "
+                                     "recorded one is not available."),
 ) -> None:
-    """Add (or replace) a model in the zoo, with a card generated from its artifacts."""
-    entry = add_model(name, artifact, evaluation or [], description, root)
+    """Add (or replace) a model in the zoo, with a card generated from its artifacts.
+
+    A vision model on cortical images carries its retina into the zoo, so `zoo get` gives a
+    file that runs on camera images by itself."""
+    entry = add_model(name, artifact, evaluation or [], description, root, retina)
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 
 

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import h5py
 import numpy as np
 import scipy.sparse as sp
 import torch
@@ -450,23 +451,27 @@ class Retina:
         path = Path(path)
         with ArtifactWriter(path, "retina", config=self.config, seed=self.config.seed,
                             parents=parents or []) as writer:
-            f = writer.file
-            ds = f.create_dataset("nodes", data=self.table, compression="gzip", compression_opts=4)
-            ds.attrs["columns"] = ",".join(("x", "y", "dist_5", "sigma", "width"))
-            g = f.create_group("sampling")
-            m = self.sampling_matrix
-            for name, arr in (("indptr", m.indptr), ("indices", m.indices), ("data", m.data)):
-                g.create_dataset(name, data=arr, compression="gzip", compression_opts=4,
-                                 shuffle=True)
-            g.attrs["shape"] = np.asarray(m.shape, dtype=np.int64)
-            cg = f.create_group("cortical")
-            ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip",
-                                   compression_opts=4)
-            ds.attrs["columns"] = "col,row,dist_5,sigma,width"
-            cg.create_dataset("hemifield", data=self.cortex.hemifield, compression="gzip")
-            for key, value in self.attributes().items():
-                f.attrs[key] = value
+            self.write_group(writer.file)
         return path
+
+    def write_group(self, group: h5py.Group) -> None:
+        """Write the retina's datasets and attributes into ``group`` (a file's root for the
+        artifact; ``/retina`` of a vision model that carries its retina)."""
+        ds = group.create_dataset("nodes", data=self.table, compression="gzip",
+                                  compression_opts=4)
+        ds.attrs["columns"] = ",".join(("x", "y", "dist_5", "sigma", "width"))
+        g = group.create_group("sampling")
+        m = self.sampling_matrix
+        for name, arr in (("indptr", m.indptr), ("indices", m.indices), ("data", m.data)):
+            g.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+        g.attrs["shape"] = np.asarray(m.shape, dtype=np.int64)
+        cg = group.create_group("cortical")
+        ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip",
+                               compression_opts=4)
+        ds.attrs["columns"] = "col,row,dist_5,sigma,width"
+        cg.create_dataset("hemifield", data=self.cortex.hemifield, compression="gzip")
+        for key, value in self.attributes().items():
+            group.attrs[key] = value
 
     def attributes(self) -> dict[str, Any]:
         """The root attributes a retina artifact carries (besides the common ones)."""
@@ -487,21 +492,27 @@ class Retina:
         path = Path(path)
         info = read_info(path, "retina")
         with open_artifact(path, "retina") as f:
-            table = require_dataset(f, "nodes")[()]
-            indptr = require_dataset(f, "sampling/indptr")[()]
-            indices = require_dataset(f, "sampling/indices")[()]
-            data = require_dataset(f, "sampling/data")[()]
-            shape = tuple(int(s) for s in f["sampling"].attrs["shape"])
-            cnodes = require_dataset(f, "cortical/nodes")[()]
-            hemifield = require_dataset(f, "cortical/hemifield")[()]
-            attrs = dict(f.attrs)
-        config = config_from_dict(RetinaConfig, info.config)
+            return cls.read_group(f, info.config)
+
+    @classmethod
+    def read_group(cls, group: h5py.Group, config: dict[str, Any]) -> Retina:
+        """The retina written by :meth:`write_group` into ``group``; ``config`` is its
+        RetinaConfig as a dict (the artifact's config)."""
+        where = f"{group.file.filename}:{group.name}"
+        table = require_dataset(group, "nodes")[()]
+        indptr = require_dataset(group, "sampling/indptr")[()]
+        indices = require_dataset(group, "sampling/indices")[()]
+        data = require_dataset(group, "sampling/data")[()]
+        shape = tuple(int(s) for s in group["sampling"].attrs["shape"])
+        cnodes = require_dataset(group, "cortical/nodes")[()]
+        hemifield = require_dataset(group, "cortical/hemifield")[()]
+        attrs = dict(group.attrs)
         box = tuple(int(v) for v in json.loads(attrs["lens_box"]))
         if table.ndim != 2 or table.shape[1] != 5 or shape[0] != len(table):
-            raise ArtifactError(f"{path}: node table and sampling matrix disagree "
+            raise ArtifactError(f"{where}: node table and sampling matrix disagree "
                                 f"(nodes {table.shape}, matrix {shape})")
         sampling = sp.csr_matrix((data, indices, indptr), shape=shape)
         cshape = (int(attrs["cortical_height"]), int(attrs["cortical_width"]))
         matrix, coverage = matrix_from_nodes(cnodes, cshape, np.diff(sampling.indptr) > 0)
         cortex = CorticalMap(cnodes, hemifield, cshape, matrix, coverage)
-        return cls(table, config, sampling, box, cortex)
+        return cls(table, config_from_dict(RetinaConfig, config), sampling, box, cortex)

@@ -8,6 +8,10 @@
   ``(B, H, W, 3)``), first turned into cortical images the way the training data was made: through
   the retina recorded among the artifact's parents (transform "retina") or by an area resize to the
   cortical size (transform "downscale").
+
+The retina is the one the model carries (``/retina``: zoo copies are self-contained), else the
+retina artifact recorded among its parents (at its recorded path, or beside the model);
+``load(..., retina=PATH)`` overrides both.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -25,7 +29,10 @@ import torch
 from retinakit.artifacts import info_of, locate_parent, open_artifact
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.vision.models import PRECISIONS, CorticalResNet, autocast, build_model, to_input
-from retinakit.vision.store import read_weights
+from retinakit.vision.store import read_retina, read_weights
+
+if TYPE_CHECKING:
+    from retinakit.retina.retina import Retina
 
 
 @dataclass
@@ -44,6 +51,8 @@ class VisionModel:
     cortical_config: dict[str, Any] = field(default_factory=dict)
     device: torch.device = field(default_factory=lambda: torch.device("cpu"))
     retina_override: str | None = None
+    #: The artifact carries its retina (``/retina``, see ``vision/store.py``).
+    carries_retina: bool = False
     precision: str = "fp32"
     """Numerics of inference: those the model was trained in. A bf16-trained network computes
     another function in fp32 (measured: (u, v) shifted by ~0.01, test MSE 0.00054 vs 0.00044),
@@ -62,8 +71,8 @@ class VisionModel:
         The recorded path, or the same retina (same name and id) beside the model when the run
         folder was moved.
 
-        ``load(..., retina=PATH)`` overrides the recorded path, e.g. for a model from the zoo
-        whose retina was rebuilt with ``retinakit retina build`` on another machine.
+        ``load(..., retina=PATH)`` overrides the recorded path, e.g. for a model whose retina was
+        rebuilt with ``retinakit retina build`` on another machine.
         """
         if self.retina_override is not None:
             return self.retina_override
@@ -168,16 +177,30 @@ def camera_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
     return _retina_transform(model)
 
 
-def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+def model_retina(model: VisionModel) -> Retina:
+    """The retina the model's training data was converted with (at its training image size,
+    before the cortical scale): the ``retina=`` override, the one the model carries, or its
+    recorded parent; ArtifactError (one line) when none is available."""
+    from retinakit.retina.retina import Retina
+
+    if model.retina_override is None and model.carries_retina:
+        with open_artifact(model.path, "vision_model") as fh:
+            carried = read_retina(fh)
+        assert carried is not None
+        return carried
     path = model.retina_path
     if path is None or not Path(path).exists():
         raise ArtifactError(
             f"{model.path}: the retina its training data was converted with "
-            f"({path or 'not recorded'}) is not available; predict from cortical images instead"
+            f"({path or 'not recorded'}) is not available; predict from cortical images instead, "
+            "or pass the retina (load(..., retina=PATH))"
         )
-    from retinakit.retina.retina import Retina
+    return Retina.load(path)
 
-    retina = Retina.load(path)
+
+def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+    retina = model_retina(model)
+    path = model.retina_path or model.path
     # the scale convert rendered the cortex at: the data's attribute, else its config
     scale = model.cortical_scale or model.cortical_config.get("scale")
     if scale:
@@ -228,6 +251,7 @@ def load(
             cortical_config=json.loads(attrs.get("cortical_config", "{}")),
             device=device,
             retina_override=None if retina is None else str(retina),
+            carries_retina="retina" in fh,
             precision=precision or str(info.config.get("precision", "fp32")),
         )
     if model.precision not in PRECISIONS:

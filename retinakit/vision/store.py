@@ -12,6 +12,10 @@
 - ``/split/{train_index, test_index}``: int64 row indices of the cortical artifact; attributes
   ``seed``, ``val_fraction``, ``split_by``, ``n_rows``, ``data_id``.
 - ``/normalisation/{mean, std}``: float32 (3,).
+- ``/retina`` (zoo copies, written by :func:`write_retina`): the retina the training data was
+  converted with, as the ``retina`` artifact holds it (``Retina.write_group``), so the model
+  runs on camera images with no other file; attributes ``retina_id``, ``retina_path`` (where it
+  was read from) and ``retina_config`` (JSON).
 - root attributes: ``architecture``, ``feature_dim``, ``n_parameters``, ``transform`` ("retina"
   or "downscale"), ``cortical_height``, ``cortical_width``, ``image_width``, ``image_height``,
   ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``n_train``, ``n_test``, ``device``,
@@ -23,13 +27,20 @@
 from __future__ import annotations
 
 import io
+import json
+import os
 from collections import OrderedDict
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
 import torch
 
+from retinakit.artifacts import read_info
 from retinakit.errors import ArtifactError
+
+if TYPE_CHECKING:
+    from retinakit.retina.retina import Retina
 
 
 def write_weights(group: h5py.Group, state: dict[str, torch.Tensor]) -> None:
@@ -56,6 +67,35 @@ def read_weights(group: h5py.Group) -> OrderedDict[str, torch.Tensor]:
             raise ArtifactError(f"{group.file.filename}: missing weight '{group.name}/{key}'")
         state[key] = torch.from_numpy(np.array(group[key]))
     return state
+
+
+def write_retina(fh: h5py.File, retina_path: str | os.PathLike) -> None:
+    """Carry the retina artifact at ``retina_path`` inside a vision model (``/retina``)."""
+    from retinakit.retina.retina import Retina
+
+    info = read_info(retina_path, "retina")
+    if "retina" in fh:
+        del fh["retina"]
+    group = fh.create_group("retina")
+    Retina.load(retina_path).write_group(group)
+    group.attrs["retina_id"] = info.id
+    group.attrs["retina_path"] = str(retina_path)
+    group.attrs["retina_config"] = json.dumps(info.config, sort_keys=True)
+
+
+def read_retina(fh: h5py.File) -> Retina | None:
+    """The retina a vision model carries (``/retina``), or None when it carries none."""
+    from retinakit.retina.retina import Retina
+
+    if "retina" not in fh:
+        return None
+    group = fh["retina"]
+    return Retina.read_group(group, json.loads(group.attrs["retina_config"]))
+
+
+def carried_retina_id(fh: h5py.File) -> str | None:
+    """Id of the retina artifact a vision model carries, None when it carries none."""
+    return str(fh["retina"].attrs["retina_id"]) if "retina" in fh else None
 
 
 def write_blob(group: h5py.Group, name: str, obj: object) -> None:

@@ -136,15 +136,10 @@ def _vision_module(cfg: ExportConfig) -> tuple[nn.Module, torch.Tensor]:
             f"{cfg.artifact}: --with-retina needs a model trained on retina images, this one "
             f"was trained on '{model.transform}' images",
         )
-        from retinakit.retina import Retina
+        from retinakit.vision.api import model_retina
 
-        retina_path = model.retina_path
-        require(
-            retina_path is not None and Path(retina_path).exists(),
-            f"{cfg.artifact}: its retina ({retina_path}) is not available for --with-retina",
-        )
         scale = model.cortical_scale or model.cortical_config.get("scale")
-        base = Retina.load(retina_path)
+        base = model_retina(model)
         retina = TraceableRetina(base.with_cortical_scale(float(scale)) if scale else base)
         width, height = model.image_size
         sample = rng.integers(0, 256, (cfg.batch, height, width, 3), dtype=np.uint8)

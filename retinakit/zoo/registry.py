@@ -64,7 +64,10 @@ def list_models(root: str | os.PathLike | None = None) -> list[ZooEntry]:
 def get_model(
     name: str, out: str | os.PathLike, root: str | os.PathLike | None = None
 ) -> list[Path]:
-    """Copy a zoo model's checkpoint and card into ``out``; returns the written paths."""
+    """Copy a zoo model's checkpoint and card into ``out`` as ``NAME.h5`` and ``NAME.md`` (so
+    several models share a folder without one card replacing another); returns the paths.
+
+    The checkpoint is all a user needs: a vision model carries its retina."""
     entries = {e.name: e for e in list_models(root)}
     if name not in entries:
         known = ", ".join(sorted(entries)) or "none"
@@ -73,10 +76,8 @@ def get_model(
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for rel in (entry.checkpoint, entry.card):
-        src = zoo_dir(root) / rel
-        dst = out / Path(rel).name
-        shutil.copyfile(src, dst)
+    for rel, dst in ((entry.checkpoint, out / f"{name}.h5"), (entry.card, out / f"{name}.md")):
+        shutil.copyfile(zoo_dir(root) / rel, dst)
         written.append(dst)
     return written
 
@@ -109,20 +110,47 @@ def headline_metrics(kind: str, evaluations: list[Path]) -> dict[str, Any]:
     return {}
 
 
+def _carry_retina(artifact: Path, checkpoint: Path, retina: str | os.PathLike | None) -> None:
+    """Make a retina vision model's zoo copy self-contained: it carries its retina (the one
+    given, else the one it records); ConfigError when neither is available."""
+    from retinakit.vision.api import load
+    from retinakit.vision.store import write_retina
+
+    model = load(artifact, retina=retina)
+    if model.transform != "retina" or (model.carries_retina and retina is None):
+        return
+    path = model.retina_path
+    if path is None or not Path(path).is_file():
+        raise ConfigError(
+            f"{artifact}: the retina its training data was converted with "
+            f"({path or 'not recorded'}) is not available, and a zoo model must carry it; pass "
+            "--retina RETINA.h5"
+        )
+    with h5py.File(checkpoint, "a") as fh:
+        write_retina(fh, path)
+
+
 def add_model(
     name: str,
     artifact: str | os.PathLike,
     evaluations: list[str | os.PathLike] = (),
     description: str = "",
     root: str | os.PathLike | None = None,
+    retina: str | os.PathLike | None = None,
 ) -> ZooEntry:
-    """Put a model into the zoo: slim checkpoint, generated card, index entry (replacing one)."""
+    """Put a model into the zoo: slim checkpoint, generated card, index entry (replacing one).
+
+    A vision model on retina images carries its retina into the zoo (``retina``: the retina
+    artifact to carry when the recorded one is not available, e.g. rebuilt with ``retinakit
+    retina build`` from the same shipped tessellation)."""
     artifact = Path(artifact)
     info = read_info(artifact, ("vision_model", "agent"))
     folder = zoo_dir(root) / name
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint = folder / f"{name}.h5"
     _slim_copy(artifact, checkpoint)
+    if info.kind == "vision_model":
+        _carry_retina(artifact, checkpoint, retina)
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
     model_card(artifact, evals, name=name, out=card)
