@@ -15,6 +15,14 @@ import typer
 from rich.table import Table
 
 from cli.app import handle_errors, out_console
+from cli.scene_options import (
+    OBJECT_HELP,
+    colour_option,
+    object_scale_option,
+    parse_colour_option,
+    parse_factors,
+    table_option,
+)
 from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
 
@@ -90,11 +98,21 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         raise ConfigError(
             "--data: only used for vision models (an agent is evaluated in the environment)"
         )
+    if options["object_set"] is not None:
+        from retinakit.sim.objects import SETS
+
+        if options["object_set"] not in SETS:
+            raise ConfigError(f"--object-set: expected one of {', '.join(SETS)}, "
+                              f"found {options['object_set']!r}")
+    objects = [o for o in (options["object"], options["object_set"]) if o]
     cfg = EvaluateAgentConfig(
         agent=str(agent), locator=options["locator"],
         vision=None if options.get("vision") is None else str(options["vision"]),
-        episodes=options["episodes"], steps=options["steps"], object=options["object"],
-        second_object=options["second_object"], seed=options["seed"],
+        episodes=options["episodes"], steps=options["steps"],
+        object=",".join(objects) or "cube", second_object=options["second_object"],
+        object_scale=options["object_scale"], colour=parse_colour_option(options["colour"]),
+        table=options["table"], randomise=parse_factors(options["randomise"]),
+        seed=options["seed"],
         agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
@@ -117,6 +135,25 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
                       f"{m['locator_error_uv_start']:.3f} / "
                       f"{m['locator_error_uv_after_moves']:.3f}")
     out_console.print(table)
+    if m.get("by_group"):
+        groups = Table(title="by object (each the same episode seeds)", title_justify="left")
+        for col in ("object", "episodes", "reward (Table V)", "centred", "moves", "final px"):
+            groups.add_column(col, justify="right")
+        for row in [*m["by_group"], {**m, "object": "all"}]:
+            groups.add_row(row["object"], str(row["episodes"]),
+                           f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                           f"{row['success_rate']:.0%}", f"{row['mean_moves_needed']:.2f}",
+                           f"{row['final_error_px_mean']:.1f}")
+        out_console.print(groups)
+    if m.get("two_objects"):
+        two = m["two_objects"]
+        out_console.print(
+            f"two objects ({two['objects_apart_cm_mean']:.1f} cm apart on average): the final "
+            f"view centre is {two['distance_to_target_cm_mean']:.1f} cm from the target, "
+            f"{two['distance_to_second_cm_mean']:.1f} cm from the second object, "
+            f"{two['distance_to_midpoint_cm_mean']:.1f} cm from their midpoint; nearest to the "
+            f"target {two['nearest_target']:.0%}, the second {two['nearest_second']:.0%}, the "
+            f"midpoint {two['nearest_midpoint']:.0%} of the episodes")
     if options.get("out") is not None:
         out_console.print(f"wrote {write_agent_evaluation(cfg, result, options['out'])}")
     if result.video is not None:
@@ -151,8 +188,22 @@ def evaluate(
                                 help="agent: the vision_model for --locator vision."),
     episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
-    object_: str = typer.Option("cube", "--object", help="agent: cube, duck, teddy or random."),
-    second_object: str = typer.Option(None, "--second-object", help="agent: a second object too."),
+    object_: str = typer.Option(
+        None, "--object", help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry "
+        "(the same seeds each), with a table per entry and all together. Default: cube.",
+        show_default=False),
+    object_set: str = typer.Option(None, "--object-set",
+                                   help="agent: a set (e.g. random-test, mesh-objects), added to "
+                                        "--object's entries."),
+    object_scale: float = object_scale_option(),
+    colour: str = colour_option(),
+    table_: str = table_option(),
+    randomise: str = typer.Option(None, "--randomise",
+                                  help="agent: factors drawn per episode (colours, table, light, "
+                                       "camera; see collect --help)."),
+    second_object: str = typer.Option(
+        None, "--second-object", help="agent: a second object in view (any --object spec); "
+        "reports where the final view centre is: at the target, the second object or between."),
     seed: int = typer.Option(2_000_000, "--seed", help="agent: episode i uses seed + i."),
     agent_seed: int = typer.Option(None, "--agent-seed",
                                    help="agent: which trained seed (default: the first)."),
@@ -193,6 +244,11 @@ def evaluate(
             "episodes": episodes,
             "steps": steps,
             "object": object_,
+            "object_set": object_set,
+            "object_scale": object_scale,
+            "colour": colour,
+            "table": table_,
+            "randomise": randomise,
             "second_object": second_object,
             "seed": seed,
             "agent_seed": agent_seed,

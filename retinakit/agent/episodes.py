@@ -28,6 +28,8 @@ class EpisodeRecord:
     #: are the locator's (u, v)). Against ``start_uv`` + ``uv`` it is the locator's error on the
     #: states the agent visits.
     seen_uv: list[np.ndarray] = field(default_factory=list)
+    #: The environment's info after the last step (object, table, positions).
+    final_info: dict = field(default_factory=dict)
 
     @property
     def success(self) -> bool:
@@ -81,7 +83,7 @@ def run_episode(
                 frames.append(image)
         done = bool(terminated or truncated)
     return EpisodeRecord(
-        float(np.sum(rewards)), rewards, uvs, centred, actions, frames, start_uv, seen
+        float(np.sum(rewards)), rewards, uvs, centred, actions, frames, start_uv, seen, info
     )
 
 

@@ -5,7 +5,14 @@ success rate (the target centred, |u| and |v| < 0.05 by the oracle, after the la
 moves needed (the first step after which it was centred, over successful episodes) and the
 final error in camera pixels. ``locator`` swaps what the agent sees: a dynamics agent trained
 on the oracle can run on the threshold locator or on a ResNet (``vision``, paper IV.B); objects
-it never saw (duck, teddy, random) or a second object test how it generalises.
+it never saw (any object spec: duck, teddy, a file, a set such as random-test), other colours,
+other tables or a second object test how it generalises.
+
+The generalisation benchmark: ``object`` may be a comma list (``cube,duck,teddy,random-test``);
+each entry is a *group* of ``episodes`` episodes (the same seeds for every group), reported on
+its own (``metrics["by_group"]``) and together. With a second object, where the final view
+centre is (the paper: the agent "centred roughly in the middle" of two objects): its distance
+to the target, to the second object and to their midpoint (``metrics["two_objects"]``).
 
 The ``evaluation`` artifact (schema 1)::
 
@@ -17,7 +24,11 @@ The ``evaluation`` artifact (schema 1)::
     /step_rewards     float32 (N, T)  the reward of each of the T steps
     /step_uv          float32 (N, T+1, 2)  oracle (u, v) at the reset and after each step
     /seen_uv          float32 (N, T+1, 2)  (u, v) the agent was given (dynamics states only)
-    root attrs: subject ("agent"), metrics (JSON), state, locator, object
+    /group            int32 (N,)      index of each episode's group in attrs["groups"]
+    /objects          bytes (N,)      what the target was in each episode
+    /final_ee_xy      float32 (N, 2)  end effector (the view centre) after the last step
+    /objects_xyz      float32 (N, k, 3)  centres of the target (and second object)
+    root attrs: subject ("agent"), metrics (JSON), state, locator, object, groups (JSON)
 """
 
 from __future__ import annotations
@@ -34,10 +45,12 @@ from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.config import require
+from retinakit.sim.objects import check_objects
 
 #: Evaluation episodes are seeded from here unless told otherwise (unlike training's).
 DEFAULT_EVAL_SEED = 2_000_000
-OBJECTS = ("cube", "duck", "teddy", "random")
+#: Longest object name kept in ``/objects``.
+OBJECT_NAME_BYTES = 64
 
 
 @dataclass
@@ -55,9 +68,17 @@ class EvaluateAgentConfig:
     #: Episodes and steps per episode (the paper: 100 x 5).
     episodes: int = 100
     steps: int = 5
-    #: The target object (cube, duck, teddy, random) and an optional second object.
+    #: The target: an object spec (``retinakit.sim.objects``: cube, duck, teddy, a file, a set
+    #: such as random-test); a comma list is evaluated entry by entry (groups).
     object: str = "cube"
+    #: An optional second object in view (any object spec).
     second_object: str | None = None
+    #: Scale of URDF/mesh files, the target's colour (None: its own), the table top and the
+    #: randomised factors, as in ``HandEyeConfig``.
+    object_scale: float = 1.0
+    colour: tuple[float, float, float] | None = None
+    table: str = "default"
+    randomise: tuple[str, ...] = ()
     #: Episode i uses seed + i.
     seed: int = DEFAULT_EVAL_SEED
     #: Which of the artifact's seeds to evaluate (None: the primary one).
@@ -81,18 +102,35 @@ class EvaluateAgentConfig:
         )
         require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
-        require(
-            self.object in OBJECTS,
-            f"--object: expected one of {', '.join(OBJECTS)}, found {self.object!r}",
-        )
-        require(
-            self.second_object is None or self.second_object in OBJECTS,
-            f"--second-object: expected one of {', '.join(OBJECTS)}, found {self.second_object!r}",
-        )
+        for group in self.groups:
+            self.scene_config(group)  # validates every scene option, one line each
         require(
             self.video is None or Path(self.video).suffix.lower() in (".mp4", ".png"),
             f"--video: expected a .mp4 or .png path, found {self.video!r}",
         )
+
+
+    def __post_init__(self) -> None:
+        self.randomise = tuple(self.randomise)
+        if self.colour is not None:
+            self.colour = tuple(float(c) for c in self.colour)  # type: ignore[assignment]
+
+    @property
+    def groups(self) -> list[str]:
+        """The object specs evaluated one after another (the entries of ``object``)."""
+        return [part.strip() for part in self.object.split(",") if part.strip()] or [""]
+
+    def scene_extra(self) -> dict[str, Any]:
+        """HandEyeConfig fields of the scene beyond the objects."""
+        return {"object_scale": self.object_scale, "colour": self.colour, "table": self.table,
+                "randomise": self.randomise}
+
+    def scene_config(self, group: str):
+        """The environment's config for one group (raises ConfigError for a bad option)."""
+        from retinakit.sim import HandEyeConfig
+
+        return HandEyeConfig(object=group, second_object=self.second_object,
+                             **self.scene_extra())
 
 
 @dataclass
@@ -107,6 +145,9 @@ class AgentEvaluation:
     metrics: dict[str, Any]
     video: Path | None = None
     records: list[EpisodeRecord] = field(default_factory=list, repr=False)
+    #: Index of each episode's group in ``groups``.
+    group: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
+    groups: list[str] = field(default_factory=list)
 
 
 def summarise(records: list[EpisodeRecord], image_size: tuple[int, int]) -> dict[str, Any]:
@@ -164,6 +205,39 @@ def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
     return {
         "locator_error_uv_start": float(error[:, 0].mean()),
         "locator_error_uv_after_moves": float(error[:, 1:].mean()),
+    }
+
+
+def final_ee_xy(records: list[EpisodeRecord]) -> np.ndarray:
+    """(episodes, 2) end effector after the last step: the view centre (the camera looks
+    straight down)."""
+    return np.asarray([r.final_info.get("ee_xy", (np.nan, np.nan)) for r in records],
+                      dtype=np.float32).reshape(len(records), 2)
+
+
+def objects_xyz(records: list[EpisodeRecord]) -> np.ndarray:
+    """(episodes, k, 3) centres of the objects (target first) in each episode."""
+    return np.asarray([r.final_info.get("objects_xyz", np.full((1, 3), np.nan))
+                       for r in records], dtype=np.float32)
+
+
+def two_object_measures(records: list[EpisodeRecord]) -> dict[str, float]:
+    """Where the final view centre is with two objects in view: its mean distance (cm) to the
+    target, the second object and their midpoint, and how often each of the three is the
+    nearest. Empty without a second object."""
+    xyz = objects_xyz(records)
+    if xyz.ndim != 3 or xyz.shape[1] < 2:
+        return {}
+    centre = final_ee_xy(records)
+    target, second = xyz[:, 0, :2], xyz[:, 1, :2]
+    distances = np.stack([np.linalg.norm(centre - p, axis=1) * 100
+                          for p in (target, second, (target + second) / 2)], axis=1)
+    nearest = np.argmin(distances, axis=1)
+    names = ("target", "second", "midpoint")
+    return {
+        "objects_apart_cm_mean": float(np.linalg.norm(target - second, axis=1).mean() * 100),
+        **{f"distance_to_{n}_cm_mean": float(distances[:, i].mean()) for i, n in enumerate(names)},
+        **{f"nearest_{n}": float(np.mean(nearest == i)) for i, n in enumerate(names)},
     }
 
 
@@ -239,63 +313,80 @@ def _mark_centre(image: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
     return img
 
 
-def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> AgentEvaluation:
-    """Run ``cfg.episodes`` noiseless episodes and measure them (see the module docstring)."""
-    from retinakit.progress import progress_bar
-
-    cfg.validate()
-    agent = load(cfg.agent, seed=cfg.agent_seed)
-    locator, vision_model, _ = _agent_env_options(agent, cfg)
+def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str,
+              vision_model: Any):
     width = cfg.width or int(agent.attrs.get("image_width") or 0) or None
     height = cfg.height or int(agent.attrs.get("image_height") or 0) or None
     env = make_state_env(
-        agent.state,
-        locator,
-        vision_model,
-        width=width,
-        height=height,
-        episode_steps=cfg.steps,
-        obj=cfg.object,
-        second_object=cfg.second_object,
+        agent.state, locator, vision_model, width=width, height=height,
+        episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
+        extra=cfg.scene_extra(),
     )
     require(
         int(np.prod(env.observation_space.shape)) == agent.obs_dim,
         f"{cfg.agent}: the agent expects a {agent.obs_dim}-d state but this environment gives "
         f"{int(np.prod(env.observation_space.shape))}-d (a vision model with other features?)",
     )
-    base = env.unwrapped
-    image_size = (base.config.width, base.config.height)
-    records = []
+    return env
+
+
+def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> AgentEvaluation:
+    """Run ``cfg.episodes`` noiseless episodes per group and measure them (see the module
+    docstring)."""
+    from retinakit.progress import progress_bar
+
+    cfg.validate()
+    agent = load(cfg.agent, seed=cfg.agent_seed)
+    locator, vision_model, _ = _agent_env_options(agent, cfg)
+    for group in cfg.groups:  # files that do not load or fit fail before any episode runs
+        check_objects(cfg.scene_config(group).object_spec, cfg.object_scale)
+    records: list[EpisodeRecord] = []
+    group_of: list[int] = []
     video = None
-    try:
-        with progress_bar(
-            cfg.episodes, "evaluate", unit="episodes", disable=not show_progress
-        ) as bar:
-            for i in range(cfg.episodes):
-                frame = _frame_fn(base) if (cfg.video and i == 0) else None
-                record = run_episode(
-                    env, agent.act, cfg.seed + i, frame=frame, uv_in_state=agent.state == "dynamics"
-                )
-                records.append(record)
-                bar.advance(1)
-                rewards = [r.reward for r in records]
-                bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
-                if frame is not None and record.frames:
-                    uvs = [None, *record.uv]
-                    frames = [
-                        _mark_centre(f, uv) for f, uv in zip(record.frames, uvs, strict=False)
-                    ]
-                    video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
-    finally:
-        env.close()
+    image_size = (0, 0)
+    total = cfg.episodes * len(cfg.groups)
+    with progress_bar(total, "evaluate", unit="episodes", disable=not show_progress) as bar:
+        for g, group in enumerate(cfg.groups):
+            env = _open_env(agent, cfg, group, locator, vision_model)
+            base = env.unwrapped
+            image_size = (base.config.width, base.config.height)
+            try:
+                for i in range(cfg.episodes):
+                    frame = _frame_fn(base) if (cfg.video and g == 0 and i == 0) else None
+                    record = run_episode(env, agent.act, cfg.seed + i, frame=frame,
+                                         uv_in_state=agent.state == "dynamics")
+                    records.append(record)
+                    group_of.append(g)
+                    bar.advance(1)
+                    rewards = [r.reward for r in records]
+                    bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
+                    if frame is not None and record.frames:
+                        uvs = [None, *record.uv]
+                        frames = [_mark_centre(f, uv)
+                                  for f, uv in zip(record.frames, uvs, strict=False)]
+                        video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
+            finally:
+                env.close()
     metrics = summarise(records, image_size)
     metrics.update(
         state=agent.state,
         locator=locator if agent.state == "dynamics" else "",
         object=cfg.object,
         second_object=cfg.second_object or "",
+        table=cfg.table,
+        randomise=",".join(cfg.randomise),
         agent_seed=agent.seed,
     )
+    groups = np.asarray(group_of, dtype=np.int32)
+    if len(cfg.groups) > 1:
+        metrics["by_group"] = [
+            {"object": group, **summarise([r for r, k in zip(records, groups, strict=True)
+                                           if k == g], image_size)}
+            for g, group in enumerate(cfg.groups)
+        ]
+    two = two_object_measures(records)
+    if two:
+        metrics["two_objects"] = two
     final_uv = np.asarray([r.uv[-1] for r in records], dtype=np.float32)
     return AgentEvaluation(
         episode_rewards=np.asarray([r.reward for r in records], dtype=np.float32),
@@ -308,6 +399,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
         metrics=metrics,
         video=video,
         records=records,
+        group=groups,
+        groups=cfg.groups,
     )
 
 
@@ -334,4 +427,11 @@ def write_agent_evaluation(
         seen = seen_uv(result.records)
         if seen is not None:
             fh.create_dataset("seen_uv", data=seen)
+        fh.attrs["groups"] = json.dumps(result.groups)
+        fh.create_dataset("group", data=result.group)
+        names = [str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES]
+                 for r in result.records]
+        fh.create_dataset("objects", data=np.asarray(names, dtype=f"S{OBJECT_NAME_BYTES}"))
+        fh.create_dataset("final_ee_xy", data=final_ee_xy(result.records))
+        fh.create_dataset("objects_xyz", data=objects_xyz(result.records))
     return Path(out)

@@ -40,7 +40,7 @@ class HandEyeEnv(gym.Env):
     ``info``: "oracle_uv", "object_xyz", "ee_xy", "centred", "in_view", "renderer",
     "ik_error" (metres between the reached and the requested position), "target_xy" (the
     clamped request), "step", "object" (what the target is this episode), "table" (the table
-    top's label).
+    top's label), "objects_xyz" (centres of the target and the second object, float32 (k, 3)).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -151,6 +151,7 @@ class HandEyeEnv(gym.Env):
             "step": self._steps,
             "object": self.scene.target_name,
             "table": self.scene.look.table.label,
+            "objects_xyz": self.scene.centres.astype(np.float32),
         }
 
     def _apply_look(self, rng: np.random.Generator) -> None:
