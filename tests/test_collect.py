@@ -117,6 +117,39 @@ def test_resume_after_interrupt_gives_same_contents(reference: Path, tmp_path: P
     _assert_same(_contents(reference), _contents(out))
 
 
+#: A randomised collect: objects, colours, table tops, light and camera height per episode.
+RANDOMISED = {**SMALL, "n": 12, "randomise": ("objects", "colours", "table", "light", "camera")}
+ROWS_RANDOMISED = (*ROWS, "labels/object")
+
+
+def test_randomised_collect_is_the_same_for_workers_and_resume(tmp_path: Path) -> None:
+    def contents(path: Path) -> dict:
+        with h5py.File(path, "r") as fh:
+            return {name: fh[name][()] for name in ROWS_RANDOMISED}
+
+    one = collect(CollectConfig(**RANDOMISED), tmp_path / "one.h5", progress=False)
+    two = collect(CollectConfig(**RANDOMISED, workers=2), tmp_path / "two.h5", progress=False)
+
+    def stop(rows_done: int) -> None:
+        if rows_done >= 6:
+            raise _Stop()
+
+    resumed = tmp_path / "resumed.h5"
+    with pytest.raises(_Stop):
+        collect(CollectConfig(**RANDOMISED), resumed, on_block=stop, progress=False)
+    collect(CollectConfig(**RANDOMISED, workers=2), resumed, resume=True, progress=False)
+    reference = contents(one)
+    for other in (two, resumed):
+        for name, value in contents(other).items():
+            np.testing.assert_array_equal(value, reference[name], err_msg=f"{other.name} {name}")
+    names = set(reference["labels/object"])
+    assert len(names) == 4  # one object per episode of 3
+    info = read_info(one)
+    assert info.config["randomise"] == list(RANDOMISED["randomise"])
+    assert "index % 5 != 0" in info.config["scene"]["object_sets"]["random-train"]
+    assert "wood-1" in info.config["scene"]["table_set"]["textures"]
+
+
 def test_resume_with_other_options_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "images.h5"
 

@@ -21,6 +21,10 @@ from retinakit.sim._bullet import p, quiet_output
 NEAR, FAR = 0.01, 5.0
 #: Frames rendered and discarded after the EGL plugin starts (see Camera.render).
 EGL_WARMUP_FRAMES = 3
+#: Each renderer's own light when none is given (measured: passing these gives its images
+#: exactly). PyBullet keeps the last light it was given, so every frame passes one; EGL takes
+#: it as the light's position, TinyRenderer as a direction.
+DEFAULT_LIGHT = {"egl": (-5.0, -40.0, 200.0), "tiny": (-50.0, 30.0, 100.0)}
 
 _warned_fallback = False
 #: The camera holding the EGL plugin in this process. Two EGL plugin instances in one process
@@ -69,7 +73,7 @@ class Camera:
         shift = np.eye(4)
         shift[0, 3], shift[1, 3] = -1.0 / self.width, -1.0 / self.height
         self._tiny_projection = tuple((shift @ self._proj).T.reshape(-1))
-        #: Direction towards the light (world), None: PyBullet's default (appearance.py).
+        #: Unit direction towards the light (world); None: the renderer's default light.
         self.light_direction: tuple[float, float, float] | None = None
         #: Gain applied to rendered images: the light's intensity as the camera's exposure
         #: (the EGL renderer ignores light colour and coefficients).
@@ -151,15 +155,16 @@ class Camera:
 
     def _grab(self, width: int, height: int) -> np.ndarray:
         egl = self.renderer == "egl"
-        light = {} if self.light_direction is None else {
-            "lightDirection": list(self.light_direction)}
+        light = DEFAULT_LIGHT[self.renderer]
+        if self.light_direction is not None:  # as far away as the default light
+            light = tuple(float(np.linalg.norm(light)) * np.asarray(self.light_direction))
         _, _, rgba, _, _ = p.getCameraImage(
             width, height, self.view, self.projection if egl else self._tiny_projection,
             shadow=int(self.shadows),
             renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER,
             flags=p.ER_NO_SEGMENTATION_MASK,
+            lightDirection=list(light),
             physicsClientId=self.client,
-            **light,
         )
         # OpenCV drops the alpha channel ~30x faster than a numpy slice copy (0.2 vs 7 ms at
         # 1280x800) and returns a contiguous array.

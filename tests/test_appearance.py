@@ -1,0 +1,165 @@
+"""Domain randomisation: looks drawn by seed, table tops, light, exposure, camera height."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from retinakit.errors import ConfigError
+from retinakit.sim import HandEyeConfig, make_env
+from retinakit.sim.appearance import (
+    CAMERA_JITTER,
+    EXPOSURE,
+    FACTORS,
+    TableLook,
+    draw_look,
+    draw_table,
+    parse_colour,
+    parse_table,
+)
+from retinakit.sim.scene import TABLE_TOP
+from retinakit.sim.textures import TEXTURE_DIR, make_texture, texture_names
+from tests.conftest_sim import SMALL, closing
+
+ALL = tuple(FACTORS)
+
+
+def test_looks_depend_on_the_seed_only_and_factors_do_not_interact() -> None:
+    def look(factors, seed):
+        return draw_look(factors, "default", 2, np.random.default_rng(seed))
+
+    assert look(ALL, 3) == look(ALL, 3)
+    assert look(ALL, 3) != look(ALL, 4)
+    full, only_light = look(ALL, 5), look(("light",), 5)
+    assert only_light.light_direction == full.light_direction
+    assert only_light.exposure == full.exposure
+    assert only_light.table == TableLook() and only_light.colours == (None, None)
+    assert look((), 5) == look((), 6)  # nothing drawn
+
+
+def test_factor_ranges() -> None:
+    rng = np.random.default_rng(0)
+    looks = [draw_look(ALL, "default", 1, rng) for _ in range(400)]
+    kinds = [lk.table.kind for lk in looks]
+    assert set(kinds) == {"default", "texture", "colour"}
+    for kind in set(kinds):  # a third each
+        assert abs(kinds.count(kind) / len(kinds) - 1 / 3) < 0.07
+    train = {f"{TEXTURE_DIR / n}.png" for n in texture_names("train")}
+    assert {lk.table.texture for lk in looks if lk.table.kind == "texture"} <= train
+    own = np.mean([lk.colours[0] is None for lk in looks])
+    assert 0.15 < own < 0.35
+    lit = [lk for lk in looks if lk.light_direction is not None]
+    assert 0.65 < len(lit) / len(looks) < 0.85
+    for lk in lit:
+        assert np.isclose(np.linalg.norm(lk.light_direction), 1) and lk.light_direction[2] > 0.3
+        assert EXPOSURE[0] <= lk.exposure <= EXPOSURE[1]
+    assert max(abs(lk.camera_offset) for lk in looks) <= CAMERA_JITTER
+
+
+def test_test_tables_are_never_training_tables() -> None:
+    test, train = set(texture_names("test")), set(texture_names("train"))
+    assert len(test) == 8 and len(train) == 16 and not test & train
+    card = json.loads((TEXTURE_DIR / "textures.json").read_text())
+    families = {e["family"] for e in card["textures"] if e["split"] == "train"}
+    assert "terrazzo" not in families  # a whole family is seen only at test time
+    rng = np.random.default_rng(0)
+    drawn = {draw_table("test", rng).texture.rsplit("/", 1)[-1][:-4] for _ in range(200)}
+    assert drawn == test
+
+
+def test_shipped_textures_are_what_their_recipe_makes() -> None:
+    import cv2
+
+    for name in ("wood-1", "terrazzo-2"):
+        family, seed = name.split("-")
+        image = cv2.cvtColor(cv2.imread(str(TEXTURE_DIR / f"{name}.png")), cv2.COLOR_BGR2RGB)
+        np.testing.assert_array_equal(image, make_texture(family, int(seed)))
+
+
+def test_parse_table_and_colour() -> None:
+    assert parse_table("default") == TableLook() and parse_table("test") == "test"
+    assert parse_table("0.5,0.5,1") == TableLook("colour", colour=(0.5, 0.5, 1.0))
+    assert parse_table("wood-2").texture.endswith("wood-2.png")
+    assert parse_colour("255,0,128") == (1.0, 0.0, 128 / 255)
+    for bad in ("lino", "1,2"):
+        with pytest.raises(ConfigError):
+            parse_table(bad)
+    with pytest.raises(ConfigError, match="colour: expected R,G,B"):
+        parse_colour("300,0,0")
+
+
+def _table_pixels(image: np.ndarray) -> np.ndarray:
+    """The top-left corner of the view: table top (never the object, which is far from it)."""
+    return image[:8, :8].reshape(-1, 3).astype(float)
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_table_tops_show_and_the_same_seed_gives_the_same_image(renderer: str) -> None:
+    images = {}
+    for table in ("default", "0,0,1", "checker-1"):
+        cfg = HandEyeConfig(observation="image", renderer=renderer, table=table,
+                            spawn_region=(0.45, 0.45, 0.0, 0.0), **SMALL)
+        with closing(make_env(cfg)) as env:
+            first = env.reset(seed=2)[0]["image"]
+            if env.renderer != renderer:
+                pytest.skip("EGL is not available here")
+            env.reset(seed=7)
+            np.testing.assert_array_equal(env.reset(seed=2)[0]["image"], first)
+            images[table] = first
+    blue = _table_pixels(images["0,0,1"]).mean(0)
+    assert blue[2] > 2 * max(blue[0], blue[1])  # the flat blue table top is there
+    default, checker = (_table_pixels(images[t]) for t in ("default", "checker-1"))
+    assert np.abs(checker.mean(0) - default.mean(0)).max() > 20  # so is the texture
+
+
+def test_randomised_env_draws_per_episode_and_repeats_by_seed() -> None:
+    cfg = HandEyeConfig(observation="image", renderer="tiny", randomise=ALL, **SMALL)
+    with closing(make_env(cfg)) as env:
+        seen = []
+        for seed in (0, 1, 2, 3, 0):
+            obs, info = env.reset(seed=seed)
+            height = env.scene.ee_height - TABLE_TOP
+            seen.append((obs["image"], info["object"], info["table"], height))
+        assert len({s[1] for s in seen}) >= 3 and len({s[2] for s in seen}) >= 2
+        np.testing.assert_array_equal(seen[0][0], seen[4][0])
+        assert seen[0][1:] == seen[4][1:]
+        heights = [s[3] for s in seen]
+        assert all(abs(h - cfg.camera_height) <= CAMERA_JITTER for h in heights)
+        assert len(set(heights)) >= 3
+
+
+def test_exposure_scales_the_image() -> None:
+    cfg = HandEyeConfig(observation="image", renderer="tiny", **SMALL)
+    with closing(make_env(cfg)) as env:
+        base = env.reset(seed=0)[0]["image"].astype(float)
+        env.camera.exposure = 0.5
+        dark = env.render_camera().astype(float)
+    np.testing.assert_allclose(dark, np.round(base * 0.5), atol=1)
+
+
+def test_unrandomised_scene_is_unchanged_by_the_table_option() -> None:
+    """No factors and the default table: the paper's scene, nothing drawn from the seed."""
+    base = HandEyeConfig(renderer="tiny", observation="image", **SMALL)
+    assert not base.randomises_look and base.object_spec == "cube"
+    with closing(make_env(base)) as env:
+        _, info = env.reset(seed=4)
+        assert info["table"] == "default" and info["object"] == "cube"
+        assert env.camera.light_direction is None and env.camera.exposure == 1.0
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_the_default_light_comes_back_after_a_drawn_one(renderer: str) -> None:
+    """PyBullet keeps the last light it was given: a default-light frame after a lit one must
+    still be the default light's (else images depend on the episodes before)."""
+    cfg = HandEyeConfig(observation="image", renderer=renderer, **SMALL)
+    with closing(make_env(cfg)) as env:
+        fresh = env.reset(seed=1)[0]["image"]
+        if env.renderer != renderer:
+            pytest.skip("EGL is not available here")
+        env.camera.light_direction = (0.0, 0.6, 0.8)
+        lit = env.render_camera()
+        env.camera.light_direction = None
+        np.testing.assert_array_equal(env.render_camera(), fresh)
+    assert np.abs(lit.astype(int) - fresh).max() > 10  # the drawn light did change it
