@@ -33,3 +33,19 @@ $RK collect --n 2000 --seed 33 $C --object mesh-objects --out $R/test_mesh_objec
     --out $R/anyobject_cortical.h5
 $RK train-vision $R/anyobject_cortical.h5 --arch resnet64 --epochs 36 --lr-patience 4 \
     --precision bf16 --seed 0 --out $R/resnet64_anyobject.h5 --resume
+# Held-out errors of both locators on the test sets (and of the any-object one on its own
+# held-out split), then the generalisation benchmark (results_anyobject_eval.sh) for the
+# oracle, the cube-only zoo locator and this one; evaluations go to results/anyobject/.
+V=results/anyobject/vision
+mkdir -p $V
+CUBE=model_cards/resnet64_retina/resnet64_retina.h5
+[ -f $V/anyobject_heldout.h5 ] || $RK evaluate $R/resnet64_anyobject.h5 --data $R/anyobject_cortical.h5 \
+    --out $V/anyobject_heldout.h5 --figures $R/figures/resnet64_anyobject
+for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
+    [ -f $V/anyobject_$t.h5 ] || $RK evaluate $R/resnet64_anyobject.h5 --data $R/$t.h5 --out $V/anyobject_$t.h5
+    [ -f $V/cube_only_$t.h5 ] || $RK evaluate $CUBE --data $R/$t.h5 --out $V/cube_only_$t.h5
+done
+scripts/results_anyobject_eval.sh oracle
+scripts/results_anyobject_eval.sh cube_only $CUBE
+scripts/results_anyobject_eval.sh anyobject $R/resnet64_anyobject.h5
+.venv/bin/python scripts/results_anyobject_tables.py

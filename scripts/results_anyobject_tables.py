@@ -1,0 +1,135 @@
+"""Print (or write into RESULTS.md) the "Any object" tables from the shipped evaluation artifacts.
+
+Every number comes from an artifact in results/anyobject/ (made by scripts/results_anyobject.sh
+and scripts/results_anyobject_eval.sh); none is typed in.
+
+    .venv/bin/python scripts/results_anyobject_tables.py            # print the markdown
+    .venv/bin/python scripts/results_anyobject_tables.py --write    # replace it in RESULTS.md
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import sys
+from pathlib import Path
+
+import h5py
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results" / "anyobject"
+BEGIN, END = "<!-- anyobject tables: begin -->", "<!-- anyobject tables: end -->"
+LOCATORS = (("oracle", "oracle (exact)"), ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
+            ("anyobject", "any-object ResNet64 (zoo `resnet64_retina_anyobject`)"))
+#: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
+ROWS = (
+    ("blue cube (the paper's; cube-only: trained)", "objects.h5", "cube"),
+    ("primitives (trained shapes)", "objects.h5", "primitives"),
+    ("random-train (trained shapes)", "objects.h5", "random-train"),
+    ("**random-test (unseen shapes)**", "objects.h5", "random-test"),
+    ("**duck (unseen)**", "objects.h5", "duck"),
+    ("**teddy (unseen)**", "objects.h5", "teddy"),
+    ("blue cube, unseen tables", "tables.h5", "cube"),
+    ("**random-test, unseen tables**", "tables.h5", "random-test"),
+    ("red cube", "cube_red.h5", None),
+    ("green cube", "cube_green.h5", None),
+    ("yellow cube", "cube_yellow.h5", None),
+    ("white cube", "cube_white.h5", None),
+    ("black cube", "cube_black.h5", None),
+)
+VISION_SETS = (
+    ("its held-out split (randomised, random + guided)", "heldout"),
+    ("random-test objects, default table", "test_random_test"),
+    ("random-test objects, random colours and light, unseen tables", "test_random_test_tables"),
+    ("blue cube, default table", "test_cube"),
+    ("duck and teddy, default table", "test_mesh_objects"),
+)
+
+
+def read(path: Path) -> tuple[dict, str]:
+    with h5py.File(path, "r") as fh:
+        return json.loads(fh.attrs["metrics"]), str(fh.attrs["id"])
+
+
+def group_metrics(path: Path, group: str | None) -> dict | None:
+    if not path.exists():
+        return None
+    m, _ = read(path)
+    if group is None:
+        return m
+    for row in m.get("by_group", []):
+        if row["object"] == group:
+            return row
+    return m if m.get("object") == group else None
+
+
+def cell(m: dict | None) -> str:
+    if m is None:
+        return "-"
+    return f"{m['mean_reward']:.3f} ± {m['std_reward']:.3f}, {m['success_rate']:.0%}"
+
+
+def tablev() -> list[str]:
+    lines = ["| target (100 episodes x 5 steps, same seeds) | "
+             + " | ".join(label for _, label in LOCATORS) + " |",
+             "| --- |" + " --- |" * len(LOCATORS)]
+    for label, file, group in ROWS:
+        cells = [cell(group_metrics(RESULTS / name / file, group)) for name, _ in LOCATORS]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
+def two_objects() -> list[str]:
+    lines = ["| two objects in view (the second red) | locator | view centre to target | "
+             "to second | to midpoint | nearest: target / second / midpoint |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for file, label in (("two_cubes.h5", "blue cube + red cube"),
+                        ("two_objects.h5", "two random-test objects")):
+        for name, locator in LOCATORS[1:]:
+            path = RESULTS / name / file
+            if not path.exists():
+                continue
+            m, _ = read(path)
+            t = m["two_objects"]
+            lines.append(
+                f"| {label} ({t['objects_apart_cm_mean']:.0f} cm apart) | {locator} | "
+                f"{t['distance_to_target_cm_mean']:.1f} cm | {t['distance_to_second_cm_mean']:.1f}"
+                f" cm | {t['distance_to_midpoint_cm_mean']:.1f} cm | {t['nearest_target']:.0%} / "
+                f"{t['nearest_second']:.0%} / {t['nearest_midpoint']:.0%} |")
+    return lines
+
+
+def vision() -> list[str]:
+    lines = ["| test images (never trained on) | model | images | mean abs (u, v) error | "
+             "mean error (px of 320x200) | evaluation |", "| --- | --- | --- | --- | --- | --- |"]
+    for label, stem in VISION_SETS:
+        for name, locator in LOCATORS[1:]:
+            path = RESULTS / "vision" / f"{name}_{stem}.h5"
+            if not path.exists():
+                continue
+            m, ident = read(path)
+            lines.append(f"| {label} | {locator} | {m['n']} | {m['mae']:.4f} | "
+                         f"{m['mean_error_px']:.2f} | `{ident}` |")
+    return lines
+
+
+def markdown() -> str:
+    return "\n".join([BEGIN, "", *tablev(), "", *two_objects(), "", *vision(), "", END])
+
+
+def main(argv: list[str]) -> None:
+    text = markdown()
+    if "--write" not in argv:
+        print(text)
+        return
+    results = ROOT / "RESULTS.md"
+    old = results.read_text()
+    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
+    if not pattern.search(old):
+        raise SystemExit(f"{results}: no '{BEGIN}' ... '{END}' block to replace")
+    results.write_text(pattern.sub(lambda _: text, old))
+    print(f"wrote the tables into {results}")
+
+
+if __name__ == "__main__":
+    main(sys.argv[1:])
