@@ -19,7 +19,7 @@ from retinakit.agent import (
     train_agent,
     write_agent_evaluation,
 )
-from retinakit.agent.evaluate import summarise
+from retinakit.agent.evaluate import summarise, two_object_measures
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
 from tests.test_agent_train import TINY, build_tiny_vision, tiny_config
@@ -158,6 +158,62 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
         EvaluateAgentConfig(object="duck", second_object="cube", **small), show_progress=False
     )
     assert duck.metrics["object"] == "duck" and duck.metrics["second_object"] == "cube"
+
+
+def test_two_object_measures_are_exact():
+    def record(ee, target, second):
+        r = _record([-0.1], [(0.0, 0.0)], [True])
+        r.final_info = {"ee_xy": np.array(ee, np.float32),
+                        "objects_xyz": np.array([[*target, 0.6], [*second, 0.6]], np.float32)}
+        return r
+
+    # the view ends on the target, then on the midpoint of objects 0.2 m apart
+    m = two_object_measures([record((0.4, 0.0), (0.4, 0.0), (0.4, 0.2)),
+                             record((0.4, 0.1), (0.4, 0.0), (0.4, 0.2))])
+    assert m["objects_apart_cm_mean"] == pytest.approx(20)
+    assert m["distance_to_target_cm_mean"] == pytest.approx(5)
+    assert m["distance_to_second_cm_mean"] == pytest.approx(15)
+    assert m["distance_to_midpoint_cm_mean"] == pytest.approx(5)
+    assert (m["nearest_target"], m["nearest_second"], m["nearest_midpoint"]) == (0.5, 0, 0.5)
+    assert two_object_measures([_record([-0.1], [(0, 0)], [True])]) == {}
+
+
+def test_object_groups_are_reported_apart_and_together(agent, tmp_path):
+    cfg = EvaluateAgentConfig(agent=str(agent), object="cube,duck,random-test", episodes=3,
+                              steps=2, table="0.2,0.6,0.2", second_object="primitives")
+    result = evaluate_agent(cfg, show_progress=False)
+    m = result.metrics
+    assert m["episodes"] == 9 and [g["object"] for g in m["by_group"]] == cfg.groups
+    assert [g["episodes"] for g in m["by_group"]] == [3, 3, 3]
+    assert m["mean_reward"] == pytest.approx(np.mean([g["mean_reward"] for g in m["by_group"]]))
+    assert set(m["two_objects"]) >= {"distance_to_target_cm_mean", "nearest_midpoint"}
+    out = write_agent_evaluation(cfg, result, tmp_path / "groups.h5")
+    with open_artifact(out, "evaluation") as fh:
+        assert list(fh["group"][:]) == [0, 0, 0, 1, 1, 1, 2, 2, 2]
+        names = [n.decode() for n in fh["objects"][:]]
+        assert names[:6] == ["cube"] * 3 + ["duck"] * 3 and names[6].startswith("random_urdfs/")
+        assert int(names[6].split("/")[1]) % 5 == 0  # a test object
+        assert fh["objects_xyz"].shape == (9, 2, 3) and fh["final_ee_xy"].shape == (9, 2)
+        assert json.loads(fh.attrs["groups"]) == cfg.groups
+    # each group runs the episode seeds a lone run of that object would
+    duck = evaluate_agent(EvaluateAgentConfig(agent=str(agent), object="duck", episodes=3,
+                                              steps=2, table="0.2,0.6,0.2",
+                                              second_object="primitives"), show_progress=False)
+    np.testing.assert_array_equal(result.episode_rewards[3:6], duck.episode_rewards)
+
+
+def test_cli_object_benchmark(agent, tmp_path):
+    res = runner.invoke(app, ["evaluate", str(agent), "--object", "cube", "--object-set",
+                              "mesh-objects", "--episodes", "2", "--steps", "1",
+                              "--second-object", "cube"])
+    assert res.exit_code == 0, res.output
+    assert "by object" in res.output and "mesh-objects" in res.output
+    assert "from their midpoint" in res.output
+    res = runner.invoke(app, ["evaluate", str(agent), "--object-set", "duck"])
+    assert res.exit_code == 1 and "--object-set: expected one of primitives" in res.output
+    res = runner.invoke(app, ["evaluate", str(agent), "--object", "soccerball.urdf"])
+    assert res.exit_code == 1 and len(res.output.strip().splitlines()) == 1
+    assert "too large for the camera's view" in res.output
 
 
 def test_bad_options_get_one_line_errors(agent, tiny_vision):
