@@ -146,6 +146,12 @@ def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
         name = Path(str(row.get("input", row.get("source")))).name
         rows += [(f"{key} ({name})", _fmt(row[key])) for key in ("n", "mae", "mean_error_px")
                  if key in row]
+    for row in metrics.get("by_group", []):  # an agent on several objects: each on its own
+        rows.append((f"mean_reward ({row['object']})",
+                     f"{row['mean_reward']:.4g} ± {row['std_reward']:.4g}"))
+        rows.append((f"success_rate ({row['object']})", _fmt(row["success_rate"])))
+    for key, value in sorted(metrics.get("two_objects", {}).items()):
+        rows.append((f"two objects: {key}", _fmt(value)))
     return rows
 
 
@@ -212,6 +218,24 @@ def _wall_time_s(path: Path, attrs: dict[str, Any]) -> float | None:
     return None
 
 
+def _objects_seen(chain: list[tuple[dict[str, Any], ArtifactInfo | None]]) -> str:
+    """What the training data showed, from the configs of the datasets it was collected with."""
+    configs = [parent.config for _, parent in chain
+               if parent is not None and parent.kind in ("images", "cortical")
+               and "object" in parent.config]
+    if not configs:
+        return "one object class (by default a blue cube)"
+    factors = sorted({f for c in configs for f in c.get("randomise") or ()})
+    objects = sorted({str(c["object"]) for c in configs})
+    if "objects" in factors and objects == ["cube"]:
+        objects = ["the train pool (primitives + random-train)"]
+    text = "objects drawn from " + ", ".join(objects) if factors or len(objects) > 1 else (
+        "one object class (" + objects[0] + ")")
+    if factors:
+        text += " with domain randomisation (" + ", ".join(factors) + ")"
+    return text
+
+
 def _get_started(kind: str, name: str) -> str:
     if kind == "vision_model":
         return f"""```bash
@@ -224,6 +248,8 @@ retinakit export models/{name}.h5 --format torchscript --out exported/
 import retinakit.vision as rv
 model = rv.load("models/{name}.h5")
 uv = model.predict_cortical(cortical_uint8)        # (B, Hc, Wc, 3) -> (B, 2) in [-1, 1]
+uv = model.predict_images(camera_uint8)            # (B, H, W, 3) camera images, through the
+                                                   # retina the model carries
 features = model.features_cortical(cortical_uint8)  # (B, feature_dim)
 ```"""
     return f"""```bash
@@ -245,9 +271,9 @@ _INTENDED = {
         "vector, from a cortical image made by the software retina (or, for the downscaled "
         "baseline, from a plainly resized camera image). Intended for research on retina-based "
         "vision for hand-eye coordination in the retinakit simulator.",
-        "Trained on simulated images of one object class (by default a blue cube) on a table seen "
-        "from a downward camera; expect it to fail on real images, other scenes, other camera "
-        "geometries and cortical images from a different retina or scale (refused by the loader).",
+        "Trained on simulated images of {objects} on a table seen from a downward camera; expect "
+        "it to fail on real images, other scenes, other camera geometries and cortical images "
+        "from a different retina or scale (refused by the loader).",
     ),
     "agent": (
         "A DDPG policy that moves the end effector in x/y to centre the wrist camera over the "
@@ -273,6 +299,9 @@ def model_card(
     name = name or model_path.stem
     eval_paths = [Path(p) for p in evaluations]
     intended, limits = _INTENDED[info.kind]
+    chain = _parent_chain(info)
+    if info.kind == "vision_model":
+        limits = limits.format(objects=_objects_seen(chain))
 
     data_rows: list[tuple[str, Any]] = []
     if not info.parents:
@@ -287,7 +316,7 @@ def model_card(
                 f"trained online in the simulator (retinakit/HandEye-v0): {json.dumps(env)}",
             )
         )
-    for record, parent in _parent_chain(info):
+    for record, parent in chain:
         label = f"{record.get('kind')} `{record.get('id')}`"
         if parent is None:
             data_rows.append((label, f"{Path(record.get('path', '')).name} (file not present)"))
@@ -311,7 +340,11 @@ def model_card(
                 "image_height",
                 "policy_fraction",
                 "policy_noise_sigma",
+                "randomise",
+                "table",
+                "colour",
             )
+            and v not in (None, "default", [])
         }
         if parent.config.get("policy"):  # guided episodes: name the agent, not its path
             summary["policy"] = Path(str(parent.config["policy"])).name
