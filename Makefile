@@ -126,7 +126,9 @@ results: install
 	scripts/results_longer.sh
 	scripts/results_large.sh
 	scripts/results_guided.sh
+	scripts/results_anyobject.sh
 	$(PY) scripts/results_tables.py runs/results
+	$(PY) scripts/results_anyobject_tables.py
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info
