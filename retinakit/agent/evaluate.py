@@ -109,7 +109,6 @@ class EvaluateAgentConfig:
             f"--video: expected a .mp4 or .png path, found {self.video!r}",
         )
 
-
     def __post_init__(self) -> None:
         self.randomise = tuple(self.randomise)
         if self.colour is not None:
