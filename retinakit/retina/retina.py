@@ -473,6 +473,23 @@ class Retina:
         for key, value in self.attributes().items():
             group.attrs[key] = value
 
+    def fingerprint(self) -> str:
+        """SHA-256 of everything that decides what the retina computes (node table, sampling
+        matrix, lens box, cortical map): two retinas with the same fingerprint give the same
+        cortical images, whatever their artifact ids (e.g. one rebuilt from the same shipped
+        tessellation)."""
+        import hashlib
+
+        digest = hashlib.sha256()
+        m = self.sampling_matrix
+        for arr in (self.table, m.indptr, m.indices, m.data, np.asarray(self.box),
+                    np.asarray(m.shape), self.cortex.nodes, self.cortex.hemifield,
+                    np.asarray(self.cortical_shape)):
+            arr = np.ascontiguousarray(arr)
+            digest.update(f"{arr.dtype.str}{arr.shape}".encode())
+            digest.update(arr.tobytes())
+        return digest.hexdigest()
+
     def attributes(self) -> dict[str, Any]:
         """The root attributes a retina artifact carries (besides the common ones)."""
         w, h = self.image_size

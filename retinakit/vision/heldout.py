@@ -20,6 +20,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import h5py
@@ -155,8 +156,29 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
             f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with the same retina "
             "and scale"
         )
-    require(parent_id(meta.parents, "retina") == init.retina_id,
+    require(parent_id(meta.parents, "retina") == init.retina_id
+            or same_retina(init.path, meta),
             f"--init-from {init.path}: was trained on images of another retina than the data's")
+
+
+def same_retina(model_path: str | os.PathLike, meta: CorticalMeta) -> bool:
+    """Whether the retina a model's data was converted with computes the same cortical images
+    as the one of ``meta``'s data (same :meth:`~retinakit.retina.retina.Retina.fingerprint`),
+    when both are available: e.g. a zoo model carrying a rebuilt copy of the data's retina."""
+    from retinakit.artifacts import locate_parent
+    from retinakit.errors import RetinakitError
+    from retinakit.retina.retina import Retina
+    from retinakit.vision.api import load, model_retina
+
+    record = next((p for p in meta.parents if p.get("kind") == "retina"), None)
+    found = None if record is None else locate_parent(record, Path(meta.path).parent)
+    if found is None:
+        return False
+    try:
+        theirs = model_retina(load(model_path))
+    except RetinakitError:
+        return False
+    return theirs.fingerprint() == Retina.load(found).fingerprint()
 
 
 def inherited_split(
