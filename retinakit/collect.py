@@ -444,12 +444,13 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
-    if resume and out.is_file() and not partial_path_for(out).exists():
-        info = read_info(out)
-        if info.complete and info.config == json.loads(json.dumps(config.content())):
-            return out  # finished already: nothing to resume
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
     stored = {**config.content(), **getattr(sink, "config_extra", {})}
+    if resume and out.is_file() and not partial_path_for(out).exists():
+        info = read_info(out)
+        # the config as stored, the sink's part included (collect --retina records its retina)
+        if info.complete and info.config == json.loads(json.dumps(stored)):
+            return out  # finished already: nothing to resume
     parents = list(getattr(sink, "parents", []))
     if config.policy is not None:
         load_policy(config)  # a bad --policy fails here, in one line, before any work

@@ -204,6 +204,10 @@ def test_collect_with_retina_equals_collect_then_convert(tmp_path):
         for key in ("transform", "rows_done", "image_width", "image_height", "cortical_height",
                     "cortical_width", "cortical_scale", "renderer"):
             assert a.attrs[key] == b.attrs[key], key
+    # --resume of the finished file does nothing (its config holds the sink's part too)
+    again = CorticalSink(cfg, camera_description(cfg), retina, 0.7)
+    assert collect(cfg, direct, resume=True, sink=again, progress=False) == direct
+    assert read_info(direct).id == info.id
 
 
 def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
