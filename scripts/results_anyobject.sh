@@ -6,11 +6,13 @@
 # images and 15,000 from episodes guided by the zoo's dynamics agent (as the cube run did), at
 # 320x200 through the 8k retina (cortex x 0.35, the cube locator's geometry); ResNet64 by the
 # paper's recipe (SGD 0.01, momentum 0.9, batch 32, lr / 10 on a plateau: patience 4 to fit
-# the CPU's time), bf16, starting from the zoo's cube-only resnet64_retina (trained from
-# scratch, the same run was still at validation MSE 0.047 after 5 epochs, 3 min each: it had
-# not yet learnt to find even the blue cube, 0.17 mean abs error on it). Test data is
-# collected apart, from objects, tables and seeds never trained on. Every stage resumes where
-# it stopped.
+# the CPU's time), bf16, starting from the zoo's cube-only resnet64_retina at lr 0.001, as
+# its own fine-tuning did. Trained from scratch, the same run was still at validation MSE 0.047
+# after 5 epochs (3 min each; the mean predictor: 0.123): it could not yet find even the blue
+# cube (0.17 mean abs error on it). From the cube model at lr 0.01 the first epoch undid what
+# it knew (validation 0.109), while the cube model alone errs by 0.12 on unseen objects.
+# Test data is collected apart, from objects, tables and seeds never trained on. Every stage
+# resumes where it stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RK=.venv/bin/retinakit
@@ -35,7 +37,7 @@ $RK collect --n 2000 --seed 33 $C --object mesh-objects --out $R/test_mesh_objec
 [ -f $R/anyobject_cortical.h5 ] || $RK merge $R/random_cortical.h5 $R/guided_cortical.h5 \
     --out $R/anyobject_cortical.h5
 $RK train-vision $R/anyobject_cortical.h5 --arch resnet64 --epochs 30 --lr-patience 4 \
-    --init-from model_cards/resnet64_retina/resnet64_retina.h5 --lr 0.01 \
+    --init-from model_cards/resnet64_retina/resnet64_retina.h5 --lr 0.001 \
     --precision bf16 --seed 0 --out $R/resnet64_anyobject.h5 --resume
 # Held-out errors of both locators on the test sets (and of the any-object one on its own
 # held-out split), then the generalisation benchmark (results_anyobject_eval.sh) for the
