@@ -104,8 +104,37 @@ def test_to_input_makes_channel_first():
 def test_factories_and_classes():
     assert isinstance(resnet64(), ResNet64) and isinstance(resnet128(), ResNet128)
     assert isinstance(build_model("resnet128"), CorticalResNet)
-    assert set(ARCHITECTURES) == {"resnet64", "resnet128"}
+    assert set(ARCHITECTURES) == {"resnet64", "resnet128", "resnet64_coord", "resnet128_coord"}
     with pytest.raises(ValueError, match="unknown architecture 'resnet50'"):
         build_model("resnet50")
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):
         resnet64()(torch.zeros(1, 1, 8, 8))
+
+
+def test_coord_networks_add_two_exact_coordinate_channels():
+    from retinakit.vision.models import with_coordinates
+
+    x = torch.zeros(2, 3, 4, 5)
+    out = with_coordinates(x)
+    assert out.shape == (2, 5, 4, 5)
+    np.testing.assert_allclose(out[1, 3, 2].numpy(), [-1, -0.5, 0, 0.5, 1])  # columns
+    np.testing.assert_allclose(out[0, 4, :, 0].numpy(), [-1, -1 / 3, 1 / 3, 1], atol=1e-6)
+    for base in ("resnet64", "resnet128"):
+        coord, plain = build_model(f"{base}_coord"), build_model(base)
+        width = ARCHITECTURES[base][0]
+        assert count_parameters(coord) - count_parameters(plain) == 2 * 9 * width
+        assert coord.conv1.in_channels == 5 and coord.feature_dim == plain.feature_dim
+
+
+def test_coord_features_say_where_a_blob_is():
+    """The same blob at two places: pooled features of a plain network (zero padding aside)
+    cannot tell them apart; the coordinate channels make them differ."""
+    torch.manual_seed(0)
+    a, b = torch.zeros(1, 3, 32, 32), torch.zeros(1, 3, 32, 32)
+    a[..., 10:14, 10:14] = 255
+    b[..., 18:22, 18:22] = 255
+    for arch, differ in (("resnet64", False), ("resnet64_coord", True)):
+        model = build_model(arch).eval()
+        with torch.no_grad():
+            fa, fb = model.features(a), model.features(b)
+        assert (not torch.allclose(fa, fb, atol=1e-5)) == differ, arch

@@ -17,7 +17,9 @@ from retinakit.vision.train import TrainVisionConfig, train_vision
 def train_vision_command(
     data: Path = typer.Argument(..., help="The cortical artifact (from `retinakit convert`)."),
     arch: str = typer.Option(
-        "resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II)."
+        "resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II); "
+        "resnet64_coord / resnet128_coord: the same with coordinate input channels (CoordConv), "
+        "for locators of objects of any size and shape."
     ),
     out: Path = typer.Option(
         Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."

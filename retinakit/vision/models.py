@@ -16,6 +16,14 @@ avg pool   -       -         64 (the features)      128 (the features)
 fc         -       -         2 (tanh)               2 (tanh)
 =========  ======  ========  =====================  =====================
 
+``resnet64_coord`` and ``resnet128_coord`` are the same networks with two *coordinate channels*
+appended to the normalised input (the cortical pixel's column and row, each in [-1, 1]; conv1
+takes 5 channels, +1,152 / +324 parameters): CoordConv (Liu et al., 2018). Why: with 3x3
+convolutions (13 px receptive field) and global average pooling, the paper's networks see
+*what* is in the image but hardly *where*; they find a blue cube's position from cues a fixed
+object gives (its size and shape in the cortex change with where it lies), which objects of any
+size and shape do not. The coordinates put "where" back into the features.
+
 Input: a tensor of raw pixel values, either uint8 or float in [0, 255], channel-first
 ``(B, 3, H, W)``; any H, W (global pooling). The model normalises it itself with per-channel
 ``mean``/``std`` buffers (set from the training split by ``train_vision``; saved with the weights),
@@ -32,7 +40,13 @@ import torch
 from torch import nn
 
 #: Architecture name -> (conv1/conv2 filters, conv3 filters).
-ARCHITECTURES: dict[str, tuple[int, int]] = {"resnet64": (64, 64), "resnet128": (18, 128)}
+#: name -> (conv1/conv2 filters, conv3 filters); "_coord": with coordinate input channels.
+ARCHITECTURES: dict[str, tuple[int, int]] = {
+    "resnet64": (64, 64), "resnet128": (18, 128),
+    "resnet64_coord": (64, 64), "resnet128_coord": (18, 128),
+}
+#: Channels a "_coord" network adds to its input.
+COORD_CHANNELS = 2
 
 #: Parameter counts the paper states for each architecture (Tables I and II).
 PAPER_PARAMETERS: dict[str, int] = {"resnet64": 155_000, "resnet128": 174_000}
@@ -78,7 +92,8 @@ class CorticalResNet(nn.Module):
         width, width3 = ARCHITECTURES[architecture]
         self.architecture = architecture
         self.feature_dim = width3
-        self.conv1, self.bn1 = _conv_bn(3, width)
+        self.coord = architecture.endswith("_coord")
+        self.conv1, self.bn1 = _conv_bn(3 + COORD_CHANNELS * self.coord, width)
         self.conv2 = ResidualBlock(width, width)
         self.conv3 = ResidualBlock(width, width3, stride=2)
         self.pool = nn.AdaptiveAvgPool2d(1)
@@ -100,7 +115,10 @@ class CorticalResNet(nn.Module):
 
     def features(self, x: torch.Tensor) -> torch.Tensor:
         """The globally pooled feature vector, (B, feature_dim)."""
-        out = torch.relu(self.bn1(self.conv1(self._normalise(x))))
+        x = self._normalise(x)
+        if self.coord:
+            x = with_coordinates(x)
+        out = torch.relu(self.bn1(self.conv1(x)))
         out = self.conv3(self.conv2(out))
         return torch.flatten(self.pool(out), 1)
 
@@ -123,6 +141,14 @@ class ResNet128(CorticalResNet):
         super().__init__("resnet128")
 
 
+def with_coordinates(x: torch.Tensor) -> torch.Tensor:
+    """(B, C, H, W) -> (B, C + 2, H, W): the column and the row of each pixel, in [-1, 1]."""
+    b, _, h, w = x.shape
+    cols = torch.linspace(-1.0, 1.0, w, dtype=x.dtype, device=x.device).view(1, 1, 1, w)
+    rows = torch.linspace(-1.0, 1.0, h, dtype=x.dtype, device=x.device).view(1, 1, h, 1)
+    return torch.cat([x, cols.expand(b, 1, h, w), rows.expand(b, 1, h, w)], dim=1)
+
+
 def resnet64() -> ResNet64:
     """A freshly initialised ResNet64 (torchvision-style factory)."""
     return ResNet64()
@@ -134,7 +160,7 @@ def resnet128() -> ResNet128:
 
 
 def build_model(architecture: str) -> CorticalResNet:
-    """The network named ``architecture`` ("resnet64" or "resnet128")."""
+    """The network named ``architecture`` (one of :data:`ARCHITECTURES`)."""
     factories = {"resnet64": ResNet64, "resnet128": ResNet128}
     if architecture not in factories:
         return CorticalResNet(architecture)  # raises the one-line "unknown architecture" error

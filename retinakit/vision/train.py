@@ -69,7 +69,8 @@ class TrainVisionConfig:
     out: str = "vision.h5"
     """Path of the ``vision_model`` artifact to write."""
     arch: str = "resnet64"
-    """Network: "resnet64" (Table I) or "resnet128" (Table II)."""
+    """Network: "resnet64" (Table I) or "resnet128" (Table II), or either with coordinate
+    input channels ("resnet64_coord", "resnet128_coord"; see ``vision/models.py``)."""
     epochs: int = 50
     """Number of passes over the training split."""
     batch_size: int = 32
