@@ -4,13 +4,16 @@
 # random_urdfs of random-train), its colours, table top (the default wood, a shipped training
 # texture or a flat colour), light and camera height from its seed. 30,000 random-exploration
 # images and 15,000 from episodes guided by the zoo's dynamics agent (as the cube run did), at
-# 320x200 through the 8k retina (cortex x 0.35, the cube locator's geometry); ResNet64 by the
-# paper's recipe (SGD 0.01, momentum 0.9, batch 32, lr / 10 on a plateau: patience 4 to fit
-# the CPU's time), bf16, starting from the zoo's cube-only resnet64_retina at lr 0.001, as
-# its own fine-tuning did. Trained from scratch, the same run was still at validation MSE 0.047
-# after 5 epochs (3 min each; the mean predictor: 0.123): it could not yet find even the blue
-# cube (0.17 mean abs error on it). From the cube model at lr 0.01 the first epoch undid what
-# it knew (validation 0.109), while the cube model alone errs by 0.12 on unseen objects.
+# 320x200 through the 8k retina (cortex x 0.35, the cube locator's geometry); ResNet64 with
+# coordinate input channels (resnet64_coord, CoordConv) by the paper's recipe (SGD 0.01,
+# momentum 0.9, batch 32, lr / 10 on a plateau: patience 4 to fit the CPU's time), bf16, from
+# scratch. Why not the plain ResNet64: from scratch it was at validation MSE 0.047 after 5
+# epochs (the mean predictor: 0.123) and still could not find the blue cube (0.17 mean abs
+# error on it); fine-tuned from the zoo's cube-only locator (lr 0.01, and 0.001 as its own
+# fine-tuning did) its first epochs undid what it knew (0.21 on the cube) without learning
+# other objects (validation 0.063 after 2 epochs). A 3x3-conv network with global pooling
+# sees what is in the image, hardly where: the cube's position shows in its size and shape in
+# the cortex, an arbitrary object's does not; the coordinates put "where" back.
 # Test data is collected apart, from objects, tables and seeds never trained on. Every stage
 # resumes where it stopped.
 set -euo pipefail
@@ -36,22 +39,21 @@ $RK collect --n 2000 --seed 32 $C --object cube --out $R/test_cube.h5 --resume
 $RK collect --n 2000 --seed 33 $C --object mesh-objects --out $R/test_mesh_objects.h5 --resume
 [ -f $R/anyobject_cortical.h5 ] || $RK merge $R/random_cortical.h5 $R/guided_cortical.h5 \
     --out $R/anyobject_cortical.h5
-$RK train-vision $R/anyobject_cortical.h5 --arch resnet64 --epochs 30 --lr-patience 4 \
-    --init-from model_cards/resnet64_retina/resnet64_retina.h5 --lr 0.001 \
-    --precision bf16 --seed 0 --out $R/resnet64_anyobject.h5 --resume
+$RK train-vision $R/anyobject_cortical.h5 --arch resnet64_coord --epochs 30 --lr-patience 4 \
+    --precision bf16 --seed 0 --out $R/resnet64c_anyobject.h5 --resume
 # Held-out errors of both locators on the test sets (and of the any-object one on its own
 # held-out split), then the generalisation benchmark (results_anyobject_eval.sh) for the
 # oracle, the cube-only zoo locator and this one; evaluations go to results/anyobject/.
 V=results/anyobject/vision
 mkdir -p $V
 CUBE=model_cards/resnet64_retina/resnet64_retina.h5
-[ -f $V/anyobject_heldout.h5 ] || $RK evaluate $R/resnet64_anyobject.h5 --data $R/anyobject_cortical.h5 \
-    --out $V/anyobject_heldout.h5 --figures $R/figures/resnet64_anyobject
+[ -f $V/anyobject_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject.h5 --data $R/anyobject_cortical.h5 \
+    --out $V/anyobject_heldout.h5 --figures $R/figures/resnet64c_anyobject
 for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
-    [ -f $V/anyobject_$t.h5 ] || $RK evaluate $R/resnet64_anyobject.h5 --data $R/$t.h5 --out $V/anyobject_$t.h5
+    [ -f $V/anyobject_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject.h5 --data $R/$t.h5 --out $V/anyobject_$t.h5
     [ -f $V/cube_only_$t.h5 ] || $RK evaluate $CUBE --data $R/$t.h5 --out $V/cube_only_$t.h5
 done
 scripts/results_anyobject_eval.sh oracle
 scripts/results_anyobject_eval.sh cube_only $CUBE
-scripts/results_anyobject_eval.sh anyobject $R/resnet64_anyobject.h5
+scripts/results_anyobject_eval.sh anyobject $R/resnet64c_anyobject.h5
 .venv/bin/python scripts/results_anyobject_tables.py
