@@ -125,31 +125,29 @@ def resolve_file(spec: str) -> Path | None:
 
 
 class ObjectSource:
-    """What a spec draws from. ``draw(rng)`` -> :class:`ObjectDraw`; ``is_set``: draws may
-    differ between episodes; ``files``: the single files it names (checked by
-    :func:`check_objects`)."""
+    """What a spec draws from: its entries, each a fixed :class:`ObjectDraw` or the name of a
+    set. ``draw(rng)`` -> :class:`ObjectDraw`; ``is_set``: draws may differ between episodes;
+    ``fixed``: the single objects it names (files are checked by :func:`check_objects`)."""
 
-    def __init__(self, spec: str, entries: list[tuple[str, object]]) -> None:
+    def __init__(self, spec: str, entries: list[ObjectDraw | str]) -> None:
         self.spec = spec
-        self._entries = entries  # (kind, payload): ("fixed", ObjectDraw) | ("set", name)
+        self.entries = entries
 
     @property
     def is_set(self) -> bool:
-        return len(self._entries) > 1 or self._entries[0][0] == "set"
+        return len(self.entries) > 1 or isinstance(self.entries[0], str)
 
     @property
     def fixed(self) -> list[ObjectDraw]:
-        return [payload for kind, payload in self._entries if kind == "fixed"]  # type: ignore
+        return [e for e in self.entries if isinstance(e, ObjectDraw)]
 
     def draw(self, rng: np.random.Generator) -> ObjectDraw:
         """One object: an entry drawn uniformly (comma lists), then a member of it (sets).
         A single fixed object draws nothing from ``rng``."""
-        kind, payload = self._entries[0]
-        if len(self._entries) > 1:
-            kind, payload = self._entries[int(rng.integers(len(self._entries)))]
-        if kind == "fixed":
-            return payload  # type: ignore[return-value]
-        return draw_from_set(str(payload), rng)
+        entry = self.entries[0]
+        if len(self.entries) > 1:
+            entry = self.entries[int(rng.integers(len(self.entries)))]
+        return entry if isinstance(entry, ObjectDraw) else draw_from_set(entry, rng)
 
 
 def _fixed(name: str, scale: float) -> ObjectDraw:
@@ -179,14 +177,11 @@ def parse_objects(spec: str, scale: float = 1.0) -> ObjectSource:
         raise ConfigError(f"object: expected a name, a file or a set, found {spec!r}")
     if not scale > 0:
         raise ConfigError(f"object_scale: expected > 0, found {scale!r}")
-    entries: list[tuple[str, object]] = []
+    entries: list[ObjectDraw | str] = []
     for part in (s.strip() for s in spec.split(",")):
         if not part:
             raise ConfigError(f"object {spec!r}: empty entry in the list")
-        if part in SETS:
-            entries.append(("set", part))
-        else:
-            entries.append(("fixed", _fixed(part, scale)))
+        entries.append(part if part in SETS else _fixed(part, scale))
     return ObjectSource(spec, entries)
 
 
