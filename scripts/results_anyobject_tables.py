@@ -19,8 +19,11 @@ import h5py
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "anyobject"
 BEGIN, END = "<!-- anyobject tables: begin -->", "<!-- anyobject tables: end -->"
-LOCATORS = (("oracle", "oracle (exact)"), ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
-            ("anyobject", "any-object ResNet64 (zoo `resnet64_retina_anyobject`)"))
+LOCATORS = (
+    ("oracle", "oracle (exact)"),
+    ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
+    ("anyobject", "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)"),
+)
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
     ("blue cube (the paper's; cube-only: trained)", "objects.h5", "cube"),

@@ -145,6 +145,15 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
                            f"{row['success_rate']:.0%}", f"{row['mean_moves_needed']:.2f}",
                            f"{row['final_error_px_mean']:.1f}")
         out_console.print(groups)
+    if options.get("by_object"):
+        objects = Table(title="by target object", title_justify="left")
+        for col in ("object", "episodes", "reward (Table V)", "centred"):
+            objects.add_column(col, justify="right")
+        for row in m["by_object"]:
+            objects.add_row(row["object"], str(row["episodes"]),
+                            f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                            f"{row['success_rate']:.0%}")
+        out_console.print(objects)
     if m.get("two_objects"):
         two = m["two_objects"]
         out_console.print(
@@ -209,6 +218,9 @@ def evaluate(
                                    help="agent: which trained seed (default: the first)."),
     width: int = typer.Option(None, "--width", help="agent: camera width (default: as trained)."),
     height: int = typer.Option(None, "--height", help="agent: camera height (as trained)."),
+    by_object_: bool = typer.Option(False, "--by-object",
+                                    help="agent: also a table of every target object (the "
+                                         "members of a set), as the artifact records them."),
     video: Path = typer.Option(None, "--video",
                                help="agent: a video (.mp4) or image strip (.png) of episode 1."),
 ) -> None:
@@ -255,6 +267,7 @@ def evaluate(
             "width": width,
             "height": height,
             "video": video,
+            "by_object": by_object_,
         },
     )
 

@@ -10,9 +10,11 @@ other tables or a second object test how it generalises.
 
 The generalisation benchmark: ``object`` may be a comma list (``cube,duck,teddy,random-test``);
 each entry is a *group* of ``episodes`` episodes (the same seeds for every group), reported on
-its own (``metrics["by_group"]``) and together. With a second object, where the final view
-centre is (the paper: the agent "centred roughly in the middle" of two objects): its distance
-to the target, to the second object and to their midpoint (``metrics["two_objects"]``).
+its own (``metrics["by_group"]``) and together; ``metrics["by_object"]`` has every distinct
+target (the members of a set) with its episodes, reward and success rate. With a second
+object, where the final view centre is (the paper: the agent "centred roughly in the middle"
+of two objects): its distance to the target, to the second object and to their midpoint
+(``metrics["two_objects"]``).
 
 The ``evaluation`` artifact (schema 1)::
 
@@ -207,6 +209,20 @@ def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
     }
 
 
+def by_object(records: list[EpisodeRecord]) -> list[dict[str, Any]]:
+    """Each distinct target (e.g. the members of a set drawn in the episodes) with its episode
+    count, mean ± std reward and success rate, in order of first appearance."""
+    names = [str(r.final_info.get("object", "")) for r in records]
+    rows = []
+    for name in dict.fromkeys(names):
+        mine = [r for r, n in zip(records, names, strict=True) if n == name]
+        rewards = np.asarray([r.reward for r in mine])
+        rows.append({"object": name, "episodes": len(mine), "mean_reward": float(rewards.mean()),
+                     "std_reward": float(rewards.std()),
+                     "success_rate": float(np.mean([r.success for r in mine]))})
+    return rows
+
+
 def final_ee_xy(records: list[EpisodeRecord]) -> np.ndarray:
     """(episodes, 2) end effector after the last step: the view centre (the camera looks
     straight down)."""
@@ -383,6 +399,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
                                            if k == g], image_size)}
             for g, group in enumerate(cfg.groups)
         ]
+    metrics["by_object"] = by_object(records)
     two = two_object_measures(records)
     if two:
         metrics["two_objects"] = two
