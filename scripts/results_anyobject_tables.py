@@ -116,8 +116,37 @@ def vision() -> list[str]:
     return lines
 
 
+#: The shipped training histories (scripts/results_anyobject_histories.py), in table order.
+HISTORIES = (
+    ("ResNet64 (the paper's), from scratch, lr 0.01", "resnet64_scratch"),
+    ("ResNet64 from the cube-only locator, lr 0.001", "resnet64_from_cube_lr0.001"),
+    ("**ResNet64-coord**, from scratch, lr 0.01", "resnet64_coord_scratch"),
+)
+
+
+def histories() -> list[str]:
+    lines = ["| run (45,000 randomised images; validation: 9,000 of them) | validation MSE by "
+             "epoch (the mean predictor: 0.123) | best | stopped |", "| --- | --- | --- | --- |"]
+    for label, name in HISTORIES:
+        path = RESULTS / "histories" / f"{name}.h5"
+        if not path.exists():
+            continue
+        with h5py.File(path, "r") as fh:
+            val = fh["history/val_loss"][:]
+            lr = fh["history/lr"][:]
+            stopped = bool(fh.attrs.get("stopped", False))
+        shown = " ".join(f"{v:.4f}" for v in val[:12]) + (" ..." if len(val) > 12 else "")
+        drops = [i + 1 for i in range(1, len(lr)) if lr[i] < lr[i - 1]]
+        best = f"{val.min():.5f} (epoch {int(val.argmin()) + 1}" + (
+            f"; lr ÷ 10 after epochs {', '.join(map(str, drops))})" if drops else ")")
+        lines.append(f"| {label} | {shown} | {best} | "
+                     f"{'after ' + str(len(val)) + ' epochs' if stopped else 'no'} |")
+    return lines
+
+
 def markdown() -> str:
-    return "\n".join([BEGIN, "", *tablev(), "", *two_objects(), "", *vision(), "", END])
+    return "\n".join([BEGIN, "", *histories(), "", *tablev(), "", *two_objects(), "", *vision(),
+                      "", END])
 
 
 def main(argv: list[str]) -> None:

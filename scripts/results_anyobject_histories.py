@@ -1,0 +1,44 @@
+"""Ship the training histories of the any-object runs (also the stopped ones) for RESULTS.md.
+
+Copies each run's root attributes (config, parents, software) and ``/history`` from its
+vision_model artifact in runs/results/anyobject (finished, or ``.partial`` when stopped) into
+results/anyobject/histories/NAME.h5, without weights: the curves the choice of architecture and
+start rests on, regenerable by anyone from the repository.
+
+    .venv/bin/python scripts/results_anyobject_histories.py
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import h5py
+
+ROOT = Path(__file__).resolve().parents[1]
+RUNS = ROOT / "runs" / "results" / "anyobject"
+OUT = ROOT / "results" / "anyobject" / "histories"
+#: name -> artifact stem in RUNS: what each run was.
+RUN_FILES = {
+    "resnet64_scratch": "resnet64_anyobject_scratch",
+    "resnet64_from_cube_lr0.001": "resnet64_anyobject_ft",
+    "resnet64_coord_scratch": "resnet64c_anyobject",
+}
+
+
+def main() -> None:
+    OUT.mkdir(parents=True, exist_ok=True)
+    for name, stem in RUN_FILES.items():
+        found = [p for p in (RUNS / f"{stem}.h5", RUNS / f"{stem}.h5.partial") if p.exists()]
+        if not found:
+            print(f"{name}: no artifact ({stem}.h5[.partial]) in {RUNS}, skipped")
+            continue
+        with h5py.File(found[0], "r") as src, h5py.File(OUT / f"{name}.h5", "w") as dst:
+            for key, value in src.attrs.items():
+                dst.attrs[key] = value
+            dst.attrs["stopped"] = found[0].suffix == ".partial"
+            src.copy(src["history"], dst, name="history")
+        print(f"wrote {OUT / name}.h5 from {found[0].name}")
+
+
+if __name__ == "__main__":
+    main()
