@@ -17,6 +17,7 @@ from retinakit import __version__
 
 #: Pipeline order of the command modules; modules not listed come after, alphabetically.
 COMMAND_ORDER = [
+    "scene",
     "collect",
     "convert",
     "merge",

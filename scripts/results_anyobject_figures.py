@@ -11,11 +11,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from retinakit.retina.build import RetinaBuildConfig, build_retina
-from retinakit.sim import HandEyeConfig, make_env
+from retinakit.sim import HandEyeConfig
+from retinakit.sim.preview import GAP, preview_scenes, write_png
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results" / "anyobject_scenes.png"
@@ -35,29 +35,15 @@ def main() -> None:
         _, retina = build_retina(RetinaBuildConfig(out=f"{tmp}/r.h5", nodes=8000, seed=0,
                                                    width=320, height=200), show_progress=False)
     retina = retina.with_cortical_scale(0.35)
-    tiles = []
-    for _, options, seeds in SCENES:
-        env = make_env(HandEyeConfig(width=320, height=200, observation="image", **options))
-        for seed in seeds:
-            obs, info = env.reset(seed=seed)
-            image = np.ascontiguousarray(obs["image"])
-            cortex = np.asarray(retina.to_cortical(image, dtype=np.uint8))
-            u, v = info["oracle_uv"]
-            marked = image.copy()
-            cv2.drawMarker(marked, (int((u + 1) * 160), int((v + 1) * 100)), (255, 0, 0),
-                           cv2.MARKER_CROSS, 14, 2)
-            big = cv2.resize(cortex, (320, int(320 * cortex.shape[0] / cortex.shape[1])),
-                             interpolation=cv2.INTER_NEAREST)
-            tiles.append(np.concatenate([marked, big], axis=0))
-        env.close()
-    gap = np.full((tiles[0].shape[0], 6, 3), 255, np.uint8)
-    rows = [np.concatenate([x for t in tiles[i:i + 6] for x in (t, gap)][:-1], axis=1)
-            for i in range(0, len(tiles), 6)]
-    width = max(r.shape[1] for r in rows)
-    rows = [np.pad(r, ((0, 8), (0, width - r.shape[1]), (0, 0)), constant_values=255)
-            for r in rows]
-    OUT.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(OUT), cv2.cvtColor(np.concatenate(rows, axis=0), cv2.COLOR_RGB2BGR))
+    grids = [preview_scenes(HandEyeConfig(width=320, height=200, **options), seeds, retina)
+             for _, options, seeds in SCENES]
+    # the first scene set fills one row; the two test sets share the second
+    second = np.concatenate([grids[1], np.full((grids[1].shape[0], GAP, 3), 255, np.uint8),
+                             grids[2]], axis=1)
+    width = max(grids[0].shape[1], second.shape[1])
+    rows = [np.pad(g, ((0, GAP), (0, width - g.shape[1]), (0, 0)), constant_values=255)
+            for g in (grids[0], second)]
+    write_png(np.concatenate(rows, axis=0), OUT)
     print(f"wrote {OUT}")
 
 
