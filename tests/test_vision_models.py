@@ -138,3 +138,20 @@ def test_coord_features_say_where_a_blob_is():
         with torch.no_grad():
             fa, fb = model.features(a), model.features(b)
         assert (not torch.allclose(fa, fb, atol=1e-5)) == differ, arch
+
+
+def test_coord_network_traces_and_exports_to_onnx(tmp_path):
+    import onnxruntime as ort
+
+    model = build_model("resnet64_coord").eval()
+    x = torch.randint(0, 256, (2, 3, 42, 76), dtype=torch.uint8)
+    other = torch.randint(0, 256, (2, 3, 42, 76), dtype=torch.uint8)
+    with torch.no_grad():
+        traced = torch.jit.trace(model, x)
+        np.testing.assert_allclose(traced(other).numpy(), model(other).numpy(), atol=1e-6)
+        path = tmp_path / "coord.onnx"
+        torch.onnx.export(model, (x.float(),), str(path), input_names=["input"], dynamo=False,
+                          opset_version=17)
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    got = session.run(None, {"input": other.float().numpy()})[0]
+    np.testing.assert_allclose(got, model(other.float()).detach().numpy(), atol=1e-4)

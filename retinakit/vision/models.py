@@ -144,8 +144,9 @@ class ResNet128(CorticalResNet):
 def with_coordinates(x: torch.Tensor) -> torch.Tensor:
     """(B, C, H, W) -> (B, C + 2, H, W): the column and the row of each pixel, in [-1, 1]."""
     b, _, h, w = x.shape
-    cols = torch.linspace(-1.0, 1.0, w, dtype=x.dtype, device=x.device).view(1, 1, 1, w)
-    rows = torch.linspace(-1.0, 1.0, h, dtype=x.dtype, device=x.device).view(1, 1, h, 1)
+    # the explicit cast: the ONNX exporter makes linspace float64, which its Conv refuses
+    cols = torch.linspace(-1.0, 1.0, w, device=x.device).to(x.dtype).view(1, 1, 1, w)
+    rows = torch.linspace(-1.0, 1.0, h, device=x.device).to(x.dtype).view(1, 1, h, 1)
     return torch.cat([x, cols.expand(b, 1, h, w), rows.expand(b, 1, h, w)], dim=1)
 
 
