@@ -144,9 +144,41 @@ def histories() -> list[str]:
     return lines
 
 
+def targets() -> list[str]:
+    """The issue's targets against what the any-object locator measured (100 x 5 protocol)."""
+    lines = ["| target (any-object locator) | wanted | measured | met |",
+             "| --- | --- | --- | --- |"]
+    mine = RESULTS / "anyobject"
+
+    def row(label: str, wanted: str, measured: str | None, ok: bool | None) -> None:
+        verdict = "-" if ok is None else ("yes" if ok else "**no**")
+        lines.append(f"| {label} | {wanted} | {measured or '(not run)'} | {verdict} |")
+
+    for group in ("random-test", "duck", "teddy"):
+        m = group_metrics(mine / "objects.h5", group)
+        row(f"unseen: {group}, default table", ">= 90% centred, reward >= -0.25",
+            cell(m) if m else None,
+            None if m is None else m["success_rate"] >= 0.9 and m["mean_reward"] >= -0.25)
+    m = group_metrics(mine / "objects.h5", "cube")
+    row("the paper's blue cube", "reward >= -0.18", cell(m) if m else None,
+        None if m is None else m["mean_reward"] >= -0.18)
+    for group in ("random-test", "cube"):
+        m = group_metrics(mine / "tables.h5", group)
+        row(f"unseen tables: {group}", ">= 80% centred", cell(m) if m else None,
+            None if m is None else m["success_rate"] >= 0.8)
+    path = RESULTS / "vision" / "anyobject_test_random_test.h5"
+    if path.exists():
+        m, _ = read(path)
+        row("held-out random-test images: mean abs (u, v) error", "<= 0.03",
+            f"{m['mae']:.4f} ({m['n']} images)", m["mae"] <= 0.03)
+    else:
+        row("held-out random-test images: mean abs (u, v) error", "<= 0.03", None, None)
+    return lines
+
+
 def markdown() -> str:
-    return "\n".join([BEGIN, "", *histories(), "", *tablev(), "", *two_objects(), "", *vision(),
-                      "", END])
+    return "\n".join([BEGIN, "", *targets(), "", *histories(), "", *tablev(), "",
+                      *two_objects(), "", *vision(), "", END])
 
 
 def main(argv: list[str]) -> None:
