@@ -13,10 +13,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import h5py
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "runs" / "results" / "anyobject"
 OUT = ROOT / "results" / "anyobject" / "histories"
+#: The data all of them were trained on.
+DATA = RUNS / "anyobject_cortical.h5"
 #: name -> artifact stem in RUNS: what each run was.
 RUN_FILES = {
     "resnet64_scratch": "resnet64_anyobject_scratch",
@@ -37,6 +40,12 @@ def main() -> None:
                 dst.attrs[key] = value
             dst.attrs["stopped"] = found[0].suffix == ".partial"
             src.copy(src["history"], dst, name="history")
+            # what predicting the mean (u, v) would score on the validation rows: the scale of
+            # the validation MSE
+            test = np.sort(src["split/test_index"][:])
+            with h5py.File(DATA, "r") as data:
+                targets = data["labels/target_uv"][:][test]
+            dst.attrs["mean_predictor_mse"] = float(np.mean((targets - targets.mean(0)) ** 2))
         print(f"wrote {OUT / name}.h5 from {found[0].name}")
 
 

@@ -125,8 +125,7 @@ HISTORIES = (
 
 
 def histories() -> list[str]:
-    lines = ["| run (45,000 randomised images; validation: 9,000 of them) | validation MSE by "
-             "epoch (the mean predictor: 0.123) | best | stopped |", "| --- | --- | --- | --- |"]
+    lines = []
     for label, name in HISTORIES:
         path = RESULTS / "histories" / f"{name}.h5"
         if not path.exists():
@@ -135,6 +134,12 @@ def histories() -> list[str]:
             val = fh["history/val_loss"][:]
             lr = fh["history/lr"][:]
             stopped = bool(fh.attrs.get("stopped", False))
+            baseline = float(fh.attrs["mean_predictor_mse"])
+            n_train, n_test = int(fh.attrs["n_train"]), int(fh.attrs["n_test"])
+        if not lines:
+            lines = [f"| run ({n_train + n_test:,} randomised images; validation: {n_test:,} of "
+                     f"them) | validation MSE by epoch (predicting the mean: {baseline:.3f}) | "
+                     "best | stopped |", "| --- | --- | --- | --- |"]
         shown = " ".join(f"{v:.4f}" for v in val[:12]) + (" ..." if len(val) > 12 else "")
         drops = [i + 1 for i in range(1, len(lr)) if lr[i] < lr[i - 1]]
         best = f"{val.min():.5f} (epoch {int(val.argmin()) + 1}" + (
