@@ -331,7 +331,7 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     assert read_info(out, "vision_model").config["epochs"] == 1
     assert read_info(out, "vision_model").config["lr_patience"] == 10
     bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
-    assert bad.exit_code == 1 and "arch must be one of ['resnet128', 'resnet64']" in bad.output
+    assert bad.exit_code == 1 and "arch must be one of ['resnet128', 'resnet128_coord'," in bad.output
     bench = runner.invoke(
         app,
         [
