@@ -41,19 +41,38 @@ $RK collect --n 2000 --seed 33 $C --object mesh-objects --out $R/test_mesh_objec
     --out $R/anyobject_cortical.h5
 $RK train-vision $R/anyobject_cortical.h5 --arch resnet64_coord --epochs 30 --lr-patience 4 \
     --precision bf16 --seed 0 --out $R/resnet64c_anyobject.h5 --resume
+# More data where the agent looks, as the cube run did: 20,000 more randomised images of
+# episodes guided by the dynamics agent, with more noise on its actions (0.1: views a few pixels
+# to ~20 px from the centre, where an imperfect locator leaves the agent), merged with the first
+# 45,000 (whose held-out rows stay held out), and the model fine-tuned on all of it at lr 0.001.
+$RK collect --n 20000 --seed 12 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
+    --out $R/guided2_cortical.h5 --resume
+[ -f $R/anyobject2_cortical.h5 ] || $RK merge $R/anyobject_cortical.h5 $R/guided2_cortical.h5 \
+    --out $R/anyobject2_cortical.h5
+$RK train-vision $R/anyobject2_cortical.h5 --arch resnet64_coord \
+    --init-from $R/resnet64c_anyobject.h5 --epochs 10 --lr 0.001 --lr-patience 3 --precision bf16 --seed 0 \
+    --out $R/resnet64c_anyobject2.h5 --resume
 # Held-out errors of both locators on the test sets (and of the any-object one on its own
 # held-out split), then the generalisation benchmark (results_anyobject_eval.sh) for the
 # oracle, the cube-only zoo locator and this one; evaluations go to results/anyobject/.
 V=results/anyobject/vision
 mkdir -p $V
 CUBE=model_cards/resnet64_retina/resnet64_retina.h5
-[ -f $V/anyobject_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject.h5 --data $R/anyobject_cortical.h5 \
-    --out $V/anyobject_heldout.h5 --figures $R/figures/resnet64c_anyobject
+[ -f $V/anyobject_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject2.h5 \
+    --data $R/anyobject2_cortical.h5 --out $V/anyobject_heldout.h5 --figures $R/figures/resnet64c_anyobject2
 for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
-    [ -f $V/anyobject_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject.h5 --data $R/$t.h5 --out $V/anyobject_$t.h5
+    [ -f $V/anyobject_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject2.h5 --data $R/$t.h5 \
+        --out $V/anyobject_$t.h5
     [ -f $V/cube_only_$t.h5 ] || $RK evaluate $CUBE --data $R/$t.h5 --out $V/cube_only_$t.h5
 done
 scripts/results_anyobject_eval.sh oracle
 scripts/results_anyobject_eval.sh cube_only $CUBE
-scripts/results_anyobject_eval.sh anyobject $R/resnet64c_anyobject.h5
-.venv/bin/python scripts/results_anyobject_tables.py
+scripts/results_anyobject_eval.sh anyobject $R/resnet64c_anyobject2.h5
+.venv/bin/python scripts/results_anyobject_histories.py
+# The zoo entry (its card from these evaluations), then the tables into RESULTS.md.
+E=results/anyobject
+$RK zoo add resnet64_retina_anyobject $R/resnet64c_anyobject2.h5 -e $V/anyobject_test_random_test.h5 \
+    -e $V/anyobject_heldout.h5 -e $E/anyobject/objects.h5 -e $E/anyobject/tables.h5 \
+    --description "ResNet64-coord on 8k-retina cortical images (320x200 camera, cortex x 0.35), \
+domain-randomised: objects, colours, tables, light, camera height; 65,000 random + guided images"
+.venv/bin/python scripts/results_anyobject_tables.py --write

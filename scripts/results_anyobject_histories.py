@@ -25,6 +25,7 @@ RUN_FILES = {
     "resnet64_scratch": "resnet64_anyobject_scratch",
     "resnet64_from_cube_lr0.001": "resnet64_anyobject_ft",
     "resnet64_coord_scratch": "resnet64c_anyobject",
+    "resnet64_coord_finetuned": "resnet64c_anyobject2",
 }
 
 

@@ -121,6 +121,8 @@ HISTORIES = (
     ("ResNet64 (the paper's), from scratch, lr 0.01", "resnet64_scratch"),
     ("ResNet64 from the cube-only locator, lr 0.001", "resnet64_from_cube_lr0.001"),
     ("**ResNet64-coord**, from scratch, lr 0.01", "resnet64_coord_scratch"),
+    ("**ResNet64-coord** fine-tuned on 20,000 more guided images, lr 0.001",
+     "resnet64_coord_finetuned"),
 )
 
 
