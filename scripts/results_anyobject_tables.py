@@ -127,7 +127,8 @@ HISTORIES = (
 
 
 def histories() -> list[str]:
-    lines = []
+    lines = ["| run (randomised images) | images (validation) | validation MSE by epoch | "
+             "predicting the mean | best | stopped |", "| --- | --- | --- | --- | --- | --- |"]
     for label, name in HISTORIES:
         path = RESULTS / "histories" / f"{name}.h5"
         if not path.exists():
@@ -138,16 +139,12 @@ def histories() -> list[str]:
             stopped = bool(fh.attrs.get("stopped", False))
             baseline = float(fh.attrs["mean_predictor_mse"])
             n_train, n_test = int(fh.attrs["n_train"]), int(fh.attrs["n_test"])
-        if not lines:
-            lines = [f"| run ({n_train + n_test:,} randomised images; validation: {n_test:,} of "
-                     f"them) | validation MSE by epoch (predicting the mean: {baseline:.3f}) | "
-                     "best | stopped |", "| --- | --- | --- | --- |"]
         shown = " ".join(f"{v:.4f}" for v in val[:12]) + (" ..." if len(val) > 12 else "")
         drops = [i + 1 for i in range(1, len(lr)) if lr[i] < lr[i - 1]]
         best = f"{val.min():.5f} (epoch {int(val.argmin()) + 1}" + (
-            f"; lr ÷ 10 after epochs {', '.join(map(str, drops))})" if drops else ")")
-        lines.append(f"| {label} | {shown} | {best} | "
-                     f"{'after ' + str(len(val)) + ' epochs' if stopped else 'no'} |")
+            f"; lr ÷ 10 after epochs {', '.join(str(d - 1) for d in drops)})" if drops else ")")
+        lines.append(f"| {label} | {n_train + n_test:,} ({n_test:,}) | {shown} | {baseline:.3f} | "
+                     f"{best} | {'after ' + str(len(val)) + ' epochs' if stopped else 'no'} |")
     return lines
 
 
