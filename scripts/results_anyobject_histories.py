@@ -36,7 +36,7 @@ def main() -> None:
         if not found:
             print(f"{name}: no artifact ({stem}.h5[.partial]) in {RUNS}, skipped")
             continue
-        with h5py.File(found[0], "r") as src, h5py.File(OUT / f"{name}.h5", "w") as dst:
+        with h5py.File(found[0], "r", locking=False) as src, h5py.File(OUT / f"{name}.h5", "w") as dst:
             for key, value in src.attrs.items():
                 dst.attrs[key] = value
             dst.attrs["stopped"] = found[0].suffix == ".partial"
@@ -44,7 +44,7 @@ def main() -> None:
             # what predicting the mean (u, v) would score on the validation rows: the scale of
             # the validation MSE
             test = np.sort(src["split/test_index"][:])
-            with h5py.File(DATA, "r") as data:
+            with h5py.File(DATA, "r", locking=False) as data:
                 targets = data["labels/target_uv"][:][test]
             dst.attrs["mean_predictor_mse"] = float(np.mean((targets - targets.mean(0)) ** 2))
         print(f"wrote {OUT / name}.h5 from {found[0].name}")
