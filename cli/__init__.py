@@ -1,1 +1,2 @@
-"""The retinakit command line: a thin Typer layer over the library (see ``cli.main``)."""
+"""The retinakit command line, installed as the package ``retinakit_cli`` (from this ``cli/``
+folder): a thin Typer layer over the library (entry point ``retinakit_cli.main``)."""

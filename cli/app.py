@@ -1,7 +1,7 @@
 """The Typer applications every command module registers on, and the shared error handling.
 
 A command module in ``cli/commands/`` defines ``register(app)`` and is picked up by
-``cli.main``; it parses options into the stage's config dataclass and calls one library
+``retinakit_cli.main``; it parses options into the stage's config dataclass and calls one library
 function. User errors (RetinakitError) print one line and exit 1; Ctrl-C or a kill prints where
 the partial work is and exits 130.
 """

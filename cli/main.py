@@ -1,7 +1,8 @@
 """Entry point of the ``retinakit`` console script.
 
-Command modules live in ``cli/commands/``; each defines ``register(app)``. They are registered
-in pipeline order (``COMMAND_ORDER``) so ``retinakit --help`` reads like the paper's pipeline.
+Command modules live in ``cli/commands/`` (installed as ``retinakit_cli.commands``); each
+defines ``register(app)``. They are registered in pipeline order (``COMMAND_ORDER``) so
+``retinakit --help`` reads like the paper's pipeline.
 """
 
 from __future__ import annotations
@@ -11,9 +12,9 @@ import pkgutil
 
 import typer
 
-import cli.commands
-from cli.app import app, bench_app
+import retinakit_cli.commands
 from retinakit import __version__
+from retinakit_cli.app import app, bench_app
 
 #: Pipeline order of the command modules; modules not listed come after, alphabetically.
 COMMAND_ORDER = [
@@ -51,12 +52,11 @@ def _root(
 
 
 def _register_commands() -> None:
-    names = [
-        m.name for m in pkgutil.iter_modules(cli.commands.__path__) if not m.name.startswith("_")
-    ]
+    found = pkgutil.iter_modules(retinakit_cli.commands.__path__)
+    names = [m.name for m in found if not m.name.startswith("_")]
     rank = {name: i for i, name in enumerate(COMMAND_ORDER)}
     for name in sorted(names, key=lambda n: (rank.get(n, len(rank)), n)):
-        module = importlib.import_module(f"cli.commands.{name}")
+        module = importlib.import_module(f"retinakit_cli.commands.{name}")
         module.register(app)
     if bench_app.registered_commands or bench_app.registered_groups:
         app.add_typer(bench_app, name="bench")

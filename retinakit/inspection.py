@@ -32,6 +32,13 @@ def describe(path: str | os.PathLike) -> dict[str, Any]:
                 )
 
         fh.visititems(visit)
+    attrs = dict(info.attrs)
+    if info.kind == "retina" and "fixation_x" in attrs and "fixation_rule" not in attrs:
+        from retinakit.retina.retina import fixation_rule  # files made before it was stored
+
+        attrs["fixation_rule"] = fixation_rule(
+            (attrs["fixation_x"], attrs["fixation_y"]),
+            (attrs["image_width"], attrs["image_height"]))
     return {
         "path": str(path),
         "size_bytes": path.stat().st_size,
@@ -43,6 +50,6 @@ def describe(path: str | os.PathLike) -> dict[str, Any]:
         "config": info.config,
         "software": info.software,
         "parents": info.parents,
-        "attributes": info.attrs,
+        "attributes": attrs,
         "datasets": datasets,
     }

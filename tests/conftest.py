@@ -7,7 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from tests.cli_entry import use_checkout_cli
+
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+use_checkout_cli()  # `import retinakit_cli` loads this checkout's cli/ (see tests/cli_entry.py)
 
 #: The shared reference data (RetinaVision tables), present beside the project on dev machines.
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"

@@ -11,7 +11,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.agent import (
     EpisodeRecord,
     EvaluateAgentConfig,
@@ -22,6 +21,7 @@ from retinakit.agent import (
 from retinakit.agent.evaluate import summarise, two_object_measures
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
+from retinakit_cli.main import app
 from tests.test_agent_train import TINY, build_tiny_vision, tiny_config
 
 torch.set_num_threads(1)

@@ -10,7 +10,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.agent import TrainAgentConfig, load, make_state_env, mean_episode_reward, read_curve
 from retinakit.agent.train import EVAL_SEED, checkpoint_dir, curve_plot_path, train_agent
 from retinakit.artifacts import (
@@ -24,6 +23,7 @@ from retinakit.artifacts import (
 from retinakit.errors import ConfigError
 from retinakit.progress import Interrupted
 from retinakit.sim import HandEyeConfig, make_env
+from retinakit_cli.main import app
 
 torch.set_num_threads(1)
 runner = CliRunner()

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit import __version__
+from retinakit_cli.main import app
+from tests.cli_entry import COMMAND
 from tests.test_artifacts import write_toy
 
 runner = CliRunner()
@@ -56,7 +56,7 @@ def test_inspect_json(tmp_path: Path) -> None:
 def _one_line_error(args: list[str]) -> str:
     """Run the real console entry point and check: non-zero exit, one line, no traceback."""
     proc = subprocess.run(
-        [sys.executable, "-m", "cli.main", *args], capture_output=True, text=True, timeout=120
+        [*COMMAND, *args], capture_output=True, text=True, timeout=120
     )
     assert proc.returncode == 1
     assert "Traceback" not in proc.stderr + proc.stdout

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.artifacts import open_artifact, partial_path_for, read_info
 from retinakit.collect import (
     BLOCK_SAMPLES,
@@ -20,6 +19,7 @@ from retinakit.collect import (
     guided_episode,
 )
 from retinakit.errors import ConfigError
+from retinakit_cli.main import app
 
 runner = CliRunner()
 

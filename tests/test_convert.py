@@ -145,7 +145,7 @@ def test_cli_retina_build_show_and_convert(tmp_path):
     import cv2
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from retinakit_cli.main import app
 
     runner = CliRunner()
     retina = tmp_path / "r.h5"
@@ -222,7 +222,7 @@ def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
 def test_cli_collect_with_retina(tmp_path):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from retinakit_cli.main import app
 
     pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
     retina = Retina.build(pts, image_size=(64, 40)).save(tmp_path / "r.h5")

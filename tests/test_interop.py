@@ -83,3 +83,127 @@ def test_retina_from_imported_table_samples_by_that_table(shared_reference):
     idx = np.linspace(0, len(table) - 1, 400).astype(int)
     ref = sample_reference(img, retina.table[idx], retina.fixation)
     np.testing.assert_allclose(retina.sample(img)[idx], ref, rtol=1e-5, atol=1e-3)
+
+
+# --------------------------------------------------------------------------------------------
+# `retina import` places the table as RetinaVision does
+# --------------------------------------------------------------------------------------------
+
+
+def retinavision_sample(image: np.ndarray, loc: np.ndarray, fix: tuple[int, int]) -> np.ndarray:
+    """RetinaVision's ``Retina.sample`` (its CPU path, retinavision/retina.py), one node at a
+    time: ``fix`` is its (row, column) fixation, cast to int; the image is NaN-padded by the
+    lens width; each kernel's patch starts at ``int(Y - w/2 + 0.5)``, ``int(X - w/2 + 0.5)``;
+    the kernel is its ``gausskernel`` (a Gaussian of the table's sigma centred on the patch,
+    normalised to sum 1); pixels off the image (NaN) are masked out and the kernel renormalised
+    by the weight left. Nodes entirely off the image give NaN, as there. Returns (N, 3)."""
+    fix = (int(fix[0]), int(fix[1]))
+    width = 2 * int(np.abs(loc[:, :2]).max() + loc[:, 6].max() / 2.0)
+    p = width
+    pic = np.full((image.shape[0] + 2 * p, image.shape[1] + 2 * p, 3), np.nan)
+    pic[p:-p, p:-p] = image
+    xs = loc[:, 0] + fix[1] + p
+    ys = loc[:, 1] + fix[0] + p
+    out = np.zeros((len(loc), 3))
+    for i in range(len(loc)):
+        w = loc[i, 6]
+        y1, y2 = int(ys[i] - w / 2 + 0.5), int(ys[i] + w / 2 + 0.5)
+        x1, x2 = int(xs[i] - w / 2 + 0.5), int(xs[i] + w / 2 + 0.5)
+        extract = pic[y1:y2, x1:x2]
+        k = int(w)
+        shift = (k - 1) / 2.0
+        grid = np.arange(k) - shift
+        coeff = np.exp(-(grid[None, :] ** 2 + grid[:, None] ** 2) / (2 * loc[i, 5] ** 2))
+        coeff /= coeff.sum()
+        kernel = np.dstack((coeff, coeff, coeff))
+        mask = np.where(np.isnan(extract), 0, 1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            f = 1.0 / np.sum(mask * kernel, axis=(0, 1))
+            out[i] = np.sum(np.nan_to_num(extract) * kernel, axis=(0, 1)) * f
+    return out
+
+
+def retinavision_table(points: np.ndarray) -> np.ndarray:
+    """A RetinaVision-format (N, 7) node table from unit-disk points, as its ``rf_ozimek``
+    writes one: node centres rounded to the kernel grid (``xy_sumitha``: integers for odd
+    widths, half-integers for even ones), then ``[x, y, ecc, angle, dist_5, sigma, width]``."""
+    from retinakit.retina.receptive_fields import node_table
+
+    ours = node_table(points)
+    x, y, d5, sigma, width = ours.T
+    odd = width % 2 == 1
+
+    def snap(v: np.ndarray) -> np.ndarray:
+        r = np.round(v)
+        return np.where(odd, r, r + np.sign(v - r) * 0.5)
+
+    cx, cy = snap(x), snap(y)
+    return np.c_[cx, cy, np.hypot(x, y), np.arctan2(cy, cx), d5, sigma, width]
+
+
+def _import_and_compare(table_file, tmp_path, size: tuple[int, int]) -> dict:
+    """`retinakit retina import` of ``table_file`` for ``size`` (default fixation), and its
+    samples of a textured image against RetinaVision's own sampling at (H // 2, W // 2)."""
+    from typer.testing import CliRunner
+
+    from retinakit_cli.main import app
+
+    w, h = size
+    out = tmp_path / "imported.h5"
+    result = CliRunner().invoke(app, ["retina", "import", str(table_file), "--width", str(w),
+                                      "--height", str(h), "--out", str(out)])
+    assert result.exit_code == 0, result.output
+    assert f"fixation ({w // 2}, {h // 2}): RetinaVision's integer centre" in result.output
+    retina = Retina.load(out)
+    assert retina.fixation == (w // 2, h // 2)
+    table = import_retinavision(table_file)
+    image = np.random.default_rng(7).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    ref = retinavision_sample(image, table, (h / 2, w / 2))  # RetinaVision's own int() cast
+    ours = retina.sample(image).astype(np.float64)
+    on_image = ~np.isnan(ref[:, 0])
+    # the same nodes see the image (the rest sample 0 here, NaN there) ...
+    np.testing.assert_array_equal(retina.visible, on_image)
+    assert np.all(ours[~on_image] == 0)
+    # ... and every one of them samples the same value (float32 rounding of 0-255 sums)
+    np.testing.assert_allclose(ours[on_image], ref[on_image], rtol=0, atol=2e-4)
+    return {"retina": retina, "image": image, "ref": ref, "on_image": on_image}
+
+
+def test_import_samples_as_retinavision_does(tmp_path):
+    # A RetinaVision-format table made by its own rules from the shipped 8k tessellation
+    # (runs everywhere); the reference tables themselves are checked below when present.
+    from retinakit.retina import load_tessellation
+
+    path = tmp_path / "8k_like_loc.pkl"
+    path.write_bytes(pickle.dumps(retinavision_table(load_tessellation("8k")), protocol=2))
+    got = _import_and_compare(path, tmp_path, (64, 40))
+    assert got["on_image"].sum() > 500
+    # The geometric centre (retina build's convention) is half a pixel off from it.
+    centred = Retina.build(import_retinavision(path), image_size=(64, 40))
+    assert centred.fixation == (31.5, 19.5)
+    off = np.abs(centred.sample(got["image"])[got["on_image"]] - got["ref"][got["on_image"]])
+    assert off.max() > 10
+
+
+@pytest.mark.parametrize("name", ["8k_loc.pkl", "ret50k_loc.pkl"])
+def test_import_of_reference_tables_samples_as_retinavision(shared_reference, tmp_path, name):
+    got = _import_and_compare(shared_reference / name, tmp_path, (48, 30))
+    assert got["on_image"].sum() > 400
+
+
+def test_fixation_conventions_are_shown(tmp_path):
+    from retinakit.inspection import describe
+    from retinakit.retina.retina import fixation_rule
+
+    assert fixation_rule((639.5, 399.5), (1280, 800)).startswith("the geometric centre")
+    assert fixation_rule((640, 400), (1280, 800)).startswith("RetinaVision's integer centre")
+    assert fixation_rule((31, 21), (63, 43)).startswith("the image centre (odd size")
+    assert fixation_rule((10, 3), (64, 40)).startswith("given")
+    from retinakit.retina import load_tessellation
+
+    built = Retina.build(load_tessellation("8k"), image_size=(64, 40))
+    path = built.save(tmp_path / "built.h5")
+    attrs = describe(path)["attributes"]
+    assert (attrs["fixation_x"], attrs["fixation_y"]) == (31.5, 19.5)
+    assert attrs["fixation_rule"] == "the geometric centre ((W - 1) / 2, (H - 1) / 2)"
+    assert built.fixation_text == "(31.5, 19.5): the geometric centre ((W - 1) / 2, (H - 1) / 2)"

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.errors import ConfigError
 from retinakit.sim import HandEyeConfig, ThresholdLocator, make_env
 from retinakit.sim.objects import (
@@ -20,6 +19,7 @@ from retinakit.sim.objects import (
     parse_objects,
     random_urdf_split,
 )
+from retinakit_cli.main import app
 from tests.conftest_sim import SMALL, centring_action, closing
 
 runner = CliRunner()

@@ -8,10 +8,10 @@ import cv2
 import numpy as np
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.retina import Retina, SSNNConfig, generate_ssnn
 from retinakit.sim import HandEyeConfig
 from retinakit.sim.preview import GAP, preview_scenes
+from retinakit_cli.main import app
 
 runner = CliRunner()
 

@@ -11,7 +11,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
 from retinakit.sim.locators import Locator
@@ -23,6 +22,7 @@ from retinakit.vision import (
     train_vision,
 )
 from retinakit.vision.evaluate import uv_metrics
+from retinakit_cli.main import app
 from tests.test_vision_train import tiny_config, write_blob_cortical
 
 torch.set_num_threads(1)

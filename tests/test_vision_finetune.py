@@ -11,12 +11,12 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.artifacts import partial_path_for, read_info
 from retinakit.errors import ConfigError
 from retinakit.merge import merge
 from retinakit.vision import EvaluateVisionConfig, evaluate_vision, train_vision
 from retinakit.vision.store import read_weights
+from retinakit_cli.main import app
 from tests.test_vision_train import tiny_config, write_blob_cortical
 
 torch.set_num_threads(1)

@@ -305,7 +305,7 @@ def test_bad_options_are_refused(blobs, tmp_path):
 def test_train_vision_and_bench_commands(blobs, tmp_path):
     from typer.testing import CliRunner
 
-    from cli.main import app
+    from retinakit_cli.main import app
 
     runner = CliRunner()
     out = tmp_path / "cli.h5"
@@ -331,7 +331,8 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     assert read_info(out, "vision_model").config["epochs"] == 1
     assert read_info(out, "vision_model").config["lr_patience"] == 10
     bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
-    assert bad.exit_code == 1 and "arch must be one of ['resnet128', 'resnet128_coord'," in bad.output
+    assert bad.exit_code == 1
+    assert "arch must be one of ['resnet128', 'resnet128_coord'," in bad.output
     bench = runner.invoke(
         app,
         [

@@ -12,7 +12,6 @@ import pytest
 import torch
 from typer.testing import CliRunner
 
-from cli.main import app
 from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
 from retinakit.vision import (
@@ -23,6 +22,7 @@ from retinakit.vision import (
 )
 from retinakit.zoo import ExportConfig, export_model, get_model, list_models, model_card
 from retinakit.zoo.registry import add_model
+from retinakit_cli.main import app
 from tests.test_vision_train import collect_and_convert, tiny_config
 
 torch.set_num_threads(1)

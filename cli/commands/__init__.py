@@ -1,1 +1,1 @@
-"""One module per command; each defines ``register(app)`` (see ``cli.main``)."""
+"""One module per command; each defines ``register(app)`` (``retinakit_cli.main``)."""

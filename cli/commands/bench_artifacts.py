@@ -7,13 +7,13 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import bench_app, handle_errors, out_console
 from retinakit.benchmarks.artifacts import (
     DEFAULT_SETTINGS,
     bench_compression,
     frames_from_artifact,
     synthetic_frames,
 )
+from retinakit_cli.app import bench_app, handle_errors, out_console
 
 
 @handle_errors

@@ -9,8 +9,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import bench_app, handle_errors, out_console
-from cli.scene_options import (
+from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.scene_options import (
     colour_option,
     object_option,
     object_scale_option,

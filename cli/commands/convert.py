@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from cli.app import handle_errors, out_console
 from retinakit.config import require
+from retinakit_cli.app import handle_errors, out_console
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:

@@ -14,8 +14,10 @@ from typing import Any
 import typer
 from rich.table import Table
 
-from cli.app import handle_errors, out_console
-from cli.scene_options import (
+from retinakit.artifacts import read_info
+from retinakit.errors import ConfigError
+from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
     object_scale_option,
@@ -23,8 +25,6 @@ from cli.scene_options import (
     parse_factors,
     table_option,
 )
-from retinakit.artifacts import read_info
-from retinakit.errors import ConfigError
 
 
 def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import typer
 
-from cli.app import handle_errors, out_console
 from retinakit.zoo.export import ExportConfig, export_model
+from retinakit_cli.app import handle_errors, out_console
 
 
 @handle_errors

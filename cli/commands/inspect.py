@@ -8,8 +8,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import handle_errors, out_console
 from retinakit.inspection import describe
+from retinakit_cli.app import handle_errors, out_console
 
 
 def _fmt_bytes(n: int) -> str:

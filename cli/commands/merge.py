@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from cli.app import handle_errors, out_console
+from retinakit_cli.app import handle_errors, out_console
 
 
 @handle_errors

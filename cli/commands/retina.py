@@ -9,8 +9,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import bench_app, handle_errors, out_console
 from retinakit.config import require
+from retinakit_cli.app import bench_app, handle_errors, out_console
 
 retina_app = typer.Typer(
     help=(
@@ -26,7 +26,7 @@ def _summary(path: Path, retina) -> None:
     hc, wc = retina.cortical_shape
     out_console.print(
         f"wrote {path}: {retina.n_nodes:,} nodes for {w}x{h} images, fixation "
-        f"({retina.fixation[0]:g}, {retina.fixation[1]:g}), {retina.nnz:,} weights, "
+        f"{retina.fixation_text}, {retina.nnz:,} weights, "
         f"cortical image {wc}x{hc} (scale {retina.config.cortical_scale:g})"
     )
 
@@ -39,8 +39,10 @@ def build(
     iterations: int = typer.Option(20000, help="SSNN iterations if it has to be generated."),
     width: int = typer.Option(1280, help="Width in px of the images to sample."),
     height: int = typer.Option(800, help="Height in px of the images to sample."),
-    fixation_x: float = typer.Option(None, help="Fixation column in px (default: centre)."),
-    fixation_y: float = typer.Option(None, help="Fixation row in px (default: centre)."),
+    fixation_x: float = typer.Option(
+        None, help="Fixation column in px (default: the geometric centre (W - 1) / 2)."),
+    fixation_y: float = typer.Option(
+        None, help="Fixation row in px (default: the geometric centre (H - 1) / 2)."),
     scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
     tessellation: Path = typer.Option(
         None, help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."
@@ -56,6 +58,10 @@ def build(
     Uses the shipped tessellation (datasets/tessellations/) when --nodes/--seed/--iterations
     match one (50000 or 8000 nodes, seed 0, 20000 iterations); otherwise generates the SSNN
     (deterministic by seed; 50k nodes take ~15-30 min).
+
+    Fixation: the geometric image centre ((W - 1) / 2, (H - 1) / 2) = (639.5, 399.5) for
+    1280x800, so the lens is symmetric about the image (`retina import` uses RetinaVision's
+    integer centre instead).
     """
     from retinakit.retina.build import RetinaBuildConfig, build_retina
 
@@ -76,14 +82,19 @@ def import_(
     ),
     width: int = typer.Option(1280, help="Width in px of the images to sample."),
     height: int = typer.Option(800, help="Height in px of the images to sample."),
-    fixation_x: float = typer.Option(None, help="Fixation column in px (default: centre)."),
-    fixation_y: float = typer.Option(None, help="Fixation row in px (default: centre)."),
+    fixation_x: float = typer.Option(
+        None, help="Fixation column in px (default: RetinaVision's W // 2)."),
+    fixation_y: float = typer.Option(
+        None, help="Fixation row in px (default: RetinaVision's H // 2)."),
     scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
 ) -> None:
     """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
 
-    A node table is used as is (x, y, sigma, width), so sampling matches the Glasgow retina.
+    A node table is used as is (x, y, sigma, width) and placed as RetinaVision's
+    Retina.sample places it, at the integer fixation (W // 2, H // 2) = (640, 400) for
+    1280x800 (not the geometric centre (639.5, 399.5) of `retina build`: half a pixel moves
+    every foveal kernel), so the import samples as RetinaVision does.
     """
     from retinakit.retina.build import RetinaImportConfig, import_retina
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import typer
 
-from cli.app import handle_errors, out_console
-from cli.scene_options import (
+from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.scene_options import (
     colour_option,
     object_option,
     object_scale_option,

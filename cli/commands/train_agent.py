@@ -7,8 +7,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import bench_app, handle_errors, out_console
 from retinakit.config import require
+from retinakit_cli.app import bench_app, handle_errors, out_console
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:

@@ -7,10 +7,10 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import bench_app, handle_errors, out_console
 from retinakit.benchmarks.vision import DEFAULT_CORTICAL_SHAPE, bench_vision
 from retinakit.config import require
 from retinakit.vision.train import TrainVisionConfig, train_vision
+from retinakit_cli.app import bench_app, handle_errors, out_console
 
 
 @handle_errors

@@ -7,8 +7,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from cli.app import handle_errors, out_console
 from retinakit.zoo.registry import add_model, get_model, list_models
+from retinakit_cli.app import handle_errors, out_console
 
 zoo_app = typer.Typer(
     help="The model zoo: list, fetch and add reference models.", no_args_is_help=True

@@ -8,7 +8,7 @@ from pathlib import Path
 from retinakit.config import require
 from retinakit.retina.cortical import CorticalRules
 from retinakit.retina.receptive_fields import FieldRules
-from retinakit.retina.retina import Retina
+from retinakit.retina.retina import Retina, retinavision_fixation
 from retinakit.retina.tessellation import (
     SHIPPED,
     TESSELLATION_DIR,
@@ -34,7 +34,9 @@ class RetinaBuildConfig:
     #: Image size the retina samples.
     width: int = 1280
     height: int = 800
-    #: Fixation (column, row) in px; None = image centre.
+    #: Fixation (column, row) in px; None = the geometric image centre ((W - 1) / 2,
+    #: (H - 1) / 2): the lens is symmetric about the image (``retina import`` differs, see
+    #: RetinaImportConfig).
     fixation_x: float | None = None
     fixation_y: float | None = None
     #: Cortical image size factor stored with the retina (convert can override it).
@@ -94,10 +96,14 @@ class RetinaImportConfig:
     file: str
     #: Where the retina artifact is written.
     out: str
+    #: Image size the retina samples.
     width: int = 1280
     height: int = 800
+    #: Fixation (column, row) in px; None = RetinaVision's integer centre (W // 2, H // 2),
+    #: where its ``Retina.sample`` places the table, so the import samples as RetinaVision does.
     fixation_x: float | None = None
     fixation_y: float | None = None
+    #: Cortical image size factor stored with the retina (convert can override it).
     scale: float = 1.0
 
 
@@ -107,9 +113,12 @@ def import_retina(config: RetinaImportConfig) -> tuple[Path, Retina]:
 
     require(config.width >= 8 and config.height >= 8,
             f"--width/--height must be >= 8, found {config.width}x{config.height}")
-    fixation = None
-    if config.fixation_x is not None and config.fixation_y is not None:
+    if config.fixation_x is not None or config.fixation_y is not None:
+        require(config.fixation_x is not None and config.fixation_y is not None,
+                "give both --fixation-x and --fixation-y (found one)")
         fixation = (config.fixation_x, config.fixation_y)
+    else:
+        fixation = retinavision_fixation((config.width, config.height))
     path = Path(config.file)
     table = import_retinavision(path)
     retina = Retina.build(table, (config.width, config.height), fixation,

@@ -79,7 +79,8 @@ def figure_2(retina: Retina, image: np.ndarray, out: str | os.PathLike, *, dpi: 
     ax.plot([fx], [fy], marker="+", color="red", markersize=14, mew=2)
     ax.set_xlim(-0.5, image.shape[1] - 0.5)
     ax.set_ylim(image.shape[0] - 0.5, -0.5)
-    ax.set_title("C: input with the fixation and the lens")
+    ax.set_title(f"C: input with the fixation and the lens\nfixation {retina.fixation_text}",
+                 fontsize=10)
     ax = axes[1, 0]
     ax.imshow(back)
     ax.set_title("B: backprojected retinal image")

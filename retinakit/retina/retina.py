@@ -49,7 +49,8 @@ class RetinaConfig:
     image_width: int = 1280
     #: Image height in px.
     image_height: int = 800
-    #: Fixation point (column, row) in px; None = the image centre ((W - 1) / 2, (H - 1) / 2).
+    #: Fixation point (column, row) in px; None = the geometric image centre ((W - 1) / 2,
+    #: (H - 1) / 2) (``retina build``; ``retina import`` gives RetinaVision's (W // 2, H // 2)).
     fixation_x: float | None = None
     fixation_y: float | None = None
     #: Where the nodes came from: a shipped name, a file, "array" or "retinavision:<file>".
@@ -94,6 +95,36 @@ def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
             size=mat.shape,
             device=device,
         )
+
+
+def centre_fixation(image_size: tuple[int, int]) -> tuple[float, float]:
+    """The geometric centre ((W - 1) / 2, (H - 1) / 2) of a (W, H) image, in px (pixel centres
+    at integers): where :meth:`Retina.build` and ``retina build`` fixate by default."""
+    w, h = image_size
+    return ((w - 1) / 2.0, (h - 1) / 2.0)
+
+
+def retinavision_fixation(image_size: tuple[int, int]) -> tuple[float, float]:
+    """RetinaVision's fixation convention: the integer pixel (W // 2, H // 2) (its
+    ``Retina.sample`` takes ``(int(H / 2), int(W / 2))``): (640, 400) for 1280 x 800, half a
+    pixel right of and below the geometric centre. Where ``retina import`` fixates by default."""
+    w, h = image_size
+    return (float(w // 2), float(h // 2))
+
+
+def fixation_rule(fixation: tuple[float, float], image_size: tuple[int, int]) -> str:
+    """Which convention a fixation follows, in words (shown by ``retina show`` and
+    ``inspect``)."""
+    fixation = (float(fixation[0]), float(fixation[1]))
+    centre = fixation == centre_fixation(image_size)
+    integer = fixation == retinavision_fixation(image_size)
+    if centre and integer:
+        return "the image centre (odd size: geometric and RetinaVision's W // 2, H // 2 agree)"
+    if centre:
+        return "the geometric centre ((W - 1) / 2, (H - 1) / 2)"
+    if integer:
+        return "RetinaVision's integer centre (W // 2, H // 2)"
+    return "given (--fixation-x, --fixation-y)"
 
 
 _FLOAT_DTYPES = (np.float32, np.float64, np.float16)
@@ -148,7 +179,9 @@ class Retina:
         RetinaVision ``.pkl``/``.mat``), an (N, 2) array of unit-disk points (scaled by the
         receptive-field ``rules``), or a node table: (N, 5) ``[x, y, dist_5, sigma, width]`` or
         RetinaVision's (N, 7) ``[x, y, ecc, angle, dist_5, sigma, width]`` in px, used as is.
-        ``fixation``: (column, row) in px, default the image centre.
+        ``fixation``: (column, row) in px, default the geometric image centre
+        (:func:`centre_fixation`; RetinaVision's own sampling fixates at
+        :func:`retinavision_fixation`, as ``retina import`` does).
         """
         from retinakit.retina.tessellation import load_tessellation
 
@@ -178,7 +211,7 @@ class Retina:
         w, h = (int(v) for v in image_size)
         require(w >= 1 and h >= 1, f"image size must be positive, found {w}x{h}")
         if fixation is None:
-            fixation = ((w - 1) / 2.0, (h - 1) / 2.0)
+            fixation = centre_fixation((w, h))
         config = RetinaConfig(
             image_width=w, image_height=h,
             fixation_x=float(fixation[0]), fixation_y=float(fixation[1]),
@@ -229,6 +262,13 @@ class Retina:
     def fixation(self) -> tuple[float, float]:
         """(column, row) of the fixation point in px."""
         return (float(self.config.fixation_x), float(self.config.fixation_y))
+
+    @property
+    def fixation_text(self) -> str:
+        """Where the fixation is and by which convention, e.g. "(640, 400): RetinaVision's
+        integer centre (W // 2, H // 2)"."""
+        fx, fy = self.fixation
+        return f"({fx:g}, {fy:g}): {fixation_rule(self.fixation, self.image_size)}"
 
     @property
     def cortical_shape(self) -> tuple[int, int]:
@@ -497,6 +537,7 @@ class Retina:
         return {
             "image_width": w, "image_height": h,
             "fixation_x": self.fixation[0], "fixation_y": self.fixation[1],
+            "fixation_rule": fixation_rule(self.fixation, self.image_size),
             "lens_box": json.dumps(list(self.box)),  # JSON: read_info takes scalar attrs only
             "nodes": self.n_nodes, "nnz": self.nnz,
             "cortical_height": hc, "cortical_width": wc,
