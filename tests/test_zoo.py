@@ -283,3 +283,28 @@ def test_card_metrics_show_each_input_of_a_merged_dataset():
     assert rows["mae"] == "0.02" and "by_source" not in rows
     assert rows["mae (cortical.h5)"] == "0.0125" and rows["n (guided.h5)"] == "4"
     assert rows["mean_error_px (guided.h5)"] == "1"
+
+
+def test_shipped_zoo_list_json_and_80_columns():
+    """`zoo list --json` is the index, machine-readable; the table never cuts a name or a
+    description in an 80-column terminal (nor reads "[u, v, x, y]" as markup)."""
+    from retinakit.zoo.registry import ZOO_DIR
+
+    entries = list_models()
+    as_json = runner.invoke(app, ["zoo", "list", "--json"])
+    assert as_json.exit_code == 0, as_json.output
+    listed = json.loads(as_json.output)
+    assert listed["zoo"] == str(ZOO_DIR)
+    assert [m["name"] for m in listed["models"]] == [e.name for e in entries]
+    for row, entry in zip(listed["models"], entries):
+        assert row["metrics"] == entry.metrics and row["kind"] == entry.kind
+        assert row["checkpoint"] == str(ZOO_DIR / entry.checkpoint)
+        assert Path(row["checkpoint"]).is_file() and Path(row["card"]).is_file()
+    table = runner.invoke(app, ["zoo", "list"], env={"COLUMNS": "80"})
+    assert table.exit_code == 0
+    lines = table.output.splitlines()
+    assert max(len(line) for line in lines) <= 80 and "…" not in table.output
+    for entry in entries:  # every name whole on one line
+        assert any(f"│ {entry.name} " in line for line in lines), entry.name
+    words = " ".join(line.strip("│ ").replace("│", " ") for line in lines).split()
+    assert "[u," in words  # the dynamics agent's description, "DDPG on [u, v, x, y], ..."

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
+from dataclasses import asdict
 from pathlib import Path
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
-from retinakit.zoo.registry import add_model, get_model, list_models
+from retinakit.zoo.registry import add_model, get_model, list_models, zoo_dir
 from retinakit_cli.app import handle_errors, out_console
 
 zoo_app = typer.Typer(
@@ -15,32 +18,49 @@ zoo_app = typer.Typer(
 )
 
 
-def _fmt_metrics(metrics: dict) -> str:
+def _fmt_metrics(metrics: dict, sep: str = ", ") -> str:
     parts = []
     for key, value in metrics.items():
         if key.endswith("_std"):
             continue
         std = metrics.get(f"{key}_std")
         parts.append(f"{key} {value:.4g}" + (f" ± {std:.3g}" if std is not None else ""))
-    return ", ".join(parts)
+    return sep.join(parts)
 
 
 @zoo_app.command("list")
 @handle_errors
 def zoo_list(
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+    as_json: bool = typer.Option(
+        False, "--json", help="Print the entries as JSON (name, kind, description, checkpoint, "
+        "card, artifact_id, metrics; checkpoint and card as paths)."),
 ) -> None:
     """Show the zoo's models with their headline metrics."""
     entries = list_models(root)
+    if as_json:
+        folder = zoo_dir(root)
+        rows = [{**asdict(e), "checkpoint": str(folder / e.checkpoint),
+                 "card": str(folder / e.card)} for e in entries]
+        typer.echo(json.dumps({"zoo": str(folder), "models": rows}, indent=2))
+        return
     if not entries:
         out_console.print("the zoo is empty (add one: retinakit zoo add NAME MODEL.h5 -e EVAL.h5)")
         return
-    table = Table(title="retinakit model zoo")
-    for col in ("name", "kind", "metrics", "description"):
-        table.add_column(col)
-    for e in entries:
-        table.add_row(e.name, e.kind, _fmt_metrics(e.metrics), e.description)
-    out_console.print(table)
+    # One table per kind, a metric per line: fits 80 columns. A name is never cut (one line, as
+    # wide as the longest); other cells wrap and never truncate.
+    width = max(len(e.name) for e in entries)
+    for kind in sorted({e.kind for e in entries}):
+        table = Table(title=f"retinakit model zoo: {kind}", title_justify="left")
+        table.add_column("name", no_wrap=True, min_width=width)
+        table.add_column("metrics", overflow="fold")
+        table.add_column("description", overflow="fold", ratio=1)
+        for e in entries:
+            if e.kind == kind:
+                # Text, not markup: a description such as "DDPG on [u, v, x, y]" prints as is.
+                table.add_row(Text(e.name), Text(_fmt_metrics(e.metrics, "\n")),
+                              Text(e.description))
+        out_console.print(table)
 
 
 @zoo_app.command("get")
