@@ -296,7 +296,7 @@ def test_shipped_zoo_list_json_and_80_columns():
     listed = json.loads(as_json.output)
     assert listed["zoo"] == str(ZOO_DIR)
     assert [m["name"] for m in listed["models"]] == [e.name for e in entries]
-    for row, entry in zip(listed["models"], entries):
+    for row, entry in zip(listed["models"], entries, strict=True):
         assert row["metrics"] == entry.metrics and row["kind"] == entry.kind
         assert row["checkpoint"] == str(ZOO_DIR / entry.checkpoint)
         assert Path(row["checkpoint"]).is_file() and Path(row["card"]).is_file()
