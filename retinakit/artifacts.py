@@ -9,6 +9,15 @@ the same folder and renames it into place only when the stage finished, so a cra
 a half-written file that looks whole. Long stages open it with ``resumable=True``: the partial
 file survives an interruption and ``resume=True`` continues it.
 
+Surviving SIGKILL at any moment: a new partial file is flushed as soon as its root attributes
+are set, and a resumable stage calls :func:`checkpoint` (attributes such as ``rows_done``, then
+a flush) once its layout is made and after every block, so the file on disk always holds the
+state of its last checkpoint plus, at worst, writes past it, which resuming cuts off. A partial
+file that still cannot be resumed (killed before its first checkpoint, or in the middle of
+writing HDF5's metadata: it does not open, or its stage's ``check`` finds rows missing) is
+started again with a one-line warning on stderr, so ``--resume`` always finishes the job with
+the contents of an uninterrupted run.
+
 Reading goes through :func:`open_artifact` / :func:`read_info`, which check format, kind and
 schema version and raise :class:`~retinakit.errors.ArtifactError` with one clear line otherwise.
 
@@ -21,12 +30,14 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
+import math
 import os
 import platform
 import subprocess
+import sys
 import uuid
 import zlib
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -335,6 +346,60 @@ def partial_path_for(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".partial")
 
 
+#: Root attribute counting a partial file's checkpoints (see :func:`checkpoint`).
+CHECKPOINTS_ATTR = "checkpoints_done"
+
+
+def checkpoint(fh: h5py.File, **attrs: Any) -> None:
+    """Make what a resumable stage wrote so far durable: set ``attrs`` (e.g. ``rows_done=n``),
+    count the checkpoint and flush. Call it once the layout is made and after every block; a
+    partial file killed before its first checkpoint is started again on resume."""
+    for key, value in attrs.items():
+        fh.attrs[key] = value
+    fh.attrs[CHECKPOINTS_ATTR] = int(fh.attrs.get(CHECKPOINTS_ATTR, 0)) + 1
+    fh.flush()
+
+
+def rows_intact(fh: h5py.File, names: Iterable[str], done: int) -> str | None:
+    """Why the row datasets ``names`` of a partial file do not hold their first ``done`` rows
+    (missing, too short, chunks missing from the index, last row unreadable), or None when they
+    do. The ``check`` of a resumable stage (:class:`ArtifactWriter`)."""
+    for name in names:
+        if name not in fh or not isinstance(fh[name], h5py.Dataset):
+            return f"dataset '{name}' is missing"
+        ds = fh[name]
+        if ds.shape[0] < done:
+            return f"'{name}' has {ds.shape[0]} rows, {done} were checkpointed"
+        if done == 0:
+            continue
+        if ds.chunks is not None:
+            needed = math.ceil(done / ds.chunks[0])
+            found = _chunks_before(ds, done)
+            if found < needed:
+                return f"'{name}' indexes {found} of the {needed} chunks of its first {done} rows"
+        try:
+            ds[done - 1]
+        except Exception as exc:  # noqa: BLE001 - any HDF5/filter error means damage
+            return f"'{name}' row {done - 1} is unreadable ({type(exc).__name__})"
+    return None
+
+
+def _chunks_before(ds: h5py.Dataset, rows: int) -> int:
+    """Number of allocated chunks of ``ds`` that start before row ``rows``."""
+    count = 0
+
+    def visit(info: Any) -> None:
+        nonlocal count
+        if info.chunk_offset[0] < rows:
+            count += 1
+
+    try:
+        ds.id.chunk_iter(visit)
+    except AttributeError:  # pragma: no cover - h5py/HDF5 without chunk_iter
+        return int(ds.id.get_num_chunks())
+    return count
+
+
 class ArtifactWriter:
     """Create an artifact atomically.
 
@@ -344,6 +409,11 @@ class ArtifactWriter:
     partial file is deleted, unless ``resumable=True``: then it is kept (flushed) so that a
     later ``ArtifactWriter(..., resume=True)`` reopens it and ``writer.resumed`` is True. A
     resumed file must have been started with the same kind and config, or ConfigError is raised.
+
+    A partial file that cannot be resumed (it does not open as HDF5, its root attributes are
+    unreadable, it was killed before its first :func:`checkpoint`, or ``check(file)`` returns a
+    reason, e.g. :func:`rows_intact`'s) is deleted and started again with a one-line warning on
+    stderr; ``writer.restarted`` then holds the reason.
     """
 
     def __init__(
@@ -356,6 +426,7 @@ class ArtifactWriter:
         parents: Iterable[dict[str, str]] = (),
         resumable: bool = False,
         resume: bool = False,
+        check: Callable[[h5py.File], str | None] | None = None,
     ) -> None:
         if kind not in SCHEMA_VERSIONS:
             raise ValueError(f"unknown artifact kind {kind!r}")
@@ -366,8 +437,10 @@ class ArtifactWriter:
         self.parents = list(parents)
         self.resumable = resumable
         self.resume = resume
+        self.check = check
         self.partial_path = partial_path_for(self.path)
         self.resumed = False
+        self.restarted: str | None = None
         self.file: h5py.File | None = None
 
     def __enter__(self) -> ArtifactWriter:
@@ -382,32 +455,63 @@ class ArtifactWriter:
             raise ArtifactError(f"{self.path}: folder {folder} is not writable")
         if self.resume and self.partial_path.exists():
             self.file = self._reopen_partial()
-            self.resumed = True
-        else:
+            self.resumed = self.file is not None
+        if self.file is None:
             try:
                 self.file = h5py.File(self.partial_path, "w")
             except OSError as exc:
                 raise ArtifactError(f"{self.path}: cannot write ({exc})") from None
             self._write_root_attributes(self.file)
+            if self.resumable:
+                self.file.attrs[CHECKPOINTS_ATTR] = 0
+            self.file.flush()  # a valid (empty) HDF5 file on disk from the start
         return self
 
-    def _reopen_partial(self) -> h5py.File:
+    def _reopen_partial(self) -> h5py.File | None:
+        """The partial file opened for appending, or None (after a warning) when it is damaged
+        and must be started again."""
         try:
             fh = h5py.File(self.partial_path, "a")
-        except OSError:
-            raise ArtifactError(
-                f"{self.partial_path}: partial file is damaged and cannot be resumed; delete it "
-                "and start again"
-            ) from None
-        found_kind = fh.attrs.get("kind")
-        found_config = _decode_json(self.partial_path, fh.attrs, "config", None)
+        except OSError as exc:
+            return self._restart(f"it does not open as HDF5 ({_short_reason(exc)})")
+        try:
+            found_kind = fh.attrs.get("kind")
+            found_config = _decode_json(self.partial_path, fh.attrs, "config", None)
+            checkpoints = fh.attrs.get(CHECKPOINTS_ATTR)
+            if isinstance(found_kind, bytes):
+                found_kind = found_kind.decode()
+        except (OSError, KeyError, RuntimeError, ArtifactError) as exc:
+            fh.close()
+            return self._restart(f"its root attributes are unreadable ({_short_reason(exc)})")
+        if found_kind is None or found_config is None:
+            fh.close()
+            return self._restart("its root attributes are missing")
         if found_kind != self.kind or found_config != json.loads(json.dumps(self.config)):
             fh.close()
             raise ConfigError(
                 f"{self.partial_path}: was started with a different configuration; rerun with the "
                 "same options, or without --resume to start again"
             )
+        if checkpoints is not None and int(checkpoints) == 0:
+            fh.close()
+            return self._restart("it was stopped before its first checkpoint")
+        reason = None
+        if self.check is not None:
+            try:
+                reason = self.check(fh)
+            except Exception as exc:  # noqa: BLE001 - a damaged file fails in many ways
+                reason = f"{type(exc).__name__}: {_short_reason(exc)}"
+        if reason is not None:
+            fh.close()
+            return self._restart(reason)
         return fh
+
+    def _restart(self, reason: str) -> None:
+        self.restarted = reason
+        print(f"warning: {self.partial_path}: cannot be resumed ({reason}); starting again",
+              file=sys.stderr, flush=True)
+        self.partial_path.unlink()
+        return None
 
     def _write_root_attributes(self, fh: h5py.File) -> None:
         fh.attrs["format"] = FORMAT
@@ -425,6 +529,8 @@ class ArtifactWriter:
         assert self.file is not None
         if exc_type is None:
             self.file.attrs["complete"] = True
+            if CHECKPOINTS_ATTR in self.file.attrs:  # bookkeeping of the partial file only
+                del self.file.attrs[CHECKPOINTS_ATTR]
             self.file.close()
             os.replace(self.partial_path, self.path)
             return
@@ -435,6 +541,12 @@ class ArtifactWriter:
         finally:
             if not self.resumable and self.partial_path.exists():
                 self.partial_path.unlink()
+
+
+def _short_reason(exc: BaseException) -> str:
+    """The last parenthesised part of an HDF5 error (its cause), else the message."""
+    text = str(exc)
+    return text.split("(")[-1].rstrip(")") if "(" in text else text
 
 
 # --------------------------------------------------------------------------------------------

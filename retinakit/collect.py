@@ -18,8 +18,9 @@ Reproducibility: episode ``e`` is seeded from ``SeedSequence(seed, spawn_key=(e,
 so a sample's content depends only on (seed, sample index): any number of workers, or an
 interrupted run resumed with ``--resume``, gives the same file contents. Workers are processes
 (one PyBullet DIRECT client each) producing whole episodes; the main process writes them in
-order, one block per episode (long episodes in blocks of ``BLOCK_SAMPLES``), flushes and
-records ``rows_done`` after each; at most ``2 * workers`` blocks are in flight, so memory stays
+order, one block per episode (long episodes in blocks of ``BLOCK_SAMPLES``), records
+``rows_done`` and flushes after each (:func:`~retinakit.artifacts.checkpoint`: a SIGKILL at any
+moment leaves a file ``--resume`` continues, or restarts with a warning when it is damaged); at most ``2 * workers`` blocks are in flight, so memory stays
 flat whatever ``n``. A block that starts mid-episode replays the episode's earlier moves
 without rendering (teleport IK depends on the target only, so the replay is exact).
 
@@ -47,11 +48,13 @@ from retinakit.artifacts import (
     ArtifactWriter,
     append_compressed_rows,
     append_rows,
+    checkpoint,
     compress_row,
     create_rows,
     parent_record,
     partial_path_for,
     read_info,
+    rows_intact,
     truncate_rows,
 )
 from retinakit.config import config_to_dict, require
@@ -180,6 +183,10 @@ class Sink(Protocol):
         """Create the datasets (or cut them back to ``rows_done`` when resumed); returns the
         number of samples already written."""
 
+    def check(self, fh: h5py.File) -> str | None:
+        """Why a partial file cannot be resumed (e.g. :func:`~retinakit.artifacts.rows_intact`
+        of its row datasets up to ``rows_done``), or None. Optional."""
+
     def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
         """Append one block of samples."""
 
@@ -187,6 +194,11 @@ class Sink(Protocol):
         """Last touches before the file is closed."""
 
 
+#: Label rows (~100 bytes a sample in all) are stored uncompressed: a block rewrites the chunk
+#: it ends in, which stays in place uncompressed, whereas a compressed chunk moves and its old
+#: bytes, which the file on disk still points to until the next checkpoint, may be reused
+#: (a SIGKILL then would leave the checkpointed rows unreadable). Images are one per chunk,
+#: each written once.
 #: Longest object name kept in ``labels/object`` (bytes).
 OBJECT_NAME_BYTES = 64
 _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
@@ -197,7 +209,7 @@ _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
 def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
     """Create ``/camera``: growable ``view_matrix`` rows, the projection matrix and attrs."""
     group = fh.create_group("camera")
-    create_rows(group, "view_matrix", (4, 4), "float32")
+    create_rows(group, "view_matrix", (4, 4), "float32", compression=None)  # see _LABELS
     group.create_dataset("projection_matrix", data=camera["projection_matrix"])
     for key in ("fov_deg", "near", "far", "camera_height", "table_top"):
         group.attrs[key] = camera[key]
@@ -229,9 +241,13 @@ class ImageSink:
         self.config = config
         self.camera = camera
 
+    ROWS = ("images", *(f"labels/{name}" for name, _, _ in _LABELS), "camera/view_matrix")
+
     def _rows(self, fh: h5py.File) -> list[h5py.Dataset]:
-        return [fh["images"], *(fh["labels"][name] for name, _, _ in _LABELS),
-                fh["camera"]["view_matrix"]]
+        return [fh[name] for name in self.ROWS]
+
+    def check(self, fh: h5py.File) -> str | None:
+        return rows_intact(fh, self.ROWS, int(fh.attrs.get("rows_done", 0)))
 
     def open(self, fh: h5py.File, resumed: bool) -> int:
         cfg = self.config
@@ -244,7 +260,7 @@ class ImageSink:
         create_rows(fh, "images", (cfg.height, cfg.width, 3), "uint8", rows_per_chunk=1)
         labels = fh.create_group("labels")
         for name, shape, dtype in _LABELS:
-            create_rows(labels, name, shape, dtype)
+            create_rows(labels, name, shape, dtype, compression=None)  # see _LABELS
         write_camera_group(fh, self.camera)
         fh.attrs["width"] = cfg.width
         fh.attrs["height"] = cfg.height
@@ -458,11 +474,12 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     # a file that does not load or does not fit the view fails here too
     check_objects(sim_config(config).object_spec, config.object_scale)
     with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
-                        parents=parents, resumable=True,
-                        resume=resume) as writer:
+                        parents=parents, resumable=True, resume=resume,
+                        check=getattr(sink, "check", None)) as writer:
         fh = writer.file
         assert fh is not None
         done = sink.open(fh, writer.resumed)
+        checkpoint(fh, rows_done=done)  # the layout (or the rows cut back to) is durable
         plan = _episode_plan(config, done)
         with terminate_as_interrupt(), progress_bar(
             config.n, "collect", unit="img", completed=done, disable=not progress
@@ -470,8 +487,7 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
             for block in _blocks(config, plan, getattr(sink, "compressed_images", False)):
                 sink.write_block(fh, block)
                 done = block.start + len(block)
-                fh.attrs["rows_done"] = done
-                fh.flush()
+                checkpoint(fh, rows_done=done)
                 bar.advance(len(block))
                 if on_block is not None:
                     on_block(done)

@@ -5,7 +5,8 @@ grows) and written as ``/cortical`` uint8 (N, Hc, Wc, 3); ``/labels/*`` (and ``/
 present) are copied; ``parents`` records the images artifact and the retina; root attributes
 ``transform`` ("retina"), ``rows_done``, ``image_width``, ``image_height``, ``cortical_height``,
 ``cortical_width`` and ``cortical_scale``. An interrupted conversion keeps its partial file and
-``resume=True`` continues from ``rows_done``.
+``resume=True`` continues from ``rows_done`` (each batch is a
+:func:`~retinakit.artifacts.checkpoint`; a partial file damaged by a kill starts again).
 
 The ``downscale`` baseline writes the same kind of artifact with ``transform="downscale"``:
 the camera images resized with ``cv2.INTER_AREA`` to the pixel size of a cortical image (given
@@ -27,11 +28,13 @@ import numpy as np
 from retinakit.artifacts import (
     ArtifactWriter,
     append_rows,
+    checkpoint,
     create_rows,
     open_artifact,
     parent_record,
     read_info,
     require_dataset,
+    rows_intact,
     truncate_rows,
 )
 from retinakit.collect import record_renderer
@@ -96,9 +99,12 @@ class CorticalRows:
             for ds in self.labels.values():
                 truncate_rows(ds, done)
         else:
-            self.cortical = create_rows(f, "cortical", (hc, wc, 3), "uint8")
+            # One image per chunk, each written once, and labels uncompressed (rewritten in
+            # place): a kill at any moment leaves the checkpointed rows intact (see
+            # retinakit.collect._LABELS).
+            self.cortical = create_rows(f, "cortical", (hc, wc, 3), "uint8", rows_per_chunk=1)
             group = f.require_group("labels")
-            self.labels = {name: create_rows(group, name, shape, dtype)
+            self.labels = {name: create_rows(group, name, shape, dtype, compression=None)
                            for name, (shape, dtype) in labels.items()}
             f.attrs["rows_done"] = 0
 
@@ -121,9 +127,15 @@ class CorticalRows:
         append_rows(self.cortical, out)
         for name, ds in self.labels.items():
             append_rows(ds, labels[name])
-        self.f.attrs["rows_done"] = self.cortical.shape[0]
-        self.f.flush()
+        checkpoint(self.f, rows_done=self.cortical.shape[0])
         return self.rows_done
+
+    @staticmethod
+    def check(f: h5py.File, labels: Any, extra: tuple[str, ...] = ()) -> str | None:
+        """Why a partial cortical file cannot be resumed (see
+        :func:`~retinakit.artifacts.rows_intact`), or None."""
+        names = ("cortical", *(f"labels/{name}" for name in labels), *extra)
+        return rows_intact(f, names, int(f.attrs.get("rows_done", 0)))
 
 
 def _downscale_size(config: ConvertConfig) -> tuple[int, int]:
@@ -199,7 +211,7 @@ def convert(
                     f"expected {n}")
         with terminate_as_interrupt(), ArtifactWriter(
             out, "cortical", config=config, seed=info.seed, parents=parents,
-            resumable=True, resume=resume,
+            resumable=True, resume=resume, check=lambda f: CorticalRows.check(f, labels),
         ) as writer:
             f = writer.file
             rows = CorticalRows(f, frame_shape, labels, retina=retina, size=size,
@@ -216,6 +228,7 @@ def convert(
                         f.attrs[key] = src.attrs[key]
                 if "camera" in src:
                     src.copy(src["camera"], f, name="camera")
+            checkpoint(f)  # the layout (or the rows cut back to) is durable
             start = rows.rows_done
             with progress_bar(n, f"convert ({config.transform})", unit="img", completed=start,
                               disable=not show_progress) as bar:
@@ -257,6 +270,11 @@ class CorticalSink:
         self.config_extra = {"transform": "retina", "retina": str(self.retina_path),
                              "scale": self.scale}
         self.rows: CorticalRows | None = None
+
+    def check(self, fh: h5py.File) -> str | None:
+        from retinakit.collect import _LABELS
+
+        return CorticalRows.check(fh, [name for name, _, _ in _LABELS], ("camera/view_matrix",))
 
     def open(self, fh: h5py.File, resumed: bool) -> int:
         from retinakit.collect import _LABELS, write_camera_group

@@ -11,11 +11,13 @@ import numpy as np
 import pytest
 
 from retinakit.artifacts import (
+    CHECKPOINTS_ATTR,
     FORMAT,
     SCHEMA_VERSIONS,
     ArtifactWriter,
     append_compressed_rows,
     append_rows,
+    checkpoint,
     compress_row,
     create_images,
     create_rows,
@@ -27,6 +29,7 @@ from retinakit.artifacts import (
     partial_path_for,
     read_info,
     read_json,
+    rows_intact,
     software_versions,
     truncate_rows,
     write_json,
@@ -188,7 +191,7 @@ def test_resumable_write_keeps_partial_and_resumes(tmp_path: Path) -> None:
         with ArtifactWriter(path, "images", config=config, seed=0, resumable=True) as w:
             dset = create_rows(w.file, "rows", (3,), np.int64)
             append_rows(dset, np.arange(6).reshape(2, 3))
-            w.file.attrs["rows_done"] = 2
+            checkpoint(w.file, rows_done=2)
             append_rows(dset, np.full((1, 3), -1))  # written after the last checkpoint
             raise KeyboardInterrupt
     assert not path.exists()
@@ -200,7 +203,78 @@ def test_resumable_write_keeps_partial_and_resumes(tmp_path: Path) -> None:
         append_rows(dset, np.arange(6, 12).reshape(2, 3))
     with open_artifact(path, "images") as fh:
         np.testing.assert_array_equal(fh["rows"][:], np.arange(12).reshape(4, 3))
+        assert CHECKPOINTS_ATTR not in fh.attrs  # bookkeeping of the partial file only
     assert not partial_path_for(path).exists()
+
+
+def _resume_rows(path: Path, config: dict) -> ArtifactWriter:
+    """Resume a partial file of "rows" checked by rows_intact, finishing it with 4 rows."""
+    writer = ArtifactWriter(path, "images", config=config, resumable=True, resume=True,
+                            check=lambda f: rows_intact(f, ["rows"], int(f.attrs["rows_done"])))
+    with writer as w:
+        if w.resumed:
+            dset = w.file["rows"]
+            truncate_rows(dset, int(w.file.attrs["rows_done"]))
+        else:
+            dset = create_rows(w.file, "rows", (3,), np.int64, rows_per_chunk=1)
+        append_rows(dset, np.arange(3 * dset.shape[0], 12).reshape(-1, 3))
+    with open_artifact(path, "images") as fh:
+        np.testing.assert_array_equal(fh["rows"][:], np.arange(12).reshape(4, 3))
+    return writer
+
+
+@pytest.mark.parametrize("damage", ["garbage", "empty", "truncated", "no_checkpoint",
+                                    "rows_missing", "chunks_missing"])
+def test_damaged_partial_is_started_again_with_a_warning(tmp_path, damage, capsys):
+    path = tmp_path / "a.h5"
+    partial = partial_path_for(path)
+    config = {"n": 4}
+    with pytest.raises(KeyboardInterrupt):
+        with ArtifactWriter(path, "images", config=config, resumable=True) as w:
+            dset = create_rows(w.file, "rows", (3,), np.int64, rows_per_chunk=1)
+            if damage != "no_checkpoint":
+                append_rows(dset, np.arange(6).reshape(2, 3))
+                checkpoint(w.file, rows_done=2 if damage != "rows_missing" else 3)
+            raise KeyboardInterrupt
+    if damage == "garbage":
+        partial.write_bytes(b"\x89HDF\r\n\x1a\n" + bytes(range(256)) * 8)
+    elif damage == "empty":
+        partial.write_bytes(b"")
+    elif damage == "truncated":
+        partial.write_bytes(partial.read_bytes()[:1000])
+    elif damage == "chunks_missing":  # the index lost the entry of row 0 (a torn B-tree)
+        with h5py.File(partial, "a") as fh:
+            data = fh["rows"][:]
+            del fh["rows"]
+            rows = create_rows(fh, "rows", (3,), np.int64, rows_per_chunk=1)
+            rows.resize(2, axis=0)
+            rows[1] = data[1]
+    capsys.readouterr()
+    writer = _resume_rows(path, config)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"warning: {partial}: cannot be resumed (")
+    assert err[0].endswith("); starting again")
+    assert not writer.resumed and writer.restarted
+    expected = {"no_checkpoint": "it was stopped before its first checkpoint",
+                "rows_missing": "'rows' has 2 rows, 3 were checkpointed",
+                "chunks_missing": "'rows' indexes 1 of the 2 chunks of its first 2 rows"}
+    if damage in expected:
+        assert writer.restarted == expected[damage]
+    else:  # an empty file opens as a new, empty HDF5 file
+        assert writer.restarted.startswith(("it does not open as HDF5",
+                                            "its root attributes are missing"))
+
+
+def test_intact_partial_resumes_without_warning(tmp_path, capsys):
+    path = tmp_path / "a.h5"
+    with pytest.raises(KeyboardInterrupt):
+        with ArtifactWriter(path, "images", config={"n": 4}, resumable=True) as w:
+            dset = create_rows(w.file, "rows", (3,), np.int64, rows_per_chunk=1)
+            append_rows(dset, np.arange(6).reshape(2, 3))
+            checkpoint(w.file, rows_done=2)
+            raise KeyboardInterrupt
+    writer = _resume_rows(path, {"n": 4})
+    assert writer.resumed and writer.restarted is None and capsys.readouterr().err == ""
 
 
 def test_resume_with_other_config_is_refused(tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ from retinakit.collect import (
 )
 from retinakit.errors import ConfigError
 from retinakit_cli.main import app
+from tests.killing import assert_one_warning_at_most, run_and_kill
 
 runner = CliRunner()
 
@@ -279,3 +280,31 @@ def test_policy_must_be_a_dynamics_agent(reference: Path, tmp_path: Path) -> Non
     assert "Traceback" not in result.output
     with pytest.raises(ConfigError, match="--policy-fraction"):
         CollectConfig(policy=str(ZOO_AGENT), policy_fraction=1.5).validate()
+
+
+# --------------------------------------------------------------------------------------------
+# SIGKILL at any moment, then --resume: the same file as an uninterrupted run
+# --------------------------------------------------------------------------------------------
+
+_CHILD = """
+import json, sys
+from pathlib import Path
+from retinakit.collect import CollectConfig, collect
+config = CollectConfig(**json.loads(sys.argv[1]))
+collect(config, Path(sys.argv[2]), resume=True, progress=False,
+        on_block=lambda done: print("rows_done", done, flush=True))
+"""
+
+
+@pytest.mark.parametrize("moment", ["early", "late"])
+def test_sigkill_then_resume_gives_the_uninterrupted_file(reference, tmp_path, moment, capsys):
+    out = tmp_path / "killed.h5"
+    run_and_kill(_CHILD, [json.dumps(SMALL), str(out)], out, moment)
+    if moment == "late":
+        with h5py.File(partial_path_for(out), "r") as fh:  # the kill left a block on disk
+            assert fh.attrs["rows_done"] == 3
+    capsys.readouterr()
+    collect(CollectConfig(**SMALL), out, resume=True, progress=False)
+    assert_one_warning_at_most(capsys.readouterr().err)
+    assert not partial_path_for(out).exists()
+    _assert_same(_contents(out), _contents(reference))

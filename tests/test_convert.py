@@ -12,6 +12,7 @@ from retinakit.convert import ConvertConfig, convert
 from retinakit.errors import ConfigError
 from retinakit.inspection import describe
 from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+from tests.killing import assert_one_warning_at_most, run_and_kill
 
 W, H, N = 72, 56, 11
 
@@ -96,6 +97,41 @@ def test_resume_equals_uninterrupted(tmp_path, images_file, retina_file):
         for name in a["labels"]:
             np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
         assert b.attrs["rows_done"] == N
+
+
+_CHILD = """
+import json, sys
+from retinakit.convert import ConvertConfig, convert
+convert(ConvertConfig(**json.loads(sys.argv[1])), resume=True, show_progress=False,
+        on_batch=lambda rows: print("rows_done", rows, flush=True))
+"""
+
+
+@pytest.mark.parametrize("moment", ["early", "late"])
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, images_file, retina_file, moment,
+                                                  capsys):
+    cfg = ConvertConfig(images=str(images_file), retina=str(retina_file),
+                        out=str(tmp_path / "a.h5"), batch_size=1)
+    full = convert(cfg, show_progress=False)
+    killed = tmp_path / "killed.h5"
+    part_cfg = ConvertConfig(**{**cfg.__dict__, "out": str(killed)})
+    run_and_kill(_CHILD, [json.dumps(part_cfg.__dict__)], killed, moment)
+    capsys.readouterr()
+    convert(part_cfg, resume=True, show_progress=False)
+    assert_one_warning_at_most(capsys.readouterr().err)
+    with open_artifact(full, "cortical") as a, open_artifact(killed, "cortical") as b:
+        for name in ("cortical", *(f"labels/{k}" for k in a["labels"])):
+            np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
+        skip = ("id", "created_utc", "config")  # the configs differ by "out" only
+
+        def attrs(f):
+            return {k: v for k, v in f.attrs.items() if k not in skip}
+
+        assert attrs(a).keys() == attrs(b).keys()
+        for key in attrs(a):
+            np.testing.assert_array_equal(a.attrs[key], b.attrs[key], err_msg=key)
+        assert {**json.loads(a.attrs["config"]), "out": None} == \
+            {**json.loads(b.attrs["config"]), "out": None}
 
 
 def test_size_mismatch_refused(tmp_path, retina_file):

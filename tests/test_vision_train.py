@@ -229,6 +229,43 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
     assert again.best_val_loss == result.best_val_loss
 
 
+_CHILD = """
+import json, sys
+from retinakit.vision import TrainVisionConfig, train_vision
+train_vision(TrainVisionConfig(**json.loads(sys.argv[1])), resume=True, show_progress=False,
+             epoch_callback=lambda epoch, row: print("epoch", epoch, flush=True))
+"""
+
+
+@pytest.mark.parametrize("moment", ["early", "late"])
+def test_sigkill_then_resume_gives_the_same_weights(blobs, tmp_path, moment, capsys):
+    from dataclasses import asdict
+
+    from tests.killing import assert_one_warning_at_most, run_and_kill
+
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=3)
+    run_and_kill(_CHILD, [json.dumps(asdict(cfg))], cut, moment)
+    capsys.readouterr()
+    result = train_vision(cfg, resume=True, show_progress=False)
+    err = " ".join(capsys.readouterr().err.split())  # unwrapped
+    resumed = f"resuming {partial_path_for(cut)} after epoch 1"
+    if moment == "late":  # killed in epoch 2: the checkpoint of epoch 1 is used
+        assert resumed in err
+    assert_one_warning_at_most(err.replace(resumed, ""))
+    assert result.epochs_done == 3
+    with open_artifact(full) as a, open_artifact(cut) as b:
+        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
+        assert list(wa) == list(wb)
+        for key in wa:
+            assert torch.equal(wa[key], wb[key]), key
+        for name in ("train_loss", "val_loss", "lr", "epoch"):
+            assert np.array_equal(a["history"][name][:], b["history"][name][:]), name
+        assert b.attrs["best_epoch"] == a.attrs["best_epoch"]
+
+
 def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
     with open_artifact(real_cortical, "cortical") as f:
         assert f.attrs["transform"] == "retina" and f["cortical"].shape[1:] == (28, 49, 3)

@@ -6,8 +6,11 @@
   (float32 parameters and batch-norm statistics, int64 counters; readable by any HDF5 tool);
   attribute ``keys`` lists the state-dict order. The input normalisation is there too
   (``mean``, ``std``: per-channel, of raw 0-255 pixels) and repeated in ``/normalisation``.
-- ``/checkpoint/state``: uint8 bytes of ``torch.save`` of the last epoch's model, optimiser and
-  scheduler state (what ``--resume`` continues from); overwritten in place each epoch.
+- ``/checkpoint/state_0``, ``/checkpoint/state_1``: uint8 bytes of ``torch.save`` of the model,
+  optimiser and scheduler state after the last two epochs (epoch e in ``state_{e % 2}``; what
+  ``--resume`` continues from, :func:`read_checkpoint`): the next epoch's overwrites the older
+  one, so a kill while writing it leaves the last one whole (files made before hold one
+  ``/checkpoint/state``).
 - ``/history/{epoch, train_loss, val_loss, lr, seconds}``: one row per finished epoch.
 - ``/split/{train_index, test_index}``: int64 row indices of the cortical artifact; attributes
   ``seed``, ``val_fraction``, ``split_by``, ``n_rows``, ``data_id``.
@@ -108,6 +111,34 @@ def write_blob(group: h5py.Group, name: str, obj: object) -> None:
     ds = group[name]
     ds.resize(len(data), axis=0)
     ds[...] = data
+
+
+def checkpoint_slot(epoch: int) -> str:
+    """The ``/checkpoint`` dataset that holds the training state after ``epoch``."""
+    return f"state_{epoch % 2}"
+
+
+def read_checkpoint(fh: h5py.File, epoch: int) -> dict:
+    """The training state after ``epoch`` (its slot, or the single ``state`` of older files);
+    ArtifactError when it is missing, unreadable or of another epoch."""
+    group = fh.get("checkpoint")
+    if group is None:
+        raise ArtifactError(f"{fh.filename}: no /checkpoint (file damaged?)")
+    name = checkpoint_slot(epoch) if checkpoint_slot(epoch) in group else "state"
+    try:
+        state = read_blob(group, name)
+    except ArtifactError:
+        raise
+    except Exception as exc:  # a torn blob fails in torch.load's own ways
+        raise ArtifactError(
+            f"{fh.filename}: /checkpoint/{name} is unreadable ({type(exc).__name__})"
+        ) from None
+    found = state.get("epoch") if isinstance(state, dict) else None
+    if found != epoch:
+        raise ArtifactError(
+            f"{fh.filename}: /checkpoint/{name} holds epoch {found}, expected {epoch}"
+        )
+    return state
 
 
 def read_blob(group: h5py.Group, name: str) -> object:

@@ -28,11 +28,13 @@ from torch import nn
 from retinakit.artifacts import (
     ArtifactWriter,
     append_rows,
+    checkpoint,
     create_rows,
     open_artifact,
     parent_record,
     partial_path_for,
     read_info,
+    rows_intact,
     truncate_rows,
 )
 from retinakit.config import config_to_dict, require
@@ -53,7 +55,12 @@ from retinakit.vision.models import (
     count_parameters,
     to_input,
 )
-from retinakit.vision.store import read_blob, write_blob, write_weights
+from retinakit.vision.store import (
+    checkpoint_slot,
+    read_checkpoint,
+    write_blob,
+    write_weights,
+)
 
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
@@ -297,6 +304,7 @@ def train_vision(
                 parents=parents,
                 resumable=True,
                 resume=resume,
+                check=_partial_damage,
             )
         )
         f = writer.file
@@ -352,7 +360,7 @@ def train_vision(
                 best_epoch=-1,
                 best_val_loss=float("inf"),
             )
-            f.flush()
+            checkpoint(f)  # the layout is durable: a kill from here on resumes
         train_idx = np.array(f["split/train_index"])
         test_idx = np.array(f["split/test_index"])
         f.attrs["device"] = str(device)
@@ -376,7 +384,7 @@ def train_vision(
         if init is not None and epochs_done == 0:
             model.load_state_dict(init.weights)
         if epochs_done > 0:
-            state = read_blob(f["checkpoint"], "state")
+            state = read_checkpoint(f, epochs_done)
             model.load_state_dict(state["model"])
             optimizer.load_state_dict(state["optimizer"])
             scheduler.load_state_dict(state["scheduler"])
@@ -385,6 +393,8 @@ def train_vision(
         history = f["history"]
         for name in history:  # rows of an epoch interrupted before its checkpoint
             truncate_rows(history[name], epochs_done)
+        if writer.resumed:
+            checkpoint(f)
         n_train = len(train_idx)
 
         with progress_bar(
@@ -441,9 +451,11 @@ def train_vision(
                 }
                 for name, value in row.items():
                     append_rows(history[name], np.array([value]))
+                # The new state goes into the other slot and is flushed before epochs_done
+                # names it: a kill at any moment leaves the last checkpoint whole.
                 write_blob(
                     f.require_group("checkpoint"),
-                    "state",
+                    checkpoint_slot(epoch + 1),
                     {
                         "model": model.state_dict(),
                         "optimizer": optimizer.state_dict(),
@@ -451,14 +463,30 @@ def train_vision(
                         "epoch": epoch + 1,
                     },
                 )
-                f.attrs["epochs_done"] = epoch + 1
                 f.flush()
+                checkpoint(f, epochs_done=epoch + 1)
                 bar.status(
                     f"epoch {epoch + 1}/{cfg.epochs} train {train_loss:.4f} val {val_loss:.4f}"
                 )
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
     return _result_of(out)
+
+
+_HISTORY = ("epoch", "train_loss", "val_loss", "lr", "seconds")
+
+
+def _partial_damage(f) -> str | None:
+    """Why a partial vision_model file cannot be resumed, or None: its layout, its history
+    rows up to ``epochs_done`` and the checkpoint of that epoch must all be there."""
+    for group in ("split", "normalisation", "history"):
+        if group not in f:
+            return f"group '{group}' is missing"
+    epochs = int(f.attrs.get("epochs_done", 0))
+    reason = rows_intact(f, [f"history/{name}" for name in _HISTORY], epochs)
+    if reason is None and epochs > 0:
+        read_checkpoint(f, epochs)  # raises when it is not that epoch's, or unreadable
+    return reason
 
 
 def read_history(fh) -> dict[str, list[float]]:
