@@ -20,14 +20,15 @@ interrupted run resumed with ``--resume``, gives the same file contents. Workers
 (one PyBullet DIRECT client each) producing whole episodes; the main process writes them in
 order, one block per episode (long episodes in blocks of ``BLOCK_SAMPLES``), records
 ``rows_done`` and flushes after each (:func:`~retinakit.artifacts.checkpoint`: a SIGKILL at any
-moment leaves a file ``--resume`` continues, or restarts with a warning when it is damaged); at most ``2 * workers`` blocks are in flight, so memory stays
-flat whatever ``n``. A block that starts mid-episode replays the episode's earlier moves
-without rendering (teleport IK depends on the target only, so the replay is exact).
+moment leaves a file ``--resume`` continues, or restarts with a warning when it is damaged);
+at most ``2 * workers`` blocks are in flight, so memory stays flat whatever ``n``. A block
+that starts mid-episode replays the episode's earlier moves without rendering (teleport IK
+depends on the target only, so the replay is exact).
 
 Writing goes through a *sink* (:class:`ImageSink` here): ``kind``, ``open(file, resumed)``,
-``write_block(file, block)``, ``close(file)``. A sink that turns each block into cortical
-images (``collect --retina``: :class:`retinakit.convert.CorticalSink`) replaces it without touching
-the loop.
+``write_block(file, block)``, ``close(file)`` and optionally ``check(file)``. A sink that turns
+each block into cortical images (``collect --retina``: :class:`retinakit.convert.CorticalSink`)
+replaces it without touching the loop.
 """
 
 from __future__ import annotations
