@@ -7,6 +7,7 @@ import io
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 from stable_baselines3 import DDPG
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.noise import VectorizedActionNoise
@@ -99,15 +100,33 @@ def test_critic_is_table_iv_with_the_action_at_layer_2(model):
         ("LayerNorm", (300,)),
         ("Linear", (300, 1)),
     ]
-    # The action enters at the second layer only: changing it leaves layer 1's output alone.
+    # The action enters at the second layer only: during q(obs, a), layer 1 receives the state
+    # alone and gives the same output whatever the action.
     obs = torch.randn(3, 4)
     a1, a2 = torch.zeros(3, 2), torch.ones(3, 2)
+    seen: list[tuple[torch.Tensor, torch.Tensor]] = []
+    hook = q.state_net.register_forward_hook(
+        lambda _m, inputs, output: seen.append((inputs[0].clone(), output.clone())))
+    try:
+        with torch.no_grad():
+            q1, q2 = q(obs, a1), q(obs, a2)
+    finally:
+        hook.remove()
+    assert len(seen) == 2
+    assert torch.equal(seen[0][0], obs) and torch.equal(seen[1][0], obs)
+    assert torch.equal(seen[0][1], seen[1][1])
+    assert not torch.allclose(q1, q2)
+    # Table IV by hand from the weights: Fc400 ReLU LN on the state, then [h, a] Fc300 ReLU LN, Fc1.
+    lin1, _, ln1 = q.state_net
+    lin2, _, ln2, lin3 = q.joint_net
     with torch.no_grad():
-        assert torch.equal(q.state_net(obs), q.state_net(obs))
-        assert not torch.allclose(q(obs, a1), q(obs, a2))
-        h = q.state_net(obs)
-        expected = q.joint_net(torch.cat([h, a2], dim=1))
-        assert torch.allclose(q(obs, a2), expected)
+        h = F.layer_norm(F.relu(obs @ lin1.weight.T + lin1.bias), (400,), ln1.weight, ln1.bias,
+                         ln1.eps)
+        z = F.layer_norm(F.relu(torch.cat([h, a2], dim=1) @ lin2.weight.T + lin2.bias), (300,),
+                         ln2.weight, ln2.bias, ln2.eps)
+        expected = z @ lin3.weight.T + lin3.bias
+    torch.testing.assert_close(seen[1][1], h)
+    torch.testing.assert_close(q2, expected)
 
 
 def test_optimisers_keep_their_own_rates_and_decay(model):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import cv2
@@ -222,8 +223,30 @@ def test_vision_locator_drives_the_environment(tmp_path):
         env.close()
 
 
-def test_load_can_take_another_retina(trained, tmp_path):
-    _, model_path = trained
-    recorded = load(model_path).retina_path
-    other = load(model_path, retina=tmp_path / "rebuilt_retina.h5")
-    assert other.retina_path == str(tmp_path / "rebuilt_retina.h5") != recorded
+def test_load_can_take_another_retina(tmp_path):
+    """A model whose data was converted with retina R1 (recorded among its parents) runs on
+    camera images through R1; ``load(..., retina=R2)`` runs it through R2 instead."""
+    from retinakit.artifacts import parent_record
+    from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+    from retinakit.vision.api import model_retina
+
+    points = generate_ssnn(SSNNConfig(nodes=400, iterations=200, seed=3))
+    r1 = Retina.build(points, image_size=(160, 100))
+    r2 = Retina.build(points, image_size=(160, 100), fixation=(50.0, 40.0))  # same cortex size
+    r1_path, r2_path = r1.save(tmp_path / "retina.h5"), r2.save(tmp_path / "rebuilt_retina.h5")
+    data = write_blob_cortical(tmp_path / "c.h5", n=48, size=r1.cortical_shape)
+    with h5py.File(data, "a") as f:  # the parents convert records
+        f.attrs["parents"] = json.dumps([parent_record(r1_path)])
+    model_path = _train(data, tmp_path / "v.h5")
+    recorded = load(model_path)
+    assert recorded.retina_path == str(r1_path.resolve())
+    other = load(model_path, retina=r2_path)
+    assert other.retina_path == str(r2_path)
+    assert model_retina(recorded).fingerprint() == r1.fingerprint()
+    assert model_retina(other).fingerprint() == r2.fingerprint() != r1.fingerprint()
+    camera = np.random.default_rng(4).integers(0, 256, (2, 100, 160, 3), dtype=np.uint8)
+    via_r1, via_r2 = r1.to_cortical(camera, dtype=np.uint8), r2.to_cortical(camera, dtype=np.uint8)
+    assert not np.array_equal(via_r1, via_r2)
+    np.testing.assert_array_equal(recorded.to_cortical(camera), via_r1)
+    np.testing.assert_array_equal(other.to_cortical(camera), via_r2)
+    np.testing.assert_array_equal(other.predict_images(camera), other.predict_cortical(via_r2))
