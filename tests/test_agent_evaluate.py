@@ -18,7 +18,7 @@ from retinakit.agent import (
     train_agent,
     write_agent_evaluation,
 )
-from retinakit.agent.evaluate import summarise, two_object_measures
+from retinakit.agent.evaluate import DEFAULT_EVAL_SEED, summarise, two_object_measures
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
 from retinakit_cli.main import app
@@ -143,21 +143,86 @@ def test_video_and_strip_of_one_episode(agent, tmp_path):
     capture.release()
 
 
+def _replay(record, seed: int, locate=None, **scene) -> tuple[list, list, dict]:
+    """An episode replayed in an oracle environment (same scene, seed and actions): the (u, v)
+    ``locate(image)`` gives on each of its frames (what the agent must have been given), the
+    oracle's (u, v) after each step and the last step's info."""
+    from retinakit.agent.states import env_config
+    from retinakit.sim import make_env
+
+    env = make_env(env_config("dynamics", "oracle", width=TINY[0], height=TINY[1],
+                              episode_steps=len(record.actions), **scene))
+    try:
+        _, info = env.reset(seed=seed)
+        seen = [locate(env.unwrapped.render_camera())] if locate else []
+        oracle = []
+        for action in record.actions:
+            _, _, _, _, info = env.step(action)
+            oracle.append(info["oracle_uv"])
+            if locate:
+                seen.append(locate(env.unwrapped.render_camera()))
+    finally:
+        env.close()
+    return seen, oracle, info
+
+
 def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
+    from retinakit.agent.evaluate import seen_uv, step_uv
+    from retinakit.sim.locators import ThresholdLocator
+    from retinakit.vision import load as load_vision
+
     small = dict(agent=str(agent), episodes=2, steps=2, width=TINY[0], height=TINY[1])
     threshold = evaluate_agent(
         EvaluateAgentConfig(locator="threshold", **small), show_progress=False
     )
     assert threshold.metrics["locator"] == "threshold"
-    assert 0 < threshold.metrics["locator_error_uv_start"] < 2  # the colour threshold errs a bit
+    # the agent was given the colour threshold's (u, v) of every frame it saw ...
+    for i, record in enumerate(threshold.records):
+        locator = ThresholdLocator()
+        locator.reset()
+        seen, oracle, _ = _replay(record, DEFAULT_EVAL_SEED + i,
+                                  lambda image, loc=locator: loc.locate(image))
+        np.testing.assert_array_equal(np.array(record.seen_uv), np.array(seen))
+        np.testing.assert_array_equal(np.array(record.uv), np.array(oracle))
+    # ... and its error is measured against the oracle on those frames (L1, start frame)
+    error = np.abs(seen_uv(threshold.records) - np.clip(step_uv(threshold.records), -1, 1))
+    assert threshold.metrics["locator_error_uv_start"] == pytest.approx(
+        float(error.sum(axis=-1)[:, 0].mean()), rel=1e-6)
+    assert threshold.metrics["locator_error_uv_start"] > 0  # a threshold is not the oracle
+
     vision = evaluate_agent(
         EvaluateAgentConfig(locator="vision", vision=str(tiny_vision), **small), show_progress=False
     )
     assert vision.metrics["locator"] == "vision" and vision.episode_rewards.shape == (2,)
+    model = load_vision(tiny_vision)
+    for i, record in enumerate(vision.records):  # the ResNet's (u, v) of every frame seen
+        seen, oracle, _ = _replay(
+            record, DEFAULT_EVAL_SEED + i,
+            lambda image: np.clip(model.predict_images(image), -1, 1)[0])
+        np.testing.assert_array_equal(np.array(record.seen_uv), np.array(seen))
+        np.testing.assert_array_equal(np.array(record.uv), np.array(oracle))
+        assert record.reward == pytest.approx(-float(np.abs(np.array(oracle)).sum()), rel=1e-6)
+
     duck = evaluate_agent(
         EvaluateAgentConfig(object="duck", second_object="cube", **small), show_progress=False
     )
     assert duck.metrics["object"] == "duck" and duck.metrics["second_object"] == "cube"
+    apart, to_target = [], []
+    for i, record in enumerate(duck.records):  # a duck was the target, a cube beside it
+        assert record.final_info["object"] == "duck"
+        _, oracle, info = _replay(record, DEFAULT_EVAL_SEED + i, obj="duck", second_object="cube")
+        np.testing.assert_array_equal(np.array(record.uv), np.array(oracle))
+        np.testing.assert_array_equal(record.final_info["objects_xyz"], info["objects_xyz"])
+        assert record.final_info["objects_xyz"].shape == (2, 3)
+        # the reward is the duck's: -(|u| + |v|) of the target's oracle (u, v)
+        assert record.rewards == pytest.approx([-float(np.abs(uv).sum()) for uv in oracle])
+        xy = info["objects_xyz"][:, :2].astype(np.float64)
+        apart.append(100 * np.linalg.norm(xy[0] - xy[1]))
+        to_target.append(100 * np.linalg.norm(info["ee_xy"] - xy[0]))
+    two = duck.metrics["two_objects"]
+    assert two["objects_apart_cm_mean"] == pytest.approx(np.mean(apart), rel=1e-5)
+    assert two["distance_to_target_cm_mean"] == pytest.approx(np.mean(to_target), rel=1e-5)
+    assert "two_objects" not in threshold.metrics  # one object: no such measures
 
 
 def test_two_object_measures_are_exact():
