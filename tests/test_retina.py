@@ -148,9 +148,36 @@ def test_cortex_halves_and_sizes(retina):
     assert np.all(retina.table[left, 0] < 0) and np.all(retina.table[~left, 0] >= 0)
     assert col[left].max() < col[~left].min()  # halves side by side
     small = retina.with_cortical_scale(0.7)
-    hs, ws = small.cortical_shape
-    assert abs(hs / hc - 0.7) < 0.15 and abs(ws / wc - 0.7) < 0.15
     assert small.sampling_matrix is retina.sampling_matrix
+    # The scale renders the cortex directly: every cortical length is 0.7 times as long
+    # (positions from the margin, dist_5, sigma); kernel widths, margins and the image size
+    # follow by the rounding rules of cortical_map.
+    big, cut, s = retina.cortex, small.cortex, 0.7
+    rules = retina.config.cortical_rules
+    np.testing.assert_allclose(cut.nodes[:, 2:4], s * big.nodes[:, 2:4], rtol=1e-12)
+    np.testing.assert_array_equal(
+        cut.nodes[:, 4],
+        np.maximum(rules.min_width, np.ceil(rules.width_factor * cut.nodes[:, 2] - 1e-9)))
+
+    def margin(nodes):
+        return np.ceil(nodes[:, 4].max() / 2.0) + 1
+
+    def width_left(nodes, m):  # left columns run from m to m + (r range)
+        return np.ceil((nodes[left, 0] - m).max() + 2 * m)
+
+    mb, ms = margin(big.nodes), margin(cut.nodes)
+    wb, wsm = width_left(big.nodes, mb), width_left(cut.nodes, ms)
+    np.testing.assert_allclose(cut.nodes[:, 1] - ms, s * (big.nodes[:, 1] - mb), atol=1e-9)
+    np.testing.assert_allclose(cut.nodes[left, 0] - ms, s * (big.nodes[left, 0] - mb),
+                               atol=1e-9)
+    np.testing.assert_allclose(cut.nodes[~left, 0] - wsm - ms,
+                               s * (big.nodes[~left, 0] - wb - mb), atol=1e-9)
+    assert wsm == np.ceil(s * (big.nodes[left, 0] - mb).max() + 2 * ms)
+    expected = (np.ceil(s * (big.nodes[:, 1] - mb).max() + 2 * ms),
+                wsm + np.ceil(s * (big.nodes[~left, 0] - wb - mb).max() + 2 * ms))
+    assert small.cortical_shape == tuple(int(v) for v in expected)
+    assert (hc, wc) == (int(np.ceil((big.nodes[:, 1] - mb).max() + 2 * mb)),
+                        int(wb + np.ceil((big.nodes[~left, 0] - wb - mb).max() + 2 * mb)))
 
 
 def test_fused_path_equals_sample_then_cortical(retina, image):
