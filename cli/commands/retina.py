@@ -59,9 +59,9 @@ def build(
     match one (50000 or 8000 nodes, seed 0, 20000 iterations); otherwise generates the SSNN
     (deterministic by seed; 50k nodes take ~15-30 min).
 
-    Fixation: the geometric image centre ((W - 1) / 2, (H - 1) / 2) = (639.5, 399.5) for
-    1280x800, so the lens is symmetric about the image (`retina import` uses RetinaVision's
-    integer centre instead).
+    Fixation: the geometric image centre ((W - 1) / 2, (H - 1) / 2),
+    (639.5, 399.5) for 1280x800: the lens is symmetric about the image.
+    (`retina import` uses RetinaVision's integer centre (W // 2, H // 2).)
     """
     from retinakit.retina.build import RetinaBuildConfig, build_retina
 
@@ -91,10 +91,11 @@ def import_(
 ) -> None:
     """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
 
-    A node table is used as is (x, y, sigma, width) and placed as RetinaVision's
-    Retina.sample places it, at the integer fixation (W // 2, H // 2) = (640, 400) for
-    1280x800 (not the geometric centre (639.5, 399.5) of `retina build`: half a pixel moves
-    every foveal kernel), so the import samples as RetinaVision does.
+    A node table is used as is (x, y, sigma, width), placed where RetinaVision's
+    Retina.sample places it: at the integer fixation (W // 2, H // 2),
+    (640, 400) for 1280x800, so the import samples as RetinaVision does.
+    (`retina build` fixates at the geometric centre, (639.5, 399.5):
+    half a pixel moves every foveal kernel.)
     """
     from retinakit.retina.build import RetinaImportConfig, import_retina
 
