@@ -36,7 +36,8 @@ def main() -> None:
         if not found:
             print(f"{name}: no artifact ({stem}.h5[.partial]) in {RUNS}, skipped")
             continue
-        with h5py.File(found[0], "r", locking=False) as src, h5py.File(OUT / f"{name}.h5", "w") as dst:
+        with (h5py.File(found[0], "r", locking=False) as src,
+              h5py.File(OUT / f"{name}.h5", "w") as dst):
             for key, value in src.attrs.items():
                 dst.attrs[key] = value
             dst.attrs["stopped"] = found[0].suffix == ".partial"

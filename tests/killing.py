@@ -19,9 +19,11 @@ def run_and_kill(code: str, args: list[str], out: Path, moment: str) -> None:
     """Run ``python -c code *args`` (this checkout's retinakit) and SIGKILL it.
 
     ``moment`` "early": as soon as ``out``'s partial file appears (the file and its layout are
-    being created); "late": right after the child prints its first line, which ``code`` does
-    after its first checkpoint (so it is killed while working on the next one). The child must
-    not have finished: the partial file is there and ``out`` is not."""
+    being created); "late": once the child prints its first line, which ``code`` does after
+    its first checkpoint, and then waits (so the kill lands at a known point, whatever the
+    machine's load). The child must not have finished: the partial file is there and ``out``
+    is not. Kills inside a write are what "early" hits; random moments are left to stress runs
+    outside the suite."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(
         [str(ROOT), *filter(None, [os.environ.get("PYTHONPATH")])])}
     proc = subprocess.Popen([sys.executable, "-c", code, *args], stdout=subprocess.PIPE,

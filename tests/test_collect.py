@@ -287,12 +287,12 @@ def test_policy_must_be_a_dynamics_agent(reference: Path, tmp_path: Path) -> Non
 # --------------------------------------------------------------------------------------------
 
 _CHILD = """
-import json, sys
+import json, sys, time
 from pathlib import Path
 from retinakit.collect import CollectConfig, collect
 config = CollectConfig(**json.loads(sys.argv[1]))
 collect(config, Path(sys.argv[2]), resume=True, progress=False,
-        on_block=lambda done: print("rows_done", done, flush=True))
+        on_block=lambda done: (print("rows_done", done, flush=True), time.sleep(60)))
 """
 
 

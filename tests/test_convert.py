@@ -100,10 +100,10 @@ def test_resume_equals_uninterrupted(tmp_path, images_file, retina_file):
 
 
 _CHILD = """
-import json, sys
+import json, sys, time
 from retinakit.convert import ConvertConfig, convert
 convert(ConvertConfig(**json.loads(sys.argv[1])), resume=True, show_progress=False,
-        on_batch=lambda rows: print("rows_done", rows, flush=True))
+        on_batch=lambda rows: (print("rows_done", rows, flush=True), time.sleep(60)))
 """
 
 
@@ -122,7 +122,8 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, images_file, retina_
     with open_artifact(full, "cortical") as a, open_artifact(killed, "cortical") as b:
         for name in ("cortical", *(f"labels/{k}" for k in a["labels"])):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
-        skip = ("id", "created_utc", "config")  # the configs differ by "out" only
+        # the configs differ by "out" only; software (the git commit) may differ on resume
+        skip = ("id", "created_utc", "config", "software")
 
         def attrs(f):
             return {k: v for k, v in f.attrs.items() if k not in skip}

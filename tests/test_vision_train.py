@@ -230,10 +230,11 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
 
 
 _CHILD = """
-import json, sys
+import json, sys, time
 from retinakit.vision import TrainVisionConfig, train_vision
 train_vision(TrainVisionConfig(**json.loads(sys.argv[1])), resume=True, show_progress=False,
-             epoch_callback=lambda epoch, row: print("epoch", epoch, flush=True))
+             epoch_callback=lambda epoch, row: (print("epoch", epoch, flush=True),
+                                                time.sleep(60)))
 """
 
 
