@@ -61,6 +61,11 @@ def train_agent_command(
     buffer_size: int = typer.Option(100_000, "--buffer-size", help="Replay buffer capacity."),
     batch_size: int = typer.Option(128, "--batch-size", help="Minibatch size."),
     n_envs: int = typer.Option(1, "--n-envs", help="Parallel training environments."),
+    update: str = typer.Option(
+        "fused",
+        "--update",
+        help="Gradient step: fused (hand-fused, fast), autograd, or sb3 (SB3's TD3.train).",
+    ),
     torch_threads: int = typer.Option(1, "--threads", help="torch threads (1 is fastest here)."),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
     resume: bool = typer.Option(
@@ -93,6 +98,7 @@ def train_agent_command(
         buffer_size=buffer_size,
         batch_size=batch_size,
         n_envs=n_envs,
+        update=update,
         torch_threads=torch_threads,
         device=device,
     )
@@ -123,11 +129,34 @@ def bench_agent_command(
         100, "--image-height", help="Camera height for the threshold run."
     ),
     torch_threads: int = typer.Option(1, "--threads", help="torch threads."),
+    update: str = typer.Option(
+        "fused", "--update", help="retinakit's update to time next to SB3's: fused or autograd."
+    ),
+    states: str = typer.Option(
+        "oracle,threshold,features",
+        "--states",
+        help="Which to time: oracle, threshold, features (needs --vision), comma-separated.",
+    ),
 ) -> None:
-    """Environment steps/s, updates/s and training steps/s per state, and minutes per 100k steps."""
+    """Environment steps/s, updates/s and training steps/s per state, and minutes per 100k steps.
+
+    The updates are timed twice in the same run, in alternating rounds: SB3's own update
+    (TD3.train, DDPG settings) and retinakit's (--update) on the same networks and buffer.
+    """
+    from retinakit.agent.fast_update import UPDATE_MODES
     from retinakit.agent.states import load_vision_model
     from retinakit.benchmarks.agent import bench_agent
 
+    require(
+        update in UPDATE_MODES,
+        f"--update: expected one of {', '.join(UPDATE_MODES)}, found {update!r}",
+    )
+    chosen = tuple(s.strip() for s in states.split(",") if s.strip())
+    known = ("oracle", "threshold", "features")
+    require(
+        bool(chosen) and all(s in known for s in chosen),
+        f"--states: expected some of {', '.join(known)}, found {states!r}",
+    )
     model = None if vision is None else load_vision_model(vision)
     results = bench_agent(
         model,
@@ -137,20 +166,38 @@ def bench_agent_command(
         updates=updates,
         train_steps=train_steps,
         torch_threads=torch_threads,
+        update=update,
+        states=chosen,
     )
     table = Table(title=f"DDPG training rates (batch 128, torch threads {torch_threads})")
-    for col in ("state", "dim", "env steps/s", "updates/s", "train steps/s", "min / 100k"):
+    columns = (
+        "state",
+        "dim",
+        "env steps/s",
+        "SB3 updates/s",
+        f"{update} updates/s",
+        "x SB3",
+        "train steps/s",
+        "min / 100k",
+    )
+    for col in columns:
         table.add_column(col, justify="right")
     for r in results:
         table.add_row(
             r.name,
             str(r.obs_dim),
             f"{r.env_steps_per_s:,.0f}",
+            f"{r.stock_updates_per_s:,.0f}",
             f"{r.updates_per_s:,.0f}",
+            f"{r.update_speedup:.2f}",
             f"{r.train_steps_per_s:,.1f}",
             f"{r.minutes_per_100k:,.1f}",
         )
     out_console.print(table)
+    out_console.print(
+        "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
+        "alternating rounds in this run; train steps: one environment step and one update"
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -27,8 +27,11 @@ from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.td3 import TD3
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
+
+from retinakit.agent.fast_update import UPDATE_MODES, FusedDDPGStep, UnsupportedNetwork
 
 
 def _hidden_block(n_in: int, n_out: int, layer_norm: bool) -> list[nn.Module]:
@@ -217,12 +220,23 @@ class PaperDDPG(DDPG):
     - ``warmup="noise"``: during the first ``learning_starts`` steps the action is drawn from
       the action-noise function (the paper's "random exploration using actions drawn from the
       noise function"), not uniformly; ``warmup="uniform"`` keeps SB3's behaviour.
+    - ``update_mode``: how a gradient step is computed, the same maths each time:
+      ``"fused"`` (default) the hand-fused step of :mod:`retinakit.agent.fast_update`
+      (falls back to ``"autograd"`` for networks it does not know); ``"autograd"`` the step
+      written out with autograd below; ``"sb3"`` SB3's own ``TD3.train`` (the reference the
+      others are tested and benchmarked against).
     """
 
-    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+    def __init__(
+        self, *args: Any, warmup: str = "noise", update_mode: str = "fused", **kwargs: Any
+    ):
         if warmup not in ("noise", "uniform"):
             raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
+        if update_mode not in UPDATE_MODES:
+            raise ValueError(f"update_mode must be one of {UPDATE_MODES}, got {update_mode!r}")
         self.warmup = warmup
+        self.update_mode = update_mode
+        self._fused: FusedDDPGStep | None | bool = None
         # The critic's L2 decay drives weights into subnormal floats, which x86 CPUs compute
         # ~100x slower (measured: 101 ms vs 1.2 ms per critic forward after 10k steps).
         # Flushing them to zero changes no result that matters and keeps updates fast.
@@ -237,7 +251,59 @@ class PaperDDPG(DDPG):
         update_learning_rate(self.actor.optimizer, actor_lr)
         update_learning_rate(self.critic.optimizer, self.policy.critic_learning_rate)
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_fused"]
+
+    def fused_step(self) -> FusedDDPGStep | None:
+        """The hand-fused step of this model's networks (None where they are not the paper's)."""
+        fused = getattr(self, "_fused", None)
+        if fused is False:
+            return None
+        if fused is None or fused.policy is not self.policy or not fused.intact():
+            try:
+                fused = FusedDDPGStep(self)
+            except UnsupportedNetwork:
+                fused = False
+            self._fused = fused
+        return fused or None
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """``gradient_steps`` DDPG updates in the model's ``update_mode``."""
+        mode = getattr(self, "update_mode", "fused")
+        if mode == "sb3":
+            TD3.train(self, gradient_steps, batch_size)
+            return
+        fused = self.fused_step() if mode == "fused" else None
+        if fused is not None and fused.supports(self.replay_buffer):
+            self._train_fused(fused, gradient_steps, batch_size)
+        else:
+            self._train_autograd(gradient_steps, batch_size)
+
+    def _train_fused(self, fused: FusedDDPGStep, gradient_steps: int, batch_size: int) -> None:
+        """The same updates as :meth:`_train_autograd`, through :class:`FusedDDPGStep`."""
+        from retinakit.agent.normalise import MaskedVecNormalize, stats_of
+
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        env = self._vec_normalize_env
+        normalise_obs = normalise_reward = None
+        if isinstance(env, MaskedVecNormalize):
+            normalise_obs = stats_of(env).normalise  # frozen: the same for every batch here
+        elif env is not None:
+            normalise_obs = env.normalize_obs
+        if env is not None and env.norm_reward:
+            normalise_reward = env.normalize_reward
+        losses = []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            batch = fused.sample(self.replay_buffer, batch_size, normalise_obs, normalise_reward)
+            losses.append(th.stack(fused.step(*batch, self.gamma, self.tau)))
+        mean = th.stack(losses).mean(0).tolist()
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/actor_loss", mean[1])
+        self.logger.record("train/critic_loss", mean[0])
+
+    def _train_autograd(self, gradient_steps: int, batch_size: int = 100) -> None:
         """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
 
         Same maths as SB3's TD3.train with DDPG's settings (one critic, no target smoothing,

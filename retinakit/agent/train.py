@@ -23,6 +23,7 @@ import numpy as np
 
 from retinakit.agent.artifact import model_to_bytes, write_seed_group
 from retinakit.agent.episodes import mean_episode_reward
+from retinakit.agent.fast_update import UPDATE_MODES
 from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
 from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats, stats_of
 from retinakit.agent.states import (
@@ -102,6 +103,9 @@ class TrainAgentConfig:
     #: Hidden layer widths of actor and critic (Tables III/IV: 400, 300) and LayerNorm.
     hidden: tuple[int, ...] = (400, 300)
     layer_norm: bool = True
+    #: How a gradient step is computed (the same maths each time): "fused" (hand-fused, fast;
+    #: retinakit/agent/fast_update.py), "autograd" or "sb3" (SB3's own TD3.train).
+    update: str = "fused"
     #: Parallel training environments (DummyVecEnv); the paper: 1.
     n_envs: int = 1
     #: torch threads (1 is fastest for these small networks on a CPU).
@@ -167,6 +171,10 @@ class TrainAgentConfig:
         require(
             self.warmup in ("noise", "uniform"),
             f"warmup: expected 'noise' or 'uniform', found {self.warmup!r}",
+        )
+        require(
+            self.update in UPDATE_MODES,
+            f"--update: expected one of {', '.join(UPDATE_MODES)}, found {self.update!r}",
         )
         require(len(self.hidden) >= 2, f"hidden: expected >= 2 layers, found {list(self.hidden)}")
         require(self.n_envs >= 1, f"n_envs: expected >= 1, found {self.n_envs}")
@@ -281,6 +289,7 @@ def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
         gradient_steps=config.gradient_steps,
         action_noise=noise,
         warmup=config.warmup,
+        update_mode=config.update,
         seed=seed,
         device=config.device,
         policy_kwargs=dict(

@@ -3,7 +3,10 @@
 For each state (dynamics with the oracle, dynamics with the threshold locator, features through
 a vision model) it times, in one process: the environment alone (random actions), the updates
 alone (``model.train`` on a filled buffer) and the whole training loop (one step + one update),
-and extrapolates the wall time of a 100k-step run.
+and extrapolates the wall time of a 100k-step run. The updates are timed twice on the same
+model and buffer, in alternating rounds so that both see the same machine load: SB3's own
+``TD3.train`` (``update="sb3"``, the stock update) and retinakit's (``update``, by default the
+hand-fused step), and the ratio of the two rates is reported.
 """
 
 from __future__ import annotations
@@ -24,6 +27,15 @@ class AgentBenchResult:
     env_steps_per_s: float
     updates_per_s: float
     train_steps_per_s: float
+    #: SB3's own update (TD3.train with DDPG's settings) on the same networks and buffer.
+    stock_updates_per_s: float = float("nan")
+    #: The update implementation timed in ``updates_per_s`` and the training loop.
+    update: str = "fused"
+
+    @property
+    def update_speedup(self) -> float:
+        """retinakit's update rate over SB3's, measured in the same run."""
+        return self.updates_per_s / self.stock_updates_per_s
 
     @property
     def minutes_per_100k(self) -> float:
@@ -43,6 +55,8 @@ def bench_state(
     train_steps: int = 300,
     torch_threads: int = 1,
     seed: int = 0,
+    update: str = "fused",
+    rounds: int = 3,
 ) -> AgentBenchResult:
     """Time one state's environment, updates and training loop (``learning_starts`` excluded)."""
     import torch
@@ -61,6 +75,7 @@ def bench_state(
         learning_starts=128,
         buffer_size=max(1000, train_steps + 400),
         torch_threads=torch_threads,
+        update=update,
     )
     venv = _make_vec_env(cfg, vision_model)
     try:
@@ -73,16 +88,32 @@ def bench_state(
         env_rate = env_steps / (time.perf_counter() - start)
         # Fill past learning_starts, then updates alone and the full loop.
         model.learn(cfg.learning_starts + 64)
-        start = time.perf_counter()
-        model.train(updates, cfg.batch_size)
-        update_rate = updates / (time.perf_counter() - start)
+        stock_rate, update_rate = _update_rates(model, ("sb3", update), updates, rounds)
+        model.update_mode = update
         start = time.perf_counter()
         model.learn(train_steps, reset_num_timesteps=False)
         train_rate = train_steps / (time.perf_counter() - start)
         obs_dim = int(np.prod(venv.observation_space.shape))
     finally:
         venv.close()
-    return AgentBenchResult(name, obs_dim, env_rate, update_rate, train_rate)
+    return AgentBenchResult(name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update)
+
+
+def _update_rates(model: Any, modes: tuple[str, ...], updates: int, rounds: int) -> list[float]:
+    """Updates/s of each update mode on the same model, timed in alternating rounds (after a
+    short warm-up of each) so that a change in the machine's load reaches all alike."""
+    per_round = max(1, updates // max(1, rounds))
+    elapsed = dict.fromkeys(modes, 0.0)
+    for mode in modes:
+        model.update_mode = mode
+        model.train(min(10, per_round), model.batch_size)
+    for _ in range(max(1, rounds)):
+        for mode in modes:
+            model.update_mode = mode
+            start = time.perf_counter()
+            model.train(per_round, model.batch_size)
+            elapsed[mode] += time.perf_counter() - start
+    return [per_round * max(1, rounds) / elapsed[mode] for mode in modes]
 
 
 def bench_agent(
@@ -96,25 +127,34 @@ def bench_agent(
     updates: int = 200,
     train_steps: int = 300,
     torch_threads: int = 1,
+    update: str = "fused",
+    states: tuple[str, ...] = ("oracle", "threshold", "features"),
 ) -> list[AgentBenchResult]:
-    """Dynamics (oracle, threshold) and, given a vision model, features."""
+    """Dynamics (oracle, threshold) and, given a vision model, features (those in ``states``)."""
     kw = dict(
-        env_steps=env_steps, updates=updates, train_steps=train_steps, torch_threads=torch_threads
+        env_steps=env_steps,
+        updates=updates,
+        train_steps=train_steps,
+        torch_threads=torch_threads,
+        update=update,
     )
-    results = [
-        bench_state("dynamics / oracle", "dynamics", "oracle", width=width, height=height, **kw)
-    ]
-    results.append(
-        bench_state(
-            f"dynamics / threshold ({image_width}x{image_height})",
-            "dynamics",
-            "threshold",
-            width=image_width,
-            height=image_height,
-            **kw,
+    results = []
+    if "oracle" in states:
+        results.append(
+            bench_state("dynamics / oracle", "dynamics", "oracle", width=width, height=height, **kw)
         )
-    )
-    if vision_model is not None:
+    if "threshold" in states:
+        results.append(
+            bench_state(
+                f"dynamics / threshold ({image_width}x{image_height})",
+                "dynamics",
+                "threshold",
+                width=image_width,
+                height=image_height,
+                **kw,
+            )
+        )
+    if vision_model is not None and "features" in states:
         size = getattr(vision_model, "image_size", None) or (image_width, image_height)
         results.append(
             bench_state(

@@ -1,0 +1,458 @@
+"""A hand-fused DDPG gradient step for the paper's actor and critic (Tables III/IV).
+
+SB3's update (``TD3.train`` with DDPG's settings) costs ~7-20 ms per step on this CPU for two
+small MLPs at batch 128 whose matrix work is ~2 ms: the rest is per-step framework work
+(building two autograd graphs, ``zero_grad``/``step`` bookkeeping, a VecNormalize deep copy per
+sampled batch, parameter iteration for the soft updates). :class:`FusedDDPGStep` does the same
+maths with none of it:
+
+- the replay batch is gathered straight from the SB3 :class:`ReplayBuffer`'s arrays with the
+  same NumPy draws as ``ReplayBuffer.sample`` (so the same seed samples the same batches) and
+  standardised once per call with frozen statistics;
+- forward and backward passes are written out (``addmm``, ``native_layer_norm`` and their
+  backward kernels, no autograd graph); the actor's gradient through the critic goes to the
+  action only (the critic's weights are not differentiated there, and the 400 state columns
+  of its second layer never enter that product);
+- Adam is one fused kernel per network (``torch._fused_adam_``, on the optimisers' own state,
+  so SB3's save/load of the optimisers is unchanged), falling back to ``optimizer.step()``
+  where that kernel is missing;
+- the soft target update is one ``torch._foreach_lerp_`` over cached parameter lists.
+
+The order of the maths is SB3's: critic step first, then the actor's loss through the updated
+critic, then both target updates. ``tests/test_agent_fast_update.py`` checks that one step
+gives the stock update's weights within float tolerance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch import nn
+
+#: Update implementations of :class:`~retinakit.agent.policies.PaperDDPG`.
+UPDATE_MODES = ("fused", "autograd", "sb3")
+
+
+class UnsupportedNetwork(ValueError):
+    """The networks are not the paper's MLPs (the fused step then is not used)."""
+
+
+@dataclass
+class _Layer:
+    """Linear, then optionally ReLU, LayerNorm, tanh (the order of the paper's blocks)."""
+
+    weight: th.Tensor
+    bias: th.Tensor
+    relu: bool = False
+    ln_weight: th.Tensor | None = None
+    ln_bias: th.Tensor | None = None
+    ln_eps: float = 1e-5
+    tanh: bool = False
+
+    @property
+    def params(self) -> list[th.Tensor]:
+        out = [self.weight, self.bias]
+        if self.ln_weight is not None:
+            out += [self.ln_weight, self.ln_bias]  # type: ignore[list-item]
+        return out
+
+
+def _parse(seq: nn.Sequential) -> list[_Layer]:
+    """A Sequential of Linear [ReLU] [LayerNorm] [Tanh] blocks as :class:`_Layer` records."""
+    layers: list[_Layer] = []
+    for module in seq:
+        if isinstance(module, nn.Linear):
+            if module.bias is None:
+                raise UnsupportedNetwork("a Linear layer without bias")
+            layers.append(_Layer(module.weight, module.bias))
+        elif not layers:
+            raise UnsupportedNetwork(f"{type(module).__name__} before the first Linear")
+        elif isinstance(module, nn.ReLU) and not layers[-1].relu and layers[-1].ln_weight is None:
+            layers[-1].relu = True
+        elif isinstance(module, nn.LayerNorm) and layers[-1].ln_weight is None:
+            if not module.elementwise_affine or module.bias is None:
+                raise UnsupportedNetwork("a LayerNorm without affine weight and bias")
+            layers[-1].ln_weight, layers[-1].ln_bias = module.weight, module.bias
+            layers[-1].ln_eps = float(module.eps)
+        elif isinstance(module, nn.Tanh) and not layers[-1].tanh:
+            layers[-1].tanh = True
+        else:
+            raise UnsupportedNetwork(f"unsupported layer {type(module).__name__}")
+    if not layers:
+        raise UnsupportedNetwork("no Linear layer")
+    return layers
+
+
+def _forward(layers: list[_Layer], x: th.Tensor, cache: list | None) -> th.Tensor:
+    """The stack's output; ``cache`` collects what the backward pass needs."""
+    for layer in layers:
+        inp = x
+        x = th.addmm(layer.bias, x, layer.weight.t())
+        if layer.relu:
+            x = th.relu(x)
+        pre_norm, mean, rstd = x, None, None
+        if layer.ln_weight is not None:
+            x, mean, rstd = th.native_layer_norm(
+                x, (x.shape[1],), layer.ln_weight, layer.ln_bias, layer.ln_eps
+            )
+        if layer.tanh:
+            x = th.tanh(x)
+        if cache is not None:
+            cache.append((inp, pre_norm, mean, rstd, x))
+    return x
+
+
+def _backward_to_pre(layer: _Layer, saved: tuple, grad: th.Tensor, want_ln: bool):
+    """Gradient at the Linear's output (through tanh, LayerNorm, ReLU) and the LN's grads."""
+    _, pre_norm, mean, rstd, out = saved
+    if layer.tanh:
+        grad = th.ops.aten.tanh_backward(grad, out)
+    ln_grads: tuple = ()
+    if layer.ln_weight is not None:
+        grad, g_w, g_b = th.ops.aten.native_layer_norm_backward(
+            grad,
+            pre_norm,
+            (pre_norm.shape[1],),
+            mean,
+            rstd,
+            layer.ln_weight,
+            layer.ln_bias,
+            [True, want_ln, want_ln],
+        )
+        ln_grads = (g_w, g_b)
+    if layer.relu:
+        grad = th.ops.aten.threshold_backward(grad, pre_norm, 0)
+    return grad, ln_grads
+
+
+def _backward(
+    layers: list[_Layer],
+    cache: list,
+    grad: th.Tensor,
+    input_cols: int | None,
+    out: list[th.Tensor],
+) -> th.Tensor | None:
+    """Write the stack's parameter gradients into ``out`` (views, in ``params`` order) and
+    return the gradient at the first ``input_cols`` columns of its input (None: not wanted)."""
+    slot = len(out)
+    for index in range(len(layers) - 1, -1, -1):
+        layer, saved = layers[index], cache[index]
+        grad, ln_grads = _backward_to_pre(layer, saved, grad, want_ln=True)
+        slot -= len(layer.params)
+        th.mm(grad.t(), saved[0], out=out[slot])
+        th.sum(grad, 0, out=out[slot + 1])
+        for k, g in enumerate(ln_grads):
+            out[slot + 2 + k].copy_(g)
+        if index > 0:
+            grad = grad.mm(layer.weight)
+        elif input_cols is not None:
+            return grad.mm(layer.weight[:, :input_cols])
+    return None
+
+
+class _FlatParams:
+    """Parameters re-seated as views of one contiguous buffer, with a gradient buffer of the
+    same layout, so that Adam and the soft update are one kernel on one tensor each."""
+
+    def __init__(self, params: list[th.Tensor]) -> None:
+        self.params = params
+        total = sum(p.numel() for p in params)
+        first = params[0]
+        self.flat = th.empty(total, dtype=first.dtype, device=first.device)
+        self.grad = th.zeros_like(self.flat)
+        self.grads = []
+        offset = 0
+        for p in params:
+            n = p.numel()
+            view = self.flat[offset : offset + n].view_as(p)
+            view.copy_(p.data)
+            p.data = view
+            self.grads.append(self.grad[offset : offset + n].view_as(p))
+            offset += n
+        self._ptrs = [p.data_ptr() for p in params]
+
+    @staticmethod
+    def supports(buffer: Any) -> bool:
+        """Whether :meth:`sample` can read this replay buffer (SB3's plain ReplayBuffer)."""
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        return type(buffer) is ReplayBuffer and not buffer.optimize_memory_usage
+
+    def intact(self) -> bool:
+        """Whether every parameter still lives in the buffer (``.to()`` etc. re-seat them)."""
+        return [p.data_ptr() for p in self.params] == self._ptrs
+
+    def views_of(self, buffer: th.Tensor) -> list[th.Tensor]:
+        """``buffer`` (of the flat layout) cut into one view per parameter."""
+        out, offset = [], 0
+        for p in self.params:
+            out.append(buffer[offset : offset + p.numel()].view_as(p))
+            offset += p.numel()
+        return out
+
+
+class _Adam:
+    """An SB3 optimiser's Adam step as one fused kernel over the flat buffer of its network.
+
+    The optimiser keeps its own state (``exp_avg``, ``exp_avg_sq``, ``step`` per parameter, as
+    saved and loaded by SB3); after its first step those tensors are re-seated as views of flat
+    buffers too (one ``step`` tensor shared by all: they are always equal), and re-seated again
+    whenever the state is replaced (``load_state_dict``).
+    """
+
+    def __init__(self, optimizer: th.optim.Optimizer, flat: _FlatParams) -> None:
+        self.optimizer = optimizer
+        self.flat = flat
+        params = flat.params
+        groups = optimizer.param_groups
+        ordered = [p for group in groups for p in group["params"]]
+        if len(groups) != 1 or [id(p) for p in ordered] != [id(p) for p in params]:
+            raise UnsupportedNetwork("one parameter group holding the network's parameters")
+        group = groups[0]
+        if (
+            not isinstance(optimizer, th.optim.Adam)
+            or group.get("amsgrad")
+            or group.get("maximize")
+            or group.get("decoupled_weight_decay")
+        ):
+            raise UnsupportedNetwork("plain Adam expected")
+        if not hasattr(th, "_fused_adam_"):
+            raise UnsupportedNetwork("this torch has no fused Adam kernel")
+        self._state: Any = None  # the state dict the flat buffers were made for (kept alive)
+        self._flat_state: tuple | None = None
+
+    def _flat_state_of(self):
+        """(exp_avg, exp_avg_sq, step) flat tensors, or None before the optimiser's first step."""
+        state = self.optimizer.state
+        params = self.flat.params
+        fs = self._flat_state
+        if fs is not None and state is self._state and state[params[0]]["exp_avg"] is fs[3]:
+            return fs
+        if any(p not in state for p in params):
+            return None
+        exp_avg = th.empty_like(self.flat.flat)
+        exp_avg_sq = th.empty_like(self.flat.flat)
+        step = th.tensor(float(state[params[0]]["step"]), dtype=th.float32)
+        for p, va, vs in zip(
+            params, self.flat.views_of(exp_avg), self.flat.views_of(exp_avg_sq), strict=True
+        ):
+            if float(state[p]["step"]) != float(step):
+                raise UnsupportedNetwork("parameters at different Adam steps")
+            va.copy_(state[p]["exp_avg"])
+            vs.copy_(state[p]["exp_avg_sq"])
+            state[p]["exp_avg"], state[p]["exp_avg_sq"], state[p]["step"] = va, vs, step
+        self._state = state
+        self._flat_state = (exp_avg, exp_avg_sq, step, state[params[0]]["exp_avg"])
+        return self._flat_state
+
+    def step(self) -> None:
+        """One Adam step from the flat gradient buffer."""
+        fs = self._flat_state_of()
+        if fs is None:
+            # The first step creates the optimiser's state: let the optimiser take it.
+            for p, g in zip(self.flat.params, self.flat.grads, strict=True):
+                p.grad = g
+            self.optimizer.step()
+            for p in self.flat.params:
+                p.grad = None
+            return
+        exp_avg, exp_avg_sq, step, _ = fs
+        group = self.optimizer.param_groups[0]
+        beta1, beta2 = group["betas"]
+        step.add_(1)
+        th._fused_adam_(
+            [self.flat.flat],
+            [self.flat.grad],
+            [exp_avg],
+            [exp_avg_sq],
+            [],
+            [step],
+            lr=float(group["lr"]),
+            beta1=float(beta1),
+            beta2=float(beta2),
+            weight_decay=float(group["weight_decay"]),
+            eps=float(group["eps"]),
+            amsgrad=False,
+            maximize=False,
+        )
+
+
+class FusedDDPGStep:
+    """DDPG gradient steps on a :class:`~retinakit.agent.policies.PaperPolicy`, hand-fused.
+
+    Built from a model (its policy, optimisers and replay buffer); raises
+    :class:`UnsupportedNetwork` for networks that are not the paper's plain MLPs (several
+    critics, a shared or non-flat features extractor, other layers).
+    """
+
+    def __init__(self, model: Any) -> None:
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+
+        from retinakit.agent.policies import LateActionQNetwork
+
+        policy = model.policy
+        self.policy = policy
+        critic = policy.critic
+        if critic.n_critics != 1 or critic.share_features_extractor:
+            raise UnsupportedNetwork("one critic with its own features extractor expected")
+        for net in (policy.actor, policy.actor_target, critic, policy.critic_target):
+            if not isinstance(net.features_extractor, FlattenExtractor):
+                raise UnsupportedNetwork("a flat (Box) state expected")
+        if len(policy.observation_space.shape) != 1:
+            raise UnsupportedNetwork("a 1-d state expected")
+        q, q_target = critic.q_networks[0], policy.critic_target.q_networks[0]
+        if not isinstance(q, LateActionQNetwork) or not isinstance(q_target, LateActionQNetwork):
+            raise UnsupportedNetwork("the paper's late-action critic expected")
+        if not self.supports(model.replay_buffer):
+            raise UnsupportedNetwork("SB3's plain ReplayBuffer expected")
+        self.actor = _parse(policy.actor.mu)
+        self.actor_target = _parse(policy.actor_target.mu)
+        self.q_state, self.q_joint = _parse(q.state_net), _parse(q.joint_net)
+        self.qt_state, self.qt_joint = _parse(q_target.state_net), _parse(q_target.joint_net)
+        if not self.actor[-1].tanh or self.q_joint[-1].weight.shape[0] != 1:
+            raise UnsupportedNetwork("a tanh actor and a scalar critic expected")
+        self.hidden_dim = self.q_state[-1].weight.shape[0]
+        actor_params = [p for layer in self.actor for p in layer.params]
+        critic_params = [p for layer in self.q_state + self.q_joint for p in layer.params]
+        self.n_state_params = sum(len(layer.params) for layer in self.q_state)
+        targets = (
+            [p for layer in self.qt_state + self.qt_joint for p in layer.params],
+            [p for layer in self.actor_target for p in layer.params],
+        )
+        self._check_same_order(policy, critic_params, actor_params, targets)
+        self.critic_flat = _FlatParams(critic_params)
+        self.actor_flat = _FlatParams(actor_params)
+        self.critic_target_flat = _FlatParams(targets[0])
+        self.actor_target_flat = _FlatParams(targets[1])
+        self.actor_adam = _Adam(policy.actor.optimizer, self.actor_flat)
+        self.critic_adam = _Adam(critic.optimizer, self.critic_flat)
+
+    @staticmethod
+    def _check_same_order(policy, critic_params, actor_params, targets) -> None:
+        """The parsed layers must hold all the networks' parameters, targets like online."""
+        pairs = (
+            (policy.critic, critic_params),
+            (policy.actor, actor_params),
+            (policy.critic_target, targets[0]),
+            (policy.actor_target, targets[1]),
+        )
+        for net, params in pairs:
+            if [id(p) for p in net.parameters()] != [id(p) for p in params]:
+                raise UnsupportedNetwork("unexpected parameters in the networks")
+        for online, target in ((critic_params, targets[0]), (actor_params, targets[1])):
+            if [p.shape for p in online] != [p.shape for p in target]:
+                raise UnsupportedNetwork("target networks unlike their online networks")
+
+    @staticmethod
+    def supports(buffer: Any) -> bool:
+        """Whether :meth:`sample` can read this replay buffer (SB3's plain ReplayBuffer)."""
+        from stable_baselines3.common.buffers import ReplayBuffer
+
+        return type(buffer) is ReplayBuffer and not buffer.optimize_memory_usage
+
+    def intact(self) -> bool:
+        """Whether the flat buffers still hold the networks' parameters."""
+        return all(
+            f.intact()
+            for f in (
+                self.critic_flat,
+                self.actor_flat,
+                self.critic_target_flat,
+                self.actor_target_flat,
+            )
+        )
+
+    # ---------------------------------------------------------------------------- sampling
+
+    @staticmethod
+    def sample(
+        buffer: Any,
+        batch_size: int,
+        normalise_obs: Any = None,
+        normalise_reward: Any = None,
+    ) -> tuple[th.Tensor, ...]:
+        """``ReplayBuffer.sample(batch_size, env)``'s batch (the same NumPy draws, the same
+        values) as ``(obs, actions, next_obs, dones, rewards)`` tensors, without its deep
+        copies; ``normalise_obs``/``normalise_reward`` are the VecNormalize's functions (or
+        frozen statistics' ``normalise``), None for none."""
+        upper = buffer.buffer_size if buffer.full else buffer.pos
+        batch = np.random.randint(0, upper, size=batch_size)
+        envs = np.random.randint(0, high=buffer.n_envs, size=(batch_size,))
+        obs = buffer.observations[batch, envs, :]
+        next_obs = buffer.next_observations[batch, envs, :]
+        if normalise_obs is not None:
+            obs, next_obs = normalise_obs(obs), normalise_obs(next_obs)
+        dones = (buffer.dones[batch, envs] * (1 - buffer.timeouts[batch, envs])).reshape(-1, 1)
+        rewards = buffer.rewards[batch, envs].reshape(-1, 1)
+        if normalise_reward is not None:
+            rewards = normalise_reward(rewards)
+        device = buffer.device
+        return tuple(
+            th.as_tensor(np.ascontiguousarray(a), device=device)
+            for a in (obs, buffer.actions[batch, envs, :], next_obs, dones, rewards)
+        )
+
+    # ---------------------------------------------------------------------------- the step
+
+    def _critic(self, state_layers, joint_layers, obs, actions, cache_state, cache_joint):
+        hidden = _forward(state_layers, obs, cache_state)
+        return _forward(joint_layers, th.cat([hidden, actions], dim=1), cache_joint)
+
+    @th.no_grad()
+    def step(
+        self,
+        obs: th.Tensor,
+        actions: th.Tensor,
+        next_obs: th.Tensor,
+        dones: th.Tensor,
+        rewards: th.Tensor,
+        gamma: float,
+        tau: float,
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """One DDPG update on one batch; returns (critic loss, actor loss) as 0-d tensors."""
+        batch = obs.shape[0]
+        # Critic: regress Q(s, a) on y = r + gamma * (1 - done) * Q'(s', mu'(s')).
+        next_action = _forward(self.actor_target, next_obs, None)
+        next_q = self._critic(self.qt_state, self.qt_joint, next_obs, next_action, None, None)
+        target_q = rewards + (1.0 - dones) * gamma * next_q
+        cache_s: list = []
+        cache_j: list = []
+        q = self._critic(self.q_state, self.q_joint, obs, actions, cache_s, cache_j)
+        diff = q - target_q
+        critic_loss = diff.square().mean()
+        grads = self.critic_flat.grads
+        grad_hidden = _backward(
+            self.q_joint,
+            cache_j,
+            diff * (2.0 / diff.numel()),
+            self.hidden_dim,
+            grads[self.n_state_params :],
+        )
+        _backward(self.q_state, cache_s, grad_hidden, None, grads[: self.n_state_params])
+        self.critic_adam.step()
+
+        # Actor: ascend Q(s, mu(s)) through the updated critic, differentiating the action only.
+        cache_a: list = []
+        action = _forward(self.actor, obs, cache_a)
+        cache_j = []
+        q_pi = self._critic(self.q_state, self.q_joint, obs, action, None, cache_j)
+        actor_loss = -q_pi.mean()
+        grad = th.full_like(q_pi, -1.0 / batch)
+        for index in range(len(self.q_joint) - 1, -1, -1):
+            layer = self.q_joint[index]
+            grad, _ = _backward_to_pre(layer, cache_j[index], grad, want_ln=False)
+            cols = layer.weight if index > 0 else layer.weight[:, self.hidden_dim :]
+            grad = grad.mm(cols)
+        _backward(self.actor, cache_a, grad, None, self.actor_flat.grads)
+        self.actor_adam.step()
+
+        # Soft target updates: theta' <- (1 - tau) theta' + tau theta, one op per network.
+        th._foreach_lerp_(
+            [self.critic_target_flat.flat, self.actor_target_flat.flat],
+            [self.critic_flat.flat, self.actor_flat.flat],
+            tau,
+        )
+        return critic_loss, actor_loss
