@@ -179,3 +179,16 @@ def test_networks_it_does_not_know_fall_back_to_autograd():
 def test_update_mode_is_checked():
     with pytest.raises(ValueError, match="update_mode"):
         _model("compiled-by-magic")
+
+
+def test_fast_action_selection_gives_sb3s_actions(filled):
+    model, _ = filled
+    obs = np.random.default_rng(2).normal(size=(5, 4)).astype(np.float32)
+    expected = model.predict(obs, deterministic=True)[0]
+    model.update_mode = "fused"
+    np.testing.assert_array_equal(
+        model.policy.unscale_action(model.fused_step().act(obs)), expected
+    )
+    # the paper's networks have no train/eval differences: the mode flag flips without a walk
+    model.policy.set_training_mode(False)
+    assert not model.policy.training and model.policy._mode_free()

@@ -133,24 +133,33 @@ def _backward(
     cache: list,
     grad: th.Tensor,
     input_cols: int | None,
-    out: list[th.Tensor],
-) -> th.Tensor | None:
-    """Write the stack's parameter gradients into ``out`` (views, in ``params`` order) and
-    return the gradient at the first ``input_cols`` columns of its input (None: not wanted)."""
-    slot = len(out)
+    out: list[th.Tensor] | None,
+) -> tuple[th.Tensor | None, list[th.Tensor]]:
+    """The stack's parameter gradients (in ``params`` order; written into the views ``out``
+    when given) and the gradient at the first ``input_cols`` columns of its input (None when
+    ``input_cols`` is None)."""
+    grads: list[th.Tensor] = list(out) if out is not None else []
+    rev: list[list[th.Tensor]] = []
+    slot = len(grads)
+    grad_in = None
     for index in range(len(layers) - 1, -1, -1):
         layer, saved = layers[index], cache[index]
         grad, ln_grads = _backward_to_pre(layer, saved, grad, want_ln=True)
-        slot -= len(layer.params)
-        th.mm(grad.t(), saved[0], out=out[slot])
-        th.sum(grad, 0, out=out[slot + 1])
-        for k, g in enumerate(ln_grads):
-            out[slot + 2 + k].copy_(g)
+        if out is not None:
+            slot -= len(layer.params)
+            th.mm(grad.t(), saved[0], out=grads[slot])
+            th.sum(grad, 0, out=grads[slot + 1])
+            for k, g in enumerate(ln_grads):
+                grads[slot + 2 + k].copy_(g)
+        else:
+            rev.append([grad.t().mm(saved[0]), grad.sum(0), *ln_grads])
         if index > 0:
             grad = grad.mm(layer.weight)
         elif input_cols is not None:
-            return grad.mm(layer.weight[:, :input_cols])
-    return None
+            grad_in = grad.mm(layer.weight[:, :input_cols])
+    if out is None:
+        grads = [g for layer_grads in reversed(rev) for g in layer_grads]
+    return grad_in, grads
 
 
 class _FlatParams:
@@ -248,12 +257,12 @@ class _Adam:
         self._flat_state = (exp_avg, exp_avg_sq, step, state[params[0]]["exp_avg"])
         return self._flat_state
 
-    def step(self) -> None:
-        """One Adam step from the flat gradient buffer."""
+    def step(self, grad: th.Tensor) -> None:
+        """One Adam step from a flat gradient (of the flat parameters' layout)."""
         fs = self._flat_state_of()
         if fs is None:
             # The first step creates the optimiser's state: let the optimiser take it.
-            for p, g in zip(self.flat.params, self.flat.grads, strict=True):
+            for p, g in zip(self.flat.params, self.flat.views_of(grad), strict=True):
                 p.grad = g
             self.optimizer.step()
             for p in self.flat.params:
@@ -265,7 +274,7 @@ class _Adam:
         step.add_(1)
         th._fused_adam_(
             [self.flat.flat],
-            [self.flat.grad],
+            [grad],
             [exp_avg],
             [exp_avg_sq],
             [],
@@ -395,11 +404,83 @@ class FusedDDPGStep:
             for a in (obs, buffer.actions[batch, envs, :], next_obs, dones, rewards)
         )
 
+    @th.no_grad()
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The actor's output (in [-1, 1]) for a batch of standardised states, as
+        ``policy.predict`` computes it before unscaling."""
+        x = th.as_tensor(np.asarray(obs, dtype=np.float32), device=self.actor[0].weight.device)
+        return _forward(self.actor, x.reshape(x.shape[0], -1), None).cpu().numpy()
+
     # ---------------------------------------------------------------------------- the step
 
     def _critic(self, state_layers, joint_layers, obs, actions, cache_state, cache_joint):
         hidden = _forward(state_layers, obs, cache_state)
         return _forward(joint_layers, th.cat([hidden, actions], dim=1), cache_joint)
+
+    def critic_grads(
+        self,
+        obs: th.Tensor,
+        actions: th.Tensor,
+        next_obs: th.Tensor,
+        dones: th.Tensor,
+        rewards: th.Tensor,
+        gamma: float,
+        out: list[th.Tensor] | None,
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """The critic's loss and its gradient (flat), written into ``out`` when given."""
+        # y = r + gamma * (1 - done) * Q'(s', mu'(s')), then the MSE of Q(s, a) against y.
+        next_action = _forward(self.actor_target, next_obs, None)
+        next_q = self._critic(self.qt_state, self.qt_joint, next_obs, next_action, None, None)
+        target_q = rewards + (1.0 - dones) * gamma * next_q
+        cache_s: list = []
+        cache_j: list = []
+        q = self._critic(self.q_state, self.q_joint, obs, actions, cache_s, cache_j)
+        diff = q - target_q
+        critic_loss = diff.square().mean()
+        n = self.n_state_params
+        grad_hidden, joint = _backward(
+            self.q_joint,
+            cache_j,
+            diff * (2.0 / diff.numel()),
+            self.hidden_dim,
+            None if out is None else out[n:],
+        )
+        _, state = _backward(
+            self.q_state, cache_s, grad_hidden, None, None if out is None else out[:n]
+        )
+        if out is not None:
+            return critic_loss, self.critic_flat.grad
+        return critic_loss, th.cat([g.reshape(-1) for g in state + joint])
+
+    def actor_grads(self, obs: th.Tensor, out: list[th.Tensor] | None):
+        """The actor's loss -Q(s, mu(s)) and its gradient (flat), through the current critic
+        with only the action differentiated there."""
+        batch = obs.shape[0]
+        cache_a: list = []
+        action = _forward(self.actor, obs, cache_a)
+        cache_j: list = []
+        q_pi = self._critic(self.q_state, self.q_joint, obs, action, None, cache_j)
+        actor_loss = -q_pi.mean()
+        grad = th.full_like(q_pi, -1.0 / batch)
+        for index in range(len(self.q_joint) - 1, -1, -1):
+            layer = self.q_joint[index]
+            grad, _ = _backward_to_pre(layer, cache_j[index], grad, want_ln=False)
+            cols = layer.weight if index > 0 else layer.weight[:, self.hidden_dim :]
+            grad = grad.mm(cols)
+        _, grads = _backward(self.actor, cache_a, grad, None, out)
+        if out is not None:
+            return actor_loss, self.actor_flat.grad
+        return actor_loss, th.cat([g.reshape(-1) for g in grads])
+
+    def compile(self) -> None:
+        """Run the two gradient computations through ``torch.compile`` (Adam and the soft
+        updates stay eager: in-place updates of the optimiser's state do not compile)."""
+        self._critic_compiled = th.compile(
+            lambda *args: self.critic_grads(*args, None), dynamic=False, fullgraph=True
+        )
+        self._actor_compiled = th.compile(
+            lambda obs: self.actor_grads(obs, None), dynamic=False, fullgraph=True
+        )
 
     @th.no_grad()
     def step(
@@ -413,41 +494,20 @@ class FusedDDPGStep:
         tau: float,
     ) -> tuple[th.Tensor, th.Tensor]:
         """One DDPG update on one batch; returns (critic loss, actor loss) as 0-d tensors."""
-        batch = obs.shape[0]
-        # Critic: regress Q(s, a) on y = r + gamma * (1 - done) * Q'(s', mu'(s')).
-        next_action = _forward(self.actor_target, next_obs, None)
-        next_q = self._critic(self.qt_state, self.qt_joint, next_obs, next_action, None, None)
-        target_q = rewards + (1.0 - dones) * gamma * next_q
-        cache_s: list = []
-        cache_j: list = []
-        q = self._critic(self.q_state, self.q_joint, obs, actions, cache_s, cache_j)
-        diff = q - target_q
-        critic_loss = diff.square().mean()
-        grads = self.critic_flat.grads
-        grad_hidden = _backward(
-            self.q_joint,
-            cache_j,
-            diff * (2.0 / diff.numel()),
-            self.hidden_dim,
-            grads[self.n_state_params :],
-        )
-        _backward(self.q_state, cache_s, grad_hidden, None, grads[: self.n_state_params])
-        self.critic_adam.step()
-
-        # Actor: ascend Q(s, mu(s)) through the updated critic, differentiating the action only.
-        cache_a: list = []
-        action = _forward(self.actor, obs, cache_a)
-        cache_j = []
-        q_pi = self._critic(self.q_state, self.q_joint, obs, action, None, cache_j)
-        actor_loss = -q_pi.mean()
-        grad = th.full_like(q_pi, -1.0 / batch)
-        for index in range(len(self.q_joint) - 1, -1, -1):
-            layer = self.q_joint[index]
-            grad, _ = _backward_to_pre(layer, cache_j[index], grad, want_ln=False)
-            cols = layer.weight if index > 0 else layer.weight[:, self.hidden_dim :]
-            grad = grad.mm(cols)
-        _backward(self.actor, cache_a, grad, None, self.actor_flat.grads)
-        self.actor_adam.step()
+        compiled = getattr(self, "_critic_compiled", None)
+        # Critic first, as SB3 does; then the actor through the updated critic.
+        if compiled is not None:
+            critic_loss, grad = compiled(obs, actions, next_obs, dones, rewards, gamma)
+        else:
+            critic_loss, grad = self.critic_grads(
+                obs, actions, next_obs, dones, rewards, gamma, self.critic_flat.grads
+            )
+        self.critic_adam.step(grad)
+        if compiled is not None:
+            actor_loss, grad = self._actor_compiled(obs)
+        else:
+            actor_loss, grad = self.actor_grads(obs, self.actor_flat.grads)
+        self.actor_adam.step(grad)
 
         # Soft target updates: theta' <- (1 - tau) theta' + tau theta, one op per network.
         th._foreach_lerp_(

@@ -33,6 +33,9 @@ from torch import nn
 
 from retinakit.agent.fast_update import UPDATE_MODES, FusedDDPGStep, UnsupportedNetwork
 
+#: Layers that compute the same in training and eval mode (set_training_mode skips them).
+_MODE_FREE_MODULES = (nn.Linear, nn.ReLU, nn.LayerNorm, nn.Tanh, nn.Flatten, nn.Identity)
+
 
 def _hidden_block(n_in: int, n_out: int, layer_norm: bool) -> list[nn.Module]:
     """Fc -> ReLU -> LayerNorm, in the paper's order (the norm comes after the activation)."""
@@ -197,10 +200,23 @@ class PaperPolicy(TD3Policy):
 
     def set_training_mode(self, mode: bool) -> None:
         # SB3 flips the mode twice per environment step (predict, then train); walking every
-        # module each time costs ~1 ms here, so only walk when the mode really changes.
+        # module each time costs ~0.25 ms here. These networks compute the same in both modes
+        # (no dropout, no batch norm), so only the flag is kept; others walk on a change.
+        if self._mode_free():
+            self.training = mode
+            return
         if self.training == mode and self.actor.training == mode and self.critic.training == mode:
             return
         super().set_training_mode(mode)
+
+    def _mode_free(self) -> bool:
+        """Whether no module of the policy behaves differently in training and eval mode."""
+        cached = self.__dict__.get("_mode_free_cache")
+        if cached is None:
+            leaves = [m for m in self.modules() if next(m.children(), None) is None]
+            cached = all(type(m) in _MODE_FREE_MODULES for m in leaves)
+            self.__dict__["_mode_free_cache"] = cached
+        return cached
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -367,4 +383,13 @@ class PaperDDPG(DDPG):
             noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
             buffer_action = np.clip(noise, -1.0, 1.0)
             return self.policy.unscale_action(buffer_action), buffer_action
-        return super()._sample_action(learning_starts, action_noise, n_envs)
+        fused = self.fused_step() if getattr(self, "update_mode", "fused") == "fused" else None
+        if fused is None or self.num_timesteps < learning_starts or self.use_sde:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        # SB3's path (predict, scale, add noise, clip, unscale) with the actor run directly:
+        # the same kernels give the same action, without predict's per-call overhead.
+        unscaled_action = self.policy.unscale_action(fused.act(self._last_obs))
+        scaled_action = self.policy.scale_action(unscaled_action)
+        if action_noise is not None:
+            scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
+        return self.policy.unscale_action(scaled_action), scaled_action
