@@ -28,7 +28,10 @@ def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
 @handle_errors
 def train_agent_command(
     state: str = typer.Option(
-        "dynamics", "--state", help="dynamics ([u, v, x, y]) or features (ResNet features + x, y)."
+        "dynamics",
+        "--state",
+        help="dynamics ([u, v, x, y]), features (ResNet features + x, y) or features+uv "
+        "(features + the ResNet's (u, v) + x, y).",
     ),
     locator: str = typer.Option(
         "oracle", "--locator", help="dynamics: where (u, v) comes from: oracle or threshold."
@@ -60,7 +63,13 @@ def train_agent_command(
     ),
     buffer_size: int = typer.Option(100_000, "--buffer-size", help="Replay buffer capacity."),
     batch_size: int = typer.Option(128, "--batch-size", help="Minibatch size."),
-    n_envs: int = typer.Option(1, "--n-envs", help="Parallel training environments."),
+    n_envs: int = typer.Option(
+        1,
+        "--envs",
+        "--n-envs",
+        help="Parallel training environments (rendering ones in subprocesses; features states: "
+        "one retina + ResNet pass per step for all).",
+    ),
     update: str = typer.Option(
         "fused",
         "--update",

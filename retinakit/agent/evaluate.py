@@ -44,7 +44,7 @@ import numpy as np
 
 from retinakit.agent.artifact import AgentModel, load
 from retinakit.agent.episodes import EpisodeRecord, run_episode
-from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
+from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.config import require
 from retinakit.sim.objects import check_objects
@@ -274,7 +274,7 @@ def two_object_measures(records: list[EpisodeRecord]) -> dict[str, float]:
 def _agent_env_options(agent: AgentModel, cfg: EvaluateAgentConfig) -> tuple[str, Any, list]:
     """The locator and vision model the evaluation runs with (checked against the agent)."""
     parents = []
-    if agent.state == "features":
+    if is_features(agent.state):
         require(
             cfg.locator is None,
             f"--locator: a features agent reads the images itself; found --locator {cfg.locator}",

@@ -6,6 +6,13 @@
 - ``features``: the camera image goes through the vision model (retina -> cortical image ->
   ResNet) at every step and the pooled ResNet features are joined with the end effector's
   (x, y), paper IV.C. Only this vector reaches the replay buffer, never the image.
+- ``features+uv``: the mixed state the paper suggests: the features, the ResNet's own (u, v)
+  prediction (its fc layer on those features) and (x, y).
+
+:func:`vision_states` computes these vectors for a batch of images in one pass (the retina and
+the ResNet run once per batch); :class:`FeatureState` (one environment) and
+:class:`~retinakit.agent.batched.BatchedVisionState` (a VecEnv of parallel environments) both
+use it, so one environment and N parallel ones give the same states.
 """
 
 from __future__ import annotations
@@ -19,32 +26,66 @@ import numpy as np
 from retinakit.config import require
 from retinakit.errors import ConfigError
 
-STATES = ("dynamics", "features")
+STATES = ("dynamics", "features", "features+uv")
 LOCATORS = ("oracle", "threshold", "vision")
 
 
-class FeatureState(gym.ObservationWrapper):
-    """Image observation ``{"image", "ee_xy"}`` -> ``[ResNet features..., x, y]`` (float32)."""
+def is_features(state: str) -> bool:
+    """Whether the state is made from ResNet features (``features``, ``features+uv``)."""
+    return state in ("features", "features+uv")
 
-    def __init__(self, env: gym.Env, vision_model: Any) -> None:
+
+def state_dim(state: str, feature_dim: int) -> int:
+    """Length of a features state: the features, (u, v) for ``features+uv``, and (x, y)."""
+    return int(feature_dim) + (4 if state == "features+uv" else 2)
+
+
+def vision_states(
+    vision_model: Any, images: np.ndarray, ee_xy: np.ndarray, with_uv: bool = False
+) -> np.ndarray:
+    """``[features..., (u, v), x, y]`` (float32, (B, d)) for a batch of camera images: the
+    retina and the ResNet run once for the whole batch (the features are the network without
+    its fc layer; (u, v) is that fc layer and tanh on them, in float32)."""
+    images = np.asarray(images)
+    batch = max(1, len(images))
+    cortical = vision_model.to_cortical(images, batch_size=min(batch, 16))  # OpenCV: <= 512 ch
+    features = np.asarray(vision_model.features_cortical(cortical, batch_size=batch), np.float32)
+    parts = [features.reshape(len(images), -1)]
+    if with_uv:
+        import torch
+
+        net = vision_model.net
+        with torch.no_grad():
+            x = torch.as_tensor(features, device=net.fc.weight.device).to(net.fc.weight.dtype)
+            parts.append(torch.tanh(net.fc(x)).float().cpu().numpy())
+    parts.append(np.asarray(ee_xy, dtype=np.float32).reshape(len(images), 2))
+    return np.concatenate(parts, axis=1).astype(np.float32, copy=False)
+
+
+class FeatureState(gym.ObservationWrapper):
+    """Image observation ``{"image", "ee_xy"}`` -> ``[ResNet features..., x, y]`` (float32);
+    with ``with_uv`` ``[features..., u, v, x, y]`` (``features+uv``)."""
+
+    def __init__(self, env: gym.Env, vision_model: Any, with_uv: bool = False) -> None:
         super().__init__(env)
         self.vision_model = vision_model
+        self.with_uv = bool(with_uv)
         self.feature_dim = int(vision_model.feature_dim)
-        dim = self.feature_dim + 2
+        dim = state_dim("features+uv" if with_uv else "features", self.feature_dim)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
 
     def observation(self, observation: dict[str, np.ndarray]) -> np.ndarray:
         image = np.asarray(observation["image"])[None]
-        features = np.asarray(self.vision_model.features_images(image), dtype=np.float32)[0]
-        xy = np.asarray(observation["ee_xy"], dtype=np.float32)
-        return np.concatenate([features.reshape(-1), xy])
+        xy = np.asarray(observation["ee_xy"], dtype=np.float32)[None]
+        return vision_states(self.vision_model, image, xy, self.with_uv)[0]
 
 
 def normalise_mask(state: str, obs_dim: int) -> np.ndarray:
-    """Which state dimensions are standardised: all for dynamics, only (x, y) for features."""
-    if state == "features":
+    """Which state dimensions are standardised: all for dynamics; for features states only
+    what is not batch-normalised: (x, y), and (u, v) for ``features+uv``."""
+    if is_features(state):
         mask = np.zeros(obs_dim, dtype=bool)
-        mask[-2:] = True
+        mask[-(4 if state == "features+uv" else 2) :] = True
         return mask
     return np.ones(obs_dim, dtype=bool)
 
@@ -103,7 +144,7 @@ def env_config(
     if height is not None:
         kwargs["height"] = int(height)
     kwargs.update(
-        observation="image" if state == "features" else "dynamics",
+        observation="image" if is_features(state) else "dynamics",
         locator=locator if locator in ("oracle", "threshold") else "oracle",
         max_episode_steps=int(episode_steps),
         object=obj,
@@ -127,10 +168,15 @@ def make_state_env(
     """One environment that yields the agent's state vector.
 
     ``locator="vision"`` (dynamics state) uses ``VisionLocator(vision_model)`` for (u, v);
-    ``state="features"`` wraps the image environment in :class:`FeatureState`.
+    ``state="features"`` (or ``"features+uv"``) wraps the image environment in
+    :class:`FeatureState`; ``state="images"`` gives the image environment itself (what
+    :class:`~retinakit.agent.batched.BatchedVisionState` turns into states for several).
     """
     from retinakit.sim import make_env
 
+    raw_images = state == "images"
+    if raw_images:
+        state = "features"
     require(state in STATES, f"state: expected one of {', '.join(STATES)}, found {state!r}")
     require(
         locator in LOCATORS, f"locator: expected one of {', '.join(LOCATORS)}, found {locator!r}"
@@ -145,15 +191,18 @@ def make_state_env(
         second_object=second_object,
         extra=extra,
     )
-    if state == "features" or locator == "vision":
+    if (is_features(state) and not raw_images) or locator == "vision":
         require(
             vision_model is not None,
-            f"{'--state features' if state == 'features' else '--locator vision'} needs a "
+            f"{f'--state {state}' if is_features(state) else '--locator vision'} needs a "
             "vision model (--vision vision.h5)",
         )
+    if vision_model is not None and (is_features(state) or locator == "vision"):
         check_vision_matches(vision_model, cfg.width, cfg.height, "--vision")
-    if state == "features":
-        return FeatureState(make_env(cfg), vision_model)
+    if raw_images:
+        return make_env(cfg)
+    if is_features(state):
+        return FeatureState(make_env(cfg), vision_model, with_uv=state == "features+uv")
     if locator == "vision":
         from retinakit.vision import VisionLocator
 
@@ -163,7 +212,7 @@ def make_state_env(
 
 def needs_images(state: str, locator: str) -> bool:
     """Whether the state renders camera images at every step."""
-    return state == "features" or locator in ("threshold", "vision")
+    return is_features(state) or locator in ("threshold", "vision")
 
 
 class SubprocessEnv:

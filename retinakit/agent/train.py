@@ -29,6 +29,7 @@ from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats, stats
 from retinakit.agent.states import (
     STATES,
     SubprocessEnv,
+    is_features,
     load_vision_model,
     make_state_env,
     needs_images,
@@ -48,7 +49,8 @@ TRAIN_LOCATORS = ("oracle", "threshold")
 class TrainAgentConfig:
     """Options of :func:`train_agent` (defaults: the paper's, DESIGN.md "Agent")."""
 
-    #: "dynamics" ([u, v, x, y] from a locator) or "features" (ResNet features + x, y).
+    #: "dynamics" ([u, v, x, y] from a locator), "features" (ResNet features + x, y) or
+    #: "features+uv" (ResNet features + the ResNet's (u, v) + x, y).
     state: str = "dynamics"
     #: Locator of (u, v) for dynamics states: "oracle" or "threshold".
     locator: str = "oracle"
@@ -106,7 +108,10 @@ class TrainAgentConfig:
     #: How a gradient step is computed (the same maths each time): "fused" (hand-fused, fast;
     #: retinakit/agent/fast_update.py), "autograd" or "sb3" (SB3's own TD3.train).
     update: str = "fused"
-    #: Parallel training environments (DummyVecEnv); the paper: 1.
+    #: Parallel training environments; the paper: 1. Rendering states run them in
+    #: subprocesses (one EGL renderer each); features states then compute all their states in
+    #: one batch per step (retinakit/agent/batched.py). Each vector step stores n_envs
+    #: transitions and takes gradient_steps updates.
     n_envs: int = 1
     #: torch threads (1 is fastest for these small networks on a CPU).
     torch_threads: int = 1
@@ -138,7 +143,7 @@ class TrainAgentConfig:
         else:
             require(
                 self.vision is not None,
-                "--state features needs a vision model: pass --vision vision.h5",
+                f"--state {self.state} needs a vision model: pass --vision vision.h5",
             )
         require(
             len(self.seeds) >= 1 and len(set(self.seeds)) == len(self.seeds),
@@ -250,10 +255,32 @@ def _env_factory(config: TrainAgentConfig, vision_model: Any):
     return factory
 
 
+def _image_env_factory(config: TrainAgentConfig):
+    """A picklable factory of the camera-image environment of a features state."""
+
+    def factory():
+        return make_state_env("images", config.locator, None, **_env_kwargs(config))
+
+    return factory
+
+
 def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNormalize:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    if needs_images(config.state, config.locator) and config.n_envs > 1:
+    from retinakit.agent.batched import BatchedVisionState
+
+    if is_features(config.state):
+        if vision_model is None:
+            vision_model = load_vision_model(config.vision)
+        factory = _image_env_factory(config)
+        # One EGL renderer per process; the retina and ResNet run here, once per step.
+        images = (
+            SubprocVecEnv([factory] * config.n_envs)
+            if config.n_envs > 1
+            else DummyVecEnv([factory])
+        )
+        venv = BatchedVisionState(images, vision_model, with_uv=config.state == "features+uv")
+    elif needs_images(config.state, config.locator) and config.n_envs > 1:
         # One EGL renderer per process: every rendering environment gets its own.
         venv = SubprocVecEnv([_env_factory(config, None)] * config.n_envs)
     else:
@@ -369,7 +396,17 @@ def _train_seed(
         )
     venv = _make_vec_env(config, vision_model)
     eval_env = _make_eval_env(config, vision_model)
+    obs_dim = int(np.prod(venv.observation_space.shape))
     if found is not None:
+        saved_dim = state.get("obs_dim", obs_dim)
+        if saved_dim != obs_dim:
+            venv.close()
+            eval_env.close()
+            raise ConfigError(
+                f"{found}: the checkpoint's agent takes {saved_dim}-d states but this run gives "
+                f"{obs_dim}-d (a vision model with another feature size?); resume with the "
+                "vision model it was started with, or start again without --resume"
+            )
         model = PaperDDPG.load(found / "model.zip", env=venv, device=config.device)
         model.load_replay_buffer(found / "replay_buffer.pkl")
         venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
@@ -402,6 +439,7 @@ def _train_seed(
             "finished": finished,
             "wall_s": wall_before + time.perf_counter() - started,
             "updates": int(model._n_updates),
+            "obs_dim": obs_dim,
         }
 
     class Monitor(BaseCallback):
@@ -569,7 +607,7 @@ def train_agent(
                 "locator": config.locator if config.state == "dynamics" else "",
                 "obs_dim": obs_dim,
                 "action_dim": action_dim,
-                "feature_dim": obs_dim - 2 if config.state == "features" else 0,
+                "feature_dim": (int(vision_model.feature_dim) if is_features(config.state) else 0),
                 "seeds": json.dumps(list(config.seeds)),
                 "primary_seed": config.seeds[0],
                 "image_width": image_size[0],
@@ -599,6 +637,6 @@ def train_agent(
     shutil.rmtree(ckpt_root, ignore_errors=True)
     png = None
     if plot:
-        label = config.state if config.state == "features" else f"dynamics ({config.locator})"
+        label = config.state if is_features(config.state) else f"dynamics ({config.locator})"
         png = plot_curve(steps, rewards, curve_plot_path(out), f"DDPG, {label} state")
     return TrainAgentResult(out, png, steps, rewards, {r.seed: r.wall_s for r in runs})
