@@ -141,6 +141,9 @@ def bench_agent_command(
     update: str = typer.Option(
         "fused", "--update", help="retinakit's update to time next to SB3's: fused or autograd."
     ),
+    n_envs: int = typer.Option(
+        1, "--envs", min=1, help="Parallel environments (features: one vision batch per step)."
+    ),
     states: str = typer.Option(
         "oracle,threshold,features",
         "--states",
@@ -177,8 +180,11 @@ def bench_agent_command(
         torch_threads=torch_threads,
         update=update,
         states=chosen,
+        n_envs=n_envs,
     )
-    table = Table(title=f"DDPG training rates (batch 128, torch threads {torch_threads})")
+    table = Table(
+        title=f"DDPG training rates (batch 128, torch threads {torch_threads}, {n_envs} env(s))"
+    )
     columns = (
         "state",
         "dim",
@@ -205,7 +211,8 @@ def bench_agent_command(
     out_console.print(table)
     out_console.print(
         "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
-        "alternating rounds in this run; train steps: one environment step and one update"
+        "alternating rounds in this run; train steps: transitions per second of the whole loop "
+        "(with N envs, a vector step stores N transitions and takes one update)"
     )
 
 

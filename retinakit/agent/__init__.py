@@ -5,6 +5,8 @@ states (dynamics, features), training, the agent artifact and evaluation.
 - :class:`ScaledNormalNoise`, :class:`NoiseDecayCallback`: Gaussian noise, scale 1.0 -> 0.02;
 - :class:`MaskedVecNormalize`, :class:`NormaliserStats`: running mean/std of (part of) the state;
 - :func:`make_state_env`, :class:`FeatureState`: the agent's state from the environment;
+  :class:`BatchedVisionState`: features states of parallel environments, one vision batch;
+- :class:`FusedDDPGStep`: the hand-fused DDPG gradient step (``PaperDDPG(update_mode=...)``);
 - :func:`train_agent` with :class:`TrainAgentConfig`: ``retinakit train-agent``;
 - :func:`load` -> :class:`AgentModel` (``.predict(state)``), :func:`read_curve`;
 - :func:`actor_module`: the actor with the normaliser folded in (what ``export`` writes);
@@ -13,6 +15,7 @@ states (dynamics, features), training, the agent artifact and evaluation.
 
 from retinakit.agent.actor import NormalisedActor, actor_module
 from retinakit.agent.artifact import AgentModel, load, read_curve
+from retinakit.agent.batched import BatchedVisionState
 from retinakit.agent.episodes import EpisodeRecord, mean_episode_reward, run_episode
 from retinakit.agent.evaluate import (
     AgentEvaluation,
@@ -20,6 +23,7 @@ from retinakit.agent.evaluate import (
     evaluate_agent,
     write_agent_evaluation,
 )
+from retinakit.agent.fast_update import FusedDDPGStep
 from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise, linear_noise_scale
 from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats
 from retinakit.agent.policies import (
@@ -37,9 +41,11 @@ __all__ = [
     "actor_module",
     "AgentEvaluation",
     "AgentModel",
+    "BatchedVisionState",
     "EpisodeRecord",
     "EvaluateAgentConfig",
     "FeatureState",
+    "FusedDDPGStep",
     "LateActionCritic",
     "LateActionQNetwork",
     "LayerNormActor",

@@ -57,6 +57,7 @@ def bench_state(
     seed: int = 0,
     update: str = "fused",
     rounds: int = 3,
+    n_envs: int = 1,
 ) -> AgentBenchResult:
     """Time one state's environment, updates and training loop (``learning_starts`` excluded)."""
     import torch
@@ -76,6 +77,7 @@ def bench_state(
         buffer_size=max(1000, train_steps + 400),
         torch_threads=torch_threads,
         update=update,
+        n_envs=n_envs,
     )
     venv = _make_vec_env(cfg, vision_model)
     try:
@@ -85,14 +87,15 @@ def bench_state(
         start = time.perf_counter()
         for _ in range(env_steps):
             venv.step(np.stack([venv.action_space.sample() for _ in range(venv.num_envs)]))
-        env_rate = env_steps / (time.perf_counter() - start)
+        env_rate = env_steps * venv.num_envs / (time.perf_counter() - start)  # transitions
         # Fill past learning_starts, then updates alone and the full loop.
         model.learn(cfg.learning_starts + 64)
         stock_rate, update_rate = _update_rates(model, ("sb3", update), updates, rounds)
         model.update_mode = update
         start = time.perf_counter()
+        done = model.num_timesteps
         model.learn(train_steps, reset_num_timesteps=False)
-        train_rate = train_steps / (time.perf_counter() - start)
+        train_rate = (model.num_timesteps - done) / (time.perf_counter() - start)
         obs_dim = int(np.prod(venv.observation_space.shape))
     finally:
         venv.close()
@@ -129,6 +132,7 @@ def bench_agent(
     torch_threads: int = 1,
     update: str = "fused",
     states: tuple[str, ...] = ("oracle", "threshold", "features"),
+    n_envs: int = 1,
 ) -> list[AgentBenchResult]:
     """Dynamics (oracle, threshold) and, given a vision model, features (those in ``states``)."""
     kw = dict(
@@ -137,6 +141,7 @@ def bench_agent(
         train_steps=train_steps,
         torch_threads=torch_threads,
         update=update,
+        n_envs=n_envs,
     )
     results = []
     if "oracle" in states:
