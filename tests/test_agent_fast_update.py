@@ -98,6 +98,12 @@ def test_fused_step_gives_the_stock_sb3_update(filled, steps):
     autograd = _after_steps(model, "autograd", snap, steps)
     _assert_close(fused, stock, snap["policy"])
     _assert_close(autograd, stock)
+    if steps == 3:  # torch.compile of the same step (compiling takes a while: once)
+        model._fused = None
+        compiled = _after_steps(model, "compiled", snap, steps)
+        assert model.fused_step()._critic_compiled is not None  # it did compile
+        _assert_close(compiled, stock)
+        model._fused = None
     # Actor, critic and both targets moved, and by the same amounts.
     for key in ("actor.mu.3.weight", "critic.qf0.joint_net.0.weight"):
         for net in (key, key.replace(key.split(".")[0], key.split(".")[0] + "_target")):

@@ -73,7 +73,8 @@ def train_agent_command(
     update: str = typer.Option(
         "fused",
         "--update",
-        help="Gradient step: fused (hand-fused, fast), autograd, or sb3 (SB3's TD3.train).",
+        help="Gradient step: fused (hand-fused, fast), compiled (fused + torch.compile), "
+        "autograd, or sb3 (SB3's TD3.train).",
     ),
     torch_threads: int = typer.Option(1, "--threads", help="torch threads (1 is fastest here)."),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
@@ -139,7 +140,9 @@ def bench_agent_command(
     ),
     torch_threads: int = typer.Option(1, "--threads", help="torch threads."),
     update: str = typer.Option(
-        "fused", "--update", help="retinakit's update to time next to SB3's: fused or autograd."
+        "fused",
+        "--update",
+        help="retinakit's update to time next to SB3's: fused, compiled or autograd.",
     ),
     n_envs: int = typer.Option(
         1, "--envs", min=1, help="Parallel environments (features: one vision batch per step)."

@@ -33,7 +33,7 @@ import torch as th
 from torch import nn
 
 #: Update implementations of :class:`~retinakit.agent.policies.PaperDDPG`.
-UPDATE_MODES = ("fused", "autograd", "sb3")
+UPDATE_MODES = ("fused", "compiled", "autograd", "sb3")
 
 
 class UnsupportedNetwork(ValueError):
@@ -482,6 +482,23 @@ class FusedDDPGStep:
             lambda obs: self.actor_grads(obs, None), dynamic=False, fullgraph=True
         )
 
+    def _run(self, compiled_name: str, eager, args: tuple, out: list[th.Tensor]):
+        """The compiled gradient function where there is one (falling back to the eager one,
+        with a warning, if compiling fails), else the eager one writing into ``out``."""
+        compiled = getattr(self, compiled_name, None)
+        if compiled is not None:
+            try:
+                return compiled(*args)
+            except Exception as exc:  # no C++ compiler, an unsupported op, ...
+                import warnings
+
+                warnings.warn(
+                    f"torch.compile failed ({type(exc).__name__}); using the eager fused step",
+                    stacklevel=3,
+                )
+                self._critic_compiled = self._actor_compiled = None
+        return eager(*args, out)
+
     @th.no_grad()
     def step(
         self,
@@ -494,19 +511,17 @@ class FusedDDPGStep:
         tau: float,
     ) -> tuple[th.Tensor, th.Tensor]:
         """One DDPG update on one batch; returns (critic loss, actor loss) as 0-d tensors."""
-        compiled = getattr(self, "_critic_compiled", None)
         # Critic first, as SB3 does; then the actor through the updated critic.
-        if compiled is not None:
-            critic_loss, grad = compiled(obs, actions, next_obs, dones, rewards, gamma)
-        else:
-            critic_loss, grad = self.critic_grads(
-                obs, actions, next_obs, dones, rewards, gamma, self.critic_flat.grads
-            )
+        critic_loss, grad = self._run(
+            "_critic_compiled",
+            self.critic_grads,
+            (obs, actions, next_obs, dones, rewards, gamma),
+            self.critic_flat.grads,
+        )
         self.critic_adam.step(grad)
-        if compiled is not None:
-            actor_loss, grad = self._actor_compiled(obs)
-        else:
-            actor_loss, grad = self.actor_grads(obs, self.actor_flat.grads)
+        actor_loss, grad = self._run(
+            "_actor_compiled", self.actor_grads, (obs,), self.actor_flat.grads
+        )
         self.actor_adam.step(grad)
 
         # Soft target updates: theta' <- (1 - tau) theta' + tau theta, one op per network.

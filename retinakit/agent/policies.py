@@ -238,7 +238,9 @@ class PaperDDPG(DDPG):
       noise function"), not uniformly; ``warmup="uniform"`` keeps SB3's behaviour.
     - ``update_mode``: how a gradient step is computed, the same maths each time:
       ``"fused"`` (default) the hand-fused step of :mod:`retinakit.agent.fast_update`
-      (falls back to ``"autograd"`` for networks it does not know); ``"autograd"`` the step
+      (falls back to ``"autograd"`` for networks it does not know); ``"compiled"`` the same
+      with its gradient functions through ``torch.compile`` (Adam and the soft updates stay
+      eager; compiling takes ~10-60 s on first use); ``"autograd"`` the step
       written out with autograd below; ``"sb3"`` SB3's own ``TD3.train`` (the reference the
       others are tested and benchmarked against).
     """
@@ -280,6 +282,8 @@ class PaperDDPG(DDPG):
                 fused = FusedDDPGStep(self)
             except UnsupportedNetwork:
                 fused = False
+            if fused and getattr(self, "update_mode", "fused") == "compiled":
+                fused.compile()
             self._fused = fused
         return fused or None
 
@@ -289,7 +293,7 @@ class PaperDDPG(DDPG):
         if mode == "sb3":
             TD3.train(self, gradient_steps, batch_size)
             return
-        fused = self.fused_step() if mode == "fused" else None
+        fused = self.fused_step() if mode in ("fused", "compiled") else None
         if fused is not None and fused.supports(self.replay_buffer):
             self._train_fused(fused, gradient_steps, batch_size)
         else:
@@ -383,7 +387,8 @@ class PaperDDPG(DDPG):
             noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
             buffer_action = np.clip(noise, -1.0, 1.0)
             return self.policy.unscale_action(buffer_action), buffer_action
-        fused = self.fused_step() if getattr(self, "update_mode", "fused") == "fused" else None
+        mode = getattr(self, "update_mode", "fused")
+        fused = self.fused_step() if mode in ("fused", "compiled") else None
         if fused is None or self.num_timesteps < learning_starts or self.use_sde:
             return super()._sample_action(learning_starts, action_noise, n_envs)
         # SB3's path (predict, scale, add noise, clip, unscale) with the actor run directly:

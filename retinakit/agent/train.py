@@ -106,7 +106,8 @@ class TrainAgentConfig:
     hidden: tuple[int, ...] = (400, 300)
     layer_norm: bool = True
     #: How a gradient step is computed (the same maths each time): "fused" (hand-fused, fast;
-    #: retinakit/agent/fast_update.py), "autograd" or "sb3" (SB3's own TD3.train).
+    #: retinakit/agent/fast_update.py), "compiled" (the fused step through torch.compile),
+    #: "autograd" or "sb3" (SB3's own TD3.train).
     update: str = "fused"
     #: Parallel training environments; the paper: 1. Rendering states run them in
     #: subprocesses (one EGL renderer each); features states then compute all their states in
