@@ -198,3 +198,17 @@ def test_fast_action_selection_gives_sb3s_actions(filled):
     # the paper's networks have no train/eval differences: the mode flag flips without a walk
     model.policy.set_training_mode(False)
     assert not model.policy.training and model.policy._mode_free()
+
+
+def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits():
+    from typer.testing import CliRunner
+
+    from cli.main import app
+
+    args = ["bench", "agent", "--states", "oracle", "--env-steps", "5", "--updates", "6"]
+    result = CliRunner().invoke(app, [*args, "--train-steps", "10"])
+    assert result.exit_code == 0, result.output
+    assert "x SB3" in result.output and "updates in the same run: sb3" in result.output
+    assert "fused" in result.output and "autograd" in result.output
+    bad = CliRunner().invoke(app, [*args, "--update", "magic"])
+    assert bad.exit_code == 1 and "--update: expected one of fused" in bad.output

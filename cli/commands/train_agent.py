@@ -212,6 +212,12 @@ def bench_agent_command(
             f"{r.minutes_per_100k:,.1f}",
         )
     out_console.print(table)
+    for r in results:
+        stock = r.update_rates["sb3"]
+        rates = ", ".join(
+            f"{mode} {rate:,.0f}/s ({rate / stock:.2f}x)" for mode, rate in r.update_rates.items()
+        )
+        out_console.print(f"{r.name}: updates in the same run: {rates}")
     out_console.print(
         "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
         "alternating rounds in this run; train steps: transitions per second of the whole loop "

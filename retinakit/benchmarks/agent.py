@@ -4,15 +4,15 @@ For each state (dynamics with the oracle, dynamics with the threshold locator, f
 a vision model) it times, in one process: the environment alone (random actions), the updates
 alone (``model.train`` on a filled buffer) and the whole training loop (one step + one update),
 and extrapolates the wall time of a 100k-step run. The updates are timed twice on the same
-model and buffer, in alternating rounds so that both see the same machine load: SB3's own
-``TD3.train`` (``update="sb3"``, the stock update) and retinakit's (``update``, by default the
-hand-fused step), and the ratio of the two rates is reported.
+model and buffer, in alternating rounds so that all see the same machine load: SB3's own
+``TD3.train`` (``update="sb3"``, the stock update), the autograd step, the hand-fused step and
+``update`` (e.g. "compiled"), each reported with its ratio to SB3's.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -31,6 +31,8 @@ class AgentBenchResult:
     stock_updates_per_s: float = float("nan")
     #: The update implementation timed in ``updates_per_s`` and the training loop.
     update: str = "fused"
+    #: Updates/s of every implementation timed (same run, alternating rounds).
+    update_rates: dict[str, float] = field(default_factory=dict)
 
     @property
     def update_speedup(self) -> float:
@@ -90,7 +92,9 @@ def bench_state(
         env_rate = env_steps * venv.num_envs / (time.perf_counter() - start)  # transitions
         # Fill past learning_starts, then updates alone and the full loop.
         model.learn(cfg.learning_starts + 64)
-        stock_rate, update_rate = _update_rates(model, ("sb3", update), updates, rounds)
+        modes = tuple(dict.fromkeys(("sb3", "autograd", "fused", update)))
+        rates = dict(zip(modes, _update_rates(model, modes, updates, rounds), strict=True))
+        stock_rate, update_rate = rates["sb3"], rates[update]
         model.update_mode = update
         start = time.perf_counter()
         done = model.num_timesteps
@@ -99,7 +103,9 @@ def bench_state(
         obs_dim = int(np.prod(venv.observation_space.shape))
     finally:
         venv.close()
-    return AgentBenchResult(name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update)
+    return AgentBenchResult(
+        name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update, rates
+    )
 
 
 def _update_rates(model: Any, modes: tuple[str, ...], updates: int, rounds: int) -> list[float]:
