@@ -25,18 +25,13 @@ def object_option(default: str | None = "cube") -> Any:
 
 
 def object_scale_option() -> Any:
-    return typer.Option(
-        1.0, "--object-scale", help="Uniform scale of a URDF or mesh file given to --object."
-    )
+    return typer.Option(1.0, "--object-scale",
+                        help="Uniform scale of a URDF or mesh file given to --object.")
 
 
 def colour_option() -> Any:
-    return typer.Option(
-        None,
-        "--colour",
-        help="The target's colour R,G,B (0-1 or 0-255); "
-        "default: its own (the cube and primitives are blue).",
-    )
+    return typer.Option(None, "--colour", help="The target's colour R,G,B (0-1 or 0-255); "
+                        "default: its own (the cube and primitives are blue).")
 
 
 def table_option() -> Any:

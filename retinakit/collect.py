@@ -104,47 +104,27 @@ class CollectConfig:
 
     def validate(self) -> None:
         """Raise ConfigError (one line) for an invalid option."""
-        require(
-            isinstance(self.n, int) and self.n > 0,
-            f"--n: expected an integer > 0, found {self.n!r}",
-        )
-        require(
-            isinstance(self.seed, int) and self.seed >= 0,
-            f"--seed: expected an integer >= 0, found {self.seed!r}",
-        )
-        require(
-            isinstance(self.width, int) and self.width >= 8,
-            f"--width: expected an integer >= 8, found {self.width!r}",
-        )
-        require(
-            isinstance(self.height, int) and self.height >= 8,
-            f"--height: expected an integer >= 8, found {self.height!r}",
-        )
-        require(
-            self.renderer in RENDERERS,
-            f"--renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}",
-        )
-        require(
-            self.arm_mesh in ARM_MESHES,
-            f"--arm-mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}",
-        )
-        require(
-            isinstance(self.episode_length, int) and self.episode_length >= 1,
-            f"--episode-length: expected an integer >= 1, found {self.episode_length!r}",
-        )
+        require(isinstance(self.n, int) and self.n > 0,
+                f"--n: expected an integer > 0, found {self.n!r}")
+        require(isinstance(self.seed, int) and self.seed >= 0,
+                f"--seed: expected an integer >= 0, found {self.seed!r}")
+        require(isinstance(self.width, int) and self.width >= 8,
+                f"--width: expected an integer >= 8, found {self.width!r}")
+        require(isinstance(self.height, int) and self.height >= 8,
+                f"--height: expected an integer >= 8, found {self.height!r}")
+        require(self.renderer in RENDERERS,
+                f"--renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+        require(self.arm_mesh in ARM_MESHES,
+                f"--arm-mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
+        require(isinstance(self.episode_length, int) and self.episode_length >= 1,
+                f"--episode-length: expected an integer >= 1, found {self.episode_length!r}")
         require(self.noise_sigma >= 0, f"--noise-sigma: expected >= 0, found {self.noise_sigma!r}")
-        require(
-            isinstance(self.workers, int) and self.workers >= 1,
-            f"--workers: expected an integer >= 1, found {self.workers!r}",
-        )
-        require(
-            0.0 <= self.policy_fraction <= 1.0,
-            f"--policy-fraction: expected 0..1, found {self.policy_fraction!r}",
-        )
-        require(
-            self.policy_noise_sigma >= 0,
-            f"--policy-noise: expected >= 0, found {self.policy_noise_sigma!r}",
-        )
+        require(isinstance(self.workers, int) and self.workers >= 1,
+                f"--workers: expected an integer >= 1, found {self.workers!r}")
+        require(0.0 <= self.policy_fraction <= 1.0,
+                f"--policy-fraction: expected 0..1, found {self.policy_fraction!r}")
+        require(self.policy_noise_sigma >= 0,
+                f"--policy-noise: expected >= 0, found {self.policy_noise_sigma!r}")
         sim_config(self)  # objects, colour, randomise and table, checked by the environment
 
     def __post_init__(self) -> None:
@@ -169,13 +149,13 @@ class SampleBlock:
 
     start: int
     images: np.ndarray | None  # uint8 (k, H, W, 3); None when image_chunks holds them
-    target_uv: np.ndarray  # float32 (k, 2) oracle (u, v)
-    ee_xy: np.ndarray  # float32 (k, 2)
-    object_xyz: np.ndarray  # float32 (k, 3)
-    episode: np.ndarray  # int32 (k,)
-    step: np.ndarray  # int32 (k,)
-    guided: np.ndarray  # uint8 (k,) 1 where the episode followed the policy
-    object: np.ndarray  # bytes (k,) what the target is (labels/object)
+    target_uv: np.ndarray    # float32 (k, 2) oracle (u, v)
+    ee_xy: np.ndarray        # float32 (k, 2)
+    object_xyz: np.ndarray   # float32 (k, 3)
+    episode: np.ndarray      # int32 (k,)
+    step: np.ndarray         # int32 (k,)
+    guided: np.ndarray       # uint8 (k,) 1 where the episode followed the policy
+    object: np.ndarray       # bytes (k,) what the target is (labels/object)
     view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
     renderer: str
     #: The images compressed in the worker (artifacts.compress_row), when the sink asked so.
@@ -209,15 +189,9 @@ class Sink(Protocol):
 
 #: Longest object name kept in ``labels/object`` (bytes).
 OBJECT_NAME_BYTES = 64
-_LABELS = (
-    ("target_uv", (2,), "float32"),
-    ("ee_xy", (2,), "float32"),
-    ("object_xyz", (3,), "float32"),
-    ("episode", (), "int32"),
-    ("step", (), "int32"),
-    ("guided", (), "uint8"),
-    ("object", (), f"S{OBJECT_NAME_BYTES}"),
-)
+_LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
+           ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"),
+           ("guided", (), "uint8"), ("object", (), f"S{OBJECT_NAME_BYTES}"))
 
 
 def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
@@ -256,11 +230,8 @@ class ImageSink:
         self.camera = camera
 
     def _rows(self, fh: h5py.File) -> list[h5py.Dataset]:
-        return [
-            fh["images"],
-            *(fh["labels"][name] for name, _, _ in _LABELS),
-            fh["camera"]["view_matrix"],
-        ]
+        return [fh["images"], *(fh["labels"][name] for name, _, _ in _LABELS),
+                fh["camera"]["view_matrix"]]
 
     def open(self, fh: h5py.File, resumed: bool) -> int:
         cfg = self.config
@@ -329,11 +300,9 @@ def load_policy(config: CollectConfig) -> Any:
     from retinakit.agent import load
 
     agent = load(config.policy)
-    require(
-        agent.state == "dynamics" and agent.obs_dim == 4,
-        f"--policy {config.policy}: expected an agent on the dynamics state [u, v, x, y], "
-        f"found state {agent.state!r} with {agent.obs_dim} inputs",
-    )
+    require(agent.state == "dynamics" and agent.obs_dim == 4,
+            f"--policy {config.policy}: expected an agent on the dynamics state [u, v, x, y], "
+            f"found state {agent.state!r} with {agent.obs_dim} inputs")
     return agent
 
 
@@ -344,18 +313,10 @@ def sim_config(config: CollectConfig):
     # "dynamics" + oracle: steps never render; samples are rendered with render_camera(), so
     # replaying the start of an episode (a block that begins mid-episode) costs no frames.
     return HandEyeConfig(
-        width=config.width,
-        height=config.height,
-        observation="dynamics",
-        locator="oracle",
-        renderer=config.renderer,
-        object=config.object,
-        object_scale=config.object_scale,
-        colour=config.colour,
-        randomise=config.randomise,
-        table=config.table,
-        arm_mesh=config.arm_mesh,
-        max_episode_steps=config.episode_length,
+        width=config.width, height=config.height, observation="dynamics", locator="oracle",
+        renderer=config.renderer, object=config.object, object_scale=config.object_scale,
+        colour=config.colour, randomise=config.randomise, table=config.table,
+        arm_mesh=config.arm_mesh, max_episode_steps=config.episode_length,
     )
 
 
@@ -372,11 +333,8 @@ def scene_record(sim) -> dict[str, Any]:
         record["object_sets"] = sets
     table = "train" if ("table" in sim.randomise and sim.table == "default") else sim.table
     if table in TABLE_SETS:
-        record["table_set"] = {
-            "name": table,
-            "description": TABLE_SETS[table],
-            "textures": texture_names(table),
-        }
+        record["table_set"] = {"name": table, "description": TABLE_SETS[table],
+                               "textures": texture_names(table)}
     return record
 
 
@@ -393,15 +351,8 @@ def _init_worker(config: CollectConfig) -> None:
     _worker_policy = load_policy(config)
 
 
-def run_episode(
-    env,
-    config: CollectConfig,
-    episode: int,
-    first: int,
-    count: int,
-    compress: bool = False,
-    policy: Any = None,
-) -> SampleBlock:
+def run_episode(env, config: CollectConfig, episode: int, first: int, count: int,
+                compress: bool = False, policy: Any = None) -> SampleBlock:
     """Samples ``first .. first + count - 1`` (steps within the episode) of one episode;
     ``compress``: return the images as compressed chunks (``SampleBlock.image_chunks``);
     ``policy``: the loaded ``config.policy`` (:func:`load_policy`), for guided episodes."""
@@ -435,14 +386,9 @@ def run_episode(
         labels["object"][i] = info["object"].encode()[:OBJECT_NAME_BYTES]
         views[i] = env.camera.matrices()["view_matrix"]
     chunks = [compress_row(image) for image in images] if compress else None
-    return SampleBlock(
-        start=episode * config.episode_length + first,
-        images=None if compress else images,
-        image_chunks=chunks,
-        view_matrix=views,
-        renderer=env.renderer,
-        **labels,
-    )
+    return SampleBlock(start=episode * config.episode_length + first,
+                       images=None if compress else images, image_chunks=chunks,
+                       view_matrix=views, renderer=env.renderer, **labels)
 
 
 def _worker_episode(args: tuple[CollectConfig, int, int, int, bool]) -> SampleBlock:
@@ -474,33 +420,20 @@ def camera_description(config: CollectConfig) -> dict[str, Any]:
     f = 1.0 / np.tan(np.radians(sim.fov_deg) / 2)
     aspect = config.width / config.height
     # PyBullet's computeProjectionMatrixFOV, row-major.
-    projection = np.array(
-        [
-            [f / aspect, 0, 0, 0],
-            [0, f, 0, 0],
-            [0, 0, (FAR + NEAR) / (NEAR - FAR), 2 * FAR * NEAR / (NEAR - FAR)],
-            [0, 0, -1, 0],
-        ]
-    )
-    return {
-        "projection_matrix": projection,
-        "fov_deg": sim.fov_deg,
-        "near": NEAR,
-        "far": FAR,
-        "camera_height": sim.camera_height,
-        "table_top": TABLE_TOP,
-    }
+    projection = np.array([
+        [f / aspect, 0, 0, 0],
+        [0, f, 0, 0],
+        [0, 0, (FAR + NEAR) / (NEAR - FAR), 2 * FAR * NEAR / (NEAR - FAR)],
+        [0, 0, -1, 0],
+    ])
+    return {"projection_matrix": projection, "fov_deg": sim.fov_deg, "near": NEAR, "far": FAR,
+            "camera_height": sim.camera_height, "table_top": TABLE_TOP}
 
 
-def collect(
-    config: CollectConfig,
-    out: Path,
-    resume: bool = False,
-    *,
-    sink: Sink | None = None,
-    on_block: Callable[[int], None] | None = None,
-    progress: bool = True,
-) -> Path:
+def collect(config: CollectConfig, out: Path, resume: bool = False, *,
+            sink: Sink | None = None,
+            on_block: Callable[[int], None] | None = None,
+            progress: bool = True) -> Path:
     """Write ``config.n`` samples to ``out`` (an ``images`` artifact); returns ``out``.
 
     ``resume=True`` continues ``out.partial`` left by an interrupted run with the same
@@ -524,25 +457,16 @@ def collect(
         parents.append(parent_record(config.policy))
     # a file that does not load or does not fit the view fails here too
     check_objects(sim_config(config).object_spec, config.object_scale)
-    with ArtifactWriter(
-        out,
-        sink.kind,
-        config=stored,
-        seed=config.seed,
-        parents=parents,
-        resumable=True,
-        resume=resume,
-    ) as writer:
+    with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
+                        parents=parents, resumable=True,
+                        resume=resume) as writer:
         fh = writer.file
         assert fh is not None
         done = sink.open(fh, writer.resumed)
         plan = _episode_plan(config, done)
-        with (
-            terminate_as_interrupt(),
-            progress_bar(
-                config.n, "collect", unit="img", completed=done, disable=not progress
-            ) as bar,
-        ):
+        with terminate_as_interrupt(), progress_bar(
+            config.n, "collect", unit="img", completed=done, disable=not progress
+        ) as bar:
             for block in _blocks(config, plan, getattr(sink, "compressed_images", False)):
                 sink.write_block(fh, block)
                 done = block.start + len(block)

@@ -98,10 +98,8 @@ class CorticalRows:
         else:
             self.cortical = create_rows(f, "cortical", (hc, wc, 3), "uint8")
             group = f.require_group("labels")
-            self.labels = {
-                name: create_rows(group, name, shape, dtype)
-                for name, (shape, dtype) in labels.items()
-            }
+            self.labels = {name: create_rows(group, name, shape, dtype)
+                           for name, (shape, dtype) in labels.items()}
             f.attrs["rows_done"] = 0
 
     @property
@@ -133,9 +131,8 @@ def _downscale_size(config: ConvertConfig) -> tuple[int, int]:
         w, h = (int(v) for v in config.size)
         require(w >= 1 and h >= 1, f"--size must be positive, found {w}x{h}")
         return w, h
-    require(
-        config.like is not None, "downscale needs --size WxH or --like CORTICAL.h5 (found neither)"
-    )
+    require(config.like is not None,
+            "downscale needs --size WxH or --like CORTICAL.h5 (found neither)")
     with open_artifact(config.like, "cortical") as f:
         _, hc, wc, _ = require_dataset(f, "cortical").shape
     return int(wc), int(hc)
@@ -166,10 +163,8 @@ def convert(
     ``resume=True`` continues a partial file left by an interrupted run (same config).
     ``on_batch(rows_done)`` is called after every written batch.
     """
-    require(
-        config.transform in ("retina", "downscale"),
-        f"transform must be 'retina' or 'downscale', found {config.transform!r}",
-    )
+    require(config.transform in ("retina", "downscale"),
+            f"transform must be 'retina' or 'downscale', found {config.transform!r}")
     require(config.batch_size >= 1, f"batch_size must be >= 1, found {config.batch_size}")
     images_path = Path(config.images)
     out = Path(config.out)
@@ -196,32 +191,19 @@ def convert(
             size = _downscale_size(config)
             frame_shape = (size[1], size[0])
         label_group = src["labels"] if "labels" in src else {}
-        labels = {
-            name: (ds.shape[1:], ds.dtype)
-            for name, ds in label_group.items()
-            if isinstance(ds, h5py.Dataset)
-        }
+        labels = {name: (ds.shape[1:], ds.dtype) for name, ds in label_group.items()
+                  if isinstance(ds, h5py.Dataset)}
         for name, (_, _) in labels.items():
-            require(
-                label_group[name].shape[0] >= n,
-                f"{images_path}: labels/{name} has {label_group[name].shape[0]} rows, expected {n}",
-            )
-        with (
-            terminate_as_interrupt(),
-            ArtifactWriter(
-                out,
-                "cortical",
-                config=config,
-                seed=info.seed,
-                parents=parents,
-                resumable=True,
-                resume=resume,
-            ) as writer,
-        ):
+            require(label_group[name].shape[0] >= n,
+                    f"{images_path}: labels/{name} has {label_group[name].shape[0]} rows, "
+                    f"expected {n}")
+        with terminate_as_interrupt(), ArtifactWriter(
+            out, "cortical", config=config, seed=info.seed, parents=parents,
+            resumable=True, resume=resume,
+        ) as writer:
             f = writer.file
-            rows = CorticalRows(
-                f, frame_shape, labels, retina=retina, size=size, resumed=writer.resumed
-            )
+            rows = CorticalRows(f, frame_shape, labels, retina=retina, size=size,
+                                resumed=writer.resumed)
             if not writer.resumed:
                 f.attrs["transform"] = config.transform
                 f.attrs["image_width"] = w
@@ -235,13 +217,8 @@ def convert(
                 if "camera" in src:
                     src.copy(src["camera"], f, name="camera")
             start = rows.rows_done
-            with progress_bar(
-                n,
-                f"convert ({config.transform})",
-                unit="img",
-                completed=start,
-                disable=not show_progress,
-            ) as bar:
+            with progress_bar(n, f"convert ({config.transform})", unit="img", completed=start,
+                              disable=not show_progress) as bar:
                 for first in range(start, n, config.batch_size):
                     last = min(first + config.batch_size, n)
                     batch = images[first:last]
@@ -263,14 +240,8 @@ class CorticalSink:
 
     kind = "cortical"
 
-    def __init__(
-        self,
-        config: Any,
-        camera: dict[str, Any],
-        retina: str | os.PathLike,
-        scale: float = 0.7,
-        device: str = "cpu",
-    ) -> None:
+    def __init__(self, config: Any, camera: dict[str, Any], retina: str | os.PathLike,
+                 scale: float = 0.7, device: str = "cpu") -> None:
         from retinakit.retina.retina import Retina
 
         require(scale > 0, f"--scale must be > 0, found {scale}")
@@ -278,21 +249,13 @@ class CorticalSink:
         self.camera = camera
         self.retina_path = Path(retina)
         loaded = Retina.load(self.retina_path)
-        check_retina_fits(
-            loaded,
-            config.width,
-            config.height,
-            self.retina_path,
-            f"--width/--height ({config.width}x{config.height})",
-        )
+        check_retina_fits(loaded, config.width, config.height, self.retina_path,
+                          f"--width/--height ({config.width}x{config.height})")
         self.retina = loaded.with_cortical_scale(scale).to(device)
         self.scale = float(scale)
         self.parents = [parent_record(self.retina_path)]
-        self.config_extra = {
-            "transform": "retina",
-            "retina": str(self.retina_path),
-            "scale": self.scale,
-        }
+        self.config_extra = {"transform": "retina", "retina": str(self.retina_path),
+                             "scale": self.scale}
         self.rows: CorticalRows | None = None
 
     def open(self, fh: h5py.File, resumed: bool) -> int:
@@ -300,24 +263,16 @@ class CorticalSink:
 
         labels = {name: (shape, dtype) for name, shape, dtype in _LABELS}
         resumed = resumed and "cortical" in fh
-        self.rows = CorticalRows(
-            fh, self.retina.cortical_shape, labels, retina=self.retina, resumed=resumed
-        )
+        self.rows = CorticalRows(fh, self.retina.cortical_shape, labels, retina=self.retina,
+                                 resumed=resumed)
         if resumed:
             truncate_rows(fh["camera"]["view_matrix"], self.rows.rows_done)
             return self.rows.rows_done
         write_camera_group(fh, self.camera)
         hc, wc = self.retina.cortical_shape
-        fh.attrs.update(
-            {
-                "transform": "retina",
-                "image_width": self.config.width,
-                "image_height": self.config.height,
-                "cortical_height": hc,
-                "cortical_width": wc,
-                "cortical_scale": self.scale,
-            }
-        )
+        fh.attrs.update({"transform": "retina", "image_width": self.config.width,
+                         "image_height": self.config.height, "cortical_height": hc,
+                         "cortical_width": wc, "cortical_scale": self.scale})
         return 0
 
     def write_block(self, fh: h5py.File, block: Any) -> None:

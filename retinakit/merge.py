@@ -42,14 +42,8 @@ ROW_DATASET = {"images": "images", "cortical": "cortical"}
 #: Root attributes that describe the geometry: they must agree and are copied to the output.
 GEOMETRY = {
     "images": ("width", "height", "episode_length"),
-    "cortical": (
-        "cortical_height",
-        "cortical_width",
-        "cortical_scale",
-        "image_width",
-        "image_height",
-        "transform",
-    ),
+    "cortical": ("cortical_height", "cortical_width", "cortical_scale", "image_width",
+                 "image_height", "transform"),
 }
 #: Most inputs (``labels/source`` is uint8).
 MAX_INPUTS = 255
@@ -66,23 +60,17 @@ def check_mergeable(inputs: Sequence[str | os.PathLike]) -> list[ArtifactInfo]:
     first = infos[0]
     for path, info in zip(inputs[1:], infos[1:], strict=True):
         if info.kind != first.kind:
-            raise ConfigError(
-                f"{path}: a {info.kind!r} artifact cannot be merged with the "
-                f"{first.kind!r} artifact {inputs[0]}"
-            )
+            raise ConfigError(f"{path}: a {info.kind!r} artifact cannot be merged with the "
+                              f"{first.kind!r} artifact {inputs[0]}")
         for key in GEOMETRY[first.kind]:
             mine, theirs = info.attrs.get(key), first.attrs.get(key)  # plain already
             if mine != theirs:
-                raise ConfigError(
-                    f"{path}: {key} is {mine!r}, {inputs[0]} has {theirs!r} "
-                    "(only datasets of the same geometry can be merged)"
-                )
+                raise ConfigError(f"{path}: {key} is {mine!r}, {inputs[0]} has {theirs!r} "
+                                  "(only datasets of the same geometry can be merged)")
         retinas = parent_id(info.parents, "retina"), parent_id(first.parents, "retina")
         if first.kind == "cortical" and retinas[0] != retinas[1]:
-            raise ConfigError(
-                f"{path}: converted with another retina than {inputs[0]} "
-                "(their cortical pixels do not mean the same)"
-            )
+            raise ConfigError(f"{path}: converted with another retina than {inputs[0]} "
+                              "(their cortical pixels do not mean the same)")
     return infos
 
 
@@ -104,14 +92,8 @@ def _label_rows(files: Sequence[h5py.File]) -> dict[str, tuple[tuple[int, ...], 
 
 def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
     """Append all of ``src`` to ``dst``: raw chunks when both hold one gzip row per chunk."""
-    raw = (
-        src.chunks is not None
-        and src.chunks[0] == 1
-        and src.compression == "gzip"
-        and dst.chunks is not None
-        and dst.chunks[0] == 1
-        and dst.compression == "gzip"
-    )
+    raw = (src.chunks is not None and src.chunks[0] == 1 and src.compression == "gzip"
+           and dst.chunks is not None and dst.chunks[0] == 1 and dst.compression == "gzip")
     origin = (0,) * (src.ndim - 1)
     for first in range(0, src.shape[0], BLOCK_ROWS):
         last = min(first + BLOCK_ROWS, src.shape[0])
@@ -122,9 +104,8 @@ def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
             append_rows(dst, src[first:last])
 
 
-def merge(
-    inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *, progress: bool = True
-) -> Path:
+def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *,
+          progress: bool = True) -> Path:
     """Write the rows of ``inputs`` (in order) to one artifact ``out``; returns ``out``."""
     infos = check_mergeable(inputs)
     kind = infos[0].kind
@@ -144,27 +125,19 @@ def merge(
         files = [stack.enter_context(open_artifact(p, kind)) for p in inputs]
         labels = _label_rows(files)
         total = sum(require_dataset(fh, rows).shape[0] for fh in files)
-        with ArtifactWriter(
-            out, kind, config=config, seed=infos[0].seed, parents=parents
-        ) as writer:
+        with ArtifactWriter(out, kind, config=config, seed=infos[0].seed,
+                            parents=parents) as writer:
             fh_out = writer.file
             assert fh_out is not None
             for key in (*GEOMETRY[kind], "renderer"):
                 if key in files[0].attrs:
                     fh_out.attrs[key] = files[0].attrs[key]
             template = files[0][rows]
-            create_rows(
-                fh_out,
-                rows,
-                template.shape[1:],
-                template.dtype,
-                rows_per_chunk=template.chunks[0] if template.chunks else None,
-            )
+            create_rows(fh_out, rows, template.shape[1:], template.dtype,
+                        rows_per_chunk=template.chunks[0] if template.chunks else None)
             group = fh_out.create_group("labels")
-            out_labels = {
-                name: create_rows(group, name, shape, dtype)
-                for name, (shape, dtype) in labels.items()
-            }
+            out_labels = {name: create_rows(group, name, shape, dtype)
+                          for name, (shape, dtype) in labels.items()}
             out_labels["source"] = create_rows(group, "source", (), "uint8")
             has_camera = all("camera" in fh for fh in files)
             if has_camera:

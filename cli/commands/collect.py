@@ -24,74 +24,51 @@ from cli.scene_options import (
 def collect_command(
     n: int = typer.Option(1000, "--n", help="Number of samples (images) to collect."),
     seed: int = typer.Option(0, "--seed", help="Seed: same seed and n, same file contents."),
-    out: Path = typer.Option(
-        Path("images.h5"), "--out", "-o", help="Output images artifact (.h5)."
-    ),
+    out: Path = typer.Option(Path("images.h5"), "--out", "-o",
+                             help="Output images artifact (.h5)."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
-    workers: int = typer.Option(
-        1,
-        "--workers",
-        "-w",
-        help="Worker processes (one PyBullet client each); the contents do not depend on it.",
-    ),
-    renderer: str = typer.Option(
-        "auto", "--renderer", help="egl, tiny or auto (EGL with a TinyRenderer fallback)."
-    ),
+    workers: int = typer.Option(1, "--workers", "-w",
+                                help="Worker processes (one PyBullet client each); the contents "
+                                     "do not depend on it."),
+    renderer: str = typer.Option("auto", "--renderer",
+                                 help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
     object_: str = object_option(None),
     object_scale: float = object_scale_option(),
     colour: str = colour_option(),
     randomise: str = typer.Option(
-        None,
-        "--randomise",
+        None, "--randomise",
         help="Domain randomisation, the factors drawn per episode (comma list): objects (the "
-        "target from --object's set, default the train pool), colours (any hue, or the "
-        "object's own), table (from --table's set, default train), light (direction and "
-        "intensity), camera (height jitter of ±2 cm). Labels stay the target's (u, v).",
-    ),
+             "target from --object's set, default the train pool), colours (any hue, or the "
+             "object's own), table (from --table's set, default train), light (direction and "
+             "intensity), camera (height jitter of ±2 cm). Labels stay the target's (u, v)."),
     table: str = table_option(),
-    episode_length: int = typer.Option(
-        10, "--episode-length", help="Samples per episode: the reset plus noisy moves."
-    ),
-    arm_mesh: str = typer.Option(
-        "collision",
-        "--arm-mesh",
-        help="Arm meshes drawn: collision (low-poly; the camera sees "
-        "the arm only by its shadow; ~35% faster) or visual.",
-    ),
-    noise_sigma: float = typer.Option(
-        0.2,
-        "--noise-sigma",
-        help="Sigma of the random-exploration action noise (the "
-        "agent's 0.2; actions are in [-1, 1]).",
-    ),
-    policy: Path = typer.Option(
-        None,
-        "--policy",
-        help="A dynamics agent (agent.h5) that guides a fraction of the "
-        "episodes: its action plus --policy-noise. Fills the "
-        "near-centre states an agent visits, which random "
-        "exploration rarely reaches.",
-    ),
-    policy_fraction: float = typer.Option(
-        0.5, "--policy-fraction", help="With --policy: fraction of guided episodes."
-    ),
-    policy_noise: float = typer.Option(
-        0.05, "--policy-noise", help="With --policy: sigma of the noise on its actions."
-    ),
-    resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial) with the same options."
-    ),
-    retina: Path = typer.Option(
-        None,
-        "--retina",
-        help="Write a cortical artifact directly through this retina (no full-size images kept).",
-    ),
-    scale: float = typer.Option(
-        0.7,
-        "--scale",
-        help="With --retina: cortical image size factor (0.7: the paper's 30% downscale).",
-    ),
+    episode_length: int = typer.Option(10, "--episode-length",
+                                       help="Samples per episode: the reset plus noisy moves."),
+    arm_mesh: str = typer.Option("collision", "--arm-mesh",
+                                 help="Arm meshes drawn: collision (low-poly; the camera sees "
+                                      "the arm only by its shadow; ~35% faster) or visual."),
+    noise_sigma: float = typer.Option(0.2, "--noise-sigma",
+                                      help="Sigma of the random-exploration action noise (the "
+                                           "agent's 0.2; actions are in [-1, 1])."),
+    policy: Path = typer.Option(None, "--policy",
+                                help="A dynamics agent (agent.h5) that guides a fraction of the "
+                                     "episodes: its action plus --policy-noise. Fills the "
+                                     "near-centre states an agent visits, which random "
+                                     "exploration rarely reaches."),
+    policy_fraction: float = typer.Option(0.5, "--policy-fraction",
+                                          help="With --policy: fraction of guided episodes."),
+    policy_noise: float = typer.Option(0.05, "--policy-noise",
+                                       help="With --policy: sigma of the noise on its actions."),
+    resume: bool = typer.Option(False, "--resume",
+                                help="Continue an interrupted run (OUT.partial) with the same "
+                                     "options."),
+    retina: Path = typer.Option(None, "--retina",
+                                help="Write a cortical artifact directly through this retina "
+                                     "(no full-size images kept)."),
+    scale: float = typer.Option(0.7, "--scale",
+                                help="With --retina: cortical image size factor (0.7: the "
+                                     "paper's 30% downscale)."),
 ) -> None:
     """Collect camera images and labels by random-noise exploration of the hand-eye scene.
 
@@ -112,25 +89,15 @@ def collect_command(
     # Imported here so `retinakit --help` does not load PyBullet.
     from retinakit.collect import CollectConfig, collect
 
-    config = CollectConfig(
-        n=n,
-        seed=seed,
-        width=width,
-        height=height,
-        renderer=renderer,
-        object=object_ or "cube",
-        object_scale=object_scale,
-        colour=parse_colour_option(colour),
-        randomise=parse_factors(randomise),
-        table=table,
-        episode_length=episode_length,
-        arm_mesh=arm_mesh,
-        noise_sigma=noise_sigma,
-        policy=None if policy is None else str(policy),
-        policy_fraction=policy_fraction,
-        policy_noise_sigma=policy_noise,
-        workers=workers,
-    )
+    config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
+                           object=object_ or "cube", object_scale=object_scale,
+                           colour=parse_colour_option(colour),
+                           randomise=parse_factors(randomise), table=table,
+                           episode_length=episode_length, arm_mesh=arm_mesh,
+                           noise_sigma=noise_sigma,
+                           policy=None if policy is None else str(policy),
+                           policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
+                           workers=workers)
     sink = None
     if retina is not None:
         from retinakit.collect import camera_description
@@ -149,9 +116,8 @@ def collect_command(
 @handle_errors
 def bench_env(
     steps: int = typer.Option(2000, "--steps", min=1, help="Steps of dynamics + oracle."),
-    image_steps: int = typer.Option(
-        10, "--image-steps", min=1, help="Steps per renderer in image mode."
-    ),
+    image_steps: int = typer.Option(10, "--image-steps", min=1,
+                                    help="Steps per renderer in image mode."),
     collect_n: int = typer.Option(40, "--collect-n", min=1, help="Images per collect run."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
@@ -160,13 +126,8 @@ def bench_env(
     """Environment steps/s (no render; image mode per renderer) and collect images/s."""
     from retinakit.benchmarks.env import bench_env as run
 
-    results = run(
-        dynamics_steps=steps,
-        image_steps=image_steps,
-        collect_n=collect_n,
-        width=width,
-        height=height,
-    )
+    results = run(dynamics_steps=steps, image_steps=image_steps, collect_n=collect_n,
+                  width=width, height=height)
     if as_json:
         typer.echo(json.dumps([r.__dict__ for r in results], indent=2))
         return

@@ -14,10 +14,8 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
     if text is None:
         return None
     parts = text.lower().split("x")
-    require(
-        len(parts) == 2 and all(p.strip().isdigit() for p in parts),
-        f"--size: expected WxH such as 328x172, found {text!r}",
-    )
+    require(len(parts) == 2 and all(p.strip().isdigit() for p in parts),
+            f"--size: expected WxH such as 328x172, found {text!r}")
     return int(parts[0]), int(parts[1])
 
 
@@ -55,14 +53,9 @@ def convert_command(
     from retinakit.convert import ConvertConfig, convert
 
     cfg = ConvertConfig(
-        images=str(images),
-        out=str(out),
-        retina=str(retina) if retina else None,
-        transform="downscale" if downscale else "retina",
-        scale=scale,
-        size=_parse_size(size),
-        like=str(like) if like else None,
-        batch_size=batch_size,
+        images=str(images), out=str(out), retina=str(retina) if retina else None,
+        transform="downscale" if downscale else "retina", scale=scale,
+        size=_parse_size(size), like=str(like) if like else None, batch_size=batch_size,
         device=device,
     )
     path = convert(cfg, resume=resume)

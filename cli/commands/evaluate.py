@@ -82,13 +82,8 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         for col in ("input", "images", "mse", "mae", "mean error (px)"):
             src.add_column(col, justify="right")
         for row in m["by_source"]:
-            src.add_row(
-                row["input"],
-                str(row["n"]),
-                f"{row['mse']:.5f}",
-                f"{row['mae']:.5f}",
-                f"{row['mean_error_px']:.2f}",
-            )
+            src.add_row(row["input"], str(row["n"]), f"{row['mse']:.5f}", f"{row['mae']:.5f}",
+                        f"{row['mean_error_px']:.2f}")
         out_console.print(src)
     if result.out:
         out_console.print(f"wrote {result.out}")
@@ -107,79 +102,57 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         from retinakit.sim.objects import SETS
 
         if options["object_set"] not in SETS:
-            raise ConfigError(
-                f"--object-set: expected one of {', '.join(SETS)}, found {options['object_set']!r}"
-            )
+            raise ConfigError(f"--object-set: expected one of {', '.join(SETS)}, "
+                              f"found {options['object_set']!r}")
     objects = [o for o in (options["object"], options["object_set"]) if o]
     cfg = EvaluateAgentConfig(
-        agent=str(agent),
-        locator=options["locator"],
+        agent=str(agent), locator=options["locator"],
         vision=None if options.get("vision") is None else str(options["vision"]),
-        episodes=options["episodes"],
-        steps=options["steps"],
-        object=",".join(objects) or "cube",
-        second_object=options["second_object"],
-        object_scale=options["object_scale"],
-        colour=parse_colour_option(options["colour"]),
-        table=options["table"],
-        randomise=parse_factors(options["randomise"]),
+        episodes=options["episodes"], steps=options["steps"],
+        object=",".join(objects) or "cube", second_object=options["second_object"],
+        object_scale=options["object_scale"], colour=parse_colour_option(options["colour"]),
+        table=options["table"], randomise=parse_factors(options["randomise"]),
         seed=options["seed"],
-        agent_seed=options["agent_seed"],
-        width=options["width"],
-        height=options["height"],
+        agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
     )
     result = evaluate_agent(cfg)
     m = result.metrics
     what = m["locator"] or "features"
-    table = Table(
-        title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
-        f"episodes x {m['steps']} steps",
-        show_header=False,
-        title_justify="left",
-    )
+    table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
+                  f"episodes x {m['steps']} steps", show_header=False, title_justify="left")
     table.add_column(style="bold")
     table.add_column(justify="right")
     table.add_row("episode reward (Table V)", f"{m['mean_reward']:.3f} ± {m['std_reward']:.3f}")
     table.add_row("success rate (centred at the end)", f"{m['success_rate']:.1%}")
     table.add_row("moves needed (successful episodes)", f"{m['mean_moves_needed']:.2f}")
-    table.add_row(
-        "final error (px, mean / median)",
-        f"{m['final_error_px_mean']:.1f} / {m['final_error_px_median']:.1f}",
-    )
+    table.add_row("final error (px, mean / median)",
+                  f"{m['final_error_px_mean']:.1f} / {m['final_error_px_median']:.1f}")
     table.add_row("reward by step", " ".join(f"{r:.3f}" for r in m["mean_reward_by_step"]))
     if "locator_error_uv_start" in m and m["locator"] != "oracle":
-        table.add_row(
-            "locator error |u|+|v| (start / after moves)",
-            f"{m['locator_error_uv_start']:.3f} / {m['locator_error_uv_after_moves']:.3f}",
-        )
+        table.add_row("locator error |u|+|v| (start / after moves)",
+                      f"{m['locator_error_uv_start']:.3f} / "
+                      f"{m['locator_error_uv_after_moves']:.3f}")
     out_console.print(table)
     if m.get("by_group"):
         groups = Table(title="by object (each the same episode seeds)", title_justify="left")
         for col in ("object", "episodes", "reward (Table V)", "centred", "moves", "final px"):
             groups.add_column(col, justify="right")
         for row in [*m["by_group"], {**m, "object": "all"}]:
-            groups.add_row(
-                row["object"],
-                str(row["episodes"]),
-                f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
-                f"{row['success_rate']:.0%}",
-                f"{row['mean_moves_needed']:.2f}",
-                f"{row['final_error_px_mean']:.1f}",
-            )
+            groups.add_row(row["object"], str(row["episodes"]),
+                           f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                           f"{row['success_rate']:.0%}", f"{row['mean_moves_needed']:.2f}",
+                           f"{row['final_error_px_mean']:.1f}")
         out_console.print(groups)
     if options.get("by_object"):
         objects = Table(title="by target object", title_justify="left")
         for col in ("object", "episodes", "reward (Table V)", "centred"):
             objects.add_column(col, justify="right")
         for row in m["by_object"]:
-            objects.add_row(
-                row["object"],
-                str(row["episodes"]),
-                f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
-                f"{row['success_rate']:.0%}",
-            )
+            objects.add_row(row["object"], str(row["episodes"]),
+                            f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                            f"{row['success_rate']:.0%}")
         out_console.print(objects)
     if m.get("two_objects"):
         two = m["two_objects"]
@@ -189,8 +162,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
             f"{two['distance_to_second_cm_mean']:.1f} cm from the second object, "
             f"{two['distance_to_midpoint_cm_mean']:.1f} cm from their midpoint; nearest to the "
             f"target {two['nearest_target']:.0%}, the second {two['nearest_second']:.0%}, the "
-            f"midpoint {two['nearest_midpoint']:.0%} of the episodes"
-        )
+            f"midpoint {two['nearest_midpoint']:.0%} of the episodes")
     if options.get("out") is not None:
         out_console.print(f"wrote {write_agent_evaluation(cfg, result, options['out'])}")
     if result.video is not None:
@@ -216,62 +188,41 @@ def evaluate(
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     precision: str = typer.Option(
-        None,
-        "--precision",
-        help="the vision model's numerics, fp32 or bf16 (default: those it "
-        "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).",
-        show_default=False,
+        None, "--precision", help="the vision model's numerics, fp32 or bf16 (default: those it "
+        "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).", show_default=False,
     ),
-    locator: str = typer.Option(
-        None, "--locator", help="agent: oracle, threshold or vision (default: as trained)."
-    ),
-    vision: Path = typer.Option(
-        None, "--vision", help="agent: the vision_model for --locator vision."
-    ),
+    locator: str = typer.Option(None, "--locator", help="agent: oracle, threshold or vision "
+                                "(default: as trained)."),
+    vision: Path = typer.Option(None, "--vision",
+                                help="agent: the vision_model for --locator vision."),
     episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
     object_: str = typer.Option(
-        None,
-        "--object",
-        help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry "
+        None, "--object", help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry "
         "(the same seeds each), with a table per entry and all together. Default: cube.",
-        show_default=False,
-    ),
-    object_set: str = typer.Option(
-        None,
-        "--object-set",
-        help="agent: a set (e.g. random-test, mesh-objects), added to --object's entries.",
-    ),
+        show_default=False),
+    object_set: str = typer.Option(None, "--object-set",
+                                   help="agent: a set (e.g. random-test, mesh-objects), added to "
+                                        "--object's entries."),
     object_scale: float = object_scale_option(),
     colour: str = colour_option(),
     table_: str = table_option(),
-    randomise: str = typer.Option(
-        None,
-        "--randomise",
-        help="agent: factors drawn per episode (colours, table, light, "
-        "camera; see collect --help).",
-    ),
+    randomise: str = typer.Option(None, "--randomise",
+                                  help="agent: factors drawn per episode (colours, table, light, "
+                                       "camera; see collect --help)."),
     second_object: str = typer.Option(
-        None,
-        "--second-object",
-        help="agent: a second object in view (any --object spec); "
-        "reports where the final view centre is: at the target, the second object or between.",
-    ),
+        None, "--second-object", help="agent: a second object in view (any --object spec); "
+        "reports where the final view centre is: at the target, the second object or between."),
     seed: int = typer.Option(2_000_000, "--seed", help="agent: episode i uses seed + i."),
-    agent_seed: int = typer.Option(
-        None, "--agent-seed", help="agent: which trained seed (default: the first)."
-    ),
+    agent_seed: int = typer.Option(None, "--agent-seed",
+                                   help="agent: which trained seed (default: the first)."),
     width: int = typer.Option(None, "--width", help="agent: camera width (default: as trained)."),
     height: int = typer.Option(None, "--height", help="agent: camera height (as trained)."),
-    by_object_: bool = typer.Option(
-        False,
-        "--by-object",
-        help="agent: also a table of every target object (the "
-        "members of a set), as the artifact records them.",
-    ),
-    video: Path = typer.Option(
-        None, "--video", help="agent: a video (.mp4) or image strip (.png) of episode 1."
-    ),
+    by_object_: bool = typer.Option(False, "--by-object",
+                                    help="agent: also a table of every target object (the "
+                                         "members of a set), as the artifact records them."),
+    video: Path = typer.Option(None, "--video",
+                               help="agent: a video (.mp4) or image strip (.png) of episode 1."),
 ) -> None:
     """Evaluate a trained artifact; what is measured depends on its kind.
 

@@ -11,12 +11,9 @@ from cli.app import handle_errors, out_console
 
 @handle_errors
 def merge_command(
-    inputs: list[Path] = typer.Argument(
-        ...,
-        help="Two or more images artifacts (one image "
-        "size), or cortical artifacts (one retina "
-        "and size).",
-    ),
+    inputs: list[Path] = typer.Argument(..., help="Two or more images artifacts (one image "
+                                                  "size), or cortical artifacts (one retina "
+                                                  "and size)."),
     out: Path = typer.Option(..., "--out", "-o", help="The merged artifact to write."),
 ) -> None:
     """Merge datasets: rows in input order, episodes renumbered so they stay distinct.

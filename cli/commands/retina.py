@@ -46,9 +46,8 @@ def build(
         None, help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."
     ),
     lens_width: float = typer.Option(
-        None,
-        help="Scale the lens to this width in px (926: the paper's 50k lens) instead of "
-        "the smallest central dist_5 = 1 px rule.",
+        None, help="Scale the lens to this width in px (926: the paper's 50k lens) instead of "
+        "the smallest central dist_5 = 1 px rule."
     ),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
 ) -> None:
@@ -61,17 +60,9 @@ def build(
     from retinakit.retina.build import RetinaBuildConfig, build_retina
 
     cfg = RetinaBuildConfig(
-        out=str(out),
-        nodes=nodes,
-        seed=seed,
-        iterations=iterations,
-        width=width,
-        height=height,
-        fixation_x=fixation_x,
-        fixation_y=fixation_y,
-        scale=scale,
-        tessellation=str(tessellation) if tessellation else None,
-        lens_width=lens_width,
+        out=str(out), nodes=nodes, seed=seed, iterations=iterations, width=width,
+        height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
+        tessellation=str(tessellation) if tessellation else None, lens_width=lens_width,
     )
     path, retina = build_retina(cfg)
     _summary(path, retina)
@@ -96,15 +87,8 @@ def import_(
     """
     from retinakit.retina.build import RetinaImportConfig, import_retina
 
-    cfg = RetinaImportConfig(
-        file=str(file),
-        out=str(out),
-        width=width,
-        height=height,
-        fixation_x=fixation_x,
-        fixation_y=fixation_y,
-        scale=scale,
-    )
+    cfg = RetinaImportConfig(file=str(file), out=str(out), width=width, height=height,
+                             fixation_x=fixation_x, fixation_y=fixation_y, scale=scale)
     path, retina = import_retina(cfg)
     _summary(path, retina)
 
@@ -114,8 +98,7 @@ def import_(
 def show(
     retina_file: Path = typer.Argument(..., help="A retina artifact."),
     image: Path = typer.Option(
-        ..., "--image", help="An image (PNG/JPEG) or an images artifact (.h5); resized if needed."
-    ),
+        ..., "--image", help="An image (PNG/JPEG) or an images artifact (.h5); resized if needed."),
     index: int = typer.Option(0, help="With an images artifact: which frame to draw."),
     out: Path = typer.Option(Path("retina.png"), "--out", "-o", help="PNG to write."),
     scale: float = typer.Option(None, help="Cortical scale to draw (default: the retina's)."),
@@ -147,9 +130,8 @@ def tessellate(
     """Generate an SSNN tessellation (Balasuriya) and save it as .npy, with a progress bar."""
     from retinakit.retina.tessellation import SSNNConfig, generate_ssnn, save_tessellation
 
-    points = generate_ssnn(
-        SSNNConfig(nodes=nodes, iterations=iterations, seed=seed), show_progress=True
-    )
+    points = generate_ssnn(SSNNConfig(nodes=nodes, iterations=iterations, seed=seed),
+                           show_progress=True)
     save_tessellation(out, points)
     out_console.print(f"wrote {out}: {len(points)} nodes")
 
@@ -171,37 +153,23 @@ def bench_retina_command(
     """
     from retinakit.benchmarks.retina import bench_retina
 
-    res = bench_retina(
-        tessellation,
-        width,
-        height,
-        scale=scale,
-        repeats=repeats,
-        lens_width=lens_width,
-        log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")),
-    )
+    res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
+                       lens_width=lens_width,
+                       log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
     if as_json:
         typer.echo(json.dumps({**asdict(res), "speedup": res.speedup()}, indent=2))
         return
     hc, wc = res.cortical_shape
-    table = Table(
-        title=(
-            f"retina {res.nodes:,} nodes, RGB {res.image_width}x{res.image_height} -> cortex "
-            f"{wc}x{hc} (scale {res.cortical_scale:g}); build {res.build_s:.2f} s; "
-            f"{res.nnz:,} weights; {res.cpu_count} CPUs"
-        ),
-        title_justify="left",
-    )
+    table = Table(title=(
+        f"retina {res.nodes:,} nodes, RGB {res.image_width}x{res.image_height} -> cortex "
+        f"{wc}x{hc} (scale {res.cortical_scale:g}); build {res.build_s:.2f} s; "
+        f"{res.nnz:,} weights; {res.cpu_count} CPUs"
+    ), title_justify="left")
     for col in ("device", "threads", "batch", "sample ms/frame", "image->cortical ms/frame"):
         table.add_column(col)
     for r in res.rows:
-        table.add_row(
-            r["device"],
-            str(r["threads"] or "-"),
-            str(r["batch"]),
-            f"{r['sample_ms']:.2f}",
-            f"{r['to_cortical_ms']:.2f}",
-        )
+        table.add_row(r["device"], str(r["threads"] or "-"), str(r["batch"]),
+                      f"{r['sample_ms']:.2f}", f"{r['to_cortical_ms']:.2f}")
     out_console.print(table)
     out_console.print(
         f"reference per-node loop: {res.reference_ms:,.0f} ms/frame (timed on "

@@ -24,20 +24,16 @@ def scene_command(
     object_scale: float = object_scale_option(),
     colour: str = colour_option(),
     table: str = table_option(),
-    randomise: str = typer.Option(
-        None,
-        "--randomise",
-        help="Factors drawn per episode (objects, colours, table, "
-        "light, camera; see collect --help).",
-    ),
+    randomise: str = typer.Option(None, "--randomise",
+                                  help="Factors drawn per episode (objects, colours, table, "
+                                       "light, camera; see collect --help)."),
     second_object: str = typer.Option(None, "--second-object", help="A second object in view."),
     n: int = typer.Option(12, "--n", min=1, max=200, help="Episodes to show."),
     seed: int = typer.Option(0, "--seed", help="Episode i uses seed + i (as evaluate does)."),
     width: int = typer.Option(320, "--width", help="Camera width, pixels."),
     height: int = typer.Option(200, "--height", help="Camera height, pixels."),
-    retina: Path = typer.Option(
-        None, "--retina", help="Also draw each view's cortical image through this retina."
-    ),
+    retina: Path = typer.Option(None, "--retina",
+                                help="Also draw each view's cortical image through this retina."),
     scale: float = typer.Option(0.35, "--scale", help="With --retina: cortical image scale."),
     out: Path = typer.Option(Path("scenes.png"), "--out", "-o", help="PNG to write."),
 ) -> None:
@@ -50,16 +46,10 @@ def scene_command(
     from retinakit.sim.objects import check_objects
     from retinakit.sim.preview import preview_scenes, write_png
 
-    config = HandEyeConfig(
-        width=width,
-        height=height,
-        object=object_ or "cube",
-        object_scale=object_scale,
-        colour=parse_colour_option(colour),
-        table=table,
-        randomise=parse_factors(randomise),
-        second_object=second_object,
-    )
+    config = HandEyeConfig(width=width, height=height, object=object_ or "cube",
+                           object_scale=object_scale, colour=parse_colour_option(colour),
+                           table=table, randomise=parse_factors(randomise),
+                           second_object=second_object)
     check_objects(config.object_spec, object_scale)
     model_retina = None
     if retina is not None:

@@ -17,11 +17,9 @@ from retinakit.vision.train import TrainVisionConfig, train_vision
 def train_vision_command(
     data: Path = typer.Argument(..., help="The cortical artifact (from `retinakit convert`)."),
     arch: str = typer.Option(
-        "resnet64",
-        "--arch",
-        help="resnet64 (Table I) or resnet128 (Table II); "
+        "resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II); "
         "resnet64_coord / resnet128_coord: the same with coordinate input channels (CoordConv), "
-        "for locators of objects of any size and shape.",
+        "for locators of objects of any size and shape."
     ),
     out: Path = typer.Option(
         Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."
@@ -31,9 +29,8 @@ def train_vision_command(
     batch_size: int = typer.Option(32, help="Images per SGD step (the paper: 32)."),
     lr: float = typer.Option(0.01, help="Initial SGD learning rate (÷10 on a 10-epoch plateau)."),
     lr_patience: int = typer.Option(
-        10,
-        help="Epochs without a better validation loss before the learning rate drops ÷10 "
-        "(the paper: 10; fewer suits short runs).",
+        10, help="Epochs without a better validation loss before the learning rate drops ÷10 "
+        "(the paper: 10; fewer suits short runs)."
     ),
     val_fraction: float = typer.Option(0.2, help="Fraction held out for validation/testing."),
     split_by: str = typer.Option("episode", help="Hold out whole 'episode's or single 'row's."),
@@ -45,19 +42,15 @@ def train_vision_command(
         False, "--resume", help="Continue an interrupted run (OUT.partial)."
     ),
     init_from: Path = typer.Option(
-        None,
-        "--init-from",
-        help="Fine-tune: start from this vision_model's best weights (same "
+        None, "--init-from", help="Fine-tune: start from this vision_model's best weights (same "
         "--arch and cortical images). Its held-out rows stay held out when the data is its "
-        "file or a merge of it with new data.",
-        show_default=False,
+        "file or a merge of it with new data.", show_default=False,
     ),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
     precision: str = typer.Option(
-        "fp32",
-        help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
-        "and recent GPUs).",
+        "fp32", help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
+        "and recent GPUs)."
     ),
 ) -> None:
     """Train a ResNet to predict the object's (u, v) from cortical images (the paper's recipe).

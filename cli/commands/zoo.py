@@ -66,12 +66,9 @@ def zoo_add(
     ),
     description: str = typer.Option("", help="One line describing the model."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
-    retina: Path = typer.Option(
-        None,
-        "--retina",
-        help="vision_model: the retina to carry into the zoo when the "
-        "recorded one is not available.",
-    ),
+    retina: Path = typer.Option(None, "--retina",
+                                help="vision_model: the retina to carry into the zoo when the "
+                                     "recorded one is not available."),
 ) -> None:
     """Add (or replace) a model in the zoo, with a card generated from its artifacts.
 

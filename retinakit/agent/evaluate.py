@@ -123,18 +123,15 @@ class EvaluateAgentConfig:
 
     def scene_extra(self) -> dict[str, Any]:
         """HandEyeConfig fields of the scene beyond the objects."""
-        return {
-            "object_scale": self.object_scale,
-            "colour": self.colour,
-            "table": self.table,
-            "randomise": self.randomise,
-        }
+        return {"object_scale": self.object_scale, "colour": self.colour, "table": self.table,
+                "randomise": self.randomise}
 
     def scene_config(self, group: str):
         """The environment's config for one group (raises ConfigError for a bad option)."""
         from retinakit.sim import HandEyeConfig
 
-        return HandEyeConfig(object=group, second_object=self.second_object, **self.scene_extra())
+        return HandEyeConfig(object=group, second_object=self.second_object,
+                             **self.scene_extra())
 
 
 @dataclass
@@ -177,8 +174,7 @@ def summarise(records: list[EpisodeRecord], image_size: tuple[int, int]) -> dict
         "image_width": int(image_size[0]),
         "image_height": int(image_size[1]),
         "mean_reward_by_step": [float(r) for r in np.mean(step_rewards(records), axis=0)]
-        if records
-        else [],
+        if records else [],
         **_locator_errors(records),
     }
 
@@ -221,32 +217,23 @@ def by_object(records: list[EpisodeRecord]) -> list[dict[str, Any]]:
     for name in dict.fromkeys(names):
         mine = [r for r, n in zip(records, names, strict=True) if n == name]
         rewards = np.asarray([r.reward for r in mine])
-        rows.append(
-            {
-                "object": name,
-                "episodes": len(mine),
-                "mean_reward": float(rewards.mean()),
-                "std_reward": float(rewards.std()),
-                "success_rate": float(np.mean([r.success for r in mine])),
-            }
-        )
+        rows.append({"object": name, "episodes": len(mine), "mean_reward": float(rewards.mean()),
+                     "std_reward": float(rewards.std()),
+                     "success_rate": float(np.mean([r.success for r in mine]))})
     return rows
 
 
 def final_ee_xy(records: list[EpisodeRecord]) -> np.ndarray:
     """(episodes, 2) end effector after the last step: the view centre (the camera looks
     straight down)."""
-    return np.asarray(
-        [r.final_info.get("ee_xy", (np.nan, np.nan)) for r in records], dtype=np.float32
-    ).reshape(len(records), 2)
+    return np.asarray([r.final_info.get("ee_xy", (np.nan, np.nan)) for r in records],
+                      dtype=np.float32).reshape(len(records), 2)
 
 
 def objects_xyz(records: list[EpisodeRecord]) -> np.ndarray:
     """(episodes, k, 3) centres of the objects (target first) in each episode."""
-    return np.asarray(
-        [r.final_info.get("objects_xyz", np.full((1, 3), np.nan)) for r in records],
-        dtype=np.float32,
-    )
+    return np.asarray([r.final_info.get("objects_xyz", np.full((1, 3), np.nan))
+                       for r in records], dtype=np.float32)
 
 
 def two_object_measures(records: list[EpisodeRecord]) -> dict[str, float]:
@@ -258,10 +245,8 @@ def two_object_measures(records: list[EpisodeRecord]) -> dict[str, float]:
         return {}
     centre = final_ee_xy(records)
     target, second = xyz[:, 0, :2], xyz[:, 1, :2]
-    distances = np.stack(
-        [np.linalg.norm(centre - p, axis=1) * 100 for p in (target, second, (target + second) / 2)],
-        axis=1,
-    )
+    distances = np.stack([np.linalg.norm(centre - p, axis=1) * 100
+                          for p in (target, second, (target + second) / 2)], axis=1)
     nearest = np.argmin(distances, axis=1)
     names = ("target", "second", "midpoint")
     return {
@@ -343,20 +328,13 @@ def _mark_centre(image: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
     return img
 
 
-def _open_env(
-    agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str, vision_model: Any
-):
+def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str,
+              vision_model: Any):
     width = cfg.width or int(agent.attrs.get("image_width") or 0) or None
     height = cfg.height or int(agent.attrs.get("image_height") or 0) or None
     env = make_state_env(
-        agent.state,
-        locator,
-        vision_model,
-        width=width,
-        height=height,
-        episode_steps=cfg.steps,
-        obj=group,
-        second_object=cfg.second_object,
+        agent.state, locator, vision_model, width=width, height=height,
+        episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
         extra=cfg.scene_extra(),
     )
     require(
@@ -390,13 +368,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
             try:
                 for i in range(cfg.episodes):
                     frame = _frame_fn(base) if (cfg.video and g == 0 and i == 0) else None
-                    record = run_episode(
-                        env,
-                        agent.act,
-                        cfg.seed + i,
-                        frame=frame,
-                        uv_in_state=agent.state == "dynamics",
-                    )
+                    record = run_episode(env, agent.act, cfg.seed + i, frame=frame,
+                                         uv_in_state=agent.state == "dynamics")
                     records.append(record)
                     group_of.append(g)
                     bar.advance(1)
@@ -404,9 +377,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
                     bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
                     if frame is not None and record.frames:
                         uvs = [None, *record.uv]
-                        frames = [
-                            _mark_centre(f, uv) for f, uv in zip(record.frames, uvs, strict=False)
-                        ]
+                        frames = [_mark_centre(f, uv)
+                                  for f, uv in zip(record.frames, uvs, strict=False)]
                         video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
             finally:
                 env.close()
@@ -423,12 +395,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
     groups = np.asarray(group_of, dtype=np.int32)
     if len(cfg.groups) > 1:
         metrics["by_group"] = [
-            {
-                "object": group,
-                **summarise(
-                    [r for r, k in zip(records, groups, strict=True) if k == g], image_size
-                ),
-            }
+            {"object": group, **summarise([r for r, k in zip(records, groups, strict=True)
+                                           if k == g], image_size)}
             for g, group in enumerate(cfg.groups)
         ]
     metrics["by_object"] = by_object(records)
@@ -477,9 +445,8 @@ def write_agent_evaluation(
             fh.create_dataset("seen_uv", data=seen)
         fh.attrs["groups"] = json.dumps(result.groups)
         fh.create_dataset("group", data=result.group)
-        names = [
-            str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES] for r in result.records
-        ]
+        names = [str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES]
+                 for r in result.records]
         fh.create_dataset("objects", data=np.asarray(names, dtype=f"S{OBJECT_NAME_BYTES}"))
         fh.create_dataset("final_ee_xy", data=final_ee_xy(result.records))
         fh.create_dataset("objects_xyz", data=objects_xyz(result.records))

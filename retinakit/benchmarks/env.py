@@ -24,8 +24,8 @@ class EnvBenchResult:
     """One measured figure."""
 
     name: str
-    rate: float  # per second
-    unit: str  # "steps" or "img"
+    rate: float        # per second
+    unit: str          # "steps" or "img"
     detail: str = ""
 
 
@@ -45,59 +45,34 @@ def _steps_per_s(config: HandEyeConfig, steps: int, seed: int = 0) -> tuple[floa
         env.close()
 
 
-def bench_env(
-    dynamics_steps: int = 2000,
-    image_steps: int = 10,
-    collect_n: int = 20,
-    width: int = 1280,
-    height: int = 800,
-    renderers: tuple[str, ...] = ("egl", "tiny"),
-    workers: tuple[int, ...] = (1, 2),
-    episode_length: int = 5,
-) -> list[EnvBenchResult]:
+def bench_env(dynamics_steps: int = 2000, image_steps: int = 10, collect_n: int = 20,
+              width: int = 1280, height: int = 800,
+              renderers: tuple[str, ...] = ("egl", "tiny"),
+              workers: tuple[int, ...] = (1, 2),
+              episode_length: int = 5) -> list[EnvBenchResult]:
     """Measure every figure; renderers that fall back are reported under their real name."""
     results = []
     rate, _ = _steps_per_s(HandEyeConfig(), dynamics_steps)
-    results.append(
-        EnvBenchResult("dynamics + oracle (no render)", rate, "steps", f"{dynamics_steps} steps")
-    )
+    results.append(EnvBenchResult("dynamics + oracle (no render)", rate, "steps",
+                                  f"{dynamics_steps} steps"))
     for renderer in renderers:
         rate, used = _steps_per_s(
             HandEyeConfig(observation="image", width=width, height=height, renderer=renderer),
-            image_steps,
-        )
+            image_steps)
         note = "" if used == renderer else f" (fell back to {used})"
-        results.append(
-            EnvBenchResult(
-                f"image {width}x{height} {renderer}{note}", rate, "steps", f"{image_steps} steps"
-            )
-        )
+        results.append(EnvBenchResult(f"image {width}x{height} {renderer}{note}", rate, "steps",
+                                      f"{image_steps} steps"))
     if "egl" in renderers:
         # The detailed arm meshes, for comparison with the low-poly default.
         rate, used = _steps_per_s(
-            HandEyeConfig(
-                observation="image", width=width, height=height, renderer="egl", arm_mesh="visual"
-            ),
-            image_steps,
-        )
-        results.append(
-            EnvBenchResult(
-                f"image {width}x{height} {used}, visual arm meshes",
-                rate,
-                "steps",
-                f"{image_steps} steps",
-            )
-        )
+            HandEyeConfig(observation="image", width=width, height=height, renderer="egl",
+                          arm_mesh="visual"), image_steps)
+        results.append(EnvBenchResult(f"image {width}x{height} {used}, visual arm meshes", rate,
+                                      "steps", f"{image_steps} steps"))
     with tempfile.TemporaryDirectory() as tmp:
         for w in workers:
-            cfg = CollectConfig(
-                n=collect_n,
-                seed=0,
-                width=width,
-                height=height,
-                workers=w,
-                episode_length=episode_length,
-            )
+            cfg = CollectConfig(n=collect_n, seed=0, width=width, height=height, workers=w,
+                                episode_length=episode_length)
             marks: list[tuple[float, int]] = []
 
             def mark(done: int, marks: list = marks) -> None:
@@ -111,12 +86,7 @@ def bench_env(
             if len(marks) > 1:
                 (t0, d0), (t1, d1) = marks[0], marks[-1]
                 steady = (d1 - d0) / (t1 - t0)
-            results.append(
-                EnvBenchResult(
-                    f"collect {width}x{height}, {w} worker(s)",
-                    steady,
-                    "img",
-                    f"n={collect_n}; {total:.1f} img/s incl. start-up",
-                )
-            )
+            results.append(EnvBenchResult(f"collect {width}x{height}, {w} worker(s)", steady,
+                                          "img", f"n={collect_n}; {total:.1f} img/s incl. "
+                                          "start-up"))
     return results

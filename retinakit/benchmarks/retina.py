@@ -45,11 +45,8 @@ class RetinaBenchResult:
 
     def speedup(self) -> float:
         """Reference loop per frame / vectorised sampling per frame (1 thread, batch 8)."""
-        best = [
-            r["sample_ms"]
-            for r in self.rows
-            if r["device"] == "cpu" and r["threads"] == 1 and r["batch"] == 8
-        ]
+        best = [r["sample_ms"] for r in self.rows if r["device"] == "cpu" and r["threads"] == 1
+                and r["batch"] == 8]
         return self.reference_ms / best[0] if best else float("nan")
 
 
@@ -91,14 +88,9 @@ def bench_retina(
     retina = retina.with_cortical_scale(scale)
     say(f"built {retina!r} in {build_s:.2f} s")
     result = RetinaBenchResult(
-        nodes=retina.n_nodes,
-        image_width=width,
-        image_height=height,
-        cortical_shape=retina.cortical_shape,
-        cortical_scale=scale,
-        nnz=retina.nnz,
-        build_s=build_s,
-        cpu_count=os.cpu_count() or 1,
+        nodes=retina.n_nodes, image_width=width, image_height=height,
+        cortical_shape=retina.cortical_shape, cortical_scale=scale, nnz=retina.nnz,
+        build_s=build_s, cpu_count=os.cpu_count() or 1,
     )
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, (max(batches), height, width, 3), dtype=np.uint8)
@@ -114,19 +106,10 @@ def bench_retina(
                 batch = torch.from_numpy(frames[:b])
                 sample = _median_time(lambda x=batch: retina.sample(x), repeats, _no_sync) / b
                 cort = _median_time(lambda x=batch: retina.to_cortical(x), repeats, _no_sync) / b
-                result.rows.append(
-                    {
-                        "device": "cpu",
-                        "threads": threads,
-                        "batch": b,
-                        "sample_ms": sample * 1e3,
-                        "to_cortical_ms": cort * 1e3,
-                    }
-                )
-                say(
-                    f"cpu threads={threads} batch={b}: sample {sample * 1e3:.2f} ms, "
-                    f"to_cortical {cort * 1e3:.2f} ms per frame"
-                )
+                result.rows.append({"device": "cpu", "threads": threads, "batch": b,
+                                    "sample_ms": sample * 1e3, "to_cortical_ms": cort * 1e3})
+                say(f"cpu threads={threads} batch={b}: sample {sample * 1e3:.2f} ms, "
+                    f"to_cortical {cort * 1e3:.2f} ms per frame")
         torch.set_num_threads(1)
         # Reference loop on an evenly spread subset (centre to periphery), scaled to all nodes.
         idx = np.linspace(0, retina.n_nodes - 1, min(reference_nodes, retina.n_nodes)).astype(int)
@@ -146,14 +129,7 @@ def bench_retina(
             sync = torch.cuda.synchronize
             sample = _median_time(lambda x=batch: retina.sample(x), repeats, sync) / b
             cort = _median_time(lambda x=batch: retina.to_cortical(x), repeats, sync) / b
-            result.rows.append(
-                {
-                    "device": "cuda",
-                    "threads": 0,
-                    "batch": b,
-                    "sample_ms": sample * 1e3,
-                    "to_cortical_ms": cort * 1e3,
-                }
-            )
+            result.rows.append({"device": "cuda", "threads": 0, "batch": b,
+                                "sample_ms": sample * 1e3, "to_cortical_ms": cort * 1e3})
         retina.to("cpu")
     return result

@@ -118,16 +118,8 @@ def bench_vision(
     if devices is None:
         devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
     return [
-        bench_architecture(
-            arch,
-            torch.device(dev),
-            shape[0],
-            shape[1],
-            batch_size,
-            steps,
-            warmup,
-            precision=precision,
-        )
+        bench_architecture(arch, torch.device(dev), shape[0], shape[1], batch_size, steps, warmup,
+                           precision=precision)
         for dev in devices
         for precision in precisions
         for arch in architectures

@@ -28,21 +28,8 @@ from retinakit.retina.tessellation import (
 )
 
 __all__ = [
-    "CorticalMap",
-    "CorticalRules",
-    "FieldRules",
-    "Retina",
-    "RetinaConfig",
-    "RetinaModule",
-    "SSNNConfig",
-    "cortical_map",
-    "gaussian_kernels",
-    "generate_ssnn",
-    "import_retinavision",
-    "load_array_pickle",
-    "load_tessellation",
-    "node_table",
-    "sample_reference",
-    "sampling_matrix",
-    "save_tessellation",
+    "CorticalMap", "CorticalRules", "FieldRules", "Retina", "RetinaConfig", "RetinaModule",
+    "SSNNConfig", "cortical_map", "gaussian_kernels", "generate_ssnn", "import_retinavision",
+    "load_array_pickle", "load_tessellation", "node_table", "sample_reference",
+    "sampling_matrix", "save_tessellation",
 ]

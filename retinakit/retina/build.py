@@ -50,11 +50,8 @@ def shipped_name(nodes: int, seed: int, iterations: int) -> str | None:
     card = shipped_card()
     for name, entry in card.items():
         cfg = entry.get("config", {})
-        if (cfg.get("nodes"), cfg.get("seed"), cfg.get("iterations")) == (
-            nodes,
-            seed,
-            iterations,
-        ) and (TESSELLATION_DIR / SHIPPED.get(name, "-")).exists():
+        if (cfg.get("nodes"), cfg.get("seed"), cfg.get("iterations")) == (nodes, seed, iterations) \
+                and (TESSELLATION_DIR / SHIPPED.get(name, "-")).exists():
             return name
     return None
 
@@ -62,16 +59,12 @@ def shipped_name(nodes: int, seed: int, iterations: int) -> str | None:
 def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tuple[Path, Retina]:
     """Build a retina (shipped tessellation when nodes/seed/iterations match, else a freshly
     generated SSNN) and write it; returns the path and the retina."""
-    require(
-        config.width >= 8 and config.height >= 8,
-        f"--width/--height must be >= 8, found {config.width}x{config.height}",
-    )
+    require(config.width >= 8 and config.height >= 8,
+            f"--width/--height must be >= 8, found {config.width}x{config.height}")
     fixation = None
     if config.fixation_x is not None or config.fixation_y is not None:
-        require(
-            config.fixation_x is not None and config.fixation_y is not None,
-            "give both --fixation-x and --fixation-y (found one)",
-        )
+        require(config.fixation_x is not None and config.fixation_y is not None,
+                "give both --fixation-x and --fixation-y (found one)")
         fixation = (config.fixation_x, config.fixation_y)
     if config.tessellation:
         points = load_tessellation(config.tessellation)
@@ -87,15 +80,9 @@ def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tu
             )
             source = f"ssnn:nodes={config.nodes},seed={config.seed},iterations={config.iterations}"
         seed = config.seed
-    retina = Retina.build(
-        points,
-        (config.width, config.height),
-        fixation,
-        rules=FieldRules(lens_width=config.lens_width),
-        cortical=CorticalRules(scale=config.scale),
-        source=source,
-        seed=seed,
-    )
+    retina = Retina.build(points, (config.width, config.height), fixation,
+                          rules=FieldRules(lens_width=config.lens_width),
+                          cortical=CorticalRules(scale=config.scale), source=source, seed=seed)
     return retina.save(config.out), retina
 
 
@@ -118,20 +105,14 @@ def import_retina(config: RetinaImportConfig) -> tuple[Path, Retina]:
     """Build a retina from a RetinaVision file and write it."""
     from retinakit.retina.interop import import_retinavision
 
-    require(
-        config.width >= 8 and config.height >= 8,
-        f"--width/--height must be >= 8, found {config.width}x{config.height}",
-    )
+    require(config.width >= 8 and config.height >= 8,
+            f"--width/--height must be >= 8, found {config.width}x{config.height}")
     fixation = None
     if config.fixation_x is not None and config.fixation_y is not None:
         fixation = (config.fixation_x, config.fixation_y)
     path = Path(config.file)
     table = import_retinavision(path)
-    retina = Retina.build(
-        table,
-        (config.width, config.height),
-        fixation,
-        cortical=CorticalRules(scale=config.scale),
-        source=f"retinavision:{path.name}",
-    )
+    retina = Retina.build(table, (config.width, config.height), fixation,
+                          cortical=CorticalRules(scale=config.scale),
+                          source=f"retinavision:{path.name}")
     return retina.save(config.out), retina

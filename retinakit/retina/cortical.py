@@ -95,9 +95,7 @@ def polar_coordinates(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.nd
 
 
 def cortical_map(
-    x: np.ndarray,
-    y: np.ndarray,
-    rules: CorticalRules = CorticalRules(),
+    x: np.ndarray, y: np.ndarray, rules: CorticalRules = CorticalRules(),
     active: np.ndarray | None = None,
 ) -> CorticalMap:
     """Build the cortical map of nodes at retinal positions ``x``, ``y`` (px from the fixation);
@@ -108,11 +106,9 @@ def cortical_map(
     y = np.asarray(y, dtype=np.float64)
     theta, r, right = polar_coordinates(x, y, rules.alpha)
     left = ~right
-    require(
-        left.sum() >= 6 and right.sum() >= 6,
-        f"cortical map: each hemifield needs >= 6 nodes, found {left.sum()} left and "
-        f"{right.sum()} right",
-    )
+    require(left.sum() >= 6 and right.sum() >= 6,
+            f"cortical map: each hemifield needs >= 6 nodes, found {left.sum()} left and "
+            f"{right.sum()} right")
 
     # Balance the spreads of theta and r (mean pairwise distance along each axis).
     xd = (_mean_abs_pairwise(theta[left]) + _mean_abs_pairwise(theta[right])) / 2
@@ -162,8 +158,7 @@ def matrix_from_nodes(
     kernels = gaussian_kernels(col, row, sigma, width, shape, renormalise=False, dtype=np.float64)
     norm = np.bincount(kernels.cols, weights=kernels.vals, minlength=shape[0] * shape[1])
     vals = (kernels.vals / norm[kernels.cols]).astype(np.float32)
-    matrix = sp.csr_matrix(
-        (vals, (kernels.cols, idx[kernels.rows])), shape=(shape[0] * shape[1], n)
-    )
+    matrix = sp.csr_matrix((vals, (kernels.cols, idx[kernels.rows])),
+                           shape=(shape[0] * shape[1], n))
     matrix.sort_indices()
     return matrix, (norm > 0).reshape(shape)

@@ -57,10 +57,8 @@ def dist5(points: np.ndarray) -> np.ndarray:
 def node_table(points: np.ndarray, rules: FieldRules = FieldRules()) -> np.ndarray:
     """Node table ``(N, 5)`` [x, y, dist_5, sigma, width] in px from unit-disk ``points`` (N, 2)."""
     points = np.asarray(points, dtype=np.float64)
-    require(
-        points.ndim == 2 and points.shape[1] == 2 and len(points) >= 8,
-        f"tessellation: expected an (N, 2) array with N >= 8, found {points.shape}",
-    )
+    require(points.ndim == 2 and points.shape[1] == 2 and len(points) >= 8,
+            f"tessellation: expected an (N, 2) array with N >= 8, found {points.shape}")
     d5 = dist5(points)
     ecc = np.hypot(points[:, 0], points[:, 1])
     central = np.argsort(ecc, kind="stable")[: min(rules.central_nodes, len(points))]
@@ -126,11 +124,11 @@ def gaussian_kernels(
         u0 = kernel_origin(cx[idx], w)
         v0 = kernel_origin(cy[idx], w)
         off = np.arange(w)
-        us = u0[:, None] + off[None, :]  # (k, w) columns
-        vs = v0[:, None] + off[None, :]  # (k, w) rows
+        us = u0[:, None] + off[None, :]                      # (k, w) columns
+        vs = v0[:, None] + off[None, :]                      # (k, w) rows
         gx = np.exp(-((us - cx[idx, None]) ** 2) / (2 * sigma[idx, None] ** 2))
         gy = np.exp(-((vs - cy[idx, None]) ** 2) / (2 * sigma[idx, None] ** 2))
-        g = gy[:, :, None] * gx[:, None, :]  # separable Gaussian (k, w, w)
+        g = gy[:, :, None] * gx[:, None, :]                  # separable Gaussian (k, w, w)
         g /= g.sum(axis=(1, 2), keepdims=True)
         ok = ((vs >= 0) & (vs < gh))[:, :, None] & ((us >= 0) & (us < gw))[:, None, :]
         g_in = np.where(ok, g, 0.0)

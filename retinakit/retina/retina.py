@@ -73,24 +73,13 @@ class RetinaConfig:
 
     @property
     def field_rules(self) -> FieldRules:
-        return FieldRules(
-            self.min_dist5,
-            self.central_nodes,
-            self.sigma_factor,
-            self.width_factor,
-            self.min_width,
-            self.lens_width,
-        )
+        return FieldRules(self.min_dist5, self.central_nodes, self.sigma_factor,
+                          self.width_factor, self.min_width, self.lens_width)
 
     @property
     def cortical_rules(self) -> CorticalRules:
-        return CorticalRules(
-            self.alpha,
-            self.cortical_scale,
-            self.cortical_sigma_factor,
-            self.cortical_width_factor,
-            self.cortical_min_width,
-        )
+        return CorticalRules(self.alpha, self.cortical_scale, self.cortical_sigma_factor,
+                             self.cortical_width_factor, self.cortical_min_width)
 
 
 def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
@@ -175,43 +164,31 @@ class Retina:
                 tessellation = load_tessellation(name)
                 source = source or name
         arr = np.asarray(tessellation, dtype=np.float64)
-        require(
-            arr.ndim == 2 and arr.shape[1] in (2, 5, 7) and len(arr) >= 8,
-            "tessellation: expected (N, 2) points, an (N, 5) node table or an (N, 7) "
-            f"RetinaVision table with N >= 8, found shape {arr.shape}",
-        )
+        require(arr.ndim == 2 and arr.shape[1] in (2, 5, 7) and len(arr) >= 8,
+                "tessellation: expected (N, 2) points, an (N, 5) node table or an (N, 7) "
+                f"RetinaVision table with N >= 8, found shape {arr.shape}")
         if arr.shape[1] == 2:
             table = node_table(arr, rules)
         elif arr.shape[1] == 7:
             table = arr[:, [0, 1, 4, 5, 6]].copy()
         else:
             table = arr.copy()
-        require(
-            bool(np.all(table[:, 3] > 0)) and bool(np.all(table[:, 4] >= 1)),
-            "node table: sigma must be > 0 and width >= 1 for every node",
-        )
+        require(bool(np.all(table[:, 3] > 0)) and bool(np.all(table[:, 4] >= 1)),
+                "node table: sigma must be > 0 and width >= 1 for every node")
         w, h = (int(v) for v in image_size)
         require(w >= 1 and h >= 1, f"image size must be positive, found {w}x{h}")
         if fixation is None:
             fixation = ((w - 1) / 2.0, (h - 1) / 2.0)
         config = RetinaConfig(
-            image_width=w,
-            image_height=h,
-            fixation_x=float(fixation[0]),
-            fixation_y=float(fixation[1]),
-            source=source or "array",
-            seed=seed,
-            min_dist5=rules.min_dist5,
-            central_nodes=rules.central_nodes,
-            sigma_factor=rules.sigma_factor,
-            width_factor=rules.width_factor,
-            min_width=rules.min_width,
-            lens_width=rules.lens_width,
-            alpha=cortical.alpha,
-            cortical_scale=cortical.scale,
+            image_width=w, image_height=h,
+            fixation_x=float(fixation[0]), fixation_y=float(fixation[1]),
+            source=source or "array", seed=seed,
+            min_dist5=rules.min_dist5, central_nodes=rules.central_nodes,
+            sigma_factor=rules.sigma_factor, width_factor=rules.width_factor,
+            min_width=rules.min_width, lens_width=rules.lens_width,
+            alpha=cortical.alpha, cortical_scale=cortical.scale,
             cortical_sigma_factor=cortical.sigma_factor,
-            cortical_width_factor=cortical.width_factor,
-            cortical_min_width=cortical.min_width,
+            cortical_width_factor=cortical.width_factor, cortical_min_width=cortical.min_width,
         )
         sampling, box, _ = sampling_matrix(table, (config.fixation_x, config.fixation_y), (w, h))
         cortex = cortical_map(table[:, 0], table[:, 1], cortical, np.diff(sampling.indptr) > 0)
@@ -223,9 +200,8 @@ class Retina:
         if scale == self.config.cortical_scale:
             return self
         config = RetinaConfig(**{**asdict(self.config), "cortical_scale": float(scale)})
-        cortex = cortical_map(
-            self.table[:, 0], self.table[:, 1], config.cortical_rules, self.visible
-        )
+        cortex = cortical_map(self.table[:, 0], self.table[:, 1], config.cortical_rules,
+                              self.visible)
         other = Retina(self.table, config, self.sampling_matrix, self.box, cortex)
         return other.to(self.device)
 
@@ -273,10 +249,8 @@ class Retina:
     def __repr__(self) -> str:
         w, h = self.image_size
         hc, wc = self.cortical_shape
-        return (
-            f"Retina({self.n_nodes} nodes, image {w}x{h}, fixation {self.fixation}, "
-            f"cortex {wc}x{hc}, {self.nnz:,} weights)"
-        )
+        return (f"Retina({self.n_nodes} nodes, image {w}x{h}, fixation {self.fixation}, "
+                f"cortex {wc}x{hc}, {self.nnz:,} weights)")
 
     # ---------------------------------------------------------------- matrices
 
@@ -293,12 +267,12 @@ class Retina:
     def _matrix(self, name: str) -> torch.Tensor:
         key = (name, str(self.device))
         if key not in self._cache:
-            if name == "S":  # sampling, rows in raster order
+            if name == "S":          # sampling, rows in raster order
                 mat = self.sampling_matrix[self._raster_order()]
-            elif name == "ST":  # backprojection (node order)
+            elif name == "ST":       # backprojection (node order)
                 mat = self.sampling_matrix.T.tocsr()
                 mat.sort_indices()
-            elif name == "C":  # cortex from node-order values
+            elif name == "C":        # cortex from node-order values
                 mat = self.cortex.matrix
             elif name == "Craster":  # cortex from raster-order values (fused path)
                 mat = self.cortex.matrix[:, self._raster_order()].tocsr()
@@ -406,7 +380,7 @@ class Retina:
         """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image)."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
-        values = self._matrix("S") @ self._columns(t)  # (N, B * C), raster order
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
         values = values.index_select(0, self._matrix("unraster"))  # back to node order
         out = values.view(self.n_nodes, b, c).permute(1, 0, 2).contiguous()
         return self._finish(out, is_numpy, single)
@@ -433,7 +407,7 @@ class Retina:
         cols, is_numpy, single, b, c = self._values_columns(values)
         x0, y0, x1, y1 = self.box
         w, h = self.image_size
-        acc = self._matrix("ST") @ cols  # (pixels, B * C)
+        acc = self._matrix("ST") @ cols                             # (pixels, B * C)
         norm = self._backproject_norm()
         acc = torch.where(norm[:, None] > 0, acc / norm.clamp_min(1e-30)[:, None], 0.0)
         crop = acc.view(y1 - y0, x1 - x0, b, c).permute(2, 0, 1, 3)
@@ -445,7 +419,7 @@ class Retina:
         self, cols: torch.Tensor, b: int, c: int, matrix: str = "C", dtype: Any = None
     ) -> torch.Tensor:
         hc, wc = self.cortical_shape
-        img = self._matrix(matrix) @ cols  # (Hc * Wc, B * C)
+        img = self._matrix(matrix) @ cols                           # (Hc * Wc, B * C)
         if dtype is not None and np.dtype(dtype) == np.uint8:
             # Round in the product's contiguous layout; transpose the 4x smaller uint8 result.
             img = img.clamp_(0, 255).round_().to(torch.uint8)
@@ -466,7 +440,7 @@ class Retina:
         two sparse products with no intermediate reshuffle). ``dtype=np.uint8`` rounds/clips."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
-        values = self._matrix("S") @ self._columns(t)  # (N, B * C), raster order
+        values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
         cort = self._cortex_from_columns(values, b, c, "Craster", dtype)
         return self._finish(cort, is_numpy, single)
 
@@ -475,16 +449,16 @@ class Retina:
     def save(self, path: str | os.PathLike, *, parents: list[dict] | None = None) -> Path:
         """Write the ``retina`` artifact (see the module docstring); returns its path."""
         path = Path(path)
-        with ArtifactWriter(
-            path, "retina", config=self.config, seed=self.config.seed, parents=parents or []
-        ) as writer:
+        with ArtifactWriter(path, "retina", config=self.config, seed=self.config.seed,
+                            parents=parents or []) as writer:
             self.write_group(writer.file)
         return path
 
     def write_group(self, group: h5py.Group) -> None:
         """Write the retina's datasets and attributes into ``group`` (a file's root for the
         artifact; ``/retina`` of a vision model that carries its retina)."""
-        ds = group.create_dataset("nodes", data=self.table, compression="gzip", compression_opts=4)
+        ds = group.create_dataset("nodes", data=self.table, compression="gzip",
+                                  compression_opts=4)
         ds.attrs["columns"] = ",".join(("x", "y", "dist_5", "sigma", "width"))
         g = group.create_group("sampling")
         m = self.sampling_matrix
@@ -492,9 +466,8 @@ class Retina:
             g.create_dataset(name, data=arr, compression="gzip", compression_opts=4, shuffle=True)
         g.attrs["shape"] = np.asarray(m.shape, dtype=np.int64)
         cg = group.create_group("cortical")
-        ds = cg.create_dataset(
-            "nodes", data=self.cortex.nodes, compression="gzip", compression_opts=4
-        )
+        ds = cg.create_dataset("nodes", data=self.cortex.nodes, compression="gzip",
+                               compression_opts=4)
         ds.attrs["columns"] = "col,row,dist_5,sigma,width"
         cg.create_dataset("hemifield", data=self.cortex.hemifield, compression="gzip")
         for key, value in self.attributes().items():
@@ -509,17 +482,9 @@ class Retina:
 
         digest = hashlib.sha256()
         m = self.sampling_matrix
-        for arr in (
-            self.table,
-            m.indptr,
-            m.indices,
-            m.data,
-            np.asarray(self.box),
-            np.asarray(m.shape),
-            self.cortex.nodes,
-            self.cortex.hemifield,
-            np.asarray(self.cortical_shape),
-        ):
+        for arr in (self.table, m.indptr, m.indices, m.data, np.asarray(self.box),
+                    np.asarray(m.shape), self.cortex.nodes, self.cortex.hemifield,
+                    np.asarray(self.cortical_shape)):
             arr = np.ascontiguousarray(arr)
             digest.update(f"{arr.dtype.str}{arr.shape}".encode())
             digest.update(arr.tobytes())
@@ -530,17 +495,12 @@ class Retina:
         w, h = self.image_size
         hc, wc = self.cortical_shape
         return {
-            "image_width": w,
-            "image_height": h,
-            "fixation_x": self.fixation[0],
-            "fixation_y": self.fixation[1],
+            "image_width": w, "image_height": h,
+            "fixation_x": self.fixation[0], "fixation_y": self.fixation[1],
             "lens_box": json.dumps(list(self.box)),  # JSON: read_info takes scalar attrs only
-            "nodes": self.n_nodes,
-            "nnz": self.nnz,
-            "cortical_height": hc,
-            "cortical_width": wc,
-            "cortical_scale": float(self.config.cortical_scale),
-            "source": self.config.source,
+            "nodes": self.n_nodes, "nnz": self.nnz,
+            "cortical_height": hc, "cortical_width": wc,
+            "cortical_scale": float(self.config.cortical_scale), "source": self.config.source,
         }
 
     @classmethod
@@ -566,10 +526,8 @@ class Retina:
         attrs = dict(group.attrs)
         box = tuple(int(v) for v in json.loads(attrs["lens_box"]))
         if table.ndim != 2 or table.shape[1] != 5 or shape[0] != len(table):
-            raise ArtifactError(
-                f"{where}: node table and sampling matrix disagree "
-                f"(nodes {table.shape}, matrix {shape})"
-            )
+            raise ArtifactError(f"{where}: node table and sampling matrix disagree "
+                                f"(nodes {table.shape}, matrix {shape})")
         sampling = sp.csr_matrix((data, indices, indptr), shape=shape)
         cshape = (int(attrs["cortical_height"]), int(attrs["cortical_width"]))
         matrix, coverage = matrix_from_nodes(cnodes, cshape, np.diff(sampling.indptr) > 0)

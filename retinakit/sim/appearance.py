@@ -81,7 +81,7 @@ class Look:
 
 
 def parse_colour(text: str) -> tuple[float, float, float]:
-    """ "R,G,B" in 0-1 (or 0-255 when any value exceeds 1) -> RGB tuple in 0-1."""
+    """"R,G,B" in 0-1 (or 0-255 when any value exceeds 1) -> RGB tuple in 0-1."""
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
@@ -144,32 +144,25 @@ def light_direction(rng: np.random.Generator) -> tuple[float, float, float]:
     """A unit vector towards a light anywhere above the table (elevation >= 20 degrees)."""
     azimuth = rng.uniform(0, 2 * np.pi)
     elevation = np.radians(rng.uniform(LIGHT_MIN_ELEVATION, 90.0))
-    return (
-        float(np.cos(elevation) * np.cos(azimuth)),
-        float(np.cos(elevation) * np.sin(azimuth)),
-        float(np.sin(elevation)),
-    )
+    return (float(np.cos(elevation) * np.cos(azimuth)),
+            float(np.cos(elevation) * np.sin(azimuth)), float(np.sin(elevation)))
 
 
-def draw_look(
-    factors: tuple[str, ...], table: str, n_objects: int, rng: np.random.Generator
-) -> Look:
+def draw_look(factors: tuple[str, ...], table: str, n_objects: int,
+              rng: np.random.Generator) -> Look:
     """The look of one episode: each factor in ``factors`` drawn from ``rng`` in a fixed order
     (so adding a factor never changes how the others are drawn for a given seed)."""
     streams = rng.spawn(4)
     colours: tuple[tuple[float, float, float] | None, ...] = (None,) * n_objects
     if "colours" in factors:
-        colours = tuple(
-            None if streams[0].random() < OWN_COLOUR_P else random_colour(streams[0])
-            for _ in range(n_objects)
-        )
+        colours = tuple(None if streams[0].random() < OWN_COLOUR_P else random_colour(streams[0])
+                        for _ in range(n_objects))
     table_spec = "train" if ("table" in factors and table == "default") else table
     look_table = draw_table(table_spec, streams[1])
     direction, exposure = None, 1.0
     if "light" in factors and streams[2].random() >= DEFAULT_LIGHT_P:
         direction = light_direction(streams[2])
         exposure = float(streams[2].uniform(*EXPOSURE))
-    offset = (
-        float(streams[3].uniform(-CAMERA_JITTER, CAMERA_JITTER)) if "camera" in factors else 0.0
-    )
+    offset = float(streams[3].uniform(-CAMERA_JITTER, CAMERA_JITTER)) if "camera" in factors \
+        else 0.0
     return Look(colours, look_table, direction, exposure, offset)

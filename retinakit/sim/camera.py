@@ -50,15 +50,8 @@ class Camera:
     never render never create a GL context.
     """
 
-    def __init__(
-        self,
-        client: int,
-        width: int,
-        height: int,
-        fov_deg: float,
-        renderer: str = "auto",
-        shadows: bool = True,
-    ) -> None:
+    def __init__(self, client: int, width: int, height: int, fov_deg: float,
+                 renderer: str = "auto", shadows: bool = True) -> None:
         self.client = client
         self.width = int(width)
         self.height = int(height)
@@ -100,9 +93,7 @@ class Camera:
         self.forward = rot[:, 2]
         self.up = rot[:, 0]
         self.view = p.computeViewMatrix(
-            self.eye.tolist(),
-            (self.eye + self.forward).tolist(),
-            self.up.tolist(),
+            self.eye.tolist(), (self.eye + self.forward).tolist(), self.up.tolist(),
             physicsClientId=self.client,
         )
         self._view = np.asarray(self.view, dtype=np.float64).reshape(4, 4).T
@@ -148,9 +139,8 @@ class Camera:
             if loader is None:
                 raise RuntimeError("pybullet's eglRenderer module is missing")
             with quiet_output():
-                plugin = p.loadPlugin(
-                    loader.get_filename(), "_eglRendererPlugin", physicsClientId=self.client
-                )
+                plugin = p.loadPlugin(loader.get_filename(), "_eglRendererPlugin",
+                                      physicsClientId=self.client)
             if plugin < 0:
                 raise RuntimeError("loadPlugin returned -1")
         except Exception as exc:  # noqa: BLE001 - any failure means: use TinyRenderer
@@ -169,10 +159,7 @@ class Camera:
         if self.light_direction is not None:  # as far away as the default light
             light = tuple(float(np.linalg.norm(light)) * np.asarray(self.light_direction))
         _, _, rgba, _, _ = p.getCameraImage(
-            width,
-            height,
-            self.view,
-            self.projection if egl else self._tiny_projection,
+            width, height, self.view, self.projection if egl else self._tiny_projection,
             shadow=int(self.shadows),
             renderer=p.ER_BULLET_HARDWARE_OPENGL if egl else p.ER_TINY_RENDERER,
             flags=p.ER_NO_SEGMENTATION_MASK,
@@ -181,9 +168,8 @@ class Camera:
         )
         # OpenCV drops the alpha channel ~30x faster than a numpy slice copy (0.2 vs 7 ms at
         # 1280x800) and returns a contiguous array.
-        image = cv2.cvtColor(
-            np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4), cv2.COLOR_RGBA2RGB
-        )
+        image = cv2.cvtColor(np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4),
+                             cv2.COLOR_RGBA2RGB)
         if self.exposure != 1.0:
             image = cv2.convertScaleAbs(image, alpha=self.exposure)  # saturates at 255
         return image

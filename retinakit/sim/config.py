@@ -118,83 +118,49 @@ class HandEyeConfig:
 
     def validate(self) -> None:
         """Raise ConfigError (one line, expected vs found) for an invalid option."""
-        require(
-            isinstance(self.width, int) and self.width >= 8,
-            f"width: expected an integer >= 8, found {self.width!r}",
-        )
-        require(
-            isinstance(self.height, int) and self.height >= 8,
-            f"height: expected an integer >= 8, found {self.height!r}",
-        )
-        require(
-            self.observation in OBSERVATIONS,
-            f"observation: expected one of {', '.join(OBSERVATIONS)}, found {self.observation!r}",
-        )
-        require(
-            isinstance(self.locator, str) and bool(self.locator),
-            f"locator: expected a locator name, found {self.locator!r}",
-        )
-        require(
-            self.motion in MOTIONS,
-            f"motion: expected one of {', '.join(MOTIONS)}, found {self.motion!r}",
-        )
-        require(
-            self.renderer in RENDERERS,
-            f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}",
-        )
-        require(
-            self.arm_mesh in ARM_MESHES,
-            f"arm_mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}",
-        )
+        require(isinstance(self.width, int) and self.width >= 8,
+                f"width: expected an integer >= 8, found {self.width!r}")
+        require(isinstance(self.height, int) and self.height >= 8,
+                f"height: expected an integer >= 8, found {self.height!r}")
+        require(self.observation in OBSERVATIONS,
+                f"observation: expected one of {', '.join(OBSERVATIONS)}, "
+                f"found {self.observation!r}")
+        require(isinstance(self.locator, str) and bool(self.locator),
+                f"locator: expected a locator name, found {self.locator!r}")
+        require(self.motion in MOTIONS,
+                f"motion: expected one of {', '.join(MOTIONS)}, found {self.motion!r}")
+        require(self.renderer in RENDERERS,
+                f"renderer: expected one of {', '.join(RENDERERS)}, found {self.renderer!r}")
+        require(self.arm_mesh in ARM_MESHES,
+                f"arm_mesh: expected one of {', '.join(ARM_MESHES)}, found {self.arm_mesh!r}")
         unknown = [f for f in self.randomise if f not in FACTORS]
-        require(
-            not unknown,
-            f"randomise: expected factors among {', '.join(FACTORS)}, "
-            f"found {', '.join(map(repr, unknown))}",
-        )
+        require(not unknown, f"randomise: expected factors among {', '.join(FACTORS)}, "
+                             f"found {', '.join(map(repr, unknown))}")
         parse_objects(self.object_spec, self.object_scale)
         if self.second_object is not None:
             parse_objects(self.second_object, self.object_scale)
         parse_table(self.table)
         for name in ("colour", "second_colour"):
             value = getattr(self, name)
-            require(
-                value is None or (len(value) == 3 and all(0.0 <= c <= 1.0 for c in value)),
-                f"{name}: expected None or 3 values in [0, 1], found {value!r}",
-            )
-        require(
-            isinstance(self.max_episode_steps, int) and self.max_episode_steps >= 1,
-            f"max_episode_steps: expected an integer >= 1, found {self.max_episode_steps!r}",
-        )
-        require(
-            len(self.action_scale) == 2 and all(a > 0 for a in self.action_scale),
-            f"action_scale: expected two positive values, found {self.action_scale!r}",
-        )
-        require(
-            0.1 <= self.camera_height <= 0.8,
-            f"camera_height: expected 0.1-0.8 m, found {self.camera_height!r}",
-        )
-        require(
-            10.0 <= self.fov_deg <= 150.0,
-            f"fov_deg: expected 10-150 degrees, found {self.fov_deg!r}",
-        )
+            require(value is None or (len(value) == 3 and all(0.0 <= c <= 1.0 for c in value)),
+                    f"{name}: expected None or 3 values in [0, 1], found {value!r}")
+        require(isinstance(self.max_episode_steps, int) and self.max_episode_steps >= 1,
+                f"max_episode_steps: expected an integer >= 1, found {self.max_episode_steps!r}")
+        require(len(self.action_scale) == 2 and all(a > 0 for a in self.action_scale),
+                f"action_scale: expected two positive values, found {self.action_scale!r}")
+        require(0.1 <= self.camera_height <= 0.8,
+                f"camera_height: expected 0.1-0.8 m, found {self.camera_height!r}")
+        require(10.0 <= self.fov_deg <= 150.0,
+                f"fov_deg: expected 10-150 degrees, found {self.fov_deg!r}")
         x0, x1, y0, y1 = self.spawn_region if len(self.spawn_region) == 4 else (1, 0, 1, 0)
-        require(
-            len(self.spawn_region) == 4 and x0 <= x1 and y0 <= y1,
-            f"spawn_region: expected (x_min, x_max, y_min, y_max), found {self.spawn_region!r}",
-        )
-        require(
-            len(self.reach) == 2 and 0 <= self.reach[0] < self.reach[1],
-            f"reach: expected (min, max) with 0 <= min < max, found {self.reach!r}",
-        )
-        require(
-            self.centred_tolerance > 0,
-            f"centred_tolerance: expected > 0, found {self.centred_tolerance!r}",
-        )
-        require(
-            isinstance(self.ik_iterations, int) and self.ik_iterations >= 1,
-            f"ik_iterations: expected an integer >= 1, found {self.ik_iterations!r}",
-        )
+        require(len(self.spawn_region) == 4 and x0 <= x1 and y0 <= y1,
+                f"spawn_region: expected (x_min, x_max, y_min, y_max), found {self.spawn_region!r}")
+        require(len(self.reach) == 2 and 0 <= self.reach[0] < self.reach[1],
+                f"reach: expected (min, max) with 0 <= min < max, found {self.reach!r}")
+        require(self.centred_tolerance > 0,
+                f"centred_tolerance: expected > 0, found {self.centred_tolerance!r}")
+        require(isinstance(self.ik_iterations, int) and self.ik_iterations >= 1,
+                f"ik_iterations: expected an integer >= 1, found {self.ik_iterations!r}")
         require(self.settle_steps >= 1, f"settle_steps: expected >= 1, found {self.settle_steps!r}")
 
     @property

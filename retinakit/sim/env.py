@@ -45,13 +45,8 @@ class HandEyeEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(
-        self,
-        config: HandEyeConfig | None = None,
-        locator: Locator | None = None,
-        render_mode: str | None = None,
-        **overrides: Any,
-    ) -> None:
+    def __init__(self, config: HandEyeConfig | None = None, locator: Locator | None = None,
+                 render_mode: str | None = None, **overrides: Any) -> None:
         super().__init__()
         config = config if config is not None else HandEyeConfig()
         if overrides:
@@ -63,14 +58,8 @@ class HandEyeEnv(gym.Env):
         self.render_mode = render_mode
         self.locator: Locator = locator if locator is not None else make_locator(config.locator)
         self.client = p.connect(p.DIRECT)
-        self.camera = Camera(
-            self.client,
-            config.width,
-            config.height,
-            config.fov_deg,
-            renderer=config.renderer,
-            shadows=config.shadows,
-        )
+        self.camera = Camera(self.client, config.width, config.height, config.fov_deg,
+                             renderer=config.renderer, shadows=config.shadows)
         # Observations that need images choose the renderer now (the EGL plugin must exist
         # before the scene's shapes); others only if render_camera() is ever called.
         self._needs_image = config.observation == "image" or self.locator.needs_image
@@ -80,14 +69,10 @@ class HandEyeEnv(gym.Env):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         ee_space = spaces.Box(-XY_BOUND, XY_BOUND, shape=(2,), dtype=np.float32)
         if config.observation == "image":
-            self.observation_space = spaces.Dict(
-                {
-                    "image": spaces.Box(
-                        0, 255, shape=(config.height, config.width, 3), dtype=np.uint8
-                    ),
-                    "ee_xy": ee_space,
-                }
-            )
+            self.observation_space = spaces.Dict({
+                "image": spaces.Box(0, 255, shape=(config.height, config.width, 3), dtype=np.uint8),
+                "ee_xy": ee_space,
+            })
         else:
             self.observation_space = spaces.Box(
                 np.array([-1, -1, -XY_BOUND, -XY_BOUND], dtype=np.float32),
@@ -174,11 +159,8 @@ class HandEyeEnv(gym.Env):
         spawn and start draws as they are without randomisation."""
         cfg = self.config
         n = len(self.scene.sources)
-        look = (
-            draw_look(cfg.randomise, cfg.table, n, rng.spawn(1)[0])
-            if cfg.randomises_look
-            else Look(colours=(None,) * n, table=draw_table(cfg.table, rng))
-        )
+        look = (draw_look(cfg.randomise, cfg.table, n, rng.spawn(1)[0]) if cfg.randomises_look
+                else Look(colours=(None,) * n, table=draw_table(cfg.table, rng)))
         self.scene.apply_look(look)
         self.camera.light_direction = look.light_direction
         self.camera.exposure = look.exposure
@@ -225,8 +207,7 @@ class HandEyeEnv(gym.Env):
         super().close()
 
 
-def make_env(
-    config: HandEyeConfig | None = None, locator: Locator | None = None, **overrides: Any
-) -> HandEyeEnv:
+def make_env(config: HandEyeConfig | None = None, locator: Locator | None = None,
+             **overrides: Any) -> HandEyeEnv:
     """A :class:`HandEyeEnv` from a config; ``locator`` replaces the named one."""
     return HandEyeEnv(config, locator=locator, **overrides)

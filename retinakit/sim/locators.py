@@ -73,9 +73,8 @@ class ThresholdLocator:
     name = "threshold"
     needs_image = True
 
-    def __init__(
-        self, lower: tuple[int, int, int] = BLUE_LOWER, upper: tuple[int, int, int] = BLUE_UPPER
-    ) -> None:
+    def __init__(self, lower: tuple[int, int, int] = BLUE_LOWER,
+                 upper: tuple[int, int, int] = BLUE_UPPER) -> None:
         self.lower = np.array(lower, dtype=np.uint8)
         self.upper = np.array(upper, dtype=np.uint8)
         self.found = False

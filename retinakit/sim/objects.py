@@ -56,11 +56,12 @@ MESH_SUFFIXES = (".obj", ".stl")
 
 #: The named sets: name -> what it holds.
 SETS = {
-    "primitives": "procedural boxes, cylinders, spheres and capsules, 2-12 cm, random proportions",
+    "primitives": "procedural boxes, cylinders, spheres and capsules, 2-12 cm, random "
+                  "proportions",
     "random-train": f"pybullet_data random_urdfs, the {N_RANDOM_URDFS * 4 // 5} with "
-    f"index % {RANDOM_TEST_EVERY} != 0",
+                    f"index % {RANDOM_TEST_EVERY} != 0",
     "random-test": f"pybullet_data random_urdfs, the {N_RANDOM_URDFS // 5} with "
-    f"index % {RANDOM_TEST_EVERY} == 0 (never trained on)",
+                   f"index % {RANDOM_TEST_EVERY} == 0 (never trained on)",
     "random": f"all {N_RANDOM_URDFS} pybullet_data random_urdfs",
     "mesh-objects": "duck and teddy (test only, never trained on)",
     "train": "primitives + random-train (the any-object locator's training pool)",
@@ -222,14 +223,8 @@ def draw_primitive(rng: np.random.Generator) -> ObjectDraw:
         dims = (diameter, float(rng.uniform(diameter, hi)))
     lying = shape in ("cylinder", "capsule") and rng.random() < 0.5
     label = "x".join(f"{d:.3f}" for d in dims)
-    return ObjectDraw(
-        f"{shape} {label}",
-        "primitive",
-        shape=shape,
-        dims=dims,
-        roll=np.pi / 2 if lying else 0.0,
-        default_colour=BLUE,
-    )
+    return ObjectDraw(f"{shape} {label}", "primitive", shape=shape, dims=dims,
+                      roll=np.pi / 2 if lying else 0.0, default_colour=BLUE)
 
 
 # ------------------------------------------------------------------------------- loading
@@ -237,29 +232,21 @@ def _primitive_shapes(draw: ObjectDraw, client: int) -> tuple[int, int]:
     c = {"physicsClientId": client}
     if draw.shape == "box":
         half = [d / 2 for d in draw.dims]
-        return (
-            p.createCollisionShape(p.GEOM_BOX, halfExtents=half, **c),
-            p.createVisualShape(p.GEOM_BOX, halfExtents=half, **c),
-        )
+        return (p.createCollisionShape(p.GEOM_BOX, halfExtents=half, **c),
+                p.createVisualShape(p.GEOM_BOX, halfExtents=half, **c))
     if draw.shape == "sphere":
         radius = draw.dims[0] / 2
-        return (
-            p.createCollisionShape(p.GEOM_SPHERE, radius=radius, **c),
-            p.createVisualShape(p.GEOM_SPHERE, radius=radius, **c),
-        )
+        return (p.createCollisionShape(p.GEOM_SPHERE, radius=radius, **c),
+                p.createVisualShape(p.GEOM_SPHERE, radius=radius, **c))
     radius = draw.dims[0] / 2
     if draw.shape == "cylinder":
         length = draw.dims[1]
-        return (
-            p.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=length, **c),
-            p.createVisualShape(p.GEOM_CYLINDER, radius=radius, length=length, **c),
-        )
+        return (p.createCollisionShape(p.GEOM_CYLINDER, radius=radius, height=length, **c),
+                p.createVisualShape(p.GEOM_CYLINDER, radius=radius, length=length, **c))
     # capsule: dims[1] is the total length; PyBullet's length is the cylinder part
     length = max(draw.dims[1] - draw.dims[0], 1e-4)
-    return (
-        p.createCollisionShape(p.GEOM_CAPSULE, radius=radius, height=length, **c),
-        p.createVisualShape(p.GEOM_CAPSULE, radius=radius, length=length, **c),
-    )
+    return (p.createCollisionShape(p.GEOM_CAPSULE, radius=radius, height=length, **c),
+            p.createVisualShape(p.GEOM_CAPSULE, radius=radius, length=length, **c))
 
 
 def _create(draw: ObjectDraw, client: int, scale: float) -> int:
@@ -267,13 +254,10 @@ def _create(draw: ObjectDraw, client: int, scale: float) -> int:
     # Mass 0 and a fixed base: objects never move, so teleport and simulate see the same scene.
     if draw.kind == "cube":
         half = [CUBE_HALF] * 3
-        return p.createMultiBody(
-            0.0,
-            p.createCollisionShape(p.GEOM_BOX, halfExtents=half, **c),
-            p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=[*BLUE, 1], **c),
-            [0, 0, -1],
-            **c,
-        )
+        return p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half, **c),
+                                 p.createVisualShape(p.GEOM_BOX, halfExtents=half,
+                                                     rgbaColor=[*BLUE, 1], **c),
+                                 [0, 0, -1], **c)
     if draw.kind == "primitive":
         collision, visual = _primitive_shapes(draw, client)
         return p.createMultiBody(0.0, collision, visual, [0, 0, -1], **c)
@@ -304,9 +288,8 @@ def load_object(draw: ObjectDraw, client: int) -> int:
         with quiet_output():  # b3Warning lines: the error says it in one line
             body = _create(draw, client, draw.scale)
     except p.error as exc:
-        raise ConfigError(
-            f"object {draw.name!r}: {draw.path or draw.name} does not load in PyBullet ({exc})"
-        ) from None
+        raise ConfigError(f"object {draw.name!r}: {draw.path or draw.name} does not load in "
+                          f"PyBullet ({exc})") from None
     lo, hi = body_aabb(body, client)
     extent = float(np.max(hi - lo))
     if draw.fit_to_set:

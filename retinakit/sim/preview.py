@@ -32,9 +32,8 @@ def _tile(image: np.ndarray, uv: np.ndarray, retina: Any) -> np.ndarray:
     return np.concatenate([marked, big], axis=0)
 
 
-def preview_scenes(
-    config: HandEyeConfig, seeds: Iterable[int], retina: Any = None, columns: int = 6
-) -> np.ndarray:
+def preview_scenes(config: HandEyeConfig, seeds: Iterable[int], retina: Any = None,
+                   columns: int = 6) -> np.ndarray:
     """A grid (uint8 RGB) of the reset view of each seed's episode, target marked; under each,
     its cortical image through ``retina`` (a :class:`~retinakit.retina.Retina` for the
     config's image size, already at the cortical scale wanted) when given."""
@@ -53,14 +52,11 @@ def preview_scenes(
     if not tiles:
         raise ValueError("preview_scenes: no seeds given")
     gap = np.full((tiles[0].shape[0], GAP, 3), 255, np.uint8)
-    rows = [
-        np.concatenate([x for t in tiles[i : i + columns] for x in (t, gap)][:-1], axis=1)
-        for i in range(0, len(tiles), columns)
-    ]
+    rows = [np.concatenate([x for t in tiles[i:i + columns] for x in (t, gap)][:-1], axis=1)
+            for i in range(0, len(tiles), columns)]
     width = max(r.shape[1] for r in rows)
-    rows = [
-        np.pad(r, ((0, GAP), (0, width - r.shape[1]), (0, 0)), constant_values=255) for r in rows
-    ]
+    rows = [np.pad(r, ((0, GAP), (0, width - r.shape[1]), (0, 0)), constant_values=255)
+            for r in rows]
     return np.concatenate(rows, axis=0)[:-GAP]
 
 
@@ -69,4 +65,5 @@ def write_png(image: np.ndarray, path) -> None:
     from pathlib import Path
 
     Path(path).parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_PNG_COMPRESSION, 9])
+    cv2.imwrite(str(path), cv2.cvtColor(image, cv2.COLOR_RGB2BGR),
+                [cv2.IMWRITE_PNG_COMPRESSION, 9])

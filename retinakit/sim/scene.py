@@ -114,16 +114,13 @@ class Scene:
     def _load_world(self) -> None:
         c = {"physicsClientId": self.client}
         self.table = p.loadURDF(
-            "table/table.urdf",
-            TABLE_POSITION,
-            p.getQuaternionFromEuler([0, 0, np.pi / 2]),
-            useFixedBase=True,
-            **c,
+            "table/table.urdf", TABLE_POSITION, p.getQuaternionFromEuler([0, 0, np.pi / 2]),
+            useFixedBase=True, **c,
         )
-        self.arm = p.loadURDF(arm_urdf(self.config.arm_mesh), BASE_POSITION, useFixedBase=True, **c)
+        self.arm = p.loadURDF(arm_urdf(self.config.arm_mesh), BASE_POSITION, useFixedBase=True,
+                              **c)
         self.ee_link = next(
-            j
-            for j in range(p.getNumJoints(self.arm, **c))
+            j for j in range(p.getNumJoints(self.arm, **c))
             if p.getJointInfo(self.arm, j, **c)[12] == b"panda_grasptarget"
         )
 
@@ -135,13 +132,10 @@ class Scene:
         """
         c = {"physicsClientId": self.client}
         q = self.joint_positions()
-        poses = [p.getBasePositionAndOrientation(b, **c) if b >= 0 else None for b in self.objects]
-        for body in (
-            self.table,
-            self.arm,
-            *self._cloths.values(),
-            *[b for b in self.objects if b >= 0],
-        ):
+        poses = [p.getBasePositionAndOrientation(b, **c) if b >= 0 else None
+                 for b in self.objects]
+        for body in (self.table, self.arm, *self._cloths.values(),
+                     *[b for b in self.objects if b >= 0]):
             p.removeBody(body, **c)
         self._cloths, self._cloth_shown = {}, None
         self.objects = [-1] * len(self.objects)  # ids are reused: never remove these again
@@ -236,14 +230,12 @@ class Scene:
             visual = p.createVisualShape(p.GEOM_MESH, fileName=mesh, **c)
             self._cloths[key] = p.createMultiBody(0.0, -1, visual, CLOTH_HIDDEN, **c)
         if self._cloth_shown is not None and self._cloth_shown != key:
-            p.resetBasePositionAndOrientation(
-                self._cloths[self._cloth_shown], CLOTH_HIDDEN, [0, 0, 0, 1], **c
-            )
+            p.resetBasePositionAndOrientation(self._cloths[self._cloth_shown], CLOTH_HIDDEN,
+                                              [0, 0, 0, 1], **c)
             self._cloth_shown = None
         if key:
-            p.resetBasePositionAndOrientation(
-                self._cloths[key], [0, 0, TABLE_TOP + CLOTH_LIFT], [0, 0, 0, 1], **c
-            )
+            p.resetBasePositionAndOrientation(self._cloths[key], [0, 0, TABLE_TOP + CLOTH_LIFT],
+                                              [0, 0, 0, 1], **c)
             rgba = [*table.colour, 1.0] if table.kind == "colour" else [1, 1, 1, 1]
             p.changeVisualShape(self._cloths[key], -1, rgbaColor=rgba, **c)
             self._cloth_shown = key
@@ -266,28 +258,15 @@ class Scene:
             p.resetJointState(self.arm, j, q, 0.0, **c)
         for j in FINGER_JOINTS:
             p.resetJointState(self.arm, j, 0.04, 0.0, **c)
-        p.setJointMotorControlArray(
-            self.arm,
-            list(ARM_JOINTS),
-            p.POSITION_CONTROL,
-            targetPositions=list(REST_POSE),
-            forces=list(MAX_FORCES),
-            **c,
-        )
-        p.setJointMotorControlArray(
-            self.arm,
-            list(FINGER_JOINTS),
-            p.POSITION_CONTROL,
-            targetPositions=[0.04, 0.04],
-            forces=[20.0, 20.0],
-            **c,
-        )
+        p.setJointMotorControlArray(self.arm, list(ARM_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=list(REST_POSE), forces=list(MAX_FORCES), **c)
+        p.setJointMotorControlArray(self.arm, list(FINGER_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=[0.04, 0.04], forces=[20.0, 20.0], **c)
 
     def ee_pose(self) -> tuple[np.ndarray, tuple[float, ...]]:
         """World position and orientation (quaternion) of the grasp frame."""
-        state = p.getLinkState(
-            self.arm, self.ee_link, computeForwardKinematics=True, physicsClientId=self.client
-        )
+        state = p.getLinkState(self.arm, self.ee_link, computeForwardKinematics=True,
+                               physicsClientId=self.client)
         return np.asarray(state[4]), state[5]
 
     def joint_positions(self) -> np.ndarray:
@@ -317,18 +296,10 @@ class Scene:
         err = np.inf
         q = np.asarray(seed)
         for _ in range(cfg.ik_iterations):
-            q = np.asarray(
-                p.calculateInverseKinematics(
-                    self.arm,
-                    self.ee_link,
-                    target.tolist(),
-                    DOWN,
-                    jointDamping=IK_DAMPING,
-                    maxNumIterations=20,
-                    residualThreshold=1e-5,
-                    physicsClientId=self.client,
-                )[:7]
-            )
+            q = np.asarray(p.calculateInverseKinematics(
+                self.arm, self.ee_link, target.tolist(), DOWN, jointDamping=IK_DAMPING,
+                maxNumIterations=20, residualThreshold=1e-5, physicsClientId=self.client,
+            )[:7])
             q = np.clip(q, LOWER, UPPER)
             self._set_joints(q)
             err = float(np.linalg.norm(self.ee_pose()[0] - target))
@@ -346,14 +317,8 @@ class Scene:
         start = self.joint_positions()
         goal, _ = self.solve_ik(target)
         self._set_joints(start)  # IK moved the joints: put them back, then drive there
-        p.setJointMotorControlArray(
-            self.arm,
-            list(ARM_JOINTS),
-            p.POSITION_CONTROL,
-            targetPositions=goal.tolist(),
-            forces=list(MAX_FORCES),
-            **c,
-        )
+        p.setJointMotorControlArray(self.arm, list(ARM_JOINTS), p.POSITION_CONTROL,
+                                    targetPositions=goal.tolist(), forces=list(MAX_FORCES), **c)
         for _ in range(self.config.settle_steps):
             p.stepSimulation(**c)
             states = p.getJointStates(self.arm, list(ARM_JOINTS), **c)

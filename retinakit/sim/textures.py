@@ -30,14 +30,11 @@ CARD = "textures.json"
 SIZE = 256
 #: Families and seeds: (family, seed, split). Terrazzo appears only in the test split.
 RECIPE = [
-    *[
-        (family, seed, "train")
-        for family in ("wood", "checker", "stripes", "noise", "marble", "tiles", "plaid", "dots")
-        for seed in (1, 2)
-    ],
-    *[(family, 3, "test") for family in ("wood", "checker", "stripes", "noise", "marble", "tiles")],
-    ("terrazzo", 1, "test"),
-    ("terrazzo", 2, "test"),
+    *[(family, seed, "train") for family in ("wood", "checker", "stripes", "noise", "marble",
+                                             "tiles", "plaid", "dots") for seed in (1, 2)],
+    *[(family, 3, "test") for family in ("wood", "checker", "stripes", "noise", "marble",
+                                         "tiles")],
+    ("terrazzo", 1, "test"), ("terrazzo", 2, "test"),
 ]
 
 
@@ -73,7 +70,7 @@ def make_texture(family: str, seed: int, size: int = SIZE) -> np.ndarray:
         centre = rng.uniform(-1, 2, size=2)
         rings = np.hypot((x - centre[0]) * 0.3, y - centre[1]) * rng.uniform(8, 20)
         t = (np.sin(2 * np.pi * (rings + 0.6 * _fractal(rng, size))) + 1) / 2
-        img = _blend(c[0], c[1], t**2)
+        img = _blend(c[0], c[1], t ** 2)
     elif family == "checker":
         n = int(rng.integers(3, 12))
         t = ((np.floor(x * n) + np.floor(y * n)) % 2).astype(np.float64)
@@ -81,17 +78,14 @@ def make_texture(family: str, seed: int, size: int = SIZE) -> np.ndarray:
     elif family == "stripes":
         angle = rng.uniform(0, np.pi)
         s = (x * np.cos(angle) + y * np.sin(angle)) * rng.uniform(4, 16)
-        img = np.where(
-            (np.floor(s * 3) % 3 == 0)[..., None],
-            c[0],
-            np.where((np.floor(s * 3) % 3 == 1)[..., None], c[1], c[2]),
-        )
+        img = np.where((np.floor(s * 3) % 3 == 0)[..., None], c[0], np.where(
+            (np.floor(s * 3) % 3 == 1)[..., None], c[1], c[2]))
     elif family == "noise":
         img = _blend(c[0], c[1], _fractal(rng, size))
     elif family == "marble":
         turb = _fractal(rng, size)
         t = (np.sin(2 * np.pi * (x * rng.uniform(2, 6) + 4 * turb)) + 1) / 2
-        img = _blend(c[0], c[1], t**3)
+        img = _blend(c[0], c[1], t ** 3)
     elif family == "tiles":
         n = int(rng.integers(3, 9))
         jitter = rng.uniform(-30, 30, (n, n, 1))
@@ -129,9 +123,8 @@ def write_texture_set(folder: str | os.PathLike = TEXTURE_DIR) -> Path:
         name = f"{family}-{seed}"
         image = make_texture(family, seed)
         cv2.imwrite(str(folder / f"{name}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
-        entries.append(
-            {"name": name, "family": family, "seed": seed, "split": split, "file": f"{name}.png"}
-        )
+        entries.append({"name": name, "family": family, "seed": seed, "split": split,
+                        "file": f"{name}.png"})
     card = folder / CARD
     card.write_text(json.dumps({"size": SIZE, "textures": entries}, indent=2) + "\n")
     return card
@@ -175,12 +168,10 @@ def cloth_mesh(texture: Path | None) -> Path:
     tex = f"map_Kd cloth-{digest}{suffix}\n" if texture is not None else ""
     mtl = f"newmtl cloth\nKa 1 1 1\nKd 1 1 1\nKs 0 0 0\n{tex}"
     # The texture's rows run along world x (image up), its columns along world y.
-    text = (
-        f"mtllib cloth-{digest}.mtl\n"
-        f"v {x0} {y0} 0\nv {x1} {y0} 0\nv {x1} {y1} 0\nv {x0} {y1} 0\n"
-        "vt 0 0\nvt 0 1\nvt 1 1\nvt 1 0\nvn 0 0 1\nusemtl cloth\n"
-        "f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n"
-    )
+    text = (f"mtllib cloth-{digest}.mtl\n"
+            f"v {x0} {y0} 0\nv {x1} {y0} 0\nv {x1} {y1} 0\nv {x0} {y1} 0\n"
+            "vt 0 0\nvt 0 1\nvt 1 1\nvt 1 0\nvn 0 0 1\nusemtl cloth\n"
+            "f 1/1/1 2/2/1 3/3/1\nf 1/1/1 3/3/1 4/4/1\n")
     files = [(folder / f"cloth-{digest}.mtl", mtl.encode()), (obj, text.encode())]
     if texture is not None:
         files.insert(0, (folder / f"cloth-{digest}{suffix}", data))

@@ -131,10 +131,7 @@ def uv_metrics(
 
 
 def metrics_by_source(
-    pred: np.ndarray,
-    target: np.ndarray,
-    source: np.ndarray,
-    inputs: list[str],
+    pred: np.ndarray, target: np.ndarray, source: np.ndarray, inputs: list[str],
     image_size: tuple[int, int],
 ) -> list[dict[str, Any]]:
     """:data:`SOURCE_METRICS` of the rows from each input of a merged dataset."""
@@ -143,9 +140,8 @@ def metrics_by_source(
         sel = source == k
         metrics, _ = uv_metrics(pred[sel], target[sel], image_size)
         name = inputs[int(k)] if int(k) < len(inputs) else f"input {int(k)}"
-        rows.append(
-            {"source": int(k), "input": name, **{key: metrics[key] for key in SOURCE_METRICS}}
-        )
+        rows.append({"source": int(k), "input": name,
+                     **{key: metrics[key] for key in SOURCE_METRICS}})
     return rows
 
 

@@ -89,11 +89,9 @@ def rows_of_model_data(
             "(or all of its inputs) with the new data",
         )
         return None
-    require(
-        len(rows) == split.n_rows,
-        f"{data_path}: holds {len(rows)} rows of the data {split.path} was trained on, "
-        f"which had {split.n_rows}",
-    )
+    require(len(rows) == split.n_rows,
+            f"{data_path}: holds {len(rows)} rows of the data {split.path} was trained on, "
+            f"which had {split.n_rows}")
     return rows
 
 
@@ -121,10 +119,8 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
     """Read the starting model ``path`` (a ``vision_model`` artifact with a recorded split)."""
     with open_artifact(path, "vision_model") as fh:
         split = read_model_split(fh)
-        require(
-            split is not None and "weights" in fh,
-            f"{path}: has no finished weights or split to start from (still training?)",
-        )
+        require(split is not None and "weights" in fh,
+                f"{path}: has no finished weights or split to start from (still training?)")
         assert split is not None
         parents = json.loads(fh.attrs.get("parents", "[]"))
         return InitModel(
@@ -149,11 +145,9 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
 def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
     """ConfigError unless ``init`` has architecture ``arch`` and was trained on images like
     ``meta``'s (same transform, cortical size, scale and retina)."""
-    require(
-        init.architecture == arch,
-        f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
-        f"{init.architecture})",
-    )
+    require(init.architecture == arch,
+            f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
+            f"{init.architecture})")
     mine = (meta.transform, meta.height, meta.width, meta.cortical_scale)
     if mine[:3] != init.geometry[:3] or not np.isclose(mine[3], init.geometry[3]):
         raise ConfigError(
@@ -162,10 +156,9 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
             f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with the same retina "
             "and scale"
         )
-    require(
-        parent_id(meta.parents, "retina") == init.retina_id or same_retina(init.path, meta),
-        f"--init-from {init.path}: was trained on images of another retina than the data's",
-    )
+    require(parent_id(meta.parents, "retina") == init.retina_id
+            or same_retina(init.path, meta),
+            f"--init-from {init.path}: was trained on images of another retina than the data's")
 
 
 def same_retina(model_path: str | os.PathLike, meta: CorticalMeta) -> bool:
@@ -204,25 +197,19 @@ def inherited_split(
         train, test = split_indices(n_rows, val_fraction, seed, episodes)
         return train, test, "a fresh split (no data in common with the starting model)"
     train, test = rows[init.split.train_index], rows[init.split.test_index]
-    how = (
-        "the starting model's split"
-        if meta.id == init.split.data_id
-        else "the starting model's split, then a fresh one of the new inputs"
-    )
+    how = ("the starting model's split" if meta.id == init.split.data_id
+           else "the starting model's split, then a fresh one of the new inputs")
     rest = np.setdiff1d(np.arange(n_rows), rows)  # rows of the new inputs
     if len(rest) >= 2:
         rest_train, rest_test = split_indices(
-            len(rest), val_fraction, seed, None if episodes is None else episodes[rest]
-        )
+            len(rest), val_fraction, seed, None if episodes is None else episodes[rest])
         train = np.concatenate([train, rest[rest_train]])
         test = np.concatenate([test, rest[rest_test]])
     elif len(rest):
         train = np.concatenate([train, rest])
     train, test = np.sort(train[train < n_rows]), np.sort(test[test < n_rows])
-    require(
-        len(train) > 0 and len(test) > 0,
-        f"{data_path}: too few rows ({n_rows}) to keep both a training and a held-out part",
-    )
+    require(len(train) > 0 and len(test) > 0,
+            f"{data_path}: too few rows ({n_rows}) to keep both a training and a held-out part")
     return train.astype(np.int64), test.astype(np.int64), how
 
 

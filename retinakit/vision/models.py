@@ -42,10 +42,8 @@ from torch import nn
 #: Architecture name -> (conv1/conv2 filters, conv3 filters).
 #: name -> (conv1/conv2 filters, conv3 filters); "_coord": with coordinate input channels.
 ARCHITECTURES: dict[str, tuple[int, int]] = {
-    "resnet64": (64, 64),
-    "resnet128": (18, 128),
-    "resnet64_coord": (64, 64),
-    "resnet128_coord": (18, 128),
+    "resnet64": (64, 64), "resnet128": (18, 128),
+    "resnet64_coord": (64, 64), "resnet128_coord": (18, 128),
 }
 #: Channels a "_coord" network adds to its input.
 COORD_CHANNELS = 2

@@ -144,18 +144,11 @@ def _metrics_rows(metrics: dict[str, Any]) -> list[tuple[str, str]]:
         )
     for row in metrics.get("by_source", []):  # a merged dataset: each input's held-out part
         name = Path(str(row.get("input", row.get("source")))).name
-        rows += [
-            (f"{key} ({name})", _fmt(row[key]))
-            for key in ("n", "mae", "mean_error_px")
-            if key in row
-        ]
+        rows += [(f"{key} ({name})", _fmt(row[key])) for key in ("n", "mae", "mean_error_px")
+                 if key in row]
     for row in metrics.get("by_group", []):  # an agent on several objects: each on its own
-        rows.append(
-            (
-                f"mean_reward ({row['object']})",
-                f"{row['mean_reward']:.4g} ± {row['std_reward']:.4g}",
-            )
-        )
+        rows.append((f"mean_reward ({row['object']})",
+                     f"{row['mean_reward']:.4g} ± {row['std_reward']:.4g}"))
         rows.append((f"success_rate ({row['object']})", _fmt(row["success_rate"])))
     for key, value in sorted(metrics.get("two_objects", {}).items()):
         rows.append((f"two objects: {key}", _fmt(value)))
@@ -227,24 +220,17 @@ def _wall_time_s(path: Path, attrs: dict[str, Any]) -> float | None:
 
 def _objects_seen(chain: list[tuple[dict[str, Any], ArtifactInfo | None]]) -> str:
     """What the training data showed, from the configs of the datasets it was collected with."""
-    configs = [
-        parent.config
-        for _, parent in chain
-        if parent is not None
-        and parent.kind in ("images", "cortical")
-        and "object" in parent.config
-    ]
+    configs = [parent.config for _, parent in chain
+               if parent is not None and parent.kind in ("images", "cortical")
+               and "object" in parent.config]
     if not configs:
         return "one object class (by default a blue cube)"
     factors = sorted({f for c in configs for f in c.get("randomise") or ()})
     objects = sorted({str(c["object"]) for c in configs})
     if "objects" in factors and objects == ["cube"]:
         objects = ["the train pool (primitives + random-train)"]
-    text = (
-        "objects drawn from " + ", ".join(objects)
-        if factors or len(objects) > 1
-        else ("one object class (" + objects[0] + ")")
-    )
+    text = "objects drawn from " + ", ".join(objects) if factors or len(objects) > 1 else (
+        "one object class (" + objects[0] + ")")
     if factors:
         text += " with domain randomisation (" + ", ".join(factors) + ")"
     return text
