@@ -27,8 +27,14 @@ from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.td3 import TD3
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
+
+from retinakit.agent.fast_update import UPDATE_MODES, FusedDDPGStep, UnsupportedNetwork
+
+#: Layers that compute the same in training and eval mode (set_training_mode skips them).
+_MODE_FREE_MODULES = (nn.Linear, nn.ReLU, nn.LayerNorm, nn.Tanh, nn.Flatten, nn.Identity)
 
 
 def _hidden_block(n_in: int, n_out: int, layer_norm: bool) -> list[nn.Module]:
@@ -194,10 +200,23 @@ class PaperPolicy(TD3Policy):
 
     def set_training_mode(self, mode: bool) -> None:
         # SB3 flips the mode twice per environment step (predict, then train); walking every
-        # module each time costs ~1 ms here, so only walk when the mode really changes.
+        # module each time costs ~0.25 ms here. These networks compute the same in both modes
+        # (no dropout, no batch norm), so only the flag is kept; others walk on a change.
+        if self._mode_free():
+            self.training = mode
+            return
         if self.training == mode and self.actor.training == mode and self.critic.training == mode:
             return
         super().set_training_mode(mode)
+
+    def _mode_free(self) -> bool:
+        """Whether no module of the policy behaves differently in training and eval mode."""
+        cached = self.__dict__.get("_mode_free_cache")
+        if cached is None:
+            leaves = [m for m in self.modules() if next(m.children(), None) is None]
+            cached = all(type(m) in _MODE_FREE_MODULES for m in leaves)
+            self.__dict__["_mode_free_cache"] = cached
+        return cached
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -217,12 +236,25 @@ class PaperDDPG(DDPG):
     - ``warmup="noise"``: during the first ``learning_starts`` steps the action is drawn from
       the action-noise function (the paper's "random exploration using actions drawn from the
       noise function"), not uniformly; ``warmup="uniform"`` keeps SB3's behaviour.
+    - ``update_mode``: how a gradient step is computed, the same maths each time:
+      ``"fused"`` (default) the hand-fused step of :mod:`retinakit.agent.fast_update`
+      (falls back to ``"autograd"`` for networks it does not know); ``"compiled"`` the same
+      with its gradient functions through ``torch.compile`` (Adam and the soft updates stay
+      eager; compiling takes ~10-60 s on first use); ``"autograd"`` the step
+      written out with autograd below; ``"sb3"`` SB3's own ``TD3.train`` (the reference the
+      others are tested and benchmarked against).
     """
 
-    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+    def __init__(
+        self, *args: Any, warmup: str = "noise", update_mode: str = "fused", **kwargs: Any
+    ):
         if warmup not in ("noise", "uniform"):
             raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
+        if update_mode not in UPDATE_MODES:
+            raise ValueError(f"update_mode must be one of {UPDATE_MODES}, got {update_mode!r}")
         self.warmup = warmup
+        self.update_mode = update_mode
+        self._fused: FusedDDPGStep | None | bool = None
         # The critic's L2 decay drives weights into subnormal floats, which x86 CPUs compute
         # ~100x slower (measured: 101 ms vs 1.2 ms per critic forward after 10k steps).
         # Flushing them to zero changes no result that matters and keeps updates fast.
@@ -237,7 +269,61 @@ class PaperDDPG(DDPG):
         update_learning_rate(self.actor.optimizer, actor_lr)
         update_learning_rate(self.critic.optimizer, self.policy.critic_learning_rate)
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_fused"]
+
+    def fused_step(self) -> FusedDDPGStep | None:
+        """The hand-fused step of this model's networks (None where they are not the paper's)."""
+        fused = getattr(self, "_fused", None)
+        if fused is False:
+            return None
+        if fused is None or fused.policy is not self.policy or not fused.intact():
+            try:
+                fused = FusedDDPGStep(self)
+            except UnsupportedNetwork:
+                fused = False
+            if fused and getattr(self, "update_mode", "fused") == "compiled":
+                fused.compile()
+            self._fused = fused
+        return fused or None
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        """``gradient_steps`` DDPG updates in the model's ``update_mode``."""
+        mode = getattr(self, "update_mode", "fused")
+        if mode == "sb3":
+            TD3.train(self, gradient_steps, batch_size)
+            return
+        fused = self.fused_step() if mode in ("fused", "compiled") else None
+        if fused is not None and fused.supports(self.replay_buffer):
+            self._train_fused(fused, gradient_steps, batch_size)
+        else:
+            self._train_autograd(gradient_steps, batch_size)
+
+    def _train_fused(self, fused: FusedDDPGStep, gradient_steps: int, batch_size: int) -> None:
+        """The same updates as :meth:`_train_autograd`, through :class:`FusedDDPGStep`."""
+        from retinakit.agent.normalise import MaskedVecNormalize, stats_of
+
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        env = self._vec_normalize_env
+        normalise_obs = normalise_reward = None
+        if isinstance(env, MaskedVecNormalize):
+            normalise_obs = stats_of(env).normalise  # frozen: the same for every batch here
+        elif env is not None:
+            normalise_obs = env.normalize_obs
+        if env is not None and env.norm_reward:
+            normalise_reward = env.normalize_reward
+        losses = []
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            batch = fused.sample(self.replay_buffer, batch_size, normalise_obs, normalise_reward)
+            losses.append(th.stack(fused.step(*batch, self.gamma, self.tau)))
+        mean = th.stack(losses).mean(0).tolist()
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        self.logger.record("train/actor_loss", mean[1])
+        self.logger.record("train/critic_loss", mean[0])
+
+    def _train_autograd(self, gradient_steps: int, batch_size: int = 100) -> None:
         """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
 
         Same maths as SB3's TD3.train with DDPG's settings (one critic, no target smoothing,
@@ -301,4 +387,14 @@ class PaperDDPG(DDPG):
             noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
             buffer_action = np.clip(noise, -1.0, 1.0)
             return self.policy.unscale_action(buffer_action), buffer_action
-        return super()._sample_action(learning_starts, action_noise, n_envs)
+        mode = getattr(self, "update_mode", "fused")
+        fused = self.fused_step() if mode in ("fused", "compiled") else None
+        if fused is None or self.num_timesteps < learning_starts or self.use_sde:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        # SB3's path (predict, scale, add noise, clip, unscale) with the actor run directly:
+        # the same kernels give the same action, without predict's per-call overhead.
+        unscaled_action = self.policy.unscale_action(fused.act(self._last_obs))
+        scaled_action = self.policy.scale_action(unscaled_action)
+        if action_noise is not None:
+            scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
+        return self.policy.unscale_action(scaled_action), scaled_action
