@@ -12,7 +12,6 @@ import torch
 from stable_baselines3.common.vec_env import SubprocVecEnv
 from typer.testing import CliRunner
 
-from retinakit_cli.main import app
 from retinakit.agent import EvaluateAgentConfig, TrainAgentConfig, evaluate_agent, load
 from retinakit.agent.batched import BatchedVisionState
 from retinakit.agent.states import FeatureState, make_state_env, normalise_mask
@@ -201,6 +200,10 @@ def test_features_agent_resumes_with_its_buffer_and_refuses_other_features(visio
 
 
 def test_cli_train_agent_features_with_envs(visions, tmp_path):
+    # imported here: the subprocess environments unpickle this module without the test session's
+    # conftest, which is what makes the checkout's cli/ importable as retinakit_cli
+    from retinakit_cli.main import app
+
     out = tmp_path / "cli.h5"
     args = ["train-agent", "--state", "features", "--vision", str(visions[64]), "--envs", "2"]
     args += ["--steps", "40", "--learning-starts", "20", "--eval-every", "40"]
