@@ -13,9 +13,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.sim.appearance import FACTORS, TABLE_SETS, parse_table
+from retinakit.sim.motion import MOTIONS as OBJECT_MOTIONS
 from retinakit.sim.objects import BLUE, parse_objects
 
 OBSERVATIONS = ("dynamics", "image")
@@ -101,6 +104,18 @@ class HandEyeConfig:
     #: gives nearly the same images (2% of pixels differ, along the shadow's edge) and renders
     #: ~35% faster on a CPU than "visual" (the detailed meshes, ~100k triangles).
     arm_mesh: str = "collision"
+    #: How the target moves between control steps (``motion.py``): "static" (the paper's
+    #: scene), "linear" (bouncing inside ``spawn_region``), "circle" or "random-walk". Its path
+    #: is drawn from the episode's seed.
+    object_motion: str = "static"
+    #: Speed of a moving target, m/s: it moves ``object_speed * dt`` between two steps.
+    object_speed: float = 0.05
+    #: The control period, seconds: the time that passes in the world between two steps.
+    dt: float = 0.04
+    #: Radius of the "circle" path, metres.
+    motion_radius: float = 0.05
+    #: "random-walk": diffusion of the heading, rad per sqrt(second).
+    walk_turn: float = 1.0
 
     def __post_init__(self) -> None:
         # JSON round trips give lists; keep tuples so configs compare equal.
@@ -161,6 +176,17 @@ class HandEyeConfig:
                 f"centred_tolerance: expected > 0, found {self.centred_tolerance!r}")
         require(isinstance(self.ik_iterations, int) and self.ik_iterations >= 1,
                 f"ik_iterations: expected an integer >= 1, found {self.ik_iterations!r}")
+        require(self.object_motion in OBJECT_MOTIONS,
+                f"object_motion: expected one of {', '.join(OBJECT_MOTIONS)}, "
+                f"found {self.object_motion!r}")
+        require(np.isfinite(self.object_speed) and self.object_speed >= 0,
+                f"object_speed: expected a speed >= 0 m/s, found {self.object_speed!r}")
+        require(np.isfinite(self.dt) and self.dt > 0,
+                f"dt: expected a control period > 0 s, found {self.dt!r}")
+        require(np.isfinite(self.motion_radius) and self.motion_radius > 0,
+                f"motion_radius: expected > 0 m, found {self.motion_radius!r}")
+        require(np.isfinite(self.walk_turn) and self.walk_turn >= 0,
+                f"walk_turn: expected >= 0, found {self.walk_turn!r}")
         require(self.settle_steps >= 1, f"settle_steps: expected >= 1, found {self.settle_steps!r}")
 
     @property

@@ -11,6 +11,7 @@ a fixed height with the camera pointing down; joints from iterated IK. The rewar
 from __future__ import annotations
 
 import dataclasses
+import time
 from typing import Any
 
 import gymnasium as gym
@@ -22,6 +23,7 @@ from retinakit.sim.appearance import Look, draw_look, draw_table
 from retinakit.sim.camera import Camera
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.locators import Locator, make_locator
+from retinakit.sim.motion import ObjectPath, draw_path
 from retinakit.sim.scene import Scene
 
 #: Bound of the (x, y) part of observations, metres (the reach is well inside).
@@ -41,6 +43,11 @@ class HandEyeEnv(gym.Env):
     "ik_error" (metres between the reached and the requested position), "target_xy" (the
     clamped request), "step", "object" (what the target is this episode), "table" (the table
     top's label), "objects_xyz" (centres of the target and the second object, float32 (k, 3)).
+
+    A moving target (``object_motion``, ``motion.py``) moves ``object_speed * dt`` along its
+    path at the start of every step, before the arm moves. ``timings`` holds the seconds the last
+    reset or step spent per stage ("object", "ik", "render", "locate"); ``last_image`` the last
+    image rendered for the observation (None when the observation needs none).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -84,6 +91,9 @@ class HandEyeEnv(gym.Env):
         self._ik_error = 0.0
         self._target_xy = np.zeros(2)
         self._ready = False
+        self._path: ObjectPath | None = None
+        self.timings: dict[str, float] = {}
+        self.last_image: np.ndarray | None = None
 
     # ------------------------------------------------------------------ state access
     @property
@@ -124,18 +134,49 @@ class HandEyeEnv(gym.Env):
         self.camera.update(position, orientation)
 
     def _move(self, target_xy: np.ndarray) -> None:
+        start = time.perf_counter()
         self._target_xy = self.scene.clamp_target(target_xy)
         target = np.array([self._target_xy[0], self._target_xy[1], self.scene.ee_height])
         self._ik_error = self.scene.move_to(target)
         self._sync_camera()
+        self.timings["ik"] = time.perf_counter() - start
 
     def _observe(self) -> tuple[Any, np.ndarray | None]:
         ee = np.clip(self.ee_xy, -XY_BOUND, XY_BOUND).astype(np.float32)
+        start = time.perf_counter()
         image = self.render_camera() if self._needs_image else None
+        rendered = time.perf_counter()
+        self.timings["render"] = rendered - start
+        self.last_image = image
         if self.config.observation == "image":
+            self.timings["locate"] = 0.0
             return {"image": image, "ee_xy": ee}, image
         uv = np.asarray(self.locator.locate(image, self), dtype=np.float32).reshape(2)
+        self.timings["locate"] = time.perf_counter() - rendered
         return np.concatenate([np.clip(uv, -1.0, 1.0), ee]).astype(np.float32), image
+
+    def _start_path(self, rng: np.random.Generator) -> None:
+        """A moving target's path, drawn from a child of ``rng`` (a static target draws
+        nothing, so its episodes stay as they were); the target goes to the path's start."""
+        cfg = self.config
+        self._path = None
+        if cfg.object_motion == "static":
+            return
+        self._path = draw_path(cfg.object_motion, self.scene.target_centre[:2],
+                               cfg.object_speed, cfg.spawn_region, rng.spawn(1)[0],
+                               radius=cfg.motion_radius, walk_turn=cfg.walk_turn)
+        self.scene.move_target_to(self._path.start)
+
+    def _move_object(self) -> None:
+        start = time.perf_counter()
+        if self._path is not None:
+            self.scene.move_target_to(self._path.advance(self.config.dt))
+        self.timings["object"] = time.perf_counter() - start
+
+    @property
+    def object_path(self) -> ObjectPath | None:
+        """The target's path this episode (None: static)."""
+        return self._path
 
     def _info(self) -> dict[str, Any]:
         uv = self.oracle_uv()
@@ -173,6 +214,8 @@ class HandEyeEnv(gym.Env):
         self.scene.reset_arm()
         self.scene.spawn(rng)
         self._apply_look(rng)
+        self._start_path(rng)
+        self.timings = {"object": 0.0}
         offset = rng.uniform(-1.0, 1.0, size=2) * self._scale
         self._move(self.scene.target_centre[:2] + offset)
         self._steps = 0
@@ -186,6 +229,7 @@ class HandEyeEnv(gym.Env):
         if not self._ready:
             raise gym.error.ResetNeeded("call reset() before step()")
         action = np.clip(np.asarray(action, dtype=np.float64).reshape(2), -1.0, 1.0)
+        self._move_object()
         self._move(self.camera.eye[:2] + action * self._scale)
         self._steps += 1
         obs, _ = self._observe()

@@ -208,6 +208,17 @@ class Scene:
             self._place(i, xy, yaw)
             placed.append(xy)
 
+    def move_target_to(self, xy: np.ndarray) -> None:
+        """Slide the target over the table top to centre (x, y), keeping its height and
+        orientation (a moving target, ``motion.py``)."""
+        c = {"physicsClientId": self.client}
+        body = self.objects[0]
+        delta = np.asarray(xy, dtype=np.float64)[:2] - self.centres[0][:2]
+        position, orientation = p.getBasePositionAndOrientation(body, **c)
+        moved = [position[0] + delta[0], position[1] + delta[1], position[2]]
+        p.resetBasePositionAndOrientation(body, moved, orientation, **c)
+        self.centres[0][:2] += delta
+
     # ------------------------------------------------------------------ the look
     def apply_look(self, look: Look) -> None:
         """An episode's colours, table top and camera height (call after :meth:`spawn`)."""
