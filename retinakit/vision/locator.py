@@ -7,6 +7,7 @@ a "downscale" model) and returns the network's (u, v); see :class:`retinakit.vis
 from __future__ import annotations
 
 import os
+import time
 from typing import Any
 
 import numpy as np
@@ -28,6 +29,9 @@ class VisionLocator:
     ) -> None:
         self.model = model if isinstance(model, VisionModel) else load(model, device=device)
         self.name = name
+        #: Seconds the last ``locate`` spent in the retina (camera -> cortical image) and in
+        #: the network.
+        self.timings: dict[str, float] = {}
 
     def reset(self) -> None:
         """Nothing to reset: the network has no state between steps."""
@@ -36,7 +40,13 @@ class VisionLocator:
         """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3))."""
         if image is None:
             raise ConfigError("the vision locator needs the camera image (got None); render it")
-        return self.model.predict_images(np.asarray(image)[None])[0].astype(np.float32)
+        # predict_images in its two parts, timed apart (the same numbers)
+        start = time.perf_counter()
+        cortical = self.model.to_cortical(np.asarray(image)[None])
+        mid = time.perf_counter()
+        uv = self.model.predict_cortical(cortical)[0].astype(np.float32)
+        self.timings = {"retina": mid - start, "network": time.perf_counter() - mid}
+        return uv
 
     def __repr__(self) -> str:
         return (

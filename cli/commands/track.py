@@ -1,0 +1,124 @@
+"""``retinakit track``: follow a moving object in closed loop; ``retinakit bench loop``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from cli.app import bench_app, handle_errors, out_console
+from cli.scene_options import object_option
+
+
+def _latency_table(title: str, latency: dict) -> Table:
+    table = Table(title=title, title_justify="left")
+    for col in ("stage", "mean ms", "p95 ms"):
+        table.add_column(col, justify="right")
+    for stage, row in latency.items():
+        table.add_row(stage, f"{row['mean']:.2f}", f"{row['p95']:.2f}")
+    return table
+
+
+@handle_errors
+def track_command(
+    agent: Path = typer.Argument(..., help="A dynamics agent artifact."),
+    locator: str = typer.Option(None, "--locator",
+                                help="oracle, threshold or vision (default: as trained)."),
+    vision: Path = typer.Option(None, "--vision", help="The vision_model for --locator vision."),
+    motion: str = typer.Option("circle", "--motion",
+                               help="How the target moves: static, linear (bouncing in the "
+                                    "spawn region), circle or random-walk."),
+    speed: float = typer.Option(0.05, "--speed", help="The target's speed, m/s."),
+    steps: int = typer.Option(200, "--steps", help="Control steps per episode."),
+    episodes: int = typer.Option(1, "--episodes", help="Episodes (episode i uses seed + i)."),
+    object_: str = object_option(),
+    rate: float = typer.Option(None, "--rate", help="Hold the loop at HZ steps per second "
+                               "(default: as fast as it can).", show_default=False),
+    dt: float = typer.Option(None, "--dt", help="World time between two steps, s (default: "
+                             "1 / --rate, or 0.04 s, the 25 Hz target's period).",
+                             show_default=False),
+    radius: float = typer.Option(0.05, "--radius", help="Radius of the circle path, m."),
+    seed: int = typer.Option(2_000_000, "--seed", help="Episode i uses seed + i."),
+    width: int = typer.Option(None, "--width", help="Camera width (default: the vision "
+                              "model's, else the agent's)."),
+    height: int = typer.Option(None, "--height", help="Camera height."),
+    precision: str = typer.Option(None, "--precision", help="The vision model's numerics, "
+                                  "fp32 or bf16 (default: those it was trained in).",
+                                  show_default=False),
+    threads: int = typer.Option(1, "--threads", help="CPU threads for torch."),
+    acquire_steps: int = typer.Option(5, "--acquire-steps", help="First steps (the first "
+                                      "centring) left out of the tracking metrics."),
+    video: Path = typer.Option(None, "--video", help="An .mp4 of episode 1: the camera view "
+                               "with the target and fixation marked, and the error over time."),
+    out: Path = typer.Option(None, "--out", "-o", help="Write the evaluation artifact here."),
+) -> None:
+    """Track a moving object: a dynamics agent centres the camera on a target that moves
+    between steps; per-step traces, tracking error, time in the fovea, loop rate and the latency
+    of each stage (render, retina, network, policy, IK)."""
+    from retinakit.agent.tracking import TrackConfig, track, write_tracking
+
+    cfg = TrackConfig(
+        agent=str(agent), locator=locator, vision=None if vision is None else str(vision),
+        motion=motion, speed=speed, steps=steps, episodes=episodes, object=object_ or "cube",
+        rate=rate, dt=dt, radius=radius, seed=seed, width=width, height=height,
+        precision=precision or "", threads=threads, acquire_steps=acquire_steps,
+        video=None if video is None else str(video),
+    )
+    result = track(cfg)
+    m = result.metrics
+    table = Table(title=f"{agent} tracking a {m['object']} ({m['motion']}, "
+                  f"{m['speed_m_s'] * 100:g} cm/s, dt {m['dt_s'] * 1000:g} ms) with the "
+                  f"{m['locator']} locator: {m['episodes']} x {m['steps']} steps at "
+                  f"{m['image_width']}x{m['image_height']}", show_header=False,
+                  title_justify="left")
+    table.add_column(style="bold")
+    table.add_column(justify="right")
+    table.add_row("tracking error, mean / p95 (px)", f"{m['error_px_mean']:.2f} / "
+                  f"{m['error_px_p95']:.2f}")
+    table.add_row("tracking error, mean / p95 (cm)", f"{m['error_cm_mean']:.2f} / "
+                  f"{m['error_cm_p95']:.2f}")
+    table.add_row("inside the fovea (|u|, |v| < 0.1)", f"{m['in_fovea']:.1%}")
+    table.add_row(f"the same with the first {m['acquire_steps']} steps (px mean, fovea)",
+                  f"{m['error_px_mean_all']:.2f}, {m['in_fovea_all']:.1%}")
+    table.add_row("locator error (px, mean)", f"{m['locator_error_px_mean']:.2f}")
+    table.add_row("loop rate (Hz; compute alone)", f"{m['loop_rate_hz']:.1f} "
+                  f"({m['compute_rate_hz']:.1f}); the paper's robot ~{m['paper_rate_hz']:g}")
+    out_console.print(table)
+    out_console.print(_latency_table("latency per stage", m["latency_ms"]))
+    if out is not None:
+        out_console.print(f"wrote {write_tracking(cfg, result, out)}")
+    if result.video is not None:
+        out_console.print(f"wrote {result.video}")
+
+
+@handle_errors
+def bench_loop(
+    steps: int = typer.Option(40, "--steps", help="Timed control steps per setting."),
+    precisions: str = typer.Option("bf16,fp32", "--precisions",
+                                   help="The network's numerics to time, a comma list."),
+    full_size: bool = typer.Option(True, "--full-size/--no-full-size",
+                                   help="Also 1280x800 with the 50k retina."),
+) -> None:
+    """Per-stage latency and loop rate of the closed loop (render, retina, network, policy,
+    IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina, one thread."""
+    from retinakit.benchmarks.loop import bench_loop as run
+
+    rows = run(steps=steps, precisions=tuple(p for p in precisions.split(",") if p),
+               full_size=full_size, log=lambda s: out_console.print(s))
+    table = Table(title=f"closed loop, {steps} steps per setting, 1 torch thread "
+                  "(ms per step, mean / p95)", title_justify="left")
+    for col in ("setting", "render", "retina", "network", "policy", "IK", "total",
+                "loop Hz", "target Hz"):
+        table.add_column(col, justify="right")
+    for r in rows:
+        lat = r.latency_ms
+        table.add_row(r.name, *[f"{lat[s]['mean']:.1f} / {lat[s]['p95']:.1f}" for s in
+                                ("render", "retina", "network", "policy", "ik", "total")],
+                      f"{r.loop_rate_hz:.1f}", f"{r.target_hz:g}")
+    out_console.print(table)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("track")(track_command)
+    bench_app.command("loop")(bench_loop)
