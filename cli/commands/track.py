@@ -106,16 +106,19 @@ def bench_loop(
 
     rows = run(steps=steps, precisions=tuple(p for p in precisions.split(",") if p),
                full_size=full_size, log=lambda s: out_console.print(s))
-    table = Table(title=f"closed loop, {steps} steps per setting, 1 torch thread "
-                  "(ms per step, mean / p95)", title_justify="left")
-    for col in ("setting", "render", "retina", "network", "policy", "IK", "total",
-                "loop Hz", "target Hz"):
-        table.add_column(col, justify="right")
-    for r in rows:
-        lat = r.latency_ms
-        table.add_row(r.name, *[f"{lat[s]['mean']:.1f} / {lat[s]['p95']:.1f}" for s in
-                                ("render", "retina", "network", "policy", "ik", "total")],
-                      f"{r.loop_rate_hz:.1f}", f"{r.target_hz:g}")
+    for i, r in enumerate(rows):
+        out_console.print(f"[{i + 1}] {r.name}")
+    table = Table(title=f"closed loop, {steps} timed steps per setting, 1 torch thread: ms per "
+                  "step, mean / p95", title_justify="left")
+    table.add_column("stage")
+    for i in range(len(rows)):
+        table.add_column(f"[{i + 1}]", justify="right")
+    for stage, label in (("render", "render"), ("retina", "retina"), ("network", "network"),
+                         ("policy", "policy"), ("ik", "IK"), ("total", "total")):
+        table.add_row(label, *[f"{r.latency_ms[stage]['mean']:.1f} / "
+                               f"{r.latency_ms[stage]['p95']:.1f}" for r in rows])
+    table.add_row("loop rate (Hz)", *[f"{r.loop_rate_hz:.1f}" for r in rows])
+    table.add_row("target (Hz)", *[f"{r.target_hz:g}" if r.target_hz else "" for r in rows])
     out_console.print(table)
 
 

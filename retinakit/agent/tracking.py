@@ -101,8 +101,6 @@ class TrackConfig:
                 f"--speed: expected a speed >= 0 m/s, found {self.speed}")
         require(self.locator is None or self.locator in LOCATORS,
                 f"--locator: expected one of {', '.join(LOCATORS)}, found {self.locator!r}")
-        require(self.locator != "vision" or self.vision is not None,
-                "--locator vision needs a vision model: pass --vision vision.h5")
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
         require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
         require(self.rate is None or self.rate > 0,
@@ -204,6 +202,8 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
             f"{cfg.agent}: track runs a dynamics agent ([u, v, x, y] states); this one reads "
             f"{agent.state}")
     locator = cfg.locator or agent.locator or "oracle"
+    require(locator != "vision" or cfg.vision is not None or vision_model is not None,
+            "--locator vision needs a vision model: pass --vision vision.h5")
     if locator == "vision" and vision_model is None:
         vision_model = load_vision_model(cfg.vision, cfg.precision or None)
     elif vision_model is not None and cfg.precision:
