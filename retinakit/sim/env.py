@@ -146,7 +146,7 @@ class HandEyeEnv(gym.Env):
         start = time.perf_counter()
         image = self.render_camera() if self._needs_image else None
         rendered = time.perf_counter()
-        self.timings["render"] = rendered - start
+        self.timings["render"] = rendered - start if image is not None else 0.0
         self.last_image = image
         if self.config.observation == "image":
             self.timings["locate"] = 0.0

@@ -1,0 +1,105 @@
+"""Closed-loop tracking of a moving object: retinakit.agent.tracking and `retinakit track`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from cli.main import app
+from retinakit.agent.tracking import STAGES, TrackConfig, track, write_tracking
+from retinakit.artifacts import open_artifact
+
+runner = CliRunner()
+#: The zoo's dynamics agent (100k steps): a policy that really centres the camera.
+ZOO_AGENT = Path(__file__).resolve().parents[1] / "model_cards/ddpg_dynamics/ddpg_dynamics.h5"
+SMALL = {"width": 160, "height": 100}
+
+
+def test_oracle_keeps_a_slow_object_centred_and_the_artifact_has_the_traces(tmp_path):
+    cfg = TrackConfig(agent=str(ZOO_AGENT), locator="oracle", motion="circle", speed=0.01,
+                      steps=12, acquire_steps=2, **SMALL)
+    result = track(cfg, show_progress=False)
+    m = result.metrics
+    # 0.4 mm of motion per 40 ms step: the view centre stays on the target
+    assert m["error_cm_mean"] < 0.5 and m["error_px_p95"] < 3.0
+    assert m["in_fovea"] == 1.0
+    assert m["step_m"] == pytest.approx(0.0004)
+    assert set(m["latency_ms"]) == {*STAGES, "total"}
+    assert m["latency_ms"]["render"]["mean"] == 0.0  # the oracle renders nothing
+    assert m["loop_rate_hz"] > 0
+    # the error traces are the oracle's: |(u, v)| in pixels, view centre to target in metres
+    tr = result.traces
+    np.testing.assert_allclose(tr["error_px"],
+                               np.linalg.norm(tr["object_uv"] * [80, 50], axis=-1), rtol=1e-5)
+    np.testing.assert_allclose(
+        tr["error_m"], np.linalg.norm(tr["ee_xy"] - tr["object_xyz"][..., :2], axis=-1),
+        atol=1e-6)
+    out = write_tracking(cfg, result, tmp_path / "track.h5")
+    with open_artifact(out, "evaluation") as fh:
+        assert fh.attrs["subject"] == "tracking"
+        assert json.loads(fh.attrs["stages"]) == list(STAGES)
+        assert json.loads(fh.attrs["metrics"])["in_fovea"] == 1.0
+        for name, shape in (("time", (1, 12)), ("object_uv", (1, 12, 2)),
+                            ("seen_uv", (1, 12, 2)), ("action", (1, 12, 2)),
+                            ("error_px", (1, 12)), ("error_m", (1, 12)),
+                            ("stage_ms", (1, 12, len(STAGES)))):
+            assert fh[name].shape == shape, name
+        assert np.all(np.diff(fh["time"][0]) > 0)
+
+
+def test_same_seed_same_trace():
+    cfg = TrackConfig(agent=str(ZOO_AGENT), locator="oracle", motion="random-walk", speed=0.2,
+                      steps=8, acquire_steps=0, **SMALL)
+    a = track(cfg, show_progress=False).traces
+    b = track(cfg, show_progress=False).traces
+    for name in ("object_uv", "seen_uv", "action", "object_xyz", "ee_xy", "error_px"):
+        np.testing.assert_array_equal(a[name], b[name], err_msg=name)
+    assert np.ptp(a["object_xyz"][0, :, :2], axis=0).max() > 0.01  # it moved
+
+
+def test_faster_object_lags_further():
+    """The lag grows with the distance the object covers in one control period."""
+    errors = []
+    for speed in (0.02, 0.5):
+        cfg = TrackConfig(agent=str(ZOO_AGENT), locator="oracle", motion="linear", speed=speed,
+                          steps=10, acquire_steps=3, dt=0.1, **SMALL)
+        errors.append(track(cfg, show_progress=False).metrics["error_cm_mean"])
+    assert errors[0] < errors[1]
+
+
+def test_track_cli_with_video(tmp_path):
+    video, out = tmp_path / "track.mp4", tmp_path / "track.h5"
+    res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "threshold", "--motion",
+                              "linear", "--speed", "0.02", "--steps", "6", "--acquire-steps",
+                              "1", "--width", "160", "--height", "100", "--video", str(video),
+                              "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    for text in ("tracking error, mean / p95 (px)", "inside the fovea", "loop rate",
+                 "render", "network", "policy", "ik"):
+        assert text in res.output
+    capture = cv2.VideoCapture(str(video))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 7  # the reset and 6 steps
+    ok, frame = capture.read()
+    capture.release()
+    assert ok and frame.shape[0] == 100 and frame.shape[1] > 160  # view + error plot
+    with open_artifact(out, "evaluation") as fh:
+        assert fh.attrs["locator"] == "threshold" and fh.attrs["motion"] == "linear"
+        assert fh["stage_ms"][0, :, 0].min() > 0  # it rendered every step
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--motion", "zigzag"],
+     "--motion: expected one of static, linear, circle, random-walk, found 'zigzag'"),
+    (["--speed", "-0.05"], "--speed: expected a speed >= 0 m/s, found -0.05"),
+    (["--locator", "vision"], "--locator vision needs a vision model: pass --vision vision.h5"),
+])
+def test_bad_options_are_one_line(args, message):
+    res = runner.invoke(app, ["track", str(ZOO_AGENT), "--steps", "10", *args])
+    assert res.exit_code == 1
+    lines = res.output.strip().splitlines()
+    assert len(lines) == 1 and message in lines[0], res.output
