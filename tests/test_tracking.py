@@ -103,3 +103,15 @@ def test_bad_options_are_one_line(args, message):
     assert res.exit_code == 1
     lines = res.output.strip().splitlines()
     assert len(lines) == 1 and message in lines[0], res.output
+
+
+def test_bench_loop_command(tmp_path):
+    out = tmp_path / "loop.json"
+    res = runner.invoke(app, ["bench", "loop", "--steps", "2", "--no-full-size",
+                              "--precisions", "bf16", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert "320x200, 8k retina, ResNet64 bf16" in res.output and "loop rate (Hz)" in res.output
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["name"] for r in rows] == ["320x200 oracle (no render)",
+                                         "320x200, 8k retina, ResNet64 bf16"]
+    assert set(rows[1]["latency_ms"]) == {*STAGES, "total"}

@@ -99,6 +99,7 @@ def bench_loop(
                                    help="The network's numerics to time, a comma list."),
     full_size: bool = typer.Option(True, "--full-size/--no-full-size",
                                    help="Also 1280x800 with the 50k retina."),
+    out: Path = typer.Option(None, "--out", "-o", help="Also write the figures as JSON here."),
 ) -> None:
     """Per-stage latency and loop rate of the closed loop (render, retina, network, policy,
     IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina, one thread."""
@@ -120,6 +121,14 @@ def bench_loop(
     table.add_row("loop rate (Hz)", *[f"{r.loop_rate_hz:.1f}" for r in rows])
     table.add_row("target (Hz)", *[f"{r.target_hz:g}" if r.target_hz else "" for r in rows])
     out_console.print(table)
+    if out is not None:
+        import dataclasses
+        import json
+
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps({"steps": steps, "rows": [dataclasses.asdict(r) for r in rows]},
+                                  indent=1) + "\n")
+        out_console.print(f"wrote {out}")
 
 
 def register(app: typer.Typer) -> None:
