@@ -35,6 +35,7 @@ bench: install
 	$(RK) bench retina
 	$(RK) bench vision
 	$(RK) bench agent
+	$(RK) bench loop
 
 # ---------------------------------------------------------------------------------------------
 # Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up
@@ -129,6 +130,8 @@ results: install
 	scripts/results_anyobject.sh
 	$(PY) scripts/results_tables.py runs/results
 	$(PY) scripts/results_anyobject_tables.py
+	scripts/results_tracking.sh
+	$(PY) scripts/results_tracking_tables.py
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info

@@ -8,7 +8,8 @@ states (dynamics, features), training, the agent artifact and evaluation.
 - :func:`train_agent` with :class:`TrainAgentConfig`: ``retinakit train-agent``;
 - :func:`load` -> :class:`AgentModel` (``.predict(state)``), :func:`read_curve`;
 - :func:`actor_module`: the actor with the normaliser folded in (what ``export`` writes);
-- :func:`evaluate_agent` with :class:`EvaluateAgentConfig`: ``retinakit evaluate AGENT``.
+- :func:`evaluate_agent` with :class:`EvaluateAgentConfig`: ``retinakit evaluate AGENT``;
+- :func:`track` with :class:`TrackConfig`: ``retinakit track AGENT`` (a moving target).
 """
 
 from retinakit.agent.actor import NormalisedActor, actor_module
@@ -30,6 +31,7 @@ from retinakit.agent.policies import (
     PaperPolicy,
 )
 from retinakit.agent.states import FeatureState, make_state_env
+from retinakit.agent.tracking import TrackConfig, TrackResult, track, write_tracking
 from retinakit.agent.train import TrainAgentConfig, TrainAgentResult, train_agent
 
 __all__ = [
@@ -49,6 +51,8 @@ __all__ = [
     "PaperDDPG",
     "PaperPolicy",
     "ScaledNormalNoise",
+    "TrackConfig",
+    "TrackResult",
     "TrainAgentConfig",
     "TrainAgentResult",
     "evaluate_agent",
@@ -58,6 +62,8 @@ __all__ = [
     "mean_episode_reward",
     "read_curve",
     "run_episode",
+    "track",
     "train_agent",
     "write_agent_evaluation",
+    "write_tracking",
 ]

@@ -8,6 +8,7 @@ Public API::
 
 Locators (``OracleLocator``, ``ThresholdLocator``, ``make_locator``) give the target's (u, v);
 any object with the :class:`Locator` interface can be passed as ``make_env(cfg, locator=...)``.
+A target can move between steps (``HandEyeConfig.object_motion``; paths in ``motion.py``).
 """
 
 from gymnasium.envs.registration import register, registry
@@ -16,6 +17,7 @@ from retinakit.sim.camera import Camera
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.env import HandEyeEnv, make_env
 from retinakit.sim.locators import Locator, OracleLocator, ThresholdLocator, make_locator
+from retinakit.sim.motion import MOTIONS, ObjectPath, draw_path
 
 #: The registered Gymnasium id.
 ENV_ID = "retinakit/HandEye-v0"
@@ -30,8 +32,11 @@ __all__ = [
     "HandEyeConfig",
     "HandEyeEnv",
     "Locator",
+    "MOTIONS",
+    "ObjectPath",
     "OracleLocator",
     "ThresholdLocator",
+    "draw_path",
     "make_env",
     "make_locator",
 ]
