@@ -113,5 +113,6 @@ def test_bench_loop_command(tmp_path):
     assert "320x200, 8k retina, ResNet64 bf16" in res.output and "loop rate (Hz)" in res.output
     rows = json.loads(out.read_text())["rows"]
     assert [r["name"] for r in rows] == ["320x200 oracle (no render)",
-                                         "320x200, 8k retina, ResNet64 bf16"]
+                                         "320x200, 8k retina, ResNet64 bf16",
+                                         "320x200, 8k retina, ResNet64 bf16, 2 torch threads"]
     assert set(rows[1]["latency_ms"]) == {*STAGES, "total"}

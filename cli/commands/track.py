@@ -102,15 +102,15 @@ def bench_loop(
     out: Path = typer.Option(None, "--out", "-o", help="Also write the figures as JSON here."),
 ) -> None:
     """Per-stage latency and loop rate of the closed loop (render, retina, network, policy,
-    IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina, one thread."""
+    IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina."""
     from retinakit.benchmarks.loop import bench_loop as run
 
     rows = run(steps=steps, precisions=tuple(p for p in precisions.split(",") if p),
                full_size=full_size, log=lambda s: out_console.print(s))
     for i, r in enumerate(rows):
         out_console.print(f"[{i + 1}] {r.name}")
-    table = Table(title=f"closed loop, {steps} timed steps per setting, 1 torch thread: ms per "
-                  "step, mean / p95", title_justify="left")
+    table = Table(title=f"closed loop, {steps} timed steps per setting: ms per step, mean / p95",
+                  title_justify="left")
     table.add_column("stage")
     for i in range(len(rows)):
         table.add_column(f"[{i + 1}]", justify="right")

@@ -11,9 +11,10 @@ rate (1 / the mean time from one state to the next), after ``warmup`` untimed st
   (lens 926 px, cortex scale 0.7) and an untrained ResNet64 of that cortex's size (no trained
   paper-scale model ships; the weights do not change the work);
 
-each in every precision asked for (bf16 autocast, what the zoo model was trained in, and fp32),
-plus the oracle locator at 320x200 (no render: policy and IK alone). Figures are wall-clock on
-this machine in one run; compare them within a run.
+each on one torch thread in every precision asked for (bf16 autocast, what the zoo model was
+trained in, and fp32), plus the oracle locator at 320x200 (no render: policy and IK alone) and
+the first precision on two torch threads. Figures are wall-clock on this machine in one run;
+compare them within a run.
 """
 
 from __future__ import annotations
@@ -99,8 +100,9 @@ def bench_loop(steps: int = 40, precisions: tuple[str, ...] = ("bf16", "fp32"),
     rows = []
 
     def run(name: str, target: float, **kwargs) -> None:
+        options = {"threads": 1, **{k: v for k, v in kwargs.items() if k != "model"}}
         cfg = TrackConfig(agent=agent, motion="circle", speed=0.05, steps=n, acquire_steps=0,
-                          threads=1, **{k: v for k, v in kwargs.items() if k != "model"})
+                          **options)
         result = track(cfg, vision_model=kwargs.get("model"), show_progress=False)
         rows.append(_row(name, target, result, warmup))
         say(f"{name}: {rows[-1].loop_rate_hz:.1f} Hz")
@@ -110,6 +112,10 @@ def bench_loop(steps: int = 40, precisions: tuple[str, ...] = ("bf16", "fp32"),
         model = load(vision, precision=precision)
         run(f"320x200, 8k retina, ResNet64 {precision}", TARGET_HZ["320x200"],
             locator="vision", model=model, precision=precision)
+    # the same with two torch threads (the loop is one image at a time)
+    model = load(vision, precision=precisions[0])
+    run(f"320x200, 8k retina, ResNet64 {precisions[0]}, 2 torch threads", TARGET_HZ["320x200"],
+        locator="vision", model=model, precision=precisions[0], threads=2)
     if full_size:
         for precision in precisions:
             model = paper_scale_model(precision)
