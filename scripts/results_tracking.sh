@@ -20,29 +20,33 @@ V=model_cards/resnet64_retina/resnet64_retina.h5
 ANY=${ANY:-../main/runs/results/anyobject/resnet64c_anyobject2.h5}
 OUT=results/tracking
 mkdir -p "$OUT"
-E="--width 320 --height 200 --episodes 3 --steps 200 --motion circle"
+E="--width 320 --height 200 --episodes 3 --steps 200"
 run() {  # run OUT_FILE ARGS...: one tracking run, unless its artifact exists
     local out=$OUT/$1; shift
     [ -f "$out" ] || $RK track $A $E "$@" --out "$out"
 }
+# A static cube first: the agent's own centring error, the floor under every tracking error.
+run oracle_static.h5 --locator oracle --motion static --rate 25
+run cube_only_static.h5 --locator vision --vision $V --motion static --rate 25
 for cm in 1 2 5 10; do
     speed=$(printf '0.%02d' "$cm")
-    run "oracle_${cm}cm.h5" --locator oracle --speed "$speed" --rate 25
-    run "cube_only_${cm}cm.h5" --locator vision --vision $V --speed "$speed" --rate 25
-    run "oracle_${cm}cm_1hz.h5" --locator oracle --speed "$speed" --dt 1
-    run "cube_only_${cm}cm_1hz.h5" --locator vision --vision $V --speed "$speed" --dt 1
+    C="--motion circle --speed $speed"
+    run "oracle_${cm}cm.h5" --locator oracle $C --rate 25
+    run "cube_only_${cm}cm.h5" --locator vision --vision $V $C --rate 25
+    run "oracle_${cm}cm_1hz.h5" --locator oracle $C --dt 1
+    run "cube_only_${cm}cm_1hz.h5" --locator vision --vision $V $C --dt 1
 done
 # As fast as it can (world time 40 ms per step), with a video of the first episode.
-run cube_only_5cm_fast.h5 --locator vision --vision $V --speed 0.05 --video $OUT/cube_only_5cm.mp4
+run cube_only_5cm_fast.h5 --locator vision --vision $V --motion circle --speed 0.05 \
+    --video $OUT/cube_only_5cm.mp4
 if [ -f "$ANY" ]; then
     mkdir -p runs/tracking
     [ -f runs/tracking/anyobject.h5 ] || cp "$ANY" runs/tracking/anyobject.h5
     # its retina, found beside it by name and id
     [ -f runs/tracking/retina.h5 ] || cp "$(dirname "$ANY")/retina.h5" runs/tracking/retina.h5
-    run oracle_random_test_5cm.h5 --locator oracle --speed 0.05 --rate 25 --object random-test
-    run cube_only_random_test_5cm.h5 --locator vision --vision $V --speed 0.05 --rate 25 \
-        --object random-test
-    run anyobject_random_test_5cm.h5 --locator vision --vision runs/tracking/anyobject.h5 \
-        --speed 0.05 --rate 25 --object random-test
+    C="--motion circle --speed 0.05 --rate 25 --object random-test"
+    run oracle_random_test_5cm.h5 --locator oracle $C
+    run cube_only_random_test_5cm.h5 --locator vision --vision $V $C
+    run anyobject_random_test_5cm.h5 --locator vision --vision runs/tracking/anyobject.h5 $C
 fi
 [ -f $OUT/bench_loop.json ] || $RK bench loop --steps 60 --out $OUT/bench_loop.json

@@ -40,13 +40,15 @@ def speed_table() -> list[str]:
         "| at the paper's 1 Hz: error, mean / p95 | in the fovea |",
         "| --- | --- | --- | --- | --- | --- | --- | --- |",
     ]
-    for cm in SPEEDS_CM:
+    for cm in (0, *SPEEDS_CM):
         for key, label in LOCATORS:
-            fast, slow = read(f"{key}_{cm}cm.h5"), read(f"{key}_{cm}cm_1hz.h5")
+            name = f"{key}_{cm}cm" if cm else f"{key}_static"
+            fast, slow = read(f"{name}.h5"), read(f"{name}_1hz.h5")
             if fast is None:
                 continue
             m = fast[0]
-            row = [f"{m['speed_m_s'] * 100:g} cm/s", label, f"{m['loop_rate_hz']:.1f} Hz",
+            speed = f"{m['speed_m_s'] * 100:g} cm/s" if cm else "static"
+            row = [speed, label, f"{m['loop_rate_hz']:.1f} Hz",
                    f"{m['error_px_mean']:.1f} / {m['error_px_p95']:.1f} px",
                    f"{m['error_cm_mean']:.2f} / {m['error_cm_p95']:.2f} cm",
                    f"{m['in_fovea']:.0%}"]
@@ -55,7 +57,7 @@ def speed_table() -> list[str]:
                 row += [f"{s['error_px_mean']:.1f} / {s['error_px_p95']:.1f} px "
                         f"({s['error_cm_mean']:.1f} cm)", f"{s['in_fovea']:.0%}"]
             else:
-                row += ["", ""]
+                row += ["", ""] if cm else ["(the same: nothing moves)", ""]
             lines.append("| " + " | ".join(row) + " |")
     first = read("oracle_1cm.h5")
     if first is not None:
@@ -122,7 +124,8 @@ def loop_table() -> list[str]:
                      f"{lat['total']['p95']:.1f} | {r['loop_rate_hz']:.1f} Hz | {target} | "
                      f"{r['loop_rate_hz']:.0f}x |")
     lines += ["", f"`retinakit bench loop --steps {bench['steps']}` (stage means in ms; one torch "
-              "thread; the zoo agent on a 5 cm/s circle)."]
+              "thread unless named; the zoo agent following a cube on a 5 cm/s circle; the "
+              "target's 40 ms budget is the total)."]
     return lines
 
 

@@ -277,11 +277,12 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
     finally:
         env.close()
     metrics = summarise_tracking(tr, size, cfg.acquire_steps)
-    metrics.update(locator=locator, motion=cfg.motion, speed_m_s=float(cfg.speed), dt_s=dt,
+    speed = 0.0 if cfg.motion == "static" else float(cfg.speed)
+    metrics.update(locator=locator, motion=cfg.motion, speed_m_s=speed, dt_s=dt,
                    rate_hz=float(cfg.rate or 0.0), object=cfg.object,
                    renderer=base.renderer, threads=int(cfg.threads),
                    precision=(vision_model.precision if locator == "vision" else ""),
-                   step_m=float(cfg.speed) * dt)
+                   step_m=speed * dt)
     result = TrackResult(tr, metrics, frames=frames)
     if want_video and frames:
         result.video = write_tracking_video(frames, tr, 0, size, Path(cfg.video), dt)
