@@ -116,3 +116,20 @@ def test_bench_loop_command(tmp_path):
                                          "320x200, 8k retina, ResNet64 bf16",
                                          "320x200, 8k retina, ResNet64 bf16, 2 torch threads"]
     assert set(rows[1]["latency_ms"]) == {*STAGES, "total"}
+
+
+def test_timed_vision_locator_gives_what_predict_images_gives():
+    from retinakit.sim import HandEyeConfig, make_env
+    from retinakit.vision import VisionLocator, load
+
+    model = load(Path(__file__).resolve().parents[1]
+                 / "model_cards/resnet64_retina/resnet64_retina.h5")
+    locator = VisionLocator(model)
+    env = make_env(HandEyeConfig(width=320, height=200, observation="image"))
+    try:
+        obs, _ = env.reset(seed=4)
+        image = obs["image"]
+    finally:
+        env.close()
+    np.testing.assert_array_equal(locator.locate(image), model.predict_images(image[None])[0])
+    assert set(locator.timings) == {"retina", "network"}
