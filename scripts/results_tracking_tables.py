@@ -97,13 +97,14 @@ def anyobject_table() -> list[str]:
     if all(got is None for got, _ in found):
         return ["(The any-object locator did not exist yet when these runs were made: no "
                 "unseen-object rows.)"]
-    lines = ["| locator | error, mean / p95 | in the fovea | locator error |",
-             "| --- | --- | --- | --- |"]
+    lines = ["| locator | loop rate | error, mean / p95 | in the fovea | locator error |",
+             "| --- | --- | --- | --- | --- |"]
     for got, label in found:
         if got is None:
             continue
         m = got[0]
-        lines.append(f"| {label} | {m['error_px_mean']:.1f} / {m['error_px_p95']:.1f} px | "
+        lines.append(f"| {label} | {m['loop_rate_hz']:.1f} Hz | {m['error_px_mean']:.1f} / "
+                     f"{m['error_px_p95']:.1f} px | "
                      f"{m['in_fovea']:.0%} | {m['locator_error_px_mean']:.1f} px |")
     return lines
 
