@@ -4,7 +4,8 @@ Every number comes from an artifact in results/anyobject/ (made by scripts/resul
 and scripts/results_anyobject_eval.sh); none is typed in.
 
     .venv/bin/python scripts/results_anyobject_tables.py            # print the markdown
-    .venv/bin/python scripts/results_anyobject_tables.py --write    # replace it in RESULTS.md
+    .venv/bin/python scripts/results_anyobject_tables.py --write    # replace it in RESULTS.md,
+                                                                    # and draw the figure
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import h5py
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "anyobject"
 BEGIN, END = "<!-- anyobject tables: begin -->", "<!-- anyobject tables: end -->"
+FIGURE = ROOT / "docs" / "results" / "anyobject_centred.png"
 LOCATORS = (
     ("oracle", "oracle (exact)"),
     ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
@@ -185,6 +187,42 @@ def markdown() -> str:
                       *two_objects(), "", *vision(), "", END])
 
 
+def figure() -> None:
+    """Bar chart of the Table V comparison: episodes centred and mean reward, per row and locator."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    labels = [label.replace("**", "") for label, _, _ in ROWS]
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6), sharey=True, layout="constrained")
+    y = np.arange(len(ROWS))
+    height = 0.8 / len(LOCATORS)
+    for k, (name, locator) in enumerate(LOCATORS):
+        found = [group_metrics(RESULTS / name / file, group) for _, file, group in ROWS]
+        centred = [np.nan if m is None else 100 * m["success_rate"] for m in found]
+        reward = [np.nan if m is None else m["mean_reward"] for m in found]
+        spread = [0 if m is None else m["std_reward"] for m in found]
+        offset = y + (k - (len(LOCATORS) - 1) / 2) * height
+        axes[0].barh(offset, centred, height, label=locator.replace("`", ""))
+        axes[1].barh(offset, reward, height, xerr=spread, error_kw={"lw": 0.6})
+    axes[0].set_xlabel("episodes centred (%)")
+    axes[0].set_xlim(0, 100)
+    axes[0].axvline(90, color="grey", lw=0.6, ls="--")
+    axes[1].set_xlabel("mean episode reward ± std (dashed: paper, -0.200)")
+    axes[1].axvline(-0.2, color="grey", lw=0.6, ls="--")
+    axes[0].set_yticks(y, labels)
+    axes[0].invert_yaxis()
+    fig.legend(loc="outside lower center", fontsize=8, ncol=len(LOCATORS))
+    fig.suptitle("Any object: the zoo's dynamics agent steered by each locator "
+                 "(100 episodes x 5 steps per row, same seeds)")
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE, dpi=110)
+    plt.close(fig)
+    print(f"wrote {FIGURE}")
+
+
 def main(argv: list[str]) -> None:
     text = markdown()
     if "--write" not in argv:
@@ -197,6 +235,7 @@ def main(argv: list[str]) -> None:
         raise SystemExit(f"{results}: no '{BEGIN}' ... '{END}' block to replace")
     results.write_text(pattern.sub(lambda _: text, old))
     print(f"wrote the tables into {results}")
+    figure()
 
 
 if __name__ == "__main__":
