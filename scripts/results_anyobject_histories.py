@@ -18,20 +18,18 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 RUNS = ROOT / "runs" / "results" / "anyobject"
 OUT = ROOT / "results" / "anyobject" / "histories"
-#: The data all of them were trained on.
-DATA = RUNS / "anyobject_cortical.h5"
-#: name -> artifact stem in RUNS: what each run was.
+#: name -> (artifact stem in RUNS, the cortical data it was trained on): what each run was.
 RUN_FILES = {
-    "resnet64_scratch": "resnet64_anyobject_scratch",
-    "resnet64_from_cube_lr0.001": "resnet64_anyobject_ft",
-    "resnet64_coord_scratch": "resnet64c_anyobject",
-    "resnet64_coord_finetuned": "resnet64c_anyobject2",
+    "resnet64_scratch": ("resnet64_anyobject_scratch", "anyobject_cortical"),
+    "resnet64_from_cube_lr0.001": ("resnet64_anyobject_ft", "anyobject_cortical"),
+    "resnet64_coord_scratch": ("resnet64c_anyobject", "anyobject_cortical"),
+    "resnet64_coord_finetuned": ("resnet64c_anyobject2", "anyobject2_cortical"),
 }
 
 
 def main() -> None:
     OUT.mkdir(parents=True, exist_ok=True)
-    for name, stem in RUN_FILES.items():
+    for name, (stem, data_stem) in RUN_FILES.items():
         found = [p for p in (RUNS / f"{stem}.h5", RUNS / f"{stem}.h5.partial") if p.exists()]
         if not found:
             print(f"{name}: no artifact ({stem}.h5[.partial]) in {RUNS}, skipped")
@@ -44,7 +42,7 @@ def main() -> None:
             # what predicting the mean (u, v) would score on the validation rows: the scale of
             # the validation MSE
             test = np.sort(src["split/test_index"][:])
-            with h5py.File(DATA, "r", locking=False) as data:
+            with h5py.File(RUNS / f"{data_stem}.h5", "r", locking=False) as data:
                 targets = data["labels/target_uv"][:][test]
             dst.attrs["mean_predictor_mse"] = float(np.mean((targets - targets.mean(0)) ** 2))
         print(f"wrote {OUT / name}.h5 from {found[0].name}")
