@@ -6,9 +6,8 @@
 #     25 Hz (--rate 25: 40 ms of world time per step, and the loop really runs at 25 Hz);
 #   - the same with the world time of the paper's ~1 Hz loop (--dt 1: the cube moves 1 s worth
 #     between two looks; run as fast as it can);
-#   - when the any-object locator exists (ANY=path, default: the one being trained in
-#     ../main/runs), the same at 5 cm/s on unseen random-test objects, with the cube-only
-#     locator and the oracle beside it (copied to runs/tracking/, never modified);
+#   - the any-object zoo locator (resnet64_retina_anyobject, which carries its retina) at 5 cm/s
+#     on unseen random-test objects, with the cube-only locator and the oracle beside it;
 # and the loop benchmark. Writes evaluation artifacts into results/tracking/ (shipped, small;
 # RESULTS.md's tables are printed from them by scripts/results_tracking_tables.py). Reruns skip
 # finished files.
@@ -17,7 +16,7 @@ cd "$(dirname "$0")/.."
 RK=${RK:-.venv/bin/retinakit}
 A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 V=model_cards/resnet64_retina/resnet64_retina.h5
-ANY=${ANY:-../main/runs/results/anyobject/resnet64c_anyobject2.h5}
+ANY=model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
 OUT=results/tracking
 mkdir -p "$OUT"
 E="--width 320 --height 200 --episodes 3 --steps 200"
@@ -39,14 +38,8 @@ done
 # As fast as it can (world time 40 ms per step), with a video of the first episode.
 run cube_only_5cm_fast.h5 --locator vision --vision $V --motion circle --speed 0.05 \
     --video $OUT/cube_only_5cm.mp4
-if [ -f "$ANY" ]; then
-    mkdir -p runs/tracking
-    [ -f runs/tracking/anyobject.h5 ] || cp "$ANY" runs/tracking/anyobject.h5
-    # its retina, found beside it by name and id
-    [ -f runs/tracking/retina.h5 ] || cp "$(dirname "$ANY")/retina.h5" runs/tracking/retina.h5
-    C="--motion circle --speed 0.05 --rate 25 --object random-test"
-    run oracle_random_test_5cm.h5 --locator oracle $C
-    run cube_only_random_test_5cm.h5 --locator vision --vision $V $C
-    run anyobject_random_test_5cm.h5 --locator vision --vision runs/tracking/anyobject.h5 $C
-fi
+C="--motion circle --speed 0.05 --rate 25 --object random-test"
+run oracle_random_test_5cm.h5 --locator oracle $C
+run cube_only_random_test_5cm.h5 --locator vision --vision $V $C
+run anyobject_random_test_5cm.h5 --locator vision --vision $ANY $C
 [ -f $OUT/bench_loop.json ] || $RK bench loop --steps 60 --out $OUT/bench_loop.json
