@@ -188,7 +188,7 @@ def markdown() -> str:
 
 
 def figure() -> None:
-    """Bar chart of the Table V comparison: episodes centred and mean reward, per row and locator."""
+    """Bar chart of the Table V comparison: episodes centred and mean reward by row and locator."""
     import matplotlib
 
     matplotlib.use("Agg")

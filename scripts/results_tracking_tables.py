@@ -92,7 +92,8 @@ def target_table() -> list[str]:
 def anyobject_table() -> list[str]:
     rows = [("oracle_random_test_5cm.h5", "oracle (exact)"),
             ("cube_only_random_test_5cm.h5", "cube-only ResNet64"),
-            ("anyobject_random_test_5cm.h5", "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)")]
+            ("anyobject_random_test_5cm.h5",
+             "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)")]
     found = [(read(name), label) for name, label in rows]
     if all(got is None for got, _ in found):
         return ["(The any-object locator did not exist yet when these runs were made: no "

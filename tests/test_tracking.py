@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from retinakit_cli.main import app
 from retinakit.agent.tracking import STAGES, TrackConfig, track, write_tracking
 from retinakit.artifacts import open_artifact
+from retinakit_cli.main import app
 
 runner = CliRunner()
 #: The zoo's dynamics agent (100k steps): a policy that really centres the camera.
