@@ -11,11 +11,11 @@ and scripts/results_anyobject_eval.sh); none is typed in.
 from __future__ import annotations
 
 import json
-import re
 import sys
 from pathlib import Path
 
 import h5py
+from results_block import write_block
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "anyobject"
@@ -228,13 +228,7 @@ def main(argv: list[str]) -> None:
     if "--write" not in argv:
         print(text)
         return
-    results = ROOT / "RESULTS.md"
-    old = results.read_text()
-    pattern = re.compile(re.escape(BEGIN) + ".*?" + re.escape(END), re.S)
-    if not pattern.search(old):
-        raise SystemExit(f"{results}: no '{BEGIN}' ... '{END}' block to replace")
-    results.write_text(pattern.sub(lambda _: text, old))
-    print(f"wrote the tables into {results}")
+    write_block(ROOT / "RESULTS.md", BEGIN, END, text)
     figure()
 
 
