@@ -10,7 +10,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo paper pipeline results bench clean
+.PHONY: install test lint demo paper pipeline zoo-reference results bench clean
 
 install: $(STAMP)
 
@@ -45,6 +45,7 @@ demo: install
 	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/demo N=600 WIDTH=320 HEIGHT=200 NODES=8000 \
 	    SCALE=0.35 EPOCHS=4 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
 	    VISION_EPISODES=20 KEEP_IMAGES=1
+	$(MAKE) --no-print-directory zoo-reference RUN=$(RUNS)/demo
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
 
 paper: install
@@ -115,6 +116,24 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
+
+# The demo's models are tiny (minutes of training); the zoo's are the real results. Run the zoo's
+# dynamics agent by the paper's protocol (fewer episodes) with the oracle, the cube-only locator,
+# and the any-object locator on shapes it never saw, so a newcomer sees both side by side.
+ZOO := model_cards
+ZOO_EPISODES ?= 30
+zoo-reference: install
+	@mkdir -p $(RUN)/zoo_reference
+	@echo "== the zoo's reference models ($(ZOO_EPISODES) episodes x 5 steps; RESULTS.md: 100) =="
+	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --episodes $(ZOO_EPISODES) --steps 5 \
+	    --out $(RUN)/zoo_reference/oracle.h5
+	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
+	    --vision $(ZOO)/resnet64_retina/resnet64_retina.h5 --width 320 --height 200 \
+	    --episodes $(ZOO_EPISODES) --steps 5 --out $(RUN)/zoo_reference/cube_only.h5
+	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
+	    --vision $(ZOO)/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 --width 320 \
+	    --height 200 --object random-test --episodes $(ZOO_EPISODES) --steps 5 \
+	    --out $(RUN)/zoo_reference/anyobject_unseen.h5
 
 # The runs behind RESULTS.md (a scale this 2-core CPU finishes in about six and a half hours): prints its
 # tables.
