@@ -20,7 +20,13 @@ from retinakit.sim.appearance import (
     parse_table,
 )
 from retinakit.sim.scene import TABLE_TOP
-from retinakit.sim.textures import TEXTURE_DIR, make_texture, texture_names
+from retinakit.sim.textures import (
+    PROCEDURAL_FAMILIES,
+    PROCEDURAL_SEED0,
+    TEXTURE_DIR,
+    make_texture,
+    texture_names,
+)
 from tests.conftest_sim import SMALL, closing
 
 ALL = tuple(FACTORS)
@@ -69,6 +75,41 @@ def test_test_tables_are_never_training_tables() -> None:
     assert drawn == test
 
 
+def test_procedural_tables_are_generated_per_episode_from_training_families_only() -> None:
+    import cv2
+
+    rng = np.random.default_rng(0)
+    tables = [draw_table("procedural", rng) for _ in range(400)]
+    kinds = [t.kind for t in tables]
+    assert abs(kinds.count("default") / 400 - 0.25) < 0.07
+    assert abs(kinds.count("colour") / 400 - 0.25) < 0.07
+    generated = [t.texture for t in tables if t.kind == "texture"]
+    assert len(set(generated)) == len(generated)  # a fresh texture every time
+    names = [g.rsplit("/", 1)[-1][:-4].rsplit("-", 1) for g in generated]
+    assert {family for family, _ in names} == set(PROCEDURAL_FAMILIES)  # never terrazzo
+    assert min(int(seed) for _, seed in names) >= PROCEDURAL_SEED0  # never a shipped texture
+    family, seed = names[0]
+    image = cv2.cvtColor(cv2.imread(generated[0]), cv2.COLOR_BGR2RGB)
+    np.testing.assert_array_equal(image, make_texture(family, int(seed)))
+    again = draw_table("procedural", np.random.default_rng(0))
+    assert again == tables[0]  # the same seed, the same table
+
+
+def test_procedural_tables_show_and_repeat_by_seed_without_piling_up_bodies() -> None:
+    import pybullet as p
+
+    cfg = HandEyeConfig(observation="image", renderer="tiny", table="procedural", **SMALL)
+    with closing(make_env(cfg)) as env:
+        first = env.reset(seed=0)[0]["image"]
+        client = env.scene.client
+        bodies = []
+        for seed in range(1, 9):
+            env.reset(seed=seed)
+            bodies.append(p.getNumBodies(physicsClientId=client))
+        np.testing.assert_array_equal(env.reset(seed=0)[0]["image"], first)
+        assert max(bodies) - min(bodies) <= 1  # generated cloths are removed, not hidden
+
+
 def test_shipped_textures_are_what_their_recipe_makes() -> None:
     import cv2
 
@@ -80,6 +121,7 @@ def test_shipped_textures_are_what_their_recipe_makes() -> None:
 
 def test_parse_table_and_colour() -> None:
     assert parse_table("default") == TableLook() and parse_table("test") == "test"
+    assert parse_table("procedural") == "procedural"
     assert parse_table("0.5,0.5,1") == TableLook("colour", colour=(0.5, 0.5, 1.0))
     assert parse_table("wood-2").texture.endswith("wood-2.png")
     assert parse_colour("255,0,128") == (1.0, 0.0, 128 / 255)

@@ -7,7 +7,9 @@
 - ``colours``: each object gets a colour of any hue, saturation and value, or (one time in
   four) keeps its own colours or texture;
 - ``table``: the table top is drawn from ``table`` when it names a set, else from ``train``:
-  the default wood, a shipped training texture, or a flat colour of any hue, one third each;
+  the default wood, a shipped training texture, or a flat colour of any hue, one third each
+  (``procedural``: a texture generated for the episode, from a training family and a fresh
+  seed, instead of the 16 shipped ones: Tobin et al. drew a new texture for every scene);
 - ``light``: the light's direction (anywhere above the table) and its intensity, or (one time
   in four) PyBullet's default light. The EGL renderer takes only the direction (it ignores
   light colour and coefficients), so the intensity is applied as the camera's exposure: the
@@ -28,13 +30,21 @@ import cv2
 import numpy as np
 
 from retinakit.errors import ConfigError
-from retinakit.sim.textures import texture_file, texture_names
+from retinakit.sim.textures import (
+    PROCEDURAL_FAMILIES,
+    PROCEDURAL_SEED0,
+    procedural_texture,
+    texture_file,
+    texture_names,
+)
 
 FACTORS = ("objects", "colours", "table", "light", "camera")
 #: Table specs that are sets (drawn per episode).
 TABLE_SETS = {
     "train": "the default wood, the shipped training textures, or a flat colour (a third each)",
     "test": "the shipped test textures (never trained on; one family seen in no training set)",
+    "procedural": "the default wood (a quarter), a flat colour (a quarter), or a texture generated "
+                  "for the episode from a training family and a fresh seed (half)",
 }
 #: Probability that a colour draw keeps the object's own colours, and that a light draw keeps
 #: the default light (so the paper's scene stays well represented).
@@ -131,6 +141,15 @@ def draw_table(spec: str, rng: np.random.Generator) -> TableLook:
     if table == "test":
         names = texture_names("test")
         return TableLook("texture", str(texture_file(names[int(rng.integers(len(names)))])))
+    if table == "procedural":
+        choice = int(rng.integers(4))
+        if choice == 0:
+            return TableLook()
+        if choice == 1:
+            return TableLook("colour", colour=random_colour(rng))
+        family = PROCEDURAL_FAMILIES[int(rng.integers(len(PROCEDURAL_FAMILIES)))]
+        seed = PROCEDURAL_SEED0 + int(rng.integers(2**31 - PROCEDURAL_SEED0))
+        return TableLook("texture", str(procedural_texture(family, seed)))
     choice = int(rng.integers(3))
     if choice == 0:
         return TableLook()

@@ -31,7 +31,7 @@ from retinakit.sim.objects import (
     parse_objects,
     remove_object,
 )
-from retinakit.sim.textures import cloth_mesh
+from retinakit.sim.textures import cloth_mesh, is_procedural
 
 TABLE_TOP = 0.625
 TABLE_POSITION = (0.45, 0.0, 0.0)
@@ -241,8 +241,13 @@ class Scene:
             visual = p.createVisualShape(p.GEOM_MESH, fileName=mesh, **c)
             self._cloths[key] = p.createMultiBody(0.0, -1, visual, CLOTH_HIDDEN, **c)
         if self._cloth_shown is not None and self._cloth_shown != key:
-            p.resetBasePositionAndOrientation(self._cloths[self._cloth_shown], CLOTH_HIDDEN,
-                                              [0, 0, 0, 1], **c)
+            if is_procedural(self._cloth_shown):
+                # a texture generated for one episode is not seen again: free its body rather
+                # than keep one per episode
+                p.removeBody(self._cloths.pop(self._cloth_shown), **c)
+            else:
+                p.resetBasePositionAndOrientation(self._cloths[self._cloth_shown], CLOTH_HIDDEN,
+                                                  [0, 0, 0, 1], **c)
             self._cloth_shown = None
         if key:
             p.resetBasePositionAndOrientation(self._cloths[key], [0, 0, TABLE_TOP + CLOTH_LIFT],

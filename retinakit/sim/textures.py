@@ -130,6 +130,32 @@ def write_texture_set(folder: str | os.PathLike = TEXTURE_DIR) -> Path:
     return card
 
 
+#: Families a ``procedural`` table is generated from: the training families (terrazzo, the
+#: test-only family, never).
+PROCEDURAL_FAMILIES = ("wood", "checker", "stripes", "noise", "marble", "tiles", "plaid", "dots")
+#: Seeds of generated tables start here, above every shipped texture's seed (1-3), so no
+#: generated table is a test texture.
+PROCEDURAL_SEED0 = 1000
+
+
+def procedural_texture(family: str, seed: int) -> Path:
+    """The PNG of ``make_texture(family, seed)`` in the temp directory: a table texture
+    generated for one episode (written once, atomically: parallel workers may race)."""
+    folder = Path(tempfile.gettempdir()) / "retinakit-textures"
+    folder.mkdir(exist_ok=True)
+    path = folder / f"{family}-{seed}.png"
+    if not path.exists():
+        scratch = path.with_name(f"{path.stem}.{os.getpid()}.tmp.png")
+        cv2.imwrite(str(scratch), cv2.cvtColor(make_texture(family, seed), cv2.COLOR_RGB2BGR))
+        os.replace(scratch, path)
+    return path
+
+
+def is_procedural(path: str | os.PathLike) -> bool:
+    """Whether a texture path is a generated one (:func:`procedural_texture`)."""
+    return Path(path).parent.name == "retinakit-textures"
+
+
 def texture_names(split: str) -> list[str]:
     """Names of the shipped textures in ``split`` ("train", "test" or "all"), in card order."""
     entries = json.loads((TEXTURE_DIR / CARD).read_text())["textures"]
