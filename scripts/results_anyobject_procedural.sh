@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# Results, any object, second round: the locator of results_anyobject.sh failed on table
+# textures it had never seen (RESULTS.md, "Any object"): 16 shipped training textures were too
+# few. Here every randomised episode's table top is drawn from the `procedural` set instead: the
+# default wood (a quarter), a flat colour (a quarter), or a texture generated for that episode
+# from a training family and a fresh seed (half; terrazzo, the test-only family, never; no seed
+# of a shipped texture). The same mix of random and agent-guided episodes as the first round
+# (30,000 + 15,000 + 20,000 with more action noise), new seeds, 320x200 through the same 8k
+# retina; merged with the first round's 65,000 (whose held-out rows stay held out) and the
+# first round's model fine-tuned on all of it. Then the same evaluations, into
+# results/anyobject/anyobject_procedural/. Every stage resumes where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RK=.venv/bin/retinakit
+R=runs/results/anyobject
+A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
+export OMP_WAIT_POLICY=PASSIVE
+[ -f $R/retina.h5 ] || { echo "run scripts/results_anyobject.sh first (its retina, data, model)"; exit 1; }
+C="--width 320 --height 200 --workers 2 --retina $R/retina.h5 --scale 0.35"
+DR="--randomise objects,colours,table,light,camera --table procedural"
+$RK collect --n 30000 --seed 20 $C $DR --out $R/proc_random_cortical.h5 --resume
+$RK collect --n 15000 --seed 21 $C $DR --policy $A --policy-fraction 1 \
+    --out $R/proc_guided_cortical.h5 --resume
+$RK collect --n 20000 --seed 22 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
+    --out $R/proc_guided2_cortical.h5 --resume
+[ -f $R/anyobject3_cortical.h5 ] || $RK merge $R/anyobject2_cortical.h5 $R/proc_random_cortical.h5 \
+    $R/proc_guided_cortical.h5 $R/proc_guided2_cortical.h5 --out $R/anyobject3_cortical.h5
+$RK train-vision $R/anyobject3_cortical.h5 --arch resnet64_coord \
+    --init-from $R/resnet64c_anyobject2.h5 --epochs 20 --lr 0.01 --lr-patience 4 --precision bf16 \
+    --seed 0 --out $R/resnet64c_anyobject3.h5 --resume
+V=results/anyobject/vision
+[ -f $V/anyobject_procedural_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject3.h5 \
+    --data $R/anyobject3_cortical.h5 --out $V/anyobject_procedural_heldout.h5
+for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
+    [ -f $V/anyobject_procedural_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject3.h5 \
+        --data $R/$t.h5 --out $V/anyobject_procedural_$t.h5
+done
+scripts/results_anyobject_eval.sh anyobject_procedural $R/resnet64c_anyobject3.h5
