@@ -17,8 +17,7 @@ from retinakit.agent.batched import BatchedVisionState
 from retinakit.agent.states import FeatureState, make_state_env, normalise_mask
 from retinakit.agent.train import _make_vec_env, _new_model, checkpoint_dir, train_agent
 from retinakit.errors import ConfigError
-from retinakit.progress import Interrupted
-from tests.test_agent_train import TINY, build_tiny_vision
+from tests.test_agent_train import TINY, build_tiny_vision, train_interrupted_at_evaluation
 
 torch.set_num_threads(1)
 runner = CliRunner()
@@ -157,29 +156,15 @@ def test_features_uv_agent_trains_and_evaluates(visions, tmp_path):
     assert "\n" not in str(err.value)
 
 
-def test_features_agent_resumes_with_its_buffer_and_refuses_other_features(visions, tmp_path):
+def test_features_agent_resumes_with_its_buffer_and_refuses_other_features(
+    visions, tmp_path, monkeypatch
+):
     vision = tmp_path / "vision.h5"
     shutil.copy(visions[64], vision)
     out = tmp_path / "agent.h5"
     cfg = _features_config(vision, n_envs=2)
 
-    import retinakit.agent.train as train_module
-
-    original = train_module.mean_episode_reward
-    calls = {"n": 0}
-
-    def interrupting(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 2:  # at the evaluation of step 60
-            raise Interrupted()
-        return original(*args, **kwargs)
-
-    train_module.mean_episode_reward = interrupting
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            train_agent(cfg, out, show_progress=False)
-    finally:
-        train_module.mean_episode_reward = original
+    train_interrupted_at_evaluation(cfg, out, monkeypatch)  # at the evaluation of step 60
     folder = checkpoint_dir(out) / "seed_0"
     state = json.loads((folder / "state.json").read_text())
     assert state["steps_done"] == 60 and state["obs_dim"] == 66

@@ -151,28 +151,30 @@ def test_same_seed_same_agent(tmp_path):
     np.testing.assert_array_equal(load(a.path).predict(obs)[0], load(b.path).predict(obs)[0])
 
 
-def test_resume_continues_from_the_checkpoint(tmp_path):
-    out = tmp_path / "agent.h5"
-    cfg = tiny_config()
-
-    calls = {"n": 0}
+def train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation: int = 2) -> None:
+    """Run ``train_agent`` and interrupt it at its ``evaluation``-th evaluation (the first is
+    at step 0), as a SIGTERM mid-run would."""
     import retinakit.agent.train as train_module
 
     original = train_module.mean_episode_reward
+    calls = {"n": 0}
 
     def interrupting(*args, **kwargs):
-        # Interrupt at the second evaluation (step 200), as SIGTERM would mid-run.
         calls["n"] += 1
-        if calls["n"] == 2:
+        if calls["n"] == evaluation:
             raise Interrupted()
         return original(*args, **kwargs)
 
-    train_module.mean_episode_reward = interrupting
-    try:
-        with pytest.raises(KeyboardInterrupt):
-            train_agent(cfg, out, show_progress=False)
-    finally:
-        train_module.mean_episode_reward = original
+    monkeypatch.setattr(train_module, "mean_episode_reward", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        train_agent(cfg, out, show_progress=False)
+    monkeypatch.undo()
+
+
+def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch):
+    out = tmp_path / "agent.h5"
+    cfg = tiny_config()
+    train_interrupted_at_evaluation(cfg, out, monkeypatch)  # at step 200
     folder = checkpoint_dir(out) / "seed_0"
     state = json.loads((folder / "state.json").read_text())
     assert state["steps_done"] == 200 and state["curve_steps"] == [0] and not state["finished"]
