@@ -70,3 +70,24 @@ def handle_errors(func: F) -> F:
             raise typer.Exit(130) from None
 
     return wrapper  # type: ignore[return-value]
+
+
+def bench_json_option() -> Any:
+    """The ``--json PATH`` option every ``retinakit bench`` command takes."""
+    return typer.Option(
+        None, "--json", metavar="PATH",
+        help="Also write the figures, the machine's state (CPUs, load) and the options as JSON "
+             "to PATH ('-': print only the JSON). RESULTS.md's tables are printed from such files.",
+    )
+
+
+def save_bench(path: Any, bench: str, figures: dict[str, Any], options: dict[str, Any],
+               machine: dict[str, Any]) -> None:
+    """Write a bench's ``--json`` record when a PATH was given (see retinakit.benchmarks.record)."""
+    if path is None:
+        return
+    from retinakit.benchmarks.record import bench_record, write_bench_json
+
+    out = write_bench_json(path, bench_record(bench, figures, options, machine))
+    if str(out) != "-":
+        err_console.print(f"wrote {out}")

@@ -26,7 +26,8 @@ $RK collect --n 20000 --seed 22 $C $DR --policy $A --policy-fraction 1 --policy-
 [ -f $R/anyobject3_cortical.h5 ] || $RK merge $R/anyobject2_cortical.h5 $R/proc_random_cortical.h5 \
     $R/proc_guided_cortical.h5 $R/proc_guided2_cortical.h5 --out $R/anyobject3_cortical.h5
 $RK train-vision $R/anyobject3_cortical.h5 --arch resnet64_coord \
-    --init-from $R/resnet64c_anyobject2.h5 --epochs 20 --lr 0.01 --lr-patience 4 --precision bf16 \
+    --init-from $R/resnet64c_anyobject2.h5 --epochs 8 --lr 0.01 --lr-patience 2 --precision bf16 \
+    --cache-max-mb 2048 \
     --seed 0 --out $R/resnet64c_anyobject3.h5 --resume
 V=results/anyobject/vision
 [ -f $V/anyobject_procedural_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject3.h5 \

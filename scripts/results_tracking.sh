@@ -42,4 +42,4 @@ C="--motion circle --speed 0.05 --rate 25 --object random-test"
 run oracle_random_test_5cm.h5 --locator oracle $C
 run cube_only_random_test_5cm.h5 --locator vision --vision $V $C
 run anyobject_random_test_5cm.h5 --locator vision --vision $ANY $C
-[ -f $OUT/bench_loop.json ] || $RK bench loop --steps 60 --out $OUT/bench_loop.json
+[ -f $OUT/bench_loop.json ] || $RK bench loop --steps 60 --json $OUT/bench_loop.json

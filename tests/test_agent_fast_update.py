@@ -200,15 +200,24 @@ def test_fast_action_selection_gives_sb3s_actions(filled):
     assert not model.policy.training and model.policy._mode_free()
 
 
-def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits():
+def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits(tmp_path):
+    import json
+
     from typer.testing import CliRunner
 
     from retinakit_cli.main import app
 
     args = ["bench", "agent", "--states", "oracle", "--env-steps", "5", "--updates", "6"]
-    result = CliRunner().invoke(app, [*args, "--train-steps", "10"])
+    saved = tmp_path / "agent.json"
+    result = CliRunner().invoke(app, [*args, "--train-steps", "10", "--json", str(saved)])
     assert result.exit_code == 0, result.output
     assert "x SB3" in result.output and "updates in the same run: sb3" in result.output
     assert "fused" in result.output and "autograd" in result.output
+    # the saved record holds the figures the table printed, and the options they came from
+    record = json.loads(saved.read_text())
+    assert record["bench"] == "agent" and record["options"]["updates"] == 6
+    (row,) = record["rows"]
+    assert row["name"] == "dynamics / oracle" and set(row["update_rates"]) >= {"sb3", "fused", "autograd"}
+    assert f"{row['stock_updates_per_s']:,.0f}" in result.output
     bad = CliRunner().invoke(app, [*args, "--update", "magic"])
     assert bad.exit_code == 1 and "--update: expected one of fused" in bad.output

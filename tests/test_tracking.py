@@ -108,10 +108,13 @@ def test_bad_options_are_one_line(args, message):
 def test_bench_loop_command(tmp_path):
     out = tmp_path / "loop.json"
     res = runner.invoke(app, ["bench", "loop", "--steps", "2", "--no-full-size",
-                              "--precisions", "bf16", "--out", str(out)])
+                              "--precisions", "bf16", "--json", str(out)])
     assert res.exit_code == 0, res.output
     assert "320x200, 8k retina, ResNet64 bf16" in res.output and "loop rate (Hz)" in res.output
-    rows = json.loads(out.read_text())["rows"]
+    record = json.loads(out.read_text())
+    assert record["bench"] == "loop" and record["options"]["steps"] == 2
+    assert record["machine"]["cpu_count"] >= 1 and len(record["machine"]["load_average"]) == 3
+    rows = record["rows"]
     assert [r["name"] for r in rows] == ["320x200 oracle (no render)",
                                          "320x200, 8k retina, ResNet64 bf16",
                                          "320x200, 8k retina, ResNet64 bf16, 2 torch threads"]

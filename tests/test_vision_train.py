@@ -390,8 +390,14 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
             "cpu",
             "--num-threads",
             "1",
+            "--json",
+            "-",
         ],
     )
     assert bench.exit_code == 0, bench.output
-    assert "resnet64" in bench.output and "resnet128" in bench.output and "154,178" in bench.output
-    assert "fp32" in bench.output and "bf16" in bench.output
+    record = json.loads(bench.stdout)  # '-': the JSON alone on stdout
+    assert record["bench"] == "vision" and record["options"]["batch_size"] == 4
+    rows = {(r["architecture"], r["precision"]): r for r in record["rows"]}
+    assert set(rows) == {(a, p) for a in ("resnet64", "resnet128") for p in ("fp32", "bf16")}
+    assert rows[("resnet64", "fp32")]["n_parameters"] == 154_178
+    assert all(r["train_images_per_s"] > 0 and r["infer_images_per_s"] > 0 for r in rows.values())

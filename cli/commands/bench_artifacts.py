@@ -13,7 +13,8 @@ from retinakit.benchmarks.artifacts import (
     frames_from_artifact,
     synthetic_frames,
 )
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit.benchmarks.record import machine_state
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 
 
 @handle_errors
@@ -22,21 +23,27 @@ def bench_artifacts(
     width: int = typer.Option(1280, help="Frame width (synthetic frames)."),
     height: int = typer.Option(800, help="Frame height (synthetic frames)."),
     images: Path = typer.Option(None, help="Use the first frames of this images artifact instead."),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Write/read images per second and compression ratio of gzip levels and lzf."""
+    options = {"n": n, "width": width, "height": height, "images": images}
+    machine = machine_state()
     frames = frames_from_artifact(images, n) if images else synthetic_frames(n, height, width)
     source = str(images) if images else "synthetic camera-like frames"
     table = Table(title=f"{len(frames)} frames {frames.shape[2]}x{frames.shape[1]} ({source})")
     for col in ("compression", "write img/s", "read img/s", "ratio"):
         table.add_column(col, justify="right")
-    for r in bench_compression(frames, DEFAULT_SETTINGS):
+    results = bench_compression(frames, DEFAULT_SETTINGS)
+    for r in results:
         table.add_row(
             r.compression,
             f"{r.write_images_per_s:.1f}",
             f"{r.read_images_per_s:.1f}",
             f"{r.ratio:.2f}",
         )
-    out_console.print(table)
+    if str(json_out) != "-":
+        out_console.print(table)
+    save_bench(json_out, "artifacts", {"source": source, "rows": results}, options, machine)
 
 
 def register(app: typer.Typer) -> None:

@@ -3,13 +3,12 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.scene_options import (
     colour_option,
     object_option,
@@ -121,15 +120,19 @@ def bench_env(
     collect_n: int = typer.Option(40, "--collect-n", min=1, help="Images per collect run."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
-    as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Environment steps/s (no render; image mode per renderer) and collect images/s."""
     from retinakit.benchmarks.env import bench_env as run
+    from retinakit.benchmarks.record import machine_state
 
+    options = {"steps": steps, "image_steps": image_steps, "collect_n": collect_n,
+               "width": width, "height": height}
+    machine = machine_state()
     results = run(dynamics_steps=steps, image_steps=image_steps, collect_n=collect_n,
                   width=width, height=height)
-    if as_json:
-        typer.echo(json.dumps([r.__dict__ for r in results], indent=2))
+    save_bench(json_out, "env", {"rows": results}, options, machine)
+    if str(json_out) == "-":
         return
     table = Table(title="hand-eye environment")
     for col in ("measure", "rate", "unit", "detail"):

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import typer
 from rich.table import Table
 
 from retinakit.config import require
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 
 retina_app = typer.Typer(
     help=(
@@ -156,20 +155,25 @@ def bench_retina_command(
     scale: float = typer.Option(0.7, help="Cortical scale (0.7 = the paper's training size)."),
     repeats: int = typer.Option(5, min=1, help="Timed runs per figure (median reported)."),
     lens_width: float = typer.Option(None, help="Lens width in px (926: the paper's lens)."),
-    as_json: bool = typer.Option(False, "--json", help="Print the figures as JSON."),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
 
     For the 50k retina on RGB 1280x800: batch 1 and 8, one CPU thread and all threads (and
     CUDA when present), and the per-node reference loop timed in the same run.
     """
+    from retinakit.benchmarks.record import machine_state
     from retinakit.benchmarks.retina import bench_retina
 
+    as_json = str(json_out) == "-"
+    options = {"tessellation": tessellation, "width": width, "height": height, "scale": scale,
+               "repeats": repeats, "lens_width": lens_width}
+    machine = machine_state()
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
                        lens_width=lens_width,
                        log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
+    save_bench(json_out, "retina", {**asdict(res), "speedup": res.speedup()}, options, machine)
     if as_json:
-        typer.echo(json.dumps({**asdict(res), "speedup": res.speedup()}, indent=2))
         return
     hc, wc = res.cortical_shape
     table = Table(title=(

@@ -7,7 +7,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.scene_options import object_option
 
 
@@ -99,12 +99,15 @@ def bench_loop(
                                    help="The network's numerics to time, a comma list."),
     full_size: bool = typer.Option(True, "--full-size/--no-full-size",
                                    help="Also 1280x800 with the 50k retina."),
-    out: Path = typer.Option(None, "--out", "-o", help="Also write the figures as JSON here."),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Per-stage latency and loop rate of the closed loop (render, retina, network, policy,
     IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina."""
     from retinakit.benchmarks.loop import bench_loop as run
+    from retinakit.benchmarks.record import machine_state
 
+    options = {"steps": steps, "precisions": precisions, "full_size": full_size}
+    machine = machine_state()
     rows = run(steps=steps, precisions=tuple(p for p in precisions.split(",") if p),
                full_size=full_size, log=lambda s: out_console.print(s))
     for i, r in enumerate(rows):
@@ -121,14 +124,7 @@ def bench_loop(
     table.add_row("loop rate (Hz)", *[f"{r.loop_rate_hz:.1f}" for r in rows])
     table.add_row("target (Hz)", *[f"{r.target_hz:g}" if r.target_hz else "" for r in rows])
     out_console.print(table)
-    if out is not None:
-        import dataclasses
-        import json
-
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps({"steps": steps, "rows": [dataclasses.asdict(r) for r in rows]},
-                                  indent=1) + "\n")
-        out_console.print(f"wrote {out}")
+    save_bench(json_out, "loop", {"steps": steps, "rows": rows}, options, machine)
 
 
 def register(app: typer.Typer) -> None:

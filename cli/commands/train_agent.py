@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from retinakit.config import require
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -152,6 +152,7 @@ def bench_agent_command(
         "--states",
         help="Which to time: oracle, threshold, features (needs --vision), comma-separated.",
     ),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Environment steps/s, updates/s and training steps/s per state, and minutes per 100k steps.
 
@@ -172,6 +173,12 @@ def bench_agent_command(
         bool(chosen) and all(s in known for s in chosen),
         f"--states: expected some of {', '.join(known)}, found {states!r}",
     )
+    from retinakit.benchmarks.record import machine_state
+
+    options = {"vision": vision, "image_width": image_width, "image_height": image_height,
+               "env_steps": env_steps, "updates": updates, "train_steps": train_steps,
+               "threads": torch_threads, "update": update, "envs": n_envs, "states": list(chosen)}
+    machine = machine_state()
     model = None if vision is None else load_vision_model(vision)
     results = bench_agent(
         model,
@@ -185,6 +192,9 @@ def bench_agent_command(
         states=chosen,
         n_envs=n_envs,
     )
+    save_bench(json_out, "agent", {"rows": results}, options, machine)
+    if str(json_out) == "-":
+        return
     table = Table(
         title=f"DDPG training rates (batch 128, torch threads {torch_threads}, {n_envs} env(s))"
     )

@@ -10,7 +10,7 @@ from rich.table import Table
 from retinakit.benchmarks.vision import DEFAULT_CORTICAL_SHAPE, bench_vision
 from retinakit.config import require
 from retinakit.vision.train import TrainVisionConfig, train_vision
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 
 
 @handle_errors
@@ -109,9 +109,16 @@ def bench_vision_command(
     precision: list[str] = typer.Option(
         ["fp32", "bf16"], "--precision", help="fp32 and/or bf16 (repeatable)."
     ),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Training and inference images/s of ResNet64 and ResNet128 at a cortical size."""
+    from retinakit.benchmarks.record import machine_state
+
     require(height >= 8 and width >= 8, f"height and width must be >= 8, found {height}x{width}")
+    options = {"height": height, "width": width, "batch_size": batch_size, "steps": steps,
+               "warmup": warmup, "arch": list(arch), "device": list(device or []),
+               "num_threads": num_threads, "precision": list(precision)}
+    machine = machine_state()
     results = bench_vision(
         tuple(arch),
         (height, width),
@@ -122,6 +129,9 @@ def bench_vision_command(
         num_threads,
         tuple(precision),
     )
+    save_bench(json_out, "vision", {"rows": results}, options, machine)
+    if str(json_out) == "-":
+        return
     table = Table(title=f"vision: {height}x{width} cortical images, batch {batch_size}")
     for col in ("architecture", "params", "device", "precision", "train img/s", "inference img/s"):
         table.add_column(col, justify="right")
