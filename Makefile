@@ -10,7 +10,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo paper pipeline zoo-reference results bench clean
+.PHONY: install test lint demo paper pipeline zoo-reference results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -36,6 +36,22 @@ bench: install
 	$(RK) bench vision
 	$(RK) bench agent
 	$(RK) bench loop
+
+# The same benches, their figures saved with the machine's state in results/bench/ (RESULTS.md's
+# benchmark table is printed from these files by `make results-tables`).
+BENCH_OUT ?= results/bench
+bench-record: install
+	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
+	$(RK) bench env --image-steps 30 --collect-n 120 --json $(BENCH_OUT)/env.json
+	$(RK) bench retina --lens-width 926 --json $(BENCH_OUT)/retina.json
+	$(RK) bench vision --json $(BENCH_OUT)/vision.json
+	$(RK) bench agent --json $(BENCH_OUT)/agent.json
+
+# Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
+# tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.
+RESULTS_TABLES := results_tables results_anyobject_tables results_tracking_tables
+results-tables: install
+	cd scripts && for s in $(RESULTS_TABLES); do ../$(PY) $$s.py --write || exit 1; done
 
 # ---------------------------------------------------------------------------------------------
 # Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up
@@ -135,9 +151,18 @@ zoo-reference: install
 	    --height 200 --object random-test --episodes $(ZOO_EPISODES) --steps 5 \
 	    --out $(RUN)/zoo_reference/anyobject_unseen.h5
 
-# The runs behind RESULTS.md (a scale this 2-core CPU finishes in about six and a half hours): prints its
-# tables.
+# The runs behind RESULTS.md's tables, from the zoo's shipped models and new data (about eight
+# hours on this 2-core CPU; every script skips what it has finished), then the tables themselves.
+# The zoo's cube-only models were trained by scripts/results_vision.sh, results_stage2.sh,
+# results_longer.sh, results_large.sh and results_guided.sh (round 1; `make zoo-models`).
 results: install
+	scripts/results_zoo.sh
+	scripts/results_anyobject.sh
+	scripts/results_anyobject_procedural.sh
+	scripts/results_tracking.sh
+	$(MAKE) --no-print-directory results-tables
+
+zoo-models: install
 	scripts/results_vision.sh
 	$(RK) train-agent --state dynamics --locator oracle --steps 100000 --seed 0 \
 	    --out runs/results/agent_dynamics.h5 --resume
@@ -146,11 +171,6 @@ results: install
 	scripts/results_longer.sh
 	scripts/results_large.sh
 	scripts/results_guided.sh
-	scripts/results_anyobject.sh
-	$(PY) scripts/results_tables.py runs/results
-	$(PY) scripts/results_anyobject_tables.py
-	scripts/results_tracking.sh
-	$(PY) scripts/results_tracking_tables.py
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import h5py
-from results_block import write_block
+from results_block import main
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "anyobject"
@@ -223,14 +223,5 @@ def figure() -> None:
     print(f"wrote {FIGURE}")
 
 
-def main(argv: list[str]) -> None:
-    text = markdown()
-    if "--write" not in argv:
-        print(text)
-        return
-    write_block(ROOT / "RESULTS.md", BEGIN, END, text)
-    figure()
-
-
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(sys.argv[1:], markdown, BEGIN, END, figure)

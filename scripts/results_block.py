@@ -1,20 +1,59 @@
 """Replace a generated block of RESULTS.md: the shared step of the ``results_*_tables.py`` scripts.
 
 A block is everything between a ``<!-- NAME tables: begin -->`` and its ``end`` marker; the prose
-around it is hand-written and left as it is.
+around it is hand-written and left as it is. Every tables script takes the same arguments
+(:func:`main`): none prints the block, ``--write`` puts it into RESULTS.md (and draws its
+figures), ``--check`` exits 1 when RESULTS.md's block differs from what the shipped files give
+(`make results-tables` writes them all; tests/test_results_tables.py checks them all).
 """
 
 from __future__ import annotations
 
+import difflib
 import re
+import sys
+from collections.abc import Callable
 from pathlib import Path
+
+RESULTS_MD = Path(__file__).resolve().parents[1] / "RESULTS.md"
+
+
+def _pattern(begin: str, end: str) -> re.Pattern[str]:
+    return re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
+
+
+def current_block(results: Path, begin: str, end: str) -> str:
+    """The block as RESULTS.md has it now."""
+    found = _pattern(begin, end).search(results.read_text())
+    if not found:
+        raise SystemExit(f"{results}: no '{begin}' ... '{end}' block")
+    return found.group(0)
 
 
 def write_block(results: Path, begin: str, end: str, text: str) -> None:
     """Put ``text`` (which starts with ``begin`` and ends with ``end``) in place of that block."""
     old = results.read_text()
-    pattern = re.compile(re.escape(begin) + ".*?" + re.escape(end), re.S)
-    if not pattern.search(old):
-        raise SystemExit(f"{results}: no '{begin}' ... '{end}' block to replace")
-    results.write_text(pattern.sub(lambda _: text, old))
+    current_block(results, begin, end)
+    results.write_text(_pattern(begin, end).sub(lambda _: text, old))
     print(f"wrote the tables into {results}")
+
+
+def main(argv: list[str], markdown: Callable[[], str], begin: str, end: str,
+         figure: Callable[[], None] | None = None, results: Path = RESULTS_MD) -> None:
+    """Print, ``--write`` or ``--check`` the block ``markdown()`` makes."""
+    text = markdown()
+    if "--check" in argv:
+        old = current_block(results, begin, end)
+        if old != text:
+            diff = difflib.unified_diff(old.splitlines(), text.splitlines(), "RESULTS.md",
+                                        "from the shipped files", lineterm="", n=0)
+            print("\n".join(diff))
+            sys.exit(f"{results.name}: the '{begin}' block is not what the shipped files give; "
+                     "run `make results-tables`")
+        print(f"{results.name}: '{begin}' block up to date")
+    elif "--write" in argv:
+        write_block(results, begin, end, text)
+        if figure is not None:
+            figure()
+    else:
+        print(text)

@@ -1,6 +1,14 @@
-"""Print RESULTS.md's tables from the evaluation artifacts in runs/results (no hand-typed numbers).
+"""Print (or write into RESULTS.md) the Table V, Fig. 4 and benchmark tables from shipped files.
 
-Usage: .venv/bin/python scripts/results_tables.py [runs/results]
+Every number comes from a file the repository ships: evaluation artifacts in results/zoo/ (made
+by scripts/results_zoo.sh from the zoo's models) and results/anyobject/ (the oracle and
+cube-only rows of its Table V comparison, the same protocol and seeds), the paper's Table V in
+results/paper.json, and `retinakit bench ... --json` records in results/bench/ (made by
+`make bench-record`). None is typed in.
+
+    .venv/bin/python scripts/results_tables.py             # print the markdown
+    .venv/bin/python scripts/results_tables.py --write     # replace the blocks in RESULTS.md
+    .venv/bin/python scripts/results_tables.py --check     # exit 1 if RESULTS.md differs
 """
 
 from __future__ import annotations
@@ -10,105 +18,195 @@ import sys
 from pathlib import Path
 
 import h5py
+from results_block import main
 
-from retinakit.artifacts import read_info
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results"
+BEGIN, END = "<!-- core tables: begin -->", "<!-- core tables: end -->"
+BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end -->"
+
+#: Table V rows: (label, file under results/, entry of a comma-list run or None).
+TABLE_V = (
+    ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
+    ("dynamics (colour threshold, as the paper)", "zoo/tablev_threshold.h5", None),
+    ("**ResNet64 with retina** (zoo `resnet64_retina`, vision locator)",
+     "anyobject/cube_only/objects.h5", "cube"),
+    ("ResNet128 with retina (zoo `resnet128_retina`, vision locator)",
+     "zoo/tablev_resnet128_retina.h5", None),
+    ("ResNet64 on downscaled images (zoo `resnet64_downscale`, vision locator)",
+     "zoo/tablev_resnet64_downscale.h5", None),
+    ("ResNet64-coord with retina, any object (zoo `resnet64_retina_anyobject`)",
+     "anyobject/anyobject/objects.h5", "cube"),
+)
+#: Fig. 4 rows: (label, evaluation file under results/zoo/).
+VISION = (
+    ("**ResNet64, retina** (zoo `resnet64_retina`)", "vision_resnet64_retina.h5"),
+    ("ResNet128, retina (zoo `resnet128_retina`)", "vision_resnet128_retina.h5"),
+    ("ResNet64, downscaled to the same pixel budget (zoo `resnet64_downscale`)",
+     "vision_resnet64_downscale.h5"),
+    ("ResNet64-coord, retina, any object (zoo `resnet64_retina_anyobject`)",
+     "vision_resnet64_retina_anyobject.h5"),
+)
 
 
-def metrics(path: Path) -> dict:
+def read(path: Path) -> tuple[dict, dict, str] | None:
+    """(metrics, config, id) of an evaluation artifact, or None where it was not run."""
+    if not path.exists():
+        return None
     with h5py.File(path, "r") as fh:
-        return json.loads(fh.attrs["metrics"])
+        return (json.loads(fh.attrs["metrics"]), json.loads(fh.attrs["config"]),
+                str(fh.attrs["id"]))
 
 
-def agent_row(label: str, path: Path) -> str:
+def eccentricity(path: Path) -> dict[str, list] | None:
+    """The error-by-eccentricity table of a vision evaluation (edges, count, mean_error_uv)."""
     if not path.exists():
-        return f"| {label} | (not run) | | | |"
-    m = metrics(path)
-    return (
-        f"| {label} | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} | {m['success_rate']:.0%} | "
-        f"{m['mean_moves_needed']:.2f} | {m['final_error_px_mean']:.1f} px "
-        f"({m['image_width']}x{m['image_height']}) |"
-    )
+        return None
+    with h5py.File(path, "r") as fh:
+        return {k: fh["eccentricity"][k][()].tolist() for k in ("edges", "count", "mean_error_uv")}
 
 
-def vision_row(label: str, path: Path) -> str:
-    if not path.exists():
-        return f"| {label} | (not run) | | | |"
-    m = metrics(path)
-    info = read_info(path)
-    n = m.get("n", m.get("count", ""))
-    return (
-        f"| {label} | {m['mse']:.4f} | {m['mae']:.3f} | {m['mean_error_px']:.1f} | {n} "
-        f"(`{info.id}`) |"
-    )
+def entry(metrics: dict, group: str | None) -> dict | None:
+    """The metrics of one entry of a comma-list evaluation (``group``), or all of them."""
+    if group is None:
+        return metrics
+    for row in metrics.get("by_group", []):
+        if row["object"] == group:
+            return row
+    return metrics if metrics.get("object") == group else None
 
 
-def main(root: Path) -> None:
-    agent_head = (
-        "| {} | episode reward | success | moves | final error |\n| --- | --- | --- | --- | --- |"
-    )
-    print(agent_head.format("state vector (100 episodes x 5 steps)"))
-    print("| paper: dynamics | -0.163 ± 0.062 | | | |")
-    print("| paper: ResNet64 with retina | -0.200 ± 0.074 | | | |")
-    for label, name in [
-        ("dynamics (oracle)", "tablev_oracle.h5"),
-        ("dynamics (colour threshold, as the paper)", "tablev_threshold.h5"),
-        ("ResNet64 with retina (vision locator), 10 epochs", "tablev_resnet64_retina.h5"),
-        ("ResNet64 with retina (vision locator), 30 epochs", "tablev_resnet64_retina_e30.h5"),
-        ("ResNet64 on downscaled images", "tablev_resnet64_downscale.h5"),
-        ("ResNet64 features (agent trained on features)", "agent_features_eval.h5"),
-        ("12.5k images: ResNet64 with retina, cortex x 0.35 (vision locator)",
-         "large/tablev_resnet64_retina.h5"),
-        ("12.5k images: ResNet64 with retina, cortex x 0.7 (vision locator)",
-         "large/tablev_resnet64_retina_s07.h5"),
-        ("12.5k images: ResNet64 on downscaled images (vision locator)",
-         "large/tablev_resnet64_downscale.h5"),
-        ("12.5k random + 5k guided images: ResNet64 with retina (vision locator)",
-         "large/tablev_resnet64_mixed.h5"),
-        ("... fine-tuned with 10k more guided images (vision locator)",
-         "large/tablev_resnet64_mixed2.h5"),
-    ]:
-        print(agent_row(label, root / name))
-    print()
-    print("| vision model (held-out test split) | test MSE | mean abs (u, v) error "
-          "| mean error (px) | evaluation |")
-    print("| --- | --- | --- | --- | --- |")
-    for label, name in [
-        ("ResNet64, retina, 10 epochs", "resnet64_retina_eval.h5"),
-        ("ResNet64, retina, 30 epochs", "resnet64_retina_e30_eval.h5"),
-        ("ResNet128, retina, 10 epochs", "resnet128_retina_eval.h5"),
-        ("ResNet64, downscaled baseline, 10 epochs", "resnet64_downscale_eval.h5"),
-        ("12.5k images: ResNet64, retina, cortex x 0.35 (42x76), 30 epochs bf16",
-         "large/resnet64_retina_eval.h5"),
-        ("12.5k images: ResNet64, retina, cortex x 0.7 (82x146), 10 epochs bf16",
-         "large/resnet64_retina_s07_eval.h5"),
-        ("12.5k images: ResNet64, downscaled baseline (42x76), 30 epochs bf16",
-         "large/resnet64_downscale_eval.h5"),
-        ("12.5k random + 5k guided images: ResNet64, retina, x 0.35, 55 epochs bf16 (all)",
-         "large/resnet64_mixed_eval.h5"),
-        ("... fine-tuned on it + 10k more guided images, 24 epochs from lr 0.001 (all)",
-         "large/resnet64_mixed2_eval.h5"),
-    ]:
-        print(vision_row(label, root / name))
-        path = root / name
-        if path.exists():  # merged data: each input's held-out part
-            for row in metrics(path).get("by_source", []):
-                print(f"| ... held-out episodes of {Path(row['input']).name} | {row['mse']:.4f} "
-                      f"| {row['mae']:.3f} | {row['mean_error_px']:.1f} | {row['n']} |")
-    # the generalisation runs, with the first locator and with the fine-tuned one
-    for title, cube, suffix in [
-        ("ResNet64 retina locator, 10 epochs", "tablev_resnet64_retina.h5", ""),
-        ("fine-tuned ResNet64 retina locator", "large/tablev_resnet64_mixed2.h5", "_mixed2"),
-    ]:
-        folder = "large/" if suffix else ""
-        print()
-        print(agent_head.format(f"generalisation ({title})"))
-        for label, name in [
-            ("blue cube (trained on)", cube),
-            ("duck (unseen)", f"{folder}gen_duck{suffix}.h5"),
-            ("teddy (unseen)", f"{folder}gen_teddy{suffix}.h5"),
-            ("two cubes", f"{folder}gen_two_cubes{suffix}.h5"),
-        ]:
-            print(agent_row(label, root / name))
+def table_v() -> list[str]:
+    lines = ["| state vector (100 episodes x 5 steps, the same seeds) | episode reward | centred "
+             "| moves | final error | evaluation |", "| --- | --- | --- | --- | --- | --- |"]
+    paper = json.loads((RESULTS / "paper.json").read_text())
+    for row in paper["table_v"]:
+        lines.append(f"| paper: {row['state']} | {row['mean_reward']:.3f} ± "
+                     f"{row['std_reward']:.3f} | | | | `results/paper.json` |")
+    for label, name, group in TABLE_V:
+        found = read(RESULTS / name)
+        m = None if found is None else entry(found[0], group)
+        if m is None:
+            lines.append(f"| {label} | (not run: `{name}`) | | | | |")
+            continue
+        whole = found[0]
+        px = m.get("final_error_px_mean", whole["final_error_px_mean"])
+        moves = m.get("mean_moves_needed", whole["mean_moves_needed"])
+        lines.append(
+            f"| {label} | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} | "
+            f"{m['success_rate']:.0%} | {moves:.2f} | {px:.1f} px "
+            f"({whole['image_width']}x{whole['image_height']}) | `{found[2]}` |")
+    return lines
+
+
+def vision_table() -> list[str]:
+    lines = ["| vision model | its training file (rows, 20% held out) | test images | test MSE "
+             "| mean abs (u, v) error | mean / median error (px of 320x200) | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for label, name in VISION:
+        found = read(RESULTS / "zoo" / name)
+        if found is None:
+            lines.append(f"| {label} | | (not run: `zoo/{name}`) | | | | |")
+            continue
+        m = found[0]
+        lines.append(f"| {label} | {m['split_rows']:,} | {m['n']:,} | {m['mse']:.4f} | {m['mae']:.4f} | "
+                     f"{m['mean_error_px']:.1f} / {m['median_error_px']:.1f} | `{found[2]}` |")
+    return lines
+
+
+def eccentricity_table() -> list[str]:
+    """Mean Euclidean (u, v) error by the target's distance |(u, v)| from the image centre."""
+    rows, head = [], None
+    for label, name in VISION:
+        ecc = eccentricity(RESULTS / "zoo" / name)
+        if ecc is None:
+            continue
+        edges, count = ecc["edges"], ecc["count"]
+        bins = zip(edges[:-1], edges[1:], count, strict=True)
+        head = head or [f"{lo:g}-{hi:g} ({n})" for lo, hi, n in bins]
+        rows.append(f"| {label} | " + " | ".join(
+            "-" if n == 0 else f"{e:.3f}" for e, n in zip(ecc["mean_error_uv"], count, strict=True))
+                    + " |")
+    if not rows:
+        return []
+    return ["| mean (u, v) error by the target's \\|(u, v)\\| (images) | " + " | ".join(head)
+            + " |", "|" + " --- |" * (len(head) + 1), *rows]
+
+
+def markdown() -> str:
+    return "\n".join([BEGIN, "", "Table V:", "", *table_v(), "",
+                      "Fig. 4's measure, every zoo locator on one fresh test set:", "",
+                      *vision_table(), "", *eccentricity_table(), "", END])
+
+
+# ------------------------------------------------------------------------------ benchmarks
+
+def _bench(name: str) -> dict | None:
+    path = RESULTS / "bench" / f"{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def _state(record: dict) -> str:
+    machine = record["machine"]
+    load = machine.get("load_average") or ["?"]
+    return (f"`{record['bench']}.json`, {record['created_utc'][:10]}, {machine['cpu_count']} "
+            f"CPUs, load {load[0]}")
+
+
+def bench_rows() -> list[str]:
+    lines: list[str] = []
+    env = _bench("env")
+    if env:
+        for r in env["rows"]:
+            lines.append(f"| env | {r['name']} ({r['detail']}) | {r['rate']:,.1f} {r['unit']}/s "
+                         f"| {_state(env)} |")
+    retina = _bench("retina")
+    if retina:
+        hc, wc = retina["cortical_shape"]
+        what = (f"{retina['nodes']:,} nodes, RGB {retina['image_width']}x"
+                f"{retina['image_height']} -> {wc}x{hc}")
+        lines.append(f"| retina | build ({what}) | {retina['build_s']:.2f} s | {_state(retina)} |")
+        for r in retina["rows"]:
+            threads = f"{r['threads']} thread(s)" if r["threads"] else r["device"]
+            path = f", {r['path']}" if r.get("path") else ""
+            lines.append(f"| retina | image -> cortical{path}, {threads}, batch {r['batch']} "
+                         f"| {r['to_cortical_ms']:.2f} ms/frame | {_state(retina)} |")
+        lines.append(f"| retina | sampling speed-up over the per-node reference loop "
+                     f"| {retina['speedup']:,.0f}x | {_state(retina)} |")
+    vision = _bench("vision")
+    if vision:
+        shape = f"{vision['options']['height']}x{vision['options']['width']}"
+        for r in vision["rows"]:
+            lines.append(f"| vision | {r['architecture']} {r['precision']} on {r['device']}, "
+                         f"{shape}: training / inference | {r['train_images_per_s']:,.1f} / "
+                         f"{r['infer_images_per_s']:,.1f} img/s | {_state(vision)} |")
+    agent = _bench("agent")
+    if agent:
+        for r in agent["rows"]:
+            stock = r["update_rates"]["sb3"]
+            rates = ", ".join(f"{mode} {rate:,.0f}/s ({rate / stock:.2f}x)"
+                              for mode, rate in r["update_rates"].items())
+            lines.append(f"| agent | DDPG updates, {r['name']} (same run) | {rates} "
+                         f"| {_state(agent)} |")
+            lines.append(f"| agent | DDPG training, {r['name']} | {r['train_steps_per_s']:,.1f} "
+                         f"steps/s, {r['minutes_per_100k']:,.1f} min per 100k | {_state(agent)} |")
+    artifacts = _bench("artifacts")
+    if artifacts:
+        for r in artifacts["rows"]:
+            lines.append(f"| artifacts | {r['compression']}, {artifacts['options']['width']}x"
+                         f"{artifacts['options']['height']} ({artifacts['source']}): write / "
+                         f"read, ratio | {r['write_images_per_s']:,.1f} / "
+                         f"{r['read_images_per_s']:,.1f} img/s, {r['ratio']:.1f} "
+                         f"| {_state(artifacts)} |")
+    head = ["| stage | measure | figure | record (machine state when it started) |",
+            "| --- | --- | --- | --- |"]
+    return head + lines if lines else ["(no bench records in results/bench/ yet)"]
+
+
+def bench_markdown() -> str:
+    return "\n".join([BENCH_BEGIN, "", *bench_rows(), "", BENCH_END])
+
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1] if len(sys.argv) > 1 else "runs/results"))
+    main(sys.argv[1:], markdown, BEGIN, END)
+    main(sys.argv[1:], bench_markdown, BENCH_BEGIN, BENCH_END)

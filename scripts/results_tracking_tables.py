@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 import h5py
-from results_block import write_block
+from results_block import main
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "tracking"
@@ -139,13 +139,5 @@ def markdown() -> str:
                       END])
 
 
-def main(argv: list[str]) -> None:
-    text = markdown()
-    if "--write" not in argv:
-        print(text)
-        return
-    write_block(ROOT / "RESULTS.md", BEGIN, END, text)
-
-
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    main(sys.argv[1:], markdown, BEGIN, END)
