@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 BEGIN, END = "<!-- core tables: begin -->", "<!-- core tables: end -->"
 BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end -->"
+GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
@@ -109,8 +110,9 @@ def vision_table() -> list[str]:
             lines.append(f"| {label} | | (not run: `zoo/{name}`) | | | | |")
             continue
         m = found[0]
-        lines.append(f"| {label} | {m['split_rows']:,} | {m['n']:,} | {m['mse']:.4f} | {m['mae']:.4f} | "
-                     f"{m['mean_error_px']:.1f} / {m['median_error_px']:.1f} | `{found[2]}` |")
+        lines.append(f"| {label} | {m['split_rows']:,} | {m['n']:,} | {m['mse']:.4f} "
+                     f"| {m['mae']:.4f} | {m['mean_error_px']:.1f} / "
+                     f"{m['median_error_px']:.1f} | `{found[2]}` |")
     return lines
 
 
@@ -207,6 +209,76 @@ def bench_markdown() -> str:
     return "\n".join([BENCH_BEGIN, "", *bench_rows(), "", BENCH_END])
 
 
+# ------------------------------------------------------------------------------ README glance
+
+def _reward(m: dict | None) -> str:
+    return "(not run)" if m is None else f"{m['mean_reward']:.3f} ± {m['std_reward']:.3f}"
+
+
+def _run(name: str, group: str | None = None) -> dict | None:
+    found = read(RESULTS / name)
+    return None if found is None else entry(found[0], group)
+
+
+def glance() -> str:
+    """The README's "Results at a glance", from the same files as RESULTS.md's tables."""
+    paper = {r["state"]: r for r in json.loads((RESULTS / "paper.json").read_text())["table_v"]}
+    oracle = _run("anyobject/oracle/objects.h5", "cube")
+    threshold = _run("zoo/tablev_threshold.h5")
+    cube = _run("anyobject/cube_only/objects.h5", "cube")
+    vision = _run("zoo/vision_resnet64_retina.h5")
+    lines = [
+        GLANCE_BEGIN,
+        f"- **DDPG on the low state, Table V protocol** (100 episodes x 5 steps): "
+        f"{_reward(oracle)} with the oracle, {_reward(threshold)} with the paper's colour "
+        f"threshold (paper: {_reward(paper['dynamics'])}).",
+        f"- **Vision at a reduced scale** (320x200 camera, 8k retina, cortex 42x76): the zoo's "
+        f"ResNet64 is off by {vision['mae']:.3f} in (u, v) ({vision['mean_error_px']:.1f} px) "
+        f"on average on {vision['n']:,} images of new episodes; the agent steered by it scores "
+        f"**{_reward(cube)}**, {cube['success_rate']:.0%} centred (paper: "
+        f"{_reward(paper['ResNet64 with retina'])}).",
+    ]
+    unseen = [("unseen `random_urdfs`", "random-test"), ("the duck", "duck"),
+              ("the teddy", "teddy")]
+    cells = []
+    for label, group in unseen:
+        a = _run("anyobject/anyobject/objects.h5", group)
+        c = _run("anyobject/cube_only/objects.h5", group)
+        if a and c:
+            cells.append(f"{label} {a['success_rate']:.0%} (cube-only: {c['success_rate']:.0%})")
+    tables = _run("anyobject/anyobject/tables.h5", "random-test")
+    if cells:
+        lines.append("- **Any object** (zoo `resnet64_retina_anyobject`, trained by domain "
+                     "randomisation): episodes centred on objects it never saw, default table: "
+                     + ", ".join(cells)
+                     + ("" if tables is None else f"; on table textures it never saw "
+                        f"{tables['success_rate']:.0%}") + ".")
+    track = read(RESULTS / "tracking" / "cube_only_5cm.h5")
+    if track:
+        t = track[0]
+        lines.append(f"- **Tracking**: a cube circling at {t['speed_m_s'] * 100:g} cm/s, the loop "
+                     f"held at {t['rate_hz']:g} Hz with the zoo's ResNet64: "
+                     f"{t['error_px_mean']:.1f} px mean error, {t['in_fovea']:.0%} of steps in "
+                     f"the fovea (the paper's loop ran at ~{t['paper_rate_hz']:g} Hz).")
+    retina = _bench("retina")
+    if retina:
+        rows = [r for r in retina["rows"] if r["device"] == "cpu" and r["threads"] == 1
+                and r["batch"] == 8]
+        if rows:
+            lines.append(f"- **The retina**: {retina['nodes']:,} nodes, RGB "
+                         f"{retina['image_width']}x{retina['image_height']} -> cortical image in "
+                         f"{rows[-1]['to_cortical_ms']:.1f} ms per frame on one CPU thread "
+                         f"(batch 8).")
+    agent = _bench("agent")
+    if agent:
+        r = agent["rows"][0]
+        lines.append(f"- **DDPG training**: {r['minutes_per_100k']:.1f} min per 100k steps on "
+                     f"{r['name']}.")
+    lines.append(GLANCE_END)
+    return "\n".join(lines)
+
+
 if __name__ == "__main__":
     main(sys.argv[1:], markdown, BEGIN, END)
     main(sys.argv[1:], bench_markdown, BENCH_BEGIN, BENCH_END)
+    main(sys.argv[1:], glance, GLANCE_BEGIN, GLANCE_END, results=ROOT / "README.md")
