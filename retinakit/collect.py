@@ -33,6 +33,7 @@ replaces it without touching the loop.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import multiprocessing as mp
 import os
@@ -478,9 +479,13 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
         parents.append(parent_record(config.policy))
     # a file that does not load or does not fit the view fails here too
     check_objects(sim_config(config).object_spec, config.object_scale)
-    with ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
-                        parents=parents, resumable=True, resume=resume,
-                        check=getattr(sink, "check", None)) as writer:
+    # a sink's companion files (collect --retina --also-downscale) open first and close
+    # (complete) before the main file, so a complete main file means complete companions
+    companions = getattr(sink, "companions", None)
+    with (companions(stored, parents, resume) if companions else contextlib.nullcontext()), \
+            ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
+                           parents=parents, resumable=True, resume=resume,
+                           check=getattr(sink, "check", None)) as writer:
         fh = writer.file
         assert fh is not None
         done = sink.open(fh, writer.resumed)

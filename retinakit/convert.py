@@ -16,8 +16,9 @@ same pixel budget without the retina.
 
 from __future__ import annotations
 
+import contextlib
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -254,7 +255,11 @@ class CorticalSink:
     kind = "cortical"
 
     def __init__(self, config: Any, camera: dict[str, Any], retina: str | os.PathLike,
-                 scale: float = 0.7, device: str = "cpu") -> None:
+                 scale: float = 0.7, device: str = "cpu",
+                 also_downscale: str | os.PathLike | None = None) -> None:
+        """``also_downscale``: also write the plain-downscale baseline of the same frames, at
+        the cortical image's pixel size, to this path (what ``convert --downscale --like``
+        gives from a kept images artifact)."""
         from retinakit.retina.retina import Retina
 
         require(scale > 0, f"--scale must be > 0, found {scale}")
@@ -270,6 +275,47 @@ class CorticalSink:
         self.config_extra = {"transform": "retina", "retina": str(self.retina_path),
                              "scale": self.scale}
         self.rows: CorticalRows | None = None
+        self.downscale_path = None if also_downscale is None else Path(also_downscale)
+        self.downscale_rows: CorticalRows | None = None
+        self._downscale_writer: ArtifactWriter | None = None
+        if self.downscale_path is not None:
+            self.config_extra["also_downscale"] = str(self.downscale_path)
+
+    def _labels(self) -> dict[str, tuple[tuple[int, ...], Any]]:
+        from retinakit.collect import _LABELS
+
+        return {name: (shape, dtype) for name, shape, dtype in _LABELS}
+
+    @contextlib.contextmanager
+    def companions(self, stored_config: dict[str, Any], parents: list[dict[str, Any]],
+                   resume: bool) -> Iterator[None]:
+        """The downscale baseline's own resumable artifact, open while collect writes (collect
+        enters this around its writer; without ``also_downscale`` it does nothing). It is
+        written and checkpointed before the cortical file at every block, so after a kill it
+        holds at least the cortical file's rows, and :meth:`open` cuts it back to them."""
+        if self.downscale_path is None:
+            yield
+            return
+        require(self.downscale_path.resolve() != self.retina_path.resolve(),
+                f"--also-downscale {self.downscale_path} would overwrite the retina")
+        hc, wc = self.retina.cortical_shape
+        # collect's options, then what was done to its frames: resized to the cortical image's
+        # size, which the retina and scale set (the retina itself is not a parent: unused)
+        skip = ("transform", "retina", "scale", "also_downscale")
+        config = {**{k: v for k, v in stored_config.items() if k not in skip},
+                  "transform": "downscale", "size": [wc, hc],
+                  "size_of": {"retina": str(self.retina_path), "scale": self.scale}}
+        parents = [p for p in parents if p.get("kind") != "retina"]
+        labels = self._labels()
+        with ArtifactWriter(self.downscale_path, "cortical", config=config,
+                            seed=self.config.seed, parents=parents, resumable=True,
+                            resume=resume,
+                            check=lambda f: CorticalRows.check(f, labels,
+                                                               ("camera/view_matrix",))
+                            ) as writer:
+            self._downscale_writer = writer
+            yield
+            self._downscale_writer = None
 
     def check(self, fh: h5py.File) -> str | None:
         from retinakit.collect import _LABELS
@@ -277,26 +323,57 @@ class CorticalSink:
         return CorticalRows.check(fh, [name for name, _, _ in _LABELS], ("camera/view_matrix",))
 
     def open(self, fh: h5py.File, resumed: bool) -> int:
-        from retinakit.collect import _LABELS, write_camera_group
-
-        labels = {name: (shape, dtype) for name, shape, dtype in _LABELS}
+        labels = self._labels()
         resumed = resumed and "cortical" in fh
         self.rows = CorticalRows(fh, self.retina.cortical_shape, labels, retina=self.retina,
                                  resumed=resumed)
+        done = self.rows.rows_done if resumed else 0
+        self._open_layout(fh, resumed, done, "retina", self.scale)
+        if self._downscale_writer is not None:
+            down = self._downscale_writer.file
+            down_resumed = self._downscale_writer.resumed and "cortical" in down
+            hc, wc = self.retina.cortical_shape
+            self.downscale_rows = CorticalRows(down, (hc, wc), labels, size=(wc, hc),
+                                               resumed=down_resumed)
+            have = self.downscale_rows.rows_done if down_resumed else 0
+            if have < done:
+                raise ConfigError(
+                    f"{self.downscale_path}: holds {have} rows, {fh.filename} {done}: the "
+                    f"two were not written together; delete both partial files and start again")
+            if down_resumed:
+                truncate_rows(self.downscale_rows.cortical, done)
+                for ds in self.downscale_rows.labels.values():
+                    truncate_rows(ds, done)
+            self._open_layout(down, down_resumed, done, "downscale", 0.0)
+            checkpoint(down, rows_done=done)
+        return done
+
+    def _open_layout(self, fh: h5py.File, resumed: bool, done: int, transform: str,
+                     scale: float) -> None:
+        """``/camera`` and the root attributes convert writes (cut back to ``done`` when
+        resumed)."""
+        from retinakit.collect import write_camera_group
+
         if resumed:
-            truncate_rows(fh["camera"]["view_matrix"], self.rows.rows_done)
-            return self.rows.rows_done
+            truncate_rows(fh["camera"]["view_matrix"], done)
+            return
         write_camera_group(fh, self.camera)
         hc, wc = self.retina.cortical_shape
-        fh.attrs.update({"transform": "retina", "image_width": self.config.width,
+        fh.attrs.update({"transform": transform, "image_width": self.config.width,
                          "image_height": self.config.height, "cortical_height": hc,
-                         "cortical_width": wc, "cortical_scale": self.scale})
-        return 0
+                         "cortical_width": wc, "cortical_scale": scale})
 
     def write_block(self, fh: h5py.File, block: Any) -> None:
-        record_renderer(fh, block.renderer)
         assert self.rows is not None
-        self.rows.append(block.images, {name: getattr(block, name) for name in self.rows.labels})
+        labels = {name: getattr(block, name) for name in self.rows.labels}
+        if self.downscale_rows is not None:
+            # first: after a kill it holds the cortical file's rows or more, never fewer
+            down = self._downscale_writer.file
+            record_renderer(down, block.renderer)
+            append_rows(down["camera"]["view_matrix"], block.view_matrix)
+            self.downscale_rows.append(block.images, labels)
+        record_renderer(fh, block.renderer)
+        self.rows.append(block.images, labels)
         append_rows(fh["camera"]["view_matrix"], block.view_matrix)
 
     def close(self, fh: h5py.File) -> None:  # noqa: ARG002 - nothing left to write

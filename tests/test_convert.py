@@ -7,7 +7,14 @@ import json
 import numpy as np
 import pytest
 
-from retinakit.artifacts import ArtifactWriter, append_rows, create_rows, open_artifact, read_info
+from retinakit.artifacts import (
+    ArtifactWriter,
+    append_rows,
+    create_rows,
+    open_artifact,
+    partial_path_for,
+    read_info,
+)
 from retinakit.convert import ConvertConfig, convert
 from retinakit.errors import ConfigError
 from retinakit.inspection import describe
@@ -247,6 +254,62 @@ def test_collect_with_retina_equals_collect_then_convert(tmp_path):
     assert read_info(direct).id == info.id
 
 
+def _assert_same_cortical(a_path, b_path):
+    """The same rows, labels, camera and layout attributes in two cortical artifacts."""
+    with open_artifact(a_path, "cortical") as a, open_artifact(b_path, "cortical") as b:
+        np.testing.assert_array_equal(a["cortical"][()], b["cortical"][()])
+        assert sorted(a["labels"]) == sorted(b["labels"])
+        for name in a["labels"]:
+            np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
+        np.testing.assert_array_equal(a["camera"]["view_matrix"][()],
+                                      b["camera"]["view_matrix"][()])
+        for key in ("transform", "rows_done", "image_width", "image_height", "cortical_height",
+                    "cortical_width", "cortical_scale", "renderer"):
+            assert a.attrs[key] == b.attrs[key], key
+
+
+def test_collect_with_retina_also_downscale_equals_collect_then_both_converts(tmp_path):
+    """`collect --retina --also-downscale`: both outputs are what collect + convert (retina)
+    and convert --downscale --like give; interrupted after a block, --resume finishes both
+    the same."""
+    from retinakit.collect import CollectConfig, camera_description, collect
+    from retinakit.convert import CorticalSink
+
+    cw, ch = 64, 40
+    pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
+    retina = Retina.build(pts, image_size=(cw, ch)).save(tmp_path / "r.h5")
+    cfg = CollectConfig(n=7, seed=4, width=cw, height=ch, renderer="tiny", episode_length=3)
+    images = collect(cfg, tmp_path / "images.h5", progress=False)
+    cortical = convert(ConvertConfig(images=str(images), retina=str(retina), scale=0.5,
+                                     out=str(tmp_path / "a.h5")), show_progress=False)
+    downscaled = convert(ConvertConfig(images=str(images), transform="downscale",
+                                       like=str(cortical), out=str(tmp_path / "a_down.h5")),
+                         show_progress=False)
+
+    def sink() -> CorticalSink:
+        return CorticalSink(cfg, camera_description(cfg), retina, 0.5,
+                            also_downscale=tmp_path / "b_down.h5")
+
+    class Stop(Exception):
+        pass
+
+    def stop(done: int) -> None:
+        raise Stop(done)
+
+    with pytest.raises(Stop):
+        collect(cfg, tmp_path / "b.h5", sink=sink(), on_block=stop, progress=False)
+    assert partial_path_for(tmp_path / "b_down.h5").exists()
+    direct = collect(cfg, tmp_path / "b.h5", resume=True, sink=sink(), progress=False)
+    _assert_same_cortical(cortical, direct)
+    _assert_same_cortical(downscaled, tmp_path / "b_down.h5")
+    info = read_info(tmp_path / "b_down.h5", "cortical")
+    assert info.complete and info.config["transform"] == "downscale"
+    with open_artifact(downscaled, "cortical") as f:
+        hc, wc = f["cortical"].shape[1:3]
+    assert info.config["size"] == [wc, hc]
+    assert read_info(direct).config["also_downscale"] == str(tmp_path / "b_down.h5")
+
+
 def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
     from retinakit.collect import CollectConfig, camera_description
     from retinakit.convert import CorticalSink
@@ -274,3 +337,14 @@ def test_cli_collect_with_retina(tmp_path):
                                    "--renderer", "tiny", "--retina", str(retina),
                                    "--out", str(tmp_path / "x.h5")])
     assert res.exit_code == 1 and "retina built for 64x40 images" in res.output
+    res = CliRunner().invoke(app, ["collect", "--n", "3", "--width", "64", "--height", "40",
+                                   "--renderer", "tiny", "--episode-length", "3",
+                                   "--retina", str(retina), "--also-downscale",
+                                   "--out", str(tmp_path / "d.h5")])
+    assert res.exit_code == 0, res.output
+    assert f"wrote {tmp_path / 'd_downscale.h5'} (3 downscaled images" in res.output
+    with open_artifact(tmp_path / "d_downscale.h5", "cortical") as f:
+        assert f["cortical"].shape[0] == 3 and f.attrs["transform"] == "downscale"
+    res = CliRunner().invoke(app, ["collect", "--n", "3", "--also-downscale",
+                                   "--out", str(tmp_path / "y.h5")])
+    assert res.exit_code == 1 and "--also-downscale needs --retina" in res.output

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.scene_options import (
     colour_option,
@@ -68,6 +69,12 @@ def collect_command(
     scale: float = typer.Option(0.7, "--scale",
                                 help="With --retina: cortical image size factor (0.7: the "
                                      "paper's 30% downscale)."),
+    also_downscale: bool = typer.Option(
+        False, "--also-downscale",
+        help="With --retina: also write the plain-downscale baseline of the same frames at the "
+             "cortical image's pixel size, to OUT_downscale.h5 (what `convert --downscale "
+             "--like OUT` gives from kept images): the retina-vs-downscale comparison without "
+             "keeping full-size frames."),
 ) -> None:
     """Collect camera images and labels by random-noise exploration of the hand-eye scene.
 
@@ -77,7 +84,7 @@ def collect_command(
     will use near the image centre. Ctrl-C or a kill keeps what was written; rerun the
     same command with --resume to finish it. With --retina RETINA.h5 it writes the `cortical`
     artifact instead (same content as collect followed by convert), for datasets too large to
-    keep at full size.
+    keep at full size; --also-downscale adds the plain-downscale baseline of the same frames.
 
     For a locator that generalises (domain randomisation), e.g.:
     `retinakit collect --n 20000 --randomise objects,colours,table,light,camera --retina R.h5`
@@ -98,18 +105,24 @@ def collect_command(
                            policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
                            workers=workers)
     sink = None
+    require(retina is not None or not also_downscale, "--also-downscale needs --retina RETINA.h5")
     if retina is not None:
         from retinakit.collect import camera_description
         from retinakit.convert import CorticalSink
 
         config.validate()
-        sink = CorticalSink(config, camera_description(config), retina, scale)
+        downscale = out.with_name(f"{out.stem}_downscale{out.suffix or '.h5'}")
+        sink = CorticalSink(config, camera_description(config), retina, scale,
+                            also_downscale=downscale if also_downscale else None)
     path = collect(config, out, resume=resume, sink=sink)
     if sink is None:
         out_console.print(f"wrote {path} ({n} images {width}x{height})")
     else:
         hc, wc = sink.retina.cortical_shape
         out_console.print(f"wrote {path} ({n} cortical images {wc}x{hc} from {width}x{height})")
+        if sink.downscale_path is not None:
+            out_console.print(f"wrote {sink.downscale_path} ({n} downscaled images {wc}x{hc}, "
+                              "the same frames)")
 
 
 @handle_errors
