@@ -10,7 +10,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo paper pipeline zoo-reference results results-tables zoo-models bench bench-record clean
+.PHONY: install test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -64,11 +64,25 @@ demo: install
 	$(MAKE) --no-print-directory zoo-reference RUN=$(RUNS)/demo
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
 
+# `make paper N=... EPOCHS=...`: any of its settings can be given on the command line.
+paper_arg = $(if $(filter command line,$(origin $(1))),$($(1)),$(2))
 paper: install
-	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/paper N=100000 WIDTH=1280 HEIGHT=800 NODES=50000 LENS=926 \
-	    SCALE=0.7 EPOCHS=50 AGENT_STEPS=100000 EVAL_EVERY=5000 LEARNING_STARTS=2000 EPISODES=100 \
-	    VISION_EPISODES=100 KEEP_IMAGES=0
-	@echo "paper-scale artifacts, figures and cards: $(RUNS)/paper"
+	$(MAKE) --no-print-directory pipeline RUN=$(call paper_arg,RUN,$(RUNS)/paper) \
+	    N=$(call paper_arg,N,100000) WIDTH=1280 HEIGHT=800 NODES=50000 LENS=926 \
+	    SCALE=$(call paper_arg,SCALE,0.7) EPOCHS=$(call paper_arg,EPOCHS,50) \
+	    AGENT_STEPS=$(call paper_arg,AGENT_STEPS,100000) \
+	    EVAL_EVERY=$(call paper_arg,EVAL_EVERY,5000) \
+	    LEARNING_STARTS=$(call paper_arg,LEARNING_STARTS,2000) \
+	    EPISODES=$(call paper_arg,EPISODES,100) \
+	    VISION_EPISODES=$(call paper_arg,VISION_EPISODES,100) KEEP_IMAGES=0
+	@echo "paper-scale artifacts, figures and cards: $(call paper_arg,RUN,$(RUNS)/paper)"
+
+# The paper's pipeline at 1280x800 with the 50k retina, every stage, at a toy size (about two
+# minutes here; CI runs it): collect --retina --also-downscale, both ResNets, the agent, Table V
+# with the vision locator, export and the zoo.
+paper-smoke: install
+	$(MAKE) --no-print-directory paper RUN=$(RUNS)/paper_smoke N=30 EPOCHS=1 AGENT_STEPS=300 \
+	    EVAL_EVERY=150 LEARNING_STARTS=100 EPISODES=5 VISION_EPISODES=3
 
 RUN ?= $(RUNS)/demo
 SEED ?= 0
@@ -95,25 +109,29 @@ $(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
 	$(RK) retina show $(RUN)/retina.h5 --image $< --index 3 --scale $(SCALE) --out $(RUN)/figures/retina.png
 $(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
 	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 --out $@ --resume
-BASELINE := $(RUN)/baseline_eval.h5
+DOWNSCALED := $(RUN)/downscaled.h5
 else
-# Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly.
+# Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly,
+# and the plain-downscale baseline of the same frames beside them (cortical_downscale.h5).
 $(RUN)/cortical.h5: $(RUN)/retina.h5
 	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    --retina $< --scale $(SCALE) --out $@ --resume
-BASELINE :=
+	    --retina $< --scale $(SCALE) --also-downscale --out $@ --resume
+$(RUN)/cortical_downscale.h5: $(RUN)/cortical.h5
+	@test -f $@ || { echo "$@ is written with $<: delete $< and rerun"; exit 1; }
+DOWNSCALED := $(RUN)/cortical_downscale.h5
 endif
+BASELINE := $(RUN)/baseline_eval.h5
 
 $(RUN)/vision.h5: $(RUN)/cortical.h5
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
 	    --out $@ --resume
 $(RUN)/vision_eval.h5: $(RUN)/vision.h5
 	$(RK) evaluate $< --data $(RUN)/cortical.h5 --out $@ --figures $(RUN)/figures/vision
-$(RUN)/baseline.h5: $(RUN)/downscaled.h5
+$(RUN)/baseline.h5: $(DOWNSCALED)
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
 	    --out $@ --resume
 $(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
-	$(RK) evaluate $< --data $(RUN)/downscaled.h5 --out $@ --figures $(RUN)/figures/baseline
+	$(RK) evaluate $< --data $(DOWNSCALED) --out $@ --figures $(RUN)/figures/baseline
 
 $(RUN)/agent.h5:
 	$(RK) train-agent --state dynamics --steps $(AGENT_STEPS) --seed $(SEED) --eval-every $(EVAL_EVERY) \
