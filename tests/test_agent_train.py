@@ -204,11 +204,15 @@ def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
     assert curve_plot_path(out).stat().st_size > 0
 
 
-def test_feature_state_trains_end_to_end(tiny_vision, tmp_path):
+def test_feature_state_trains_end_to_end(tiny_vision, tmp_path, monkeypatch):
+    import shutil
+
+    monkeypatch.setenv("RETINAKIT_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "features.h5"
+    vision = shutil.copy(tiny_vision, tmp_path / "vision.h5")  # deleted at the end
     cfg = tiny_config(
         state="features",
-        vision=str(tiny_vision),
+        vision=str(vision),
         width=TINY[0],
         height=TINY[1],
         steps=200,
@@ -242,6 +246,19 @@ def test_feature_state_trains_end_to_end(tiny_vision, tmp_path):
     assert result.metrics["image_width"] == TINY[0]  # the training image size is kept
     with pytest.raises(ConfigError, match="a features agent reads the images itself"):
         evaluate_agent(EvaluateAgentConfig(agent=str(out), locator="oracle"))
+    # The agent carries its ResNet: alone in a folder, without the vision model file, it
+    # evaluates to the same rewards (the carried copy is the same model: the same id).
+    from retinakit.agent.artifact import embedded_vision_id
+
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(out, alone / "features.h5")
+    Path(vision).unlink()
+    assert embedded_vision_id(alone / "features.h5") == info.parents[0]["id"]
+    again = evaluate_agent(EvaluateAgentConfig(agent=str(alone / "features.h5"), episodes=2,
+                                               steps=2), show_progress=False)
+    np.testing.assert_array_equal(again.episode_rewards, result.episode_rewards)
+    assert (tmp_path / "cache" / "vision_models" / f"{info.parents[0]['id']}.h5").is_file()
 
 
 def _load_vision(path: Path):

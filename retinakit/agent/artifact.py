@@ -10,6 +10,9 @@ Layout (schema version 1)::
     /curve/steps    int64 (E,)      steps at which the agent was evaluated
     /curve/rewards  float32 (S, E)  mean noiseless episode reward per seed and evaluation
     /curve/mean, /curve/std  float32 (E,)  over seeds
+    /vision_model   feature states: the vision_model artifact the features came from, whole
+                    (its root attributes on the group, its training checkpoint left out), so
+                    the agent runs with no other file (:func:`agent_vision_path`)
     root attrs: state, locator, obs_dim, action_dim, feature_dim, seeds (JSON), primary_seed,
     image_width, image_height, episode_steps
 
@@ -169,3 +172,47 @@ def read_curve(path: str | os.PathLike) -> dict[str, np.ndarray]:
             name: require_dataset(fh, f"curve/{name}")[()]
             for name in ("steps", "rewards", "mean", "std")
         }
+
+
+#: Groups of a vision model not carried into a features agent (the ResNet's training state).
+_NOT_CARRIED = ("checkpoint",)
+
+
+def embed_vision_model(fh: h5py.File, vision_path: str | os.PathLike) -> None:
+    """Carry the vision model a features agent was trained on as ``/vision_model``."""
+    with h5py.File(vision_path, "r") as src:
+        group = fh.create_group("vision_model")
+        for key, value in src.attrs.items():
+            group.attrs[key] = value
+        for name in src:
+            if name not in _NOT_CARRIED:
+                src.copy(src[name], group, name=name)
+
+
+def embedded_vision_id(path: str | os.PathLike) -> str | None:
+    """The artifact id of the vision model an agent file carries, or None."""
+    with h5py.File(path, "r") as fh:
+        return str(fh["vision_model"].attrs["id"]) if "vision_model" in fh else None
+
+
+def agent_vision_path(path: str | os.PathLike, cache: str | os.PathLike | None = None) -> Path:
+    """A vision_model file of the ResNet an agent carries (``/vision_model``), written once per
+    model id into ``cache`` (default ``~/.cache/retinakit/vision_models``; ``RETINAKIT_CACHE``
+    moves it) and reused: a zoo features agent needs no other file."""
+    vision_id = embedded_vision_id(path)
+    if vision_id is None:
+        raise ArtifactError(f"{path}: carries no vision model")
+    root = Path(cache or os.environ.get("RETINAKIT_CACHE")
+                or Path.home() / ".cache" / "retinakit") / "vision_models"
+    out = root / f"{vision_id}.h5"
+    if not out.is_file():
+        root.mkdir(parents=True, exist_ok=True)
+        tmp = out.with_name(f"{out.name}.{os.getpid()}.partial")
+        with h5py.File(path, "r") as fh, h5py.File(tmp, "w") as dst:
+            src = fh["vision_model"]
+            for key, value in src.attrs.items():
+                dst.attrs[key] = value
+            for name in src:
+                src.copy(src[name], dst, name=name)
+        os.replace(tmp, out)  # atomic: a concurrent reader sees all of it or nothing
+    return out

@@ -42,7 +42,7 @@ from typing import Any
 
 import numpy as np
 
-from retinakit.agent.artifact import AgentModel, load
+from retinakit.agent.artifact import AgentModel, agent_vision_path, embedded_vision_id, load
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
@@ -265,6 +265,8 @@ def _agent_env_options(agent: AgentModel, cfg: EvaluateAgentConfig) -> tuple[str
             f"--locator: a features agent reads the images itself; found --locator {cfg.locator}",
         )
         vision_path = cfg.vision
+        if vision_path is None and embedded_vision_id(agent.path) is not None:
+            vision_path = agent_vision_path(agent.path)  # the ResNet it carries
         if vision_path is None:
             recorded = [p["path"] for p in agent.parents if p.get("kind") == "vision_model"]
             trained = recorded[0] if recorded else agent.config.get("vision")

@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from retinakit.agent.artifact import model_to_bytes, write_seed_group
+from retinakit.agent.artifact import embed_vision_model, model_to_bytes, write_seed_group
 from retinakit.agent.episodes import mean_episode_reward
 from retinakit.agent.fast_update import UPDATE_MODES
 from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
@@ -635,6 +635,8 @@ def train_agent(
         curve.create_dataset("mean", data=rewards.mean(axis=0).astype(np.float32))
         curve.create_dataset("std", data=rewards.std(axis=0).astype(np.float32))
         curve.attrs["eval_episodes"] = config.eval_episodes
+        if is_features(config.state) and config.vision is not None:
+            embed_vision_model(fh, config.vision)
     shutil.rmtree(ckpt_root, ignore_errors=True)
     png = None
     if plot:

@@ -1,0 +1,42 @@
+#!/usr/bin/env bash
+# Results, Fig. 8 (issue #14): DDPG on the low state, on ResNet64 features and on ResNet128
+# features (the zoo's cube-only ResNets on the 8k retina, 320x200 camera), 100k steps each, three
+# seeds per state (the same seeds for exploration noise, cube spawns and initial weights: the
+# paper's fairness rule), then Table V (100 episodes x 5 steps) of each state's primary seed,
+# plus one run of the mixed state features+uv and one on the any-object ResNet64's features.
+#   scripts/results_fig8.sh            (STEPS=300 SEEDS=0 scripts/results_fig8.sh: a smoke run)
+# Agents go to runs/results/fig8/ (resumable: rerun after a kill and each run continues from its
+# checkpoint), evaluations to results/fig8/ (shipped).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RK=.venv/bin/retinakit
+Z=model_cards
+STEPS=${STEPS:-100000}
+SEEDS=${SEEDS:-0,1,2}
+R=${R:-runs/results/fig8}
+OUT=${OUT:-results/fig8}
+mkdir -p "$R" "$OUT"
+export OMP_WAIT_POLICY=PASSIVE
+CAM="--width 320 --height 200"
+COMMON="--steps $STEPS --eval-every $((STEPS / 20)) --learning-starts $((STEPS / 50))"
+train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it stopped
+    local name=$1; shift
+    [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --out "$R/$name.h5" --resume
+}
+evaluate() {  # evaluate NAME ARGS...: Table V of the run's primary seed
+    local name=$1; shift
+    [ -f "$OUT/tablev_$name.h5" ] || $RK evaluate "$R/$name.h5" $CAM --episodes 100 --steps 5 \
+        "$@" --out "$OUT/tablev_$name.h5"
+}
+train dynamics --state dynamics --seeds "$SEEDS"
+evaluate dynamics
+for m in resnet64_retina resnet128_retina; do
+    train "features_$m" --state features --vision $Z/$m/$m.h5 $CAM --seeds "$SEEDS"
+    evaluate "features_$m"
+done
+train features_uv_resnet64_retina --state features+uv --vision $Z/resnet64_retina/resnet64_retina.h5 \
+    $CAM --seed "${SEEDS%%,*}"
+evaluate features_uv_resnet64_retina
+train features_resnet64_retina_anyobject --state features \
+    --vision $Z/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 $CAM --seed "${SEEDS%%,*}"
+evaluate features_resnet64_retina_anyobject
