@@ -10,10 +10,12 @@ figures), ``--check`` exits 1 when RESULTS.md's block differs from what the ship
 from __future__ import annotations
 
 import difflib
+import json
 import re
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 RESULTS_MD = Path(__file__).resolve().parents[1] / "RESULTS.md"
 
@@ -57,3 +59,20 @@ def main(argv: list[str], markdown: Callable[[], str], begin: str, end: str,
             figure()
     else:
         print(text)
+
+
+def read_evaluation(path: Path, eccentricity: bool = False) -> dict[str, Any] | None:
+    """An evaluation artifact's ``metrics``, ``config`` and ``id`` (and, with ``eccentricity``,
+    its error-by-eccentricity table: ``edges``, ``count``, ``mean_error_uv``,
+    ``mean_error_px``), or None where it was not run."""
+    import h5py
+
+    if not path.exists():
+        return None
+    with h5py.File(path, "r") as fh:
+        out = {"metrics": json.loads(fh.attrs["metrics"]), "config": json.loads(fh.attrs["config"]),
+               "id": str(fh.attrs["id"])}
+        if eccentricity and "eccentricity" in fh:
+            out["eccentricity"] = {k: fh["eccentricity"][k][()].tolist()
+                                   for k in ("edges", "count", "mean_error_uv", "mean_error_px")}
+    return out

@@ -17,8 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-import h5py
-from results_block import main
+from results_block import main, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
@@ -52,19 +51,8 @@ VISION = (
 
 def read(path: Path) -> tuple[dict, dict, str] | None:
     """(metrics, config, id) of an evaluation artifact, or None where it was not run."""
-    if not path.exists():
-        return None
-    with h5py.File(path, "r") as fh:
-        return (json.loads(fh.attrs["metrics"]), json.loads(fh.attrs["config"]),
-                str(fh.attrs["id"]))
-
-
-def eccentricity(path: Path) -> dict[str, list] | None:
-    """The error-by-eccentricity table of a vision evaluation (edges, count, mean_error_uv)."""
-    if not path.exists():
-        return None
-    with h5py.File(path, "r") as fh:
-        return {k: fh["eccentricity"][k][()].tolist() for k in ("edges", "count", "mean_error_uv")}
+    found = read_evaluation(path)
+    return None if found is None else (found["metrics"], found["config"], found["id"])
 
 
 def entry(metrics: dict, group: str | None) -> dict | None:
@@ -120,9 +108,10 @@ def eccentricity_table() -> list[str]:
     """Mean Euclidean (u, v) error by the target's distance |(u, v)| from the image centre."""
     rows, head = [], None
     for label, name in VISION:
-        ecc = eccentricity(RESULTS / "zoo" / name)
-        if ecc is None:
+        found = read_evaluation(RESULTS / "zoo" / name, eccentricity=True)
+        if found is None:
             continue
+        ecc = found["eccentricity"]
         edges, count = ecc["edges"], ecc["count"]
         bins = zip(edges[:-1], edges[1:], count, strict=True)
         head = head or [f"{lo:g}-{hi:g} ({n})" for lo, hi, n in bins]

@@ -237,17 +237,9 @@ def test_collect_with_retina_equals_collect_then_convert(tmp_path):
     info = read_info(direct, "cortical")
     assert [p["kind"] for p in info.parents] == ["retina"]
     assert info.config["retina"] == str(retina) and info.config["scale"] == 0.7
-    with open_artifact(two_step, "cortical") as a, open_artifact(direct, "cortical") as b:
+    with open_artifact(direct, "cortical") as b:
         assert "images" not in b
-        np.testing.assert_array_equal(a["cortical"][()], b["cortical"][()])
-        assert sorted(a["labels"]) == sorted(b["labels"])
-        for name in a["labels"]:
-            np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
-        np.testing.assert_array_equal(a["camera"]["view_matrix"][()],
-                                      b["camera"]["view_matrix"][()])
-        for key in ("transform", "rows_done", "image_width", "image_height", "cortical_height",
-                    "cortical_width", "cortical_scale", "renderer"):
-            assert a.attrs[key] == b.attrs[key], key
+    _assert_same_cortical(two_step, direct)
     # --resume of the finished file does nothing (its config holds the sink's part too)
     again = CorticalSink(cfg, camera_description(cfg), retina, 0.7)
     assert collect(cfg, direct, resume=True, sink=again, progress=False) == direct

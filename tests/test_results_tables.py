@@ -15,7 +15,7 @@ SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("results_*_tables.py"))
 
 
 def test_every_tables_script_is_run_by_make_results_tables():
-    makefile = (ROOT / "Makefile").read_text()
+    makefile = (ROOT / "Makefile").read_text().replace("\\\n", " ")  # join continued lines
     line = next(x for x in makefile.splitlines() if x.startswith("RESULTS_TABLES :="))
     assert sorted(f"{name}.py" for name in line.split(":=")[1].split()) == sorted(SCRIPTS)
 

@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# Results, the paper's camera (issue #18): frames through the retina against a plain downscale of
+# the same frames to the same pixel budget, ResNet64 on each by the same recipe, same episodes,
+# same split; at the paper's 1280x800 with the 50k retina (the shipped tessellation, the paper's
+# ~926 px lens), and beside it at 320x200 with the 8k retina.
+#   - data: N_RANDOM random-exploration images and N_GUIDED from episodes guided by the zoo's
+#     dynamics agent (as the cube run did), each written once by `collect --retina
+#     --also-downscale` (cortical and downscaled images of the same frames; no full frames kept);
+#   - ResNet64 trained on each (bf16, EPOCHS with patience PATIENCE), evaluated on its held-out
+#     episodes (errors by eccentricity included), and steering the zoo's agent (Table V, 100
+#     episodes x 5 steps) at the camera's size.
+# SCALE is the cortical scale of the 50k retina (the paper's 0.7 costs ~4x per image of 0.35;
+# the 8k retina at 320x200 uses 0.35, as every 320x200 run here). Every stage resumes where it
+# stopped: rerun the script after a kill.
+#   scripts/results_paper_camera.sh
+#   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf scripts/results_paper_camera.sh
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RK=.venv/bin/retinakit
+A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
+N_RANDOM=${N_RANDOM:-14000}
+N_GUIDED=${N_GUIDED:-6000}
+SCALE=${SCALE:-0.35}
+EPOCHS=${EPOCHS:-30}
+PATIENCE=${PATIENCE:-3}
+EPISODES=${EPISODES:-100}
+R=${R:-runs/results/paper_camera}
+OUT=${OUT:-results/paper_camera}
+FIG=${FIG:-docs/results/paper_camera}
+export OMP_WAIT_POLICY=PASSIVE
+
+camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
+    local name=$1 w=$2 h=$3 nodes=$4 scale=$5; shift 5
+    local d=$R/$name o=$OUT/$name
+    mkdir -p "$d" "$o"
+    [ -f $d/retina.h5 ] || $RK retina build --nodes $nodes --seed 0 --width $w --height $h "$@" \
+        --out $d/retina.h5
+    local c="--width $w --height $h --workers 2 --retina $d/retina.h5 --scale $scale --also-downscale"
+    [ -f $d/random.h5 ] || $RK collect --n $N_RANDOM --seed 30 $c --out $d/random.h5 --resume
+    [ -f $d/guided.h5 ] || $RK collect --n $N_GUIDED --seed 31 $c --policy $A --policy-fraction 1 \
+        --out $d/guided.h5 --resume
+    for kind in cortical downscale; do
+        local suffix
+        suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
+        [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
+            --out $d/all_$kind.h5
+        $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
+            --precision bf16 --seed 0 --out $d/resnet64_$kind.h5 --resume
+        [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
+            --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
+        [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \
+            --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
+            --out $o/tablev_$kind.h5
+    done
+}
+camera 1280x800 1280 800 50000 $SCALE --lens-width 926
+camera 320x200 320 200 8000 0.35
