@@ -36,22 +36,20 @@ def near_centre(ecc: dict, radius: float = 0.2) -> tuple[float, float, int]:
 
 
 def vision_table() -> list[str]:
-    lines = ["| camera | input | images held out | input size | mean abs (u, v) error | mean "
-             "error (px) | within 0.2 of the centre: error (u, v) / px (images) | evaluation |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
+             "| within 0.2 of the centre: error (u, v) / px (images) | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
     for cam, cam_label in CAMERAS:
         for kind, label in INPUTS:
             found = read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True)
             if found is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
+                lines.append(f"| {cam_label} | {label} | (not run) | | | | |")
                 continue
             m = found["metrics"]
             uv, px, n = near_centre(found["eccentricity"])
             lines.append(
-                f"| {cam_label} | {label} | {m['n']:,} | {m.get('input_width', '')}"
-                f"{'x' if 'input_width' in m else ''}{m.get('input_height', '')} | "
-                f"{m['mae']:.4f} | {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) "
-                f"| `{found['id']}` |")
+                f"| {cam_label} | {label} | {m['split_rows']:,} ({m['n']:,}) | {m['mae']:.4f} "
+                f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | `{found['id']}` |")
     return lines
 
 
