@@ -13,7 +13,8 @@
 # the 8k retina at 320x200 uses 0.35, as every 320x200 run here). Every stage resumes where it
 # stopped: rerun the script after a kill.
 #   scripts/results_paper_camera.sh
-#   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf scripts/results_paper_camera.sh
+#   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
+#       scripts/results_paper_camera.sh          (a smoke run)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RK=.venv/bin/retinakit
@@ -55,3 +56,10 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
 }
 camera 1280x800 1280 800 50000 $SCALE --lens-width 926
 camera 320x200 320 200 8000 0.35
+# The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator, self-contained.
+if [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
+    $RK zoo add resnet64_retina50k $R/1280x800/resnet64_cortical.h5 \
+        -e $OUT/1280x800/vision_cortical.h5 -e $OUT/1280x800/tablev_cortical.h5 \
+        --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's lens, \
+cortex x $SCALE); random + guided blue-cube images"
+fi
