@@ -50,7 +50,7 @@ bench-record: install
 # Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
 # tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.
 RESULTS_TABLES := results_tables results_anyobject_tables results_tracking_tables \
-    results_paper_camera_tables
+    results_paper_camera_tables results_fig8_tables
 results-tables: install
 	cd scripts && for s in $(RESULTS_TABLES); do ../$(PY) $$s.py --write || exit 1; done
 

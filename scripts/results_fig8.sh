@@ -6,7 +6,8 @@
 # plus one run of the mixed state features+uv and one on the any-object ResNet64's features.
 #   scripts/results_fig8.sh            (STEPS=300 SEEDS=0 scripts/results_fig8.sh: a smoke run)
 # Agents go to runs/results/fig8/ (resumable: rerun after a kill and each run continues from its
-# checkpoint), evaluations to results/fig8/ (shipped).
+# checkpoint), evaluations and training records to results/fig8/ (shipped; RESULTS.md's Fig. 8
+# section is printed from them by scripts/results_fig8_tables.py).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 RK=.venv/bin/retinakit
@@ -19,9 +20,12 @@ mkdir -p "$R" "$OUT"
 export OMP_WAIT_POLICY=PASSIVE
 CAM="--width 320 --height 200"
 COMMON="--steps $STEPS --eval-every $((STEPS / 20)) --learning-starts $((STEPS / 50))"
-train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it stopped
+train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it stopped, then
+    # its curves and wall times into $OUT/training_NAME.json (the agent itself stays in $R)
     local name=$1; shift
     [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --out "$R/$name.h5" --resume
+    [ -f "$OUT/training_$name.json" ] || (cd scripts && ../.venv/bin/python results_fig8_tables.py \
+        --extract "$(realpath "$R/$name.h5")" "$(realpath "$OUT")")
 }
 evaluate() {  # evaluate NAME ARGS...: Table V of the run's primary seed
     local name=$1; shift

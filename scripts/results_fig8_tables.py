@@ -1,0 +1,143 @@
+"""Print (or write into RESULTS.md) the Fig. 8 table and figure from the shipped files.
+
+scripts/results_fig8.sh trains the agents into runs/ (4 MB each, not shipped) and calls
+``--extract AGENT.h5`` after each: the learning curves, per-seed wall times and update counts
+go into results/fig8/training_NAME.json (shipped), beside the Table V evaluations
+results/fig8/tablev_NAME.h5. Every number printed comes from those files.
+
+    .venv/bin/python scripts/results_fig8_tables.py [--write | --check]
+    .venv/bin/python scripts/results_fig8_tables.py --extract runs/results/fig8/NAME.h5 [OUT_DIR]
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from results_block import main, read_evaluation
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "results" / "fig8"
+FIGURE = ROOT / "docs" / "results" / "fig8_curves.png"
+BEGIN, END = "<!-- fig8 tables: begin -->", "<!-- fig8 tables: end -->"
+#: (run name, label) in the order of the paper's Fig. 8 legend, then the extra states.
+RUNS = (
+    ("dynamics", "low state (u, v, x, y)"),
+    ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`)"),
+    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`)"),
+    ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
+    ("features_resnet64_retina_anyobject",
+     "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
+)
+#: The issue's targets for the features rows (Table V at 100k steps).
+TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
+
+
+def extract(agent_path: Path, out_dir: Path = RESULTS) -> Path:
+    """Write the training record of one agent artifact (curve, seeds, wall times) as JSON."""
+    import h5py
+
+    with h5py.File(agent_path, "r") as fh:
+        seeds = {name: {k: float(v) for k, v in fh["agents"][name].attrs.items()}
+                 for name in fh["agents"]}
+        record = {
+            "agent": agent_path.name, "id": str(fh.attrs["id"]), "state": str(fh.attrs["state"]),
+            "config": json.loads(fh.attrs["config"]), "seeds": seeds,
+            "curve": {k: fh["curve"][k][()].tolist() for k in ("steps", "rewards", "mean", "std")},
+        }
+    out = out_dir / f"training_{agent_path.stem}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(record, indent=1) + "\n")
+    print(f"wrote {out}")
+    return out
+
+
+def training(name: str) -> dict | None:
+    path = RESULTS / f"training_{name}.json"
+    return json.loads(path.read_text()) if path.exists() else None
+
+
+def table() -> list[str]:
+    lines = ["| state (Table V of the primary seed, 100 episodes x 5 steps) | seeds | steps "
+             "| episode reward | centred | final error | last curve point, mean ± std over seeds "
+             "| wall time per seed | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for name, label in RUNS:
+        run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
+        if run is None or ev is None:
+            lines.append(f"| {label} | (not run) | | | | | | | |")
+            continue
+        m, seeds = ev["metrics"], run["seeds"]
+        walls = ", ".join(f"{s['wall_s'] / 60:.1f}" for s in seeds.values())
+        steps = int(max(s["steps"] for s in seeds.values()))
+        lines.append(
+            f"| {label} | {len(seeds)} | {steps:,} | {m['mean_reward']:.3f} ± "
+            f"{m['std_reward']:.3f} | {m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px "
+            f"| {run['curve']['mean'][-1]:.3f} ± {run['curve']['std'][-1]:.3f} | {walls} min "
+            f"| `{ev['id']}` |")
+    return lines
+
+
+def targets() -> list[str]:
+    low = read_evaluation(RESULTS / "tablev_dynamics.h5")
+    lines = ["| target (issue #14) | wanted | measured | met |", "| --- | --- | --- | --- |"]
+    for name, label in RUNS[1:3]:
+        ev = read_evaluation(RESULTS / f"tablev_{name}.h5")
+        if ev is None or low is None:
+            lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
+                         f"within {TARGET_OF_LOW:.0%} of the low state | (not run) | |")
+            continue
+        m, lm = ev["metrics"], low["metrics"]
+        gap = (lm["mean_reward"] - m["mean_reward"]) / abs(lm["mean_reward"])
+        ok = (m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
+              and gap <= TARGET_OF_LOW)
+        lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, within "
+                     f"{TARGET_OF_LOW:.0%} of the low state | {m['mean_reward']:.3f}, "
+                     f"{m['success_rate']:.0%}, {gap:+.0%} against {lm['mean_reward']:.3f} "
+                     f"| {'yes' if ok else '**no**'} |")
+    return lines
+
+
+def markdown() -> str:
+    drawn = any(training(name) for name, _ in RUNS)  # figure() draws it from the same files
+    picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
+    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *picture, END])
+
+
+def figure() -> None:
+    """Fig. 8: mean noiseless episode reward against steps, ± std over seeds, per state."""
+    if not any(training(name) for name, _ in RUNS):
+        return  # nothing trained yet
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    for name, label in RUNS:
+        run = training(name)
+        if run is None:
+            continue
+        steps = np.asarray(run["curve"]["steps"])
+        mean, std = np.asarray(run["curve"]["mean"]), np.asarray(run["curve"]["std"])
+        n = len(run["seeds"])
+        (line,) = ax.plot(steps, mean, label=f"{label.replace('`', '')} ({n} seeds)")
+        if n > 1:
+            ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
+    ax.set_xlabel("training steps")
+    ax.set_ylabel("mean noiseless episode reward")
+    ax.set_title("Fig. 8: DDPG on the low state and on ResNet features (± std over seeds)")
+    ax.legend(fontsize=7)
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE, dpi=110)
+    plt.close(fig)
+    print(f"wrote {FIGURE}")
+
+
+if __name__ == "__main__":
+    if sys.argv[1:2] == ["--extract"]:
+        extract(Path(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else RESULTS)
+    else:
+        main(sys.argv[1:], markdown, BEGIN, END, figure)
