@@ -4,7 +4,11 @@
 ``(N, pixels)`` sampling matrix over the lens's bounding box in the image, and the cortical map
 (a sparse ``(Hc * Wc, N)`` splat matrix). Every transform is one or two sparse x dense products
 run by torch, with the batch and the channels as the dense columns (``(pixels, B * C)``), on
-the CPU or on CUDA.
+the CPU or on CUDA (``backend="torch"``). On the CPU, :meth:`Retina.sample` and
+:meth:`Retina.to_cortical` run by default the native path (``retinakit/retina/fast.py``, a C
+extension built at install): each receptive field is a dense square of the image, read in place
+from the uint8 frame, and the cortical product is fused behind it; the same values within
+float32 rounding, several times faster. Where the extension is missing they run the torch path.
 
 The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
 
@@ -37,6 +41,7 @@ import torch
 from retinakit.artifacts import ArtifactWriter, open_artifact, read_info, require_dataset
 from retinakit.config import config_from_dict, require
 from retinakit.errors import ArtifactError, ConfigError
+from retinakit.retina import fast
 from retinakit.retina.cortical import CorticalMap, CorticalRules, cortical_map, matrix_from_nodes
 from retinakit.retina.receptive_fields import FieldRules, node_table, sampling_matrix
 
@@ -132,6 +137,10 @@ _FLOAT_DTYPES = (np.float32, np.float64, np.float16)
 #: Channels per cv2.merge call: OpenCV 5 allows at most 128 channels per array (OpenCV 4: 512).
 _MERGE_MAX_CHANNELS = 128
 
+#: ``backend=`` of the image transforms: "auto" (native on the CPU where built, else torch),
+#: "native" (the C kernels; ConfigError where they cannot run) or "torch" (sparse products).
+BACKENDS = ("auto", "native", "torch")
+
 
 class Retina:
     """A software retina for one image size and fixation.
@@ -139,7 +148,8 @@ class Retina:
     Build with :meth:`Retina.build` or read with :meth:`Retina.load`. All transforms accept
     numpy arrays or torch tensors, batched ``(B, H, W, C)`` or single ``(H, W, C)`` images of
     dtype uint8 or float, and return the same kind (numpy float32, or a torch tensor on the
-    retina's device).
+    retina's device). ``backend=`` of :meth:`sample` and :meth:`to_cortical`: see
+    :data:`BACKENDS` (the paths agree within float32 rounding).
     """
 
     def __init__(
@@ -158,6 +168,7 @@ class Retina:
         self.device = torch.device("cpu")
         self._cache: dict[tuple[str, str], torch.Tensor] = {}
         self._local = threading.local()
+        self._native: dict[str, Any] = {}  # fast.KernelPlan / CortexPlan, built on first use
 
     # ---------------------------------------------------------------- construction
 
@@ -236,6 +247,9 @@ class Retina:
         cortex = cortical_map(self.table[:, 0], self.table[:, 1], config.cortical_rules,
                               self.visible)
         other = Retina(self.table, config, self.sampling_matrix, self.box, cortex)
+        if "kernels" in self._native:  # same sampling matrix, same raster order
+            other._order = self._raster_order()
+            other._native["kernels"] = self._native["kernels"]
         return other.to(self.device)
 
     def to(self, device: str | torch.device) -> Retina:
@@ -327,6 +341,39 @@ class Retina:
             self._cache[key] = _torch_csr(mat, self.device)
         return self._cache[key]
 
+    def _native_plan(self, name: str) -> Any:
+        """The native path's ``"kernels"`` (fast.KernelPlan, None when the fields are not
+        dense rectangles) or ``"cortex"`` (fast.CortexPlan), built once."""
+        if name not in self._native:
+            if name == "kernels":
+                x0, _y0, x1, _y1 = self.box
+                plan = fast.kernel_plan(self.sampling_matrix, x1 - x0, self._raster_order())
+            else:
+                plan = fast.cortex_plan(self.cortex.matrix, self._raster_order())
+            self._native[name] = plan
+        return self._native[name]
+
+    def _use_native(self, backend: str, channels: int) -> bool:
+        """Whether this call runs the native path (see :data:`BACKENDS`)."""
+        if backend not in BACKENDS:
+            raise ConfigError(f"backend: expected one of {', '.join(BACKENDS)}, found {backend!r}")
+        if backend == "torch":
+            return False
+        if backend == "auto" and not fast.auto_enabled():
+            return False
+        why = ""
+        if not fast.available():
+            why = fast.unavailable_reason()
+        elif self.device.type != "cpu":
+            why = f"it runs on the CPU, the retina is on {self.device}"
+        elif not 1 <= channels <= fast.MAX_CHANNELS:
+            why = f"it takes 1..{fast.MAX_CHANNELS} channels, found {channels}"
+        elif self._native_plan("kernels") is None:
+            why = "the sampling matrix's rows are not dense rectangles of pixels"
+        if why and backend == "native":
+            raise ConfigError(f"backend 'native' cannot run: {why}")
+        return not why
+
     def _backproject_norm(self) -> torch.Tensor:
         key = ("norm", str(self.device))
         if key not in self._cache:
@@ -416,10 +463,13 @@ class Retina:
     # ---------------------------------------------------------------- transforms
 
     @torch.no_grad()
-    def sample(self, images: Any) -> Any:
+    def sample(self, images: Any, *, backend: str = "auto") -> Any:
         """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image)."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
+        if self._use_native(backend, c):
+            out = fast.run(self._native_plan("kernels"), t, self.box)
+            return self._finish(out, is_numpy, single)
         values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
         values = values.index_select(0, self._matrix("unraster"))  # back to node order
         out = values.view(self.n_nodes, b, c).permute(1, 0, 2).contiguous()
@@ -475,11 +525,19 @@ class Retina:
         return self._finish(self._cortex_from_columns(cols, b, c, "C", dtype), is_numpy, single)
 
     @torch.no_grad()
-    def to_cortical(self, images: Any, *, dtype: Any = None) -> Any:
-        """Images ``(B, H, W, C)`` straight to cortical images ``(B, Hc, Wc, C)`` (fused path:
-        two sparse products with no intermediate reshuffle). ``dtype=np.uint8`` rounds/clips."""
+    def to_cortical(self, images: Any, *, dtype: Any = None, backend: str = "auto") -> Any:
+        """Images ``(B, H, W, C)`` straight to cortical images ``(B, Hc, Wc, C)`` (fused: the
+        native path splats each frame's node values into its cortical image at once; the torch
+        path runs two sparse products with no intermediate reshuffle). ``dtype=np.uint8``
+        rounds/clips."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
+        if self._use_native(backend, c):
+            hc, wc = self.cortical_shape
+            img = fast.run(self._native_plan("kernels"), t, self.box, self._native_plan("cortex"))
+            if dtype is not None and np.dtype(dtype) == np.uint8:
+                img = img.clamp_(0, 255).round_().to(torch.uint8)
+            return self._finish(img.view(b, hc, wc, c), is_numpy, single)
         values = self._matrix("S") @ self._columns(t)              # (N, B * C), raster order
         cort = self._cortex_from_columns(values, b, c, "Craster", dtype)
         return self._finish(cort, is_numpy, single)

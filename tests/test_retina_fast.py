@@ -1,0 +1,221 @@
+"""The retina's native CPU path (retina/fast.py, the C extension) against the torch path."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import torch
+
+from retinakit.errors import ConfigError
+from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
+
+W, H = 96, 80  # the lens overhangs every edge: clipped fields and nodes off the image
+
+native = pytest.mark.skipif(not fast.available(), reason=fast.unavailable_reason() or "built")
+TOL = dict(rtol=1e-5, atol=2e-3)  # float32 sums in another order, values up to 255
+
+
+@pytest.fixture(scope="module")
+def points():
+    return generate_ssnn(SSNNConfig(nodes=600, iterations=300, seed=1))
+
+
+@pytest.fixture(scope="module")
+def retina(points):
+    return Retina.build(points, image_size=(W, H))
+
+
+def frames(n, channels=3, seed=0, h=H, w=W):
+    return np.random.default_rng(seed).integers(0, 256, (n, h, w, channels), dtype=np.uint8)
+
+
+def both(retina, images, **kw):
+    """(native, torch) of sample and to_cortical."""
+    out = []
+    for fn in (retina.sample, retina.to_cortical):
+        out.append((fn(images, backend="native", **kw), fn(images, backend="torch", **kw)))
+    return out
+
+
+@native
+@pytest.mark.parametrize("batch", [1, 2, 3, 4, 5, 8, 17])
+def test_native_equals_torch_on_random_images(retina, batch):
+    images = frames(batch, seed=batch)
+    for new, old in both(retina, images):
+        assert new.shape == old.shape and new.dtype == old.dtype == np.float32
+        np.testing.assert_allclose(new, old, **TOL)
+    assert np.abs(new).max() > 50  # real content, not zeros on both sides
+
+
+@native
+@pytest.mark.parametrize("channels", [1, 2, 4])
+def test_native_equals_torch_for_other_channel_counts(retina, channels):
+    images = frames(5, channels, seed=channels)
+    for new, old in both(retina, images):
+        np.testing.assert_allclose(new, old, **TOL)
+
+
+@native
+@pytest.mark.parametrize("dtype", [np.float32, np.float64, np.float16])
+def test_native_takes_float_images(retina, dtype):
+    images = (frames(3, seed=7) / 255.0).astype(dtype)
+    for new, old in both(retina, images):
+        np.testing.assert_allclose(new, old, rtol=1e-5, atol=1e-5)
+
+
+@native
+@pytest.mark.parametrize("batch", [1, 2, 4, 17])
+def test_vector_kernels_equal_portable_ones(retina, batch):
+    t = torch.from_numpy(frames(batch, seed=11))
+    kernels, cortex = retina._native_plan("kernels"), retina._native_plan("cortex")
+    for plan in (None, cortex):
+        vec = fast.run(kernels, t, retina.box, plan, simd=True)
+        portable = fast.run(kernels, t, retina.box, plan, simd=False)
+        np.testing.assert_allclose(vec, portable, **TOL)
+    floats = t.float() / 255
+    np.testing.assert_allclose(fast.run(kernels, floats, retina.box, cortex, simd=True),
+                               fast.run(kernels, floats, retina.box, cortex, simd=False),
+                               rtol=1e-5, atol=1e-6)
+
+
+@native
+def test_nodes_off_the_image_sample_zero(points):
+    # Fixated near a corner: most of the lens is off the image.
+    r = Retina.build(points, image_size=(W, H), fixation=(3.0, 4.5))
+    assert (~r.visible).sum() > r.n_nodes // 2
+    images = frames(3, seed=2)
+    (s_new, s_old), (c_new, c_old) = both(r, images)
+    assert np.all(s_new[:, ~r.visible] == 0)
+    np.testing.assert_allclose(s_new, s_old, **TOL)
+    np.testing.assert_allclose(c_new, c_old, **TOL)
+
+
+@native
+def test_lens_entirely_off_the_image(points):
+    r = Retina.build(points, image_size=(W, H), fixation=(-500.0, -500.0))
+    assert not r.visible.any()
+    images = frames(2, seed=3)
+    (s_new, s_old), (c_new, c_old) = both(r, images)
+    assert np.all(s_new == 0) and np.all(s_old == 0)
+    np.testing.assert_array_equal(c_new, c_old)
+
+
+@native
+def test_single_pixel_fields_and_a_single_bright_pixel(points):
+    # Widths 1 and 2 (1x1 and 2x2 fields) among the usual ones, from a node table.
+    table = Retina.build(points, image_size=(W, H)).table.copy()
+    table[::3, 4] = 1
+    table[1::7, 4] = 2
+    r = Retina.build(table, image_size=(W, H))
+    ones = np.flatnonzero((table[:, 4] == 1) & r.visible)
+    assert len(ones) > 10
+    assert np.all(np.diff(r.sampling_matrix.indptr)[ones] == 1)
+    image = np.zeros((H, W, 3), np.uint8)
+    image[H // 2, W // 3] = (255, 10, 1)
+    (s_new, s_old), (c_new, c_old) = both(r, image)
+    assert s_new.shape == (r.n_nodes, 3)  # a single image in, a single image out
+    np.testing.assert_allclose(s_new, s_old, **TOL)
+    np.testing.assert_allclose(c_new, c_old, **TOL)
+    assert s_new[:, 0].max() > 0
+    images = frames(4, seed=5)
+    for new, old in both(r, images):
+        np.testing.assert_allclose(new, old, **TOL)
+
+
+@native
+def test_uint8_output_and_torch_in_torch_out(retina):
+    images = frames(4, seed=9)
+    new = retina.to_cortical(images, dtype=np.uint8, backend="native")
+    old = retina.to_cortical(images, dtype=np.uint8, backend="torch")
+    assert new.dtype == np.uint8 and new.shape == old.shape
+    # rounding of the float32 sums can move a value at .5 by one level
+    assert np.abs(new.astype(int) - old).max() <= 1
+    assert (new != old).mean() < 1e-3
+    t = torch.from_numpy(images)
+    out = retina.to_cortical(t, backend="native")
+    assert isinstance(out, torch.Tensor) and out.dtype == torch.float32
+    np.testing.assert_array_equal(out.numpy(), retina.to_cortical(images, backend="native"))
+
+
+@native
+def test_strided_and_read_only_inputs(retina):
+    images = frames(9, seed=4)
+    every_other = torch.from_numpy(images)[::2]           # a stride between frames
+    flipped = torch.from_numpy(images).flip(2)            # not row-major inside a frame
+    read_only = images[:3].copy()
+    read_only.flags.writeable = False
+    for x in (every_other, flipped, read_only):
+        for new, old in both(retina, x):
+            np.testing.assert_allclose(new, old, **TOL)
+
+
+@native
+def test_cortical_scale_shares_the_kernels(retina):
+    other = retina.with_cortical_scale(0.7)
+    retina.sample(frames(1)[0])  # builds the kernel plan
+    other = retina.with_cortical_scale(0.6)
+    assert other._native_plan("kernels") is retina._native_plan("kernels")
+    images = frames(2, seed=6)
+    np.testing.assert_allclose(other.to_cortical(images, backend="native"),
+                               other.to_cortical(images, backend="torch"), **TOL)
+
+
+def test_auto_falls_back_to_torch_without_the_extension(retina, monkeypatch):
+    images = frames(3, seed=8)
+    expected = retina.to_cortical(images, backend="torch")
+    monkeypatch.setattr(fast, "_native", None)
+    assert not fast.available() and not fast.auto_enabled()
+    np.testing.assert_array_equal(retina.to_cortical(images), expected)
+    np.testing.assert_array_equal(retina.sample(images), retina.sample(images, backend="torch"))
+    with pytest.raises(ConfigError, match="not built"):
+        retina.to_cortical(images, backend="native")
+
+
+def test_environment_turns_the_native_path_off(retina, monkeypatch):
+    def refuse(*_args, **_kw):
+        raise AssertionError("the native path ran")
+
+    monkeypatch.setenv(fast.BACKEND_ENV, "torch")
+    monkeypatch.setattr(fast, "run", refuse)
+    retina.to_cortical(frames(1)[0])
+    retina.sample(frames(1)[0])
+
+
+def test_unknown_backend_refused(retina):
+    with pytest.raises(ConfigError, match="backend"):
+        retina.sample(frames(1)[0], backend="cuda")
+
+
+@native
+def test_fields_that_are_not_rectangles_stay_on_torch(retina):
+    # Three weights in four dropped: rows are no longer dense, the plan declines them.
+    m = retina.sampling_matrix.tocoo()
+    keep = np.arange(m.nnz) % 4 == 0
+    sparse = sp.csr_matrix((m.data[keep], (m.row[keep], m.col[keep])), shape=m.shape)
+    x0, _, x1, _ = retina.box
+    assert fast.kernel_plan(sparse, x1 - x0, retina._raster_order()) is None
+    r = Retina(retina.table, retina.config, sparse, retina.box, retina.cortex)
+    images = frames(2, seed=10)
+    np.testing.assert_array_equal(r.to_cortical(images), r.to_cortical(images, backend="torch"))
+    with pytest.raises(ConfigError, match="dense rectangles"):
+        r.sample(images, backend="native")
+
+
+@native
+def test_plan_holds_the_matrix_exactly(retina):
+    kp = retina._native_plan("kernels")
+    order = retina._raster_order()
+    x0, y0, x1, y1 = retina.box
+    bw = x1 - x0
+    # rebuild the CSR matrix from the rectangles: same entries, same weights, bit for bit
+    rows, cols, vals = [], [], []
+    for i in range(len(kp.kh)):
+        kh, kw = int(kp.kh[i]), int(kp.kw[i])
+        v, u = np.meshgrid(np.arange(kh) + kp.v0[i], np.arange(kw) + kp.u0[i], indexing="ij")
+        rows.append(np.full(kh * kw, order[i]))
+        cols.append((v * bw + u).ravel())
+        vals.append(kp.weights[kp.woff[i] : kp.woff[i] + kh * kw])
+    rebuilt = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                            shape=retina.sampling_matrix.shape)
+    assert (rebuilt != retina.sampling_matrix).nnz == 0
