@@ -147,6 +147,10 @@ def tessellate(
     out_console.print(f"wrote {out}: {len(points)} nodes")
 
 
+def _finite(x: float) -> float | None:
+    return x if x == x and abs(x) != float("inf") else None
+
+
 @handle_errors
 def bench_retina_command(
     tessellation: str = typer.Option("50k", help="Shipped name (50k, 8k) or tessellation file."),
@@ -160,7 +164,8 @@ def bench_retina_command(
     """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
 
     For the 50k retina on RGB 1280x800: batch 1 and 8, one CPU thread and all threads (and
-    CUDA when present), and the per-node reference loop timed in the same run.
+    CUDA when present), the torch path and the native one side by side, and the per-node
+    reference loop, all timed in the same run and the same way (warm-up, median).
     """
     from retinakit.benchmarks.record import machine_state
     from retinakit.benchmarks.retina import bench_retina
@@ -172,25 +177,40 @@ def bench_retina_command(
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
                        lens_width=lens_width,
                        log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
-    save_bench(json_out, "retina", {**asdict(res), "speedup": res.speedup()}, options, machine)
+    figures = {**asdict(res), "speedup": _finite(res.speedup()),
+               "native_speedup": {str(b): _finite(res.native_speedup(b)) for b in (1, 8)},
+               "native_speedup_cpu": {str(b): _finite(res.native_speedup(b, "to_cortical_cpu_ms"))
+                                      for b in (1, 8)}}
+    save_bench(json_out, "retina", figures, options, machine)
     if as_json:
         return
     hc, wc = res.cortical_shape
     table = Table(title=(
         f"retina {res.nodes:,} nodes, RGB {res.image_width}x{res.image_height} -> cortex "
         f"{wc}x{hc} (scale {res.cortical_scale:g}); build {res.build_s:.2f} s; "
-        f"{res.nnz:,} weights; {res.cpu_count} CPUs"
+        f"{res.nnz:,} weights; {res.cpu_count} CPUs; native kernels: {res.native or 'not built'}"
     ), title_justify="left")
-    for col in ("device", "threads", "batch", "sample ms/frame", "image->cortical ms/frame"):
+    # ms per frame: sample, image -> cortical (wall), image -> cortical (CPU time, 1 thread)
+    for col in ("device", "threads", "batch", "path", "sample", "cortical", "cortical CPU",
+                "frames/s"):
         table.add_column(col)
     for r in res.rows:
-        table.add_row(r["device"], str(r["threads"] or "-"), str(r["batch"]),
-                      f"{r['sample_ms']:.2f}", f"{r['to_cortical_ms']:.2f}")
+        cpu = r.get("to_cortical_cpu_ms")
+        table.add_row(r["device"], str(r["threads"] or "-"), str(r["batch"]), r["path"],
+                      f"{r['sample_ms']:.2f}", f"{r['to_cortical_ms']:.2f}",
+                      "-" if cpu is None else f"{cpu:.2f}", f"{1e3 / r['to_cortical_ms']:,.0f}")
     out_console.print(table)
+    out_console.print("ms per frame: sample, image->cortical (wall), image->cortical (CPU time "
+                      "of the calling thread, 1-thread rows); frames/s of image->cortical")
+    for b in (1, 8):
+        ratio, cpu_ratio = res.native_speedup(b), res.native_speedup(b, "to_cortical_cpu_ms")
+        if ratio == ratio:
+            out_console.print(f"image->cortical, 1 thread, batch {b}: native {ratio:.1f}x the "
+                              f"torch path (wall), {cpu_ratio:.1f}x (CPU time)")
     out_console.print(
         f"reference per-node loop: {res.reference_ms:,.0f} ms/frame (timed on "
-        f"{res.reference_nodes_timed} nodes, scaled); speed-up of sampling (1 thread, batch 8): "
-        f"{res.speedup():,.0f}x"
+        f"{res.reference_nodes_timed} nodes, scaled; warmed up, median of {res.repeats}); "
+        f"speed-up of sampling (1 thread, batch 8): {res.speedup():,.0f}x"
     )
 
 

@@ -1,12 +1,16 @@
 """Speed of the software retina: build, sampling and image -> cortical image per frame.
 
 For a retina (default: the shipped 50k-node tessellation on RGB 1280 x 800) it measures the
-build time, then per-frame times of ``sample`` and ``to_cortical`` at batch 1 and 8, on one CPU
-thread and on all threads (and on CUDA when present), and the per-node reference loop
-(``sample_reference``) on an evenly spread subset of nodes, scaled to all nodes, in the same
-run, so the speed-up is a ratio measured on the same machine at the same time. Each figure is
-the median of ``repeats`` timed runs after one untimed warm-up. Input frames are random uint8
-(the content does not change the work done).
+build time, then per-frame times of ``sample`` and ``to_cortical`` at batch 1 and 8, on one
+CPU thread and on all threads (and on CUDA when present, batches up to 64), for the torch path
+(the sparse products, ``backend="torch"``) and the native path (the C kernels of
+``retina/fast.py``, one thread, ``backend="native"``) side by side, and the per-node reference
+loop (``sample_reference``) on an evenly spread subset of nodes, scaled to all nodes.
+Everything is timed in the same run and the same way: one untimed warm-up of each, then
+``repeats`` timed rounds in which the contenders of a row run in turn (a change of machine
+load hits both), the median reported. One-thread rows also give the median CPU time of the
+calling thread (``*_cpu_ms``), which another process on the same cores inflates much less than
+the wall time. Input frames are random uint8 (the content does not change the work done).
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ import cv2
 import numpy as np
 import torch
 
+from retinakit.retina import fast
 from retinakit.retina.receptive_fields import FieldRules, sample_reference
 from retinakit.retina.retina import Retina
 from retinakit.retina.tessellation import load_tessellation
@@ -37,33 +42,66 @@ class RetinaBenchResult:
     cortical_scale: float
     nnz: int
     build_s: float
-    #: rows: {"device", "threads", "batch", "sample_ms", "to_cortical_ms"}
+    #: rows: {"device", "threads", "batch", "path", "sample_ms", "to_cortical_ms",
+    #: "sample_cpu_ms", "to_cortical_cpu_ms"} (CPU times on one-thread rows, else None)
     rows: list[dict] = field(default_factory=list)
     reference_ms: float = 0.0
+    reference_cpu_ms: float = 0.0
     reference_nodes_timed: int = 0
     cpu_count: int = 0
+    #: The native kernels that ran ("avx512", "scalar"), or None (extension not built).
+    native: str | None = None
+    lens_width: float | None = None
+    repeats: int = 0
+
+    def row(self, path: str, batch: int, threads: int = 1, device: str = "cpu") -> dict | None:
+        for r in self.rows:
+            if (r["device"], r["threads"], r["batch"], r["path"]) == (
+                    device, threads, batch, path):
+                return r
+        return None
 
     def speedup(self) -> float:
-        """Reference loop per frame / vectorised sampling per frame (1 thread, batch 8)."""
+        """Reference loop per frame / the fastest sampling per frame (1 thread, batch 8)."""
         best = [r["sample_ms"] for r in self.rows if r["device"] == "cpu" and r["threads"] == 1
                 and r["batch"] == 8]
-        return self.reference_ms / best[0] if best else float("nan")
+        return self.reference_ms / min(best) if best else float("nan")
+
+    def native_speedup(self, batch: int, key: str = "to_cortical_ms") -> float:
+        """torch path / native path on one thread at ``batch`` (``key``: which figure)."""
+        old, new = self.row("torch", batch), self.row("native", batch)
+        if old is None or new is None or not new.get(key):
+            return float("nan")
+        return old[key] / new[key]
 
 
 def _no_sync() -> None:
     pass
 
 
-def _median_time(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
-    fn()
-    sync()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
+def _median_times(
+    fns: dict[str, Callable[[], object]], repeats: int, sync: Callable[[], None]
+) -> dict[str, tuple[float, float]]:
+    """{name: (median wall s, median CPU s of this thread)}: each warmed up once, then
+    ``repeats`` rounds in which every contender runs once, in turn."""
+    for fn in fns.values():
         fn()
         sync()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+    wall: dict[str, list[float]] = {k: [] for k in fns}
+    cpu: dict[str, list[float]] = {k: [] for k in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            c0, t0 = time.thread_time(), time.perf_counter()
+            fn()
+            sync()
+            wall[name].append(time.perf_counter() - t0)
+            cpu[name].append(time.thread_time() - c0)
+    return {k: (statistics.median(wall[k]), statistics.median(cpu[k])) for k in fns}
+
+
+def _median_time(fn: Callable[[], object], repeats: int, sync: Callable[[], None]) -> float:
+    """Median wall time of ``fn`` over ``repeats`` runs after one untimed warm-up."""
+    return _median_times({"fn": fn}, repeats, sync)["fn"][0]
 
 
 def bench_retina(
@@ -73,6 +111,7 @@ def bench_retina(
     *,
     scale: float = 0.7,
     batches: tuple[int, ...] = (1, 8),
+    cuda_batches: tuple[int, ...] = (1, 8, 64),
     repeats: int = 5,
     reference_nodes: int = 400,
     cuda: bool = True,
@@ -90,8 +129,14 @@ def bench_retina(
     result = RetinaBenchResult(
         nodes=retina.n_nodes, image_width=width, image_height=height,
         cortical_shape=retina.cortical_shape, cortical_scale=scale, nnz=retina.nnz,
-        build_s=build_s, cpu_count=os.cpu_count() or 1,
+        build_s=build_s, cpu_count=os.cpu_count() or 1, native=fast.isa(),
+        lens_width=lens_width, repeats=repeats,
     )
+    native = fast.available() and retina._native_plan("kernels") is not None
+    backends = ("torch", "native") if native else ("torch",)
+    if not native:
+        say("native path not measured: " + (fast.unavailable_reason()
+                                            or "the fields are not dense rectangles"))
     rng = np.random.default_rng(0)
     frames = rng.integers(0, 256, (max(batches), height, width, 3), dtype=np.uint8)
 
@@ -104,18 +149,33 @@ def bench_retina(
             cv2.setNumThreads(threads)
             for b in batches:
                 batch = torch.from_numpy(frames[:b])
-                sample = _median_time(lambda x=batch: retina.sample(x), repeats, _no_sync) / b
-                cort = _median_time(lambda x=batch: retina.to_cortical(x), repeats, _no_sync) / b
-                result.rows.append({"device": "cpu", "threads": threads, "batch": b,
-                                    "sample_ms": sample * 1e3, "to_cortical_ms": cort * 1e3})
-                say(f"cpu threads={threads} batch={b}: sample {sample * 1e3:.2f} ms, "
-                    f"to_cortical {cort * 1e3:.2f} ms per frame")
+                fns = {}
+                for be in backends:
+                    fns[("sample", be)] = lambda x=batch, be=be: retina.sample(x, backend=be)
+                    fns[("to_cortical", be)] = (
+                        lambda x=batch, be=be: retina.to_cortical(x, backend=be))
+                times = _median_times(fns, repeats, _no_sync)
+                for be in backends:
+                    (s_wall, s_cpu), (c_wall, c_cpu) = (times[("sample", be)],
+                                                        times[("to_cortical", be)])
+                    one = threads == 1
+                    result.rows.append({
+                        "device": "cpu", "threads": threads, "batch": b, "path": be,
+                        "sample_ms": s_wall / b * 1e3, "to_cortical_ms": c_wall / b * 1e3,
+                        "sample_cpu_ms": s_cpu / b * 1e3 if one else None,
+                        "to_cortical_cpu_ms": c_cpu / b * 1e3 if one else None,
+                    })
+                    say(f"cpu threads={threads} batch={b} {be}: sample {s_wall / b * 1e3:.2f} "
+                        f"ms, to_cortical {c_wall / b * 1e3:.2f} ms per frame")
         torch.set_num_threads(1)
-        # Reference loop on an evenly spread subset (centre to periphery), scaled to all nodes.
+        # Reference loop on an evenly spread subset (centre to periphery), scaled to all nodes;
+        # warmed up and timed as the rest.
         idx = np.linspace(0, retina.n_nodes - 1, min(reference_nodes, retina.n_nodes)).astype(int)
-        t0 = time.perf_counter()
-        sample_reference(frames[0], retina.table[idx], retina.fixation)
-        result.reference_ms = (time.perf_counter() - t0) * 1e3 * retina.n_nodes / len(idx)
+        sub = retina.table[idx]
+        ref = _median_times({"ref": lambda: sample_reference(frames[0], sub, retina.fixation)},
+                            repeats, _no_sync)["ref"]
+        result.reference_ms = ref[0] * 1e3 * retina.n_nodes / len(idx)
+        result.reference_cpu_ms = ref[1] * 1e3 * retina.n_nodes / len(idx)
         result.reference_nodes_timed = len(idx)
         say(f"reference loop: {result.reference_ms:.0f} ms per frame (from {len(idx)} nodes)")
     finally:
@@ -124,12 +184,17 @@ def bench_retina(
 
     if cuda and torch.cuda.is_available():
         retina.to("cuda")
-        for b in batches:
-            batch = torch.from_numpy(frames[:b]).cuda()
-            sync = torch.cuda.synchronize
-            sample = _median_time(lambda x=batch: retina.sample(x), repeats, sync) / b
-            cort = _median_time(lambda x=batch: retina.to_cortical(x), repeats, sync) / b
-            result.rows.append({"device": "cuda", "threads": 0, "batch": b,
-                                "sample_ms": sample * 1e3, "to_cortical_ms": cort * 1e3})
+        for b in cuda_batches:
+            batch = torch.randint(0, 256, (b, height, width, 3), dtype=torch.uint8,
+                                  device="cuda")
+            times = _median_times({"sample": lambda x=batch: retina.sample(x),
+                                   "to_cortical": lambda x=batch: retina.to_cortical(x)},
+                                  repeats, torch.cuda.synchronize)
+            result.rows.append({
+                "device": "cuda", "threads": 0, "batch": b, "path": "torch",
+                "sample_ms": times["sample"][0] / b * 1e3,
+                "to_cortical_ms": times["to_cortical"][0] / b * 1e3,
+                "sample_cpu_ms": None, "to_cortical_cpu_ms": None,
+            })
         retina.to("cpu")
     return result
