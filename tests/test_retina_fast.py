@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import scipy.sparse as sp
 import torch
+from typer.testing import CliRunner
 
 from retinakit.errors import ConfigError
 from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
+from retinakit_cli.main import app
 
 W, H = 96, 80  # the lens overhangs every edge: clipped fields and nodes off the image
 
@@ -124,6 +128,22 @@ def test_single_pixel_fields_and_a_single_bright_pixel(points):
 
 
 @native
+def test_every_field_width_from_1_to_40(points):
+    # The vector kernels specialise by the vectors a row takes (widths <= 21) and loop over
+    # blocks of 16 weights beyond.
+    table = Retina.build(points, image_size=(W, H)).table.copy()
+    table[:, 4] = np.arange(len(table)) % 40 + 1
+    r = Retina.build(table, image_size=(W, H))
+    assert set(np.diff(r.sampling_matrix.indptr)) >= {1, 4, 9, 16 * 16, 21 * 21, 40 * 40}
+    for batch in (1, 2, 4):
+        for new, old in both(r, frames(batch, seed=batch)):
+            np.testing.assert_allclose(new, old, **TOL)
+        floats = frames(batch, seed=batch).astype(np.float32)
+        for new, old in both(r, floats):
+            np.testing.assert_allclose(new, old, **TOL)
+
+
+@native
 def test_uint8_output_and_torch_in_torch_out(retina):
     images = frames(4, seed=9)
     new = retina.to_cortical(images, dtype=np.uint8, backend="native")
@@ -219,3 +239,20 @@ def test_plan_holds_the_matrix_exactly(retina):
     rebuilt = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                             shape=retina.sampling_matrix.shape)
     assert (rebuilt != retina.sampling_matrix).nnz == 0
+
+
+def test_bench_retina_command_times_both_paths(tmp_path):
+    out = tmp_path / "retina.json"
+    res = CliRunner().invoke(app, ["bench", "retina", "--tessellation", "8k", "--width", "64",
+                                   "--height", "40", "--repeats", "1", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    figures = json.loads(out.read_text())
+    paths = ["torch", "native"] if fast.available() else ["torch"]
+    one_thread = [r for r in figures["rows"] if r["device"] == "cpu" and r["threads"] == 1]
+    assert [(r["batch"], r["backend"]) for r in one_thread] == [
+        (b, p) for b in (1, 8) for p in paths]
+    assert all(r["to_cortical_ms"] > 0 and r["to_cortical_cpu_ms"] > 0 for r in one_thread)
+    assert figures["reference_ms"] > 0 and figures["native"] == fast.isa()
+    if fast.available():
+        assert figures["native_speedup"]["8"] > 0
+        assert "image->cortical, 1 thread, batch 8: native" in res.output

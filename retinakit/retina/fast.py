@@ -10,7 +10,7 @@ crop, no float copy of the frame, no batch interleave).
 
 The results equal the torch sparse products (:class:`~retinakit.retina.retina.Retina` with
 ``backend="torch"``) up to float32 rounding: the same weights, the same products, summed in
-another order within a receptive field (the cortical sums run in the same raster order).
+another order.
 
 When the extension is missing (not built: no compiler at install, a checkout run without
 ``python setup.py build_ext --inplace``) :func:`available` is False and the retina runs its
@@ -20,6 +20,7 @@ torch path. ``RETINAKIT_RETINA_BACKEND=torch`` in the environment turns the nati
 from __future__ import annotations
 
 import os
+import threading
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,13 +78,16 @@ class KernelPlan:
 
 @dataclass(frozen=True)
 class CortexPlan:
-    """The cortical matrix over raster-ordered nodes, CSR: pixel ``p`` (row * Wc + col) is
-    the sum of ``w * value[i]`` over ``i, w`` in ``idx[ptr[p]:ptr[p + 1]], w[...]`` (nodes
-    ascending, the order of the torch path's product)."""
+    """The cortical matrix, CSR by cortical pixel, over a buffer of node values: raster node
+    ``i``'s values go to ``slot[i]``; pixel ``p`` (row * Wc + col) is the sum of
+    ``w * value[s]`` over ``s, w`` in ``idx[ptr[p]:ptr[p + 1]], w[...]``. Slots follow the
+    nodes' cortical positions (row by row), so a run of cortical pixels reads neighbouring
+    slots."""
 
     ptr: np.ndarray      # (P + 1,) int64
-    idx: np.ndarray      # int32 raster node
+    idx: np.ndarray      # int32 slot, ascending in a row
     w: np.ndarray        # float32
+    slot: np.ndarray     # (n,) int32 slot of each raster node
 
     @property
     def pixels(self) -> int:
@@ -125,12 +129,31 @@ def kernel_plan(
     return KernelPlan(as32(v0), as32(u0), as32(kh), as32(kw), woff, weights, as32(order))
 
 
-def cortex_plan(cortex: sp.csr_matrix, order: np.ndarray) -> CortexPlan:
-    """The cortical matrix (Hc * Wc, N) with its columns (nodes) taken in ``order``."""
-    m = cortex[:, order].tocsr()
+def cortex_plan(cortex: sp.csr_matrix, order: np.ndarray, nodes: np.ndarray) -> CortexPlan:
+    """The cortical matrix (Hc * Wc, N) for node values computed in ``order``; ``nodes``:
+    the cortical node table (N, >= 2) ``[col, row, ...]``."""
+    col, row = nodes[order, 0], np.floor(nodes[order, 1])
+    by_position = np.lexsort((col, row))       # raster index of each slot
+    slot = np.empty(len(order), np.int32)
+    slot[by_position] = np.arange(len(order), dtype=np.int32)
+    m = cortex[:, np.asarray(order)[by_position]].tocsr()
     m.sum_duplicates()  # also sorts the indices
     return CortexPlan(m.indptr.astype(np.int64), m.indices.astype(np.int32),
-                      m.data.astype(np.float32))
+                      m.data.astype(np.float32), slot)
+
+
+_local = threading.local()
+
+
+def _scratch(nbytes: int) -> np.ndarray:
+    """A 64-byte aligned buffer of at least ``nbytes``, kept per thread and reused (a fresh
+    one each call costs page faults: ~3 MB of node values for four 50k frames)."""
+    buf = getattr(_local, "buf", None)
+    if buf is None or buf.nbytes - 64 < nbytes:
+        buf = np.empty(nbytes + 64, np.uint8)
+        _local.buf = buf
+    start = -buf.ctypes.data % 64
+    return buf[start : start + nbytes]
 
 
 def _frames(images: torch.Tensor, box: tuple[int, int, int, int]) -> tuple[torch.Tensor, int, int,
@@ -173,16 +196,21 @@ def run(
     if cortex is None:
         out = torch.empty((b, n, c), dtype=torch.float32)
         pixels = cptr = cidx = cw = 0
+        target = kernels.node_id
+        vals, vals_bytes = 0, 0
     else:
+        target = cortex.slot
+        vals_bytes = len(kernels.kh) * max(16, c) * 4  # the most the kernels take
+        vals = _scratch(vals_bytes).ctypes.data
         out = torch.empty((b, cortex.pixels, c), dtype=torch.float32)
         pixels = cortex.pixels
         cptr, cidx, cw = (a.ctypes.data for a in (cortex.ptr, cortex.idx, cortex.w))
     k = kernels
     _native.run(
         n, k.v0.ctypes.data, k.u0.ctypes.data, k.kh.ctypes.data, k.kw.ctypes.data,
-        k.woff.ctypes.data, k.weights.ctypes.data, k.node_id.ctypes.data, pixels, cptr, cidx, cw,
+        k.woff.ctypes.data, k.weights.ctypes.data, target.ctypes.data, pixels, cptr, cidx, cw,
         origin, b, c, frame_stride, row_stride, int(keep.dtype == torch.float32),
-        out.data_ptr(), out.shape[1] * c, bool(simd),
+        out.data_ptr(), out.shape[1] * c, bool(simd), vals, vals_bytes,
     )
     del keep
     return out

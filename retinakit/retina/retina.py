@@ -349,7 +349,8 @@ class Retina:
                 x0, _y0, x1, _y1 = self.box
                 plan = fast.kernel_plan(self.sampling_matrix, x1 - x0, self._raster_order())
             else:
-                plan = fast.cortex_plan(self.cortex.matrix, self._raster_order())
+                plan = fast.cortex_plan(self.cortex.matrix, self._raster_order(),
+                                        self.cortex.nodes)
             self._native[name] = plan
         return self._native[name]
 
