@@ -16,7 +16,8 @@ install: $(STAMP)
 
 # CPU torch 2.13.0 goes in first when no torch is present: a bare torch requirement would pull
 # a multi-GB CUDA build. Users with GPUs install their own torch into .venv before this.
-$(STAMP): pyproject.toml
+# The install also compiles the retina's optional C extension (setup.py).
+$(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0

@@ -7,6 +7,7 @@ Public API::
     samples = retina.sample(images)          # (B, H, W, C) -> (B, N, C)
     blurred = retina.backproject(samples)    # -> (B, H, W, C)
     cortex = retina.to_cortical(images)      # -> (B, Hc, Wc, C), fused
+    # CPU: the native kernels (retina/fast.py) where built; backend="torch": sparse products
 """
 
 from retinakit.retina.cortical import CorticalMap, CorticalRules, cortical_map
