@@ -53,6 +53,16 @@ def test_native_equals_torch_on_random_images(retina, batch):
 
 
 @native
+def test_native_frames_do_not_depend_on_their_batch(retina):
+    # Frames run in groups of 4, 2, 1 with the same arithmetic: bit for bit the same values.
+    images = frames(7, seed=12)
+    for fn in (retina.sample, retina.to_cortical):
+        batched = fn(images, backend="native")
+        for i in range(len(images)):
+            np.testing.assert_array_equal(batched[i], fn(images[i], backend="native"))
+
+
+@native
 @pytest.mark.parametrize("channels", [1, 2, 4])
 def test_native_equals_torch_for_other_channel_counts(retina, channels):
     images = frames(5, channels, seed=channels)
