@@ -254,13 +254,13 @@ def test_plan_holds_the_matrix_exactly(retina):
 def test_bench_retina_command_times_both_paths(tmp_path):
     out = tmp_path / "retina.json"
     res = CliRunner().invoke(app, ["bench", "retina", "--tessellation", "8k", "--width", "64",
-                                   "--height", "40", "--repeats", "1", "--out", str(out)])
+                                   "--height", "40", "--repeats", "1", "--json", str(out)])
     assert res.exit_code == 0, res.output
     figures = json.loads(out.read_text())
+    assert figures["bench"] == "retina" and figures["options"]["repeats"] == 1
     paths = ["torch", "native"] if fast.available() else ["torch"]
     one_thread = [r for r in figures["rows"] if r["device"] == "cpu" and r["threads"] == 1]
-    assert [(r["batch"], r["backend"]) for r in one_thread] == [
-        (b, p) for b in (1, 8) for p in paths]
+    assert [(r["batch"], r["path"]) for r in one_thread] == [(b, p) for b in (1, 8) for p in paths]
     assert all(r["to_cortical_ms"] > 0 and r["to_cortical_cpu_ms"] > 0 for r in one_thread)
     assert figures["reference_ms"] > 0 and figures["native"] == fast.isa()
     if fast.available():

@@ -177,7 +177,7 @@ def bench_retina_command(
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
                        lens_width=lens_width,
                        log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
-    figures = {**asdict(res), "speedup": _finite(res.speedup()),
+    figures = {**asdict(res), "speedup": res.speedup(),
                "native_speedup": {str(b): _finite(res.native_speedup(b)) for b in (1, 8)},
                "native_speedup_cpu": {str(b): _finite(res.native_speedup(b, "to_cortical_cpu_ms"))
                                       for b in (1, 8)}}
