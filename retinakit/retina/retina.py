@@ -465,7 +465,10 @@ class Retina:
 
     @torch.no_grad()
     def sample(self, images: Any, *, backend: str = "auto") -> Any:
-        """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image)."""
+        """Retinal samples ``(B, N, C)`` of images ``(B, H, W, C)`` (``(N, C)`` for one image).
+
+        ``backend``: "auto" (the native kernels on the CPU where built, else torch), "native"
+        or "torch" (:data:`BACKENDS`); the values agree within float32 rounding."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
         if self._use_native(backend, c):
@@ -527,10 +530,11 @@ class Retina:
 
     @torch.no_grad()
     def to_cortical(self, images: Any, *, dtype: Any = None, backend: str = "auto") -> Any:
-        """Images ``(B, H, W, C)`` straight to cortical images ``(B, Hc, Wc, C)`` (fused: the
-        native path splats each frame's node values into its cortical image at once; the torch
-        path runs two sparse products with no intermediate reshuffle). ``dtype=np.uint8``
-        rounds/clips."""
+        """Images ``(B, H, W, C)`` straight to cortical images ``(B, Hc, Wc, C)``, fused: the
+        native path computes a few frames' node values into a cache-resident buffer and renders
+        their cortical images from it at once; the torch path runs two sparse products with no
+        intermediate reshuffle. ``dtype=np.uint8`` rounds/clips. ``backend``: as
+        :meth:`sample` (a value at .5 may round to a neighbouring uint8 level on the other)."""
         t, is_numpy, single = self._as_batch(images)
         b, c = t.shape[0], t.shape[3]
         if self._use_native(backend, c):
