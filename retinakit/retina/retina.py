@@ -8,7 +8,8 @@ the CPU or on CUDA (``backend="torch"``). On the CPU, :meth:`Retina.sample` and
 :meth:`Retina.to_cortical` run by default the native path (``retinakit/retina/fast.py``, a C
 extension built at install): each receptive field is a dense square of the image, read in place
 from the uint8 frame, and the cortical product is fused behind it; the same values within
-float32 rounding, several times faster. Where the extension is missing they run the torch path.
+float32 rounding, 2-3x faster on one thread (``retinakit bench retina`` times both). Where the
+extension is missing they run the torch path.
 
 The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
 
