@@ -122,6 +122,26 @@ def test_replay_buffer_of_parallel_envs_stores_the_feature_states(visions):
         venv.close()
 
 
+def test_gradient_steps_minus_one_takes_one_update_per_transition(visions):
+    """--envs 2: one update per vector step by default, one per transition with -1 (as one
+    environment trains)."""
+    updates = {}
+    for steps in (1, -1):
+        cfg = TrainAgentConfig(state="features", vision=str(visions[64]), width=TINY[0],
+                               height=TINY[1], n_envs=2, steps=1000, learning_starts=20,
+                               buffer_size=100, batch_size=8, gradient_steps=steps)
+        venv = _make_vec_env(cfg, _vision(visions[64]))
+        try:
+            model = _new_model(cfg, venv, 0)
+            model.learn(40)  # 20 vector steps; updates once 20 transitions are stored
+            updates[steps] = model._n_updates
+        finally:
+            venv.close()
+    assert updates[1] > 0 and updates[-1] == 2 * updates[1]
+    with pytest.raises(ConfigError, match="--gradient-steps: expected >= 1, or -1"):
+        TrainAgentConfig(gradient_steps=0)
+
+
 def _features_config(vision: Path, **kw) -> TrainAgentConfig:
     args = dict(
         state="features",

@@ -70,6 +70,12 @@ def train_agent_command(
         help="Parallel training environments (rendering ones in subprocesses; features states: "
         "one retina + ResNet pass per step for all).",
     ),
+    gradient_steps: int = typer.Option(
+        1,
+        "--gradient-steps",
+        help="Updates per vector step (-1: one per transition stored, i.e. --envs of them, as "
+        "one environment trains; 1: one per vector step, N times fewer with --envs N).",
+    ),
     update: str = typer.Option(
         "fused",
         "--update",
@@ -108,6 +114,7 @@ def train_agent_command(
         buffer_size=buffer_size,
         batch_size=batch_size,
         n_envs=n_envs,
+        gradient_steps=gradient_steps,
         update=update,
         torch_threads=torch_threads,
         device=device,

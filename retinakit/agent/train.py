@@ -185,6 +185,11 @@ class TrainAgentConfig:
         require(len(self.hidden) >= 2, f"hidden: expected >= 2 layers, found {list(self.hidden)}")
         require(self.n_envs >= 1, f"n_envs: expected >= 1, found {self.n_envs}")
         require(
+            self.gradient_steps >= 1 or self.gradient_steps == -1,
+            f"--gradient-steps: expected >= 1, or -1 (one per transition), found "
+            f"{self.gradient_steps}",
+        )
+        require(
             self.torch_threads >= 1, f"torch_threads: expected >= 1, found {self.torch_threads}"
         )
 
