@@ -308,3 +308,31 @@ def test_shipped_zoo_list_json_and_80_columns():
         assert any(f"│ {entry.name} " in line for line in lines), entry.name
     words = " ".join(line.strip("│ ").replace("│", " ") for line in lines).split()
     assert "[u," in words  # the dynamics agent's description, "DDPG on [u, v, x, y], ..."
+
+
+def test_a_retina_from_a_shipped_tessellation_is_carried_as_its_recipe(tmp_path):
+    """The 50k retina is ~20 MB: a vision model carries a retina it can build again from the
+    shipped tessellation as its recipe (checked by fingerprint), any other whole."""
+    import json
+
+    import h5py
+
+    from retinakit.errors import ArtifactError
+    from retinakit.retina.build import RetinaBuildConfig, build_retina
+    from retinakit.vision.store import read_retina, write_retina
+
+    path, retina = build_retina(RetinaBuildConfig(out=str(tmp_path / "r.h5"), nodes=8000,
+                                                  seed=0, width=96, height=64),
+                                show_progress=False)
+    with h5py.File(tmp_path / "m.h5", "w") as fh:
+        write_retina(fh, path)
+        assert fh["retina"].attrs["recipe"] == "rebuild" and "nodes" not in fh["retina"]
+        assert read_retina(fh).fingerprint() == retina.fingerprint()
+        write_retina(fh, path, by_recipe=False)  # carried whole
+        assert "nodes" in fh["retina"] and "recipe" not in fh["retina"].attrs
+        assert read_retina(fh).fingerprint() == retina.fingerprint()
+        write_retina(fh, path)
+        config = json.loads(fh["retina"].attrs["retina_config"])
+        fh["retina"].attrs["retina_config"] = json.dumps({**config, "min_width": 5})
+        with pytest.raises(ArtifactError, match="gave another retina"):
+            read_retina(fh)

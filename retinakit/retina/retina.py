@@ -103,6 +103,23 @@ def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
         )
 
 
+def rebuild_retina(config: RetinaConfig) -> Retina | None:
+    """The retina of ``config`` built again from its recipe (a shipped tessellation and the
+    rules of the config), or None when it did not come from a shipped tessellation. Callers
+    compare :meth:`Retina.fingerprint` s before trusting it (a library change could move it)."""
+    source = config.source
+    if not source.startswith("shipped:"):
+        return None
+    from retinakit.retina.tessellation import SHIPPED, TESSELLATION_DIR
+
+    name = source.split(":", 1)[1]
+    if not (TESSELLATION_DIR / SHIPPED.get(name, "-")).exists():
+        return None
+    return Retina.build(name, (config.image_width, config.image_height),
+                        (config.fixation_x, config.fixation_y), rules=config.field_rules,
+                        cortical=config.cortical_rules, source=source, seed=config.seed)
+
+
 def centre_fixation(image_size: tuple[int, int]) -> tuple[float, float]:
     """The geometric centre ((W - 1) / 2, (H - 1) / 2) of a (W, H) image, in px (pixel centres
     at integers): where :meth:`Retina.build` and ``retina build`` fixate by default."""
@@ -593,6 +610,10 @@ class Retina:
             digest.update(f"{arr.dtype.str}{arr.shape}".encode())
             digest.update(arr.tobytes())
         return digest.hexdigest()
+
+    def rebuilt(self) -> Retina | None:
+        """This retina built again from its recipe (:func:`rebuild_retina`), or None."""
+        return rebuild_retina(self.config)
 
     def attributes(self) -> dict[str, Any]:
         """The root attributes a retina artifact carries (besides the common ones)."""

@@ -18,7 +18,9 @@
 - ``/retina`` (zoo copies, written by :func:`write_retina`): the retina the training data was
   converted with, as the ``retina`` artifact holds it (``Retina.write_group``), so the model
   runs on camera images with no other file; attributes ``retina_id``, ``retina_path`` (where it
-  was read from) and ``retina_config`` (JSON).
+  was read from), ``retina_config`` (JSON) and ``fingerprint``. A retina built from a shipped
+  tessellation is carried as its recipe only (attribute ``recipe = "rebuild"``, no datasets):
+  :func:`read_retina` builds it again and checks the fingerprint.
 - root attributes: ``architecture``, ``feature_dim``, ``n_parameters``, ``transform`` ("retina"
   or "downscale"), ``cortical_height``, ``cortical_width``, ``image_width``, ``image_height``,
   ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``n_train``, ``n_test``, ``device``,
@@ -72,15 +74,28 @@ def read_weights(group: h5py.Group) -> OrderedDict[str, torch.Tensor]:
     return state
 
 
-def write_retina(fh: h5py.File, retina_path: str | os.PathLike) -> None:
-    """Carry the retina artifact at ``retina_path`` inside a vision model (``/retina``)."""
+def write_retina(fh: h5py.File, retina_path: str | os.PathLike, *,
+                 by_recipe: bool = True) -> None:
+    """Carry the retina artifact at ``retina_path`` inside a vision model (``/retina``).
+
+    A retina built from a shipped tessellation is carried as its recipe when building it
+    again gives the same fingerprint (``by_recipe``): attributes only, ~20 MB less for the
+    50k retina; :func:`read_retina` rebuilds it and checks the fingerprint. Any other retina is
+    carried whole."""
     from retinakit.retina.retina import Retina
 
     info = read_info(retina_path, "retina")
+    retina = Retina.load(retina_path)
     if "retina" in fh:
         del fh["retina"]
     group = fh.create_group("retina")
-    Retina.load(retina_path).write_group(group)
+    rebuilt = retina.rebuilt() if by_recipe else None
+    fingerprint = retina.fingerprint()
+    if rebuilt is not None and rebuilt.fingerprint() == fingerprint:
+        group.attrs["recipe"] = "rebuild"  # Retina.rebuilt() from retina_config
+    else:
+        retina.write_group(group)
+    group.attrs["fingerprint"] = fingerprint
     group.attrs["retina_id"] = info.id
     group.attrs["retina_path"] = str(retina_path)
     group.attrs["retina_config"] = json.dumps(info.config, sort_keys=True)
@@ -88,12 +103,26 @@ def write_retina(fh: h5py.File, retina_path: str | os.PathLike) -> None:
 
 def read_retina(fh: h5py.File) -> Retina | None:
     """The retina a vision model carries (``/retina``), or None when it carries none."""
-    from retinakit.retina.retina import Retina
+    from retinakit.config import config_from_dict
+    from retinakit.retina.retina import Retina, RetinaConfig, rebuild_retina
 
     if "retina" not in fh:
         return None
     group = fh["retina"]
-    return Retina.read_group(group, json.loads(group.attrs["retina_config"]))
+    config = json.loads(group.attrs["retina_config"])
+    if group.attrs.get("recipe") != "rebuild":
+        return Retina.read_group(group, config)
+    # carried as its recipe: build it again (about a second for 50k nodes), check it is the same
+    rebuilt = rebuild_retina(config_from_dict(RetinaConfig, config))
+    where = f"{fh.filename}:/retina"
+    if rebuilt is None:
+        raise ArtifactError(f"{where}: carries the recipe of a retina built from "
+                            f"{config.get('source')!r}, which this installation does not ship")
+    if rebuilt.fingerprint() != str(group.attrs["fingerprint"]):
+        raise ArtifactError(f"{where}: rebuilding its retina from {config.get('source')!r} gave "
+                            "another retina (this retinakit builds retinas differently from the "
+                            "one that wrote it)")
+    return rebuilt
 
 
 def carried_retina_id(fh: h5py.File) -> str | None:
