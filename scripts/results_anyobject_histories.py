@@ -24,6 +24,7 @@ RUN_FILES = {
     "resnet64_from_cube_lr0.001": ("resnet64_anyobject_ft", "anyobject_cortical"),
     "resnet64_coord_scratch": ("resnet64c_anyobject", "anyobject_cortical"),
     "resnet64_coord_finetuned": ("resnet64c_anyobject2", "anyobject2_cortical"),
+    "resnet64_coord_procedural": ("resnet64c_anyobject3", "anyobject3_cortical"),
 }
 
 

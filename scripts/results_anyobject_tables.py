@@ -24,7 +24,8 @@ FIGURE = ROOT / "docs" / "results" / "anyobject_centred.png"
 LOCATORS = (
     ("oracle", "oracle (exact)"),
     ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
-    ("anyobject", "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)"),
+    ("anyobject", "any-object ResNet64-coord, round 1 (65k images)"),
+    ("anyobject_procedural", "any-object ResNet64-coord, round 2 (130k, generated tables)"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -125,6 +126,8 @@ HISTORIES = (
     ("**ResNet64-coord**, from scratch, lr 0.01", "resnet64_coord_scratch"),
     ("**ResNet64-coord** fine-tuned on 20,000 more guided images, lr 0.001",
      "resnet64_coord_finetuned"),
+    ("**ResNet64-coord** fine-tuned on 65,000 more with generated tables (`--table "
+     "procedural`), lr 0.01", "resnet64_coord_procedural"),
 )
 
 
@@ -150,35 +153,54 @@ def histories() -> list[str]:
     return lines
 
 
-def targets() -> list[str]:
-    """The issue's targets against what the any-object locator measured (100 x 5 protocol)."""
-    lines = ["| target (any-object locator) | wanted | measured | met |",
-             "| --- | --- | --- | --- |"]
-    mine = RESULTS / "anyobject"
+#: The any-object locators measured against the issue's targets: (results folder, label).
+TARGET_LOCATORS = (
+    ("anyobject", "round 1 (65k images)"),
+    ("anyobject_procedural", "round 2 (130k, generated tables)"),
+)
 
-    def row(label: str, wanted: str, measured: str | None, ok: bool | None) -> None:
-        verdict = "-" if ok is None else ("yes" if ok else "**no**")
-        lines.append(f"| {label} | {wanted} | {measured or '(not run)'} | {verdict} |")
+
+def targets() -> list[str]:
+    """The issue's targets against what each any-object locator measured (100 x 5 protocol)."""
+    present = [(name, label) for name, label in TARGET_LOCATORS
+               if (RESULTS / name / "objects.h5").exists()] or list(TARGET_LOCATORS[:1])
+    lines = ["| target (any-object locator) | wanted | " + " | ".join(
+        f"{label}: measured, met" for _, label in present) + " |",
+        "| --- | --- |" + " --- |" * len(present)]
+
+    def verdict(measured: str | None, ok: bool | None) -> str:
+        return f"{measured or '(not run)'}, {'-' if ok is None else ('yes' if ok else '**no**')}"
+
+    def row(label: str, wanted: str, cells: list[str]) -> None:
+        lines.append(f"| {label} | {wanted} | " + " | ".join(cells) + " |")
 
     for group in ("random-test", "duck", "teddy"):
-        m = group_metrics(mine / "objects.h5", group)
-        row(f"unseen: {group}, default table", ">= 90% centred, reward >= -0.25",
-            cell(m) if m else None,
-            None if m is None else m["success_rate"] >= 0.9 and m["mean_reward"] >= -0.25)
-    m = group_metrics(mine / "objects.h5", "cube")
-    row("the paper's blue cube", "reward >= -0.18", cell(m) if m else None,
-        None if m is None else m["mean_reward"] >= -0.18)
+        cells = []
+        for name, _ in present:
+            m = group_metrics(RESULTS / name / "objects.h5", group)
+            cells.append(verdict(cell(m) if m else None, None if m is None else
+                                 m["success_rate"] >= 0.9 and m["mean_reward"] >= -0.25))
+        row(f"unseen: {group}, default table", ">= 90% centred, reward >= -0.25", cells)
+    cells = []
+    for name, _ in present:
+        m = group_metrics(RESULTS / name / "objects.h5", "cube")
+        cells.append(verdict(cell(m) if m else None, None if m is None else
+                             m["mean_reward"] >= -0.18))
+    row("the paper's blue cube", "reward >= -0.18", cells)
     for group in ("random-test", "cube"):
-        m = group_metrics(mine / "tables.h5", group)
-        row(f"unseen tables: {group}", ">= 80% centred", cell(m) if m else None,
-            None if m is None else m["success_rate"] >= 0.8)
-    path = RESULTS / "vision" / "anyobject_test_random_test.h5"
-    if path.exists():
-        m, _ = read(path)
-        row("held-out random-test images: mean abs (u, v) error", "<= 0.03",
-            f"{m['mae']:.4f} ({m['n']} images)", m["mae"] <= 0.03)
-    else:
-        row("held-out random-test images: mean abs (u, v) error", "<= 0.03", None, None)
+        cells = []
+        for name, _ in present:
+            m = group_metrics(RESULTS / name / "tables.h5", group)
+            cells.append(verdict(cell(m) if m else None, None if m is None else
+                                 m["success_rate"] >= 0.8))
+        row(f"unseen tables: {group}", ">= 80% centred", cells)
+    cells = []
+    for name, _ in present:
+        path = RESULTS / "vision" / f"{name}_test_random_test.h5"
+        m = read(path)[0] if path.exists() else None
+        cells.append(verdict(None if m is None else f"{m['mae']:.4f} ({m['n']} images)",
+                             None if m is None else m["mae"] <= 0.03))
+    row("held-out random-test images: mean abs (u, v) error", "<= 0.03", cells)
     return lines
 
 
