@@ -400,6 +400,22 @@ def _chunks_before(ds: h5py.Dataset, rows: int) -> int:
     return count
 
 
+#: Config keys that say how a run was executed, not what it computed (``backend``: local
+#: processes or a Ray cluster): stored, but a partial file started with other values is resumed
+#: (its config then records the run that finished it).
+RUN_ONLY_KEYS = ("backend",)
+
+
+def same_config(found: Any, config: Any) -> bool:
+    """Whether a stored config and ``config`` describe the same computation (JSON round trip,
+    :data:`RUN_ONLY_KEYS` aside)."""
+    def strip(value: Any) -> Any:
+        value = json.loads(json.dumps(config_to_dict(value)))
+        return {k: v for k, v in value.items() if k not in RUN_ONLY_KEYS}
+
+    return isinstance(found, dict) and strip(found) == strip(config)
+
+
 class ArtifactWriter:
     """Create an artifact atomically.
 
@@ -486,7 +502,7 @@ class ArtifactWriter:
         if found_kind is None or found_config is None:
             fh.close()
             return self._restart("its root attributes are missing")
-        if found_kind != self.kind or found_config != json.loads(json.dumps(self.config)):
+        if found_kind != self.kind or not same_config(found_config, self.config):
             fh.close()
             raise ConfigError(
                 f"{self.partial_path}: was started with a different configuration; rerun with the "
@@ -504,6 +520,8 @@ class ArtifactWriter:
         if reason is not None:
             fh.close()
             return self._restart(reason)
+        if found_config != json.loads(json.dumps(self.config)):  # e.g. resumed on another backend
+            fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
         return fh
 
     def _restart(self, reason: str) -> None:

@@ -34,10 +34,6 @@ replaces it without touching the loop.
 from __future__ import annotations
 
 import contextlib
-import json
-import multiprocessing as mp
-import os
-from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -57,8 +53,10 @@ from retinakit.artifacts import (
     partial_path_for,
     read_info,
     rows_intact,
+    same_config,
     truncate_rows,
 )
+from retinakit.backends import Backend, ordered_map, record
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -289,8 +287,6 @@ class ImageSink:
 # Episodes (run in workers or in-process)
 # --------------------------------------------------------------------------------------------
 
-_worker_env = None
-_worker_policy = None
 #: Most samples per written block (and per task sent to a worker).
 BLOCK_SAMPLES = 16
 
@@ -366,11 +362,27 @@ def _make_env(config: CollectConfig):
     return make_env(sim_config(config))
 
 
-def _init_worker(config: CollectConfig) -> None:
-    global _worker_env, _worker_policy
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    _worker_env = _make_env(config)
-    _worker_policy = load_policy(config)
+def _worker_setup(config: CollectConfig) -> tuple[CollectConfig, Any, Any]:
+    """What a worker process (or actor) keeps: the config, its own environment (one PyBullet
+    client and EGL context) and the guiding policy."""
+    return config, _make_env(config), load_policy(config)
+
+
+def _worker_teardown(state: tuple[CollectConfig, Any, Any]) -> None:
+    state[1].close()
+
+
+def _episode_task(state: tuple[CollectConfig, Any, Any],
+                  item: tuple[int, int, int, bool]) -> SampleBlock:
+    config, env, policy = state
+    episode, first, count, compress = item
+    return run_episode(env, config, episode, first, count, compress, policy)
+
+
+def _describe_block(config: CollectConfig, item: tuple[int, int, int, bool]) -> str:
+    episode, first, count, _ = item
+    start = episode * config.episode_length + first
+    return f"episode {episode} (rows {start}-{start + count - 1})"
 
 
 def run_episode(env, config: CollectConfig, episode: int, first: int, count: int,
@@ -413,11 +425,6 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
                        view_matrix=views, renderer=env.renderer, **labels)
 
 
-def _worker_episode(args: tuple[CollectConfig, int, int, int, bool]) -> SampleBlock:
-    config, episode, first, count, compress = args
-    return run_episode(_worker_env, config, episode, first, count, compress, _worker_policy)
-
-
 def _episode_plan(config: CollectConfig, done: int) -> list[tuple[int, int, int]]:
     """(episode, first step, count) of every block still to write, in order: whole episodes,
     split into blocks of at most BLOCK_SAMPLES so long episodes do not fill memory."""
@@ -455,23 +462,28 @@ def camera_description(config: CollectConfig) -> dict[str, Any]:
 def collect(config: CollectConfig, out: Path, resume: bool = False, *,
             sink: Sink | None = None,
             on_block: Callable[[int], None] | None = None,
-            progress: bool = True) -> Path:
+            progress: bool = True,
+            backend: Backend | None = None) -> Path:
     """Write ``config.n`` samples to ``out`` (an ``images`` artifact); returns ``out``.
 
     ``resume=True`` continues ``out.partial`` left by an interrupted run with the same
-    options. ``on_block(rows_done)`` is called after each block is flushed (tests use it to
-    interrupt). ``sink`` replaces the image writer (see the module docstring).
+    options (on either backend). ``on_block(rows_done)`` is called after each block is flushed
+    (tests use it to interrupt). ``sink`` replaces the image writer (see the module docstring).
+    ``backend``: where the episodes run (:mod:`retinakit.backends`; default local,
+    ``config.workers`` processes); recorded in the config, it never changes the rows.
     """
     config.validate()
+    if backend is not None:
+        backend.validate()
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
-    stored = {**config.content(), **getattr(sink, "config_extra", {})}
+    stored = record({**config.content(), **getattr(sink, "config_extra", {})}, backend)
     if resume and out.is_file() and not partial_path_for(out).exists():
         info = read_info(out)
         # the config as stored, the sink's part included (collect --retina records its retina)
-        if info.complete and info.config == json.loads(json.dumps(stored)):
+        if info.complete and same_config(info.config, stored):
             return out  # finished already: nothing to resume
     parents = list(getattr(sink, "parents", []))
     if config.policy is not None:
@@ -494,7 +506,8 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
         with terminate_as_interrupt(), progress_bar(
             config.n, "collect", unit="img", completed=done, disable=not progress
         ) as bar:
-            for block in _blocks(config, plan, getattr(sink, "compressed_images", False)):
+            compress = getattr(sink, "compressed_images", False)
+            for block in _blocks(config, plan, compress, backend):
                 sink.write_block(fh, block)
                 done = block.start + len(block)
                 checkpoint(fh, rows_done=done)
@@ -505,32 +518,15 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     return out
 
 
-def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]], compress: bool):
-    """Blocks in order: in-process for one worker, else a process pool with a bounded window."""
+def _blocks(config: CollectConfig, plan: list[tuple[int, int, int]], compress: bool,
+            backend: Backend | None = None):
+    """Blocks in order, made by ``backend``'s workers (:func:`retinakit.backends.ordered_map`:
+    in-process for one local worker, else a process pool or Ray actors, a bounded window)."""
     if not plan:
         return
-    if config.workers == 1:
-        env = _make_env(config)
-        policy = load_policy(config)
-        try:
-            for episode, first, count in plan:
-                yield run_episode(env, config, episode, first, count, compress, policy)
-        finally:
-            env.close()
-        return
-    # spawn: workers must not inherit a parent's PyBullet client or GL context.
-    context = mp.get_context("spawn")
-    window = 2 * config.workers
-    with context.Pool(config.workers, initializer=_init_worker, initargs=(config,)) as pool:
-        pending: deque = deque()
-        todo = iter(plan)
-        for item in todo:
-            pending.append(pool.apply_async(_worker_episode, ((config, *item, compress),)))
-            if len(pending) >= window:
-                break
-        while pending:
-            block = pending.popleft().get()
-            nxt = next(todo, None)
-            if nxt is not None:
-                pending.append(pool.apply_async(_worker_episode, ((config, *nxt, compress),)))
-            yield block
+    import functools
+
+    yield from ordered_map(
+        _episode_task, [(*item, compress) for item in plan], backend=backend,
+        setup=_worker_setup, setup_args=(config,), teardown=_worker_teardown,
+        describe=functools.partial(_describe_block, config), workers=config.workers)

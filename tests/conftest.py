@@ -23,3 +23,17 @@ def shared_reference() -> Path:
     if not path.is_dir():
         pytest.skip("../shared/reference/retinavision is not present")
     return path
+
+
+@pytest.fixture(scope="session")
+def ray_cluster():
+    """One local Ray instance (2 CPUs, no dashboard) for the whole test session; skips when ray
+    is not installed. Yields the ``ray`` module."""
+    ray = pytest.importorskip("ray")
+    started = not ray.is_initialized()
+    if started:
+        ray.init(num_cpus=2, include_dashboard=False, logging_level="warning",
+                 log_to_driver=False)
+    yield ray
+    if started:
+        ray.shutdown()
