@@ -13,7 +13,9 @@ builds once per worker process (a simulator and its EGL context, a loaded retina
   reserved for it). The setup arguments go into the object store once. An actor whose process
   dies is restarted (``setup`` runs again) and its unfinished tasks are retried, up to
   ``max_retries`` times each: the work is deterministic, so a retried item gives the same
-  result and the artifact has no row missing or doubled.
+  result and the artifact has no row missing or doubled. Workers run in the driver's working
+folder (where it exists on their machine), so the paths a stage passes mean the same there:
+inputs and checkpoint folders must be on storage every node sees.
 
 At most ``window`` items (2 per worker) are in flight: results that finish early wait in the
 object store, memory stays flat however many items there are. An exception in a worker
@@ -62,8 +64,8 @@ class Backend:
     #: Ray: "auto" (the cluster started on this machine by ``ray start``), HOST:PORT or
     #: ray://HOST:PORT; None: ``RAY_ADDRESS``, else a Ray instance started for this run.
     address: str | None = None
-    #: Parallel workers (local processes, Ray actors); 0: local 1 (or the stage's own
-    #: ``--workers``), Ray as many as the cluster's free CPUs (GPUs) allow.
+    #: Ray workers (actors); 0: as many as the cluster's CPUs (GPUs) allow. Local process
+    #: counts are the stage's own (``collect --workers``).
     workers: int = 0
     #: Resources reserved per Ray worker.
     num_cpus: float = 1.0
@@ -93,7 +95,7 @@ class Backend:
 LOCAL = Backend()
 
 
-def record(config: dict[str, Any], backend: Backend | None) -> dict[str, Any]:
+def with_backend(config: dict[str, Any], backend: Backend | None) -> dict[str, Any]:
     """``config`` (a stored config dict) with the backend that ran it (not compared on resume:
     see :data:`retinakit.artifacts.RUN_ONLY_KEYS`)."""
     return {**config, "backend": (backend or LOCAL).name}
@@ -150,6 +152,16 @@ def connect(backend: Backend) -> Any:
     return ray
 
 
+def prepare(backend: Backend | None) -> Backend:
+    """Check ``backend`` (and for Ray: import it and connect) before a stage makes any file, so
+    a missing ray or an unreachable cluster fails in one line with nothing left behind."""
+    backend = backend or LOCAL
+    backend.validate()
+    if backend.is_ray:
+        connect(backend)
+    return backend
+
+
 def _ray_workers(ray: Any, backend: Backend, items: Iterable[Any]) -> int:
     if backend.workers:
         count = backend.workers
@@ -195,8 +207,8 @@ def ordered_map(
     """``task(state, item)`` for every item, yielded in item order (see the module docstring).
 
     ``task``, ``setup`` and ``teardown`` must be module-level functions (they are sent to
-    worker processes by name). ``workers``: the local process count (1: in this process),
-    default ``backend.workers`` or 1; Ray uses ``backend.workers``, else the cluster's size.
+    worker processes by name). ``workers``: the local process count (default 1: in this
+    process); Ray uses ``backend.workers``, else as many as the cluster holds.
     ``items`` may be a generator: it is read only as the window advances.
     """
     backend = backend or LOCAL
@@ -204,7 +216,7 @@ def ordered_map(
     if backend.is_ray:
         yield from _ray_map(task, items, backend, setup, setup_args, describe)
         return
-    count = workers or backend.workers or 1
+    count = workers or 1
     if count == 1:
         state = setup(*setup_args) if setup is not None else None
         try:
@@ -269,11 +281,13 @@ class _RayWorker:
         self.ready = False
         self.state: Any = None
 
-    def run(self, setup: Callable[..., Any] | None, shared: list[Any],
+    def run(self, setup: Callable[..., Any] | None, shared: list[Any], cwd: str,
             task: Callable[[Any, Any], Any], item: Any, fault: str | None) -> Any:
         if not self.ready:
             import ray
 
+            if os.path.isdir(cwd):  # the driver's: its relative paths mean the same here
+                os.chdir(cwd)
             args = ray.get(shared) if shared else []
             self.state = setup(*args) if setup is not None else None
             self.ready = True
@@ -297,6 +311,7 @@ def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iter
     items = list(items) if isinstance(items, Sized) else items
     count = _ray_workers(ray, backend, items)
     args = [ray.put(a) for a in setup_args]  # once, whatever the number of workers
+    cwd = os.getcwd()
     actor_class = ray.remote(_RayWorker).options(
         num_cpus=backend.num_cpus, num_gpus=backend.num_gpus,
         max_restarts=backend.max_retries, max_task_retries=backend.max_retries)
@@ -309,7 +324,7 @@ def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iter
     def submit(index: int, item: Any) -> None:
         k = min(range(count), key=in_flight.__getitem__)
         in_flight[k] += 1
-        pending.append((item, k, actors[k].run.remote(setup, args, task, item,
+        pending.append((item, k, actors[k].run.remote(setup, args, cwd, task, item,
                                                        _fault_for(index))))
 
     try:

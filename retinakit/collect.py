@@ -56,7 +56,7 @@ from retinakit.artifacts import (
     same_config,
     truncate_rows,
 )
-from retinakit.backends import Backend, ordered_map, record
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -473,13 +473,12 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     ``config.workers`` processes); recorded in the config, it never changes the rows.
     """
     config.validate()
-    if backend is not None:
-        backend.validate()
+    backend = prepare(backend)
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
-    stored = record({**config.content(), **getattr(sink, "config_extra", {})}, backend)
+    stored = with_backend({**config.content(), **getattr(sink, "config_extra", {})}, backend)
     if resume and out.is_file() and not partial_path_for(out).exists():
         info = read_info(out)
         # the config as stored, the sink's part included (collect --retina records its retina)

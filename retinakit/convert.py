@@ -28,8 +28,10 @@ import numpy as np
 
 from retinakit.artifacts import (
     ArtifactWriter,
+    append_compressed_rows,
     append_rows,
     checkpoint,
+    compress_row,
     create_rows,
     open_artifact,
     parent_record,
@@ -38,8 +40,9 @@ from retinakit.artifacts import (
     rows_intact,
     truncate_rows,
 )
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.collect import record_renderer
-from retinakit.config import require
+from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
 
@@ -126,6 +129,15 @@ class CorticalRows:
         """Transform and append a batch with its labels; flush; returns rows_done."""
         out = self.transform(images)
         append_rows(self.cortical, out)
+        return self._append_labels(labels)
+
+    def append_compressed(self, chunks: list[bytes], labels: dict[str, np.ndarray]) -> int:
+        """Append cortical rows already transformed and compressed (:func:`convert_task`)
+        with their labels; flush; returns rows_done."""
+        append_compressed_rows(self.cortical, chunks)
+        return self._append_labels(labels)
+
+    def _append_labels(self, labels: dict[str, np.ndarray]) -> int:
         for name, ds in self.labels.items():
             append_rows(ds, labels[name])
         checkpoint(self.f, rows_done=self.cortical.shape[0])
@@ -164,18 +176,47 @@ def check_retina_fits(
         )
 
 
+def convert_setup(retina: Any, size: tuple[int, int] | None, device: str) -> Any:
+    """A worker's transform (the retina on its device, or the downscale size)."""
+    if retina is not None:
+        retina = retina.to(device)
+    return retina, size
+
+
+def convert_task(state: Any, item: tuple[int, int, np.ndarray]) -> list[bytes]:
+    """One row range: its camera images transformed and compressed (one chunk a row)."""
+    retina, size = state
+    _, _, images = item
+    if retina is not None:
+        out = retina.to_cortical(images, dtype=np.uint8)
+    else:
+        import cv2
+
+        w, h = size
+        out = np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images])
+    return [compress_row(row) for row in out]
+
+
+def _describe_rows(item: tuple[int, int, Any]) -> str:
+    return f"rows {item[0]}-{item[1] - 1}"
+
+
 def convert(
     config: ConvertConfig,
     *,
     resume: bool = False,
     show_progress: bool = True,
     on_batch: Callable[[int], None] | None = None,
+    backend: Backend | None = None,
 ) -> Path:
     """Write the cortical (or downscaled) artifact of ``config.images``; returns its path.
 
-    ``resume=True`` continues a partial file left by an interrupted run (same config).
-    ``on_batch(rows_done)`` is called after every written batch.
+    ``resume=True`` continues a partial file left by an interrupted run (same config, either
+    backend). ``on_batch(rows_done)`` is called after every written batch. ``backend``: where
+    the batches are transformed (:mod:`retinakit.backends`: row ranges as tasks, the retina
+    sent to the object store once; default in this process); the rows do not depend on it.
     """
+    backend = prepare(backend)
     require(config.transform in ("retina", "downscale"),
             f"transform must be 'retina' or 'downscale', found {config.transform!r}")
     require(config.batch_size >= 1, f"batch_size must be >= 1, found {config.batch_size}")
@@ -197,7 +238,7 @@ def convert(
 
             retina = Retina.load(config.retina)
             check_retina_fits(retina, w, h, config.retina, images_path)
-            retina = retina.with_cortical_scale(config.scale).to(config.device)
+            retina = retina.with_cortical_scale(config.scale)  # to config.device in workers
             frame_shape = retina.cortical_shape
             parents.append(parent_record(config.retina))
         else:
@@ -211,12 +252,12 @@ def convert(
                     f"{images_path}: labels/{name} has {label_group[name].shape[0]} rows, "
                     f"expected {n}")
         with terminate_as_interrupt(), ArtifactWriter(
-            out, "cortical", config=config, seed=info.seed, parents=parents,
+            out, "cortical", config=with_backend(config_to_dict(config), backend),
+            seed=info.seed, parents=parents,
             resumable=True, resume=resume, check=lambda f: CorticalRows.check(f, labels),
         ) as writer:
             f = writer.file
-            rows = CorticalRows(f, frame_shape, labels, retina=retina, size=size,
-                                resumed=writer.resumed)
+            rows = CorticalRows(f, frame_shape, labels, resumed=writer.resumed)
             if not writer.resumed:
                 f.attrs["transform"] = config.transform
                 f.attrs["image_width"] = w
@@ -231,12 +272,18 @@ def convert(
                     src.copy(src["camera"], f, name="camera")
             checkpoint(f)  # the layout (or the rows cut back to) is durable
             start = rows.rows_done
+            ranges = [(first, min(first + config.batch_size, n))
+                      for first in range(start, n, config.batch_size)]
+            # read lazily: only the batches in flight are in memory
+            items = ((first, last, images[first:last]) for first, last in ranges)
+            results = ordered_map(convert_task, items, backend=backend, setup=convert_setup,
+                                  setup_args=(retina, size, config.device),
+                                  describe=_describe_rows)
             with progress_bar(n, f"convert ({config.transform})", unit="img", completed=start,
                               disable=not show_progress) as bar:
-                for first in range(start, n, config.batch_size):
-                    last = min(first + config.batch_size, n)
-                    batch = images[first:last]
-                    rows.append(batch, {name: label_group[name][first:last] for name in labels})
+                for (first, last), chunks in zip(ranges, results, strict=True):
+                    rows.append_compressed(
+                        chunks, {name: label_group[name][first:last] for name in labels})
                     bar.advance(last - first)
                     if on_batch is not None:
                         on_batch(last)

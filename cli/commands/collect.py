@@ -10,6 +10,12 @@ from rich.table import Table
 
 from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.backend_options import (
+    backend_option,
+    make_backend,
+    ray_address_option,
+    task_cpus_option,
+)
 from retinakit_cli.scene_options import (
     colour_option,
     object_option,
@@ -28,9 +34,13 @@ def collect_command(
                              help="Output images artifact (.h5)."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
-    workers: int = typer.Option(1, "--workers", "-w",
-                                help="Worker processes (one PyBullet client each); the contents "
-                                     "do not depend on it."),
+    workers: int = typer.Option(None, "--workers", "-w", min=1,
+                                help="Worker processes (one PyBullet client each; default 1, "
+                                     "with --backend ray one per free CPU of the cluster); the "
+                                     "contents do not depend on it.", show_default=False),
+    backend: str = backend_option(),
+    ray_address: str = ray_address_option(),
+    task_cpus: float = task_cpus_option(),
     renderer: str = typer.Option("auto", "--renderer",
                                  help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
     object_: str = object_option(None),
@@ -86,6 +96,10 @@ def collect_command(
     artifact instead (same content as collect followed by convert), for datasets too large to
     keep at full size; --also-downscale adds the plain-downscale baseline of the same frames.
 
+    With --backend ray the episodes run on a Ray cluster (one simulator per worker
+    process; --ray-address auto joins the cluster `ray start --head` made): the same file, rows
+    in episode order; a worker that dies is retried, and --resume continues on either backend.
+
     For a locator that generalises (domain randomisation), e.g.:
     `retinakit collect --n 20000 --randomise objects,colours,table,light,camera --retina R.h5`
     draws every episode's object (primitives and 800 random_urdfs), colours, table top and
@@ -103,7 +117,8 @@ def collect_command(
                            noise_sigma=noise_sigma,
                            policy=None if policy is None else str(policy),
                            policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
-                           workers=workers)
+                           workers=workers or 1)
+    runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
     sink = None
     require(retina is not None or not also_downscale, "--also-downscale needs --retina RETINA.h5")
     if retina is not None:
@@ -114,7 +129,7 @@ def collect_command(
         downscale = out.with_name(f"{out.stem}_downscale{out.suffix or '.h5'}")
         sink = CorticalSink(config, camera_description(config), retina, scale,
                             also_downscale=downscale if also_downscale else None)
-    path = collect(config, out, resume=resume, sink=sink)
+    path = collect(config, out, resume=resume, sink=sink, backend=runner)
     if sink is None:
         out_console.print(f"wrote {path} ({n} images {width}x{height})")
     else:

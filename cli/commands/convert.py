@@ -8,6 +8,12 @@ import typer
 
 from retinakit.config import require
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.backend_options import (
+    backend_option,
+    make_backend,
+    ray_address_option,
+    task_cpus_option,
+)
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:
@@ -41,14 +47,21 @@ def convert_command(
     batch_size: int = typer.Option(8, min=1, help="Images per batch (memory ~ batch x image)."),
     device: str = typer.Option("cpu", help="cpu or cuda for the retina transform."),
     resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial)."
+        False, "--resume", help="Continue an interrupted run (OUT.partial), on either backend."
     ),
+    backend: str = backend_option(),
+    ray_address: str = ray_address_option(),
+    workers: int = typer.Option(None, "--workers", "-w", min=1,
+                                help="With --backend ray: workers (default: one per free CPU).",
+                                show_default=False),
+    task_cpus: float = task_cpus_option(),
 ) -> None:
     """Convert an images artifact into a cortical artifact, streamed in batches.
 
     With --retina: every image through the retina (labels copied; parents: images + retina).
     With --downscale --like CORTICAL.h5 (or --size WxH): the same pixel budget by plain resizing,
     the baseline that shows what the retina buys. Interrupted runs continue with --resume.
+    --backend ray transforms row ranges on a Ray cluster (the retina sent once); same file.
     """
     from retinakit.convert import ConvertConfig, convert
 
@@ -58,7 +71,8 @@ def convert_command(
         size=_parse_size(size), like=str(like) if like else None, batch_size=batch_size,
         device=device,
     )
-    path = convert(cfg, resume=resume)
+    runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
+    path = convert(cfg, resume=resume, backend=runner)
     out_console.print(f"wrote {path}")
 
 

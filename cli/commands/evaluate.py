@@ -17,6 +17,13 @@ from rich.table import Table
 from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.backend_options import (
+    backend_option,
+    make_backend,
+    ray_address_option,
+    task_cpus_option,
+    task_gpus_option,
+)
 from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
@@ -42,7 +49,7 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         device=options["device"],
         precision=options["precision"] or "",
     )
-    result = evaluate_vision(cfg)
+    result = evaluate_vision(cfg, backend=options["backend"])
     m = result.metrics
     table = Table(
         title=f"{model} on {cfg.data} ({m['subset']}, {m['n']} images)",
@@ -117,7 +124,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
     )
-    result = evaluate_agent(cfg)
+    result = evaluate_agent(cfg, backend=options["backend"])
     m = result.metrics
     what = m["locator"] or "features"
     table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
@@ -164,7 +171,8 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
             f"target {two['nearest_target']:.0%}, the second {two['nearest_second']:.0%}, the "
             f"midpoint {two['nearest_midpoint']:.0%} of the episodes")
     if options.get("out") is not None:
-        out_console.print(f"wrote {write_agent_evaluation(cfg, result, options['out'])}")
+        path = write_agent_evaluation(cfg, result, options["out"], options["backend"])
+        out_console.print(f"wrote {path}")
     if result.video is not None:
         out_console.print(f"wrote {result.video}")
 
@@ -223,6 +231,13 @@ def evaluate(
                                          "members of a set), as the artifact records them."),
     video: Path = typer.Option(None, "--video",
                                help="agent: a video (.mp4) or image strip (.png) of episode 1."),
+    backend: str = backend_option(),
+    ray_address: str = ray_address_option(),
+    workers: int = typer.Option(None, "--workers", "-w", min=1,
+                                help="With --backend ray: workers (default: one per free CPU, "
+                                     "or GPU with --task-gpus).", show_default=False),
+    task_cpus: float = task_cpus_option(),
+    task_gpus: float = task_gpus_option(),
 ) -> None:
     """Evaluate a trained artifact; what is measured depends on its kind.
 
@@ -233,6 +248,9 @@ def evaluate(
     agent: the paper's Table V protocol, mean ± std episode reward over --episodes noiseless
     episodes of --steps steps, plus the success rate (centred within 0.05 at the end), the moves
     needed and the final pixel error; --locator vision runs a dynamics agent on a ResNet's (u, v).
+
+    --backend ray runs the episode ranges (agent) or batches (vision model) on a Ray cluster;
+    the results are the same.
     """
     kind = read_info(artifact).kind
     if kind not in EVALUATORS:
@@ -240,9 +258,11 @@ def evaluate(
             f"{artifact}: cannot evaluate a '{kind}' artifact "
             f"(expected one of: {', '.join(sorted(EVALUATORS))})"
         )
+    runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus, gpus=task_gpus)
     EVALUATORS[kind](
         artifact,
         {
+            "backend": runner,
             "data": data,
             "out": out,
             "figures": figures,

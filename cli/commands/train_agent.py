@@ -9,6 +9,13 @@ from rich.table import Table
 
 from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.backend_options import (
+    backend_option,
+    make_backend,
+    ray_address_option,
+    task_cpus_option,
+    task_gpus_option,
+)
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -87,6 +94,10 @@ def train_agent_command(
     resume: bool = typer.Option(
         False, "--resume", help="Continue from OUT.checkpoint (same options) after an interruption."
     ),
+    backend: str = backend_option(),
+    ray_address: str = ray_address_option(),
+    task_cpus: float = task_cpus_option(),
+    task_gpus: float = task_gpus_option(),
 ) -> None:
     """Train a DDPG agent to centre the camera over the cube (the paper's III.C and IV).
 
@@ -95,7 +106,9 @@ def train_agent_command(
     noise sigma 0.2 scaled 1.0 -> 0.02 over the first 3/4 of training, a running mean/std of the
     state (features: x, y only). Every --eval-every steps, --eval-episodes noiseless episodes
     give a point of the learning curve (saved in the artifact and plotted to OUT_curve.png).
-    Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume.
+    Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
+    --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
+    its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
     """
     from retinakit.agent.train import TrainAgentConfig, train_agent
 
@@ -119,7 +132,8 @@ def train_agent_command(
         torch_threads=torch_threads,
         device=device,
     )
-    result = train_agent(cfg, out, resume=resume)
+    runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
+    result = train_agent(cfg, out, resume=resume, backend=runner)
     final = result.rewards[:, -1]
     spread = f" ± {final.std():.3f} over {len(final)} seeds" if len(final) > 1 else ""
     minutes = ", ".join(f"seed {s}: {w / 60:.1f} min" for s, w in result.wall_s.items())

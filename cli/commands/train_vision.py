@@ -9,8 +9,31 @@ from rich.table import Table
 
 from retinakit.benchmarks.vision import DEFAULT_CORTICAL_SHAPE, bench_vision
 from retinakit.config import require
-from retinakit.vision.train import TrainVisionConfig, train_vision
+from retinakit.vision.train import (
+    TrainVisionConfig,
+    sweep_configs,
+    train_vision,
+    train_vision_sweep,
+)
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.backend_options import (
+    backend_option,
+    make_backend,
+    ray_address_option,
+    task_cpus_option,
+    task_gpus_option,
+)
+
+
+def _parse_list(text: str | None, option: str, cast: type) -> tuple:
+    if not text:
+        return ()
+    try:
+        values = tuple(cast(v.strip()) for v in text.split(",") if v.strip())
+    except ValueError:
+        values = ()
+    require(bool(values), f"{option}: expected a comma list such as 0,1,2, found {text!r}")
+    return values
 
 
 @handle_errors
@@ -52,6 +75,18 @@ def train_vision_command(
         "fp32", help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
         "and recent GPUs)."
     ),
+    seeds: str = typer.Option(
+        None, "--seeds", help="A sweep: one run per seed (comma list), e.g. 0,1,2; each run "
+        "writes OUT_<arch>_seed<S>.h5.", show_default=False,
+    ),
+    archs: str = typer.Option(
+        None, "--archs", help="A sweep: one run per architecture (comma list) and seed.",
+        show_default=False,
+    ),
+    backend: str = backend_option(),
+    ray_address: str = ray_address_option(),
+    task_cpus: float = task_cpus_option(),
+    task_gpus: float = task_gpus_option(),
 ) -> None:
     """Train a ResNet to predict the object's (u, v) from cortical images (the paper's recipe).
 
@@ -62,6 +97,9 @@ def train_vision_command(
     More data later? `retinakit merge old.h5 new.h5 --out all.h5`, then
     `train-vision all.h5 --init-from model.h5 --lr 0.001 --epochs 20` goes on from the trained
     model and never tests on images it learnt from.
+
+    A sweep (--seeds and/or --archs) trains every (architecture, seed) run, one after another
+    here or all at once with --backend ray (a Ray worker each, --task-gpus 1 for a GPU each).
     """
     cfg = TrainVisionConfig(
         data=str(data),
@@ -81,11 +119,18 @@ def train_vision_command(
         precision=precision,
         init_from=str(init_from) if init_from else "",
     )
-    result = train_vision(cfg, resume=resume)
-    out_console.print(
-        f"wrote {result.path}: {result.epochs_done} epochs, best validation MSE "
-        f"{result.best_val_loss:.5f} at epoch {result.best_epoch}"
-    )
+    runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
+    runs = sweep_configs(cfg, _parse_list(archs, "--archs", str),
+                         _parse_list(seeds, "--seeds", int))
+    if len(runs) == 1 and not runner.is_ray:
+        results = [train_vision(runs[0], resume=resume, backend=runner)]
+    else:
+        results = train_vision_sweep(runs, resume=resume, backend=runner)
+    for result in results:
+        out_console.print(
+            f"wrote {result.path}: {result.epochs_done} epochs, best validation MSE "
+            f"{result.best_val_loss:.5f} at epoch {result.best_epoch}"
+        )
 
 
 @handle_errors

@@ -46,13 +46,16 @@ from retinakit.agent.artifact import AgentModel, agent_vision_path, embedded_vis
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
-from retinakit.config import require
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
+from retinakit.config import config_to_dict, require
 from retinakit.sim.objects import check_objects
 
 #: Evaluation episodes are seeded from here unless told otherwise (unlike training's).
 DEFAULT_EVAL_SEED = 2_000_000
 #: Longest object name kept in ``/objects``.
 OBJECT_NAME_BYTES = 64
+#: Episodes per task on a backend's workers (a range of one group).
+EPISODES_PER_TASK = 5
 
 
 @dataclass
@@ -347,12 +350,62 @@ def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: 
     return env
 
 
-def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> AgentEvaluation:
+def _eval_setup(cfg: EvaluateAgentConfig, loaded: tuple | None = None) -> dict[str, Any]:
+    """A worker's agent, locator and vision model (``loaded``: those of the calling process,
+    when the work runs there), and the environment of the group it last ran."""
+    if loaded is None:
+        agent = load(cfg.agent, seed=cfg.agent_seed)
+        locator, vision_model, _ = _agent_env_options(agent, cfg)
+    else:
+        agent, locator, vision_model = loaded
+    return {"cfg": cfg, "agent": agent, "locator": locator, "vision": vision_model,
+            "group": None, "env": None}
+
+
+def _eval_teardown(state: dict[str, Any]) -> None:
+    if state["env"] is not None:
+        state["env"].close()
+
+
+def _eval_task(state: dict[str, Any], item: tuple[int, int, int]
+               ) -> tuple[list[EpisodeRecord], tuple[int, int]]:
+    """Episodes ``first .. last - 1`` of group ``g`` (each seeded by its index alone); the
+    first episode of the first group records its frames when a video is asked for."""
+    g, first, last = item
+    cfg, agent = state["cfg"], state["agent"]
+    if state["group"] != g:
+        _eval_teardown(state)
+        state["env"] = None
+        state["env"] = _open_env(agent, cfg, cfg.groups[g], state["locator"], state["vision"])
+        state["group"] = g
+    env = state["env"]
+    base = env.unwrapped
+    records = []
+    for i in range(first, last):
+        frame = _frame_fn(base) if (cfg.video and g == 0 and i == 0) else None
+        records.append(run_episode(env, agent.act, cfg.seed + i, frame=frame,
+                                   uv_in_state=agent.state == "dynamics"))
+    return records, (base.config.width, base.config.height)
+
+
+def _describe_episodes(cfg: EvaluateAgentConfig, item: tuple[int, int, int]) -> str:
+    g, first, last = item
+    where = f" of group {cfg.groups[g]}" if len(cfg.groups) > 1 else ""
+    return f"episodes {first}-{last - 1}{where}"
+
+
+def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
+                   backend: Backend | None = None) -> AgentEvaluation:
     """Run ``cfg.episodes`` noiseless episodes per group and measure them (see the module
-    docstring)."""
+    docstring). ``backend``: where the episodes run (:mod:`retinakit.backends`: ranges of
+    :data:`EPISODES_PER_TASK` episodes as tasks; default this process); results do not
+    depend on it."""
+    import functools
+
     from retinakit.progress import progress_bar
 
     cfg.validate()
+    backend = prepare(backend)
     agent = load(cfg.agent, seed=cfg.agent_seed)
     locator, vision_model, _ = _agent_env_options(agent, cfg)
     for group in cfg.groups:  # files that do not load or fit fail before any episode runs
@@ -362,28 +415,28 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
     video = None
     image_size = (0, 0)
     total = cfg.episodes * len(cfg.groups)
+    ranges = [(g, first, min(first + EPISODES_PER_TASK, cfg.episodes))
+              for g in range(len(cfg.groups))
+              for first in range(0, cfg.episodes, EPISODES_PER_TASK)]
+    remote = backend is not None and backend.is_ray
+    results = ordered_map(
+        _eval_task, ranges, backend=backend, setup=_eval_setup,
+        setup_args=(cfg,) if remote else (cfg, (agent, locator, vision_model)),
+        teardown=_eval_teardown, describe=functools.partial(_describe_episodes, cfg))
     with progress_bar(total, "evaluate", unit="episodes", disable=not show_progress) as bar:
-        for g, group in enumerate(cfg.groups):
-            env = _open_env(agent, cfg, group, locator, vision_model)
-            base = env.unwrapped
-            image_size = (base.config.width, base.config.height)
-            try:
-                for i in range(cfg.episodes):
-                    frame = _frame_fn(base) if (cfg.video and g == 0 and i == 0) else None
-                    record = run_episode(env, agent.act, cfg.seed + i, frame=frame,
-                                         uv_in_state=agent.state == "dynamics")
-                    records.append(record)
-                    group_of.append(g)
-                    bar.advance(1)
-                    rewards = [r.reward for r in records]
-                    bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
-                    if frame is not None and record.frames:
-                        uvs = [None, *record.uv]
-                        frames = [_mark_centre(f, uv)
-                                  for f, uv in zip(record.frames, uvs, strict=False)]
-                        video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
-            finally:
-                env.close()
+        for (g, _, _), (done, size) in zip(ranges, results, strict=True):
+            image_size = size
+            for episode in done:
+                records.append(episode)
+                group_of.append(g)
+                bar.advance(1)
+                if episode.frames:
+                    uvs = [None, *episode.uv]
+                    frames = [_mark_centre(f, uv)
+                              for f, uv in zip(episode.frames, uvs, strict=False)]
+                    video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
+            rewards = [r.reward for r in records]
+            bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
     metrics = summarise(records, image_size)
     metrics.update(
         state=agent.state,
@@ -423,13 +476,17 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True) -> A
 
 
 def write_agent_evaluation(
-    cfg: EvaluateAgentConfig, result: AgentEvaluation, out: str | Path
+    cfg: EvaluateAgentConfig, result: AgentEvaluation, out: str | Path,
+    backend: Backend | None = None,
 ) -> Path:
-    """Write the ``evaluation`` artifact of an agent (layout in the module docstring)."""
+    """Write the ``evaluation`` artifact of an agent (layout in the module docstring);
+    ``backend``: the one that ran it, recorded in the config."""
     parents = [parent_record(cfg.agent)]
     if cfg.vision is not None:
         parents.append(parent_record(cfg.vision))
-    with ArtifactWriter(out, "evaluation", config=cfg, seed=cfg.seed, parents=parents) as writer:
+    config = with_backend(config_to_dict(cfg), backend)
+    with ArtifactWriter(out, "evaluation", config=config, seed=cfg.seed,
+                        parents=parents) as writer:
         fh = writer.file
         fh.attrs["subject"] = "agent"
         fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)

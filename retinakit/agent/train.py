@@ -36,6 +36,7 @@ from retinakit.agent.states import (
     normalise_mask,
 )
 from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -556,6 +557,18 @@ def plot_curve(steps: np.ndarray, rewards: np.ndarray, out: Path, title: str) ->
     return out
 
 
+def _seed_setup(config: TrainAgentConfig, ckpt_root: Path) -> dict[str, Any]:
+    """A Ray worker's vision model (features states) and where the checkpoints go."""
+    vision_model = load_vision_model(config.vision) if config.vision is not None else None
+    return {"config": config, "vision": vision_model, "ckpt_root": ckpt_root}
+
+
+def _seed_task(state: dict[str, Any], seed: int) -> SeedRun:
+    # resume=True: the driver emptied the checkpoint folders of a fresh run, so a first try
+    # starts from scratch and a retry (its worker died) continues from the seed's checkpoint
+    return _train_seed(state["config"], seed, state["vision"], state["ckpt_root"], True, False)
+
+
 def train_agent(
     config: TrainAgentConfig,
     out: str | Path,
@@ -563,9 +576,16 @@ def train_agent(
     resume: bool = False,
     show_progress: bool = True,
     plot: bool = True,
+    backend: Backend | None = None,
 ) -> TrainAgentResult:
-    """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG)."""
+    """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG).
+
+    ``backend`` ray: one seed per task (a Ray worker each), each seed with its own checkpoint
+    folder ``<out>.checkpoint/seed_<s>`` (on storage every worker sees); otherwise the seeds
+    run one after another here.
+    """
     config.validate()
+    backend = prepare(backend)
     out = Path(out)
     vision_model = None
     parents = []
@@ -599,12 +619,25 @@ def train_agent(
 
     runs = []
     with terminate_as_interrupt():
-        for seed in config.seeds:
-            runs.append(_train_seed(config, seed, vision_model, ckpt_root, resume, show_progress))
+        if backend is not None and backend.is_ray:
+            tasks = ordered_map(_seed_task, list(config.seeds), backend=backend,
+                                setup=_seed_setup, setup_args=(config, ckpt_root.resolve()),
+                                describe=lambda seed: f"seed {seed}")
+            with progress_bar(len(config.seeds), "train-agent seeds", unit="seeds",
+                              disable=not show_progress) as bar:
+                for run in tasks:
+                    runs.append(run)
+                    bar.advance(1)
+                    bar.status(f"seed {run.seed}: eval {run.curve_rewards[-1]:+.3f}")
+        else:
+            for seed in config.seeds:
+                runs.append(
+                    _train_seed(config, seed, vision_model, ckpt_root, resume, show_progress))
     steps, rewards = _curve_arrays(runs)
 
     with ArtifactWriter(
-        out, "agent", config=config, seed=config.seeds[0], parents=parents
+        out, "agent", config=with_backend(config_to_dict(config), backend),
+        seed=config.seeds[0], parents=parents,
     ) as writer:
         fh = writer.file
         fh.attrs.update(

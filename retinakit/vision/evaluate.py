@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record, read_info
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar
@@ -154,11 +155,33 @@ def _source_labels(path: str, index: np.ndarray) -> tuple[np.ndarray | None, lis
     return source, [str(p) for p in read_info(path).config.get("inputs", [])]
 
 
-def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) -> VisionEvaluation:
+def _predict_setup(cfg: EvaluateVisionConfig, model: Any = None) -> Any:
+    """A worker's model (``model``: the calling process's, when the work runs there)."""
+    if model is not None:
+        return model
+    set_threads(cfg.num_threads)
+    return load(cfg.model, device=resolve_device(cfg.device), precision=cfg.precision or None)
+
+
+def _predict_task(model: Any, item: tuple[int, np.ndarray, int]) -> np.ndarray:
+    _, images, batch_size = item
+    return model.predict_cortical(images, batch_size=batch_size)
+
+
+def _describe_batch(item: tuple[int, np.ndarray, int]) -> str:
+    first, images, _ = item
+    return f"test images {first}-{first + len(images) - 1}"
+
+
+def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
+                    backend: Backend | None = None) -> VisionEvaluation:
     """Evaluate a vision model on a cortical artifact; write the evaluation artifact and figures.
 
     Refuses (ConfigError) data whose cortical size or transform differs from the model's.
+    ``backend``: where the batches are predicted (:mod:`retinakit.backends`; default this
+    process; a Ray worker reserves ``backend.num_gpus`` for the model).
     """
+    backend = prepare(backend)
     require(bool(cfg.model), "model: a vision_model artifact path is required")
     require(bool(cfg.data), "data: a cortical artifact path is required")
     require(cfg.batch_size >= 1, f"batch_size must be >= 1, found {cfg.batch_size}")
@@ -213,11 +236,24 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
         require(len(index) > 0, f"{cfg.data}: no images to evaluate")
         image_size = (meta.image_width or 0, meta.image_height or 0)
         preds, targets = [], []
-        with progress_bar(len(index), "evaluate", unit="img", disable=not show_progress) as bar:
+        remote = backend is not None and backend.is_ray
+        batches: list = []  # the targets of the batches in flight, in order
+
+        def items():
+            first = 0
             for images, tgt in data.batches(index, cfg.batch_size):
-                preds.append(model.predict_cortical(images, batch_size=cfg.batch_size))
-                targets.append(tgt)
-                bar.advance(len(images))
+                batches.append(tgt)
+                yield first, images, cfg.batch_size
+                first += len(images)
+
+        results = ordered_map(_predict_task, items(), backend=backend, setup=_predict_setup,
+                              setup_args=(cfg,) if remote else (cfg, model),
+                              describe=_describe_batch)
+        with progress_bar(len(index), "evaluate", unit="img", disable=not show_progress) as bar:
+            for pred_batch in results:
+                preds.append(pred_batch)
+                targets.append(batches.pop(0))
+                bar.advance(len(pred_batch))
     pred = np.concatenate(preds).astype(np.float32)
     target = np.concatenate(targets).astype(np.float32)
     metrics, table = uv_metrics(pred, target, image_size, edges)
@@ -247,14 +283,17 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True) ->
             result, Path(cfg.figures), title=f"{model.architecture} ({model.transform})"
         )
     if cfg.out:
-        result.out = write_evaluation(cfg, result)
+        result.out = write_evaluation(cfg, result, backend)
     return result
 
 
-def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation) -> Path:
-    """Write the ``evaluation`` artifact of a vision model (layout in the module docstring)."""
+def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation,
+                     backend: Backend | None = None) -> Path:
+    """Write the ``evaluation`` artifact of a vision model (layout in the module docstring);
+    ``backend``: the one that ran it, recorded in the config."""
     out = Path(cfg.out or "eval.h5")
-    config = {k: v for k, v in vars(cfg).items() if k not in ("device", "num_threads")}
+    kept = {k: v for k, v in vars(cfg).items() if k not in ("device", "num_threads")}
+    config = with_backend(kept, backend)
     with ArtifactWriter(
         out,
         "evaluation",

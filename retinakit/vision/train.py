@@ -17,7 +17,7 @@ import os
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,8 +35,10 @@ from retinakit.artifacts import (
     partial_path_for,
     read_info,
     rows_intact,
+    same_config,
     truncate_rows,
 )
+from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.progress import console, progress_bar, terminate_as_interrupt
 from retinakit.vision.data import CorticalData, split_indices
@@ -251,19 +253,21 @@ def train_vision(
     resume: bool = False,
     show_progress: bool = True,
     epoch_callback: Callable[[int, dict[str, float]], None] | None = None,
+    backend: Backend | None = None,
 ) -> TrainVisionResult:
     """Train ``cfg.arch`` on ``cfg.data`` and write the ``vision_model`` artifact ``cfg.out``.
 
     ``resume=True`` continues ``<out>.partial`` left by an interrupted run with the same options
     (a finished ``out`` is returned as is). ``epoch_callback(epoch, row)`` is called after each
     epoch has been checkpointed (``row``: that epoch's history); an exception it raises stops the
-    run and keeps the partial file, as a Ctrl-C would.
+    run and keeps the partial file, as a Ctrl-C would. ``backend``: the one running this run
+    (a sweep's worker), recorded in the config.
     """
     validate_config(cfg)
     out = Path(cfg.out)
     if resume and out.exists() and not partial_path_for(out).exists():
         info = read_info(out, "vision_model")
-        if info.config != json.loads(json.dumps(_stored_config(cfg))):
+        if not same_config(info.config, _stored_config(cfg)):
             require(
                 False, f"{out}: is finished and was made with other options; rerun without --resume"
             )
@@ -299,7 +303,7 @@ def train_vision(
             ArtifactWriter(
                 out,
                 "vision_model",
-                config=_stored_config(cfg),
+                config=with_backend(_stored_config(cfg), backend),
                 seed=cfg.seed,
                 parents=parents,
                 resumable=True,
@@ -505,3 +509,74 @@ def _result_of(path: Path) -> TrainVisionResult:
             best_val_loss=float(fh.attrs["best_val_loss"]),
             history=read_history(fh),
         )
+
+
+# --------------------------------------------------------------------------------------------
+# Sweeps: one run per (architecture, seed), each a task on a backend
+# --------------------------------------------------------------------------------------------
+
+
+def sweep_out(out: str | os.PathLike, arch: str, seed: int) -> Path:
+    """The artifact of one run of a sweep: ``vision.h5`` -> ``vision_resnet64_seed1.h5``."""
+    out = Path(out)
+    return out.with_name(f"{out.stem}_{arch}_seed{seed}{out.suffix or '.h5'}")
+
+
+def sweep_configs(cfg: TrainVisionConfig, archs: tuple[str, ...],
+                  seeds: tuple[int, ...]) -> list[TrainVisionConfig]:
+    """The runs of a sweep over ``archs`` x ``seeds`` (``cfg`` gives every other option); one
+    run keeps ``cfg.out``, more get :func:`sweep_out` names."""
+    archs = tuple(archs) or (cfg.arch,)
+    seeds = tuple(seeds) or (cfg.seed,)
+    require(len(set(archs)) == len(archs) and len(set(seeds)) == len(seeds),
+            f"--archs/--seeds: expected distinct values, found {list(archs)} and {list(seeds)}")
+    single = len(archs) * len(seeds) == 1
+    runs = [replace(cfg, arch=a, seed=s, out=cfg.out if single else str(sweep_out(cfg.out, a, s)))
+            for a in archs for s in seeds]
+    for run in runs:
+        validate_config(run)
+    return runs
+
+
+def _sweep_task(state: tuple[Backend | None, bool], run: TrainVisionConfig) -> TrainVisionResult:
+    backend, resume = state
+    return train_vision(run, resume=resume, show_progress=False, backend=backend)
+
+
+def train_vision_sweep(
+    runs: list[TrainVisionConfig],
+    *,
+    resume: bool = False,
+    show_progress: bool = True,
+    backend: Backend | None = None,
+) -> list[TrainVisionResult]:
+    """Train every run of a sweep (:func:`sweep_configs`), one task each on ``backend``
+    (a Ray worker reserves ``backend.num_gpus``); results in the order of ``runs``.
+
+    On Ray each run resumes its own partial file, so a worker that dies is retried from its
+    last epoch; without ``resume`` the partial files of earlier runs are removed first.
+    """
+    backend = prepare(backend)
+    if not backend.is_ray:
+        results = []
+        for run in runs:
+            results.append(train_vision(run, resume=resume, show_progress=show_progress,
+                                        backend=backend))
+        return results
+    if not resume:
+        for run in runs:
+            partial_path_for(run.out).unlink(missing_ok=True)
+    results = []
+    tasks = ordered_map(_sweep_task, runs, backend=backend, setup=_sweep_setup,
+                        setup_args=(backend,), describe=lambda r: f"{r.arch} seed {r.seed}")
+    with progress_bar(len(runs), "train-vision sweep", unit="runs",
+                      disable=not show_progress) as bar:
+        for result in tasks:
+            results.append(result)
+            bar.advance(1)
+            bar.status(f"{result.path.name}: best val {result.best_val_loss:.5f}")
+    return results
+
+
+def _sweep_setup(backend: Backend) -> tuple[Backend, bool]:
+    return backend, True

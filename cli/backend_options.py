@@ -1,0 +1,46 @@
+"""Options that say where a stage's work runs (``--backend local|ray`` and its Ray settings),
+shared by every heavy command (one wording); :func:`make_backend` turns them into a
+:class:`retinakit.backends.Backend`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+from retinakit.backends import Backend
+
+
+def backend_option() -> Any:
+    return typer.Option(
+        "local", "--backend",
+        help="Where the work runs: local (this machine's processes) or ray (a Ray cluster: "
+             "pip install 'retinakit[ray]'). The artifact is the same either way; its config "
+             "records the backend.")
+
+
+def ray_address_option() -> Any:
+    return typer.Option(
+        None, "--ray-address",
+        help="With --backend ray: auto (the cluster `ray start` made on this machine), "
+             "HOST:PORT or ray://HOST:PORT. Default: RAY_ADDRESS, else a Ray instance started "
+             "for this run.", show_default=False)
+
+
+def task_cpus_option(default: float = 1.0) -> Any:
+    return typer.Option(default, "--task-cpus",
+                        help="With --backend ray: CPUs reserved per worker.")
+
+
+def task_gpus_option(default: float = 0.0) -> Any:
+    return typer.Option(default, "--task-gpus",
+                        help="With --backend ray: GPUs reserved per worker (vision work).")
+
+
+def make_backend(name: str, address: str | None, *, workers: int | None = None,
+                 cpus: float = 1.0, gpus: float = 0.0) -> Backend:
+    """The validated backend of the options (``workers`` None: the default count)."""
+    backend = Backend(name=name, address=address, workers=workers or 0, num_cpus=cpus,
+                      num_gpus=gpus)
+    backend.validate()
+    return backend
