@@ -15,6 +15,7 @@ from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from retinakit.errors import RetinakitError
 
@@ -47,7 +48,8 @@ bench_app = typer.Typer(
 
 def fail(message: str, code: int = 1) -> None:
     """Print one error line on stderr and exit."""
-    err_console.print(f"[bold red]error:[/] {message}", markup=True, highlight=False)
+    # escaped: a message may hold brackets ("pip install 'retinakit[ray]'")
+    err_console.print(f"[bold red]error:[/] {escape(message)}", markup=True, highlight=False)
     raise typer.Exit(code)
 
 

@@ -1,18 +1,28 @@
-"""``--backend ray``: the same artifacts as the local backend, worker faults, driver kills, bad
-addresses. One local Ray instance (``ray_cluster`` in conftest.py) serves every test."""
+"""``--backend ray``: the same artifacts as the local backend (collect, convert, agent
+evaluation), a worker killed mid-task, a killed driver resumed, a bad address and a missing
+ray. One local Ray instance (``ray_cluster`` in conftest.py, 2 CPUs) serves every test."""
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import h5py
 import numpy as np
 import pytest
+from typer.testing import CliRunner
 
+from retinakit.agent import EvaluateAgentConfig, evaluate_agent, write_agent_evaluation
 from retinakit.artifacts import partial_path_for, read_info
-from retinakit.backends import FAULT_ENV, Backend
+from retinakit.backends import FAULT_ENV, RAY_MISSING, Backend, WorkerError
 from retinakit.collect import CollectConfig, collect
+from retinakit.convert import ConvertConfig, convert
+from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+from retinakit_cli.main import app
+from tests.cli_entry import ROOT
 from tests.killing import run_and_kill
 
 #: Tiny images; 8 samples in episodes of 3 (the last one partial): 3 blocks.
@@ -20,19 +30,25 @@ SMALL = {"n": 8, "seed": 5, "width": 64, "height": 40, "renderer": "tiny", "epis
 IMAGE_ROWS = ("images", "labels/target_uv", "labels/ee_xy", "labels/object_xyz",
               "labels/episode", "labels/step", "labels/guided", "labels/object",
               "camera/view_matrix", "camera/projection_matrix")
+CORTICAL_ROWS = ("cortical", "labels/target_uv", "labels/episode", "labels/object",
+                 "camera/view_matrix")
+EVALUATION_ROWS = ("episode_rewards", "success", "moves_needed", "final_uv", "final_error_px",
+                   "step_rewards", "step_uv", "seen_uv", "group", "objects", "final_ee_xy",
+                   "objects_xyz")
+ZOO_AGENT = ROOT / "model_cards/ddpg_dynamics/ddpg_dynamics.h5"
 RAY = Backend("ray", workers=2)
 
 
-def assert_same_rows(a: Path, b: Path, names: tuple[str, ...]) -> None:
+def assert_same(a: Path, b: Path, names: tuple[str, ...]) -> None:
     """Every named dataset equal, and the configs equal but for the backend."""
     with h5py.File(a, "r") as fa, h5py.File(b, "r") as fb:
         for name in names:
             np.testing.assert_array_equal(fa[name][()], fb[name][()], err_msg=name)
-        for key in ("rows_done", "seed", "renderer"):
+        for key in ("rows_done", "seed", "renderer", "metrics"):
             if key in fa.attrs:
                 assert fa.attrs[key] == fb.attrs[key], key
     ca, cb = read_info(a).config, read_info(b).config
-    assert {**ca, "backend": None} == {**cb, "backend": None}
+    assert {**ca, "backend": None, "out": None} == {**cb, "backend": None, "out": None}
 
 
 @pytest.fixture(scope="module")
@@ -41,17 +57,104 @@ def local_images(tmp_path_factory) -> Path:
     return collect(CollectConfig(**SMALL), out, progress=False)
 
 
-def test_collect_on_ray_equals_local(ray_cluster, local_images, tmp_path) -> None:
+def test_collect_on_ray_equals_local_with_a_worker_killed_mid_task(
+        ray_cluster, local_images, tmp_path, monkeypatch) -> None:
+    marker = tmp_path / "fault.marker"
+    monkeypatch.setenv(FAULT_ENV, f"{marker}:1")  # the worker running block 1 dies, once
     out = collect(CollectConfig(**SMALL), tmp_path / "ray.h5", progress=False, backend=RAY)
-    assert_same_rows(local_images, out, IMAGE_ROWS)
+    assert marker.exists()  # it died, was restarted and its block retried: no row lost or doubled
+    assert_same(local_images, out, IMAGE_ROWS)
     assert read_info(out).config["backend"] == "ray"
     assert read_info(local_images).config["backend"] == "local"
 
 
-def test_collect_worker_killed_mid_task_is_retried(ray_cluster, local_images, tmp_path,
-                                                   monkeypatch) -> None:
-    marker = tmp_path / "fault.marker"
-    monkeypatch.setenv(FAULT_ENV, f"{marker}:1")  # the worker running block 1 dies, once
-    out = collect(CollectConfig(**SMALL), tmp_path / "ray.h5", progress=False, backend=RAY)
-    assert marker.exists()
-    assert_same_rows(local_images, out, IMAGE_ROWS)
+def test_a_worker_that_keeps_dying_names_its_episode(ray_cluster, tmp_path, monkeypatch):
+    monkeypatch.setenv(FAULT_ENV, f"{tmp_path / 'fault.marker'}:1")
+    no_retries = Backend("ray", workers=2, max_retries=0)
+    with pytest.raises(WorkerError, match=r"^episode 1 \(rows 3-5\): its Ray worker died"):
+        collect(CollectConfig(**SMALL), tmp_path / "ray.h5", progress=False, backend=no_retries)
+
+
+def test_convert_on_ray_equals_local(ray_cluster, local_images, tmp_path) -> None:
+    pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=1))
+    retina = tmp_path / "retina.h5"
+    Retina.build(pts, image_size=(SMALL["width"], SMALL["height"])).save(retina)
+    outs = []
+    for name, backend in (("local", None), ("ray", RAY)):
+        cfg = ConvertConfig(images=str(local_images), retina=str(retina),
+                            out=str(tmp_path / f"{name}.h5"), scale=0.7, batch_size=3)
+        outs.append(convert(cfg, show_progress=False, backend=backend))
+    assert_same(*outs, CORTICAL_ROWS)
+
+
+def test_agent_evaluation_on_ray_equals_local(ray_cluster, tmp_path) -> None:
+    cfg = EvaluateAgentConfig(agent=str(ZOO_AGENT), episodes=6, steps=3, object="cube,duck",
+                              width=64, height=40)
+    outs = []
+    for name, backend in (("local", None), ("ray", RAY)):
+        result = evaluate_agent(cfg, show_progress=False, backend=backend)
+        outs.append(write_agent_evaluation(cfg, result, tmp_path / f"{name}.h5", backend))
+    assert_same(*outs, EVALUATION_ROWS)
+    assert read_info(outs[1]).config["backend"] == "ray"
+
+
+_DRIVER = """
+import json, sys, time
+from pathlib import Path
+from retinakit.backends import Backend
+from retinakit.collect import CollectConfig, collect
+collect(CollectConfig(**json.loads(sys.argv[1])), Path(sys.argv[2]), resume=True,
+        progress=False, backend=Backend("ray", address=sys.argv[3], workers=2),
+        on_block=lambda done: (print("rows_done", done, flush=True), time.sleep(60)))
+"""
+
+
+def test_killed_ray_driver_resumes_on_either_backend(ray_cluster, local_images, tmp_path):
+    """A driver SIGKILLed after its first block; --resume finishes it, here on the local
+    backend; and a local run interrupted is finished on Ray."""
+    out = tmp_path / "killed.h5"
+    address = ray_cluster.get_runtime_context().gcs_address
+    run_and_kill(_DRIVER, [json.dumps(SMALL), str(out), address], out, "late")
+    with h5py.File(partial_path_for(out), "r") as fh:
+        assert fh.attrs["rows_done"] == 3
+    collect(CollectConfig(**SMALL), out, resume=True, progress=False)
+    assert_same(local_images, out, IMAGE_ROWS)
+
+    other = tmp_path / "interrupted.h5"
+
+    def stop(rows_done: int) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        collect(CollectConfig(**SMALL), other, on_block=stop, progress=False)
+    collect(CollectConfig(**SMALL), other, resume=True, progress=False, backend=RAY)
+    assert_same(local_images, other, IMAGE_ROWS)
+    assert read_info(other).config["backend"] == "ray"  # the run that finished it
+
+
+def test_unreachable_cluster_is_one_line(tmp_path) -> None:
+    """In a process of its own: this one may be connected to the test cluster already."""
+    pytest.importorskip("ray")
+    out = tmp_path / "images.h5"
+    code = (f"import sys; sys.path.insert(0, {str(ROOT)!r}); "
+            "from tests.cli_entry import main; main()")
+    args = ["collect", "--n", "2", "--width", "64", "--height", "40", "--renderer", "tiny",
+            "--out", str(out), "--backend", "ray", "--ray-address", "127.0.0.1:9"]
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    result = subprocess.run([sys.executable, "-c", code, *args], capture_output=True, text=True,
+                            timeout=120, env=env)
+    lines = [line for line in result.stderr.splitlines() if line.strip()]
+    assert result.returncode == 1, result.stderr
+    assert len(lines) == 1, result.stderr
+    assert "--ray-address 127.0.0.1:9: no Ray cluster answers there" in lines[0]
+    assert not out.exists() and not partial_path_for(out).exists()
+
+
+def test_missing_ray_is_one_line(tmp_path, monkeypatch) -> None:
+    monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` fails as if not installed
+    out = tmp_path / "images.h5"
+    result = CliRunner().invoke(app, ["collect", "--n", "2", "--width", "64", "--height", "40",
+                                      "--out", str(out), "--backend", "ray"])
+    assert result.exit_code == 1
+    assert result.output.strip().splitlines() == [f"error: {RAY_MISSING}"]
+    assert not out.exists() and not partial_path_for(out).exists()

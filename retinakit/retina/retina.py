@@ -188,6 +188,21 @@ class Retina:
         self._local = threading.local()
         self._native: dict[str, Any] = {}  # fast.KernelPlan / CortexPlan, built on first use
 
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled (sent to worker processes, the Ray object store) as its defining data; the
+        per-device matrix caches are rebuilt where it is used."""
+        state = dict(self.__dict__)
+        state.pop("_cache", None)
+        state.pop("_local", None)
+        state["device"] = str(self.device)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.device = torch.device(state["device"])
+        self._cache = {}
+        self._local = threading.local()
+
     # ---------------------------------------------------------------- construction
 
     @classmethod
