@@ -1,0 +1,70 @@
+"""``retinakit bench ray``: collect images/s on the local backend and on a Ray cluster."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.table import Table
+
+from retinakit.config import require
+from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.backend_options import ray_address_option
+
+
+@handle_errors
+def bench_ray(
+    n: int = typer.Option(60, "--n", min=1, help="Images per timed collect."),
+    width: int = typer.Option(1280, "--width", help="Image width, pixels."),
+    height: int = typer.Option(800, "--height", help="Image height, pixels."),
+    workers: int = typer.Option(2, "--workers", "-w", min=1,
+                                help="Local worker processes, and as many Ray workers."),
+    rounds: int = typer.Option(2, "--rounds", min=1,
+                               help="Timed rounds per backend, alternating."),
+    renderer: str = typer.Option("auto", "--renderer", help="egl, tiny or auto."),
+    ray_address: str = ray_address_option(),
+    scaling: str = typer.Option(
+        None, "--scaling", help="Also the Ray rate for these n (comma list, e.g. 1000,10000) "
+        "at --scaling-size.", show_default=False),
+    scaling_size: str = typer.Option("64x40", "--scaling-size",
+                                     help="Image size WxH of the --scaling runs."),
+    json_out: Path = typer.Option(None, "--json", help="Also write the figures to this JSON "
+                                  "file.", show_default=False),
+) -> None:
+    """Collect images/s with local worker processes and with as many Ray workers, in the same
+    run (warmed up, alternating rounds), and their ratio; optionally the Ray rate for growing n.
+    """
+    from retinakit.benchmarks.backends import bench_backends
+
+    counts: tuple[int, ...] = ()
+    if scaling:
+        try:
+            counts = tuple(int(v) for v in scaling.split(",") if v.strip())
+        except ValueError:
+            counts = ()
+        require(bool(counts) and min(counts) > 0,
+                f"--scaling: expected a comma list of n such as 1000,10000, found {scaling!r}")
+    parts = scaling_size.lower().split("x")
+    require(len(parts) == 2 and all(p.isdigit() for p in parts),
+            f"--scaling-size: expected WxH such as 64x40, found {scaling_size!r}")
+    results = bench_backends(n=n, width=width, height=height, workers=workers, rounds=rounds,
+                             renderer=renderer, address=ray_address, scaling=counts,
+                             scaling_width=int(parts[0]), scaling_height=int(parts[1]))
+    table = Table(title="collect: local processes vs Ray workers (same run)")
+    for col in ("measure", "steady img/s", "img/s incl. start-up", "detail"):
+        table.add_column(col)
+    for r in results:
+        if r.backend == "ratio":
+            table.add_row(r.name, f"{r.steady:.2f}x", f"{r.total:.2f}x", r.detail)
+        else:
+            table.add_row(r.name, f"{r.steady:,.2f}", f"{r.total:,.2f}", r.detail)
+    out_console.print(table)
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps([r.as_dict() for r in results], indent=2))
+        out_console.print(f"wrote {json_out}")
+
+
+def register(app: typer.Typer) -> None:
+    bench_app.command("ray")(bench_ray)
