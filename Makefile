@@ -2,7 +2,8 @@
 #
 #   make demo    the whole pipeline at a tiny scale (minutes on 2 CPU cores), into runs/demo
 #   make paper   the paper's scale (100k images, 50k retina, 100k agent steps), into runs/paper;
-#                resumable: rerun it after an interruption and it continues where it stopped
+#                resumable: rerun it after an interruption and it continues where it stopped;
+#                BACKEND=ray runs the heavy stages on a Ray cluster (RAY_ADDRESS says which)
 #   make test    the test suite          make bench   every benchmark          make lint
 VENV ?= .venv
 PY := $(VENV)/bin/python
@@ -21,7 +22,7 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[dev]"
+	$(PY) -m pip install --quiet -e ".[dev,ray]"
 	touch $(STAMP)
 
 test: install
@@ -37,6 +38,7 @@ bench: install
 	$(RK) bench vision
 	$(RK) bench agent
 	$(RK) bench loop
+	$(RK) bench ray
 
 # The same benches, their figures saved with the machine's state in results/bench/ (RESULTS.md's
 # benchmark table is printed from these files by `make results-tables`).
@@ -92,6 +94,10 @@ WORKERS ?= 2
 ARCH ?= resnet64
 # fp32 (the paper's), or bf16: mixed precision, ~2x faster on CPUs with AMX/AVX512-BF16 and GPUs.
 PRECISION ?= fp32
+# local (this machine's processes) or ray (a Ray cluster: RAY_ADDRESS=auto or HOST:PORT, else one
+# started for each stage); the heavy stages run there, the artifacts are the same.
+BACKEND ?= local
+BK := --backend $(BACKEND)
 
 pipeline: $(RUN)/exported/.done
 	@$(RK) zoo list --root $(RUN)/zoo
@@ -105,19 +111,19 @@ ifeq ($(KEEP_IMAGES),1)
 # Small scale: keep the camera images, convert them, and make the plain-downscale baseline too.
 $(RUN)/images.h5:
 	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    --out $@ --resume
+	    $(BK) --out $@ --resume
 $(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
-	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) --out $@ --resume
+	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) $(BK) --out $@ --resume
 	$(RK) retina show $(RUN)/retina.h5 --image $< --index 3 --scale $(SCALE) --out $(RUN)/figures/retina.png
 $(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
-	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 --out $@ --resume
+	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 $(BK) --out $@ --resume
 DOWNSCALED := $(RUN)/downscaled.h5
 else
 # Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly,
 # and the plain-downscale baseline of the same frames beside them (cortical_downscale.h5).
 $(RUN)/cortical.h5: $(RUN)/retina.h5
 	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    --retina $< --scale $(SCALE) --also-downscale --out $@ --resume
+	    $(BK) --retina $< --scale $(SCALE) --also-downscale --out $@ --resume
 $(RUN)/cortical_downscale.h5: $(RUN)/cortical.h5
 	@test -f $@ || { echo "$@ is written with $<: delete $< and rerun"; exit 1; }
 DOWNSCALED := $(RUN)/cortical_downscale.h5
@@ -126,23 +132,24 @@ BASELINE := $(RUN)/baseline_eval.h5
 
 $(RUN)/vision.h5: $(RUN)/cortical.h5
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
-	    --out $@ --resume
+	    $(BK) --out $@ --resume
 $(RUN)/vision_eval.h5: $(RUN)/vision.h5
-	$(RK) evaluate $< --data $(RUN)/cortical.h5 --out $@ --figures $(RUN)/figures/vision
+	$(RK) evaluate $< --data $(RUN)/cortical.h5 $(BK) --out $@ --figures $(RUN)/figures/vision
 $(RUN)/baseline.h5: $(DOWNSCALED)
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
-	    --out $@ --resume
+	    $(BK) --out $@ --resume
 $(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
-	$(RK) evaluate $< --data $(DOWNSCALED) --out $@ --figures $(RUN)/figures/baseline
+	$(RK) evaluate $< --data $(DOWNSCALED) $(BK) --out $@ --figures $(RUN)/figures/baseline
 
 $(RUN)/agent.h5:
 	$(RK) train-agent --state dynamics --steps $(AGENT_STEPS) --seed $(SEED) --eval-every $(EVAL_EVERY) \
-	    --learning-starts $(LEARNING_STARTS) --out $@ --resume
+	    --learning-starts $(LEARNING_STARTS) $(BK) --out $@ --resume
 $(RUN)/agent_eval.h5: $(RUN)/agent.h5
-	$(RK) evaluate $< --episodes $(EPISODES) --steps 5 --out $@ --video $(RUN)/figures/agent_episode.png
+	$(RK) evaluate $< --episodes $(EPISODES) --steps 5 $(BK) --out $@ \
+	    --video $(RUN)/figures/agent_episode.png
 $(RUN)/agent_vision_eval.h5: $(RUN)/agent.h5 $(RUN)/vision.h5
 	$(RK) evaluate $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
-	    --episodes $(VISION_EPISODES) --steps 5 --out $@
+	    --episodes $(VISION_EPISODES) --steps 5 $(BK) --out $@
 
 $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_vision_eval.h5 $(BASELINE)
 	$(RK) export $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported
