@@ -17,7 +17,8 @@ states it will be asked about (the idea of DAgger, Ross et al. 2011, with the or
 Reproducibility: episode ``e`` is seeded from ``SeedSequence(seed, spawn_key=(e,))`` alone,
 so a sample's content depends only on (seed, sample index): any number of workers, or an
 interrupted run resumed with ``--resume``, gives the same file contents. Workers are processes
-(one PyBullet DIRECT client each) producing whole episodes; the main process writes them in
+(one PyBullet DIRECT client each: local processes, or Ray actors with ``backend=ray``, see
+:mod:`retinakit.backends`) producing whole episodes; the main process writes them in
 order, one block per episode (long episodes in blocks of ``BLOCK_SAMPLES``), records
 ``rows_done`` and flushes after each (:func:`~retinakit.artifacts.checkpoint`: a SIGKILL at any
 moment leaves a file ``--resume`` continues, or restarts with a warning when it is damaged);
