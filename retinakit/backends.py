@@ -144,7 +144,7 @@ def connect(backend: Backend) -> Any:
     try:
         ray.init(address=address, include_dashboard=False if address is None else None,
                  logging_level=logging.WARNING, configure_logging=True,
-                 log_to_driver=True)
+                 log_to_driver=False)  # worker output goes to the Ray logs
     except (ConnectionError, RuntimeError, ValueError) as exc:
         text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ConfigError(f"--ray-address {address}: cannot connect to a Ray cluster "
@@ -306,7 +306,16 @@ def _fault_for(index: int) -> str | None:
     return marker if at.isdigit() and int(at) == index else None
 
 
+#: Ray: tasks queued on one worker at a time (one running, one waiting: no idle gap).
+RAY_DEPTH = 2
+#: Ray: items in flight or finished but not yet yielded, per worker (a worker that is slower
+#: than the others holds the head of the order back only once this many are done).
+RAY_WINDOW_PER_WORKER = 4
+
+
 def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iterator[Any]:
+    """The Ray ordered map: a task goes to a worker as soon as it has room (the one with the
+    fewest queued), whichever item finishes first; results are yielded in item order."""
     ray = connect(backend)
     items = list(items) if isinstance(items, Sized) else items
     count = _ray_workers(ray, backend, items)
@@ -316,38 +325,55 @@ def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iter
         num_cpus=backend.num_cpus, num_gpus=backend.num_gpus,
         max_restarts=backend.max_retries, max_task_retries=backend.max_retries)
     actors = [actor_class.remote() for _ in range(count)]
-    in_flight = [0] * count
-    pending: deque = deque()
-    window = 2 * count
+    load = [0] * count
+    window = RAY_WINDOW_PER_WORKER * count
     todo = enumerate(iter(items))
+    submitted: dict[int, tuple[Any, Any]] = {}   # index -> (item, ref), not yet yielded
+    running: dict[Any, tuple[int, int]] = {}     # ref -> (index, worker), not yet finished
+    head = 0            # the next index to yield
+    exhausted = False
 
-    def submit(index: int, item: Any) -> None:
-        k = min(range(count), key=in_flight.__getitem__)
-        in_flight[k] += 1
-        pending.append((item, k, actors[k].run.remote(setup, args, cwd, task, item,
-                                                       _fault_for(index))))
+    def fill() -> None:
+        nonlocal exhausted
+        while not exhausted and len(submitted) < window and min(load) < RAY_DEPTH:
+            nxt = next(todo, None)
+            if nxt is None:
+                exhausted = True
+                return
+            index, item = nxt
+            k = min(range(count), key=load.__getitem__)
+            load[k] += 1
+            ref = actors[k].run.remote(setup, args, cwd, task, item, _fault_for(index))
+            submitted[index] = (item, ref)
+            running[ref] = (index, k)
+
+    def value_of(item: Any, ref: Any) -> Any:
+        try:
+            return ray.get(ref)
+        except ray.exceptions.RayTaskError as exc:
+            cause = exc.cause if getattr(exc, "cause", None) is not None else exc
+            raise WorkerError(_describe_error(describe(item), cause)) from None
+        except ray.exceptions.RayActorError as exc:
+            text = str(exc).strip().splitlines()
+            raise WorkerError(
+                f"{describe(item)}: its Ray worker died {backend.max_retries + 1} times"
+                + (f" ({text[0]})" if text else "")) from None
 
     try:
-        for index, item in todo:
-            submit(index, item)
-            if len(pending) >= window:
-                break
-        while pending:
-            item, k, ref = pending.popleft()
-            try:
-                value = ray.get(ref)
-            except ray.exceptions.RayTaskError as exc:
-                cause = exc.cause if getattr(exc, "cause", None) is not None else exc
-                raise WorkerError(_describe_error(describe(item), cause)) from None
-            except ray.exceptions.RayActorError as exc:
-                text = str(exc).strip().splitlines()
-                raise WorkerError(
-                    f"{describe(item)}: its Ray worker died {backend.max_retries + 1} times"
-                    + (f" ({text[0]})" if text else "")) from None
-            in_flight[k] -= 1
-            nxt = next(todo, None)
-            if nxt is not None:
-                submit(*nxt)
+        fill()
+        while submitted:
+            item, ref = submitted[head]
+            if ref in running:  # wait for any task, so a free worker gets the next at once
+                done, _ = ray.wait(list(running), num_returns=1)
+                for finished in done:
+                    _, k = running.pop(finished)
+                    load[k] -= 1
+                fill()
+                continue
+            del submitted[head]
+            head += 1
+            value = value_of(item, ref)
+            fill()
             yield value
     finally:
         for actor in actors:
