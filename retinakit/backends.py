@@ -47,6 +47,8 @@ RAY_MISSING = "--backend ray needs ray: pip install 'retinakit[ray]'"
 #: Tests only: "MARKER:INDEX" makes the worker running item INDEX of a Ray map exit at once
 #: (``os._exit(1)``, as a killed process), once: it creates MARKER first and never fires again.
 FAULT_ENV = "RETINAKIT_INJECT_WORKER_FAULT"
+#: Ray's setting of its workers' niceness (added to the raylet's; Ray's default 15).
+WORKER_NICENESS_ENV = "RAY_worker_niceness"
 #: Seconds to wait for a HOST:PORT to answer before calling it unreachable.
 CONNECT_TIMEOUT_S = 5.0
 
@@ -139,6 +141,10 @@ def connect(backend: Backend) -> Any:
     address = backend.address or os.environ.get("RAY_ADDRESS") or None
     if address is not None and address != "auto":
         _probe(address)
+    if address is None:
+        # Ray runs its workers at niceness +15 by default; the instance started for this run
+        # runs them at the driver's priority, as the local backend's processes are
+        os.environ.setdefault(WORKER_NICENESS_ENV, "0")
     import logging
 
     try:

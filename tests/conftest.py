@@ -32,6 +32,7 @@ def ray_cluster():
     ray = pytest.importorskip("ray")
     started = not ray.is_initialized()
     if started:
+        os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the suite's priority
         ray.init(num_cpus=2, include_dashboard=False, logging_level="warning",
                  log_to_driver=False)
     yield ray
