@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import typer
 from rich.table import Table
 
 from retinakit.config import require
-from retinakit_cli.app import bench_app, handle_errors, out_console
+from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.backend_options import ray_address_option
 
 
@@ -29,13 +28,13 @@ def bench_ray(
         "at --scaling-size.", show_default=False),
     scaling_size: str = typer.Option("64x40", "--scaling-size",
                                      help="Image size WxH of the --scaling runs."),
-    json_out: Path = typer.Option(None, "--json", help="Also write the figures to this JSON "
-                                  "file.", show_default=False),
+    json_out: Path = bench_json_option(),
 ) -> None:
     """Collect images/s with local worker processes and with as many Ray workers, in the same
     run (warmed up, alternating rounds), and their ratio; optionally the Ray rate for growing n.
     """
     from retinakit.benchmarks.backends import bench_backends
+    from retinakit.benchmarks.record import machine_state
 
     counts: tuple[int, ...] = ()
     if scaling:
@@ -48,9 +47,16 @@ def bench_ray(
     parts = scaling_size.lower().split("x")
     require(len(parts) == 2 and all(p.isdigit() for p in parts),
             f"--scaling-size: expected WxH such as 64x40, found {scaling_size!r}")
+    options = {"n": n, "width": width, "height": height, "workers": workers, "rounds": rounds,
+               "renderer": renderer, "ray_address": ray_address, "scaling": list(counts),
+               "scaling_size": scaling_size}
+    machine = machine_state()
     results = bench_backends(n=n, width=width, height=height, workers=workers, rounds=rounds,
                              renderer=renderer, address=ray_address, scaling=counts,
                              scaling_width=int(parts[0]), scaling_height=int(parts[1]))
+    save_bench(json_out, "ray", {"rows": results}, options, machine)
+    if str(json_out) == "-":
+        return
     table = Table(title="collect: local processes vs Ray workers (same run)")
     for col in ("measure", "steady img/s", "img/s incl. start-up", "detail"):
         table.add_column(col)
@@ -60,10 +66,6 @@ def bench_ray(
         else:
             table.add_row(r.name, f"{r.steady:,.2f}", f"{r.total:,.2f}", r.detail)
     out_console.print(table)
-    if json_out is not None:
-        json_out.parent.mkdir(parents=True, exist_ok=True)
-        json_out.write_text(json.dumps([r.as_dict() for r in results], indent=2))
-        out_console.print(f"wrote {json_out}")
 
 
 def register(app: typer.Typer) -> None:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from statistics import median
 
@@ -38,8 +38,6 @@ class BackendBenchResult:
     total: float
     detail: str = ""
 
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def _collect_rate(config: CollectConfig, out: Path, backend: Backend,
@@ -94,10 +92,14 @@ def bench_backends(n: int = 60, width: int = 1280, height: int = 800, workers: i
             results.append(BackendBenchResult(
                 f"collect {width}x{height}, {workers} {name} worker(s)", name, n, width, height,
                 steady, total, f"median of {rounds} rounds (steady: {per_round})"))
-        local_fig, ray_fig = results[-2], results[-1]
+        pairs = list(zip(rates["local"], rates["ray"], strict=True))
+        steady_ratio = median(r[0] / lo[0] for lo, r in pairs)
+        total_ratio = median(r[1] / lo[1] for lo, r in pairs)
+        per_round = ", ".join(f"{r[0] / lo[0]:.2f}" for lo, r in pairs)
         results.append(BackendBenchResult(
-            "ray / local", "ratio", n, width, height, ray_fig.steady / local_fig.steady,
-            ray_fig.total / local_fig.total, "steady and total rates of the same run"))
+            "ray / local", "ratio", n, width, height, steady_ratio, total_ratio,
+            f"median of the rounds' ratios (each round: both backends back to back; steady: "
+            f"{per_round})"))
         for count in scaling:
             steady, total = _collect_rate(config(count, scaling_width, scaling_height, 7),
                                           folder / f"scale_{count}.h5", ray_backend, workers)
