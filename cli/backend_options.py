@@ -9,6 +9,7 @@ from typing import Any
 import typer
 
 from retinakit.backends import Backend
+from retinakit.config import require
 
 
 def backend_option() -> Any:
@@ -40,6 +41,8 @@ def task_gpus_option(default: float = 0.0) -> Any:
 def make_backend(name: str, address: str | None, *, workers: int | None = None,
                  cpus: float = 1.0, gpus: float = 0.0) -> Backend:
     """The validated backend of the options (``workers`` None: the default count)."""
+    require(workers is None or workers >= 1,
+            f"--workers: expected an integer >= 1, found {workers!r}")
     backend = Backend(name=name, address=address, workers=workers or 0, num_cpus=cpus,
                       num_gpus=gpus)
     backend.validate()

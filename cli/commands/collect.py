@@ -34,7 +34,7 @@ def collect_command(
                              help="Output images artifact (.h5)."),
     width: int = typer.Option(1280, "--width", help="Image width, pixels."),
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
-    workers: int = typer.Option(None, "--workers", "-w", min=1,
+    workers: int = typer.Option(None, "--workers", "-w",
                                 help="Worker processes (one PyBullet client each; default 1, "
                                      "with --backend ray one per free CPU of the cluster); the "
                                      "contents do not depend on it.", show_default=False),
@@ -117,7 +117,7 @@ def collect_command(
                            noise_sigma=noise_sigma,
                            policy=None if policy is None else str(policy),
                            policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
-                           workers=workers or 1)
+                           workers=1 if workers is None else workers)
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
     sink = None
     require(retina is not None or not also_downscale, "--also-downscale needs --retina RETINA.h5")

@@ -51,7 +51,7 @@ def convert_command(
     ),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
-    workers: int = typer.Option(None, "--workers", "-w", min=1,
+    workers: int = typer.Option(None, "--workers", "-w",
                                 help="With --backend ray: workers (default: one per free CPU).",
                                 show_default=False),
     task_cpus: float = task_cpus_option(),

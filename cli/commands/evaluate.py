@@ -233,7 +233,7 @@ def evaluate(
                                help="agent: a video (.mp4) or image strip (.png) of episode 1."),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
-    workers: int = typer.Option(None, "--workers", "-w", min=1,
+    workers: int = typer.Option(None, "--workers", "-w",
                                 help="With --backend ray: workers (default: one per free CPU, "
                                      "or GPU with --task-gpus).", show_default=False),
     task_cpus: float = task_cpus_option(),
