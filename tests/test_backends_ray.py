@@ -98,6 +98,31 @@ def test_agent_evaluation_on_ray_equals_local(ray_cluster, tmp_path) -> None:
     assert read_info(outs[1]).config["backend"] == "ray"
 
 
+def test_vision_evaluation_and_sweep_on_ray_equal_local(ray_cluster, tmp_path) -> None:
+    """A vision model's batches, and a train-vision sweep of 2 seeds (a run per worker)."""
+    from retinakit.vision.evaluate import EvaluateVisionConfig, evaluate_vision
+    from retinakit.vision.train import sweep_configs, train_vision_sweep
+    from tests.test_agent_train import build_tiny_vision
+    from tests.test_vision_train import tiny_config
+
+    model = build_tiny_vision(tmp_path / "v", n_images=32)
+    data = tmp_path / "v" / "cortical.h5"
+    cfg = EvaluateVisionConfig(model=str(model), data=str(data), batch_size=8, device="cpu")
+    local = evaluate_vision(cfg, show_progress=False)
+    remote = evaluate_vision(cfg, show_progress=False, backend=RAY)
+    np.testing.assert_array_equal(local.predictions, remote.predictions)
+    np.testing.assert_array_equal(local.index, remote.index)
+    runs = {}
+    for name, backend in (("local", None), ("ray", RAY)):
+        sweep = sweep_configs(tiny_config(data, tmp_path / f"{name}.h5", epochs=1, arch="resnet64"),
+                              (), (0, 1))
+        runs[name] = train_vision_sweep(sweep, show_progress=False, backend=backend)
+    assert [r.path.name for r in runs["ray"]] == ["ray_resnet64_seed0.h5", "ray_resnet64_seed1.h5"]
+    for a, b in zip(runs["local"], runs["ray"], strict=True):
+        assert a.history["train_loss"] == b.history["train_loss"]
+        assert read_info(b.path).config["backend"] == "ray"
+
+
 _DRIVER = """
 import json, sys, time
 from pathlib import Path
