@@ -49,6 +49,7 @@ bench-record: install
 	$(RK) bench retina --lens-width 926 --json $(BENCH_OUT)/retina.json
 	$(RK) bench vision --json $(BENCH_OUT)/vision.json
 	$(RK) bench agent --json $(BENCH_OUT)/agent.json
+	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
 
 # Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
 # tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.
