@@ -145,6 +145,8 @@ def connect(backend: Backend) -> Any:
         # Ray runs its workers at niceness +15 by default; the instance started for this run
         # runs them at the driver's priority, as the local backend's processes are
         os.environ.setdefault(WORKER_NICENESS_ENV, "0")
+    # ray's progress bars would replace builtins.print in this process; retinakit has its own
+    os.environ.setdefault("RAY_TQDM_PATCH_PRINT", "0")
     import logging
 
     try:

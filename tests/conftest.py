@@ -30,11 +30,16 @@ def ray_cluster():
     """One local Ray instance (2 CPUs, no dashboard) for the whole test session; skips when ray
     is not installed. Yields the ``ray`` module."""
     ray = pytest.importorskip("ray")
+    import builtins
+
     started = not ray.is_initialized()
+    original_print = builtins.print
     if started:
         os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the suite's priority
+        os.environ.setdefault("RAY_TQDM_PATCH_PRINT", "0")  # ray may replace builtins.print
         ray.init(num_cpus=2, include_dashboard=False, logging_level="warning",
                  log_to_driver=False)
     yield ray
     if started:
         ray.shutdown()
+    builtins.print = original_print  # later tests pickle `print` (tests/test_interop.py)
