@@ -181,6 +181,13 @@ def bench_rows() -> list[str]:
                          f"| {_state(agent)} |")
             lines.append(f"| agent | DDPG training, {r['name']} | {r['train_steps_per_s']:,.1f} "
                          f"steps/s, {r['minutes_per_100k']:,.1f} min per 100k | {_state(agent)} |")
+    ray = _bench("ray")
+    if ray:
+        for r in ray["rows"]:
+            figure = (f"{r['steady']:.2f}x steady, {r['total']:.2f}x with start-up"
+                      if r["backend"] == "ratio" else
+                      f"{r['steady']:,.1f} img/s steady, {r['total']:,.1f} with start-up")
+            lines.append(f"| ray | {r['name']} ({r['detail']}) | {figure} | {_state(ray)} |")
     artifacts = _bench("artifacts")
     if artifacts:
         for r in artifacts["rows"]:
