@@ -50,3 +50,12 @@ done
 [ -f $V/anyobject_procedural_ft_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject4.h5 \
     --data $R/anyobject3_cortical.h5 --out $V/anyobject_procedural_ft_heldout.h5
 scripts/results_anyobject_eval.sh anyobject_procedural_ft $R/resnet64c_anyobject4.h5
+# Better than the first round on every unseen-object row and on unseen tables: the zoo's
+# any-object locator from now on.
+E=results/anyobject
+$RK zoo add resnet64_retina_anyobject $R/resnet64c_anyobject4.h5 \
+    -e $V/anyobject_procedural_ft_test_random_test.h5 -e $V/anyobject_procedural_ft_heldout.h5 \
+    -e $E/anyobject_procedural_ft/objects.h5 -e $E/anyobject_procedural_ft/tables.h5 \
+    --description "ResNet64-coord on 8k-retina cortical images (320x200 camera, cortex x 0.35), \
+domain-randomised: objects, colours, tables (generated per episode), light, camera height; \
+130,000 random + guided images"

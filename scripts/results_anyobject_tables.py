@@ -25,7 +25,9 @@ LOCATORS = (
     ("oracle", "oracle (exact)"),
     ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
     ("anyobject", "any-object ResNet64-coord, round 1 (65k images)"),
-    ("anyobject_procedural", "any-object ResNet64-coord, round 2 (130k, generated tables)"),
+    ("anyobject_procedural_ft",
+     "any-object ResNet64-coord, round 2 (130k, generated tables; "
+     "zoo `resnet64_retina_anyobject`)"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -128,6 +130,7 @@ HISTORIES = (
      "resnet64_coord_finetuned"),
     ("**ResNet64-coord** fine-tuned on 65,000 more with generated tables (`--table "
      "procedural`), lr 0.01", "resnet64_coord_procedural"),
+    ("... then 2 epochs at lr 0.001", "resnet64_coord_procedural_ft"),
 )
 
 
@@ -156,7 +159,8 @@ def histories() -> list[str]:
 #: The any-object locators measured against the issue's targets: (results folder, label).
 TARGET_LOCATORS = (
     ("anyobject", "round 1 (65k images)"),
-    ("anyobject_procedural", "round 2 (130k, generated tables)"),
+    ("anyobject_procedural", "round 2 at lr 0.01 (8 epochs)"),
+    ("anyobject_procedural_ft", "round 2, then 2 epochs at lr 0.001"),
 )
 
 

@@ -25,6 +25,8 @@ BEGIN, END = "<!-- core tables: begin -->", "<!-- core tables: end -->"
 BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end -->"
 GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
+#: The results/anyobject/ folder of the locator the zoo's resnet64_retina_anyobject is.
+ANYOBJECT_ZOO = "anyobject_procedural_ft"
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
@@ -36,7 +38,7 @@ TABLE_V = (
     ("ResNet64 on downscaled images (zoo `resnet64_downscale`, vision locator)",
      "zoo/tablev_resnet64_downscale.h5", None),
     ("ResNet64-coord with retina, any object (zoo `resnet64_retina_anyobject`)",
-     "anyobject/anyobject/objects.h5", "cube"),
+     f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
 )
 #: Fig. 4 rows: (label, evaluation file under results/zoo/).
 VISION = (
@@ -238,11 +240,11 @@ def glance() -> str:
               ("the teddy", "teddy")]
     cells = []
     for label, group in unseen:
-        a = _run("anyobject/anyobject/objects.h5", group)
+        a = _run(f"anyobject/{ANYOBJECT_ZOO}/objects.h5", group)
         c = _run("anyobject/cube_only/objects.h5", group)
         if a and c:
             cells.append(f"{label} {a['success_rate']:.0%} (cube-only: {c['success_rate']:.0%})")
-    tables = _run("anyobject/anyobject/tables.h5", "random-test")
+    tables = _run(f"anyobject/{ANYOBJECT_ZOO}/tables.h5", "random-test")
     if cells:
         lines.append("- **Any object** (zoo `resnet64_retina_anyobject`, trained by domain "
                      "randomisation): episodes centred on objects it never saw, default table: "
