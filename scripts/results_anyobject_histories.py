@@ -26,6 +26,7 @@ RUN_FILES = {
     "resnet64_coord_finetuned": ("resnet64c_anyobject2", "anyobject2_cortical"),
     "resnet64_coord_procedural": ("resnet64c_anyobject3", "anyobject3_cortical"),
     "resnet64_coord_procedural_ft": ("resnet64c_anyobject4", "anyobject3_cortical"),
+    "resnet64_coord_spatial": ("resnet64cs_anyobject", "anyobject3_cortical"),
 }
 
 

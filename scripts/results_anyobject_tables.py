@@ -26,8 +26,9 @@ LOCATORS = (
     ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
     ("anyobject", "any-object ResNet64-coord, round 1 (65k images)"),
     ("anyobject_procedural_ft",
-     "any-object ResNet64-coord, round 2 (130k, generated tables; "
-     "zoo `resnet64_retina_anyobject`)"),
+     "any-object ResNet64-coord, round 2 (130k, generated tables)"),
+    ("anyobject_spatial",
+     "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -131,6 +132,8 @@ HISTORIES = (
     ("**ResNet64-coord** fine-tuned on 65,000 more with generated tables (`--table "
      "procedural`), lr 0.01", "resnet64_coord_procedural"),
     ("... then 2 epochs at lr 0.001", "resnet64_coord_procedural_ft"),
+    ("**ResNet64-coord-spatial** (soft-argmax head) from those convolutions, same images, "
+     "lr 0.01", "resnet64_coord_spatial"),
 )
 
 
@@ -161,6 +164,7 @@ TARGET_LOCATORS = (
     ("anyobject", "round 1 (65k images)"),
     ("anyobject_procedural", "round 2 at lr 0.01 (8 epochs)"),
     ("anyobject_procedural_ft", "round 2, then 2 epochs at lr 0.001"),
+    ("anyobject_spatial", "round 3: soft-argmax head"),
 )
 
 

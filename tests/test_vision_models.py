@@ -104,7 +104,8 @@ def test_to_input_makes_channel_first():
 def test_factories_and_classes():
     assert isinstance(resnet64(), ResNet64) and isinstance(resnet128(), ResNet128)
     assert isinstance(build_model("resnet128"), CorticalResNet)
-    assert set(ARCHITECTURES) == {"resnet64", "resnet128", "resnet64_coord", "resnet128_coord"}
+    assert set(ARCHITECTURES) == {f"{base}{coord}{head}" for base in ("resnet64", "resnet128")
+                                  for coord in ("", "_coord") for head in ("", "_spatial")}
     with pytest.raises(ValueError, match="unknown architecture 'resnet50'"):
         build_model("resnet50")
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):

@@ -42,7 +42,9 @@ def train_vision_command(
     arch: str = typer.Option(
         "resnet64", "--arch", help="resnet64 (Table I) or resnet128 (Table II); "
         "resnet64_coord / resnet128_coord: the same with coordinate input channels (CoordConv), "
-        "for locators of objects of any size and shape."
+        "for locators of objects of any size and shape; ..._spatial (e.g. "
+        "resnet64_coord_spatial): a soft-argmax head that reads (u, v) off the retina's "
+        "geometry, for unseen backgrounds (--init-from a model without it keeps its convolutions)."
     ),
     out: Path = typer.Option(
         Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."

@@ -45,13 +45,18 @@ def vision_states(
 ) -> np.ndarray:
     """``[features..., (u, v), x, y]`` (float32, (B, d)) for a batch of camera images: the
     retina and the ResNet run once for the whole batch (the features are the network without
-    its fc layer; (u, v) is that fc layer and tanh on them, in float32)."""
+    its fc layer; (u, v) is that fc layer and tanh on them, in float32, or a spatial network's
+    soft-argmax)."""
     images = np.asarray(images)
     batch = max(1, len(images))
     cortical = vision_model.to_cortical(images, batch_size=min(batch, 16))  # OpenCV: <= 512 ch
     features = np.asarray(vision_model.features_cortical(cortical, batch_size=batch), np.float32)
     parts = [features.reshape(len(images), -1)]
-    if with_uv:
+    if with_uv and getattr(vision_model.net, "spatial", False):
+        # a soft-argmax head reads the conv3 map, not the pooled features: a second pass
+        parts.append(np.asarray(vision_model.predict_cortical(cortical, batch_size=batch),
+                                np.float32).reshape(len(images), 2))
+    elif with_uv:
         import torch
 
         net = vision_model.net

@@ -119,6 +119,21 @@ class VisionModel:
         """The pooled feature vectors, float32 (B, feature_dim), from cortical images."""
         return self._run(cortical, batch_size, features=True)
 
+    def heatmap_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
+        """Where a spatial network looks: its probability over the conv3 cells, float32
+        (B, ceil(Hc / 2), ceil(Wc / 2)), from cortical images; ConfigError for a pooled head."""
+        if not getattr(self.net, "spatial", False):
+            raise ConfigError(f"{self.path}: a {self.architecture} has no spatial head (no map)")
+        cortical = self._check_cortical(cortical)
+        self.net.eval()
+        maps = []
+        with torch.no_grad():
+            for first in range(0, len(cortical), batch_size):
+                x = to_input(cortical[first : first + batch_size], self.device)
+                with autocast(self.device, self.precision):
+                    maps.append(self.net.heatmap(x).float().cpu().numpy())
+        return np.concatenate(maps)
+
     def to_cortical(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
         """Camera images uint8 (B, H, W, 3) -> cortical images as the training data was made."""
         images = np.asarray(images)

@@ -20,7 +20,6 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import h5py
@@ -145,7 +144,7 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
 def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
     """ConfigError unless ``init`` has architecture ``arch`` and was trained on images like
     ``meta``'s (same transform, cortical size, scale and retina)."""
-    require(init.architecture == arch,
+    require(same_trunk(init.architecture, arch),
             f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
             f"{init.architecture})")
     mine = (meta.transform, meta.height, meta.width, meta.cortical_scale)
@@ -161,17 +160,35 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
             f"--init-from {init.path}: was trained on images of another retina than the data's")
 
 
+def same_trunk(first: str, second: str) -> bool:
+    """Whether two architectures share their convolutions (they differ at most in the head)."""
+    return first.removesuffix("_spatial") == second.removesuffix("_spatial")
+
+
+def load_init_weights(model: torch.nn.Module, init: InitModel) -> None:
+    """Load ``init``'s weights into ``model``: all of them for the same architecture; for the
+    other head (see :func:`same_trunk`), the convolutions only (the new head keeps its fresh
+    weights, a spatial one its positions)."""
+    if init.architecture == model.architecture:
+        model.load_state_dict(init.weights)
+        return
+    head = ("fc.", "score.", "positions")
+    trunk = {k: v for k, v in init.weights.items() if not k.startswith(head)}
+    missing, unexpected = model.load_state_dict(trunk, strict=False)
+    require(not unexpected and all(k.startswith(head) for k in missing),
+            f"--init-from {init.path}: its weights do not fit a {model.architecture}")
+
+
 def same_retina(model_path: str | os.PathLike, meta: CorticalMeta) -> bool:
     """Whether the retina a model's data was converted with computes the same cortical images
     as the one of ``meta``'s data (same :meth:`~retinakit.retina.retina.Retina.fingerprint`),
     when both are available: e.g. a zoo model carrying a rebuilt copy of the data's retina."""
-    from retinakit.artifacts import locate_parent
     from retinakit.errors import RetinakitError
     from retinakit.retina.retina import Retina
     from retinakit.vision.api import load, model_retina
+    from retinakit.vision.positions import find_data_retina
 
-    record = next((p for p in meta.parents if p.get("kind") == "retina"), None)
-    found = None if record is None else locate_parent(record, Path(meta.path).parent)
+    found = find_data_retina(meta)
     if found is None:
         return False
     try:

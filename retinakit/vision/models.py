@@ -24,6 +24,18 @@ convolutions (13 px receptive field) and global average pooling, the paper's net
 object gives (its size and shape in the cortex change with where it lies), which objects of any
 size and shape do not. The coordinates put "where" back into the features.
 
+``..._spatial`` networks (``resnet64_spatial``, ``resnet64_coord_spatial``, ...) keep the
+convolutions and replace the pooling + fc head by a *spatial soft-argmax* (Levine et al., 2016):
+a 1x1 convolution scores every cell of the conv3 map, a softmax over the cells turns the scores
+into a probability map, and (u, v) is the expected camera-image position under that map. Each
+cortical cell's camera-image position is known from the retina (see ``vision/positions.py``);
+the model carries it as the ``positions`` buffer, (3, Hc, Wc): u, v and whether a node covers the
+cell. Why: the pooled regression head must learn every background's statistics to tell where an
+object is, and fails on table textures it has not seen; the soft-argmax only has to score
+"object here" locally (a 13 px receptive field) and reads the position off the retina's own
+geometry. Two objects in view give the point between them, as the paper's agent did. The pooled
+features (``features``) are unchanged, so feature agents work with any head.
+
 Input: a tensor of raw pixel values, either uint8 or float in [0, 255], channel-first
 ``(B, 3, H, W)``; any H, W (global pooling). The model normalises it itself with per-channel
 ``mean``/``std`` buffers (set from the training split by ``train_vision``; saved with the weights),
@@ -39,14 +51,21 @@ import numpy as np
 import torch
 from torch import nn
 
-#: Architecture name -> (conv1/conv2 filters, conv3 filters).
-#: name -> (conv1/conv2 filters, conv3 filters); "_coord": with coordinate input channels.
+#: The paper's two networks: name -> (conv1/conv2 filters, conv3 filters).
+BASE_ARCHITECTURES: dict[str, tuple[int, int]] = {"resnet64": (64, 64), "resnet128": (18, 128)}
+#: Every architecture: a base name, "_coord" (coordinate input channels) and/or "_spatial"
+#: (soft-argmax head), in that order -> the base's filters.
 ARCHITECTURES: dict[str, tuple[int, int]] = {
-    "resnet64": (64, 64), "resnet128": (18, 128),
-    "resnet64_coord": (64, 64), "resnet128_coord": (18, 128),
+    f"{base}{coord}{spatial}": widths
+    for base, widths in BASE_ARCHITECTURES.items()
+    for coord in ("", "_coord") for spatial in ("", "_spatial")
 }
 #: Channels a "_coord" network adds to its input.
 COORD_CHANNELS = 2
+#: Stride of the conv3 map relative to the cortical image (the spatial head scores its cells).
+CONV3_STRIDE = 2
+#: Score given to cells no retinal node covers (the black corners of the cortex): never chosen.
+UNCOVERED_SCORE = -1e4
 
 #: Parameter counts the paper states for each architecture (Tables I and II).
 PAPER_PARAMETERS: dict[str, int] = {"resnet64": 155_000, "resnet128": 174_000}
@@ -92,12 +111,21 @@ class CorticalResNet(nn.Module):
         width, width3 = ARCHITECTURES[architecture]
         self.architecture = architecture
         self.feature_dim = width3
-        self.coord = architecture.endswith("_coord")
+        self.coord = "_coord" in architecture
+        self.spatial = architecture.endswith("_spatial")
         self.conv1, self.bn1 = _conv_bn(3 + COORD_CHANNELS * self.coord, width)
         self.conv2 = ResidualBlock(width, width)
-        self.conv3 = ResidualBlock(width, width3, stride=2)
+        self.conv3 = ResidualBlock(width, width3, stride=CONV3_STRIDE)
         self.pool = nn.AdaptiveAvgPool2d(1)
-        self.fc = nn.Linear(width3, 2)
+        if self.spatial:
+            # zero scores at first: a uniform map, (u, v) the mean position (the image centre)
+            self.score = nn.Conv2d(width3, 1, 1)
+            nn.init.zeros_(self.score.weight)
+            nn.init.zeros_(self.score.bias)
+            # u, v, covered of every cortical pixel; sized by set_positions or the loaded weights
+            self.register_buffer("positions", torch.zeros(3, 0, 0))
+        else:
+            self.fc = nn.Linear(width3, 2)
         # Input normalisation (raw 0-255 pixels -> zero mean, unit std per channel).
         self.register_buffer("mean", torch.full((3,), 127.5))
         self.register_buffer("std", torch.full((3,), 127.5))
@@ -107,24 +135,71 @@ class CorticalResNet(nn.Module):
         self.mean.copy_(torch.as_tensor(np.asarray(mean, dtype=np.float32)))
         self.std.copy_(torch.as_tensor(np.maximum(np.asarray(std, dtype=np.float32), 1e-3)))
 
+    def set_positions(self, positions: np.ndarray | torch.Tensor) -> None:
+        """Set the camera-image (u, v) and coverage of every cortical pixel, (3, Hc, Wc)
+        (``vision/positions.py``), that a spatial head reads its output from."""
+        if not self.spatial:
+            raise ValueError(f"{self.architecture} has no spatial head (no positions to set)")
+        grid = torch.as_tensor(np.asarray(positions, dtype=np.float32))
+        if grid.ndim != 3 or grid.shape[0] != 3:
+            raise ValueError(f"positions must be (3, Hc, Wc), got {tuple(grid.shape)}")
+        self.positions = grid.to(self.mean.device)
+
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):  # noqa: ANN001
+        # the positions buffer takes the saved cortical size (a fresh model's is empty)
+        saved = state_dict.get(prefix + "positions")
+        if self.spatial and saved is not None:
+            self.positions = torch.empty_like(saved, device=self.mean.device)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
+
     def _normalise(self, x: torch.Tensor) -> torch.Tensor:
         if x.ndim != 4 or x.shape[1] != 3:
             raise ValueError(f"expected input of shape (B, 3, H, W), got {tuple(x.shape)}")
         x = x.to(self.mean.dtype)
         return (x - self.mean.view(1, 3, 1, 1)) / self.std.view(1, 3, 1, 1)
 
-    def features(self, x: torch.Tensor) -> torch.Tensor:
-        """The globally pooled feature vector, (B, feature_dim)."""
+    def feature_map(self, x: torch.Tensor) -> torch.Tensor:
+        """The conv3 map, (B, feature_dim, ceil(H / 2), ceil(W / 2))."""
         x = self._normalise(x)
         if self.coord:
             x = with_coordinates(x)
         out = torch.relu(self.bn1(self.conv1(x)))
-        out = self.conv3(self.conv2(out))
-        return torch.flatten(self.pool(out), 1)
+        return self.conv3(self.conv2(out))
+
+    def features(self, x: torch.Tensor) -> torch.Tensor:
+        """The globally pooled feature vector, (B, feature_dim)."""
+        return torch.flatten(self.pool(self.feature_map(x)), 1)
+
+    def _cell_positions(self, height: int, width: int) -> torch.Tensor:
+        """(3, h, w) u, v, covered at the conv3 cells' centres (every second cortical pixel)."""
+        if self.positions.numel() == 0:
+            raise ValueError(f"{self.architecture}: set_positions was never called")
+        cells = self.positions[:, ::CONV3_STRIDE, ::CONV3_STRIDE]
+        if tuple(cells.shape[1:]) != (height, width):
+            hc, wc = self.positions.shape[1:]
+            raise ValueError(
+                f"{self.architecture}: expects cortical images of {hc}x{wc} (its positions), the "
+                f"input gives a {height}x{width} conv3 map"
+            )
+        return cells
+
+    def heatmap(self, x: torch.Tensor) -> torch.Tensor:
+        """The spatial head's probability over the conv3 cells, (B, h, w), float32."""
+        fmap = self.feature_map(x)
+        b, _, h, w = fmap.shape
+        covered = self._cell_positions(h, w)[2].reshape(1, h * w) > 0.5
+        scores = self.score(fmap).float().reshape(b, h * w)
+        scores = scores.masked_fill(~covered, UNCOVERED_SCORE)
+        return torch.softmax(scores, dim=1).reshape(b, h, w)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """Predicted (u, v) in [-1, 1], (B, 2)."""
-        return torch.tanh(self.fc(self.features(x)))
+        if not self.spatial:
+            return torch.tanh(self.fc(self.features(x)))
+        probs = self.heatmap(x)
+        b, h, w = probs.shape
+        uv = self._cell_positions(h, w)[:2].reshape(2, h * w)
+        return probs.reshape(b, h * w) @ uv.T
 
 
 class ResNet64(CorticalResNet):
@@ -161,7 +236,8 @@ def resnet128() -> ResNet128:
 
 
 def build_model(architecture: str) -> CorticalResNet:
-    """The network named ``architecture`` (one of :data:`ARCHITECTURES`)."""
+    """The network named ``architecture`` (one of :data:`ARCHITECTURES`; a spatial one still
+    needs :meth:`~CorticalResNet.set_positions` before it runs)."""
     factories = {"resnet64": ResNet64, "resnet128": ResNet128}
     if architecture not in factories:
         return CorticalResNet(architecture)  # raises the one-line "unknown architecture" error

@@ -47,6 +47,7 @@ from retinakit.vision.heldout import (
     check_compatible,
     inherited_split,
     load_init_model,
+    load_init_weights,
 )
 from retinakit.vision.models import (
     ARCHITECTURES,
@@ -57,6 +58,7 @@ from retinakit.vision.models import (
     count_parameters,
     to_input,
 )
+from retinakit.vision.positions import cortical_positions
 from retinakit.vision.store import (
     checkpoint_slot,
     read_checkpoint,
@@ -78,8 +80,9 @@ class TrainVisionConfig:
     out: str = "vision.h5"
     """Path of the ``vision_model`` artifact to write."""
     arch: str = "resnet64"
-    """Network: "resnet64" (Table I) or "resnet128" (Table II), or either with coordinate
-    input channels ("resnet64_coord", "resnet128_coord"; see ``vision/models.py``)."""
+    """Network: "resnet64" (Table I) or "resnet128" (Table II), either with coordinate
+    input channels ("_coord") and/or a spatial soft-argmax head ("_spatial"), e.g.
+    "resnet64_coord_spatial" (see ``vision/models.py``)."""
     epochs: int = 50
     """Number of passes over the training split."""
     batch_size: int = 32
@@ -117,7 +120,8 @@ class TrainVisionConfig:
     init_from: str = ""
     """A ``vision_model`` artifact whose best weights and input normalisation start the run
     (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
-    :mod:`retinakit.vision.heldout`)."""
+    :mod:`retinakit.vision.heldout`). A model of the same network with the other head
+    (``_spatial`` or not) gives its convolutions; the new head starts fresh."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""
@@ -374,6 +378,8 @@ def train_vision(
         torch.manual_seed(cfg.seed)
         model = build_model(cfg.arch)
         model.set_normalisation(np.array(f["normalisation/mean"]), np.array(f["normalisation/std"]))
+        if model.spatial:  # where each cortical pixel looks (saved with the weights)
+            model.set_positions(cortical_positions(meta))
         f.attrs["feature_dim"] = model.feature_dim
         f.attrs["n_parameters"] = count_parameters(model)
         # Channels-last weights match to_input's layout (NHWC pixels): faster oneDNN kernels.
@@ -386,7 +392,7 @@ def train_vision(
         )
         epochs_done = int(f.attrs["epochs_done"])
         if init is not None and epochs_done == 0:
-            model.load_state_dict(init.weights)
+            load_init_weights(model, init)
         if epochs_done > 0:
             state = read_checkpoint(f, epochs_done)
             model.load_state_dict(state["model"])
