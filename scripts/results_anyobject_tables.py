@@ -29,6 +29,7 @@ LOCATORS = (
      "any-object ResNet64-coord, round 2 (130k, generated tables)"),
     ("anyobject_spatial",
      "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
+    ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -134,6 +135,7 @@ HISTORIES = (
     ("... then 2 epochs at lr 0.001", "resnet64_coord_procedural_ft"),
     ("**ResNet64-coord-spatial** (soft-argmax head) from those convolutions, same images, "
      "lr 0.01", "resnet64_coord_spatial"),
+    ("... then 2 epochs at lr 0.001", "resnet64_coord_spatial_ft"),
 )
 
 
@@ -165,6 +167,7 @@ TARGET_LOCATORS = (
     ("anyobject_procedural", "round 2 at lr 0.01 (8 epochs)"),
     ("anyobject_procedural_ft", "round 2, then 2 epochs at lr 0.001"),
     ("anyobject_spatial", "round 3: soft-argmax head"),
+    ("anyobject_spatial_ft", "round 3, then 2 epochs at lr 0.001"),
 )
 
 

@@ -105,7 +105,8 @@ def test_factories_and_classes():
     assert isinstance(resnet64(), ResNet64) and isinstance(resnet128(), ResNet128)
     assert isinstance(build_model("resnet128"), CorticalResNet)
     assert set(ARCHITECTURES) == {f"{base}{coord}{head}" for base in ("resnet64", "resnet128")
-                                  for coord in ("", "_coord") for head in ("", "_spatial")}
+                                  for coord in ("", "_coord")
+                                  for head in ("", "_spatial", "_spatial_offset")}
     with pytest.raises(ValueError, match="unknown architecture 'resnet50'"):
         build_model("resnet50")
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):

@@ -106,10 +106,13 @@ def test_the_head_reads_the_position_of_its_strongest_cell():
 def test_every_base_comes_with_each_head():
     for base in ("resnet64", "resnet128"):
         for name in (base, f"{base}_coord"):
-            assert f"{name}_spatial" in ARCHITECTURES
+            assert f"{name}_spatial" in ARCHITECTURES and f"{name}_spatial_offset" in ARCHITECTURES
             pooled, spatial = build_model(name), build_model(f"{name}_spatial")
             # the fc layer (2 x features + 2) gives way to a 1x1 score (features + 1)
             assert count_parameters(pooled) - count_parameters(spatial) == pooled.feature_dim + 1
+            # votes: a 1x1 convolution to two offsets (2 x features + 2)
+            votes = build_model(f"{name}_spatial_offset")
+            assert count_parameters(votes) - count_parameters(spatial) == 2 * pooled.feature_dim + 2
     with pytest.raises(ValueError, match="no spatial head"):
         build_model("resnet64").set_positions(pixel_grid(4, 4))
 
@@ -196,3 +199,36 @@ def test_a_spatial_network_traces_and_exports_to_onnx(tmp_path):
     session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
     np.testing.assert_allclose(session.run(None, {"input": other.numpy()})[0], expected,
                                atol=1e-4)
+
+
+def test_offset_votes_move_the_answer_by_the_expected_vote():
+    from retinakit.vision.models import OFFSET_RANGE
+
+    torch.manual_seed(0)
+    plain, votes = build_model("resnet128_spatial"), build_model("resnet128_spatial_offset")
+    assert votes.votes and not plain.votes
+    plain.set_positions(pixel_grid(8, 12))
+    torch.nn.init.normal_(plain.score.weight)
+    missing, unexpected = votes.load_state_dict(plain.state_dict(), strict=False)
+    assert set(missing) == {"offset.weight", "offset.bias"} and not unexpected
+    plain.eval(), votes.eval()
+    x = torch.randint(0, 256, (3, 3, 8, 12)).float()
+    with torch.no_grad():
+        torch.testing.assert_close(votes(x), plain(x))  # zero votes: the plain soft-argmax
+        # every cell votes +half the range in u and -a quarter in v: the answer moves so
+        votes.offset.bias.copy_(torch.atanh(torch.tensor([0.5, -0.25])))
+        torch.testing.assert_close(votes(x) - plain(x),
+                                   torch.tensor([[0.5, -0.25]]).expand(3, 2) * OFFSET_RANGE)
+
+
+def test_votes_fine_tune_from_a_spatial_model_keeping_its_scores(blobs, tmp_path):
+    spatial = train_vision(tiny_config(blobs, tmp_path / "s.h5", arch="resnet128_spatial",
+                                       epochs=1), show_progress=False).path
+    cfg = tiny_config(blobs, tmp_path / "so.h5", arch="resnet128_spatial_offset", epochs=1,
+                      lr=1e-12, momentum=0.0, weight_decay=0.0, init_from=str(spatial))
+    out = train_vision(cfg, show_progress=False).path
+    with h5py.File(spatial, "r") as fa, h5py.File(out, "r") as fb:
+        before, after = read_weights(fa["weights"]), read_weights(fb["weights"])
+    for key in ("score.weight", "conv1.weight", "conv3.conv2.weight"):
+        torch.testing.assert_close(after[key], before[key], atol=1e-6, rtol=0)
+    assert after["offset.weight"].abs().max() < 1e-6

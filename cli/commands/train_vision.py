@@ -44,7 +44,8 @@ def train_vision_command(
         "resnet64_coord / resnet128_coord: the same with coordinate input channels (CoordConv), "
         "for locators of objects of any size and shape; ..._spatial (e.g. "
         "resnet64_coord_spatial): a soft-argmax head that reads (u, v) off the retina's "
-        "geometry, for unseen backgrounds (--init-from a model without it keeps its convolutions)."
+        "geometry, for unseen backgrounds; ..._spatial_offset: each cell also votes for the "
+        "object's centre (--init-from a model with another head keeps what the two share)."
     ),
     out: Path = typer.Option(
         Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."

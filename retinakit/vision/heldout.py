@@ -160,22 +160,28 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
             f"--init-from {init.path}: was trained on images of another retina than the data's")
 
 
+#: Names of the head's weights (vision/models.py): what another head does not share.
+HEAD_WEIGHTS = ("fc.", "score.", "offset.", "positions")
+
+
 def same_trunk(first: str, second: str) -> bool:
     """Whether two architectures share their convolutions (they differ at most in the head)."""
-    return first.removesuffix("_spatial") == second.removesuffix("_spatial")
+    def trunk(name: str) -> str:
+        return name.removesuffix("_offset").removesuffix("_spatial")
+    return trunk(first) == trunk(second)
 
 
 def load_init_weights(model: torch.nn.Module, init: InitModel) -> None:
-    """Load ``init``'s weights into ``model``: all of them for the same architecture; for the
-    other head (see :func:`same_trunk`), the convolutions only (the new head keeps its fresh
-    weights, a spatial one its positions)."""
+    """Load ``init``'s weights into ``model``: all of them for the same architecture; for
+    another head (see :func:`same_trunk`), the convolutions and whatever head weights the two
+    share (a soft-argmax's scores into one with votes); the rest keep their fresh values."""
     if init.architecture == model.architecture:
         model.load_state_dict(init.weights)
         return
-    head = ("fc.", "score.", "positions")
-    trunk = {k: v for k, v in init.weights.items() if not k.startswith(head)}
-    missing, unexpected = model.load_state_dict(trunk, strict=False)
-    require(not unexpected and all(k.startswith(head) for k in missing),
+    mine = model.state_dict()
+    shared = {k: v for k, v in init.weights.items() if k in mine and mine[k].shape == v.shape}
+    missing, _ = model.load_state_dict(shared, strict=False)
+    require(all(k.startswith(HEAD_WEIGHTS) for k in missing),
             f"--init-from {init.path}: its weights do not fit a {model.architecture}")
 
 

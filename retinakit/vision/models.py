@@ -33,8 +33,16 @@ the model carries it as the ``positions`` buffer, (3, Hc, Wc): u, v and whether 
 cell. Why: the pooled regression head must learn every background's statistics to tell where an
 object is, and fails on table textures it has not seen; the soft-argmax only has to score
 "object here" locally (a 13 px receptive field) and reads the position off the retina's own
-geometry. Two objects in view give the point between them, as the paper's agent did. The pooled
-features (``features``) are unchanged, so feature agents work with any head.
+geometry. The pooled features (``features``) are unchanged, so feature agents work with any
+head.
+
+``..._spatial_offset`` adds *votes*: a second 1x1 convolution gives every cell an offset (at most
+``OFFSET_RANGE`` in u and v) from its own position to the object's centre, and (u, v) is the
+expected cell position plus the expected offset under the same map. Why: the soft-argmax finds
+the middle of what looks like the object, but the target is its bounding box's centre, which an
+asymmetric shape (the duck's head, an L-shaped random_urdf) moves away from there; the cells on
+the object see its local shape and can say by how much (Hough voting, CenterNet's offsets). Zero
+offsets at first: it starts as the plain spatial head it is fine-tuned from.
 
 Input: a tensor of raw pixel values, either uint8 or float in [0, 255], channel-first
 ``(B, 3, H, W)``; any H, W (global pooling). The model normalises it itself with per-channel
@@ -53,13 +61,17 @@ from torch import nn
 
 #: The paper's two networks: name -> (conv1/conv2 filters, conv3 filters).
 BASE_ARCHITECTURES: dict[str, tuple[int, int]] = {"resnet64": (64, 64), "resnet128": (18, 128)}
-#: Every architecture: a base name, "_coord" (coordinate input channels) and/or "_spatial"
-#: (soft-argmax head), in that order -> the base's filters.
+#: The heads: pooled features + fc, soft-argmax, soft-argmax with offset votes.
+HEADS = ("", "_spatial", "_spatial_offset")
+#: Every architecture: a base name, "_coord" (coordinate input channels) and a head, in that
+#: order -> the base's filters.
 ARCHITECTURES: dict[str, tuple[int, int]] = {
-    f"{base}{coord}{spatial}": widths
+    f"{base}{coord}{head}": widths
     for base, widths in BASE_ARCHITECTURES.items()
-    for coord in ("", "_coord") for spatial in ("", "_spatial")
+    for coord in ("", "_coord") for head in HEADS
 }
+#: Largest offset vote of a "_spatial_offset" cell, in u and in v.
+OFFSET_RANGE = 0.1
 #: Channels a "_coord" network adds to its input.
 COORD_CHANNELS = 2
 #: Stride of the conv3 map relative to the cortical image (the spatial head scores its cells).
@@ -112,7 +124,8 @@ class CorticalResNet(nn.Module):
         self.architecture = architecture
         self.feature_dim = width3
         self.coord = "_coord" in architecture
-        self.spatial = architecture.endswith("_spatial")
+        self.spatial = "_spatial" in architecture
+        self.votes = architecture.endswith("_offset")
         self.conv1, self.bn1 = _conv_bn(3 + COORD_CHANNELS * self.coord, width)
         self.conv2 = ResidualBlock(width, width)
         self.conv3 = ResidualBlock(width, width3, stride=CONV3_STRIDE)
@@ -124,6 +137,10 @@ class CorticalResNet(nn.Module):
             nn.init.zeros_(self.score.bias)
             # u, v, covered of every cortical pixel; sized by set_positions or the loaded weights
             self.register_buffer("positions", torch.zeros(3, 0, 0))
+            if self.votes:  # zero votes at first: the plain soft-argmax
+                self.offset = nn.Conv2d(width3, 2, 1)
+                nn.init.zeros_(self.offset.weight)
+                nn.init.zeros_(self.offset.bias)
         else:
             self.fc = nn.Linear(width3, 2)
         # Input normalisation (raw 0-255 pixels -> zero mean, unit std per channel).
@@ -183,23 +200,30 @@ class CorticalResNet(nn.Module):
             )
         return cells
 
-    def heatmap(self, x: torch.Tensor) -> torch.Tensor:
-        """The spatial head's probability over the conv3 cells, (B, h, w), float32."""
-        fmap = self.feature_map(x)
+    def _probabilities(self, fmap: torch.Tensor) -> torch.Tensor:
         b, _, h, w = fmap.shape
         covered = self._cell_positions(h, w)[2].reshape(1, h * w) > 0.5
         scores = self.score(fmap).float().reshape(b, h * w)
         scores = scores.masked_fill(~covered, UNCOVERED_SCORE)
-        return torch.softmax(scores, dim=1).reshape(b, h, w)
+        return torch.softmax(scores, dim=1)
+
+    def heatmap(self, x: torch.Tensor) -> torch.Tensor:
+        """The spatial head's probability over the conv3 cells, (B, h, w), float32."""
+        fmap = self.feature_map(x)
+        return self._probabilities(fmap).reshape(fmap.shape[0], *fmap.shape[2:])
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """Predicted (u, v) in [-1, 1], (B, 2)."""
+        """Predicted (u, v) in [-1, 1] (a spatial head: within its cells' range), (B, 2)."""
         if not self.spatial:
             return torch.tanh(self.fc(self.features(x)))
-        probs = self.heatmap(x)
-        b, h, w = probs.shape
-        uv = self._cell_positions(h, w)[:2].reshape(2, h * w)
-        return probs.reshape(b, h * w) @ uv.T
+        fmap = self.feature_map(x)
+        b, _, h, w = fmap.shape
+        probs = self._probabilities(fmap)                                  # (B, h * w)
+        uv = probs @ self._cell_positions(h, w)[:2].reshape(2, h * w).T    # (B, 2)
+        if self.votes:
+            votes = OFFSET_RANGE * torch.tanh(self.offset(fmap).float().reshape(b, 2, h * w))
+            uv = uv + (votes * probs[:, None, :]).sum(dim=2)
+        return uv
 
 
 class ResNet64(CorticalResNet):
