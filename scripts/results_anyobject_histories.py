@@ -28,6 +28,7 @@ RUN_FILES = {
     "resnet64_coord_procedural_ft": ("resnet64c_anyobject4", "anyobject3_cortical"),
     "resnet64_coord_spatial": ("resnet64cs_anyobject", "anyobject3_cortical"),
     "resnet64_coord_spatial_ft": ("resnet64cs_anyobject2", "anyobject3_cortical"),
+    "resnet64_coord_spatial_offset": ("resnet64cso_anyobject", "anyobject3_cortical"),
 }
 
 

@@ -30,6 +30,7 @@ LOCATORS = (
     ("anyobject_spatial",
      "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
     ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
+    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset)"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -136,6 +137,8 @@ HISTORIES = (
     ("**ResNet64-coord-spatial** (soft-argmax head) from those convolutions, same images, "
      "lr 0.01", "resnet64_coord_spatial"),
     ("... then 2 epochs at lr 0.001", "resnet64_coord_spatial_ft"),
+    ("... then offset votes (**ResNet64-coord-spatial-offset**), lr 0.002",
+     "resnet64_coord_spatial_offset"),
 )
 
 
@@ -168,6 +171,7 @@ TARGET_LOCATORS = (
     ("anyobject_procedural_ft", "round 2, then 2 epochs at lr 0.001"),
     ("anyobject_spatial", "round 3: soft-argmax head"),
     ("anyobject_spatial_ft", "round 3, then 2 epochs at lr 0.001"),
+    ("anyobject_votes", "round 3 + offset votes"),
 )
 
 

@@ -81,8 +81,8 @@ class TrainVisionConfig:
     """Path of the ``vision_model`` artifact to write."""
     arch: str = "resnet64"
     """Network: "resnet64" (Table I) or "resnet128" (Table II), either with coordinate
-    input channels ("_coord") and/or a spatial soft-argmax head ("_spatial"), e.g.
-    "resnet64_coord_spatial" (see ``vision/models.py``)."""
+    input channels ("_coord") and/or a spatial soft-argmax head ("_spatial", with centre votes:
+    "_spatial_offset"), e.g. "resnet64_coord_spatial" (see ``vision/models.py``)."""
     epochs: int = 50
     """Number of passes over the training split."""
     batch_size: int = 32
@@ -120,8 +120,8 @@ class TrainVisionConfig:
     init_from: str = ""
     """A ``vision_model`` artifact whose best weights and input normalisation start the run
     (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
-    :mod:`retinakit.vision.heldout`). A model of the same network with the other head
-    (``_spatial`` or not) gives its convolutions; the new head starts fresh."""
+    :mod:`retinakit.vision.heldout`). A model of the same network with another head gives its
+    convolutions and the head weights the two share; the rest start fresh."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""
