@@ -30,7 +30,8 @@ LOCATORS = (
     ("anyobject_spatial",
      "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
     ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
-    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset)"),
+    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset; "
+                        "zoo `resnet64_retina_anyobject`)"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (

@@ -26,7 +26,7 @@ BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end
 GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
 #: The results/anyobject/ folder of the locator the zoo's resnet64_retina_anyobject is.
-ANYOBJECT_ZOO = "anyobject_procedural_ft"
+ANYOBJECT_ZOO = "anyobject_votes"
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
@@ -37,7 +37,7 @@ TABLE_V = (
      "zoo/tablev_resnet128_retina.h5", None),
     ("ResNet64 on downscaled images (zoo `resnet64_downscale`, vision locator)",
      "zoo/tablev_resnet64_downscale.h5", None),
-    ("ResNet64-coord with retina, any object (zoo `resnet64_retina_anyobject`)",
+    ("ResNet64-coord-spatial-offset with retina, any object (zoo `resnet64_retina_anyobject`)",
      f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
 )
 #: Fig. 4 rows: (label, evaluation file under results/zoo/).
@@ -46,7 +46,7 @@ VISION = (
     ("ResNet128, retina (zoo `resnet128_retina`)", "vision_resnet128_retina.h5"),
     ("ResNet64, downscaled to the same pixel budget (zoo `resnet64_downscale`)",
      "vision_resnet64_downscale.h5"),
-    ("ResNet64-coord, retina, any object (zoo `resnet64_retina_anyobject`)",
+    ("ResNet64-coord-spatial-offset, retina, any object (zoo `resnet64_retina_anyobject`)",
      "vision_resnet64_retina_anyobject.h5"),
 )
 
