@@ -30,12 +30,8 @@ $RK train-vision $R/anyobject3_cortical.h5 --arch resnet64_coord \
     --cache-max-mb 2048 \
     --seed 0 --out $R/resnet64c_anyobject3.h5 --resume
 V=results/anyobject/vision
-[ -f $V/anyobject_procedural_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject3.h5 \
-    --data $R/anyobject3_cortical.h5 --out $V/anyobject_procedural_heldout.h5
-for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
-    [ -f $V/anyobject_procedural_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject3.h5 \
-        --data $R/$t.h5 --out $V/anyobject_procedural_$t.h5
-done
+scripts/results_anyobject_vision.sh anyobject_procedural $R/resnet64c_anyobject3.h5 \
+    $R/anyobject3_cortical.h5
 scripts/results_anyobject_eval.sh anyobject_procedural $R/resnet64c_anyobject3.h5
 # Trained at lr 0.01 throughout (no plateau in 8 epochs), the model above is biased near the
 # image centre by ~(-0.026, +0.028), so the agent stops beside the target (RESULTS.md): two more
@@ -43,12 +39,8 @@ scripts/results_anyobject_eval.sh anyobject_procedural $R/resnet64c_anyobject3.h
 $RK train-vision $R/anyobject3_cortical.h5 --arch resnet64_coord \
     --init-from $R/resnet64c_anyobject3.h5 --epochs 2 --lr 0.001 --lr-patience 2 --precision bf16 \
     --cache-max-mb 2048 --seed 0 --out $R/resnet64c_anyobject4.h5 --resume
-for t in test_random_test test_random_test_tables test_cube test_mesh_objects; do
-    [ -f $V/anyobject_procedural_ft_$t.h5 ] || $RK evaluate $R/resnet64c_anyobject4.h5 \
-        --data $R/$t.h5 --out $V/anyobject_procedural_ft_$t.h5
-done
-[ -f $V/anyobject_procedural_ft_heldout.h5 ] || $RK evaluate $R/resnet64c_anyobject4.h5 \
-    --data $R/anyobject3_cortical.h5 --out $V/anyobject_procedural_ft_heldout.h5
+scripts/results_anyobject_vision.sh anyobject_procedural_ft $R/resnet64c_anyobject4.h5 \
+    $R/anyobject3_cortical.h5
 scripts/results_anyobject_eval.sh anyobject_procedural_ft $R/resnet64c_anyobject4.h5
 # Better than the first round on every unseen-object row and on unseen tables: the zoo's
 # any-object locator from now on.
