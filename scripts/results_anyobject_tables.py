@@ -225,6 +225,11 @@ def markdown() -> str:
                       *two_objects(), "", *vision(), "", END])
 
 
+#: The locators the figure draws: the table's, less round 3's intermediate steps.
+FIGURE_LOCATORS = tuple((name, label) for name, label in LOCATORS
+                        if name not in ("anyobject_spatial", "anyobject_spatial_ft"))
+
+
 def figure() -> None:
     """Bar chart of the Table V comparison: episodes centred and mean reward by row and locator."""
     import matplotlib
@@ -234,15 +239,15 @@ def figure() -> None:
     import numpy as np
 
     labels = [label.replace("**", "") for label, _, _ in ROWS]
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6), sharey=True, layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(12, 7), sharey=True, layout="constrained")
     y = np.arange(len(ROWS))
-    height = 0.8 / len(LOCATORS)
-    for k, (name, locator) in enumerate(LOCATORS):
+    height = 0.8 / len(FIGURE_LOCATORS)
+    for k, (name, locator) in enumerate(FIGURE_LOCATORS):
         found = [group_metrics(RESULTS / name / file, group) for _, file, group in ROWS]
         centred = [np.nan if m is None else 100 * m["success_rate"] for m in found]
         reward = [np.nan if m is None else m["mean_reward"] for m in found]
         spread = [0 if m is None else m["std_reward"] for m in found]
-        offset = y + (k - (len(LOCATORS) - 1) / 2) * height
+        offset = y + (k - (len(FIGURE_LOCATORS) - 1) / 2) * height
         axes[0].barh(offset, centred, height, label=locator.replace("`", ""))
         axes[1].barh(offset, reward, height, xerr=spread, error_kw={"lw": 0.6})
     axes[0].set_xlabel("episodes centred (%)")
@@ -252,7 +257,7 @@ def figure() -> None:
     axes[1].axvline(-0.2, color="grey", lw=0.6, ls="--")
     axes[0].set_yticks(y, labels)
     axes[0].invert_yaxis()
-    fig.legend(loc="outside lower center", fontsize=8, ncol=len(LOCATORS))
+    fig.legend(loc="outside lower center", fontsize=8, ncol=2)
     fig.suptitle("Any object: the zoo's dynamics agent steered by each locator "
                  "(100 episodes x 5 steps per row, same seeds)")
     FIGURE.parent.mkdir(parents=True, exist_ok=True)
