@@ -28,7 +28,14 @@ import torch
 
 from retinakit.artifacts import info_of, locate_parent, open_artifact
 from retinakit.errors import ArtifactError, ConfigError
-from retinakit.vision.models import PRECISIONS, CorticalResNet, autocast, build_model, to_input
+from retinakit.vision.models import (
+    CONV3_STRIDE,
+    PRECISIONS,
+    CorticalResNet,
+    autocast,
+    build_model,
+    to_input,
+)
 from retinakit.vision.store import read_retina, read_weights
 
 if TYPE_CHECKING:
@@ -99,12 +106,12 @@ class VisionModel:
         return cortical
 
     @torch.no_grad()
-    def _run(self, cortical: np.ndarray, batch_size: int, features: bool) -> np.ndarray:
+    def _run(self, cortical: np.ndarray, batch_size: int, fn: Callable[[torch.Tensor],
+             torch.Tensor], shape: tuple[int, ...]) -> np.ndarray:
+        """``fn`` of the network on cortical images in batches: float32 ``(B, *shape)``."""
         cortical = self._check_cortical(cortical)
         self.net.eval()
-        fn = self.net.features if features else self.net
-        width = self.feature_dim if features else 2
-        out = np.empty((len(cortical), width), np.float32)
+        out = np.empty((len(cortical), *shape), np.float32)
         for first in range(0, len(cortical), batch_size):
             x = to_input(cortical[first : first + batch_size], self.device)
             with autocast(self.device, self.precision):
@@ -113,26 +120,19 @@ class VisionModel:
 
     def predict_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
         """(u, v) in [-1, 1], float32 (B, 2), from cortical images."""
-        return self._run(cortical, batch_size, features=False)
+        return self._run(cortical, batch_size, self.net, (2,))
 
     def features_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
         """The pooled feature vectors, float32 (B, feature_dim), from cortical images."""
-        return self._run(cortical, batch_size, features=True)
+        return self._run(cortical, batch_size, self.net.features, (self.feature_dim,))
 
     def heatmap_cortical(self, cortical: np.ndarray, batch_size: int = 64) -> np.ndarray:
         """Where a spatial network looks: its probability over the conv3 cells, float32
         (B, ceil(Hc / 2), ceil(Wc / 2)), from cortical images; ConfigError for a pooled head."""
         if not getattr(self.net, "spatial", False):
             raise ConfigError(f"{self.path}: a {self.architecture} has no spatial head (no map)")
-        cortical = self._check_cortical(cortical)
-        self.net.eval()
-        maps = []
-        with torch.no_grad():
-            for first in range(0, len(cortical), batch_size):
-                x = to_input(cortical[first : first + batch_size], self.device)
-                with autocast(self.device, self.precision):
-                    maps.append(self.net.heatmap(x).float().cpu().numpy())
-        return np.concatenate(maps)
+        cells = tuple(-(-n // CONV3_STRIDE) for n in self.cortical_shape)
+        return self._run(cortical, batch_size, self.net.heatmap, cells)
 
     def to_cortical(self, images: np.ndarray, batch_size: int = 16) -> np.ndarray:
         """Camera images uint8 (B, H, W, 3) -> cortical images as the training data was made."""
