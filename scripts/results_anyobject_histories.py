@@ -29,6 +29,7 @@ RUN_FILES = {
     "resnet64_coord_spatial": ("resnet64cs_anyobject", "anyobject3_cortical"),
     "resnet64_coord_spatial_ft": ("resnet64cs_anyobject2", "anyobject3_cortical"),
     "resnet64_coord_spatial_offset": ("resnet64cso_anyobject", "anyobject3_cortical"),
+    "resnet64_coord_spatial_offset_centre": ("resnet64cso_anyobject2", "anyobject4_cortical"),
 }
 
 

@@ -32,6 +32,7 @@ LOCATORS = (
     ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
     ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset; "
                         "zoo `resnet64_retina_anyobject`)"),
+    ("anyobject_centre", "votes + 12k guided images under the default light, 1 epoch"),
 )
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -140,6 +141,8 @@ HISTORIES = (
     ("... then 2 epochs at lr 0.001", "resnet64_coord_spatial_ft"),
     ("... then offset votes (**ResNet64-coord-spatial-offset**), lr 0.002",
      "resnet64_coord_spatial_offset"),
+    ("... then 1 epoch with 12,000 more guided images under the default light, lr 0.001",
+     "resnet64_coord_spatial_offset_centre"),
 )
 
 
@@ -173,6 +176,7 @@ TARGET_LOCATORS = (
     ("anyobject_spatial", "round 3: soft-argmax head"),
     ("anyobject_spatial_ft", "round 3, then 2 epochs at lr 0.001"),
     ("anyobject_votes", "round 3 + offset votes"),
+    ("anyobject_centre", "votes + 12k default-light guided images"),
 )
 
 
