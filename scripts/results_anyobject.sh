@@ -18,13 +18,9 @@
 # resumes where it stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RK=.venv/bin/retinakit
-R=runs/results/anyobject
-A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
-export OMP_WAIT_POLICY=PASSIVE
+source scripts/anyobject_common.sh
 mkdir -p $R
 [ -f $R/retina.h5 ] || $RK retina build --nodes 8000 --seed 0 --width 320 --height 200 --out $R/retina.h5
-C="--width 320 --height 200 --workers 2 --retina $R/retina.h5 --scale 0.35"
 DR="--randomise objects,colours,table,light,camera"
 $RK collect --n 30000 --seed 10 $C $DR --out $R/random_cortical.h5 --resume
 $RK collect --n 15000 --seed 11 $C $DR --policy $A --policy-fraction 1 \

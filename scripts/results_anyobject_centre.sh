@@ -8,12 +8,8 @@
 # Every stage resumes where it stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RK=.venv/bin/retinakit
-R=runs/results/anyobject
-A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
-export OMP_WAIT_POLICY=PASSIVE
+source scripts/anyobject_common.sh
 [ -f $R/resnet64cso_anyobject.h5 ] || { echo "run scripts/results_anyobject_spatial.sh first"; exit 1; }
-C="--width 320 --height 200 --workers 2 --retina $R/retina.h5 --scale 0.35"
 $RK collect --n 12000 --seed 23 $C --randomise objects,colours,table,camera --table procedural \
     --policy $A --policy-fraction 1 --out $R/centre_guided_cortical.h5 --resume
 [ -f $R/anyobject4_cortical.h5 ] || $RK merge $R/anyobject3_cortical.h5 \

@@ -11,12 +11,8 @@
 # results/anyobject/anyobject_procedural/. Every stage resumes where it stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RK=.venv/bin/retinakit
-R=runs/results/anyobject
-A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
-export OMP_WAIT_POLICY=PASSIVE
+source scripts/anyobject_common.sh
 [ -f $R/retina.h5 ] || { echo "run scripts/results_anyobject.sh first (its retina, data, model)"; exit 1; }
-C="--width 320 --height 200 --workers 2 --retina $R/retina.h5 --scale 0.35"
 DR="--randomise objects,colours,table,light,camera --table procedural"
 $RK collect --n 30000 --seed 20 $C $DR --out $R/proc_random_cortical.h5 --resume
 $RK collect --n 15000 --seed 21 $C $DR --policy $A --policy-fraction 1 \

@@ -10,10 +10,8 @@
 # results/anyobject/vision/NAME_*. Every stage resumes where it stopped.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RK=.venv/bin/retinakit
-R=runs/results/anyobject
+source scripts/anyobject_common.sh
 DATA=$R/anyobject3_cortical.h5
-export OMP_WAIT_POLICY=PASSIVE
 [ -f $R/resnet64c_anyobject4.h5 ] || { echo "run scripts/results_anyobject_procedural.sh first"; exit 1; }
 step() {  # step NAME ARCH FROM EPOCHS LR OUT: fine-tune OUT from FROM, then its evaluations
     local name=$1 arch=$2 from=$3 epochs=$4 lr=$5 out=$6

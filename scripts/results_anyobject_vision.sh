@@ -7,8 +7,7 @@
 # Reruns skip finished files.
 set -euo pipefail
 cd "$(dirname "$0")/.."
-RK=.venv/bin/retinakit
-R=runs/results/anyobject
+source scripts/anyobject_common.sh
 V=results/anyobject/vision
 NAME=$1 MODEL=$2 DATA=$3
 mkdir -p "$V"
