@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The generalisation benchmark of one locator (issue "Any object"), 100 episodes x 5 steps per
 # row with the zoo's 100k dynamics agent, 320x200 camera, the same episode seeds in every row:
-#   scripts/results_anyobject_eval.sh NAME VISION.h5   (NAME=oracle: no vision model)
+#   scripts/results_anyobject_eval.sh NAME VISION.h5 [LOCATOR OPTIONS...]   (NAME=oracle: no
+#   vision model; options such as --fixations 9 go to every evaluate)
 # Writes evaluation artifacts into results/anyobject/NAME/ (shipped; the tables in RESULTS.md
 # are printed from them by scripts/results_anyobject_tables.py). Reruns skip finished files.
 set -euo pipefail
@@ -11,7 +12,7 @@ A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 NAME=$1
 OUT=results/anyobject/$NAME
 mkdir -p "$OUT"
-if [ "$NAME" = oracle ]; then L="--locator oracle"; else L="--locator vision --vision $2"; fi
+if [ "$NAME" = oracle ]; then L="--locator oracle"; else L="--locator vision --vision $2 ${*:3}"; fi
 E="$L --width 320 --height 200 --episodes 100 --steps 5"
 run() {  # run OUT_FILE ARGS...: one evaluation, unless its artifact exists
     local out=$OUT/$1; shift

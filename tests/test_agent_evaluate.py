@@ -169,6 +169,7 @@ def _replay(record, seed: int, locate=None, **scene) -> tuple[list, list, dict]:
 def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
     from retinakit.agent.evaluate import seen_uv, step_uv
     from retinakit.sim.locators import ThresholdLocator
+    from retinakit.vision import VisionLocator
     from retinakit.vision import load as load_vision
 
     small = dict(agent=str(agent), episodes=2, steps=2, width=TINY[0], height=TINY[1])
@@ -202,6 +203,20 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
         np.testing.assert_array_equal(np.array(record.seen_uv), np.array(seen))
         np.testing.assert_array_equal(np.array(record.uv), np.array(oracle))
         assert record.reward == pytest.approx(-float(np.abs(np.array(oracle)).sum()), rel=1e-6)
+
+    # several fixations: the agent sees the mean of the looks at every frame
+    looking = evaluate_agent(
+        EvaluateAgentConfig(locator="vision", vision=str(tiny_vision), fixations=9, **small),
+        show_progress=False,
+    )
+    assert looking.metrics["fixations"] == 9 and vision.metrics["fixations"] == 1
+    locator = VisionLocator(model, fixations=9)
+    for i, record in enumerate(looking.records):
+        seen, _, _ = _replay(record, DEFAULT_EVAL_SEED + i,
+                             lambda image: np.clip(locator.looks(image).mean(axis=0), -1, 1))
+        np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+    with pytest.raises(ConfigError, match="--fixations: only used with --locator vision"):
+        evaluate_agent(EvaluateAgentConfig(locator="threshold", fixations=9, **small))
 
     duck = evaluate_agent(
         EvaluateAgentConfig(object="duck", second_object="cube", **small), show_progress=False

@@ -123,10 +123,13 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
+        fixations=options["fixations"], saccade=options["saccade"],
     )
     result = evaluate_agent(cfg, backend=options["backend"])
     m = result.metrics
     what = m["locator"] or "features"
+    if m.get("fixations", 1) > 1:
+        what += f" x{m['fixations']} fixations"
     table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
                   f"episodes x {m['steps']} steps", show_header=False, title_justify="left")
     table.add_column(style="bold")
@@ -203,6 +206,13 @@ def evaluate(
                                 "(default: as trained)."),
     vision: Path = typer.Option(None, "--vision",
                                 help="agent: the vision_model for --locator vision."),
+    fixations: int = typer.Option(
+        1, "--fixations", help="agent, --locator vision: look at every frame from this many "
+        "fixations (1, or a k x k grid: 9, 25) and average the (u, v) each gives, moved back by "
+        "its shift (small eye movements: the object falls on other retinal cells each time)."),
+    saccade: float = typer.Option(
+        0.05, "--saccade", help="agent: spacing of the --fixations grid, a fraction of the "
+        "image height (0.05: 10 px at 320x200)."),
     episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
     object_: str = typer.Option(
@@ -273,6 +283,8 @@ def evaluate(
             # agent options
             "locator": locator,
             "vision": vision,
+            "fixations": fixations,
+            "saccade": saccade,
             "episodes": episodes,
             "steps": steps,
             "object": object_,

@@ -95,6 +95,10 @@ class EvaluateAgentConfig:
     video: str | None = None
     #: Numerics of the vision model ("fp32" or "bf16"); "": those it was trained in.
     precision: str = ""
+    #: ``locator="vision"``: fixations per frame (1, or a k x k grid: 9, 25) and their spacing
+    #: as a fraction of the image height (``retinakit.vision.fixations``).
+    fixations: int = 1
+    saccade: float = 0.05
 
     def validate(self) -> None:
         require(
@@ -107,6 +111,12 @@ class EvaluateAgentConfig:
         )
         require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
+        require(self.fixations == 1 or self.locator == "vision",
+                "--fixations: only used with --locator vision")
+        if self.locator == "vision":
+            from retinakit.vision.fixations import check_fixations
+
+            check_fixations(self.fixations, self.saccade)
         for group in self.groups:
             self.scene_config(group)  # validates every scene option, one line each
         require(
@@ -341,6 +351,8 @@ def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: 
         agent.state, locator, vision_model, width=width, height=height,
         episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
         extra=cfg.scene_extra(),
+        locator_options={"fixations": cfg.fixations, "saccade": cfg.saccade}
+        if locator == "vision" else None,
     )
     require(
         int(np.prod(env.observation_space.shape)) == agent.obs_dim,
@@ -446,6 +458,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
         table=cfg.table,
         randomise=",".join(cfg.randomise),
         agent_seed=agent.seed,
+        fixations=cfg.fixations if locator == "vision" else 1,
     )
     groups = np.asarray(group_of, dtype=np.int32)
     if len(cfg.groups) > 1:

@@ -169,10 +169,12 @@ def make_state_env(
     obj: str = "cube",
     second_object: str | None = None,
     extra: dict[str, Any] | None = None,
+    locator_options: dict[str, Any] | None = None,
 ) -> gym.Env:
     """One environment that yields the agent's state vector.
 
-    ``locator="vision"`` (dynamics state) uses ``VisionLocator(vision_model)`` for (u, v);
+    ``locator="vision"`` (dynamics state) uses ``VisionLocator(vision_model,
+    **locator_options)`` for (u, v) (options: ``fixations``, ``saccade``);
     ``state="features"`` (or ``"features+uv"``) wraps the image environment in
     :class:`FeatureState`; ``state="images"`` gives the image environment itself (what
     :class:`~retinakit.agent.batched.BatchedVisionState` turns into states for several).
@@ -211,7 +213,7 @@ def make_state_env(
     if locator == "vision":
         from retinakit.vision import VisionLocator
 
-        return make_env(cfg, locator=VisionLocator(vision_model))
+        return make_env(cfg, locator=VisionLocator(vision_model, **(locator_options or {})))
     return make_env(cfg)
 
 

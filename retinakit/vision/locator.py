@@ -14,21 +14,33 @@ import numpy as np
 
 from retinakit.errors import ConfigError
 from retinakit.vision.api import VisionModel, load
+from retinakit.vision.fixations import (
+    DEFAULT_SACCADE,
+    check_fixations,
+    fixation_looks,
+    fixation_shifts,
+)
 
 
 class VisionLocator:
     """Locates the object with a trained vision model: ``locate(image, env) -> (u, v)``.
 
     ``model`` is a :class:`VisionModel` or the path of a ``vision_model`` artifact.
+    ``fixations`` > 1 looks at each frame from a k x k grid of fixations ``saccade`` image
+    heights apart and averages what they give (:mod:`retinakit.vision.fixations`).
     """
 
     needs_image = True
 
     def __init__(
-        self, model: VisionModel | str | os.PathLike, name: str = "vision", device: str = "cpu"
+        self, model: VisionModel | str | os.PathLike, name: str = "vision", device: str = "cpu",
+        fixations: int = 1, saccade: float = DEFAULT_SACCADE,
     ) -> None:
+        check_fixations(fixations, saccade)
         self.model = model if isinstance(model, VisionModel) else load(model, device=device)
         self.name = name
+        self.fixations = int(fixations)
+        self.saccade = float(saccade)
         #: Seconds the last ``locate`` spent in the retina (camera -> cortical image) and in
         #: the network.
         self.timings: dict[str, float] = {}
@@ -40,15 +52,26 @@ class VisionLocator:
         """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3))."""
         if image is None:
             raise ConfigError("the vision locator needs the camera image (got None); render it")
+        frame = np.asarray(image)
+        if self.fixations > 1:
+            return self.looks(frame).mean(axis=0)
         # predict_images in its two parts, timed apart (the same numbers)
         start = time.perf_counter()
-        cortical = self.model.to_cortical(np.asarray(image)[None])
+        cortical = self.model.to_cortical(frame[None])
         mid = time.perf_counter()
         uv = self.model.predict_cortical(cortical)[0].astype(np.float32)
         self.timings = {"retina": mid - start, "network": time.perf_counter() - mid}
         return uv
 
+    def looks(self, image: np.ndarray) -> np.ndarray:
+        """(u, v) of the frame from each of the locator's fixations, float32 (fixations, 2)
+        (:func:`~retinakit.vision.fixations.fixation_looks`)."""
+        shifts = fixation_shifts(self.fixations, self.saccade, np.asarray(image).shape[0])
+        self.timings = {}
+        return fixation_looks(self.model, image, shifts, self.timings)
+
     def __repr__(self) -> str:
         return (
-            f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path})"
+            f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path}"
+            f"{f', {self.fixations} fixations' if self.fixations > 1 else ''})"
         )
