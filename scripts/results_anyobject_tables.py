@@ -33,7 +33,11 @@ LOCATORS = (
     ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset; "
                         "zoo `resnet64_retina_anyobject`)"),
     ("anyobject_centre", "votes + 12k guided images under the default light, 1 epoch"),
+    ("anyobject_votes_fix9", "the votes model, 9 fixations per frame (`--fixations 9`)"),
 )
+#: Locators that are another locator's network used differently (the image tests, made from
+#: cortical images with one fixation, are that network's).
+SAME_NETWORK = {"anyobject_votes_fix9": "anyobject_votes"}
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
     ("blue cube (the paper's; cube-only: trained)", "objects.h5", "cube"),
@@ -177,6 +181,7 @@ TARGET_LOCATORS = (
     ("anyobject_spatial_ft", "round 3, then 2 epochs at lr 0.001"),
     ("anyobject_votes", "round 3 + offset votes"),
     ("anyobject_centre", "votes + 12k default-light guided images"),
+    ("anyobject_votes_fix9", "votes, 9 fixations per frame"),
 )
 
 
@@ -216,7 +221,7 @@ def targets() -> list[str]:
         row(f"unseen tables: {group}", ">= 80% centred", cells)
     cells = []
     for name, _ in present:
-        path = RESULTS / "vision" / f"{name}_test_random_test.h5"
+        path = RESULTS / "vision" / f"{SAME_NETWORK.get(name, name)}_test_random_test.h5"
         m = read(path)[0] if path.exists() else None
         cells.append(verdict(None if m is None else f"{m['mae']:.4f} ({m['n']} images)",
                              None if m is None else m["mae"] <= 0.03))

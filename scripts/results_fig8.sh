@@ -24,8 +24,10 @@ train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it
     # its curves and wall times into $OUT/training_NAME.json (the agent itself stays in $R)
     local name=$1; shift
     [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --out "$R/$name.h5" --resume
+    local agent out
+    agent=$(realpath "$R/$name.h5") out=$(realpath "$OUT")  # before the cd below
     [ -f "$OUT/training_$name.json" ] || (cd scripts && ../.venv/bin/python results_fig8_tables.py \
-        --extract "$(realpath "$R/$name.h5")" "$(realpath "$OUT")")
+        --extract "$agent" "$out")
 }
 evaluate() {  # evaluate NAME ARGS...: Table V of the run's primary seed
     local name=$1; shift
