@@ -96,6 +96,35 @@ def tablev() -> list[str]:
     return lines
 
 
+def tables_by_texture() -> list[str]:
+    """The unseen-tables rows split by table top, for the locators whose evaluation records
+    each episode's table (the episodes are the same for every locator)."""
+    found = []
+    for name, label in LOCATORS[1:]:
+        rows = {}
+        for group in ("cube", "random-test"):
+            m = group_metrics(RESULTS / name / "tables.h5", group)
+            if m and "by_table" in m:
+                rows[group] = {r["table"]: r for r in m["by_table"]}
+        if rows:
+            found.append((label, rows))
+    if not found:
+        return []
+    textures = sorted({t for _, rows in found for g in rows.values() for t in g})
+    lines = ["| unseen table top (episodes of 100) | "
+             + " | ".join(f"{label}: {group}" for label, rows in found for group in rows) + " |",
+             "| --- |" + " --- |" * sum(len(rows) for _, rows in found)]
+    for texture in textures:
+        cells = []
+        for _, rows in found:
+            for group in rows.values():
+                r = group.get(texture)
+                cells.append("-" if r is None else
+                             f"{r['success_rate']:.0%} ({r['episodes']}), {r['mean_reward']:.3f}")
+        lines.append(f"| {texture} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def two_objects() -> list[str]:
     lines = ["| two objects in view (the second red) | locator | view centre to target | "
              "to second | to midpoint | nearest: target / second / midpoint |",
@@ -230,8 +259,10 @@ def targets() -> list[str]:
 
 
 def markdown() -> str:
+    by_texture = tables_by_texture()
     return "\n".join([BEGIN, "", *targets(), "", *histories(), "", *tablev(), "",
-                      *two_objects(), "", *vision(), "", END])
+                      *(by_texture + [""] if by_texture else []), *two_objects(), "", *vision(),
+                      "", END])
 
 
 #: The locators the figure draws: the table's, less round 3's intermediate steps.

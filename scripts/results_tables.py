@@ -25,8 +25,9 @@ BEGIN, END = "<!-- core tables: begin -->", "<!-- core tables: end -->"
 BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end -->"
 GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
-#: The results/anyobject/ folder of the locator the zoo's resnet64_retina_anyobject is.
-ANYOBJECT_ZOO = "anyobject_votes"
+#: The results/anyobject/ folder of the zoo's resnet64_retina_anyobject as its card says to use
+#: it (9 fixations per frame).
+ANYOBJECT_ZOO = "anyobject_votes_fix9"
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
@@ -37,8 +38,8 @@ TABLE_V = (
      "zoo/tablev_resnet128_retina.h5", None),
     ("ResNet64 on downscaled images (zoo `resnet64_downscale`, vision locator)",
      "zoo/tablev_resnet64_downscale.h5", None),
-    ("ResNet64-coord-spatial-offset with retina, any object (zoo `resnet64_retina_anyobject`)",
-     f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
+    ("ResNet64-coord-spatial-offset with retina, any object (zoo `resnet64_retina_anyobject`, "
+     "9 fixations)", f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
 )
 #: Fig. 4 rows: (label, evaluation file under results/zoo/).
 VISION = (
@@ -247,7 +248,8 @@ def glance() -> str:
     tables = _run(f"anyobject/{ANYOBJECT_ZOO}/tables.h5", "random-test")
     if cells:
         lines.append("- **Any object** (zoo `resnet64_retina_anyobject`, trained by domain "
-                     "randomisation): episodes centred on objects it never saw, default table: "
+                     "randomisation, 9 fixations per frame): episodes centred on objects it never "
+                     "saw, default table: "
                      + ", ".join(cells)
                      + ("" if tables is None else f"; on table textures it never saw "
                         f"{tables['success_rate']:.0%}") + ".")

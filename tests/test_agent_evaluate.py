@@ -282,6 +282,27 @@ def test_object_groups_are_reported_apart_and_together(agent, tmp_path):
     np.testing.assert_array_equal(result.episode_rewards[3:6], duck.episode_rewards)
 
 
+def test_tables_drawn_from_a_set_are_reported_one_by_one(agent, tmp_path):
+    cfg = EvaluateAgentConfig(agent=str(agent), object="cube,duck", episodes=6, steps=1,
+                              table="test")
+    result = evaluate_agent(cfg, show_progress=False)
+    out = write_agent_evaluation(cfg, result, tmp_path / "tables.h5")
+    with open_artifact(out, "evaluation") as fh:
+        labels = [t.decode() for t in fh["tables"][:]]
+    assert labels[:6] == labels[6:]  # the same seeds draw the same tables in every group
+    rows = result.metrics["by_table"]
+    assert [r["table"] for r in rows] == list(dict.fromkeys(labels)) and len(rows) > 1
+    assert sum(r["episodes"] for r in rows) == 12
+    for row in rows:  # each row is exactly its episodes
+        mine = [i for i, t in enumerate(labels) if t == row["table"]]
+        assert row["mean_reward"] == pytest.approx(float(result.episode_rewards[mine].mean()))
+        assert row["success_rate"] == pytest.approx(float(result.success[mine].mean()))
+    assert sum(r["episodes"] for r in result.metrics["by_group"][1]["by_table"]) == 6
+    plain = evaluate_agent(EvaluateAgentConfig(agent=str(agent), episodes=2, steps=1),
+                           show_progress=False)
+    assert "by_table" not in plain.metrics  # one table: nothing to break down
+
+
 def test_cli_object_benchmark(agent, tmp_path):
     res = runner.invoke(app, ["evaluate", str(agent), "--object", "cube", "--object-set",
                               "mesh-objects", "--episodes", "2", "--steps", "1",

@@ -11,7 +11,9 @@ other tables or a second object test how it generalises.
 The generalisation benchmark: ``object`` may be a comma list (``cube,duck,teddy,random-test``);
 each entry is a *group* of ``episodes`` episodes (the same seeds for every group), reported on
 its own (``metrics["by_group"]``) and together; ``metrics["by_object"]`` has every distinct
-target (the members of a set) with its episodes, reward and success rate. With a second
+target (the members of a set) with its episodes, reward and success rate, and where the table
+top is drawn from a set (``table="test"``) ``metrics["by_table"]`` (and each group's) has every
+table top the same way. With a second
 object, where the final view centre is (the paper: the agent "centred roughly in the middle"
 of two objects): its distance to the target, to the second object and to their midpoint
 (``metrics["two_objects"]``).
@@ -28,6 +30,7 @@ The ``evaluation`` artifact (schema 1)::
     /seen_uv          float32 (N, T+1, 2)  (u, v) the agent was given (dynamics states only)
     /group            int32 (N,)      index of each episode's group in attrs["groups"]
     /objects          bytes (N,)      what the target was in each episode
+    /tables           bytes (N,)      the table top of each episode (its label)
     /final_ee_xy      float32 (N, 2)  end effector (the view centre) after the last step
     /objects_xyz      float32 (N, k, 3)  centres of the target (and second object)
     root attrs: subject ("agent"), metrics (JSON), state, locator, object, groups (JSON)
@@ -222,18 +225,26 @@ def _locator_errors(records: list[EpisodeRecord]) -> dict[str, float]:
     }
 
 
-def by_object(records: list[EpisodeRecord]) -> list[dict[str, Any]]:
-    """Each distinct target (e.g. the members of a set drawn in the episodes) with its episode
-    count, mean ± std reward and success rate, in order of first appearance."""
-    names = [str(r.final_info.get("object", "")) for r in records]
+def by_object(records: list[EpisodeRecord], key: str = "object") -> list[dict[str, Any]]:
+    """Each distinct target (e.g. the members of a set drawn in the episodes; with ``key=
+    "table"``, each table top) with its episode count, mean ± std reward and success rate, in
+    order of first appearance."""
+    names = [str(r.final_info.get(key, "")) for r in records]
     rows = []
     for name in dict.fromkeys(names):
         mine = [r for r, n in zip(records, names, strict=True) if n == name]
         rewards = np.asarray([r.reward for r in mine])
-        rows.append({"object": name, "episodes": len(mine), "mean_reward": float(rewards.mean()),
+        rows.append({key: name, "episodes": len(mine), "mean_reward": float(rewards.mean()),
                      "std_reward": float(rewards.std()),
                      "success_rate": float(np.mean([r.success for r in mine]))})
     return rows
+
+
+def by_table(records: list[EpisodeRecord]) -> dict[str, list[dict[str, Any]]]:
+    """``{"by_table": rows}`` (see :func:`by_object`) when the episodes drew more than one table
+    top (``--table test`` or another set), else nothing."""
+    rows = by_object(records, key="table")
+    return {"by_table": rows} if len(rows) > 1 else {}
 
 
 def final_ee_xy(records: list[EpisodeRecord]) -> np.ndarray:
@@ -462,12 +473,13 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
     )
     groups = np.asarray(group_of, dtype=np.int32)
     if len(cfg.groups) > 1:
-        metrics["by_group"] = [
-            {"object": group, **summarise([r for r, k in zip(records, groups, strict=True)
-                                           if k == g], image_size)}
-            for g, group in enumerate(cfg.groups)
-        ]
+        metrics["by_group"] = []
+        for g, group in enumerate(cfg.groups):
+            mine = [r for r, k in zip(records, groups, strict=True) if k == g]
+            metrics["by_group"].append({"object": group, **summarise(mine, image_size),
+                                        **by_table(mine)})
     metrics["by_object"] = by_object(records)
+    metrics.update(by_table(records))
     two = two_object_measures(records)
     if two:
         metrics["two_objects"] = two
@@ -520,6 +532,9 @@ def write_agent_evaluation(
         names = [str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES]
                  for r in result.records]
         fh.create_dataset("objects", data=np.asarray(names, dtype=f"S{OBJECT_NAME_BYTES}"))
+        tables = [str(r.final_info.get("table", "")).encode()[:OBJECT_NAME_BYTES]
+                  for r in result.records]
+        fh.create_dataset("tables", data=np.asarray(tables, dtype=f"S{OBJECT_NAME_BYTES}"))
         fh.create_dataset("final_ee_xy", data=final_ee_xy(result.records))
         fh.create_dataset("objects_xyz", data=objects_xyz(result.records))
     return Path(out)
