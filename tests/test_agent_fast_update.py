@@ -218,7 +218,8 @@ def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits(tmp_path):
     assert record["bench"] == "agent" and record["options"]["updates"] == 6
     (row,) = record["rows"]
     assert row["name"] == "dynamics / oracle"
-    assert set(row["update_rates"]) >= {"sb3", "fused", "autograd"}
+    assert set(row["update_rates"]) >= {"sb3", "fused", "autograd", "matrix floor"}
+    assert "matrix floor" in result.output and row["update_rates"]["matrix floor"] > 0
     assert f"{row['stock_updates_per_s']:,.0f}" in result.output
     bad = CliRunner().invoke(app, [*args, "--update", "magic"])
     assert bad.exit_code == 1 and "--update: expected one of fused" in bad.output

@@ -251,8 +251,10 @@ def bench_agent_command(
         out_console.print(f"{r.name}: updates in the same run: {rates}")
     out_console.print(
         "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
-        "alternating rounds in this run; train steps: transitions per second of the whole loop "
-        "(with N envs, a vector step stores N transitions and takes one update)"
+        "alternating rounds in this run (matrix floor: the update's matrix products alone, what "
+        "no implementation of the same maths can beat on this CPU); train steps: transitions per "
+        "second of the whole loop (with N envs, a vector step stores N transitions and takes one "
+        "update)"
     )
 
 

@@ -6,7 +6,10 @@ alone (``model.train`` on a filled buffer) and the whole training loop (one step
 and extrapolates the wall time of a 100k-step run. The updates are timed twice on the same
 model and buffer, in alternating rounds so that all see the same machine load: SB3's own
 ``TD3.train`` (``update="sb3"``, the stock update), the autograd step, the hand-fused step and
-``update`` (e.g. "compiled"), each reported with its ratio to SB3's.
+``update`` (e.g. "compiled"), each reported with its ratio to SB3's; and, in the same rounds,
+the *matrix floor*: the updates/s if an update cost nothing but its matrix products (the
+actor's and the critic's linear layers at the batch size, as many products as a DDPG update
+has), which no implementation of the same maths on this CPU can beat.
 """
 
 from __future__ import annotations
@@ -93,7 +96,8 @@ def bench_state(
         # Fill past learning_starts, then updates alone and the full loop.
         model.learn(cfg.learning_starts + 64)
         modes = tuple(dict.fromkeys(("sb3", "autograd", "fused", update)))
-        rates = dict(zip(modes, _update_rates(model, modes, updates, rounds), strict=True))
+        rates = dict(zip((*modes, MATRIX_FLOOR),
+                         _update_rates(model, modes, updates, rounds), strict=True))
         stock_rate, update_rate = rates["sb3"], rates[update]
         model.update_mode = update
         start = time.perf_counter()
@@ -108,21 +112,59 @@ def bench_state(
     )
 
 
+#: The key of the matrix floor in ``AgentBenchResult.update_rates``.
+MATRIX_FLOOR = "matrix floor"
+
+
+def matrix_floor_step(model: Any):
+    """A function doing exactly the matrix products of one DDPG update of ``model`` (SB3 TD3
+    with one critic, policy delay 1) on random data: the actor's layers 4 times (target forward,
+    forward, the two products of its backward) and the critic's 6 times (target forward, two
+    forwards, weight and input gradients of the critic step, input gradients of the actor step).
+    Each product has the FLOPs of that layer's forward at the batch size."""
+    import torch
+    from torch import nn
+
+    def shapes(module: nn.Module) -> list[tuple[int, int]]:
+        return [(m.in_features, m.out_features) for m in module.modules()
+                if isinstance(m, nn.Linear)]
+
+    batch = int(model.batch_size)
+    passes = [(shapes(model.actor), 4), (shapes(model.critic), 6)]
+    operands = [(torch.randn(batch, i), torch.randn(i, o), torch.empty(batch, o), n)
+                for layers, n in passes for i, o in layers]
+
+    def step() -> None:
+        for x, w, out, n in operands:
+            for _ in range(n):
+                torch.mm(x, w, out=out)
+
+    return step
+
+
 def _update_rates(model: Any, modes: tuple[str, ...], updates: int, rounds: int) -> list[float]:
-    """Updates/s of each update mode on the same model, timed in alternating rounds (after a
-    short warm-up of each) so that a change in the machine's load reaches all alike."""
+    """Updates/s of each update mode on the same model, then of the matrix floor
+    (:func:`matrix_floor_step`), timed in alternating rounds (after a short warm-up of each) so
+    that a change in the machine's load reaches all alike."""
     per_round = max(1, updates // max(1, rounds))
-    elapsed = dict.fromkeys(modes, 0.0)
+    floor = matrix_floor_step(model)
+    elapsed = dict.fromkeys((*modes, MATRIX_FLOOR), 0.0)
     for mode in modes:
         model.update_mode = mode
         model.train(min(10, per_round), model.batch_size)
+    for _ in range(min(10, per_round)):
+        floor()
     for _ in range(max(1, rounds)):
         for mode in modes:
             model.update_mode = mode
             start = time.perf_counter()
             model.train(per_round, model.batch_size)
             elapsed[mode] += time.perf_counter() - start
-    return [per_round * max(1, rounds) / elapsed[mode] for mode in modes]
+        start = time.perf_counter()
+        for _ in range(per_round):
+            floor()
+        elapsed[MATRIX_FLOOR] += time.perf_counter() - start
+    return [per_round * max(1, rounds) / elapsed[key] for key in elapsed]
 
 
 def bench_agent(
