@@ -99,8 +99,10 @@ def tablev() -> list[str]:
 def tables_by_texture() -> list[str]:
     """The unseen-tables rows split by table top, for the locators whose evaluation records
     each episode's table (the episodes are the same for every locator)."""
+    short = dict(TARGET_LOCATORS)
     found = []
     for name, label in LOCATORS[1:]:
+        label = short.get(name, label)
         rows = {}
         for group in ("cube", "random-test"):
             m = group_metrics(RESULTS / name / "tables.h5", group)
