@@ -1,4 +1,5 @@
-"""Options that describe the scene, shared by ``collect`` and ``evaluate`` (one wording)."""
+"""Options that describe the scene (shared by ``collect``, ``evaluate`` and ``track``) and how a
+vision locator looks at it (``evaluate``, ``track``): one wording each."""
 
 from __future__ import annotations
 
@@ -51,3 +52,17 @@ def parse_colour_option(text: str | None) -> tuple[float, float, float] | None:
 def parse_factors(text: str | None) -> tuple[str, ...]:
     """--randomise a,b,c -> ("a", "b", "c") (validated by the environment's config)."""
     return tuple(f.strip() for f in (text or "").split(",") if f.strip())
+
+
+def fixations_option() -> Any:
+    """``--fixations``: looks per frame of a vision locator (retinakit.vision.fixations)."""
+    return typer.Option(
+        1, "--fixations", help="--locator vision: look at every frame from this many fixations "
+        "(1, or a k x k grid: 9, 25) and average the (u, v) each gives, moved back by its shift "
+        "(small eye movements: the object falls on other retinal cells each time).")
+
+
+def saccade_option() -> Any:
+    """``--saccade``: spacing of the ``--fixations`` grid."""
+    return typer.Option(0.05, "--saccade", help="Spacing of the --fixations grid, a fraction "
+                        "of the image height (0.05: 10 px at 320x200).")

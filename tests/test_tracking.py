@@ -97,6 +97,7 @@ def test_track_cli_with_video(tmp_path):
      "--motion: expected one of static, linear, circle, random-walk, found 'zigzag'"),
     (["--speed", "-0.05"], "--speed: expected a speed >= 0 m/s, found -0.05"),
     (["--locator", "vision"], "--locator vision needs a vision model: pass --vision vision.h5"),
+    (["--fixations", "9"], "--fixations: only used with --locator vision"),
 ])
 def test_bad_options_are_one_line(args, message):
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--steps", "10", *args])
@@ -136,3 +137,16 @@ def test_timed_vision_locator_gives_what_predict_images_gives():
         env.close()
     np.testing.assert_array_equal(locator.locate(image), model.predict_images(image[None])[0])
     assert set(locator.timings) == {"retina", "network"}
+
+
+def test_track_with_several_fixations(tmp_path):
+    model = Path(__file__).resolve().parents[1] / "model_cards/resnet64_retina/resnet64_retina.h5"
+    out = tmp_path / "fix.h5"
+    res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
+                              str(model), "--fixations", "9", "--steps", "6", "--acquire-steps",
+                              "2", "--motion", "static", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    with open_artifact(out, "evaluation") as fh:
+        config = json.loads(fh.attrs["config"])
+        assert config["fixations"] == 9 and config["locator"] == "vision"
+        assert fh["stage_ms"][0, :, 1].min() > 0  # the retina ran (on the 9 shifted frames)

@@ -27,9 +27,11 @@ from retinakit_cli.backend_options import (
 from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
+    fixations_option,
     object_scale_option,
     parse_colour_option,
     parse_factors,
+    saccade_option,
     table_option,
 )
 
@@ -206,13 +208,8 @@ def evaluate(
                                 "(default: as trained)."),
     vision: Path = typer.Option(None, "--vision",
                                 help="agent: the vision_model for --locator vision."),
-    fixations: int = typer.Option(
-        1, "--fixations", help="agent, --locator vision: look at every frame from this many "
-        "fixations (1, or a k x k grid: 9, 25) and average the (u, v) each gives, moved back by "
-        "its shift (small eye movements: the object falls on other retinal cells each time)."),
-    saccade: float = typer.Option(
-        0.05, "--saccade", help="agent: spacing of the --fixations grid, a fraction of the "
-        "image height (0.05: 10 px at 320x200)."),
+    fixations: int = fixations_option(),
+    saccade: float = saccade_option(),
     episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
     object_: str = typer.Option(

@@ -8,7 +8,7 @@ import typer
 from rich.table import Table
 
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
-from retinakit_cli.scene_options import object_option
+from retinakit_cli.scene_options import fixations_option, object_option, saccade_option
 
 
 def _latency_table(title: str, latency: dict) -> Table:
@@ -26,6 +26,8 @@ def track_command(
     locator: str = typer.Option(None, "--locator",
                                 help="oracle, threshold or vision (default: as trained)."),
     vision: Path = typer.Option(None, "--vision", help="The vision_model for --locator vision."),
+    fixations: int = fixations_option(),
+    saccade: float = saccade_option(),
     motion: str = typer.Option("circle", "--motion",
                                help="How the target moves: static, linear (bouncing in the "
                                     "spawn region), circle or random-walk."),
@@ -63,7 +65,7 @@ def track_command(
         motion=motion, speed=speed, steps=steps, episodes=episodes, object=object_ or "cube",
         rate=rate, dt=dt, radius=radius, seed=seed, width=width, height=height,
         precision=precision or "", threads=threads, acquire_steps=acquire_steps,
-        video=None if video is None else str(video),
+        video=None if video is None else str(video), fixations=fixations, saccade=saccade,
     )
     result = track(cfg)
     m = result.metrics

@@ -114,12 +114,9 @@ class EvaluateAgentConfig:
         )
         require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
-        require(self.fixations == 1 or self.locator == "vision",
-                "--fixations: only used with --locator vision")
-        if self.locator == "vision":
-            from retinakit.vision.fixations import check_fixations
+        from retinakit.vision.fixations import check_locator_fixations
 
-            check_fixations(self.fixations, self.saccade)
+        check_locator_fixations(self.locator, self.fixations, self.saccade)
         for group in self.groups:
             self.scene_config(group)  # validates every scene option, one line each
         require(

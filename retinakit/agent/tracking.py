@@ -93,6 +93,9 @@ class TrackConfig:
     video: str | None = None
     #: "auto", "egl" or "tiny".
     renderer: str = "auto"
+    #: ``locator="vision"``: fixations per frame and their spacing (``retinakit.vision.fixations``).
+    fixations: int = 1
+    saccade: float = 0.05
 
     def validate(self) -> None:
         require(self.motion in MOTIONS,
@@ -113,6 +116,9 @@ class TrackConfig:
                 f"found {self.acquire_steps}")
         require(self.video is None or Path(self.video).suffix.lower() == ".mp4",
                 f"--video: expected a .mp4 path, found {self.video!r}")
+        from retinakit.vision.fixations import check_locator_fixations
+
+        check_locator_fixations(self.locator, self.fixations, self.saccade)
 
     @property
     def control_period(self) -> float:
@@ -217,6 +223,8 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
         height=height, episode_steps=cfg.steps, obj=cfg.object,
         extra={"object_motion": cfg.motion, "object_speed": float(cfg.speed), "dt": dt,
                "motion_radius": float(cfg.radius), "renderer": cfg.renderer},
+        locator_options={"fixations": cfg.fixations, "saccade": cfg.saccade}
+        if locator == "vision" else None,
     )
     base = env.unwrapped
     size = (base.config.width, base.config.height)

@@ -39,6 +39,14 @@ def check_fixations(fixations: int, saccade: float) -> None:
             f"--saccade: expected a fraction of the image height in [0, 0.25], found {saccade}")
 
 
+def check_locator_fixations(locator: str | None, fixations: int, saccade: float) -> None:
+    """A run's locator options: several fixations only for ``locator="vision"``, and valid."""
+    require(int(fixations) == 1 or locator == "vision",
+            "--fixations: only used with --locator vision")
+    if locator == "vision":
+        check_fixations(fixations, saccade)
+
+
 def fixation_shifts(fixations: int, saccade: float, height: int) -> np.ndarray:
     """Whole-pixel image shifts (dx, dy), int (n, 2), of a k x k grid centred on (0, 0) with a
     spacing of ``saccade * height`` pixels (rounded); (0, 0) comes first."""
