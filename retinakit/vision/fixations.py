@@ -54,8 +54,8 @@ def fixation_shifts(fixations: int, saccade: float, height: int) -> np.ndarray:
     k = math.isqrt(int(fixations))
     step = int(round(float(saccade) * height))
     grid = [(dx * step, dy * step) for dy in range(-(k // 2), k // 2 + 1)
-            for dx in range(-(k // 2), k // 2 + 1)]
-    grid.sort(key=lambda s: (s != (0, 0),))  # the plain look first
+            for dx in range(-(k // 2), k // 2 + 1) if (dx, dy) != (0, 0)]
+    grid.insert(0, (0, 0))  # the plain look first
     return np.asarray(grid, dtype=np.int64).reshape(-1, 2)
 
 
