@@ -98,6 +98,23 @@ def test_agent_evaluation_on_ray_equals_local(ray_cluster, tmp_path) -> None:
     assert read_info(outs[1]).config["backend"] == "ray"
 
 
+def test_agent_training_on_ray_equals_local(ray_cluster, tmp_path) -> None:
+    from retinakit.agent import train_agent
+    from retinakit.agent.artifact import load
+    from tests.test_agent_train import tiny_config
+
+    cfg = tiny_config(steps=200, eval_every=100, seeds=(0, 1))
+    runs = {name: train_agent(cfg, tmp_path / f"{name}.h5", show_progress=False, plot=False,
+                              backend=backend)
+            for name, backend in (("local", None), ("ray", RAY))}
+    np.testing.assert_array_equal(runs["local"].rewards, runs["ray"].rewards)
+    obs = np.random.default_rng(0).uniform(-1, 1, (8, 4)).astype(np.float32)
+    for seed in (0, 1):  # every seed's weights, not only the curve
+        actions = [load(runs[name].path, seed=seed).predict(obs)[0] for name in runs]
+        np.testing.assert_array_equal(*actions)
+    assert read_info(runs["ray"].path).config["backend"] == "ray"
+
+
 def test_vision_evaluation_and_sweep_on_ray_equal_local(ray_cluster, tmp_path) -> None:
     """A vision model's batches, and a train-vision sweep of 2 seeds (a run per worker)."""
     from retinakit.vision.evaluate import EvaluateVisionConfig, evaluate_vision
