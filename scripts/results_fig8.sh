@@ -5,6 +5,8 @@
 # paper's fairness rule), then Table V (100 episodes x 5 steps) of each state's primary seed,
 # plus one run of the mixed state features+uv and one on the any-object ResNet64's features.
 #   scripts/results_fig8.sh            (STEPS=300 SEEDS=0 scripts/results_fig8.sh: a smoke run)
+#   BACKEND=ray scripts/results_fig8.sh    (the seeds of a run train at once, one Ray worker per
+#                                           free CPU; the same agents, only sooner)
 # Agents go to runs/results/fig8/ (resumable: rerun after a kill and each run continues from its
 # checkpoint), evaluations and training records to results/fig8/ (shipped; RESULTS.md's Fig. 8
 # section is printed from them by scripts/results_fig8_tables.py).
@@ -15,6 +17,7 @@ Z=model_cards
 STEPS=${STEPS:-100000}
 SEEDS=${SEEDS:-0,1,2}
 R=${R:-runs/results/fig8}
+BACKEND=${BACKEND:-local}
 OUT=${OUT:-results/fig8}
 mkdir -p "$R" "$OUT"
 export OMP_WAIT_POLICY=PASSIVE
@@ -23,7 +26,8 @@ COMMON="--steps $STEPS --eval-every $((STEPS / 20)) --learning-starts $((STEPS /
 train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it stopped, then
     # its curves and wall times into $OUT/training_NAME.json (the agent itself stays in $R)
     local name=$1; shift
-    [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --out "$R/$name.h5" --resume
+    [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --backend "$BACKEND" \
+        --out "$R/$name.h5" --resume
     local agent out
     agent=$(realpath "$R/$name.h5") out=$(realpath "$OUT")  # before the cd below
     [ -f "$OUT/training_$name.json" ] || (cd scripts && ../.venv/bin/python results_fig8_tables.py \
