@@ -353,14 +353,15 @@ def _mark_centre(image: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
 
 def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str,
               vision_model: Any):
+    from retinakit.vision.fixations import locator_options
+
     width = cfg.width or int(agent.attrs.get("image_width") or 0) or None
     height = cfg.height or int(agent.attrs.get("image_height") or 0) or None
     env = make_state_env(
         agent.state, locator, vision_model, width=width, height=height,
         episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
         extra=cfg.scene_extra(),
-        locator_options={"fixations": cfg.fixations, "saccade": cfg.saccade}
-        if locator == "vision" else None,
+        locator_options=locator_options(locator, cfg.fixations, cfg.saccade),
     )
     require(
         int(np.prod(env.observation_space.shape)) == agent.obs_dim,

@@ -218,13 +218,14 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
             "--vision: only used with --locator vision")
     width, height = _camera_size(cfg, agent, vision_model if locator == "vision" else None)
     dt = cfg.control_period
+    from retinakit.vision.fixations import locator_options
+
     env = make_state_env(
         "dynamics", locator, vision_model if locator == "vision" else None, width=width,
         height=height, episode_steps=cfg.steps, obj=cfg.object,
         extra={"object_motion": cfg.motion, "object_speed": float(cfg.speed), "dt": dt,
                "motion_radius": float(cfg.radius), "renderer": cfg.renderer},
-        locator_options={"fixations": cfg.fixations, "saccade": cfg.saccade}
-        if locator == "vision" else None,
+        locator_options=locator_options(locator, cfg.fixations, cfg.saccade),
     )
     base = env.unwrapped
     size = (base.config.width, base.config.height)

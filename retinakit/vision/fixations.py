@@ -47,6 +47,12 @@ def check_locator_fixations(locator: str | None, fixations: int, saccade: float)
         check_fixations(fixations, saccade)
 
 
+def locator_options(locator: str | None, fixations: int, saccade: float) -> dict | None:
+    """The ``VisionLocator`` options of a run (``make_state_env(locator_options=...)``): its
+    fixations for ``locator="vision"``, None for the other locators."""
+    return {"fixations": int(fixations), "saccade": float(saccade)} if locator == "vision" else None
+
+
 def fixation_shifts(fixations: int, saccade: float, height: int) -> np.ndarray:
     """Whole-pixel image shifts (dx, dy), int (n, 2), of a k x k grid centred on (0, 0) with a
     spacing of ``saccade * height`` pixels (rounded); (0, 0) comes first."""
