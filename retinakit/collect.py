@@ -340,7 +340,12 @@ def scene_record(sim) -> dict[str, Any]:
     artifact's config: the random_urdfs split rule, the texture names of a table set."""
     from retinakit.sim.appearance import TABLE_SETS
     from retinakit.sim.objects import set_descriptions
-    from retinakit.sim.textures import PROCEDURAL_FAMILIES, PROCEDURAL_SEED0, texture_names
+    from retinakit.sim.textures import (
+        PROCEDURAL_FAMILIES,
+        PROCEDURAL_SEED0,
+        TEXTURED_FAMILIES,
+        texture_names,
+    )
 
     record: dict[str, Any] = {}
     sets = set_descriptions(sim.object_spec)
@@ -349,8 +354,9 @@ def scene_record(sim) -> dict[str, Any]:
     table = "train" if ("table" in sim.randomise and sim.table == "default") else sim.table
     if table in TABLE_SETS:
         record["table_set"] = {"name": table, "description": TABLE_SETS[table]}
-        if table == "procedural":
-            record["table_set"]["families"] = list(PROCEDURAL_FAMILIES)
+        if table in ("procedural", "textured"):
+            families = PROCEDURAL_FAMILIES if table == "procedural" else TEXTURED_FAMILIES
+            record["table_set"]["families"] = list(families)
             record["table_set"]["first_seed"] = PROCEDURAL_SEED0
         else:
             record["table_set"]["textures"] = texture_names(table)

@@ -24,6 +24,7 @@ from retinakit.sim.textures import (
     PROCEDURAL_FAMILIES,
     PROCEDURAL_SEED0,
     TEXTURE_DIR,
+    TEXTURED_FAMILIES,
     make_texture,
     texture_names,
 )
@@ -93,6 +94,22 @@ def test_procedural_tables_are_generated_per_episode_from_training_families_only
     np.testing.assert_array_equal(image, make_texture(family, int(seed)))
     again = draw_table("procedural", np.random.default_rng(0))
     assert again == tables[0]  # the same seed, the same table
+
+
+def test_textured_tables_are_always_generated_never_from_the_test_family() -> None:
+    rng = np.random.default_rng(1)
+    tables = [draw_table("textured", rng) for _ in range(300)]
+    assert {t.kind for t in tables} == {"texture"}  # no wood, no flat colour: always busy
+    names = [t.texture.rsplit("/", 1)[-1][:-4].rsplit("-", 1) for t in tables]
+    families = {family for family, _ in names}
+    assert families == set(TEXTURED_FAMILIES) and "terrazzo" not in families
+    assert {"cells", "lines"} <= families and set(PROCEDURAL_FAMILIES) < families
+    assert min(int(seed) for _, seed in names) >= PROCEDURAL_SEED0
+    assert draw_table("textured", np.random.default_rng(1)) == tables[0]
+    for family in ("cells", "lines"):  # the new families: same seed, same pixels; busy
+        image = make_texture(family, 1234)
+        np.testing.assert_array_equal(image, make_texture(family, 1234))
+        assert image.shape == (256, 256, 3) and image.std() > 10
 
 
 def test_procedural_tables_show_and_repeat_by_seed_without_piling_up_bodies() -> None:

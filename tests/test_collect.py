@@ -308,3 +308,14 @@ def test_sigkill_then_resume_gives_the_uninterrupted_file(reference, tmp_path, m
     assert_one_warning_at_most(capsys.readouterr().err)
     assert not partial_path_for(out).exists()
     _assert_same(_contents(out), _contents(reference))
+
+
+def test_generated_table_sets_record_their_families() -> None:
+    from retinakit.collect import scene_record
+    from retinakit.sim import HandEyeConfig
+    from retinakit.sim.textures import PROCEDURAL_FAMILIES, TEXTURED_FAMILIES
+
+    for table, families in (("procedural", PROCEDURAL_FAMILIES), ("textured", TEXTURED_FAMILIES)):
+        record = scene_record(HandEyeConfig(table=table, randomise=("table",)))["table_set"]
+        assert record["name"] == table and record["families"] == list(families)
+        assert record["first_seed"] >= 1000 and "terrazzo" not in record["families"]

@@ -9,7 +9,9 @@
 - ``table``: the table top is drawn from ``table`` when it names a set, else from ``train``:
   the default wood, a shipped training texture, or a flat colour of any hue, one third each
   (``procedural``: a texture generated for the episode, from a training family and a fresh
-  seed, instead of the 16 shipped ones: Tobin et al. drew a new texture for every scene);
+  seed, instead of the 16 shipped ones: Tobin et al. drew a new texture for every scene;
+  ``textured``: such a generated texture every episode, from the training families and two
+  more, for a locator that must find objects on busy tables);
 - ``light``: the light's direction (anywhere above the table) and its intensity, or (one time
   in four) PyBullet's default light. The EGL renderer takes only the direction (it ignores
   light colour and coefficients), so the intensity is applied as the camera's exposure: the
@@ -33,6 +35,7 @@ from retinakit.errors import ConfigError
 from retinakit.sim.textures import (
     PROCEDURAL_FAMILIES,
     PROCEDURAL_SEED0,
+    TEXTURED_FAMILIES,
     procedural_texture,
     texture_file,
     texture_names,
@@ -45,6 +48,8 @@ TABLE_SETS = {
     "test": "the shipped test textures (never trained on; one family seen in no training set)",
     "procedural": "the default wood (a quarter), a flat colour (a quarter), or a texture generated "
                   "for the episode from a training family and a fresh seed (half)",
+    "textured": "a texture generated for every episode from a training family or two more "
+                "(cells, lines) and a fresh seed",
 }
 #: Probability that a colour draw keeps the object's own colours, and that a light draw keeps
 #: the default light (so the paper's scene stays well represented).
@@ -133,6 +138,14 @@ def random_colour(rng: np.random.Generator) -> tuple[float, float, float]:
     return (float(rgb[0]), float(rgb[1]), float(rgb[2]))
 
 
+def generated_table(families: tuple[str, ...], rng: np.random.Generator) -> TableLook:
+    """A texture generated for one episode: a family drawn from ``families``, a fresh seed
+    (above every shipped texture's)."""
+    family = families[int(rng.integers(len(families)))]
+    seed = PROCEDURAL_SEED0 + int(rng.integers(2**31 - PROCEDURAL_SEED0))
+    return TableLook("texture", str(procedural_texture(family, seed)))
+
+
 def draw_table(spec: str, rng: np.random.Generator) -> TableLook:
     """One table top from a table set (or the fixed one a spec names)."""
     table = parse_table(spec)
@@ -147,9 +160,9 @@ def draw_table(spec: str, rng: np.random.Generator) -> TableLook:
             return TableLook()
         if choice == 1:
             return TableLook("colour", colour=random_colour(rng))
-        family = PROCEDURAL_FAMILIES[int(rng.integers(len(PROCEDURAL_FAMILIES)))]
-        seed = PROCEDURAL_SEED0 + int(rng.integers(2**31 - PROCEDURAL_SEED0))
-        return TableLook("texture", str(procedural_texture(family, seed)))
+        return generated_table(PROCEDURAL_FAMILIES, rng)
+    if table == "textured":
+        return generated_table(TEXTURED_FAMILIES, rng)
     choice = int(rng.integers(3))
     if choice == 0:
         return TableLook()

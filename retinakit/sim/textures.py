@@ -101,6 +101,19 @@ def make_texture(family: str, seed: int, size: int = SIZE) -> np.ndarray:
         n = rng.uniform(5, 12)
         d = np.hypot((x * n) % 1 - 0.5, (y * n) % 1 - 0.5)
         img = _blend(c[0], c[1], (d < rng.uniform(0.15, 0.35)).astype(float))
+    elif family == "cells":  # Voronoi cells, each a flat palette colour (crazy paving, mosaic)
+        k = int(rng.integers(8, 40))
+        points = rng.random((k, 2))
+        nearest = np.argmin((x[..., None] - points[:, 0]) ** 2 + (y[..., None] - points[:, 1]) ** 2,
+                            axis=-1)
+        colours = c[rng.integers(4, size=k)] + rng.uniform(-25, 25, (k, 1))
+        img = colours[nearest]
+    elif family == "lines":  # random strokes over a ground (scratches, cables, a busy desk)
+        img = np.broadcast_to(c[0], (size, size, 3)).copy()
+        for _ in range(int(rng.integers(10, 60))):
+            a, b = rng.integers(size, size=2), rng.integers(size, size=2)
+            cv2.line(img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])),
+                     c[1 + int(rng.integers(3))].tolist(), int(rng.integers(1, 8)))
     elif family == "terrazzo":
         img = np.broadcast_to(c[0], (size, size, 3)).copy()
         for _ in range(int(rng.integers(150, 300))):
@@ -133,6 +146,9 @@ def write_texture_set(folder: str | os.PathLike = TEXTURE_DIR) -> Path:
 #: Families a ``procedural`` table is generated from: the training families (terrazzo, the
 #: test-only family, never).
 PROCEDURAL_FAMILIES = ("wood", "checker", "stripes", "noise", "marble", "tiles", "plaid", "dots")
+#: Families a ``textured`` table is generated from: the training families and two more generic
+#: ones (Voronoi cells, random strokes); terrazzo, the test-only family, still never.
+TEXTURED_FAMILIES = (*PROCEDURAL_FAMILIES, "cells", "lines")
 #: Seeds of generated tables start here, above every shipped texture's seed (1-3), so no
 #: generated table is a test texture.
 PROCEDURAL_SEED0 = 1000

@@ -1,0 +1,29 @@
+#!/usr/bin/env bash
+# Results, any object, round 5: the zoo's any-object locator still misses on busy tables. Probed
+# near the image centre (random-test objects within 2 cm of it, 9 fixations), it found them
+# within 0.05 on 0-56% of the frames on fresh textures of its own training families, not only
+# on the unseen ones, against 98% on the default table: too few textured-table images (about a
+# quarter of its 142,000), not a gap between seen and unseen families. Here 40,000 more images
+# where every table top is a texture generated for its episode (`--table textured`: the training
+# families plus two generic ones, cells and lines; terrazzo, the test-only family, never),
+# random and agent-guided, merged with round 3b's 142,000, and the zoo's votes model
+# (results_anyobject_spatial.sh) fine-tuned on all of it; then the same evaluations (9
+# fixations), into results/anyobject/anyobject_textured/. Every stage resumes where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/anyobject_common.sh
+[ -f $R/anyobject4_cortical.h5 ] || { echo "run scripts/results_anyobject_centre.sh first"; exit 1; }
+DR="--randomise objects,colours,table,light,camera --table textured"
+$RK collect --n 20000 --seed 24 $C $DR --out $R/textured_random_cortical.h5 --resume
+$RK collect --n 20000 --seed 25 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
+    --out $R/textured_guided_cortical.h5 --resume
+[ -f $R/anyobject5_cortical.h5 ] || $RK merge $R/anyobject4_cortical.h5 \
+    $R/textured_random_cortical.h5 $R/textured_guided_cortical.h5 --out $R/anyobject5_cortical.h5
+$RK train-vision $R/anyobject5_cortical.h5 --arch resnet64_coord_spatial_offset \
+    --init-from $R/resnet64cso_anyobject.h5 --epochs ${EPOCHS:-2} --lr 0.002 --lr-patience 2 \
+    --precision bf16 --cache-max-mb 2048 --seed 0 --out $R/resnet64cso_anyobject_textured.h5 \
+    --resume
+scripts/results_anyobject_vision.sh anyobject_textured $R/resnet64cso_anyobject_textured.h5 \
+    $R/anyobject5_cortical.h5
+scripts/results_anyobject_eval.sh anyobject_textured $R/resnet64cso_anyobject_textured.h5 \
+    --fixations 9
