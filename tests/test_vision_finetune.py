@@ -103,6 +103,25 @@ def test_merged_with_new_data_keeps_the_old_held_out_images_out(started, tmp_pat
                         show_progress=False)
 
 
+def test_a_merge_of_a_merge_keeps_the_old_held_out_images_out(started, tmp_path):
+    # merge(merge(ab, c), d): the model's data two merges down (a merge of a merge of it)
+    abc = merge([started["ab"], started["c"]], tmp_path / "abc.h5", progress=False)
+    d = write_blob_cortical(tmp_path / "d.h5", n=24, size=SIZE, seed=3)
+    abcd = merge([abc, d], tmp_path / "abcd.h5", progress=False)
+    out = train_vision(tiny_config(abcd, tmp_path / "ft.h5", epochs=1,
+                                   init_from=str(started["model"])), show_progress=False).path
+    old_train, old_test = _split(started["model"])
+    new_train, new_test = _split(out)
+    n_ab = 80
+    np.testing.assert_array_equal(new_test[new_test < n_ab], old_test)
+    np.testing.assert_array_equal(new_train[new_train < n_ab], old_train)
+    np.testing.assert_array_equal(_rows(abcd, old_test), _rows(started["ab"], old_test))
+    assert len(new_train) + len(new_test) == 144
+    assert len(new_test[new_test >= n_ab]) > 0  # c and d: a fresh split of their own
+    with h5py.File(out, "r") as fh:
+        assert fh["split"].attrs["inherited_from"] == read_info(started["model"]).id
+
+
 def test_data_sharing_only_some_inputs_is_refused_without_a_partial_file(started, tmp_path):
     ac = merge([started["a"], started["c"]], tmp_path / "ac.h5", progress=False)
     out = tmp_path / "ft.h5"

@@ -9,8 +9,9 @@ run inherits the starting model's split wherever its training data reappears:
 
 - the same cortical file: the same train/test rows;
 - a merge (``retinakit merge``) that has that file as one input, or all of that file's own
-  merge inputs as inputs: those rows are mapped through ``labels/source``; the rows of the other
-  inputs get a fresh seeded split by episode;
+  merge inputs as inputs, at any depth (a merge of a merge of it): those rows are mapped
+  through ``labels/source`` (of each merge on the way, read from the input files where they
+  are); the rows of the other inputs get a fresh seeded split by episode;
 - a file that shares only some inputs with it is refused (its rows cannot be mapped);
 - data unrelated to it: a fresh split, as without ``--init-from``.
 """
@@ -20,13 +21,14 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import h5py
 import numpy as np
 import torch
 
-from retinakit.artifacts import open_artifact, parent_id, parent_record
+from retinakit.artifacts import locate_parent, open_artifact, parent_id, parent_record
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.vision.data import CorticalMeta, split_indices
@@ -74,8 +76,7 @@ def rows_of_model_data(
     inputs): those rows cannot be matched to the model's split."""
     if meta.id == split.data_id:
         return np.arange(split.n_rows)
-    inputs = [str(p.get("id")) for p in meta.parents[: len(meta.config.get("inputs", []))]]
-    blocks = _source_blocks(data_path, inputs)
+    blocks = _merged_blocks(data_path, meta.config, meta.parents)
     if split.data_id in blocks:
         rows = blocks[split.data_id]
     elif split.data_inputs and all(i in blocks for i in split.data_inputs):
@@ -234,6 +235,30 @@ def inherited_split(
     require(len(train) > 0 and len(test) > 0,
             f"{data_path}: too few rows ({n_rows}) to keep both a training and a held-out part")
     return train.astype(np.int64), test.astype(np.int64), how
+
+
+def _merged_blocks(data_path: str | os.PathLike, config: dict[str, Any],
+                   parents: list[dict[str, Any]]) -> dict[str, np.ndarray]:
+    """Rows of every file a merge was made of, at any depth (artifact id -> row indices of
+    ``data_path``): its inputs, and the inputs of each input that is itself a merge, read
+    from that input's file where it still is ({} when ``data_path`` is not a merge)."""
+    records = parents[: len(config.get("inputs", []))]
+    blocks = _source_blocks(data_path, [str(p.get("id")) for p in records])
+    for record in records:
+        found = locate_parent(record, Path(data_path).resolve().parent)
+        if found is None:
+            continue
+        with open_artifact(found, "cortical") as fh:
+            same_file = str(fh.attrs.get("id", "")) == str(record.get("id"))
+            inner_config = json.loads(str(fh.attrs.get("config", "{}")) or "{}")
+            inner_parents = json.loads(str(fh.attrs.get("parents", "[]")))
+            inner_rows = len(fh["labels/target_uv"])
+        outer = blocks[str(record.get("id"))]
+        if not (same_file and inner_config.get("inputs") and inner_rows == len(outer)):
+            continue  # not a merge, or not the file that was merged (its rows cannot be mapped)
+        for inner_id, rows in _merged_blocks(found, inner_config, inner_parents).items():
+            blocks.setdefault(inner_id, outer[rows])
+    return blocks
 
 
 def _source_blocks(data_path: str | os.PathLike, inputs: list[str]) -> dict[str, np.ndarray]:
