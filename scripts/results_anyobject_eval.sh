@@ -18,12 +18,14 @@ run() {  # run OUT_FILE ARGS...: one evaluation, unless its artifact exists
     local out=$OUT/$1; shift
     [ -f "$out" ] || $RK evaluate $A $E "$@" --out "$out"
 }
+OBJECTS="--object cube,primitives,random-train,random-test,duck,teddy"
+[ "$NAME" = oracle ] && { run objects.h5 $OBJECTS; exit 0; }
+# Tables never trained on (the shipped test textures, one family never seen): first, as the
+# hardest test so far.
+run tables.h5 --object cube,random-test --table test
 # Shapes trained on (primitives, random-train) or not (random-test, duck, teddy), the paper's
 # cube; each in its own colours on the default table.
-run objects.h5 --object cube,primitives,random-train,random-test,duck,teddy
-[ "$NAME" = oracle ] && exit 0
-# Tables never trained on (the shipped test textures, one family never seen).
-run tables.h5 --object cube,random-test --table test
+run objects.h5 $OBJECTS
 # Cubes of other colours.
 for c in red:1,0,0 green:0,1,0 yellow:1,1,0 white:1,1,1 black:0.1,0.1,0.1; do
     run "cube_${c%%:*}.h5" --object cube --colour "${c#*:}"
