@@ -30,6 +30,8 @@ RUN_FILES = {
     "resnet64_coord_spatial_ft": ("resnet64cs_anyobject2", "anyobject3_cortical"),
     "resnet64_coord_spatial_offset": ("resnet64cso_anyobject", "anyobject3_cortical"),
     "resnet64_coord_spatial_offset_centre": ("resnet64cso_anyobject2", "anyobject4_cortical"),
+    "resnet64_coord_spatial_offset_textured": ("resnet64cso_anyobject_textured",
+                                               "anyobject5_cortical"),
 }
 
 

@@ -34,6 +34,8 @@ LOCATORS = (
                         "zoo `resnet64_retina_anyobject`)"),
     ("anyobject_centre", "votes + 12k guided images under the default light, 1 epoch"),
     ("anyobject_votes_fix9", "the votes model, 9 fixations per frame (`--fixations 9`)"),
+    ("anyobject_textured", "votes + 40k images on generated textures (`--table textured`), "
+                           "9 fixations"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
@@ -178,6 +180,8 @@ HISTORIES = (
      "resnet64_coord_spatial_offset"),
     ("... then 1 epoch with 12,000 more guided images under the default light, lr 0.001",
      "resnet64_coord_spatial_offset_centre"),
+    ("... or (from the votes model) with 40,000 more on a generated texture every episode "
+     "(`--table textured`), lr 0.002", "resnet64_coord_spatial_offset_textured"),
 )
 
 
@@ -213,6 +217,7 @@ TARGET_LOCATORS = (
     ("anyobject_votes", "round 3 + offset votes"),
     ("anyobject_centre", "votes + 12k default-light guided images"),
     ("anyobject_votes_fix9", "votes, 9 fixations per frame"),
+    ("anyobject_textured", "votes + 40k textured-table images, 9 fixations"),
 )
 
 
