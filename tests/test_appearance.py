@@ -222,3 +222,38 @@ def test_the_default_light_comes_back_after_a_drawn_one(renderer: str) -> None:
         env.camera.light_direction = None
         np.testing.assert_array_equal(env.render_camera(), fresh)
     assert np.abs(lit.astype(int) - fresh).max() > 10  # the drawn light did change it
+
+
+def test_urdf_objects_keep_their_own_colours_on_a_cloth_table() -> None:
+    """With the EGL renderer and a cloth on the table, PyBullet gave each random_urdf loaded
+    after the first that first one's material colour: own colours come from a client of their
+    own (objects.own_colours), so each object is drawn in its URDF's colour on any table."""
+    import os
+
+    import pybullet as p
+    import pybullet_data
+
+    cfg = HandEyeConfig(observation="image", renderer="egl", object="random-test",
+                        table="0.9,0.9,0.9", **SMALL)
+    with closing(make_env(cfg)) as env:
+        drawn = []
+        for seed in range(2000001, 2000004):
+            image = env.reset(seed=seed)[0]["image"]
+            if env.renderer != "egl":
+                pytest.skip("EGL is not available here")
+            u, v = env.oracle_uv()
+            x, y = int(round((u + 1) * 80)), int(round((v + 1) * 50))
+            drawn.append((env.scene.target_name, image[y, x, :3].astype(int)))
+    names = {name for name, _ in drawn}
+    assert len(names) == 3  # three different objects
+    client = p.connect(p.DIRECT)
+    try:
+        for name, pixel in drawn:
+            body = p.loadURDF(os.path.join(pybullet_data.getDataPath(), name),
+                              physicsClientId=client)
+            rgba = p.getVisualShapeData(body, physicsClientId=client)[0][7]
+            own = np.array(rgba[:3]) * 255
+            # the object's centre pixel is its URDF colour, shaded (lit from above)
+            assert np.abs(pixel / max(pixel.max(), 1) - own / own.max()).max() < 0.15, name
+    finally:
+        p.disconnect(client)

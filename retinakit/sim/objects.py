@@ -309,6 +309,36 @@ def load_object(draw: ObjectDraw, client: int) -> int:
     return body
 
 
+#: A physics-only PyBullet client, made on first use, that :func:`own_colours` loads URDFs in.
+_COLOUR_CLIENT: int | None = None
+
+
+def own_colours(draw: ObjectDraw, body: int, client: int) -> list[tuple[int, list[float]]]:
+    """(link, rgba) of each visual shape of a loaded object in its own colours.
+
+    A URDF's are read from a copy loaded in a physics-only client of its own: in a scene
+    rendered through the EGL plugin that also holds a cloth (a textured or coloured table top,
+    textures.py), ``getVisualShapeData`` gave each pybullet_data random_urdf loaded after the
+    first that first one's colour (they all name their material "blockmat"), so every object
+    was painted alike (a physics-only client reads each file's own).
+    """
+    global _COLOUR_CLIENT
+    source, source_client = body, client
+    if draw.kind == "urdf":
+        if _COLOUR_CLIENT is None or not p.isConnected(_COLOUR_CLIENT):
+            _COLOUR_CLIENT = p.connect(p.DIRECT)
+        with quiet_output():
+            source = p.loadURDF(draw.path, [0, 0, -1], useFixedBase=True,
+                                physicsClientId=_COLOUR_CLIENT)
+        source_client = _COLOUR_CLIENT
+    try:
+        return [(int(s[1]), [float(v) for v in s[7]])
+                for s in p.getVisualShapeData(source, physicsClientId=source_client)]
+    finally:
+        if source_client != client:
+            p.removeBody(source, physicsClientId=source_client)
+
+
 def remove_object(body: int, client: int) -> None:
     """Remove a body made by :func:`load_object`."""
     p.removeBody(body, physicsClientId=client)

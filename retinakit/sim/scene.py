@@ -28,6 +28,7 @@ from retinakit.sim.objects import (
     ObjectSource,
     body_aabb,
     load_object,
+    own_colours,
     parse_objects,
     remove_object,
 )
@@ -151,13 +152,12 @@ class Scene:
 
     # ------------------------------------------------------------------ objects
     def _load(self, index: int, draw: ObjectDraw) -> None:
-        c = {"physicsClientId": self.client}
         if self.objects[index] >= 0:
             remove_object(self.objects[index], self.client)
         body = load_object(draw, self.client)
         self.objects[index] = body
         self.draws[index] = draw
-        self._own_rgba[index] = [(s[1], list(s[7])) for s in p.getVisualShapeData(body, **c)]
+        self._own_rgba[index] = own_colours(draw, body, self.client)
 
     def _colour(self, index: int, colour: tuple[float, float, float] | None) -> None:
         """Paint every link of an object, or restore its own colours (None)."""
