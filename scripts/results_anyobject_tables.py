@@ -30,12 +30,11 @@ LOCATORS = (
     ("anyobject_spatial",
      "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
     ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
-    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset; "
-                        "zoo `resnet64_retina_anyobject`)"),
+    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset)"),
     ("anyobject_centre", "votes + 12k guided images under the default light, 1 epoch"),
     ("anyobject_votes_fix9", "the votes model, 9 fixations per frame (`--fixations 9`)"),
     ("anyobject_textured", "votes + 40k images on generated textures (`--table textured`), "
-                           "9 fixations"),
+                           "9 fixations (zoo `resnet64_retina_anyobject`)"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).

@@ -27,3 +27,16 @@ scripts/results_anyobject_vision.sh anyobject_textured $R/resnet64cso_anyobject_
     $R/anyobject5_cortical.h5
 scripts/results_anyobject_eval.sh anyobject_textured $R/resnet64cso_anyobject_textured.h5 \
     --fixations 9
+# Better than round 4 on every image test, the duck, every cube colour and the unseen tables
+# (RESULTS.md; random-test on the default table one episode lower): the zoo's any-object
+# locator from now on, used with 9 fixations.
+V=results/anyobject/vision
+E=results/anyobject/anyobject_textured
+$RK zoo add resnet64_retina_anyobject $R/resnet64cso_anyobject_textured.h5 \
+    -e $V/anyobject_textured_test_random_test.h5 -e $V/anyobject_textured_heldout.h5 \
+    -e $E/objects.h5 -e $E/tables.h5 \
+    --description "ResNet64-coord with a spatial soft-argmax head and offset votes \
+(resnet64_coord_spatial_offset) on 8k-retina cortical images (320x200 camera, cortex x 0.35), \
+domain-randomised: objects, colours, tables (generated per episode), light, camera height; \
+182,000 random + guided images, 40,000 of them on a generated texture every episode. As a \
+locator, use it with 9 fixations per frame (evaluate --locator vision --fixations 9)"

@@ -27,7 +27,7 @@ GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
 #: The results/anyobject/ folder of the zoo's resnet64_retina_anyobject as its card says to use
 #: it (9 fixations per frame).
-ANYOBJECT_ZOO = "anyobject_votes_fix9"
+ANYOBJECT_ZOO = "anyobject_textured"
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
