@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import multiprocessing
+from collections.abc import Callable
 from contextlib import closing
+from typing import Any
 
 import numpy as np
 
@@ -19,4 +22,12 @@ def centring_action(info: dict) -> np.ndarray:
     return np.clip(offset / scale, -1, 1).astype(np.float32)
 
 
-__all__ = ["SMALL", "centring_action", "closing"]
+def in_fresh_process(function: Callable[..., Any], *args: Any) -> Any:
+    """``function(*args)`` in a new (spawned) Python process: PyBullet allows one EGL context
+    per process, and an earlier test in this one may hold it (the EGL renderer then falls back
+    to tiny). ``function`` must be importable (module level)."""
+    with multiprocessing.get_context("spawn").Pool(1) as pool:
+        return pool.apply(function, args)
+
+
+__all__ = ["SMALL", "centring_action", "closing", "in_fresh_process"]

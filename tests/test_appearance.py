@@ -28,7 +28,7 @@ from retinakit.sim.textures import (
     make_texture,
     texture_names,
 )
-from tests.conftest_sim import SMALL, closing
+from tests.conftest_sim import SMALL, closing, in_fresh_process
 
 ALL = tuple(FACTORS)
 
@@ -224,6 +224,23 @@ def test_the_default_light_comes_back_after_a_drawn_one(renderer: str) -> None:
     assert np.abs(lit.astype(int) - fresh).max() > 10  # the drawn light did change it
 
 
+def _own_colour_pixels() -> list[tuple[str, np.ndarray]] | None:
+    """(object, centre pixel) of three random-test objects in their own colours on a flat
+    cloth table, through EGL (None when EGL is not available)."""
+    cfg = HandEyeConfig(observation="image", renderer="egl", object="random-test",
+                        table="0.9,0.9,0.9", **SMALL)
+    drawn = []
+    with closing(make_env(cfg)) as env:
+        for seed in range(2000001, 2000004):
+            image = env.reset(seed=seed)[0]["image"]
+            if env.renderer != "egl":
+                return None
+            u, v = env.oracle_uv()
+            x, y = int(round((u + 1) * 80)), int(round((v + 1) * 50))
+            drawn.append((env.scene.target_name, image[y, x, :3].astype(int)))
+    return drawn
+
+
 def test_urdf_objects_keep_their_own_colours_on_a_cloth_table() -> None:
     """With the EGL renderer and a cloth on the table, PyBullet gave each random_urdf loaded
     after the first that first one's material colour: own colours come from a client of their
@@ -233,17 +250,9 @@ def test_urdf_objects_keep_their_own_colours_on_a_cloth_table() -> None:
     import pybullet as p
     import pybullet_data
 
-    cfg = HandEyeConfig(observation="image", renderer="egl", object="random-test",
-                        table="0.9,0.9,0.9", **SMALL)
-    with closing(make_env(cfg)) as env:
-        drawn = []
-        for seed in range(2000001, 2000004):
-            image = env.reset(seed=seed)[0]["image"]
-            if env.renderer != "egl":
-                pytest.skip("EGL is not available here")
-            u, v = env.oracle_uv()
-            x, y = int(round((u + 1) * 80)), int(round((v + 1) * 50))
-            drawn.append((env.scene.target_name, image[y, x, :3].astype(int)))
+    drawn = in_fresh_process(_own_colour_pixels)  # a process of its own: one EGL context each
+    if drawn is None:
+        pytest.skip("EGL is not available here")
     names = {name for name, _ in drawn}
     assert len(names) == 3  # three different objects
     client = p.connect(p.DIRECT)
