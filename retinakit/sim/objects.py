@@ -320,7 +320,7 @@ def own_colours(draw: ObjectDraw, body: int, client: int) -> list[tuple[int, lis
     rendered through the EGL plugin that also holds a cloth (a textured or coloured table top,
     textures.py), ``getVisualShapeData`` gave each pybullet_data random_urdf loaded after the
     first that first one's colour (they all name their material "blockmat"), so every object
-    was painted alike (a physics-only client reads each file's own).
+    was painted alike.
     """
     global _COLOUR_CLIENT
     source, source_client = body, client
