@@ -15,10 +15,11 @@ OBJECT_HELP = (
     "teddy), train (primitives + random-train); or a comma list of these."
 )
 TABLE_HELP = (
-    "The table top: default (pybullet_data's wood), train, procedural, textured or test (sets "
-    "drawn per episode: the shipped training textures with the wood and flat colours; a "
-    "texture generated for each episode with the wood and flat colours; a generated texture "
-    "every episode, from two more families too; or the test textures never trained on), a "
+    "The table top: default (pybullet_data's wood), train, procedural, textured, cluttered or "
+    "test (sets drawn per episode: the shipped training textures with the wood and flat "
+    "colours; a texture generated for each episode with the wood and flat colours; a generated "
+    "texture every episode, from two more families too; half of those, half object-sized "
+    "shapes strewn over the table; or the test textures never trained on), a "
     "texture name (wood-1; see datasets/textures), an image file, or R,G,B."
 )
 

@@ -341,6 +341,7 @@ def scene_record(sim) -> dict[str, Any]:
     from retinakit.sim.appearance import TABLE_SETS
     from retinakit.sim.objects import set_descriptions
     from retinakit.sim.textures import (
+        CLUTTERED_FAMILIES,
         PROCEDURAL_FAMILIES,
         PROCEDURAL_SEED0,
         TEXTURED_FAMILIES,
@@ -354,8 +355,9 @@ def scene_record(sim) -> dict[str, Any]:
     table = "train" if ("table" in sim.randomise and sim.table == "default") else sim.table
     if table in TABLE_SETS:
         record["table_set"] = {"name": table, "description": TABLE_SETS[table]}
-        if table in ("procedural", "textured"):
-            families = PROCEDURAL_FAMILIES if table == "procedural" else TEXTURED_FAMILIES
+        if table in ("procedural", "textured", "cluttered"):
+            families = {"procedural": PROCEDURAL_FAMILIES, "textured": TEXTURED_FAMILIES,
+                        "cluttered": CLUTTERED_FAMILIES}[table]
             record["table_set"]["families"] = list(families)
             record["table_set"]["first_seed"] = PROCEDURAL_SEED0
         else:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 
+import cv2
 import numpy as np
 import pytest
 
@@ -21,6 +22,7 @@ from retinakit.sim.appearance import (
 )
 from retinakit.sim.scene import TABLE_TOP
 from retinakit.sim.textures import (
+    CLUTTERED_FAMILIES,
     PROCEDURAL_FAMILIES,
     PROCEDURAL_SEED0,
     TEXTURE_DIR,
@@ -110,6 +112,34 @@ def test_textured_tables_are_always_generated_never_from_the_test_family() -> No
         image = make_texture(family, 1234)
         np.testing.assert_array_equal(image, make_texture(family, 1234))
         assert image.shape == (256, 256, 3) and image.std() > 10
+
+
+def test_cluttered_tables_strew_object_sized_shapes_on_half_of_them() -> None:
+    rng = np.random.default_rng(2)
+    tables = [draw_table("cluttered", rng) for _ in range(400)]
+    names = [t.texture.rsplit("/", 1)[-1][:-4].rsplit("-", 1) for t in tables]
+    families = [family for family, _ in names]
+    assert set(families) == set(CLUTTERED_FAMILIES) and "terrazzo" not in families
+    assert 0.4 < families.count("scatter") / len(families) < 0.6
+    assert min(int(seed) for _, seed in names) >= PROCEDURAL_SEED0
+    assert draw_table("cluttered", np.random.default_rng(2)) == tables[0]
+    image = make_texture("scatter", 77)
+    np.testing.assert_array_equal(image, make_texture("scatter", 77))
+    # The shapes are separate blobs, most of them no larger than an object (radius <= 14 px,
+    # area <= pi * 14^2): count the connected regions that differ from the commonest colour.
+    flat = next(s for s in range(100, 400) if _flat_ground(make_texture("scatter", s)))
+    image = make_texture("scatter", flat).astype(int)
+    ground = np.median(image.reshape(-1, 3), axis=0)
+    mask = (np.abs(image - ground).max(axis=2) > 30).astype(np.uint8)
+    count, _, stats, _ = cv2.connectedComponentsWithStats(mask)
+    areas = stats[1:, cv2.CC_STAT_AREA]
+    assert count > 10 and np.median(areas) <= np.pi * 14**2
+
+
+def _flat_ground(image: np.ndarray) -> bool:
+    """Whether most of a scatter texture is one colour (its ground is flat, not a texture)."""
+    ground = np.median(image.reshape(-1, 3), axis=0)
+    return float((np.abs(image.astype(int) - ground).max(axis=2) < 15).mean()) > 0.5
 
 
 def test_procedural_tables_show_and_repeat_by_seed_without_piling_up_bodies() -> None:

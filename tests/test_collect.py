@@ -313,9 +313,14 @@ def test_sigkill_then_resume_gives_the_uninterrupted_file(reference, tmp_path, m
 def test_generated_table_sets_record_their_families() -> None:
     from retinakit.collect import scene_record
     from retinakit.sim import HandEyeConfig
-    from retinakit.sim.textures import PROCEDURAL_FAMILIES, TEXTURED_FAMILIES
+    from retinakit.sim.textures import (
+        CLUTTERED_FAMILIES,
+        PROCEDURAL_FAMILIES,
+        TEXTURED_FAMILIES,
+    )
 
-    for table, families in (("procedural", PROCEDURAL_FAMILIES), ("textured", TEXTURED_FAMILIES)):
+    for table, families in (("procedural", PROCEDURAL_FAMILIES), ("textured", TEXTURED_FAMILIES),
+                            ("cluttered", CLUTTERED_FAMILIES)):
         record = scene_record(HandEyeConfig(table=table, randomise=("table",)))["table_set"]
         assert record["name"] == table and record["families"] == list(families)
         assert record["first_seed"] >= 1000 and "terrazzo" not in record["families"]

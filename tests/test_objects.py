@@ -150,7 +150,7 @@ def test_refused_objects_name_the_file(tmp_path: Path) -> None:
     (["--object", "kettle"], "object 'kettle': no such file"),
     (["--randomise", "fog"], "randomise: expected factors among objects, colours, table, light"),
     (["--table", "lino"],
-     "table: expected default, train, test, procedural, textured, a texture name"),
+     "table: expected default, train, test, procedural, textured, cluttered, a texture name"),
     (["--colour", "1,2"], "colour: expected R,G,B"),
 ])
 def test_collect_refuses_bad_scenes_in_one_line(args: list[str], text: str, tmp_path: Path):

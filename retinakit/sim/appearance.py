@@ -11,7 +11,9 @@
   (``procedural``: a texture generated for the episode, from a training family and a fresh
   seed, instead of the 16 shipped ones: Tobin et al. drew a new texture for every scene;
   ``textured``: such a generated texture every episode, from the training families and two
-  more, for a locator that must find objects on busy tables);
+  more, for a locator that must find objects on busy tables; ``cluttered``: half of those,
+  half flat shapes of an object's size strewn over the table, so that a blob of the right
+  size is not enough to be taken for the target);
 - ``light``: the light's direction (anywhere above the table) and its intensity, or (one time
   in four) PyBullet's default light. The EGL renderer takes only the direction (it ignores
   light colour and coefficients), so the intensity is applied as the camera's exposure: the
@@ -50,6 +52,8 @@ TABLE_SETS = {
                   "for the episode from a training family and a fresh seed (half)",
     "textured": "a texture generated for every episode from a training family or two more "
                 "(cells, lines) and a fresh seed",
+    "cluttered": "a generated texture every episode: half of them shapes of an object's size "
+                 "strewn over a flat colour or a textured ground (scatter), half as textured",
 }
 #: Probability that a colour draw keeps the object's own colours, and that a light draw keeps
 #: the default light (so the paper's scene stays well represented).
@@ -163,6 +167,8 @@ def draw_table(spec: str, rng: np.random.Generator) -> TableLook:
         return generated_table(PROCEDURAL_FAMILIES, rng)
     if table == "textured":
         return generated_table(TEXTURED_FAMILIES, rng)
+    if table == "cluttered":
+        return generated_table(("scatter",) if rng.random() < 0.5 else TEXTURED_FAMILIES, rng)
     choice = int(rng.integers(3))
     if choice == 0:
         return TableLook()

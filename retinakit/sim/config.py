@@ -71,7 +71,8 @@ class HandEyeConfig:
     randomise: tuple[str, ...] = ()
     #: The table top: "default" (pybullet_data's wood), a set drawn per episode ("train",
     #: "procedural": a texture generated per episode, "textured": always a generated texture,
-    #: "test": shipped textures never trained on), a shipped texture name ("wood-1"), an image
+    #: "cluttered": half of those, half shapes strewn over the table, "test": shipped
+    #: textures never trained on), a shipped texture name ("wood-1"), an image
     #: file, or a flat colour "R,G,B".
     table: str = "default"
     #: Steps per episode before truncation (the paper evaluates 5-step episodes).

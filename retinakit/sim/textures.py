@@ -59,6 +59,39 @@ def _blend(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
     return a[None, None] * (1 - t[..., None]) + b[None, None] * t[..., None]
 
 
+def _scatter(rng: np.random.Generator, c: np.ndarray, size: int) -> np.ndarray:
+    """Flat shapes the size of a target object (radius 1-14 texture pixels: 0.5-8 cm on the
+    table) of any colour, strewn over a flat ground or over another generated texture, so a
+    locator learns that a blob of the object's size is not yet the object (which stands up,
+    shaded, with a shadow)."""
+    if rng.random() < 0.5:
+        img = np.broadcast_to(c[0], (size, size, 3)).copy()
+    else:
+        ground = SCATTER_GROUNDS[int(rng.integers(len(SCATTER_GROUNDS)))]
+        img = make_texture(ground, int(rng.integers(2**31)), size).astype(np.float64)
+    for _ in range(int(rng.integers(20, 300))):
+        centre = rng.uniform(0, size, 2)
+        radius = float(np.exp(rng.uniform(0, np.log(14))))
+        colour = (c[1 + int(rng.integers(3))] if rng.random() < 0.5 else _palette(rng, 1)[0])
+        shape = int(rng.integers(3))
+        if shape == 0:  # an ellipse
+            axes = (max(1, round(radius)), max(1, round(radius * rng.uniform(0.3, 1))))
+            cv2.ellipse(img, (round(centre[0]), round(centre[1])), axes,
+                        float(rng.uniform(0, 180)), 0, 360, colour.tolist(), -1)
+            continue
+        if shape == 1:  # a rotated rectangle
+            sides = (2 * radius, 2 * radius * float(rng.uniform(0.2, 1)))
+            box = ((float(centre[0]), float(centre[1])), sides, float(rng.uniform(0, 180)))
+            corners = cv2.boxPoints(box)
+        else:  # a polygon of 3-7 corners
+            k = int(rng.integers(3, 8))
+            angles = np.sort(rng.uniform(0, 2 * np.pi, k))
+            reach = radius * rng.uniform(0.4, 1, k)
+            corners = centre + np.stack([np.cos(angles) * reach, np.sin(angles) * reach], 1)
+        cv2.fillPoly(img, [np.round(corners).astype(np.int32)], colour.tolist())
+    return img
+
+
 def make_texture(family: str, seed: int, size: int = SIZE) -> np.ndarray:
     """One procedural texture, uint8 (size, size, 3) RGB; same (family, seed), same pixels."""
     digest = hashlib.sha256(family.encode()).digest()
@@ -114,6 +147,8 @@ def make_texture(family: str, seed: int, size: int = SIZE) -> np.ndarray:
             a, b = rng.integers(size, size=2), rng.integers(size, size=2)
             cv2.line(img, (int(a[0]), int(a[1])), (int(b[0]), int(b[1])),
                      c[1 + int(rng.integers(3))].tolist(), int(rng.integers(1, 8)))
+    elif family == "scatter":  # object-sized shapes strewn over a ground (litter, a busy desk)
+        img = _scatter(rng, c, size)
     elif family == "terrazzo":
         img = np.broadcast_to(c[0], (size, size, 3)).copy()
         for _ in range(int(rng.integers(150, 300))):
@@ -149,6 +184,11 @@ PROCEDURAL_FAMILIES = ("wood", "checker", "stripes", "noise", "marble", "tiles",
 #: Families a ``textured`` table is generated from: the training families and two more generic
 #: ones (Voronoi cells, random strokes); terrazzo, the test-only family, still never.
 TEXTURED_FAMILIES = (*PROCEDURAL_FAMILIES, "cells", "lines")
+#: What the shapes of a ``scatter`` texture lie on, besides a flat colour.
+SCATTER_GROUNDS = TEXTURED_FAMILIES
+#: Families a ``cluttered`` table is generated from: half its tables are ``scatter`` (shapes of
+#: an object's size over a flat colour or a textured ground), half a ``textured`` table.
+CLUTTERED_FAMILIES = (*TEXTURED_FAMILIES, "scatter")
 #: Seeds of generated tables start here, above every shipped texture's seed (1-3), so no
 #: generated table is a test texture.
 PROCEDURAL_SEED0 = 1000

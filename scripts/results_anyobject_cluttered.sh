@@ -1,0 +1,28 @@
+#!/usr/bin/env bash
+# Results, any object, round 6: after round 5 the zoo's any-object locator centred 45% of
+# random-test objects on the unseen tables, and 0% on terrazzo (flecks the size of an object
+# over a flat ground) and on wide high-contrast stripes. What a table holds that the object
+# could be taken for had never been in its training: here 40,000 more images on `--table
+# cluttered` (half of them generic flat shapes of an object's size, ellipses, rectangles and
+# polygons of any colour, strewn over a flat colour or a generated texture; half as round 5's
+# `textured`; terrazzo itself never), random and agent-guided, merged with round 5's 182,000,
+# and round 5's model fine-tuned on all of it; then the same evaluations (9 fixations), into
+# results/anyobject/anyobject_cluttered/. Every stage resumes where it stopped.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/anyobject_common.sh
+[ -f $R/anyobject5_cortical.h5 ] || { echo "run scripts/results_anyobject_textured.sh first"; exit 1; }
+DR="--randomise objects,colours,table,light,camera --table cluttered"
+$RK collect --n 20000 --seed 26 $C $DR --out $R/cluttered_random_cortical.h5 --resume
+$RK collect --n 20000 --seed 27 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
+    --out $R/cluttered_guided_cortical.h5 --resume
+[ -f $R/anyobject6_cortical.h5 ] || $RK merge $R/anyobject5_cortical.h5 \
+    $R/cluttered_random_cortical.h5 $R/cluttered_guided_cortical.h5 --out $R/anyobject6_cortical.h5
+$RK train-vision $R/anyobject6_cortical.h5 --arch resnet64_coord_spatial_offset \
+    --init-from $R/resnet64cso_anyobject_textured.h5 --epochs ${EPOCHS:-2} --lr 0.002 \
+    --lr-patience 2 --precision bf16 --cache-max-mb 2048 --seed 0 \
+    --out $R/resnet64cso_anyobject_cluttered.h5 --resume
+scripts/results_anyobject_vision.sh anyobject_cluttered $R/resnet64cso_anyobject_cluttered.h5 \
+    $R/anyobject6_cortical.h5
+scripts/results_anyobject_eval.sh anyobject_cluttered $R/resnet64cso_anyobject_cluttered.h5 \
+    --fixations 9
