@@ -8,6 +8,7 @@ from contextlib import closing
 from typing import Any
 
 import numpy as np
+import pytest
 
 from retinakit.sim import HandEyeConfig
 
@@ -30,4 +31,14 @@ def in_fresh_process(function: Callable[..., Any], *args: Any) -> Any:
         return pool.apply(function, args)
 
 
-__all__ = ["SMALL", "centring_action", "closing", "in_fresh_process"]
+def run_with_renderer(case: Callable[..., bool], renderer: str, *args: Any) -> None:
+    """A test case that renders: ``case(renderer, *args)`` asserts and returns False when the
+    renderer it got is not the one asked for. EGL cases run in a process of their own (see
+    :func:`in_fresh_process`) and skip where EGL is not available."""
+    if renderer != "egl":
+        assert case(renderer, *args), f"the {renderer} renderer was not available"
+    elif not in_fresh_process(case, renderer, *args):
+        pytest.skip("EGL is not available here")
+
+
+__all__ = ["SMALL", "centring_action", "closing", "in_fresh_process", "run_with_renderer"]

@@ -30,7 +30,7 @@ from retinakit.sim.textures import (
     make_texture,
     texture_names,
 )
-from tests.conftest_sim import SMALL, closing, in_fresh_process
+from tests.conftest_sim import SMALL, closing, in_fresh_process, run_with_renderer
 
 ALL = tuple(FACTORS)
 
@@ -184,8 +184,7 @@ def _table_pixels(image: np.ndarray) -> np.ndarray:
     return image[:8, :8].reshape(-1, 3).astype(float)
 
 
-@pytest.mark.parametrize("renderer", ["tiny", "egl"])
-def test_table_tops_show_and_the_same_seed_gives_the_same_image(renderer: str) -> None:
+def _table_tops_case(renderer: str) -> bool:
     images = {}
     for table in ("default", "0,0,1", "checker-1"):
         cfg = HandEyeConfig(observation="image", renderer=renderer, table=table,
@@ -193,7 +192,7 @@ def test_table_tops_show_and_the_same_seed_gives_the_same_image(renderer: str) -
         with closing(make_env(cfg)) as env:
             first = env.reset(seed=2)[0]["image"]
             if env.renderer != renderer:
-                pytest.skip("EGL is not available here")
+                return False
             env.reset(seed=7)
             np.testing.assert_array_equal(env.reset(seed=2)[0]["image"], first)
             images[table] = first
@@ -201,6 +200,12 @@ def test_table_tops_show_and_the_same_seed_gives_the_same_image(renderer: str) -
     assert blue[2] > 2 * max(blue[0], blue[1])  # the flat blue table top is there
     default, checker = (_table_pixels(images[t]) for t in ("default", "checker-1"))
     assert np.abs(checker.mean(0) - default.mean(0)).max() > 20  # so is the texture
+    return True
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_table_tops_show_and_the_same_seed_gives_the_same_image(renderer: str) -> None:
+    run_with_renderer(_table_tops_case, renderer)
 
 
 def test_randomised_env_draws_per_episode_and_repeats_by_seed() -> None:
@@ -238,20 +243,25 @@ def test_unrandomised_scene_is_unchanged_by_the_table_option() -> None:
         assert env.camera.light_direction is None and env.camera.exposure == 1.0
 
 
-@pytest.mark.parametrize("renderer", ["tiny", "egl"])
-def test_the_default_light_comes_back_after_a_drawn_one(renderer: str) -> None:
-    """PyBullet keeps the last light it was given: a default-light frame after a lit one must
-    still be the default light's (else images depend on the episodes before)."""
+def _default_light_case(renderer: str) -> bool:
     cfg = HandEyeConfig(observation="image", renderer=renderer, **SMALL)
     with closing(make_env(cfg)) as env:
         fresh = env.reset(seed=1)[0]["image"]
         if env.renderer != renderer:
-            pytest.skip("EGL is not available here")
+            return False
         env.camera.light_direction = (0.0, 0.6, 0.8)
         lit = env.render_camera()
         env.camera.light_direction = None
         np.testing.assert_array_equal(env.render_camera(), fresh)
     assert np.abs(lit.astype(int) - fresh).max() > 10  # the drawn light did change it
+    return True
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_the_default_light_comes_back_after_a_drawn_one(renderer: str) -> None:
+    """PyBullet keeps the last light it was given: a default-light frame after a lit one must
+    still be the default light's (else images depend on the episodes before)."""
+    run_with_renderer(_default_light_case, renderer)
 
 
 def _own_colour_pixels() -> list[tuple[str, np.ndarray]] | None:

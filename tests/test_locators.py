@@ -14,7 +14,7 @@ from retinakit.sim import (
     make_env,
     make_locator,
 )
-from tests.conftest_sim import closing
+from tests.conftest_sim import closing, run_with_renderer
 
 
 def _blank(height: int = 100, width: int = 160) -> np.ndarray:
@@ -70,18 +70,14 @@ def test_make_locator_and_interface() -> None:
         make_locator("x")
 
 
-@pytest.mark.parametrize("renderer", ["tiny", "egl"])
-def test_oracle_and_threshold_agree_on_rendered_cube(renderer: str) -> None:
-    """On rendered images of the blue cube the two locators agree within 0.01 (320 x 200;
-    positions within |u|, |v| <= 0.4, where perspective shifts the silhouette least)."""
+def _oracle_and_threshold_case(renderer: str) -> bool:
     cfg = HandEyeConfig(renderer=renderer, locator="threshold", width=320, height=200)
     rng = np.random.default_rng(5)
     checked = 0
     with closing(make_env(cfg)) as env:
-        if env.config.renderer == "egl":
-            env.reset(seed=0)
-            if env.renderer != "egl":
-                pytest.skip("EGL is not available here")
+        env.reset(seed=0)
+        if env.renderer != renderer:
+            return False
         for seed in range(10):
             _, info = env.reset(seed=seed)
             # Towards the object, stopping short at a random offset.
@@ -96,3 +92,11 @@ def test_oracle_and_threshold_agree_on_rendered_cube(renderer: str) -> None:
             checked += 1
         assert env.renderer == renderer
     assert checked >= 8
+    return True
+
+
+@pytest.mark.parametrize("renderer", ["tiny", "egl"])
+def test_oracle_and_threshold_agree_on_rendered_cube(renderer: str) -> None:
+    """On rendered images of the blue cube the two locators agree within 0.01 (320 x 200;
+    positions within |u|, |v| <= 0.4, where perspective shifts the silhouette least)."""
+    run_with_renderer(_oracle_and_threshold_case, renderer)

@@ -10,7 +10,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from retinakit.errors import ConfigError
 from retinakit.sim import ENV_ID, HandEyeConfig, HandEyeEnv, make_env
-from tests.conftest_sim import SMALL, centring_action, closing
+from tests.conftest_sim import SMALL, centring_action, closing, run_with_renderer
 
 
 def test_gymnasium_check_env_dynamics() -> None:
@@ -209,24 +209,29 @@ def test_unknown_locator_name() -> None:
         make_env(HandEyeConfig(locator="resnet"))
 
 
-def test_egl_images_depend_on_state_only() -> None:
-    """EGL's first frames lack shadows; the camera warms up so that the same state gives the
-    same image first or later, in image mode (plugin before the scene) and in dynamics mode
-    (plugin loaded on the first render_camera(), scene reloaded)."""
+def _state_only_case(renderer: str) -> bool:
     first = {}
     for observation in ("image", "dynamics"):
-        cfg = HandEyeConfig(observation=observation, renderer="egl", width=96, height=60)
+        cfg = HandEyeConfig(observation=observation, renderer=renderer, width=96, height=60)
         with closing(make_env(cfg)) as env:
             env.reset(seed=5)
             image = env.render_camera()
-            if env.renderer != "egl":
-                pytest.skip("EGL is not available here")
+            if env.renderer != renderer:
+                return False
             for _ in range(3):
                 env.step(env.action_space.sample())
             env.reset(seed=5)
             np.testing.assert_array_equal(env.render_camera(), image)
             first[observation] = image
     np.testing.assert_array_equal(first["image"], first["dynamics"])
+    return True
+
+
+def test_egl_images_depend_on_state_only() -> None:
+    """EGL's first frames lack shadows; the camera warms up so that the same state gives the
+    same image first or later, in image mode (plugin before the scene) and in dynamics mode
+    (plugin loaded on the first render_camera(), scene reloaded)."""
+    run_with_renderer(_state_only_case, "egl")
 
 
 def test_low_poly_arm_draws_nearly_the_same_images() -> None:
