@@ -32,6 +32,8 @@ RUN_FILES = {
     "resnet64_coord_spatial_offset_centre": ("resnet64cso_anyobject2", "anyobject4_cortical"),
     "resnet64_coord_spatial_offset_textured": ("resnet64cso_anyobject_textured",
                                                "anyobject5_cortical"),
+    "resnet64_coord_spatial_offset_cluttered": ("resnet64cso_anyobject_cluttered",
+                                                "anyobject6_cortical"),
 }
 
 

@@ -35,6 +35,8 @@ LOCATORS = (
     ("anyobject_votes_fix9", "the votes model, 9 fixations per frame (`--fixations 9`)"),
     ("anyobject_textured", "votes + 40k images on generated textures (`--table textured`), "
                            "9 fixations (zoo `resnet64_retina_anyobject`)"),
+    ("anyobject_cluttered", "round 5 + 40k images on cluttered tables (`--table cluttered`), "
+                            "9 fixations"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
@@ -181,6 +183,8 @@ HISTORIES = (
      "resnet64_coord_spatial_offset_centre"),
     ("... or (from the votes model) with 40,000 more on a generated texture every episode "
      "(`--table textured`), lr 0.002", "resnet64_coord_spatial_offset_textured"),
+    ("... then 40,000 more on cluttered tables (`--table cluttered`: object-sized shapes strewn "
+     "over half of them), lr 0.002", "resnet64_coord_spatial_offset_cluttered"),
 )
 
 
@@ -217,6 +221,7 @@ TARGET_LOCATORS = (
     ("anyobject_centre", "votes + 12k default-light guided images"),
     ("anyobject_votes_fix9", "votes, 9 fixations per frame"),
     ("anyobject_textured", "votes + 40k textured-table images, 9 fixations"),
+    ("anyobject_cluttered", "round 5 + 40k cluttered-table images, 9 fixations"),
 )
 
 

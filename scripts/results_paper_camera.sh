@@ -24,6 +24,7 @@ N_GUIDED=${N_GUIDED:-6000}
 SCALE=${SCALE:-0.35}
 EPOCHS=${EPOCHS:-30}
 PATIENCE=${PATIENCE:-3}
+WORKERS=${WORKERS:-2}  # collect processes (1 leaves a core to another job)
 EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}
@@ -36,7 +37,7 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
     mkdir -p "$d" "$o"
     [ -f $d/retina.h5 ] || $RK retina build --nodes $nodes --seed 0 --width $w --height $h "$@" \
         --out $d/retina.h5
-    local c="--width $w --height $h --workers 2 --retina $d/retina.h5 --scale $scale --also-downscale"
+    local c="--width $w --height $h --workers $WORKERS --retina $d/retina.h5 --scale $scale --also-downscale"
     [ -f $d/random.h5 ] || $RK collect --n $N_RANDOM --seed 30 $c --out $d/random.h5 --resume
     [ -f $d/guided.h5 ] || $RK collect --n $N_GUIDED --seed 31 $c --policy $A --policy-fraction 1 \
         --out $d/guided.h5 --resume
