@@ -12,16 +12,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/anyobject_common.sh
 [ -f $R/anyobject5_cortical.h5 ] || { echo "run scripts/results_anyobject_textured.sh first"; exit 1; }
-DR="--randomise objects,colours,table,light,camera --table cluttered"
-$RK collect --n 20000 --seed 26 $C $DR --out $R/cluttered_random_cortical.h5 --resume
-$RK collect --n 20000 --seed 27 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
-    --out $R/cluttered_guided_cortical.h5 --resume
+more_table_data cluttered 26 cluttered
 [ -f $R/anyobject6_cortical.h5 ] || $RK merge $R/anyobject5_cortical.h5 \
     $R/cluttered_random_cortical.h5 $R/cluttered_guided_cortical.h5 --out $R/anyobject6_cortical.h5
-$RK train-vision $R/anyobject6_cortical.h5 --arch resnet64_coord_spatial_offset \
-    --init-from $R/resnet64cso_anyobject_textured.h5 --epochs ${EPOCHS:-2} --lr 0.002 \
-    --lr-patience 2 --precision bf16 --cache-max-mb 2048 --seed 0 \
-    --out $R/resnet64cso_anyobject_cluttered.h5 --resume
+fine_tune_votes $R/anyobject6_cortical.h5 $R/resnet64cso_anyobject_textured.h5 \
+    $R/resnet64cso_anyobject_cluttered.h5
 scripts/results_anyobject_vision.sh anyobject_cluttered $R/resnet64cso_anyobject_cluttered.h5 \
     $R/anyobject6_cortical.h5
 scripts/results_anyobject_eval.sh anyobject_cluttered $R/resnet64cso_anyobject_cluttered.h5 \

@@ -13,16 +13,11 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 source scripts/anyobject_common.sh
 [ -f $R/anyobject4_cortical.h5 ] || { echo "run scripts/results_anyobject_centre.sh first"; exit 1; }
-DR="--randomise objects,colours,table,light,camera --table textured"
-$RK collect --n 20000 --seed 24 $C $DR --out $R/textured_random_cortical.h5 --resume
-$RK collect --n 20000 --seed 25 $C $DR --policy $A --policy-fraction 1 --policy-noise 0.1 \
-    --out $R/textured_guided_cortical.h5 --resume
+more_table_data textured 24 textured
 [ -f $R/anyobject5_cortical.h5 ] || $RK merge $R/anyobject4_cortical.h5 \
     $R/textured_random_cortical.h5 $R/textured_guided_cortical.h5 --out $R/anyobject5_cortical.h5
-$RK train-vision $R/anyobject5_cortical.h5 --arch resnet64_coord_spatial_offset \
-    --init-from $R/resnet64cso_anyobject.h5 --epochs ${EPOCHS:-2} --lr 0.002 --lr-patience 2 \
-    --precision bf16 --cache-max-mb 2048 --seed 0 --out $R/resnet64cso_anyobject_textured.h5 \
-    --resume
+fine_tune_votes $R/anyobject5_cortical.h5 $R/resnet64cso_anyobject.h5 \
+    $R/resnet64cso_anyobject_textured.h5
 scripts/results_anyobject_vision.sh anyobject_textured $R/resnet64cso_anyobject_textured.h5 \
     $R/anyobject5_cortical.h5
 scripts/results_anyobject_eval.sh anyobject_textured $R/resnet64cso_anyobject_textured.h5 \
