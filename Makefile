@@ -25,8 +25,11 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	$(PY) -m pip install --quiet -e ".[dev,ray]"
 	touch $(STAMP)
 
+# The suite in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: the Ray
+# tests share one local cluster and stay in one process.
+TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 lint: install
 	$(VENV)/bin/ruff check retinakit cli tests scripts

@@ -19,8 +19,10 @@ from rich.progress import (
 )
 from rich.text import Text
 
-#: Progress and status go to stderr, so stdout stays clean for --json output and pipes.
-console = Console(stderr=True)
+#: Progress and status go to stderr, so stdout stays clean for --json output and pipes. Status
+#: lines are never hard-wrapped (soft_wrap: a terminal wraps them itself), so a path in one can
+#: be copied from a log whole.
+console = Console(stderr=True, soft_wrap=True)
 
 
 class ProgressBar:
