@@ -25,6 +25,7 @@ SCALE=${SCALE:-0.35}
 EPOCHS=${EPOCHS:-30}
 PATIENCE=${PATIENCE:-3}
 WORKERS=${WORKERS:-2}  # collect processes (1 leaves a core to another job)
+THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every core; 1 beside a job)
 EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}
@@ -47,12 +48,12 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
         [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
             --out $d/all_$kind.h5
         $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
-            --precision bf16 --seed 0 --out $d/resnet64_$kind.h5 --resume
+            --precision bf16 --seed 0 --num-threads $THREADS --out $d/resnet64_$kind.h5 --resume
         [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
-            --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
+            --num-threads $THREADS --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
         [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \
             --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
-            --out $o/tablev_$kind.h5
+            --num-threads $THREADS --out $o/tablev_$kind.h5
     done
 }
 camera 1280x800 1280 800 50000 $SCALE --lens-width 926

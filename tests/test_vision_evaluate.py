@@ -190,11 +190,17 @@ def test_evaluate_command(trained, tmp_path):
             str(tmp_path / "figs"),
             "--device",
             "cpu",
+            "--num-threads",
+            "1",
         ],
     )
     assert result.exit_code == 0, result.output
     assert "mean_error_px" in result.output and "test split" in result.output
     assert (tmp_path / "e.h5").exists() and (tmp_path / "figs" / "loss_curve.png").exists()
+    assert torch.get_num_threads() == 1  # what --num-threads asked for
+    negative = runner.invoke(app, ["evaluate", str(model), "--data", str(data),
+                                   "--num-threads", "-1"])
+    assert negative.exit_code == 1 and "--num-threads: expected 0" in negative.output
     refused = runner.invoke(app, ["evaluate", str(data)])
     assert refused.exit_code == 1
     assert "cannot evaluate a 'cortical' artifact (expected one of: " in refused.output

@@ -49,6 +49,7 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         batch_size=options["batch_size"],
         limit=options["limit"],
         device=options["device"],
+        num_threads=options["num_threads"],
         precision=options["precision"] or "",
     )
     result = evaluate_vision(cfg, backend=options["backend"])
@@ -200,6 +201,9 @@ def evaluate(
     batch_size: int = typer.Option(128, help="Images per forward pass."),
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
+    num_threads: int = typer.Option(
+        0, help="CPU threads for torch (0: every core for a vision model, OMP_NUM_THREADS or "
+        "every core for an agent; 1 beside another job on a small machine)."),
     precision: str = typer.Option(
         None, "--precision", help="the vision model's numerics, fp32 or bf16 (default: those it "
         "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).", show_default=False,
@@ -266,10 +270,17 @@ def evaluate(
             f"(expected one of: {', '.join(sorted(EVALUATORS))})"
         )
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus, gpus=task_gpus)
+    if num_threads < 0:
+        raise ConfigError(f"--num-threads: expected 0 (every core) or more, found {num_threads}")
+    if num_threads:
+        from retinakit.vision.train import set_threads
+
+        set_threads(num_threads)
     EVALUATORS[kind](
         artifact,
         {
             "backend": runner,
+            "num_threads": num_threads,
             "data": data,
             "out": out,
             "figures": figures,
