@@ -35,3 +35,12 @@ $RK zoo add resnet64_retina_anyobject $R/resnet64cso_anyobject_textured.h5 \
 domain-randomised: objects, colours, tables (generated per episode), light, camera height; \
 182,000 random + guided images, 40,000 of them on a generated texture every episode. As a \
 locator, use it with 9 fixations per frame (evaluate --locator vision --fixations 9)"
+# Pictures of the zoo locator's misses (RESULTS.md), replayed from the shipped evaluations:
+# unseen shapes on the default table, and on the unseen tables (the first 8).
+G=docs/results/anyobject
+Z=model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
+[ -f $G/failures_random_test.png ] || .venv/bin/python scripts/anyobject_failures.py \
+    $E/objects.h5 --group random-test --vision $Z --out $G/failures_random_test.png
+[ -f $G/failures_random_test_unseen_tables.png ] || .venv/bin/python scripts/anyobject_failures.py \
+    $E/tables.h5 --group random-test --vision $Z --max 8 \
+    --out $G/failures_random_test_unseen_tables.png

@@ -18,7 +18,12 @@ from retinakit.agent import (
     train_agent,
     write_agent_evaluation,
 )
-from retinakit.agent.evaluate import DEFAULT_EVAL_SEED, summarise, two_object_measures
+from retinakit.agent.evaluate import (
+    DEFAULT_EVAL_SEED,
+    episode_frames,
+    summarise,
+    two_object_measures,
+)
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
 from retinakit_cli.main import app
@@ -119,6 +124,26 @@ def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
     # the oracle locator is the oracle: the agent saw exactly the (clipped) truth
     np.testing.assert_allclose(seen, np.clip(step_uv, -1, 1), atol=1e-6)
     assert m["locator_error_uv_after_moves"] == pytest.approx(0.0, abs=1e-6)
+
+
+def test_episode_frames_mark_the_truth_and_what_the_locator_saw():
+    # 2 frames of 120x90 grey: the truth (red dot) from start_uv then uv; the locator's
+    # (u, v) (yellow ring, radius 3) from seen_uv, only when asked for.
+    grey = np.full((90, 120, 3), 128, np.uint8)
+    record = _record([-0.3], [(0.5, -0.5)], [False])
+    record.frames = [grey, grey]
+    record.start_uv = np.array([-0.5, 0.5], np.float32)
+    record.seen_uv = [np.array([0.0, -0.5], np.float32), np.array([-0.5, 0.0], np.float32)]
+    first, second = episode_frames(record, show_seen=True)
+    np.testing.assert_array_equal(first[67, 30], (255, 0, 0))  # (-0.5, 0.5) -> x 30, y 67
+    np.testing.assert_array_equal(second[22, 90], (255, 0, 0))  # (0.5, -0.5) -> x 90, y 22
+    np.testing.assert_array_equal(first[22, 63], (255, 220, 0))  # ring of (0, -0.5), radius 3
+    np.testing.assert_array_equal(second[45, 33], (255, 220, 0))  # ring of (-0.5, 0)
+    assert (first[22, 60] == 128).all()  # the ring is hollow
+    plain = episode_frames(record, show_seen=False)
+    assert not (plain[0] == (255, 220, 0)).all(axis=-1).any()
+    np.testing.assert_array_equal(plain[0][67, 30], (255, 0, 0))
+    assert (grey == 128).all()  # the recorded frames are not drawn on
 
 
 def test_video_and_strip_of_one_episode(agent, tmp_path):

@@ -241,7 +241,9 @@ def evaluate(
                                     help="agent: also a table of every target object (the "
                                          "members of a set), as the artifact records them."),
     video: Path = typer.Option(None, "--video",
-                               help="agent: a video (.mp4) or image strip (.png) of episode 1."),
+                               help="agent: a video (.mp4) or image strip (.png) of episode 1: "
+                                    "the cross is the view centre, the red dot the target, the "
+                                    "yellow ring where the locator saw it."),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
     workers: int = typer.Option(None, "--workers", "-w",

@@ -336,19 +336,37 @@ def write_video(frames: list[np.ndarray], path: Path, fps: int = 2) -> Path:
     return path
 
 
-def _mark_centre(image: np.ndarray, uv: np.ndarray | None) -> np.ndarray:
-    """The frame with a cross at the image centre (and a dot at the target, when known)."""
+def _mark_centre(image: np.ndarray, uv: np.ndarray | None,
+                 seen: np.ndarray | None = None) -> np.ndarray:
+    """The frame with a cross at the image centre, a red dot at the target (when known) and,
+    for a locator other than the oracle, a yellow ring where the locator saw it."""
     import cv2
 
     img = np.ascontiguousarray(image.copy())
     h, w = img.shape[:2]
     s = max(3, min(h, w) // 30)
+
+    def pixel(point: np.ndarray) -> tuple[int, int]:
+        return int((point[0] + 1) * w / 2), int((point[1] + 1) * h / 2)
+
     cv2.line(img, (w // 2 - s, h // 2), (w // 2 + s, h // 2), (255, 255, 255), 1)
     cv2.line(img, (w // 2, h // 2 - s), (w // 2, h // 2 + s), (255, 255, 255), 1)
     if uv is not None and np.all(np.isfinite(uv)):
-        x, y = int((uv[0] + 1) * w / 2), int((uv[1] + 1) * h / 2)
-        cv2.circle(img, (x, y), max(2, s // 2), (255, 0, 0), -1)
+        cv2.circle(img, pixel(uv), max(2, s // 2), (255, 0, 0), -1)
+    if seen is not None and np.all(np.isfinite(seen)):
+        cv2.circle(img, pixel(seen), s, (255, 220, 0), 1)
     return img
+
+
+def episode_frames(episode: EpisodeRecord, show_seen: bool) -> list[np.ndarray]:
+    """An episode's recorded frames, marked (see :func:`_mark_centre`): the target's true
+    position in every frame, and with ``show_seen`` the locator's (u, v) the agent was given
+    (dynamics agents record it)."""
+    truth = [episode.start_uv, *episode.uv]
+    seen = list(episode.seen_uv) if show_seen else []
+    return [_mark_centre(f, truth[i] if i < len(truth) else None,
+                         seen[i] if i < len(seen) else None)
+            for i, f in enumerate(episode.frames)]
 
 
 def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str,
@@ -452,9 +470,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
                 group_of.append(g)
                 bar.advance(1)
                 if episode.frames:
-                    uvs = [None, *episode.uv]
-                    frames = [_mark_centre(f, uv)
-                              for f, uv in zip(episode.frames, uvs, strict=False)]
+                    frames = episode_frames(episode, show_seen=locator != "oracle")
                     video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
             rewards = [r.reward for r in records]
             bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
