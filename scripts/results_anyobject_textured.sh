@@ -44,3 +44,6 @@ Z=model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
 [ -f $G/failures_random_test_unseen_tables.png ] || .venv/bin/python scripts/anyobject_failures.py \
     $E/tables.h5 --group random-test --vision $Z --max 8 \
     --out $G/failures_random_test_unseen_tables.png
+# How far the recorded centre (bounding box) is from the silhouette's centroid (RESULTS.md).
+[ -f results/anyobject/centre_probe.json ] || .venv/bin/python scripts/anyobject_centre_probe.py \
+    --out results/anyobject/centre_probe.json

@@ -1,0 +1,84 @@
+"""How well-defined is "the object's centre"? For each object set, with the view centred exactly
+on the target's recorded centre (the centre of its world bounding box, what labels, rewards and
+"centred" use), how far is the centroid of the object's silhouette from the view centre?
+
+A locator that found the silhouette's centroid perfectly would still miss by that much; the
+share of episodes where that alone exceeds the centred tolerance (|u|, |v| < 0.05) is the floor
+of any silhouette-based locator's misses. Same episode seeds as the generalisation benchmark.
+
+    python scripts/anyobject_centre_probe.py --out results/anyobject/centre_probe.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pybullet as p
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from retinakit.agent.evaluate import DEFAULT_EVAL_SEED  # noqa: E402
+from retinakit.sim import make_env  # noqa: E402
+
+WIDTH, HEIGHT = 320, 200
+SETS = ("cube", "primitives", "random-train", "random-test", "duck", "teddy")
+
+
+def probe(obj: str, episodes: int) -> dict:
+    """Silhouette-centroid offsets (px) of ``episodes`` episodes of ``obj``."""
+    env = make_env(object=obj, width=WIDTH, height=HEIGHT)
+    base = env.unwrapped
+    tolerance = base.config.centred_tolerance
+    offsets, residual = [], []
+    try:
+        for i in range(episodes):
+            env.reset(seed=DEFAULT_EVAL_SEED + i)
+            for _ in range(3):  # IK reaches the point over the centre in a move or two
+                base._move(np.asarray(base.scene.target_centre[:2]))
+            base.render_camera()  # the renderer is prepared
+            cam = base.camera
+            seg = p.getCameraImage(WIDTH, HEIGHT, cam.view, cam.projection,
+                                   renderer=p.ER_BULLET_HARDWARE_OPENGL,
+                                   physicsClientId=cam.client)[4]
+            seg = np.asarray(seg).reshape(HEIGHT, WIDTH) & ((1 << 24) - 1)
+            ys, xs = np.nonzero(seg == base.scene.objects[0])
+            uv = base.oracle_uv()
+            residual.append(float(np.abs(uv).max()))
+            if len(xs):  # pixel centres, against the recorded centre's pixel position
+                offsets.append((xs.mean() + 0.5 - (uv[0] + 1) * WIDTH / 2,
+                                ys.mean() + 0.5 - (uv[1] + 1) * HEIGHT / 2))
+    finally:
+        env.close()
+    o = np.asarray(offsets)
+    distance = np.hypot(o[:, 0], o[:, 1])
+    beyond = ((np.abs(o[:, 0]) >= tolerance * WIDTH / 2)
+              | (np.abs(o[:, 1]) >= tolerance * HEIGHT / 2))
+    return {"episodes": len(o), "median_px": float(np.median(distance)),
+            "mean_px": float(distance.mean()), "p90_px": float(np.quantile(distance, 0.9)),
+            "max_px": float(distance.max()), "share_beyond_tolerance": float(beyond.mean()),
+            "view_residual_uv_max": float(max(residual))}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--out", type=Path, required=True, help="the JSON file to write")
+    args = parser.parse_args()
+    result = {"camera": [WIDTH, HEIGHT], "seed": DEFAULT_EVAL_SEED, "sets": {}}
+    for obj in SETS:
+        result["sets"][obj] = probe(obj, args.episodes)
+        r = result["sets"][obj]
+        print(f"{obj}: median {r['median_px']:.1f} px, p90 {r['p90_px']:.1f}, max "
+              f"{r['max_px']:.1f}, beyond the tolerance {100 * r['share_beyond_tolerance']:.0f}%")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
