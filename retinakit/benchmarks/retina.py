@@ -111,7 +111,7 @@ def bench_retina(
     *,
     scale: float = 0.7,
     batches: tuple[int, ...] = (1, 8),
-    cuda_batches: tuple[int, ...] = (1, 8, 64),
+    cuda_batches: tuple[int, ...] = (1, 8, 64, 256),
     repeats: int = 5,
     reference_nodes: int = 400,
     cuda: bool = True,
