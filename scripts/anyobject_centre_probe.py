@@ -5,6 +5,8 @@ on the target's recorded centre (the centre of its world bounding box, what labe
 A locator that found the silhouette's centroid perfectly would still miss by that much; the
 share of episodes where that alone exceeds the centred tolerance (|u|, |v| < 0.05) is the floor
 of any silhouette-based locator's misses. Same episode seeds as the generalisation benchmark.
+Beside it, the zoo any-object locator's own error near the view centre (|u| or |v| < 0.1), read
+from its shipped image evaluations, for comparison.
 
     python scripts/anyobject_centre_probe.py --out results/anyobject/centre_probe.json
 """
@@ -27,6 +29,13 @@ from retinakit.sim import make_env  # noqa: E402
 
 WIDTH, HEIGHT = 320, 200
 SETS = ("cube", "primitives", "random-train", "random-test", "duck", "teddy")
+#: The zoo any-object locator's image evaluations (one fixation), by test set.
+IMAGE_EVALUATIONS = {
+    "cube": "results/anyobject/vision/anyobject_textured_test_cube.h5",
+    "random-test": "results/anyobject/vision/anyobject_textured_test_random_test.h5",
+}
+#: "Near the view centre": the target within this of it, per axis.
+NEAR = 0.1
 
 
 def probe(obj: str, episodes: int) -> dict:
@@ -64,6 +73,21 @@ def probe(obj: str, episodes: int) -> dict:
             "view_residual_uv_max": float(max(residual))}
 
 
+def near_centre_error(path: Path) -> dict:
+    """Mean absolute error per axis of the image evaluation's predictions where the target is
+    within NEAR of the view centre on that axis."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        predictions, targets = f["predictions"][:], f["targets"][:]
+    out = {}
+    for axis, name in enumerate("uv"):
+        near = np.abs(targets[:, axis]) < NEAR
+        out[f"mae_{name}"] = float(np.abs(predictions[near, axis] - targets[near, axis]).mean())
+        out[f"images_{name}"] = int(near.sum())
+    return out
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--episodes", type=int, default=100)
@@ -75,6 +99,12 @@ def main() -> None:
         r = result["sets"][obj]
         print(f"{obj}: median {r['median_px']:.1f} px, p90 {r['p90_px']:.1f}, max "
               f"{r['max_px']:.1f}, beyond the tolerance {100 * r['share_beyond_tolerance']:.0f}%")
+    result["near_centre_locator_error"] = {"near": NEAR, "evaluations": {}}
+    for obj, path in IMAGE_EVALUATIONS.items():
+        r = result["near_centre_locator_error"]["evaluations"][obj] = {
+            "artifact": path, **near_centre_error(ROOT / path)}
+        print(f"zoo locator near the centre, {obj}: mean abs error u {r['mae_u']:.4f}, "
+              f"v {r['mae_v']:.4f}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.out}")
