@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 
 from retinakit.agent.evaluate import DEFAULT_EVAL_SEED  # noqa: E402
 from retinakit.sim import make_env  # noqa: E402
+from retinakit.sim.config import HandEyeConfig  # noqa: E402
 
 WIDTH, HEIGHT = 320, 200
 SETS = ("cube", "primitives", "random-train", "random-test", "duck", "teddy")
@@ -36,6 +37,8 @@ IMAGE_EVALUATIONS = {
 }
 #: "Near the view centre": the target within this of it, per axis.
 NEAR = 0.1
+#: The environment's default centred tolerance (|u|, |v| below it).
+TOLERANCE = HandEyeConfig().centred_tolerance
 
 
 def probe(obj: str, episodes: int) -> dict:
@@ -85,6 +88,12 @@ def near_centre_error(path: Path) -> dict:
         near = np.abs(targets[:, axis]) < NEAR
         out[f"mae_{name}"] = float(np.abs(predictions[near, axis] - targets[near, axis]).mean())
         out[f"images_{name}"] = int(near.sum())
+    # Images with the target near the centre on both axes: how many would be a miss if the
+    # agent centred where the locator says (an error of the centred tolerance or more).
+    near = (np.abs(targets) < NEAR).all(axis=1)
+    out["images_near_both"] = int(near.sum())
+    out["share_near_both_off_by_tolerance"] = float(
+        (np.abs(predictions[near] - targets[near]) >= TOLERANCE).any(axis=1).mean())
     return out
 
 
@@ -104,7 +113,8 @@ def main() -> None:
         r = result["near_centre_locator_error"]["evaluations"][obj] = {
             "artifact": path, **near_centre_error(ROOT / path)}
         print(f"zoo locator near the centre, {obj}: mean abs error u {r['mae_u']:.4f}, "
-              f"v {r['mae_v']:.4f}")
+              f"v {r['mae_v']:.4f}; off by the tolerance or more in "
+              f"{100 * r['share_near_both_off_by_tolerance']:.1f}% of {r['images_near_both']}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     print(f"wrote {args.out}")
