@@ -71,10 +71,12 @@ def table() -> list[str]:
         m, seeds = ev["metrics"], run["seeds"]
         walls = ", ".join(f"{s['wall_s'] / 60:.1f}" for s in seeds.values())
         steps = int(max(s["steps"] for s in seeds.values()))
+        last = f"{run['curve']['mean'][-1]:.3f}"
+        last += f" ± {run['curve']['std'][-1]:.3f}" if len(seeds) > 1 else " (one seed)"
         lines.append(
             f"| {label} | {len(seeds)} | {steps:,} | {m['mean_reward']:.3f} ± "
             f"{m['std_reward']:.3f} | {m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px "
-            f"| {run['curve']['mean'][-1]:.3f} ± {run['curve']['std'][-1]:.3f} | {walls} min "
+            f"| {last} | {walls} min "
             f"| `{ev['id']}` |")
     return lines
 
@@ -123,7 +125,8 @@ def figure() -> None:
         steps = np.asarray(run["curve"]["steps"])
         mean, std = np.asarray(run["curve"]["mean"]), np.asarray(run["curve"]["std"])
         n = len(run["seeds"])
-        (line,) = ax.plot(steps, mean, label=f"{label.replace('`', '')} ({n} seeds)")
+        seeds = f"{n} seeds" if n > 1 else "one seed"
+        (line,) = ax.plot(steps, mean, label=f"{label.replace('`', '')} ({seeds})")
         if n > 1:
             ax.fill_between(steps, mean - std, mean + std, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("training steps")
