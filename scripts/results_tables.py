@@ -135,6 +135,11 @@ def markdown() -> str:
 
 # ------------------------------------------------------------------------------ benchmarks
 
+def _minutes_per_100k(row: dict) -> float:
+    """Minutes per 100k environment steps of a ``bench agent`` row's training loop."""
+    return 100_000 / row["train_steps_per_s"] / 60
+
+
 def _bench(name: str) -> dict | None:
     path = RESULTS / "bench" / f"{name}.json"
     return json.loads(path.read_text()) if path.exists() else None
@@ -182,8 +187,10 @@ def bench_rows() -> list[str]:
                               for mode, rate in r["update_rates"].items())
             lines.append(f"| agent | DDPG updates, {r['name']} (same run) | {rates} "
                          f"| {_state(agent)} |")
-            lines.append(f"| agent | DDPG training, {r['name']} | {r['train_steps_per_s']:,.1f} "
-                         f"steps/s, {r['minutes_per_100k']:,.1f} min per 100k | {_state(agent)} |")
+            envs = agent["options"].get("envs", 1)
+            lines.append(f"| agent | DDPG training, {r['name']}, {envs} env(s) | "
+                         f"{r['train_steps_per_s']:,.1f} steps/s, {_minutes_per_100k(r):,.1f} min "
+                         f"per 100k | {_state(agent)} |")
     ray = _bench("ray")
     if ray:
         for r in ray["rows"]:
@@ -272,7 +279,7 @@ def glance() -> str:
     agent = _bench("agent")
     if agent:
         r = agent["rows"][0]
-        lines.append(f"- **DDPG training**: {r['minutes_per_100k']:.1f} min per 100k steps on "
+        lines.append(f"- **DDPG training**: {_minutes_per_100k(r):.1f} min per 100k steps on "
                      f"{r['name']}.")
     lines.append(GLANCE_END)
     return "\n".join(lines)
