@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pybullet as p
 
@@ -45,12 +46,13 @@ def probe(obj: str, episodes: int) -> dict:
     """Silhouette-centroid offsets (px) of ``episodes`` episodes of ``obj``."""
     env = make_env(object=obj, width=WIDTH, height=HEIGHT)
     base = env.unwrapped
-    tolerance = base.config.centred_tolerance
     offsets, residual = [], []
     try:
         for i in range(episodes):
             env.reset(seed=DEFAULT_EVAL_SEED + i)
-            for _ in range(3):  # IK reaches the point over the centre in a move or two
+            # Straight to the point over the recorded centre (the environment's own move, without
+            # the action's scaling and clamp; IK gets there in a move or two).
+            for _ in range(3):
                 base._move(np.asarray(base.scene.target_centre[:2]))
             base.render_camera()  # the renderer is prepared
             cam = base.camera
@@ -68,8 +70,8 @@ def probe(obj: str, episodes: int) -> dict:
         env.close()
     o = np.asarray(offsets)
     distance = np.hypot(o[:, 0], o[:, 1])
-    beyond = ((np.abs(o[:, 0]) >= tolerance * WIDTH / 2)
-              | (np.abs(o[:, 1]) >= tolerance * HEIGHT / 2))
+    beyond = ((np.abs(o[:, 0]) >= TOLERANCE * WIDTH / 2)
+              | (np.abs(o[:, 1]) >= TOLERANCE * HEIGHT / 2))
     return {"episodes": len(o), "median_px": float(np.median(distance)),
             "mean_px": float(distance.mean()), "p90_px": float(np.quantile(distance, 0.9)),
             "max_px": float(distance.max()), "share_beyond_tolerance": float(beyond.mean()),
@@ -79,8 +81,6 @@ def probe(obj: str, episodes: int) -> dict:
 def near_centre_error(path: Path) -> dict:
     """Mean absolute error per axis of the image evaluation's predictions where the target is
     within NEAR of the view centre on that axis."""
-    import h5py
-
     with h5py.File(path, "r") as f:
         predictions, targets = f["predictions"][:], f["targets"][:]
     out = {}
