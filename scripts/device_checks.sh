@@ -15,9 +15,8 @@ cd "$(dirname "$0")/.."
 OUT=${OUT:-runs/device}
 mkdir -p "$OUT"
 export PYTHONUNBUFFERED=1 OMP_NUM_THREADS=${OMP_NUM_THREADS:-1}
-PY=${PY:-python3}
-[ -x .venv/bin/python ] && [ -z "${DEVICE_PY:-}" ] && PY=.venv/bin/python
-PY=${DEVICE_PY:-$PY}
+# DEVICE_PY, else this checkout's .venv, else python3 (the device's, which holds PyTorch).
+PY=${DEVICE_PY:-$([ -x .venv/bin/python ] && echo .venv/bin/python || echo python3)}
 # The CLI package from this checkout (pip installs cli/ as retinakit_cli; here nothing is
 # installed), and the native retina path built for this machine's Python when it can be.
 SITE=$(mktemp -d)
