@@ -18,9 +18,10 @@ more_table_data() {
 }
 
 # fine_tune_votes DATA FROM OUT: the votes network (resnet64_coord_spatial_offset) FROM,
-# fine-tuned on DATA for EPOCHS (2) at lr 0.002, into OUT; the held-out images stay FROM's.
+# fine-tuned on DATA for EPOCHS (2) at lr 0.002, into OUT, as an ARCH (FROM's architecture, or
+# one with another head); the held-out images stay FROM's.
 fine_tune_votes() {
-    $RK train-vision "$1" --arch resnet64_coord_spatial_offset --init-from "$2" \
+    $RK train-vision "$1" --arch "${ARCH:-resnet64_coord_spatial_offset}" --init-from "$2" \
         --epochs "${EPOCHS:-2}" --lr 0.002 --lr-patience 2 --precision bf16 --cache-max-mb 2048 \
         --seed 0 --out "$3" --resume
 }

@@ -106,7 +106,8 @@ def test_factories_and_classes():
     assert isinstance(build_model("resnet128"), CorticalResNet)
     assert set(ARCHITECTURES) == {f"{base}{coord}{head}" for base in ("resnet64", "resnet128")
                                   for coord in ("", "_coord")
-                                  for head in ("", "_spatial", "_spatial_offset")}
+                                  for head in ("", "_spatial", "_spatial_offset",
+                                               "_spatial_offset_context")}
     with pytest.raises(ValueError, match="unknown architecture 'resnet50'"):
         build_model("resnet50")
     with pytest.raises(ValueError, match=r"\(B, 3, H, W\)"):

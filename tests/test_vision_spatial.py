@@ -232,3 +232,66 @@ def test_votes_fine_tune_from_a_spatial_model_keeping_its_scores(blobs, tmp_path
     for key in ("score.weight", "conv1.weight", "conv3.conv2.weight"):
         torch.testing.assert_close(after[key], before[key], atol=1e-6, rtol=0)
     assert after["offset.weight"].abs().max() < 1e-6
+
+
+def test_context_scores_start_as_the_votes_head_and_see_the_whole_image():
+    from retinakit.vision.models import CONTEXT_HIDDEN
+
+    torch.manual_seed(0)
+    votes = build_model("resnet128_spatial_offset")
+    context = build_model("resnet128_spatial_offset_context")
+    assert context.context and context.votes and not votes.context
+    # an MLP of (cell, pooled) features: 2 x features -> hidden -> 1
+    width = votes.feature_dim
+    assert (count_parameters(context) - count_parameters(votes)
+            == 2 * width * CONTEXT_HIDDEN + CONTEXT_HIDDEN + CONTEXT_HIDDEN + 1)
+    votes.set_positions(pixel_grid(8, 12))
+    torch.nn.init.normal_(votes.score.weight)
+    missing, unexpected = context.load_state_dict(votes.state_dict(), strict=False)
+    assert {k.split(".")[0] for k in missing} == {"context_hidden", "context_score"}
+    assert not unexpected
+    votes.eval(), context.eval()
+    x = torch.randint(0, 256, (2, 3, 8, 12)).float()
+    with torch.no_grad():
+        torch.testing.assert_close(context(x), votes(x))  # zero last layer: the votes head
+        # scores that weigh the cells by what the whole image holds: the maps differ
+        torch.nn.init.normal_(context.context_score.weight)
+        maps = context.heatmap(x)
+        assert not torch.allclose(maps, votes.heatmap(x), atol=1e-4)
+        # the context term of a cell depends on the other cells: change the image far from a
+        # cell (beyond its receptive field), and that cell's context score changes too
+        wide = torch.randint(0, 256, (2, 3, 8, 32)).float()
+        other = wide.clone()
+        other[:, :, :, 16:] = 255 - other[:, :, :, 16:]
+        fmap, fother = context.feature_map(wide), context.feature_map(other)
+
+        def context_term(f):
+            pooled = context.pool(f).expand(-1, -1, *f.shape[2:])
+            hidden = torch.relu(context.context_hidden(torch.cat([f, pooled], dim=1)))
+            return context.context_score(hidden)[:, 0, 0, 0]
+
+        assert torch.allclose(fmap[:, :, 0, 0], fother[:, :, 0, 0])  # same cell features
+        assert not torch.allclose(context_term(fmap), context_term(fother))
+
+
+def test_a_context_head_fine_tunes_from_a_votes_model_and_exports(blobs, tmp_path):
+    import onnxruntime as ort
+
+    votes = train_vision(tiny_config(blobs, tmp_path / "v.h5", arch="resnet64_spatial_offset",
+                                     epochs=1), show_progress=False).path
+    cfg = tiny_config(blobs, tmp_path / "c.h5", arch="resnet64_spatial_offset_context",
+                      epochs=1, init_from=str(votes))
+    out = train_vision(cfg, show_progress=False).path
+    with h5py.File(votes, "r") as fa, h5py.File(out, "r") as fb:
+        assert fb.attrs["architecture"] == "resnet64_spatial_offset_context"
+        after = read_weights(fb["weights"])
+        assert read_weights(fa["weights"]).keys() < after.keys()
+    model = load(out).net.eval()
+    x = torch.randint(0, 256, (2, 3, *SIZE)).float()
+    path = tmp_path / "context.onnx"
+    with torch.no_grad():
+        torch.onnx.export(model, (x,), str(path), input_names=["input"], dynamo=False,
+                          opset_version=17)
+        expected = model(x).numpy()
+    session = ort.InferenceSession(str(path), providers=["CPUExecutionProvider"])
+    np.testing.assert_allclose(session.run(None, {"input": x.numpy()})[0], expected, atol=1e-4)

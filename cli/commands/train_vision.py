@@ -45,7 +45,9 @@ def train_vision_command(
         "for locators of objects of any size and shape; ..._spatial (e.g. "
         "resnet64_coord_spatial): a soft-argmax head that reads (u, v) off the retina's "
         "geometry, for unseen backgrounds; ..._spatial_offset: each cell also votes for the "
-        "object's centre (--init-from a model with another head keeps what the two share)."
+        "object's centre; ..._spatial_offset_context: each cell's score also sees the whole "
+        "image's features, to tell the object from look-alike table patterns (--init-from a "
+        "model with another head keeps what the two share)."
     ),
     out: Path = typer.Option(
         Path("vision.h5"), "--out", "-o", help="The vision_model artifact to write."

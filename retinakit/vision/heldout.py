@@ -162,13 +162,13 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
 
 
 #: Names of the head's weights (vision/models.py): what another head does not share.
-HEAD_WEIGHTS = ("fc.", "score.", "offset.", "positions")
+HEAD_WEIGHTS = ("fc.", "score.", "offset.", "context_hidden.", "context_score.", "positions")
 
 
 def same_trunk(first: str, second: str) -> bool:
     """Whether two architectures share their convolutions (they differ at most in the head)."""
     def trunk(name: str) -> str:
-        return name.removesuffix("_offset").removesuffix("_spatial")
+        return name.removesuffix("_context").removesuffix("_offset").removesuffix("_spatial")
     return trunk(first) == trunk(second)
 
 

@@ -44,6 +44,14 @@ asymmetric shape (the duck's head, an L-shaped random_urdf) moves away from ther
 the object see its local shape and can say by how much (Hough voting, CenterNet's offsets). Zero
 offsets at first: it starts as the plain spatial head it is fine-tuned from.
 
+``..._spatial_offset_context`` lets every cell's score see the whole image: a small MLP (1x1
+convolutions, ``CONTEXT_HIDDEN`` channels) of the cell's features *and* the image's pooled
+features adds to the cell's score. Why: a cell's 13 px receptive field cannot tell an object
+from one of a table's many flecks or stripe edges that look like it; "what is everywhere in this
+image" can (the object is the odd one out). A linear term in the pooled features alone would add
+the same to every cell, which the softmax ignores, hence the MLP on both. Its last layer starts
+at zero: the votes head it is fine-tuned from.
+
 Input: a tensor of raw pixel values, either uint8 or float in [0, 255], channel-first
 ``(B, 3, H, W)``; any H, W (global pooling). The model normalises it itself with per-channel
 ``mean``/``std`` buffers (set from the training split by ``train_vision``; saved with the weights),
@@ -61,8 +69,9 @@ from torch import nn
 
 #: The paper's two networks: name -> (conv1/conv2 filters, conv3 filters).
 BASE_ARCHITECTURES: dict[str, tuple[int, int]] = {"resnet64": (64, 64), "resnet128": (18, 128)}
-#: The heads: pooled features + fc, soft-argmax, soft-argmax with offset votes.
-HEADS = ("", "_spatial", "_spatial_offset")
+#: The heads: pooled features + fc, soft-argmax, soft-argmax with offset votes, and with votes and
+#: scores that see the whole image.
+HEADS = ("", "_spatial", "_spatial_offset", "_spatial_offset_context")
 #: Every architecture: a base name, "_coord" (coordinate input channels) and a head, in that
 #: order -> the base's filters.
 ARCHITECTURES: dict[str, tuple[int, int]] = {
@@ -74,6 +83,8 @@ ARCHITECTURES: dict[str, tuple[int, int]] = {
 OFFSET_RANGE = 0.1
 #: Channels a "_coord" network adds to its input.
 COORD_CHANNELS = 2
+#: Hidden channels of the context scorer of a "_spatial_offset_context" head.
+CONTEXT_HIDDEN = 32
 #: Stride of the conv3 map relative to the cortical image (the spatial head scores its cells).
 CONV3_STRIDE = 2
 #: Score given to cells no retinal node covers (the black corners of the cortex): never chosen.
@@ -125,7 +136,8 @@ class CorticalResNet(nn.Module):
         self.feature_dim = width3
         self.coord = "_coord" in architecture
         self.spatial = "_spatial" in architecture
-        self.votes = architecture.endswith("_offset")
+        self.votes = "_offset" in architecture
+        self.context = architecture.endswith("_context")
         self.conv1, self.bn1 = _conv_bn(3 + COORD_CHANNELS * self.coord, width)
         self.conv2 = ResidualBlock(width, width)
         self.conv3 = ResidualBlock(width, width3, stride=CONV3_STRIDE)
@@ -141,6 +153,11 @@ class CorticalResNet(nn.Module):
                 self.offset = nn.Conv2d(width3, 2, 1)
                 nn.init.zeros_(self.offset.weight)
                 nn.init.zeros_(self.offset.bias)
+            if self.context:  # a zero last layer at first: the votes head
+                self.context_hidden = nn.Conv2d(2 * width3, CONTEXT_HIDDEN, 1)
+                self.context_score = nn.Conv2d(CONTEXT_HIDDEN, 1, 1)
+                nn.init.zeros_(self.context_score.weight)
+                nn.init.zeros_(self.context_score.bias)
         else:
             self.fc = nn.Linear(width3, 2)
         # Input normalisation (raw 0-255 pixels -> zero mean, unit std per channel).
@@ -203,7 +220,12 @@ class CorticalResNet(nn.Module):
     def _probabilities(self, fmap: torch.Tensor) -> torch.Tensor:
         b, _, h, w = fmap.shape
         covered = self._cell_positions(h, w)[2].reshape(1, h * w) > 0.5
-        scores = self.score(fmap).float().reshape(b, h * w)
+        scores = self.score(fmap)
+        if self.context:  # each cell beside the whole image's pooled features
+            pooled = self.pool(fmap).expand(-1, -1, h, w)
+            hidden = torch.relu(self.context_hidden(torch.cat([fmap, pooled], dim=1)))
+            scores = scores + self.context_score(hidden)
+        scores = scores.float().reshape(b, h * w)
         scores = scores.masked_fill(~covered, UNCOVERED_SCORE)
         return torch.softmax(scores, dim=1)
 

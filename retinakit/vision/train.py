@@ -82,7 +82,8 @@ class TrainVisionConfig:
     arch: str = "resnet64"
     """Network: "resnet64" (Table I) or "resnet128" (Table II), either with coordinate
     input channels ("_coord") and/or a spatial soft-argmax head ("_spatial", with centre votes:
-    "_spatial_offset"), e.g. "resnet64_coord_spatial" (see ``vision/models.py``)."""
+    "_spatial_offset"; scores that also see the whole image: "_spatial_offset_context"), e.g.
+    "resnet64_coord_spatial" (see ``vision/models.py``)."""
     epochs: int = 50
     """Number of passes over the training split."""
     batch_size: int = 32
