@@ -219,3 +219,25 @@ def test_cli_train_agent_features_with_envs(visions, tmp_path):
     assert load(out).obs_dim == 66
     bad = runner.invoke(app, [*args[:2], "pixels", *args[3:]])
     assert bad.exit_code == 1 and "expected one of dynamics, features, features+uv" in bad.output
+
+
+def test_standardised_features_agent_standardises_every_dimension(visions, tmp_path):
+    from retinakit_cli.main import app
+
+    out = tmp_path / "std.h5"
+    args = ["train-agent", "--state", "features", "--vision", str(visions[64]),
+            "--standardise-features", "--steps", "40", "--learning-starts", "20",
+            "--eval-every", "40", "--eval-episodes", "1", "--width", str(TINY[0]),
+            "--height", str(TINY[1]), "--buffer-size", "100", "--batch-size", "8",
+            "--out", str(out)]
+    result = runner.invoke(app, args)
+    assert result.exit_code == 0, result.output
+    agent = load(out)
+    assert agent.normaliser.mask.all() and agent.obs_dim == 66
+    assert agent.config["standardise_features"] is True
+    # the running statistics of the features are used: a state at their mean maps to zeros
+    np.testing.assert_allclose(agent.normaliser.normalise(agent.normaliser.mean[None]), 0,
+                               atol=1e-5)
+    assert normalise_mask("features", 66, features=True).all()
+    with pytest.raises(ConfigError, match="only used with a features state"):
+        TrainAgentConfig(state="dynamics", standardise_features=True)

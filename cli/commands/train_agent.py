@@ -89,6 +89,12 @@ def train_agent_command(
         help="Gradient step: fused (hand-fused, fast), compiled (fused + torch.compile), "
         "autograd, or sb3 (SB3's TD3.train).",
     ),
+    standardise_features: bool = typer.Option(
+        False,
+        "--standardise-features",
+        help="features states: standardise the ResNet features by their running mean/std too "
+        "(the paper: only x, y; for networks whose features are not centred, e.g. ResNet128).",
+    ),
     torch_threads: int = typer.Option(1, "--threads", help="torch threads (1 is fastest here)."),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
     resume: bool = typer.Option(
@@ -104,8 +110,9 @@ def train_agent_command(
     Actor/critic of Tables III/IV (LayerNorm; the action joins the critic at layer 2), Adam
     1e-4/1e-3, L2 0.01 on the critic, tau 0.001, gamma 0.99, buffer 100k, batch 128, Gaussian
     noise sigma 0.2 scaled 1.0 -> 0.02 over the first 3/4 of training, a running mean/std of the
-    state (features: x, y only). Every --eval-every steps, --eval-episodes noiseless episodes
-    give a point of the learning curve (saved in the artifact and plotted to OUT_curve.png).
+    state (features: x, y only, unless --standardise-features). Every --eval-every steps,
+    --eval-episodes noiseless episodes give a point of the learning curve (saved in the
+    artifact and plotted to OUT_curve.png).
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
     its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
@@ -129,6 +136,7 @@ def train_agent_command(
         n_envs=n_envs,
         gradient_steps=gradient_steps,
         update=update,
+        standardise_features=standardise_features,
         torch_threads=torch_threads,
         device=device,
     )

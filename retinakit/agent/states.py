@@ -85,10 +85,11 @@ class FeatureState(gym.ObservationWrapper):
         return vision_states(self.vision_model, image, xy, self.with_uv)[0]
 
 
-def normalise_mask(state: str, obs_dim: int) -> np.ndarray:
+def normalise_mask(state: str, obs_dim: int, features: bool = False) -> np.ndarray:
     """Which state dimensions are standardised: all for dynamics; for features states only
-    what is not batch-normalised: (x, y), and (u, v) for ``features+uv``."""
-    if is_features(state):
+    what is not batch-normalised: (x, y), and (u, v) for ``features+uv``; with ``features``
+    the ResNet features as well (every dimension)."""
+    if is_features(state) and not features:
         mask = np.zeros(obs_dim, dtype=bool)
         mask[-(4 if state == "features+uv" else 2) :] = True
         return mask

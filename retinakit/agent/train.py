@@ -101,6 +101,9 @@ class TrainAgentConfig:
     warmup: str = "noise"
     #: Standardise the state by a running mean/std (features: only x, y).
     normalise: bool = True
+    #: Features states: standardise the ResNet features too (the paper leaves them as they come
+    #: out of the network, which suits ResNet64's; ResNet128's spread 0.02-0.21 around 0.47).
+    standardise_features: bool = False
     #: Clip standardised dimensions to +-this.
     clip_obs: float = 5.0
     #: Hidden layer widths of actor and critic (Tables III/IV: 400, 300) and LayerNorm.
@@ -142,6 +145,8 @@ class TrainAgentConfig:
                 "--vision: only used with --state features (evaluate a dynamics agent with "
                 "the vision system by `retinakit evaluate AGENT --locator vision --vision V`)",
             )
+            require(not self.standardise_features,
+                    "--standardise-features: only used with a features state")
         else:
             require(
                 self.vision is not None,
@@ -293,7 +298,8 @@ def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNorma
     else:
         venv = DummyVecEnv([_env_factory(config, vision_model)] * config.n_envs)
     dim = int(np.prod(venv.observation_space.shape))
-    mask = normalise_mask(config.state, dim) if config.normalise else np.zeros(dim, dtype=bool)
+    mask = (normalise_mask(config.state, dim, features=config.standardise_features)
+            if config.normalise else np.zeros(dim, dtype=bool))
     return MaskedVecNormalize(venv, mask, clip_obs=config.clip_obs)
 
 
