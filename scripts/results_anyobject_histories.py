@@ -34,6 +34,7 @@ RUN_FILES = {
                                                "anyobject5_cortical"),
     "resnet64_coord_spatial_offset_cluttered": ("resnet64cso_anyobject_cluttered",
                                                 "anyobject6_cortical"),
+    "resnet64_coord_spatial_offset_context": ("resnet64csoc_anyobject", "anyobject6_cortical"),
 }
 
 

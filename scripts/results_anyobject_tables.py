@@ -37,6 +37,8 @@ LOCATORS = (
                            "9 fixations (zoo `resnet64_retina_anyobject`)"),
     ("anyobject_cluttered", "round 5 + 40k images on cluttered tables (`--table cluttered`), "
                             "9 fixations"),
+    ("anyobject_context", "round 5 fine-tuned into context scores (ResNet64-coord-spatial-"
+                          "offset-context) on round 6's images, 9 fixations"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
@@ -185,6 +187,9 @@ HISTORIES = (
      "(`--table textured`), lr 0.002", "resnet64_coord_spatial_offset_textured"),
     ("... then 40,000 more on cluttered tables (`--table cluttered`: object-sized shapes strewn "
      "over half of them), lr 0.002", "resnet64_coord_spatial_offset_cluttered"),
+    ("... or (from round 5's) context scores (**ResNet64-coord-spatial-offset-context**: every "
+     "cell's score also sees the image's pooled features) on the same 222,000, lr 0.002",
+     "resnet64_coord_spatial_offset_context"),
 )
 
 
@@ -222,6 +227,7 @@ TARGET_LOCATORS = (
     ("anyobject_votes_fix9", "votes, 9 fixations per frame"),
     ("anyobject_textured", "votes + 40k textured-table images, 9 fixations"),
     ("anyobject_cluttered", "round 5 + 40k cluttered-table images, 9 fixations"),
+    ("anyobject_context", "round 7: context scores, 9 fixations"),
 )
 
 

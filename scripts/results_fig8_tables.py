@@ -29,7 +29,12 @@ RUNS = (
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
+    ("features_std_resnet128_retina",
+     "ResNet128 features, standardised (`--standardise-features`), + (x, y)"),
 )
+#: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
+TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina",
+               "features_std_resnet128_retina")
 #: The issue's targets for the features rows (Table V at 100k steps).
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
 
@@ -84,7 +89,9 @@ def table() -> list[str]:
 def targets() -> list[str]:
     low = read_evaluation(RESULTS / "tablev_dynamics.h5")
     lines = ["| target (issue #14) | wanted | measured | met |", "| --- | --- | --- | --- |"]
-    for name, label in RUNS[1:3]:
+    for name, label in RUNS:
+        if name not in TARGET_RUNS:
+            continue
         ev = read_evaluation(RESULTS / f"tablev_{name}.h5")
         if ev is None or low is None:
             lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
