@@ -92,11 +92,13 @@ def cell(m: dict | None) -> str:
 
 
 def tablev() -> list[str]:
+    # the locators with closed-loop evaluations (a network tested on images only has none)
+    shown = [(name, label) for name, label in LOCATORS if (RESULTS / name).is_dir()]
     lines = ["| target (100 episodes x 5 steps, same seeds) | "
-             + " | ".join(label for _, label in LOCATORS) + " |",
-             "| --- |" + " --- |" * len(LOCATORS)]
+             + " | ".join(label for _, label in shown) + " |",
+             "| --- |" + " --- |" * len(shown)]
     for label, file, group in ROWS:
-        cells = [cell(group_metrics(RESULTS / name / file, group)) for name, _ in LOCATORS]
+        cells = [cell(group_metrics(RESULTS / name / file, group)) for name, _ in shown]
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     return lines
 
@@ -284,7 +286,8 @@ def markdown() -> str:
 
 #: The locators the figure draws: the table's, less round 3's intermediate steps.
 FIGURE_LOCATORS = tuple((name, label) for name, label in LOCATORS
-                        if name not in ("anyobject_spatial", "anyobject_spatial_ft"))
+                        if name not in ("anyobject_spatial", "anyobject_spatial_ft")
+                        and (RESULTS / name).is_dir())  # with closed-loop evaluations
 
 
 def figure() -> None:
