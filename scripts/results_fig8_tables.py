@@ -29,12 +29,14 @@ RUNS = (
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
-    ("features_std_resnet128_retina",
-     "ResNet128 features, standardised (`--standardise-features`), + (x, y)"),
+    ("features_resnet128_cube",
+     "ResNet128 features + (x, y), the ResNet trained as ResNet64 (results_resnet128.sh)"),
+    ("features_std_resnet128_cube",
+     "the same, standardised (`--standardise-features`)"),
 )
 #: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
 TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina",
-               "features_std_resnet128_retina")
+               "features_resnet128_cube", "features_std_resnet128_cube")
 #: The issue's targets for the features rows (Table V at 100k steps).
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
 
@@ -71,7 +73,8 @@ def table() -> list[str]:
     for name, label in RUNS:
         run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
         if run is None or ev is None:
-            lines.append(f"| {label} | (not run) | | | | | | | |")
+            if (name, label) in RUNS[:3]:  # the paper's three states; the extra runs only if run
+                lines.append(f"| {label} | (not run) | | | | | | | |")
             continue
         m, seeds = ev["metrics"], run["seeds"]
         walls = ", ".join(f"{s['wall_s'] / 60:.1f}" for s in seeds.values())
@@ -93,6 +96,8 @@ def targets() -> list[str]:
         if name not in TARGET_RUNS:
             continue
         ev = read_evaluation(RESULTS / f"tablev_{name}.h5")
+        if (ev is None or low is None) and (name, label) not in RUNS[:3]:
+            continue
         if ev is None or low is None:
             lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
                          f"within {TARGET_OF_LOW:.0%} of the low state | (not run) | |")
