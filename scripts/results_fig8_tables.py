@@ -113,10 +113,40 @@ def targets() -> list[str]:
     return lines
 
 
+#: The ResNets whose features the agents take: (label, Fig. 4's test evaluation, Table V
+#: evaluation with the network as the dynamics agent's locator, its group there or None).
+NETWORKS = (
+    ("ResNet64 (zoo `resnet64_retina`)", "zoo/vision_resnet64_retina.h5",
+     "anyobject/cube_only/objects.h5", "cube"),
+    ("ResNet128 (zoo `resnet128_retina`, the first round's)", "zoo/vision_resnet128_retina.h5",
+     "zoo/tablev_resnet128_retina.h5", None),
+    ("ResNet128 trained as ResNet64 (`scripts/results_resnet128.sh`)", "resnet128/vision_test.h5",
+     "resnet128/tablev.h5", None),
+)
+
+
+def networks() -> list[str]:
+    """The feature extractors themselves: their error on Fig. 4's test set and as locators."""
+    lines = ["| network behind the features | its training file (rows) | test MSE (Fig. 4's test "
+             "set) | mean abs (u, v) error | as the dynamics agent's locator (Table V) |",
+             "| --- | --- | --- | --- | --- |"]
+    for label, test, tablev, group in NETWORKS:
+        ev, loop = read_evaluation(RESULTS.parent / test), read_evaluation(RESULTS.parent / tablev)
+        if ev is None or loop is None:
+            continue
+        m, lm = ev["metrics"], loop["metrics"]
+        if group is not None:
+            lm = next(r for r in lm["by_group"] if r["object"] == group)
+        lines.append(f"| {label} | {m['split_rows']:,} | {m['mse']:.5f} | {m['mae']:.4f} | "
+                     f"{lm['mean_reward']:.3f} ± {lm['std_reward']:.3f}, "
+                     f"{lm['success_rate']:.0%} centred |")
+    return lines
+
+
 def markdown() -> str:
     drawn = any(training(name) for name, _ in RUNS)  # figure() draws it from the same files
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
-    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *picture, END])
+    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *networks(), "", *picture, END])
 
 
 def figure() -> None:
