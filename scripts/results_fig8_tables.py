@@ -30,7 +30,7 @@ RUNS = (
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
     ("features_resnet128_cube",
-     "ResNet128 features + (x, y), the ResNet trained as ResNet64 (results_resnet128.sh)"),
+     "ResNet128 features + (x, y), the ResNet128 on the ResNet64's data (results_resnet128.sh)"),
     ("features_std_resnet128_cube",
      "the same, standardised (`--standardise-features`)"),
 )
@@ -120,7 +120,8 @@ NETWORKS = (
      "anyobject/cube_only/objects.h5", "cube"),
     ("ResNet128 (zoo `resnet128_retina`, the first round's)", "zoo/vision_resnet128_retina.h5",
      "zoo/tablev_resnet128_retina.h5", None),
-    ("ResNet128 trained as ResNet64 (`scripts/results_resnet128.sh`)", "resnet128/vision_test.h5",
+    ("ResNet128 on the ResNet64's data, 30 epochs (`scripts/results_resnet128.sh`)",
+     "resnet128/vision_test.h5",
      "resnet128/tablev.h5", None),
 )
 
