@@ -34,6 +34,8 @@ RUNS = (
     ("features_std_resnet128_cube",
      "the same, standardised (`--standardise-features`)"),
 )
+#: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
+PAPER_STATES = {name for name, _ in RUNS[:3]}
 #: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
 TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina",
                "features_resnet128_cube", "features_std_resnet128_cube")
@@ -73,7 +75,7 @@ def table() -> list[str]:
     for name, label in RUNS:
         run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
         if run is None or ev is None:
-            if (name, label) in RUNS[:3]:  # the paper's three states; the extra runs only if run
+            if name in PAPER_STATES:
                 lines.append(f"| {label} | (not run) | | | | | | | |")
             continue
         m, seeds = ev["metrics"], run["seeds"]
@@ -96,7 +98,7 @@ def targets() -> list[str]:
         if name not in TARGET_RUNS:
             continue
         ev = read_evaluation(RESULTS / f"tablev_{name}.h5")
-        if (ev is None or low is None) and (name, label) not in RUNS[:3]:
+        if (ev is None or low is None) and name not in PAPER_STATES:
             continue
         if ev is None or low is None:
             lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
