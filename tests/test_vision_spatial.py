@@ -264,14 +264,9 @@ def test_context_scores_start_as_the_votes_head_and_see_the_whole_image():
         other = wide.clone()
         other[:, :, :, 16:] = 255 - other[:, :, :, 16:]
         fmap, fother = context.feature_map(wide), context.feature_map(other)
-
-        def context_term(f):
-            pooled = context.pool(f).expand(-1, -1, *f.shape[2:])
-            hidden = torch.relu(context.context_hidden(torch.cat([f, pooled], dim=1)))
-            return context.context_score(hidden)[:, 0, 0, 0]
-
         assert torch.allclose(fmap[:, :, 0, 0], fother[:, :, 0, 0])  # same cell features
-        assert not torch.allclose(context_term(fmap), context_term(fother))
+        assert not torch.allclose(context.context_scores(fmap)[:, 0, 0, 0],
+                                  context.context_scores(fother)[:, 0, 0, 0])
 
 
 def test_a_context_head_fine_tunes_from_a_votes_model_and_exports(blobs, tmp_path):

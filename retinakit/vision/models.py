@@ -217,14 +217,18 @@ class CorticalResNet(nn.Module):
             )
         return cells
 
+    def context_scores(self, fmap: torch.Tensor) -> torch.Tensor:
+        """A "_context" head's added score of every cell, (B, 1, h, w): an MLP of the cell's
+        features beside the whole image's pooled features."""
+        pooled = self.pool(fmap).expand(-1, -1, *fmap.shape[2:])
+        return self.context_score(torch.relu(self.context_hidden(torch.cat([fmap, pooled], 1))))
+
     def _probabilities(self, fmap: torch.Tensor) -> torch.Tensor:
         b, _, h, w = fmap.shape
         covered = self._cell_positions(h, w)[2].reshape(1, h * w) > 0.5
         scores = self.score(fmap)
-        if self.context:  # each cell beside the whole image's pooled features
-            pooled = self.pool(fmap).expand(-1, -1, h, w)
-            hidden = torch.relu(self.context_hidden(torch.cat([fmap, pooled], dim=1)))
-            scores = scores + self.context_score(hidden)
+        if self.context:
+            scores = scores + self.context_scores(fmap)
         scores = scores.float().reshape(b, h * w)
         scores = scores.masked_fill(~covered, UNCOVERED_SCORE)
         return torch.softmax(scores, dim=1)
