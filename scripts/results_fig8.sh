@@ -25,8 +25,11 @@ export OMP_WAIT_POLICY=PASSIVE
 CAM="--width 320 --height 200"
 COMMON="--steps $STEPS --eval-every $((STEPS / 20)) --learning-starts $((STEPS / 50))"
 train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it stopped, then
-    # its curves and wall times into $OUT/training_NAME.json (the agent itself stays in $R)
+    # its curves and wall times into $OUT/training_NAME.json (the agent itself stays in $R).
+    # A run whose record and Table V are shipped is done: a fresh clone does not train it again
+    # (delete both files to redo it).
     local name=$1; shift
+    [ -f "$OUT/training_$name.json" ] && [ -f "$OUT/tablev_$name.h5" ] && return 0
     [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --backend "$BACKEND" \
         --out "$R/$name.h5" --resume
     local agent out
