@@ -336,3 +336,66 @@ def test_a_retina_from_a_shipped_tessellation_is_carried_as_its_recipe(tmp_path)
         fh["retina"].attrs["retina_config"] = json.dumps({**config, "min_width": 5})
         with pytest.raises(ArtifactError, match="gave another retina"):
             read_retina(fh)
+
+
+def test_a_recipe_written_on_another_cpu_is_checked_by_its_probe(tmp_path):
+    """A recipe built on another CPU rounds its cortical node positions a few ulps apart, so
+    its fingerprint differs there (the zoo's any-object model did not load on a new machine):
+    the model also carries the retina's probe response, and a rebuild that computes the same
+    images within PROBE_TOLERANCE is accepted; one that does not is refused."""
+    from retinakit.errors import ArtifactError
+    from retinakit.retina.build import RetinaBuildConfig, build_retina
+    from retinakit.retina.retina import PROBE_TOLERANCE
+    from retinakit.vision.store import read_retina, write_retina
+
+    path, retina = build_retina(RetinaBuildConfig(out=str(tmp_path / "r.h5"), nodes=8000,
+                                                  seed=0, width=96, height=64),
+                                show_progress=False)
+    with h5py.File(tmp_path / "m.h5", "w") as fh:
+        write_retina(fh, path)
+        probe = fh["retina/probe"][()]
+        assert probe.shape == retina.cortical_shape and probe.dtype == np.float32
+        fh["retina"].attrs["fingerprint"] = "0" * 64  # what the writing machine's build gave
+        assert read_retina(fh).fingerprint() == retina.fingerprint()
+        fh["retina/probe"][0, 0] += 10 * PROBE_TOLERANCE  # now it computed other images
+        with pytest.raises(ArtifactError, match="gave another retina"):
+            read_retina(fh)
+
+
+def test_computes_same_tolerates_rounding_not_another_retina():
+    """Two builds whose cortical node positions differ by float rounding compute the same
+    images (fingerprints differ); a retina fixating one pixel to the right does not."""
+    from retinakit.retina.cortical import CorticalMap, matrix_from_nodes
+    from retinakit.retina.retina import Retina
+
+    def build(x):
+        return Retina.build("8k", (96, 64), (x, 31.5))
+
+    retina = build(47.5)
+    nodes = retina.cortex.nodes * (1 + 1e-15)  # a few ulps, as another CPU's numpy gives
+    matrix, coverage = matrix_from_nodes(nodes, retina.cortex.shape, retina.visible)
+    cortex = CorticalMap(nodes, retina.cortex.hemifield, retina.cortex.shape, matrix, coverage)
+    rounded = Retina(retina.table, retina.config, retina.sampling_matrix, retina.box, cortex)
+    assert rounded.fingerprint() != retina.fingerprint()
+    assert rounded.computes_same(retina) and retina.computes_same(rounded.probe_response())
+    assert not build(48.5).computes_same(retina)
+
+
+def test_every_zoo_vision_model_carries_a_retina_that_loads_here():
+    """`zoo get` + evaluate on a fresh machine: each zoo vision model's retina (whole, or its
+    recipe built again here) is there and computes what the model was trained with."""
+    from retinakit.vision.store import read_retina
+    from retinakit.zoo.registry import ZOO_DIR
+
+    checked = 0
+    for entry in list_models():
+        if entry.kind != "vision_model":
+            continue
+        with h5py.File(ZOO_DIR / entry.checkpoint) as fh:
+            if fh.attrs["transform"] != "retina":
+                continue
+            retina = read_retina(fh)  # raises where a rebuild computes other images
+            assert retina.image_size == (int(fh.attrs["image_width"]),
+                                         int(fh.attrs["image_height"])), entry.name
+            checked += 1
+    assert checked >= 3  # resnet64_retina, resnet128_retina, resnet64_retina_anyobject

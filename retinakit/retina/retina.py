@@ -103,10 +103,17 @@ def _torch_csr(mat: sp.csr_matrix, device: torch.device) -> torch.Tensor:
         )
 
 
+#: Seed of the probe frame of :meth:`Retina.probe_response`.
+PROBE_SEED = 20260417
+#: Largest difference (grey levels of 0..255) between two probe responses of retinas that
+#: compute the same images: far above float32 rounding (~1e-5 at 255), far below one level.
+PROBE_TOLERANCE = 1e-3
+
+
 def rebuild_retina(config: RetinaConfig) -> Retina | None:
     """The retina of ``config`` built again from its recipe (a shipped tessellation and the
     rules of the config), or None when it did not come from a shipped tessellation. Callers
-    compare :meth:`Retina.fingerprint` s before trusting it (a library change could move it)."""
+    check :meth:`Retina.computes_same` before trusting it (a library change could move it)."""
     source = config.source
     if not source.startswith("shipped:"):
         return None
@@ -625,6 +632,29 @@ class Retina:
             digest.update(f"{arr.dtype.str}{arr.shape}".encode())
             digest.update(arr.tobytes())
         return digest.hexdigest()
+
+    def probe_response(self) -> np.ndarray:
+        """The cortical image, float32 (Hc, Wc), of this retina's probe frame: a fixed
+        pseudo-random grey image (:data:`PROBE_SEED`), drawn the same on every machine. What
+        :meth:`computes_same` compares, and what a vision model carrying its retina as a recipe
+        stores to check a rebuild against (``/retina/probe``)."""
+        w, h = self.image_size
+        frame = np.random.default_rng(PROBE_SEED).integers(0, 256, (1, h, w, 1), dtype=np.uint8)
+        return np.asarray(self.to_cortical(frame, backend="torch"), np.float32)[0, :, :, 0]
+
+    def computes_same(self, other: Retina | np.ndarray) -> bool:
+        """Whether this retina computes the same cortical images as ``other`` (a retina, or
+        the :meth:`probe_response` of one): the same fingerprint, or the same probe response
+        within :data:`PROBE_TOLERANCE`. The second is for one recipe built on another CPU:
+        numpy's SIMD sums and transcendental functions differ there by a few ulps, so the
+        cortical node positions move by ~1e-13 px and the fingerprint changes, the images do
+        not (measured: two builds of the shipped 8k retina on two machines)."""
+        if isinstance(other, Retina):
+            if other.fingerprint() == self.fingerprint():
+                return True
+            other = other.probe_response()
+        mine = self.probe_response()
+        return mine.shape == other.shape and float(np.max(np.abs(mine - other))) <= PROBE_TOLERANCE
 
     def rebuilt(self) -> Retina | None:
         """This retina built again from its recipe (:func:`rebuild_retina`), or None."""

@@ -188,7 +188,7 @@ def load_init_weights(model: torch.nn.Module, init: InitModel) -> None:
 
 def same_retina(model_path: str | os.PathLike, meta: CorticalMeta) -> bool:
     """Whether the retina a model's data was converted with computes the same cortical images
-    as the one of ``meta``'s data (same :meth:`~retinakit.retina.retina.Retina.fingerprint`),
+    as the one of ``meta``'s data (:meth:`~retinakit.retina.retina.Retina.computes_same`),
     when both are available: e.g. a zoo model carrying a rebuilt copy of the data's retina."""
     from retinakit.errors import RetinakitError
     from retinakit.retina.retina import Retina
@@ -202,7 +202,7 @@ def same_retina(model_path: str | os.PathLike, meta: CorticalMeta) -> bool:
         theirs = model_retina(load(model_path))
     except RetinakitError:
         return False
-    return theirs.fingerprint() == Retina.load(found).fingerprint()
+    return theirs.computes_same(Retina.load(found))
 
 
 def inherited_split(

@@ -19,8 +19,9 @@
   converted with, as the ``retina`` artifact holds it (``Retina.write_group``), so the model
   runs on camera images with no other file; attributes ``retina_id``, ``retina_path`` (where it
   was read from), ``retina_config`` (JSON) and ``fingerprint``. A retina built from a shipped
-  tessellation is carried as its recipe only (attribute ``recipe = "rebuild"``, no datasets):
-  :func:`read_retina` builds it again and checks the fingerprint.
+  tessellation is carried as its recipe only (attribute ``recipe = "rebuild"``, and
+  ``probe``: float32 (Hc, Wc), its ``Retina.probe_response``): :func:`read_retina` builds it
+  again and checks the fingerprint, or, where this CPU rounds differently, the probe.
 - root attributes: ``architecture``, ``feature_dim``, ``n_parameters``, ``transform`` ("retina"
   or "downscale"), ``cortical_height``, ``cortical_width``, ``image_width``, ``image_height``,
   ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``n_train``, ``n_test``, ``device``,
@@ -79,9 +80,9 @@ def write_retina(fh: h5py.File, retina_path: str | os.PathLike, *,
     """Carry the retina artifact at ``retina_path`` inside a vision model (``/retina``).
 
     A retina built from a shipped tessellation is carried as its recipe when building it
-    again gives the same fingerprint (``by_recipe``): attributes only, ~20 MB less for the
-    50k retina; :func:`read_retina` rebuilds it and checks the fingerprint. Any other retina is
-    carried whole."""
+    again computes the same images (``by_recipe``): attributes and its probe response only,
+    ~20 MB less for the 50k retina; :func:`read_retina` rebuilds it and checks it. Any other
+    retina is carried whole."""
     from retinakit.retina.retina import Retina
 
     info = read_info(retina_path, "retina")
@@ -91,8 +92,11 @@ def write_retina(fh: h5py.File, retina_path: str | os.PathLike, *,
     group = fh.create_group("retina")
     rebuilt = retina.rebuilt() if by_recipe else None
     fingerprint = retina.fingerprint()
-    if rebuilt is not None and rebuilt.fingerprint() == fingerprint:
+    if rebuilt is not None and rebuilt.computes_same(retina):
         group.attrs["recipe"] = "rebuild"  # Retina.rebuilt() from retina_config
+        # what a rebuild on another CPU is checked against (its fingerprint may differ there)
+        group.create_dataset("probe", data=retina.probe_response(), compression="gzip",
+                             shuffle=True)
     else:
         retina.write_group(group)
     group.attrs["fingerprint"] = fingerprint
@@ -118,7 +122,9 @@ def read_retina(fh: h5py.File) -> Retina | None:
     if rebuilt is None:
         raise ArtifactError(f"{where}: carries the recipe of a retina built from "
                             f"{config.get('source')!r}, which this installation does not ship")
-    if rebuilt.fingerprint() != str(group.attrs["fingerprint"]):
+    same = rebuilt.fingerprint() == str(group.attrs["fingerprint"]) or (
+        "probe" in group and rebuilt.computes_same(group["probe"][()]))
+    if not same:
         raise ArtifactError(f"{where}: rebuilding its retina from {config.get('source')!r} gave "
                             "another retina (this retinakit builds retinas differently from the "
                             "one that wrote it)")
