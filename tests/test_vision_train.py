@@ -21,7 +21,8 @@ from retinakit.artifacts import (
 )
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.vision import CorticalData, TrainVisionConfig, load, split_indices, train_vision
-from retinakit.vision.models import autocast, to_input
+from retinakit.vision.models import to_input
+from retinakit.vision.precision import autocast
 from retinakit.vision.store import read_weights
 
 torch.set_num_threads(1)

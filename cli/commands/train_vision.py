@@ -78,7 +78,7 @@ def train_vision_command(
     num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
     precision: str = typer.Option(
         "fp32", help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
-        "and recent GPUs)."
+        "and recent GPUs; several times slower on CPUs without them)."
     ),
     seeds: str = typer.Option(
         None, "--seeds", help="A sweep: one run per seed (comma list), e.g. 0,1,2; each run "

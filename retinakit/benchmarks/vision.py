@@ -16,7 +16,8 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
-from retinakit.vision.models import PRECISIONS, autocast, build_model, count_parameters
+from retinakit.vision.models import build_model, count_parameters
+from retinakit.vision.precision import PRECISIONS, autocast
 from retinakit.vision.train import set_threads
 
 #: Cortical image (height, width) of the 50k-node retina scaled by 0.7 (the paper's training size).
@@ -75,7 +76,7 @@ def bench_architecture(
         opt.step()
 
     def infer_step() -> None:
-        with torch.no_grad(), autocast(device, precision):
+        with torch.no_grad(), autocast(device, precision, inference=True):
             model(x)
 
     rates = []

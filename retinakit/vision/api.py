@@ -28,14 +28,8 @@ import torch
 
 from retinakit.artifacts import info_of, locate_parent, open_artifact
 from retinakit.errors import ArtifactError, ConfigError
-from retinakit.vision.models import (
-    CONV3_STRIDE,
-    PRECISIONS,
-    CorticalResNet,
-    autocast,
-    build_model,
-    to_input,
-)
+from retinakit.vision.models import CONV3_STRIDE, CorticalResNet, build_model, to_input
+from retinakit.vision.precision import PRECISIONS, autocast
 from retinakit.vision.store import read_retina, read_weights
 
 if TYPE_CHECKING:
@@ -114,7 +108,7 @@ class VisionModel:
         out = np.empty((len(cortical), *shape), np.float32)
         for first in range(0, len(cortical), batch_size):
             x = to_input(cortical[first : first + batch_size], self.device)
-            with autocast(self.device, self.precision):
+            with autocast(self.device, self.precision, inference=True):
                 out[first : first + batch_size] = fn(x).float().cpu().numpy()
         return out
 

@@ -311,12 +311,3 @@ def to_input(images: np.ndarray | torch.Tensor, device: torch.device | str = "cp
     if images.ndim != 4 or images.shape[-1] != 3:
         raise ValueError(f"expected images of shape (B, H, W, 3), got {tuple(images.shape)}")
     return images.to(device, non_blocking=True).permute(0, 3, 1, 2)
-
-
-#: Numerics a network is trained (and then run) in: "fp32", or "bf16" (bfloat16 autocast).
-PRECISIONS = ("fp32", "bf16")
-
-
-def autocast(device: torch.device, precision: str):
-    """The autocast context of ``precision`` ("bf16": bfloat16 mixed precision; "fp32": off)."""
-    return torch.autocast(device.type, dtype=torch.bfloat16, enabled=precision == "bf16")

@@ -51,14 +51,13 @@ from retinakit.vision.heldout import (
 )
 from retinakit.vision.models import (
     ARCHITECTURES,
-    PRECISIONS,
     CorticalResNet,
-    autocast,
     build_model,
     count_parameters,
     to_input,
 )
 from retinakit.vision.positions import cortical_positions
+from retinakit.vision.precision import PRECISIONS, autocast, native_bf16
 from retinakit.vision.store import (
     checkpoint_slot,
     read_checkpoint,
@@ -125,7 +124,9 @@ class TrainVisionConfig:
     convolutions and the head weights the two share; the rest start fresh."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
-    training on CPUs with AMX/AVX512-BF16 and on recent GPUs. Stored: it changes the result."""
+    training on CPUs with AMX/AVX512-BF16 and on recent GPUs, several times slower on CPUs
+    without (AVX2 only: 6 against 74 img/s for ResNet128 on an AMD EPYC). Stored: it changes
+    the result."""
 
 
 def validate_config(cfg: TrainVisionConfig) -> None:
@@ -281,6 +282,10 @@ def train_vision(
     device = resolve_device(cfg.device)
     if device.type == "cuda":
         torch.backends.cudnn.benchmark = True
+    if cfg.precision == "bf16" and not native_bf16(device):
+        # bf16 training has no fast path there (inference has: retinakit.vision.precision)
+        console.print("note: this CPU has no bf16 units (AVX512-BF16 or AMX): bf16 training "
+                      "runs several times slower than fp32 here (`retinakit bench vision`)")
     parents = _parents(cfg.data)
     init = load_init_model(cfg.init_from) if cfg.init_from else None
     if init is not None:

@@ -24,7 +24,7 @@ from torch import nn
 from retinakit.artifacts import read_info
 from retinakit.config import require
 from retinakit.errors import ConfigError
-from retinakit.vision.models import autocast
+from retinakit.vision.precision import autocast
 from retinakit.zoo.cards import model_card
 
 FORMATS = ("torchscript", "onnx")
@@ -214,7 +214,7 @@ def export_model(cfg: ExportConfig) -> ExportResult:
         expected = module(sample).numpy()
     trained_diff = None
     if info.kind == "vision_model" and info.config.get("precision", "fp32") == "bf16":
-        with torch.no_grad(), autocast(torch.device("cpu"), "bf16"):
+        with torch.no_grad(), autocast(torch.device("cpu"), "bf16", inference=True):
             as_trained = module(sample).float().numpy()
         trained_diff = float(np.max(np.abs(as_trained - expected)))
 
