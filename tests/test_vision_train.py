@@ -318,9 +318,12 @@ def test_bf16_mixed_precision_trains_and_is_recorded(blobs, tmp_path):
     # inference runs in the numerics the model was trained (and validated) in
     model = load(out)
     assert model.precision == "bf16" and load(fp32.path).precision == "fp32"
-    with torch.no_grad(), autocast(torch.device("cpu"), "bf16"):
+    with torch.no_grad(), autocast(torch.device("cpu"), "bf16", inference=True):
         expected = model.net.eval()(to_input(images)).float().numpy()
     np.testing.assert_array_equal(model.predict_cortical(images), expected)
+    with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16):  # bf16 units or not
+        np.testing.assert_allclose(expected, model.net(to_input(images)).float().numpy(),
+                                   atol=1e-4)
     as_fp32 = load(out, precision="fp32")
     with torch.no_grad():
         np.testing.assert_array_equal(as_fp32.predict_cortical(images),
