@@ -166,8 +166,8 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 
 # The demo's models are tiny (minutes of training); the zoo's are the real results. Run the zoo's
 # dynamics agent by the paper's protocol (fewer episodes) with the oracle, the cube-only locator,
-# and the any-object locator on shapes it never saw (9 fixations per frame, as RESULTS.md has
-# it), so a newcomer sees both side by side.
+# and the any-object locator on shapes it never saw (25 fixations per frame, as RESULTS.md has it),
+# so a newcomer sees both side by side.
 ZOO := model_cards
 ZOO_EPISODES ?= 30
 zoo-reference: install
@@ -180,7 +180,7 @@ zoo-reference: install
 	    --episodes $(ZOO_EPISODES) --steps 5 --out $(RUN)/zoo_reference/cube_only.h5
 	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
 	    --vision $(ZOO)/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 --width 320 \
-	    --height 200 --object random-test --fixations 9 --episodes $(ZOO_EPISODES) --steps 5 \
+	    --height 200 --object random-test --fixations 25 --episodes $(ZOO_EPISODES) --steps 5 \
 	    --out $(RUN)/zoo_reference/anyobject_unseen.h5
 
 # The runs behind RESULTS.md's tables, from the zoo's shipped models and new data (about eight

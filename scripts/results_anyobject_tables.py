@@ -39,10 +39,13 @@ LOCATORS = (
                             "9 fixations"),
     ("anyobject_context", "round 5 fine-tuned into context scores (ResNet64-coord-spatial-"
                           "offset-context) on round 6's images, 9 fixations"),
+    ("anyobject_textured_fix25", "zoo `resnet64_retina_anyobject`, 25 fixations per frame "
+                                 "(`--fixations 25`)"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
-SAME_NETWORK = {"anyobject_votes_fix9": "anyobject_votes"}
+SAME_NETWORK = {"anyobject_votes_fix9": "anyobject_votes",
+                "anyobject_textured_fix25": "anyobject_textured"}
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
     ("blue cube (the paper's; cube-only: trained)", "objects.h5", "cube"),
@@ -230,6 +233,7 @@ TARGET_LOCATORS = (
     ("anyobject_textured", "votes + 40k textured-table images, 9 fixations"),
     ("anyobject_cluttered", "round 5 + 40k cluttered-table images, 9 fixations"),
     ("anyobject_context", "round 7: context scores, 9 fixations"),
+    ("anyobject_textured_fix25", "zoo model (round 5), 25 fixations per frame"),
 )
 
 
