@@ -26,8 +26,8 @@ BENCH_BEGIN, BENCH_END = "<!-- bench tables: begin -->", "<!-- bench tables: end
 GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 
 #: The results/anyobject/ folder of the zoo's resnet64_retina_anyobject as its card says to use
-#: it (9 fixations per frame).
-ANYOBJECT_ZOO = "anyobject_textured"
+#: it (25 fixations per frame, round 8), and that count.
+ANYOBJECT_ZOO, ANYOBJECT_FIXATIONS = "anyobject_textured_fix25", 25
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
@@ -39,7 +39,7 @@ TABLE_V = (
     ("ResNet64 on downscaled images (zoo `resnet64_downscale`, vision locator)",
      "zoo/tablev_resnet64_downscale.h5", None),
     ("ResNet64-coord-spatial-offset with retina, any object (zoo `resnet64_retina_anyobject`, "
-     "9 fixations)", f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
+     f"{ANYOBJECT_FIXATIONS} fixations)", f"anyobject/{ANYOBJECT_ZOO}/objects.h5", "cube"),
 )
 #: Fig. 4 rows: (label, evaluation file under results/zoo/).
 VISION = (
@@ -255,8 +255,8 @@ def glance() -> str:
     tables = _run(f"anyobject/{ANYOBJECT_ZOO}/tables.h5", "random-test")
     if cells:
         lines.append("- **Any object** (zoo `resnet64_retina_anyobject`, trained by domain "
-                     "randomisation, 9 fixations per frame): episodes centred on objects it never "
-                     "saw, default table: "
+                     f"randomisation, {ANYOBJECT_FIXATIONS} fixations per frame): episodes centred "
+                     "on objects it never saw, default table: "
                      + ", ".join(cells)
                      + ("" if tables is None else f"; on table textures it never saw "
                         f"{tables['success_rate']:.0%}") + ".")

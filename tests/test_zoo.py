@@ -202,6 +202,33 @@ def test_zoo_vision_model_is_self_contained(vision, tmp_path, monkeypatch):
     assert "episode reward (Table V)" in result.output
 
 
+def _card_section(card: str, heading: str) -> str:
+    start = card.index(heading)
+    return card[start:card.index("\n## ", start + 1)]
+
+
+def test_a_card_made_again_without_the_data_still_says_what_it_learnt_from(
+        vision, tmp_path, monkeypatch):
+    """`zoo add` records each parent's summary in the zoo copy: a card regenerated from that
+    copy where the training data is gone (a new machine) keeps its data rows and limits."""
+    import retinakit.zoo.cards as cards
+
+    first = add_model("tiny", vision["model"], [vision["evaluation"]], "", tmp_path / "a")
+    copy = tmp_path / "copy.h5"
+    copy.write_bytes((tmp_path / "a" / first.checkpoint).read_bytes())
+    before = (tmp_path / "a" / first.card).read_text()
+    monkeypatch.setattr(cards, "locate_parent", lambda record, folder: None)  # the data is gone
+    again = add_model("tiny", copy, [vision["evaluation"]], "", tmp_path / "b")
+    after = (tmp_path / "b" / again.card).read_text()
+    for heading in ("## Training data", "## Intended use and limits"):
+        assert _card_section(after, heading) == _card_section(before, heading)
+    assert "(file not present)" not in after
+    with h5py.File(copy, "a") as fh:  # without the record, the card can only say it is gone
+        del fh.attrs["parent_summaries"]
+    add_model("tiny", copy, [], "", tmp_path / "c")
+    assert "(file not present)" in (tmp_path / "c" / again.card).read_text()
+
+
 def test_zoo_add_needs_the_retina(vision, tmp_path):
     retina = vision["model"].parent / "retina.h5"
     hidden = tmp_path / "rebuilt_retina.h5"

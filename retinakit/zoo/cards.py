@@ -92,7 +92,7 @@ def reproduce_command(info: ArtifactInfo, out: str | None = None) -> str:
     return " ".join(parts)
 
 
-def _parent_chain(info: ArtifactInfo) -> list[tuple[dict[str, Any], ArtifactInfo | None]]:
+def parent_chain(info: ArtifactInfo) -> list[tuple[dict[str, Any], ArtifactInfo | None]]:
     """Each parent record with its decoded info when the file is still there (or beside the
     artifact, when the run folder moved)."""
     chain = []
@@ -218,11 +218,59 @@ def _wall_time_s(path: Path, attrs: dict[str, Any]) -> float | None:
     return None
 
 
-def _objects_seen(chain: list[tuple[dict[str, Any], ArtifactInfo | None]]) -> str:
-    """What the training data showed, from the configs of the datasets it was collected with."""
-    configs = [parent.config for _, parent in chain
-               if parent is not None and parent.kind in ("images", "cortical")
-               and "object" in parent.config]
+def parent_summary(parent: ArtifactInfo) -> dict[str, Any]:
+    """What a model card shows of a parent artifact: the generation settings that say what its
+    data is (objects, randomisation, camera, retina, rows), not where it was written."""
+    summary = {
+        k: v
+        for k, v in parent.config.items()
+        if k
+        in (
+            "n",
+            "seed",
+            "width",
+            "height",
+            "renderer",
+            "object",
+            "nodes",
+            "scale",
+            "episode_length",
+            "source",
+            "image_width",
+            "image_height",
+            "policy_fraction",
+            "policy_noise_sigma",
+            "randomise",
+            "table",
+            "colour",
+        )
+        and v not in (None, "default", [])
+    }
+    if parent.config.get("policy"):  # guided episodes: name the agent, not its path
+        summary["policy"] = Path(str(parent.config["policy"])).name
+    if parent.config.get("inputs"):  # made by `retinakit merge`
+        summary["merged"] = [Path(str(p)).name for p in parent.config["inputs"]]
+    rows = _attrs(parent.path).get("rows_done", _attrs(parent.path).get("rows"))
+    if rows is not None:
+        summary["rows"] = rows
+    return summary
+
+
+def recorded_parent_summaries(info: ArtifactInfo) -> dict[str, dict[str, Any]]:
+    """The parents' summaries a zoo checkpoint recorded when it was added (``parent_summaries``:
+    JSON, parent id -> :func:`parent_summary`), for cards made again where the data is gone."""
+    return json.loads(info.attrs.get("parent_summaries", "{}"))
+
+
+def _objects_seen(chain: list[tuple[dict[str, Any], ArtifactInfo | None]],
+                  recorded: dict[str, dict[str, Any]]) -> str:
+    """What the training data showed, from the configs of the datasets it was collected with
+    (or their ``recorded`` summaries where the files are gone)."""
+    configs = [parent.config if parent is not None else recorded.get(record.get("id"), {})
+               for record, parent in chain
+               if (parent.kind if parent is not None else record.get("kind"))
+               in ("images", "cortical")]
+    configs = [c for c in configs if "object" in c]
     if not configs:
         return "one object class (by default a blue cube)"
     factors = sorted({f for c in configs for f in c.get("randomise") or ()})
@@ -299,9 +347,10 @@ def model_card(
     name = name or model_path.stem
     eval_paths = [Path(p) for p in evaluations]
     intended, limits = _INTENDED[info.kind]
-    chain = _parent_chain(info)
+    chain = parent_chain(info)
+    recorded = recorded_parent_summaries(info)
     if info.kind == "vision_model":
-        limits = limits.format(objects=_objects_seen(chain))
+        limits = limits.format(objects=_objects_seen(chain, recorded))
 
     data_rows: list[tuple[str, Any]] = []
     if not info.parents:
@@ -318,42 +367,12 @@ def model_card(
         )
     for record, parent in chain:
         label = f"{record.get('kind')} `{record.get('id')}`"
-        if parent is None:
+        if parent is not None:
+            data_rows.append((label, parent_summary(parent)))
+        elif record.get("id") in recorded:  # summarised when the zoo entry was added
+            data_rows.append((label, recorded[record["id"]]))
+        else:
             data_rows.append((label, f"{Path(record.get('path', '')).name} (file not present)"))
-            continue
-        summary = {
-            k: v
-            for k, v in parent.config.items()
-            if k
-            in (
-                "n",
-                "seed",
-                "width",
-                "height",
-                "renderer",
-                "object",
-                "nodes",
-                "scale",
-                "episode_length",
-                "source",
-                "image_width",
-                "image_height",
-                "policy_fraction",
-                "policy_noise_sigma",
-                "randomise",
-                "table",
-                "colour",
-            )
-            and v not in (None, "default", [])
-        }
-        if parent.config.get("policy"):  # guided episodes: name the agent, not its path
-            summary["policy"] = Path(str(parent.config["policy"])).name
-        if parent.config.get("inputs"):  # made by `retinakit merge`
-            summary["merged"] = [Path(str(p)).name for p in parent.config["inputs"]]
-        rows = _attrs(parent.path).get("rows_done", _attrs(parent.path).get("rows"))
-        if rows is not None:
-            summary["rows"] = rows
-        data_rows.append((label, summary))
 
     wall = _wall_time_s(model_path, attrs)
     compute = [

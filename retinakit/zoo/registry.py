@@ -18,9 +18,15 @@ from typing import Any
 
 import h5py
 
-from retinakit.artifacts import read_info
+from retinakit.artifacts import ArtifactInfo, read_info
 from retinakit.errors import ConfigError
-from retinakit.zoo.cards import model_card, std_key
+from retinakit.zoo.cards import (
+    model_card,
+    parent_chain,
+    parent_summary,
+    recorded_parent_summaries,
+    std_key,
+)
 
 #: The zoo folder of a source checkout (``model_cards/`` next to the package).
 ZOO_DIR = Path(__file__).resolve().parents[2] / "model_cards"
@@ -130,6 +136,18 @@ def _carry_retina(artifact: Path, checkpoint: Path, retina: str | os.PathLike | 
         write_retina(fh, path)
 
 
+def _record_parent_summaries(info: ArtifactInfo, checkpoint: Path) -> None:
+    """Keep in the zoo copy what its card shows of each parent (``parent_summaries``), so that
+    a card made again after the training data is gone (a new machine, a clean clone) still says
+    what the model learnt from; summaries the artifact already carries are kept."""
+    summaries = recorded_parent_summaries(info)
+    for record, parent in parent_chain(info):
+        if parent is not None:
+            summaries[record["id"]] = parent_summary(parent)
+    with h5py.File(checkpoint, "a") as fh:
+        fh.attrs["parent_summaries"] = json.dumps(summaries)
+
+
 def add_model(
     name: str,
     artifact: str | os.PathLike,
@@ -151,6 +169,7 @@ def add_model(
     _slim_copy(artifact, checkpoint)
     if info.kind == "vision_model":
         _carry_retina(artifact, checkpoint, retina)
+    _record_parent_summaries(info, checkpoint)
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
     model_card(artifact, evals, name=name, out=card)
