@@ -148,8 +148,9 @@ def _bench(name: str) -> dict | None:
 def _state(record: dict) -> str:
     machine = record["machine"]
     load = machine.get("load_average") or ["?"]
+    bf16 = {True: ", bf16 units", False: ", no bf16 units"}.get(machine.get("cpu_bf16_units"), "")
     return (f"`{record['bench']}.json`, {record['created_utc'][:10]}, {machine['cpu_count']} "
-            f"CPUs, load {load[0]}")
+            f"CPUs{bf16}, load {load[0]}")
 
 
 def bench_rows() -> list[str]:

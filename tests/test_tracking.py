@@ -115,6 +115,7 @@ def test_bench_loop_command(tmp_path):
     record = json.loads(out.read_text())
     assert record["bench"] == "loop" and record["options"]["steps"] == 2
     assert record["machine"]["cpu_count"] >= 1 and len(record["machine"]["load_average"]) == 3
+    assert record["machine"]["cpu_bf16_units"] in (True, False)  # what bf16 figures mean
     rows = record["rows"]
     assert [r["name"] for r in rows] == ["320x200 oracle (no render)",
                                          "320x200, 8k retina, ResNet64 bf16",

@@ -21,7 +21,8 @@ from retinakit.artifacts import software_versions
 
 
 def machine_state() -> dict[str, Any]:
-    """CPUs, the CPU's name, the 1/5/15-min load averages and memory, as a bench starts."""
+    """CPUs, the CPU's name and whether it has bf16 units, the 1/5/15-min load averages, as a
+    bench starts."""
     state: dict[str, Any] = {"cpu_count": os.cpu_count(), "machine": platform.machine()}
     try:
         state["load_average"] = [round(x, 2) for x in os.getloadavg()]
@@ -36,8 +37,12 @@ def machine_state() -> dict[str, Any]:
     try:
         import torch
 
+        from retinakit.vision.precision import native_bf16
+
         state["torch_threads"] = torch.get_num_threads()
         state["cuda"] = torch.cuda.get_device_name(0) if torch.cuda.is_available() else None
+        # whether bf16 figures are the CPU's bf16 units or slow kernels (vision/precision.py)
+        state["cpu_bf16_units"] = native_bf16(torch.device("cpu"))
     except ImportError:  # pragma: no cover - torch is a dependency
         pass
     return state
