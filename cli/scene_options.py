@@ -64,6 +64,15 @@ def fixations_option() -> Any:
         "(small eye movements: the object falls on other retinal cells each time).")
 
 
+def stereo_option() -> Any:
+    """``--stereo``: a second camera beside the first (retinakit.vision.stereo)."""
+    return typer.Option(
+        0.0, "--stereo", help="--locator vision: render a second view beside the camera, the "
+        "table this fraction of the image width apart in the two (0.075: 24 px at 320 wide, an "
+        "8.6 cm baseline), and show the network the frame with the table flattened around what "
+        "stands up from it (what does not move with the table). 0: one camera.")
+
+
 def saccade_option() -> Any:
     """``--saccade``: spacing of the ``--fixations`` grid."""
     return typer.Option(0.05, "--saccade", help="Spacing of the --fixations grid, a fraction "

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -168,10 +169,12 @@ def test_video_and_strip_of_one_episode(agent, tmp_path):
     capture.release()
 
 
-def _replay(record, seed: int, locate=None, **scene) -> tuple[list, list, dict]:
+def _replay(record, seed: int, locate=None, with_env: bool = False,
+            **scene) -> tuple[list, list, dict]:
     """An episode replayed in an oracle environment (same scene, seed and actions): the (u, v)
-    ``locate(image)`` gives on each of its frames (what the agent must have been given), the
-    oracle's (u, v) after each step and the last step's info."""
+    ``locate(image)`` (``locate(image, env)`` when ``with_env``) gives on each of its frames
+    (what the agent must have been given), the oracle's (u, v) after each step and the last
+    step's info."""
     from retinakit.agent.states import env_config
     from retinakit.sim import make_env
 
@@ -179,13 +182,18 @@ def _replay(record, seed: int, locate=None, **scene) -> tuple[list, list, dict]:
                               episode_steps=len(record.actions), **scene))
     try:
         _, info = env.reset(seed=seed)
-        seen = [locate(env.unwrapped.render_camera())] if locate else []
+
+        def look() -> Any:
+            image = env.unwrapped.render_camera()
+            return locate(image, env.unwrapped) if with_env else locate(image)
+
+        seen = [look()] if locate else []
         oracle = []
         for action in record.actions:
             _, _, _, _, info = env.step(action)
             oracle.append(info["oracle_uv"])
             if locate:
-                seen.append(locate(env.unwrapped.render_camera()))
+                seen.append(look())
     finally:
         env.close()
     return seen, oracle, info
@@ -242,6 +250,23 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
         np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
     with pytest.raises(ConfigError, match="--fixations: only used with --locator vision"):
         evaluate_agent(EvaluateAgentConfig(locator="threshold", fixations=9, **small))
+
+    # a stereo view: the network sees each frame with the table flattened around the object
+    stereo = evaluate_agent(
+        EvaluateAgentConfig(locator="vision", vision=str(tiny_vision), stereo=0.075, **small),
+        show_progress=False,
+    )
+    assert stereo.metrics["stereo"] == 0.075 and vision.metrics["stereo"] == 0.0
+    stereo_locator = VisionLocator(model, stereo=0.075)
+    for i, record in enumerate(stereo.records):
+        seen, _, _ = _replay(record, DEFAULT_EVAL_SEED + i,
+                             lambda image, env: np.clip(stereo_locator.locate(image, env), -1, 1),
+                             with_env=True)
+        np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+    with pytest.raises(ConfigError, match="needs the environment's camera"):
+        stereo_locator.locate(np.zeros((TINY[1], TINY[0], 3), np.uint8), None)
+    with pytest.raises(ConfigError, match="--stereo: only used with --locator vision"):
+        evaluate_agent(EvaluateAgentConfig(locator="oracle", stereo=0.075, **small))
 
     duck = evaluate_agent(
         EvaluateAgentConfig(object="duck", second_object="cube", **small), show_progress=False

@@ -32,6 +32,7 @@ from retinakit_cli.scene_options import (
     parse_colour_option,
     parse_factors,
     saccade_option,
+    stereo_option,
     table_option,
 )
 
@@ -126,13 +127,15 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
-        fixations=options["fixations"], saccade=options["saccade"],
+        fixations=options["fixations"], saccade=options["saccade"], stereo=options["stereo"],
     )
     result = evaluate_agent(cfg, backend=options["backend"])
     m = result.metrics
     what = m["locator"] or "features"
     if m.get("fixations", 1) > 1:
         what += f" x{m['fixations']} fixations"
+    if m.get("stereo", 0.0) > 0:
+        what += f", stereo {m['stereo']:g}"
     table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
                   f"episodes x {m['steps']} steps", show_header=False, title_justify="left")
     table.add_column(style="bold")
@@ -214,6 +217,7 @@ def evaluate(
                                 help="agent: the vision_model for --locator vision."),
     fixations: int = fixations_option(),
     saccade: float = saccade_option(),
+    stereo: float = stereo_option(),
     episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
     object_: str = typer.Option(
@@ -295,6 +299,7 @@ def evaluate(
             "vision": vision,
             "fixations": fixations,
             "saccade": saccade,
+            "stereo": stereo,
             "episodes": episodes,
             "steps": steps,
             "object": object_,

@@ -8,7 +8,12 @@ import typer
 from rich.table import Table
 
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
-from retinakit_cli.scene_options import fixations_option, object_option, saccade_option
+from retinakit_cli.scene_options import (
+    fixations_option,
+    object_option,
+    saccade_option,
+    stereo_option,
+)
 
 
 def _latency_table(title: str, latency: dict) -> Table:
@@ -28,6 +33,7 @@ def track_command(
     vision: Path = typer.Option(None, "--vision", help="The vision_model for --locator vision."),
     fixations: int = fixations_option(),
     saccade: float = saccade_option(),
+    stereo: float = stereo_option(),
     motion: str = typer.Option("circle", "--motion",
                                help="How the target moves: static, linear (bouncing in the "
                                     "spawn region), circle or random-walk."),
@@ -66,6 +72,7 @@ def track_command(
         rate=rate, dt=dt, radius=radius, seed=seed, width=width, height=height,
         precision=precision or "", threads=threads, acquire_steps=acquire_steps,
         video=None if video is None else str(video), fixations=fixations, saccade=saccade,
+        stereo=stereo,
     )
     result = track(cfg)
     m = result.metrics

@@ -102,6 +102,9 @@ class EvaluateAgentConfig:
     #: as a fraction of the image height (``retinakit.vision.fixations``).
     fixations: int = 1
     saccade: float = 0.05
+    #: ``locator="vision"``: a second camera beside the first, the table this fraction of the
+    #: image width apart in the two views (0: one camera; ``retinakit.vision.stereo``).
+    stereo: float = 0.0
 
     def validate(self) -> None:
         require(
@@ -116,7 +119,7 @@ class EvaluateAgentConfig:
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
         from retinakit.vision.fixations import check_locator_fixations
 
-        check_locator_fixations(self.locator, self.fixations, self.saccade)
+        check_locator_fixations(self.locator, self.fixations, self.saccade, self.stereo)
         for group in self.groups:
             self.scene_config(group)  # validates every scene option, one line each
         require(
@@ -379,7 +382,7 @@ def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: 
         agent.state, locator, vision_model, width=width, height=height,
         episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
         extra=cfg.scene_extra(),
-        locator_options=locator_options(locator, cfg.fixations, cfg.saccade),
+        locator_options=locator_options(locator, cfg.fixations, cfg.saccade, cfg.stereo),
     )
     require(
         int(np.prod(env.observation_space.shape)) == agent.obs_dim,
@@ -484,6 +487,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
         randomise=",".join(cfg.randomise),
         agent_seed=agent.seed,
         fixations=cfg.fixations if locator == "vision" else 1,
+        stereo=cfg.stereo if locator == "vision" else 0.0,
     )
     groups = np.asarray(group_of, dtype=np.int32)
     if len(cfg.groups) > 1:

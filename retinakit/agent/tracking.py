@@ -96,6 +96,8 @@ class TrackConfig:
     #: ``locator="vision"``: fixations per frame and their spacing (``retinakit.vision.fixations``).
     fixations: int = 1
     saccade: float = 0.05
+    #: ``locator="vision"``: the stereo view's table disparity (``retinakit.vision.stereo``).
+    stereo: float = 0.0
 
     def validate(self) -> None:
         require(self.motion in MOTIONS,
@@ -118,7 +120,7 @@ class TrackConfig:
                 f"--video: expected a .mp4 path, found {self.video!r}")
         from retinakit.vision.fixations import check_locator_fixations
 
-        check_locator_fixations(self.locator, self.fixations, self.saccade)
+        check_locator_fixations(self.locator, self.fixations, self.saccade, self.stereo)
 
     @property
     def control_period(self) -> float:
@@ -225,7 +227,7 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
         height=height, episode_steps=cfg.steps, obj=cfg.object,
         extra={"object_motion": cfg.motion, "object_speed": float(cfg.speed), "dt": dt,
                "motion_radius": float(cfg.radius), "renderer": cfg.renderer},
-        locator_options=locator_options(locator, cfg.fixations, cfg.saccade),
+        locator_options=locator_options(locator, cfg.fixations, cfg.saccade, cfg.stereo),
     )
     base = env.unwrapped
     size = (base.config.width, base.config.height)

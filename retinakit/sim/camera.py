@@ -104,6 +104,29 @@ class Camera:
         clip = self._pv @ np.array([point[0], point[1], point[2], 1.0])
         return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
 
+    def _view_from(self, eye) -> list[float]:
+        """The view matrix (PyBullet's flat list) of this camera moved to ``eye``."""
+        eye = np.asarray(eye, dtype=np.float64)
+        return p.computeViewMatrix(eye.tolist(), (eye + self.forward).tolist(),
+                                   self.up.tolist(), physicsClientId=self.client)
+
+    def project_from(self, eye, point) -> np.ndarray:
+        """(u, v) of a world point seen by this camera moved to ``eye`` (same orientation)."""
+        view = np.asarray(self._view_from(eye), dtype=np.float64).reshape(4, 4).T
+        clip = self._proj @ view @ np.array([point[0], point[1], point[2], 1.0])
+        return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
+
+    def render_from(self, eye) -> np.ndarray:
+        """The view of a second camera at ``eye`` with this one's orientation, intrinsics,
+        light and exposure (a stereo partner: the arm does not move, so neither do the
+        shadows): uint8 (height, width, 3), RGB. This camera's pose is unchanged."""
+        view = self.view
+        self.view = self._view_from(eye)
+        try:
+            return self.render()
+        finally:
+            self.view = view
+
     def half_extent_at(self, distance: float) -> tuple[float, float]:
         """Half-extent of the view (along image height, along image width) at a distance."""
         half_h = distance * np.tan(np.radians(self.fov_deg) / 2)

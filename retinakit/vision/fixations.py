@@ -39,18 +39,28 @@ def check_fixations(fixations: int, saccade: float) -> None:
             f"--saccade: expected a fraction of the image height in [0, 0.25], found {saccade}")
 
 
-def check_locator_fixations(locator: str | None, fixations: int, saccade: float) -> None:
-    """A run's locator options: several fixations only for ``locator="vision"``, and valid."""
+def check_locator_fixations(locator: str | None, fixations: int, saccade: float,
+                            stereo: float = 0.0) -> None:
+    """A run's locator options: several fixations (and a stereo view,
+    :mod:`retinakit.vision.stereo`) only for ``locator="vision"``, and valid."""
+    from retinakit.vision.stereo import check_stereo
+
     require(int(fixations) == 1 or locator == "vision",
             "--fixations: only used with --locator vision")
+    require(float(stereo) == 0.0 or locator == "vision",
+            "--stereo: only used with --locator vision")
     if locator == "vision":
         check_fixations(fixations, saccade)
+        check_stereo(stereo)
 
 
-def locator_options(locator: str | None, fixations: int, saccade: float) -> dict | None:
+def locator_options(locator: str | None, fixations: int, saccade: float,
+                    stereo: float = 0.0) -> dict | None:
     """The ``VisionLocator`` options of a run (``make_state_env(locator_options=...)``): its
-    fixations for ``locator="vision"``, None for the other locators."""
-    return {"fixations": int(fixations), "saccade": float(saccade)} if locator == "vision" else None
+    fixations and stereo disparity for ``locator="vision"``, None for the other locators."""
+    if locator != "vision":
+        return None
+    return {"fixations": int(fixations), "saccade": float(saccade), "stereo": float(stereo)}
 
 
 def fixation_shifts(fixations: int, saccade: float, height: int) -> np.ndarray:

@@ -20,6 +20,7 @@ from retinakit.vision.fixations import (
     fixation_looks,
     fixation_shifts,
 )
+from retinakit.vision.stereo import check_stereo, second_view, stereo_frame
 
 
 class VisionLocator:
@@ -28,31 +29,54 @@ class VisionLocator:
     ``model`` is a :class:`VisionModel` or the path of a ``vision_model`` artifact.
     ``fixations`` > 1 looks at each frame from a k x k grid of fixations ``saccade`` image
     heights apart and averages what they give (:mod:`retinakit.vision.fixations`).
+    ``stereo`` > 0 renders a second view beside the camera (the table ``stereo`` image widths
+    apart in the two) and shows the network the frame with the table flattened around what
+    stands up from it (:mod:`retinakit.vision.stereo`); it needs the environment.
     """
 
     needs_image = True
 
     def __init__(
         self, model: VisionModel | str | os.PathLike, name: str = "vision", device: str = "cpu",
-        fixations: int = 1, saccade: float = DEFAULT_SACCADE,
+        fixations: int = 1, saccade: float = DEFAULT_SACCADE, stereo: float = 0.0,
     ) -> None:
         check_fixations(fixations, saccade)
+        check_stereo(stereo)
         self.model = model if isinstance(model, VisionModel) else load(model, device=device)
         self.name = name
         self.fixations = int(fixations)
         self.saccade = float(saccade)
+        self.stereo = float(stereo)
+        #: This episode's frames where the stereo view found something standing (the network
+        #: saw them with the table flattened), and frames looked at.
+        self.stereo_counts = [0, 0]
         #: Seconds the last ``locate`` spent in the retina (camera -> cortical image) and in
         #: the network.
         self.timings: dict[str, float] = {}
 
     def reset(self) -> None:
-        """Nothing to reset: the network has no state between steps."""
+        """The network has no state between steps; the stereo counts restart."""
+        self.stereo_counts = [0, 0]
 
-    def locate(self, image: np.ndarray | None, env: Any = None) -> np.ndarray:  # noqa: ARG002
-        """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3))."""
+    def locate(self, image: np.ndarray | None, env: Any = None) -> np.ndarray:
+        """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3)); with
+        ``stereo``, ``env`` (the HandEyeEnv that rendered it) renders the second view."""
         if image is None:
             raise ConfigError("the vision locator needs the camera image (got None); render it")
         frame = np.asarray(image)
+        if self.stereo <= 0:
+            return self._predict(frame)
+        if env is None:
+            raise ConfigError("the stereo vision locator needs the environment's camera")
+        standing = second_view(frame, env, self.stereo)
+        self.stereo_counts[1] += 1
+        if standing.found:  # the network sees the table flattened around what stands up
+            self.stereo_counts[0] += 1
+            frame = stereo_frame(frame, standing)
+        return self._predict(frame)
+
+    def _predict(self, frame: np.ndarray) -> np.ndarray:
+        """(u, v) of one frame, from every fixation."""
         if self.fixations > 1:
             return self.looks(frame).mean(axis=0)
         # predict_images in its two parts, timed apart (the same numbers)
@@ -73,5 +97,6 @@ class VisionLocator:
     def __repr__(self) -> str:
         return (
             f"VisionLocator({self.model.architecture}, {self.model.transform}, {self.model.path}"
-            f"{f', {self.fixations} fixations' if self.fixations > 1 else ''})"
+            f"{f', {self.fixations} fixations' if self.fixations > 1 else ''}"
+            f"{f', stereo {self.stereo:g}' if self.stereo > 0 else ''})"
         )
