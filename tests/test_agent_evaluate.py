@@ -263,6 +263,7 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
                              lambda image, env: np.clip(stereo_locator.locate(image, env), -1, 1),
                              with_env=True)
         np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+    assert set(stereo_locator.timings) == {"retina", "network", "stereo"}
     with pytest.raises(ConfigError, match="needs the environment's camera"):
         stereo_locator.locate(np.zeros((TINY[1], TINY[0], 3), np.uint8), None)
     with pytest.raises(ConfigError, match="--stereo: only used with --locator vision"):

@@ -98,6 +98,7 @@ def test_track_cli_with_video(tmp_path):
     (["--speed", "-0.05"], "--speed: expected a speed >= 0 m/s, found -0.05"),
     (["--locator", "vision"], "--locator vision needs a vision model: pass --vision vision.h5"),
     (["--fixations", "9"], "--fixations: only used with --locator vision"),
+    (["--stereo", "0.075"], "--stereo: only used with --locator vision"),
 ])
 def test_bad_options_are_one_line(args, message):
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--steps", "10", *args])
@@ -140,7 +141,7 @@ def test_timed_vision_locator_gives_what_predict_images_gives():
     assert set(locator.timings) == {"retina", "network"}
 
 
-def test_track_with_several_fixations(tmp_path):
+def test_track_with_several_fixations_or_a_second_camera(tmp_path):
     model = Path(__file__).resolve().parents[1] / "model_cards/resnet64_retina/resnet64_retina.h5"
     out = tmp_path / "fix.h5"
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
@@ -151,3 +152,11 @@ def test_track_with_several_fixations(tmp_path):
         config = json.loads(fh.attrs["config"])
         assert config["fixations"] == 9 and config["locator"] == "vision"
         assert fh["stage_ms"][0, :, 1].min() > 0  # the retina ran (on the 9 shifted frames)
+    # a second camera beside the first
+    res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
+                              str(model), "--stereo", "0.075", "--steps", "6", "--acquire-steps",
+                              "2", "--motion", "static", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    with open_artifact(out, "evaluation") as fh:
+        assert json.loads(fh.attrs["config"])["stereo"] == 0.075
+        assert fh["stage_ms"][0, :, 0].min() > 0 and fh["stage_ms"][0, :, 1].min() > 0

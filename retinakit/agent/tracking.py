@@ -260,8 +260,10 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
                     split = getattr(base.locator, "timings", None) if locator == "vision" else None
                     retina_s = split["retina"] if split else 0.0
                     network_s = split["network"] if split else timings.get("locate", 0.0)
+                    # a stereo locator's second view is a render too
+                    render_s = timings.get("render", 0.0) + (split or {}).get("stereo", 0.0)
                     tr["stage_ms"][e, k] = np.array(
-                        [timings.get("render", 0.0), retina_s, network_s, t1 - t0,
+                        [render_s, retina_s, network_s, t1 - t0,
                          timings.get("ik", 0.0) + timings.get("object", 0.0)]) * 1000
                     uv = np.asarray(info["oracle_uv"], dtype=np.float64)
                     tr["object_uv"][e, k] = uv

@@ -50,8 +50,8 @@ class VisionLocator:
         #: This episode's frames where the stereo view found something standing (the network
         #: saw them with the table flattened), and frames looked at.
         self.stereo_counts = [0, 0]
-        #: Seconds the last ``locate`` spent in the retina (camera -> cortical image) and in
-        #: the network.
+        #: Seconds the last ``locate`` spent in the retina (camera -> cortical image), in the
+        #: network and (with ``stereo``) on the second view (its render and the comparison).
         self.timings: dict[str, float] = {}
 
     def reset(self) -> None:
@@ -68,12 +68,16 @@ class VisionLocator:
             return self._predict(frame)
         if env is None:
             raise ConfigError("the stereo vision locator needs the environment's camera")
+        start = time.perf_counter()
         standing = second_view(frame, env, self.stereo)
         self.stereo_counts[1] += 1
         if standing.found:  # the network sees the table flattened around what stands up
             self.stereo_counts[0] += 1
             frame = stereo_frame(frame, standing)
-        return self._predict(frame)
+        stereo_s = time.perf_counter() - start
+        uv = self._predict(frame)
+        self.timings["stereo"] = stereo_s
+        return uv
 
     def _predict(self, frame: np.ndarray) -> np.ndarray:
         """(u, v) of one frame, from every fixation."""
