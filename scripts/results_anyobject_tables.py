@@ -41,11 +41,14 @@ LOCATORS = (
                           "offset-context) on round 6's images, 9 fixations"),
     ("anyobject_textured_fix25", "zoo `resnet64_retina_anyobject`, 25 fixations per frame "
                                  "(`--fixations 25`)"),
+    ("anyobject_stereo", "zoo `resnet64_retina_anyobject`, 25 fixations, a second camera "
+                         "(`--stereo 0.075`)"),
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
 SAME_NETWORK = {"anyobject_votes_fix9": "anyobject_votes",
-                "anyobject_textured_fix25": "anyobject_textured"}
+                "anyobject_textured_fix25": "anyobject_textured",
+                "anyobject_stereo": "anyobject_textured"}
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
     ("blue cube (the paper's; cube-only: trained)", "objects.h5", "cube"),
@@ -234,6 +237,7 @@ TARGET_LOCATORS = (
     ("anyobject_cluttered", "round 5 + 40k cluttered-table images, 9 fixations"),
     ("anyobject_context", "round 7: context scores, 9 fixations"),
     ("anyobject_textured_fix25", "zoo model (round 5), 25 fixations per frame"),
+    ("anyobject_stereo", "zoo model, 25 fixations, stereo"),
 )
 
 
@@ -281,11 +285,33 @@ def targets() -> list[str]:
     return lines
 
 
+def stereo_probe() -> list[str]:
+    """How the stereo locator's settings were chosen (scripts/anyobject_stereo_probe.py), on
+    trained shapes and training tables."""
+    path = RESULTS / "stereo_probe.json"
+    if not path.exists():
+        return []
+    probe = json.loads(path.read_text())
+    ways = list(next(iter(probe["tables"].values()))["first"])
+    lines = [f"| random-train, {probe['episodes']} frames of each kind, {probe['fixations']} "
+             "fixations | " + " | ".join(ways) + " |", "| --- |" + " --- |" * len(ways)]
+    for table, kinds in probe["tables"].items():
+        first, centred = kinds["first"], kinds["centred"]
+        lines.append(f"| {table} table, first frames: mean abs du + dv, share within 0.1 | "
+                     + " | ".join(f"{first[w]['mean_abs_uv_sum']:.3f}, "
+                                  f"{first[w]['within_0.1']:.0%}" for w in ways) + " |")
+        lines.append(f"| {table} table, camera over the object: share centred (abs du, dv "
+                     "< 0.05) | " + " | ".join(f"{centred[w]['within_tolerance']:.0%}"
+                                               for w in ways) + " |")
+    return lines
+
+
 def markdown() -> str:
     by_texture = tables_by_texture()
+    probe = stereo_probe()
     return "\n".join([BEGIN, "", *targets(), "", *histories(), "", *tablev(), "",
-                      *(by_texture + [""] if by_texture else []), *two_objects(), "", *vision(),
-                      "", END])
+                      *(by_texture + [""] if by_texture else []), *(probe + [""] if probe else []),
+                      *two_objects(), "", *vision(), "", END])
 
 
 #: The locators the figure draws: the table's, less round 3's intermediate steps.

@@ -28,6 +28,8 @@ GLANCE_BEGIN, GLANCE_END = "<!-- glance: begin -->", "<!-- glance: end -->"
 #: The results/anyobject/ folder of the zoo's resnet64_retina_anyobject as its card says to use
 #: it (25 fixations per frame, round 8), and that count.
 ANYOBJECT_ZOO, ANYOBJECT_FIXATIONS = "anyobject_textured_fix25", 25
+#: The same locator with a second wrist camera (``evaluate --stereo``).
+ANYOBJECT_STEREO, ANYOBJECT_STEREO_DISPARITY = "anyobject_stereo", 0.075
 #: Table V rows: (label, file under results/, entry of a comma-list run or None).
 TABLE_V = (
     ("dynamics (oracle (u, v))", "anyobject/oracle/objects.h5", "cube"),
@@ -254,13 +256,20 @@ def glance() -> str:
         if a and c:
             cells.append(f"{label} {a['success_rate']:.0%} (cube-only: {c['success_rate']:.0%})")
     tables = _run(f"anyobject/{ANYOBJECT_ZOO}/tables.h5", "random-test")
+    stereo_tables = _run(f"anyobject/{ANYOBJECT_STEREO}/tables.h5", "random-test")
+    stereo_objects = _run(f"anyobject/{ANYOBJECT_STEREO}/objects.h5", "random-test")
+    stereo = "" if stereo_tables is None or stereo_objects is None else (
+        f"; with a second wrist camera beside the first (`--stereo "
+        f"{ANYOBJECT_STEREO_DISPARITY:g}`), {stereo_tables['success_rate']:.0%} on those "
+        f"textures and {stereo_objects['success_rate']:.0%} for unseen `random_urdfs` on the "
+        f"default table")
     if cells:
         lines.append("- **Any object** (zoo `resnet64_retina_anyobject`, trained by domain "
                      f"randomisation, {ANYOBJECT_FIXATIONS} fixations per frame): episodes centred "
                      "on objects it never saw, default table: "
                      + ", ".join(cells)
                      + ("" if tables is None else f"; on table textures it never saw "
-                        f"{tables['success_rate']:.0%}") + ".")
+                        f"{tables['success_rate']:.0%}") + stereo + ".")
     track = read(RESULTS / "tracking" / "cube_only_5cm.h5")
     if track:
         t = track[0]

@@ -13,14 +13,19 @@ in the corner of the view).
 
 The baseline is chosen so that the table's shift is a whole number of pixels
 (:func:`stereo_baseline`), so the two images of the table agree pixel for pixel, not after an
-interpolation that would leave every sharp texture edge in the residual. The locator then
-sees the frame with every pixel farther than ``keep`` pixels from that residual painted the
-table's median colour (:func:`flatten_table`): a flat table with the object on it, a case its
+interpolation that would leave every sharp texture edge in the residual. What stands up is the
+residual's regions, each filled by its convex hull (a flat-coloured object leaves only its
+outline; a shift along x leaves no residual along its edges parallel to x, so the regions side
+by side are grouped first) (:func:`standing_mask`). The locator then sees the frame with the
+rest, the table, smoothed flat (:func:`flatten_table`: a blur over the table's pixels alone,
+so flecks and stripes go and shading stays): a plain table with the object on it, a case its
 training data holds (random flat table colours). Where nothing but the gripper stands out (an
 object too low for the disparity, or one in the strip the second view does not cover) the
 frame is left as it was.
 
-The cost is one more render per frame (and its subtraction, well under a millisecond).
+The settings (:data:`DEFAULT_STEREO`, :data:`TABLE_BLUR`, ...) were chosen on shapes and
+tables the zoo's any-object locator trained on (``scripts/anyobject_stereo_probe.py``). The
+cost is one more render per frame and its comparison (a few milliseconds at 320x200).
 """
 
 from __future__ import annotations
@@ -40,8 +45,8 @@ DEFAULT_STEREO = 0.075
 #: Residual (grey levels, largest channel, after a Gaussian blur of sigma 1.5 px) above which a
 #: pixel does not move with the table.
 RESIDUAL_THRESHOLD = 25.0
-#: Pixels kept around what stands up (before its enclosed holes are filled), as a fraction of
-#: the image width (3 px at 320): closes the object's outline.
+#: Residual pixels are grown by this fraction of the image width (3 px at 320) before their
+#: regions are filled: a margin around what stands up, and fewer breaks in an outline.
 KEEP_RADIUS = 0.01
 #: Sigma of the blur that smooths the table (flecks and stripes go, shading stays), as a
 #: fraction of the image width (0: one flat colour).
