@@ -199,6 +199,13 @@ def _replay(record, seed: int, locate=None, with_env: bool = False,
     return seen, oracle, info
 
 
+def _assert_seen(result, locate, with_env: bool = False) -> None:
+    """Every episode of an evaluation gave the agent what ``locate`` gives on its replay."""
+    for i, record in enumerate(result.records):
+        seen, _, _ = _replay(record, DEFAULT_EVAL_SEED + i, locate, with_env=with_env)
+        np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+
+
 def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
     from retinakit.agent.evaluate import seen_uv, step_uv
     from retinakit.sim.locators import ThresholdLocator
@@ -244,10 +251,7 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
     )
     assert looking.metrics["fixations"] == 9 and vision.metrics["fixations"] == 1
     locator = VisionLocator(model, fixations=9)
-    for i, record in enumerate(looking.records):
-        seen, _, _ = _replay(record, DEFAULT_EVAL_SEED + i,
-                             lambda image: np.clip(locator.looks(image).mean(axis=0), -1, 1))
-        np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+    _assert_seen(looking, lambda image: np.clip(locator.looks(image).mean(axis=0), -1, 1))
     with pytest.raises(ConfigError, match="--fixations: only used with --locator vision"):
         evaluate_agent(EvaluateAgentConfig(locator="threshold", fixations=9, **small))
 
@@ -258,11 +262,8 @@ def test_threshold_and_vision_locators_and_unseen_objects(agent, tiny_vision):
     )
     assert stereo.metrics["stereo"] == 0.075 and vision.metrics["stereo"] == 0.0
     stereo_locator = VisionLocator(model, stereo=0.075)
-    for i, record in enumerate(stereo.records):
-        seen, _, _ = _replay(record, DEFAULT_EVAL_SEED + i,
-                             lambda image, env: np.clip(stereo_locator.locate(image, env), -1, 1),
-                             with_env=True)
-        np.testing.assert_allclose(np.array(record.seen_uv), np.array(seen), atol=1e-6)
+    _assert_seen(stereo, lambda image, env: np.clip(stereo_locator.locate(image, env), -1, 1),
+                 with_env=True)
     assert set(stereo_locator.timings) == {"retina", "network", "stereo"}
     with pytest.raises(ConfigError, match="needs the environment's camera"):
         stereo_locator.locate(np.zeros((TINY[1], TINY[0], 3), np.uint8), None)
