@@ -47,16 +47,12 @@ class VisionLocator:
         self.fixations = int(fixations)
         self.saccade = float(saccade)
         self.stereo = float(stereo)
-        #: This episode's frames where the stereo view found something standing (the network
-        #: saw them with the table flattened), and frames looked at.
-        self.stereo_counts = [0, 0]
         #: Seconds the last ``locate`` spent in the retina (camera -> cortical image), in the
         #: network and (with ``stereo``) on the second view (its render and the comparison).
         self.timings: dict[str, float] = {}
 
     def reset(self) -> None:
-        """The network has no state between steps; the stereo counts restart."""
-        self.stereo_counts = [0, 0]
+        """Nothing to reset: the network has no state between steps."""
 
     def locate(self, image: np.ndarray | None, env: Any = None) -> np.ndarray:
         """(u, v) float32 (2,) predicted from the camera image (uint8 (H, W, 3)); with
@@ -70,9 +66,7 @@ class VisionLocator:
             raise ConfigError("the stereo vision locator needs the environment's camera")
         start = time.perf_counter()
         standing = second_view(frame, env, self.stereo)
-        self.stereo_counts[1] += 1
         if standing.found:  # the network sees the table flattened around what stands up
-            self.stereo_counts[0] += 1
             frame = stereo_frame(frame, standing)
         stereo_s = time.perf_counter() - start
         uv = self._predict(frame)

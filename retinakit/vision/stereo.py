@@ -25,7 +25,7 @@ frame is left as it was.
 
 The settings (:data:`DEFAULT_STEREO`, :data:`TABLE_BLUR`, ...) were chosen on shapes and
 tables the zoo's any-object locator trained on (``scripts/anyobject_stereo_probe.py``). The
-cost is one more render per frame and its comparison (a few milliseconds at 320x200).
+cost is one more render per frame and its comparison.
 """
 
 from __future__ import annotations
