@@ -7,7 +7,8 @@
 #   - the same with the world time of the paper's ~1 Hz loop (--dt 1: the cube moves 1 s worth
 #     between two looks; run as fast as it can);
 #   - the any-object zoo locator (resnet64_retina_anyobject, which carries its retina) at 5 cm/s
-#     on unseen random-test objects, with the cube-only locator and the oracle beside it;
+#     on unseen random-test objects, with one camera and with two (--stereo 0.075), with the
+#     cube-only locator and the oracle beside it;
 # and the loop benchmark. Writes evaluation artifacts into results/tracking/ (shipped, small;
 # RESULTS.md's tables are printed from them by scripts/results_tracking_tables.py). Reruns skip
 # finished files.
@@ -42,4 +43,7 @@ C="--motion circle --speed 0.05 --rate 25 --object random-test"
 run oracle_random_test_5cm.h5 --locator oracle $C
 run cube_only_random_test_5cm.h5 --locator vision --vision $V $C
 run anyobject_random_test_5cm.h5 --locator vision --vision $ANY $C
+# ... and with a second wrist camera (evaluate/track --stereo: the table smoothed flat around
+# what stands up from it; one more render per frame)
+run anyobject_stereo_random_test_5cm.h5 --locator vision --vision $ANY --stereo 0.075 $C
 [ -f $OUT/bench_loop.json ] || $RK bench loop --steps 60 --json $OUT/bench_loop.json

@@ -93,7 +93,11 @@ def anyobject_table() -> list[str]:
     rows = [("oracle_random_test_5cm.h5", "oracle (exact)"),
             ("cube_only_random_test_5cm.h5", "cube-only ResNet64"),
             ("anyobject_random_test_5cm.h5",
-             "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)")]
+             "any-object ResNet64-coord (zoo `resnet64_retina_anyobject`)"),
+            ("anyobject_stereo_random_test_5cm.h5",
+             "the same with a second camera (`--stereo 0.075`; run on another machine, an AMD "
+             "EPYC: its loop rate is that machine's, with two renders and their comparison "
+             "per step)")]
     found = [(read(name), label) for name, label in rows]
     if all(got is None for got, _ in found):
         return ["(The any-object locator did not exist yet when these runs were made: no "
