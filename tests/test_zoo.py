@@ -149,6 +149,9 @@ def test_zoo_add_list_get_offline(vision, tmp_path):
     assert entry.kind == "vision_model"
     assert set(entry.metrics) == {"mae", "mean_error_px", "mse"}
     assert [e.name for e in list_models(root)] == ["tiny_resnet128"]
+    # the card opens with the entry's description (how to use the model)
+    card = (root / "tiny_resnet128" / "README.md").read_text()
+    assert card.split("# tiny_resnet128\n", 1)[1].startswith("\ntest model\n\n## Model details")
     # The zoo copy has no resumable checkpoint, but loads and predicts identically.
     copied = get_model("tiny_resnet128", tmp_path / "out", root)
     assert [p.name for p in copied] == ["tiny_resnet128.h5", "tiny_resnet128.md"]

@@ -339,8 +339,10 @@ def model_card(
     *,
     name: str | None = None,
     out: str | os.PathLike | None = None,
+    description: str = "",
 ) -> str:
-    """Markdown model card of a ``vision_model`` or ``agent`` artifact (written to ``out``)."""
+    """Markdown model card of a ``vision_model`` or ``agent`` artifact (written to ``out``);
+    ``description`` (the zoo entry's: what it is and how to use it) opens it."""
     model_path = Path(model_path)
     info = read_info(model_path, ("vision_model", "agent"))
     attrs = _attrs(model_path)
@@ -386,6 +388,7 @@ def model_card(
     tags = ["software-retina", "hand-eye-coordination", "pybullet", "retinakit"]
     tags += ["ddpg", "reinforcement-learning"] if info.kind == "agent" else ["resnet", "regression"]
 
+    intro = f"\n{description}\n" if description else ""
     card = f"""---
 library_name: retinakit
 license: mit
@@ -393,7 +396,7 @@ tags: [{", ".join(tags)}]
 ---
 
 # {name}
-
+{intro}
 ## Model details
 
 {_table(_details(info, attrs))}

@@ -172,7 +172,7 @@ def add_model(
     _record_parent_summaries(info, checkpoint)
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
-    model_card(artifact, evals, name=name, out=card)
+    model_card(artifact, evals, name=name, out=card, description=description)
     entry = ZooEntry(
         name=name,
         kind=info.kind,
