@@ -25,3 +25,28 @@ fine_tune_votes() {
         --epochs "${EPOCHS:-2}" --lr 0.002 --lr-patience 2 --precision bf16 --cache-max-mb 2048 \
         --seed 0 --out "$3" --resume
 }
+
+# zoo_card: the zoo entry of resnet64_retina_anyobject (round 5's network, unchanged since), its
+# card made from its image tests and the Table V evaluations of how it is used now: with 25
+# fixations (round 8) and with a second camera (round 9), those present. `zoo add` writes the
+# zoo's copy of the model it reads: it is given a copy of the zoo's file.
+zoo_card() {
+    local z=model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
+    local v=results/anyobject/vision m=$R/resnet64cso_anyobject_textured_zoo.h5 f
+    local evals=(-e $v/anyobject_textured_test_random_test.h5 -e $v/anyobject_textured_heldout.h5)
+    for f in results/anyobject/anyobject_stereo/{objects,tables}.h5 \
+             results/anyobject/anyobject_textured_fix25/{objects,tables}.h5; do
+        [ -f "$f" ] && evals+=(-e "$f")
+    done
+    mkdir -p $R
+    cp $z $m
+    $RK zoo add resnet64_retina_anyobject $m "${evals[@]}" \
+        --description "ResNet64-coord with a spatial soft-argmax head and offset votes \
+(resnet64_coord_spatial_offset) on 8k-retina cortical images (320x200 camera, cortex x 0.35), \
+domain-randomised: objects, colours, tables (generated per episode), light, camera height; \
+182,000 random + guided images, 40,000 of them on a generated texture every episode. As a \
+locator, use it with 25 fixations per frame (evaluate --locator vision --fixations 25: 25 \
+retina passes and one batched forward per frame; --fixations 9 costs a third), and on tables \
+with object-like patterns (flecks, stripes) with a second wrist camera (--stereo 0.075: the \
+table smoothed flat around what stands up from it; one more render per frame)"
+}

@@ -12,19 +12,5 @@ cd "$(dirname "$0")/.."
 source scripts/anyobject_common.sh
 Z=model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
 scripts/results_anyobject_eval.sh anyobject_textured_fix25 $Z --fixations 25
-# `zoo add` writes the zoo's copy of the model it reads: give it a copy of the zoo's file
-mkdir -p $R
-M=$R/resnet64cso_anyobject_textured_zoo.h5
-cp $Z $M
-V=results/anyobject/vision
-E=results/anyobject/anyobject_textured
-F=results/anyobject/anyobject_textured_fix25
-$RK zoo add resnet64_retina_anyobject $M \
-    -e $V/anyobject_textured_test_random_test.h5 -e $V/anyobject_textured_heldout.h5 \
-    -e $F/objects.h5 -e $F/tables.h5 -e $E/objects.h5 -e $E/tables.h5 \
-    --description "ResNet64-coord with a spatial soft-argmax head and offset votes \
-(resnet64_coord_spatial_offset) on 8k-retina cortical images (320x200 camera, cortex x 0.35), \
-domain-randomised: objects, colours, tables (generated per episode), light, camera height; \
-182,000 random + guided images, 40,000 of them on a generated texture every episode. As a \
-locator, use it with 25 fixations per frame (evaluate --locator vision --fixations 25: 25 \
-retina passes and one batched forward per frame; --fixations 9 costs a third)"
+# The zoo card with these evaluations (the same network: only how it is used changes).
+zoo_card
