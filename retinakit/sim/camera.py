@@ -92,10 +92,7 @@ class Camera:
         self.eye = np.asarray(position, dtype=np.float64)
         self.forward = rot[:, 2]
         self.up = rot[:, 0]
-        self.view = p.computeViewMatrix(
-            self.eye.tolist(), (self.eye + self.forward).tolist(), self.up.tolist(),
-            physicsClientId=self.client,
-        )
+        self.view = self._view_from(self.eye)
         self._view = np.asarray(self.view, dtype=np.float64).reshape(4, 4).T
         self._pv = self._proj @ self._view
 
