@@ -40,6 +40,12 @@ def _warn_fallback(reason: str) -> None:
         _warned_fallback = True
 
 
+def _project(pv: np.ndarray, point) -> np.ndarray:
+    """(u, v) of a world point through a projection @ view matrix (4, 4)."""
+    clip = pv @ np.array([point[0], point[1], point[2], 1.0])
+    return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
+
+
 class Camera:
     """A pinhole camera fixed to a link, looking along the link's z axis.
 
@@ -98,8 +104,7 @@ class Camera:
 
     def project(self, point) -> np.ndarray:
         """(u, v) of a world point, float64; outside [-1, 1] when out of view."""
-        clip = self._pv @ np.array([point[0], point[1], point[2], 1.0])
-        return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
+        return _project(self._pv, point)
 
     def _view_from(self, eye) -> list[float]:
         """The view matrix (PyBullet's flat list) of this camera moved to ``eye``."""
@@ -110,8 +115,7 @@ class Camera:
     def project_from(self, eye, point) -> np.ndarray:
         """(u, v) of a world point seen by this camera moved to ``eye`` (same orientation)."""
         view = np.asarray(self._view_from(eye), dtype=np.float64).reshape(4, 4).T
-        clip = self._proj @ view @ np.array([point[0], point[1], point[2], 1.0])
-        return np.array([clip[0] / clip[3], -clip[1] / clip[3]])
+        return _project(self._proj @ view, point)
 
     def render_from(self, eye) -> np.ndarray:
         """The view of a second camera at ``eye`` with this one's orientation, intrinsics,
