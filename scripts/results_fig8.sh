@@ -3,8 +3,8 @@
 # features (the zoo's cube-only ResNets on the 8k retina, 320x200 camera), 100k steps each, three
 # seeds per state (the same seeds for exploration noise, cube spawns and initial weights: the
 # paper's fairness rule), then Table V (100 episodes x 5 steps) of each state's primary seed,
-# plus one run of the mixed state features+uv, one on the any-object ResNet64's features and two
-# on a ResNet128 trained on the ResNet64's data (its features plain and --standardise-features).
+# plus one run of the mixed state features+uv, one on the any-object ResNet64's features and one
+# on the ResNet128's features standardised (--standardise-features).
 #   scripts/results_fig8.sh            (STEPS=300 SEEDS=0 scripts/results_fig8.sh: a smoke run)
 #   BACKEND=ray scripts/results_fig8.sh    (the seeds of a run train at once, one Ray worker per
 #                                           free CPU; the same agents, only sooner)
@@ -54,14 +54,8 @@ evaluate features_uv_resnet64_retina
 train features_resnet64_retina_anyobject --state features \
     --vision $Z/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 $CAM --seed "${SEEDS%%,*}"
 evaluate features_resnet64_retina_anyobject
-# ResNet128 trained on the ResNet64's data (scripts/results_resnet128.sh; the
-# zoo's resnet128_retina saw 2,400 images), one seed each: its features as they come, and
-# standardised by the running mean/std (they are not centred: 0.02-0.21 around 0.47).
-R128=runs/results/cube/resnet128_retina.h5
-if [ -f $R128 ]; then
-    train features_resnet128_cube --state features --vision $R128 $CAM --seed "${SEEDS%%,*}"
-    evaluate features_resnet128_cube
-    train features_std_resnet128_cube --state features --standardise-features --vision $R128 \
-        $CAM --seed "${SEEDS%%,*}"
-    evaluate features_std_resnet128_cube
-fi
+# The zoo's ResNet128 features standardised by the running mean/std (its features are not
+# centred around 0), one seed.
+train features_std_resnet128_retina --state features --standardise-features \
+    --vision $Z/resnet128_retina/resnet128_retina.h5 $CAM --seed "${SEEDS%%,*}"
+evaluate features_std_resnet128_retina

@@ -29,16 +29,17 @@ RUNS = (
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
-    ("features_resnet128_cube",
-     "ResNet128 features + (x, y), the ResNet128 on the ResNet64's data (results_resnet128.sh)"),
-    ("features_std_resnet128_cube",
-     "the same, standardised (`--standardise-features`)"),
+    ("features_std_resnet128_retina",
+     "ResNet128 features standardised (`--standardise-features`) + (x, y) "
+     "(zoo `resnet128_retina`)"),
+    ("features_resnet128_round1",
+     "ResNet128 features + (x, y), the first round's ResNet128 (zoo `ddpg_resnet128_features`)"),
 )
 #: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
 PAPER_STATES = {name for name, _ in RUNS[:3]}
 #: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
 TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina",
-               "features_resnet128_cube", "features_std_resnet128_cube")
+               "features_std_resnet128_retina", "features_resnet128_round1")
 #: The issue's targets for the features rows (Table V at 100k steps).
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
 
@@ -120,19 +121,22 @@ def targets() -> list[str]:
 NETWORKS = (
     ("ResNet64 (zoo `resnet64_retina`)", "zoo/vision_resnet64_retina.h5",
      "anyobject/cube_only/objects.h5", "cube"),
-    ("ResNet128 (zoo `resnet128_retina`, the first round's)", "zoo/vision_resnet128_retina.h5",
+    ("ResNet128 (zoo `resnet128_retina`): the ResNet64's data, fp32 "
+     "(`scripts/results_resnet128.sh`)", "zoo/vision_resnet128_retina.h5",
      "zoo/tablev_resnet128_retina.h5", None),
-    ("ResNet128 on the ResNet64's data, 30 epochs (`scripts/results_resnet128.sh`)",
-     "resnet128/vision_test.h5",
-     "resnet128/tablev.h5", None),
+    ("ResNet128 on the same data, bf16 (the same script on a Xeon; its model was not kept)",
+     "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
+    ("ResNet128, the first round's (inside the zoo's `ddpg_resnet128_features`)",
+     "resnet128/round1_vision_test.h5", "resnet128/round1_tablev.h5", None),
 )
 
 
 def networks() -> list[str]:
     """The feature extractors themselves: their error on Fig. 4's test set and as locators."""
-    lines = ["| network behind the features | its training file (rows) | test MSE (Fig. 4's test "
-             "set) | mean abs (u, v) error | as the dynamics agent's locator (Table V) |",
-             "| --- | --- | --- | --- | --- |"]
+    lines = ["| network behind the features | its training file (rows) | best epoch | test MSE "
+             "(Fig. 4's test set) | mean abs (u, v) error | as the dynamics agent's locator "
+             "(Table V) |",
+             "| --- | --- | --- | --- | --- | --- |"]
     for label, test, tablev, group in NETWORKS:
         ev, loop = read_evaluation(RESULTS.parent / test), read_evaluation(RESULTS.parent / tablev)
         if ev is None or loop is None:
@@ -140,7 +144,8 @@ def networks() -> list[str]:
         m, lm = ev["metrics"], loop["metrics"]
         if group is not None:
             lm = next(r for r in lm["by_group"] if r["object"] == group)
-        lines.append(f"| {label} | {m['split_rows']:,} | {m['mse']:.5f} | {m['mae']:.4f} | "
+        lines.append(f"| {label} | {m['split_rows']:,} | {m['best_epoch']} | {m['mse']:.5f} | "
+                     f"{m['mae']:.4f} | "
                      f"{lm['mean_reward']:.3f} ± {lm['std_reward']:.3f}, "
                      f"{lm['success_rate']:.0%} centred |")
     return lines
