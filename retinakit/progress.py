@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import signal
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -23,27 +24,59 @@ from rich.text import Text
 #: lines are never hard-wrapped (soft_wrap: a terminal wraps them itself), so a path in one can
 #: be copied from a log whole.
 console = Console(stderr=True, soft_wrap=True)
+#: Where stderr is not a terminal (a log file, nohup, a batch job) rich draws a bar only when it
+#: ends, so a long stage writes one plain progress line this often instead (seconds).
+LOG_EVERY_S = 60.0
 
 
 class ProgressBar:
     """One rich progress bar with rate, ETA and a free-text status field.
 
     ``with progress_bar(total, "collect") as bar: bar.advance(n); bar.status("loss 0.01")``.
+    Off a terminal it writes a plain line every :data:`LOG_EVERY_S` seconds instead.
     """
 
     def __init__(self, progress: Progress, task_id: int, unit: str) -> None:
         self._progress = progress
         self._task = task_id
         self.unit = unit
+        self._log = not progress.disable and not progress.console.is_terminal
+        self._logged_at = time.monotonic()
 
     def advance(self, n: float = 1) -> None:
         self._progress.advance(self._task, n)
+        self._log_line()
 
     def update(self, completed: float) -> None:
         self._progress.update(self._task, completed=completed)
+        self._log_line()
 
     def status(self, text: str) -> None:
         self._progress.update(self._task, status=text)
+
+    def _log_line(self) -> None:
+        """One line for a log: description, count, percent, rate, elapsed, ETA and status."""
+        if not self._log or time.monotonic() - self._logged_at < LOG_EVERY_S:
+            return
+        self._logged_at = time.monotonic()
+        task = self._progress.tasks[self._task]
+        parts = [f"{task.description}: {task.completed:,.0f}"]
+        if task.total:
+            parts[0] += f"/{task.total:,.0f} ({task.percentage:.0f}%)"
+        if task.speed:
+            parts.append(f"{task.speed:,.1f} {self.unit}/s")
+        parts.append(f"elapsed {_clock(task.elapsed)}")
+        if task.time_remaining is not None:
+            parts.append(f"eta {_clock(task.time_remaining)}")
+        if task.fields.get("status"):
+            parts.append(str(task.fields["status"]))
+        self._progress.console.print(", ".join(parts), highlight=False, markup=False)
+
+
+def _clock(seconds: float | None) -> str:
+    """h:mm:ss, as rich's own columns show times."""
+    seconds = int(seconds or 0)
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
 
 
 class _Rate(ProgressColumn):

@@ -1,0 +1,52 @@
+"""Progress off a terminal: a long stage run into a log file still says how far it is."""
+
+from __future__ import annotations
+
+import io
+
+from rich.console import Console
+
+import retinakit.progress as progress
+
+
+def _log_console(monkeypatch) -> io.StringIO:
+    out = io.StringIO()
+    monkeypatch.setattr(progress, "console", Console(file=out, force_terminal=False, width=200))
+    monkeypatch.setattr(progress, "LOG_EVERY_S", 0.0)  # a line at every step
+    return out
+
+
+def test_off_a_terminal_a_bar_writes_plain_lines_with_count_rate_and_status(monkeypatch):
+    out = _log_console(monkeypatch)
+    with progress.progress_bar(4, "collect", unit="img") as bar:
+        bar.status("episode 1")
+        for _ in range(4):
+            bar.advance()
+    lines = out.getvalue().splitlines()
+    plain = [line for line in lines if line.startswith("collect: ")]
+    assert [line.split(",")[0] for line in plain] == [
+        "collect: 1/4 (25%)", "collect: 2/4 (50%)", "collect: 3/4 (75%)", "collect: 4/4 (100%)"]
+    assert all("elapsed 0:00:0" in line and line.endswith("episode 1") for line in plain)
+    assert "img/s" in plain[-1]  # a rate once there are two points
+    assert "\x1b" not in out.getvalue()  # no terminal control codes in a log
+
+
+def test_open_ended_bars_log_their_count_and_disabled_bars_log_nothing(monkeypatch):
+    out = _log_console(monkeypatch)
+    with progress.progress_bar(None, "train", unit="step") as bar:
+        bar.update(7)
+    assert out.getvalue().splitlines()[0].startswith("train: 7, ")
+    out.truncate(0)
+    out.seek(0)
+    with progress.progress_bar(3, "quiet", disable=True) as bar:
+        bar.advance(3)
+    assert out.getvalue() == ""
+
+
+def test_lines_come_at_most_every_log_interval(monkeypatch):
+    out = _log_console(monkeypatch)
+    monkeypatch.setattr(progress, "LOG_EVERY_S", 3600.0)
+    with progress.progress_bar(100, "convert") as bar:
+        for _ in range(100):
+            bar.advance()
+    assert not [line for line in out.getvalue().splitlines() if line.startswith("convert: ")]
