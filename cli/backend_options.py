@@ -7,6 +7,7 @@ from __future__ import annotations
 from typing import Any
 
 import typer
+from rich.markup import escape
 
 from retinakit.backends import Backend
 from retinakit.config import require
@@ -15,9 +16,10 @@ from retinakit.config import require
 def backend_option() -> Any:
     return typer.Option(
         "local", "--backend",
-        help="Where the work runs: local (this machine's processes) or ray (a Ray cluster: "
-             "pip install 'retinakit[ray]'). The artifact is the same either way; its config "
-             "records the backend.")
+        # escape(): help is rich markup, where "[ray]" would read as a tag and vanish.
+        help=escape("Where the work runs: local (this machine's processes) or ray (a Ray "
+                    "cluster: pip install 'retinakit[ray]'). The artifact is the same either "
+                    "way; its config records the backend."))
 
 
 def ray_address_option() -> Any:

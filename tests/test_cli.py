@@ -30,6 +30,29 @@ def test_version() -> None:
     assert result.output.strip() == f"retinakit {__version__}"
 
 
+def _commands(command, path):
+    yield path, command
+    for name, sub in getattr(command, "commands", {}).items():
+        yield from _commands(sub, [*path, name])
+
+
+def test_help_texts_survive_rich_markup() -> None:
+    """Help is rendered as rich markup, where "[ray]" or "[u, v]" reads as a tag and vanishes:
+    every command's and option's text must come out as written (brackets escaped)."""
+    import typer
+    from rich.text import Text
+
+    lost = []
+    for path, command in _commands(typer.main.get_command(app), ["retinakit"]):
+        texts = [command.help or "", *(getattr(p, "help", None) or "" for p in command.params)]
+        for text in texts:
+            if Text.from_markup(text).plain != text.replace("\\[", "["):
+                lost.append(f"{' '.join(path)}: {text[:60]}")
+    assert not lost, lost
+    result = runner.invoke(app, ["train-agent", "--help"])
+    assert "'retinakit[ray]'" in result.output  # the install hint, as rendered
+
+
 def test_inspect_table(tmp_path: Path) -> None:
     path = tmp_path / "a.h5"
     write_toy(path)

@@ -37,7 +37,7 @@ def train_agent_command(
     state: str = typer.Option(
         "dynamics",
         "--state",
-        help="dynamics ([u, v, x, y]), features (ResNet features + x, y) or features+uv "
+        help="dynamics (u, v, x, y), features (ResNet features + x, y) or features+uv "
         "(features + the ResNet's (u, v) + x, y).",
     ),
     locator: str = typer.Option(
