@@ -21,8 +21,10 @@ from retinakit.errors import RetinakitError
 
 F = TypeVar("F", bound=Callable[..., Any])
 
-err_console = Console(stderr=True, highlight=False, soft_wrap=True)
-out_console = Console(highlight=False, soft_wrap=True)
+# markup=False: what the CLI prints is mostly data (paths, configs, descriptions), where rich
+# markup would read "run[cube].h5" as a tag and drop it; styled lines ask for markup=True.
+err_console = Console(stderr=True, highlight=False, soft_wrap=True, markup=False)
+out_console = Console(highlight=False, soft_wrap=True, markup=False)
 
 app = typer.Typer(
     name="retinakit",

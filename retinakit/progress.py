@@ -22,8 +22,8 @@ from rich.text import Text
 
 #: Progress and status go to stderr, so stdout stays clean for --json output and pipes. Status
 #: lines are never hard-wrapped (soft_wrap: a terminal wraps them itself), so a path in one can
-#: be copied from a log whole.
-console = Console(stderr=True, soft_wrap=True)
+#: be copied from a log whole, and they are not read as rich markup (a "[cube]" in a path stays).
+console = Console(stderr=True, soft_wrap=True, markup=False)
 #: Where stderr is not a terminal (a log file, nohup, a batch job) rich draws a bar only when it
 #: ends, so a long stage writes one plain progress line this often instead (seconds).
 LOG_EVERY_S = 60.0

@@ -62,6 +62,14 @@ def test_inspect_table(tmp_path: Path) -> None:
         assert text in result.output
 
 
+def test_inspect_prints_brackets_as_written(tmp_path: Path) -> None:
+    path = tmp_path / "run[cube].h5"  # rich markup would take "[cube]" for a tag
+    write_toy(path)
+    result = runner.invoke(app, ["inspect", str(path)], terminal_width=400)
+    assert result.exit_code == 0, result.output
+    assert "run[cube].h5" in result.output
+
+
 def test_inspect_json(tmp_path: Path) -> None:
     path = tmp_path / "a.h5"
     write_toy(path)

@@ -176,7 +176,7 @@ def bench_retina_command(
     machine = machine_state()
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
                        lens_width=lens_width,
-                       log=None if as_json else (lambda m: out_console.print(f"[dim]{m}[/]")))
+                       log=None if as_json else (lambda m: out_console.print(m, style="dim")))
     figures = {**asdict(res), "speedup": res.speedup(),
                "native_speedup": {str(b): _finite(res.native_speedup(b)) for b in (1, 8)},
                "native_speedup_cpu": {str(b): _finite(res.native_speedup(b, "to_cortical_cpu_ms"))
