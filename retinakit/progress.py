@@ -102,7 +102,7 @@ def progress_bar(
 ) -> Iterator[ProgressBar]:
     """A progress bar on stderr showing count, rate, elapsed time, ETA and a status text."""
     progress = Progress(
-        TextColumn("[bold]{task.description}"),
+        TextColumn("{task.description}", style="bold", markup=False),
         BarColumn(),
         MofNCompleteColumn(),
         TaskProgressColumn(),
@@ -110,7 +110,7 @@ def progress_bar(
         TimeElapsedColumn(),
         TextColumn("eta"),
         TimeRemainingColumn(),
-        TextColumn("{task.fields[status]}"),
+        TextColumn("{task.fields[status]}", markup=False),
         console=console,
         transient=False,
         disable=disable,
