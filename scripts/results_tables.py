@@ -247,6 +247,15 @@ def glance() -> str:
         f"**{_reward(cube)}**, {cube['success_rate']:.0%} centred (paper: "
         f"{_reward(paper['ResNet64 with retina'])}).",
     ]
+    low = _run("fig8/tablev_dynamics.h5")
+    fig8 = [(label, _run(f"fig8/tablev_features_{name}.h5")) for label, name in
+            (("ResNet64", "resnet64_retina"), ("ResNet128", "resnet128_retina"))]
+    fig8 = [f"{label} features + (x, y) {_reward(m)}, {m['success_rate']:.0%} centred"
+            for label, m in fig8 if m is not None]
+    if low and fig8:
+        lines.append("- **DDPG on ResNet features** (Fig. 8, 100k steps, Table V): "
+                     + "; ".join(fig8) + f" (the low state, same seeds: {_reward(low)}, "
+                     f"{low['success_rate']:.0%}).")
     unseen = [("unseen `random_urdfs`", "random-test"), ("the duck", "duck"),
               ("the teddy", "teddy")]
     cells = []
@@ -288,9 +297,11 @@ def glance() -> str:
                          f"(batch 8).")
     agent = _bench("agent")
     if agent:
-        r = agent["rows"][0]
-        lines.append(f"- **DDPG training**: {_minutes_per_100k(r):.1f} min per 100k steps on "
-                     f"{r['name']}.")
+        rates = [f"{_minutes_per_100k(r):.1f} min per 100k steps on {r['name']}"
+                 for r in agent["rows"]]
+        envs = agent["options"].get("envs", 1)
+        lines.append(f"- **DDPG training** ({envs} environment{'s' * (envs > 1)}): "
+                     f"{', '.join(rates)}.")
     lines.append(GLANCE_END)
     return "\n".join(lines)
 
