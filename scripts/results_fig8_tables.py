@@ -24,8 +24,10 @@ BEGIN, END = "<!-- fig8 tables: begin -->", "<!-- fig8 tables: end -->"
 #: (run name, label) in the order of the paper's Fig. 8 legend, then the extra states.
 RUNS = (
     ("dynamics", "low state (u, v, x, y)"),
-    ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`)"),
-    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`)"),
+    ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`; the "
+     "agent: zoo `ddpg_resnet64_features`)"),
+    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`; the "
+     "agent: zoo `ddpg_resnet128_features`)"),
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
@@ -33,7 +35,8 @@ RUNS = (
      "ResNet128 features standardised (`--standardise-features`) + (x, y) "
      "(zoo `resnet128_retina`)"),
     ("features_resnet128_round1",
-     "ResNet128 features + (x, y), the first round's ResNet128 (zoo `ddpg_resnet128_features`)"),
+     "ResNet128 features + (x, y), the first round's ResNet128 (the zoo's earlier "
+     "`ddpg_resnet128_features`)"),
 )
 #: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
 PAPER_STATES = {name for name, _ in RUNS[:3]}
@@ -126,7 +129,7 @@ NETWORKS = (
      "zoo/tablev_resnet128_retina.h5", None),
     ("ResNet128 on the same data, bf16 (the same script on a Xeon; its model was not kept)",
      "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
-    ("ResNet128, the first round's (inside the zoo's `ddpg_resnet128_features`)",
+    ("ResNet128, the first round's (inside the zoo's earlier `ddpg_resnet128_features`)",
      "resnet128/round1_vision_test.h5", "resnet128/round1_tablev.h5", None),
 )
 
