@@ -248,10 +248,11 @@ def glance() -> str:
         f"{_reward(paper['ResNet64 with retina'])}).",
     ]
     low = _run("fig8/tablev_dynamics.h5")
-    fig8 = [(label, _run(f"fig8/tablev_features_{name}.h5")) for label, name in
-            (("ResNet64", "resnet64_retina"), ("ResNet128", "resnet128_retina"))]
-    fig8 = [f"{label} features + (x, y) {_reward(m)}, {m['success_rate']:.0%} centred"
-            for label, m in fig8 if m is not None]
+    fig8 = []
+    for label, name in (("ResNet64", "resnet64_retina"), ("ResNet128", "resnet128_retina")):
+        m = _run(f"fig8/tablev_features_{name}.h5")
+        if m is not None:
+            fig8.append(f"{label} features + (x, y) {_reward(m)}, {m['success_rate']:.0%} centred")
     if low and fig8:
         lines.append("- **DDPG on ResNet features** (Fig. 8, 100k steps, Table V): "
                      + "; ".join(fig8) + f" (the low state, same seeds: {_reward(low)}, "
