@@ -406,12 +406,14 @@ def _chunks_before(ds: h5py.Dataset, rows: int) -> int:
 RUN_ONLY_KEYS = ("backend",)
 
 
-def same_config(found: Any, config: Any) -> bool:
+def same_config(found: Any, config: Any, may_differ: Iterable[str] = ()) -> bool:
     """Whether a stored config and ``config`` describe the same computation (JSON round trip,
-    :data:`RUN_ONLY_KEYS` aside)."""
+    :data:`RUN_ONLY_KEYS` and the keys in ``may_differ`` aside)."""
+    skip = {*RUN_ONLY_KEYS, *may_differ}
+
     def strip(value: Any) -> Any:
         value = json.loads(json.dumps(config_to_dict(value)))
-        return {k: v for k, v in value.items() if k not in RUN_ONLY_KEYS}
+        return {k: v for k, v in value.items() if k not in skip}
 
     return isinstance(found, dict) and strip(found) == strip(config)
 
@@ -425,6 +427,10 @@ class ArtifactWriter:
     partial file is deleted, unless ``resumable=True``: then it is kept (flushed) so that a
     later ``ArtifactWriter(..., resume=True)`` reopens it and ``writer.resumed`` is True. A
     resumed file must have been started with the same kind and config, or ConfigError is raised.
+
+    ``resume_may_change``: config keys a resumed run may give other values (say, how many
+    epochs it runs in all, when the epochs before do not depend on it); the file's config then
+    records the new values.
 
     A partial file that cannot be resumed (it does not open as HDF5, its root attributes are
     unreadable, it was killed before its first :func:`checkpoint`, or ``check(file)`` returns a
@@ -443,6 +449,7 @@ class ArtifactWriter:
         resumable: bool = False,
         resume: bool = False,
         check: Callable[[h5py.File], str | None] | None = None,
+        resume_may_change: Iterable[str] = (),
     ) -> None:
         if kind not in SCHEMA_VERSIONS:
             raise ValueError(f"unknown artifact kind {kind!r}")
@@ -454,6 +461,7 @@ class ArtifactWriter:
         self.resumable = resumable
         self.resume = resume
         self.check = check
+        self.resume_may_change = tuple(resume_may_change)
         self.partial_path = partial_path_for(self.path)
         self.resumed = False
         self.restarted: str | None = None
@@ -502,7 +510,8 @@ class ArtifactWriter:
         if found_kind is None or found_config is None:
             fh.close()
             return self._restart("its root attributes are missing")
-        if found_kind != self.kind or not same_config(found_config, self.config):
+        if found_kind != self.kind or not same_config(found_config, self.config,
+                                                      self.resume_may_change):
             fh.close()
             raise ConfigError(
                 f"{self.partial_path}: was started with a different configuration; rerun with the "
@@ -520,7 +529,7 @@ class ArtifactWriter:
         if reason is not None:
             fh.close()
             return self._restart(reason)
-        if found_config != json.loads(json.dumps(self.config)):  # e.g. resumed on another backend
+        if found_config != json.loads(json.dumps(self.config)):  # e.g. on another backend
             fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
         return fh
 

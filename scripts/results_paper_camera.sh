@@ -6,9 +6,10 @@
 #   - data: N_RANDOM random-exploration images and N_GUIDED from episodes guided by the zoo's
 #     dynamics agent (as the cube run did), each written once by `collect --retina
 #     --also-downscale` (cortical and downscaled images of the same frames; no full frames kept);
-#   - ResNet64 trained on each (bf16, EPOCHS with patience PATIENCE), evaluated on its held-out
-#     episodes (errors by eccentricity included), and steering the zoo's agent (Table V, 100
-#     episodes x 5 steps) at the camera's size.
+#   - ResNet64 trained on each to convergence (PRECISION; the learning rate ÷10 after PATIENCE
+#     epochs without a better validation loss, until it would drop below MIN_LR, at most EPOCHS
+#     epochs), evaluated on its held-out episodes (errors by eccentricity included), and
+#     steering the zoo's agent (Table V, 100 episodes x 5 steps) at the camera's size.
 # SCALE is the cortical scale of the 50k retina (the paper's 0.7 costs ~4x per image of 0.35;
 # the 8k retina at 320x200 uses 0.35, as every 320x200 run here). Every stage resumes where it
 # stopped: rerun the script after a kill.
@@ -24,6 +25,13 @@ N_GUIDED=${N_GUIDED:-6000}
 SCALE=${SCALE:-0.35}
 EPOCHS=${EPOCHS:-30}
 PATIENCE=${PATIENCE:-3}
+MIN_LR=${MIN_LR:-1e-4}  # from 0.01: two drops, then the plateau at 1e-4 ends the run
+# bf16 where the CPU has AVX512-BF16 or AMX (~2x fp32 there); fp32 elsewhere, where bf16 training
+# is emulated (5.5x slower than fp32 on an AVX2-only EPYC, `retinakit bench vision`).
+if [ -z "${PRECISION:-}" ]; then
+    PRECISION=fp32
+    grep -qE 'avx512_bf16|amx_bf16' /proc/cpuinfo 2>/dev/null && PRECISION=bf16
+fi
 WORKERS=${WORKERS:-2}  # collect processes (1 leaves a core to another job)
 THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every core; 1 beside a job)
 EPISODES=${EPISODES:-100}
@@ -48,7 +56,8 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
         [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
             --out $d/all_$kind.h5
         $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
-            --precision bf16 --seed 0 --num-threads $THREADS --out $d/resnet64_$kind.h5 --resume
+            --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS \
+            --out $d/resnet64_$kind.h5 --resume
         [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
             --num-threads $THREADS --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
         [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \

@@ -375,6 +375,9 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
     assert bad.exit_code == 1
     assert "arch must be one of ['resnet128', 'resnet128_coord'," in bad.output
+    bad = runner.invoke(app, [*args, "--min-lr", "0.01"])
+    assert bad.exit_code == 1
+    assert bad.output.strip() == "error: min_lr must be >= 0 and below lr (0.01), found 0.01"
     bench = runner.invoke(
         app,
         [
@@ -405,3 +408,52 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     assert set(rows) == {(a, p) for a in ("resnet64", "resnet128") for p in ("fp32", "bf16")}
     assert rows[("resnet64", "fp32")]["n_parameters"] == 154_178
     assert all(r["train_images_per_s"] > 0 and r["infer_images_per_s"] > 0 for r in rows.values())
+
+
+def test_min_lr_ends_the_run_at_the_plateau_that_would_go_below_it(blobs, tmp_path):
+    # patience 0: every epoch that is not a new best divides the learning rate by 10 (a rate
+    # this high gives such epochs soon)
+    options = dict(epochs=8, lr=0.3, lr_patience=0)
+    free = train_vision(tiny_config(blobs, tmp_path / "free.h5", **options), show_progress=False)
+    lrs = free.history["lr"]
+    assert not free.converged and lrs[-1] < 1e-3  # it went below 1e-3 within its 8 epochs
+    stop = train_vision(tiny_config(blobs, tmp_path / "stop.h5", min_lr=1e-3, **options),
+                        show_progress=False)
+    # the same epochs until the one after which the rate fell below 1e-3, then no more
+    expected = next(i for i, lr in enumerate(lrs) if lr < 1e-3 * 0.999)
+    assert stop.converged and 0 < stop.epochs_done == expected < 8
+    for name in ("lr", "train_loss", "val_loss"):
+        assert stop.history[name] == free.history[name][:expected], name
+    with open_artifact(tmp_path / "stop.h5") as f:
+        assert f.attrs["stop_reason"] == "converged"
+        assert json.loads(f.attrs["config"])["min_lr"] == 1e-3
+    with open_artifact(tmp_path / "free.h5") as f:
+        assert f.attrs["stop_reason"] == "epochs"
+
+
+def test_a_resumed_run_may_change_where_it_ends_and_nothing_else(blobs, tmp_path):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+
+    def stop_after_second(epoch, row):
+        if epoch == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):  # started as a 2-epoch run, killed at its end
+        train_vision(tiny_config(blobs, cut, epochs=2), show_progress=False,
+                     epoch_callback=stop_after_second)
+    with pytest.raises(ConfigError, match="has 2 epochs done; --epochs must be at least that"):
+        train_vision(tiny_config(blobs, cut, epochs=1), resume=True, show_progress=False)
+    with pytest.raises(ConfigError, match="different configuration"):
+        train_vision(tiny_config(blobs, cut, epochs=3, batch_size=8), resume=True,
+                     show_progress=False)
+    result = train_vision(tiny_config(blobs, cut, epochs=3, min_lr=1e-9), resume=True,
+                          show_progress=False)
+    assert result.epochs_done == 3 and not result.converged
+    with open_artifact(full) as a, open_artifact(cut) as b:
+        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
+        for key in wa:
+            assert torch.equal(wa[key], wb[key]), key
+        config = json.loads(b.attrs["config"])
+        assert (config["epochs"], config["min_lr"]) == (3, 1e-9)  # what the run came to

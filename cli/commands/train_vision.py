@@ -60,6 +60,11 @@ def train_vision_command(
         10, help="Epochs without a better validation loss before the learning rate drops ÷10 "
         "(the paper: 10; fewer suits short runs)."
     ),
+    min_lr: float = typer.Option(
+        0.0, help="Stop when converged: at the plateau that would take the learning rate below "
+        "this (0: run every epoch). From --lr 0.01, 1e-4 trains at 0.01, 0.001 and 0.0001; "
+        "--epochs stays the upper bound."
+    ),
     val_fraction: float = typer.Option(0.2, help="Fraction held out for validation/testing."),
     split_by: str = typer.Option("episode", help="Hold out whole 'episode's or single 'row's."),
     seed: int = typer.Option(0, help="Seed of the split, initial weights and batch order."),
@@ -67,7 +72,8 @@ def train_vision_command(
         1024, help="Keep the images in memory when they take at most this many MiB; else stream."
     ),
     resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial)."
+        False, "--resume", help="Continue an interrupted run (OUT.partial); --epochs and --min-lr "
+        "may differ from its start (to train on, or to stop once converged)."
     ),
     init_from: Path = typer.Option(
         None, "--init-from", help="Fine-tune: start from this vision_model's best weights (same "
@@ -115,6 +121,7 @@ def train_vision_command(
         batch_size=batch_size,
         lr=lr,
         lr_patience=lr_patience,
+        min_lr=min_lr,
         val_fraction=val_fraction,
         split_by=split_by,
         seed=seed,
@@ -132,8 +139,9 @@ def train_vision_command(
     else:
         results = train_vision_sweep(runs, resume=resume, backend=runner)
     for result in results:
+        ended = " (converged: below --min-lr)" if result.converged else ""
         out_console.print(
-            f"wrote {result.path}: {result.epochs_done} epochs, best validation MSE "
+            f"wrote {result.path}: {result.epochs_done} epochs{ended}, best validation MSE "
             f"{result.best_val_loss:.5f} at epoch {result.best_epoch}"
         )
 

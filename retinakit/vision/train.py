@@ -2,11 +2,13 @@
 
 MSE on the object's (u, v); SGD (lr 0.01, momentum 0.9, weight decay 1e-5), batch 32; the
 learning rate is divided by 10 when the validation loss has not improved for 10 epochs
-(ReduceLROnPlateau); 20% of the data (by episode) held out by a seeded split. Batches stream
+(ReduceLROnPlateau), and the run ends when it would drop below ``min_lr`` (converged) or after
+``epochs``; 20% of the data (by episode) held out by a seeded split. Batches stream
 from the HDF5 file (see :mod:`retinakit.vision.data`). Every epoch is checkpointed into the
 partial output file, so ``resume=True`` continues an interrupted run and gives the same weights
 as an uninterrupted one (the epoch's row order is drawn from ``(seed, epoch)``; the model,
-optimiser and scheduler states are restored exactly). The best weights (lowest validation loss)
+optimiser and scheduler states are restored exactly); a resumed run may change only where it
+ends (``epochs``, ``min_lr``). The best weights (lowest validation loss)
 are what the artifact's ``/weights`` holds; layout in :mod:`retinakit.vision.store`.
 """
 
@@ -68,6 +70,9 @@ from retinakit.vision.store import (
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
 RUNTIME_FIELDS = ("device", "num_threads", "data", "out")
+#: Config fields that only say where a run ends: a partial run may be resumed with other values
+#: (its epochs so far do not depend on them), e.g. to go on past --epochs until it converges.
+RUN_LENGTH_FIELDS = ("epochs", "min_lr")
 
 
 @dataclass
@@ -97,6 +102,10 @@ class TrainVisionConfig:
     """Factor applied to the learning rate when the validation loss plateaus."""
     lr_patience: int = 10
     """Epochs without improvement of the validation loss before the learning rate drops."""
+    min_lr: float = 0.0
+    """Converged: the run ends at the plateau that would take the learning rate below this
+    (0: it runs every epoch). From lr 0.01, 1e-4 trains at 0.01, 0.001 and 0.0001 and ends at
+    the third plateau; ``epochs`` stays the upper bound."""
     val_fraction: float = 0.2
     """Fraction held out for validation/test (the paper: 20k of 100k)."""
     split_by: str = "episode"
@@ -143,6 +152,8 @@ def validate_config(cfg: TrainVisionConfig) -> None:
     require(cfg.weight_decay >= 0, f"weight_decay must be >= 0, found {cfg.weight_decay}")
     require(0 < cfg.lr_factor < 1, f"lr_factor must be in (0, 1), found {cfg.lr_factor}")
     require(cfg.lr_patience >= 0, f"lr_patience must be >= 0, found {cfg.lr_patience}")
+    require(0 <= cfg.min_lr < cfg.lr,
+            f"min_lr must be >= 0 and below lr ({cfg.lr}), found {cfg.min_lr}")
     require(0 < cfg.val_fraction < 1, f"val_fraction must be in (0, 1), found {cfg.val_fraction}")
     require(
         cfg.split_by in ("episode", "row"),
@@ -191,6 +202,8 @@ class TrainVisionResult:
 
     path: Path
     epochs_done: int
+    converged: bool
+    """Whether the run ended at ``min_lr`` (before ``epochs``)."""
     best_epoch: int
     best_val_loss: float
     history: dict[str, list[float]]
@@ -319,6 +332,7 @@ def train_vision(
                 resumable=True,
                 resume=resume,
                 check=_partial_damage,
+                resume_may_change=RUN_LENGTH_FIELDS,
             )
         )
         f = writer.file
@@ -397,6 +411,8 @@ def train_vision(
             optimizer, mode="min", factor=cfg.lr_factor, patience=cfg.lr_patience
         )
         epochs_done = int(f.attrs["epochs_done"])
+        require(cfg.epochs >= epochs_done, f"{writer.partial_path}: has {epochs_done} epochs done; "
+                f"--epochs must be at least that, found {cfg.epochs}")
         if init is not None and epochs_done == 0:
             load_init_weights(model, init)
         if epochs_done > 0:
@@ -421,6 +437,8 @@ def train_vision(
             disable=not show_progress,
         ) as bar:
             for epoch in range(epochs_done, cfg.epochs):
+                if _converged(optimizer, cfg.min_lr):  # checked here too, for a resumed run
+                    break
                 started = time.perf_counter()
                 lr = optimizer.param_groups[0]["lr"]
                 running = [0.0, 0]
@@ -486,7 +504,18 @@ def train_vision(
                 )
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
+            converged = _converged(optimizer, cfg.min_lr)
+            f.attrs["stop_reason"] = "converged" if converged else "epochs"
+            if converged:
+                bar.status(f"converged after epoch {int(f.attrs['epochs_done'])}: the learning "
+                           f"rate is below min_lr {cfg.min_lr:g}")
     return _result_of(out)
+
+
+def _converged(optimizer: torch.optim.Optimizer, min_lr: float) -> bool:
+    """Whether the learning rate has dropped below ``min_lr`` (a relative margin absorbs the
+    rounding of repeated ÷10: 0.01 / 10 / 10 is 1.0000000000000002e-4)."""
+    return min_lr > 0 and optimizer.param_groups[0]["lr"] < min_lr * (1 - 1e-6)
 
 
 _HISTORY = ("epoch", "train_loss", "val_loss", "lr", "seconds")
@@ -517,6 +546,7 @@ def _result_of(path: Path) -> TrainVisionResult:
         return TrainVisionResult(
             path=path,
             epochs_done=int(fh.attrs["epochs_done"]),
+            converged=fh.attrs.get("stop_reason") == "converged",
             best_epoch=int(fh.attrs["best_epoch"]),
             best_val_loss=float(fh.attrs["best_val_loss"]),
             history=read_history(fh),

@@ -33,6 +33,7 @@ _OPTIONS = {
         "batch_size",
         "lr",
         "lr_patience",
+        "min_lr",
         "val_fraction",
         "split_by",
         "limit",
