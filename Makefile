@@ -96,6 +96,9 @@ RUN ?= $(RUNS)/demo
 SEED ?= 0
 WORKERS ?= 2
 ARCH ?= resnet64
+# Stop a ResNet's training once converged: at the plateau that would take its learning rate below
+# MIN_LR (0: every epoch; e.g. 1e-4 after two drops from 0.01). EPOCHS stays the upper bound.
+MIN_LR ?= 0
 # fp32 (the paper's), or bf16: mixed precision, ~2x faster on CPUs with AMX/AVX512-BF16 and GPUs.
 PRECISION ?= fp32
 # local (this machine's processes) or ray (a Ray cluster: RAY_ADDRESS=auto or HOST:PORT, else one
@@ -135,13 +138,13 @@ endif
 BASELINE := $(RUN)/baseline_eval.h5
 
 $(RUN)/vision.h5: $(RUN)/cortical.h5
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
-	    $(BK) --out $@ --resume
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
+	    --precision $(PRECISION) $(BK) --out $@ --resume
 $(RUN)/vision_eval.h5: $(RUN)/vision.h5
 	$(RK) evaluate $< --data $(RUN)/cortical.h5 $(BK) --out $@ --figures $(RUN)/figures/vision
 $(RUN)/baseline.h5: $(DOWNSCALED)
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --seed $(SEED) --precision $(PRECISION) \
-	    $(BK) --out $@ --resume
+	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
+	    --precision $(PRECISION) $(BK) --out $@ --resume
 $(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
 	$(RK) evaluate $< --data $(DOWNSCALED) $(BK) --out $@ --figures $(RUN)/figures/baseline
 

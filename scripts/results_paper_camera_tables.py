@@ -15,6 +15,7 @@ from results_block import main, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
+FIGURE = ROOT / "docs" / "results" / "paper_camera_eccentricity.png"
 BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
 INPUTS = (("cortical", "retina"), ("downscale", "plain downscale, same pixel budget"))
@@ -35,21 +36,32 @@ def near_centre(ecc: dict, radius: float = 0.2) -> tuple[float, float, int]:
     return (err_uv / n, err_px / n, int(n)) if n else (float("nan"), float("nan"), 0)
 
 
+def training(m: dict) -> str:
+    """How the network's training ended: its epochs, its best one, and whether it converged."""
+    ended = {"converged": "converged", "epochs": "**not converged** (epoch limit)"}
+    n = m.get("epochs_done")
+    text = f"{n} epoch{'s' * (n != 1)} (best {m['best_epoch']})" if n is not None else ""
+    return ", ".join(t for t in (text, ended.get(m.get("stop_reason", ""), "")) if t)
+
+
 def vision_table() -> list[str]:
     lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
-             "| within 0.2 of the centre: error (u, v) / px (images) | evaluation |",
-             "| --- | --- | --- | --- | --- | --- | --- |"]
+             "| within 0.2 of the centre: error (u, v) / px (images) | training | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for cam, cam_label in CAMERAS:
         for kind, label in INPUTS:
             found = read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True)
             if found is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | | |")
+                lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
                 continue
             m = found["metrics"]
             uv, px, n = near_centre(found["eccentricity"])
+            if "cortical_width" in m:  # the network's input size
+                label += f" ({m['cortical_width']}x{m['cortical_height']})"
             lines.append(
                 f"| {cam_label} | {label} | {m['split_rows']:,} ({m['n']:,}) | {m['mae']:.4f} "
-                f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | `{found['id']}` |")
+                f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | {training(m)} "
+                f"| `{found['id']}` |")
     return lines
 
 
@@ -76,9 +88,55 @@ def tablev() -> list[str]:
     return lines
 
 
+def evaluations() -> list[tuple[str, str, dict]]:
+    """(camera label, input label, evaluation) of every vision evaluation there is."""
+    found = []
+    for cam, cam_label in CAMERAS:
+        for kind, label in INPUTS:
+            evaluation = read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True)
+            if evaluation is not None:
+                found.append((cam_label, label, evaluation))
+    return found
+
+
 def markdown() -> str:
-    return "\n".join([BEGIN, "", *vision_table(), "", *tablev(), "", END])
+    drawn = bool(evaluations())  # figure() draws it from the same files
+    picture = [f"![error by eccentricity]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
+    return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), "", END])
+
+
+def figure() -> None:
+    """Mean (u, v) error against the target's distance from the image centre: retina (solid)
+    and plain downscale (dashed) of the same frames, one colour per camera."""
+    found = evaluations()
+    if not found:
+        return  # nothing evaluated yet
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    colours = dict(zip((label for _, label in CAMERAS), ("tab:blue", "tab:orange"), strict=True))
+    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    for cam_label, label, evaluation in found:
+        ecc = evaluation["eccentricity"]
+        edges, count = np.asarray(ecc["edges"]), np.asarray(ecc["count"])
+        centres = (edges[:-1] + edges[1:]) / 2
+        error = np.where(count > 0, np.asarray(ecc["mean_error_uv"], float), np.nan)
+        ax.plot(centres, error, marker="o", color=colours[cam_label],
+                linestyle="-" if label == INPUTS[0][1] else "--", label=f"{cam_label}: {label}")
+    ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
+    ax.set_xlabel("target's distance |(u, v)| from the image centre")
+    ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
+    ax.set_title("ResNet64 on the retina's cortical images and on a plain downscale")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=7)
+    FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(FIGURE, dpi=110)
+    plt.close(fig)
+    print(f"wrote {FIGURE}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:], markdown, BEGIN, END)
+    main(sys.argv[1:], markdown, BEGIN, END, figure)

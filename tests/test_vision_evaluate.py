@@ -74,6 +74,9 @@ def test_evaluate_on_the_training_data_uses_the_test_split(trained, tmp_path):
         test_index = f["split/test_index"][:]
         best = float(f.attrs["best_val_loss"])
     assert res.metrics["subset"] == "test split"
+    # how the training ended travels with its evaluation (tiny_config: 2 epochs, no min_lr)
+    assert (res.metrics["epochs_done"], res.metrics["stop_reason"]) == (2, "epochs")
+    assert (res.metrics["cortical_height"], res.metrics["cortical_width"]) == (16, 24)
     assert np.array_equal(res.index, test_index) and res.metrics["n"] == len(test_index)
     assert res.metrics["mse"] == pytest.approx(best, rel=1e-4)  # same images, same weights
     with h5py.File(data) as f:

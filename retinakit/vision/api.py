@@ -47,6 +47,9 @@ class VisionModel:
     image_size: tuple[int, int]
     path: Path
     best_epoch: int = -1
+    epochs_done: int = -1
+    stop_reason: str = ""
+    """How the training ended: "converged" (at its min_lr), "epochs", or "" (not recorded)."""
     cortical_scale: float = 0.0
     parents: list[dict[str, Any]] = field(default_factory=list)
     cortical_config: dict[str, Any] = field(default_factory=dict)
@@ -255,6 +258,8 @@ def load(
             image_size=(int(attrs.get("image_width", 0)), int(attrs.get("image_height", 0))),
             path=path,
             best_epoch=int(attrs.get("best_epoch", -1)),
+            epochs_done=int(attrs.get("epochs_done", -1)),
+            stop_reason=str(attrs.get("stop_reason", "")),
             cortical_scale=float(attrs.get("cortical_scale", 0.0)),
             parents=list(info.parents),
             cortical_config=json.loads(attrs.get("cortical_config", "{}")),

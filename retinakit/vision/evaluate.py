@@ -265,6 +265,10 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
         architecture=model.architecture,
         transform=model.transform,
         best_epoch=model.best_epoch,
+        epochs_done=model.epochs_done,
+        cortical_height=model.cortical_shape[0],
+        cortical_width=model.cortical_shape[1],
+        stop_reason=model.stop_reason,
         split_rows=split_rows,
     )
     if not image_size[0]:

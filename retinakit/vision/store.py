@@ -24,7 +24,8 @@
   again and checks the fingerprint, or, where this CPU rounds differently, the probe.
 - root attributes: ``architecture``, ``feature_dim``, ``n_parameters``, ``transform`` ("retina"
   or "downscale"), ``cortical_height``, ``cortical_width``, ``image_width``, ``image_height``,
-  ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``n_train``, ``n_test``, ``device``,
+  ``epochs_done``, ``best_epoch``, ``best_val_loss``, ``stop_reason`` ("converged": the
+  learning rate fell below ``min_lr``; "epochs"), ``n_train``, ``n_test``, ``device``,
   ``cortical_config`` (JSON of the cortical artifact's config, to rebuild its transform),
   Parents: the cortical artifact, then its own parents (the images
   artifact and, for "retina", the retina) so the camera -> retina -> network path can be rebuilt.

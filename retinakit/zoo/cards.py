@@ -187,6 +187,7 @@ def _details(info: ArtifactInfo, attrs: dict[str, Any]) -> list[tuple[str, Any]]
         "best_epoch",
         "best_val_loss",
         "epochs_done",
+        "stop_reason",
         "n_train",
         "n_test",
         "state",
