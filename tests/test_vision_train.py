@@ -195,20 +195,21 @@ def test_training_writes_a_complete_vision_model_artifact(blobs, tmp_path):
         assert np.allclose(state["mean"].numpy(), pix.mean(0), atol=1e-3)
 
 
-def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
-    full = tmp_path / "full.h5"
-    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
-
-    cut = tmp_path / "cut.h5"
-
-    def stop_after_first(epoch, row):
-        if epoch == 1:
+def interrupt_after(epochs_done: int, cfg: TrainVisionConfig) -> None:
+    """Run ``cfg`` and stop it as a Ctrl-C would once ``epochs_done`` epochs are checkpointed."""
+    def stop(epoch, row):
+        if epoch == epochs_done:
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train_vision(
-            tiny_config(blobs, cut, epochs=3), show_progress=False, epoch_callback=stop_after_first
-        )
+        train_vision(cfg, show_progress=False, epoch_callback=stop)
+
+
+def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    interrupt_after(1, tiny_config(blobs, cut, epochs=3))
     partial = partial_path_for(cut)
     assert partial.exists() and not cut.exists()
     with h5py.File(partial) as f:
@@ -435,14 +436,7 @@ def test_a_resumed_run_may_change_where_it_ends_and_nothing_else(blobs, tmp_path
     full = tmp_path / "full.h5"
     train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
     cut = tmp_path / "cut.h5"
-
-    def stop_after_second(epoch, row):
-        if epoch == 2:
-            raise KeyboardInterrupt
-
-    with pytest.raises(KeyboardInterrupt):  # started as a 2-epoch run, killed at its end
-        train_vision(tiny_config(blobs, cut, epochs=2), show_progress=False,
-                     epoch_callback=stop_after_second)
+    interrupt_after(2, tiny_config(blobs, cut, epochs=2))  # a 2-epoch run, killed at its end
     with pytest.raises(ConfigError, match="has 2 epochs done; --epochs must be at least that"):
         train_vision(tiny_config(blobs, cut, epochs=1), resume=True, show_progress=False)
     with pytest.raises(ConfigError, match="different configuration"):
