@@ -425,6 +425,10 @@ def test_min_lr_ends_the_run_at_the_plateau_that_would_go_below_it(blobs, tmp_pa
     assert stop.converged and 0 < stop.epochs_done == expected < 8
     for name in ("lr", "train_loss", "val_loss"):
         assert stop.history[name] == free.history[name][:expected], name
+    # a converged run is finished for any larger --epochs
+    again = train_vision(tiny_config(blobs, tmp_path / "stop.h5", min_lr=1e-3,
+                                     **{**options, "epochs": 20}), resume=True, show_progress=False)
+    assert again.epochs_done == expected and again.history == stop.history
     with open_artifact(tmp_path / "stop.h5") as f:
         assert f.attrs["stop_reason"] == "converged"
         assert json.loads(f.attrs["config"])["min_lr"] == 1e-3

@@ -286,10 +286,16 @@ def train_vision(
     out = Path(cfg.out)
     if resume and out.exists() and not partial_path_for(out).exists():
         info = read_info(out, "vision_model")
-        if not same_config(info.config, _stored_config(cfg)):
+        # a converged run would stop where it did with any larger --epochs
+        converged = info.attrs.get("stop_reason") == "converged"
+        if not same_config(info.config, _stored_config(cfg), ("epochs",) if converged else ()):
             require(
                 False, f"{out}: is finished and was made with other options; rerun without --resume"
             )
+        if converged:
+            require(cfg.epochs >= int(info.attrs["epochs_done"]),
+                    f"{out}: converged after {info.attrs['epochs_done']} epochs, more than "
+                    f"--epochs {cfg.epochs}")
         return _result_of(out)
     threads = set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
