@@ -105,6 +105,9 @@ def train_vision_command(
     loss has not improved for 10 epochs, 20% held out. Checkpoints every epoch into OUT.partial;
     --resume continues. The artifact keeps the best (lowest validation loss) weights.
 
+    Train until converged: `--epochs 60 --min-lr 1e-4` ends at the plateau after the learning
+    rate reached 1e-4 (two drops), or after 60 epochs; `retinakit inspect` says which.
+
     More data later? `retinakit merge old.h5 new.h5 --out all.h5`, then
     `train-vision all.h5 --init-from model.h5 --lr 0.001 --epochs 20` goes on from the trained
     model and never tests on images it learnt from.
