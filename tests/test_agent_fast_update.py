@@ -221,5 +221,14 @@ def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits(tmp_path):
     assert set(row["update_rates"]) >= {"sb3", "fused", "autograd", "matrix floor"}
     assert "matrix floor" in result.output and row["update_rates"]["matrix floor"] > 0
     assert f"{row['stock_updates_per_s']:,.0f}" in result.output
+    assert row["updates_per_transition"] == 1.0
     bad = CliRunner().invoke(app, [*args, "--update", "magic"])
     assert bad.exit_code == 1 and "--update: expected one of fused" in bad.output
+
+
+def test_bench_agent_times_one_update_per_transition_with_parallel_envs():
+    from retinakit.benchmarks.agent import bench_state
+
+    result = bench_state("dynamics / oracle", "dynamics", "oracle", env_steps=3, updates=4,
+                         train_steps=20, rounds=1, n_envs=2)
+    assert result.updates_per_transition == 1.0

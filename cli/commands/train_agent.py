@@ -261,8 +261,8 @@ def bench_agent_command(
         "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
         "alternating rounds in this run (matrix floor: the update's matrix products alone, what "
         "no implementation of the same maths can beat on this CPU); train steps: transitions per "
-        "second of the whole loop (with N envs, a vector step stores N transitions and takes one "
-        "update)"
+        "second of the whole loop (with N envs, a vector step stores N transitions and takes N "
+        "updates, one per transition as with one env: train-agent --gradient-steps -1)"
     )
 
 

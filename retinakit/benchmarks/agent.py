@@ -36,6 +36,9 @@ class AgentBenchResult:
     update: str = "fused"
     #: Updates/s of every implementation timed (same run, alternating rounds).
     update_rates: dict[str, float] = field(default_factory=dict)
+    #: Updates per stored transition in the timed training loop: 1, as the paper's DDPG, with
+    #: any number of environments.
+    updates_per_transition: float = float("nan")
 
     @property
     def update_speedup(self) -> float:
@@ -83,6 +86,7 @@ def bench_state(
         torch_threads=torch_threads,
         update=update,
         n_envs=n_envs,
+        gradient_steps=-1,  # one update per transition, as one environment trains, for any n_envs
     )
     venv = _make_vec_env(cfg, vision_model)
     try:
@@ -101,14 +105,16 @@ def bench_state(
         stock_rate, update_rate = rates["sb3"], rates[update]
         model.update_mode = update
         start = time.perf_counter()
-        done = model.num_timesteps
+        done, updated = model.num_timesteps, model._n_updates
         model.learn(train_steps, reset_num_timesteps=False)
         train_rate = (model.num_timesteps - done) / (time.perf_counter() - start)
+        per_transition = (model._n_updates - updated) / (model.num_timesteps - done)
         obs_dim = int(np.prod(venv.observation_space.shape))
     finally:
         venv.close()
     return AgentBenchResult(
-        name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update, rates
+        name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update, rates,
+        per_transition,
     )
 
 
