@@ -196,7 +196,13 @@ def _expected_text(kind: str | Iterable[str] | None) -> str:
     return "a retinakit " + " or ".join(f"'{k}'" for k in kind) + " artifact"
 
 
-def _open_h5(path: Path, expected: str, mode: str = "r") -> h5py.File:
+#: How a file another process holds open for writing fails to open (HDF5's file lock).
+_LOCKED = "unable to lock file"
+
+
+def _open_h5(path: Path, expected: str, mode: str = "r", snapshot: bool = False) -> h5py.File:
+    """``snapshot``: read without HDF5's file lock, so a file another process is writing opens
+    as its last flush left it (for looking only: what is read may be mid-change)."""
     if not path.exists():
         raise ArtifactError(f"{path}: no such file (expected {expected})")
     if path.is_dir():
@@ -204,8 +210,13 @@ def _open_h5(path: Path, expected: str, mode: str = "r") -> h5py.File:
     if not h5py.is_hdf5(str(path)):
         raise ArtifactError(f"{path}: not an HDF5 file (expected {expected})")
     try:
-        return h5py.File(path, mode)
+        return h5py.File(path, mode, locking=False) if snapshot else h5py.File(path, mode)
     except OSError as exc:
+        if _LOCKED in str(exc):
+            raise ArtifactError(
+                f"{path}: is open for writing in another process (a run still going?); wait "
+                "for it or stop it (`retinakit inspect` shows it as its last checkpoint left it)"
+            ) from None
         reason = str(exc).split("(")[-1].rstrip(")") if "(" in str(exc) else str(exc)
         raise ArtifactError(
             f"{path}: truncated or corrupt HDF5 file ({reason}) (expected {expected})"
@@ -309,16 +320,27 @@ def read_info(path: str | os.PathLike, kind: str | Iterable[str] | None = None) 
 
 @contextmanager
 def open_artifact(
-    path: str | os.PathLike, kind: str | Iterable[str] | None = None
+    path: str | os.PathLike, kind: str | Iterable[str] | None = None, snapshot: bool = False
 ) -> Iterator[h5py.File]:
-    """Open an artifact read-only after validating it (see :func:`read_info`)."""
+    """Open an artifact read-only after validating it (see :func:`read_info`); ``snapshot``:
+    also when another process is writing it (see :func:`is_being_written`), as its last flush
+    left it: for looking at a run in progress, not for computing from."""
     path = Path(path)
-    fh = _open_h5(path, _expected_text(kind))
+    fh = _open_h5(path, _expected_text(kind), snapshot=snapshot)
     try:
         _info_from_file(path, fh, kind)
         yield fh
     finally:
         fh.close()
+
+
+def is_being_written(path: str | os.PathLike) -> bool:
+    """Whether another process holds the HDF5 file open for writing (its file lock is taken)."""
+    try:
+        h5py.File(path, "r").close()
+    except OSError as exc:
+        return _LOCKED in str(exc)
+    return False
 
 
 def info_of(fh: h5py.File) -> ArtifactInfo:

@@ -8,13 +8,16 @@ from typing import Any
 
 import h5py
 
-from retinakit.artifacts import info_of, open_artifact
+from retinakit.artifacts import info_of, is_being_written, open_artifact
 
 
 def describe(path: str | os.PathLike) -> dict[str, Any]:
-    """A JSON-ready description of a validated artifact (raises ArtifactError otherwise)."""
+    """A JSON-ready description of a validated artifact (raises ArtifactError otherwise). A
+    file another process is writing (a run's ``.partial``) is described as its last flush left
+    it, with ``being_written`` True."""
     path = Path(path)
-    with open_artifact(path) as fh:
+    being_written = path.is_file() and is_being_written(path)
+    with open_artifact(path, snapshot=being_written) as fh:
         info = info_of(fh)
         datasets: list[dict[str, Any]] = []
 
@@ -52,4 +55,5 @@ def describe(path: str | os.PathLike) -> dict[str, Any]:
         "parents": info.parents,
         "attributes": attrs,
         "datasets": datasets,
+        "being_written": being_written,
     }

@@ -8,9 +8,11 @@ from pathlib import Path
 
 import h5py
 import numpy as np
+import pytest
 from typer.testing import CliRunner
 
 from retinakit import __version__
+from retinakit.errors import ArtifactError
 from retinakit_cli.main import app
 from tests.cli_entry import COMMAND
 from tests.test_artifacts import write_toy
@@ -68,6 +70,36 @@ def test_inspect_prints_brackets_as_written(tmp_path: Path) -> None:
     result = runner.invoke(app, ["inspect", str(path)], terminal_width=400)
     assert result.exit_code == 0, result.output
     assert "run[cube].h5" in result.output
+
+
+def test_a_file_another_process_writes_is_inspected_and_refused_elsewhere(tmp_path) -> None:
+    """A run's .partial, held open for writing by the run: `inspect` shows it as flushed; any
+    stage that would compute from it says why it cannot, in one line."""
+    import sys
+
+    from retinakit.artifacts import read_info
+
+    path = tmp_path / "a.h5"
+    write_toy(path)
+    writer = subprocess.Popen(
+        [sys.executable, "-c", "import h5py, sys, time; f = h5py.File(sys.argv[1], 'a'); "
+         "print('open', flush=True); time.sleep(60)", str(path)],
+        stdout=subprocess.PIPE, text=True)
+    try:
+        assert writer.stdout.readline().strip() == "open"
+        result = runner.invoke(app, ["inspect", str(path)], terminal_width=400)
+        assert result.exit_code == 0, result.output
+        assert "(being written by another process: as of its last checkpoint)" in result.output
+        assert "/images" in result.output
+        as_json = json.loads(runner.invoke(app, ["inspect", str(path), "--json"]).output)
+        assert as_json["being_written"] is True
+        with pytest.raises(ArtifactError, match="is open for writing in another process"):
+            read_info(path)
+    finally:
+        writer.kill()
+        writer.wait()
+    assert json.loads(runner.invoke(app, ["inspect", str(path), "--json"]).output)[
+        "being_written"] is False
 
 
 def test_inspect_json(tmp_path: Path) -> None:

@@ -25,12 +25,17 @@ def inspect(
     file: Path = typer.Argument(..., help="An artifact (.h5) written by any retinakit stage."),
     as_json: bool = typer.Option(False, "--json", help="Print the description as JSON."),
 ) -> None:
-    """Show an artifact's kind, schema, id, config, parents and datasets."""
+    """Show an artifact's kind, schema, id, config, parents and datasets.
+
+    A run's OUT.partial can be looked at while the run goes on (epochs_done, history and the
+    rest as its last checkpoint left them)."""
     info = describe(file)
     if as_json:
         typer.echo(json.dumps(info, indent=2, sort_keys=True))
         return
-    head = Table(title=f"{info['path']}", show_header=False, title_justify="left")
+    title = info["path"] + (" (being written by another process: as of its last checkpoint)"
+                            if info["being_written"] else "")
+    head = Table(title=title, show_header=False, title_justify="left")
     head.add_column(style="bold")
     head.add_column()
     for key in ("kind", "schema_version", "id", "created_utc", "seed"):
