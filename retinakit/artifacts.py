@@ -440,6 +440,24 @@ def same_config(found: Any, config: Any, may_differ: Iterable[str] = ()) -> bool
     return isinstance(found, dict) and strip(found) == strip(config)
 
 
+#: Root attribute: the software (as :func:`software_versions`, with "utc") of each resume that
+#: ran other code than the file was started with; ``software`` stays the start's.
+RESUMED_SOFTWARE_ATTR = "resumed_software"
+
+
+def _note_resumed_software(fh: h5py.File) -> None:
+    """Record the software of a resume when it is not the one the file was started with, so an
+    artifact made by two versions of the code says so."""
+    now = software_versions()
+    started = json.loads(fh.attrs.get("software", "{}"))
+    before = json.loads(fh.attrs.get(RESUMED_SOFTWARE_ATTR, "[]"))
+    last = {k: v for k, v in (before[-1] if before else started).items() if k != "utc"}
+    if now != last:
+        stamp = datetime.now(timezone.utc).isoformat(timespec="seconds")
+        fh.attrs[RESUMED_SOFTWARE_ATTR] = json.dumps([*before, {"utc": stamp, **now}],
+                                                     sort_keys=True)
+
+
 class ArtifactWriter:
     """Create an artifact atomically.
 
@@ -553,6 +571,7 @@ class ArtifactWriter:
             return self._restart(reason)
         if found_config != json.loads(json.dumps(self.config)):  # e.g. on another backend
             fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
+        _note_resumed_software(fh)
         return fh
 
     def _restart(self, reason: str) -> None:

@@ -356,3 +356,26 @@ def test_array_attributes_are_decoded(tmp_path: Path) -> None:
     info = read_info(path)
     assert info.attrs["lens_box"] == [1, 2, 3, 4]
     assert info.attrs["scale"] == 0.5
+
+
+def test_a_resume_under_other_software_is_recorded(tmp_path: Path, monkeypatch) -> None:
+    import retinakit.artifacts as artifacts
+
+    path = tmp_path / "a.h5"
+    for _ in range(2):  # the same software twice: nothing to record
+        with pytest.raises(KeyboardInterrupt):
+            with ArtifactWriter(path, "images", config={"n": 1}, resumable=True,
+                                resume=True) as w:
+                checkpoint(w.file)
+                raise KeyboardInterrupt
+    with h5py.File(partial_path_for(path)) as f:
+        assert artifacts.RESUMED_SOFTWARE_ATTR not in f.attrs
+        started = json.loads(f.attrs["software"])
+    newer = {**started, "git_commit": "f" * 40}
+    monkeypatch.setattr(artifacts, "software_versions", lambda: newer)
+    with ArtifactWriter(path, "images", config={"n": 1}, resumable=True, resume=True) as w:
+        assert w.resumed
+    info = read_info(path)
+    assert info.software == started  # the start's, as before
+    (resumed,) = json.loads(info.attrs[artifacts.RESUMED_SOFTWARE_ATTR])
+    assert resumed["git_commit"] == "f" * 40 and "utc" in resumed

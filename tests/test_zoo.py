@@ -143,6 +143,23 @@ def test_card_holds_the_evaluation_metrics(vision, tmp_path):
     assert f"retinakit train-vision {vision['cortical'].name} --arch" in card  # its data file
 
 
+def test_card_says_when_a_resume_ran_other_code(vision, tmp_path):
+    import json
+    import shutil
+
+    import h5py
+
+    from retinakit.artifacts import RESUMED_SOFTWARE_ATTR
+
+    model = tmp_path / "resumed.h5"
+    shutil.copy(vision["model"], model)
+    with h5py.File(model, "a") as f:
+        f.attrs[RESUMED_SOFTWARE_ATTR] = json.dumps(
+            [{"git_commit": "abc123", "utc": "2026-12-18T03:19:00+00:00"}])
+    card = model_card(model, [], name="tiny", out=tmp_path / "c.md")
+    assert "| resumed under git commit | abc123 (2026-12-18T03:19:00+00:00) |" in card
+
+
 def test_zoo_add_list_get_offline(vision, tmp_path):
     root = tmp_path / "zoo"
     entry = add_model("tiny_resnet128", vision["model"], [vision["evaluation"]], "test model", root)

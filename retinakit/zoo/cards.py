@@ -15,7 +15,13 @@ from typing import Any
 
 import h5py
 
-from retinakit.artifacts import ArtifactInfo, locate_parent, open_artifact, read_info
+from retinakit.artifacts import (
+    RESUMED_SOFTWARE_ATTR,
+    ArtifactInfo,
+    locate_parent,
+    open_artifact,
+    read_info,
+)
 from retinakit.errors import ArtifactError
 
 CITATION = """@inproceedings{boyd2020retina,
@@ -205,6 +211,10 @@ def _details(info: ArtifactInfo, attrs: dict[str, Any]) -> list[tuple[str, Any]]
     rows += [(k, attrs[k]) for k in keys if k in attrs]
     rows.append(("retinakit", info.software.get("retinakit")))
     rows.append(("git commit", info.software.get("git_commit")))
+    resumed = json.loads(attrs.get(RESUMED_SOFTWARE_ATTR, "[]"))
+    if resumed:  # an interrupted run that went on under other code
+        rows.append(("resumed under git commit", ", ".join(
+            f"{r.get('git_commit')} ({r.get('utc')})" for r in resumed)))
     return rows
 
 
