@@ -35,6 +35,7 @@ def describe(path: str | os.PathLike) -> dict[str, Any]:
                 )
 
         fh.visititems(visit)
+        history = _history(fh)
     attrs = dict(info.attrs)
     if info.kind == "retina" and "fixation_x" in attrs and "fixation_rule" not in attrs:
         from retinakit.retina.retina import fixation_rule  # files made before it was stored
@@ -55,5 +56,20 @@ def describe(path: str | os.PathLike) -> dict[str, Any]:
         "parents": info.parents,
         "attributes": attrs,
         "datasets": datasets,
+        "history": history,
         "being_written": being_written,
     }
+
+
+def _history(fh: h5py.File) -> dict[str, list[float]] | None:
+    """A training's per-epoch rows (``/history``: 1-D datasets of one length, e.g. a vision
+    model's epoch, lr, train and validation loss), or None."""
+    group = fh.get("history")
+    if not isinstance(group, h5py.Group):
+        return None
+    columns = {name: ds for name, ds in group.items()
+               if isinstance(ds, h5py.Dataset) and ds.ndim == 1}
+    lengths = {len(ds) for ds in columns.values()}
+    if not columns or len(lengths) != 1:
+        return None
+    return {name: ds[()].tolist() for name, ds in columns.items()}

@@ -373,6 +373,11 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     assert f"wrote {out}: 1 epochs" in result.output
     assert read_info(out, "vision_model").config["epochs"] == 1
     assert read_info(out, "vision_model").config["lr_patience"] == 10
+    shown = runner.invoke(app, ["inspect", str(out)], terminal_width=200)
+    assert shown.exit_code == 0 and "history" in shown.output and "val_loss" in shown.output
+    history = json.loads(runner.invoke(app, ["inspect", str(out), "--json"]).output)["history"]
+    with open_artifact(out) as f:
+        assert history["val_loss"] == f["history/val_loss"][:].tolist() and history["epoch"] == [1]
     bad = runner.invoke(app, [*args[:3], "vgg", *args[4:]])
     assert bad.exit_code == 1
     assert "arch must be one of ['resnet128', 'resnet128_coord'," in bad.output

@@ -83,6 +83,17 @@ def inspect(
         )
     out_console.print(data)
 
+    history = info["history"]
+    if history:  # a training's epochs, e.g. to follow a run by its .partial
+        order = [c for c in ("epoch", "lr", "train_loss", "val_loss", "seconds") if c in history]
+        order += sorted(set(history) - set(order))
+        table = Table(title="history", title_justify="left")
+        for col in order:
+            table.add_column(col, justify="right")
+        for row in zip(*(history[c] for c in order), strict=True):
+            table.add_row(*(f"{v:.5g}" if isinstance(v, float) else str(v) for v in row))
+        out_console.print(table)
+
 
 def register(app: typer.Typer) -> None:
     app.command("inspect")(inspect)
