@@ -48,20 +48,18 @@ def vision_table() -> list[str]:
     lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
              "| within 0.2 of the centre: error (u, v) / px (images) | training | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for cam, cam_label in CAMERAS:
-        for kind, label in INPUTS:
-            found = read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True)
-            if found is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
-                continue
-            m = found["metrics"]
-            uv, px, n = near_centre(found["eccentricity"])
-            if "cortical_width" in m:  # the network's input size
-                label += f" ({m['cortical_width']}x{m['cortical_height']})"
-            lines.append(
-                f"| {cam_label} | {label} | {m['split_rows']:,} ({m['n']:,}) | {m['mae']:.4f} "
-                f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | {training(m)} "
-                f"| `{found['id']}` |")
+    for cam_label, label, found in evaluations():
+        if found is None:
+            lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
+            continue
+        m = found["metrics"]
+        uv, px, n = near_centre(found["eccentricity"])
+        if "cortical_width" in m:  # the network's input size
+            label += f" ({m['cortical_width']}x{m['cortical_height']})"
+        lines.append(
+            f"| {cam_label} | {label} | {m['split_rows']:,} ({m['n']:,}) | {m['mae']:.4f} "
+            f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | {training(m)} "
+            f"| `{found['id']}` |")
     return lines
 
 
@@ -88,19 +86,15 @@ def tablev() -> list[str]:
     return lines
 
 
-def evaluations() -> list[tuple[str, str, dict]]:
-    """(camera label, input label, evaluation) of every vision evaluation there is."""
-    found = []
-    for cam, cam_label in CAMERAS:
-        for kind, label in INPUTS:
-            evaluation = read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True)
-            if evaluation is not None:
-                found.append((cam_label, label, evaluation))
-    return found
+def evaluations() -> list[tuple[str, str, dict | None]]:
+    """(camera label, input label, its vision evaluation or None: not run) of each pair."""
+    return [(cam_label, label,
+             read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True))
+            for cam, cam_label in CAMERAS for kind, label in INPUTS]
 
 
 def markdown() -> str:
-    drawn = bool(evaluations())  # figure() draws it from the same files
+    drawn = any(e for *_, e in evaluations())  # figure() draws it from the same files
     picture = [f"![error by eccentricity]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
     return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), "", END])
 
@@ -108,7 +102,7 @@ def markdown() -> str:
 def figure() -> None:
     """Mean (u, v) error against the target's distance from the image centre: retina (solid)
     and plain downscale (dashed) of the same frames, one colour per camera."""
-    found = evaluations()
+    found = [(cam, label, e) for cam, label, e in evaluations() if e is not None]
     if not found:
         return  # nothing evaluated yet
     import matplotlib
