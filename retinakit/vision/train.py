@@ -435,6 +435,8 @@ def train_vision(
             checkpoint(f)
         n_train = len(train_idx)
 
+        # with min_lr the run may end before its last epoch (the bar's eta is then an upper bound)
+        of_epochs = f"{cfg.epochs} at most" if cfg.min_lr > 0 else str(cfg.epochs)
         with progress_bar(
             cfg.epochs * n_train,
             f"train {cfg.arch}",
@@ -460,7 +462,7 @@ def train_vision(
                     running[1] += n
                     bar.advance(n)
                     bar.status(
-                        f"epoch {epoch + 1}/{cfg.epochs} train {running[0] / running[1]:.4f}"
+                        f"epoch {epoch + 1}/{of_epochs} train {running[0] / running[1]:.4f}"
                         f" best val {best:.4f}"
                     )
 
@@ -506,7 +508,7 @@ def train_vision(
                 f.flush()
                 checkpoint(f, epochs_done=epoch + 1)
                 bar.status(
-                    f"epoch {epoch + 1}/{cfg.epochs} train {train_loss:.4f} val {val_loss:.4f}"
+                    f"epoch {epoch + 1}/{of_epochs} train {train_loss:.4f} val {val_loss:.4f}"
                 )
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
