@@ -144,3 +144,38 @@ def terminate_as_interrupt() -> Iterator[None]:
         yield
     finally:
         signal.signal(signal.SIGTERM, previous)
+
+
+class StopRequest:
+    """Set by :func:`stop_at_safe_point` when Ctrl-C or SIGTERM arrives: the job should save
+    its state at its next safe point and then raise :class:`Interrupted`."""
+
+    def __init__(self) -> None:
+        self.requested = False
+
+
+@contextmanager
+def stop_at_safe_point() -> Iterator[StopRequest]:
+    """Defer Ctrl-C and SIGTERM for a loop whose state is torn mid-step (an optimiser step
+    half applied): the first signal only sets ``requested``, which the loop checks between
+    steps, saves and stops; a second one interrupts at once. Outside the main thread signals
+    are left alone (``requested`` then stays False)."""
+    request = StopRequest()
+
+    def handler(signum, frame):  # noqa: ARG001
+        if request.requested:
+            raise Interrupted()
+        request.requested = True
+        console.print("stopping after this step, once its state is saved "
+                      "(again to stop at once, losing it)")
+
+    try:
+        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    except ValueError:  # not the main thread
+        yield request
+        return
+    try:
+        yield request
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)

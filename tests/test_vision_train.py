@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+from dataclasses import replace
 from pathlib import Path
 
 import h5py
@@ -20,6 +23,7 @@ from retinakit.artifacts import (
     read_info,
 )
 from retinakit.errors import ArtifactError, ConfigError
+from retinakit.progress import Interrupted
 from retinakit.vision import CorticalData, TrainVisionConfig, load, split_indices, train_vision
 from retinakit.vision.models import to_input
 from retinakit.vision.precision import autocast
@@ -105,6 +109,19 @@ def tiny_config(data: Path, out: Path, **kw) -> TrainVisionConfig:
     )
     base.update(kw)
     return TrainVisionConfig(**base)
+
+
+def assert_same_training(a_path: Path, b_path: Path) -> None:
+    """Two vision_model artifacts hold the same best weights and the same epoch history."""
+    with open_artifact(a_path) as a, open_artifact(b_path) as b:
+        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
+        assert list(wa) == list(wb)
+        for key in wa:
+            assert torch.equal(wa[key], wb[key]), key
+        for name in ("train_loss", "val_loss", "lr", "epoch"):
+            assert np.array_equal(a["history"][name][:], b["history"][name][:]), name
+        assert b.attrs["best_epoch"] == a.attrs["best_epoch"]
+        assert b.attrs["batches_done"] == 0  # no mid-epoch state left named
 
 
 @pytest.fixture(scope="module")
@@ -218,13 +235,8 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
         train_vision(tiny_config(blobs, cut, epochs=3, lr=0.02), resume=True, show_progress=False)
     result = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
     assert result.epochs_done == 3 and cut.exists()
+    assert_same_training(full, cut)
     with open_artifact(full) as a, open_artifact(cut) as b:
-        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
-        assert list(wa) == list(wb)
-        for key in wa:
-            assert torch.equal(wa[key], wb[key]), key
-        for name in ("train_loss", "val_loss", "lr", "epoch"):
-            assert np.array_equal(a["history"][name][:], b["history"][name][:]), name
         assert np.array_equal(a["split/test_index"][:], b["split/test_index"][:])
     # resuming a finished run returns it unchanged
     again = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
@@ -259,14 +271,7 @@ def test_sigkill_then_resume_gives_the_same_weights(blobs, tmp_path, moment, cap
         assert resumed in err
     assert_one_warning_at_most(err.replace(resumed, ""))
     assert result.epochs_done == 3
-    with open_artifact(full) as a, open_artifact(cut) as b:
-        wa, wb = read_weights(a["weights"]), read_weights(b["weights"])
-        assert list(wa) == list(wb)
-        for key in wa:
-            assert torch.equal(wa[key], wb[key]), key
-        for name in ("train_loss", "val_loss", "lr", "epoch"):
-            assert np.array_equal(a["history"][name][:], b["history"][name][:]), name
-        assert b.attrs["best_epoch"] == a.attrs["best_epoch"]
+    assert_same_training(full, cut)
 
 
 def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
@@ -460,3 +465,95 @@ def test_a_resumed_run_may_change_where_it_ends_and_nothing_else(blobs, tmp_path
             assert torch.equal(wa[key], wb[key]), key
         config = json.loads(b.attrs["config"])
         assert (config["epochs"], config["min_lr"]) == (3, 1e-9)  # what the run came to
+
+
+def _stop_at(epoch: int, batch: int, action):
+    """A batch_callback that runs ``action`` after that batch of that epoch."""
+    def callback(e: int, b: int) -> None:
+        if (e, b) == (epoch, batch):
+            action()
+    return callback
+
+
+def _raise_interrupt() -> None:
+    raise KeyboardInterrupt
+
+
+def test_a_run_stopped_mid_epoch_resumes_from_that_batch(blobs, tmp_path, capsys):
+    # 64 training rows in batches of 16: 4 batches an epoch; a checkpoint after every batch
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=3, checkpoint_minutes=1e-9)
+    with pytest.raises(KeyboardInterrupt):
+        train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, 2, _raise_interrupt))
+    with h5py.File(partial_path_for(cut)) as f:
+        assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 2)
+    capsys.readouterr()
+    # checkpoint_minutes only says how to run: resuming with another value is the same run
+    train_vision(replace(cfg, checkpoint_minutes=0), resume=True, show_progress=False)
+    err = " ".join(capsys.readouterr().err.split())
+    assert f"resuming {partial_path_for(cut)} in epoch 2, after 32 of its images" in err
+    assert_same_training(full, cut)
+
+
+def test_ctrl_c_mid_epoch_saves_at_the_next_batch_then_stops(blobs, tmp_path):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=3, checkpoint_minutes=0)  # no timed checkpoints
+    ctrl_c = _stop_at(2, 1, lambda: os.kill(os.getpid(), signal.SIGINT))
+    with pytest.raises(Interrupted):
+        train_vision(cfg, show_progress=False, batch_callback=ctrl_c)
+    with h5py.File(partial_path_for(cut)) as f:  # the batch after the signal was saved
+        assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 2)
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
+    train_vision(cfg, resume=True, show_progress=False)
+    assert_same_training(full, cut)
+
+
+_CHILD_MID_EPOCH = """
+import json, sys, time
+from retinakit.vision import TrainVisionConfig, train_vision
+def wait_after(epoch, batch):
+    if (epoch, batch) == (2, 3):
+        print("checkpointed", flush=True)
+        time.sleep(60)
+train_vision(TrainVisionConfig(**json.loads(sys.argv[1])), show_progress=False,
+             batch_callback=wait_after)
+"""
+
+
+def test_sigkill_mid_epoch_then_resume_gives_the_same_weights(blobs, tmp_path):
+    from dataclasses import asdict
+
+    from tests.killing import run_and_kill
+
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=3, checkpoint_minutes=1e-9)
+    run_and_kill(_CHILD_MID_EPOCH, [json.dumps(asdict(cfg))], cut, "late")
+    with h5py.File(partial_path_for(cut)) as f:
+        assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 3)
+    train_vision(cfg, resume=True, show_progress=False)
+    assert_same_training(full, cut)
+
+
+def test_an_unreadable_mid_epoch_checkpoint_restarts_that_epoch(blobs, tmp_path, capsys):
+    from retinakit.vision.store import checkpoint_slot
+
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=2), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=2, checkpoint_minutes=1e-9)
+    with pytest.raises(KeyboardInterrupt):
+        train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, 2, _raise_interrupt))
+    with h5py.File(partial_path_for(cut), "a") as f:
+        blob = f["checkpoint"][checkpoint_slot(2)]
+        blob[: len(blob) // 2] = 0  # torn
+    capsys.readouterr()
+    train_vision(cfg, resume=True, show_progress=False)
+    err = " ".join(capsys.readouterr().err.split())
+    assert "the mid-epoch checkpoint of epoch 2 is unreadable: that epoch starts again" in err
+    assert_same_training(full, cut)

@@ -72,8 +72,13 @@ def train_vision_command(
         1024, help="Keep the images in memory when they take at most this many MiB; else stream."
     ),
     resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial); --epochs and --min-lr "
+        False, "--resume", help="Continue an interrupted run (OUT.partial) from its last "
+        "checkpoint, with the weights an uninterrupted run would have; --epochs and --min-lr "
         "may differ from its start (to train on, or to stop once converged)."
+    ),
+    checkpoint_minutes: float = typer.Option(
+        10.0, help="Also checkpoint within an epoch this often (0: at epoch ends only), so a "
+        "kill loses at most this much; Ctrl-C saves at the next batch, then stops."
     ),
     init_from: Path = typer.Option(
         None, "--init-from", help="Fine-tune: start from this vision_model's best weights (same "
@@ -102,8 +107,9 @@ def train_vision_command(
     """Train a ResNet to predict the object's (u, v) from cortical images (the paper's recipe).
 
     MSE loss, SGD lr 0.01 momentum 0.9 weight decay 1e-5, batch 32, lr ÷10 when the validation
-    loss has not improved for 10 epochs, 20% held out. Checkpoints every epoch into OUT.partial;
-    --resume continues. The artifact keeps the best (lowest validation loss) weights.
+    loss has not improved for 10 epochs, 20% held out. Checkpoints into OUT.partial after every
+    epoch and every --checkpoint-minutes within one (Ctrl-C: at the next batch); --resume
+    continues from there. The artifact keeps the best (lowest validation loss) weights.
 
     Train until converged: `--epochs 60 --min-lr 1e-4` ends at the plateau after the learning
     rate reached 1e-4 (two drops), or after 60 epochs; `retinakit inspect` says which.
@@ -131,6 +137,7 @@ def train_vision_command(
         cache_max_mb=cache_max_mb,
         device=device,
         num_threads=num_threads,
+        checkpoint_minutes=checkpoint_minutes,
         precision=precision,
         init_from=str(init_from) if init_from else "",
     )

@@ -14,12 +14,13 @@ are what the artifact's ``/weights`` holds; layout in :mod:`retinakit.vision.sto
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import time
 from collections.abc import Callable
 from contextlib import ExitStack
-from dataclasses import dataclass, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -42,7 +43,14 @@ from retinakit.artifacts import (
 )
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
-from retinakit.progress import console, progress_bar, terminate_as_interrupt
+from retinakit.progress import (
+    Interrupted,
+    StopRequest,
+    console,
+    progress_bar,
+    stop_at_safe_point,
+    terminate_as_interrupt,
+)
 from retinakit.vision.data import CorticalData, split_indices
 from retinakit.vision.heldout import (
     InitModel,
@@ -62,6 +70,7 @@ from retinakit.vision.positions import cortical_positions
 from retinakit.vision.precision import PRECISIONS, autocast, native_bf16
 from retinakit.vision.store import (
     checkpoint_slot,
+    read_blob,
     read_checkpoint,
     write_blob,
     write_weights,
@@ -69,7 +78,7 @@ from retinakit.vision.store import (
 
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
-RUNTIME_FIELDS = ("device", "num_threads", "data", "out")
+RUNTIME_FIELDS = ("device", "num_threads", "data", "out", "checkpoint_minutes")
 #: Config fields that only say where a run ends: a partial run may be resumed with other values
 #: (its epochs so far do not depend on them), e.g. to go on past --epochs until it converges.
 RUN_LENGTH_FIELDS = ("epochs", "min_lr")
@@ -126,6 +135,11 @@ class TrainVisionConfig:
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
     """CPU threads for torch (0: all cores)."""
+    checkpoint_minutes: float = 10.0
+    """Also save the training state within an epoch this often (0: only at epoch ends), so a
+    kill loses at most this much of an epoch (one at the paper's scale on a CPU takes hours);
+    Ctrl-C or SIGTERM saves at the next batch and stops. A resumed run goes on from that batch
+    and ends with the weights of an uninterrupted one."""
     init_from: str = ""
     """A ``vision_model`` artifact whose best weights and input normalisation start the run
     (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
@@ -172,6 +186,9 @@ def validate_config(cfg: TrainVisionConfig) -> None:
     require(
         cfg.num_threads >= 0, f"num_threads must be >= 0 (0: all cores), found {cfg.num_threads}"
     )
+    require(cfg.checkpoint_minutes >= 0,
+            f"checkpoint_minutes must be >= 0 (0: at epoch ends only), found "
+            f"{cfg.checkpoint_minutes}")
     require(
         cfg.precision in PRECISIONS,
         f"precision must be one of {', '.join(PRECISIONS)}, found {cfg.precision!r}",
@@ -209,6 +226,19 @@ class TrainVisionResult:
     history: dict[str, list[float]]
 
 
+@dataclass
+class EpochProgress:
+    """How far an epoch's training pass has got: what a mid-epoch checkpoint saves besides the
+    model and optimiser, so the resumed pass skips those batches and ends with the same loss."""
+
+    batches: int = 0
+    loss_sum: float = 0.0
+    """Sum over the batches done of (batch MSE x batch size)."""
+    images: int = 0
+    seconds: float = 0.0
+    """Time spent on this epoch by the runs before this one."""
+
+
 def _run_epoch(
     model: CorticalResNet,
     batches,
@@ -216,13 +246,17 @@ def _run_epoch(
     optimizer: torch.optim.Optimizer | None,
     on_batch: Callable[[int, float], None] | None = None,
     precision: str = "fp32",
+    progress: EpochProgress | None = None,
 ) -> float:
-    """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE."""
+    """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE.
+
+    With ``progress`` the pass skips the ``progress.batches`` batches already done (drawn, not
+    run) and counts into it after each batch, before ``on_batch``."""
     loss_fn = nn.MSELoss()
     model.train(optimizer is not None)
-    total, count = 0.0, 0
+    progress = progress if progress is not None else EpochProgress()
     with torch.set_grad_enabled(optimizer is not None):
-        for images, targets in batches:
+        for images, targets in itertools.islice(batches, progress.batches, None):
             x = to_input(images, device)
             y = torch.from_numpy(targets).to(device)
             with autocast(device, precision):
@@ -233,11 +267,12 @@ def _run_epoch(
                 loss.backward()
                 optimizer.step()
             value = float(loss.detach())
-            total += value * len(images)
-            count += len(images)
+            progress.batches += 1
+            progress.loss_sum += value * len(images)
+            progress.images += len(images)
             if on_batch is not None:
                 on_batch(len(images), value)
-    return total / max(count, 1)
+    return progress.loss_sum / max(progress.images, 1)
 
 
 def _stored_config(cfg: TrainVisionConfig) -> dict[str, Any]:
@@ -272,6 +307,7 @@ def train_vision(
     resume: bool = False,
     show_progress: bool = True,
     epoch_callback: Callable[[int, dict[str, float]], None] | None = None,
+    batch_callback: Callable[[int, int], None] | None = None,
     backend: Backend | None = None,
 ) -> TrainVisionResult:
     """Train ``cfg.arch`` on ``cfg.data`` and write the ``vision_model`` artifact ``cfg.out``.
@@ -279,7 +315,9 @@ def train_vision(
     ``resume=True`` continues ``<out>.partial`` left by an interrupted run with the same options
     (a finished ``out`` is returned as is). ``epoch_callback(epoch, row)`` is called after each
     epoch has been checkpointed (``row``: that epoch's history); an exception it raises stops the
-    run and keeps the partial file, as a Ctrl-C would. ``backend``: the one running this run
+    run and keeps the partial file, as a Ctrl-C would; ``batch_callback(epoch, batches)`` likewise
+    after each training batch (and its mid-epoch checkpoint, if one was due). ``backend``: the
+    one running this run
     (a sweep's worker), recorded in the config.
     """
     validate_config(cfg)
@@ -421,12 +459,16 @@ def train_vision(
                 f"--epochs must be at least that, found {cfg.epochs}")
         if init is not None and epochs_done == 0:
             load_init_weights(model, init)
-        if epochs_done > 0:
+        resumed, state = _mid_epoch_state(f, epochs_done) if writer.resumed else (None, None)
+        if state is None and epochs_done > 0:
             state = read_checkpoint(f, epochs_done)
+        if state is not None:
             model.load_state_dict(state["model"])
             optimizer.load_state_dict(state["optimizer"])
             scheduler.load_state_dict(state["scheduler"])
-            console.print(f"resuming {writer.partial_path} after epoch {epochs_done}")
+            where = (f"in epoch {epochs_done + 1}, after {resumed.images:,} of its images"
+                     if resumed is not None else f"after epoch {epochs_done}")
+            console.print(f"resuming {writer.partial_path} {where}")
         best_val = float(f.attrs["best_val_loss"])
         history = f["history"]
         for name in history:  # rows of an epoch interrupted before its checkpoint
@@ -434,6 +476,7 @@ def train_vision(
         if writer.resumed:
             checkpoint(f)
         n_train = len(train_idx)
+        saver = _MidEpochSaver(f, model, optimizer, scheduler, cfg.checkpoint_minutes)
 
         # with min_lr the run may end before its last epoch (the bar's eta is then an upper bound)
         of_epochs = f"{cfg.epochs} at most" if cfg.min_lr > 0 else str(cfg.epochs)
@@ -441,7 +484,7 @@ def train_vision(
             cfg.epochs * n_train,
             f"train {cfg.arch}",
             unit="img",
-            completed=epochs_done * n_train,
+            completed=epochs_done * n_train + (resumed.images if resumed is not None else 0),
             disable=not show_progress,
         ) as bar:
             for epoch in range(epochs_done, cfg.epochs):
@@ -449,32 +492,39 @@ def train_vision(
                     break
                 started = time.perf_counter()
                 lr = optimizer.param_groups[0]["lr"]
-                running = [0.0, 0]
+                progress = resumed if resumed is not None else EpochProgress()
+                resumed = None
 
                 def on_batch(
                     n: int,
-                    loss: float,
+                    loss: float,  # noqa: ARG001 - the running mean is in progress
                     epoch: int = epoch,
-                    running: list = running,
+                    progress: EpochProgress = progress,
+                    started: float = started,
                     best: float = best_val,
                 ) -> None:
-                    running[0] += loss * n
-                    running[1] += n
                     bar.advance(n)
                     bar.status(
-                        f"epoch {epoch + 1}/{of_epochs} train {running[0] / running[1]:.4f}"
-                        f" best val {best:.4f}"
+                        f"epoch {epoch + 1}/{of_epochs} train "
+                        f"{progress.loss_sum / progress.images:.4f} best val {best:.4f}"
                     )
+                    saver.after_batch(epoch, progress, started)
+                    if batch_callback is not None:
+                        batch_callback(epoch + 1, progress.batches)
 
                 rng = np.random.default_rng([cfg.seed, epoch])
-                train_loss = _run_epoch(
-                    model,
-                    data.batches(train_idx, cfg.batch_size, rng, min_batch=2),
-                    device,
-                    optimizer,
-                    on_batch,
-                    cfg.precision,
-                )
+                with stop_at_safe_point() as saver.stop:
+                    train_loss = _run_epoch(
+                        model,
+                        data.batches(train_idx, cfg.batch_size, rng, min_batch=2),
+                        device,
+                        optimizer,
+                        on_batch,
+                        cfg.precision,
+                        progress,
+                    )
+                if cfg.checkpoint_minutes > 0:  # a kill during validation loses no training
+                    saver.save(epoch, progress, started)
                 val_loss = _run_epoch(
                     model, data.batches(test_idx, 256), device, None, precision=cfg.precision
                 )
@@ -489,12 +539,15 @@ def train_vision(
                     "train_loss": train_loss,
                     "val_loss": val_loss,
                     "lr": lr,
-                    "seconds": time.perf_counter() - started,
+                    "seconds": progress.seconds + time.perf_counter() - started,
                 }
                 for name, value in row.items():
                     append_rows(history[name], np.array([value]))
                 # The new state goes into the other slot and is flushed before epochs_done
-                # names it: a kill at any moment leaves the last checkpoint whole.
+                # names it: a kill at any moment leaves the last checkpoint whole. (That slot
+                # held this epoch's mid-epoch state: batches_done stops naming it first.)
+                f.attrs["batches_done"] = 0
+                f.flush()
                 write_blob(
                     f.require_group("checkpoint"),
                     checkpoint_slot(epoch + 1),
@@ -512,6 +565,9 @@ def train_vision(
                 )
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
+            # a run resumed mid-epoch that then ends at once (its --epochs, or converged by a
+            # new --min-lr) leaves that state unused
+            f.attrs["batches_done"] = 0
             converged = _converged(optimizer, cfg.min_lr)
             f.attrs["stop_reason"] = "converged" if converged else "epochs"
             if converged:
@@ -524,6 +580,68 @@ def _converged(optimizer: torch.optim.Optimizer, min_lr: float) -> bool:
     """Whether the learning rate has dropped below ``min_lr`` (a relative margin absorbs the
     rounding of repeated ÷10: 0.01 / 10 / 10 is 1.0000000000000002e-4)."""
     return min_lr > 0 and optimizer.param_groups[0]["lr"] < min_lr * (1 - 1e-6)
+
+
+class _MidEpochSaver:
+    """Saves the training state within an epoch: every ``minutes`` (0: never) and when a stop
+    is requested (``stop``, set per training pass by :func:`stop_at_safe_point`), which it
+    then raises as :class:`Interrupted`.
+
+    The state goes into the checkpoint slot that the epoch's end will fill, so the last whole
+    epoch's state stays intact beside it; ``batches_done`` names it only once it is flushed."""
+
+    def __init__(self, f, model, optimizer, scheduler, minutes: float) -> None:
+        self.f, self.model, self.optimizer, self.scheduler = f, model, optimizer, scheduler
+        self.every_s = float(minutes) * 60.0
+        self.saved_at = time.perf_counter()
+        self.stop: StopRequest = StopRequest()
+
+    def after_batch(self, epoch: int, progress: EpochProgress, started: float) -> None:
+        due = self.every_s > 0 and time.perf_counter() - self.saved_at >= self.every_s
+        if due or self.stop.requested:
+            self.save(epoch, progress, started)
+        if self.stop.requested:
+            raise Interrupted()
+
+    def save(self, epoch: int, progress: EpochProgress, started: float) -> None:
+        """Checkpoint the state after ``progress.batches`` batches of epoch ``epoch + 1``."""
+        f = self.f
+        f.attrs["batches_done"] = 0  # while the slot is rewritten it holds nothing to resume
+        f.flush()
+        spent = progress.seconds + time.perf_counter() - started
+        write_blob(
+            f.require_group("checkpoint"),
+            checkpoint_slot(epoch + 1),
+            {
+                "model": self.model.state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "scheduler": self.scheduler.state_dict(),
+                "epoch": epoch,  # the epochs done: this state is within the next one
+                "progress": asdict(replace(progress, seconds=spent)),
+            },
+        )
+        f.flush()
+        checkpoint(f, batches_done=progress.batches)
+        self.saved_at = time.perf_counter()
+
+
+def _mid_epoch_state(f, epochs_done: int) -> tuple[EpochProgress | None, dict | None]:
+    """The state a mid-epoch checkpoint saved within epoch ``epochs_done + 1`` and how far that
+    epoch had got, or (None, None) when there is none (or it cannot be read: the epoch then
+    starts again from the last whole epoch's state)."""
+    batches = int(f.attrs.get("batches_done", 0))
+    if batches <= 0:
+        return None, None
+    try:
+        state = read_blob(f["checkpoint"], checkpoint_slot(epochs_done + 1))
+    except Exception:  # noqa: BLE001 - a torn blob fails in torch.load's own ways
+        state = None
+    if (not isinstance(state, dict) or state.get("epoch") != epochs_done
+            or state.get("progress", {}).get("batches") != batches):
+        console.print(f"note: the mid-epoch checkpoint of epoch {epochs_done + 1} is unreadable: "
+                      "that epoch starts again")
+        return None, None
+    return EpochProgress(**state["progress"]), state
 
 
 _HISTORY = ("epoch", "train_loss", "val_loss", "lr", "seconds")
