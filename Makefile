@@ -50,7 +50,11 @@ bench-record: install
 	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
 	$(RK) bench env --image-steps 30 --collect-n 120 --json $(BENCH_OUT)/env.json
 	$(RK) bench retina --lens-width 926 --json $(BENCH_OUT)/retina.json
-	$(RK) bench vision --json $(BENCH_OUT)/vision.json
+	$(RK) bench vision --height 42 --width 76 --batch-size 64 --steps 6 --warmup 2 \
+	    --json $(BENCH_OUT)/vision.json
+	$(RK) bench vision --height 54 --width 104 --precision fp32 --steps 6 --warmup 2 \
+	    --json $(BENCH_OUT)/vision_1280x800_x0.2.json
+	$(RK) bench vision --precision fp32 --steps 3 --json $(BENCH_OUT)/vision_paper_x0.7.json
 	$(RK) bench agent --json $(BENCH_OUT)/agent.json
 	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
 

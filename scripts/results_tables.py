@@ -142,17 +142,29 @@ def _minutes_per_100k(row: dict) -> float:
     return 100_000 / row["train_steps_per_s"] / 60
 
 
+#: What a `make paper` ResNet trains on by default (Makefile: N=100000 with 20% held out,
+#: EPOCHS=50): the bench vision rows say how long that takes at their rate.
+PAPER_TRAIN_IMAGES, PAPER_EPOCHS = 80_000, 50
+
+
 def _bench(name: str) -> dict | None:
     path = RESULTS / "bench" / f"{name}.json"
-    return json.loads(path.read_text()) if path.exists() else None
+    if not path.exists():
+        return None
+    return {**json.loads(path.read_text()), "file": path.name}
 
 
 def _state(record: dict) -> str:
     machine = record["machine"]
     load = machine.get("load_average") or ["?"]
     bf16 = {True: ", bf16 units", False: ", no bf16 units"}.get(machine.get("cpu_bf16_units"), "")
-    return (f"`{record['bench']}.json`, {record['created_utc'][:10]}, {machine['cpu_count']} "
+    return (f"`{record['file']}`, {record['created_utc'][:10]}, {machine['cpu_count']} "
             f"CPUs{bf16}, load {load[0]}")
+
+
+def _paper_training_days(images_per_s: float) -> float:
+    """Days a `make paper` ResNet training takes at a training rate (images/s)."""
+    return PAPER_TRAIN_IMAGES * PAPER_EPOCHS / images_per_s / 86_400
 
 
 def bench_rows() -> list[str]:
@@ -175,13 +187,16 @@ def bench_rows() -> list[str]:
                          f"| {r['to_cortical_ms']:.2f} ms/frame | {_state(retina)} |")
         lines.append(f"| retina | sampling speed-up over the per-node reference loop "
                      f"| {retina['speedup']:,.0f}x | {_state(retina)} |")
-    vision = _bench("vision")
-    if vision:
+    # one record per cortical size: vision.json (the zoo's), vision_<camera>_x<scale>.json
+    for name in sorted(p.stem for p in (RESULTS / "bench").glob("vision*.json")):
+        vision = _bench(name)
         shape = f"{vision['options']['height']}x{vision['options']['width']}"
         for r in vision["rows"]:
+            days = _paper_training_days(r["train_images_per_s"])
             lines.append(f"| vision | {r['architecture']} {r['precision']} on {r['device']}, "
                          f"{shape}: training / inference | {r['train_images_per_s']:,.1f} / "
-                         f"{r['infer_images_per_s']:,.1f} img/s | {_state(vision)} |")
+                         f"{r['infer_images_per_s']:,.1f} img/s; {PAPER_TRAIN_IMAGES:,} images x "
+                         f"{PAPER_EPOCHS} epochs: {days:,.1f} days | {_state(vision)} |")
     agent = _bench("agent")
     if agent:
         for r in agent["rows"]:
