@@ -611,6 +611,30 @@ class ArtifactWriter:
                 self.partial_path.unlink()
 
 
+#: Root attribute of an artifact trained on from a finished one: the finished one's id.
+EXTENDED_FROM_ATTR = "extended_from"
+
+
+def reopen_finished(path: str | os.PathLike) -> str:
+    """Make a finished resumable artifact a partial one again, so that its run can go on (a
+    training to more epochs): it is copied to its partial path, which a resumed
+    :class:`ArtifactWriter` then continues; ``path`` stays as it is until that run ends and
+    replaces it. The copy gets a new id (its content will change) and records the finished
+    one's as ``extended_from``; returns that id."""
+    import shutil
+
+    path = Path(path)
+    partial = partial_path_for(path)
+    shutil.copyfile(path, partial)
+    with h5py.File(partial, "a") as fh:
+        old_id = str(fh.attrs["id"])
+        fh.attrs[EXTENDED_FROM_ATTR] = old_id
+        fh.attrs["id"] = uuid.uuid4().hex[:16]
+        fh.attrs["complete"] = False
+        fh.attrs[CHECKPOINTS_ATTR] = 1  # its last state is whole: resumable
+    return old_id
+
+
 def _short_reason(exc: BaseException) -> str:
     """The last parenthesised part of an HDF5 error (its cause), else the message."""
     text = str(exc)

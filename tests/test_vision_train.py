@@ -557,3 +557,28 @@ def test_an_unreadable_mid_epoch_checkpoint_restarts_that_epoch(blobs, tmp_path,
     err = " ".join(capsys.readouterr().err.split())
     assert "the mid-epoch checkpoint of epoch 2 is unreadable: that epoch starts again" in err
     assert_same_training(full, cut)
+
+
+def test_resume_with_more_epochs_trains_a_finished_run_on(blobs, tmp_path, capsys):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    train_vision(tiny_config(blobs, cut, epochs=2), show_progress=False)  # finished at 2
+    first_id = read_info(cut).id
+    with pytest.raises(ConfigError, match="is finished after 2 epochs; --epochs above that"):
+        train_vision(tiny_config(blobs, cut, epochs=2, min_lr=1e-9), resume=True,
+                     show_progress=False)
+    with pytest.raises(ConfigError, match="made with other options"):
+        train_vision(tiny_config(blobs, cut, epochs=3, lr=0.02), resume=True,
+                     show_progress=False)
+    capsys.readouterr()
+    result = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
+    assert "training " + str(cut) + " on from epoch 2" in " ".join(capsys.readouterr().err.split())
+    assert result.epochs_done == 3 and not partial_path_for(cut).exists()
+    assert_same_training(full, cut)
+    info = read_info(cut)
+    assert info.id != first_id and info.attrs["extended_from"] == first_id
+    assert info.config["epochs"] == 3
+    # finished at its --epochs again: the same options return it as it is
+    again = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
+    assert again.epochs_done == 3 and read_info(cut).id == info.id

@@ -74,7 +74,8 @@ def train_vision_command(
     resume: bool = typer.Option(
         False, "--resume", help="Continue an interrupted run (OUT.partial) from its last "
         "checkpoint, with the weights an uninterrupted run would have; --epochs and --min-lr "
-        "may differ from its start (to train on, or to stop once converged)."
+        "may differ from its start (to train on, or to stop once converged). A finished OUT "
+        "that stopped at its --epochs trains on to a larger --epochs (replaced at the end)."
     ),
     checkpoint_minutes: float = typer.Option(
         10.0, help="Also checkpoint within an epoch this often (0: at epoch ends only), so a "
@@ -112,7 +113,8 @@ def train_vision_command(
     continues from there. The artifact keeps the best (lowest validation loss) weights.
 
     Train until converged: `--epochs 60 --min-lr 1e-4` ends at the plateau after the learning
-    rate reached 1e-4 (two drops), or after 60 epochs; `retinakit inspect` says which.
+    rate reached 1e-4 (two drops), or after 60 epochs; `retinakit inspect` says which. Not
+    converged after 60? The same command with `--epochs 90 --resume` goes on from epoch 60.
 
     More data later? `retinakit merge old.h5 new.h5 --out all.h5`, then
     `train-vision all.h5 --init-from model.h5 --lr 0.001 --epochs 20` goes on from the trained

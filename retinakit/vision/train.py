@@ -37,6 +37,7 @@ from retinakit.artifacts import (
     parent_record,
     partial_path_for,
     read_info,
+    reopen_finished,
     rows_intact,
     same_config,
     truncate_rows,
@@ -323,18 +324,8 @@ def train_vision(
     validate_config(cfg)
     out = Path(cfg.out)
     if resume and out.exists() and not partial_path_for(out).exists():
-        info = read_info(out, "vision_model")
-        # a converged run would stop where it did with any larger --epochs
-        converged = info.attrs.get("stop_reason") == "converged"
-        if not same_config(info.config, _stored_config(cfg), ("epochs",) if converged else ()):
-            require(
-                False, f"{out}: is finished and was made with other options; rerun without --resume"
-            )
-        if converged:
-            require(cfg.epochs >= int(info.attrs["epochs_done"]),
-                    f"{out}: converged after {info.attrs['epochs_done']} epochs, more than "
-                    f"--epochs {cfg.epochs}")
-        return _result_of(out)
+        if not _extends_finished(cfg, out):
+            return _result_of(out)
     threads = set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
     if device.type == "cuda":
@@ -574,6 +565,31 @@ def train_vision(
                 bar.status(f"converged after epoch {int(f.attrs['epochs_done'])}: the learning "
                            f"rate is below min_lr {cfg.min_lr:g}")
     return _result_of(out)
+
+
+def _extends_finished(cfg: TrainVisionConfig, out: Path) -> bool:
+    """Whether ``--resume`` on the finished ``out`` trains it on (to a larger ``--epochs``; it
+    then becomes the partial file again, see :func:`~retinakit.artifacts.reopen_finished`)
+    rather than returning it as it is; ConfigError when it was made with other options."""
+    info = read_info(out, "vision_model")
+    done = int(info.attrs["epochs_done"])
+    # a converged run would stop where it did with any larger --epochs
+    converged = info.attrs.get("stop_reason") == "converged"
+    if not same_config(info.config, _stored_config(cfg), RUN_LENGTH_FIELDS):
+        require(False, f"{out}: is finished and was made with other options; rerun without "
+                "--resume")
+    if converged:
+        require(cfg.epochs >= done,
+                f"{out}: converged after {done} epochs, more than --epochs {cfg.epochs}")
+        return False
+    if cfg.epochs <= done:
+        require(same_config(info.config, _stored_config(cfg)),
+                f"{out}: is finished after {done} epochs; --epochs above that trains it on")
+        return False
+    reopen_finished(out)
+    console.print(f"training {out} on from epoch {done} (it had stopped at its --epochs) to at "
+                  f"most {cfg.epochs}; the file is replaced when the run ends")
+    return True
 
 
 def _converged(optimizer: torch.optim.Optimizer, min_lr: float) -> bool:
