@@ -5,10 +5,12 @@ learning rate is divided by 10 when the validation loss has not improved for 10 
 (ReduceLROnPlateau), and the run ends when it would drop below ``min_lr`` (converged) or after
 ``epochs``; 20% of the data (by episode) held out by a seeded split. Batches stream
 from the HDF5 file (see :mod:`retinakit.vision.data`). Every epoch is checkpointed into the
-partial output file, so ``resume=True`` continues an interrupted run and gives the same weights
-as an uninterrupted one (the epoch's row order is drawn from ``(seed, epoch)``; the model,
-optimiser and scheduler states are restored exactly); a resumed run may change only where it
-ends (``epochs``, ``min_lr``). The best weights (lowest validation loss)
+partial output file, and within an epoch every ``checkpoint_minutes`` and at the next batch
+after Ctrl-C, so ``resume=True`` continues an interrupted run and gives the same weights as an
+uninterrupted one (the epoch's row order is drawn from ``(seed, epoch)``, and a resume within
+an epoch skips the batches done; the model, optimiser and scheduler states are restored
+exactly); a resumed run may change only where it ends (``epochs``, ``min_lr``), and a finished
+run that stopped at its ``epochs`` trains on with a larger one. The best weights (lowest validation loss)
 are what the artifact's ``/weights`` holds; layout in :mod:`retinakit.vision.store`.
 """
 
