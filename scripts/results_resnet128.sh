@@ -11,6 +11,9 @@
 # model go to runs/results/cube/. Every stage resumes where it stopped: rerun after a kill.
 #   scripts/results_resnet128.sh              (the zoo's model: 20 epochs, fp32)
 #   WORKERS=1 scripts/results_resnet128.sh    (collect in one process, beside another job)
+#   EPOCHS=60 MIN_LR=1e-5 MODEL=runs/results/cube/resnet128_retina_fp32.h5 \
+#       scripts/results_resnet128.sh          (trains the finished 20-epoch model on until it
+#                                              has converged: --resume goes on from epoch 20)
 #   EPOCHS=30 PRECISION=bf16 MODEL=runs/results/cube/resnet128_bf16.h5 OUT=results/resnet128 \
 #       ZOO=0 scripts/results_resnet128.sh    (results/resnet128/: the same data, 30 epochs in
 #                                              bf16 on a CPU with bf16 units, evaluated there)
@@ -24,6 +27,7 @@ R=runs/results/cube
 MODEL=${MODEL:-$R/resnet128_retina.h5}
 EPOCHS=${EPOCHS:-20}
 PATIENCE=${PATIENCE:-3}
+MIN_LR=${MIN_LR:-0}  # 0: every epoch; e.g. 1e-5: until the plateau after lr reached 1e-5
 PRECISION=${PRECISION:-fp32}
 OUT=${OUT:-}  # a folder: evaluate the model there too (e.g. a run that stays out of the zoo)
 WORKERS=${WORKERS:-2}
@@ -41,7 +45,7 @@ C="--width 320 --height 200 --workers $WORKERS --retina runs/results/zoo/retina.
 [ -f $R/cube_cortical.h5 ] || $RK merge $R/random.h5 $R/guided.h5 $R/guided2.h5 \
     --out $R/cube_cortical.h5
 $RK train-vision $R/cube_cortical.h5 --arch resnet128 --epochs $EPOCHS --lr-patience $PATIENCE \
-    --precision $PRECISION --seed 0 --num-threads $THREADS --out $MODEL --resume
+    --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS --out $MODEL --resume
 if [ -n "$OUT" ]; then
     mkdir -p $OUT
     [ -f $OUT/vision_test.h5 ] || $RK evaluate $MODEL --data runs/results/zoo/test_cortical.h5 \
