@@ -50,3 +50,21 @@ def test_lines_come_at_most_every_log_interval(monkeypatch):
         for _ in range(100):
             bar.advance()
     assert not [line for line in out.getvalue().splitlines() if line.startswith("convert: ")]
+
+
+def test_a_first_signal_asks_for_a_stop_a_second_interrupts_at_once(monkeypatch):
+    import os
+    import signal
+
+    import pytest
+
+    out = _log_console(monkeypatch)
+    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    with progress.stop_at_safe_point() as stop:
+        assert not stop.requested
+        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before the next line
+        assert stop.requested
+        assert "stopping after this step" in out.getvalue()
+        with pytest.raises(progress.Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)
+    assert {sig: signal.getsignal(sig) for sig in before} == before
