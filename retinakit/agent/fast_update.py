@@ -183,13 +183,6 @@ class _FlatParams:
             offset += n
         self._ptrs = [p.data_ptr() for p in params]
 
-    @staticmethod
-    def supports(buffer: Any) -> bool:
-        """Whether :meth:`sample` can read this replay buffer (SB3's plain ReplayBuffer)."""
-        from stable_baselines3.common.buffers import ReplayBuffer
-
-        return type(buffer) is ReplayBuffer and not buffer.optimize_memory_usage
-
     def intact(self) -> bool:
         """Whether every parameter still lives in the buffer (``.to()`` etc. re-seat them)."""
         return [p.data_ptr() for p in self.params] == self._ptrs

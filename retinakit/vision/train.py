@@ -10,8 +10,9 @@ after Ctrl-C, so ``resume=True`` continues an interrupted run and gives the same
 uninterrupted one (the epoch's row order is drawn from ``(seed, epoch)``, and a resume within
 an epoch skips the batches done; the model, optimiser and scheduler states are restored
 exactly); a resumed run may change only where it ends (``epochs``, ``min_lr``), and a finished
-run that stopped at its ``epochs`` trains on with a larger one. The best weights (lowest validation loss)
-are what the artifact's ``/weights`` holds; layout in :mod:`retinakit.vision.store`.
+run that stopped at its ``epochs`` trains on with a larger one. The best weights (lowest
+validation loss) are what the artifact's ``/weights`` holds; layout in
+:mod:`retinakit.vision.store`.
 """
 
 from __future__ import annotations
