@@ -40,37 +40,44 @@ OUT=${OUT:-results/paper_camera}
 FIG=${FIG:-docs/results/paper_camera}
 export OMP_WAIT_POLICY=PASSIVE
 
-camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]
+camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]: the data
     local name=$1 w=$2 h=$3 nodes=$4 scale=$5; shift 5
-    local d=$R/$name o=$OUT/$name
-    mkdir -p "$d" "$o"
+    local d=$R/$name
+    mkdir -p "$d" "$OUT/$name"
     [ -f $d/retina.h5 ] || $RK retina build --nodes $nodes --seed 0 --width $w --height $h "$@" \
         --out $d/retina.h5
     local c="--width $w --height $h --workers $WORKERS --retina $d/retina.h5 --scale $scale --also-downscale"
     [ -f $d/random.h5 ] || $RK collect --n $N_RANDOM --seed 30 $c --out $d/random.h5 --resume
     [ -f $d/guided.h5 ] || $RK collect --n $N_GUIDED --seed 31 $c --policy $A --policy-fraction 1 \
         --out $d/guided.h5 --resume
-    for kind in cortical downscale; do
-        local suffix
-        suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
-        [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
-            --out $d/all_$kind.h5
-        $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
-            --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS \
-            --out $d/resnet64_$kind.h5 --resume
-        [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
-            --num-threads $THREADS --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
-        [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \
-            --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
-            --num-threads $THREADS --out $o/tablev_$kind.h5
-    done
+}
+network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downscale images,
+    # its held-out evaluation and Table V
+    local name=$1 w=$2 h=$3 kind=$4
+    local d=$R/$name o=$OUT/$name suffix
+    suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
+    [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
+        --out $d/all_$kind.h5
+    $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
+        --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS \
+        --out $d/resnet64_$kind.h5 --resume
+    [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
+        --num-threads $THREADS --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
+    [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \
+        --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
+        --num-threads $THREADS --out $o/tablev_$kind.h5
 }
 camera 1280x800 1280 800 50000 $SCALE --lens-width 926
-camera 320x200 320 200 8000 0.35
-# The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator, self-contained.
+network 1280x800 1280 800 cortical
+# The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator, self-contained,
+# as soon as its evaluations exist (the networks after it take hours each on a CPU).
 if [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
     $RK zoo add resnet64_retina50k $R/1280x800/resnet64_cortical.h5 \
         -e $OUT/1280x800/vision_cortical.h5 -e $OUT/1280x800/tablev_cortical.h5 \
         --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's lens, \
 cortex x $SCALE); random + guided blue-cube images"
 fi
+network 1280x800 1280 800 downscale
+camera 320x200 320 200 8000 0.35
+network 320x200 320 200 cortical
+network 320x200 320 200 downscale
