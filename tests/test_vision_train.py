@@ -489,6 +489,12 @@ def test_a_run_stopped_mid_epoch_resumes_from_that_batch(blobs, tmp_path, capsys
         train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, 2, _raise_interrupt))
     with h5py.File(partial_path_for(cut)) as f:
         assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 2)
+    from typer.testing import CliRunner
+
+    from retinakit_cli.main import app
+
+    shown = CliRunner().invoke(app, ["inspect", str(partial_path_for(cut))], terminal_width=400)
+    assert "epoch 2 under way: its first 2 batches of 16 are saved" in shown.output
     capsys.readouterr()
     # checkpoint_minutes only says how to run: resuming with another value is the same run
     train_vision(replace(cfg, checkpoint_minutes=0), resume=True, show_progress=False)

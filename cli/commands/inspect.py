@@ -93,6 +93,13 @@ def inspect(
         for row in zip(*(history[c] for c in order), strict=True):
             table.add_row(*(f"{v:.5g}" if isinstance(v, float) else str(v) for v in row))
         out_console.print(table)
+    batches = int(info["attributes"].get("batches_done", 0) or 0)
+    if batches > 0:  # train-vision's checkpoint within the epoch under way
+        epoch = int(info["attributes"].get("epochs_done", 0)) + 1
+        size = info["config"].get("batch_size")
+        of = f" of {size}" if size else ""
+        out_console.print(f"epoch {epoch} under way: its first {batches:,} batches{of} are saved "
+                          "(a mid-epoch checkpoint; --resume goes on from there)")
 
 
 def register(app: typer.Typer) -> None:
