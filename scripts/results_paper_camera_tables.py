@@ -37,11 +37,13 @@ def near_centre(ecc: dict, radius: float = 0.2) -> tuple[float, float, int]:
 
 
 def training(m: dict) -> str:
-    """How the network's training ended: its epochs, its best one, and whether it converged."""
+    """How the network's training ended: its epochs, its best one, whether it converged, and
+    its wall time."""
     ended = {"converged": "converged", "epochs": "**not converged** (epoch limit)"}
     n = m.get("epochs_done")
     text = f"{n} epoch{'s' * (n != 1)} (best {m['best_epoch']})" if n is not None else ""
-    return ", ".join(t for t in (text, ended.get(m.get("stop_reason", ""), "")) if t)
+    hours = f"{m['training_seconds'] / 3600:.1f} h" if m.get("training_seconds") else ""
+    return ", ".join(t for t in (text, ended.get(m.get("stop_reason", ""), ""), hours) if t)
 
 
 def vision_table() -> list[str]:

@@ -73,7 +73,9 @@ def test_evaluate_on_the_training_data_uses_the_test_split(trained, tmp_path):
     with open_artifact(model) as f:
         test_index = f["split/test_index"][:]
         best = float(f.attrs["best_val_loss"])
+        seconds = float(f["history/seconds"][:].sum())
     assert res.metrics["subset"] == "test split"
+    assert res.metrics["training_seconds"] == pytest.approx(seconds) and seconds > 0
     # how the training ended travels with its evaluation (tiny_config: 2 epochs, no min_lr)
     assert (res.metrics["epochs_done"], res.metrics["stop_reason"]) == (2, "epochs")
     assert (res.metrics["cortical_height"], res.metrics["cortical_width"]) == (16, 24)

@@ -270,6 +270,8 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
         cortical_width=model.cortical_shape[1],
         stop_reason=model.stop_reason,
         split_rows=split_rows,
+        # the training's wall time, its epochs' sum (with whatever shared the machine then)
+        training_seconds=float(sum(history.get("seconds", []))),
     )
     if not image_size[0]:
         for k in ("mae_px_u", "mae_px_v", "mean_error_px", "median_error_px"):
