@@ -479,14 +479,21 @@ def _raise_interrupt() -> None:
     raise KeyboardInterrupt
 
 
-def test_a_run_stopped_mid_epoch_resumes_from_that_batch(blobs, tmp_path, capsys):
-    # 64 training rows in batches of 16: 4 batches an epoch; a checkpoint after every batch
+def _full_and_stopped_at_2_2(blobs, tmp_path, epochs: int):
+    """An uninterrupted run, and the same run (checkpointed after every batch) stopped after
+    batch 2 of epoch 2: (full path, stopped path, the stopped run's config)."""
     full = tmp_path / "full.h5"
-    train_vision(tiny_config(blobs, full, epochs=3), show_progress=False)
+    train_vision(tiny_config(blobs, full, epochs=epochs), show_progress=False)
     cut = tmp_path / "cut.h5"
-    cfg = tiny_config(blobs, cut, epochs=3, checkpoint_minutes=1e-9)
+    cfg = tiny_config(blobs, cut, epochs=epochs, checkpoint_minutes=1e-9)
     with pytest.raises(KeyboardInterrupt):
         train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, 2, _raise_interrupt))
+    return full, cut, cfg
+
+
+def test_a_run_stopped_mid_epoch_resumes_from_that_batch(blobs, tmp_path, capsys):
+    # 64 training rows in batches of 16: 4 batches an epoch
+    full, cut, cfg = _full_and_stopped_at_2_2(blobs, tmp_path, epochs=3)
     with h5py.File(partial_path_for(cut)) as f:
         assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 2)
     from typer.testing import CliRunner
@@ -549,12 +556,7 @@ def test_sigkill_mid_epoch_then_resume_gives_the_same_weights(blobs, tmp_path):
 def test_an_unreadable_mid_epoch_checkpoint_restarts_that_epoch(blobs, tmp_path, capsys):
     from retinakit.vision.store import checkpoint_slot
 
-    full = tmp_path / "full.h5"
-    train_vision(tiny_config(blobs, full, epochs=2), show_progress=False)
-    cut = tmp_path / "cut.h5"
-    cfg = tiny_config(blobs, cut, epochs=2, checkpoint_minutes=1e-9)
-    with pytest.raises(KeyboardInterrupt):
-        train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, 2, _raise_interrupt))
+    full, cut, cfg = _full_and_stopped_at_2_2(blobs, tmp_path, epochs=2)
     with h5py.File(partial_path_for(cut), "a") as f:
         blob = f["checkpoint"][checkpoint_slot(2)]
         blob[: len(blob) // 2] = 0  # torn
