@@ -317,12 +317,12 @@ def train_vision(
     """Train ``cfg.arch`` on ``cfg.data`` and write the ``vision_model`` artifact ``cfg.out``.
 
     ``resume=True`` continues ``<out>.partial`` left by an interrupted run with the same options
-    (a finished ``out`` is returned as is). ``epoch_callback(epoch, row)`` is called after each
-    epoch has been checkpointed (``row``: that epoch's history); an exception it raises stops the
-    run and keeps the partial file, as a Ctrl-C would; ``batch_callback(epoch, batches)`` likewise
-    after each training batch (and its mid-epoch checkpoint, if one was due). ``backend``: the
-    one running this run
-    (a sweep's worker), recorded in the config.
+    (a finished ``out`` is returned as is, or trained on when it stopped at its ``epochs`` and
+    ``cfg.epochs`` is larger). ``epoch_callback(epoch, row)`` is called after each epoch has been
+    checkpointed (``row``: that epoch's history); an exception it raises stops the run and keeps
+    the partial file, as a Ctrl-C would; ``batch_callback(epoch, batches)`` likewise after each
+    training batch (and its mid-epoch checkpoint, if one was due). ``backend``: the one running
+    this run (a sweep's worker), recorded in the config.
     """
     validate_config(cfg)
     out = Path(cfg.out)
