@@ -127,6 +127,9 @@ NETWORKS = (
     ("ResNet128 (zoo `resnet128_retina`): the ResNet64's data, fp32 "
      "(`scripts/results_resnet128.sh`)", "zoo/vision_resnet128_retina.h5",
      "zoo/tablev_resnet128_retina.h5", None),
+    ("The same ResNet128 trained on from its epoch 20 at lr 1e-4 (`EPOCHS=... MIN_LR=1e-5 "
+     "scripts/results_resnet128.sh`; not in the zoo)", "resnet128_converged/vision_test.h5",
+     "resnet128_converged/tablev.h5", None),
     ("ResNet128 on the same data, bf16 (the same script on a Xeon; its model was not kept)",
      "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
     ("ResNet128, the first round's (inside the zoo's earlier `ddpg_resnet128_features`)",
@@ -147,7 +150,10 @@ def networks() -> list[str]:
         m, lm = ev["metrics"], loop["metrics"]
         if group is not None:
             lm = next(r for r in lm["by_group"] if r["object"] == group)
-        lines.append(f"| {label} | {m['split_rows']:,} | {m['best_epoch']} | {m['mse']:.5f} | "
+        # evaluations made since train-vision recorded it also say how many epochs ran
+        best = (f"{m['best_epoch']} of {m['epochs_done']}" if m.get("epochs_done")
+                else str(m["best_epoch"]))
+        lines.append(f"| {label} | {m['split_rows']:,} | {best} | {m['mse']:.5f} | "
                      f"{m['mae']:.4f} | "
                      f"{lm['mean_reward']:.3f} ± {lm['std_reward']:.3f}, "
                      f"{lm['success_rate']:.0%} centred |")
