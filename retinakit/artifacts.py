@@ -33,6 +33,7 @@ import json
 import math
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import uuid
@@ -621,8 +622,6 @@ def reopen_finished(path: str | os.PathLike) -> str:
     :class:`ArtifactWriter` then continues; ``path`` stays as it is until that run ends and
     replaces it. The copy gets a new id (its content will change) and records the finished
     one's as ``extended_from``; returns that id."""
-    import shutil
-
     path = Path(path)
     partial = partial_path_for(path)
     shutil.copyfile(path, partial)
