@@ -538,22 +538,8 @@ def train_vision(
                 for name, value in row.items():
                     append_rows(history[name], np.array([value]))
                 # The new state goes into the other slot and is flushed before epochs_done
-                # names it: a kill at any moment leaves the last checkpoint whole. (That slot
-                # held this epoch's mid-epoch state: batches_done stops naming it first.)
-                f.attrs["batches_done"] = 0
-                f.flush()
-                write_blob(
-                    f.require_group("checkpoint"),
-                    checkpoint_slot(epoch + 1),
-                    {
-                        "model": model.state_dict(),
-                        "optimizer": optimizer.state_dict(),
-                        "scheduler": scheduler.state_dict(),
-                        "epoch": epoch + 1,
-                    },
-                )
-                f.flush()
-                checkpoint(f, epochs_done=epoch + 1)
+                # names it: a kill at any moment leaves the last checkpoint whole.
+                saver.store(epoch, {"epoch": epoch + 1}, epochs_done=epoch + 1)
                 bar.status(
                     f"epoch {epoch + 1}/{of_epochs} train {train_loss:.4f} val {val_loss:.4f}"
                 )
@@ -624,10 +610,17 @@ class _MidEpochSaver:
 
     def save(self, epoch: int, progress: EpochProgress, started: float) -> None:
         """Checkpoint the state after ``progress.batches`` batches of epoch ``epoch + 1``."""
+        spent = progress.seconds + time.perf_counter() - started
+        # "epoch": the epochs done, this state is within the next one
+        self.store(epoch, {"epoch": epoch, "progress": asdict(replace(progress, seconds=spent))},
+                   batches_done=progress.batches)
+
+    def store(self, epoch: int, extra: dict, **attrs) -> None:
+        """Write the model, optimiser and scheduler states (and ``extra``) into the slot of
+        epoch ``epoch + 1``, then :func:`checkpoint` ``attrs`` (what names the new state)."""
         f = self.f
         f.attrs["batches_done"] = 0  # while the slot is rewritten it holds nothing to resume
         f.flush()
-        spent = progress.seconds + time.perf_counter() - started
         write_blob(
             f.require_group("checkpoint"),
             checkpoint_slot(epoch + 1),
@@ -635,12 +628,11 @@ class _MidEpochSaver:
                 "model": self.model.state_dict(),
                 "optimizer": self.optimizer.state_dict(),
                 "scheduler": self.scheduler.state_dict(),
-                "epoch": epoch,  # the epochs done: this state is within the next one
-                "progress": asdict(replace(progress, seconds=spent)),
+                **extra,
             },
         )
         f.flush()
-        checkpoint(f, batches_done=progress.batches)
+        checkpoint(f, **attrs)
         self.saved_at = time.perf_counter()
 
 
