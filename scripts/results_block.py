@@ -64,7 +64,8 @@ def main(argv: list[str], markdown: Callable[[], str], begin: str, end: str,
 def read_evaluation(path: Path, eccentricity: bool = False) -> dict[str, Any] | None:
     """An evaluation artifact's ``metrics``, ``config`` and ``id`` (and, with ``eccentricity``,
     its error-by-eccentricity table: ``edges``, ``count``, ``mean_error_uv``,
-    ``mean_error_px``), or None where it was not run."""
+    ``mean_error_px``, and the model's training ``history`` where recorded), or None where it
+    was not run."""
     import h5py
 
     if not path.exists():
@@ -75,4 +76,6 @@ def read_evaluation(path: Path, eccentricity: bool = False) -> dict[str, Any] | 
         if eccentricity and "eccentricity" in fh:
             out["eccentricity"] = {k: fh["eccentricity"][k][()].tolist()
                                    for k in ("edges", "count", "mean_error_uv", "mean_error_px")}
+            if "history" in fh:
+                out["history"] = {k: fh["history"][k][()].tolist() for k in fh["history"]}
     return out

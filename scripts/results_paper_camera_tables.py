@@ -15,7 +15,7 @@ from results_block import main, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
-FIGURE = ROOT / "docs" / "results" / "paper_camera_eccentricity.png"
+FIGURE = ROOT / "docs" / "results" / "paper_camera_comparison.png"
 BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
 INPUTS = (("cortical", "retina"), ("downscale", "plain downscale, same pixel budget"))
@@ -97,13 +97,16 @@ def evaluations() -> list[tuple[str, str, dict | None]]:
 
 def markdown() -> str:
     drawn = any(e for *_, e in evaluations())  # figure() draws it from the same files
-    picture = [f"![error by eccentricity]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
+    alt = "error by eccentricity and learning curves"
+    picture = [f"![{alt}]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
     return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), "", END])
 
 
 def figure() -> None:
-    """Mean (u, v) error against the target's distance from the image centre: retina (solid)
-    and plain downscale (dashed) of the same frames, one colour per camera."""
+    """Left: mean (u, v) error against the target's distance from the image centre; right:
+    each network's validation loss by epoch, a dot where its learning rate dropped (so "both
+    converged" can be seen). Retina solid, plain downscale of the same frames dashed, one
+    colour per camera."""
     found = [(cam, label, e) for cam, label, e in evaluations() if e is not None]
     if not found:
         return  # nothing evaluated yet
@@ -114,20 +117,33 @@ def figure() -> None:
     import numpy as np
 
     colours = dict(zip((label for _, label in CAMERAS), ("tab:blue", "tab:orange"), strict=True))
-    fig, ax = plt.subplots(figsize=(7, 4), layout="constrained")
+    fig, (ecc_ax, loss_ax) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
     for cam_label, label, evaluation in found:
+        style = {"color": colours[cam_label],
+                 "linestyle": "-" if label == INPUTS[0][1] else "--",
+                 "label": f"{cam_label}: {label}"}
         ecc = evaluation["eccentricity"]
         edges, count = np.asarray(ecc["edges"]), np.asarray(ecc["count"])
         centres = (edges[:-1] + edges[1:]) / 2
         error = np.where(count > 0, np.asarray(ecc["mean_error_uv"], float), np.nan)
-        ax.plot(centres, error, marker="o", color=colours[cam_label],
-                linestyle="-" if label == INPUTS[0][1] else "--", label=f"{cam_label}: {label}")
-    ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
-    ax.set_xlabel("target's distance |(u, v)| from the image centre")
-    ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
-    ax.set_title("ResNet64 on the retina's cortical images and on a plain downscale")
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=7)
+        ecc_ax.plot(centres, error, marker="o", **style)
+        history = evaluation.get("history")
+        if history and history.get("epoch"):
+            epoch, val, lr = (np.asarray(history[k], float) for k in ("epoch", "val_loss", "lr"))
+            loss_ax.plot(epoch, val, **style)
+            dropped = np.flatnonzero(lr[1:] < lr[:-1]) + 1  # the first epoch at each lower lr
+            loss_ax.plot(epoch[dropped], val[dropped], "o", color=style["color"], markersize=5)
+    ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
+    ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
+    ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
+    ecc_ax.set_title("ResNet64 on the retina's cortical images and on a plain downscale",
+                     fontsize=10)
+    ecc_ax.set_ylim(bottom=0)
+    ecc_ax.legend(fontsize=7)
+    loss_ax.set_yscale("log")
+    loss_ax.set_xlabel("epoch")
+    loss_ax.set_ylabel("validation MSE")
+    loss_ax.set_title("training (dots: the first epoch at each lower learning rate)", fontsize=10)
     FIGURE.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(FIGURE, dpi=110)
     plt.close(fig)

@@ -96,6 +96,9 @@ def test_evaluate_on_the_training_data_uses_the_test_split(trained, tmp_path):
     with open_artifact(tmp_path / "e.h5") as f:
         assert np.array_equal(f["predictions"][:], res.predictions)
         assert np.array_equal(f["eccentricity/count"][:], res.eccentricity["count"])
+        # the training's learning curve travels with its evaluation
+        assert f["history/seconds"][:].sum() == pytest.approx(seconds)
+        assert list(f["history/epoch"][:]) == [1.0, 2.0]
     # the model's predictions, through load(), are what was evaluated
     with h5py.File(data) as f:
         cortical = f["cortical"][:][test_index]
@@ -212,6 +215,33 @@ def test_evaluate_command(trained, tmp_path):
     assert "vision_model" in refused.output
     missing = runner.invoke(app, ["evaluate", str(model)])
     assert missing.exit_code == 1 and "--data" in missing.output
+
+
+def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, monkeypatch):
+    """The paper-camera block (scripts/results_paper_camera_tables.py) fills its row and draws
+    the eccentricity and learning curves from a real evaluation file alone."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
+    try:
+        import results_paper_camera_tables as tables
+    finally:
+        sys.path.pop(0)
+    data, model = trained
+    (tmp_path / "1280x800").mkdir()
+    evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(data), device="cpu",
+                                         num_threads=1,
+                                         out=str(tmp_path / "1280x800" / "vision_cortical.h5")),
+                    show_progress=False)
+    monkeypatch.setattr(tables, "RESULTS", tmp_path)
+    monkeypatch.setattr(tables, "FIGURE", tmp_path / "figure.png")
+    found = [e for *_, e in tables.evaluations() if e is not None]
+    assert len(found) == 1 and found[0]["history"]["epoch"] == [1.0, 2.0]
+    rows = tables.vision_table()
+    assert "| 1280x800, 50k retina | retina (24x16) |" in rows[2] and "2 epochs" in rows[2]
+    assert all("(not run)" in row for row in rows[3:])
+    tables.figure()
+    assert (tmp_path / "figure.png").stat().st_size > 10_000
 
 
 def test_vision_locator_drives_the_environment(tmp_path):

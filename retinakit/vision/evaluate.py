@@ -19,9 +19,11 @@ include training images): evaluate on the merged file, whose ``by_source`` cover
 
 The ``evaluation`` artifact holds them as the JSON attribute ``metrics`` (and one attribute per
 scalar), ``/predictions`` and ``/targets`` (N, 2) float32, ``/index`` (rows of the data file) and
-``/eccentricity/{edges, count, mean_error_uv, mean_error_px}``; attribute ``subject`` is
-"vision_model". Figures (with ``figures``): ``loss_curve.png`` (train/validation loss per epoch,
-like the paper's Fig. 4), ``error_scatter.png`` and ``error_vs_eccentricity.png``.
+``/eccentricity/{edges, count, mean_error_uv, mean_error_px}`` and the model's training
+``/history/{epoch, lr, train_loss, val_loss, seconds}`` (so its learning curve can be drawn
+from the evaluation alone); attribute ``subject`` is "vision_model". Figures (with
+``figures``): ``loss_curve.png`` (train/validation loss per epoch, like the paper's Fig. 4),
+``error_scatter.png`` and ``error_vs_eccentricity.png``.
 """
 
 from __future__ import annotations
@@ -318,6 +320,10 @@ def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation,
         g = f.create_group("eccentricity")
         for key, values in result.eccentricity.items():
             g.create_dataset(key, data=np.asarray(values))
+        if result.history:
+            h = f.create_group("history")
+            for key, values in result.history.items():
+                h.create_dataset(key, data=np.asarray(values, dtype=np.float64))
     return out
 
 
