@@ -130,6 +130,9 @@ NETWORKS = (
     ("The same ResNet128 trained on from its epoch 20 at lr 1e-4 (`EPOCHS=... MIN_LR=1e-5 "
      "scripts/results_resnet128.sh`; not in the zoo)", "resnet128_converged/vision_test.h5",
      "resnet128_converged/tablev.h5", None),
+    ("ResNet128 on the same data, fp32, batch norm's statistics re-estimated before each "
+     "validation (`PRECISE_BN=100 ... scripts/results_resnet128.sh`; not in the zoo)",
+     "resnet128_precise_bn/vision_test.h5", "resnet128_precise_bn/tablev.h5", None),
     ("ResNet128 on the same data, bf16 (the same script on a Xeon; its model was not kept)",
      "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
     ("ResNet128, the first round's (inside the zoo's earlier `ddpg_resnet128_features`)",

@@ -14,6 +14,11 @@
 #   EPOCHS=60 MIN_LR=1e-5 MODEL=runs/results/cube/resnet128_retina_fp32.h5 \
 #       scripts/results_resnet128.sh          (trains the finished 20-epoch model on until it
 #                                              has converged: --resume goes on from epoch 20)
+#   PRECISE_BN=100 EPOCHS=40 MIN_LR=1e-4 MODEL=runs/results/cube/resnet128_precise_bn.h5 \
+#       OUT=results/resnet128_precise_bn ZOO=0 scripts/results_resnet128.sh
+#                                             (the same from scratch, batch norm's statistics
+#                                              re-estimated from 100 training batches before
+#                                              each validation: train-vision --precise-bn)
 #   EPOCHS=30 PRECISION=bf16 MODEL=runs/results/cube/resnet128_bf16.h5 OUT=results/resnet128 \
 #       ZOO=0 scripts/results_resnet128.sh    (results/resnet128/: the same data, 30 epochs in
 #                                              bf16 on a CPU with bf16 units, evaluated there)
@@ -29,6 +34,7 @@ EPOCHS=${EPOCHS:-20}
 PATIENCE=${PATIENCE:-3}
 MIN_LR=${MIN_LR:-0}  # 0: every epoch; e.g. 1e-5: until the plateau after lr reached 1e-5
 PRECISION=${PRECISION:-fp32}
+PRECISE_BN=${PRECISE_BN:-0}  # train-vision --precise-bn (0: off, as the zoo's model was trained)
 OUT=${OUT:-}  # a folder: evaluate the model there too (e.g. a run that stays out of the zoo)
 WORKERS=${WORKERS:-2}
 THREADS=${THREADS:-0}
@@ -45,7 +51,7 @@ C="--width 320 --height 200 --workers $WORKERS --retina runs/results/zoo/retina.
 [ -f $R/cube_cortical.h5 ] || $RK merge $R/random.h5 $R/guided.h5 $R/guided2.h5 \
     --out $R/cube_cortical.h5
 $RK train-vision $R/cube_cortical.h5 --arch resnet128 --epochs $EPOCHS --lr-patience $PATIENCE \
-    --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS --out $MODEL --resume
+    --min-lr $MIN_LR --precision $PRECISION --precise-bn $PRECISE_BN --seed 0 --num-threads $THREADS --out $MODEL --resume
 if [ -n "$OUT" ]; then
     mkdir -p $OUT
     [ -f $OUT/vision_test.h5 ] || $RK evaluate $MODEL --data runs/results/zoo/test_cortical.h5 \

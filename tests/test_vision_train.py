@@ -25,9 +25,10 @@ from retinakit.artifacts import (
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.progress import Interrupted
 from retinakit.vision import CorticalData, TrainVisionConfig, load, split_indices, train_vision
-from retinakit.vision.models import to_input
+from retinakit.vision.models import build_model, to_input
 from retinakit.vision.precision import autocast
-from retinakit.vision.store import read_weights
+from retinakit.vision.store import read_checkpoint, read_weights
+from retinakit.vision.train import reestimate_batch_norm
 
 torch.set_num_threads(1)
 
@@ -346,6 +347,8 @@ def test_bad_options_are_refused(blobs, tmp_path):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", batch_size=1), show_progress=False)
     with pytest.raises(ConfigError, match="precision must be one of fp32, bf16, found 'fp8'"):
         train_vision(tiny_config(blobs, tmp_path / "x.h5", precision="fp8"), show_progress=False)
+    with pytest.raises(ConfigError, match="precise_bn must be >= 0 "):
+        train_vision(tiny_config(blobs, tmp_path / "x.h5", precise_bn=-1), show_progress=False)
     with pytest.raises(ArtifactError, match="expected a retinakit 'cortical' artifact"):
         train_vision(tiny_config(tmp_path / "missing.h5", tmp_path / "x.h5"), show_progress=False)
 
@@ -389,6 +392,13 @@ def test_train_vision_and_bench_commands(blobs, tmp_path):
     bad = runner.invoke(app, [*args, "--min-lr", "0.01"])
     assert bad.exit_code == 1
     assert bad.output.strip() == "error: min_lr must be >= 0 and below lr (0.01), found 0.01"
+    bad = runner.invoke(app, [*args, "--precise-bn", "-3"])
+    assert bad.exit_code == 1
+    assert bad.output.strip() == "error: precise_bn must be >= 0 (0: off), found -3"
+    precise = runner.invoke(app, [*args[:5], str(tmp_path / "p.h5"), *args[6:],
+                                  "--precise-bn", "2"])
+    assert precise.exit_code == 0, precise.output
+    assert read_info(tmp_path / "p.h5", "vision_model").config["precise_bn"] == 2
     bench = runner.invoke(
         app,
         [
@@ -590,3 +600,60 @@ def test_resume_with_more_epochs_trains_a_finished_run_on(blobs, tmp_path, capsy
     # finished at its --epochs again: the same options return it as it is
     again = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
     assert again.epochs_done == 3 and read_info(cut).id == info.id
+
+
+def test_reestimated_batch_norm_holds_the_statistics_of_the_batches_seen(blobs):
+    """One batch of every training image: bn1's running mean and (unbiased) variance become
+    exactly those of its input over that batch; the layers' momentum is restored."""
+    model = build_model("resnet64")
+    with CorticalData(blobs) as data:
+        images, _ = data.read(0, 64)
+    x = to_input(images)
+    with torch.no_grad():
+        seen = model.conv1(model._normalise(x))
+    used = reestimate_batch_norm(model, iter([(images, None), (images[:2], None)]), 1,
+                                 torch.device("cpu"))
+    assert used == 1  # only the first batch was asked for
+    assert torch.allclose(model.bn1.running_mean, seen.mean(dim=(0, 2, 3)), atol=1e-6)
+    assert torch.allclose(model.bn1.running_var, seen.var(dim=(0, 2, 3), unbiased=True),
+                          rtol=1e-5)
+    assert model.bn1.momentum == 0.1 and model.bn1.num_batches_tracked == 0
+
+
+def test_precise_bn_changes_the_validation_not_the_training(blobs, tmp_path):
+    plain, precise = tmp_path / "plain.h5", tmp_path / "precise.h5"
+    train_vision(tiny_config(blobs, plain, epochs=2), show_progress=False)
+    train_vision(tiny_config(blobs, precise, epochs=2, precise_bn=2), show_progress=False)
+    with open_artifact(plain) as a, open_artifact(precise) as b:
+        # the training normalises by each batch's own statistics: the same losses and weights
+        assert np.array_equal(a["history/train_loss"][:], b["history/train_loss"][:])
+        assert not np.array_equal(a["history/val_loss"][:], b["history/val_loss"][:])
+        wa, wb = read_checkpoint(a, 2)["model"], read_checkpoint(b, 2)["model"]
+        for key in wa:
+            same = torch.equal(wa[key], wb[key])
+            assert same != key.endswith(("running_mean", "running_var")), key
+        assert "precise_bn" not in json.loads(a.attrs["config"])  # off: as runs before it
+        assert json.loads(b.attrs["config"])["precise_bn"] == 2
+    # the validation loss is the one the saved weights give
+    model = load(precise)
+    with CorticalData(blobs) as data, open_artifact(precise) as f:
+        test = f["split/test_index"][:]
+        best = float(f.attrs["best_val_loss"])
+        images, targets = data.read(0, data.n_rows)
+    mse = float(((model.predict_cortical(images[test]) - targets[test]) ** 2).mean())
+    assert mse == pytest.approx(best, rel=1e-5)
+
+
+@pytest.mark.parametrize("batch", [2, 4])  # mid-pass; after the last batch, before validation
+def test_a_precise_bn_run_stopped_and_resumed_equals_an_uninterrupted_one(blobs, tmp_path,
+                                                                          batch):
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(blobs, full, epochs=3, precise_bn=2), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    cfg = tiny_config(blobs, cut, epochs=3, precise_bn=2, checkpoint_minutes=1e-9)
+    with pytest.raises(KeyboardInterrupt):
+        train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, batch, _raise_interrupt))
+    with pytest.raises(ConfigError, match="different configuration"):
+        train_vision(replace(cfg, precise_bn=0), resume=True, show_progress=False)
+    train_vision(cfg, resume=True, show_progress=False)
+    assert_same_training(full, cut)

@@ -81,6 +81,13 @@ def train_vision_command(
         10.0, help="Also checkpoint within an epoch this often (0: at epoch ends only), so a "
         "kill loses at most this much; Ctrl-C saves at the next batch, then stops."
     ),
+    precise_bn: int = typer.Option(
+        0, help="Before each validation, re-estimate batch norm's statistics from this many "
+        "training batches with the epoch's weights (PreciseBN; 0: off, the paper's recipe). "
+        "At lr 0.01 the running averages lag the weights and can make the validation loss, "
+        "which picks the best epoch and drops the learning rate, several times too high; "
+        "100 batches cost a few % of an epoch."
+    ),
     init_from: Path = typer.Option(
         None, "--init-from", help="Fine-tune: start from this vision_model's best weights (same "
         "--arch and cortical images). Its held-out rows stay held out when the data is its "
@@ -141,6 +148,7 @@ def train_vision_command(
         num_threads=num_threads,
         checkpoint_minutes=checkpoint_minutes,
         precision=precision,
+        precise_bn=precise_bn,
         init_from=str(init_from) if init_from else "",
     )
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)

@@ -149,6 +149,16 @@ class TrainVisionConfig:
     (fine-tuning; "": random initial weights). Its held-out rows stay held out (see
     :mod:`retinakit.vision.heldout`). A model of the same network with another head gives its
     convolutions and the head weights the two share; the rest start fresh."""
+    precise_bn: int = 0
+    """Before each validation, re-estimate batch norm's running mean and variance from this
+    many training batches with the epoch's final weights (PreciseBN, Wu & Johnson 2021; 0: keep
+    PyTorch's running averages, as the paper's recipe does). Why: at lr 0.01 the running
+    averages lag the weights, so the validation loss (which picks the best epoch and drops the
+    learning rate) can be many times what the weights give: the zoo's ResNet128 trained on at
+    lr 0.01 scored 0.0095-0.13 on held-out images with its running averages and 0.0031-0.0058
+    with re-estimated ones (results/batchnorm_lag/, scripts/batchnorm_lag.py). Training itself
+    is unchanged (it normalises by each batch's own statistics). Stored only when used, so runs
+    from before the option resume as they were."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs, several times slower on CPUs
@@ -183,6 +193,7 @@ def validate_config(cfg: TrainVisionConfig) -> None:
         cfg.blocks_per_buffer >= 1, f"blocks_per_buffer must be >= 1, found {cfg.blocks_per_buffer}"
     )
     require(cfg.norm_rows >= 1, f"norm_rows must be >= 1, found {cfg.norm_rows}")
+    require(cfg.precise_bn >= 0, f"precise_bn must be >= 0 (0: off), found {cfg.precise_bn}")
     require(
         cfg.device in ("auto", "cpu", "cuda"),
         f"device must be auto, cpu or cuda, found {cfg.device!r}",
@@ -280,7 +291,36 @@ def _run_epoch(
 
 
 def _stored_config(cfg: TrainVisionConfig) -> dict[str, Any]:
-    return {k: v for k, v in config_to_dict(cfg).items() if k not in RUNTIME_FIELDS}
+    stored = {k: v for k, v in config_to_dict(cfg).items() if k not in RUNTIME_FIELDS}
+    if not stored["precise_bn"]:  # off: what every run before the option did
+        del stored["precise_bn"]
+    return stored
+
+
+def reestimate_batch_norm(model: CorticalResNet, batches, n_batches: int,
+                          device: torch.device, precision: str = "fp32") -> int:
+    """Replace every batch norm layer's running mean and variance by their average over the
+    first ``n_batches`` of ``batches`` (forward passes in training mode, no gradients), as
+    PreciseBN does; the layers' momentum and batch counts are restored afterwards. Returns the
+    batches used."""
+    layers = [m for m in model.modules() if isinstance(m, nn.BatchNorm2d)]
+    kept = [(m.momentum, m.num_batches_tracked.clone()) for m in layers]
+    for layer in layers:
+        layer.reset_running_stats()
+        layer.momentum = None  # a cumulative average over the batches below
+    used = 0
+    model.train()
+    try:
+        with torch.no_grad():
+            for images, _ in itertools.islice(batches, n_batches):
+                with autocast(device, precision):
+                    model(to_input(images, device))
+                used += 1
+    finally:
+        for layer, (momentum, count) in zip(layers, kept, strict=True):
+            layer.momentum = momentum
+            layer.num_batches_tracked.copy_(count)
+    return used
 
 
 def _parents(data: str) -> list[dict[str, Any]]:
@@ -519,6 +559,12 @@ def train_vision(
                     )
                 if cfg.checkpoint_minutes > 0:  # a kill during validation loses no training
                     saver.save(epoch, progress, started)
+                if cfg.precise_bn:  # a seeded draw of its own: the epochs' order is unchanged
+                    reestimate_batch_norm(
+                        model,
+                        data.batches(train_idx, cfg.batch_size,
+                                     np.random.default_rng([cfg.seed, epoch, 1]), min_batch=2),
+                        cfg.precise_bn, device, cfg.precision)
                 val_loss = _run_epoch(
                     model, data.batches(test_idx, 256), device, None, precision=cfg.precision
                 )
