@@ -163,10 +163,34 @@ def networks() -> list[str]:
     return lines
 
 
+#: scripts/batchnorm_lag.py's measurement on the zoo's ResNet128 (the networks table's reason
+#: for a run with ``--precise-bn``).
+BATCHNORM_LAG = ROOT / "results" / "batchnorm_lag" / "resnet128_lr0.01.json"
+
+
+def batchnorm_lag() -> list[str]:
+    """Held-out MSE of the zoo's ResNet128 trained on at lr 0.01: with batch norm's running
+    averages (what validation used), re-estimated statistics and each batch's own."""
+    if not BATCHNORM_LAG.exists():
+        return []
+    found = json.loads(BATCHNORM_LAG.read_text())
+    c = found["config"]
+    lines = [f"| the zoo's ResNet128 after N more batches at lr {c['lr']:g} | train loss | "
+             f"held-out MSE ({c['held_out']:,} images): batch norm's running averages | "
+             f"re-estimated from {c['reestimate']} training batches | each batch's own "
+             "statistics |", "| --- | --- | --- | --- | --- |"]
+    for row in found["rows"]:
+        train = "" if row["train_loss"] is None else f"{row['train_loss']:.5f}"
+        lines.append(f"| {row['batches']} | {train} | {row['running_averages']:.5f} | "
+                     f"{row['reestimated']:.5f} | {row['batch_statistics']:.5f} |")
+    return [*lines, ""]
+
+
 def markdown() -> str:
     drawn = any(training(name) for name, _ in RUNS)  # figure() draws it from the same files
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
-    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *networks(), "", *picture, END])
+    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *networks(), "",
+                      *batchnorm_lag(), *picture, END])
 
 
 def figure() -> None:
