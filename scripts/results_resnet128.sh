@@ -14,11 +14,12 @@
 #   EPOCHS=60 MIN_LR=1e-5 MODEL=runs/results/cube/resnet128_retina_fp32.h5 \
 #       scripts/results_resnet128.sh          (trains the finished 20-epoch model on until it
 #                                              has converged: --resume goes on from epoch 20)
-#   PRECISE_BN=100 EPOCHS=40 MIN_LR=1e-4 MODEL=runs/results/cube/resnet128_precise_bn.h5 \
+#   PRECISE_BN=100 EPOCHS=40 MIN_LR=1e-3 MODEL=runs/results/cube/resnet128_precise_bn.h5 \
 #       OUT=results/resnet128_precise_bn ZOO=0 scripts/results_resnet128.sh
 #                                             (the same from scratch, batch norm's statistics
 #                                              re-estimated from 100 training batches before
-#                                              each validation: train-vision --precise-bn)
+#                                              each validation: train-vision --precise-bn;
+#                                              ends at the plateau at lr 0.001)
 #   EPOCHS=30 PRECISION=bf16 MODEL=runs/results/cube/resnet128_bf16.h5 OUT=results/resnet128 \
 #       ZOO=0 scripts/results_resnet128.sh    (results/resnet128/: the same data, 30 epochs in
 #                                              bf16 on a CPU with bf16 units, evaluated there)
