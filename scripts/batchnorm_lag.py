@@ -5,7 +5,7 @@ momentum 0.9, weight decay 1e-5, batch 32) and, every ``--every`` batches, measu
 a fixed sample of its held-out images three ways: with the running averages PyTorch keeps (what
 train-vision's validation used before ``--precise-bn``), with the statistics re-estimated from
 ``--reestimate`` training batches (``--precise-bn``), and with each batch's own statistics.
-Writes the series as JSON (the figures quoted in train-vision's ``--precise-bn`` help come
+Writes the series as JSON (the figures quoted in TrainVisionConfig.precise_bn's docstring come
 from results/batchnorm_lag/).
 
     .venv/bin/python scripts/batchnorm_lag.py runs/results/cube/resnet128_retina_fp32.h5 \\

@@ -85,7 +85,7 @@ def train_vision_command(
         0, help="Before each validation, re-estimate batch norm's statistics from this many "
         "training batches with the epoch's weights (PreciseBN; 0: off, the paper's recipe). "
         "At lr 0.01 the running averages lag the weights and can make the validation loss, "
-        "which picks the best epoch and drops the learning rate, several times too high; "
+        "which picks the best epoch and drops the learning rate, many times too high; "
         "100 batches cost a few % of an epoch."
     ),
     init_from: Path = typer.Option(
