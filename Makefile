@@ -46,6 +46,7 @@ bench: install
 # The same benches, their figures saved with the machine's state in results/bench/ (RESULTS.md's
 # benchmark table is printed from these files by `make results-tables`).
 BENCH_OUT ?= results/bench
+ZOO_RESNET64 := model_cards/resnet64_retina/resnet64_retina.h5
 bench-record: install
 	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
 	$(RK) bench env --image-steps 30 --collect-n 120 --json $(BENCH_OUT)/env.json
@@ -55,13 +56,16 @@ bench-record: install
 	$(RK) bench vision --height 54 --width 104 --precision fp32 --steps 6 --warmup 2 \
 	    --json $(BENCH_OUT)/vision_1280x800_x0.2.json
 	$(RK) bench vision --precision fp32 --steps 3 --json $(BENCH_OUT)/vision_paper_x0.7.json
-	$(RK) bench agent --json $(BENCH_OUT)/agent.json
+	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
+	    --train-steps 400 --json $(BENCH_OUT)/agent.json
+	$(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 --updates 300 \
+	    --train-steps 400 --json $(BENCH_OUT)/agent_envs2.json
 	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
 
 # Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
 # tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.
 RESULTS_TABLES := results_tables results_anyobject_tables results_tracking_tables \
-    results_paper_camera_tables results_fig8_tables
+    results_paper_camera_tables results_fig8_tables results_centre_probe_tables
 results-tables: install
 	cd scripts && for s in $(RESULTS_TABLES); do ../$(PY) $$s.py --write || exit 1; done
 

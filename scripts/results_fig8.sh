@@ -8,6 +8,10 @@
 #   scripts/results_fig8.sh            (STEPS=300 SEEDS=0 scripts/results_fig8.sh: a smoke run)
 #   BACKEND=ray scripts/results_fig8.sh    (the seeds of a run train at once, one Ray worker per
 #                                           free CPU; the same agents, only sooner)
+#   BACKEND=ray TASK_CPUS=0.66 scripts/results_fig8.sh
+#                                          (three seeds at once on two cores: a features step
+#                                           does not keep two cores busy, so this finishes
+#                                           three seeds sooner than two at once, then one)
 # Agents go to runs/results/fig8/ (resumable: rerun after a kill and each run continues from its
 # checkpoint), evaluations and training records to results/fig8/ (shipped; RESULTS.md's Fig. 8
 # section is printed from them by scripts/results_fig8_tables.py).
@@ -19,6 +23,7 @@ STEPS=${STEPS:-100000}
 SEEDS=${SEEDS:-0,1,2}
 R=${R:-runs/results/fig8}
 BACKEND=${BACKEND:-local}
+TASK_CPUS=${TASK_CPUS:-1}  # with BACKEND=ray: CPUs reserved per seed (train-agent --task-cpus)
 OUT=${OUT:-results/fig8}
 mkdir -p "$R" "$OUT"
 export OMP_WAIT_POLICY=PASSIVE
@@ -31,7 +36,7 @@ train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it
     local name=$1; shift
     [ -f "$OUT/training_$name.json" ] && [ -f "$OUT/tablev_$name.h5" ] && return 0
     [ -f "$R/$name.h5" ] || $RK train-agent $COMMON "$@" --backend "$BACKEND" \
-        --out "$R/$name.h5" --resume
+        --task-cpus "$TASK_CPUS" --out "$R/$name.h5" --resume
     local agent out
     agent=$(realpath "$R/$name.h5") out=$(realpath "$OUT")  # before the cd below
     [ -f "$OUT/training_$name.json" ] || (cd scripts && ../.venv/bin/python results_fig8_tables.py \

@@ -158,8 +158,9 @@ def _state(record: dict) -> str:
     machine = record["machine"]
     load = machine.get("load_average") or ["?"]
     bf16 = {True: ", bf16 units", False: ", no bf16 units"}.get(machine.get("cpu_bf16_units"), "")
+    cpu = f" {machine['cpu']}" if machine.get("cpu") else ""
     return (f"`{record['file']}`, {record['created_utc'][:10]}, {machine['cpu_count']} "
-            f"CPUs{bf16}, load {load[0]}")
+            f"CPUs{cpu}{bf16}, load {load[0]}")
 
 
 def _paper_training_days(images_per_s: float) -> float:
@@ -197,8 +198,10 @@ def bench_rows() -> list[str]:
                          f"{shape}: training / inference | {r['train_images_per_s']:,.1f} / "
                          f"{r['infer_images_per_s']:,.1f} img/s; {PAPER_TRAIN_IMAGES:,} images x "
                          f"{PAPER_EPOCHS} epochs: {days:,.1f} days | {_state(vision)} |")
-    agent = _bench("agent")
-    if agent:
+    # agent.json (every state, one environment), agent_envs<N>.json (features, N environments),
+    # and earlier records kept beside them (agent_<cpu>_<date>.json: this VM's CPU changes)
+    for name in sorted(p.stem for p in (RESULTS / "bench").glob("agent*.json")):
+        agent = _bench(name)
         for r in agent["rows"]:
             stock = r["update_rates"]["sb3"]
             rates = ", ".join(f"{mode} {rate:,.0f}/s ({rate / stock:.2f}x)"
