@@ -61,11 +61,12 @@ def main(argv: list[str], markdown: Callable[[], str], begin: str, end: str,
         print(text)
 
 
-def read_evaluation(path: Path, eccentricity: bool = False) -> dict[str, Any] | None:
-    """An evaluation artifact's ``metrics``, ``config`` and ``id`` (and, with ``eccentricity``,
-    its error-by-eccentricity table: ``edges``, ``count``, ``mean_error_uv``,
-    ``mean_error_px``, and the model's training ``history`` where recorded), or None where it
-    was not run."""
+def read_evaluation(path: Path, eccentricity: bool = False,
+                    history: bool = False) -> dict[str, Any] | None:
+    """An evaluation artifact's ``metrics``, ``config`` and ``id`` (with ``eccentricity``, its
+    error-by-eccentricity table: ``edges``, ``count``, ``mean_error_uv``, ``mean_error_px``;
+    with ``history``, the model's training ``history`` where recorded), or None where it was
+    not run."""
     import h5py
 
     if not path.exists():
@@ -76,6 +77,19 @@ def read_evaluation(path: Path, eccentricity: bool = False) -> dict[str, Any] | 
         if eccentricity and "eccentricity" in fh:
             out["eccentricity"] = {k: fh["eccentricity"][k][()].tolist()
                                    for k in ("edges", "count", "mean_error_uv", "mean_error_px")}
-            if "history" in fh:
-                out["history"] = {k: fh["history"][k][()].tolist() for k in fh["history"]}
+        if history and "history" in fh:
+            out["history"] = {k: fh["history"][k][()].tolist() for k in fh["history"]}
     return out
+
+
+def plot_validation_loss(ax: Any, history: dict[str, list[float]], **style: Any) -> Any:
+    """A model's validation loss by epoch on ``ax`` (matplotlib), with a dot at the first epoch
+    of each lower learning rate, so that where a run dropped its rate, and whether it had
+    converged, can be seen. Returns the line."""
+    import numpy as np
+
+    epoch, val, lr = (np.asarray(history[k], float) for k in ("epoch", "val_loss", "lr"))
+    (line,) = ax.plot(epoch, val, **style)
+    dropped = np.flatnonzero(lr[1:] < lr[:-1]) + 1
+    ax.plot(epoch[dropped], val[dropped], "o", color=line.get_color(), markersize=5)
+    return line

@@ -15,33 +15,37 @@ import json
 import sys
 from pathlib import Path
 
-from results_block import main, read_evaluation
+from results_block import main, plot_validation_loss, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "fig8"
 FIGURE = ROOT / "docs" / "results" / "fig8_curves.png"
+#: The ResNet128 trainings drawn side by side: batch norm's lag at lr 0.01, and --precise-bn.
+TRAINING_FIGURE = ROOT / "docs" / "results" / "fig8_resnet128_training.png"
 BEGIN, END = "<!-- fig8 tables: begin -->", "<!-- fig8 tables: end -->"
 #: (run name, label) in the order of the paper's Fig. 8 legend, then the extra states.
 RUNS = (
     ("dynamics", "low state (u, v, x, y)"),
     ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`; the "
      "agent: zoo `ddpg_resnet64_features`)"),
-    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`; the "
-     "agent: zoo `ddpg_resnet128_features`)"),
+    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`, "
+     "trained with `--precise-bn`; the agent: zoo `ddpg_resnet128_features`)"),
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
+    ("features_resnet128_fp32",
+     "ResNet128 features + (x, y), the zoo's earlier ResNet128 (without `--precise-bn`; the "
+     "agent: zoo `ddpg_resnet128_features` until the run above replaces it)"),
     ("features_std_resnet128_retina",
-     "ResNet128 features standardised (`--standardise-features`) + (x, y) "
-     "(zoo `resnet128_retina`)"),
+     "the same features standardised (`--standardise-features`) + (x, y)"),
     ("features_resnet128_round1",
-     "ResNet128 features + (x, y), the first round's ResNet128 (the zoo's earlier "
+     "ResNet128 features + (x, y), the first round's ResNet128 (the zoo's first "
      "`ddpg_resnet128_features`)"),
 )
 #: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
 PAPER_STATES = {name for name, _ in RUNS[:3]}
 #: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
-TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina",
+TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina", "features_resnet128_fp32",
                "features_std_resnet128_retina", "features_resnet128_round1")
 #: The issue's targets for the features rows (Table V at 100k steps).
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
@@ -124,20 +128,79 @@ def targets() -> list[str]:
 NETWORKS = (
     ("ResNet64 (zoo `resnet64_retina`)", "zoo/vision_resnet64_retina.h5",
      "anyobject/cube_only/objects.h5", "cube"),
-    ("ResNet128 (zoo `resnet128_retina`): the ResNet64's data, fp32 "
-     "(`scripts/results_resnet128.sh`)", "zoo/vision_resnet128_retina.h5",
+    ("ResNet128 (zoo `resnet128_retina`): the ResNet64's data, fp32, batch norm's statistics "
+     "re-estimated from 100 training batches before each validation (`--precise-bn 100`; "
+     "`scripts/results_resnet128.sh`)", "zoo/vision_resnet128_retina.h5",
      "zoo/tablev_resnet128_retina.h5", None),
-    ("The same ResNet128 trained on from its epoch 20 at lr 1e-4 (`EPOCHS=... MIN_LR=1e-5 "
-     "scripts/results_resnet128.sh`; not in the zoo)", "resnet128_converged/vision_test.h5",
-     "resnet128_converged/tablev.h5", None),
-    ("ResNet128 on the same data, fp32, batch norm's statistics re-estimated before each "
-     "validation (`PRECISE_BN=100 ... scripts/results_resnet128.sh`; not in the zoo)",
-     "resnet128_precise_bn/vision_test.h5", "resnet128_precise_bn/tablev.h5", None),
-    ("ResNet128 on the same data, bf16 (the same script on a Xeon; its model was not kept)",
+    ("ResNet128 on the same data, fp32, without `--precise-bn`, 20 epochs (the zoo's earlier "
+     "`resnet128_retina`)", "resnet128/fp32_vision_test.h5", "resnet128/fp32_tablev.h5", None),
+    ("That ResNet128 trained on from its epoch 20 at lr 1e-4 (not in the zoo)",
+     "resnet128_converged/vision_test.h5", "resnet128_converged/tablev.h5", None),
+    ("ResNet128 on the same data, bf16, without `--precise-bn` (the same script on a Xeon; "
+     "its model was not kept)",
      "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
-    ("ResNet128, the first round's (inside the zoo's earlier `ddpg_resnet128_features`)",
+    ("ResNet128, the first round's (inside the zoo's first `ddpg_resnet128_features`)",
      "resnet128/round1_vision_test.h5", "resnet128/round1_tablev.h5", None),
 )
+
+
+#: The network behind each features run: its Fig. 4 test evaluation in :data:`NETWORKS`.
+NETWORK_OF = {
+    "features_resnet64_retina": "zoo/vision_resnet64_retina.h5",
+    "features_resnet128_retina": "zoo/vision_resnet128_retina.h5",
+    "features_resnet128_fp32": "resnet128/fp32_vision_test.h5",
+    "features_std_resnet128_retina": "resnet128/fp32_vision_test.h5",
+    "features_resnet128_round1": "resnet128/round1_vision_test.h5",
+}
+#: The findings ignore the curves' first points (exploration before the first updates).
+SETTLED_FROM = 10_000
+
+
+def locator_metrics(test: str) -> dict | None:
+    """Table V metrics of the network of :data:`NETWORKS` whose test evaluation is ``test``,
+    run as the dynamics agent's locator."""
+    for _, test_path, tablev, group in NETWORKS:
+        if test_path != test:
+            continue
+        loop = read_evaluation(RESULTS.parent / tablev)
+        if loop is None:
+            return None
+        m = loop["metrics"]
+        return next(r for r in m["by_group"] if r["object"] == group) if group else m
+    return None
+
+
+def findings() -> list[str]:
+    """What the prose reads off the curves, per run: the range of its seeds' curves once
+    settled, each seed's best and last point, and its Table V beside its network's own as the
+    dynamics agent's locator."""
+    lines = []
+    for name, label in RUNS:
+        run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
+        if run is None or ev is None:
+            continue
+        steps = run["curve"]["steps"]
+        settled = [i for i, step in enumerate(steps) if step >= SETTLED_FROM]
+        points = [seed[i] for seed in run["curve"]["rewards"] for i in settled]
+        mean = sum(points) / len(points)
+        per_seed = []
+        for seed_name, rewards in zip(run["seeds"], run["curve"]["rewards"], strict=True):
+            best = max(settled, key=lambda i: rewards[i])
+            per_seed.append(f"{seed_name.replace('_', ' ')} best {rewards[best]:.3f} at "
+                            f"{steps[best] // 1000}k, last {rewards[-1]:.3f}")
+        m = ev["metrics"]
+        line = (f"- {label}: from {SETTLED_FROM:,} steps on, its seeds' points lie between "
+                f"{min(points):.3f} and {max(points):.3f} (mean {mean:.3f}); "
+                f"{'; '.join(per_seed)}. Table V: {m['mean_reward']:.3f} ± {m['std_reward']:.3f}, "
+                f"{m['success_rate']:.0%} centred")
+        network = locator_metrics(NETWORK_OF[name]) if name in NETWORK_OF else None
+        if network is not None:
+            line += (f"; its ResNet as the dynamics agent's locator: "
+                     f"{network['mean_reward']:.3f} ± {network['std_reward']:.3f}, "
+                     f"{network['success_rate']:.0%} centred")
+        lines.append(line + ".")
+    head = ["Read off the curves (each seed's noiseless evaluations during training):", ""]
+    return [*head, *lines, ""] if lines else []
 
 
 def networks() -> list[str]:
@@ -163,19 +226,19 @@ def networks() -> list[str]:
     return lines
 
 
-#: scripts/batchnorm_lag.py's measurement on the zoo's ResNet128 (the networks table's reason
-#: for a run with ``--precise-bn``).
+#: scripts/batchnorm_lag.py's measurement on the zoo's earlier ResNet128 (the networks table's
+#: reason for a run with ``--precise-bn``).
 BATCHNORM_LAG = ROOT / "results" / "batchnorm_lag" / "resnet128_lr0.01.json"
 
 
 def batchnorm_lag() -> list[str]:
-    """Held-out MSE of the zoo's ResNet128 trained on at lr 0.01: with batch norm's running
+    """Held-out MSE of the zoo's earlier ResNet128 trained on at lr 0.01: with batch norm's running
     averages (what validation used), re-estimated statistics and each batch's own."""
     if not BATCHNORM_LAG.exists():
         return []
     found = json.loads(BATCHNORM_LAG.read_text())
     c = found["config"]
-    lines = [f"| the zoo's ResNet128 after N more batches at lr {c['lr']:g} | train loss | "
+    lines = [f"| the zoo's earlier ResNet128 after N more batches at lr {c['lr']:g} | train loss | "
              f"held-out MSE ({c['held_out']:,} images): batch norm's running averages | "
              f"re-estimated from {c['reestimate']} training batches | each batch's own "
              "statistics |", "| --- | --- | --- | --- | --- |"]
@@ -186,15 +249,68 @@ def batchnorm_lag() -> list[str]:
     return [*lines, ""]
 
 
+#: (label, the Fig. 4 evaluation under results/ that carries the model's training history) of
+#: the ResNet128 runs on the zoo ResNet64's data, drawn in :data:`TRAINING_FIGURE`.
+TRAINING_CURVES = (
+    ("zoo `resnet128_retina`: `--precise-bn 100`", "zoo/vision_resnet128_retina.h5"),
+    ("earlier zoo ResNet128: batch norm's running averages", "resnet128/fp32_vision_test.h5"),
+    ("the earlier one trained on at lr 1e-4", "resnet128_converged/vision_test.h5"),
+)
+
+
+def training_histories() -> list[tuple[str, dict]]:
+    """(label, training history) of each :data:`TRAINING_CURVES` run whose evaluation has it."""
+    found = []
+    for label, path in TRAINING_CURVES:
+        ev = read_evaluation(RESULTS.parent / path, history=True)
+        if ev is not None and ev.get("history", {}).get("epoch"):
+            found.append((label, ev["history"]))
+    return found
+
+
 def markdown() -> str:
     drawn = any(training(name) for name, _ in RUNS)  # figure() draws it from the same files
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
+    if training_histories():  # training_figure() draws it from the same files
+        picture += [f"![ResNet128 training]({TRAINING_FIGURE.relative_to(ROOT)})", ""]
     return "\n".join([BEGIN, "", *table(), "", *targets(), "", *networks(), "",
-                      *batchnorm_lag(), *picture, END])
+                      *findings(), *batchnorm_lag(), *picture, END])
+
+
+def training_figure() -> None:
+    """The ResNet128 runs' losses by epoch: validation (a dot at each learning-rate drop) and,
+    thin, training. With batch norm's running averages the validation loss jumps at lr 0.01
+    while the training loss falls; with --precise-bn it follows the training loss."""
+    found = training_histories()
+    if not found:
+        return
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    for (label, history), style in zip(found, ("-", "--", ":"), strict=False):
+        label = label.replace("`", "")
+        line = plot_validation_loss(ax, history, linestyle=style, label=f"{label}: validation")
+        ax.plot(history["epoch"], history["train_loss"], linestyle=style, linewidth=0.8,
+                alpha=0.6, color=line.get_color(), label=f"{label}: training")
+    ax.set_yscale("log")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("MSE")
+    ax.set_title("ResNet128 on the cube data, fp32 (dots: the first epoch at each lower "
+                 "learning rate)", fontsize=10)
+    ax.legend(fontsize=7)
+    TRAINING_FIGURE.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(TRAINING_FIGURE, dpi=110)
+    plt.close(fig)
+    print(f"wrote {TRAINING_FIGURE}")
 
 
 def figure() -> None:
-    """Fig. 8: mean noiseless episode reward against steps, ± std over seeds, per state."""
+    """Fig. 8: mean noiseless episode reward against steps, ± std over seeds, per state; and
+    :func:`training_figure`."""
+    training_figure()
     if not any(training(name) for name, _ in RUNS):
         return  # nothing trained yet
     import matplotlib

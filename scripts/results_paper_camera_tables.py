@@ -11,7 +11,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from results_block import main, read_evaluation
+from results_block import main, plot_validation_loss, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
@@ -91,7 +91,8 @@ def tablev() -> list[str]:
 def evaluations() -> list[tuple[str, str, dict | None]]:
     """(camera label, input label, its vision evaluation or None: not run) of each pair."""
     return [(cam_label, label,
-             read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True))
+             read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True,
+                             history=True))
             for cam, cam_label in CAMERAS for kind, label in INPUTS]
 
 
@@ -129,10 +130,7 @@ def figure() -> None:
         ecc_ax.plot(centres, error, marker="o", **style)
         history = evaluation.get("history")
         if history and history.get("epoch"):
-            epoch, val, lr = (np.asarray(history[k], float) for k in ("epoch", "val_loss", "lr"))
-            loss_ax.plot(epoch, val, **style)
-            dropped = np.flatnonzero(lr[1:] < lr[:-1]) + 1  # the first epoch at each lower lr
-            loss_ax.plot(epoch[dropped], val[dropped], "o", color=style["color"], markersize=5)
+            plot_validation_loss(loss_ax, history, **style)
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
     ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")

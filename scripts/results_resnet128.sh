@@ -9,20 +9,25 @@
 # scripts/results_zoo.sh then tests it on the zoo's fresh test set (Fig. 4's measure) and runs
 # it as the agent's locator (Table V), and the card is written with those evaluations. Data and
 # model go to runs/results/cube/. Every stage resumes where it stopped: rerun after a kill.
-#   scripts/results_resnet128.sh              (the zoo's model: 20 epochs, fp32)
-#   WORKERS=1 scripts/results_resnet128.sh    (collect in one process, beside another job)
-#   EPOCHS=60 MIN_LR=1e-5 MODEL=runs/results/cube/resnet128_retina_fp32.h5 \
-#       scripts/results_resnet128.sh          (trains the finished 20-epoch model on until it
-#                                              has converged: --resume goes on from epoch 20)
-#   PRECISE_BN=100 EPOCHS=40 MIN_LR=1e-3 MODEL=runs/results/cube/resnet128_precise_bn.h5 \
-#       OUT=results/resnet128_precise_bn ZOO=0 scripts/results_resnet128.sh
-#                                             (the same from scratch, batch norm's statistics
+#   scripts/results_resnet128.sh              (the zoo's model: fp32, batch norm's statistics
 #                                              re-estimated from 100 training batches before
-#                                              each validation: train-vision --precise-bn;
-#                                              ends at the plateau at lr 0.001)
-#   EPOCHS=30 PRECISION=bf16 MODEL=runs/results/cube/resnet128_bf16.h5 OUT=results/resnet128 \
-#       ZOO=0 scripts/results_resnet128.sh    (results/resnet128/: the same data, 30 epochs in
-#                                              bf16 on a CPU with bf16 units, evaluated there)
+#                                              each validation (train-vision --precise-bn), 35
+#                                              epochs: at lr 0.001 from epoch 19, it still
+#                                              improved now and then when it stopped, so it
+#                                              never reached MIN_LR's plateau)
+#   WORKERS=1 scripts/results_resnet128.sh    (collect in one process, beside another job)
+# The earlier runs on the same data, without --precise-bn (none of them in the zoo now):
+#   PRECISE_BN=0 MIN_LR=0 EPOCHS=20 MODEL=runs/results/cube/resnet128_retina_fp32.h5 ZOO=0 \
+#       scripts/results_resnet128.sh          (the zoo's earlier model, results/resnet128/fp32_*:
+#                                              20 epochs, batch norm's running averages)
+#   PRECISE_BN=0 MIN_LR=1e-5 EPOCHS=60 ZOO=0 OUT=results/resnet128_converged \
+#       MODEL=runs/results/cube/resnet128_retina_fp32_converged.h5 scripts/results_resnet128.sh
+#                                             (a copy of that model trained on until it had
+#                                              converged: --resume goes on from its epoch 20)
+#   PRECISE_BN=0 MIN_LR=0 EPOCHS=30 PRECISION=bf16 MODEL=runs/results/cube/resnet128_bf16.h5 \
+#       OUT=results/resnet128 ZOO=0 scripts/results_resnet128.sh
+#                                             (results/resnet128/: 30 epochs in bf16 on a CPU
+#                                              with bf16 units, evaluated there)
 # Once the zoo's model changes, delete results/zoo/*_resnet128_retina.h5 so that
 # results_zoo.sh evaluates the new one.
 set -euo pipefail
@@ -30,12 +35,12 @@ cd "$(dirname "$0")/.."
 RK=.venv/bin/retinakit
 A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 R=runs/results/cube
-MODEL=${MODEL:-$R/resnet128_retina.h5}
-EPOCHS=${EPOCHS:-20}
+MODEL=${MODEL:-$R/resnet128_precise_bn.h5}
+EPOCHS=${EPOCHS:-35}
 PATIENCE=${PATIENCE:-3}
-MIN_LR=${MIN_LR:-0}  # 0: every epoch; e.g. 1e-5: until the plateau after lr reached 1e-5
+MIN_LR=${MIN_LR:-1e-4}  # 0: every epoch; e.g. 1e-5: until the plateau after lr reached 1e-5
 PRECISION=${PRECISION:-fp32}
-PRECISE_BN=${PRECISE_BN:-0}  # train-vision --precise-bn (0: off, as the zoo's model was trained)
+PRECISE_BN=${PRECISE_BN:-100}  # train-vision --precise-bn (0: off, as the earlier runs)
 OUT=${OUT:-}  # a folder: evaluate the model there too (e.g. a run that stays out of the zoo)
 WORKERS=${WORKERS:-2}
 THREADS=${THREADS:-0}
@@ -61,8 +66,11 @@ if [ -n "$OUT" ]; then
         --height 200 --episodes 100 --steps 5 --num-threads $THREADS --out $OUT/tablev.h5
 fi
 if [ "${ZOO:-1}" = 1 ]; then
+    BN=""
+    [ "$PRECISE_BN" = 0 ] || BN=", batch norm re-estimated from $PRECISE_BN batches before each \
+validation (--precise-bn)"
     DESCRIPTION="ResNet128 (Table II) on the blue-cube data of the zoo's resnet64_retina \
-(random-exploration and agent-guided images, 320x200, 8k retina), $PRECISION \
+(random-exploration and agent-guided images, 320x200, 8k retina), $PRECISION$BN \
 (scripts/results_resnet128.sh)"
     $RK zoo add resnet128_retina $MODEL --description "$DESCRIPTION"
     scripts/results_zoo.sh  # evaluates the zoo's models where their evaluations are missing
