@@ -60,7 +60,8 @@ train features_resnet64_retina_anyobject --state features \
     --vision $Z/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 $CAM --seed "${SEEDS%%,*}"
 evaluate features_resnet64_retina_anyobject
 # The zoo's ResNet128 features standardised by the running mean/std (its features are not
-# centred around 0), one seed.
+# centred around 0), one seed. The shipped run used the zoo's earlier ResNet128 (trained
+# without --precise-bn); deleting its two files trains it again on today's.
 train features_std_resnet128_retina --state features --standardise-features \
     --vision $Z/resnet128_retina/resnet128_retina.h5 $CAM --seed "${SEEDS%%,*}"
 evaluate features_std_resnet128_retina
