@@ -10,8 +10,8 @@
 #                                           free CPU; the same agents, only sooner)
 #   BACKEND=ray TASK_CPUS=0.66 scripts/results_fig8.sh
 #                                          (three seeds at once on two cores: a features step
-#                                           does not keep two cores busy, so this finishes
-#                                           three seeds sooner than two at once, then one)
+#                                           does not keep two cores busy; earlier runs here took
+#                                           under twice a lone seed's time for three at once)
 # Agents go to runs/results/fig8/ (resumable: rerun after a kill and each run continues from its
 # checkpoint), evaluations and training records to results/fig8/ (shipped; RESULTS.md's Fig. 8
 # section is printed from them by scripts/results_fig8_tables.py).
