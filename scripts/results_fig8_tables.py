@@ -12,6 +12,7 @@ results/fig8/tablev_NAME.h5. Every number printed comes from those files.
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -29,13 +30,13 @@ RUNS = (
     ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`; the "
      "agent: zoo `ddpg_resnet64_features`)"),
     ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`, "
-     "trained with `--precise-bn`; the agent: zoo `ddpg_resnet128_features`)"),
+     "trained with `--precise-bn`)"),
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
     ("features_resnet128_fp32",
      "ResNet128 features + (x, y), the zoo's earlier ResNet128 (without `--precise-bn`; the "
-     "agent: zoo `ddpg_resnet128_features` until the run above replaces it)"),
+     "agent: zoo `ddpg_resnet128_features`)"),
     ("features_std_resnet128_retina",
      "the same features standardised (`--standardise-features`) + (x, y)"),
     ("features_resnet128_round1",
@@ -171,9 +172,9 @@ def locator_metrics(test: str) -> dict | None:
 
 
 def findings() -> list[str]:
-    """What the prose reads off the curves, per run: the range of its seeds' curves once
-    settled, each seed's best and last point, and its Table V beside its network's own as the
-    dynamics agent's locator."""
+    """What the prose reads off the curves, per run: the range, mean and median of its seeds'
+    curves once settled (the median is not moved by a seed's collapse), each seed's best and
+    last point, and its Table V beside its network's own as the dynamics agent's locator."""
     lines = []
     for name, label in RUNS:
         run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
@@ -182,7 +183,7 @@ def findings() -> list[str]:
         steps = run["curve"]["steps"]
         settled = [i for i, step in enumerate(steps) if step >= SETTLED_FROM]
         points = [seed[i] for seed in run["curve"]["rewards"] for i in settled]
-        mean = sum(points) / len(points)
+        mean, median = sum(points) / len(points), statistics.median(points)
         per_seed = []
         for seed_name, rewards in zip(run["seeds"], run["curve"]["rewards"], strict=True):
             best = max(settled, key=lambda i: rewards[i])
@@ -190,7 +191,7 @@ def findings() -> list[str]:
                             f"{steps[best] // 1000}k, last {rewards[-1]:.3f}")
         m = ev["metrics"]
         line = (f"- {label}: from {SETTLED_FROM:,} steps on, its seeds' points lie between "
-                f"{min(points):.3f} and {max(points):.3f} (mean {mean:.3f}); "
+                f"{min(points):.3f} and {max(points):.3f} (mean {mean:.3f}, median {median:.3f}); "
                 f"{'; '.join(per_seed)}. Table V: {m['mean_reward']:.3f} ± {m['std_reward']:.3f}, "
                 f"{m['success_rate']:.0%} centred")
         network = locator_metrics(NETWORK_OF[name]) if name in NETWORK_OF else None

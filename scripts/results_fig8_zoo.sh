@@ -18,5 +18,9 @@ add() {  # add ZOO_NAME RUN_NAME DESCRIPTION
 }
 add ddpg_resnet64_features features_resnet64_retina "DDPG on the 64-d features of the zoo's \
 resnet64_retina + (x, y), 100k steps (Fig. 8; seeds 0, 1, 2, Table V of seed 0)"
-add ddpg_resnet128_features features_resnet128_retina "DDPG on the 128-d features of the zoo's \
-resnet128_retina + (x, y), 100k steps (Fig. 8; seeds 0, 1, 2, Table V of seed 0)"
+# The agent on the zoo's earlier ResNet128 (fp32, without --precise-bn), not the one on today's:
+# two of that run's three seeds fell apart in their last 10k steps, and its primary seed's final
+# agent centres no episode (RESULTS.md, Fig. 8), where this one centres most.
+add ddpg_resnet128_features features_resnet128_fp32 "DDPG on the 128-d features of the zoo's \
+earlier resnet128_retina (fp32, trained without --precise-bn; the network is carried inside this \
+file) + (x, y), 100k steps (Fig. 8; seeds 0, 1, 2, Table V of seed 0)"

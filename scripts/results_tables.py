@@ -267,14 +267,17 @@ def glance() -> str:
     ]
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
-    for label, name in (("ResNet64", "resnet64_retina"), ("ResNet128", "resnet128_retina")):
+    for label, name in (("ResNet64 features + (x, y)", "resnet64_retina"),
+                        ("`--precise-bn` ResNet128 features + (x, y)", "resnet128_retina"),
+                        ("the earlier ResNet128's (the zoo's agent)", "resnet128_fp32")):
         m = _run(f"fig8/tablev_features_{name}.h5")
         if m is not None:
-            fig8.append(f"{label} features + (x, y) {_reward(m)}, {m['success_rate']:.0%} centred")
+            fig8.append(f"{label} {_reward(m)}, {m['success_rate']:.0%} centred")
     if low and fig8:
-        lines.append("- **DDPG on ResNet features** (Fig. 8, 100k steps, Table V): "
-                     + "; ".join(fig8) + f" (the low state, same seeds: {_reward(low)}, "
-                     f"{low['success_rate']:.0%}).")
+        lines.append("- **DDPG on ResNet features** (Fig. 8, 100k steps, Table V of the primary "
+                     "seed's final agent): " + "; ".join(fig8) + f" (the low state, same seeds: "
+                     f"{_reward(low)}, {low['success_rate']:.0%}; the curves, and why the "
+                     "ResNet128 rows differ: RESULTS.md, Fig. 8).")
     unseen = [("unseen `random_urdfs`", "random-test"), ("the duck", "duck"),
               ("the teddy", "teddy")]
     cells = []
