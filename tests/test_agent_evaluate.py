@@ -16,6 +16,7 @@ from retinakit.agent import (
     EpisodeRecord,
     EvaluateAgentConfig,
     evaluate_agent,
+    load,
     train_agent,
     write_agent_evaluation,
 )
@@ -392,6 +393,16 @@ def test_cli_evaluate_agent(agent, tmp_path):
     assert "reward by step" in res.output
     with open_artifact(out, "evaluation") as fh:
         assert fh["episode_rewards"].shape == (3,)
+    res = runner.invoke(app, ["evaluate", str(agent), "--episodes", "2", "--steps", "2",
+                              "--snapshot", "best"])
+    assert res.exit_code == 0, res.output
+    best = load(agent, snapshot="best").attrs["seed_step"]
+    assert f"seed 0's best snapshot, step {best:,}" in " ".join(res.output.split())
+    res = runner.invoke(app, ["evaluate", str(agent), "--snapshot", "middle"])
+    assert res.exit_code == 1
+    assert res.output.strip().splitlines() == [
+        "error: --snapshot: expected one of final, best, found 'middle'"
+    ]
     res = runner.invoke(app, ["evaluate", str(agent), "--locator", "vision"])
     assert res.exit_code == 1
     assert res.output.strip().splitlines() == [

@@ -191,6 +191,36 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch):
     assert not checkpoint_dir(out).exists()
 
 
+def test_best_snapshot_is_the_agent_at_the_best_curve_point(tmp_path, monkeypatch):
+    import h5py
+
+    from retinakit.errors import ArtifactError
+
+    out = tmp_path / "agent.h5"
+    cfg = tiny_config(steps=500, eval_every=100)
+    train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation=4)  # at step 300
+    state = json.loads((checkpoint_dir(out) / "seed_0" / "state.json").read_text())
+    assert state["best_reward"] == max(state["curve_rewards"])  # kept across the resume
+    result = train_agent(cfg, out, resume=True, show_progress=False)
+    rewards = list(result.rewards[0])
+    best_at = int(np.argmax(rewards))
+    best = load(out, snapshot="best")
+    assert best.attrs["seed_step"] == result.steps[best_at]
+    assert best.attrs["seed_eval_reward"] == pytest.approx(rewards[best_at], abs=1e-5)
+    env = make_state_env("dynamics", "oracle")
+    # the snapshot acts as the agent did at that point: the same episodes, the same reward
+    assert mean_episode_reward(env, best.act, cfg.eval_episodes, EVAL_SEED) == pytest.approx(
+        rewards[best_at], abs=1e-5)
+    env.close()
+    assert load(out).attrs["snapshot"] == "final"
+    with h5py.File(out, "a") as fh:  # an artifact of an older retinakit: no snapshot
+        del fh["agents/seed_0/best"]
+    with pytest.raises(ArtifactError, match="no best snapshot"):
+        load(out, snapshot="best")
+    with pytest.raises(ArtifactError, match="snapshot: expected one of final, best"):
+        load(out, snapshot="middle")
+
+
 def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
     out = tmp_path / "agents.h5"
     result = train_agent(

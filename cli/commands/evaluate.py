@@ -124,7 +124,8 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         object_scale=options["object_scale"], colour=parse_colour_option(options["colour"]),
         table=options["table"], randomise=parse_factors(options["randomise"]),
         seed=options["seed"],
-        agent_seed=options["agent_seed"], width=options["width"], height=options["height"],
+        agent_seed=options["agent_seed"], snapshot=options["snapshot"],
+        width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
         precision=options["precision"] or "",
         fixations=options["fixations"], saccade=options["saccade"], stereo=options["stereo"],
@@ -136,6 +137,8 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         what += f" x{m['fixations']} fixations"
     if m.get("stereo", 0.0) > 0:
         what += f", stereo {m['stereo']:g}"
+    if m.get("snapshot") == "best":
+        what += f", seed {m['agent_seed']}'s best snapshot, step {m['snapshot_step']:,}"
     table = Table(title=f"{agent} ({m['state']} agent, {what}, {m['object']}): {m['episodes']} "
                   f"episodes x {m['steps']} steps", show_header=False, title_justify="left")
     table.add_column(style="bold")
@@ -239,6 +242,9 @@ def evaluate(
     seed: int = typer.Option(2_000_000, "--seed", help="agent: episode i uses seed + i."),
     agent_seed: int = typer.Option(None, "--agent-seed",
                                    help="agent: which trained seed (default: the first)."),
+    snapshot: str = typer.Option("final", "--snapshot",
+                                 help="agent: that seed's agent at the end of training (final, "
+                                      "what Table V reports) or at its best curve point (best)."),
     width: int = typer.Option(None, "--width", help="agent: camera width (default: as trained)."),
     height: int = typer.Option(None, "--height", help="agent: camera height (as trained)."),
     by_object_: bool = typer.Option(False, "--by-object",
@@ -311,6 +317,7 @@ def evaluate(
             "second_object": second_object,
             "seed": seed,
             "agent_seed": agent_seed,
+            "snapshot": snapshot,
             "width": width,
             "height": height,
             "video": video,

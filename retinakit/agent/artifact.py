@@ -7,6 +7,8 @@ Layout (schema version 1)::
     /agents/seed_<S>/normaliser/var   float64 (d,)  running variance
     /agents/seed_<S>/normaliser/mask  bool (d,)     standardised dimensions (features: x, y)
         attrs count, clip, epsilon; group attrs steps, wall_s, final_eval_reward
+    /agents/seed_<S>/best/...         the same (model, normaliser) for the seed's agent at its
+        best curve point; attrs step, eval_reward (absent in artifacts of older retinakits)
     /curve/steps    int64 (E,)      steps at which the agent was evaluated
     /curve/rewards  float32 (S, E)  mean noiseless episode reward per seed and evaluation
     /curve/mean, /curve/std  float32 (E,)  over seeds
@@ -115,8 +117,21 @@ def agent_seeds(fh: h5py.File) -> list[int]:
     return [int(s) for s in json.loads(fh.attrs.get("seeds", "[]"))]
 
 
-def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") -> AgentModel:
-    """Load an ``agent`` artifact: the primary seed's model (or ``seed``'s), ready to predict."""
+#: Which of a seed's agents :func:`load` takes: the one at the end of training, or the one at
+#: its best curve point.
+SNAPSHOTS = ("final", "best")
+
+
+def load(
+    path: str | os.PathLike, seed: int | None = None, device: str = "cpu", snapshot: str = "final"
+) -> AgentModel:
+    """Load an ``agent`` artifact: the primary seed's model (or ``seed``'s), ready to predict.
+
+    ``snapshot``: "final" (the agent at the end of training, what Table V reports) or "best"
+    (the same seed's agent at its best curve point).
+    """
+    if snapshot not in SNAPSHOTS:
+        raise ArtifactError(f"snapshot: expected one of {', '.join(SNAPSHOTS)}, got {snapshot!r}")
     path = Path(path)
     with open_artifact(path, "agent") as fh:
         info = info_of(fh)
@@ -129,6 +144,11 @@ def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") 
             raise ArtifactError(
                 f"{path}: no agent for seed {chosen} (expected one of {', '.join(map(str, seeds))})"
             )
+        if snapshot == "best":
+            if f"{name}/best" not in fh:
+                raise ArtifactError(
+                    f"{path}: seed {chosen} has no best snapshot (trained by an older retinakit)")
+            name += "/best"
         group = fh[name]
         model_bytes = require_dataset(fh, f"{name}/model")[()]
         stats = read_stats(group)
@@ -151,6 +171,7 @@ def load(path: str | os.PathLike, seed: int | None = None, device: str = "cpu") 
         attrs.update(
             {f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
         )
+        attrs["snapshot"] = snapshot
     model = model_from_bytes(model_bytes, device=device)
     return AgentModel(
         model=model,

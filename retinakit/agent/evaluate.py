@@ -45,7 +45,13 @@ from typing import Any
 
 import numpy as np
 
-from retinakit.agent.artifact import AgentModel, agent_vision_path, embedded_vision_id, load
+from retinakit.agent.artifact import (
+    SNAPSHOTS,
+    AgentModel,
+    agent_vision_path,
+    embedded_vision_id,
+    load,
+)
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
@@ -91,6 +97,8 @@ class EvaluateAgentConfig:
     seed: int = DEFAULT_EVAL_SEED
     #: Which of the artifact's seeds to evaluate (None: the primary one).
     agent_seed: int | None = None
+    #: That seed's agent at the end of training ("final") or at its best curve point ("best").
+    snapshot: str = "final"
     #: Camera image size; None: the agent's training size (or the environment default).
     width: int | None = None
     height: int | None = None
@@ -116,6 +124,8 @@ class EvaluateAgentConfig:
             "--locator vision needs a vision model: pass --vision vision.h5",
         )
         require(self.episodes >= 1, f"--episodes: expected >= 1, found {self.episodes}")
+        require(self.snapshot in SNAPSHOTS,
+                f"--snapshot: expected one of {', '.join(SNAPSHOTS)}, found {self.snapshot!r}")
         require(self.steps >= 1, f"--steps: expected >= 1, found {self.steps}")
         from retinakit.vision.fixations import check_locator_fixations
 
@@ -396,7 +406,7 @@ def _eval_setup(cfg: EvaluateAgentConfig, loaded: tuple | None = None) -> dict[s
     """A worker's agent, locator and vision model (``loaded``: those of the calling process,
     when the work runs there), and the environment of the group it last ran."""
     if loaded is None:
-        agent = load(cfg.agent, seed=cfg.agent_seed)
+        agent = load(cfg.agent, seed=cfg.agent_seed, snapshot=cfg.snapshot)
         locator, vision_model, _ = _agent_env_options(agent, cfg)
     else:
         agent, locator, vision_model = loaded
@@ -448,7 +458,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
 
     cfg.validate()
     backend = prepare(backend)
-    agent = load(cfg.agent, seed=cfg.agent_seed)
+    agent = load(cfg.agent, seed=cfg.agent_seed, snapshot=cfg.snapshot)
     locator, vision_model, _ = _agent_env_options(agent, cfg)
     for group in cfg.groups:  # files that do not load or fit fail before any episode runs
         check_objects(cfg.scene_config(group).object_spec, cfg.object_scale)
@@ -486,6 +496,9 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
         table=cfg.table,
         randomise=",".join(cfg.randomise),
         agent_seed=agent.seed,
+        snapshot=cfg.snapshot,
+        # the training step the evaluated agent is from (the best snapshot's, or the last)
+        snapshot_step=int(agent.attrs.get("seed_step", agent.attrs.get("seed_steps", 0))),
         fixations=cfg.fixations if locator == "vision" else 1,
         stereo=cfg.stereo if locator == "vision" else 0.0,
     )

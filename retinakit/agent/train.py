@@ -6,8 +6,10 @@ episodes on a separate environment give one point of the learning curve. A check
 replay buffer, state statistics, curve, step) is kept in ``<out>.checkpoint/`` at every
 evaluation and on an interruption, so ``resume=True`` continues a run where it stopped (a
 resumed run is not bit-identical to an uninterrupted one: the environments restart their
-episode). The result is one ``agent`` artifact holding every seed (see
-:mod:`retinakit.agent.artifact`) and a Fig. 5/8-style PNG of the curve(s).
+episode). Each seed also keeps its best-evaluated snapshot (the agent at its best curve point:
+DDPG can fall apart late in training, and the curve's episodes are not Table V's). The result is
+one ``agent`` artifact holding every seed (see :mod:`retinakit.agent.artifact`) and a Fig.
+5/8-style PNG of the curve(s).
 """
 
 from __future__ import annotations
@@ -201,6 +203,16 @@ class TrainAgentConfig:
 
 
 @dataclass
+class Snapshot:
+    """One seed's agent as it was at one curve point (its best one)."""
+
+    step: int
+    eval_reward: float
+    model_bytes: np.ndarray
+    stats: NormaliserStats
+
+
+@dataclass
 class SeedRun:
     """What one seed's training produced."""
 
@@ -211,6 +223,9 @@ class SeedRun:
     curve_rewards: list[float]
     wall_s: float
     updates: int
+    #: The agent at its best curve point; None only when a run resumed from a checkpoint of an
+    #: older retinakit (no snapshot kept) never beat that checkpoint's best point afterwards.
+    best: Snapshot | None = None
 
 
 @dataclass
@@ -348,8 +363,28 @@ def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
 # --------------------------------------------------------------------------------------------
 
 
-def _save_checkpoint(folder: Path, model, venv: MaskedVecNormalize, state: dict[str, Any]) -> None:
-    """Write model, replay buffer, statistics and progress; replace the old copy atomically."""
+def _save_snapshot(folder: Path, best: Snapshot | None) -> None:
+    if best is not None:
+        np.save(folder / "best_model_bytes.npy", best.model_bytes)
+        np.savez(folder / "best_normaliser.npz", **best.stats.to_arrays())
+
+
+def _load_snapshot(folder: Path, state: dict[str, Any]) -> Snapshot | None:
+    if not (folder / "best_model_bytes.npy").exists():
+        return None
+    return Snapshot(
+        int(state["best_step"]),
+        float(state["best_reward"]),
+        np.load(folder / "best_model_bytes.npy"),
+        NormaliserStats.from_arrays(dict(np.load(folder / "best_normaliser.npz"))),
+    )
+
+
+def _save_checkpoint(
+    folder: Path, model, venv: MaskedVecNormalize, state: dict[str, Any], best: Snapshot | None
+) -> None:
+    """Write model, replay buffer, statistics, best snapshot and progress; replace the old copy
+    atomically."""
     tmp = folder.with_name(folder.name + ".tmp")
     if tmp.exists():
         shutil.rmtree(tmp)
@@ -357,6 +392,7 @@ def _save_checkpoint(folder: Path, model, venv: MaskedVecNormalize, state: dict[
     model.save(tmp / "model.zip")
     model.save_replay_buffer(tmp / "replay_buffer.pkl")
     np.savez(tmp / "normaliser.npz", **stats_of(venv).to_arrays())
+    _save_snapshot(tmp, best)
     (tmp / "state.json").write_text(json.dumps(state))
     old = folder.with_name(folder.name + ".old")
     if folder.exists():
@@ -406,6 +442,7 @@ def _train_seed(
             state["curve_rewards"],
             state["wall_s"],
             state["updates"],
+            _load_snapshot(found, state),
         )
     venv = _make_vec_env(config, vision_model)
     eval_env = _make_eval_env(config, vision_model)
@@ -431,6 +468,10 @@ def _train_seed(
         model = _new_model(config, venv, seed)
     curve_steps: list[int] = list(state["curve_steps"])
     curve_rewards: list[float] = list(state["curve_rewards"])
+    best = _load_snapshot(found, state) if found is not None else None
+    # A checkpoint without a snapshot (an older retinakit): only a point better than every
+    # earlier one may become the snapshot, so that it is always the curve's best.
+    best_reward = best.eval_reward if best is not None else max(curve_rewards, default=-np.inf)
     wall_before = float(state["wall_s"])
     started = time.perf_counter()
 
@@ -443,8 +484,21 @@ def _train_seed(
             EVAL_SEED,
         )
 
+    def add_point() -> None:
+        """Evaluate now: one more curve point, and the snapshot when it is the best so far."""
+        nonlocal best, best_reward
+        reward = evaluate_now()
+        curve_steps.append(int(model.num_timesteps))
+        curve_rewards.append(reward)
+        if reward > best_reward:
+            best_reward = reward
+            best = Snapshot(int(model.num_timesteps), reward, model_to_bytes(model),
+                            stats_of(venv))
+
     def progress_state(finished: bool = False) -> dict[str, Any]:
         return {
+            "best_step": best.step if best is not None else None,
+            "best_reward": best.eval_reward if best is not None else None,
             "curve_steps": curve_steps,
             "curve_rewards": curve_rewards,
             "seed": seed,
@@ -467,19 +521,15 @@ def _train_seed(
             self.bar.update(self.num_timesteps)
             # The last point is taken after learn() returns, on the model that is saved.
             if self.next_eval <= self.num_timesteps < config.steps:
-                reward = evaluate_now()
-                curve_steps.append(int(self.num_timesteps))
-                curve_rewards.append(reward)
+                add_point()
                 self.bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
-                _save_checkpoint(folder, model, venv, progress_state())
+                _save_checkpoint(folder, model, venv, progress_state(), best)
                 self.next_eval += config.eval_every
             return True
 
     done = int(model.num_timesteps)
     if not curve_steps:
-        reward = evaluate_now()
-        curve_steps.append(0)
-        curve_rewards.append(reward)
+        add_point()
     remaining = config.steps - done
     decay = NoiseDecayCallback(
         config.steps, config.noise_initial, config.noise_final, config.noise_decay_fraction
@@ -497,12 +547,10 @@ def _train_seed(
                     reset_num_timesteps=False,
                 )
             except KeyboardInterrupt:
-                _save_checkpoint(folder, model, venv, progress_state())
+                _save_checkpoint(folder, model, venv, progress_state(), best)
                 raise
         if curve_steps[-1] != int(model.num_timesteps):
-            reward = evaluate_now()
-            curve_steps.append(int(model.num_timesteps))
-            curve_rewards.append(reward)
+            add_point()
             bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
     model_bytes = model_to_bytes(model)
     stats = stats_of(venv)
@@ -514,6 +562,7 @@ def _train_seed(
     done_dir.mkdir(parents=True)
     np.save(done_dir / "model_bytes.npy", model_bytes)
     np.savez(done_dir / "normaliser.npz", **stats.to_arrays())
+    _save_snapshot(done_dir, best)
     (done_dir / "state.json").write_text(json.dumps(final))
     if folder.exists():
         shutil.rmtree(folder)
@@ -521,7 +570,8 @@ def _train_seed(
     venv.close()
     eval_env.close()
     return SeedRun(
-        seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"], final["updates"]
+        seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"], final["updates"],
+        best,
     )
 
 
@@ -673,6 +723,13 @@ def train_agent(
                     "final_eval_reward": float(run.curve_rewards[-1]),
                 },
             )
+            if run.best is not None:
+                write_seed_group(
+                    agents[f"seed_{run.seed}"].create_group("best"),
+                    run.best.model_bytes,
+                    run.best.stats,
+                    {"step": run.best.step, "eval_reward": run.best.eval_reward},
+                )
         curve = fh.create_group("curve")
         curve.create_dataset("steps", data=steps)
         curve.create_dataset("rewards", data=rewards)
