@@ -112,7 +112,8 @@ def train_agent_command(
     noise sigma 0.2 scaled 1.0 -> 0.02 over the first 3/4 of training, a running mean/std of the
     state (features: x, y only, unless --standardise-features). Every --eval-every steps,
     --eval-episodes noiseless episodes give a point of the learning curve (saved in the
-    artifact and plotted to OUT_curve.png).
+    artifact and plotted to OUT_curve.png); each seed's agent at its best point is kept beside
+    its final one (`retinakit evaluate OUT --snapshot best`).
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
     its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
