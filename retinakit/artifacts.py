@@ -150,6 +150,39 @@ def file_sha256(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
+#: Rows per read of :func:`content_digest` (bounded memory whatever the dataset's size).
+_DIGEST_BLOCK_ROWS = 1024
+
+
+def content_digest(path: str | os.PathLike) -> str:
+    """SHA-256 of an artifact's contents: every dataset's name, dtype, shape and decompressed
+    values, in name order; no attributes. Why: an artifact rebuilt from the same config and seed
+    (e.g. on a new machine) has a new ``id``, ``created_utc`` and ``software`` and so another
+    :func:`file_sha256`, but the same content digest, which lets a training resume on it."""
+    digest = hashlib.sha256()
+    with _open_h5(Path(path), "a retinakit artifact") as fh:
+        names: list[str] = []
+        fh.visititems(lambda name, obj: names.append(name) if isinstance(obj, h5py.Dataset)
+                      else None)
+        for name in sorted(names):
+            ds = fh[name]
+            digest.update(f"{name}\0{ds.dtype.str}\0{ds.shape}\0".encode())
+            blocks = ([ds[()]] if ds.shape == () else
+                      (ds[i:i + _DIGEST_BLOCK_ROWS] for i in range(0, ds.shape[0],
+                                                                   _DIGEST_BLOCK_ROWS)))
+            for block in blocks:
+                digest.update(_value_bytes(np.asarray(block)))
+    return digest.hexdigest()
+
+
+def _value_bytes(values: np.ndarray) -> bytes:
+    """The bytes of an array's values; strings (HDF5 variable-length, read as objects) by their
+    UTF-8 text, not by the addresses an object array holds."""
+    if values.dtype.kind != "O":
+        return np.ascontiguousarray(values).tobytes()
+    return b"\0".join(v if isinstance(v, bytes) else str(v).encode() for v in values.ravel())
+
+
 def parent_record(path: str | os.PathLike) -> dict[str, str]:
     """The ``parents`` entry of an input artifact: its kind, id, path and sha256."""
     info = read_info(path)

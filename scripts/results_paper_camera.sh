@@ -13,7 +13,13 @@
 # SCALE is the cortical scale of the 50k retina (the paper's 0.7 costs ~4x per image of 0.35;
 # the 8k retina at 320x200 uses 0.35, as every 320x200 run here). Every stage resumes where it
 # stopped: rerun the script after a kill.
+# A training's state can outlive the machine (its runs/ folder does not): stop the script
+# (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
+# copies every unfinished training's partial file into CARRY, to commit. On a fresh machine the
+# script collects the same data again (same seeds: the same contents, under new ids) and the
+# training resumes from the carried file (train-vision --resume checks the contents' digest).
 #   scripts/results_paper_camera.sh
+#   scripts/results_paper_camera.sh carry
 #   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
 #       scripts/results_paper_camera.sh          (a smoke run)
 set -euo pipefail
@@ -38,7 +44,37 @@ EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}
 FIG=${FIG:-docs/results/paper_camera}
+CARRY=${CARRY:-$OUT/carried}
 export OMP_WAIT_POLICY=PASSIVE
+
+evaluated() {  # evaluated NAME KIND...: every network's evaluations of that camera are written
+    local name=$1 kind; shift
+    for kind in "$@"; do
+        [ -f $OUT/$name/vision_$kind.h5 ] && [ -f $OUT/$name/tablev_$kind.h5 ] || return 1
+    done
+}
+carry() {  # every unfinished training's partial file into CARRY; those of evaluated ones out
+    local partial name kind
+    mkdir -p "$CARRY"
+    for partial in "$R"/*/resnet64_*.h5.partial; do
+        [ -f "$partial" ] || continue
+        name=$(basename "$(dirname "$partial")")
+        kind=$(basename "$partial" .h5.partial); kind=${kind#resnet64_}
+        if .venv/bin/python -c "import sys; from retinakit.artifacts import is_being_written as w
+sys.exit(w(sys.argv[1]))" "$partial"; then
+            cp "$partial" "$CARRY/${name}_resnet64_$kind.partial.h5"
+            echo "carried $partial -> $CARRY/${name}_resnet64_$kind.partial.h5"
+        else
+            echo "$partial: a training is writing it; stop it first (kill -TERM)" >&2; exit 1
+        fi
+    done
+    for partial in "$CARRY"/*_resnet64_*.partial.h5; do
+        [ -f "$partial" ] || continue
+        name=$(basename "$partial" .partial.h5); kind=${name##*_resnet64_}; name=${name%%_resnet64_*}
+        if evaluated $name $kind; then rm "$partial"; echo "removed $partial (evaluated)"; fi
+    done
+}
+if [ "${1:-}" = carry ]; then carry; exit 0; fi
 
 camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]: the data
     local name=$1 w=$2 h=$3 nodes=$4 scale=$5; shift 5
@@ -54,10 +90,15 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]: th
 network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downscale images,
     # its held-out evaluation and Table V
     local name=$1 w=$2 h=$3 kind=$4
-    local d=$R/$name o=$OUT/$name suffix
+    local d=$R/$name o=$OUT/$name suffix carried=$CARRY/${name}_resnet64_$kind.partial.h5
+    evaluated $name $kind && return
     suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
     [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
         --out $d/all_$kind.h5
+    if [ ! -f $d/resnet64_$kind.h5 ] && [ ! -f $d/resnet64_$kind.h5.partial ] \
+        && [ -f $carried ]; then  # a training carried from another machine goes on
+        cp $carried $d/resnet64_$kind.h5.partial
+    fi
     $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
         --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS \
         --out $d/resnet64_$kind.h5 --resume
@@ -67,7 +108,7 @@ network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downs
         --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
         --num-threads $THREADS --out $o/tablev_$kind.h5
 }
-camera 1280x800 1280 800 50000 $SCALE --lens-width 926
+evaluated 1280x800 cortical downscale || camera 1280x800 1280 800 50000 $SCALE --lens-width 926
 network 1280x800 1280 800 cortical
 # The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator, self-contained,
 # as soon as its evaluations exist (the networks after it take hours each on a CPU).
@@ -78,6 +119,6 @@ if [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
 cortex x $SCALE); random + guided blue-cube images"
 fi
 network 1280x800 1280 800 downscale
-camera 320x200 320 200 8000 0.35
+evaluated 320x200 cortical downscale || camera 320x200 320 200 8000 0.35
 network 320x200 320 200 cortical
 network 320x200 320 200 downscale

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from typer.testing import CliRunner
 
-from retinakit.artifacts import open_artifact, partial_path_for, read_info
+from retinakit.artifacts import content_digest, open_artifact, partial_path_for, read_info
 from retinakit.collect import (
     BLOCK_SAMPLES,
     CollectConfig,
@@ -91,6 +91,9 @@ def test_episode_seeds_depend_on_seed_and_episode_only() -> None:
 def test_two_workers_give_identical_file(reference: Path, tmp_path: Path) -> None:
     out = collect(CollectConfig(**SMALL, workers=2), tmp_path / "w2.h5", progress=False)
     _assert_same(_contents(reference), _contents(out))
+    # what lets a training resume on a dataset collected again (train-vision --resume)
+    assert read_info(out).id != read_info(reference).id
+    assert content_digest(out) == content_digest(reference)
 
 
 class _Stop(KeyboardInterrupt):

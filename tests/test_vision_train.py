@@ -16,6 +16,7 @@ import torch
 from retinakit.artifacts import (
     ArtifactWriter,
     append_rows,
+    content_digest,
     create_rows,
     open_artifact,
     parent_record,
@@ -242,6 +243,35 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
     # resuming a finished run returns it unchanged
     again = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
     assert again.best_val_loss == result.best_val_loss
+
+
+def test_a_run_resumes_on_its_dataset_rebuilt_and_refuses_other_data(tmp_path, capsys):
+    # a dataset written again from the same seed (as on a new machine: new id, same contents)
+    data = write_blob_cortical(tmp_path / "cortical.h5", n=80, size=(16, 24))
+    full = tmp_path / "full.h5"
+    train_vision(tiny_config(data, full, epochs=3), show_progress=False)
+    cut = tmp_path / "cut.h5"
+    interrupt_after(1, tiny_config(data, cut, epochs=3))
+    first_id = read_info(data).id
+    digest = content_digest(data)
+    data.unlink()
+    write_blob_cortical(data, n=80, size=(16, 24))
+    assert read_info(data).id != first_id and content_digest(data) == digest
+    capsys.readouterr()
+    train_vision(tiny_config(data, cut, epochs=3), resume=True, show_progress=False)
+    assert "rebuilt" in capsys.readouterr().err
+    assert_same_training(full, cut)
+    with open_artifact(cut) as f:  # it now names the dataset it finished on
+        assert f["split"].attrs["data_id"] == read_info(data).id
+        assert json.loads(f["split"].attrs["rebuilt_from"]) == [first_id]
+        assert json.loads(f.attrs["parents"])[0]["id"] == read_info(data).id
+    # other contents under the same name: refused in one line
+    other = tmp_path / "other.h5"
+    interrupt_after(1, tiny_config(data, other, epochs=3))
+    data.unlink()
+    write_blob_cortical(data, n=80, size=(16, 24), seed=1)
+    with pytest.raises(ConfigError, match="another dataset"):
+        train_vision(tiny_config(data, other, epochs=3), resume=True, show_progress=False)
 
 
 _CHILD = """

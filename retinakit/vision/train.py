@@ -27,6 +27,7 @@ from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 import torch
 from torch import nn
@@ -35,6 +36,7 @@ from retinakit.artifacts import (
     ArtifactWriter,
     append_rows,
     checkpoint,
+    content_digest,
     create_rows,
     open_artifact,
     parent_record,
@@ -330,6 +332,26 @@ def _parents(data: str) -> list[dict[str, Any]]:
     return [own] + [p for p in info.parents if p.get("id") != own["id"]]
 
 
+def _accept_rebuilt_data(
+    f: h5py.File, data: str, data_id: str, parents: list[dict[str, Any]], partial: Path
+) -> None:
+    """Let a partial run go on with ``data`` though it was started on another artifact, when
+    that one was the same data rebuilt (same content digest, e.g. collected again from the same
+    seeds on a new machine); refuse it in one line otherwise. The run then names ``data`` (its
+    id and parents) so that evaluate's held-out checks find it."""
+    split = f["split"]
+    started_on = str(split.attrs.get("data_id"))
+    recorded = split.attrs.get("data_digest")
+    require(recorded is not None and content_digest(data) == str(recorded),
+            f"{partial}: was started on another dataset than {data}")
+    console.print(f"note: {data} is the dataset {partial.name} was started on, rebuilt "
+                  f"(same contents, id {data_id} for {started_on}): resuming on it")
+    split.attrs["data_id"] = data_id
+    split.attrs["rebuilt_from"] = json.dumps(
+        [*json.loads(str(split.attrs.get("rebuilt_from", "[]"))), started_on])
+    f.attrs["parents"] = json.dumps(parents)
+
+
 def _initial_split(
     cfg: TrainVisionConfig, data: CorticalData, init: InitModel | None
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -416,7 +438,7 @@ def train_vision(
         f = writer.file
         meta = data.meta
         if writer.resumed and "split" in f and f["split"].attrs.get("data_id") != meta.id:
-            require(False, f"{writer.partial_path}: was started on another dataset than {cfg.data}")
+            _accept_rebuilt_data(f, cfg.data, meta.id, parents, writer.partial_path)
         if not writer.resumed or "split" not in f:
             train_idx, test_idx = new_split
             split = f.require_group("split")
@@ -430,6 +452,7 @@ def train_vision(
                 split_by=cfg.split_by,
                 n_rows=data.n_rows,
                 data_id=meta.id,
+                data_digest=content_digest(cfg.data),
             )
             if init is None:
                 mean, std = data.channel_stats(train_idx, cfg.norm_rows)
