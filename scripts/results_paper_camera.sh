@@ -40,6 +40,10 @@ if [ -z "${PRECISION:-}" ]; then
 fi
 WORKERS=${WORKERS:-2}  # collect processes (1 leaves a core to another job)
 THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every core; 1 beside a job)
+# The networks of each camera this run trains, in order. Two runs, KINDS=cortical and
+# KINDS=downscale with THREADS=1 each, train a pair side by side (the data is made once: the
+# second waits for the first's collect).
+KINDS=${KINDS:-cortical downscale}
 EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}
@@ -108,17 +112,23 @@ network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downs
         --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
         --num-threads $THREADS --out $o/tablev_$kind.h5
 }
-evaluated 1280x800 cortical downscale || camera 1280x800 1280 800 50000 $SCALE --lens-width 926
-network 1280x800 1280 800 cortical
-# The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator, self-contained,
-# as soon as its evaluations exist (the networks after it take hours each on a CPU).
-if [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
-    $RK zoo add resnet64_retina50k $R/1280x800/resnet64_cortical.h5 \
-        -e $OUT/1280x800/vision_cortical.h5 -e $OUT/1280x800/tablev_cortical.h5 \
-        --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's lens, \
-cortex x $SCALE); random + guided blue-cube images"
-fi
-network 1280x800 1280 800 downscale
-evaluated 320x200 cortical downscale || camera 320x200 320 200 8000 0.35
-network 320x200 320 200 cortical
-network 320x200 320 200 downscale
+data() {  # data NAME ...: the camera's data, unless both its networks are evaluated; one run
+    # at a time (flock), so that a run beside it finds the files made
+    evaluated $1 cortical downscale && return
+    mkdir -p $R
+    ( flock 9; camera "$@" ) 9> $R/$1.lock
+}
+data 1280x800 1280 800 50000 $SCALE --lens-width 926
+for kind in $KINDS; do
+    network 1280x800 1280 800 $kind
+    # The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator,
+    # self-contained, as soon as its evaluations exist (the networks after it take hours each).
+    if [ $kind = cortical ] && [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
+        $RK zoo add resnet64_retina50k $R/1280x800/resnet64_cortical.h5 \
+            -e $OUT/1280x800/vision_cortical.h5 -e $OUT/1280x800/tablev_cortical.h5 \
+            --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's \
+lens, cortex x $SCALE); random + guided blue-cube images"
+    fi
+done
+data 320x200 320 200 8000 0.35
+for kind in $KINDS; do network 320x200 320 200 $kind; done
