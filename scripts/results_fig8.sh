@@ -42,10 +42,19 @@ train() {  # train NAME ARGS...: one (multi-seed) training run, resumed where it
     [ -f "$OUT/training_$name.json" ] || (cd scripts && ../.venv/bin/python results_fig8_tables.py \
         --extract "$agent" "$out")
 }
-evaluate() {  # evaluate NAME ARGS...: Table V of the run's primary seed
+evaluate() {  # evaluate NAME ARGS...: Table V of the run's primary seed, its final agent and,
+    # where the agent has one (trained since train-agent kept it), its best snapshot: the
+    # agent at its best curve point (the curve's episodes are not Table V's)
     local name=$1; shift
     [ -f "$OUT/tablev_$name.h5" ] || $RK evaluate "$R/$name.h5" $CAM --episodes 100 --steps 5 \
         "$@" --out "$OUT/tablev_$name.h5"
+    if [ ! -f "$OUT/tablev_best_$name.h5" ] && [ -f "$R/$name.h5" ] \
+        && .venv/bin/python -c "import sys, h5py
+with h5py.File(sys.argv[1]) as f: sys.exit(not any('best' in s for s in f['agents'].values()))" \
+            "$R/$name.h5"; then
+        $RK evaluate "$R/$name.h5" $CAM --episodes 100 --steps 5 --snapshot best "$@" \
+            --out "$OUT/tablev_best_$name.h5"
+    fi
 }
 train dynamics --state dynamics --seeds "$SEEDS"
 evaluate dynamics

@@ -113,15 +113,43 @@ def targets() -> list[str]:
             lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
                          f"within {TARGET_OF_LOW:.0%} of the low state | (not run) | |")
             continue
-        m, lm = ev["metrics"], low["metrics"]
-        gap = (lm["mean_reward"] - m["mean_reward"]) / abs(lm["mean_reward"])
-        ok = (m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
-              and gap <= TARGET_OF_LOW)
-        lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, within "
-                     f"{TARGET_OF_LOW:.0%} of the low state | {m['mean_reward']:.3f}, "
-                     f"{m['success_rate']:.0%}, {gap:+.0%} against {lm['mean_reward']:.3f} "
-                     f"| {'yes' if ok else '**no**'} |")
+        lines.append(_target_row(label, ev["metrics"], low["metrics"]))
+        best = read_evaluation(RESULTS / f"tablev_best_{name}.h5")
+        if best is not None:
+            step = best["metrics"]["snapshot_step"]
+            lines.append(_target_row(f"{label}: its best snapshot ({step:,} steps)",
+                                     best["metrics"], low["metrics"]))
     return lines
+
+
+def _target_row(label: str, m: dict, lm: dict) -> str:
+    """One row of the targets table: Table V metrics ``m`` against the low state's ``lm``."""
+    gap = (lm["mean_reward"] - m["mean_reward"]) / abs(lm["mean_reward"])
+    ok = (m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
+          and gap <= TARGET_OF_LOW)
+    return (f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, within "
+            f"{TARGET_OF_LOW:.0%} of the low state | {m['mean_reward']:.3f}, "
+            f"{m['success_rate']:.0%}, {gap:+.0%} against {lm['mean_reward']:.3f} "
+            f"| {'yes' if ok else '**no**'} |")
+
+
+def best_snapshots() -> list[str]:
+    """Table V of the primary seed's best snapshot (its agent at its best curve point, kept by
+    train-agent; `evaluate --snapshot best`) for each run that has one evaluated."""
+    rows = []
+    for name, label in RUNS:
+        ev = read_evaluation(RESULTS / f"tablev_best_{name}.h5")
+        if ev is None:
+            continue
+        m = ev["metrics"]
+        rows.append(f"| {label} | {m['snapshot_step']:,} | {m['mean_reward']:.3f} ± "
+                    f"{m['std_reward']:.3f} | {m['success_rate']:.0%} | "
+                    f"{m['final_error_px_mean']:.1f} px | `{ev['id']}` |")
+    if not rows:
+        return []
+    return ["| state: the primary seed's best snapshot (its agent at its best curve point) "
+            "| its step | episode reward | centred | final error | evaluation |",
+            "| --- | --- | --- | --- | --- | --- |", *rows, ""]
 
 
 #: The ResNets whose features the agents take: (label, Fig. 4's test evaluation, Table V
@@ -274,7 +302,7 @@ def markdown() -> str:
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
     if training_histories():  # training_figure() draws it from the same files
         picture += [f"![ResNet128 training]({TRAINING_FIGURE.relative_to(ROOT)})", ""]
-    return "\n".join([BEGIN, "", *table(), "", *targets(), "", *networks(), "",
+    return "\n".join([BEGIN, "", *table(), "", *best_snapshots(), *targets(), "", *networks(), "",
                       *findings(), *batchnorm_lag(), *picture, END])
 
 
