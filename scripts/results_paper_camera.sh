@@ -32,12 +32,11 @@ SCALE=${SCALE:-0.35}
 EPOCHS=${EPOCHS:-30}
 PATIENCE=${PATIENCE:-3}
 MIN_LR=${MIN_LR:-1e-4}  # from 0.01: two drops, then the plateau at 1e-4 ends the run
-# bf16 where the CPU has AVX512-BF16 or AMX (~2x fp32 there); fp32 elsewhere, where bf16 training
-# is emulated (5.5x slower than fp32 on an AVX2-only EPYC, `retinakit bench vision`).
-if [ -z "${PRECISION:-}" ]; then
-    PRECISION=fp32
-    grep -qE 'avx512_bf16|amx_bf16' /proc/cpuinfo 2>/dev/null && PRECISION=bf16
-fi
+# fp32 on every CPU: these trainings go on across machines (carry, below), and a resumed run
+# keeps the precision it started in, as the other network of its pair must. bf16 would be ~2x
+# fp32 on a CPU with AVX512-BF16 or AMX, but emulated and 5.5x slower than fp32 on an AVX2-only
+# EPYC (`retinakit bench vision`), where a run started on the first could then be stuck.
+PRECISION=${PRECISION:-fp32}
 WORKERS=${WORKERS:-2}  # collect processes (1 leaves a core to another job)
 THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every core; 1 beside a job)
 # The networks of each camera this run trains, in order. Two runs, KINDS=cortical and
