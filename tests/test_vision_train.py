@@ -245,7 +245,7 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
     assert again.best_val_loss == result.best_val_loss
 
 
-def test_a_run_resumes_on_its_dataset_rebuilt_and_refuses_other_data(tmp_path, capsys):
+def test_a_run_resumes_on_its_dataset_collected_again_and_refuses_other_data(tmp_path, capsys):
     # a dataset written again from the same seed (as on a new machine: new id, same contents)
     data = write_blob_cortical(tmp_path / "cortical.h5", n=80, size=(16, 24))
     full = tmp_path / "full.h5"
@@ -259,19 +259,51 @@ def test_a_run_resumes_on_its_dataset_rebuilt_and_refuses_other_data(tmp_path, c
     assert read_info(data).id != first_id and content_digest(data) == digest
     capsys.readouterr()
     train_vision(tiny_config(data, cut, epochs=3), resume=True, show_progress=False)
-    assert "rebuilt" in capsys.readouterr().err
+    assert "same contents" in capsys.readouterr().err
     assert_same_training(full, cut)
     with open_artifact(cut) as f:  # it now names the dataset it finished on
         assert f["split"].attrs["data_id"] == read_info(data).id
-        assert json.loads(f["split"].attrs["rebuilt_from"]) == [first_id]
+        assert json.loads(f["split"].attrs["rebuilt_from"]) == [{"id": first_id}]
         assert json.loads(f.attrs["parents"])[0]["id"] == read_info(data).id
+
+    def collect_again(seed: int = 0, rounding: bool = False) -> None:
+        data.unlink()
+        write_blob_cortical(data, n=80, size=(16, 24), seed=seed)
+        if rounding:  # another CPU's rounding: a few pixels of some images one level off
+            with h5py.File(data, "a") as f:
+                rows = f["cortical"][:10]
+                rows[:, :2, :3] = np.where(rows[:, :2, :3] < 255, rows[:, :2, :3] + 1, 254)
+                f["cortical"][:10] = rows
+
+    # the same episodes and targets, images off by rounding: goes on, and says by how much
+    other_cpu = tmp_path / "other_cpu.h5"
+    interrupt_after(1, tiny_config(data, other_cpu, epochs=3))
+    collect_again(rounding=True)
+    assert content_digest(data) != digest
+    capsys.readouterr()
+    train_vision(tiny_config(data, other_cpu, epochs=3), resume=True, show_progress=False)
+    assert "the same episodes and targets" in capsys.readouterr().err
+    with open_artifact(other_cpu) as f:
+        (record,) = json.loads(f["split"].attrs["rebuilt_from"])
+        assert 0 < record["max_mean_pixel"] < 0.1 and record["max_target"] == 0
     # other contents under the same name: refused in one line
     other = tmp_path / "other.h5"
     interrupt_after(1, tiny_config(data, other, epochs=3))
-    data.unlink()
-    write_blob_cortical(data, n=80, size=(16, 24), seed=1)
+    collect_again(seed=1)
     with pytest.raises(ConfigError, match="another dataset"):
         train_vision(tiny_config(data, other, epochs=3), resume=True, show_progress=False)
+
+
+def test_a_run_started_before_row_fingerprints_gets_them_on_resume(blobs, tmp_path):
+    cut = tmp_path / "cut.h5"
+    interrupt_after(1, tiny_config(blobs, cut, epochs=2))
+    with h5py.File(partial_path_for(cut), "a") as f:
+        del f["split/row_fingerprint"]
+        del f["split"].attrs["data_digest"]
+    train_vision(tiny_config(blobs, cut, epochs=2), resume=True, show_progress=False)
+    with open_artifact(cut) as f, CorticalData(blobs) as data:
+        assert f["split"].attrs["data_digest"] == content_digest(blobs)
+        assert np.array_equal(f["split/row_fingerprint"][()], data.row_fingerprint())
 
 
 _CHILD = """

@@ -167,6 +167,21 @@ class CorticalData:
             return None
         return np.asarray(self.file["labels/episode"][: self.n_rows])
 
+    def row_fingerprint(self) -> np.ndarray:
+        """(n_rows, 4) float32, one row per used row: its mean pixel value, its target (u, v)
+        and its episode (-1 without episode labels). What train-vision compares when it resumes
+        on this data collected again on another CPU, whose images may differ by rounding (the
+        retina's sums, the renderer) while their episodes and targets are the same."""
+        out = np.empty((self.n_rows, 4), np.float32)
+        for first in range(0, self.n_rows, self.block_rows):
+            last = min(first + self.block_rows, self.n_rows)
+            images, targets = self.read(first, last)
+            out[first:last, 0] = images.reshape(last - first, -1).mean(axis=1, dtype=np.float64)
+            out[first:last, 1:3] = targets
+        episodes = self.episodes()
+        out[:, 3] = -1 if episodes is None else episodes
+        return out
+
     def read(self, first: int, last: int) -> tuple[np.ndarray, np.ndarray]:
         """Rows ``first:last`` (contiguous) as (uint8 images, float32 targets)."""
         if self._cache is not None:

@@ -13,7 +13,11 @@
   ``/checkpoint/state``).
 - ``/history/{epoch, train_loss, val_loss, lr, seconds}``: one row per finished epoch.
 - ``/split/{train_index, test_index}``: int64 row indices of the cortical artifact; attributes
-  ``seed``, ``val_fraction``, ``split_by``, ``n_rows``, ``data_id``.
+  ``seed``, ``val_fraction``, ``split_by``, ``n_rows``, ``data_id``, ``data_digest`` (its
+  ``artifacts.content_digest``) and, where the run went on with its data collected again,
+  ``rebuilt_from`` (JSON: the earlier ids, and how the rows differed); ``/split/row_fingerprint``:
+  float32 (n_rows, 4), each row's mean pixel value, target (u, v) and episode
+  (``CorticalData.row_fingerprint``).
 - ``/normalisation/{mean, std}``: float32 (3,).
 - ``/retina`` (zoo copies, written by :func:`write_retina`): the retina the training data was
   converted with, as the ``retina`` artifact holds it (``Retina.write_group``), so the model

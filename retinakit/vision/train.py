@@ -332,23 +332,58 @@ def _parents(data: str) -> list[dict[str, Any]]:
     return [own] + [p for p in info.parents if p.get("id") != own["id"]]
 
 
+#: Largest differences a dataset collected again may show and still be "the same data" to a
+#: resumed training, row by row: the mean pixel value (of 255; another CPU's rounding moves a
+#: few pixels by a level or two, other frames move it by whole levels) and the target (u, v).
+REBUILT_MEAN_TOLERANCE, REBUILT_TARGET_TOLERANCE = 0.5, 1e-4
+
+
+def _fingerprint_data(split: h5py.Group, data: CorticalData, path: str,
+                      digest: str | None = None) -> None:
+    """Record what identifies the data a run trains on beyond its id: the contents' digest
+    (``digest`` where already computed) and each row's fingerprint
+    (:meth:`CorticalData.row_fingerprint`)."""
+    split.attrs["data_digest"] = digest or content_digest(path)
+    if "row_fingerprint" in split:
+        del split["row_fingerprint"]
+    split.create_dataset("row_fingerprint", data=data.row_fingerprint())
+
+
 def _accept_rebuilt_data(
-    f: h5py.File, data: str, data_id: str, parents: list[dict[str, Any]], partial: Path
+    f: h5py.File, data: CorticalData, path: str, parents: list[dict[str, Any]], partial: Path
 ) -> None:
     """Let a partial run go on with ``data`` though it was started on another artifact, when
-    that one was the same data rebuilt (same content digest, e.g. collected again from the same
-    seeds on a new machine); refuse it in one line otherwise. The run then names ``data`` (its
-    id and parents) so that evaluate's held-out checks find it."""
+    that one was the same data collected again (e.g. from the same seeds on a new machine):
+    the same contents' digest, or, on another CPU, the same episodes and targets with images
+    that differ by rounding only (within the REBUILT_ tolerances, row by row); refuse it in one
+    line otherwise. The run then names the new artifact (its id and parents), so that
+    evaluate's held-out checks find it, and records how the two differed."""
     split = f["split"]
-    started_on = str(split.attrs.get("data_id"))
+    started_on, data_id = str(split.attrs.get("data_id")), data.meta.id
+    refused = f"{partial}: was started on another dataset than {path}"
     recorded = split.attrs.get("data_digest")
-    require(recorded is not None and content_digest(data) == str(recorded),
-            f"{partial}: was started on another dataset than {data}")
-    console.print(f"note: {data} is the dataset {partial.name} was started on, rebuilt "
-                  f"(same contents, id {data_id} for {started_on}): resuming on it")
+    require(recorded is not None, refused)
+    digest = content_digest(path)
+    if digest == str(recorded):
+        how, differences = "same contents", {}
+    else:
+        require("row_fingerprint" in split, refused)
+        before, now = split["row_fingerprint"][()], data.row_fingerprint()
+        require(before.shape == now.shape and np.array_equal(before[:, 3], now[:, 3]), refused)
+        differences = {"max_mean_pixel": float(np.abs(before[:, 0] - now[:, 0]).max()),
+                       "max_target": float(np.abs(before[:, 1:3] - now[:, 1:3]).max())}
+        require(differences["max_mean_pixel"] <= REBUILT_MEAN_TOLERANCE
+                and differences["max_target"] <= REBUILT_TARGET_TOLERANCE,
+                f"{refused} (its rows differ by up to {differences['max_mean_pixel']:.3g} in "
+                f"mean pixel value and {differences['max_target']:.3g} in (u, v))")
+        how = (f"the same episodes and targets, images within "
+               f"{differences['max_mean_pixel']:.3g} of 255 in mean pixel value")
+    console.print(f"note: {path} is the dataset {partial.name} was started on, collected "
+                  f"again ({how}; id {data_id} for {started_on}): resuming on it")
     split.attrs["data_id"] = data_id
-    split.attrs["rebuilt_from"] = json.dumps(
-        [*json.loads(str(split.attrs.get("rebuilt_from", "[]"))), started_on])
+    earlier = json.loads(str(split.attrs.get("rebuilt_from", "[]")))
+    split.attrs["rebuilt_from"] = json.dumps([*earlier, {"id": started_on, **differences}])
+    _fingerprint_data(split, data, path, digest)
     f.attrs["parents"] = json.dumps(parents)
 
 
@@ -438,7 +473,9 @@ def train_vision(
         f = writer.file
         meta = data.meta
         if writer.resumed and "split" in f and f["split"].attrs.get("data_id") != meta.id:
-            _accept_rebuilt_data(f, cfg.data, meta.id, parents, writer.partial_path)
+            _accept_rebuilt_data(f, data, cfg.data, parents, writer.partial_path)
+        elif writer.resumed and "split" in f and "row_fingerprint" not in f["split"]:
+            _fingerprint_data(f["split"], data, cfg.data)  # a run started before it was kept
         if not writer.resumed or "split" not in f:
             train_idx, test_idx = new_split
             split = f.require_group("split")
@@ -452,8 +489,8 @@ def train_vision(
                 split_by=cfg.split_by,
                 n_rows=data.n_rows,
                 data_id=meta.id,
-                data_digest=content_digest(cfg.data),
             )
+            _fingerprint_data(split, data, cfg.data)
             if init is None:
                 mean, std = data.channel_stats(train_idx, cfg.norm_rows)
             else:  # the starting weights were learnt on inputs normalised this way
