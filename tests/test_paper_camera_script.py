@@ -1,0 +1,52 @@
+"""scripts/results_paper_camera.sh carry: unfinished trainings' partial files go into the carry
+folder (to be committed, so that a training outlives its machine), those of evaluated networks
+come out of it, and a partial file a training is writing is refused."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+from pathlib import Path
+
+import h5py
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = ROOT / "scripts" / "results_paper_camera.sh"
+
+
+def _carry(tmp_path: Path) -> subprocess.CompletedProcess:
+    env = {**os.environ, "R": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
+           "CARRY": str(tmp_path / "carried")}
+    return subprocess.run(["bash", str(SCRIPT), "carry"], env=env, capture_output=True,
+                          text=True, cwd=ROOT)
+
+
+def test_carry_copies_unfinished_trainings_and_drops_evaluated_ones(tmp_path):
+    partial = tmp_path / "runs" / "1280x800" / "resnet64_downscale.h5.partial"
+    partial.parent.mkdir(parents=True)
+    with h5py.File(partial, "w") as f:
+        f.attrs["epochs_done"] = 3
+    carried = tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5"
+
+    res = _carry(tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert carried.read_bytes() == partial.read_bytes()
+
+    # a training still writing its partial file: refused, nothing half-copied
+    carried.unlink()
+    with h5py.File(partial, "a"):
+        res = _carry(tmp_path)
+    assert res.returncode == 1 and "stop it first" in res.stderr
+    assert not carried.exists()
+
+    # once the network is evaluated, its carried file is no longer needed
+    res = _carry(tmp_path)
+    assert res.returncode == 0 and carried.exists()
+    partial.unlink()
+    out = tmp_path / "out" / "1280x800"
+    out.mkdir(parents=True)
+    for name in ("vision_downscale.h5", "tablev_downscale.h5"):
+        (out / name).touch()
+    res = _carry(tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert not carried.exists() and "removed" in res.stdout
