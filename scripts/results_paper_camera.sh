@@ -17,7 +17,7 @@
 # (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
 # copies every unfinished training's partial file into CARRY, to commit. On a fresh machine the
 # script collects the same data again (same seeds: the same contents, under new ids) and the
-# training resumes from the carried file (train-vision --resume checks the contents' digest).
+# training resumes from the carried file (train-vision --resume checks that it is that data).
 #   scripts/results_paper_camera.sh
 #   scripts/results_paper_camera.sh carry
 #   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
