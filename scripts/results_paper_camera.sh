@@ -76,6 +76,7 @@ sys.exit(w(sys.argv[1]))" "$partial"; then
         name=$(basename "$partial" .partial.h5); kind=${name##*_resnet64_}; name=${name%%_resnet64_*}
         if evaluated $name $kind; then rm "$partial"; echo "removed $partial (evaluated)"; fi
     done
+    echo "next: make results-tables (RESULTS.md shows the carried trainings), then commit $CARRY"
 }
 if [ "${1:-}" = carry ]; then carry; exit 0; fi
 

@@ -15,10 +15,13 @@ from results_block import main, plot_validation_loss, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
+#: Unfinished trainings kept between machines (`results_paper_camera.sh carry`).
+CARRIED = RESULTS / "carried"
 FIGURE = ROOT / "docs" / "results" / "paper_camera_comparison.png"
 BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
 INPUTS = (("cortical", "retina"), ("downscale", "plain downscale, same pixel budget"))
+PAIRS = [(cam, kind) for cam, _ in CAMERAS for kind, _ in INPUTS]  # evaluations()'s order
 #: The issue's target for the 50k-retina locator's Table V row.
 TARGET_REWARD, TARGET_CENTRED = -0.18, 0.98
 
@@ -46,13 +49,48 @@ def training(m: dict) -> str:
     return ", ".join(t for t in (text, ended.get(m.get("stop_reason", ""), ""), hours) if t)
 
 
+def in_training(cam: str, kind: str) -> dict | None:
+    """The carried partial file of a network still in training (its ``id``, ``attrs`` and
+    ``history`` so far), or None where there is none."""
+    import h5py
+
+    path = CARRIED / f"{cam}_resnet64_{kind}.partial.h5"
+    if not path.exists():
+        return None
+    with h5py.File(path, "r") as fh:
+        return {"id": str(fh.attrs["id"]), "path": path.relative_to(ROOT),
+                "attrs": {k: fh.attrs[k] for k in ("n_train", "n_test", "cortical_width",
+                                                   "cortical_height") if k in fh.attrs},
+                "history": {k: fh["history"][k][()].tolist() for k in fh["history"]}}
+
+
+def training_so_far(found: dict) -> str:
+    """A training row's cells from its carried file: how far it got, its validation loss by
+    epoch and learning rate, its wall time so far."""
+    h, a = found["history"], found["attrs"]
+    n = len(h["epoch"])
+    losses = " ".join(f"{v:.4f}" for v in h["val_loss"])
+    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far (validation MSE {losses}; "
+                f"lr {h['lr'][-1]:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
+                f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
+                f"in `{found['path']}`")
+    return (f"{a['n_train'] + a['n_test']:,} ({a['n_test']:,}) | | | | {progress} "
+            f"| `{found['id']}` |")
+
+
 def vision_table() -> list[str]:
     lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
              "| within 0.2 of the centre: error (u, v) / px (images) | training | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for cam_label, label, found in evaluations():
+    for (cam, kind), (cam_label, label, found) in zip(PAIRS, evaluations(), strict=True):
         if found is None:
-            lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
+            unfinished = in_training(cam, kind)
+            if unfinished is None:
+                lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
+            else:
+                a = unfinished["attrs"]
+                lines.append(f"| {cam_label} | {label} ({a['cortical_width']}x"
+                             f"{a['cortical_height']}) | {training_so_far(unfinished)}")
             continue
         m = found["metrics"]
         uv, px, n = near_centre(found["eccentricity"])
