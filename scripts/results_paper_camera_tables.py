@@ -8,6 +8,7 @@ scripts/results_paper_camera.sh); none is typed in.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -15,8 +16,6 @@ from results_block import main, plot_validation_loss, read_evaluation
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
-#: Unfinished trainings kept between machines (`results_paper_camera.sh carry`).
-CARRIED = RESULTS / "carried"
 FIGURE = ROOT / "docs" / "results" / "paper_camera_comparison.png"
 BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
@@ -54,11 +53,12 @@ def in_training(cam: str, kind: str) -> dict | None:
     ``history`` so far), or None where there is none."""
     import h5py
 
-    path = CARRIED / f"{cam}_resnet64_{kind}.partial.h5"
+    # kept between machines by `results_paper_camera.sh carry`
+    path = RESULTS / "carried" / f"{cam}_resnet64_{kind}.partial.h5"
     if not path.exists():
         return None
     with h5py.File(path, "r") as fh:
-        return {"id": str(fh.attrs["id"]), "path": path.relative_to(ROOT),
+        return {"id": str(fh.attrs["id"]), "path": os.path.relpath(path, ROOT),
                 "attrs": {k: fh.attrs[k] for k in ("n_train", "n_test", "cortical_width",
                                                    "cortical_height") if k in fh.attrs},
                 "history": {k: fh["history"][k][()].tolist() for k in fh["history"]}}

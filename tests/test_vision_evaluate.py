@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import cv2
@@ -240,6 +241,12 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
     rows = tables.vision_table()
     assert "| 1280x800, 50k retina | retina (24x16) |" in rows[2] and "2 epochs" in rows[2]
     assert all("(not run)" in row for row in rows[3:])
+    # a network still in training shows its carried file (a trained model's file stands in)
+    (tmp_path / "carried").mkdir()
+    shutil.copy(model, tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5")
+    row = tables.vision_table()[3]
+    assert "| plain downscale, same pixel budget (24x16) |" in row
+    assert "in training: 2 epochs so far" in row and "carried/1280x800_resnet64_down" in row
     tables.figure()
     assert (tmp_path / "figure.png").stat().st_size > 10_000
 
