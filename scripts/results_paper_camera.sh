@@ -10,15 +10,19 @@
 #     epochs without a better validation loss, until it would drop below MIN_LR, at most EPOCHS
 #     epochs), evaluated on its held-out episodes (errors by eccentricity included), and
 #     steering the zoo's agent (Table V, 100 episodes x 5 steps) at the camera's size.
-# SCALE is the cortical scale of the 50k retina (the paper's 0.7 costs ~4x per image of 0.35;
-# the 8k retina at 320x200 uses 0.35, as every 320x200 run here). Every stage resumes where it
-# stopped: rerun the script after a kill.
+# SCALE is the cortical scale of the 50k retina: 0.2 on a CPU (the runs of RESULTS.md: a 104x54
+# cortical image, about the pixel budget of the 8k retina's at 320x200, which uses 0.35 as every
+# 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU. Every stage
+# resumes where it stopped: rerun the script after a kill.
 # A training's state can outlive the machine (its runs/ folder does not): stop the script
 # (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
 # copies every unfinished training's partial file into CARRY, to commit. On a fresh machine the
 # script collects the same data again (same seeds: the same contents, under new ids) and the
 # training resumes from the carried file (train-vision --resume checks that it is that data).
 #   scripts/results_paper_camera.sh
+#   KINDS=cortical THREADS=1 scripts/results_paper_camera.sh > pc.log 2>&1 &
+#   KINDS=downscale THREADS=1 scripts/results_paper_camera.sh > pc_downscale.log 2>&1 &
+#                                                (the pair side by side, one core each)
 #   scripts/results_paper_camera.sh carry
 #   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
 #       scripts/results_paper_camera.sh          (a smoke run)
@@ -28,7 +32,7 @@ RK=.venv/bin/retinakit
 A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 N_RANDOM=${N_RANDOM:-14000}
 N_GUIDED=${N_GUIDED:-6000}
-SCALE=${SCALE:-0.35}
+SCALE=${SCALE:-0.2}
 EPOCHS=${EPOCHS:-30}
 PATIENCE=${PATIENCE:-3}
 MIN_LR=${MIN_LR:-1e-4}  # from 0.01: two drops, then the plateau at 1e-4 ends the run
