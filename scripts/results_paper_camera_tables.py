@@ -49,29 +49,38 @@ def training(m: dict) -> str:
 
 
 def in_training(cam: str, kind: str) -> dict | None:
-    """The carried partial file of a network still in training (its ``id``, ``attrs`` and
-    ``history`` so far), or None where there is none."""
+    """The carried partial file of a network still in training (its ``id``, ``attrs``,
+    ``history`` so far and ``lr_now``, the learning rate its next epoch trains at), or None
+    where there is none."""
     import h5py
+
+    from retinakit.vision.store import read_checkpoint
 
     # kept between machines by `results_paper_camera.sh carry`
     path = RESULTS / "carried" / f"{cam}_resnet64_{kind}.partial.h5"
     if not path.exists():
         return None
     with h5py.File(path, "r") as fh:
+        history = {k: fh["history"][k][()].tolist() for k in fh["history"]}
+        done = len(history["epoch"])
+        # the history holds each epoch's rate; a plateau found by the last one lowers the next
+        # epoch's, which only the optimiser's state after that epoch knows
+        lr_now = (read_checkpoint(fh, done)["optimizer"]["param_groups"][0]["lr"] if done
+                  else None)
         return {"id": str(fh.attrs["id"]), "path": os.path.relpath(path, ROOT),
                 "attrs": {k: fh.attrs[k] for k in ("n_train", "n_test", "cortical_width",
                                                    "cortical_height") if k in fh.attrs},
-                "history": {k: fh["history"][k][()].tolist() for k in fh["history"]}}
+                "history": history, "lr_now": lr_now}
 
 
 def training_so_far(found: dict) -> str:
     """A training row's cells from its carried file: how far it got, its validation loss by
-    epoch and learning rate, its wall time so far."""
+    epoch, the learning rate it trains at now, its wall time so far."""
     h, a = found["history"], found["attrs"]
     n = len(h["epoch"])
     losses = " ".join(f"{v:.4f}" for v in h["val_loss"])
     progress = (f"in training: {n} epoch{'s' * (n != 1)} so far (validation MSE {losses}; "
-                f"lr {h['lr'][-1]:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
+                f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
                 f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
                 f"in `{found['path']}`")
     return (f"{a['n_train'] + a['n_test']:,} ({a['n_test']:,}) | | | | {progress} "

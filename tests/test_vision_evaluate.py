@@ -24,6 +24,7 @@ from retinakit.vision import (
     train_vision,
 )
 from retinakit.vision.evaluate import uv_metrics
+from retinakit.vision.store import checkpoint_slot, read_checkpoint, write_blob
 from retinakit_cli.main import app
 from tests.test_vision_train import tiny_config, write_blob_cortical
 
@@ -243,10 +244,20 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
     assert all("(not run)" in row for row in rows[3:])
     # a network still in training shows its carried file (a trained model's file stands in)
     (tmp_path / "carried").mkdir()
-    shutil.copy(model, tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5")
+    carried = tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5"
+    shutil.copy(model, carried)
     row = tables.vision_table()[3]
     assert "| plain downscale, same pixel budget (24x16) |" in row
     assert "in training: 2 epochs so far" in row and "carried/1280x800_resnet64_down" in row
+    assert "lr now 0.01)" in row
+    # a plateau found by its last epoch lowers the next epoch's rate, which the history (each
+    # finished epoch's rate) does not hold: the row reads it from the optimiser's state
+    with h5py.File(carried, "r+") as fh:
+        state = read_checkpoint(fh, 2)
+        state["optimizer"]["param_groups"][0]["lr"] = 0.001
+        write_blob(fh["checkpoint"], checkpoint_slot(2), state)
+        assert fh["history/lr"][-1] == 0.01
+    assert "lr now 0.001)" in tables.vision_table()[3]
     tables.figure()
     assert (tmp_path / "figure.png").stat().st_size > 10_000
 
