@@ -14,6 +14,7 @@ import typer
 
 import retinakit_cli.commands
 from retinakit import __version__
+from retinakit.allocator import keep_freed_memory
 from retinakit_cli.app import app, bench_app
 
 #: Pipeline order of the command modules; modules not listed come after, alphabetically.
@@ -67,6 +68,7 @@ _register_commands()
 
 def main() -> None:
     """Run the CLI (the ``retinakit`` console script)."""
+    keep_freed_memory()  # a quarter of a training's CPU time was page faults (allocator.py)
     app()
 
 
