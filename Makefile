@@ -47,6 +47,8 @@ bench: install
 # benchmark table is printed from these files by `make results-tables`).
 BENCH_OUT ?= results/bench
 ZOO_RESNET64 := model_cards/resnet64_retina/resnet64_retina.h5
+# glibc's malloc settings as they come, beside the two records the freed-memory ones speed up
+GLIBC_MALLOC := MALLOC_MMAP_MAX_=65536 MALLOC_TRIM_THRESHOLD_=131072
 bench-record: install
 	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
 	$(RK) bench env --image-steps 30 --collect-n 120 --json $(BENCH_OUT)/env.json
@@ -55,11 +57,15 @@ bench-record: install
 	    --json $(BENCH_OUT)/vision.json
 	$(RK) bench vision --height 54 --width 104 --precision fp32 --steps 6 --warmup 2 \
 	    --json $(BENCH_OUT)/vision_1280x800_x0.2.json
+	$(GLIBC_MALLOC) $(RK) bench vision --height 54 --width 104 --precision fp32 --steps 6 \
+	    --warmup 2 --json $(BENCH_OUT)/vision_1280x800_x0.2_glibc_malloc.json
 	$(RK) bench vision --precision fp32 --steps 3 --json $(BENCH_OUT)/vision_paper_x0.7.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
 	    --train-steps 400 --json $(BENCH_OUT)/agent.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 --updates 300 \
 	    --train-steps 400 --json $(BENCH_OUT)/agent_envs2.json
+	$(GLIBC_MALLOC) $(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 \
+	    --updates 300 --train-steps 400 --json $(BENCH_OUT)/agent_envs2_glibc_malloc.json
 	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
 
 # Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);

@@ -51,6 +51,12 @@ def keep_freed_memory() -> bool:
     return applied
 
 
+def keeps_freed_memory() -> bool:
+    """Whether this process (and what it starts) runs with :func:`keep_freed_memory`'s settings:
+    a figure measured without them is glibc's default malloc (every record before them was)."""
+    return all(os.environ.get(variable) == str(value) for variable, _, value in SETTINGS)
+
+
 def _glibc() -> ctypes.CDLL | None:
     if not sys.platform.startswith("linux"):
         return None

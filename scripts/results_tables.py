@@ -159,8 +159,10 @@ def _state(record: dict) -> str:
     load = machine.get("load_average") or ["?"]
     bf16 = {True: ", bf16 units", False: ", no bf16 units"}.get(machine.get("cpu_bf16_units"), "")
     cpu = f" {machine['cpu']}" if machine.get("cpu") else ""
+    # records from before retinakit/allocator.py have no such key: glibc's malloc as it comes
+    malloc = "" if machine.get("keeps_freed_memory") else ", glibc's default malloc"
     return (f"`{record['file']}`, {record['created_utc'][:10]}, {machine['cpu_count']} "
-            f"CPUs{cpu}{bf16}, load {load[0]}")
+            f"CPUs{cpu}{bf16}{malloc}, load {load[0]}")
 
 
 def _paper_training_days(images_per_s: float) -> float:

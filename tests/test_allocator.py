@@ -10,7 +10,8 @@ import textwrap
 
 import pytest
 
-from retinakit.allocator import SETTINGS
+from retinakit.allocator import SETTINGS, keep_freed_memory, keeps_freed_memory
+from retinakit.benchmarks.record import machine_state
 
 # A fresh interpreter allocates, fills and frees a 48 MiB buffer (above glibc's 32 MiB mmap
 # ceiling, like a batch of ResNet activations) 20 times and prints its minor page faults, in
@@ -65,14 +66,24 @@ def test_children_inherit_the_settings_and_the_environment_wins():
     assert _faults("stock", **exported) < 2 * _PAGES_PER_BUFFER
     # a value already in the environment (here glibc's defaults) is left as it is
     script = (
-        "import os; from retinakit.allocator import keep_freed_memory; keep_freed_memory(); "
-        "print(os.environ['MALLOC_MMAP_MAX_'], os.environ['MALLOC_TRIM_THRESHOLD_'])"
+        "import os; from retinakit.allocator import keep_freed_memory, keeps_freed_memory; "
+        "keep_freed_memory(); "
+        "print(os.environ['MALLOC_MMAP_MAX_'], os.environ['MALLOC_TRIM_THRESHOLD_'], "
+        "keeps_freed_memory())"
     )
     out = subprocess.run(
         [sys.executable, "-c", script],
         env={**os.environ, "MALLOC_MMAP_MAX_": "65536", "MALLOC_TRIM_THRESHOLD_": "131072"},
         capture_output=True, text=True, check=True,
     )
-    assert out.stdout.split() == ["65536", "131072"]
+    assert out.stdout.split() == ["65536", "131072", "False"]  # what bench records say
     defaults = {"MALLOC_MMAP_MAX_": "65536", "MALLOC_TRIM_THRESHOLD_": "131072"}
     assert _faults("keep", **defaults) > 15 * _PAGES_PER_BUFFER
+
+
+def test_the_settings_are_what_bench_records_report(monkeypatch):
+    for variable, _, _ in SETTINGS:
+        monkeypatch.delenv(variable, raising=False)
+    assert not keeps_freed_memory() and not machine_state()["keeps_freed_memory"]
+    keep_freed_memory()  # this test process from here on: harmless, the arithmetic is the same
+    assert keeps_freed_memory() and machine_state()["keeps_freed_memory"]

@@ -17,13 +17,15 @@ import platform
 from pathlib import Path
 from typing import Any
 
+from retinakit.allocator import keeps_freed_memory
 from retinakit.artifacts import software_versions
 
 
 def machine_state() -> dict[str, Any]:
-    """CPUs, the CPU's name and whether it has bf16 units, the 1/5/15-min load averages, as a
-    bench starts."""
-    state: dict[str, Any] = {"cpu_count": os.cpu_count(), "machine": platform.machine()}
+    """CPUs, the CPU's name and whether it has bf16 units, the 1/5/15-min load averages, and
+    whether malloc keeps freed memory (retinakit/allocator.py), as a bench starts."""
+    state: dict[str, Any] = {"cpu_count": os.cpu_count(), "machine": platform.machine(),
+                             "keeps_freed_memory": keeps_freed_memory()}
     try:
         state["load_average"] = [round(x, 2) for x in os.getloadavg()]
     except OSError:  # pragma: no cover - not on every OS
