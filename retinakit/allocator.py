@@ -6,7 +6,9 @@ is 46 MiB) with its own ``mmap`` and unmaps it on free, and gives the top of the
 zeroed by the kernel: ~70,000 page faults a second per ResNet training here, a quarter of its
 CPU time as system time. :func:`keep_freed_memory` makes malloc serve those from the heap and
 keep what is freed, so the next step reuses the same pages. The arithmetic, and so every
-result, is unchanged; the process keeps its peak memory instead of returning it.
+result, is unchanged. The cost is memory: up to :data:`KEEP_BYTES` (2 GiB) freed at the top of
+the heap stay with the process (a 1280x800 ResNet64 training here: ~3 GiB resident, 5 GiB just
+after a validation pass, against ~1.1 GiB with glibc's defaults).
 
 The ``retinakit`` command calls it before any command runs. glibc reads the same settings from
 the environment at start-up; they are exported for the processes it starts (collect workers,
