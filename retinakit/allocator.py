@@ -1,11 +1,12 @@
 """Keep freed memory in the process instead of handing it back to the kernel (glibc malloc).
 
-glibc serves every allocation above 32 MiB (a batch of ResNet activations at the cortical size
-is 46 MiB) with its own ``mmap`` and unmaps it on free, and gives the top of the heap back once
-128 KiB of it is free. A training step then faults every page of its large tensors in again,
-zeroed by the kernel: ~70,000 page faults a second per ResNet training here, a quarter of its
-CPU time as system time. :func:`keep_freed_memory` makes malloc serve those from the heap and
-keep what is freed, so the next step reuses the same pages. The arithmetic, and so every
+glibc serves every allocation above 32 MiB (one of ResNet64's activations at 104x54, batch 32,
+is 44 MiB) with its own ``mmap`` and unmaps it on free, and gives the top of the heap back once
+twice its mmap threshold (at most 64 MiB) of it is free. A training step then faults every
+page of its large tensors in again, zeroed by the kernel: ~70,000 page faults a second per
+ResNet training here, a quarter of its CPU time as system time. :func:`keep_freed_memory`
+makes malloc serve those from the heap and keep what is freed, so the next step reuses the
+same pages. The arithmetic, and so every
 result, is unchanged. The cost is memory: up to :data:`KEEP_BYTES` (2 GiB) freed at the top of
 the heap stay with the process (a 1280x800 ResNet64 training here: ~3 GiB resident, 5 GiB just
 after a validation pass, against ~1.1 GiB with glibc's defaults).
