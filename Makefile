@@ -47,7 +47,8 @@ bench: install
 # benchmark table is printed from these files by `make results-tables`).
 BENCH_OUT ?= results/bench
 ZOO_RESNET64 := model_cards/resnet64_retina/resnet64_retina.h5
-# glibc's malloc settings as they come, beside the two records the freed-memory ones speed up
+# glibc's malloc settings as they come, beside the two records the freed-memory ones speed up;
+# agent_threads1.json: torch on one thread, beside agent.json's every core
 GLIBC_MALLOC := MALLOC_MMAP_MAX_=65536 MALLOC_TRIM_THRESHOLD_=131072
 bench-record: install
 	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
@@ -61,7 +62,9 @@ bench-record: install
 	    --warmup 2 --json $(BENCH_OUT)/vision_1280x800_x0.2_glibc_malloc.json
 	$(RK) bench vision --precision fp32 --steps 3 --json $(BENCH_OUT)/vision_paper_x0.7.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
-	    --train-steps 400 --json $(BENCH_OUT)/agent.json
+	    --train-steps 1000 --json $(BENCH_OUT)/agent.json
+	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
+	    --train-steps 1000 --threads 1 --json $(BENCH_OUT)/agent_threads1.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 --updates 300 \
 	    --train-steps 400 --json $(BENCH_OUT)/agent_envs2.json
 	$(GLIBC_MALLOC) $(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 \

@@ -204,14 +204,16 @@ def bench_rows() -> list[str]:
     # and earlier records kept beside them (agent_<cpu>_<date>.json: this VM's CPU changes)
     for name in sorted(p.stem for p in (RESULTS / "bench").glob("agent*.json")):
         agent = _bench(name)
+        threads = agent["options"].get("threads", 1)  # older records: one thread
+        on_threads = f"{threads} torch thread{'s' * (threads > 1)}"
         for r in agent["rows"]:
             stock = r["update_rates"]["sb3"]
             rates = ", ".join(f"{mode} {rate:,.0f}/s ({rate / stock:.2f}x)"
                               for mode, rate in r["update_rates"].items())
-            lines.append(f"| agent | DDPG updates, {r['name']} (same run) | {rates} "
-                         f"| {_state(agent)} |")
+            lines.append(f"| agent | DDPG updates, {r['name']} (same run), {on_threads} | "
+                         f"{rates} | {_state(agent)} |")
             envs = agent["options"].get("envs", 1)
-            lines.append(f"| agent | DDPG training, {r['name']}, {envs} env(s) | "
+            lines.append(f"| agent | DDPG training, {r['name']}, {envs} env(s), {on_threads} | "
                          f"{r['train_steps_per_s']:,.1f} steps/s, {_minutes_per_100k(r):,.1f} min "
                          f"per 100k | {_state(agent)} |")
     ray = _bench("ray")

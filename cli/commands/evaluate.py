@@ -208,8 +208,8 @@ def evaluate(
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
     num_threads: int = typer.Option(
-        0, help="CPU threads for torch (0: every core for a vision model, OMP_NUM_THREADS or "
-        "every core for an agent; 1 beside another job on a small machine)."),
+        0, help="CPU threads for torch (0: every core, or OMP_NUM_THREADS where set; 1 beside "
+        "another job on a small machine)."),
     precision: str = typer.Option(
         None, "--precision", help="the vision model's numerics, fp32 or bf16 (default: those it "
         "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).", show_default=False,
@@ -284,10 +284,9 @@ def evaluate(
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus, gpus=task_gpus)
     if num_threads < 0:
         raise ConfigError(f"--num-threads: expected 0 (every core) or more, found {num_threads}")
-    if num_threads:
-        from retinakit.vision.train import set_threads
+    from retinakit.threads import set_threads
 
-        set_threads(num_threads)
+    set_threads(num_threads)
     EVALUATORS[kind](
         artifact,
         {

@@ -95,7 +95,10 @@ def train_agent_command(
         help="features states: standardise the ResNet features by their running mean/std too "
         "(the paper: only x, y; for networks whose features are not centred, e.g. ResNet128).",
     ),
-    torch_threads: int = typer.Option(1, "--threads", help="torch threads (1 is fastest here)."),
+    torch_threads: int = typer.Option(
+        0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set; 1 "
+        "beside another job). Results are the same on any count; --resume may change it."
+    ),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
     resume: bool = typer.Option(
         False, "--resume", help="Continue from OUT.checkpoint (same options) after an interruption."
@@ -168,7 +171,9 @@ def bench_agent_command(
     image_height: int = typer.Option(
         100, "--image-height", help="Camera height for the threshold run."
     ),
-    torch_threads: int = typer.Option(1, "--threads", help="torch threads."),
+    torch_threads: int = typer.Option(
+        0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set)."
+    ),
     update: str = typer.Option(
         "fused",
         "--update",
@@ -204,7 +209,9 @@ def bench_agent_command(
         f"--states: expected some of {', '.join(known)}, found {states!r}",
     )
     from retinakit.benchmarks.record import machine_state
+    from retinakit.threads import cpu_threads
 
+    torch_threads = cpu_threads(torch_threads)  # recorded as the count that ran
     options = {"vision": vision, "image_width": image_width, "image_height": image_height,
                "env_steps": env_steps, "updates": updates, "train_steps": train_steps,
                "threads": torch_threads, "update": update, "envs": n_envs, "states": list(chosen)}

@@ -94,7 +94,9 @@ def train_vision_command(
         "file or a merge of it with new data.", show_default=False,
     ),
     device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
-    num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
+    num_threads: int = typer.Option(
+        0, help="CPU threads (0: every core, or OMP_NUM_THREADS where set; 1 beside another job)."
+    ),
     precision: str = typer.Option(
         "fp32", help="fp32, or bf16 mixed precision (~2x faster on CPUs with AMX/AVX512-BF16 "
         "and recent GPUs; several times slower on CPUs without them)."
@@ -183,7 +185,9 @@ def bench_vision_command(
     device: list[str] = typer.Option(
         None, "--device", help="cpu and/or cuda (default: cpu, and cuda when present)."
     ),
-    num_threads: int = typer.Option(0, help="CPU threads (0: all cores)."),
+    num_threads: int = typer.Option(
+        0, help="CPU threads (0: every core, or OMP_NUM_THREADS where set; 1 beside another job)."
+    ),
     precision: list[str] = typer.Option(
         ["fp32", "bf16"], "--precision", help="fp32 and/or bf16 (repeatable)."
     ),

@@ -112,7 +112,12 @@ def _backward_to_pre(layer: _Layer, saved: tuple, grad: th.Tensor, want_ln: bool
         grad = th.ops.aten.tanh_backward(grad, out)
     ln_grads: tuple = ()
     if layer.ln_weight is not None:
-        grad, g_w, g_b = th.ops.aten.native_layer_norm_backward(
+        if want_ln:
+            # The LN's own grads summed here, over the batch: the kernel's sums split the batch
+            # among threads, so their bits would depend on the thread count (these do not).
+            normed = (pre_norm - mean) * rstd
+            ln_grads = ((grad * normed).sum(0), grad.sum(0))
+        grad = th.ops.aten.native_layer_norm_backward(
             grad,
             pre_norm,
             (pre_norm.shape[1],),
@@ -120,9 +125,8 @@ def _backward_to_pre(layer: _Layer, saved: tuple, grad: th.Tensor, want_ln: bool
             rstd,
             layer.ln_weight,
             layer.ln_bias,
-            [True, want_ln, want_ln],
-        )
-        ln_grads = (g_w, g_b)
+            [True, False, False],
+        )[0]
     if layer.relu:
         grad = th.ops.aten.threshold_backward(grad, pre_norm, 0)
     return grad, ln_grads

@@ -42,6 +42,7 @@ from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
+from retinakit.threads import set_threads
 
 #: Evaluation episodes use these seeds (plus 0, 1, ...), the same for every seed and period.
 EVAL_SEED = 1_000_000
@@ -120,8 +121,9 @@ class TrainAgentConfig:
     #: one batch per step (retinakit/agent/batched.py). Each vector step stores n_envs
     #: transitions and takes gradient_steps updates.
     n_envs: int = 1
-    #: torch threads (1 is fastest for these small networks on a CPU).
-    torch_threads: int = 1
+    #: torch threads (0: OMP_NUM_THREADS where set, else every core; :mod:`retinakit.threads`).
+    #: A runtime setting: the same agent on any count, so --resume may change it.
+    torch_threads: int = 0
     #: torch device for the networks.
     device: str = "cpu"
 
@@ -198,7 +200,8 @@ class TrainAgentConfig:
             f"{self.gradient_steps}",
         )
         require(
-            self.torch_threads >= 1, f"torch_threads: expected >= 1, found {self.torch_threads}"
+            self.torch_threads >= 0,
+            f"torch_threads: expected 0 (every core) or more, found {self.torch_threads}",
         )
 
 
@@ -241,6 +244,15 @@ class TrainAgentResult:
     @property
     def final_mean(self) -> float:
         return float(np.mean(self.rewards[:, -1]))
+
+
+#: Config fields that do not change what a run computes: --resume may change them.
+RUNTIME_FIELDS = ("torch_threads",)
+
+
+def _results_config(config: dict) -> dict:
+    """A config dict without its :data:`RUNTIME_FIELDS`."""
+    return {k: v for k, v in config.items() if k not in RUNTIME_FIELDS}
 
 
 def checkpoint_dir(out: str | Path) -> Path:
@@ -424,12 +436,11 @@ def _train_seed(
     resume: bool,
     show_progress: bool,
 ) -> SeedRun:
-    import torch
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from retinakit.agent.policies import PaperDDPG
 
-    torch.set_num_threads(config.torch_threads)
+    set_threads(config.torch_threads)
     folder = ckpt_root / f"seed_{seed}"
     found = _find_checkpoint(folder) if resume else None
     state = json.loads((found / "state.json").read_text()) if found is not None else {}
@@ -663,7 +674,9 @@ def train_agent(
     ckpt_root = checkpoint_dir(out)
     config_json = json.dumps(config_to_dict(config), sort_keys=True)
     if resume and (ckpt_root / "config.json").exists():
-        if (ckpt_root / "config.json").read_text() != config_json:
+        if _results_config(json.loads((ckpt_root / "config.json").read_text())) != _results_config(
+            json.loads(config_json)
+        ):
             raise ConfigError(
                 f"{ckpt_root}: was started with a different configuration; rerun with the same "
                 "options, or without --resume to start again"

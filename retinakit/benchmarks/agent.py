@@ -61,18 +61,17 @@ def bench_state(
     env_steps: int = 200,
     updates: int = 200,
     train_steps: int = 300,
-    torch_threads: int = 1,
+    torch_threads: int = 0,
     seed: int = 0,
     update: str = "fused",
     rounds: int = 3,
     n_envs: int = 1,
 ) -> AgentBenchResult:
     """Time one state's environment, updates and training loop (``learning_starts`` excluded)."""
-    import torch
-
     from retinakit.agent.train import TrainAgentConfig, _make_vec_env, _new_model
+    from retinakit.threads import set_threads
 
-    torch.set_num_threads(torch_threads)
+    set_threads(torch_threads)
     # The vision model is passed in memory; the config only records that one is used.
     cfg = TrainAgentConfig(
         state=state,
@@ -183,7 +182,7 @@ def bench_agent(
     env_steps: int = 200,
     updates: int = 200,
     train_steps: int = 300,
-    torch_threads: int = 1,
+    torch_threads: int = 0,
     update: str = "fused",
     states: tuple[str, ...] = ("oracle", "threshold", "features"),
     n_envs: int = 1,

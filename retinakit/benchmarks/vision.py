@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from retinakit.threads import set_threads
 from retinakit.vision.models import build_model, count_parameters
 from retinakit.vision.precision import PRECISIONS, autocast
-from retinakit.vision.train import set_threads
 
 #: Cortical image (height, width) of the 50k-node retina scaled by 0.7 (the paper's training size).
 DEFAULT_CORTICAL_SHAPE = (172, 328)

@@ -40,10 +40,11 @@ from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar
+from retinakit.threads import set_threads
 from retinakit.vision.api import load
 from retinakit.vision.data import CorticalData
 from retinakit.vision.heldout import read_model_split, rows_of_model_data
-from retinakit.vision.train import read_history, resolve_device, set_threads
+from retinakit.vision.train import read_history, resolve_device
 
 #: Metrics repeated per input file of a merged dataset (``by_source``).
 SOURCE_METRICS = ("n", "mse", "mae", "mean_error_uv", "mean_error_px", "median_error_px")
@@ -72,7 +73,8 @@ class EvaluateVisionConfig:
     device: str = "auto"
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
-    """CPU threads for torch (0: all cores)."""
+    """CPU threads for torch (0: OMP_NUM_THREADS where set, else every core; see
+    :mod:`retinakit.threads`)."""
     precision: str = ""
     """Numerics of inference, "fp32" or "bf16"; "": those the model was trained in."""
 

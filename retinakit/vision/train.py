@@ -57,6 +57,7 @@ from retinakit.progress import (
     stop_at_safe_point,
     terminate_as_interrupt,
 )
+from retinakit.threads import set_threads
 from retinakit.vision.data import CorticalData, split_indices
 from retinakit.vision.heldout import (
     InitModel,
@@ -140,7 +141,8 @@ class TrainVisionConfig:
     device: str = "auto"
     """"auto" (CUDA when available), "cpu" or "cuda"."""
     num_threads: int = 0
-    """CPU threads for torch (0: all cores)."""
+    """CPU threads for torch (0: OMP_NUM_THREADS where set, else every core; see
+    :mod:`retinakit.threads`)."""
     checkpoint_minutes: float = 10.0
     """Also save the training state within an epoch this often (0: only at epoch ends), so a
     kill loses at most this much of an epoch (one at the paper's scale on a CPU takes hours);
@@ -221,13 +223,6 @@ def resolve_device(name: str) -> torch.device:
         "device 'cuda' requested but no CUDA GPU is available",
     )
     return torch.device(name)
-
-
-def set_threads(num_threads: int) -> int:
-    """Use ``num_threads`` CPU threads in torch (0: every core); returns the number set."""
-    n = num_threads or os.cpu_count() or 1
-    torch.set_num_threads(n)
-    return n
 
 
 @dataclass
