@@ -326,7 +326,8 @@ def glance() -> str:
         rates = [f"{_minutes_per_100k(r):.1f} min per 100k steps on {r['name']}"
                  for r in agent["rows"]]
         envs = agent["options"].get("envs", 1)
-        lines.append(f"- **DDPG training** ({envs} environment{'s' * (envs > 1)}): "
+        lines.append(f"- **DDPG training loop** (`bench agent`, {envs} environment"
+                     f"{'s' * (envs > 1)}, evaluations and checkpoints aside): "
                      f"{', '.join(rates)}.")
     lines.append(GLANCE_END)
     return "\n".join(lines)
