@@ -97,7 +97,8 @@ def train_agent_command(
     ),
     torch_threads: int = typer.Option(
         0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set; 1 "
-        "beside another job). Results are the same on any count; --resume may change it."
+        "beside another job). The fused update gives the same agent on any count; --resume may "
+        "change it."
     ),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
     resume: bool = typer.Option(

@@ -201,7 +201,7 @@ class TrainAgentConfig:
         )
         require(
             self.torch_threads >= 0,
-            f"torch_threads: expected 0 (every core) or more, found {self.torch_threads}",
+            f"--threads: expected 0 (every core) or more, found {self.torch_threads}",
         )
 
 
