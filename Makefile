@@ -48,7 +48,8 @@ bench: install
 BENCH_OUT ?= results/bench
 ZOO_RESNET64 := model_cards/resnet64_retina/resnet64_retina.h5
 # glibc's malloc settings as they come, beside the two records the freed-memory ones speed up;
-# agent_threads1.json: torch on one thread, beside agent.json's every core
+# agent_threads1.json: torch on one thread, beside agent.json's every core (which also times
+# its loop on one thread in alternating rounds: --compare-threads)
 GLIBC_MALLOC := MALLOC_MMAP_MAX_=65536 MALLOC_TRIM_THRESHOLD_=131072
 bench-record: install
 	$(RK) bench artifacts --json $(BENCH_OUT)/artifacts.json
@@ -62,7 +63,7 @@ bench-record: install
 	    --warmup 2 --json $(BENCH_OUT)/vision_1280x800_x0.2_glibc_malloc.json
 	$(RK) bench vision --precision fp32 --steps 3 --json $(BENCH_OUT)/vision_paper_x0.7.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
-	    --train-steps 1000 --json $(BENCH_OUT)/agent.json
+	    --train-steps 1000 --compare-threads 1 --json $(BENCH_OUT)/agent.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states oracle,features --updates 300 \
 	    --train-steps 1000 --threads 1 --json $(BENCH_OUT)/agent_threads1.json
 	$(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 --updates 300 \

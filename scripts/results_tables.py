@@ -19,6 +19,8 @@ from pathlib import Path
 
 from results_block import main, read_evaluation
 
+from retinakit.benchmarks.agent import loop_rates_text
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results"
 BEGIN, END = "<!-- core tables: begin -->", "<!-- core tables: end -->"
@@ -213,6 +215,10 @@ def bench_rows() -> list[str]:
             lines.append(f"| agent | DDPG updates, {r['name']} (same run), {on_threads} | "
                          f"{rates} | {_state(agent)} |")
             envs = agent["options"].get("envs", 1)
+            if r.get("loop_rates_by_threads"):  # records made with --compare-threads
+                lines.append(f"| agent | DDPG training loop by torch threads, {r['name']}, "
+                             f"{envs} env(s) (same run, alternating rounds) | "
+                             f"{loop_rates_text(r['loop_rates_by_threads'])} | {_state(agent)} |")
             lines.append(f"| agent | DDPG training, {r['name']}, {envs} env(s), {on_threads} | "
                          f"{r['train_steps_per_s']:,.1f} steps/s, {_minutes_per_100k(r):,.1f} min "
                          f"per 100k | {_state(agent)} |")

@@ -222,8 +222,30 @@ def test_bench_agent_prints_sb3s_update_rate_next_to_retinakits(tmp_path):
     assert "matrix floor" in result.output and row["update_rates"]["matrix floor"] > 0
     assert f"{row['stock_updates_per_s']:,.0f}" in result.output
     assert row["updates_per_transition"] == 1.0
+    assert row["loop_rates_by_threads"] == {}  # no comparison asked for
     bad = CliRunner().invoke(app, [*args, "--update", "magic"])
     assert bad.exit_code == 1 and "--update: expected one of fused" in bad.output
+
+
+def test_bench_agent_compares_thread_counts_in_one_run(tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from retinakit_cli.main import app
+
+    saved = tmp_path / "agent.json"
+    args = ["bench", "agent", "--states", "oracle", "--env-steps", "5", "--updates", "6",
+            "--train-steps", "12", "--threads", "1", "--compare-threads", "2"]
+    result = CliRunner().invoke(app, [*args, "--json", str(saved)])
+    assert result.exit_code == 0, result.output
+    assert "training loop by torch threads, same run: 1 thread" in result.output
+    record = json.loads(saved.read_text())
+    assert record["options"]["threads"] == 1 and record["options"]["compare_threads"] == 2
+    (row,) = record["rows"]
+    assert set(row["loop_rates_by_threads"]) == {"1", "2"}
+    assert row["train_steps_per_s"] == row["loop_rates_by_threads"]["1"]  # the --threads count
+    assert torch.get_num_threads() == 1  # set back to --threads after the comparison
 
 
 def test_bench_agent_times_one_update_per_transition_with_parallel_envs():

@@ -175,6 +175,10 @@ def bench_agent_command(
     torch_threads: int = typer.Option(
         0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set)."
     ),
+    compare_threads: int = typer.Option(
+        0, "--compare-threads", help="Also time the training loop on this many torch threads, "
+        "in alternating rounds with --threads (0: no comparison).", min=0,
+    ),
     update: str = typer.Option(
         "fused",
         "--update",
@@ -197,7 +201,7 @@ def bench_agent_command(
     """
     from retinakit.agent.fast_update import UPDATE_MODES
     from retinakit.agent.states import load_vision_model
-    from retinakit.benchmarks.agent import bench_agent
+    from retinakit.benchmarks.agent import bench_agent, loop_rates_text
 
     require(
         update in UPDATE_MODES,
@@ -215,7 +219,8 @@ def bench_agent_command(
     torch_threads = cpu_threads(torch_threads)  # recorded as the count that ran
     options = {"vision": vision, "image_width": image_width, "image_height": image_height,
                "env_steps": env_steps, "updates": updates, "train_steps": train_steps,
-               "threads": torch_threads, "update": update, "envs": n_envs, "states": list(chosen)}
+               "threads": torch_threads, "compare_threads": compare_threads, "update": update,
+               "envs": n_envs, "states": list(chosen)}
     machine = machine_state()
     model = None if vision is None else load_vision_model(vision)
     results = bench_agent(
@@ -229,6 +234,7 @@ def bench_agent_command(
         update=update,
         states=chosen,
         n_envs=n_envs,
+        compare_threads=compare_threads,
     )
     save_bench(json_out, "agent", {"rows": results}, options, machine)
     if str(json_out) == "-":
@@ -266,6 +272,9 @@ def bench_agent_command(
             f"{mode} {rate:,.0f}/s ({rate / stock:.2f}x)" for mode, rate in r.update_rates.items()
         )
         out_console.print(f"{r.name}: updates in the same run: {rates}")
+        if r.loop_rates_by_threads:
+            out_console.print(f"{r.name}: training loop by torch threads, same run: "
+                              f"{loop_rates_text(r.loop_rates_by_threads)}")
     out_console.print(
         "updates: SB3's TD3.train and retinakit's on the same networks and buffer, timed in "
         "alternating rounds in this run (matrix floor: the update's matrix products alone, what "

@@ -39,6 +39,9 @@ class AgentBenchResult:
     #: Updates per stored transition in the timed training loop: 1, as the paper's DDPG, with
     #: any number of environments.
     updates_per_transition: float = float("nan")
+    #: With a second thread count to compare: the loop's steps/s on each torch thread count
+    #: (keys "1", "2", ...), timed in alternating rounds of the same run.
+    loop_rates_by_threads: dict[str, float] = field(default_factory=dict)
 
     @property
     def update_speedup(self) -> float:
@@ -66,12 +69,17 @@ def bench_state(
     update: str = "fused",
     rounds: int = 3,
     n_envs: int = 1,
+    compare_threads: int = 0,
 ) -> AgentBenchResult:
-    """Time one state's environment, updates and training loop (``learning_starts`` excluded)."""
+    """Time one state's environment, updates and training loop (``learning_starts`` excluded).
+
+    ``compare_threads``: also time the loop on that many torch threads, in alternating rounds
+    with ``torch_threads`` (the machine's speed drifts within minutes: only the same run
+    compares)."""
     from retinakit.agent.train import TrainAgentConfig, _make_vec_env, _new_model
     from retinakit.threads import set_threads
 
-    set_threads(torch_threads)
+    threads = set_threads(torch_threads)
     # The vision model is passed in memory; the config only records that one is used.
     cfg = TrainAgentConfig(
         state=state,
@@ -81,7 +89,7 @@ def bench_state(
         width=width,
         height=height,
         learning_starts=128,
-        buffer_size=max(1000, train_steps + 400),
+        buffer_size=max(1000, train_steps * (2 if compare_threads else 1) + 400),
         torch_threads=torch_threads,
         update=update,
         n_envs=n_envs,
@@ -103,18 +111,42 @@ def bench_state(
                          _update_rates(model, modes, updates, rounds), strict=True))
         stock_rate, update_rate = rates["sb3"], rates[update]
         model.update_mode = update
-        start = time.perf_counter()
         done, updated = model.num_timesteps, model._n_updates
-        model.learn(train_steps, reset_num_timesteps=False)
-        train_rate = (model.num_timesteps - done) / (time.perf_counter() - start)
+        loop_rates = _loop_rates(model, train_steps, threads, compare_threads, rounds)
+        train_rate = loop_rates[str(threads)]
         per_transition = (model._n_updates - updated) / (model.num_timesteps - done)
         obs_dim = int(np.prod(venv.observation_space.shape))
     finally:
         venv.close()
     return AgentBenchResult(
         name, obs_dim, env_rate, update_rate, train_rate, stock_rate, update, rates,
-        per_transition,
+        per_transition, loop_rates if compare_threads else {},
     )
+
+
+def _loop_rates(
+    model: Any, steps: int, threads: int, compare_threads: int, rounds: int
+) -> dict[str, float]:
+    """Training-loop steps/s on ``threads`` torch threads (one timing of ``steps``) or, given
+    ``compare_threads``, on each of the two counts in alternating rounds (ABBA...), ~``steps``
+    each; keyed by the count as a string."""
+    import torch
+
+    counts = [threads] if not compare_threads or compare_threads == threads else [
+        threads, compare_threads]
+    n_rounds = max(1, rounds) if len(counts) > 1 else 1
+    per_round = max(1, steps // n_rounds)
+    elapsed = dict.fromkeys(counts, 0.0)
+    stepped = dict.fromkeys(counts, 0)
+    for index in range(n_rounds):
+        for count in counts if index % 2 == 0 else counts[::-1]:
+            torch.set_num_threads(count)
+            start, before = time.perf_counter(), model.num_timesteps
+            model.learn(per_round, reset_num_timesteps=False)
+            elapsed[count] += time.perf_counter() - start
+            stepped[count] += model.num_timesteps - before
+    torch.set_num_threads(threads)
+    return {str(c): stepped[c] / elapsed[c] for c in counts}
 
 
 #: The key of the matrix floor in ``AgentBenchResult.update_rates``.
@@ -186,6 +218,7 @@ def bench_agent(
     update: str = "fused",
     states: tuple[str, ...] = ("oracle", "threshold", "features"),
     n_envs: int = 1,
+    compare_threads: int = 0,
 ) -> list[AgentBenchResult]:
     """Dynamics (oracle, threshold) and, given a vision model, features (those in ``states``)."""
     kw = dict(
@@ -195,6 +228,7 @@ def bench_agent(
         torch_threads=torch_threads,
         update=update,
         n_envs=n_envs,
+        compare_threads=compare_threads,
     )
     results = []
     if "oracle" in states:
@@ -226,3 +260,11 @@ def bench_agent(
             )
         )
     return results
+
+
+def loop_rates_text(rates: dict[str, float]) -> str:
+    """``{"2": 160.0, "1": 117.0}`` as "2 threads 160.0 steps/s (1.37x), 1 thread 117.0 steps/s
+    (1.00x)": each against the slowest."""
+    slowest = min(rates.values())
+    return ", ".join(f"{c} thread{'s' * (int(c) > 1)} {rate:,.1f} steps/s ({rate / slowest:.2f}x)"
+                     for c, rate in rates.items())
