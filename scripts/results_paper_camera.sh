@@ -33,7 +33,7 @@ A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 N_RANDOM=${N_RANDOM:-14000}
 N_GUIDED=${N_GUIDED:-6000}
 SCALE=${SCALE:-0.2}
-EPOCHS=${EPOCHS:-30}
+EPOCHS=${EPOCHS:-50}  # an upper bound only: the plateau at MIN_LR ends a run (--resume takes a new one)
 PATIENCE=${PATIENCE:-3}
 MIN_LR=${MIN_LR:-1e-4}  # from 0.01: two drops, then the plateau at 1e-4 ends the run
 # fp32 on every CPU: these trainings go on across machines (carry, below), and a resumed run
