@@ -275,6 +275,20 @@ def glance() -> str:
         f"**{_reward(cube)}**, {cube['success_rate']:.0%} centred (paper: "
         f"{_reward(paper['ResNet64 with retina'])}).",
     ]
+    paper_camera = {kind: (_run(f"paper_camera/1280x800/vision_{kind}.h5"),
+                           _run(f"paper_camera/1280x800/tablev_{kind}.h5"))
+                    for kind in ("cortical", "downscale")}
+    if all(v and t for v, t in paper_camera.values()):
+        (cv, ct), (dv, dt) = paper_camera["cortical"], paper_camera["downscale"]
+        lines.append(
+            f"- **The paper's camera** (1280x800, 50k retina, cortex "
+            f"{cv['cortical_height']}x{cv['cortical_width']}, {cv['split_rows']:,} images): "
+            f"ResNet64 on the cortical images is off by {cv['mae']:.4f} in (u, v) "
+            f"({cv['mean_error_px']:.1f} px) on held-out episodes and steers the agent to "
+            f"{_reward(ct)}, {ct['success_rate']:.0%} centred; on a plain downscale of the same "
+            f"frames to the same pixel budget {dv['mae']:.4f} ({dv['mean_error_px']:.1f} px), "
+            f"{_reward(dt)}, {dt['success_rate']:.0%} (the paper's larger cortex wants a GPU: "
+            "RESULTS.md, the paper's camera).")
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
     for label, name in (("ResNet64 features + (x, y)", "resnet64_retina"),
