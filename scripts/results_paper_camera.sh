@@ -9,7 +9,11 @@
 #   - ResNet64 trained on each to convergence (PRECISION; the learning rate ÷10 after PATIENCE
 #     epochs without a better validation loss, until it would drop below MIN_LR, at most EPOCHS
 #     epochs), evaluated on its held-out episodes (errors by eccentricity included), and
-#     steering the zoo's agent (Table V, 100 episodes x 5 steps) at the camera's size.
+#     steering the zoo's agent (Table V, 100 episodes x 5 steps) at the camera's size;
+#   - then N_MORE more guided images (the cube run's share of guided images: about half), and
+#     each network fine-tuned on all of them from its converged weights (`--init-from`, from
+#     FINETUNE_LR; its held-out episodes stay held out), evaluated the same way (kind
+#     cortical_more / downscale_more).
 # SCALE is the cortical scale of the 50k retina: 0.2 on a CPU (the runs of RESULTS.md: a 104x54
 # cortical image, about the pixel budget of the 8k retina's at 320x200, which uses 0.35 as every
 # 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU. Every stage
@@ -24,7 +28,7 @@
 #   KINDS=downscale THREADS=1 scripts/results_paper_camera.sh > pc_downscale.log 2>&1 &
 #                                                (the pair side by side, one core each)
 #   scripts/results_paper_camera.sh carry
-#   N_RANDOM=40 N_GUIDED=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
+#   N_RANDOM=40 N_GUIDED=20 N_MORE=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
 #       scripts/results_paper_camera.sh          (a smoke run)
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -32,6 +36,8 @@ RK=.venv/bin/retinakit
 A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
 N_RANDOM=${N_RANDOM:-14000}
 N_GUIDED=${N_GUIDED:-6000}
+N_MORE=${N_MORE:-9000}  # round 2's guided images (0: no round 2)
+FINETUNE_LR=${FINETUNE_LR:-0.001}
 SCALE=${SCALE:-0.2}
 EPOCHS=${EPOCHS:-50}  # an upper bound only: the plateau at MIN_LR ends a run (--resume takes a new one)
 PATIENCE=${PATIENCE:-3}
@@ -54,6 +60,7 @@ FIG=${FIG:-docs/results/paper_camera}
 CARRY=${CARRY:-$OUT/carried}
 export OMP_WAIT_POLICY=PASSIVE
 
+ROUND2=$([ "$N_MORE" -gt 0 ] && echo "cortical_more downscale_more" || true)
 evaluated() {  # evaluated NAME KIND...: every network's evaluations of that camera are written
     local name=$1 kind; shift
     for kind in "$@"; do
@@ -94,45 +101,69 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]: th
     [ -f $d/random.h5 ] || $RK collect --n $N_RANDOM --seed 30 $c --out $d/random.h5 --resume
     [ -f $d/guided.h5 ] || $RK collect --n $N_GUIDED --seed 31 $c --policy $A --policy-fraction 1 \
         --out $d/guided.h5 --resume
+    [ "$N_MORE" -eq 0 ] || [ -f $d/guided_more.h5 ] || $RK collect --n $N_MORE --seed 32 $c \
+        --policy $A --policy-fraction 1 --out $d/guided_more.h5 --resume
 }
-network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downscale images,
-    # its held-out evaluation and Table V
-    local name=$1 w=$2 h=$3 kind=$4
-    local d=$R/$name o=$OUT/$name suffix carried=$CARRY/${name}_resnet64_$kind.partial.h5
+network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downscale images
+    local name=$1 w=$2 h=$3 kind=$4 d=$R/$1
+    local suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
     evaluated $name $kind && return
-    suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
     [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
         --out $d/all_$kind.h5
-    if [ ! -f $d/resnet64_$kind.h5 ] && [ ! -f $d/resnet64_$kind.h5.partial ] \
+    train_and_assess $name $w $h $kind $d/all_$kind.h5
+}
+finetune() {  # finetune NAME WIDTH HEIGHT KIND: round 2, that network on more guided images
+    local name=$1 w=$2 h=$3 kind=$4 d=$R/$1
+    local suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
+    evaluated $name ${kind}_more && return
+    [ -f $d/more_$kind.h5 ] || $RK merge $d/all_$kind.h5 $d/guided_more$suffix.h5 \
+        --out $d/more_$kind.h5
+    train_and_assess $name $w $h ${kind}_more $d/more_$kind.h5 \
+        --init-from $d/resnet64_$kind.h5 --lr $FINETUNE_LR
+}
+train_and_assess() {  # train_and_assess NAME WIDTH HEIGHT NET DATA [train-vision options...]:
+    # ResNet64 NET trained on DATA (to convergence), its held-out evaluation and Table V
+    local name=$1 w=$2 h=$3 net=$4 data=$5; shift 5
+    local d=$R/$name o=$OUT/$name carried=$CARRY/${name}_resnet64_$net.partial.h5
+    if [ ! -f $d/resnet64_$net.h5 ] && [ ! -f $d/resnet64_$net.h5.partial ] \
         && [ -f $carried ]; then  # a training carried from another machine goes on
-        cp $carried $d/resnet64_$kind.h5.partial
+        cp $carried $d/resnet64_$net.h5.partial
     fi
-    $RK train-vision $d/all_$kind.h5 --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
+    $RK train-vision $data --arch resnet64 --epochs $EPOCHS --lr-patience $PATIENCE \
         --min-lr $MIN_LR --precision $PRECISION --seed 0 --num-threads $THREADS \
-        --out $d/resnet64_$kind.h5 --resume
-    [ -f $o/vision_$kind.h5 ] || $RK evaluate $d/resnet64_$kind.h5 --data $d/all_$kind.h5 \
-        --num-threads $THREADS --out $o/vision_$kind.h5 --figures $FIG/$name/$kind
-    [ -f $o/tablev_$kind.h5 ] || $RK evaluate $A --locator vision \
-        --vision $d/resnet64_$kind.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
-        --num-threads $THREADS --out $o/tablev_$kind.h5
+        --out $d/resnet64_$net.h5 --resume "$@"
+    [ -f $o/vision_$net.h5 ] || $RK evaluate $d/resnet64_$net.h5 --data $data \
+        --num-threads $THREADS --out $o/vision_$net.h5 --figures $FIG/$name/$net
+    [ -f $o/tablev_$net.h5 ] || $RK evaluate $A --locator vision \
+        --vision $d/resnet64_$net.h5 --width $w --height $h --episodes $EPISODES --steps 5 \
+        --num-threads $THREADS --out $o/tablev_$net.h5
 }
 data() {  # data NAME ...: the camera's data, unless both its networks are evaluated; one run
     # at a time (flock), so that a run beside it finds the files made
-    evaluated $1 cortical downscale && return
+    evaluated $1 cortical downscale $ROUND2 && return
     mkdir -p $R
     ( flock 9; camera "$@" ) 9> $R/$1.lock
 }
 data 1280x800 1280 800 50000 $SCALE --lens-width 926
+zoo_entry() {  # the zoo's resnet64_retina50k (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina
+    # locator of the last round, self-contained, as soon as its evaluations exist (the networks
+    # after it take hours each); its card names the evaluations it was added with
+    local net=$([ "$N_MORE" -gt 0 ] && echo cortical_more || echo cortical)
+    [ "${ZOO:-1}" = 1 ] || return 0
+    grep -qs "(tablev_$net.h5" model_cards/resnet64_retina50k/README.md && return
+    $RK zoo add resnet64_retina50k $R/1280x800/resnet64_$net.h5 \
+        -e $OUT/1280x800/vision_$net.h5 -e $OUT/1280x800/tablev_$net.h5 \
+        --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's \
+lens, cortex x $SCALE); random + guided blue-cube images$([ $net = cortical ] || echo ", then \
+fine-tuned with more guided images")"
+}
 for kind in $KINDS; do
     network 1280x800 1280 800 $kind
-    # The zoo entry (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina locator,
-    # self-contained, as soon as its evaluations exist (the networks after it take hours each).
-    if [ $kind = cortical ] && [ "${ZOO:-1}" = 1 ] && [ ! -d model_cards/resnet64_retina50k ]; then
-        $RK zoo add resnet64_retina50k $R/1280x800/resnet64_cortical.h5 \
-            -e $OUT/1280x800/vision_cortical.h5 -e $OUT/1280x800/tablev_cortical.h5 \
-            --description "ResNet64 on 50k-retina cortical images (1280x800 camera, the paper's \
-lens, cortex x $SCALE); random + guided blue-cube images"
-    fi
+    [ "$N_MORE" -eq 0 ] || finetune 1280x800 1280 800 $kind
+    [ $kind != cortical ] || zoo_entry
 done
 data 320x200 320 200 8000 0.35
-for kind in $KINDS; do network 320x200 320 200 $kind; done
+for kind in $KINDS; do
+    network 320x200 320 200 $kind
+    [ "$N_MORE" -eq 0 ] || finetune 320x200 320 200 $kind
+done

@@ -19,7 +19,11 @@ RESULTS = ROOT / "results" / "paper_camera"
 FIGURE = ROOT / "docs" / "results" / "paper_camera_comparison.png"
 BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
-INPUTS = (("cortical", "retina"), ("downscale", "plain downscale, same pixel budget"))
+#: The networks of each camera (the script's kinds): the pair, then round 2, each fine-tuned
+#: with more guided images (`kind` + "_more").
+INPUTS = (("cortical", "retina"), ("downscale", "plain downscale, same pixel budget"),
+          ("cortical_more", "retina, then fine-tuned with more guided images"),
+          ("downscale_more", "plain downscale, then fine-tuned with more guided images"))
 PAIRS = [(cam, kind) for cam, _ in CAMERAS for kind, _ in INPUTS]  # evaluations()'s order
 #: The issue's target for the 50k-retina locator's Table V row.
 TARGET_REWARD, TARGET_CENTRED = -0.18, 0.98
@@ -120,7 +124,7 @@ def tablev() -> list[str]:
         for kind, label in INPUTS:
             found = read_evaluation(RESULTS / cam / f"tablev_{kind}.h5")
             target = (f">= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%}"
-                      if (cam, kind) == ("1280x800", "cortical") else "")
+                      if cam == "1280x800" and kind.startswith("cortical") else "")
             if found is None:
                 lines.append(f"| {cam_label} | {label} | (not run) | | | {target} | |")
                 continue
@@ -136,7 +140,7 @@ def tablev() -> list[str]:
 
 
 def evaluations() -> list[tuple[str, str, dict | None]]:
-    """(camera label, input label, its vision evaluation or None: not run) of each pair."""
+    """(camera label, input label, its vision evaluation or None: not run) of each network."""
     return [(cam_label, label,
              read_evaluation(RESULTS / cam / f"vision_{kind}.h5", eccentricity=True,
                              history=True))
@@ -153,22 +157,27 @@ def markdown() -> str:
 def figure() -> None:
     """Left: mean (u, v) error against the target's distance from the image centre; right:
     each network's validation loss by epoch, a dot where its learning rate dropped (so "both
-    converged" can be seen). Retina solid, plain downscale of the same frames dashed, one
-    colour per camera."""
-    found = [(cam, label, e) for cam, label, e in evaluations() if e is not None]
+    converged" can be seen), a fine-tuned network's epochs after its first round's. Retina
+    solid, plain downscale of the same frames dashed, one colour per camera and round."""
+    found = [(pair, cam, label, e)
+             for pair, (cam, label, e) in zip(PAIRS, evaluations(), strict=True) if e]
     if not found:
         return  # nothing evaluated yet
+    first_round_epochs = {pair: len((e.get("history") or {}).get("epoch", []))
+                          for pair, *_, e in found}
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    colours = dict(zip((label for _, label in CAMERAS), ("tab:blue", "tab:orange"), strict=True))
-    fig, (ecc_ax, loss_ax) = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
-    for cam_label, label, evaluation in found:
-        style = {"color": colours[cam_label],
-                 "linestyle": "-" if label == INPUTS[0][1] else "--",
+    colours = {("1280x800", False): "tab:blue", ("1280x800", True): "tab:green",
+               ("320x200", False): "tab:orange", ("320x200", True): "tab:red"}
+    fig, (ecc_ax, loss_ax) = plt.subplots(1, 2, figsize=(12, 5.2), layout="constrained")
+    for (cam, kind), cam_label, label, evaluation in found:
+        fine_tuned = kind.endswith("_more")
+        style = {"color": colours[cam, fine_tuned],
+                 "linestyle": "-" if kind.startswith("cortical") else "--",
                  "label": f"{cam_label}: {label}"}
         ecc = evaluation["eccentricity"]
         edges, count = np.asarray(ecc["edges"]), np.asarray(ecc["count"])
@@ -177,6 +186,9 @@ def figure() -> None:
         ecc_ax.plot(centres, error, marker="o", **style)
         history = evaluation.get("history")
         if history and history.get("epoch"):
+            if fine_tuned:  # its epochs go on from its first round's
+                offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
+                history = {**history, "epoch": [e + offset for e in history["epoch"]]}
             plot_validation_loss(loss_ax, history, **style)
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
@@ -184,7 +196,8 @@ def figure() -> None:
     ecc_ax.set_title("ResNet64 on the retina's cortical images and on a plain downscale",
                      fontsize=10)
     ecc_ax.set_ylim(bottom=0)
-    ecc_ax.legend(fontsize=7)
+    fig.legend(*ecc_ax.get_legend_handles_labels(), loc="outside lower center", ncols=2,
+               fontsize=8)  # below both: up to eight networks
     loss_ax.set_yscale("log")
     loss_ax.set_xlabel("epoch")
     loss_ax.set_ylabel("validation MSE")
