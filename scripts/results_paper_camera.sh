@@ -20,9 +20,11 @@
 # resumes where it stopped: rerun the script after a kill.
 # A training's state can outlive the machine (its runs/ folder does not): stop the script
 # (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
-# copies every unfinished training's partial file into CARRY, to commit. On a fresh machine the
-# script collects the same data again (same seeds: the same contents, under new ids) and the
-# training resumes from the carried file (train-vision --resume checks that it is that data).
+# copies every unfinished training's partial file into CARRY, to commit, with each finished
+# first-round network a round 2 still starts from. On a fresh machine the script collects the
+# same data again (same seeds: the same contents, under new ids) and the training resumes from
+# the carried file (train-vision --resume checks that it is that data; --init-from finds the
+# starting network's held-out episodes in it by the same check).
 #   scripts/results_paper_camera.sh
 #   KINDS=cortical THREADS=1 scripts/results_paper_camera.sh > pc.log 2>&1 &
 #   KINDS=downscale THREADS=1 scripts/results_paper_camera.sh > pc_downscale.log 2>&1 &
@@ -67,8 +69,9 @@ evaluated() {  # evaluated NAME KIND...: every network's evaluations of that cam
         [ -f $OUT/$name/vision_$kind.h5 ] && [ -f $OUT/$name/tablev_$kind.h5 ] || return 1
     done
 }
-carry() {  # every unfinished training's partial file into CARRY; those of evaluated ones out
-    local partial name kind
+carry() {  # every unfinished training's partial file into CARRY, and every finished first-round
+    # network a round 2 still starts from; those no longer needed out
+    local partial name kind model
     mkdir -p "$CARRY"
     for partial in "$R"/*/resnet64_*.h5.partial; do
         [ -f "$partial" ] || continue
@@ -82,10 +85,22 @@ sys.exit(w(sys.argv[1]))" "$partial"; then
             echo "$partial: a training is writing it; stop it first (kill -TERM)" >&2; exit 1
         fi
     done
+    for model in "$R"/*/resnet64_cortical.h5 "$R"/*/resnet64_downscale.h5; do
+        [ -f "$model" ] && [ "$N_MORE" -gt 0 ] || continue
+        name=$(basename "$(dirname "$model")"); kind=$(basename "$model" .h5); kind=${kind#resnet64_}
+        evaluated $name ${kind}_more && continue
+        cp "$model" "$CARRY/${name}_resnet64_$kind.h5"
+        echo "carried $model -> $CARRY/${name}_resnet64_$kind.h5 (round 2 starts from it)"
+    done
     for partial in "$CARRY"/*_resnet64_*.partial.h5; do
         [ -f "$partial" ] || continue
         name=$(basename "$partial" .partial.h5); kind=${name##*_resnet64_}; name=${name%%_resnet64_*}
         if evaluated $name $kind; then rm "$partial"; echo "removed $partial (evaluated)"; fi
+    done
+    for model in "$CARRY"/*_resnet64_cortical.h5 "$CARRY"/*_resnet64_downscale.h5; do
+        [ -f "$model" ] || continue
+        name=$(basename "$model" .h5); kind=${name##*_resnet64_}; name=${name%%_resnet64_*}
+        if evaluated $name ${kind}_more; then rm "$model"; echo "removed $model (round 2 evaluated)"; fi
     done
     echo "next: make results-tables (RESULTS.md shows the carried trainings), then commit $CARRY"
 }
@@ -104,20 +119,27 @@ camera() {  # camera NAME WIDTH HEIGHT NODES SCALE [retina build options...]: th
     [ "$N_MORE" -eq 0 ] || [ -f $d/guided_more.h5 ] || $RK collect --n $N_MORE --seed 32 $c \
         --policy $A --policy-fraction 1 --out $d/guided_more.h5 --resume
 }
+suffix() {  # suffix KIND: of the data files of that kind (the cortical ones have none)
+    [ $1 = cortical ] || echo _downscale
+}
+first_round_data() {  # first_round_data NAME KIND: the random and guided images, merged
+    local d=$R/$1 s=$(suffix $2)
+    [ -f $d/all_$2.h5 ] || $RK merge $d/random$s.h5 $d/guided$s.h5 --out $d/all_$2.h5
+}
 network() {  # network NAME WIDTH HEIGHT KIND: ResNet64 on the cortical or downscale images
     local name=$1 w=$2 h=$3 kind=$4 d=$R/$1
-    local suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
     evaluated $name $kind && return
-    [ -f $d/all_$kind.h5 ] || $RK merge $d/random$suffix.h5 $d/guided$suffix.h5 \
-        --out $d/all_$kind.h5
+    first_round_data $name $kind
     train_and_assess $name $w $h $kind $d/all_$kind.h5
 }
 finetune() {  # finetune NAME WIDTH HEIGHT KIND: round 2, that network on more guided images
     local name=$1 w=$2 h=$3 kind=$4 d=$R/$1
-    local suffix=$([ $kind = cortical ] && echo "" || echo _downscale)
     evaluated $name ${kind}_more && return
-    [ -f $d/more_$kind.h5 ] || $RK merge $d/all_$kind.h5 $d/guided_more$suffix.h5 \
+    first_round_data $name $kind
+    [ -f $d/more_$kind.h5 ] || $RK merge $d/all_$kind.h5 $d/guided_more$(suffix $kind).h5 \
         --out $d/more_$kind.h5
+    # on a machine after the one that trained it, the first-round network comes from CARRY
+    [ -f $d/resnet64_$kind.h5 ] || cp $CARRY/${name}_resnet64_$kind.h5 $d/resnet64_$kind.h5
     train_and_assess $name $w $h ${kind}_more $d/more_$kind.h5 \
         --init-from $d/resnet64_$kind.h5 --lr $FINETUNE_LR
 }

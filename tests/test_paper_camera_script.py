@@ -50,3 +50,26 @@ def test_carry_copies_unfinished_trainings_and_drops_evaluated_ones(tmp_path):
     res = _carry(tmp_path)
     assert res.returncode == 0, res.stderr
     assert not carried.exists() and "removed" in res.stdout
+
+
+def test_carry_keeps_a_first_round_network_until_its_round_2_is_evaluated(tmp_path):
+    """Round 2 fine-tunes the first round's network (--init-from): on the next machine it
+    comes from the carry folder, until round 2's evaluations are written."""
+    model = tmp_path / "runs" / "320x200" / "resnet64_cortical.h5"
+    model.parent.mkdir(parents=True)
+    with h5py.File(model, "w") as f:
+        f.attrs["epochs_done"] = 30
+    carried = tmp_path / "carried" / "320x200_resnet64_cortical.h5"
+
+    res = _carry(tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert carried.read_bytes() == model.read_bytes()
+    assert "round 2 starts from it" in res.stdout
+
+    out = tmp_path / "out" / "320x200"
+    out.mkdir(parents=True)
+    for name in ("vision_cortical_more.h5", "tablev_cortical_more.h5"):
+        (out / name).touch()
+    res = _carry(tmp_path)
+    assert res.returncode == 0, res.stderr
+    assert not carried.exists() and "round 2 evaluated" in res.stdout

@@ -122,6 +122,41 @@ def test_a_merge_of_a_merge_keeps_the_old_held_out_images_out(started, tmp_path)
         assert fh["split"].attrs["inherited_from"] == read_info(started["model"]).id
 
 
+def test_its_data_collected_again_keeps_the_old_held_out_images_out(started, tmp_path):
+    # the same seeds on another machine: the same rows under new ids, found by their
+    # fingerprints, as the whole file or as one input of a merge with new data
+    a2 = write_blob_cortical(tmp_path / "a.h5", n=48, size=SIZE)
+    b2 = write_blob_cortical(tmp_path / "b.h5", n=32, size=SIZE, seed=1)
+    ab2 = merge([a2, b2], tmp_path / "ab.h5", progress=False)
+    assert read_info(ab2).id != read_info(started["ab"]).id
+    old_train, old_test = _split(started["model"])
+    again = train_vision(tiny_config(ab2, tmp_path / "again.h5", epochs=1,
+                                     init_from=str(started["model"])), show_progress=False).path
+    for old, new in zip((old_train, old_test), _split(again), strict=True):
+        np.testing.assert_array_equal(old, new)
+    res = evaluate_vision(EvaluateVisionConfig(model=str(started["model"]), data=str(ab2)),
+                          show_progress=False)
+    assert res.metrics["subset"] == "test split"
+    np.testing.assert_array_equal(res.index, old_test)
+
+    abc2 = merge([ab2, started["c"]], tmp_path / "abc.h5", progress=False)
+    out = train_vision(tiny_config(abc2, tmp_path / "ft.h5", epochs=1,
+                                   init_from=str(started["model"])), show_progress=False).path
+    new_train, new_test = _split(out)
+    n_ab = 80
+    np.testing.assert_array_equal(new_test[new_test < n_ab], old_test)
+    np.testing.assert_array_equal(new_train[new_train < n_ab], old_train)
+    assert len(new_test[new_test >= n_ab]) > 0  # c: a fresh split of its own
+    # other data of the same size is not taken for it
+    other = write_blob_cortical(tmp_path / "other.h5", n=80, size=SIZE, seed=7)
+    fresh = train_vision(tiny_config(other, tmp_path / "o.h5", epochs=1,
+                                     init_from=str(started["model"])), show_progress=False).path
+    unrelated = train_vision(tiny_config(other, tmp_path / "u.h5", epochs=1),
+                             show_progress=False).path
+    for ours, theirs in zip(_split(fresh), _split(unrelated), strict=True):
+        np.testing.assert_array_equal(ours, theirs)
+
+
 def test_data_sharing_only_some_inputs_is_refused_without_a_partial_file(started, tmp_path):
     ac = merge([started["a"], started["c"]], tmp_path / "ac.h5", progress=False)
     out = tmp_path / "ft.h5"

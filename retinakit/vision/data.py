@@ -116,6 +116,31 @@ def split_indices(
     return rows[~is_val].astype(np.int64), rows[is_val].astype(np.int64)
 
 
+#: Largest differences a dataset collected again may show and still be "the same data", row by
+#: row (:func:`rebuilt_differences`): the mean pixel value (of 255; another CPU's rounding moves
+#: a few pixels by a level or two, other frames move it by whole levels) and the target (u, v).
+REBUILT_MEAN_TOLERANCE, REBUILT_TARGET_TOLERANCE = 0.5, 1e-4
+
+
+def rebuilt_differences(before: np.ndarray, now: np.ndarray) -> dict[str, float] | None:
+    """How far the rows ``now`` are from ``before`` (two :meth:`CorticalData.row_fingerprint`
+    arrays): ``{"max_mean_pixel", "max_target"}`` when they are the same episodes (up to the
+    offset a merge adds to a later input's numbers), None when they are not."""
+    if before.shape != now.shape or not len(before):
+        return None
+    if not np.array_equal(before[:, 3] - before[0, 3], now[:, 3] - now[0, 3]):
+        return None
+    return {"max_mean_pixel": float(np.abs(before[:, 0] - now[:, 0]).max()),
+            "max_target": float(np.abs(before[:, 1:3] - now[:, 1:3]).max())}
+
+
+def same_data_collected_again(differences: dict[str, float] | None) -> bool:
+    """Whether :func:`rebuilt_differences` found the same data (within the REBUILT_ tolerances)."""
+    return (differences is not None
+            and differences["max_mean_pixel"] <= REBUILT_MEAN_TOLERANCE
+            and differences["max_target"] <= REBUILT_TARGET_TOLERANCE)
+
+
 class CorticalData:
     """An open cortical artifact that serves (images, targets) batches of row subsets.
 

@@ -225,15 +225,16 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
                 "was trained on); evaluate on that merged file: its held-out split is reported "
                 "per input file"
             )
-        own = None if split is None else rows_of_model_data(split, cfg.data, meta)
+        own = (None if split is None
+               else rows_of_model_data(split, cfg.data, meta, data.row_fingerprint))
         if own is None:
             index, subset = np.arange(data.n_rows), "whole file"
         elif trained_on:
             index, subset = split.test_index, "test split"
-        else:  # a merge of its data with more: its held-out rows and all the new ones
+        else:  # its data collected again, or merged with more: its held-out rows, the new ones
             others = np.setdiff1d(np.arange(data.n_rows), own)
             index = np.sort(np.concatenate([own[split.test_index], others]))
-            subset = "test split + new inputs"
+            subset = "test split + new inputs" if len(others) else "test split"
         index = index[index < data.n_rows]
         if cfg.limit:
             index = index[: cfg.limit]

@@ -13,6 +13,9 @@ run inherits the starting model's split wherever its training data reappears:
   through ``labels/source`` (of each merge on the way, read from the input files where they
   are); the rows of the other inputs get a fresh seeded split by episode;
 - a file that shares only some inputs with it is refused (its rows cannot be mapped);
+- that data collected again (the same seeds on another machine: new ids), as the file or as one
+  input of a merge: found by its rows' fingerprints (the same episodes and targets, images
+  within rounding, as a resumed training checks), then as above;
 - data unrelated to it: a fresh split, as without ``--init-from``.
 """
 
@@ -20,6 +23,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -31,7 +35,12 @@ import torch
 from retinakit.artifacts import locate_parent, open_artifact, parent_id, parent_record
 from retinakit.config import require
 from retinakit.errors import ConfigError
-from retinakit.vision.data import CorticalMeta, split_indices
+from retinakit.vision.data import (
+    CorticalMeta,
+    rebuilt_differences,
+    same_data_collected_again,
+    split_indices,
+)
 from retinakit.vision.store import read_weights
 
 
@@ -48,6 +57,9 @@ class ModelSplit:
     train_index: np.ndarray
     test_index: np.ndarray
     n_rows: int
+    row_fingerprint: np.ndarray | None = None
+    """Its data's rows' fingerprints (``CorticalData.row_fingerprint``), where recorded: what
+    finds that data when it was collected again under new ids."""
 
 
 def read_model_split(fh: h5py.File) -> ModelSplit | None:
@@ -64,16 +76,21 @@ def read_model_split(fh: h5py.File) -> ModelSplit | None:
         train_index=np.array(fh["split/train_index"]),
         test_index=np.array(fh["split/test_index"]),
         n_rows=int(fh["split"].attrs["n_rows"]),
+        row_fingerprint=(np.array(fh["split/row_fingerprint"])
+                         if "split/row_fingerprint" in fh else None),
     )
 
 
 def rows_of_model_data(
-    split: ModelSplit, data_path: str | os.PathLike, meta: CorticalMeta
+    split: ModelSplit, data_path: str | os.PathLike, meta: CorticalMeta,
+    fingerprint: Callable[[], np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """The rows of ``data_path`` that are the model's data, in that data's order: all of them
     for the file itself, its block for a merge of it (or of all its inputs) with more; None
     when the file holds none of it. ConfigError when it holds only part of it (some of its
-    inputs): those rows cannot be matched to the model's split."""
+    inputs): those rows cannot be matched to the model's split. ``fingerprint``: the file's
+    rows' fingerprints (``CorticalData.row_fingerprint``, called only where needed), to find
+    the model's data collected again under new ids."""
     if meta.id == split.data_id:
         return np.arange(split.n_rows)
     blocks = _merged_blocks(data_path, meta.config, meta.parents)
@@ -88,11 +105,30 @@ def rows_of_model_data(
             "trained on, so its held-out images cannot be told apart; merge that file itself "
             "(or all of its inputs) with the new data",
         )
-        return None
+        return _rows_collected_again(split, meta, blocks, fingerprint)
     require(len(rows) == split.n_rows,
             f"{data_path}: holds {len(rows)} rows of the data {split.path} was trained on, "
             f"which had {split.n_rows}")
     return rows
+
+
+def _rows_collected_again(split: ModelSplit, meta: CorticalMeta,
+                          blocks: dict[str, np.ndarray],
+                          fingerprint: Callable[[], np.ndarray] | None) -> np.ndarray | None:
+    """The rows (the whole file, or one merge input's block) that are the model's data
+    collected again, found by their fingerprints; None where none is."""
+    if split.row_fingerprint is None or fingerprint is None:
+        return None
+    candidates = [rows for rows in [np.arange(meta.n_rows), *blocks.values()]
+                  if len(rows) == split.n_rows]
+    if not candidates:
+        return None  # no block of its size: not worth reading the images
+    now = fingerprint()
+    for rows in candidates:
+        if rows.max() < len(now) and same_data_collected_again(
+                rebuilt_differences(split.row_fingerprint, now[rows])):
+            return rows
+    return None
 
 
 @dataclass
@@ -213,17 +249,18 @@ def inherited_split(
     val_fraction: float,
     seed: int,
     episodes: np.ndarray | None,
+    fingerprint: Callable[[], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, str]:
     """(train, test, how) rows of the first ``n_rows`` rows of ``data_path`` for a run that
-    starts from ``init`` (see the module docstring); ``how`` says which case applied."""
-    rows = rows_of_model_data(init.split, data_path, meta)
+    starts from ``init`` (see the module docstring; ``fingerprint`` as for
+    :func:`rows_of_model_data`); ``how`` says which case applied."""
+    rows = rows_of_model_data(init.split, data_path, meta, fingerprint)
     if rows is None:
         train, test = split_indices(n_rows, val_fraction, seed, episodes)
         return train, test, "a fresh split (no data in common with the starting model)"
     train, test = rows[init.split.train_index], rows[init.split.test_index]
-    how = ("the starting model's split" if meta.id == init.split.data_id
-           else "the starting model's split, then a fresh one of the new inputs")
     rest = np.setdiff1d(np.arange(n_rows), rows)  # rows of the new inputs
+    how = "the starting model's split" + (", then a fresh one of the new inputs" * bool(len(rest)))
     if len(rest) >= 2:
         rest_train, rest_test = split_indices(
             len(rest), val_fraction, seed, None if episodes is None else episodes[rest])

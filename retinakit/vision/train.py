@@ -58,7 +58,12 @@ from retinakit.progress import (
     terminate_as_interrupt,
 )
 from retinakit.threads import set_threads
-from retinakit.vision.data import CorticalData, split_indices
+from retinakit.vision.data import (
+    CorticalData,
+    rebuilt_differences,
+    same_data_collected_again,
+    split_indices,
+)
 from retinakit.vision.heldout import (
     InitModel,
     check_compatible,
@@ -327,12 +332,6 @@ def _parents(data: str) -> list[dict[str, Any]]:
     return [own] + [p for p in info.parents if p.get("id") != own["id"]]
 
 
-#: Largest differences a dataset collected again may show and still be "the same data" to a
-#: resumed training, row by row: the mean pixel value (of 255; another CPU's rounding moves a
-#: few pixels by a level or two, other frames move it by whole levels) and the target (u, v).
-REBUILT_MEAN_TOLERANCE, REBUILT_TARGET_TOLERANCE = 0.5, 1e-4
-
-
 def _fingerprint_data(split: h5py.Group, data: CorticalData, path: str,
                       digest: str | None = None) -> None:
     """Record what identifies the data a run trains on beyond its id: the contents' digest
@@ -350,8 +349,8 @@ def _accept_rebuilt_data(
     """Let a partial run go on with ``data`` though it was started on another artifact, when
     that one was the same data collected again (e.g. from the same seeds on a new machine):
     the same contents' digest, or, on another CPU, the same episodes and targets with images
-    that differ by rounding only (within the REBUILT_ tolerances, row by row); refuse it in one
-    line otherwise. The run then names the new artifact (its id and parents), so that
+    that differ by rounding only (``same_data_collected_again``); refuse it in one line
+    otherwise. The run then names the new artifact (its id and parents), so that
     evaluate's held-out checks find it, and records how the two differed."""
     split = f["split"]
     started_on, data_id = str(split.attrs.get("data_id")), data.meta.id
@@ -363,12 +362,10 @@ def _accept_rebuilt_data(
         how, differences = "same contents", {}
     else:
         require("row_fingerprint" in split, refused)
-        before, now = split["row_fingerprint"][()], data.row_fingerprint()
-        require(before.shape == now.shape and np.array_equal(before[:, 3], now[:, 3]), refused)
-        differences = {"max_mean_pixel": float(np.abs(before[:, 0] - now[:, 0]).max()),
-                       "max_target": float(np.abs(before[:, 1:3] - now[:, 1:3]).max())}
-        require(differences["max_mean_pixel"] <= REBUILT_MEAN_TOLERANCE
-                and differences["max_target"] <= REBUILT_TARGET_TOLERANCE,
+        found = rebuilt_differences(split["row_fingerprint"][()], data.row_fingerprint())
+        require(found is not None, refused)
+        differences = found
+        require(same_data_collected_again(differences),
                 f"{refused} (its rows differ by up to {differences['max_mean_pixel']:.3g} in "
                 f"mean pixel value and {differences['max_target']:.3g} in (u, v))")
         how = (f"the same episodes and targets, images within "
@@ -391,7 +388,8 @@ def _initial_split(
         return split_indices(data.n_rows, cfg.val_fraction, cfg.seed, episodes)
     check_compatible(init, cfg.arch, data.meta)
     train, test, how = inherited_split(
-        init, cfg.data, data.meta, data.n_rows, cfg.val_fraction, cfg.seed, episodes
+        init, cfg.data, data.meta, data.n_rows, cfg.val_fraction, cfg.seed, episodes,
+        data.row_fingerprint,
     )
     console.print(f"starting from {cfg.init_from}: held out by {how}")
     return train, test
