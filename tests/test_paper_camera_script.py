@@ -21,11 +21,23 @@ def _carry(tmp_path: Path) -> subprocess.CompletedProcess:
                           text=True, cwd=ROOT)
 
 
+def _training_file(path: Path, epochs: int) -> Path:
+    """A stand-in for a training's file (the carry copies it whole, whatever it holds)."""
+    path.parent.mkdir(parents=True)
+    with h5py.File(path, "w") as f:
+        f.attrs["epochs_done"] = epochs
+    return path
+
+
+def _evaluate(out: Path, kind: str) -> None:
+    """What the script writes once a network is evaluated: its two evaluation files."""
+    out.mkdir(parents=True, exist_ok=True)
+    for name in (f"vision_{kind}.h5", f"tablev_{kind}.h5"):
+        (out / name).touch()
+
+
 def test_carry_copies_unfinished_trainings_and_drops_evaluated_ones(tmp_path):
-    partial = tmp_path / "runs" / "1280x800" / "resnet64_downscale.h5.partial"
-    partial.parent.mkdir(parents=True)
-    with h5py.File(partial, "w") as f:
-        f.attrs["epochs_done"] = 3
+    partial = _training_file(tmp_path / "runs" / "1280x800" / "resnet64_downscale.h5.partial", 3)
     carried = tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5"
 
     res = _carry(tmp_path)
@@ -43,10 +55,7 @@ def test_carry_copies_unfinished_trainings_and_drops_evaluated_ones(tmp_path):
     res = _carry(tmp_path)
     assert res.returncode == 0 and carried.exists()
     partial.unlink()
-    out = tmp_path / "out" / "1280x800"
-    out.mkdir(parents=True)
-    for name in ("vision_downscale.h5", "tablev_downscale.h5"):
-        (out / name).touch()
+    _evaluate(tmp_path / "out" / "1280x800", "downscale")
     res = _carry(tmp_path)
     assert res.returncode == 0, res.stderr
     assert not carried.exists() and "removed" in res.stdout
@@ -55,10 +64,7 @@ def test_carry_copies_unfinished_trainings_and_drops_evaluated_ones(tmp_path):
 def test_carry_keeps_a_first_round_network_until_its_round_2_is_evaluated(tmp_path):
     """Round 2 fine-tunes the first round's network (--init-from): on the next machine it
     comes from the carry folder, until round 2's evaluations are written."""
-    model = tmp_path / "runs" / "320x200" / "resnet64_cortical.h5"
-    model.parent.mkdir(parents=True)
-    with h5py.File(model, "w") as f:
-        f.attrs["epochs_done"] = 30
+    model = _training_file(tmp_path / "runs" / "320x200" / "resnet64_cortical.h5", 30)
     carried = tmp_path / "carried" / "320x200_resnet64_cortical.h5"
 
     res = _carry(tmp_path)
@@ -66,10 +72,7 @@ def test_carry_keeps_a_first_round_network_until_its_round_2_is_evaluated(tmp_pa
     assert carried.read_bytes() == model.read_bytes()
     assert "round 2 starts from it" in res.stdout
 
-    out = tmp_path / "out" / "320x200"
-    out.mkdir(parents=True)
-    for name in ("vision_cortical_more.h5", "tablev_cortical_more.h5"):
-        (out / name).touch()
+    _evaluate(tmp_path / "out" / "320x200", "cortical_more")
     res = _carry(tmp_path)
     assert res.returncode == 0, res.stderr
     assert not carried.exists() and "round 2 evaluated" in res.stdout
