@@ -82,8 +82,11 @@ def training_so_far(found: dict) -> str:
     epoch, the learning rate it trains at now, its wall time so far."""
     h, a = found["history"], found["attrs"]
     n = len(h["epoch"])
-    losses = " ".join(f"{v:.4f}" for v in h["val_loss"])
-    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far (validation MSE {losses}; "
+    # three significant figures: at the last rate the epochs differ in the third
+    losses = " ".join(f"{v:.3g}" for v in h["val_loss"])
+    best = int(h["epoch"][min(range(n), key=h["val_loss"].__getitem__)]) if n else 0
+    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far, best {best} (validation MSE "
+                f"{losses}; "
                 f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
                 f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
                 f"in `{found['path']}`")

@@ -248,7 +248,7 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
     shutil.copy(model, carried)
     row = tables.vision_table()[3]
     assert "| plain downscale, same pixel budget (24x16) |" in row
-    assert "in training: 2 epochs so far" in row and "carried/1280x800_resnet64_down" in row
+    assert "in training: 2 epochs so far, best " in row and "carried/1280x800_resnet64_down" in row
     assert "lr now 0.01)" in row
     # a plateau found by its last epoch lowers the next epoch's rate, which the history (each
     # finished epoch's rate) does not hold: the row reads it from the optimiser's state
