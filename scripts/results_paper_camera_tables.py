@@ -73,7 +73,8 @@ def in_training(cam: str, kind: str) -> dict | None:
                   else None)
         return {"id": str(fh.attrs["id"]), "path": os.path.relpath(path, ROOT),
                 "attrs": {k: fh.attrs[k] for k in ("n_train", "n_test", "cortical_width",
-                                                   "cortical_height") if k in fh.attrs},
+                                                   "cortical_height", "best_epoch")
+                          if k in fh.attrs},
                 "history": history, "lr_now": lr_now}
 
 
@@ -84,8 +85,8 @@ def training_so_far(found: dict) -> str:
     n = len(h["epoch"])
     # three significant figures: at the last rate the epochs differ in the third
     losses = " ".join(f"{v:.3g}" for v in h["val_loss"])
-    best = int(h["epoch"][min(range(n), key=h["val_loss"].__getitem__)]) if n else 0
-    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far, best {best} (validation MSE "
+    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far, best {a['best_epoch']} "
+                f"(validation MSE "
                 f"{losses}; "
                 f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
                 f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
