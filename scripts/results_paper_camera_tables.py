@@ -42,6 +42,19 @@ def near_centre(ecc: dict, radius: float = 0.2) -> tuple[float, float, int]:
     return (err_uv / n, err_px / n, int(n)) if n else (float("nan"), float("nan"), 0)
 
 
+def on_round1_images(cam: str, kind: str, m: dict) -> str:
+    """The cell of a network's error on its camera's round-1 held-out images, the one set every
+    network there was tested on: a round-1 network's whole evaluation; for round 2, the part of
+    its held-out set from round 1's data (its merge's first input, ``by_source``)."""
+    if not kind.endswith("_more"):
+        return f"{m['mae']:.4f} / {m['mean_error_px']:.1f}"
+    first = read_evaluation(RESULTS / cam / f"vision_{kind.removesuffix('_more')}.h5")
+    part = (m.get("by_source") or [None])[0]
+    if first is None or part is None or part["n"] != first["metrics"]["n"]:
+        return ""  # no round-1 evaluation to match, or its held-out set is not this part
+    return f"{part['mae']:.4f} / {part['mean_error_px']:.1f}"
+
+
 def training(m: dict) -> str:
     """How the network's training ended: its epochs, its best one, whether it converged, and
     its wall time."""
@@ -91,19 +104,20 @@ def training_so_far(found: dict) -> str:
                 f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
                 f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
                 f"in `{found['path']}`")
-    return (f"{a['n_train'] + a['n_test']:,} ({a['n_test']:,}) | | | | {progress} "
+    return (f"{a['n_train'] + a['n_test']:,} ({a['n_test']:,}) | | | | | {progress} "
             f"| `{found['id']}` |")
 
 
 def vision_table() -> list[str]:
     lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
-             "| within 0.2 of the centre: error (u, v) / px (images) | training | evaluation |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+             "| within 0.2 of the centre: error (u, v) / px (images) "
+             "| on round 1's held-out images: (u, v) / px | training | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (cam, kind), (cam_label, label, found) in zip(PAIRS, evaluations(), strict=True):
         if found is None:
             unfinished = in_training(cam, kind)
             if unfinished is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | | | |")
+                lines.append(f"| {cam_label} | {label} | (not run) | | | | | | |")
             else:
                 a = unfinished["attrs"]
                 lines.append(f"| {cam_label} | {label} ({a['cortical_width']}x"
@@ -115,7 +129,8 @@ def vision_table() -> list[str]:
             label += f" ({m['cortical_width']}x{m['cortical_height']})"
         lines.append(
             f"| {cam_label} | {label} | {m['split_rows']:,} ({m['n']:,}) | {m['mae']:.4f} "
-            f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) | {training(m)} "
+            f"| {m['mean_error_px']:.1f} | {uv:.4f} / {px:.1f} ({n}) "
+            f"| {on_round1_images(cam, kind, m)} | {training(m)} "
             f"| `{found['id']}` |")
     return lines
 

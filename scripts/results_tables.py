@@ -257,6 +257,20 @@ def _run(name: str, group: str | None = None) -> dict | None:
     return None if found is None else entry(found[0], group)
 
 
+def _round2(first: dict) -> str:
+    """The glance's clause on the 1280x800 retina network's round 2 (the zoo's), once run:
+    its error on the same held-out images as round 1's (its merge's first input) and Table V."""
+    v = _run("paper_camera/1280x800/vision_cortical_more.h5")
+    t = _run("paper_camera/1280x800/tablev_cortical_more.h5")
+    if not (v and t):
+        return ""
+    same = v["by_source"][0]
+    return (f"; the retina's network fine-tuned with "
+            f"{v['split_rows'] - first['split_rows']:,} more guided images (the zoo's "
+            f"`resnet64_retina50k`): {same['mae']:.4f} ({same['mean_error_px']:.1f} px) on the "
+            f"same held-out images, {_reward(t)}, {t['success_rate']:.0%}")
+
+
 def glance() -> str:
     """The README's "Results at a glance", from the same files as RESULTS.md's tables."""
     paper = {r["state"]: r for r in json.loads((RESULTS / "paper.json").read_text())["table_v"]}
@@ -287,8 +301,8 @@ def glance() -> str:
             f"({cv['mean_error_px']:.1f} px) on held-out episodes and steers the agent to "
             f"{_reward(ct)}, {ct['success_rate']:.0%} centred; on a plain downscale of the same "
             f"frames to the same pixel budget {dv['mae']:.4f} ({dv['mean_error_px']:.1f} px), "
-            f"{_reward(dt)}, {dt['success_rate']:.0%} (the paper's larger cortex wants a GPU: "
-            "RESULTS.md, the paper's camera).")
+            f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv)} (the paper's larger cortex "
+            "wants a GPU: RESULTS.md, the paper's camera).")
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
     for label, name in (("ResNet64 features + (x, y)", "resnet64_retina"),

@@ -15,6 +15,7 @@ from typer.testing import CliRunner
 
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
+from retinakit.merge import merge
 from retinakit.sim.locators import Locator
 from retinakit.vision import (
     EvaluateVisionConfig,
@@ -241,7 +242,22 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
     assert len(found) == 1 and found[0]["history"]["epoch"] == [1.0, 2.0]
     rows = tables.vision_table()
     assert "| 1280x800, 50k retina | retina (24x16) |" in rows[2] and "2 epochs" in rows[2]
+    m = found[0]["metrics"]
+    whole = f"| {m['mae']:.4f} | {m['mean_error_px']:.1f} |"
+    assert whole in rows[2] and f"| {m['mae']:.4f} / {m['mean_error_px']:.1f} |" in rows[2]
     assert all("(not run)" in row for row in rows[3:])
+    # round 2's data merges round 1's with more: its cell of round 1's held-out images is the
+    # part of its evaluation from that input, the same images as round 1's evaluation
+    other = write_blob_cortical(tmp_path / "more.h5", n=20, size=(16, 24), seed=5)
+    more = merge([data, other], tmp_path / "merged.h5", progress=False)
+    round2 = tmp_path / "1280x800" / "vision_cortical_more.h5"
+    second = evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(more), device="cpu",
+                                                  num_threads=1, out=str(round2)),
+                             show_progress=False)
+    part = second.metrics["by_source"][0]
+    assert part["n"] == m["n"] and part["mae"] == pytest.approx(m["mae"])
+    assert f"| {part['mae']:.4f} / {part['mean_error_px']:.1f} |" in tables.vision_table()[4]
+    round2.unlink()
     # a network still in training shows its carried file (a trained model's file stands in)
     (tmp_path / "carried").mkdir()
     carried = tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5"
