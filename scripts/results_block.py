@@ -82,6 +82,14 @@ def read_evaluation(path: Path, eccentricity: bool = False,
     return out
 
 
+def round1_part(round2: dict, round1: dict) -> dict | None:
+    """A round-2 network's metrics on the images its round-1 network was tested on (metrics
+    dicts of their evaluations): round 2's data merges round 1's first, so that is the first
+    input's part of its held-out set (``by_source``), where its count matches; else None."""
+    part = (round2.get("by_source") or [None])[0]
+    return part if part is not None and part["n"] == round1["n"] else None
+
+
 def plot_validation_loss(ax: Any, history: dict[str, list[float]], **style: Any) -> Any:
     """A model's validation loss by epoch on ``ax`` (matplotlib), with a dot at the first epoch
     of each lower learning rate, so that where a run dropped its rate, and whether it had

@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from results_block import main, plot_validation_loss, read_evaluation
+from results_block import main, plot_validation_loss, read_evaluation, round1_part
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
@@ -44,15 +44,13 @@ def near_centre(ecc: dict, radius: float = 0.2) -> tuple[float, float, int]:
 
 def on_round1_images(cam: str, kind: str, m: dict) -> str:
     """The cell of a network's error on its camera's round-1 held-out images, the one set every
-    network there was tested on: a round-1 network's whole evaluation; for round 2, the part of
-    its held-out set from round 1's data (its merge's first input, ``by_source``)."""
+    network there was tested on: a round-1 network's whole evaluation, a round-2 network's part
+    of its held-out set from round 1's data (empty where that cannot be matched)."""
     if not kind.endswith("_more"):
         return f"{m['mae']:.4f} / {m['mean_error_px']:.1f}"
     first = read_evaluation(RESULTS / cam / f"vision_{kind.removesuffix('_more')}.h5")
-    part = (m.get("by_source") or [None])[0]
-    if first is None or part is None or part["n"] != first["metrics"]["n"]:
-        return ""  # no round-1 evaluation to match, or its held-out set is not this part
-    return f"{part['mae']:.4f} / {part['mean_error_px']:.1f}"
+    part = first and round1_part(m, first["metrics"])
+    return f"{part['mae']:.4f} / {part['mean_error_px']:.1f}" if part else ""
 
 
 def training(m: dict) -> str:

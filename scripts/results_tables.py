@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from results_block import main, read_evaluation
+from results_block import main, read_evaluation, round1_part
 
 from retinakit.benchmarks.agent import loop_rates_text
 
@@ -262,9 +262,9 @@ def _round2(first: dict) -> str:
     its error on the same held-out images as round 1's (its merge's first input) and Table V."""
     v = _run("paper_camera/1280x800/vision_cortical_more.h5")
     t = _run("paper_camera/1280x800/tablev_cortical_more.h5")
-    if not (v and t):
+    same = v and round1_part(v, first)
+    if not (same and t):
         return ""
-    same = v["by_source"][0]
     return (f"; the retina's network fine-tuned with "
             f"{v['split_rows'] - first['split_rows']:,} more guided images (the zoo's "
             f"`resnet64_retina50k`): {same['mae']:.4f} ({same['mean_error_px']:.1f} px) on the "
