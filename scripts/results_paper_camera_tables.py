@@ -97,8 +97,7 @@ def training_so_far(found: dict) -> str:
     # three significant figures: at the last rate the epochs differ in the third
     losses = " ".join(f"{v:.3g}" for v in h["val_loss"])
     progress = (f"in training: {n} epoch{'s' * (n != 1)} so far, best {a['best_epoch']} "
-                f"(validation MSE "
-                f"{losses}; "
+                f"(validation MSE {losses}; "
                 f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
                 f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
                 f"in `{found['path']}`")
