@@ -15,8 +15,8 @@
 #     FINETUNE_LR; its held-out episodes stay held out), evaluated the same way (kind
 #     cortical_more / downscale_more).
 # SCALE is the cortical scale of the 50k retina: 0.2 on a CPU (the runs of RESULTS.md: a 104x54
-# cortical image, about the pixel budget of the 8k retina's at 320x200, which uses 0.35 as every
-# 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU. Every stage
+# cortical image, under twice the pixels of the 8k retina's 76x42 at 320x200, which uses 0.35
+# as every 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU. Every stage
 # resumes where it stopped: rerun the script after a kill.
 # A training's state can outlive the machine (its runs/ folder does not): stop the script
 # (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
@@ -29,6 +29,7 @@
 #   KINDS=cortical THREADS=1 scripts/results_paper_camera.sh > pc.log 2>&1 &
 #   KINDS=downscale THREADS=1 scripts/results_paper_camera.sh > pc_downscale.log 2>&1 &
 #                                                (the pair side by side, one core each)
+#   CAMERAS=320x200 KINDS=downscale scripts/results_paper_camera.sh   (that camera's downscale only)
 #   scripts/results_paper_camera.sh carry
 #   N_RANDOM=40 N_GUIDED=20 N_MORE=20 EPOCHS=1 EPISODES=3 R=/tmp/pc OUT=/tmp/pco FIG=/tmp/pcf ZOO=0 \
 #       scripts/results_paper_camera.sh          (a smoke run)
@@ -55,6 +56,8 @@ THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every co
 # KINDS=downscale with THREADS=1 each, train a pair side by side (the data is made once: the
 # second waits for the first's collect).
 KINDS=${KINDS:-cortical downscale}
+# The cameras this run goes through, in order (e.g. CAMERAS=320x200 to train its pair first).
+CAMERAS=${CAMERAS:-1280x800 320x200}
 EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}
@@ -166,7 +169,9 @@ data() {  # data NAME ...: the camera's data, unless both its networks are evalu
     mkdir -p $R
     ( flock 9; camera "$@" ) 9> $R/$1.lock
 }
-data 1280x800 1280 800 50000 $SCALE --lens-width 926
+on_camera() {  # on_camera NAME: this run goes through that camera (CAMERAS)
+    [[ " $CAMERAS " == *" $1 "* ]]
+}
 zoo_entry() {  # the zoo's resnet64_retina50k (ZOO=0 skips it, e.g. in smoke runs): the 50k-retina
     # locator of the last round, self-contained, as soon as its evaluations exist (the networks
     # after it take hours each); its card names the evaluations it was added with
@@ -179,13 +184,18 @@ zoo_entry() {  # the zoo's resnet64_retina50k (ZOO=0 skips it, e.g. in smoke run
 lens, cortex x $SCALE); random + guided blue-cube images$([ $net = cortical ] || echo ", then \
 fine-tuned with more guided images")"
 }
-for kind in $KINDS; do
-    network 1280x800 1280 800 $kind
-    [ "$N_MORE" -eq 0 ] || finetune 1280x800 1280 800 $kind
-    [ $kind != cortical ] || zoo_entry
-done
-data 320x200 320 200 8000 0.35
-for kind in $KINDS; do
-    network 320x200 320 200 $kind
-    [ "$N_MORE" -eq 0 ] || finetune 320x200 320 200 $kind
-done
+if on_camera 1280x800; then
+    data 1280x800 1280 800 50000 $SCALE --lens-width 926
+    for kind in $KINDS; do
+        network 1280x800 1280 800 $kind
+        [ "$N_MORE" -eq 0 ] || finetune 1280x800 1280 800 $kind
+        [ $kind != cortical ] || zoo_entry
+    done
+fi
+if on_camera 320x200; then
+    data 320x200 320 200 8000 0.35
+    for kind in $KINDS; do
+        network 320x200 320 200 $kind
+        [ "$N_MORE" -eq 0 ] || finetune 320x200 320 200 $kind
+    done
+fi

@@ -1,6 +1,7 @@
-"""scripts/results_paper_camera.sh carry: unfinished trainings' partial files go into the carry
-folder (to be committed, so that a training outlives its machine), those of evaluated networks
-come out of it, and a partial file a training is writing is refused."""
+"""scripts/results_paper_camera.sh: `carry` puts unfinished trainings' partial files into the
+carry folder (to be committed, so that a training outlives its machine), takes those of evaluated
+networks out of it and refuses a partial file a training is writing; CAMERAS picks the cameras a
+run goes through."""
 
 from __future__ import annotations
 
@@ -76,3 +77,17 @@ def test_carry_keeps_a_first_round_network_until_its_round_2_is_evaluated(tmp_pa
     res = _carry(tmp_path)
     assert res.returncode == 0, res.stderr
     assert not carried.exists() and "round 2 evaluated" in res.stdout
+
+
+def test_cameras_runs_only_the_cameras_it_names(tmp_path):
+    """CAMERAS=320x200 goes through that camera alone: with its networks all evaluated the run
+    has nothing to do, and it never starts the 1280x800 camera's data (hours of collecting)."""
+    for kind in ("cortical", "downscale", "cortical_more", "downscale_more"):
+        _evaluate(tmp_path / "out" / "320x200", kind)
+    env = {**os.environ, "R": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
+           "CARRY": str(tmp_path / "carried"), "CAMERAS": "320x200", "ZOO": "0"}
+    res = subprocess.run(["bash", str(SCRIPT)], env=env, capture_output=True, text=True,
+                         cwd=ROOT, timeout=60)
+    assert res.returncode == 0, res.stderr
+    assert not (tmp_path / "runs" / "1280x800").exists()
+    assert not (tmp_path / "out" / "1280x800").exists()
