@@ -58,6 +58,11 @@ THREADS=${THREADS:-0}  # torch threads of train-vision and evaluate (0: every co
 KINDS=${KINDS:-cortical downscale}
 # The cameras this run goes through, in order (e.g. CAMERAS=320x200 to train its pair first).
 CAMERAS=${CAMERAS:-1280x800 320x200}
+for camera_name in $CAMERAS; do
+    case $camera_name in 1280x800|320x200) ;;
+        *) echo "CAMERAS: no camera $camera_name (1280x800, 320x200)" >&2; exit 2 ;;
+    esac
+done
 EPISODES=${EPISODES:-100}
 R=${R:-runs/results/paper_camera}
 OUT=${OUT:-results/paper_camera}

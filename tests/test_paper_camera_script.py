@@ -15,11 +15,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPT = ROOT / "scripts" / "results_paper_camera.sh"
 
 
-def _carry(tmp_path: Path) -> subprocess.CompletedProcess:
+def _script(tmp_path: Path, *args: str, **env: str) -> subprocess.CompletedProcess:
+    """The script with its folders under tmp_path (and env's variables set)."""
     env = {**os.environ, "R": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
-           "CARRY": str(tmp_path / "carried")}
-    return subprocess.run(["bash", str(SCRIPT), "carry"], env=env, capture_output=True,
-                          text=True, cwd=ROOT)
+           "CARRY": str(tmp_path / "carried"), **env}
+    return subprocess.run(["bash", str(SCRIPT), *args], env=env, capture_output=True,
+                          text=True, cwd=ROOT, timeout=60)
+
+
+def _carry(tmp_path: Path) -> subprocess.CompletedProcess:
+    return _script(tmp_path, "carry")
 
 
 def _training_file(path: Path, epochs: int) -> Path:
@@ -84,10 +89,12 @@ def test_cameras_runs_only_the_cameras_it_names(tmp_path):
     has nothing to do, and it never starts the 1280x800 camera's data (hours of collecting)."""
     for kind in ("cortical", "downscale", "cortical_more", "downscale_more"):
         _evaluate(tmp_path / "out" / "320x200", kind)
-    env = {**os.environ, "R": str(tmp_path / "runs"), "OUT": str(tmp_path / "out"),
-           "CARRY": str(tmp_path / "carried"), "CAMERAS": "320x200", "ZOO": "0"}
-    res = subprocess.run(["bash", str(SCRIPT)], env=env, capture_output=True, text=True,
-                         cwd=ROOT, timeout=60)
+    res = _script(tmp_path, CAMERAS="320x200", ZOO="0")
     assert res.returncode == 0, res.stderr
     assert not (tmp_path / "runs" / "1280x800").exists()
     assert not (tmp_path / "out" / "1280x800").exists()
+
+    # a camera the script does not have: one line, before anything runs
+    res = _script(tmp_path, CAMERAS="320x20")
+    assert res.returncode == 2
+    assert res.stderr.strip() == "CAMERAS: no camera 320x20 (1280x800, 320x200)"
