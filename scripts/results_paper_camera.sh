@@ -16,8 +16,8 @@
 #     cortical_more / downscale_more).
 # SCALE is the cortical scale of the 50k retina: 0.2 on a CPU (the runs of RESULTS.md: a 104x54
 # cortical image, under twice the pixels of the 8k retina's 76x42 at 320x200, which uses 0.35
-# as every 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU. Every stage
-# resumes where it stopped: rerun the script after a kill.
+# as every 320x200 run here); the paper's 0.7 costs ~12x per image of 0.2 and wants a GPU.
+# Every stage resumes where it stopped: rerun the script after a kill.
 # A training's state can outlive the machine (its runs/ folder does not): stop the script
 # (kill -TERM: the training saves at its next batch), then `scripts/results_paper_camera.sh carry`
 # copies every unfinished training's partial file into CARRY, to commit, with each finished
