@@ -41,7 +41,7 @@ def write_block(results: Path, begin: str, end: str, text: str) -> None:
 
 
 def main(argv: list[str], markdown: Callable[[], str], begin: str, end: str,
-         figure: Callable[[], None] | None = None, results: Path = RESULTS_MD) -> None:
+         figure: Callable[[], object] | None = None, results: Path = RESULTS_MD) -> None:
     """Print, ``--write`` or ``--check`` the block ``markdown()`` makes."""
     text = markdown()
     if "--check" in argv:

@@ -170,15 +170,18 @@ def markdown() -> str:
     return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), "", END])
 
 
-def figure() -> None:
+def figure() -> list[str]:
     """Left: mean (u, v) error against the target's distance from the image centre; right:
     each network's validation loss by epoch, a dot where its learning rate dropped (so "both
-    converged" can be seen), a fine-tuned network's epochs after its first round's. Retina
-    solid, plain downscale of the same frames dashed, one colour per camera and round."""
-    found = [(pair, cam, label, e)
-             for pair, (cam, label, e) in zip(PAIRS, evaluations(), strict=True) if e]
+    converged" can be seen), a fine-tuned network's epochs after its first round's, and a
+    network still in training its carried epochs so far (thin, "in training"). Retina solid,
+    plain downscale of the same frames dashed, one colour per camera and round. Returns the
+    legend's labels (none: nothing evaluated yet, no figure)."""
+    everything = [(pair, cam, label, e)
+                  for pair, (cam, label, e) in zip(PAIRS, evaluations(), strict=True)]
+    found = [row for row in everything if row[-1]]
     if not found:
-        return  # nothing evaluated yet
+        return []  # nothing evaluated yet
     first_round_epochs = {pair: len((e.get("history") or {}).get("epoch", []))
                           for pair, *_, e in found}
     import matplotlib
@@ -206,13 +209,30 @@ def figure() -> None:
                 offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
                 history = {**history, "epoch": [e + offset for e in history["epoch"]]}
             plot_validation_loss(loss_ax, history, **style)
+    for (cam, kind), cam_label, label, evaluation in everything:
+        carried = None if evaluation else in_training(cam, kind)
+        if carried and carried["history"]["epoch"]:
+            # a comparison under way can be read before its evaluation: its loss so far
+            style = {"color": colours[cam, kind.endswith("_more")], "linewidth": 0.9,
+                     "linestyle": "-" if kind.startswith("cortical") else "--",
+                     "label": f"{cam_label}: {label} (in training)"}
+            history = carried["history"]
+            if kind.endswith("_more"):
+                offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
+                history = {**history, "epoch": [e + offset for e in history["epoch"]]}
+            plot_validation_loss(loss_ax, history, **style)
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
     ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
     ecc_ax.set_title("ResNet64 on the retina's cortical images and on a plain downscale",
                      fontsize=10)
     ecc_ax.set_ylim(bottom=0)
-    fig.legend(*ecc_ax.get_legend_handles_labels(), loc="outside lower center", ncols=2,
+    handles, labels = ecc_ax.get_legend_handles_labels()
+    for handle, text in zip(*loss_ax.get_legend_handles_labels(), strict=True):
+        if text not in labels:  # the networks in training have a loss curve only
+            handles.append(handle)
+            labels.append(text)
+    fig.legend(handles, labels, loc="outside lower center", ncols=2,
                fontsize=8)  # below both: up to eight networks
     loss_ax.set_yscale("log")
     loss_ax.set_xlabel("epoch")
@@ -222,6 +242,7 @@ def figure() -> None:
     fig.savefig(FIGURE, dpi=110)
     plt.close(fig)
     print(f"wrote {FIGURE}")
+    return labels
 
 
 if __name__ == "__main__":

@@ -274,8 +274,11 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
         write_blob(fh["checkpoint"], checkpoint_slot(2), state)
         assert fh["history/lr"][-1] == 0.01
     assert "lr now 0.001)" in tables.vision_table()[3]
-    tables.figure()
+    drawn = tables.figure()
     assert (tmp_path / "figure.png").stat().st_size > 10_000
+    # the network in training has its loss curve so far in the figure, named as such
+    assert drawn == ["1280x800, 50k retina: retina",
+                     "1280x800, 50k retina: plain downscale, same pixel budget (in training)"]
 
 
 def test_vision_locator_drives_the_environment(tmp_path):
