@@ -271,6 +271,27 @@ def _round2(first: dict) -> str:
             f"same held-out images, {_reward(t)}, {t['success_rate']:.0%}")
 
 
+def _paper_camera_pair(camera: str) -> list[tuple[dict, dict]] | None:
+    """The (vision evaluation, Table V) of a camera's retina and downscale networks (round 1),
+    or None until both are run."""
+    pair = [(_run(f"paper_camera/{camera}/vision_{kind}.h5"),
+             _run(f"paper_camera/{camera}/tablev_{kind}.h5")) for kind in ("cortical", "downscale")]
+    return pair if all(v and t for v, t in pair) else None
+
+
+def _at_320x200() -> str:
+    """The glance's clause on the same pair at 320x200 (the 8k retina, the same episodes),
+    once both are run."""
+    pair = _paper_camera_pair("320x200")
+    if pair is None:
+        return ""
+    (cv, ct), (dv, dt) = pair
+    return (f"; the same pair at 320x200 (8k retina, cortex {cv['cortical_height']}x"
+            f"{cv['cortical_width']}, the same episodes): the retina off by {cv['mae']:.4f}, "
+            f"{_reward(ct)}, {ct['success_rate']:.0%}; the downscale by {dv['mae']:.4f}, "
+            f"{_reward(dt)}, {dt['success_rate']:.0%}")
+
+
 def glance() -> str:
     """The README's "Results at a glance", from the same files as RESULTS.md's tables."""
     paper = {r["state"]: r for r in json.loads((RESULTS / "paper.json").read_text())["table_v"]}
@@ -289,11 +310,9 @@ def glance() -> str:
         f"**{_reward(cube)}**, {cube['success_rate']:.0%} centred (paper: "
         f"{_reward(paper['ResNet64 with retina'])}).",
     ]
-    paper_camera = {kind: (_run(f"paper_camera/1280x800/vision_{kind}.h5"),
-                           _run(f"paper_camera/1280x800/tablev_{kind}.h5"))
-                    for kind in ("cortical", "downscale")}
-    if all(v and t for v, t in paper_camera.values()):
-        (cv, ct), (dv, dt) = paper_camera["cortical"], paper_camera["downscale"]
+    paper_camera = _paper_camera_pair("1280x800")
+    if paper_camera is not None:
+        (cv, ct), (dv, dt) = paper_camera
         lines.append(
             f"- **The paper's camera** (1280x800, 50k retina, cortex "
             f"{cv['cortical_height']}x{cv['cortical_width']}, {cv['split_rows']:,} images): "
@@ -301,7 +320,8 @@ def glance() -> str:
             f"({cv['mean_error_px']:.1f} px) on held-out episodes and steers the agent to "
             f"{_reward(ct)}, {ct['success_rate']:.0%} centred; on a plain downscale of the same "
             f"frames to the same pixel budget {dv['mae']:.4f} ({dv['mean_error_px']:.1f} px), "
-            f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv)} (the paper's larger cortex "
+            f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv)}{_at_320x200()} (the paper's "
+            "larger cortex "
             "wants a GPU: RESULTS.md, the paper's camera).")
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
