@@ -184,6 +184,14 @@ def figure() -> list[str]:
         return []  # nothing evaluated yet
     first_round_epochs = {pair: len((e.get("history") or {}).get("epoch", []))
                           for pair, *_, e in found}
+
+    def after_first_round(cam: str, kind: str, history: dict) -> dict:
+        """A fine-tuned network's history with its epochs going on from its first round's."""
+        if not kind.endswith("_more"):
+            return history
+        offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
+        return {**history, "epoch": [e + offset for e in history["epoch"]]}
+
     import matplotlib
 
     matplotlib.use("Agg")
@@ -205,10 +213,7 @@ def figure() -> list[str]:
         ecc_ax.plot(centres, error, marker="o", **style)
         history = evaluation.get("history")
         if history and history.get("epoch"):
-            if fine_tuned:  # its epochs go on from its first round's
-                offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
-                history = {**history, "epoch": [e + offset for e in history["epoch"]]}
-            plot_validation_loss(loss_ax, history, **style)
+            plot_validation_loss(loss_ax, after_first_round(cam, kind, history), **style)
     for (cam, kind), cam_label, label, evaluation in everything:
         carried = None if evaluation else in_training(cam, kind)
         if carried and carried["history"]["epoch"]:
@@ -216,11 +221,8 @@ def figure() -> list[str]:
             style = {"color": colours[cam, kind.endswith("_more")], "linewidth": 0.9,
                      "linestyle": "-" if kind.startswith("cortical") else "--",
                      "label": f"{cam_label}: {label} (in training)"}
-            history = carried["history"]
-            if kind.endswith("_more"):
-                offset = first_round_epochs.get((cam, kind.removesuffix("_more")), 0)
-                history = {**history, "epoch": [e + offset for e in history["epoch"]]}
-            plot_validation_loss(loss_ax, history, **style)
+            plot_validation_loss(loss_ax, after_first_round(cam, kind, carried["history"]),
+                                 **style)
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
     ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")

@@ -321,8 +321,7 @@ def glance() -> str:
             f"{_reward(ct)}, {ct['success_rate']:.0%} centred; on a plain downscale of the same "
             f"frames to the same pixel budget {dv['mae']:.4f} ({dv['mean_error_px']:.1f} px), "
             f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv)}{_at_320x200()} (the paper's "
-            "larger cortex "
-            "wants a GPU: RESULTS.md, the paper's camera).")
+            "larger cortex wants a GPU: RESULTS.md, the paper's camera).")
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
     for label, name in (("ResNet64 features + (x, y)", "resnet64_retina"),
