@@ -200,12 +200,15 @@ def figure() -> list[str]:
 
     colours = {("1280x800", False): "tab:blue", ("1280x800", True): "tab:green",
                ("320x200", False): "tab:orange", ("320x200", True): "tab:red"}
+
+    def style_of(cam: str, kind: str, label: str) -> dict:
+        """A network's line: its camera's and round's colour, solid for the retina."""
+        return {"color": colours[cam, kind.endswith("_more")],
+                "linestyle": "-" if kind.startswith("cortical") else "--", "label": label}
+
     fig, (ecc_ax, loss_ax) = plt.subplots(1, 2, figsize=(12, 5.2), layout="constrained")
     for (cam, kind), cam_label, label, evaluation in found:
-        fine_tuned = kind.endswith("_more")
-        style = {"color": colours[cam, fine_tuned],
-                 "linestyle": "-" if kind.startswith("cortical") else "--",
-                 "label": f"{cam_label}: {label}"}
+        style = style_of(cam, kind, f"{cam_label}: {label}")
         ecc = evaluation["eccentricity"]
         edges, count = np.asarray(ecc["edges"]), np.asarray(ecc["count"])
         centres = (edges[:-1] + edges[1:]) / 2
@@ -218,11 +221,9 @@ def figure() -> list[str]:
         carried = None if evaluation else in_training(cam, kind)
         if carried and carried["history"]["epoch"]:
             # a comparison under way can be read before its evaluation: its loss so far
-            style = {"color": colours[cam, kind.endswith("_more")], "linewidth": 0.9,
-                     "linestyle": "-" if kind.startswith("cortical") else "--",
-                     "label": f"{cam_label}: {label} (in training)"}
             plot_validation_loss(loss_ax, after_first_round(cam, kind, carried["history"]),
-                                 **style)
+                                 linewidth=0.9,
+                                 **style_of(cam, kind, f"{cam_label}: {label} (in training)"))
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
     ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
