@@ -257,18 +257,24 @@ def _run(name: str, group: str | None = None) -> dict | None:
     return None if found is None else entry(found[0], group)
 
 
-def _round2(first: dict) -> str:
-    """The glance's clause on the 1280x800 retina network's round 2 (the zoo's), once run:
-    its error on the same held-out images as round 1's (its merge's first input) and Table V."""
-    v = _run("paper_camera/1280x800/vision_cortical_more.h5")
-    t = _run("paper_camera/1280x800/tablev_cortical_more.h5")
-    same = v and round1_part(v, first)
-    if not (same and t):
-        return ""
-    return (f"; the retina's network fine-tuned with "
-            f"{v['split_rows'] - first['split_rows']:,} more guided images (the zoo's "
-            f"`resnet64_retina50k`): {same['mae']:.4f} ({same['mean_error_px']:.1f} px) on the "
-            f"same held-out images, {_reward(t)}, {t['success_rate']:.0%}")
+def _round2(first: dict, first_downscale: dict) -> str:
+    """The glance's clause on the 1280x800 networks' round 2, once run: the retina's (the zoo's)
+    and, once it has finished, the downscale's, each by its error on the same held-out images as
+    round 1's (its merge's first input) and by Table V."""
+    clauses = []
+    for kind, first_of_kind, label in (
+            ("cortical", first, "the retina's network fine-tuned with {more:,} more guided "
+                                "images (the zoo's `resnet64_retina50k`)"),
+            ("downscale", first_downscale, "the downscale's, fine-tuned the same way")):
+        v = _run(f"paper_camera/1280x800/vision_{kind}_more.h5")
+        t = _run(f"paper_camera/1280x800/tablev_{kind}_more.h5")
+        same = v and round1_part(v, first_of_kind)
+        if not (same and t):
+            break
+        clauses.append(f"; {label.format(more=v['split_rows'] - first_of_kind['split_rows'])}: "
+                       f"{same['mae']:.4f} ({same['mean_error_px']:.1f} px) on the same held-out "
+                       f"images, {_reward(t)}, {t['success_rate']:.0%}")
+    return "".join(clauses)
 
 
 def _paper_camera_pair(camera: str) -> list[tuple[dict, dict]] | None:
@@ -320,7 +326,7 @@ def glance() -> str:
             f"({cv['mean_error_px']:.1f} px) on held-out episodes and steers the agent to "
             f"{_reward(ct)}, {ct['success_rate']:.0%} centred; on a plain downscale of the same "
             f"frames to the same pixel budget {dv['mae']:.4f} ({dv['mean_error_px']:.1f} px), "
-            f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv)}{_at_320x200()} (the paper's "
+            f"{_reward(dt)}, {dt['success_rate']:.0%}{_round2(cv, dv)}{_at_320x200()} (the paper's "
             "larger cortex wants a GPU: RESULTS.md, the paper's camera).")
     low = _run("fig8/tablev_dynamics.h5")
     fig8 = []
