@@ -235,8 +235,8 @@ def figure() -> list[str]:
         if text not in labels:  # the networks in training have a loss curve only
             handles.append(handle)
             labels.append(text)
-    fig.legend(handles, labels, loc="outside lower center", ncols=2,
-               fontsize=8)  # below both: up to eight networks
+    # below both (up to eight networks); long handles, so that a dashed line reads as dashed
+    fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=8, handlelength=4)
     loss_ax.set_yscale("log")
     loss_ax.set_xlabel("epoch")
     loss_ax.set_ylabel("validation MSE")
