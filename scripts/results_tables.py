@@ -257,14 +257,14 @@ def _run(name: str, group: str | None = None) -> dict | None:
     return None if found is None else entry(found[0], group)
 
 
-def _round2(first: dict, first_downscale: dict) -> str:
+def _round2(first_retina: dict, first_downscale: dict) -> str:
     """The glance's clause on the 1280x800 networks' round 2, once run: the retina's (the zoo's)
     and, once it has finished, the downscale's, each by its error on the same held-out images as
     round 1's (its merge's first input) and by Table V."""
     clauses = []
     for kind, first_of_kind, label in (
-            ("cortical", first, "the retina's network fine-tuned with {more:,} more guided "
-                                "images (the zoo's `resnet64_retina50k`)"),
+            ("cortical", first_retina, "the retina's network fine-tuned with {more:,} more "
+                                       "guided images (the zoo's `resnet64_retina50k`)"),
             ("downscale", first_downscale, "the downscale's, fine-tuned the same way")):
         v = _run(f"paper_camera/1280x800/vision_{kind}_more.h5")
         t = _run(f"paper_camera/1280x800/tablev_{kind}_more.h5")
