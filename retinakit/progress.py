@@ -88,6 +88,9 @@ class _Rate(ProgressColumn):
 
     def render(self, task) -> Text:  # type: ignore[override]
         speed = task.finished_speed or task.speed
+        if speed is None and task.finished and task.elapsed:
+            # rich measures no speed from a single advance: the whole run's mean rate then.
+            speed = (task.completed - task.fields.get("resumed_from", 0)) / task.elapsed
         return Text("" if speed is None else f"{speed:,.1f} {self.unit}/s", style="cyan")
 
 
@@ -116,7 +119,8 @@ def progress_bar(
         disable=disable,
     )
     with progress:
-        task_id = progress.add_task(description, total=total, completed=completed, status="")
+        task_id = progress.add_task(description, total=total, completed=completed, status="",
+                                    resumed_from=completed)
         yield ProgressBar(progress, task_id, unit)
 
 

@@ -68,3 +68,18 @@ def test_a_first_signal_asks_for_a_stop_a_second_interrupts_at_once(monkeypatch)
         with pytest.raises(progress.Interrupted):
             os.kill(os.getpid(), signal.SIGINT)
     assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
+def test_a_bar_advanced_once_shows_the_runs_mean_rate(monkeypatch):
+    import re
+    import time
+
+    out = io.StringIO()
+    monkeypatch.setattr(progress, "console", Console(file=out, force_terminal=False, width=200))
+    with progress.progress_bar(4, "evaluate", unit="episodes") as bar:
+        time.sleep(0.2)
+        bar.advance(4)  # e.g. one range of episodes from a worker
+    rate = re.search(r"([\d,.]+) episodes/s", out.getvalue())
+    assert rate is not None, out.getvalue()
+    # 4 episodes in at least 0.2 s: at most 20 a second (not a burst's rate of ~10^5).
+    assert 0 < float(rate.group(1).replace(",", "")) <= 20

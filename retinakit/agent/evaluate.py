@@ -481,10 +481,12 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
             for episode in done:
                 records.append(episode)
                 group_of.append(g)
-                bar.advance(1)
                 if episode.frames:
                     frames = episode_frames(episode, show_seen=locator != "oracle")
                     video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
+            # One advance per range (its episodes arrive together): advancing once per
+            # episode made rich's rate a burst's, ~10^5 episodes/s.
+            bar.advance(len(done))
             rewards = [r.reward for r in records]
             bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
     metrics = summarise(records, image_size)
