@@ -132,27 +132,73 @@ def vision_table() -> list[str]:
     return lines
 
 
+#: A locator looking at each frame from several fixations (`evaluate --fixations`): Table V on
+#: episodes of their own seeds (not Table V's) for every grid tried with the 50k retina's, in
+#: FIXATIONS; the grid chosen on those, on Table V's own episodes, in `tablev_{kind}_looks.h5`.
+FIXATIONS = RESULTS / "1280x800" / "fixations"
+
+
+def looks_label(label: str, looks: dict) -> str:
+    """A Table V row's label for a network looking from a grid of fixations."""
+    c = looks["config"]
+    spacing = round(c["saccade"] * looks["metrics"]["image_height"])
+    return (f"{label}, {c['fixations']} looks per frame {spacing} px apart "
+            f"(`--fixations {c['fixations']} --saccade {c['saccade']:g}`)")
+
+
 def tablev() -> list[str]:
     lines = ["| camera | the zoo's dynamics agent steered by ResNet64 on | episode reward "
              "| centred | final error | target | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- |"]
+    rows = []
     for cam, cam_label in CAMERAS:
         for kind, label in INPUTS:
-            found = read_evaluation(RESULTS / cam / f"tablev_{kind}.h5")
-            target = (f">= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%}"
-                      if cam == "1280x800" and kind.startswith("cortical") else "")
-            if found is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | {target} | |")
-                continue
-            m = found["metrics"]
-            if target:
-                met = m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
-                target += ": met" if met else ": **not met**"
-            lines.append(
-                f"| {cam_label} | {label} | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} | "
-                f"{m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px | {target} "
-                f"| `{found['id']}` |")
+            rows.append((cam, cam_label, kind, label, RESULTS / cam / f"tablev_{kind}.h5"))
+            looks = read_evaluation(RESULTS / cam / f"tablev_{kind}_looks.h5")
+            if looks is not None:  # the same network, several looks per frame
+                rows.append((cam, cam_label, kind, looks_label(label, looks),
+                             RESULTS / cam / f"tablev_{kind}_looks.h5"))
+    for cam, cam_label, kind, label, path in rows:
+        found = read_evaluation(path)
+        target = (f">= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%}"
+                  if cam == "1280x800" and kind.startswith("cortical") else "")
+        if found is None:
+            lines.append(f"| {cam_label} | {label} | (not run) | | | {target} | |")
+            continue
+        m = found["metrics"]
+        if target:
+            met = m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
+            target += ": met" if met else ": **not met**"
+        lines.append(
+            f"| {cam_label} | {label} | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} | "
+            f"{m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px | {target} "
+            f"| `{found['id']}` |")
     return lines
+
+
+def fixations_table() -> list[str]:
+    """One row per evaluation in FIXATIONS (fewest fixations first), or no table at all."""
+    found = [e for e in map(read_evaluation, sorted(FIXATIONS.glob("tablev_cortical_more_*.h5")))
+             if e]
+    if not found:
+        return []
+    found.sort(key=lambda e: (e["config"]["fixations"], e["config"]["saccade"]))
+    lines = ["| the zoo's `resnet64_retina50k` at 1280x800, looks per frame | their spacing "
+             "| episodes (seeds) | episode reward | centred | final error | locator error "
+             "\\|u\\|+\\|v\\| after the moves | evaluation |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for e in found:
+        c, m = e["config"], e["metrics"]
+        looks = c["fixations"]
+        spacing = ("" if looks == 1 else
+                   f"{round(c['saccade'] * m['image_height'])} px ({c['saccade']:g} of the height)")
+        seeds = f"{c['seed']:,} to {c['seed'] + c['episodes'] - 1:,}"
+        lines.append(
+            f"| {'1 (the centre only)' if looks == 1 else looks} | {spacing} "
+            f"| {c['episodes']} ({seeds}) | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} "
+            f"| {m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px "
+            f"| {m['locator_error_uv_after_moves']:.3f} | `{e['id']}` |")
+    return ["", *lines]
 
 
 def evaluations() -> list[tuple[str, str, dict | None]]:
@@ -167,7 +213,8 @@ def markdown() -> str:
     drawn = any(e for *_, e in evaluations())  # figure() draws it from the same files
     alt = "error by eccentricity and learning curves"
     picture = [f"![{alt}]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
-    return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), "", END])
+    return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), *fixations_table(),
+                      "", END])
 
 
 def figure() -> list[str]:

@@ -273,8 +273,19 @@ def _round2(first_retina: dict, first_downscale: dict) -> str:
             break
         clauses.append(f"; {label.format(more=v['split_rows'] - first_of_kind['split_rows'])}: "
                        f"{same['mae']:.4f} ({same['mean_error_px']:.1f} px) on the same held-out "
-                       f"images, {_reward(t)}, {t['success_rate']:.0%}")
+                       f"images, {_reward(t)}, {t['success_rate']:.0%}{_looks(kind)}")
     return "".join(clauses)
+
+
+def _looks(kind: str) -> str:
+    """The clause on a 1280x800 round-2 network looking from a grid of fixations, once run."""
+    found = read(RESULTS / f"paper_camera/1280x800/tablev_{kind}_more_looks.h5")
+    if found is None:
+        return ""
+    m, c, _ = found
+    spacing = round(c["saccade"] * m["image_height"])
+    return (f" (looking from {c['fixations']} fixations {spacing} px apart, `--fixations "
+            f"{c['fixations']} --saccade {c['saccade']:g}`: {_reward(m)}, {m['success_rate']:.0%})")
 
 
 def _paper_camera_pair(camera: str) -> list[tuple[dict, dict]] | None:
