@@ -76,4 +76,6 @@ def stereo_option() -> Any:
 def saccade_option() -> Any:
     """``--saccade``: spacing of the ``--fixations`` grid."""
     return typer.Option(0.05, "--saccade", help="Spacing of the --fixations grid, a fraction "
-                        "of the image height (0.05: 10 px at 320x200).")
+                        "of the image height (0.05: 10 px at 320x200, chosen for the any-object "
+                        "locator; at 1280x800 the 50k retina's resnet64_retina50k does best "
+                        "with 0.0125, 10 px: RESULTS.md, the paper's camera).")
