@@ -9,8 +9,10 @@
 #      results/paper_camera/1280x800/fixations/;
 #   2. the grid with the best episode reward there (fewer looks on a tie), on Table V's own
 #      episodes, for the retina's network (the zoo's) and, where DOWNSCALE names its file, the
-#      downscale's: results/paper_camera/1280x800/tablev_{kind}_looks.h5;
-#   3. the zoo entry's card regenerated with that evaluation, its description naming the grid.
+#      downscale's: results/paper_camera/1280x800/tablev_{kind}_looks.h5; and, a second sample
+#      of new episodes, that grid and the single look on 100 episodes from SECOND_SEED on;
+#   3. the zoo entry's card regenerated with that evaluation (once), its description naming
+#      the grid.
 # Every evaluation is skipped where its file exists: rerun after a kill.
 #   scripts/results_paper_camera_looks.sh
 #   DOWNSCALE=path/to/resnet64_downscale_more.h5 scripts/results_paper_camera_looks.sh
@@ -23,6 +25,7 @@ OUT=${OUT:-results/paper_camera/1280x800}
 TUNE=$OUT/fixations
 EPISODES=${EPISODES:-50}
 TUNE_SEED=${TUNE_SEED:-5000000}
+SECOND_SEED=${SECOND_SEED:-7000000}
 SACCADES=${SACCADES:-0.00625 0.0125 0.025 0.05}
 THREADS=${THREADS:-0}
 DOWNSCALE=${DOWNSCALE:-}
@@ -43,7 +46,7 @@ for looks in 9 25; do
 done
 
 # The best grid on those episodes: "looks saccade" (the single look wins as "1 0").
-best=$(.venv/bin/python - "$TUNE" <<'EOF'
+best=$(.venv/bin/python - "$TUNE" "$TUNE_SEED" "$EPISODES" <<'EOF'
 import json, sys
 from pathlib import Path
 
@@ -53,7 +56,9 @@ runs = []
 for path in Path(sys.argv[1]).glob("tablev_*.h5"):
     with h5py.File(path, "r") as fh:
         c, m = json.loads(fh.attrs["config"]), json.loads(fh.attrs["metrics"])
-    runs.append((-m["mean_reward"], c["fixations"], c["saccade"] if c["fixations"] > 1 else 0))
+    if (c["seed"], c["episodes"]) == (int(sys.argv[2]), int(sys.argv[3])):  # the tuning runs
+        runs.append((-m["mean_reward"], c["fixations"],
+                     c["saccade"] if c["fixations"] > 1 else 0))
 _, looks, saccade = min(runs)
 print(looks, saccade)
 EOF
@@ -65,7 +70,13 @@ steer $OUT/tablev_cortical_more_looks.h5 $ZOO_MODEL --episodes 100 --fixations $
     --saccade $saccade
 [ -z "$DOWNSCALE" ] || steer $OUT/tablev_downscale_more_looks.h5 $DOWNSCALE --episodes 100 \
     --fixations $looks --saccade $saccade
+steer $TUNE/tablev_cortical_more_f1_centre_seed7m.h5 $ZOO_MODEL --episodes 100 \
+    --seed $SECOND_SEED
+steer $TUNE/tablev_cortical_more_f${looks}_s${saccade#0.}_seed7m.h5 $ZOO_MODEL --episodes 100 \
+    --seed $SECOND_SEED --fixations $looks --saccade $saccade
 
+# (once: a card that names the evaluation has it)
+grep -qs "(tablev_cortical_more_looks.h5" model_cards/resnet64_retina50k/README.md && exit 0
 $RK zoo add resnet64_retina50k $ZOO_MODEL \
     -e $OUT/vision_cortical_more.h5 -e $OUT/tablev_cortical_more.h5 \
     -e $OUT/tablev_cortical_more_looks.h5 \

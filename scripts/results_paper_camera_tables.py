@@ -133,8 +133,9 @@ def vision_table() -> list[str]:
 
 
 #: A locator looking at each frame from several fixations (`evaluate --fixations`): Table V on
-#: episodes of their own seeds (not Table V's) for every grid tried with the 50k retina's, in
-#: FIXATIONS; the grid chosen on those, on Table V's own episodes, in `tablev_{kind}_looks.h5`.
+#: episodes of their own seeds (not Table V's) with the 50k retina's network, in FIXATIONS: every
+#: grid tried, and the one chosen there against the single look on a second sample of new
+#: episodes; the chosen grid on Table V's own episodes in `tablev_{kind}_looks.h5`.
 FIXATIONS = RESULTS / "1280x800" / "fixations"
 
 
@@ -177,12 +178,13 @@ def tablev() -> list[str]:
 
 
 def fixations_table() -> list[str]:
-    """One row per evaluation in FIXATIONS (fewest fixations first), or no table at all."""
+    """One row per evaluation in FIXATIONS (by seeds, then fewest fixations), or no table."""
     found = [e for e in map(read_evaluation, sorted(FIXATIONS.glob("tablev_cortical_more_*.h5")))
              if e]
     if not found:
         return []
-    found.sort(key=lambda e: (e["config"]["fixations"], e["config"]["saccade"]))
+    found.sort(key=lambda e: (e["config"]["seed"], e["config"]["fixations"],
+                              e["config"]["saccade"]))
     lines = ["| the zoo's `resnet64_retina50k` at 1280x800, looks per frame | their spacing "
              "| episodes (seeds) | episode reward | centred | final error | locator error "
              "\\|u\\|+\\|v\\| after the moves | evaluation |",
