@@ -90,6 +90,12 @@ def round1_part(round2: dict, round1: dict) -> dict | None:
     return part if part is not None and part["n"] == round1["n"] else None
 
 
+def saccade_px(config: dict, metrics: dict) -> int:
+    """The spacing of an agent evaluation's fixation grid (``evaluate --saccade``, a fraction of
+    the image height) in camera pixels."""
+    return round(config["saccade"] * metrics["image_height"])
+
+
 def plot_validation_loss(ax: Any, history: dict[str, list[float]], **style: Any) -> Any:
     """A model's validation loss by epoch on ``ax`` (matplotlib), with a dot at the first epoch
     of each lower learning rate, so that where a run dropped its rate, and whether it had

@@ -12,7 +12,7 @@ import os
 import sys
 from pathlib import Path
 
-from results_block import main, plot_validation_loss, read_evaluation, round1_part
+from results_block import main, plot_validation_loss, read_evaluation, round1_part, saccade_px
 
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "results" / "paper_camera"
@@ -142,9 +142,8 @@ FIXATIONS = RESULTS / "1280x800" / "fixations"
 def looks_label(label: str, looks: dict) -> str:
     """A Table V row's label for a network looking from a grid of fixations."""
     c = looks["config"]
-    spacing = round(c["saccade"] * looks["metrics"]["image_height"])
-    return (f"{label}, {c['fixations']} looks per frame {spacing} px apart "
-            f"(`--fixations {c['fixations']} --saccade {c['saccade']:g}`)")
+    return (f"{label}, {c['fixations']} looks per frame {saccade_px(c, looks['metrics'])} px "
+            f"apart (`--fixations {c['fixations']} --saccade {c['saccade']:g}`)")
 
 
 def tablev() -> list[str]:
@@ -154,13 +153,12 @@ def tablev() -> list[str]:
     rows = []
     for cam, cam_label in CAMERAS:
         for kind, label in INPUTS:
-            rows.append((cam, cam_label, kind, label, RESULTS / cam / f"tablev_{kind}.h5"))
+            rows.append((cam, cam_label, kind, label,
+                         read_evaluation(RESULTS / cam / f"tablev_{kind}.h5")))
             looks = read_evaluation(RESULTS / cam / f"tablev_{kind}_looks.h5")
             if looks is not None:  # the same network, several looks per frame
-                rows.append((cam, cam_label, kind, looks_label(label, looks),
-                             RESULTS / cam / f"tablev_{kind}_looks.h5"))
-    for cam, cam_label, kind, label, path in rows:
-        found = read_evaluation(path)
+                rows.append((cam, cam_label, kind, looks_label(label, looks), looks))
+    for cam, cam_label, kind, label, found in rows:
         target = (f">= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%}"
                   if cam == "1280x800" and kind.startswith("cortical") else "")
         if found is None:
@@ -192,8 +190,7 @@ def fixations_table() -> list[str]:
     for e in found:
         c, m = e["config"], e["metrics"]
         looks = c["fixations"]
-        spacing = ("" if looks == 1 else
-                   f"{round(c['saccade'] * m['image_height'])} px ({c['saccade']:g} of the height)")
+        spacing = "" if looks == 1 else f"{saccade_px(c, m)} px ({c['saccade']:g} of the height)"
         seeds = f"{c['seed']:,} to {c['seed'] + c['episodes'] - 1:,}"
         lines.append(
             f"| {'1 (the centre only)' if looks == 1 else looks} | {spacing} "

@@ -17,7 +17,7 @@ import json
 import sys
 from pathlib import Path
 
-from results_block import main, read_evaluation, round1_part
+from results_block import main, read_evaluation, round1_part, saccade_px
 
 from retinakit.benchmarks.agent import loop_rates_text
 
@@ -283,8 +283,7 @@ def _looks(kind: str) -> str:
     if found is None:
         return ""
     m, c, _ = found
-    spacing = round(c["saccade"] * m["image_height"])
-    return (f" (looking from {c['fixations']} fixations {spacing} px apart, `--fixations "
+    return (f" (looking from {c['fixations']} fixations {saccade_px(c, m)} px apart, `--fixations "
             f"{c['fixations']} --saccade {c['saccade']:g}`: {_reward(m)}, {m['success_rate']:.0%})")
 
 
