@@ -133,10 +133,12 @@ def vision_table() -> list[str]:
 
 
 #: A locator looking at each frame from several fixations (`evaluate --fixations`): Table V on
-#: episodes of their own seeds (not Table V's) with the 50k retina's network, in FIXATIONS: every
-#: grid tried, and the one chosen there against the single look on a second sample of new
-#: episodes; the chosen grid on Table V's own episodes in `tablev_{kind}_looks.h5`.
-FIXATIONS = RESULTS / "1280x800" / "fixations"
+#: episodes of their own seeds (not Table V's) with each camera's retina network (the one in
+#: FIXATIONS_NETWORK), in `CAMERA/fixations/`: every grid tried, and the one chosen there against
+#: the single look on a second sample of new episodes; the chosen grid on Table V's own episodes
+#: in `tablev_{kind}_looks.h5`, for the retina's network and the downscale's.
+FIXATIONS_NETWORK = {"1280x800": "the zoo's `resnet64_retina50k` (round 2)",
+                     "320x200": "the retina's network (round 1)"}
 
 
 def looks_label(label: str, looks: dict) -> str:
@@ -176,28 +178,32 @@ def tablev() -> list[str]:
 
 
 def fixations_table() -> list[str]:
-    """One row per evaluation in FIXATIONS (by seeds, then fewest fixations), or no table."""
-    found = [e for e in map(read_evaluation, sorted(FIXATIONS.glob("tablev_cortical_more_*.h5")))
-             if e]
-    if not found:
+    """One row per evaluation in each camera's fixations folder (by seeds, then fewest
+    fixations), or no table at all."""
+    lines = []
+    for cam, cam_label in CAMERAS:
+        found = [e for e in map(read_evaluation, sorted((RESULTS / cam / "fixations").glob(
+            "tablev_*.h5"))) if e]
+        found.sort(key=lambda e: (e["config"]["seed"], e["config"]["fixations"],
+                                  e["config"]["saccade"]))
+        for e in found:
+            c, m = e["config"], e["metrics"]
+            looks = c["fixations"]
+            spacing = ("" if looks == 1 else
+                       f"{saccade_px(c, m)} px ({c['saccade']:g} of the height)")
+            seeds = f"{c['seed']:,} to {c['seed'] + c['episodes'] - 1:,}"
+            lines.append(
+                f"| {cam_label}: {FIXATIONS_NETWORK[cam]} | "
+                f"{'1 (the centre only)' if looks == 1 else looks} | {spacing} "
+                f"| {c['episodes']} ({seeds}) | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} "
+                f"| {m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px "
+                f"| {m['locator_error_uv_after_moves']:.3f} | `{e['id']}` |")
+    if not lines:
         return []
-    found.sort(key=lambda e: (e["config"]["seed"], e["config"]["fixations"],
-                              e["config"]["saccade"]))
-    lines = ["| the zoo's `resnet64_retina50k` at 1280x800, looks per frame | their spacing "
-             "| episodes (seeds) | episode reward | centred | final error | locator error "
-             "\\|u\\|+\\|v\\| after the moves | evaluation |",
-             "| --- | --- | --- | --- | --- | --- | --- | --- |"]
-    for e in found:
-        c, m = e["config"], e["metrics"]
-        looks = c["fixations"]
-        spacing = "" if looks == 1 else f"{saccade_px(c, m)} px ({c['saccade']:g} of the height)"
-        seeds = f"{c['seed']:,} to {c['seed'] + c['episodes'] - 1:,}"
-        lines.append(
-            f"| {'1 (the centre only)' if looks == 1 else looks} | {spacing} "
-            f"| {c['episodes']} ({seeds}) | {m['mean_reward']:.3f} ± {m['std_reward']:.3f} "
-            f"| {m['success_rate']:.0%} | {m['final_error_px_mean']:.1f} px "
-            f"| {m['locator_error_uv_after_moves']:.3f} | `{e['id']}` |")
-    return ["", *lines]
+    return ["", "| camera: the retina's network steering the zoo's agent | looks per frame "
+            "| their spacing | episodes (seeds) | episode reward | centred | final error "
+            "| locator error \\|u\\|+\\|v\\| after the moves | evaluation |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- |", *lines]
 
 
 def evaluations() -> list[tuple[str, str, dict | None]]:
