@@ -11,7 +11,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
+.PHONY: install lerobot-check test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[dev,ray]"
+	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari]"
 	touch $(STAMP)
 
 # The suite in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: the Ray
@@ -184,6 +184,22 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
+
+# LeRobot's own reader on a LeRobot export of the demo's images (or, without a demo, of a tiny
+# collection), in an environment of its own: lerobot 0.4.4 (the last for Python 3.11) needs
+# torch < 2.11, retinakit's is 2.13, so it cannot share .venv. CI runs it after `make demo`.
+LEROBOT_VENV ?= .venv-lerobot
+LEROBOT_CHECK := $(RUNS)/lerobot_check
+LEROBOT_SOURCE = $(firstword $(wildcard $(RUNS)/demo/images.h5) $(LEROBOT_CHECK)/images.h5)
+lerobot-check: install
+	test -x $(LEROBOT_VENV)/bin/python || python3 -m venv $(LEROBOT_VENV)
+	$(LEROBOT_VENV)/bin/python -c "import lerobot, h5py" 2>/dev/null || \
+	    $(LEROBOT_VENV)/bin/python -m pip install --quiet "lerobot==0.4.4" h5py
+	@mkdir -p $(LEROBOT_CHECK)
+	test -f $(LEROBOT_SOURCE) || $(RK) collect --n 40 --episode-length 10 --width 64 \
+	    --height 40 --renderer tiny --out $(LEROBOT_SOURCE)
+	$(RK) export-dataset $(LEROBOT_SOURCE) --format lerobot --out $(LEROBOT_CHECK)/lerobot --force
+	$(LEROBOT_VENV)/bin/python tests/lerobot_reader_check.py $(LEROBOT_CHECK)/lerobot $(LEROBOT_SOURCE)
 
 # The demo's models are tiny (minutes of training); the zoo's are the real results. Run the zoo's
 # dynamics agent by the paper's protocol (fewer episodes) with the oracle, the cube-only locator,

@@ -62,7 +62,7 @@ FORMAT = "retinakit"
 #: Current schema version of each artifact kind. Bump a kind's version when its layout changes
 #: incompatibly; readers refuse files newer than they know.
 SCHEMA_VERSIONS: dict[str, int] = {
-    "images": 1,
+    "images": 2,  # 2: labels/action and labels/reward (collect)
     "cortical": 1,
     "retina": 1,
     "vision_model": 1,

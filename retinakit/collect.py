@@ -63,6 +63,7 @@ from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
 from retinakit.sim.config import ARM_MESHES, RENDERERS
 from retinakit.sim.objects import check_objects
+from retinakit.sim.reward import centring_reward
 
 
 @dataclass
@@ -160,6 +161,8 @@ class SampleBlock:
     step: np.ndarray         # int32 (k,)
     guided: np.ndarray       # uint8 (k,) 1 where the episode followed the policy
     object: np.ndarray       # bytes (k,) what the target is (labels/object)
+    action: np.ndarray       # float32 (k, 2) the move that led to each frame (labels/action)
+    reward: np.ndarray       # float32 (k,) each frame's reward (labels/reward)
     view_matrix: np.ndarray  # float32 (k, 4, 4) row-major world -> camera
     renderer: str
     #: The images compressed in the worker (artifacts.compress_row), when the sink asked so.
@@ -202,9 +205,13 @@ class Sink(Protocol):
 #: each written once.
 #: Longest object name kept in ``labels/object`` (bytes).
 OBJECT_NAME_BYTES = 64
+#: ``action``: the move that led to this frame (zeros at an episode's reset frame, step 0);
+#: ``reward``: the env's reward of this frame (:func:`~retinakit.sim.env.centring_reward`).
+#: Both since images schema 2 (what offline-RL formats need: ``retinakit export-dataset``).
 _LABELS = (("target_uv", (2,), "float32"), ("ee_xy", (2,), "float32"),
            ("object_xyz", (3,), "float32"), ("episode", (), "int32"), ("step", (), "int32"),
-           ("guided", (), "uint8"), ("object", (), f"S{OBJECT_NAME_BYTES}"))
+           ("guided", (), "uint8"), ("object", (), f"S{OBJECT_NAME_BYTES}"),
+           ("action", (2,), "float32"), ("reward", (), "float32"))
 
 
 def write_camera_group(fh: h5py.File, camera: dict[str, Any]) -> None:
@@ -408,6 +415,7 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
     labels = {name: np.empty((count, *shape), dtype=dtype) for name, shape, dtype in _LABELS}
     views = np.empty((count, 4, 4), dtype=np.float32)
     obs, info = env.reset(seed=env_seed)
+    action = np.zeros(2, dtype=np.float32)  # the reset frame: no move led to it
     for k in range(k_total):
         if k > 0:
             if guided:
@@ -427,6 +435,8 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
         labels["step"][i] = k
         labels["guided"][i] = guided
         labels["object"][i] = info["object"].encode()[:OBJECT_NAME_BYTES]
+        labels["action"][i] = action
+        labels["reward"][i] = centring_reward(info["oracle_uv"])
         views[i] = env.camera.matrices()["view_matrix"]
     chunks = [compress_row(image) for image in images] if compress else None
     return SampleBlock(start=episode * config.episode_length + first,

@@ -24,6 +24,7 @@ from retinakit.sim.camera import Camera
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.locators import Locator, make_locator
 from retinakit.sim.motion import ObjectPath, draw_path
+from retinakit.sim.reward import centring_reward
 from retinakit.sim.scene import Scene
 
 #: Bound of the (x, y) part of observations, metres (the reach is well inside).
@@ -234,8 +235,7 @@ class HandEyeEnv(gym.Env):
         self._steps += 1
         obs, _ = self._observe()
         info = self._info()
-        uv = np.clip(info["oracle_uv"], -1.0, 1.0)
-        reward = -float(np.abs(uv).sum())
+        reward = centring_reward(info["oracle_uv"])
         truncated = self._steps >= self.config.max_episode_steps
         return obs, reward, False, truncated, info
 
