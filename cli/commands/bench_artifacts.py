@@ -7,13 +7,6 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from retinakit.benchmarks.artifacts import (
-    DEFAULT_SETTINGS,
-    bench_compression,
-    frames_from_artifact,
-    synthetic_frames,
-)
-from retinakit.benchmarks.record import machine_state
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 
 
@@ -26,6 +19,14 @@ def bench_artifacts(
     json_out: Path = bench_json_option(),
 ) -> None:
     """Write/read images per second and compression ratio of gzip levels and lzf."""
+    from retinakit.benchmarks.artifacts import (
+        DEFAULT_SETTINGS,
+        bench_compression,
+        frames_from_artifact,
+        synthetic_frames,
+    )
+    from retinakit.benchmarks.record import machine_state
+
     options = {"n": n, "width": width, "height": height, "images": images}
     machine = machine_state()
     frames = frames_from_artifact(images, n) if images else synthetic_frames(n, height, width)

@@ -14,7 +14,6 @@ from typing import Any
 import typer
 from rich.table import Table
 
-from retinakit.artifacts import read_info
 from retinakit.errors import ConfigError
 from retinakit_cli.app import handle_errors, out_console
 from retinakit_cli.backend_options import (
@@ -275,6 +274,8 @@ def evaluate(
     --backend ray runs the episode ranges (agent) or batches (vision model) on a Ray cluster;
     the results are the same.
     """
+    from retinakit.artifacts import read_info
+
     kind = read_info(artifact).kind
     if kind not in EVALUATORS:
         raise ConfigError(

@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from retinakit.zoo.export import ExportConfig, export_model
 from retinakit_cli.app import handle_errors, out_console
 
 
@@ -30,6 +29,8 @@ def export(
     export is run against the PyTorch model on sample inputs first; the largest difference is
     printed, and nothing is written if it exceeds --tolerance.
     """
+    from retinakit.zoo.export import ExportConfig, export_model
+
     cfg = ExportConfig(
         artifact=str(artifact),
         format=format,

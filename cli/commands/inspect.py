@@ -8,7 +8,6 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from retinakit.inspection import describe
 from retinakit_cli.app import handle_errors, out_console
 
 
@@ -29,6 +28,8 @@ def inspect(
 
     A run's OUT.partial can be looked at while the run goes on (epochs_done, history and the
     rest as its last checkpoint left them)."""
+    from retinakit.inspection import describe
+
     info = describe(file)
     if as_json:
         typer.echo(json.dumps(info, indent=2, sort_keys=True))

@@ -7,14 +7,8 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from retinakit.benchmarks.vision import DEFAULT_CORTICAL_SHAPE, bench_vision
+from retinakit.benchmarks.vision import DEFAULT_CORTICAL_SHAPE
 from retinakit.config import require
-from retinakit.vision.train import (
-    TrainVisionConfig,
-    sweep_configs,
-    train_vision,
-    train_vision_sweep,
-)
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.backend_options import (
     backend_option,
@@ -132,6 +126,13 @@ def train_vision_command(
     A sweep (--seeds and/or --archs) trains every (architecture, seed) run, one after another
     here or all at once with --backend ray (a Ray worker each, --task-gpus 1 for a GPU each).
     """
+    from retinakit.vision.train import (
+        TrainVisionConfig,
+        sweep_configs,
+        train_vision,
+        train_vision_sweep,
+    )
+
     cfg = TrainVisionConfig(
         data=str(data),
         out=str(out),
@@ -195,6 +196,7 @@ def bench_vision_command(
 ) -> None:
     """Training and inference images/s of ResNet64 and ResNet128 at a cortical size."""
     from retinakit.benchmarks.record import machine_state
+    from retinakit.benchmarks.vision import bench_vision
 
     require(height >= 8 and width >= 8, f"height and width must be >= 8, found {height}x{width}")
     options = {"height": height, "width": width, "batch_size": batch_size, "steps": steps,

@@ -10,7 +10,6 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from retinakit.zoo.registry import add_model, get_model, list_models, zoo_dir
 from retinakit_cli.app import handle_errors, out_console
 
 zoo_app = typer.Typer(
@@ -37,6 +36,8 @@ def zoo_list(
         "card, artifact_id, metrics; checkpoint and card as paths)."),
 ) -> None:
     """Show the zoo's models with their headline metrics."""
+    from retinakit.zoo.registry import list_models, zoo_dir
+
     entries = list_models(root)
     if as_json:
         folder = zoo_dir(root)
@@ -72,6 +73,8 @@ def zoo_get(
 ) -> None:
     """Copy a zoo model into a folder: OUT/NAME.h5 (self-contained: a vision model carries its
     retina) and its card OUT/NAME.md."""
+    from retinakit.zoo.registry import get_model
+
     for path in get_model(name, out, root):
         out_console.print(f"wrote {path}")
 
@@ -94,6 +97,8 @@ def zoo_add(
 
     A vision model on cortical images carries its retina into the zoo, so `zoo get` gives a
     file that runs on camera images by itself."""
+    from retinakit.zoo.registry import add_model
+
     entry = add_model(name, artifact, evaluation or [], description, root, retina)
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 

@@ -12,13 +12,13 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import torch
-from torch import nn
+if TYPE_CHECKING:
+    import torch
 
-from retinakit.threads import set_threads
-from retinakit.vision.models import build_model, count_parameters
-from retinakit.vision.precision import PRECISIONS, autocast
+# torch and the models are imported in the functions: `retinakit bench vision --help` shows
+# DEFAULT_CORTICAL_SHAPE without loading torch (#55).
 
 #: Cortical image (height, width) of the 50k-node retina scaled by 0.7 (the paper's training size).
 DEFAULT_CORTICAL_SHAPE = (172, 328)
@@ -40,6 +40,8 @@ class VisionBenchResult:
 
 
 def _sync(device: torch.device) -> None:
+    import torch
+
     if device.type == "cuda":
         torch.cuda.synchronize(device)
 
@@ -56,6 +58,12 @@ def bench_architecture(
     precision: str = "fp32",
 ) -> VisionBenchResult:
     """Images per second of training and of inference for one architecture on one device."""
+    import torch
+    from torch import nn
+
+    from retinakit.vision.models import build_model, count_parameters
+    from retinakit.vision.precision import autocast
+
     torch.manual_seed(seed)
     model = build_model(architecture).to(device, memory_format=torch.channels_last)
     gen = torch.Generator().manual_seed(seed)
@@ -111,10 +119,17 @@ def bench_vision(
     warmup: int = 1,
     devices: tuple[str, ...] | None = None,
     num_threads: int = 0,
-    precisions: tuple[str, ...] = PRECISIONS,
+    precisions: tuple[str, ...] | None = None,
 ) -> list[VisionBenchResult]:
     """Benchmark every architecture on every device (default: CPU, and CUDA when available)
-    in every precision."""
+    in every precision (default: all of ``retinakit.vision.precision.PRECISIONS``)."""
+    import torch
+
+    from retinakit.threads import set_threads
+    from retinakit.vision.precision import PRECISIONS
+
+    if precisions is None:
+        precisions = PRECISIONS
     set_threads(num_threads)
     if devices is None:
         devices = ("cpu", "cuda") if torch.cuda.is_available() else ("cpu",)
