@@ -163,7 +163,11 @@ def stop_at_safe_point() -> Iterator[StopRequest]:
     """Defer Ctrl-C and SIGTERM for a loop whose state is torn mid-step (an optimiser step
     half applied): the first signal only sets ``requested``, which the loop checks between
     steps, saves and stops; a second one interrupts at once. Outside the main thread signals
-    are left alone (``requested`` then stays False)."""
+    are left alone (``requested`` then stays False).
+
+    A process started with SIGINT ignored keeps ignoring Ctrl-C here too (SIGTERM still
+    stops it): a shell starts a background job (``cmd &``) that way so that a Ctrl-C typed at
+    the terminal is not for it, and Python then never raises KeyboardInterrupt either."""
     request = StopRequest()
 
     def handler(signum, frame):  # noqa: ARG001
@@ -173,8 +177,11 @@ def stop_at_safe_point() -> Iterator[StopRequest]:
         console.print("stopping after this step, once its state is saved "
                       "(again to stop at once, losing it)")
 
+    signals = [signal.SIGTERM]
+    if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        signals.insert(0, signal.SIGINT)
     try:
-        previous = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+        previous = {sig: signal.signal(sig, handler) for sig in signals}
     except ValueError:  # not the main thread
         yield request
         return

@@ -8,11 +8,31 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from retinakit.artifacts import partial_path_for
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def own_sigint_handler(signum: int, frame: Any) -> None:  # noqa: ARG001
+    """A SIGINT handler of the test's own: what a stage must put back when it ends."""
+    raise KeyboardInterrupt
+
+
+@contextmanager
+def sigint_handled(handler: Callable[[int, Any], None] = own_sigint_handler) -> Iterator[None]:
+    """Handle SIGINT with ``handler`` in the block, as in a process that has Ctrl-C, then put
+    back the launch's own: a suite started from a background shell starts with SIGINT ignored
+    (which a stage leaves ignored, retinakit/progress.py), one from a terminal with Python's."""
+    launched = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, launched)
 
 
 def run_and_kill(code: str, args: list[str], out: Path, moment: str) -> None:

@@ -58,16 +58,37 @@ def test_a_first_signal_asks_for_a_stop_a_second_interrupts_at_once(monkeypatch)
 
     import pytest
 
+    from tests.killing import sigint_handled
+
     out = _log_console(monkeypatch)
-    before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
-    with progress.stop_at_safe_point() as stop:
-        assert not stop.requested
-        os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before the next line
-        assert stop.requested
-        assert "stopping after this step" in out.getvalue()
-        with pytest.raises(progress.Interrupted):
+    with sigint_handled():  # Ctrl-C handled, however the suite was launched
+        before = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+        with progress.stop_at_safe_point() as stop:
+            assert not stop.requested
+            os.kill(os.getpid(), signal.SIGTERM)  # the handler runs before the next line
+            assert stop.requested
+            assert "stopping after this step" in out.getvalue()
+            with pytest.raises(progress.Interrupted):
+                os.kill(os.getpid(), signal.SIGINT)
+        assert {sig: signal.getsignal(sig) for sig in before} == before
+
+
+def test_a_job_started_with_ctrl_c_ignored_keeps_ignoring_it_and_stops_on_sigterm(monkeypatch):
+    """A background job (`cmd &`: SIGINT ignored) is not for the terminal's Ctrl-C."""
+    import os
+    import signal
+
+    from tests.killing import sigint_handled
+
+    _log_console(monkeypatch)
+    with sigint_handled(signal.SIG_IGN):
+        with progress.stop_at_safe_point() as stop:
+            assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
             os.kill(os.getpid(), signal.SIGINT)
-    assert {sig: signal.getsignal(sig) for sig in before} == before
+            assert not stop.requested
+            os.kill(os.getpid(), signal.SIGTERM)
+            assert stop.requested
+        assert signal.getsignal(signal.SIGINT) is signal.SIG_IGN
 
 
 def test_a_bar_advanced_once_shows_the_runs_mean_rate(monkeypatch):

@@ -30,6 +30,7 @@ from retinakit.vision.models import build_model, to_input
 from retinakit.vision.precision import autocast
 from retinakit.vision.store import read_checkpoint, read_weights
 from retinakit.vision.train import reestimate_batch_norm
+from tests.killing import own_sigint_handler, sigint_handled
 
 torch.set_num_threads(1)
 
@@ -588,11 +589,14 @@ def test_ctrl_c_mid_epoch_saves_at_the_next_batch_then_stops(blobs, tmp_path):
     cut = tmp_path / "cut.h5"
     cfg = tiny_config(blobs, cut, epochs=3, checkpoint_minutes=0)  # no timed checkpoints
     ctrl_c = _stop_at(2, 1, lambda: os.kill(os.getpid(), signal.SIGINT))
-    with pytest.raises(Interrupted):
-        train_vision(cfg, show_progress=False, batch_callback=ctrl_c)
+    # with a handler of the test's own, however the suite was launched (SIGINT may start
+    # ignored, which training leaves ignored: test_progress.py)
+    with sigint_handled(own_sigint_handler):
+        with pytest.raises(Interrupted):
+            train_vision(cfg, show_progress=False, batch_callback=ctrl_c)
+        assert signal.getsignal(signal.SIGINT) is own_sigint_handler  # the one before, put back
     with h5py.File(partial_path_for(cut)) as f:  # the batch after the signal was saved
         assert (f.attrs["epochs_done"], f.attrs["batches_done"]) == (1, 2)
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers restored
     train_vision(cfg, resume=True, show_progress=False)
     assert_same_training(full, cut)
 
