@@ -42,6 +42,7 @@ bench: install
 	$(RK) bench agent
 	$(RK) bench loop
 	$(RK) bench ray
+	$(RK) bench cli
 
 # The same benches, their figures saved with the machine's state in results/bench/ (RESULTS.md's
 # benchmark table is printed from these files by `make results-tables`).
@@ -71,6 +72,7 @@ bench-record: install
 	$(GLIBC_MALLOC) $(RK) bench agent --vision $(ZOO_RESNET64) --states features --envs 2 \
 	    --updates 300 --train-steps 400 --json $(BENCH_OUT)/agent_envs2_glibc_malloc.json
 	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
+	$(RK) bench cli --repeats 5 --json $(BENCH_OUT)/cli.json
 
 # Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
 # tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.

@@ -14,6 +14,7 @@ results/paper.json, and `retinakit bench ... --json` records in results/bench/ (
 from __future__ import annotations
 
 import json
+import statistics
 import sys
 from pathlib import Path
 
@@ -237,6 +238,20 @@ def bench_rows() -> list[str]:
                          f"read, ratio | {r['write_images_per_s']:,.1f} / "
                          f"{r['read_images_per_s']:,.1f} img/s, {r['ratio']:.1f} "
                          f"| {_state(artifacts)} |")
+    cli = _bench("cli")
+    if cli:
+        rows, repeats = cli["rows"], cli["options"]["repeats"]
+        for r in rows:
+            if r["baseline_seconds"] is not None:
+                lines.append(
+                    f"| cli | `{r['command']}` start-up: lazy imports / the eager ones of before "
+                    f"#55 (same run, median of {repeats}) | {r['seconds']:.2f} / "
+                    f"{r['baseline_seconds']:.2f} s ({r['baseline_seconds'] / r['seconds']:.1f}x "
+                    f"faster) | {_state(cli)} |")
+        typical = statistics.median(r["seconds"] for r in rows)
+        lines.append(f"| cli | start-up of each of the {len(rows)} `--help`s: median / slowest "
+                     f"(`{cli['slowest']}`) | {typical:.2f} / {cli['slowest_s']:.2f} s "
+                     f"| {_state(cli)} |")
     head = ["| stage | measure | figure | record (machine state when it started) |",
             "| --- | --- | --- | --- |"]
     return head + lines if lines else ["(no bench records in results/bench/ yet)"]

@@ -21,7 +21,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 #: What ``cli/commands/*.py`` imported at module level before #55 (train_vision.py, export.py,
-#: zoo.py, inspect.py, evaluate.py, bench_artifacts.py): the baseline's eager start-up.
+#: zoo.py, inspect.py, evaluate.py, bench_artifacts.py): the baseline's eager start-up. Its
+#: child ends up with the modules that CLI's --help held (checked against 3390b86's: 1,603),
+#: plus this bench's own command module.
 BASELINE_IMPORTS = (
     "retinakit.vision.train",
     "retinakit.zoo.export",
@@ -29,6 +31,7 @@ BASELINE_IMPORTS = (
     "retinakit.inspection",
     "retinakit.artifacts",
     "retinakit.benchmarks.artifacts",
+    "retinakit.benchmarks.record",
 )
 
 #: Libraries a ``--help`` must not load (tests/test_cli_startup.py checks every command's).
