@@ -63,7 +63,8 @@ def bench_cli(
     if str(json_out) == "-":
         return
     table = Table(title=f"CLI start-up, median of {repeats} runs (fresh processes)")
-    for col in ("command", "seconds", "eager imports (before #55)", "ratio"):
+    table.add_column("command", no_wrap=True)
+    for col in ("seconds", "eager imports (before #55)", "ratio"):
         table.add_column(col, justify="right")
     for r in rows:
         old = r.baseline_seconds
