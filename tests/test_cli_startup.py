@@ -1,6 +1,7 @@
 """The CLI starts without the heavy libraries (#55): every ``--help`` renders with none of
-torch, PyBullet, SB3, Ray, OpenCV, matplotlib, h5py or SciPy loaded; and ``retinakit bench cli``
-(retinakit/benchmarks/cli.py), which times those start-ups. No timings are asserted."""
+torch, PyBullet, SB3, Ray, OpenCV, matplotlib, h5py, SciPy, pyarrow... (``HEAVY_MODULES``)
+loaded; and ``retinakit bench cli`` (retinakit/benchmarks/cli.py), which times those
+start-ups. No timings are asserted."""
 
 from __future__ import annotations
 

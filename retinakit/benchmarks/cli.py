@@ -36,7 +36,7 @@ BASELINE_IMPORTS = (
 
 #: Libraries a ``--help`` must not load (tests/test_cli_startup.py checks every command's).
 HEAVY_MODULES = ("torch", "pybullet", "stable_baselines3", "ray", "cv2", "matplotlib", "h5py",
-                 "scipy", "gymnasium", "tensorboard")
+                 "scipy", "gymnasium", "tensorboard", "pyarrow", "pandas", "imageio", "minari")
 
 # The child runs the CLI package at cli_dir (installed as `retinakit_cli`, or a checkout's
 # `cli/` folder, which has another name) with the retinakit of this process, as the console
