@@ -11,7 +11,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install lerobot-check test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
+.PHONY: install docs lerobot-check test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari]"
+	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari,docs]"
 	touch $(STAMP)
 
 # The suite in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: the Ray
@@ -186,6 +186,11 @@ $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_v
 	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
 	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
 	touch $@
+
+# The docs site into site/ (mkdocs.yml; --strict: a broken link or a missing page fails it). The
+# CLI reference is generated from the Typer app as it builds. CI runs it.
+docs: install
+	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
 # LeRobot's own reader on a LeRobot export of the demo's images (or, without a demo, of a tiny
 # collection), in an environment of its own: lerobot 0.4.4 (the last for Python 3.11) needs
