@@ -22,7 +22,7 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
-	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari,docs]"
+	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari,docs,hub]"
 	touch $(STAMP)
 
 # The suite in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: the Ray

@@ -66,7 +66,7 @@ SCHEMA_VERSIONS: dict[str, int] = {
     "cortical": 1,
     "retina": 1,
     "vision_model": 1,
-    "agent": 1,
+    "agent": 2,
     "evaluation": 1,
 }
 

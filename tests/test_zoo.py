@@ -27,6 +27,7 @@ from tests.test_vision_train import collect_and_convert, tiny_config
 
 torch.set_num_threads(1)
 runner = CliRunner()
+ZOO = Path(__file__).resolve().parents[1] / "model_cards"
 
 
 def read_metrics(path: Path) -> dict:
@@ -95,18 +96,40 @@ def test_vision_export_of_features(vision, tmp_path):
     assert result.path.name.endswith("_features.pt")
 
 
-def test_vision_export_with_retina_takes_camera_images(vision, tmp_path):
-    result = export_model(
-        ExportConfig(artifact=str(vision["model"]), with_retina=True, out=str(tmp_path))
-    )
+@pytest.mark.parametrize("fmt", ["torchscript", "onnx"])
+def test_vision_export_with_retina_takes_camera_images(vision, tmp_path, fmt):
+    # ONNX too: the retina's sparse sampling sums repeated rows (ScatterElements-add), where an
+    # index_add exported to an overwriting scatter and differed by 0.16 (issue #61)
+    result = export_model(ExportConfig(artifact=str(vision["model"]), with_retina=True,
+                                       out=str(tmp_path), format=fmt))
+    assert result.max_abs_diff <= 1e-4
     model = load(vision["model"])
     width, height = model.image_size
     assert result.input_shape == (4, height, width, 3)
     images = np.random.default_rng(1).integers(0, 256, (2, height, width, 3), dtype=np.uint8)
-    got = torch.jit.load(str(result.path))(torch.from_numpy(images)).numpy()
+    got = run_exported(fmt, result.path, images)
     # Gather/index-add sums in another order than the sparse kernels, so a rounded cortical
     # pixel may differ by one grey level: close, not bit-equal, to the library's path.
     np.testing.assert_allclose(got, model.predict_images(images), atol=2e-3)
+
+
+def test_exports_have_the_users_usual_permissions(vision, tmp_path):
+    import os
+    import stat
+
+    mask = os.umask(0o022)
+    try:
+        result = export_model(ExportConfig(artifact=str(vision["model"]), out=str(tmp_path)))
+    finally:
+        os.umask(mask)
+    assert stat.S_IMODE(result.path.stat().st_mode) == 0o644  # not mkstemp's 0600
+
+
+def test_a_zoo_retina_model_exports_to_onnx_with_its_retina(tmp_path):
+    result = export_model(ExportConfig(
+        artifact=str(ZOO / "resnet64_retina" / "resnet64_retina.h5"), format="onnx",
+        with_retina=True, out=str(tmp_path), batch=2))
+    assert result.max_abs_diff <= 1e-4 and result.input_shape == (2, 200, 320, 3)
 
 
 def test_export_refuses_a_bad_format(vision, tmp_path):

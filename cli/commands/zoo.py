@@ -13,7 +13,8 @@ from rich.text import Text
 from retinakit_cli.app import handle_errors, out_console
 
 zoo_app = typer.Typer(
-    help="The model zoo: list, fetch and add reference models.", no_args_is_help=True
+    help="The model zoo: list, fetch, add and push (Hugging Face model folders) reference models.",
+    no_args_is_help=True,
 )
 
 
@@ -67,15 +68,55 @@ def zoo_list(
 @zoo_app.command("get")
 @handle_errors
 def zoo_get(
-    name: str = typer.Argument(..., help="A name from `retinakit zoo list`."),
+    name: str = typer.Argument(..., help="A name from `retinakit zoo list`, a folder written by "
+                                         "`zoo push`, or a Hugging Face Hub repo id (owner/name)."),
     out: Path = typer.Option(Path("models"), "--out", "-o", help="Folder to copy into."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+    revision: str = typer.Option(
+        None, "--revision", help="A Hub repo id's commit hash (required there: what is loaded is "
+                                 "what was checked)."),
 ) -> None:
     """Copy a zoo model into a folder: OUT/NAME.h5 (self-contained: a vision model carries its
-    retina) and its card OUT/NAME.md."""
-    from retinakit.zoo.registry import get_model
+    retina) and its card OUT/NAME.md.
 
-    for path in get_model(name, out, root):
+    NAME may also be a folder `zoo push` wrote, or a Hub repo id at --revision (downloaded
+    through huggingface_hub when a hub is reachable); the checkpoint's sha256 is checked
+    against its card's. With no network the shipped zoo works as ever."""
+    from retinakit.zoo.hub import fetch_model
+    from retinakit.zoo.registry import get_model, list_models
+
+    shipped = name in {e.name for e in list_models(root)}
+    if shipped or ("/" not in name and not Path(name).exists()):
+        written = get_model(name, out, root)  # an unknown name: its error lists the known
+    else:
+        written = fetch_model(name, out, revision=revision)
+    for path in written:
+        out_console.print(f"wrote {path}")
+
+
+@zoo_app.command("push")
+@handle_errors
+def zoo_push(
+    model: str = typer.Argument(..., help="A name from `retinakit zoo list`, or a vision_model "
+                                          "or agent artifact."),
+    to: Path = typer.Option(..., "--to", help="Folder to write the model repository into."),
+    evaluation: list[Path] = typer.Option(
+        None, "--evaluation", "-e", help="An artifact file's evaluations (repeatable; the first "
+                                         "gives the card's model-index and results.json)."),
+    root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+    with_training_state: bool = typer.Option(
+        False, "--with-training-state",
+        help="An agent artifact: keep every seed's whole SB3 model (inference-only otherwise)."),
+) -> None:
+    """Write a model as a Hugging Face model repository folder: README.md (the card, with
+    model-index metadata), results.json, config.yml, model.safetensors, the retinakit
+    checkpoint and, where the zoo entry has one, replay.mp4. Upload it with `hf upload`; `zoo
+    get FOLDER` (or the repo id, --revision) loads it back."""
+    from retinakit.zoo.hub import push_model
+
+    result = push_model(model, to, root=root, evaluations=evaluation or [],
+                        with_training_state=with_training_state)
+    for path in result.files:
         out_console.print(f"wrote {path}")
 
 
@@ -92,6 +133,11 @@ def zoo_add(
     retina: Path = typer.Option(None, "--retina",
                                 help="vision_model: the retina to carry into the zoo when the "
                                      "recorded one is not available."),
+    with_training_state: bool = typer.Option(
+        False, "--with-training-state",
+        help="agent: keep every seed's whole SB3 model (critic, targets, optimisers); by "
+             "default the zoo copy is inference-only (the primary seed's actor and normaliser, "
+             "and a features agent's vision model)."),
 ) -> None:
     """Add (or replace) a model in the zoo, with a card generated from its artifacts.
 
@@ -99,7 +145,8 @@ def zoo_add(
     file that runs on camera images by itself."""
     from retinakit.zoo.registry import add_model
 
-    entry = add_model(name, artifact, evaluation or [], description, root, retina)
+    entry = add_model(name, artifact, evaluation or [], description, root, retina,
+                      with_training_state=with_training_state)
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 
 

@@ -1,8 +1,13 @@
 """The ``agent`` artifact: trained DDPG agents, their state statistics and learning curves.
 
-Layout (schema version 1)::
+Layout (schema version 2)::
 
-    /agents/seed_<S>/model            uint8 (n,)  the SB3 model zip (``model.save`` bytes)
+    /agents/seed_<S>/model            uint8 (n,)  the SB3 model zip (``model.save`` bytes: actor,
+                                      critic, their targets and optimisers); absent in an
+                                      inference-only file, which has instead
+    /agents/seed_<S>/actor/weights/<name>  float32  the SB3 actor's ``state_dict`` alone
+    /agents/seed_<S>/actor/spaces/{observation,action}_{low,high}  the spaces it acts in
+        attrs net_arch (JSON), layer_norm, features_dim, squash_output
     /agents/seed_<S>/normaliser/mean  float64 (d,)  running mean of the state
     /agents/seed_<S>/normaliser/var   float64 (d,)  running variance
     /agents/seed_<S>/normaliser/mask  bool (d,)     standardised dimensions (features: x, y)
@@ -16,8 +21,13 @@ Layout (schema version 1)::
                     (its root attributes on the group, its training checkpoint left out), so
                     the agent runs with no other file (:func:`agent_vision_path`)
     root attrs: state, locator, obs_dim, action_dim, feature_dim, seeds (JSON), primary_seed,
-    image_width, image_height, episode_steps
+    image_width, image_height, episode_steps; training_state (False in an inference-only file,
+    absent otherwise)
 
+Schema 1 is the same without inference-only files. :func:`slim_copy` writes an inference-only
+copy (what the zoo ships: the primary seed's actor and normaliser and, for feature states, the
+vision model; no critic, targets, optimisers or replay buffer), whose actions are the same bits as
+the full file's: the same SB3 actor and ``predict``.
 ``config`` is the TrainAgentConfig; ``parents`` the vision model for feature states.
 :func:`load` returns an :class:`AgentModel`: the SB3 model with the saved statistics applied.
 """
@@ -76,6 +86,86 @@ def model_to_bytes(model: Any) -> np.ndarray:
     buffer = io.BytesIO()
     model.save(buffer)
     return np.frombuffer(buffer.getvalue(), dtype=np.uint8).copy()
+
+
+class ActorOnly:
+    """The SB3 actor of an inference-only file, standing in for the whole model: ``predict`` is
+    SB3's own (``BasePolicy.predict``, the code the full model's ``predict`` runs) on the same
+    weights, so the actions are the same bits; there is nothing to train."""
+
+    def __init__(self, actor: Any) -> None:
+        self.actor = actor
+
+    def predict(
+        self, observation: np.ndarray, deterministic: bool = True
+    ) -> tuple[np.ndarray, None]:
+        """The actor's action, SB3-style ``(action, None)`` (a deterministic policy)."""
+        return self.actor.predict(observation, deterministic=deterministic)
+
+
+def _box_arrays(space: Any, prefix: str, group: h5py.Group) -> None:
+    group.create_dataset(f"{prefix}_low", data=space.low)
+    group.create_dataset(f"{prefix}_high", data=space.high)
+
+
+def write_actor_group(group: h5py.Group, model: Any) -> None:
+    """Store the SB3 model's actor alone (its weights and the spaces it acts in) under
+    ``group/actor``: what an inference-only file keeps of a seed's model."""
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+    from torch import nn
+
+    actor = model.actor
+    if not isinstance(actor.features_extractor, FlattenExtractor) or actor.activation_fn is not (
+        nn.ReLU
+    ):
+        raise ArtifactError(
+            "only the paper's actor (flattened state, ReLU) can be stored without its model")
+    node = group.create_group("actor")
+    weights = node.create_group("weights")
+    for name, tensor in actor.state_dict().items():
+        # lossless: byte shuffle + gzip keeps ~15 % of a float32 layer off the zoo's files
+        weights.create_dataset(name, data=tensor.detach().cpu().numpy(), compression="gzip",
+                               compression_opts=9, shuffle=True)
+    spaces_group = node.create_group("spaces")
+    _box_arrays(model.observation_space, "observation", spaces_group)
+    _box_arrays(model.action_space, "action", spaces_group)
+    node.attrs["net_arch"] = json.dumps([int(w) for w in actor.net_arch])
+    node.attrs["layer_norm"] = bool(actor.layer_norm)
+    node.attrs["features_dim"] = int(actor.features_dim)
+    node.attrs["normalize_images"] = bool(actor.normalize_images)
+
+
+def read_actor(group: h5py.Group, device: str = "cpu") -> ActorOnly:
+    """Rebuild the actor :func:`write_actor_group` stored (SB3's ``LayerNormActor``)."""
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    from retinakit.agent.policies import LayerNormActor
+
+    node = group["actor"]
+    boxes = {}
+    for prefix in ("observation", "action"):
+        low = node[f"spaces/{prefix}_low"][()]
+        high = node[f"spaces/{prefix}_high"][()]
+        boxes[prefix] = spaces.Box(low=low, high=high, dtype=low.dtype)
+    actor = LayerNormActor(
+        boxes["observation"],
+        boxes["action"],
+        net_arch=json.loads(node.attrs["net_arch"]),
+        features_extractor=FlattenExtractor(boxes["observation"]),
+        features_dim=int(node.attrs["features_dim"]),
+        normalize_images=bool(node.attrs["normalize_images"]),
+        layer_norm=bool(node.attrs["layer_norm"]),
+    )
+    state = {name: torch.from_numpy(ds[()]) for name, ds in node["weights"].items()}
+    actor.load_state_dict(state)
+    return ActorOnly(actor.to(device).eval())
+
+
+def has_training_state(fh: h5py.File) -> bool:
+    """Whether an open agent artifact holds its SB3 models whole (False: inference only)."""
+    return bool(fh.attrs.get("training_state", True))
 
 
 def model_from_bytes(data: np.ndarray, device: str = "cpu") -> Any:
@@ -140,6 +230,11 @@ def load(
             int(fh.attrs.get("primary_seed", seeds[0] if seeds else 0)) if seed is None else seed
         )
         name = f"agents/seed_{chosen}"
+        if name not in fh and not has_training_state(fh):
+            kept = ", ".join(n.removeprefix("seed_") for n in fh["agents"])
+            raise ArtifactError(
+                f"{path}: an inference-only file keeps seed {kept} only, not {chosen}; the full "
+                "artifact (or a zoo copy added with --with-training-state) has every seed")
         if name not in fh:
             raise ArtifactError(
                 f"{path}: no agent for seed {chosen} (expected one of {', '.join(map(str, seeds))})"
@@ -150,7 +245,10 @@ def load(
                     f"{path}: seed {chosen} has no best snapshot (trained by an older retinakit)")
             name += "/best"
         group = fh[name]
-        model_bytes = require_dataset(fh, f"{name}/model")[()]
+        if "actor" in group and "model" not in group:
+            model_bytes, model = None, read_actor(group, device=device)
+        else:
+            model_bytes, model = require_dataset(fh, f"{name}/model")[()], None
         stats = read_stats(group)
         attrs = {
             k: (v.item() if hasattr(v, "item") else v)
@@ -172,7 +270,8 @@ def load(
             {f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
         )
         attrs["snapshot"] = snapshot
-    model = model_from_bytes(model_bytes, device=device)
+    if model is None:
+        model = model_from_bytes(model_bytes, device=device)
     return AgentModel(
         model=model,
         normaliser=stats,
@@ -237,3 +336,60 @@ def agent_vision_path(path: str | os.PathLike, cache: str | os.PathLike | None =
                 src.copy(src[name], dst, name=name)
         os.replace(tmp, out)  # atomic: a concurrent reader sees all of it or nothing
     return out
+
+
+def _copy_compressed(node: h5py.Group | h5py.Dataset, parent: h5py.Group, name: str) -> None:
+    """Copy ``node`` under ``parent``, gzip-compressing (losslessly) the datasets stored without
+    a filter: a carried vision model's split indices and history shrink to a fraction."""
+    if isinstance(node, h5py.Dataset):
+        if node.compression is None and node.shape and node.nbytes > 4096:
+            out = parent.create_dataset(name, data=node[()], compression="gzip",
+                                        compression_opts=9, shuffle=True)
+        else:
+            node.parent.copy(node, parent, name=name)
+            return
+    else:
+        out = parent.create_group(name)
+        for child in node:
+            _copy_compressed(node[child], out, child)
+    for key, value in node.attrs.items():
+        out.attrs[key] = value
+
+
+def slim_copy(
+    src: str | os.PathLike, dst: str | os.PathLike, seeds: list[int] | None = None
+) -> None:
+    """Write an inference-only copy of the agent artifact ``src`` to ``dst``: for each of
+    ``seeds`` (default: the primary seed) its actor and normaliser (and its best snapshot's,
+    where recorded), the learning curves and, for feature states, the vision model; no critic,
+    targets or optimisers. Same id and root attributes (the same trained agent), schema 2 and
+    ``training_state`` False; a copy of a copy is the same file."""
+    from retinakit.artifacts import SCHEMA_VERSIONS
+
+    src, dst = Path(src), Path(dst)
+    tmp = dst.with_name(dst.name + ".partial")
+    with open_artifact(src, "agent") as fin, h5py.File(tmp, "w") as fout:
+        keep = seeds if seeds is not None else [int(fin.attrs.get("primary_seed", 0))]
+        for key, value in fin.attrs.items():
+            fout.attrs[key] = value
+        fout.attrs["schema_version"] = SCHEMA_VERSIONS["agent"]
+        fout.attrs["training_state"] = False
+        for name in fin:
+            if name not in ("agents", "checkpoint", "replay_buffer"):
+                _copy_compressed(fin[name], fout, name)
+        for seed in keep:
+            group = fin.get(f"agents/seed_{seed}")
+            if group is None:
+                raise ArtifactError(f"{src}: no agent for seed {seed}")
+            for sub in (group, group.get("best")):
+                if sub is None:
+                    continue
+                out = fout.require_group(sub.name)
+                for key, value in sub.attrs.items():
+                    out.attrs[key] = value
+                sub.copy(sub["normaliser"], out, name="normaliser")
+                if "actor" in sub:
+                    sub.copy(sub["actor"], out, name="actor")
+                else:
+                    write_actor_group(out, model_from_bytes(sub["model"][()]))
+    os.replace(tmp, dst)

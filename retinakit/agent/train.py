@@ -37,7 +37,7 @@ from retinakit.agent.states import (
     needs_images,
     normalise_mask,
 )
-from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
@@ -636,6 +636,20 @@ def _seed_task(state: dict[str, Any], seed: int) -> SeedRun:
     return _train_seed(state["config"], seed, state["vision"], state["ckpt_root"], True, False)
 
 
+def _refuse_inference_only(out: Path) -> None:
+    """--resume onto an inference-only agent file (a zoo copy): one line, nothing started."""
+    from retinakit.agent.artifact import has_training_state
+
+    with open_artifact(out, "agent") as fh:
+        slim = not has_training_state(fh)
+    if slim:
+        raise ConfigError(
+            f"{out}: an inference-only agent (actor and normaliser; no critic, targets, "
+            "optimisers or replay buffer) holds no training state to resume from; train "
+            "without --resume (--resume continues an interrupted run from OUT.checkpoint/)"
+        )
+
+
 def train_agent(
     config: TrainAgentConfig,
     out: str | Path,
@@ -652,8 +666,10 @@ def train_agent(
     run one after another here.
     """
     config.validate()
-    backend = prepare(backend)
     out = Path(out)
+    if resume and not checkpoint_dir(out).exists() and out.is_file():
+        _refuse_inference_only(out)
+    backend = prepare(backend)
     vision_model = None
     parents = []
     if config.vision is not None:

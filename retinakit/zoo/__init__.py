@@ -4,6 +4,8 @@
 - :func:`export_model` exports a vision model or an agent's actor to TorchScript or ONNX, checked
   against the PyTorch model before anything is written.
 - :func:`list_models` / :func:`get_model` read the zoo shipped in ``model_cards/``.
+- :func:`push_model` / :func:`fetch_model` write and read Hugging Face model repository folders
+  (and Hub repos at a pinned revision).
 
 The names are loaded on first use: ``retinakit zoo list`` reads the registry without the
 torch that exports need (#55).
@@ -24,6 +26,8 @@ _WHERE = {
     "ZooEntry": "registry",
     "get_model": "registry",
     "list_models": "registry",
+    "fetch_model": "hub",
+    "push_model": "hub",
 }
 
 __all__ = sorted(_WHERE)

@@ -67,12 +67,33 @@ class ExportResult:
     on the sample (the export computes in fp32, which shifts such a model's outputs a little)."""
 
 
+def user_permissions(path: str | os.PathLike) -> None:
+    """Give ``path`` the mode a plain ``open`` would (0666 less the umask, usually 0644): a file
+    made by ``tempfile.mkstemp`` (or a writer that uses it) is 0600, private to its owner."""
+    mask = os.umask(0)
+    os.umask(mask)
+    os.chmod(path, 0o666 & ~mask)
+
+
+def _segment_sum(values: torch.Tensor, rows: torch.Tensor, n: int) -> torch.Tensor:
+    """``out[:, r] = sum of values[:, k] over k with rows[k] == r`` for ``(B, nnz, C)`` values.
+
+    ``scatter_add`` with the row index spelt out to the values' shape: ONNX's ScatterElements
+    with ``reduction="add"`` (opset 16+), which sums repeated rows. ``index_add`` exports as a
+    ScatterElements without a reduction, so repeated rows overwrite each other (the export
+    differed from PyTorch by 0.16 and was refused)."""
+    index = rows.view(1, -1, 1).expand(values.shape[0], -1, values.shape[2])
+    out = torch.zeros(values.shape[0], n, values.shape[2], dtype=values.dtype)
+    return out.scatter_add(1, index, values)
+
+
 class TraceableRetina(nn.Module):
-    """The retina's image -> cortical image transform in plain gather / index-add ops.
+    """The retina's image -> cortical image transform in plain gather / scatter-add ops.
 
     :class:`~retinakit.retina.Retina` runs its sparse products through OpenCV and torch's CSR
     kernels, which tracing cannot follow; this holds the same two matrices (sampling over the
-    lens box, then the cortical splat) as COO buffers, so TorchScript and ONNX can carry them.
+    lens box, then the cortical splat) as COO buffers, so TorchScript and ONNX (Gather and
+    ScatterElements-add, checked against onnxruntime) can carry them.
     Output: float32 ``(B, Hc, Wc, C)`` rounded and clipped to 0..255 like the uint8 cortical
     images the network was trained on.
     """
@@ -95,12 +116,10 @@ class TraceableRetina(nn.Module):
         b, c = crop.shape[0], crop.shape[3]
         pixels = crop.reshape(b, -1, c)
         weighted = pixels.index_select(1, self.s_cols) * self.s_vals.view(1, -1, 1)
-        nodes = torch.zeros(b, self.n_nodes, c, dtype=torch.float32).index_add(
-            1, self.s_rows, weighted
-        )
+        nodes = _segment_sum(weighted, self.s_rows, self.n_nodes)
         hc, wc = self.cortical_shape
         splat = nodes.index_select(1, self.c_cols) * self.c_vals.view(1, -1, 1)
-        cortex = torch.zeros(b, hc * wc, c, dtype=torch.float32).index_add(1, self.c_rows, splat)
+        cortex = _segment_sum(splat, self.c_rows, hc * wc)
         return cortex.clamp(0, 255).round().reshape(b, hc, wc, c)
 
 
@@ -238,6 +257,7 @@ def export_model(cfg: ExportConfig) -> ExportResult:
             f"{cfg.format} export differs from PyTorch by {diff:.3g} (> tolerance "
             f"{cfg.tolerance:g}); nothing written",
         )
+        user_permissions(tmp)
         os.replace(tmp, target)
     finally:
         tmp.unlink(missing_ok=True)

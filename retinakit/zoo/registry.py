@@ -155,8 +155,12 @@ def add_model(
     description: str = "",
     root: str | os.PathLike | None = None,
     retina: str | os.PathLike | None = None,
+    with_training_state: bool = False,
 ) -> ZooEntry:
     """Put a model into the zoo: slim checkpoint, generated card, index entry (replacing one).
+
+    An agent is copied inference-only (:func:`retinakit.agent.artifact.slim_copy`: what acting
+    needs, a few MB) unless ``with_training_state`` (every seed's whole SB3 model).
 
     A vision model on retina images carries its retina into the zoo (``retina``: the retina
     artifact to carry when the recorded one is not available, e.g. rebuilt with ``retinakit
@@ -166,7 +170,12 @@ def add_model(
     folder = zoo_dir(root) / name
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint = folder / f"{name}.h5"
-    _slim_copy(artifact, checkpoint)
+    if info.kind == "agent" and not with_training_state:
+        from retinakit.agent.artifact import slim_copy
+
+        slim_copy(artifact, checkpoint)
+    else:
+        _slim_copy(artifact, checkpoint)
     if info.kind == "vision_model":
         _carry_retina(artifact, checkpoint, retina)
     _record_parent_summaries(info, checkpoint)
