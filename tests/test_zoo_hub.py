@@ -146,6 +146,14 @@ def test_push_of_an_agent_file_is_inference_only_unless_asked(tmp_path):
     states = np.random.default_rng(0).normal(size=(8, 4)).astype(np.float32)
     np.testing.assert_array_equal(load_agent(slim / "a.h5").predict(states)[0],
                                   load_agent(path).predict(states)[0])
+    # a zoo entry: its card's evaluation gives results.json; its replay video goes along
+    from retinakit.zoo.registry import add_model
+
+    add_model("tiny", path, [evaluation], root=tmp_path / "zoo")
+    (tmp_path / "zoo" / "tiny" / "replay.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42")
+    pushed = push_model("tiny", tmp_path / "tiny", root=tmp_path / "zoo")
+    assert (tmp_path / "tiny" / "replay.mp4") in pushed.files
+    assert json.loads((tmp_path / "tiny" / "results.json").read_text()) == results
 
 
 def test_push_of_an_unknown_model_is_one_line(tmp_path):
