@@ -66,7 +66,7 @@ SCHEMA_VERSIONS: dict[str, int] = {
     "cortical": 1,
     "retina": 1,
     "vision_model": 1,
-    "agent": 2,
+    "agent": 2,  # 2: inference-only files (agents/seed_S/actor, training_state False)
     "evaluation": 1,
 }
 
