@@ -45,10 +45,11 @@ def test_push_get_evaluate_round_trip(tmp_path):
     (index,) = meta["model-index"]
     assert index["name"] == "ddpg_dynamics"
     metrics = {m["type"]: m["value"] for m in index["results"][0]["metrics"]}
-    assert metrics["mean_reward"] == entry.metrics["mean_reward"]
+    mean, std = entry.metrics["mean_reward"], entry.metrics["mean_reward_std"]
+    assert metrics["mean_reward"] == f"{mean:.4g} +/- {std:.4g}"  # the RL zoo's form
     assert metrics["success_rate"] == entry.metrics["success_rate"]
     card = ModelCard.load(pushed / "README.md")
-    assert card.data.eval_results[0].metric_value == entry.metrics["mean_reward"]
+    assert card.data.eval_results[0].metric_value == f"{mean:.4g} +/- {std:.4g}"
     assert card.data.eval_results[0].task_type == "reinforcement-learning"
     assert "# ddpg_dynamics" in card.text and "## How to reproduce" in card.text
 

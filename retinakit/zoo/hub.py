@@ -88,7 +88,7 @@ def card_evaluation(card: str, metrics: dict[str, Any]) -> Evaluation | None:
     table = card[protocol.end() if protocol else found.end():].split("\n\n", 2)
     for line in (table[1] if len(table) > 1 else "").splitlines()[2:]:
         cells = [c.strip() for c in line.strip("|").split("|")]
-        if len(cells) == 2:
+        if len(cells) == 2 and re.fullmatch(r"\w+", cells[0]):
             try:
                 shown[cells[0]] = int(cells[1])
             except ValueError:
@@ -128,12 +128,19 @@ def _card_data(name: str, kind: str, evaluation: Evaluation | None, tags: list[s
                    f"{evaluation.protocol.get('seed')}, object {evaluation.protocol.get('object')}"
                    if kind == "agent" else Path(str(evaluation.protocol.get("data", ""))).name
                    or "held-out images")
+        std = evaluation.metrics.get("mean_reward_std", evaluation.metrics.get("std_reward"))
         for key in INDEX_METRICS[kind]:
             value = evaluation.metrics.get(key)
-            if isinstance(value, (int, float)):
-                results.append(hub.EvalResult(
-                    task_type=_TASK[kind], dataset_type=env, dataset_name=dataset,
-                    metric_type=key, metric_name=key, metric_value=float(value)))
+            if not isinstance(value, (int, float)):
+                continue
+            shown: Any = float(value)
+            if key == "mean_reward" and isinstance(std, (int, float)):
+                # the RL zoo's "X +/- Y", which the Hub's RL leaderboards read (exact in
+                # results.json)
+                shown = f"{value:.4g} +/- {std:.4g}"
+            results.append(hub.EvalResult(
+                task_type=_TASK[kind], dataset_type=env, dataset_name=dataset,
+                metric_type=key, metric_name=key, metric_value=shown))
     return hub.ModelCardData(
         library_name="retinakit", license="mit", tags=tags, model_name=name,
         eval_results=results or None, retinakit=meta,
