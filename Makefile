@@ -17,12 +17,16 @@ install: $(STAMP)
 
 # CPU torch 2.13.0 goes in first when no torch is present: a bare torch requirement would pull
 # a multi-GB CUDA build. Users with GPUs install their own torch into .venv before this.
-# The install also compiles the retina's optional C extension (setup.py).
+# The install also compiles the retina's optional C extension (setup.py); with
+# RETINAKIT_REQUIRE_NATIVE=1 in the environment (CI: .ci/run) a failed compile, or an extension
+# that does not import, fails the install instead of leaving the torch path alone.
 $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install --quiet torch==2.13.0
 	$(PY) -m pip install --quiet -e ".[dev,ray,lerobot,minari,docs,hub]"
+	test "$$RETINAKIT_REQUIRE_NATIVE" != 1 || $(PY) -c "import sys; \
+	    from retinakit.retina import fast; sys.exit(fast.unavailable_reason() or None)"
 	touch $(STAMP)
 
 # The suite in TEST_WORKERS processes (pytest-xdist), a test file per worker at a time: the Ray

@@ -4,7 +4,11 @@ The images are streamed in batches through :meth:`Retina.to_cortical` (memory st
 grows) and written as ``/cortical`` uint8 (N, Hc, Wc, 3); ``/labels/*`` (and ``/camera`` when
 present) are copied; ``parents`` records the images artifact and the retina; root attributes
 ``transform`` ("retina"), ``rows_done``, ``image_width``, ``image_height``, ``cortical_height``,
-``cortical_width`` and ``cortical_scale``. An interrupted conversion keeps its partial file and
+``cortical_width``, ``cortical_scale`` and ``retina_path`` (which of the retina's kernels made
+the rows, :data:`~retinakit.retina.retina.PATHS`: the driver's path, which every worker must take,
+as a resumed conversion takes the file's; a worker that cannot is refused in one line, since two
+paths may round a value near .5 to neighbouring levels). An interrupted conversion keeps its
+partial file and
 ``resume=True`` continues from ``rows_done`` (each batch is a
 :func:`~retinakit.artifacts.checkpoint`; a partial file damaged by a kill starts again).
 
@@ -88,12 +92,15 @@ class CorticalRows:
         retina: Any = None,
         size: tuple[int, int] | None = None,
         resumed: bool = False,
+        retina_path: str | None = None,
     ) -> None:
         """``frame_shape``: (Hc, Wc) of the output; ``labels``: name -> (row shape, dtype).
-        Exactly one of ``retina`` (a Retina) and ``size`` (downscale (W, H)) is given."""
+        Exactly one of ``retina`` (a Retina) and ``size`` (downscale (W, H)) is given;
+        ``retina_path``: the retina's path the rows are made by (:func:`retina_path_of`)."""
         self.f = f
         self.retina = retina
         self.size = size
+        self.retina_path = retina_path
         hc, wc = frame_shape
         if resumed:
             done = int(f.attrs.get("rows_done", 0))
@@ -119,7 +126,7 @@ class CorticalRows:
     def transform(self, images: np.ndarray) -> np.ndarray:
         """(B, H, W, 3) uint8 camera images -> (B, Hc, Wc, 3) uint8."""
         if self.retina is not None:
-            return self.retina.to_cortical(images, dtype=np.uint8)
+            return cortical_bytes(self.retina, images, self.retina_path)
         import cv2
 
         w, h = self.size
@@ -176,19 +183,47 @@ def check_retina_fits(
         )
 
 
-def convert_setup(retina: Any, size: tuple[int, int] | None, device: str) -> Any:
-    """A worker's transform (the retina on its device, or the downscale size)."""
+def retina_path_of(f: h5py.File, retina: Any, device: str, resumed: bool) -> str:
+    """The retina's path (:data:`~retinakit.retina.retina.PATHS`) the rows of cortical file
+    ``f`` are made by: what a resumed file records, else what this process takes on ``device``
+    (recorded in the ``retina_path`` attribute). A resumed file made before the attribute
+    existed goes on with this process's path and records none (its first rows' is unknown)."""
+    if resumed and "retina_path" in f.attrs:
+        return str(f.attrs["retina_path"])
+    path = retina.path(3, device=device)
+    if not resumed:
+        f.attrs["retina_path"] = path
+    return path
+
+
+def cortical_bytes(retina: Any, images: np.ndarray, path: str | None) -> np.ndarray:
+    """(B, Hc, Wc, 3) uint8 cortical images of ``images`` by the retina's ``path`` (None: this
+    process's own), refused in one line where this process cannot take it."""
+    if path is None:
+        return retina.to_cortical(images, dtype=np.uint8)
+    from retinakit.retina.retina import path_backend
+
+    retina.require_path(path, images.shape[-1])
+    return retina.to_cortical(images, dtype=np.uint8, backend=path_backend(path))
+
+
+def convert_setup(retina: Any, size: tuple[int, int] | None, device: str,
+                  path: str | None = None) -> Any:
+    """A worker's transform (the retina on its device and the path it must take, or the
+    downscale size)."""
     if retina is not None:
         retina = retina.to(device)
-    return retina, size
+    return retina, size, path
 
 
 def convert_task(state: Any, item: tuple[int, int, np.ndarray]) -> list[bytes]:
-    """One row range: its camera images transformed and compressed (one chunk a row)."""
-    retina, size = state
+    """One row range: its camera images transformed and compressed (one chunk a row). The
+    path is checked in every task, not in the setup: a local pool whose initializer raises
+    would start new workers for ever."""
+    retina, size, path = state
     _, _, images = item
     if retina is not None:
-        out = retina.to_cortical(images, dtype=np.uint8)
+        out = cortical_bytes(retina, images, path)
     else:
         import cv2
 
@@ -270,6 +305,8 @@ def convert(
                         f.attrs[key] = src.attrs[key]
                 if "camera" in src:
                     src.copy(src["camera"], f, name="camera")
+            path = (retina_path_of(f, retina, config.device, writer.resumed)
+                    if retina is not None else None)
             checkpoint(f)  # the layout (or the rows cut back to) is durable
             start = rows.rows_done
             ranges = [(first, min(first + config.batch_size, n))
@@ -277,7 +314,7 @@ def convert(
             # read lazily: only the batches in flight are in memory
             items = ((first, last, images[first:last]) for first, last in ranges)
             results = ordered_map(convert_task, items, backend=backend, setup=convert_setup,
-                                  setup_args=(retina, size, config.device),
+                                  setup_args=(retina, size, config.device, path),
                                   describe=_describe_rows)
             with progress_bar(n, f"convert ({config.transform})", unit="img", completed=start,
                               disable=not show_progress) as bar:
@@ -376,6 +413,8 @@ class CorticalSink:
                                  resumed=resumed)
         done = self.rows.rows_done if resumed else 0
         self._open_layout(fh, resumed, done, "retina", self.scale)
+        self.rows.retina_path = retina_path_of(fh, self.retina, str(self.retina.device),
+                                               resumed)
         if self._downscale_writer is not None:
             down = self._downscale_writer.file
             down_resumed = self._downscale_writer.resumed and "cortical" in down

@@ -18,7 +18,7 @@ from retinakit.artifacts import (
 from retinakit.convert import ConvertConfig, convert
 from retinakit.errors import ConfigError
 from retinakit.inspection import describe
-from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
 from tests.killing import assert_one_warning_at_most, run_and_kill
 
 W, H, N = 72, 56, 11
@@ -104,6 +104,51 @@ def test_resume_equals_uninterrupted(tmp_path, images_file, retina_file):
         for name in a["labels"]:
             np.testing.assert_array_equal(a["labels"][name][()], b["labels"][name][()])
         assert b.attrs["rows_done"] == N
+
+
+def _stop_after(rows_wanted):
+    def stop(rows):
+        if rows >= rows_wanted:
+            raise KeyboardInterrupt
+
+    return stop
+
+
+def test_the_retina_path_is_recorded_and_a_resume_takes_the_files(
+        tmp_path, images_file, retina_file, monkeypatch):
+    """The rows of a file started on the torch path (RETINAKIT_RETINA_BACKEND=torch) are
+    finished on it by a resume whose process would take the native one: one path per file."""
+    cfg = ConvertConfig(images=str(images_file), retina=str(retina_file),
+                        out=str(tmp_path / "auto.h5"), batch_size=3)
+    retina = Retina.load(retina_file).with_cortical_scale(cfg.scale)
+    here = retina.path(3)
+    assert read_info(convert(cfg, show_progress=False)).attrs["retina_path"] == here
+    part_cfg = ConvertConfig(**{**cfg.__dict__, "out": str(tmp_path / "torch.h5")})
+    monkeypatch.setenv(fast.BACKEND_ENV, "torch")
+    with pytest.raises(KeyboardInterrupt):
+        convert(part_cfg, show_progress=False, on_batch=_stop_after(3))
+    monkeypatch.delenv(fast.BACKEND_ENV)
+    out = convert(part_cfg, resume=True, show_progress=False)
+    assert read_info(out).attrs["retina_path"] == "torch"
+    with open_artifact(out, "cortical") as f, open_artifact(images_file, "images") as src:
+        np.testing.assert_array_equal(
+            f["cortical"][()],
+            retina.to_cortical(src["images"][()], dtype=np.uint8, backend="torch"))
+    assert describe(out)["attributes"]["retina_path"] == "torch"
+
+
+@pytest.mark.skipif(not fast.auto_enabled(), reason="the native path is not taken here")
+def test_a_resume_that_cannot_take_the_files_path_is_refused(tmp_path, images_file,
+                                                             retina_file, monkeypatch):
+    cfg = ConvertConfig(images=str(images_file), retina=str(retina_file),
+                        out=str(tmp_path / "c.h5"), batch_size=3)
+    with pytest.raises(KeyboardInterrupt):
+        convert(cfg, show_progress=False, on_batch=_stop_after(3))
+    monkeypatch.setattr(fast, "_native", None)  # resumed where the extension is not built
+    with pytest.raises(ConfigError, match=r"the retina's native path was chosen .*is not built"):
+        convert(cfg, resume=True, show_progress=False)
+    with __import__("h5py").File(partial_path_for(tmp_path / "c.h5"), "r") as f:
+        assert f.attrs["rows_done"] == 3 and f.attrs["retina_path"] == "native"
 
 
 _CHILD = """

@@ -3,6 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
+import shutil
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -12,11 +16,16 @@ from typer.testing import CliRunner
 
 from retinakit.errors import ConfigError
 from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
+from retinakit.retina.retina import PATHS
 from retinakit_cli.main import app
+from tests.cli_entry import ROOT
 
 W, H = 96, 80  # the lens overhangs every edge: clipped fields and nodes off the image
 
-native = pytest.mark.skipif(not fast.available(), reason=fast.unavailable_reason() or "built")
+# Skipped where the optional extension is not built, but run (and fail) where the environment
+# demands it (RETINAKIT_REQUIRE_NATIVE=1: CI, whose install must compile it).
+native = pytest.mark.skipif(not fast.available() and not fast.required(),
+                            reason=fast.unavailable_reason() or "built")
 TOL = dict(rtol=1e-5, atol=2e-3)  # float32 sums in another order, values up to 255
 
 
@@ -266,3 +275,96 @@ def test_bench_retina_command_times_both_paths(tmp_path):
     if fast.available():
         assert figures["native_speedup"]["8"] > 0
         assert "image->cortical, 1 thread, batch 8: native" in res.output
+
+
+#: Where one value in 10^5 that rounds differently shows: 60 noise images of 160x100 through a
+#: 2,000-node retina at scale 0.7 (793,800 uint8 values; the two paths differ in 1 here).
+BIG_W, BIG_H, BIG_N, BIG_NODES = 160, 100, 60, 2000
+
+
+@pytest.fixture(scope="module")
+def big_retina():
+    pts = generate_ssnn(SSNNConfig(nodes=BIG_NODES, iterations=100, seed=1))
+    return Retina.build(pts, image_size=(BIG_W, BIG_H)).with_cortical_scale(0.7)
+
+
+@native
+def test_each_path_gives_the_same_bytes_however_it_runs_and_the_two_differ_by_a_level_at_most(
+        big_retina):
+    """The uint8 cortical images of one path do not depend on the batch split (the native
+    kernels group frames by 4, 2, 1) nor on torch's thread count; native and torch round a
+    value near .5 to neighbouring levels, which is why a multi-process stage makes every
+    process take one path (tests/test_backends_ray.py, tests/test_convert.py)."""
+    images = frames(BIG_N, seed=21, h=BIG_H, w=BIG_W)
+    native_bytes = big_retina.to_cortical(images, dtype=np.uint8, backend="native")
+    torch_bytes = big_retina.to_cortical(images, dtype=np.uint8, backend="torch")
+    assert native_bytes.size > 5 * 10**5
+    for split in (1, 3, 7):
+        parts = [big_retina.to_cortical(images[i : i + split], dtype=np.uint8, backend="native")
+                 for i in range(0, BIG_N, split)]
+        np.testing.assert_array_equal(np.concatenate(parts), native_bytes)
+    threads = torch.get_num_threads()
+    try:
+        for count in (1, 2):
+            torch.set_num_threads(count)
+            again = big_retina.to_cortical(images, dtype=np.uint8, backend="torch")
+            np.testing.assert_array_equal(again, torch_bytes)
+    finally:
+        torch.set_num_threads(threads)
+    assert np.abs(native_bytes.astype(int) - torch_bytes).max() <= 1
+    assert (native_bytes != torch_bytes).sum() <= native_bytes.size // 10**4
+
+
+def test_path_names_what_runs_here(retina, monkeypatch):
+    assert retina.path(3, "torch") == "torch"
+    assert retina.path(3, device="cuda") == "torch"  # the native kernels are CPU only
+    if fast.auto_enabled():
+        assert retina.path(3) == retina.path(1) == "native"
+        assert retina.path(2) == "native-scalar"  # no vector kernels for 2 channels
+    monkeypatch.setenv(fast.BACKEND_ENV, "torch")
+    assert retina.path(3) == "torch"
+    assert set(PATHS) == {"native", "native-scalar", "torch"}
+
+
+def test_require_path_refuses_a_path_this_process_cannot_take(retina, monkeypatch):
+    retina.require_path("torch")  # always there
+    with pytest.raises(ConfigError, match="retina path: expected one of"):
+        retina.require_path("fast")
+    if fast.isa() == "avx512":
+        retina.require_path("native")
+        monkeypatch.setenv(fast.BACKEND_ENV, "torch")  # off for "auto" only: still takes it
+        retina.require_path("native")
+        with pytest.raises(ConfigError, match="it would run the native path"):
+            retina.require_path("native-scalar")
+    monkeypatch.setattr(fast, "_native", None)  # as a worker importing a copy without it
+    with pytest.raises(ConfigError) as err:
+        retina.require_path("native")
+    text = str(err.value)
+    assert "\n" not in text
+    assert "the retina's native path was chosen" in text and "is not built" in text
+    assert f"{fast.BACKEND_ENV}=torch" in text
+    retina.require_path("torch")
+
+
+@pytest.mark.skipif(not fast.required(), reason=f"{fast.REQUIRE_ENV} is not 1 here")
+def test_the_extension_is_built_where_required():
+    assert fast.available(), fast.unavailable_reason()
+
+
+def test_a_failed_compile_fails_the_install_only_where_required(tmp_path):
+    """setup.py with a compiler that fails: the build goes on without the extension (the torch
+    path), but under RETINAKIT_REQUIRE_NATIVE=1 (CI) it fails."""
+    (tmp_path / "retinakit" / "retina").mkdir(parents=True)
+    shutil.copy(ROOT / "setup.py", tmp_path)
+    shutil.copy(ROOT / "retinakit" / "retina" / "_fastretina.c", tmp_path / "retinakit" / "retina")
+    assert f'REQUIRE_ENV = "{fast.REQUIRE_ENV}"' in (ROOT / "setup.py").read_text()
+    env = {k: v for k, v in os.environ.items() if k != fast.REQUIRE_ENV}
+    env["CC"] = "false"  # a compiler that fails every file
+    codes = {}
+    for required in ("", "1"):
+        result = subprocess.run(
+            [sys.executable, "setup.py", "-q", "build_ext", "--inplace"], cwd=tmp_path,
+            capture_output=True, text=True, timeout=120, env={**env, fast.REQUIRE_ENV: required})
+        codes[required] = result.returncode
+        assert not list((tmp_path / "retinakit" / "retina").glob("_fastretina*.so"))
+    assert codes[""] == 0 and codes["1"] != 0, codes

@@ -10,11 +10,13 @@ crop, no float copy of the frame, no batch interleave).
 
 The results equal the torch sparse products (:class:`~retinakit.retina.retina.Retina` with
 ``backend="torch"``) up to float32 rounding: the same weights, the same products, summed in
-another order.
+another order (so a uint8 value near .5 may round to the neighbouring level: stages that write
+uint8 in several processes make them take one path, ``Retina.require_path``).
 
 When the extension is missing (not built: no compiler at install, a checkout run without
 ``python setup.py build_ext --inplace``) :func:`available` is False and the retina runs its
-torch path. ``RETINAKIT_RETINA_BACKEND=torch`` in the environment turns the native path off.
+torch path; under ``RETINAKIT_REQUIRE_NATIVE=1`` (CI) a failed compile fails the install.
+``RETINAKIT_RETINA_BACKEND=torch`` in the environment turns the native path off.
 """
 
 from __future__ import annotations
@@ -34,6 +36,14 @@ except ImportError:  # pragma: no cover - depends on the install
 
 #: The environment variable that turns the native path off ("torch") for ``backend="auto"``.
 BACKEND_ENV = "RETINAKIT_RETINA_BACKEND"
+#: The environment variable ("1") under which a failed compile of the extension fails the
+#: install (setup.py) and the native tests fail instead of skipping: set by CI (``.ci/run``).
+REQUIRE_ENV = "RETINAKIT_REQUIRE_NATIVE"
+
+
+def required() -> bool:
+    """Whether this environment demands the extension (:data:`REQUIRE_ENV` is "1")."""
+    return os.environ.get(REQUIRE_ENV, "") == "1"
 
 #: Most channels the kernels take (more go to the torch path).
 MAX_CHANNELS = 64

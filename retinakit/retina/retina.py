@@ -9,7 +9,10 @@ the CPU or on CUDA (``backend="torch"``). On the CPU, :meth:`Retina.sample` and
 extension built at install): each receptive field is a dense square of the image, read in place
 from the uint8 frame, and the cortical product is fused behind it; the same values within
 float32 rounding, 2-3x faster on one thread (``retinakit bench retina`` times both). Where the
-extension is missing they run the torch path.
+extension is missing they run the torch path. The two paths sum in other orders: a uint8 value
+near .5 may land on the neighbouring level (about 1 in 10^5), so a stage writing uint8 cortical
+images in several processes makes them all take one path and records it (:data:`PATHS`,
+:meth:`Retina.path`, :meth:`Retina.require_path`; ``retina_path`` in a cortical artifact).
 
 The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
 
@@ -165,6 +168,22 @@ _MERGE_MAX_CHANNELS = 128
 #: ``backend=`` of the image transforms: "auto" (native on the CPU where built, else torch),
 #: "native" (the C kernels; ConfigError where they cannot run) or "torch" (sparse products).
 BACKENDS = ("auto", "native", "torch")
+
+#: What :meth:`Retina.path` names: the C extension's AVX-512 kernels ("native"), its portable C
+#: kernels ("native-scalar": no AVX-512 on the CPU, or a channel count without vector kernels)
+#: and the torch sparse products ("torch"). Each path computes the same bits wherever it runs
+#: (torch's: on any thread count); two paths sum in other orders, so their float32 values differ
+#: by rounding and a uint8 value near .5 can land on the neighbouring level (about 1 value in
+#: 10^5 of noise images). A stage that writes uint8 cortical images in several processes makes
+#: them all take one path (:meth:`Retina.require_path`) and records it (``retina_path``).
+PATHS = ("native", "native-scalar", "torch")
+
+
+def path_backend(path: str) -> str:
+    """The ``backend=`` that runs ``path`` (one of :data:`PATHS`)."""
+    if path not in PATHS:
+        raise ConfigError(f"retina path: expected one of {', '.join(PATHS)}, found {path!r}")
+    return "torch" if path == "torch" else "native"
 
 
 class Retina:
@@ -394,19 +413,21 @@ class Retina:
             self._native[name] = plan
         return self._native[name]
 
-    def _use_native(self, backend: str, channels: int) -> bool:
-        """Whether this call runs the native path (see :data:`BACKENDS`)."""
+    def _use_native(self, backend: str, channels: int, device: Any = None) -> bool:
+        """Whether this call runs the native path (see :data:`BACKENDS`) on ``device``
+        (default the retina's)."""
         if backend not in BACKENDS:
             raise ConfigError(f"backend: expected one of {', '.join(BACKENDS)}, found {backend!r}")
         if backend == "torch":
             return False
         if backend == "auto" and not fast.auto_enabled():
             return False
+        device = self.device if device is None else torch.device(device)
         why = ""
         if not fast.available():
             why = fast.unavailable_reason()
-        elif self.device.type != "cpu":
-            why = f"it runs on the CPU, the retina is on {self.device}"
+        elif device.type != "cpu":
+            why = f"it runs on the CPU, the retina is on {device}"
         elif not 1 <= channels <= fast.MAX_CHANNELS:
             why = f"it takes 1..{fast.MAX_CHANNELS} channels, found {channels}"
         elif self._native_plan("kernels") is None:
@@ -414,6 +435,33 @@ class Retina:
         if why and backend == "native":
             raise ConfigError(f"backend 'native' cannot run: {why}")
         return not why
+
+    def path(self, channels: int = 3, backend: str = "auto", device: Any = None) -> str:
+        """Which kernels :meth:`sample` and :meth:`to_cortical` run in this process for images
+        of ``channels`` with ``backend``, on ``device`` (default the retina's): one of
+        :data:`PATHS`. ConfigError where ``backend="native"`` cannot run."""
+        if not self._use_native(backend, channels, device):
+            return "torch"
+        return "native" if fast.isa() == "avx512" and channels in (1, 3) else "native-scalar"
+
+    def require_path(self, path: str, channels: int = 3) -> None:
+        """Refuse, in one line naming the fix, when this process would not run ``path`` (another
+        process's :meth:`path`, or what a partial artifact records) for images of
+        ``channels``: the bytes would differ where a value falls near .5."""
+        backend = path_backend(path)
+        try:
+            here = self.path(channels, backend)
+            why = f"it would run the {here} path"
+        except ConfigError as exc:
+            here, why = None, str(exc).split(": ", 1)[-1]
+        if here == path:
+            return
+        raise ConfigError(
+            f"the retina's {path} path was chosen (by the driver, or by the rows already "
+            f"written) but this process cannot take it ({why}): build the C extension where "
+            f"the workers import retinakit (on an AVX-512 CPU for 'native'), or run the driver "
+            f"with {fast.BACKEND_ENV}=torch (a partial file made on another path: start it "
+            f"again)")
 
     def _backproject_norm(self) -> torch.Tensor:
         key = ("norm", str(self.device))
