@@ -15,7 +15,10 @@ builds once per worker process (a simulator and its EGL context, a loaded retina
   ``max_retries`` times each: the work is deterministic, so a retried item gives the same
   result and the artifact has no row missing or doubled. Workers run in the driver's working
 folder (where it exists on their machine), so the paths a stage passes mean the same there:
-inputs and checkpoint folders must be on storage every node sees.
+inputs and checkpoint folders must be on storage every node sees. They take the driver's
+retina path (``RETINAKIT_RETINA_BACKEND`` set to the driver's choice, native or torch): a
+worker importing a copy of retinakit without the C extension would otherwise take torch and
+round some uint8 values to neighbouring levels; it refuses instead, in one line.
 
 At most ``window`` items (2 per worker) are in flight: results that finish early wait in the
 object store, memory stays flat however many items there are. An exception in a worker
@@ -290,12 +293,15 @@ class _RayWorker:
         self.state: Any = None
 
     def run(self, setup: Callable[..., Any] | None, shared: list[Any], cwd: str,
-            task: Callable[[Any, Any], Any], item: Any, fault: str | None) -> Any:
+            task: Callable[[Any, Any], Any], item: Any, fault: str | None,
+            retina_env: tuple[str, str]) -> Any:
         if not self.ready:
             import ray
 
             if os.path.isdir(cwd):  # the driver's: its relative paths mean the same here
                 os.chdir(cwd)
+            name, choice = retina_env  # the driver's retina path (see _retina_env)
+            os.environ[name] = choice
             args = ray.get(shared) if shared else []
             self.state = setup(*args) if setup is not None else None
             self.ready = True
@@ -314,6 +320,16 @@ def _fault_for(index: int) -> str | None:
     return marker if at.isdigit() and int(at) == index else None
 
 
+def _retina_env() -> tuple[str, str]:
+    """(``retinakit.retina.fast.BACKEND_ENV``, "native" or "torch"): the retina path this
+    driver's ``backend="auto"`` takes, which every Ray worker is given (native: demanded, so a
+    worker that cannot take it refuses). Passed as a pair so a worker sets it before importing
+    anything (a stage without a retina does not import torch there)."""
+    from retinakit.retina import fast
+
+    return fast.BACKEND_ENV, fast.auto_choice()
+
+
 #: Ray: tasks queued on one worker at a time (one running, one waiting: no idle gap).
 RAY_DEPTH = 2
 #: Ray: items in flight or finished but not yet yielded, per worker (a worker that is slower
@@ -329,6 +345,7 @@ def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iter
     count = _ray_workers(ray, backend, items)
     args = [ray.put(a) for a in setup_args]  # once, whatever the number of workers
     cwd = os.getcwd()
+    retina_env = _retina_env()
     actor_class = ray.remote(_RayWorker).options(
         num_cpus=backend.num_cpus, num_gpus=backend.num_gpus,
         max_restarts=backend.max_retries, max_task_retries=backend.max_retries)
@@ -351,7 +368,8 @@ def _ray_map(task, items, backend: Backend, setup, setup_args, describe) -> Iter
             index, item = nxt
             k = min(range(count), key=load.__getitem__)
             load[k] += 1
-            ref = actors[k].run.remote(setup, args, cwd, task, item, _fault_for(index))
+            ref = actors[k].run.remote(setup, args, cwd, task, item, _fault_for(index),
+                                       retina_env)
             submitted[index] = (item, ref)
             running[ref] = (index, k)
 

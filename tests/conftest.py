@@ -25,6 +25,14 @@ def shared_reference() -> Path:
     return path
 
 
+def start_local_ray(ray) -> None:
+    """Start the suite's local Ray instance (2 CPUs, no dashboard); also what a test that
+    restarts the head starts again."""
+    os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the suite's priority
+    os.environ.setdefault("RAY_TQDM_PATCH_PRINT", "0")  # ray may replace builtins.print
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="warning", log_to_driver=False)
+
+
 @pytest.fixture(scope="session")
 def ray_cluster():
     """One local Ray instance (2 CPUs, no dashboard) for the whole test session; skips when ray
@@ -35,10 +43,7 @@ def ray_cluster():
     started = not ray.is_initialized()
     original_print = builtins.print
     if started:
-        os.environ.setdefault("RAY_worker_niceness", "0")  # workers at the suite's priority
-        os.environ.setdefault("RAY_TQDM_PATCH_PRINT", "0")  # ray may replace builtins.print
-        ray.init(num_cpus=2, include_dashboard=False, logging_level="warning",
-                 log_to_driver=False)
+        start_local_ray(ray)
     yield ray
     if started:
         ray.shutdown()

@@ -1,6 +1,8 @@
 """``--backend ray``: the same artifacts as the local backend (collect, convert, agent
-evaluation), a worker killed mid-task, a killed driver resumed, a bad address and a missing
-ray. One local Ray instance (``ray_cluster`` in conftest.py, 2 CPUs) serves every test."""
+evaluation), a worker killed mid-task, a killed driver resumed, the head restarted between a
+conversion's tasks, the workers on the driver's retina path, a bad address and a missing ray.
+One local Ray instance (``ray_cluster`` in conftest.py, 2 CPUs) serves every test (the head
+restart starts it again as it was)."""
 
 from __future__ import annotations
 
@@ -17,10 +19,10 @@ from typer.testing import CliRunner
 
 from retinakit.agent import EvaluateAgentConfig, evaluate_agent, write_agent_evaluation
 from retinakit.artifacts import partial_path_for, read_info
-from retinakit.backends import FAULT_ENV, RAY_MISSING, Backend, WorkerError
+from retinakit.backends import FAULT_ENV, RAY_MISSING, Backend, WorkerError, ordered_map
 from retinakit.collect import CollectConfig, collect
 from retinakit.convert import ConvertConfig, convert
-from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
 from retinakit_cli.main import app
 from tests.cli_entry import ROOT
 from tests.killing import run_and_kill
@@ -75,16 +77,94 @@ def test_a_worker_that_keeps_dying_names_its_episode(ray_cluster, tmp_path, monk
         collect(CollectConfig(**SMALL), tmp_path / "ray.h5", progress=False, backend=no_retries)
 
 
-def test_convert_on_ray_equals_local(ray_cluster, local_images, tmp_path) -> None:
-    pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=1))
-    retina = tmp_path / "retina.h5"
-    Retina.build(pts, image_size=(SMALL["width"], SMALL["height"])).save(retina)
-    outs = []
-    for name, backend in (("local", None), ("ray", RAY)):
-        cfg = ConvertConfig(images=str(local_images), retina=str(retina),
-                            out=str(tmp_path / f"{name}.h5"), scale=0.7, batch_size=3)
-        outs.append(convert(cfg, show_progress=False, backend=backend))
-    assert_same(*outs, CORTICAL_ROWS)
+#: Where one value in 10^5 that rounds differently shows (tests/test_retina_fast.py: the
+#: retina's native and torch paths differ in about one of these 793,800 uint8 values):
+#: 60 noise images of 160x100, a 2,000-node retina.
+NOISE = {"n": 60, "width": 160, "height": 100}
+NOISE_ROWS = ("cortical", "labels/target_uv", "labels/episode", "labels/step")
+
+
+@pytest.fixture(scope="module")
+def noise_convert(tmp_path_factory) -> dict[str, Path]:
+    """The noise images, their retina and their conversion on the local backend."""
+    from tests.test_convert import write_images
+
+    folder = tmp_path_factory.mktemp("noise")
+    images = write_images(folder / "images.h5", seed=4, **NOISE)
+    pts = generate_ssnn(SSNNConfig(nodes=2000, iterations=100, seed=1))
+    retina = folder / "retina.h5"
+    Retina.build(pts, image_size=(NOISE["width"], NOISE["height"])).save(retina)
+    local = convert(_noise_config(images, retina, folder / "local.h5"), show_progress=False)
+    return {"images": images, "retina": retina, "local": local}
+
+
+def _noise_config(images: Path, retina: Path, out: Path) -> ConvertConfig:
+    return ConvertConfig(images=str(images), retina=str(retina), out=str(out), scale=0.7,
+                         batch_size=8)
+
+
+def test_convert_on_ray_equals_local_with_a_worker_killed_mid_task(
+        ray_cluster, noise_convert, tmp_path, monkeypatch) -> None:
+    """Every worker takes the driver's retina path (recorded in the file)."""
+    marker = tmp_path / "fault.marker"
+    monkeypatch.setenv(FAULT_ENV, f"{marker}:2")  # the worker converting rows 16-23 dies, once
+    cfg = _noise_config(noise_convert["images"], noise_convert["retina"], tmp_path / "ray.h5")
+    out = convert(cfg, show_progress=False, backend=RAY)
+    assert marker.exists()
+    assert_same(noise_convert["local"], out, NOISE_ROWS)
+    here = Retina.load(noise_convert["retina"]).path(3)
+    assert read_info(out).attrs["retina_path"] == read_info(noise_convert["local"]).attrs[
+        "retina_path"] == here
+
+
+def test_a_driver_on_torch_gives_its_ray_workers_torch(ray_cluster, noise_convert, tmp_path,
+                                                        monkeypatch) -> None:
+    """RETINAKIT_RETINA_BACKEND=torch in the driver only: the Ray workers, whose own choice
+    would be native where the extension is built, take torch too; the bytes are the local
+    torch conversion's, which differ from the native one's where a value falls near .5."""
+    monkeypatch.setenv(fast.BACKEND_ENV, "torch")
+    cfg = _noise_config(noise_convert["images"], noise_convert["retina"], tmp_path / "ray.h5")
+    out = convert(cfg, show_progress=False, backend=RAY)
+    local = convert(ConvertConfig(**{**cfg.__dict__, "out": str(tmp_path / "local.h5")}),
+                    show_progress=False)
+    assert_same(local, out, NOISE_ROWS)
+    assert read_info(out).attrs["retina_path"] == read_info(local).attrs["retina_path"] == "torch"
+
+
+def _auto_path(_state, _item) -> tuple[str, str | None]:
+    """A Ray task: what the retina's backend="auto" takes in this worker, and why."""
+    return fast.auto_choice(), os.environ.get(fast.BACKEND_ENV)
+
+
+def test_every_ray_worker_is_given_the_drivers_retina_path(ray_cluster, monkeypatch) -> None:
+    """Any stage, not only convert: the workers' backend="auto" takes the driver's path."""
+    driver = fast.auto_choice()
+    got = list(ordered_map(_auto_path, range(4), backend=RAY))
+    assert got == [(driver, driver)] * 4
+    monkeypatch.setenv(fast.BACKEND_ENV, "torch")
+    assert list(ordered_map(_auto_path, range(4), backend=RAY)) == [("torch", "torch")] * 4
+
+
+def test_convert_resumed_on_ray_after_the_head_restarted_equals_local(
+        ray_cluster, noise_convert, tmp_path) -> None:
+    """Stopped after its first batches, the head restarted (every actor and object gone), the
+    conversion resumed on the new head: the same bytes as the local backend's."""
+    from tests.conftest import start_local_ray
+
+    cfg = _noise_config(noise_convert["images"], noise_convert["retina"], tmp_path / "ray.h5")
+
+    def stop(rows_done: int) -> None:
+        if rows_done >= 16:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        convert(cfg, show_progress=False, backend=RAY, on_batch=stop)
+    ray_cluster.shutdown()
+    start_local_ray(ray_cluster)
+    with h5py.File(partial_path_for(tmp_path / "ray.h5"), "r") as fh:
+        assert fh.attrs["rows_done"] == 16
+    out = convert(cfg, resume=True, show_progress=False, backend=RAY)
+    assert_same(noise_convert["local"], out, NOISE_ROWS)
 
 
 def test_agent_evaluation_on_ray_equals_local(ray_cluster, tmp_path) -> None:

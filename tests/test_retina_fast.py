@@ -368,3 +368,22 @@ def test_a_failed_compile_fails_the_install_only_where_required(tmp_path):
         codes[required] = result.returncode
         assert not list((tmp_path / "retinakit" / "retina").glob("_fastretina*.so"))
     assert codes[""] == 0 and codes["1"] != 0, codes
+
+
+def test_native_demanded_by_the_environment_refuses_rather_than_take_torch(retina,
+                                                                           monkeypatch):
+    """RETINAKIT_RETINA_BACKEND=native, as a Ray worker of a driver on the native path is
+    given: where the extension is missing, backend="auto" refuses in one line."""
+    images = frames(2, seed=13)
+    monkeypatch.setenv(fast.BACKEND_ENV, "native")
+    if fast.isa() == "avx512":
+        assert fast.auto_choice() == retina.path(3) == "native"
+        np.testing.assert_array_equal(retina.to_cortical(images),
+                                      retina.to_cortical(images, backend="native"))
+    monkeypatch.setattr(fast, "_native", None)  # a worker importing a copy without it
+    with pytest.raises(ConfigError) as err:
+        retina.to_cortical(images)
+    assert "\n" not in str(err.value)
+    assert str(err.value).startswith(f"{fast.BACKEND_ENV}=native (the driver's retina path")
+    assert "is not built" in str(err.value) and f"{fast.BACKEND_ENV}=torch" in str(err.value)
+    retina.to_cortical(images, backend="torch")  # asked for by name: still runs

@@ -16,7 +16,8 @@ uint8 in several processes make them take one path, ``Retina.require_path``).
 When the extension is missing (not built: no compiler at install, a checkout run without
 ``python setup.py build_ext --inplace``) :func:`available` is False and the retina runs its
 torch path; under ``RETINAKIT_REQUIRE_NATIVE=1`` (CI) a failed compile fails the install.
-``RETINAKIT_RETINA_BACKEND=torch`` in the environment turns the native path off.
+``RETINAKIT_RETINA_BACKEND=torch`` in the environment turns the native path off; ``=native``
+demands it (a Ray worker of a driver that takes it: refused where it cannot run).
 """
 
 from __future__ import annotations
@@ -71,6 +72,19 @@ def auto_enabled() -> bool:
     """Whether ``backend="auto"`` may pick the native path (extension present, vector kernels
     on this CPU, not turned off by ``RETINAKIT_RETINA_BACKEND=torch``)."""
     return isa() == "avx512" and os.environ.get(BACKEND_ENV, "auto").lower() != "torch"
+
+
+def demanded() -> bool:
+    """Whether ``RETINAKIT_RETINA_BACKEND=native`` demands the native path of
+    ``backend="auto"``: where it cannot run, the retina refuses rather than take torch. Set in
+    every Ray worker whose driver takes it (:func:`auto_choice`, ``retinakit.backends``)."""
+    return os.environ.get(BACKEND_ENV, "auto").lower() == "native"
+
+
+def auto_choice() -> str:
+    """What ``backend="auto"`` takes in this process on the CPU (for 1 or 3 channels and dense
+    fields): "native" or "torch"; given to a Ray driver's workers as ``BACKEND_ENV``."""
+    return "native" if auto_enabled() else "torch"
 
 
 @dataclass(frozen=True)

@@ -421,6 +421,13 @@ class Retina:
         if backend == "torch":
             return False
         if backend == "auto" and not fast.auto_enabled():
+            if fast.demanded():  # a Ray worker whose driver takes native: not silently torch
+                raise ConfigError(
+                    f"{fast.BACKEND_ENV}=native (the driver's retina path, given to its Ray "
+                    f"workers) but the native path cannot run here "
+                    f"({fast.unavailable_reason() or 'no AVX-512 on this CPU'}): build the C "
+                    f"extension where the workers import retinakit, or run the driver with "
+                    f"{fast.BACKEND_ENV}=torch")
             return False
         device = self.device if device is None else torch.device(device)
         why = ""
