@@ -131,18 +131,14 @@ def test_a_driver_on_torch_gives_its_ray_workers_torch(ray_cluster, noise_conver
     assert read_info(out).attrs["retina_path"] == read_info(local).attrs["retina_path"] == "torch"
 
 
-def _auto_path(_state, _item) -> tuple[str, str | None]:
-    """A Ray task: what the retina's backend="auto" takes in this worker, and why."""
-    return fast.auto_choice(), os.environ.get(fast.BACKEND_ENV)
-
-
 def test_every_ray_worker_is_given_the_drivers_retina_path(ray_cluster, monkeypatch) -> None:
-    """Any stage, not only convert: the workers' backend="auto" takes the driver's path."""
-    driver = fast.auto_choice()
-    got = list(ordered_map(_auto_path, range(4), backend=RAY))
-    assert got == [(driver, driver)] * 4
+    """Any stage, not only convert: the workers' backend="auto" takes the driver's path (here
+    torch, which a worker with the extension would not take by itself; a driver on native
+    gives them native, which the conversions above run under)."""
+    from tests.worker_tasks import auto_retina_path
+
     monkeypatch.setenv(fast.BACKEND_ENV, "torch")
-    assert list(ordered_map(_auto_path, range(4), backend=RAY)) == [("torch", "torch")] * 4
+    assert list(ordered_map(auto_retina_path, range(4), backend=RAY)) == [("torch", "torch")] * 4
 
 
 def test_convert_resumed_on_ray_after_the_head_restarted_equals_local(
