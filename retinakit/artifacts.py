@@ -150,6 +150,25 @@ def file_sha256(path: str | os.PathLike) -> str:
     return digest.hexdigest()
 
 
+def copy_compressed(node: h5py.Group | h5py.Dataset, parent: h5py.Group, name: str) -> None:
+    """Copy ``node`` (a group, recursively, or a dataset) with its attributes under ``parent``,
+    gzip-compressing (losslessly: byte shuffle + gzip 9) the datasets stored without a filter:
+    the zoo's copies of split indices, histories and weights shrink, their values the same."""
+    if isinstance(node, h5py.Dataset):
+        if node.compression is None and node.shape and node.nbytes > 4096:
+            out = parent.create_dataset(name, data=node[()], compression="gzip",
+                                        compression_opts=9, shuffle=True)
+        else:
+            node.parent.copy(node, parent, name=name)
+            return
+    else:
+        out = parent.create_group(name)
+        for child in node:
+            copy_compressed(node[child], out, child)
+    for key, value in node.attrs.items():
+        out.attrs[key] = value
+
+
 #: Rows per read of :func:`content_digest` (bounded memory whatever the dataset's size).
 _DIGEST_BLOCK_ROWS = 1024
 

@@ -17,9 +17,9 @@ from typer.testing import CliRunner
 from retinakit.agent import EvaluateAgentConfig, evaluate_agent
 from retinakit.agent import load as load_agent
 from retinakit.agent.actor import actor_module
-from retinakit.artifacts import read_info
+from retinakit.artifacts import file_sha256, read_info
 from retinakit.errors import ConfigError
-from retinakit.zoo.hub import fetch_model, push_model, sha256_of
+from retinakit.zoo.hub import fetch_model, push_model
 from retinakit.zoo.registry import list_models, zoo_dir
 from retinakit_cli.main import app
 from tests.cli_entry import COMMAND
@@ -41,7 +41,7 @@ def test_push_get_evaluate_round_trip(tmp_path):
     # README.md: huggingface_hub reads its metadata and model-index back
     meta = metadata_load(pushed / "README.md")
     assert meta["library_name"] == "retinakit" and "reinforcement-learning" in meta["tags"]
-    assert meta["retinakit"]["sha256"] == sha256_of(pushed / "ddpg_dynamics.h5")
+    assert meta["retinakit"]["sha256"] == file_sha256(pushed / "ddpg_dynamics.h5")
     (index,) = meta["model-index"]
     assert index["name"] == "ddpg_dynamics"
     metrics = {m["type"]: m["value"] for m in index["results"][0]["metrics"]}

@@ -45,7 +45,7 @@ import h5py
 import numpy as np
 
 from retinakit.agent.normalise import NormaliserStats
-from retinakit.artifacts import info_of, open_artifact, require_dataset
+from retinakit.artifacts import copy_compressed, info_of, open_artifact, require_dataset
 from retinakit.errors import ArtifactError
 
 
@@ -338,24 +338,6 @@ def agent_vision_path(path: str | os.PathLike, cache: str | os.PathLike | None =
     return out
 
 
-def _copy_compressed(node: h5py.Group | h5py.Dataset, parent: h5py.Group, name: str) -> None:
-    """Copy ``node`` under ``parent``, gzip-compressing (losslessly) the datasets stored without
-    a filter: a carried vision model's split indices and history shrink to a fraction."""
-    if isinstance(node, h5py.Dataset):
-        if node.compression is None and node.shape and node.nbytes > 4096:
-            out = parent.create_dataset(name, data=node[()], compression="gzip",
-                                        compression_opts=9, shuffle=True)
-        else:
-            node.parent.copy(node, parent, name=name)
-            return
-    else:
-        out = parent.create_group(name)
-        for child in node:
-            _copy_compressed(node[child], out, child)
-    for key, value in node.attrs.items():
-        out.attrs[key] = value
-
-
 def slim_copy(
     src: str | os.PathLike, dst: str | os.PathLike, seeds: list[int] | None = None
 ) -> None:
@@ -376,7 +358,7 @@ def slim_copy(
         fout.attrs["training_state"] = False
         for name in fin:
             if name not in ("agents", "checkpoint", "replay_buffer"):
-                _copy_compressed(fin[name], fout, name)
+                copy_compressed(fin[name], fout, name)
         for seed in keep:
             group = fin.get(f"agents/seed_{seed}")
             if group is None:

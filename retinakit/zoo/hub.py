@@ -21,7 +21,6 @@ or ``git``)::
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -30,7 +29,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from retinakit.artifacts import read_info
+from retinakit.artifacts import file_sha256, read_info
 from retinakit.errors import ConfigError
 
 #: The files of a pushed folder besides the checkpoint.
@@ -55,15 +54,6 @@ def _hub() -> Any:
             "zoo push/get of a Hub folder needs huggingface_hub: pip install 'retinakit[hub]'"
         ) from None
     return huggingface_hub
-
-
-def sha256_of(path: str | os.PathLike) -> str:
-    """The file's sha256 (hex)."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 @dataclass
@@ -253,7 +243,7 @@ def push_model(
 
     info = read_info(checkpoint, ("vision_model", "agent"))
     body, tags = _card_body(card)
-    meta = {"checkpoint": checkpoint.name, "sha256": sha256_of(checkpoint), "kind": kind,
+    meta = {"checkpoint": checkpoint.name, "sha256": file_sha256(checkpoint), "kind": kind,
             "artifact_id": info.id}
     data = _card_data(name, kind, evaluation, tags, meta)
     hub.ModelCard(f"---\n{data.to_yaml()}\n---\n\n{body}").save(to / CARD)
@@ -288,7 +278,7 @@ def _read_meta(card_path: Path) -> dict[str, Any]:
 
 
 def _check_sha(path: Path, expected: str, where: str) -> None:
-    got = sha256_of(path)
+    got = file_sha256(path)
     if got != expected:
         raise ConfigError(
             f"{path}: sha256 {got[:12]}... differs from the {expected[:12]}... {where} records "

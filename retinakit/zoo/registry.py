@@ -18,7 +18,7 @@ from typing import Any
 
 import h5py
 
-from retinakit.artifacts import ArtifactInfo, read_info
+from retinakit.artifacts import ArtifactInfo, copy_compressed, read_info
 from retinakit.errors import ConfigError
 from retinakit.zoo.cards import (
     model_card,
@@ -89,14 +89,15 @@ def get_model(
 
 
 def _slim_copy(src: Path, dst: Path) -> None:
-    """Copy an artifact without its resumable-training groups (same root attributes)."""
+    """Copy an artifact without its resumable-training groups (same root attributes), its
+    unfiltered datasets compressed (the same values in fewer bytes)."""
     tmp = dst.with_name(dst.name + ".partial")
     with h5py.File(src, "r") as fin, h5py.File(tmp, "w") as fout:
         for key, value in fin.attrs.items():
             fout.attrs[key] = value
         for name in fin:
             if name not in _DROP:
-                fin.copy(fin[name], fout, name=name)
+                copy_compressed(fin[name], fout, name)
     os.replace(tmp, dst)
 
 
