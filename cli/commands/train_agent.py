@@ -16,6 +16,12 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
     task_gpus_option,
 )
+from retinakit_cli.log_options import (
+    log_dir_of,
+    no_tensorboard_option,
+    tensorboard_option,
+    wandb_option,
+)
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -108,6 +114,9 @@ def train_agent_command(
     ray_address: str = ray_address_option(),
     task_cpus: float = task_cpus_option(),
     task_gpus: float = task_gpus_option(),
+    tensorboard: Path = tensorboard_option(),
+    no_tensorboard: bool = no_tensorboard_option(),
+    wandb: str = wandb_option(),
 ) -> None:
     """Train a DDPG agent to centre the camera over the cube (the paper's III.C and IV).
 
@@ -121,6 +130,7 @@ def train_agent_command(
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
     its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
+    TensorBoard event files (SB3's keys, one folder per seed) go to OUT_tb/ unless told.
     """
     from retinakit.agent.train import TrainAgentConfig, train_agent
 
@@ -146,7 +156,8 @@ def train_agent_command(
         device=device,
     )
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
-    result = train_agent(cfg, out, resume=resume, backend=runner)
+    result = train_agent(cfg, out, resume=resume, backend=runner,
+                         log_dir=log_dir_of(out, tensorboard, no_tensorboard), wandb=wandb)
     final = result.rewards[:, -1]
     spread = f" ± {final.std():.3f} over {len(final)} seeds" if len(final) > 1 else ""
     minutes = ", ".join(f"seed {s}: {w / 60:.1f} min" for s, w in result.wall_s.items())

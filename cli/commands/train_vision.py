@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import typer
@@ -17,6 +18,12 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
     task_gpus_option,
 )
+from retinakit_cli.log_options import (
+    log_dir_of,
+    no_tensorboard_option,
+    tensorboard_option,
+    wandb_option,
+)
 
 
 def _parse_list(text: str | None, option: str, cast: type) -> tuple:
@@ -28,6 +35,14 @@ def _parse_list(text: str | None, option: str, cast: type) -> tuple:
         values = ()
     require(bool(values), f"{option}: expected a comma list such as 0,1,2, found {text!r}")
     return values
+
+
+def _run_log_dir(run: TrainVisionConfig, n_runs: int, tensorboard: Path | None,
+                 no_tensorboard: bool) -> Path | None:
+    """A run's log folder: a sweep's runs share --tensorboard DIR in folders of their own."""
+    if tensorboard is not None and n_runs > 1:
+        tensorboard = tensorboard / Path(run.out).stem
+    return log_dir_of(Path(run.out), tensorboard, no_tensorboard)
 
 
 @handle_errors
@@ -107,6 +122,9 @@ def train_vision_command(
     ray_address: str = ray_address_option(),
     task_cpus: float = task_cpus_option(),
     task_gpus: float = task_gpus_option(),
+    tensorboard: Path = tensorboard_option(),
+    no_tensorboard: bool = no_tensorboard_option(),
+    wandb: str = wandb_option(),
 ) -> None:
     """Train a ResNet to predict the object's (u, v) from cortical images (the paper's recipe).
 
@@ -125,6 +143,10 @@ def train_vision_command(
 
     A sweep (--seeds and/or --archs) trains every (architecture, seed) run, one after another
     here or all at once with --backend ray (a Ray worker each, --task-gpus 1 for a GPU each).
+
+    TensorBoard event files (losses, validation pixel error, learning rate, images/s, and
+    cortical images with their true and predicted (u, v)) go to OUT_tb/ unless told; a sweep
+    with --tensorboard DIR logs each run into DIR/<its OUT stem>.
     """
     from retinakit.vision.train import (
         TrainVisionConfig,
@@ -157,6 +179,8 @@ def train_vision_command(
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
     runs = sweep_configs(cfg, _parse_list(archs, "--archs", str),
                          _parse_list(seeds, "--seeds", int))
+    runs = [replace(run, log_dir=str(_run_log_dir(run, len(runs), tensorboard, no_tensorboard)
+                                     or ""), wandb=wandb or "") for run in runs]
     if len(runs) == 1 and not runner.is_ray:
         results = [train_vision(runs[0], resume=resume, backend=runner)]
     else:

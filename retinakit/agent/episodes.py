@@ -91,4 +91,14 @@ def mean_episode_reward(
     env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int
 ) -> float:
     """Mean reward of ``episodes`` episodes with seeds ``seed, seed + 1, ...`` (the curve)."""
-    return float(np.mean([run_episode(env, act, seed + i).reward for i in range(episodes)]))
+    return episodes_summary(env, act, episodes, seed)[0]
+
+
+def episodes_summary(
+    env: gym.Env, act: Callable[[np.ndarray], np.ndarray], episodes: int, seed: int
+) -> tuple[float, float]:
+    """Mean reward and success rate of ``episodes`` episodes with seeds ``seed, seed + 1, ...``
+    (a curve point and what TensorBoard's ``eval/success_rate`` shows)."""
+    records = [run_episode(env, act, seed + i) for i in range(episodes)]
+    return (float(np.mean([r.reward for r in records])),
+            float(np.mean([r.success for r in records])))

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from retinakit.agent.artifact import embed_vision_model, model_to_bytes, write_seed_group
-from retinakit.agent.episodes import mean_episode_reward
+from retinakit.agent.episodes import episodes_summary
 from retinakit.agent.fast_update import UPDATE_MODES
 from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
 from retinakit.agent.normalise import MaskedVecNormalize, NormaliserStats, stats_of
@@ -42,6 +42,15 @@ from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
+from retinakit.run_log import (
+    agent_log_dir,
+    agent_log_interval,
+    agent_logger,
+    finish_wandb,
+    log_agent_eval,
+    start_wandb,
+    success_monitor,
+)
 from retinakit.threads import set_threads
 
 #: Evaluation episodes use these seeds (plus 0, 1, ...), the same for every seed and period.
@@ -327,7 +336,8 @@ def _make_vec_env(config: TrainAgentConfig, vision_model: Any) -> MaskedVecNorma
     dim = int(np.prod(venv.observation_space.shape))
     mask = (normalise_mask(config.state, dim, features=config.standardise_features)
             if config.normalise else np.zeros(dim, dtype=bool))
-    return MaskedVecNormalize(venv, mask, clip_obs=config.clip_obs)
+    # under the normaliser: SB3's rollout/* scalars read the raw episode rewards and successes
+    return MaskedVecNormalize(success_monitor(venv), mask, clip_obs=config.clip_obs)
 
 
 def _make_eval_env(config: TrainAgentConfig, vision_model: Any):
@@ -435,6 +445,8 @@ def _train_seed(
     ckpt_root: Path,
     resume: bool,
     show_progress: bool,
+    log_dir: Path | None = None,
+    wandb: str | None = None,
 ) -> SeedRun:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -484,11 +496,19 @@ def _train_seed(
     # earlier one may become the snapshot, so that it is always the curve's best.
     best_reward = best.eval_reward if best is not None else max(curve_rewards, default=-np.inf)
     wall_before = float(state["wall_s"])
+    logger = wandb_run = None
+    if log_dir is not None:
+        folder_tb = agent_log_dir(log_dir, seed)
+        wandb_run = start_wandb(wandb, folder_tb, f"{Path(log_dir).name} seed {seed}",
+                                config_to_dict(config))
+        # a resume drops what was logged after its checkpoint's step (its eval point stays)
+        logger = agent_logger(folder_tb, int(model.num_timesteps) + 1 if found else None)
+        model.set_logger(logger)
     started = time.perf_counter()
 
-    def evaluate_now() -> float:
+    def evaluate_now() -> tuple[float, float]:
         stats = stats_of(venv)
-        return mean_episode_reward(
+        return episodes_summary(
             eval_env,
             lambda obs: model.predict(stats.normalise(obs), deterministic=True)[0],
             config.eval_episodes,
@@ -498,7 +518,8 @@ def _train_seed(
     def add_point() -> None:
         """Evaluate now: one more curve point, and the snapshot when it is the best so far."""
         nonlocal best, best_reward
-        reward = evaluate_now()
+        reward, success = evaluate_now()
+        log_agent_eval(logger, int(model.num_timesteps), reward, success)
         curve_steps.append(int(model.num_timesteps))
         curve_rewards.append(reward)
         if reward > best_reward:
@@ -556,9 +577,12 @@ def _train_seed(
                     remaining,
                     callback=CallbackList([decay, Monitor(bar)]),
                     reset_num_timesteps=False,
+                    log_interval=agent_log_interval(config.episode_steps, config.eval_every),
                 )
             except KeyboardInterrupt:
                 _save_checkpoint(folder, model, venv, progress_state(), best)
+                if logger is not None:
+                    logger.close()
                 raise
         if curve_steps[-1] != int(model.num_timesteps):
             add_point()
@@ -580,6 +604,9 @@ def _train_seed(
     done_dir.rename(folder)
     venv.close()
     eval_env.close()
+    if logger is not None:
+        logger.close()
+        finish_wandb(wandb_run)
     return SeedRun(
         seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"], final["updates"],
         best,
@@ -624,16 +651,19 @@ def plot_curve(steps: np.ndarray, rewards: np.ndarray, out: Path, title: str) ->
     return out
 
 
-def _seed_setup(config: TrainAgentConfig, ckpt_root: Path) -> dict[str, Any]:
-    """A Ray worker's vision model (features states) and where the checkpoints go."""
+def _seed_setup(config: TrainAgentConfig, ckpt_root: Path, log_dir: Path | None = None,
+                wandb: str | None = None) -> dict[str, Any]:
+    """A Ray worker's vision model (features states), where the checkpoints and logs go."""
     vision_model = load_vision_model(config.vision) if config.vision is not None else None
-    return {"config": config, "vision": vision_model, "ckpt_root": ckpt_root}
+    return {"config": config, "vision": vision_model, "ckpt_root": ckpt_root,
+            "log_dir": log_dir, "wandb": wandb}
 
 
 def _seed_task(state: dict[str, Any], seed: int) -> SeedRun:
     # resume=True: the driver emptied the checkpoint folders of a fresh run, so a first try
     # starts from scratch and a retry (its worker died) continues from the seed's checkpoint
-    return _train_seed(state["config"], seed, state["vision"], state["ckpt_root"], True, False)
+    return _train_seed(state["config"], seed, state["vision"], state["ckpt_root"], True, False,
+                       state["log_dir"], state["wandb"])
 
 
 def _refuse_inference_only(out: Path) -> None:
@@ -658,14 +688,18 @@ def train_agent(
     show_progress: bool = True,
     plot: bool = True,
     backend: Backend | None = None,
+    log_dir: str | Path | None = None,
+    wandb: str | None = None,
 ) -> TrainAgentResult:
     """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG).
 
     ``backend`` ray: one seed per task (a Ray worker each), each seed with its own checkpoint
     folder ``<out>.checkpoint/seed_<s>`` (on storage every worker sees); otherwise the seeds
-    run one after another here.
+    run one after another here. ``log_dir``: TensorBoard event files, one folder per seed
+    (:mod:`retinakit.run_log`; None: none); ``wandb``: a Weights & Biases project mirroring them.
     """
     config.validate()
+    log_dir = Path(log_dir).resolve() if log_dir is not None else None
     out = Path(out)
     if resume and not checkpoint_dir(out).exists() and out.is_file():
         _refuse_inference_only(out)
@@ -706,7 +740,8 @@ def train_agent(
     with terminate_as_interrupt():
         if backend is not None and backend.is_ray:
             tasks = ordered_map(_seed_task, list(config.seeds), backend=backend,
-                                setup=_seed_setup, setup_args=(config, ckpt_root.resolve()),
+                                setup=_seed_setup,
+                                setup_args=(config, ckpt_root.resolve(), log_dir, wandb),
                                 describe=lambda seed: f"seed {seed}")
             with progress_bar(len(config.seeds), "train-agent seeds", unit="seeds",
                               disable=not show_progress) as bar:
@@ -717,7 +752,8 @@ def train_agent(
         else:
             for seed in config.seeds:
                 runs.append(
-                    _train_seed(config, seed, vision_model, ckpt_root, resume, show_progress))
+                    _train_seed(config, seed, vision_model, ckpt_root, resume, show_progress,
+                                log_dir, wandb))
     steps, rewards = _curve_arrays(runs)
 
     with ArtifactWriter(

@@ -57,6 +57,7 @@ from retinakit.progress import (
     stop_at_safe_point,
     terminate_as_interrupt,
 )
+from retinakit.run_log import VisionRunLog, finish_wandb, start_wandb
 from retinakit.threads import set_threads
 from retinakit.vision.data import (
     CorticalData,
@@ -90,7 +91,8 @@ from retinakit.vision.store import (
 
 #: Config fields that only say how to run, not what is computed: not part of the stored config,
 #: so a run may be resumed with other values.
-RUNTIME_FIELDS = ("device", "num_threads", "data", "out", "checkpoint_minutes")
+RUNTIME_FIELDS = ("device", "num_threads", "data", "out", "checkpoint_minutes", "log_dir",
+                  "wandb")
 #: Config fields that only say where a run ends: a partial run may be resumed with other values
 #: (its epochs so far do not depend on them), e.g. to go on past --epochs until it converges.
 RUN_LENGTH_FIELDS = ("epochs", "min_lr")
@@ -173,6 +175,11 @@ class TrainVisionConfig:
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs, several times slower on CPUs
     without (AVX2 only: 6 against 74 img/s for ResNet128 on an AMD EPYC). Stored: it changes
     the result."""
+    log_dir: str = ""
+    """Folder of TensorBoard event files (:class:`retinakit.run_log.VisionRunLog`; "": none;
+    the CLI's default is beside ``out``)."""
+    wandb: str = ""
+    """A Weights & Biases project mirroring those logs ("": none)."""
 
 
 def validate_config(cfg: TrainVisionConfig) -> None:
@@ -264,11 +271,13 @@ def _run_epoch(
     on_batch: Callable[[int, float], None] | None = None,
     precision: str = "fp32",
     progress: EpochProgress | None = None,
+    observe: Callable[[np.ndarray, np.ndarray, np.ndarray], None] | None = None,
 ) -> float:
     """One pass; trains when ``optimizer`` is given. Returns the mean per-image MSE.
 
     With ``progress`` the pass skips the ``progress.batches`` batches already done (drawn, not
-    run) and counts into it after each batch, before ``on_batch``."""
+    run) and counts into it after each batch, before ``on_batch``. ``observe(images, targets,
+    predictions)`` sees each batch's predictions (the run log's validation summary)."""
     loss_fn = nn.MSELoss()
     model.train(optimizer is not None)
     progress = progress if progress is not None else EpochProgress()
@@ -279,6 +288,8 @@ def _run_epoch(
             with autocast(device, precision):
                 prediction = model(x)
             loss = loss_fn(prediction.float(), y)
+            if observe is not None:
+                observe(images, targets, prediction.detach().float().cpu().numpy())
             if optimizer is not None:
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()
@@ -564,6 +575,7 @@ def train_vision(
             checkpoint(f)
         n_train = len(train_idx)
         saver = _MidEpochSaver(f, model, optimizer, scheduler, cfg.checkpoint_minutes)
+        run_log = _open_run_log(stack, cfg, meta, n_train, epochs_done, resumed)
 
         # with min_lr the run may end before its last epoch (the bar's eta is then an upper bound)
         of_epochs = f"{cfg.epochs} at most" if cfg.min_lr > 0 else str(cfg.epochs)
@@ -584,7 +596,7 @@ def train_vision(
 
                 def on_batch(
                     n: int,
-                    loss: float,  # noqa: ARG001 - the running mean is in progress
+                    loss: float,
                     epoch: int = epoch,
                     progress: EpochProgress = progress,
                     started: float = started,
@@ -595,6 +607,8 @@ def train_vision(
                         f"epoch {epoch + 1}/{of_epochs} train "
                         f"{progress.loss_sum / progress.images:.4f} best val {best:.4f}"
                     )
+                    if run_log is not None:
+                        run_log.train_batch(epoch, progress.images, progress.batches, loss)
                     saver.after_batch(epoch, progress, started)
                     if batch_callback is not None:
                         batch_callback(epoch + 1, progress.batches)
@@ -610,6 +624,7 @@ def train_vision(
                         cfg.precision,
                         progress,
                     )
+                train_s = progress.seconds + time.perf_counter() - started
                 if cfg.checkpoint_minutes > 0:  # a kill during validation loses no training
                     saver.save(epoch, progress, started)
                 if cfg.precise_bn:  # a seeded draw of its own: the epochs' order is unchanged
@@ -619,7 +634,8 @@ def train_vision(
                                      np.random.default_rng([cfg.seed, epoch, 1]), min_batch=2),
                         cfg.precise_bn, device, cfg.precision)
                 val_loss = _run_epoch(
-                    model, data.batches(test_idx, 256), device, None, precision=cfg.precision
+                    model, data.batches(test_idx, 256), device, None, precision=cfg.precision,
+                    observe=run_log.validation_batch if run_log is not None else None,
                 )
                 scheduler.step(val_loss)
                 if val_loss < best_val:
@@ -642,6 +658,9 @@ def train_vision(
                 bar.status(
                     f"epoch {epoch + 1}/{of_epochs} train {train_loss:.4f} val {val_loss:.4f}"
                 )
+                if run_log is not None:
+                    run_log.epoch(epoch, train_loss=train_loss, val_mse=val_loss, lr=lr,
+                                  images_per_s=progress.images / max(train_s, 1e-9))
                 if epoch_callback is not None:
                     epoch_callback(epoch + 1, row)
             # a run resumed mid-epoch that then ends at once (its --epochs, or converged by a
@@ -653,6 +672,30 @@ def train_vision(
                 bar.status(f"converged after epoch {int(f.attrs['epochs_done'])}: the learning "
                            f"rate is below min_lr {cfg.min_lr:g}")
     return _result_of(out)
+
+
+def _open_run_log(stack: ExitStack, cfg: TrainVisionConfig, meta: Any, n_train: int,
+                  epochs_done: int, resumed: EpochProgress | None) -> VisionRunLog | None:
+    """The run's TensorBoard log (None without ``cfg.log_dir``), closed with ``stack``; a
+    resumed run's log drops what was logged after its checkpoint."""
+    if not cfg.log_dir:
+        return None
+    from retinakit.errors import RetinakitError
+
+    folder = Path(cfg.log_dir)
+    run = start_wandb(cfg.wandb, folder, Path(cfg.out).stem, _stored_config(cfg))
+    stack.callback(finish_wandb, run)
+    try:  # where each cortical pixel looks, to draw (u, v) on the images
+        positions = cortical_positions(meta)
+    except RetinakitError:  # the data's retina is not here: the summary prints (u, v) only
+        positions = None
+    done = epochs_done * n_train + (resumed.images if resumed is not None else 0)
+    log = VisionRunLog(folder, n_train=n_train,
+                       batches_per_epoch=max(1, n_train // cfg.batch_size),
+                       image_size=(meta.image_width, meta.image_height), positions=positions,
+                       purge_step=done + 1 if done else None)
+    stack.callback(log.close)
+    return log
 
 
 def _extends_finished(cfg: TrainVisionConfig, out: Path) -> bool:
