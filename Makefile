@@ -11,7 +11,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install docs lerobot-check test lint demo paper pipeline zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
+.PHONY: install docs lerobot-check test lint demo paper pipeline replay zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -94,7 +94,9 @@ demo: install
 	    SCALE=0.35 EPOCHS=4 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
 	    VISION_EPISODES=20 KEEP_IMAGES=1
 	$(MAKE) --no-print-directory zoo-reference RUN=$(RUNS)/demo
+	$(MAKE) --no-print-directory replay RUN=$(RUNS)/demo WIDTH=320 HEIGHT=200
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
+	@echo "its video: $(RUNS)/demo/replay.mp4; its training curves: tensorboard --logdir $(RUNS)/demo"
 
 # `make paper N=... EPOCHS=...`: any of its settings can be given on the command line.
 paper_arg = $(if $(filter command line,$(origin $(1))),$($(1)),$(2))
@@ -181,6 +183,13 @@ $(RUN)/agent_eval.h5: $(RUN)/agent.h5
 $(RUN)/agent_vision_eval.h5: $(RUN)/agent.h5 $(RUN)/vision.h5
 	$(RK) evaluate $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
 	    --episodes $(VISION_EPISODES) --steps 5 $(BK) --out $@
+
+# A browser-playable video (H.264) of the run's agent centring the target where the run's own
+# retina and ResNet locate it: camera, cortical and back-projected images, step by step.
+replay: $(RUN)/replay.mp4
+$(RUN)/replay.mp4: $(RUN)/agent.h5 $(RUN)/vision.h5
+	$(RK) evaluate $(RUN)/agent.h5 --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) \
+	    --height $(HEIGHT) --episodes 2 --steps 5 --video $@ --video-episodes 2
 
 $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_vision_eval.h5 $(BASELINE)
 	$(RK) export $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported

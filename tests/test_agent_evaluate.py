@@ -28,6 +28,7 @@ from retinakit.agent.evaluate import (
 )
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
+from retinakit.video import mark_camera, read_video
 from retinakit_cli.main import app
 from tests.test_agent_train import TINY, build_tiny_vision, tiny_config
 
@@ -130,25 +131,29 @@ def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
 
 def test_episode_frames_mark_the_truth_and_what_the_locator_saw():
     # 2 frames of 120x90 grey: the truth (red dot) from start_uv then uv; the locator's
-    # (u, v) (yellow ring, radius 3) from seen_uv, only when asked for.
+    # (u, v) (yellow ring, radius 4) from seen_uv, only when asked for.
     grey = np.full((90, 120, 3), 128, np.uint8)
     record = _record([-0.3], [(0.5, -0.5)], [False])
     record.frames = [grey, grey]
     record.start_uv = np.array([-0.5, 0.5], np.float32)
     record.seen_uv = [np.array([0.0, -0.5], np.float32), np.array([-0.5, 0.0], np.float32)]
-    first, second = episode_frames(record, show_seen=True)
-    np.testing.assert_array_equal(first[67, 30], (255, 0, 0))  # (-0.5, 0.5) -> x 30, y 67
-    np.testing.assert_array_equal(second[22, 90], (255, 0, 0))  # (0.5, -0.5) -> x 90, y 22
-    np.testing.assert_array_equal(first[22, 63], (255, 220, 0))  # ring of (0, -0.5), radius 3
-    np.testing.assert_array_equal(second[45, 33], (255, 220, 0))  # ring of (-0.5, 0)
+    frames = episode_frames(record, show_seen=True, index=3)
+    assert [(f.episode, f.step, f.steps) for f in frames] == [(3, 0, 1), (3, 1, 1)]
+    assert frames[0].reward is None and frames[1].reward == pytest.approx(-0.3)
+    first, second = (mark_camera(f.image, f.true_uv, f.seen_uv) for f in frames)
+    np.testing.assert_array_equal(first[67, 30], (230, 30, 30))  # (-0.5, 0.5) -> x 30, y 67
+    np.testing.assert_array_equal(second[22, 90], (230, 30, 30))  # (0.5, -0.5) -> x 90, y 22
+    assert (first[22, 56] == (255, 220, 0)).all()  # ring of (0, -0.5) -> x 60, radius 4
+    assert (second[45, 34] == (255, 220, 0)).all()  # ring of (-0.5, 0) -> x 30, y 45
     assert (first[22, 60] == 128).all()  # the ring is hollow
     plain = episode_frames(record, show_seen=False)
-    assert not (plain[0] == (255, 220, 0)).all(axis=-1).any()
-    np.testing.assert_array_equal(plain[0][67, 30], (255, 0, 0))
+    assert all(f.seen_uv is None for f in plain)
+    marked = mark_camera(plain[0].image, plain[0].true_uv, None)
+    assert not (marked == (255, 220, 0)).all(axis=-1).any()
     assert (grey == 128).all()  # the recorded frames are not drawn on
 
 
-def test_video_and_strip_of_one_episode(agent, tmp_path):
+def test_video_and_strip_of_the_first_episodes(agent, tmp_path):
     strip = tmp_path / "episode.png"
     cfg = EvaluateAgentConfig(
         agent=str(agent), episodes=1, steps=3, width=TINY[0], height=TINY[1], video=str(strip)
@@ -156,18 +161,22 @@ def test_video_and_strip_of_one_episode(agent, tmp_path):
     result = evaluate_agent(cfg, show_progress=False)
     assert result.video == strip
     image = cv2.imread(str(strip))
-    assert image.shape == (TINY[1], 4 * TINY[0] + 3 * 4, 3)  # reset + 3 steps, 4 px gaps
+    # reset + 3 steps in columns 4 px apart, each the camera above cortical and back-projected
+    assert image.shape[1] == 4 * TINY[0] + 3 * 4 and image.shape[0] > 2 * TINY[1]
     movie = tmp_path / "episode.mp4"
     evaluate_agent(
         EvaluateAgentConfig(
-            agent=str(agent), episodes=2, steps=3, width=TINY[0], height=TINY[1], video=str(movie)
+            agent=str(agent), episodes=3, steps=3, width=TINY[0], height=TINY[1],
+            video=str(movie), video_episodes=2,
         ),
         show_progress=False,
     )
-    capture = cv2.VideoCapture(str(movie))
-    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 4
-    assert int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)) == TINY[0]
-    capture.release()
+    frames, meta = read_video(movie)
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert len(frames) == 2 * 4  # two episodes of a reset and 3 steps
+    h, w = frames[0].shape[:2]
+    assert h % 2 == 0 and w % 2 == 0 and w > 3 * TINY[0]  # camera, cortical, back-projected
+    assert not np.array_equal(frames[0], frames[1])  # the agent moved the camera
 
 
 def _replay(record, seed: int, locate=None, with_env: bool = False,

@@ -156,7 +156,7 @@ def train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation: int = 2) 
     at step 0), as a SIGTERM mid-run would."""
     import retinakit.agent.train as train_module
 
-    original = train_module.mean_episode_reward
+    original = train_module.episodes_summary
     calls = {"n": 0}
 
     def interrupting(*args, **kwargs):
@@ -165,7 +165,7 @@ def train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation: int = 2) 
             raise Interrupted()
         return original(*args, **kwargs)
 
-    monkeypatch.setattr(train_module, "mean_episode_reward", interrupting)
+    monkeypatch.setattr(train_module, "episodes_summary", interrupting)
     with pytest.raises(KeyboardInterrupt):
         train_agent(cfg, out, show_progress=False)
     monkeypatch.undo()

@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 from typer.testing import CliRunner
 
 from retinakit.agent.tracking import STAGES, TrackConfig, track, write_tracking
 from retinakit.artifacts import open_artifact
+from retinakit.video import read_video
 from retinakit_cli.main import app
 
 runner = CliRunner()
@@ -82,11 +82,12 @@ def test_track_cli_with_video(tmp_path):
     for text in ("tracking error, mean / p95 (px)", "inside the fovea", "loop rate",
                  "render", "network", "policy", "ik"):
         assert text in res.output
-    capture = cv2.VideoCapture(str(video))
-    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == 7  # the reset and 6 steps
-    ok, frame = capture.read()
-    capture.release()
-    assert ok and frame.shape[0] == 100 and frame.shape[1] > 160  # view + error plot
+    frames, meta = read_video(video)
+    assert meta["codec"] == "h264" and meta["pix_fmt"].startswith("yuv420p")
+    assert len(frames) == 7  # the reset and 6 steps
+    # the view, cortical and back-projected images, and the error plot, above the caption
+    assert frames[0].shape[0] > 100 and frames[0].shape[1] > 3 * 160
+    assert not np.array_equal(frames[0], frames[-1])
     with open_artifact(out, "evaluation") as fh:
         assert fh.attrs["locator"] == "threshold" and fh.attrs["motion"] == "linear"
         assert fh["stage_ms"][0, :, 0].min() > 0  # it rendered every step

@@ -340,6 +340,37 @@ def test_agent_card_and_zoo_entry(agent, tmp_path):
     assert "success_rate" in entry.metrics
 
 
+def test_zoo_replay_writes_a_video_a_strip_and_the_cards_section(agent, vision, tmp_path):
+    from retinakit.video import read_video
+    from retinakit.zoo.replay import LOCATOR_AGENT, REPLAY_STRIP, REPLAY_VIDEO
+
+    root = tmp_path / "zoo"
+    add_model(LOCATOR_AGENT, agent["model"], [agent["evaluation"]], root=root)
+    res = runner.invoke(app, ["zoo", "replay", LOCATOR_AGENT, "--episodes", "1", "--root",
+                              str(root)])
+    assert res.exit_code == 0, res.output
+    folder = root / LOCATOR_AGENT
+    frames, meta = read_video(folder / REPLAY_VIDEO)
+    assert meta["codec"] == "h264" and len(frames) == 6  # the reset and 5 steps
+    assert not np.array_equal(frames[0], frames[-1])
+    assert (folder / REPLAY_STRIP).stat().st_size < 500_000
+    card = (folder / "README.md").read_text()
+    assert f"![{LOCATOR_AGENT}: the first episode, step by step]({REPLAY_STRIP})" in card
+    assert card.index("## Replay") < card.index("## Evaluation")
+    # a card made again keeps its replay, once
+    add_model(LOCATOR_AGENT, agent["model"], [agent["evaluation"]], root=root)
+    assert (folder / "README.md").read_text().count("## Replay") == 1
+    # a vision model replays as the locator of the zoo's dynamics agent, through its retina
+    add_model("tiny_vision", vision["model"], [], root=root)
+    from retinakit.zoo.replay import write_replay
+
+    replay = write_replay("tiny_vision", root, episodes=1)
+    frames, _ = read_video(replay.video)
+    assert len(frames) == 6 and "locates it" in replay.card.read_text()
+    with pytest.raises(ConfigError, match="not in the zoo"):
+        write_replay("nothing", root)
+
+
 def test_card_metrics_show_each_input_of_a_merged_dataset():
     from retinakit.zoo.cards import _metrics_rows
 

@@ -126,6 +126,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         agent_seed=options["agent_seed"], snapshot=options["snapshot"],
         width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
+        video_episodes=options.get("video_episodes", 1),
         precision=options["precision"] or "",
         fixations=options["fixations"], saccade=options["saccade"], stereo=options["stereo"],
     )
@@ -250,9 +251,13 @@ def evaluate(
                                     help="agent: also a table of every target object (the "
                                          "members of a set), as the artifact records them."),
     video: Path = typer.Option(None, "--video",
-                               help="agent: a video (.mp4) or image strip (.png) of episode 1: "
-                                    "the cross is the view centre, the red dot the target, the "
-                                    "yellow ring where the locator saw it."),
+                               help="agent: a browser-playable video (.mp4, H.264) or image "
+                                    "strip (.png) of the first episodes: the camera view (the "
+                                    "cross is the fixation, the red dot the target, the yellow "
+                                    "ring where the locator saw it) beside the cortical and "
+                                    "back-projected images, with each step's reward."),
+    video_episodes: int = typer.Option(1, "--video-episodes",
+                                       help="agent: episodes the --video shows."),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
     workers: int = typer.Option(None, "--workers", "-w",
@@ -321,6 +326,7 @@ def evaluate(
             "width": width,
             "height": height,
             "video": video,
+            "video_episodes": video_episodes,
             "by_object": by_object_,
         },
     )

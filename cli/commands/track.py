@@ -57,8 +57,11 @@ def track_command(
     threads: int = typer.Option(1, "--threads", help="CPU threads for torch."),
     acquire_steps: int = typer.Option(5, "--acquire-steps", help="First steps (the first "
                                       "centring) left out of the tracking metrics."),
-    video: Path = typer.Option(None, "--video", help="An .mp4 of episode 1: the camera view "
-                               "with the target and fixation marked, and the error over time."),
+    video: Path = typer.Option(None, "--video", help="A browser-playable .mp4 (H.264) of the "
+                               "first episodes: the camera view with the target and fixation "
+                               "marked, the cortical and back-projected images, and the error "
+                               "over time."),
+    video_episodes: int = typer.Option(1, "--video-episodes", help="Episodes the --video shows."),
     out: Path = typer.Option(None, "--out", "-o", help="Write the evaluation artifact here."),
 ) -> None:
     """Track a moving object: a dynamics agent centres the camera on a target that moves
@@ -71,7 +74,8 @@ def track_command(
         motion=motion, speed=speed, steps=steps, episodes=episodes, object=object_ or "cube",
         rate=rate, dt=dt, radius=radius, seed=seed, width=width, height=height,
         precision=precision or "", threads=threads, acquire_steps=acquire_steps,
-        video=None if video is None else str(video), fixations=fixations, saccade=saccade,
+        video=None if video is None else str(video), video_episodes=video_episodes,
+        fixations=fixations, saccade=saccade,
         stereo=stereo,
     )
     result = track(cfg)

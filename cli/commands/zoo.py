@@ -150,5 +150,25 @@ def zoo_add(
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 
 
+@zoo_app.command("replay")
+@handle_errors
+def zoo_replay(
+    names: list[str] = typer.Argument(None, help="Zoo entries (default: every one).",
+                                      show_default=False),
+    episodes: int = typer.Option(2, "--episodes", min=1, help="Episodes in the video."),
+    root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
+) -> None:
+    """Write each entry's replay.mp4 (H.264: camera, cortical and back-projected images, step
+    by step) and replay.png (its first episode as a strip) beside its card, and the card's
+    Replay section. An agent replays itself; a vision model locates the target for the zoo's
+    dynamics agent."""
+    from retinakit.zoo.replay import write_replay
+
+    for name in names or [e.name for e in list_models(root)]:
+        replay = write_replay(name, root, episodes=episodes, show_progress=True)
+        out_console.print(f"wrote {replay.video} and {replay.strip} (mean episode reward "
+                          f"{replay.mean_reward:+.3f}); updated {replay.card}")
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(zoo_app, name="zoo")

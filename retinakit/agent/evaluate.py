@@ -58,6 +58,7 @@ from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.sim.objects import check_objects
+from retinakit.video import VideoFrame, check_video_path, locator_retina, write_video
 
 #: Evaluation episodes are seeded from here unless told otherwise (unlike training's).
 DEFAULT_EVAL_SEED = 2_000_000
@@ -102,8 +103,11 @@ class EvaluateAgentConfig:
     #: Camera image size; None: the agent's training size (or the environment default).
     width: int | None = None
     height: int | None = None
-    #: Write a video (.mp4) or an image strip (.png) of the first episode here.
+    #: Write a video (.mp4, H.264) or an image strip (.png) of the first episodes here
+    #: (:mod:`retinakit.video`: camera, cortical and back-projected images).
     video: str | None = None
+    #: How many episodes (of the first group) the video shows.
+    video_episodes: int = 1
     #: Numerics of the vision model ("fp32" or "bf16"); "": those it was trained in.
     precision: str = ""
     #: ``locator="vision"``: fixations per frame (1, or a k x k grid: 9, 25) and their spacing
@@ -132,10 +136,9 @@ class EvaluateAgentConfig:
         check_locator_fixations(self.locator, self.fixations, self.saccade, self.stereo)
         for group in self.groups:
             self.scene_config(group)  # validates every scene option, one line each
-        require(
-            self.video is None or Path(self.video).suffix.lower() in (".mp4", ".png"),
-            f"--video: expected a .mp4 or .png path, found {self.video!r}",
-        )
+        check_video_path(self.video)
+        require(self.video_episodes >= 1,
+                f"--video-episodes: expected >= 1, found {self.video_episodes}")
 
     def __post_init__(self) -> None:
         self.randomise = tuple(self.randomise)
@@ -171,6 +174,8 @@ class AgentEvaluation:
     final_error_px: np.ndarray
     metrics: dict[str, Any]
     video: Path | None = None
+    #: The retina the video shows (the locator's; None: the display retina).
+    video_retina: Any = field(default=None, repr=False)
     records: list[EpisodeRecord] = field(default_factory=list, repr=False)
     #: Index of each episode's group in ``groups``.
     group: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int32))
@@ -329,56 +334,18 @@ def _frame_fn(env_base: Any):
     return frame
 
 
-def write_video(frames: list[np.ndarray], path: Path, fps: int = 2) -> Path:
-    """A video (.mp4, mp4v) or a horizontal image strip (.png) of an episode's frames."""
-    import cv2
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if path.suffix.lower() == ".png":
-        gap = np.full((frames[0].shape[0], 4, 3), 255, np.uint8)
-        strip = np.concatenate([x for f in frames for x in (f, gap)][:-1], axis=1)
-        cv2.imwrite(str(path), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
-        return path
-    height, width = frames[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (width, height))
-    try:
-        for f in frames:
-            writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
-    return path
-
-
-def _mark_centre(image: np.ndarray, uv: np.ndarray | None,
-                 seen: np.ndarray | None = None) -> np.ndarray:
-    """The frame with a cross at the image centre, a red dot at the target (when known) and,
-    for a locator other than the oracle, a yellow ring where the locator saw it."""
-    import cv2
-
-    img = np.ascontiguousarray(image.copy())
-    h, w = img.shape[:2]
-    s = max(3, min(h, w) // 30)
-
-    def pixel(point: np.ndarray) -> tuple[int, int]:
-        return int((point[0] + 1) * w / 2), int((point[1] + 1) * h / 2)
-
-    cv2.line(img, (w // 2 - s, h // 2), (w // 2 + s, h // 2), (255, 255, 255), 1)
-    cv2.line(img, (w // 2, h // 2 - s), (w // 2, h // 2 + s), (255, 255, 255), 1)
-    if uv is not None and np.all(np.isfinite(uv)):
-        cv2.circle(img, pixel(uv), max(2, s // 2), (255, 0, 0), -1)
-    if seen is not None and np.all(np.isfinite(seen)):
-        cv2.circle(img, pixel(seen), s, (255, 220, 0), 1)
-    return img
-
-
-def episode_frames(episode: EpisodeRecord, show_seen: bool) -> list[np.ndarray]:
-    """An episode's recorded frames, marked (see :func:`_mark_centre`): the target's true
-    position in every frame, and with ``show_seen`` the locator's (u, v) the agent was given
-    (dynamics agents record it)."""
+def episode_frames(episode: EpisodeRecord, show_seen: bool, index: int = 0) -> list[VideoFrame]:
+    """An episode's recorded frames for :mod:`retinakit.video`: the target's true position in
+    every frame, with ``show_seen`` the locator's (u, v) the agent was given (dynamics agents
+    record it), and each step's reward; ``index``: the episode's number."""
     truth = [episode.start_uv, *episode.uv]
     seen = list(episode.seen_uv) if show_seen else []
-    return [_mark_centre(f, truth[i] if i < len(truth) else None,
-                         seen[i] if i < len(seen) else None)
+    steps = len(episode.rewards)
+    totals = np.cumsum(episode.rewards)
+    return [VideoFrame(image=f, true_uv=truth[i] if i < len(truth) else None,
+                       seen_uv=seen[i] if i < len(seen) else None, episode=index, step=i,
+                       steps=steps, reward=episode.rewards[i - 1] if 0 < i <= steps else None,
+                       total=float(totals[i - 1]) if 0 < i <= steps else None)
             for i, f in enumerate(episode.frames)]
 
 
@@ -422,7 +389,8 @@ def _eval_teardown(state: dict[str, Any]) -> None:
 def _eval_task(state: dict[str, Any], item: tuple[int, int, int]
                ) -> tuple[list[EpisodeRecord], tuple[int, int]]:
     """Episodes ``first .. last - 1`` of group ``g`` (each seeded by its index alone); the
-    first episode of the first group records its frames when a video is asked for."""
+    first ``video_episodes`` of the first group record their frames when a video is asked
+    for."""
     g, first, last = item
     cfg, agent = state["cfg"], state["agent"]
     if state["group"] != g:
@@ -434,7 +402,7 @@ def _eval_task(state: dict[str, Any], item: tuple[int, int, int]
     base = env.unwrapped
     records = []
     for i in range(first, last):
-        frame = _frame_fn(base) if (cfg.video and g == 0 and i == 0) else None
+        frame = _frame_fn(base) if (cfg.video and g == 0 and i < cfg.video_episodes) else None
         records.append(run_episode(env, agent.act, cfg.seed + i, frame=frame,
                                    uv_in_state=agent.state == "dynamics"))
     return records, (base.config.width, base.config.height)
@@ -465,6 +433,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
     records: list[EpisodeRecord] = []
     group_of: list[int] = []
     video = None
+    frames: list[VideoFrame] = []
     image_size = (0, 0)
     total = cfg.episodes * len(cfg.groups)
     ranges = [(g, first, min(first + EPISODES_PER_TASK, cfg.episodes))
@@ -482,13 +451,17 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
                 records.append(episode)
                 group_of.append(g)
                 if episode.frames:
-                    frames = episode_frames(episode, show_seen=locator != "oracle")
-                    video = write_video(frames, Path(cfg.video))  # type: ignore[arg-type]
+                    frames += episode_frames(episode, locator != "oracle",
+                                             index=len(records) - 1)
             # One advance per range (its episodes arrive together): advancing once per
             # episode made rich's rate a burst's, ~10^5 episodes/s.
             bar.advance(len(done))
             rewards = [r.reward for r in records]
             bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
+    retina = None
+    if frames:
+        retina = locator_retina(vision_model)
+        video = write_video(frames, Path(cfg.video), retina=retina)  # type: ignore[arg-type]
     metrics = summarise(records, image_size)
     metrics.update(
         state=agent.state,
@@ -527,6 +500,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
         ).astype(np.float32),
         metrics=metrics,
         video=video,
+        video_retina=retina,
         records=records,
         group=groups,
         groups=cfg.groups,

@@ -43,6 +43,7 @@ from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.config import require
 from retinakit.sim.motion import MOTIONS
+from retinakit.video import VideoFrame, check_video_path, locator_retina, write_video
 
 STAGES = ("render", "retina", "network", "policy", "ik")
 #: |u| and |v| below this: the target is inside the fovea.
@@ -89,8 +90,11 @@ class TrackConfig:
     threads: int = 1
     #: Steps left out of the tracking metrics: the first centring from the random start.
     acquire_steps: int = 5
-    #: A video (.mp4) of the first episode: camera view with marks, and the error over time.
+    #: A video (.mp4, H.264) of the first episodes (:mod:`retinakit.video`): camera view with
+    #: marks, cortical and back-projected images, and the error over time.
     video: str | None = None
+    #: How many episodes the video shows.
+    video_episodes: int = 1
     #: "auto", "egl" or "tiny".
     renderer: str = "auto"
     #: ``locator="vision"``: fixations per frame and their spacing (``retinakit.vision.fixations``).
@@ -116,8 +120,9 @@ class TrackConfig:
         require(0 <= self.acquire_steps < self.steps,
                 f"--acquire-steps: expected 0 to steps - 1 ({self.steps - 1}), "
                 f"found {self.acquire_steps}")
-        require(self.video is None or Path(self.video).suffix.lower() == ".mp4",
-                f"--video: expected a .mp4 path, found {self.video!r}")
+        check_video_path(self.video, strip=False)
+        require(self.video_episodes >= 1,
+                f"--video-episodes: expected >= 1, found {self.video_episodes}")
         from retinakit.vision.fixations import check_locator_fixations
 
         check_locator_fixations(self.locator, self.fixations, self.saccade, self.stereo)
@@ -137,7 +142,8 @@ class TrackResult:
     traces: dict[str, np.ndarray]
     metrics: dict[str, Any]
     video: Path | None = None
-    frames: list[np.ndarray] = field(default_factory=list, repr=False)
+    #: The video's frames (the first ``video_episodes`` episodes), when one was asked for.
+    frames: list[VideoFrame] = field(default_factory=list, repr=False)
 
 
 def _stats(values: np.ndarray) -> dict[str, float]:
@@ -241,21 +247,24 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
         "stage_ms": np.zeros((E, T, len(STAGES)), np.float32),
         "start_uv": np.zeros((E, 2), np.float32),
     }
-    frames: list[np.ndarray] = []
+    frames: list[VideoFrame] = []
     want_video = cfg.video is not None
     try:
         with progress_bar(E * T, "track", unit="steps", disable=not show_progress) as bar:
             for e in range(E):
                 obs, info = env.reset(seed=cfg.seed + e)
                 tr["start_uv"][e] = info["oracle_uv"]
-                if want_video and e == 0:
-                    frames.append(_frame(base))
+                filmed = want_video and e < cfg.video_episodes
+                total = 0.0
+                if filmed:
+                    frames.append(VideoFrame(_frame(base), tr["start_uv"][e].copy(), None, e, 0,
+                                             T))
                 start = time.perf_counter()
                 for k in range(T):
                     t0 = time.perf_counter()
                     action = np.asarray(agent.act(obs), dtype=np.float32).reshape(2)
                     t1 = time.perf_counter()
-                    obs, _, _, _, info = env.step(action)
+                    obs, reward, _, _, info = env.step(action)
                     timings = base.timings
                     split = getattr(base.locator, "timings", None) if locator == "vision" else None
                     retina_s = split["retina"] if split else 0.0
@@ -273,9 +282,12 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
                     tr["error_m"][e, k] = np.linalg.norm(info["ee_xy"] - info["object_xyz"][:2])
                     tr["object_xyz"][e, k] = info["object_xyz"]
                     tr["ee_xy"][e, k] = info["ee_xy"]
-                    if want_video and e == 0:
+                    if filmed:
                         t2 = time.perf_counter()
-                        frames.append(_frame(base))
+                        total += float(reward)
+                        frames.append(VideoFrame(_frame(base), tr["object_uv"][e, k].copy(),
+                                                 tr["seen_uv"][e, k].copy(), e, k + 1, T,
+                                                 float(reward), total))
                         start += time.perf_counter() - t2  # the video is not the loop's work
                     if cfg.rate:
                         wait = start + (k + 1) / cfg.rate - time.perf_counter()
@@ -298,7 +310,9 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
                    step_m=speed * dt)
     result = TrackResult(tr, metrics, frames=frames)
     if want_video and frames:
-        result.video = write_tracking_video(frames, tr, 0, size, Path(cfg.video), dt)
+        result.video = write_tracking_video(
+            frames, tr, Path(cfg.video), dt,
+            locator_retina(vision_model) if locator == "vision" else None)
     return result
 
 
@@ -339,38 +353,18 @@ def _error_plot(error: np.ndarray, upto: int, height: int, width: int, dt: float
     return panel
 
 
-def write_tracking_video(frames: list[np.ndarray], tr: dict[str, np.ndarray], episode: int,
-                         size: tuple[int, int], path: Path, dt: float) -> Path:
-    """mp4 (mp4v) at 1/dt frames per second: the camera view with the fixation (white cross,
-    the image centre), the target (red dot, oracle) and what the locator saw (green ring),
-    beside the error over time."""
-    import cv2
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    h, w = frames[0].shape[:2]
-    panel_w = max(240, w)
+def write_tracking_video(frames: list[VideoFrame], tr: dict[str, np.ndarray], path: Path,
+                         dt: float, retina: Any = None) -> Path:
+    """The H.264 MP4 of :mod:`retinakit.video` at 1/dt frames per second (at most 60): each
+    frame's camera view, cortical and back-projected images (``retina``: the locator's, None:
+    the display retina), beside the error over time of its episode."""
+    height = 200
+    for frame in frames:
+        error = tr["error_px"][frame.episode]
+        frame.extra = _error_plot(error, frame.step, height, 240, dt)
+        frame.extra_label = "tracking error"
     fps = max(1.0, min(60.0, 1.0 / dt))
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w + panel_w, h))
-    error = tr["error_px"][episode]
-    try:
-        for i, frame in enumerate(frames):
-            img = np.ascontiguousarray(frame.copy())
-            s = max(4, min(h, w) // 25)
-            cv2.line(img, (w // 2 - s, h // 2), (w // 2 + s, h // 2), (255, 255, 255), 1)
-            cv2.line(img, (w // 2, h // 2 - s), (w // 2, h // 2 + s), (255, 255, 255), 1)
-            uv = tr["start_uv"][episode] if i == 0 else tr["object_uv"][episode, i - 1]
-            if np.all(np.isfinite(uv)):
-                cv2.circle(img, (int((uv[0] + 1) * w / 2), int((uv[1] + 1) * h / 2)),
-                           max(2, s // 2), (255, 0, 0), -1)
-            if i > 0:
-                seen = tr["seen_uv"][episode, i - 1]
-                cv2.circle(img, (int((seen[0] + 1) * w / 2), int((seen[1] + 1) * h / 2)),
-                           s, (0, 255, 0), 1)
-            panel = _error_plot(error, i, h, panel_w, dt)
-            writer.write(cv2.cvtColor(np.concatenate([img, panel], axis=1), cv2.COLOR_RGB2BGR))
-    finally:
-        writer.release()
-    return path
+    return write_video(frames, path, fps=fps, retina=retina)
 
 
 def write_tracking(cfg: TrackConfig, result: TrackResult, out: str | Path) -> Path:

@@ -210,13 +210,19 @@ def model_retina(model: VisionModel) -> Retina:
     return Retina.load(path)
 
 
-def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+def network_retina(model: VisionModel) -> Retina:
+    """:func:`model_retina` rendering the cortical images at the scale the network reads them
+    (the one ``convert`` used: the data's attribute, else its config)."""
     retina = model_retina(model)
-    path = model.retina_path or model.path
-    # the scale convert rendered the cortex at: the data's attribute, else its config
     scale = model.cortical_scale or model.cortical_config.get("scale")
     if scale:
         retina = retina.with_cortical_scale(float(scale))
+    return retina
+
+
+def _retina_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
+    retina = network_retina(model)
+    path = model.retina_path or model.path
 
     def through_retina(images: np.ndarray) -> np.ndarray:
         out = np.asarray(retina.to_cortical(images, dtype=np.uint8))

@@ -27,6 +27,7 @@ from retinakit.zoo.cards import (
     recorded_parent_summaries,
     std_key,
 )
+from retinakit.zoo.replay import keep_replay_section
 
 #: The zoo folder of a source checkout (``model_cards/`` next to the package).
 ZOO_DIR = Path(__file__).resolve().parents[2] / "model_cards"
@@ -183,6 +184,7 @@ def add_model(
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
     model_card(artifact, evals, name=name, out=card, description=description)
+    keep_replay_section(card, name, info.kind)
     entry = ZooEntry(
         name=name,
         kind=info.kind,
