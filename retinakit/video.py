@@ -277,9 +277,8 @@ def write_strip(frames: list[VideoFrame], path: str | os.PathLike, *,
                 retina: Retina | None = None, retina_label: str = "",
                 display_width: int = 200) -> Path:
     """A PNG of the frames in columns (one per step), each column the camera image with its
-    marks above the cortical and the back-projected image, captioned with step and reward."""
-    import cv2
-
+    marks above the cortical and the back-projected image, captioned with step and reward
+    (:func:`save_palette_png`)."""
     composer = FrameComposer(retina, display_width=display_width, retina_label=retina_label)
     columns = []
     for frame in frames:
@@ -294,9 +293,19 @@ def write_strip(frames: list[VideoFrame], path: str | os.PathLike, *,
                                        back], axis=0))
     gap = np.full((columns[0].shape[0], _GAP, 3), 255, np.uint8)
     strip = np.concatenate([x for c in columns for x in (c, gap)][:-1], axis=1)
+    return save_palette_png(strip, path)
+
+
+def save_palette_png(image: np.ndarray, path: str | os.PathLike) -> Path:
+    """``image`` (uint8 RGB) as a 256-colour PNG: about an eighth of the RGB file for these
+    pictures (the zoo's cards carry them), the marks' colours kept (octree quantisation)."""
+    from PIL import Image
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(path), cv2.cvtColor(strip, cv2.COLOR_RGB2BGR))
+    Image.fromarray(np.ascontiguousarray(image, dtype=np.uint8)).quantize(
+        colors=256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE
+    ).save(path, optimize=True)
     return path
 
 

@@ -141,15 +141,21 @@ def test_episode_frames_mark_the_truth_and_what_the_locator_saw():
     assert [(f.episode, f.step, f.steps) for f in frames] == [(3, 0, 1), (3, 1, 1)]
     assert frames[0].reward is None and frames[1].reward == pytest.approx(-0.3)
     first, second = (mark_camera(f.image, f.true_uv, f.seen_uv) for f in frames)
-    np.testing.assert_array_equal(first[67, 30], (230, 30, 30))  # (-0.5, 0.5) -> x 30, y 67
-    np.testing.assert_array_equal(second[22, 90], (230, 30, 30))  # (0.5, -0.5) -> x 90, y 22
-    assert (first[22, 56] == (255, 220, 0)).all()  # ring of (0, -0.5) -> x 60, radius 4
-    assert (second[45, 34] == (255, 220, 0)).all()  # ring of (-0.5, 0) -> x 30, y 45
+
+    def red(px) -> bool:
+        return px[0] > 180 and px[1] < 90 and px[2] < 90
+
+    def yellow(px) -> bool:  # anti-aliased: near (255, 220, 0)
+        return px[0] > 180 and px[1] > 160 and px[2] < 90
+
+    assert red(first[67, 30]) and red(second[22, 90])  # (-0.5, 0.5) -> x 30, y 67 and back
+    assert yellow(first[22, 56]) and yellow(first[22, 64])  # ring of (0, -0.5), radius 4
+    assert yellow(second[45, 34])  # ring of (-0.5, 0) -> x 30, y 45
     assert (first[22, 60] == 128).all()  # the ring is hollow
     plain = episode_frames(record, show_seen=False)
     assert all(f.seen_uv is None for f in plain)
     marked = mark_camera(plain[0].image, plain[0].true_uv, None)
-    assert not (marked == (255, 220, 0)).all(axis=-1).any()
+    assert not any(yellow(px) for px in marked.reshape(-1, 3))
     assert (grey == 128).all()  # the recorded frames are not drawn on
 
 
