@@ -90,9 +90,14 @@ def start_wandb(project: str | None, log_dir: Path | None, name: str,
 
 
 def finish_wandb(run: Any) -> None:
-    """End a run of :func:`start_wandb` (None: nothing)."""
+    """End a run of :func:`start_wandb` (None: nothing), and wandb's patch of TensorBoard's
+    writers with it (the next run of the process, e.g. a multi-seed run's next seed, patches
+    them again; wandb refuses a second patch)."""
     if run is not None:
+        import wandb
+
         run.finish()
+        wandb.tensorboard.unpatch()
 
 
 # --------------------------------------------------------------------------------------------

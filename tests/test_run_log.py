@@ -149,3 +149,8 @@ def test_wandb_offline_mirrors_a_vision_run(tmp_path, monkeypatch):
     train_vision(tiny_config(data, tmp_path / "v.h5", arch="resnet64", epochs=1,
                              log_dir=str(logs), wandb="retinakit-test"), show_progress=False)
     assert list((logs / "wandb").glob("offline-run-*"))
+    # the process's next run (a sweep's, a seed's) mirrors its own logs again
+    train_vision(tiny_config(data, tmp_path / "w.h5", arch="resnet64", epochs=1,
+                             log_dir=str(tmp_path / "tb2"), wandb="retinakit-test"),
+                 show_progress=False)
+    assert list((tmp_path / "tb2" / "wandb").glob("offline-run-*"))
