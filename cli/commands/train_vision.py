@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.table import Table
@@ -24,6 +25,9 @@ from retinakit_cli.log_options import (
     tensorboard_option,
     wandb_option,
 )
+
+if TYPE_CHECKING:
+    from retinakit.vision.train import TrainVisionConfig
 
 
 def _parse_list(text: str | None, option: str, cast: type) -> tuple:

@@ -162,6 +162,7 @@ def zoo_replay(
     by step) and replay.png (its first episode as a strip) beside its card, and the card's
     Replay section. An agent replays itself; a vision model locates the target for the zoo's
     dynamics agent."""
+    from retinakit.zoo.registry import list_models
     from retinakit.zoo.replay import write_replay
 
     for name in names or [e.name for e in list_models(root)]:
