@@ -35,7 +35,7 @@ DISPLAY_TESSELLATION = "8k"
 #: The frame rate of an evaluation's video (its steps are moves, not time).
 EPISODE_FPS = 2.0
 #: H.264 quality for imageio-ffmpeg (0-10; 10 best).
-QUALITY = 6
+QUALITY = 5
 VIDEO_SUFFIXES = (".mp4",)
 STRIP_SUFFIXES = (".png",)
 

@@ -359,7 +359,8 @@ def test_zoo_replay_writes_a_video_a_strip_and_the_cards_section(agent, vision, 
     assert card.index("## Replay") < card.index("## Evaluation")
     # a card made again keeps its replay, once
     add_model(LOCATOR_AGENT, agent["model"], [agent["evaluation"]], root=root)
-    assert (folder / "README.md").read_text().count("## Replay") == 1
+    again = (folder / "README.md").read_text()
+    assert again.count("## Replay") == 1 and "writes both again.\n\n## Evaluation" in again
     # a vision model replays as the locator of the zoo's dynamics agent, through its retina
     add_model("tiny_vision", vision["model"], [], root=root)
     from retinakit.zoo.replay import write_replay

@@ -10,6 +10,7 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
+from retinakit.zoo.replay import REPLAY_EPISODES
 from retinakit_cli.app import handle_errors, out_console
 
 zoo_app = typer.Typer(
@@ -155,7 +156,8 @@ def zoo_add(
 def zoo_replay(
     names: list[str] = typer.Argument(None, help="Zoo entries (default: every one).",
                                       show_default=False),
-    episodes: int = typer.Option(2, "--episodes", min=1, help="Episodes in the video."),
+    episodes: int = typer.Option(REPLAY_EPISODES, "--episodes", min=1,
+                                 help="Episodes in the video."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
 ) -> None:
     """Write each entry's replay.mp4 (H.264: camera, cortical and back-projected images, step

@@ -23,7 +23,7 @@ REPLAY_STRIP = "replay.png"
 #: The zoo agent a vision model's replay runs (with ``--locator vision``).
 LOCATOR_AGENT = "ddpg_dynamics"
 #: Episodes in a card's video (a short one, as the hub repos carry).
-REPLAY_EPISODES = 2
+REPLAY_EPISODES = 1
 #: Width of each step's column in the strip (small: the zoo's files stay small).
 STRIP_WIDTH = 128
 _SECTION = re.compile(r"\n## Replay\n.*?(?=\n## )", re.S)
@@ -64,7 +64,7 @@ def add_replay_section(card: Path, section: str) -> None:
     one)."""
     text = card.read_text()
     if _SECTION.search(text):
-        text = _SECTION.sub(lambda _: section.rstrip("\n"), text, count=1)
+        text = _SECTION.sub(lambda _: section, text, count=1)
     elif "\n## Evaluation\n" in text:
         text = text.replace("\n## Evaluation\n", section + "\n## Evaluation\n", 1)
     else:
