@@ -12,7 +12,10 @@ from retinakit_cli.app import handle_errors, out_console
 @handle_errors
 def export(
     artifact: Path = typer.Argument(..., help="A vision_model or agent artifact."),
-    format: str = typer.Option("torchscript", "--format", "-f", help="torchscript or onnx."),
+    format: str = typer.Option(
+        "torchscript", "--format", "-f",
+        help="torchscript, onnx, or sb3 (agents: SB3's own zip + vecnormalize.pkl).",
+    ),
     out: Path = typer.Option(
         Path("exported"), "--out", "-o", help="Folder for the export and its card."
     ),
@@ -27,7 +30,10 @@ def export(
     A vision model becomes cortical image -> (u, v) or features (camera image -> ... with
     --with-retina); an agent becomes state -> action with its state normaliser folded in. The
     export is run against the PyTorch model on sample inputs first; the largest difference is
-    printed, and nothing is written if it exceeds --tolerance.
+    printed, and nothing is written if it exceeds --tolerance. --format sb3 writes a dynamics
+    agent as stable-baselines3 saves it (`stable_baselines3.DDPG.load`, TD3, SAC: no retinakit
+    import needed for the policy) with its state statistics in vecnormalize.pkl
+    (`VecNormalize.load`) and the registered environment's kwargs in env_kwargs.json.
     """
     from retinakit.zoo.export import ExportConfig, export_model
 
@@ -49,6 +55,8 @@ def export(
             "note: trained in bf16, exported in fp32: max |difference| to its bf16 inference "
             f"{result.trained_precision_diff:.3g} on the sample (retinakit runs it in bf16)"
         )
+    for extra in result.extras:
+        out_console.print(f"wrote {extra}")
     out_console.print(f"wrote {result.card}")
 
 

@@ -1,4 +1,5 @@
-"""``retinakit train-agent`` (and ``retinakit bench agent``): DDPG on the hand-eye task."""
+"""``retinakit train-agent`` (and ``retinakit bench agent``): DDPG (or TD3, SAC) on the hand-eye
+task."""
 
 from __future__ import annotations
 
@@ -52,6 +53,10 @@ def train_agent_command(
     vision: Path = typer.Option(
         None, "--vision", help="features: the vision_model artifact (retina + ResNet)."
     ),
+    algo: str = typer.Option(
+        "ddpg", "--algo", help="ddpg (the paper's), td3 or sac: SB3's TD3 / SAC on the same "
+        "networks and learning rates (SAC evaluated deterministically)."
+    ),
     steps: int = typer.Option(
         100_000, "--steps", help="Environment steps per seed (the paper: 100k)."
     ),
@@ -92,8 +97,8 @@ def train_agent_command(
     update: str = typer.Option(
         "fused",
         "--update",
-        help="Gradient step: fused (hand-fused, fast), compiled (fused + torch.compile), "
-        "autograd, or sb3 (SB3's TD3.train).",
+        help="DDPG's gradient step: fused (hand-fused, fast), compiled (fused + torch.compile), "
+        "autograd, or sb3 (SB3's TD3.train). TD3 and SAC always take SB3's.",
     ),
     standardise_features: bool = typer.Option(
         False,
@@ -126,7 +131,8 @@ def train_agent_command(
     state (features: x, y only, unless --standardise-features). Every --eval-every steps,
     --eval-episodes noiseless episodes give a point of the learning curve (saved in the
     artifact and plotted to OUT_curve.png); each seed's agent at its best point is kept beside
-    its final one (`retinakit evaluate OUT --snapshot best`).
+    its final one (`retinakit evaluate OUT --snapshot best`). --algo td3 or sac trains SB3's
+    TD3 or SAC on the same networks, rates and state statistics instead.
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
     its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
@@ -138,6 +144,7 @@ def train_agent_command(
         state=state,
         locator=locator,
         vision=None if vision is None else str(vision),
+        algo=algo,
         steps=steps,
         seeds=parse_seeds(seeds, seed),
         eval_every=eval_every,

@@ -1,7 +1,8 @@
 """The trained actor as a plain ``torch.nn.Module`` with the state normaliser folded in.
 
 What ``retinakit export`` writes for an agent: raw state in, action in [-1, 1] out, the same as
-``AgentModel.predict(state, deterministic=True)`` without SB3 or the statistics around it.
+``AgentModel.predict(state, deterministic=True)`` without SB3 or the statistics around it (for
+SAC the squashed mean of its Gaussian policy).
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from retinakit.agent.algorithms import deterministic_actor
 from retinakit.agent.artifact import AgentModel, load
 from retinakit.agent.normalise import NormaliserStats
 
@@ -37,5 +39,5 @@ def actor_module(agent: AgentModel | str | os.PathLike) -> tuple[NormalisedActor
     """The agent's deterministic actor with its normaliser, and the state dimension."""
     if not isinstance(agent, AgentModel):
         agent = load(agent)
-    actor = agent.model.actor.to("cpu").eval()
+    actor = deterministic_actor(agent.model).to("cpu").eval()
     return NormalisedActor(actor, agent.normaliser).eval(), agent.obs_dim

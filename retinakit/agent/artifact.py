@@ -1,4 +1,5 @@
-"""The ``agent`` artifact: trained DDPG agents, their state statistics and learning curves.
+"""The ``agent`` artifact: trained agents (DDPG, TD3 or SAC), their state statistics and
+learning curves.
 
 Layout (schema version 2)::
 
@@ -22,7 +23,8 @@ Layout (schema version 2)::
                     the agent runs with no other file (:func:`agent_vision_path`)
     root attrs: state, locator, obs_dim, action_dim, feature_dim, seeds (JSON), primary_seed,
     image_width, image_height, episode_steps; training_state (False in an inference-only file,
-    absent otherwise)
+    absent otherwise); algorithm ("ddpg", "td3" or "sac"; absent in artifacts of older
+    retinakits: their config has no ``algo`` either, and both mean ddpg)
 
 Schema 1 is the same without inference-only files. :func:`slim_copy` writes an inference-only
 copy (what the zoo ships: the primary seed's actor and normaliser and, for feature states, the
@@ -44,6 +46,7 @@ from typing import Any
 import h5py
 import numpy as np
 
+from retinakit.agent.algorithms import algorithm_of
 from retinakit.agent.normalise import NormaliserStats
 from retinakit.artifacts import copy_compressed, info_of, open_artifact, require_dataset
 from retinakit.errors import ArtifactError
@@ -53,7 +56,7 @@ from retinakit.errors import ArtifactError
 class AgentModel:
     """A trained agent ready to act: ``predict(state)`` standardises, then runs the actor."""
 
-    model: Any  # PaperDDPG
+    model: Any  # PaperDDPG, PaperTD3 or PaperSAC
     normaliser: NormaliserStats
     state: str
     locator: str
@@ -62,6 +65,8 @@ class AgentModel:
     attrs: dict[str, Any] = field(default_factory=dict)
     path: Path | None = None
     parents: list[dict[str, Any]] = field(default_factory=list)
+    #: "ddpg", "td3" or "sac" (:mod:`retinakit.agent.algorithms`).
+    algorithm: str = "ddpg"
 
     def predict(
         self, observation: np.ndarray, deterministic: bool = True
@@ -114,7 +119,13 @@ def write_actor_group(group: h5py.Group, model: Any) -> None:
     from stable_baselines3.common.torch_layers import FlattenExtractor
     from torch import nn
 
+    from retinakit.agent.policies import LayerNormActor
+
     actor = model.actor
+    if not isinstance(actor, LayerNormActor):
+        raise ArtifactError(
+            f"only DDPG's and TD3's deterministic actor can be stored without its model, not "
+            f"{type(actor).__name__} (a SAC agent is kept whole)")
     if not isinstance(actor.features_extractor, FlattenExtractor) or actor.activation_fn is not (
         nn.ReLU
     ):
@@ -163,16 +174,25 @@ def read_actor(group: h5py.Group, device: str = "cpu") -> ActorOnly:
     return ActorOnly(actor.to(device).eval())
 
 
+def file_algorithm(fh: h5py.File) -> str:
+    """The algorithm of an open agent artifact: its ``algorithm`` attribute, else its config's
+    (neither: ddpg, the only one before)."""
+    if "algorithm" in fh.attrs:
+        return str(fh.attrs["algorithm"])
+    return algorithm_of(info_of(fh).config)
+
+
 def has_training_state(fh: h5py.File) -> bool:
     """Whether an open agent artifact holds its SB3 models whole (False: inference only)."""
     return bool(fh.attrs.get("training_state", True))
 
 
-def model_from_bytes(data: np.ndarray, device: str = "cpu") -> Any:
-    """Rebuild the SB3 model from :func:`model_to_bytes`."""
-    from retinakit.agent.policies import PaperDDPG
+def model_from_bytes(data: np.ndarray, device: str = "cpu", algorithm: str = "ddpg") -> Any:
+    """Rebuild the SB3 model of ``algorithm`` from :func:`model_to_bytes`."""
+    from retinakit.agent.algorithms import model_class
 
-    return PaperDDPG.load(io.BytesIO(np.asarray(data, dtype=np.uint8).tobytes()), device=device)
+    return model_class(algorithm).load(
+        io.BytesIO(np.asarray(data, dtype=np.uint8).tobytes()), device=device)
 
 
 def write_seed_group(
@@ -264,14 +284,16 @@ def load(
                 "image_height",
                 "episode_steps",
                 "primary_seed",
+                "algorithm",
             )
         }
         attrs.update(
             {f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
         )
         attrs["snapshot"] = snapshot
+    algorithm = str(attrs.get("algorithm", algorithm_of(info.config)))
     if model is None:
-        model = model_from_bytes(model_bytes, device=device)
+        model = model_from_bytes(model_bytes, device=device, algorithm=algorithm)
     return AgentModel(
         model=model,
         normaliser=stats,
@@ -282,6 +304,7 @@ def load(
         attrs=attrs,
         path=path,
         parents=list(info.parents),
+        algorithm=algorithm,
     )
 
 
@@ -373,5 +396,6 @@ def slim_copy(
                 if "actor" in sub:
                     sub.copy(sub["actor"], out, name="actor")
                 else:
-                    write_actor_group(out, model_from_bytes(sub["model"][()]))
+                    write_actor_group(out, model_from_bytes(sub["model"][()],
+                                                            algorithm=file_algorithm(fin)))
     os.replace(tmp, dst)

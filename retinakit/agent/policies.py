@@ -11,6 +11,12 @@ overrides ``make_actor`` / ``make_critic`` (plus the critic's own optimiser: lr 
 decay 0.01, where SB3 would give both networks one learning rate and one weight decay), so
 ``save`` / ``load`` work unchanged. :class:`PaperDDPG` is SB3's DDPG with the two learning
 rates kept apart and the warm-up phase drawing its actions from the noise function.
+
+The other algorithms of ``train-agent --algo`` use the same networks where they apply:
+:class:`PaperTD3` (SB3's TD3 on :class:`PaperPolicy` with two critics) and :class:`PaperSAC`
+(SB3's SAC on :class:`PaperSACPolicy`: Table III's LayerNorm trunk under SAC's Gaussian heads,
+two late-action critics). The policy classes import nothing of retinakit, so an exported zip
+can carry them by value (``retinakit export --format sb3``).
 """
 
 from __future__ import annotations
@@ -27,6 +33,9 @@ from stable_baselines3.common.policies import BasePolicy, ContinuousCritic
 from stable_baselines3.common.preprocessing import get_action_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.utils import update_learning_rate
+from stable_baselines3.sac import SAC
+from stable_baselines3.sac.policies import Actor as SACActor
+from stable_baselines3.sac.policies import SACPolicy
 from stable_baselines3.td3 import TD3
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
@@ -228,6 +237,49 @@ class PaperPolicy(TD3Policy):
         return data
 
 
+def _check_warmup(warmup: str) -> None:
+    if warmup not in ("noise", "uniform"):
+        raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
+
+
+def _flush_denormals() -> None:
+    # The critic's L2 decay drives weights into subnormal floats, which x86 CPUs compute
+    # ~100x slower (measured: 101 ms vs 1.2 ms per critic forward after 10k steps).
+    # Flushing them to zero changes no result that matters and keeps updates fast.
+    th.set_flush_denormal(True)
+
+
+def paper_learning_rates(model: Any) -> None:
+    """The paper's two Adam rates on an SB3 off-policy model: the actor follows the model's
+    ``learning_rate`` schedule, the critic keeps its policy's ``critic_learning_rate`` (SB3
+    would set one rate on every optimiser before each update); SAC's entropy-coefficient
+    optimiser follows the critic's rate (at the actor's 1e-4 the coefficient would need ~46k
+    updates to fall from 1 to 0.01)."""
+    actor_lr = model.lr_schedule(model._current_progress_remaining)
+    model.logger.record("train/learning_rate", actor_lr)
+    update_learning_rate(model.actor.optimizer, actor_lr)
+    update_learning_rate(model.critic.optimizer, model.policy.critic_learning_rate)
+    entropy = getattr(model, "ent_coef_optimizer", None)
+    if entropy is not None:
+        update_learning_rate(entropy, model.policy.critic_learning_rate)
+
+
+def noise_warmup_action(
+    model: Any, learning_starts: int, action_noise: ActionNoise | None, n_envs: int
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """``warmup="noise"``: during the first ``learning_starts`` steps the action drawn from the
+    noise function (``(env action, buffer action)``); None when the model acts itself."""
+    if (
+        model.warmup == "noise"
+        and action_noise is not None
+        and model.num_timesteps < learning_starts
+    ):
+        noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
+        buffer_action = np.clip(noise, -1.0, 1.0)
+        return model.policy.unscale_action(buffer_action), buffer_action
+    return None
+
+
 class PaperDDPG(DDPG):
     """SB3 DDPG as the paper trains it.
 
@@ -248,26 +300,19 @@ class PaperDDPG(DDPG):
     def __init__(
         self, *args: Any, warmup: str = "noise", update_mode: str = "fused", **kwargs: Any
     ):
-        if warmup not in ("noise", "uniform"):
-            raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
+        _check_warmup(warmup)
         if update_mode not in UPDATE_MODES:
             raise ValueError(f"update_mode must be one of {UPDATE_MODES}, got {update_mode!r}")
         self.warmup = warmup
         self.update_mode = update_mode
         self._fused: FusedDDPGStep | None | bool = None
-        # The critic's L2 decay drives weights into subnormal floats, which x86 CPUs compute
-        # ~100x slower (measured: 101 ms vs 1.2 ms per critic forward after 10k steps).
-        # Flushing them to zero changes no result that matters and keeps updates fast.
-        th.set_flush_denormal(True)
+        _flush_denormals()
         super().__init__(*args, **kwargs)
 
     def _update_learning_rate(
         self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
     ) -> None:
-        actor_lr = self.lr_schedule(self._current_progress_remaining)
-        self.logger.record("train/learning_rate", actor_lr)
-        update_learning_rate(self.actor.optimizer, actor_lr)
-        update_learning_rate(self.critic.optimizer, self.policy.critic_learning_rate)
+        paper_learning_rates(self)
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "_fused"]
@@ -379,14 +424,9 @@ class PaperDDPG(DDPG):
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
     ) -> tuple[np.ndarray, np.ndarray]:
-        if (
-            self.warmup == "noise"
-            and action_noise is not None
-            and self.num_timesteps < learning_starts
-        ):
-            noise = np.asarray(action_noise(), dtype=np.float32).reshape(n_envs, -1)
-            buffer_action = np.clip(noise, -1.0, 1.0)
-            return self.policy.unscale_action(buffer_action), buffer_action
+        warm = noise_warmup_action(self, learning_starts, action_noise, n_envs)
+        if warm is not None:
+            return warm
         mode = getattr(self, "update_mode", "fused")
         fused = self.fused_step() if mode in ("fused", "compiled") else None
         if fused is None or self.num_timesteps < learning_starts or self.use_sde:
@@ -398,3 +438,126 @@ class PaperDDPG(DDPG):
         if action_noise is not None:
             scaled_action = np.clip(scaled_action + action_noise(), -1, 1)
         return self.policy.unscale_action(scaled_action), scaled_action
+
+
+class PaperTD3(TD3):
+    """SB3's TD3 (twin critics, target policy smoothing, delayed actor updates) on the paper's
+    networks (:class:`PaperPolicy`, ``n_critics`` 2) and learning rates, with the same
+    noise-drawn warm-up as :class:`PaperDDPG`. Its updates are SB3's own ``TD3.train``."""
+
+    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+        _check_warmup(warmup)
+        self.warmup = warmup
+        _flush_denormals()
+        super().__init__(*args, **kwargs)
+
+    def _update_learning_rate(
+        self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
+    ) -> None:
+        paper_learning_rates(self)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        warm = noise_warmup_action(self, learning_starts, action_noise, n_envs)
+        if warm is not None:
+            return warm
+        return super()._sample_action(learning_starts, action_noise, n_envs)
+
+
+class LayerNormSACActor(SACActor):
+    """SAC's squashed-Gaussian actor with Table III's trunk: Fc400 ReLU -> LayerNorm -> Fc300
+    ReLU -> LayerNorm, then SB3's mean and log-std heads (tanh after sampling)."""
+
+    def __init__(self, *args: Any, layer_norm: bool = True, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        if self.use_sde:
+            raise ValueError("LayerNormSACActor: gSDE (use_sde) is not supported")
+        self.layer_norm = layer_norm
+        layers: list[nn.Module] = []
+        n_in = self.features_dim
+        for width in self.net_arch:
+            layers += _hidden_block(n_in, width, layer_norm)
+            n_in = width
+        self.latent_pi = nn.Sequential(*layers)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["layer_norm"] = self.layer_norm
+        return data
+
+
+class PaperSACPolicy(SACPolicy):
+    """SAC policy with the paper's networks: :class:`LayerNormSACActor` and the late-action
+    critic (:class:`LateActionCritic`, two of them), and the critic's own optimiser (lr 1e-3,
+    L2 0.01) as :class:`PaperPolicy`; the same extra keyword arguments."""
+
+    def __init__(
+        self,
+        *args: Any,
+        layer_norm: bool = True,
+        critic_learning_rate: float = 1e-3,
+        critic_weight_decay: float = 0.01,
+        **kwargs: Any,
+    ):
+        self.layer_norm = layer_norm
+        self.critic_learning_rate = float(critic_learning_rate)
+        self.critic_weight_decay = float(critic_weight_decay)
+        kwargs.setdefault("net_arch", [400, 300])
+        super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule) -> None:
+        super()._build(lr_schedule)
+        self.critic.optimizer = self.optimizer_class(
+            self.critic.parameters(),
+            lr=self.critic_learning_rate,
+            **{**self.optimizer_kwargs, "weight_decay": self.critic_weight_decay},
+        )
+
+    def make_actor(
+        self, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> LayerNormSACActor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LayerNormSACActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def make_critic(
+        self, features_extractor: BaseFeaturesExtractor | None = None
+    ) -> LateActionCritic:
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LateActionCritic(**critic_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            layer_norm=self.layer_norm,
+            critic_learning_rate=self.critic_learning_rate,
+            critic_weight_decay=self.critic_weight_decay,
+        )
+        return data
+
+
+class PaperSAC(SAC):
+    """SB3's SAC (entropy coefficient learnt, ``ent_coef="auto"``) on :class:`PaperSACPolicy`
+    with the paper's learning rates (:func:`paper_learning_rates`) and warm-up: the first
+    ``learning_starts`` actions from the noise function, then the stochastic policy's own
+    samples, no noise added (the action noise is kept only for the warm-up). Its updates are
+    SB3's own ``SAC.train``; evaluation acts deterministically (the squashed mean)."""
+
+    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+        _check_warmup(warmup)
+        self.warmup = warmup
+        _flush_denormals()
+        super().__init__(*args, **kwargs)
+
+    def _update_learning_rate(
+        self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
+    ) -> None:
+        paper_learning_rates(self)
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        warm = noise_warmup_action(self, learning_starts, action_noise, n_envs)
+        if warm is not None:
+            return warm
+        return super()._sample_action(learning_starts, None, n_envs)

@@ -1,4 +1,5 @@
-"""``train-agent``: DDPG on the hand-eye environment, as the paper trains it (III.C, IV).
+"""``train-agent``: DDPG on the hand-eye environment, as the paper trains it (III.C, IV), or
+TD3 or SAC on the same networks (``algo``; :mod:`retinakit.agent.algorithms`).
 
 One run per seed: ``learning_starts`` steps of noise-driven exploration, then one environment
 step and one gradient step at a time; every ``eval_every`` steps ``eval_episodes`` noiseless
@@ -23,6 +24,13 @@ from typing import Any
 
 import numpy as np
 
+from retinakit.agent.algorithms import (
+    DEFAULT_ALGORITHM,
+    TITLES,
+    check_algorithm,
+    model_class,
+    new_model,
+)
 from retinakit.agent.artifact import embed_vision_model, model_to_bytes, write_seed_group
 from retinakit.agent.episodes import episodes_summary
 from retinakit.agent.fast_update import UPDATE_MODES
@@ -84,6 +92,9 @@ class TrainAgentConfig:
     height: int | None = None
     #: Training object (cube as the paper).
     object: str = "cube"
+    #: The algorithm: "ddpg" (the paper's), "td3" or "sac" (SB3's, on the same networks;
+    #: retinakit/agent/algorithms.py). Stored only when not "ddpg".
+    algo: str = DEFAULT_ALGORITHM
     #: Adam learning rate of the actor.
     actor_lr: float = 1e-4
     #: Adam learning rate of the critic.
@@ -123,7 +134,8 @@ class TrainAgentConfig:
     layer_norm: bool = True
     #: How a gradient step is computed (the same maths each time): "fused" (hand-fused, fast;
     #: retinakit/agent/fast_update.py), "compiled" (the fused step through torch.compile),
-    #: "autograd" or "sb3" (SB3's own TD3.train).
+    #: "autograd" or "sb3" (SB3's own TD3.train). DDPG only: TD3 and SAC take SB3's own
+    #: updates (leave it at its default, or "sb3").
     update: str = "fused"
     #: Parallel training environments; the paper: 1. Rendering states run them in
     #: subprocesses (one EGL renderer each); features states then compute all their states in
@@ -201,6 +213,12 @@ class TrainAgentConfig:
             self.update in UPDATE_MODES,
             f"--update: expected one of {', '.join(UPDATE_MODES)}, found {self.update!r}",
         )
+        check_algorithm(self.algo)
+        require(
+            self.algo == "ddpg" or self.update in ("fused", "sb3"),
+            f"--update {self.update}: only DDPG has retinakit's own updates; --algo "
+            f"{self.algo} takes SB3's (leave --update out)",
+        )
         require(len(self.hidden) >= 2, f"hidden: expected >= 2 layers, found {list(self.hidden)}")
         require(self.n_envs >= 1, f"n_envs: expected >= 1, found {self.n_envs}")
         require(
@@ -257,6 +275,16 @@ class TrainAgentResult:
 
 #: Config fields that do not change what a run computes: --resume may change them.
 RUNTIME_FIELDS = ("torch_threads",)
+
+
+def stored_config(config: TrainAgentConfig) -> dict[str, Any]:
+    """The config as checkpoints and the artifact store it: ``algo`` left out when it is
+    "ddpg" (a config without it means ddpg), so DDPG's files are as before and older partial
+    files stay resumable."""
+    data = config_to_dict(config)
+    if data.get("algo") == DEFAULT_ALGORITHM:
+        del data["algo"]
+    return data
 
 
 def _results_config(config: dict) -> dict:
@@ -347,14 +375,12 @@ def _make_eval_env(config: TrainAgentConfig, vision_model: Any):
 
 
 def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
-    from retinakit.agent.policies import PaperDDPG, PaperPolicy
-
     action_dim = int(np.prod(venv.action_space.shape))
     noise = ScaledNormalNoise(
         np.zeros(action_dim), config.noise_sigma * np.ones(action_dim), scale=config.noise_initial
     )
-    return PaperDDPG(
-        PaperPolicy,
+    return new_model(
+        config.algo,
         venv,
         learning_rate=config.actor_lr,
         buffer_size=config.buffer_size,
@@ -450,8 +476,6 @@ def _train_seed(
 ) -> SeedRun:
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-    from retinakit.agent.policies import PaperDDPG
-
     set_threads(config.torch_threads)
     folder = ckpt_root / f"seed_{seed}"
     found = _find_checkpoint(folder) if resume else None
@@ -480,7 +504,7 @@ def _train_seed(
                 f"{obs_dim}-d (a vision model with another feature size?); resume with the "
                 "vision model it was started with, or start again without --resume"
             )
-        model = PaperDDPG.load(found / "model.zip", env=venv, device=config.device)
+        model = model_class(config.algo).load(found / "model.zip", env=venv, device=config.device)
         model.load_replay_buffer(found / "replay_buffer.pkl")
         venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
         # Start fresh episodes in the new environments (deterministically from the step).
@@ -691,7 +715,8 @@ def train_agent(
     log_dir: str | Path | None = None,
     wandb: str | None = None,
 ) -> TrainAgentResult:
-    """Train one DDPG agent per seed and write the ``agent`` artifact ``out`` (and its PNG).
+    """Train one agent (DDPG, TD3 or SAC: ``config.algo``) per seed and write the ``agent``
+    artifact ``out`` (and its PNG).
 
     ``backend`` ray: one seed per task (a Ray worker each), each seed with its own checkpoint
     folder ``<out>.checkpoint/seed_<s>`` (on storage every worker sees); otherwise the seeds
@@ -722,7 +747,7 @@ def train_agent(
     probe.close()
 
     ckpt_root = checkpoint_dir(out)
-    config_json = json.dumps(config_to_dict(config), sort_keys=True)
+    config_json = json.dumps(stored_config(config), sort_keys=True)
     if resume and (ckpt_root / "config.json").exists():
         if _results_config(json.loads((ckpt_root / "config.json").read_text())) != _results_config(
             json.loads(config_json)
@@ -757,7 +782,7 @@ def train_agent(
     steps, rewards = _curve_arrays(runs)
 
     with ArtifactWriter(
-        out, "agent", config=with_backend(config_to_dict(config), backend),
+        out, "agent", config=with_backend(stored_config(config), backend),
         seed=config.seeds[0], parents=parents,
     ) as writer:
         fh = writer.file
@@ -773,6 +798,7 @@ def train_agent(
                 "image_width": image_size[0],
                 "image_height": image_size[1],
                 "episode_steps": config.episode_steps,
+                "algorithm": config.algo,
             }
         )
         agents = fh.create_group("agents")
@@ -807,5 +833,6 @@ def train_agent(
     png = None
     if plot:
         label = config.state if is_features(config.state) else f"dynamics ({config.locator})"
-        png = plot_curve(steps, rewards, curve_plot_path(out), f"DDPG, {label} state")
+        title = f"{TITLES[config.algo]}, {label} state"
+        png = plot_curve(steps, rewards, curve_plot_path(out), title)
     return TrainAgentResult(out, png, steps, rewards, {r.seed: r.wall_s for r in runs})

@@ -36,7 +36,8 @@ class HandEyeEnv(gym.Env):
 
     ``HandEyeEnv(config, locator=None, render_mode=None, **overrides)``: ``overrides`` are
     HandEyeConfig fields (so ``gymnasium.make("retinakit/HandEye-v0", observation="image")``
-    works); ``locator`` replaces the one named in the config.
+    works); ``locator`` replaces the one named in the config (a name such as "threshold" sets
+    the config's).
 
     Observation: "dynamics" -> float32 [u, v, x, y] ((u, v) from the locator, (x, y) the end
     effector); "image" -> {"image": uint8 (H, W, 3), "ee_xy": float32 (2,)}.
@@ -53,10 +54,12 @@ class HandEyeEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, config: HandEyeConfig | None = None, locator: Locator | None = None,
+    def __init__(self, config: HandEyeConfig | None = None, locator: Locator | str | None = None,
                  render_mode: str | None = None, **overrides: Any) -> None:
         super().__init__()
         config = config if config is not None else HandEyeConfig()
+        if isinstance(locator, str):  # a locator's name, as gymnasium.make(..., locator=...)
+            overrides["locator"], locator = locator, None
         if overrides:
             config = dataclasses.replace(config, **overrides)
         if locator is not None and getattr(locator, "name", None):

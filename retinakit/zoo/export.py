@@ -1,4 +1,5 @@
-"""Export a vision model or an agent's actor to TorchScript or ONNX, checked before writing.
+"""Export a vision model or an agent's actor to TorchScript or ONNX (or an agent to SB3's own zip,
+:mod:`retinakit.zoo.sb3`), checked before writing.
 
 - ``vision_model``: the network on cortical images (uint8 ``(B, Hc, Wc, 3)`` in, ``(B, 2)`` (u, v)
   or ``(B, feature_dim)`` features out); with ``with_retina`` the retina goes in front, so the
@@ -27,7 +28,7 @@ from retinakit.errors import ConfigError
 from retinakit.vision.precision import autocast
 from retinakit.zoo.cards import model_card
 
-FORMATS = ("torchscript", "onnx")
+FORMATS = ("torchscript", "onnx", "sb3")
 _SUFFIX = {"torchscript": ".pt", "onnx": ".onnx"}
 
 
@@ -38,7 +39,7 @@ class ExportConfig:
     artifact: str = ""
     """The ``vision_model`` or ``agent`` artifact to export."""
     format: str = "torchscript"
-    """``torchscript`` or ``onnx``."""
+    """``torchscript``, ``onnx`` or (agents) ``sb3``: SB3's zip with ``vecnormalize.pkl``."""
     out: str = "exported"
     """Folder to write the exported model and its card into."""
     output: str = "uv"
@@ -65,6 +66,8 @@ class ExportResult:
     trained_precision_diff: float | None = None
     """For a model trained in bf16: max |difference| of the (fp32) export to its bf16 inference
     on the sample (the export computes in fp32, which shifts such a model's outputs a little)."""
+    extras: tuple[Path, ...] = ()
+    """Files written beside the export (sb3: ``vecnormalize.pkl``, ``env_kwargs.json``)."""
 
 
 def user_permissions(path: str | os.PathLike) -> None:
@@ -216,12 +219,27 @@ def _write(fmt: str, module: nn.Module, sample: torch.Tensor, path: Path) -> Non
         )
 
 
+def _export_sb3(cfg: ExportConfig, kind: str) -> ExportResult:
+    from retinakit.zoo.sb3 import export_sb3
+
+    require(kind == "agent", f"{cfg.artifact}: --format sb3 exports agents, not a {kind}")
+    require(not cfg.with_retina, "--with-retina applies to vision models, not agents")
+    stem = Path(cfg.artifact).stem
+    path, extras, diff, in_shape, out_shape = export_sb3(
+        cfg.artifact, cfg.out, stem, batch=cfg.batch, seed=cfg.seed, tolerance=cfg.tolerance)
+    card = Path(cfg.out) / (stem + ".md")
+    model_card(cfg.artifact, name=stem, out=card)
+    return ExportResult(path, card, diff, in_shape, out_shape, extras=tuple(extras))
+
+
 def export_model(cfg: ExportConfig) -> ExportResult:
     """Export, check against PyTorch on sample inputs, then write the file and its model card."""
     require(
         cfg.format in FORMATS, f"--format must be one of {', '.join(FORMATS)}, found {cfg.format!r}"
     )
     info = read_info(cfg.artifact, ("vision_model", "agent"))
+    if cfg.format == "sb3":
+        return _export_sb3(cfg, info.kind)
     if info.kind == "agent":
         require(not cfg.with_retina, "--with-retina applies to vision models, not agents")
         module, sample = _agent_module(cfg)

@@ -1,0 +1,104 @@
+"""The agents' algorithms (``train-agent --algo``): which model class each one trains, loads
+and exports, and its deterministic actor.
+
+- ``ddpg`` (the default, the paper's): :class:`~retinakit.agent.policies.PaperDDPG` with the
+  hand-fused update (:mod:`retinakit.agent.fast_update`);
+- ``td3``: :class:`~retinakit.agent.policies.PaperTD3`, SB3's TD3 on the same networks (two
+  late-action critics), its target policy smoothing (noise 0.2 clipped at 0.5) and actor
+  updates every second step, SB3's defaults;
+- ``sac``: :class:`~retinakit.agent.policies.PaperSAC`, SB3's SAC with the same hidden sizes
+  and LayerNorm (a squashed-Gaussian actor, two late-action critics, entropy coefficient
+  learnt); it is evaluated deterministically (the squashed mean).
+
+All three take the paper's learning rates, critic L2 decay, tau, gamma, buffer, batch and
+warm-up from :class:`~retinakit.agent.train.TrainAgentConfig`; DDPG and TD3 explore with its
+decaying Gaussian noise, SAC by sampling its own policy. A config without ``algo`` (older
+files) means ``ddpg`` (:func:`algorithm_of`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from torch import nn
+
+from retinakit.config import require
+
+#: The algorithms ``train-agent --algo`` knows, the first the default.
+ALGORITHMS = ("ddpg", "td3", "sac")
+DEFAULT_ALGORITHM = ALGORITHMS[0]
+#: How each is named in titles and cards.
+TITLES = {"ddpg": "DDPG", "td3": "TD3", "sac": "SAC"}
+
+
+def check_algorithm(algo: str) -> None:
+    """One-line ConfigError for an unknown algorithm."""
+    require(
+        algo in ALGORITHMS,
+        f"--algo: expected one of {', '.join(ALGORITHMS)}, found {algo!r}",
+    )
+
+
+def algorithm_of(config: dict[str, Any]) -> str:
+    """The algorithm of a stored training config (absent: ``ddpg``, the only one before)."""
+    return str(config.get("algo", DEFAULT_ALGORITHM))
+
+
+def model_class(algo: str) -> type:
+    """retinakit's model class of ``algo`` (what trains, checkpoints and loads it)."""
+    from retinakit.agent.policies import PaperDDPG, PaperSAC, PaperTD3
+
+    check_algorithm(algo)
+    return {"ddpg": PaperDDPG, "td3": PaperTD3, "sac": PaperSAC}[algo]
+
+
+def sb3_class(algo: str) -> type:
+    """SB3's own class of ``algo`` (what loads an exported zip without retinakit)."""
+    from stable_baselines3 import DDPG, SAC, TD3
+
+    check_algorithm(algo)
+    return {"ddpg": DDPG, "td3": TD3, "sac": SAC}[algo]
+
+
+def policy_class(algo: str) -> type:
+    """The policy (actor and critics) class of ``algo``."""
+    from retinakit.agent.policies import PaperPolicy, PaperSACPolicy
+
+    check_algorithm(algo)
+    return PaperSACPolicy if algo == "sac" else PaperPolicy
+
+
+def new_model(
+    algo: str, venv: Any, *, update_mode: str, policy_kwargs: dict[str, Any], **kwargs: Any
+) -> Any:
+    """A fresh model of ``algo`` on ``venv``. ``update_mode`` (DDPG's gradient step) applies to
+    DDPG only; ``kwargs`` are the SB3 arguments every algorithm shares (learning_rate,
+    buffer_size, action_noise, seed, ...)."""
+    cls = model_class(algo)
+    if algo == "ddpg":
+        kwargs["update_mode"] = update_mode
+    return cls(policy_class(algo), venv, policy_kwargs=policy_kwargs, **kwargs)
+
+
+class SquashedMeanActor(nn.Module):
+    """SAC's deterministic action: ``tanh(mu(trunk(state)))``, what ``predict(...,
+    deterministic=True)`` gives, as a plain module (for exports)."""
+
+    def __init__(self, actor: nn.Module) -> None:
+        super().__init__()
+        self.latent_pi = actor.latent_pi
+        self.mu = actor.mu
+
+    def forward(self, state):
+        import torch
+
+        return torch.tanh(self.mu(self.latent_pi(state.flatten(1))))
+
+
+def deterministic_actor(model: Any) -> nn.Module:
+    """The module mapping a standardised state to the noiseless action in [-1, 1]."""
+    from stable_baselines3 import SAC
+
+    if isinstance(model, SAC):
+        return SquashedMeanActor(model.actor)
+    return model.actor
