@@ -2,6 +2,8 @@
 states (dynamics, features), training, the agent artifact and evaluation.
 
 - :class:`PaperPolicy`, :class:`PaperDDPG`: Tables III/IV actor and critic on SB3's DDPG;
+  :class:`PaperTD3`, :class:`PaperSAC` (:class:`PaperSACPolicy`): SB3's TD3 and SAC on the same
+  networks (``train-agent --algo``; :mod:`retinakit.agent.algorithms`);
 - :class:`ScaledNormalNoise`, :class:`NoiseDecayCallback`: Gaussian noise, scale 1.0 -> 0.02;
 - :class:`MaskedVecNormalize`, :class:`NormaliserStats`: running mean/std of (part of) the state;
 - :func:`make_state_env`, :class:`FeatureState`: the agent's state from the environment;
@@ -33,6 +35,9 @@ from retinakit.agent.policies import (
     LayerNormActor,
     PaperDDPG,
     PaperPolicy,
+    PaperSAC,
+    PaperSACPolicy,
+    PaperTD3,
 )
 from retinakit.agent.states import FeatureState, make_state_env
 from retinakit.agent.tracking import TrackConfig, TrackResult, track, write_tracking
@@ -56,6 +61,9 @@ __all__ = [
     "NormaliserStats",
     "PaperDDPG",
     "PaperPolicy",
+    "PaperSAC",
+    "PaperSACPolicy",
+    "PaperTD3",
     "ScaledNormalNoise",
     "TrackConfig",
     "TrackResult",

@@ -48,6 +48,7 @@ _OPTIONS = {
         "seed",
     ),
     "agent": (
+        "algo",
         "state",
         "locator",
         "steps",
@@ -336,7 +337,8 @@ _INTENDED = {
         "from a different retina or scale (refused by the loader).",
     ),
     "agent": (
-        "A DDPG policy that moves the end effector in x/y to centre the wrist camera over the "
+        "A policy (DDPG, or TD3 / SAC where the reproduce command says --algo) that moves the "
+        "end effector in x/y to centre the wrist camera over the "
         "object, from the state it was trained on (dynamics [u, v, x, y] or ResNet features "
         "+ x, y).",
         "Trained in simulation with teleported arm motion; the action scale (0.26 m, 0.40 m) and "
