@@ -20,8 +20,6 @@ from __future__ import annotations
 
 from typing import Any
 
-from torch import nn
-
 from retinakit.config import require
 
 #: The algorithms ``train-agent --algo`` knows, the first the default.
@@ -80,24 +78,12 @@ def new_model(
     return cls(policy_class(algo), venv, policy_kwargs=policy_kwargs, **kwargs)
 
 
-class SquashedMeanActor(nn.Module):
-    """SAC's deterministic action: ``tanh(mu(trunk(state)))``, what ``predict(...,
-    deterministic=True)`` gives, as a plain module (for exports)."""
-
-    def __init__(self, actor: nn.Module) -> None:
-        super().__init__()
-        self.latent_pi = actor.latent_pi
-        self.mu = actor.mu
-
-    def forward(self, state):
-        import torch
-
-        return torch.tanh(self.mu(self.latent_pi(state.flatten(1))))
-
-
-def deterministic_actor(model: Any) -> nn.Module:
-    """The module mapping a standardised state to the noiseless action in [-1, 1]."""
+def deterministic_actor(model: Any) -> Any:
+    """The module (``torch.nn.Module``) mapping a standardised state to the noiseless action in
+    [-1, 1]: the actor itself, or SAC's squashed mean (:class:`SquashedMeanActor`)."""
     from stable_baselines3 import SAC
+
+    from retinakit.agent.policies import SquashedMeanActor
 
     if isinstance(model, SAC):
         return SquashedMeanActor(model.actor)

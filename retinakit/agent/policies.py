@@ -561,3 +561,16 @@ class PaperSAC(SAC):
         if warm is not None:
             return warm
         return super()._sample_action(learning_starts, None, n_envs)
+
+
+class SquashedMeanActor(nn.Module):
+    """SAC's deterministic action as a plain module: ``tanh(mu(trunk(state)))``, what
+    ``predict(..., deterministic=True)`` gives (for exports)."""
+
+    def __init__(self, actor: SACActor) -> None:
+        super().__init__()
+        self.latent_pi = actor.latent_pi
+        self.mu = actor.mu
+
+    def forward(self, state: th.Tensor) -> th.Tensor:
+        return th.tanh(self.mu(self.latent_pi(state.flatten(1))))
