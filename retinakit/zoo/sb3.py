@@ -17,7 +17,8 @@ Written into the output folder, rl-zoo3's way:
 Only dynamics agents are exported this way: their state is the registered environment's own
 observation and every dimension is standardised, as VecNormalize does. Before anything is
 written, the saved zip and statistics are loaded back with SB3's classes and their actions
-compared with retinakit's on sample states.
+compared with retinakit's on sample states. An inference-only agent file (a zoo copy: actor
+and normaliser only) exports its actor; the zip's critics are then SB3's fresh ones.
 """
 
 from __future__ import annotations
@@ -64,10 +65,13 @@ def _make_venv(env_kwargs: dict[str, Any]):
 
 
 def _plain_model(agent: Any, venv: Any) -> Any:
-    """A stock SB3 model of the agent's algorithm with its networks and optimiser states."""
+    """A stock SB3 model of the agent's algorithm with its networks and optimiser states (an
+    inference-only file: its actor, the critics as SB3 initialises them)."""
     from retinakit.agent.algorithms import sb3_class
 
     src = agent.model
+    if not hasattr(src, "get_parameters"):
+        return _plain_model_of_actor(agent, venv)
     kwargs: dict[str, Any] = dict(
         learning_rate=src.learning_rate,
         buffer_size=int(src.buffer_size),
@@ -94,6 +98,34 @@ def _plain_model(agent: Any, venv: Any) -> Any:
         plain.log_ent_coef.data.copy_(src.log_ent_coef.detach().cpu())
     plain.num_timesteps = int(src.num_timesteps)
     plain._n_updates = int(src._n_updates)
+    return plain
+
+
+def _plain_model_of_actor(agent: Any, venv: Any) -> Any:
+    """A stock SB3 model with an inference-only file's actor (and actor target), the rest of
+    it built from the training config (the critics untrained: the file has none)."""
+    from retinakit.agent.algorithms import policy_class, sb3_class
+
+    require(agent.algorithm != "sac", f"{agent.path}: an inference-only SAC agent")
+    config = agent.config
+    plain = sb3_class(agent.algorithm)(
+        policy_class(agent.algorithm), venv,
+        learning_rate=float(config.get("actor_lr", 1e-4)),
+        buffer_size=int(config.get("buffer_size", 100_000)),
+        learning_starts=int(config.get("learning_starts", 2000)),
+        batch_size=int(config.get("batch_size", 128)),
+        tau=float(config.get("tau", 0.001)), gamma=float(config.get("gamma", 0.99)),
+        policy_kwargs=dict(
+            net_arch=[int(h) for h in config.get("hidden", (400, 300))],
+            layer_norm=bool(config.get("layer_norm", True)),
+            critic_learning_rate=float(config.get("critic_lr", 1e-3)),
+            critic_weight_decay=float(config.get("critic_weight_decay", 0.01)),
+        ),
+        device="cpu",
+    )
+    weights = agent.model.actor.state_dict()
+    plain.actor.load_state_dict(weights)
+    plain.actor_target.load_state_dict(weights)
     return plain
 
 
