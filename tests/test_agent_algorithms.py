@@ -117,3 +117,18 @@ def test_cli_train_agent_algo(tmp_path):
     res = runner.invoke(app, ["train-agent", "--algo", "a2c", "--out", str(tmp_path / "x.h5")])
     assert res.exit_code == 1 and "--algo: expected one of" in res.output
     assert "Traceback" not in res.output
+
+
+def test_inference_only_copies_keep_td3s_actor_and_refuse_sacs(tmp_path):
+    from retinakit.agent.artifact import slim_copy
+    from retinakit.errors import ArtifactError
+
+    td3 = train_agent(tiny_config(algo="td3", steps=150, eval_every=150), tmp_path / "t.h5",
+                      show_progress=False, plot=False).path
+    slim_copy(td3, tmp_path / "t_slim.h5")
+    np.testing.assert_array_equal(load(tmp_path / "t_slim.h5").predict(STATES)[0],
+                                  load(td3).predict(STATES)[0])
+    sac = train_agent(tiny_config(algo="sac", steps=150, eval_every=150), tmp_path / "s.h5",
+                      show_progress=False, plot=False).path
+    with pytest.raises(ArtifactError, match="a SAC agent is kept whole"):
+        slim_copy(sac, tmp_path / "s_slim.h5")
