@@ -12,8 +12,10 @@ import torch
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 from typer.testing import CliRunner
 
+import retinakit.agent.train as train_module
 from retinakit.agent.train import train_agent
 from retinakit.errors import ConfigError
+from retinakit.progress import Interrupted
 from retinakit.run_log import agent_log_dir, default_log_dir, resolve_log_dir, start_wandb
 from retinakit.vision import train_vision
 from retinakit_cli.main import app
@@ -63,6 +65,29 @@ def test_train_agent_writes_sb3_keys_at_the_environment_steps(tmp_path):
     # updates start at step 100; the last evaluation also writes the update after step 400
     assert sorted(set(steps_of(events, "train/critic_loss"))) == [200, 400]
     assert all(e.value < 0 for e in events.Scalars("rollout/ep_rew_mean"))
+
+
+def test_a_resumed_agent_run_logs_each_curve_point_once(tmp_path, monkeypatch):
+    out, logs = tmp_path / "agent.h5", tmp_path / "tb"
+    cfg = tiny_agent_config()
+    original = train_module.episodes_summary
+    calls = {"n": 0}
+
+    def interrupting(*args, **kwargs):  # a SIGTERM during the evaluation at step 200
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise Interrupted()
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "episodes_summary", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        train_agent(cfg, out, show_progress=False, plot=False, log_dir=logs)
+    monkeypatch.undo()
+    result = train_agent(cfg, out, resume=True, show_progress=False, plot=False, log_dir=logs)
+    events = read_events(agent_log_dir(logs, 0))
+    assert steps_of(events, "eval/mean_reward") == list(result.steps) == [0, 400]
+    assert steps_of(events, "rollout/ep_rew_mean") == sorted(set(steps_of(events,
+                                                                         "rollout/ep_rew_mean")))
 
 
 def blob_data(folder: Path) -> Path:
