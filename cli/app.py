@@ -18,6 +18,7 @@ from rich.console import Console
 from rich.markup import escape
 
 from retinakit.errors import RetinakitError
+from retinakit.integrity import is_damage
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -64,6 +65,12 @@ def handle_errors(func: F) -> F:
             return func(*args, **kwargs)
         except RetinakitError as exc:
             fail(str(exc))
+        except OSError as exc:
+            if not is_damage(exc):
+                raise
+            # a damaged chunk read where no reader named it: still one line, not a traceback
+            fail(f"stored data failed its checksum while being read ({exc}); "
+                 "`retinakit verify` on the input files names the damaged dataset")
         except KeyboardInterrupt:
             err_console.print(
                 "[yellow]interrupted:[/] what was written is kept; rerun the same command "

@@ -30,6 +30,7 @@ COMMAND_ORDER = [
     "export",
     "zoo",
     "inspect",
+    "verify",
 ]
 
 

@@ -56,6 +56,7 @@ except ImportError:  # pragma: no cover - depends on the platform
 
 from retinakit.config import config_to_dict
 from retinakit.errors import ArtifactError, ConfigError, RetinakitError
+from retinakit.integrity import reading, seal, unseal, with_fletcher32, without_fletcher32
 
 FORMAT = "retinakit"
 
@@ -650,6 +651,7 @@ class ArtifactWriter:
         assert self.file is not None
         if exc_type is None:
             self.file.attrs["complete"] = True
+            seal(self.file)  # the datasets' checksums, as they end (retinakit.integrity)
             if CHECKPOINTS_ATTR in self.file.attrs:  # bookkeeping of the partial file only
                 del self.file.attrs[CHECKPOINTS_ATTR]
             self.file.close()
@@ -683,6 +685,7 @@ def reopen_finished(path: str | os.PathLike) -> str:
         fh.attrs["id"] = uuid.uuid4().hex[:16]
         fh.attrs["complete"] = False
         fh.attrs[CHECKPOINTS_ATTR] = 1  # its last state is whole: resumable
+        unseal(fh)  # its content will change; sealed again when that run ends
     return old_id
 
 
@@ -711,6 +714,9 @@ def create_rows(
 
     ``rows_per_chunk`` defaults to one row per chunk for rows of 64 KiB or more (images: one
     image per chunk, so reading one decompresses one) and to ~64 KiB chunks for small rows.
+    Every chunk carries HDF5's fletcher32 checksum, which HDF5 checks as it reads the chunk
+    (:mod:`retinakit.integrity`); an uncompressed chunk so filtered keeps its size and is still
+    rewritten in place.
     """
     dtype = np.dtype(dtype)
     row_bytes = int(np.prod(row_shape, dtype=np.int64)) * dtype.itemsize
@@ -727,6 +733,7 @@ def create_rows(
         maxshape=(None, *row_shape),
         dtype=dtype,
         chunks=(rows_per_chunk, *row_shape),
+        fletcher32=True,
         **options,
     )
 
@@ -769,16 +776,29 @@ def append_compressed_rows(dataset: h5py.Dataset, chunks: Sequence[bytes]) -> in
     """Append rows given as :func:`compress_row` chunks; returns the dataset's new length.
 
     The dataset must hold one row per chunk and use gzip (what :func:`create_rows` makes for
-    images).
+    images); where it carries fletcher32, each chunk gets its checksum here.
     """
     if dataset.chunks is None or dataset.chunks[0] != 1 or dataset.compression != "gzip":
         raise ValueError(f"{dataset.name}: expected gzip compression and one row per chunk")
     start = dataset.shape[0]
     dataset.resize(start + len(chunks), axis=0)
     origin = (0,) * (dataset.ndim - 1)
+    checksum = dataset.fletcher32  # False in a partial file begun before checksums
     for i, chunk in enumerate(chunks):
-        dataset.id.write_direct_chunk((start + i, *origin), chunk)
+        dataset.id.write_direct_chunk((start + i, *origin),
+                                      with_fletcher32(chunk) if checksum else chunk)
     return start + len(chunks)
+
+
+def read_compressed_rows(dataset: h5py.Dataset, first: int, last: int) -> list[bytes]:
+    """Rows ``first:last`` of a one-row-per-chunk gzip dataset as :func:`compress_row` chunks
+    (raw, not decompressed), for :func:`append_compressed_rows`; a chunk's fletcher32, where
+    the dataset has it, is checked and removed (DamagedError naming the dataset)."""
+    origin = (0,) * (dataset.ndim - 1)
+    raw = [dataset.id.read_direct_chunk((i, *origin))[1] for i in range(first, last)]
+    if dataset.fletcher32:
+        raw = [without_fletcher32(dataset, first + i, c) for i, c in enumerate(raw)]
+    return raw
 
 
 def truncate_rows(dataset: h5py.Dataset, length: int) -> None:
@@ -787,13 +807,20 @@ def truncate_rows(dataset: h5py.Dataset, length: int) -> None:
         dataset.resize(length, axis=0)
 
 
+def read_rows(dataset: h5py.Dataset, first: int, last: int) -> np.ndarray:
+    """Rows ``first:last`` of a row dataset; a chunk that fails its checksum is one
+    DamagedError line naming the file and the dataset."""
+    with reading(dataset):
+        return dataset[first:last]
+
+
 def iter_rows(
     dataset: h5py.Dataset, block_size: int, start: int = 0, stop: int | None = None
 ) -> Iterator[tuple[int, np.ndarray]]:
     """Yield ``(first_index, block)`` over rows ``start:stop`` in blocks of ``block_size``."""
     stop = dataset.shape[0] if stop is None else min(stop, dataset.shape[0])
     for first in range(start, stop, block_size):
-        yield first, dataset[first : min(first + block_size, stop)]
+        yield first, read_rows(dataset, first, min(first + block_size, stop))
 
 
 def write_json(group: h5py.Group, name: str, value: Any) -> None:

@@ -40,6 +40,7 @@ from retinakit.artifacts import (
     open_artifact,
     parent_record,
     read_info,
+    read_rows,
     require_dataset,
     rows_intact,
     truncate_rows,
@@ -312,7 +313,7 @@ def convert(
             ranges = [(first, min(first + config.batch_size, n))
                       for first in range(start, n, config.batch_size)]
             # read lazily: only the batches in flight are in memory
-            items = ((first, last, images[first:last]) for first, last in ranges)
+            items = ((first, last, read_rows(images, first, last)) for first, last in ranges)
             results = ordered_map(convert_task, items, backend=backend, setup=convert_setup,
                                   setup_args=(retina, size, config.device, path),
                                   describe=_describe_rows)
@@ -320,7 +321,8 @@ def convert(
                               disable=not show_progress) as bar:
                 for (first, last), chunks in zip(ranges, results, strict=True):
                     rows.append_compressed(
-                        chunks, {name: label_group[name][first:last] for name in labels})
+                        chunks, {name: read_rows(label_group[name], first, last)
+                                 for name in labels})
                     bar.advance(last - first)
                     if on_batch is not None:
                         on_batch(last)

@@ -17,3 +17,12 @@ class ArtifactError(RetinakitError):
 
 class ConfigError(RetinakitError, ValueError):
     """An option or config value is out of range or inconsistent with the inputs."""
+
+
+class DamagedError(ArtifactError):
+    """A dataset's stored bytes fail the checksum recorded when it was written (see
+    :mod:`retinakit.integrity`)."""
+
+
+class NonFiniteError(RetinakitError):
+    """A result (an evaluation, a loss, an exported model's outputs) came out NaN or infinite."""

@@ -31,10 +31,12 @@ from retinakit.artifacts import (
     open_artifact,
     parent_id,
     parent_record,
+    read_compressed_rows,
     read_info,
     require_dataset,
 )
 from retinakit.errors import ConfigError
+from retinakit.integrity import reading
 from retinakit.progress import progress_bar
 
 #: The main row dataset of each kind that can be merged.
@@ -94,14 +96,14 @@ def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
     """Append all of ``src`` to ``dst``: raw chunks when both hold one gzip row per chunk."""
     raw = (src.chunks is not None and src.chunks[0] == 1 and src.compression == "gzip"
            and dst.chunks is not None and dst.chunks[0] == 1 and dst.compression == "gzip")
-    origin = (0,) * (src.ndim - 1)
     for first in range(0, src.shape[0], BLOCK_ROWS):
         last = min(first + BLOCK_ROWS, src.shape[0])
         if raw:
-            chunks = [src.id.read_direct_chunk((i, *origin))[1] for i in range(first, last)]
-            append_compressed_rows(dst, chunks)
+            append_compressed_rows(dst, read_compressed_rows(src, first, last))
         else:
-            append_rows(dst, src[first:last])
+            with reading(src):
+                rows = src[first:last]
+            append_rows(dst, rows)
 
 
 def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *,

@@ -50,6 +50,7 @@ from retinakit.agent.algorithms import algorithm_of
 from retinakit.agent.normalise import NormaliserStats
 from retinakit.artifacts import copy_compressed, info_of, open_artifact, require_dataset
 from retinakit.errors import ArtifactError
+from retinakit.integrity import read_verified, require_finite, seal
 
 
 @dataclass
@@ -157,8 +158,8 @@ def read_actor(group: h5py.Group, device: str = "cpu") -> ActorOnly:
     node = group["actor"]
     boxes = {}
     for prefix in ("observation", "action"):
-        low = node[f"spaces/{prefix}_low"][()]
-        high = node[f"spaces/{prefix}_high"][()]
+        low = read_verified(node[f"spaces/{prefix}_low"])
+        high = read_verified(node[f"spaces/{prefix}_high"])
         boxes[prefix] = spaces.Box(low=low, high=high, dtype=low.dtype)
     actor = LayerNormActor(
         boxes["observation"],
@@ -169,7 +170,7 @@ def read_actor(group: h5py.Group, device: str = "cpu") -> ActorOnly:
         normalize_images=bool(node.attrs["normalize_images"]),
         layer_norm=bool(node.attrs["layer_norm"]),
     )
-    state = {name: torch.from_numpy(ds[()]) for name, ds in node["weights"].items()}
+    state = {name: torch.from_numpy(read_verified(ds)) for name, ds in node["weights"].items()}
     actor.load_state_dict(state)
     return ActorOnly(actor.to(device).eval())
 
@@ -211,12 +212,13 @@ def write_seed_group(
 
 
 def read_stats(group: h5py.Group) -> NormaliserStats:
+    """A seed's normaliser statistics (checked against their recorded checksums)."""
     norm = group["normaliser"]
     return NormaliserStats(
-        mean=norm["mean"][()],
-        var=norm["var"][()],
+        mean=read_verified(norm["mean"]),
+        var=read_verified(norm["var"]),
         count=float(norm.attrs["count"]),
-        mask=norm["mask"][()].astype(bool),
+        mask=read_verified(norm["mask"]).astype(bool),
         clip=float(norm.attrs["clip"]),
         epsilon=float(norm.attrs["epsilon"]),
     )
@@ -268,7 +270,7 @@ def load(
         if "actor" in group and "model" not in group:
             model_bytes, model = None, read_actor(group, device=device)
         else:
-            model_bytes, model = require_dataset(fh, f"{name}/model")[()], None
+            model_bytes, model = read_verified(require_dataset(fh, f"{name}/model")), None
         stats = read_stats(group)
         attrs = {
             k: (v.item() if hasattr(v, "item") else v)
@@ -294,6 +296,11 @@ def load(
     algorithm = str(attrs.get("algorithm", algorithm_of(info.config)))
     if model is None:
         model = model_from_bytes(model_bytes, device=device, algorithm=algorithm)
+    network = model.policy if hasattr(model, "policy") else model.actor  # ActorOnly: its actor
+    for pname, param in network.state_dict().items():  # a NaN network acts on nothing
+        if param.is_floating_point():
+            require_finite(param.detach().cpu().numpy(),
+                           f"{path}: seed {chosen}'s network ({pname})")
     return AgentModel(
         model=model,
         normaliser=stats,
@@ -312,7 +319,7 @@ def read_curve(path: str | os.PathLike) -> dict[str, np.ndarray]:
     """The learning curve(s) of an agent artifact: steps, rewards (seeds x evals), mean, std."""
     with open_artifact(path, "agent") as fh:
         return {
-            name: require_dataset(fh, f"curve/{name}")[()]
+            name: read_verified(require_dataset(fh, f"curve/{name}"))
             for name in ("steps", "rewards", "mean", "std")
         }
 
@@ -396,6 +403,7 @@ def slim_copy(
                 if "actor" in sub:
                     sub.copy(sub["actor"], out, name="actor")
                 else:
-                    write_actor_group(out, model_from_bytes(sub["model"][()],
+                    write_actor_group(out, model_from_bytes(read_verified(sub["model"]),
                                                             algorithm=file_algorithm(fin)))
+        seal(fout)  # written outside ArtifactWriter: its checksums here (copied sums stay true)
     os.replace(tmp, dst)

@@ -57,6 +57,7 @@ from retinakit.agent.states import LOCATORS, is_features, load_vision_model, mak
 from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
+from retinakit.integrity import require_finite
 from retinakit.sim.objects import check_objects
 from retinakit.video import VideoFrame, check_video_path, locator_retina, write_video
 
@@ -458,6 +459,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
             bar.advance(len(done))
             rewards = [r.reward for r in records]
             bar.status(f"reward {np.mean(rewards):+.3f} ± {np.std(rewards):.3f}")
+    # NaN rewards are no evaluation: refused before anything is printed or written
+    require_finite([r.reward for r in records], f"{cfg.agent}: its episode rewards")
     retina = None
     if frames:
         retina = locator_retina(vision_model)

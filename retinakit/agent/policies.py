@@ -41,6 +41,7 @@ from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
 
 from retinakit.agent.fast_update import UPDATE_MODES, FusedDDPGStep, UnsupportedNetwork
+from retinakit.errors import NonFiniteError
 
 #: Layers that compute the same in training and eval mode (set_training_mode skips them).
 _MODE_FREE_MODULES = (nn.Linear, nn.ReLU, nn.LayerNorm, nn.Tanh, nn.Flatten, nn.Identity)
@@ -364,9 +365,19 @@ class PaperDDPG(DDPG):
             batch = fused.sample(self.replay_buffer, batch_size, normalise_obs, normalise_reward)
             losses.append(th.stack(fused.step(*batch, self.gamma, self.tau)))
         mean = th.stack(losses).mean(0).tolist()
+        self._refuse_nonfinite(mean[0], mean[1])
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_loss", mean[1])
         self.logger.record("train/critic_loss", mean[0])
+
+    def _refuse_nonfinite(self, critic_loss: float, actor_loss: float) -> None:
+        """Stop a training whose losses came out NaN or infinite (NonFiniteError, one line):
+        what follows would train on nothing; its checkpoint keeps the last good state."""
+        if not (np.isfinite(critic_loss) and np.isfinite(actor_loss)):
+            raise NonFiniteError(
+                f"train-agent: the losses came out critic {critic_loss}, actor {actor_loss} "
+                f"(updates up to {self._n_updates}); stopped: its checkpoint keeps the last "
+                "saved state")
 
     def _train_autograd(self, gradient_steps: int, batch_size: int = 100) -> None:
         """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
@@ -417,6 +428,7 @@ class PaperDDPG(DDPG):
                     (self.actor, self.actor_target),
                 ):
                     th._foreach_lerp_(list(target.parameters()), list(net.parameters()), self.tau)
+        self._refuse_nonfinite(float(np.mean(critic_losses)), float(np.mean(actor_losses)))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))

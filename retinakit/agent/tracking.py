@@ -42,6 +42,7 @@ from retinakit.agent.evaluate import DEFAULT_EVAL_SEED
 from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
 from retinakit.artifacts import ArtifactWriter, parent_record
 from retinakit.config import require
+from retinakit.integrity import require_finite
 from retinakit.sim.motion import MOTIONS
 from retinakit.video import VideoFrame, check_video_path, locator_retina, write_video
 
@@ -301,6 +302,8 @@ def track(cfg: TrackConfig, *, vision_model: Any = None, show_progress: bool = T
                                    f"{(k + 1) / tr['time'][e, k]:.1f} Hz")
     finally:
         env.close()
+    # a NaN tracking error is no result: refused before anything is printed or written
+    require_finite(tr["error_px"], f"{cfg.agent}: its tracking error")
     metrics = summarise_tracking(tr, size, cfg.acquire_steps)
     speed = 0.0 if cfg.motion == "static" else float(cfg.speed)
     metrics.update(locator=locator, motion=cfg.motion, speed_m_s=speed, dt_s=dt,

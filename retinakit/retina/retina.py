@@ -45,6 +45,7 @@ import torch
 from retinakit.artifacts import ArtifactWriter, open_artifact, read_info, require_dataset
 from retinakit.config import config_from_dict, require
 from retinakit.errors import ArtifactError, ConfigError
+from retinakit.integrity import read_verified
 from retinakit.retina import fast
 from retinakit.retina.cortical import CorticalMap, CorticalRules, cortical_map, matrix_from_nodes
 from retinakit.retina.receptive_fields import FieldRules, node_table, sampling_matrix
@@ -742,13 +743,13 @@ class Retina:
         """The retina written by :meth:`write_group` into ``group``; ``config`` is its
         RetinaConfig as a dict (the artifact's config)."""
         where = f"{group.file.filename}:{group.name}"
-        table = require_dataset(group, "nodes")[()]
-        indptr = require_dataset(group, "sampling/indptr")[()]
-        indices = require_dataset(group, "sampling/indices")[()]
-        data = require_dataset(group, "sampling/data")[()]
+        table = read_verified(require_dataset(group, "nodes"))
+        indptr = read_verified(require_dataset(group, "sampling/indptr"))
+        indices = read_verified(require_dataset(group, "sampling/indices"))
+        data = read_verified(require_dataset(group, "sampling/data"))
         shape = tuple(int(s) for s in group["sampling"].attrs["shape"])
-        cnodes = require_dataset(group, "cortical/nodes")[()]
-        hemifield = require_dataset(group, "cortical/hemifield")[()]
+        cnodes = read_verified(require_dataset(group, "cortical/nodes"))
+        hemifield = read_verified(require_dataset(group, "cortical/hemifield"))
         attrs = dict(group.attrs)
         box = tuple(int(v) for v in json.loads(attrs["lens_box"]))
         if table.ndim != 2 or table.shape[1] != 5 or shape[0] != len(table):

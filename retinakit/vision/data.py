@@ -28,7 +28,7 @@ from typing import Any
 import h5py
 import numpy as np
 
-from retinakit.artifacts import info_of, open_artifact, require_dataset
+from retinakit.artifacts import info_of, open_artifact, read_rows, require_dataset
 from retinakit.errors import ArtifactError, ConfigError
 
 
@@ -177,8 +177,8 @@ class CorticalData:
             images = np.empty((self.n_rows, self.meta.height, self.meta.width, 3), np.uint8)
             for first in range(0, self.n_rows, self.block_rows):
                 last = min(first + self.block_rows, self.n_rows)
-                images[first:last] = self._images[first:last]
-            targets = np.asarray(self._targets[: self.n_rows], dtype=np.float32)
+                images[first:last] = read_rows(self._images, first, last)
+            targets = np.asarray(read_rows(self._targets, 0, self.n_rows), dtype=np.float32)
             self._cache = (images, targets)
         return self
 
@@ -211,7 +211,8 @@ class CorticalData:
         """Rows ``first:last`` (contiguous) as (uint8 images, float32 targets)."""
         if self._cache is not None:
             return self._cache[0][first:last], self._cache[1][first:last]
-        return self._images[first:last], np.asarray(self._targets[first:last], dtype=np.float32)
+        return (read_rows(self._images, first, last),
+                np.asarray(read_rows(self._targets, first, last), dtype=np.float32))
 
     def batches(
         self,

@@ -39,6 +39,7 @@ from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record, re
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import require
 from retinakit.errors import ConfigError
+from retinakit.integrity import require_finite
 from retinakit.progress import progress_bar
 from retinakit.threads import set_threads
 from retinakit.vision.api import load
@@ -261,7 +262,11 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
                 bar.advance(len(pred_batch))
     pred = np.concatenate(preds).astype(np.float32)
     target = np.concatenate(targets).astype(np.float32)
+    # a NaN model (or data) gives no evaluation: refused before anything is printed or written
+    require_finite(pred, f"{cfg.model}: its predictions on {cfg.data}")
     metrics, table = uv_metrics(pred, target, image_size, edges)
+    require_finite([metrics[k] for k in ("mse", "mae", "mean_error_uv")],
+                   f"{cfg.model}: its evaluation on {cfg.data} (mse, mae, mean_error_uv)")
     source, inputs = _source_labels(cfg.data, index)
     if source is not None:
         metrics["by_source"] = metrics_by_source(pred, target, source, inputs, image_size)

@@ -49,6 +49,7 @@ import torch
 
 from retinakit.artifacts import read_info
 from retinakit.errors import ArtifactError
+from retinakit.integrity import read_verified, require_finite
 
 if TYPE_CHECKING:
     from retinakit.retina.retina import Retina
@@ -68,7 +69,8 @@ def write_weights(group: h5py.Group, state: dict[str, torch.Tensor]) -> None:
 
 
 def read_weights(group: h5py.Group) -> OrderedDict[str, torch.Tensor]:
-    """The state dict written by :func:`write_weights`."""
+    """The state dict written by :func:`write_weights`, each tensor checked against its recorded
+    checksum (DamagedError) and refused when it holds NaN or infinite values."""
     if "keys" not in group.attrs:
         raise ArtifactError(f"{group.file.filename}: {group.name} holds no weights (file damaged?)")
     state: OrderedDict[str, torch.Tensor] = OrderedDict()
@@ -76,7 +78,10 @@ def read_weights(group: h5py.Group) -> OrderedDict[str, torch.Tensor]:
         key = key.decode() if isinstance(key, bytes) else str(key)
         if key not in group:
             raise ArtifactError(f"{group.file.filename}: missing weight '{group.name}/{key}'")
-        state[key] = torch.from_numpy(np.array(group[key]))
+        values = np.array(read_verified(group[key]))
+        if values.dtype.kind == "f":
+            require_finite(values, f"{group.file.filename}: weight {group[key].name}")
+        state[key] = torch.from_numpy(values)
     return state
 
 
@@ -128,7 +133,7 @@ def read_retina(fh: h5py.File) -> Retina | None:
         raise ArtifactError(f"{where}: carries the recipe of a retina built from "
                             f"{config.get('source')!r}, which this installation does not ship")
     same = rebuilt.fingerprint() == str(group.attrs["fingerprint"]) or (
-        "probe" in group and rebuilt.computes_same(group["probe"][()]))
+        "probe" in group and rebuilt.computes_same(read_verified(group["probe"])))
     if not same:
         raise ArtifactError(f"{where}: rebuilding its retina from {config.get('source')!r} gave "
                             "another retina (this retinakit builds retinas differently from the "
@@ -185,5 +190,5 @@ def read_blob(group: h5py.Group, name: str) -> object:
     """The object stored by :func:`write_blob`."""
     if name not in group:
         raise ArtifactError(f"{group.file.filename}: missing dataset '{group.name}/{name}'")
-    data = np.array(group[name]).tobytes()
+    data = np.array(read_verified(group[name])).tobytes()
     return torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)

@@ -49,6 +49,7 @@ from retinakit.artifacts import (
 )
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
+from retinakit.errors import NonFiniteError
 from retinakit.progress import (
     Interrupted,
     StopRequest,
@@ -290,6 +291,12 @@ def _run_epoch(
             loss = loss_fn(prediction.float(), y)
             if observe is not None:
                 observe(images, targets, prediction.detach().float().cpu().numpy())
+            if not torch.isfinite(loss):  # checked before the step: the model stays finite
+                what = "training" if optimizer is not None else "validation"
+                raise NonFiniteError(
+                    f"the {what} loss came out {float(loss.detach())} at batch "
+                    f"{progress.batches + 1} "
+                    "of the epoch; stopped: the partial file keeps its last checkpoint")
             if optimizer is not None:
                 optimizer.zero_grad(set_to_none=True)
                 loss.backward()

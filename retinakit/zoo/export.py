@@ -25,6 +25,7 @@ from torch import nn
 from retinakit.artifacts import read_info
 from retinakit.config import require
 from retinakit.errors import ConfigError
+from retinakit.integrity import require_finite
 from retinakit.vision.precision import autocast
 from retinakit.zoo.cards import model_card
 
@@ -249,6 +250,8 @@ def export_model(cfg: ExportConfig) -> ExportResult:
     module.requires_grad_(False)
     with torch.no_grad():
         expected = module(sample).numpy()
+    # a model whose outputs are NaN is not exported
+    require_finite(expected, f"{cfg.artifact}: its outputs on the export's sample inputs")
     trained_diff = None
     if info.kind == "vision_model" and info.config.get("precision", "fp32") == "bf16":
         with torch.no_grad(), autocast(torch.device("cpu"), "bf16", inference=True):

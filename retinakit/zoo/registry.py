@@ -20,6 +20,7 @@ import h5py
 
 from retinakit.artifacts import ArtifactInfo, copy_compressed, read_info
 from retinakit.errors import ConfigError
+from retinakit.integrity import seal
 from retinakit.zoo.cards import (
     model_card,
     parent_chain,
@@ -181,6 +182,8 @@ def add_model(
     if info.kind == "vision_model":
         _carry_retina(artifact, checkpoint, retina)
     _record_parent_summaries(info, checkpoint)
+    with h5py.File(checkpoint, "a") as fh:  # what the zoo copy holds now, checksummed
+        seal(fh)
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
     model_card(artifact, evals, name=name, out=card, description=description)

@@ -1,0 +1,36 @@
+"""``retinakit verify``: check the recorded checksums of artifacts (and of a zoo folder)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from retinakit.integrity import verify_paths
+from retinakit_cli.app import err_console, handle_errors, out_console
+
+
+@handle_errors
+def verify(
+    paths: list[Path] = typer.Argument(
+        ..., help="Artifacts (.h5) and folders (every .h5 under them, e.g. the zoo).",
+        show_default=False),
+) -> None:
+    """Check every dataset of each artifact against the checksum recorded when it was written;
+    one line per file (ok / damaged: the datasets / no checksums), exit 1 on any damage.
+
+    Example: retinakit verify model_cards/ runs/collect/images.h5
+
+    Files written before retinakit checksummed artifacts have none to check: they are listed
+    as "no checksums" and pass unless a dataset does not even read."""
+    verdicts = verify_paths(list(paths))
+    for verdict in verdicts:
+        (err_console if verdict.failed else out_console).print(verdict.line())
+    bad = sum(v.failed for v in verdicts)
+    if bad:
+        err_console.print(f"{bad} of {len(verdicts)} files damaged or unreadable")
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("verify")(verify)
