@@ -148,6 +148,14 @@ def unseal(fh: h5py.File) -> None:
         del fh.attrs[CHECKSUMS_ATTR]
 
 
+def rewritten(ds: h5py.Dataset) -> None:
+    """Forget the recorded sha256 of a dataset about to be rewritten in place (a checkpoint
+    slot, the best weights): a stale one would read as damage; :func:`seal` records the new
+    one when the artifact is finished again."""
+    if SHA256_ATTR in ds.attrs:
+        del ds.attrs[SHA256_ATTR]
+
+
 def damaged(ds: h5py.Dataset, how: str) -> DamagedError:
     """The one-line error of a dataset that failed a check."""
     return DamagedError(f"{ds.file.filename}: dataset {ds.name} is damaged ({how}); nothing "

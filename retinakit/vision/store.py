@@ -49,7 +49,7 @@ import torch
 
 from retinakit.artifacts import read_info
 from retinakit.errors import ArtifactError
-from retinakit.integrity import read_verified, require_finite
+from retinakit.integrity import read_verified, require_finite, rewritten
 
 if TYPE_CHECKING:
     from retinakit.retina.retina import Retina
@@ -60,6 +60,7 @@ def write_weights(group: h5py.Group, state: dict[str, torch.Tensor]) -> None:
     for key, tensor in state.items():
         arr = tensor.detach().cpu().numpy()
         if key in group and group[key].shape == arr.shape and group[key].dtype == arr.dtype:
+            rewritten(group[key])
             group[key][...] = arr
         else:
             if key in group:
@@ -154,6 +155,7 @@ def write_blob(group: h5py.Group, name: str, obj: object) -> None:
     if name not in group:
         group.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.uint8, chunks=(1 << 20,))
     ds = group[name]
+    rewritten(ds)
     ds.resize(len(data), axis=0)
     ds[...] = data
 
