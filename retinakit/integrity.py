@@ -222,8 +222,8 @@ class Verdict:
 
     path: Path
     status: str
-    """"ok", "damaged", "no checksums" (written before checksums; nothing detectably wrong)
-    or "unreadable" (not an artifact, not HDF5)."""
+    """"ok", "damaged", "no checksums recorded" (written before checksums; nothing detectably
+    wrong) or "unreadable" (not an artifact, not HDF5)."""
     detail: str = ""
     damaged: list[str] = field(default_factory=list)
     """Names of the datasets that failed."""
@@ -287,7 +287,7 @@ def _check_sha256(ds: h5py.Dataset) -> bool:
 
 def verify_file(path: str | os.PathLike) -> Verdict:
     """Check every dataset of an artifact that carries a checksum (fletcher32 chunks raw, sha256
-    attributes by hashing); a file without any says "no checksums", and still fails where a
+    attributes by hashing); a file without any says so, and still fails where a
     dataset does not read (gzip of damaged bytes)."""
     from retinakit.artifacts import _info_from_file, _open_h5
 
@@ -321,8 +321,8 @@ def verify_file(path: str | os.PathLike) -> Verdict:
         verdict.detail = "dataset " + ", ".join(verdict.damaged[:5]) + (
             f" and {len(verdict.damaged) - 5} more" if len(verdict.damaged) > 5 else "")
     elif not recorded and verdict.checked == 0:
-        verdict.status = "no checksums"
-        verdict.detail = "no checksums recorded: written before retinakit checksummed artifacts"
+        verdict.status = "no checksums recorded"
+        verdict.detail = "written before retinakit checksummed artifacts; nothing to verify"
     elif not info.complete:
         verdict.detail = (f"partial file: {verdict.checked} row datasets checked; the rest are "
                           "checksummed when it is finished")

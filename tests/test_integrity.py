@@ -203,7 +203,7 @@ def test_old_files_without_checksums_load_and_verify(tmp_path):
             pytest.skip("the shipped model already carries checksums")
     load(old)
     verdict = verify_file(old)
-    assert verdict.status == "no checksums" and not verdict.failed
+    assert verdict.status == "no checksums recorded" and not verdict.failed
     checked = run_cli("verify", str(old.parent))
     assert checked.returncode == 0 and "no checksums recorded" in checked.stdout
 

@@ -16,13 +16,13 @@ def verify(
         ..., help="Artifacts (.h5) and folders (every .h5 under them, e.g. the zoo).",
         show_default=False),
 ) -> None:
-    """Check every dataset of each artifact against the checksum recorded when it was written;
-    one line per file (ok / damaged: the datasets / no checksums), exit 1 on any damage.
+    """Check each artifact's datasets against the checksums recorded when it was written.
 
-    Example: retinakit verify model_cards/ runs/collect/images.h5
+    One line per file (ok / damaged: the datasets / no checksums recorded); exit 1 on any
+    damage. Files written before retinakit checksummed artifacts pass unless a dataset does not
+    even read.
 
-    Files written before retinakit checksummed artifacts have none to check: they are listed
-    as "no checksums" and pass unless a dataset does not even read."""
+    Example: retinakit verify model_cards/ runs/collect/images.h5"""
     verdicts = verify_paths(list(paths))
     for verdict in verdicts:
         (err_console if verdict.failed else out_console).print(verdict.line())
