@@ -758,47 +758,60 @@ def append_rows(dataset: h5py.Dataset, rows: np.ndarray) -> int:
     return start + rows.shape[0]
 
 
-def compress_row(row: np.ndarray, level: int = DEFAULT_COMPRESSION_LEVEL) -> bytes:
+def compress_row(row: np.ndarray, level: int = DEFAULT_COMPRESSION_LEVEL, *,
+                 checksum: bool = False) -> bytes:
     """One row as the gzip filter stores a one-row chunk of it (a zlib stream of its bytes).
 
     Lets worker processes compress images in parallel; the writer then only copies the bytes
     with :func:`append_compressed_rows`. Reading gives back exactly ``row``. Uses ISA-L's
     deflate when the ``isal`` package is installed (same stream format, ~2x faster than zlib on
-    camera frames, levels 0-3), else zlib.
+    camera frames, levels 0-3), else zlib. ``checksum``: with the fletcher32 that
+    :func:`create_rows` datasets store after it (``append_compressed_rows(...,
+    checksummed=True)``), computed in the worker too (~1 ms per MB of stream).
     """
     data = np.ascontiguousarray(row).tobytes()
     if _isal_zlib is not None:
-        return _isal_zlib.compress(data, min(level, 3))
-    return zlib.compress(data, level)
+        stream = _isal_zlib.compress(data, min(level, 3))
+    else:
+        stream = zlib.compress(data, level)
+    return with_fletcher32(stream) if checksum else stream
 
 
-def append_compressed_rows(dataset: h5py.Dataset, chunks: Sequence[bytes]) -> int:
+def append_compressed_rows(dataset: h5py.Dataset, chunks: Sequence[bytes], *,
+                           checksummed: bool = False) -> int:
     """Append rows given as :func:`compress_row` chunks; returns the dataset's new length.
 
     The dataset must hold one row per chunk and use gzip (what :func:`create_rows` makes for
-    images); where it carries fletcher32, each chunk gets its checksum here.
+    images). ``checksummed``: the chunks end with their fletcher32 (``compress_row(...,
+    checksum=True)``); else a dataset with fletcher32 gets it here.
     """
     if dataset.chunks is None or dataset.chunks[0] != 1 or dataset.compression != "gzip":
         raise ValueError(f"{dataset.name}: expected gzip compression and one row per chunk")
     start = dataset.shape[0]
     dataset.resize(start + len(chunks), axis=0)
     origin = (0,) * (dataset.ndim - 1)
-    checksum = dataset.fletcher32  # False in a partial file begun before checksums
+    wanted = dataset.fletcher32  # False in a partial file begun before checksums
     for i, chunk in enumerate(chunks):
-        dataset.id.write_direct_chunk((start + i, *origin),
-                                      with_fletcher32(chunk) if checksum else chunk)
+        if wanted and not checksummed:
+            chunk = with_fletcher32(chunk)
+        elif checksummed and not wanted:
+            chunk = chunk[:-4]
+        dataset.id.write_direct_chunk((start + i, *origin), chunk)
     return start + len(chunks)
 
 
-def read_compressed_rows(dataset: h5py.Dataset, first: int, last: int) -> list[bytes]:
+def read_compressed_rows(dataset: h5py.Dataset, first: int, last: int, *,
+                         checksummed: bool = False) -> list[bytes]:
     """Rows ``first:last`` of a one-row-per-chunk gzip dataset as :func:`compress_row` chunks
-    (raw, not decompressed), for :func:`append_compressed_rows`; a chunk's fletcher32, where
-    the dataset has it, is checked and removed (DamagedError naming the dataset)."""
+    (raw, not decompressed), for :func:`append_compressed_rows`. A chunk's fletcher32, where
+    the dataset has it, is checked (DamagedError naming the dataset); ``checksummed``: the
+    chunks are returned with it (given one where the dataset has none), else without."""
     origin = (0,) * (dataset.ndim - 1)
     raw = [dataset.id.read_direct_chunk((i, *origin))[1] for i in range(first, last)]
     if dataset.fletcher32:
-        raw = [without_fletcher32(dataset, first + i, c) for i, c in enumerate(raw)]
-    return raw
+        bodies = [without_fletcher32(dataset, first + i, c) for i, c in enumerate(raw)]
+        return raw if checksummed else bodies
+    return [with_fletcher32(c) for c in raw] if checksummed else raw
 
 
 def truncate_rows(dataset: h5py.Dataset, length: int) -> None:

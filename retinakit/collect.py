@@ -280,7 +280,7 @@ class ImageSink:
     def write_block(self, fh: h5py.File, block: SampleBlock) -> None:
         record_renderer(fh, block.renderer)
         if block.image_chunks is not None:
-            append_compressed_rows(fh["images"], block.image_chunks)
+            append_compressed_rows(fh["images"], block.image_chunks, checksummed=True)
         else:
             append_rows(fh["images"], block.images)
         for name, _, _ in _LABELS:
@@ -438,7 +438,8 @@ def run_episode(env, config: CollectConfig, episode: int, first: int, count: int
         labels["action"][i] = action
         labels["reward"][i] = centring_reward(info["oracle_uv"])
         views[i] = env.camera.matrices()["view_matrix"]
-    chunks = [compress_row(image) for image in images] if compress else None
+    # compressed and checksummed here, in the worker: the writer only copies the bytes
+    chunks = [compress_row(image, checksum=True) for image in images] if compress else None
     return SampleBlock(start=episode * config.episode_length + first,
                        images=None if compress else images, image_chunks=chunks,
                        view_matrix=views, renderer=env.renderer, **labels)

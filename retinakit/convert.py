@@ -142,7 +142,7 @@ class CorticalRows:
     def append_compressed(self, chunks: list[bytes], labels: dict[str, np.ndarray]) -> int:
         """Append cortical rows already transformed and compressed (:func:`convert_task`)
         with their labels; flush; returns rows_done."""
-        append_compressed_rows(self.cortical, chunks)
+        append_compressed_rows(self.cortical, chunks, checksummed=True)
         return self._append_labels(labels)
 
     def _append_labels(self, labels: dict[str, np.ndarray]) -> int:
@@ -230,7 +230,7 @@ def convert_task(state: Any, item: tuple[int, int, np.ndarray]) -> list[bytes]:
 
         w, h = size
         out = np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images])
-    return [compress_row(row) for row in out]
+    return [compress_row(row, checksum=True) for row in out]
 
 
 def _describe_rows(item: tuple[int, int, Any]) -> str:

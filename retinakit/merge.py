@@ -99,7 +99,9 @@ def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
     for first in range(0, src.shape[0], BLOCK_ROWS):
         last = min(first + BLOCK_ROWS, src.shape[0])
         if raw:
-            append_compressed_rows(dst, read_compressed_rows(src, first, last))
+            # checked once, copied with their checksums
+            append_compressed_rows(dst, read_compressed_rows(src, first, last, checksummed=True),
+                                   checksummed=True)
         else:
             with reading(src):
                 rows = src[first:last]

@@ -215,8 +215,21 @@ def test_precompressed_rows_carry_the_checksum_and_merge_copies_it(tmp_path):
         append_compressed_rows(ds, [compress_row(r) for r in rows])
         raw = read_compressed_rows(ds, 0, 5)
     assert [len(zlib.decompress(c)) for c in raw] == [192] * 5  # the checksum stripped
-    with open_artifact(tmp_path / "a.h5") as fh:
-        assert np.array_equal(fh["images"][:], rows)  # HDF5 accepted every checksum
+    with ArtifactWriter(tmp_path / "b.h5", "images", config={}) as w:  # summed in a worker
+        ds = create_rows(w.file, "images", (8, 8, 3), "uint8", rows_per_chunk=1)
+        append_compressed_rows(ds, [compress_row(r, checksum=True) for r in rows],
+                               checksummed=True)
+        old = w.file.create_dataset("old", shape=(0, 8, 8, 3), maxshape=(None, 8, 8, 3),
+                                    chunks=(1, 8, 8, 3), dtype="uint8", compression="gzip")
+        append_compressed_rows(old, read_compressed_rows(ds, 0, 5, checksummed=True),
+                               checksummed=True)  # a dataset begun before checksums
+        assert [len(c) for c in read_compressed_rows(old, 0, 5, checksummed=True)] == \
+            [len(c) for c in read_compressed_rows(ds, 0, 5, checksummed=True)]
+    for name in ("a.h5", "b.h5"):
+        with open_artifact(tmp_path / name) as fh:  # HDF5 accepted every checksum
+            assert np.array_equal(fh["images"][:], rows)
+    with open_artifact(tmp_path / "b.h5") as fh:
+        assert not fh["old"].fletcher32 and np.array_equal(fh["old"][:], rows)
     assert verify_file(tmp_path / "a.h5").status == "ok"
     with h5py.File(tmp_path / "a.h5", "r") as fh:
         info = fh["images"].id.get_chunk_info(3)
@@ -238,3 +251,46 @@ def test_sha256_mismatch_in_a_small_dataset(tmp_path):
             read_verified(fh["values"])
     [verdict] = verify_paths([tmp_path])
     assert verdict.failed and verdict.damaged == ["/values"]
+
+
+def test_an_export_whose_outputs_overflow_is_refused(tmp_path):
+    """Finite weights whose outputs are not (a weight near float32's largest) export nothing."""
+    from retinakit.zoo.export import ExportConfig, export_model
+
+    model = tmp_path / "overflow.h5"
+    shutil.copyfile(ROOT / "model_cards" / "resnet64_downscale" / "resnet64_downscale.h5", model)
+    name, _, _ = _largest_weight(model)
+    with h5py.File(model, "a") as fh:
+        fh[name][...] = np.float32(3e38)
+        seal(fh)
+    with pytest.raises(NonFiniteError, match=r"its outputs on the export's sample inputs came"):
+        export_model(ExportConfig(artifact=str(model), out=str(tmp_path / "exported")))
+    assert not any((tmp_path / "exported").glob("*.pt"))
+
+
+def test_an_agent_with_a_nan_network_is_refused(tmp_path):
+    from retinakit.agent.artifact import load, model_from_bytes, model_to_bytes
+
+    agent = tmp_path / "agent.h5"
+    shutil.copyfile(ROOT / "model_cards" / "ddpg_dynamics" / "ddpg_dynamics.h5", agent)
+    with h5py.File(agent, "a") as fh:
+        seed = int(fh.attrs["primary_seed"])
+        group = fh[f"agents/seed_{seed}"]
+        model = model_from_bytes(group["model"][()])
+        with torch.no_grad():
+            next(iter(model.actor.parameters())).fill_(float("nan"))
+        del group["model"]
+        group.create_dataset("model", data=model_to_bytes(model))
+    with pytest.raises(NonFiniteError, match=rf"agent.h5: seed {seed}'s network \(actor\."):
+        load(agent)
+
+
+def test_nan_agent_losses_stop_the_training():
+    from types import SimpleNamespace
+
+    from retinakit.agent.policies import PaperDDPG
+
+    training = SimpleNamespace(_n_updates=7)  # the counter the message names
+    PaperDDPG._refuse_nonfinite(training, 0.5, -1.0)
+    with pytest.raises(NonFiniteError, match=r"critic nan, actor -1.0 \(updates up to 7\)"):
+        PaperDDPG._refuse_nonfinite(training, float("nan"), -1.0)
