@@ -18,7 +18,6 @@ from rich.console import Console
 from rich.markup import escape
 
 from retinakit.errors import RetinakitError
-from retinakit.integrity import is_damage
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -66,6 +65,8 @@ def handle_errors(func: F) -> F:
         except RetinakitError as exc:
             fail(str(exc))
         except OSError as exc:
+            from retinakit.integrity import is_damage  # h5py: not at the CLI's start
+
             if not is_damage(exc):
                 raise
             # a damaged chunk read where no reader named it: still one line, not a traceback

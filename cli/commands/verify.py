@@ -6,7 +6,6 @@ from pathlib import Path
 
 import typer
 
-from retinakit.integrity import verify_paths
 from retinakit_cli.app import err_console, handle_errors, out_console
 
 
@@ -23,6 +22,8 @@ def verify(
     even read.
 
     Example: retinakit verify model_cards/ runs/collect/images.h5"""
+    from retinakit.integrity import verify_paths  # h5py: imported by the command only
+
     verdicts = verify_paths(list(paths))
     for verdict in verdicts:
         (err_console if verdict.failed else out_console).print(verdict.line())
