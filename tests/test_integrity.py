@@ -276,12 +276,17 @@ def test_an_agent_with_a_nan_network_is_refused(tmp_path):
     with h5py.File(agent, "a") as fh:
         seed = int(fh.attrs["primary_seed"])
         group = fh[f"agents/seed_{seed}"]
-        model = model_from_bytes(group["model"][()])
-        with torch.no_grad():
-            next(iter(model.actor.parameters())).fill_(float("nan"))
-        del group["model"]
-        group.create_dataset("model", data=model_to_bytes(model))
-    with pytest.raises(NonFiniteError, match=rf"agent.h5: seed {seed}'s network \(actor\."):
+        if "actor" in group:  # an inference-only file: the actor's weights
+            weights = group["actor/weights"]
+            weights[next(iter(weights))][...] = np.nan
+        else:  # a full one: the SB3 model's zip
+            model = model_from_bytes(group["model"][()])
+            with torch.no_grad():
+                next(iter(model.actor.parameters())).fill_(float("nan"))
+            del group["model"]
+            group.create_dataset("model", data=model_to_bytes(model))
+        seal(fh)
+    with pytest.raises(NonFiniteError, match=rf"agent.h5: seed {seed}'s network \(.+\) came"):
         load(agent)
 
 
