@@ -48,7 +48,7 @@ def replay_section(name: str, kind: str) -> str:
             f"The first episode step by step ({how}): the camera image (the cross is the "
             f"fixation, the red dot the target, the ring where the locator put it), the "
             f"cortical image and the back-projected image. [{REPLAY_VIDEO}]({REPLAY_VIDEO}) "
-            f"(H.264) plays the first episodes with each step's reward. `retinakit zoo replay "
+            f"(H.264) plays it with each step's reward. `retinakit zoo replay "
             f"{name}` writes both again.\n")
 
 
