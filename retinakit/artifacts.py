@@ -42,6 +42,7 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from enum import Enum
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -422,6 +423,211 @@ def partial_path_for(path: str | os.PathLike) -> Path:
     return path.with_name(path.name + ".partial")
 
 
+# --------------------------------------------------------------------------------------------
+# What a stage does with an output that exists already
+# --------------------------------------------------------------------------------------------
+
+
+class OnExisting(str, Enum):
+    """What a stage does when its output, or the partial file of an earlier run, exists.
+
+    ``refuse`` (the default) stops with one line saying what is there and which flag applies;
+    ``resume`` finishes a partial file (a finished output with the same options is kept as it
+    is); ``restart`` discards a partial file and starts again (a finished output still needs
+    ``force``); ``force`` replaces whatever is there (the finished file stays in place until
+    the new one is complete). The CLI's ``--resume``/``--restart``/``--force``.
+    """
+
+    REFUSE = "refuse"
+    RESUME = "resume"
+    RESTART = "restart"
+    FORCE = "force"
+
+
+def on_existing_of(on_existing: OnExisting | str | None = None, resume: bool = False,
+                   restart: bool = False, force: bool = False) -> OnExisting:
+    """The policy of a stage's arguments: ``on_existing`` if given, else the one flag set
+    (``--resume``, ``--restart``, ``--force``; more than one is a ConfigError), else refuse."""
+    flags = [name for name, on in (("resume", resume), ("restart", restart), ("force", force))
+             if on]
+    if len(flags) > 1:
+        raise ConfigError("--" + " and --".join(flags) + ": give one of them (--resume "
+                          "finishes a partial file, --restart discards it, --force replaces "
+                          "a finished output)")
+    if on_existing is not None:
+        chosen = OnExisting(on_existing)
+        if flags and chosen.value != flags[0]:
+            raise ConfigError(f"on_existing {chosen.value!r} and --{flags[0]} disagree")
+        return chosen
+    return OnExisting(flags[0]) if flags else OnExisting.REFUSE
+
+
+#: What the rows of each kind's row artifact are called in messages.
+_ROW_NAMES = {"images": "images", "cortical": "cortical images"}
+
+
+def progress_text(attrs: Any, config: dict[str, Any] | None = None,
+                  kind: str | None = None) -> str:
+    """How far a (partial or finished) artifact got, from its root attributes: "250 of 1000
+    images", "3 of 10 epochs and 40 batches of epoch 4", or "" when it records neither."""
+    config = config or {}
+    if "epochs_done" in attrs:
+        done = int(attrs["epochs_done"])
+        total = config.get("epochs")
+        text = f"{done} of {total} epochs" if total is not None else f"{done} epochs"
+        batches = int(attrs.get("batches_done", 0))
+        if batches:
+            text += f" and {batches} batches of epoch {done + 1}"
+        return text
+    if "rows_done" in attrs:
+        done = int(attrs["rows_done"])
+        total = config.get("n")
+        unit = _ROW_NAMES.get(kind or "", "rows")
+        return f"{done} of {total} {unit}" if total is not None else f"{done} {unit}"
+    return ""
+
+
+def _read_progress(path: Path) -> tuple[str | None, str, str | None]:
+    """(kind, progress text, id) of an artifact or partial file; what cannot be read is left
+    out (a damaged partial file still gets a message)."""
+    try:
+        with h5py.File(path, "r") as fh:
+            kind = fh.attrs.get("kind")
+            kind = kind.decode() if isinstance(kind, bytes) else kind
+            try:
+                config = json.loads(fh.attrs.get("config", "{}"))
+            except (TypeError, ValueError):
+                config = {}
+            ident = fh.attrs.get("id")
+            return (None if kind is None else str(kind),
+                    progress_text(fh.attrs, config if isinstance(config, dict) else {},
+                                  None if kind is None else str(kind)),
+                    None if ident is None else str(ident))
+    except (OSError, KeyError, RuntimeError):
+        return None, "", None
+
+
+def describe_partial(partial: str | os.PathLike) -> str:
+    """What a partial file holds, for a message: "holds 250 of 1000 images"."""
+    _, progress, _ = _read_progress(Path(partial))
+    return f"holds {progress}" if progress else "holds an unfinished run"
+
+
+def describe_finished(path: str | os.PathLike) -> str:
+    """What a finished artifact is, for a message: "(images, 1000 of 1000 images, id ab12)"."""
+    kind, progress, ident = _read_progress(Path(path))
+    parts = [p for p in (kind, progress, None if ident is None else f"id {ident}") if p]
+    return f"({', '.join(parts)})" if parts else "(not a retinakit artifact)"
+
+
+def _remove(path: Path) -> None:
+    if path.is_dir():
+        shutil.rmtree(path)
+    else:
+        path.unlink(missing_ok=True)
+
+
+def guard_output(
+    path: str | os.PathLike,
+    on_existing: OnExisting | str,
+    *,
+    resumable: bool = False,
+    partial: str | os.PathLike | None = None,
+    partial_holds: Callable[[Path], str] | None = None,
+) -> None:
+    """Apply ``on_existing`` before a stage writes ``path``: raise ArtifactError (one line:
+    what exists, what would be lost, which flag applies) or remove what may go.
+
+    ``partial``: where an interrupted run of a ``resumable`` stage left its work (default
+    ``<path>.partial``; train-agent's is a checkpoint folder), described by ``partial_holds``
+    (default :func:`describe_partial`). A stage calls it before its work starts, so a refusal
+    costs nothing; :class:`ArtifactWriter` calls it again (then a no-op). Under ``resume`` a
+    finished ``path`` without a partial file is the stage's to judge (:func:`finished_run`).
+    """
+    mode = OnExisting(on_existing)
+    path = Path(path)
+    partial = partial_path_for(path) if partial is None else Path(partial)
+    if partial.exists():
+        if not resumable:
+            # only a killed process leaves one: nothing in it can be continued
+            _remove(partial)
+        elif mode is OnExisting.REFUSE:
+            holds = (partial_holds or describe_partial)(partial)
+            raise ArtifactError(f"{partial} {holds}: --resume finishes it, --restart "
+                                "discards it")
+        elif mode in (OnExisting.RESTART, OnExisting.FORCE):
+            holds = (partial_holds or describe_partial)(partial)
+            print(f"discarding {partial} (it {holds}): --{mode.value}", file=sys.stderr,
+                  flush=True)
+            _remove(partial)
+    if path.exists() and not path.is_dir() and not partial.exists() \
+            and mode is not OnExisting.FORCE:
+        what = describe_finished(path)
+        if mode is OnExisting.RESUME:
+            raise ArtifactError(f"{path} exists {what} and holds no run to resume: --force "
+                                "replaces it")
+        raise ArtifactError(f"{path} exists {what}: --force replaces it")
+
+
+def config_differences(found: Any, config: Any, skip: Iterable[str] = ()) -> list[str]:
+    """Each key on which a stored config and ``config`` differ, as "key: old -> new" (nested
+    keys dotted, a missing key "(absent)"); the top-level keys in ``skip`` are not compared."""
+    skip = set(skip)
+
+    def flat(value: Any, prefix: str = "") -> dict[str, Any]:
+        if isinstance(value, dict):
+            out: dict[str, Any] = {}
+            for key, item in value.items():
+                if not prefix and key in skip:
+                    continue
+                out.update(flat(item, f"{prefix}{key}."))
+            return out if out or not prefix else {prefix[:-1]: {}}
+        return {prefix[:-1]: value}
+
+    old = flat(json.loads(json.dumps(config_to_dict(found) if found is not None else {})))
+    new = flat(json.loads(json.dumps(config_to_dict(config))))
+    absent = object()
+    text = (lambda v: "(absent)" if v is absent else json.dumps(v))  # noqa: E731
+    return [f"{key}: {text(old.get(key, absent))} -> {text(new.get(key, absent))}"
+            for key in sorted({*old, *new}) if old.get(key, absent) != new.get(key, absent)]
+
+
+def differences_text(found: Any, config: Any, skip: Iterable[str] = ()) -> str:
+    """:func:`config_differences` joined for a one-line message."""
+    return "; ".join(config_differences(found, config, skip)) or "no option differs"
+
+
+def finished_run(path: str | os.PathLike, kind: str, config: Any,
+                 may_change: Iterable[str] = (),
+                 parents: Iterable[dict[str, Any]] | None = None) -> bool:
+    """Under ``--resume``: whether ``path`` is a finished run of ``config`` (True: the stage
+    keeps it as it is); ConfigError naming each option that differs when it was made with
+    others, or the input that is another file now (``parents``: the run's, compared by id);
+    False when it does not exist or a partial file is there to resume."""
+    path = Path(path)
+    if not path.is_file() or partial_path_for(path).exists():
+        return False
+    info = read_info(path, kind)
+    if not info.complete:
+        return False
+    skip = (*RUN_ONLY_KEYS, *may_change)
+    if not same_config(info.config, config, may_change):
+        raise ConfigError(f"{path}: is finished and was made with other options "
+                          f"({differences_text(info.config, config, skip)}): rerun with "
+                          "those, or --force to replace it")
+    if parents is not None:
+        before = {(p.get("kind"), p.get("path")): p.get("id") for p in info.parents}
+        for record in parents:
+            old = before.get((record.get("kind"), record.get("path")), record.get("id"))
+            if old != record.get("id"):
+                raise ConfigError(f"{path}: is finished and was made from another "
+                                  f"{record.get('kind')} {record.get('path')} (id {old}, now "
+                                  f"{record.get('id')}): --force replaces it")
+    print(f"{path}: finished already {describe_finished(path)}; nothing to resume",
+          file=sys.stderr, flush=True)
+    return True
+
+
 #: Root attribute counting a partial file's checkpoints (see :func:`checkpoint`).
 CHECKPOINTS_ATTR = "checkpoints_done"
 
@@ -526,6 +732,12 @@ class ArtifactWriter:
     epochs it runs in all, when the epochs before do not depend on it); the file's config then
     records the new values.
 
+    ``on_existing`` (:class:`OnExisting`; ``resume=True`` is ``resume``): what happens when
+    ``out`` or its partial file exists (:func:`guard_output`): by default the writer refuses,
+    naming what is there and the flag that applies. A resumed file is announced on stderr
+    ("resuming X: 250 of 1000 images done") unless ``announce_resume=False`` (a stage that says
+    more itself).
+
     A partial file that cannot be resumed (it does not open as HDF5, its root attributes are
     unreadable, it was killed before its first :func:`checkpoint`, or ``check(file)`` returns a
     reason, e.g. :func:`rows_intact`'s) is deleted and started again with a one-line warning on
@@ -544,6 +756,8 @@ class ArtifactWriter:
         resume: bool = False,
         check: Callable[[h5py.File], str | None] | None = None,
         resume_may_change: Iterable[str] = (),
+        on_existing: OnExisting | str | None = None,
+        announce_resume: bool = True,
     ) -> None:
         if kind not in SCHEMA_VERSIONS:
             raise ValueError(f"unknown artifact kind {kind!r}")
@@ -553,7 +767,9 @@ class ArtifactWriter:
         self.seed = seed
         self.parents = list(parents)
         self.resumable = resumable
-        self.resume = resume
+        self.on_existing = on_existing_of(on_existing, resume=resume and on_existing is None)
+        self.resume = self.on_existing is OnExisting.RESUME
+        self.announce_resume = announce_resume
         self.check = check
         self.resume_may_change = tuple(resume_may_change)
         self.partial_path = partial_path_for(self.path)
@@ -571,6 +787,7 @@ class ArtifactWriter:
             ) from None
         if not os.access(folder, os.W_OK):
             raise ArtifactError(f"{self.path}: folder {folder} is not writable")
+        guard_output(self.path, self.on_existing, resumable=self.resumable)
         if self.resume and self.partial_path.exists():
             self.file = self._reopen_partial()
             self.resumed = self.file is not None
@@ -607,9 +824,14 @@ class ArtifactWriter:
         if found_kind != self.kind or not same_config(found_config, self.config,
                                                       self.resume_may_change):
             fh.close()
+            if found_kind != self.kind:
+                raise ConfigError(f"{self.partial_path}: is a {found_kind} file, this stage "
+                                  f"writes {self.kind}: --restart discards it")
+            skip = (*RUN_ONLY_KEYS, *self.resume_may_change)
             raise ConfigError(
-                f"{self.partial_path}: was started with a different configuration; rerun with the "
-                "same options, or without --resume to start again"
+                f"{self.partial_path}: was started with other options "
+                f"({differences_text(found_config, self.config, skip)}): rerun with those, or "
+                "--restart to discard it"
             )
         if checkpoints is not None and int(checkpoints) == 0:
             fh.close()
@@ -626,6 +848,10 @@ class ArtifactWriter:
         if found_config != json.loads(json.dumps(self.config)):  # e.g. on another backend
             fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
         _note_resumed_software(fh)
+        if self.announce_resume:
+            done = progress_text(fh.attrs, self.config, self.kind)
+            print(f"resuming {self.partial_path}" + (f": {done} done" if done else ""),
+                  file=sys.stderr, flush=True)
         return fh
 
     def _restart(self, reason: str) -> None:

@@ -45,16 +45,17 @@ import numpy as np
 
 from retinakit.artifacts import (
     ArtifactWriter,
+    OnExisting,
     append_compressed_rows,
     append_rows,
     checkpoint,
     compress_row,
     create_rows,
+    finished_run,
+    guard_output,
+    on_existing_of,
     parent_record,
-    partial_path_for,
-    read_info,
     rows_intact,
-    same_config,
     truncate_rows,
 )
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
@@ -480,6 +481,7 @@ def camera_description(config: CollectConfig) -> dict[str, Any]:
 
 
 def collect(config: CollectConfig, out: Path, resume: bool = False, *,
+            on_existing: OnExisting | str | None = None,
             sink: Sink | None = None,
             on_block: Callable[[int], None] | None = None,
             progress: bool = True,
@@ -487,35 +489,37 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
     """Write ``config.n`` samples to ``out`` (an ``images`` artifact); returns ``out``.
 
     ``resume=True`` continues ``out.partial`` left by an interrupted run with the same
-    options (on either backend). ``on_block(rows_done)`` is called after each block is flushed
+    options (on either backend); ``on_existing`` (:class:`~retinakit.artifacts.OnExisting`)
+    says what happens to an existing ``out`` or partial file otherwise (default: refused, in
+    one line). ``on_block(rows_done)`` is called after each block is flushed
     (tests use it to interrupt). ``sink`` replaces the image writer (see the module docstring).
     ``backend``: where the episodes run (:mod:`retinakit.backends`; default local,
     ``config.workers`` processes); recorded in the config, it never changes the rows.
     """
     config.validate()
+    mode = on_existing_of(on_existing, resume=resume)
     backend = prepare(backend)
     out = Path(out)
     if out.is_dir():
         raise ConfigError(f"--out {out}: is a folder (expected a file path such as images.h5)")
     sink = sink if sink is not None else ImageSink(config, camera_description(config))
     stored = with_backend({**config.content(), **getattr(sink, "config_extra", {})}, backend)
-    if resume and out.is_file() and not partial_path_for(out).exists():
-        info = read_info(out)
-        # the config as stored, the sink's part included (collect --retina records its retina)
-        if info.complete and same_config(info.config, stored):
-            return out  # finished already: nothing to resume
     parents = list(getattr(sink, "parents", []))
     if config.policy is not None:
         load_policy(config)  # a bad --policy fails here, in one line, before any work
         parents.append(parent_record(config.policy))
+    # the config as stored, the sink's part included (collect --retina records its retina)
+    if mode is OnExisting.RESUME and finished_run(out, sink.kind, stored, parents=parents):
+        return out  # finished already: nothing to resume
+    guard_output(out, mode, resumable=True)  # before any work: a refusal costs nothing
     # a file that does not load or does not fit the view fails here too
     check_objects(sim_config(config).object_spec, config.object_scale)
     # a sink's companion files (collect --retina --also-downscale) open first and close
     # (complete) before the main file, so a complete main file means complete companions
     companions = getattr(sink, "companions", None)
-    with (companions(stored, parents, resume) if companions else contextlib.nullcontext()), \
+    with (companions(stored, parents, mode) if companions else contextlib.nullcontext()), \
             ArtifactWriter(out, sink.kind, config=stored, seed=config.seed,
-                           parents=parents, resumable=True, resume=resume,
+                           parents=parents, resumable=True, on_existing=mode,
                            check=getattr(sink, "check", None)) as writer:
         fh = writer.file
         assert fh is not None

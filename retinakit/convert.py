@@ -32,11 +32,15 @@ import numpy as np
 
 from retinakit.artifacts import (
     ArtifactWriter,
+    OnExisting,
     append_compressed_rows,
     append_rows,
     checkpoint,
     compress_row,
     create_rows,
+    finished_run,
+    guard_output,
+    on_existing_of,
     open_artifact,
     parent_record,
     read_info,
@@ -241,6 +245,7 @@ def convert(
     config: ConvertConfig,
     *,
     resume: bool = False,
+    on_existing: OnExisting | str | None = None,
     show_progress: bool = True,
     on_batch: Callable[[int], None] | None = None,
     backend: Backend | None = None,
@@ -248,10 +253,13 @@ def convert(
     """Write the cortical (or downscaled) artifact of ``config.images``; returns its path.
 
     ``resume=True`` continues a partial file left by an interrupted run (same config, either
-    backend). ``on_batch(rows_done)`` is called after every written batch. ``backend``: where
+    backend); ``on_existing`` (:class:`~retinakit.artifacts.OnExisting`) says what happens to
+    an existing output or partial file otherwise (default: refused). ``on_batch(rows_done)``
+    is called after every written batch. ``backend``: where
     the batches are transformed (:mod:`retinakit.backends`: row ranges as tasks, the retina
     sent to the object store once; default in this process); the rows do not depend on it.
     """
+    mode = on_existing_of(on_existing, resume=resume)
     backend = prepare(backend)
     require(config.transform in ("retina", "downscale"),
             f"transform must be 'retina' or 'downscale', found {config.transform!r}")
@@ -259,8 +267,14 @@ def convert(
     images_path = Path(config.images)
     out = Path(config.out)
     require(out.resolve() != images_path.resolve(), f"--out {out} would overwrite the input")
-    info = read_info(images_path, "images")
+    stored = with_backend(config_to_dict(config), backend)
     parents = [parent_record(images_path)]
+    if config.transform == "retina" and config.retina is not None:
+        parents.append(parent_record(config.retina))
+    if mode is OnExisting.RESUME and finished_run(out, "cortical", stored, parents=parents):
+        return out  # finished already: nothing to resume
+    guard_output(out, mode, resumable=True)  # before any work: a refusal costs nothing
+    info = read_info(images_path, "images")
     retina = None
     size = None
     with open_artifact(images_path, "images") as src:
@@ -276,7 +290,6 @@ def convert(
             check_retina_fits(retina, w, h, config.retina, images_path)
             retina = retina.with_cortical_scale(config.scale)  # to config.device in workers
             frame_shape = retina.cortical_shape
-            parents.append(parent_record(config.retina))
         else:
             size = _downscale_size(config)
             frame_shape = (size[1], size[0])
@@ -288,9 +301,9 @@ def convert(
                     f"{images_path}: labels/{name} has {label_group[name].shape[0]} rows, "
                     f"expected {n}")
         with terminate_as_interrupt(), ArtifactWriter(
-            out, "cortical", config=with_backend(config_to_dict(config), backend),
+            out, "cortical", config=stored,
             seed=info.seed, parents=parents,
-            resumable=True, resume=resume, check=lambda f: CorticalRows.check(f, labels),
+            resumable=True, on_existing=mode, check=lambda f: CorticalRows.check(f, labels),
         ) as writer:
             f = writer.file
             rows = CorticalRows(f, frame_shape, labels, resumed=writer.resumed)
@@ -374,7 +387,7 @@ class CorticalSink:
 
     @contextlib.contextmanager
     def companions(self, stored_config: dict[str, Any], parents: list[dict[str, Any]],
-                   resume: bool) -> Iterator[None]:
+                   on_existing: OnExisting | str) -> Iterator[None]:
         """The downscale baseline's own resumable artifact, open while collect writes (collect
         enters this around its writer; without ``also_downscale`` it does nothing). It is
         written and checkpointed before the cortical file at every block, so after a kill it
@@ -395,7 +408,7 @@ class CorticalSink:
         labels = self._labels()
         with ArtifactWriter(self.downscale_path, "cortical", config=config,
                             seed=self.config.seed, parents=parents, resumable=True,
-                            resume=resume,
+                            on_existing=on_existing,
                             check=lambda f: CorticalRows.check(f, labels,
                                                                ("camera/view_matrix",))
                             ) as writer:

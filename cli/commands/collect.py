@@ -16,6 +16,7 @@ from retinakit_cli.backend_options import (
     ray_address_option,
     task_cpus_option,
 )
+from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 from retinakit_cli.scene_options import (
     colour_option,
     object_option,
@@ -70,9 +71,9 @@ def collect_command(
                                           help="With --policy: fraction of guided episodes."),
     policy_noise: float = typer.Option(0.05, "--policy-noise",
                                        help="With --policy: sigma of the noise on its actions."),
-    resume: bool = typer.Option(False, "--resume",
-                                help="Continue an interrupted run (OUT.partial) with the same "
-                                     "options."),
+    resume: bool = resume_option(),
+    restart: bool = restart_option(),
+    force: bool = force_option(),
     retina: Path = typer.Option(None, "--retina",
                                 help="Write a cortical artifact directly through this retina "
                                      "(no full-size images kept)."),
@@ -118,6 +119,7 @@ def collect_command(
                            policy=None if policy is None else str(policy),
                            policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
                            workers=1 if workers is None else workers)
+    mode = on_existing(resume, restart, force)
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
     sink = None
     require(retina is not None or not also_downscale, "--also-downscale needs --retina RETINA.h5")
@@ -129,7 +131,7 @@ def collect_command(
         downscale = out.with_name(f"{out.stem}_downscale{out.suffix or '.h5'}")
         sink = CorticalSink(config, camera_description(config), retina, scale,
                             also_downscale=downscale if also_downscale else None)
-    path = collect(config, out, resume=resume, sink=sink, backend=runner)
+    path = collect(config, out, on_existing=mode, sink=sink, backend=runner)
     if sink is None:
         out_console.print(f"wrote {path} ({n} images {width}x{height})")
     else:

@@ -14,6 +14,7 @@ from retinakit_cli.backend_options import (
     ray_address_option,
     task_cpus_option,
 )
+from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:
@@ -46,9 +47,9 @@ def convert_command(
     size: str = typer.Option(None, "--size", help="With --downscale: target size WxH."),
     batch_size: int = typer.Option(8, min=1, help="Images per batch (memory ~ batch x image)."),
     device: str = typer.Option("cpu", help="cpu or cuda for the retina transform."),
-    resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial), on either backend."
-    ),
+    resume: bool = resume_option(),
+    restart: bool = restart_option(),
+    force: bool = force_option(),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
     workers: int = typer.Option(None, "--workers", "-w",
@@ -72,7 +73,7 @@ def convert_command(
         device=device,
     )
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
-    path = convert(cfg, resume=resume, backend=runner)
+    path = convert(cfg, on_existing=on_existing(resume, restart, force), backend=runner)
     out_console.print(f"wrote {path}")
 
 

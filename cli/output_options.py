@@ -1,0 +1,38 @@
+"""Options that say what a stage does with an output that exists already (``--resume``,
+``--restart``, ``--force``), shared by every command that writes an artifact (one wording);
+:func:`on_existing` turns them into a :class:`retinakit.artifacts.OnExisting`.
+
+Without any of them a stage refuses to run over an existing output or partial file, in one line
+that says what is there and which flag applies (the policy: ``retinakit.artifacts.guard_output``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import typer
+
+from retinakit.artifacts import OnExisting, on_existing_of
+
+
+def resume_option(what: str = "Finish an interrupted run (OUT.partial) with the same options; "
+                              "a finished OUT with the same options is kept as it is.") -> Any:
+    return typer.Option(False, "--resume", help=what + " A changed option is refused, naming "
+                        "each that differs (old -> new).")
+
+
+def restart_option() -> Any:
+    return typer.Option(False, "--restart",
+                        help="Discard the partial file of an earlier run (OUT.partial) and start "
+                             "again (a finished OUT still needs --force).")
+
+
+def force_option() -> Any:
+    return typer.Option(False, "--force",
+                        help="Replace OUT when it exists (it stays in place until the new one is "
+                             "complete). Without it, an existing OUT is refused.")
+
+
+def on_existing(resume: bool = False, restart: bool = False, force: bool = False) -> OnExisting:
+    """The policy of the flags (more than one: a one-line error)."""
+    return on_existing_of(resume=resume, restart=restart, force=force)
