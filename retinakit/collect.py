@@ -513,7 +513,8 @@ def collect(config: CollectConfig, out: Path, resume: bool = False, *,
         return out  # finished already: nothing to resume
     guard_output(out, mode, resumable=True)  # before any work: a refusal costs nothing
     # a file that does not load or does not fit the view fails here too
-    check_objects(sim_config(config).object_spec, config.object_scale)
+    scene = sim_config(config)
+    check_objects(scene.object_spec, config.object_scale, view=scene)
     # a sink's companion files (collect --retina --also-downscale) open first and close
     # (complete) before the main file, so a complete main file means complete companions
     companions = getattr(sink, "companions", None)

@@ -25,9 +25,11 @@ import numpy as np
 from retinakit.artifacts import (
     ArtifactInfo,
     ArtifactWriter,
+    OnExisting,
     append_compressed_rows,
     append_rows,
     create_rows,
+    guard_output,
     open_artifact,
     parent_id,
     parent_record,
@@ -109,13 +111,15 @@ def _copy_rows(src: h5py.Dataset, dst: h5py.Dataset) -> None:
 
 
 def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *,
-          progress: bool = True) -> Path:
-    """Write the rows of ``inputs`` (in order) to one artifact ``out``; returns ``out``."""
+          progress: bool = True, on_existing: OnExisting | str = OnExisting.REFUSE) -> Path:
+    """Write the rows of ``inputs`` (in order) to one artifact ``out``; returns ``out``. An
+    existing ``out`` is refused (before any work) unless ``on_existing`` is ``force``."""
     infos = check_mergeable(inputs)
     kind = infos[0].kind
     out = Path(out)
     if any(Path(p).resolve() == out.resolve() for p in inputs):
         raise ConfigError(f"--out {out}: is one of the inputs (write the merge to a new file)")
+    guard_output(out, on_existing)
     parents = [parent_record(path) for path in inputs]
     seen = {p["id"] for p in parents}
     for info in infos:  # the inputs' own parents (images, retina) too, so the chain is one level
@@ -130,7 +134,7 @@ def merge(inputs: Sequence[str | os.PathLike], out: str | os.PathLike, *,
         labels = _label_rows(files)
         total = sum(require_dataset(fh, rows).shape[0] for fh in files)
         with ArtifactWriter(out, kind, config=config, seed=infos[0].seed,
-                            parents=parents) as writer:
+                            parents=parents, on_existing=on_existing) as writer:
             fh_out = writer.file
             assert fh_out is not None
             for key in (*GEOMETRY[kind], "renderer"):

@@ -180,7 +180,7 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch):
     assert state["steps_done"] == 200 and state["curve_steps"] == [0] and not state["finished"]
     assert (folder / "replay_buffer.pkl").exists() and not out.exists()
 
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match="started with other options"):
         train_agent(tiny_config(steps=600), out, resume=True, show_progress=False)
     result = train_agent(cfg, out, resume=True, show_progress=False)
     np.testing.assert_array_equal(result.steps, [0, 400])  # 200 was interrupted, 400 is new

@@ -282,7 +282,7 @@ def test_resume_with_other_config_is_refused(tmp_path: Path) -> None:
     with pytest.raises(KeyboardInterrupt):
         with ArtifactWriter(path, "images", config={"n": 1}, resumable=True):
             raise KeyboardInterrupt
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match=r"started with other options \(n: 1 -> 2\)"):
         with ArtifactWriter(path, "images", config={"n": 2}, resumable=True, resume=True):
             pass
 

@@ -162,7 +162,7 @@ def test_resume_with_other_options_is_refused(tmp_path: Path) -> None:
 
     with pytest.raises(_Stop):
         collect(CollectConfig(**SMALL), out, on_block=stop, progress=False)
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match="started with other options"):
         collect(CollectConfig(**{**SMALL, "seed": 4}), out, resume=True, progress=False)
 
 

@@ -234,7 +234,7 @@ def test_resume_gives_the_same_weights_as_an_uninterrupted_run(blobs, tmp_path):
     assert partial.exists() and not cut.exists()
     with h5py.File(partial) as f:
         assert f.attrs["epochs_done"] == 1 and not f.attrs["complete"]
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match=r"started with other options \(lr: 0.01 -> 0.02\)"):
         train_vision(tiny_config(blobs, cut, epochs=3, lr=0.02), resume=True, show_progress=False)
     result = train_vision(tiny_config(blobs, cut, epochs=3), resume=True, show_progress=False)
     assert result.epochs_done == 3 and cut.exists()
@@ -526,7 +526,7 @@ def test_a_resumed_run_may_change_where_it_ends_and_nothing_else(blobs, tmp_path
     interrupt_after(2, tiny_config(blobs, cut, epochs=2))  # a 2-epoch run, killed at its end
     with pytest.raises(ConfigError, match="has 2 epochs done; --epochs must be at least that"):
         train_vision(tiny_config(blobs, cut, epochs=1), resume=True, show_progress=False)
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match="started with other options"):
         train_vision(tiny_config(blobs, cut, epochs=3, batch_size=8), resume=True,
                      show_progress=False)
     result = train_vision(tiny_config(blobs, cut, epochs=3, min_lr=1e-9), resume=True,
@@ -719,7 +719,7 @@ def test_a_precise_bn_run_stopped_and_resumed_equals_an_uninterrupted_one(blobs,
     cfg = tiny_config(blobs, cut, epochs=3, precise_bn=2, checkpoint_minutes=1e-9)
     with pytest.raises(KeyboardInterrupt):
         train_vision(cfg, show_progress=False, batch_callback=_stop_at(2, batch, _raise_interrupt))
-    with pytest.raises(ConfigError, match="different configuration"):
+    with pytest.raises(ConfigError, match="started with other options"):
         train_vision(replace(cfg, precise_bn=0), resume=True, show_progress=False)
     train_vision(cfg, resume=True, show_progress=False)
     assert_same_training(full, cut)

@@ -23,6 +23,7 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
     task_gpus_option,
 )
+from retinakit_cli.output_options import force_option, on_existing
 from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
@@ -52,7 +53,7 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
         num_threads=options["num_threads"],
         precision=options["precision"] or "",
     )
-    result = evaluate_vision(cfg, backend=options["backend"])
+    result = evaluate_vision(cfg, backend=options["backend"], on_existing=options["on_existing"])
     m = result.metrics
     table = Table(
         title=f"{model} on {cfg.data} ({m['subset']}, {m['n']} images)",
@@ -183,7 +184,8 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
             f"target {two['nearest_target']:.0%}, the second {two['nearest_second']:.0%}, the "
             f"midpoint {two['nearest_midpoint']:.0%} of the episodes")
     if options.get("out") is not None:
-        path = write_agent_evaluation(cfg, result, options["out"], options["backend"])
+        path = write_agent_evaluation(cfg, result, options["out"], options["backend"],
+                                      on_existing=options["on_existing"])
         out_console.print(f"wrote {path}")
     if result.video is not None:
         out_console.print(f"wrote {result.video}")
@@ -203,6 +205,7 @@ def evaluate(
         None, "--data", help="vision_model: the cortical artifact to test on."
     ),
     out: Path = typer.Option(None, "--out", "-o", help="Write an evaluation artifact here."),
+    force: bool = force_option(),
     figures: Path = typer.Option(None, "--figures", help="Write PNG figures into this folder."),
     batch_size: int = typer.Option(128, help="Images per forward pass."),
     limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
@@ -279,7 +282,7 @@ def evaluate(
     --backend ray runs the episode ranges (agent) or batches (vision model) on a Ray cluster;
     the results are the same.
     """
-    from retinakit.artifacts import read_info
+    from retinakit.artifacts import guard_output, read_info
 
     kind = read_info(artifact).kind
     if kind not in EVALUATORS:
@@ -288,6 +291,9 @@ def evaluate(
             f"(expected one of: {', '.join(sorted(EVALUATORS))})"
         )
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus, gpus=task_gpus)
+    mode = on_existing(force=force)
+    if out is not None:
+        guard_output(out, mode)  # before the evaluation: a refusal costs nothing
     if num_threads < 0:
         raise ConfigError(f"--num-threads: expected 0 (every core) or more, found {num_threads}")
     from retinakit.threads import set_threads
@@ -300,6 +306,7 @@ def evaluate(
             "num_threads": num_threads,
             "data": data,
             "out": out,
+            "on_existing": mode,
             "figures": figures,
             "batch_size": batch_size,
             "limit": limit,

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.output_options import force_option, on_existing
 
 
 @handle_errors
@@ -15,6 +16,7 @@ def merge_command(
                                                   "size), or cortical artifacts (one retina "
                                                   "and size)."),
     out: Path = typer.Option(..., "--out", "-o", help="The merged artifact to write."),
+    force: bool = force_option(),
 ) -> None:
     """Merge datasets: rows in input order, episodes renumbered so they stay distinct.
 
@@ -25,7 +27,7 @@ def merge_command(
     """
     from retinakit.merge import merge
 
-    path = merge([str(p) for p in inputs], out)
+    path = merge([str(p) for p in inputs], out, on_existing=on_existing(force=force))
     out_console.print(f"wrote {path} (merged {len(inputs)} datasets)")
 
 

@@ -10,6 +10,7 @@ from rich.table import Table
 
 from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.output_options import force_option, on_existing
 
 retina_app = typer.Typer(
     help=(
@@ -51,6 +52,7 @@ def build(
         "the smallest central dist_5 = 1 px rule."
     ),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+    force: bool = force_option(),
 ) -> None:
     """Build a retina artifact for an image size.
 
@@ -69,7 +71,7 @@ def build(
         height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
         tessellation=str(tessellation) if tessellation else None, lens_width=lens_width,
     )
-    path, retina = build_retina(cfg)
+    path, retina = build_retina(cfg, on_existing=on_existing(force=force))
     _summary(path, retina)
 
 
@@ -87,6 +89,7 @@ def import_(
         None, help="Fixation row in px (default: RetinaVision's H // 2)."),
     scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+    force: bool = force_option(),
 ) -> None:
     """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
 
@@ -100,7 +103,7 @@ def import_(
 
     cfg = RetinaImportConfig(file=str(file), out=str(out), width=width, height=height,
                              fixation_x=fixation_x, fixation_y=fixation_y, scale=scale)
-    path, retina = import_retina(cfg)
+    path, retina = import_retina(cfg, on_existing=on_existing(force=force))
     _summary(path, retina)
 
 

@@ -50,7 +50,7 @@ def scene_command(
                            object_scale=object_scale, colour=parse_colour_option(colour),
                            table=table, randomise=parse_factors(randomise),
                            second_object=second_object)
-    check_objects(config.object_spec, object_scale)
+    check_objects(config.object_spec, object_scale, view=config)
     model_retina = None
     if retina is not None:
         from retinakit.convert import check_retina_fits

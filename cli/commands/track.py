@@ -7,7 +7,9 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from retinakit.artifacts import guard_output
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.output_options import force_option, on_existing
 from retinakit_cli.scene_options import (
     fixations_option,
     object_option,
@@ -63,6 +65,7 @@ def track_command(
                                "over time."),
     video_episodes: int = typer.Option(1, "--video-episodes", help="Episodes the --video shows."),
     out: Path = typer.Option(None, "--out", "-o", help="Write the evaluation artifact here."),
+    force: bool = force_option(),
 ) -> None:
     """Track a moving object: a dynamics agent centres the camera on a target that moves
     between steps; per-step traces, tracking error, time in the fovea, loop rate and the latency
@@ -78,6 +81,9 @@ def track_command(
         fixations=fixations, saccade=saccade,
         stereo=stereo,
     )
+    mode = on_existing(force=force)
+    if out is not None:
+        guard_output(out, mode)  # before the episodes: a refusal costs nothing
     result = track(cfg)
     m = result.metrics
     table = Table(title=f"{agent} tracking a {m['object']} ({m['motion']}, "
@@ -100,7 +106,7 @@ def track_command(
     out_console.print(table)
     out_console.print(_latency_table("latency per stage", m["latency_ms"]))
     if out is not None:
-        out_console.print(f"wrote {write_tracking(cfg, result, out)}")
+        out_console.print(f"wrote {write_tracking(cfg, result, out, on_existing=mode)}")
     if result.video is not None:
         out_console.print(f"wrote {result.video}")
 

@@ -23,6 +23,7 @@ from retinakit_cli.log_options import (
     tensorboard_option,
     wandb_option,
 )
+from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -112,9 +113,11 @@ def train_agent_command(
         "change it."
     ),
     device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
-    resume: bool = typer.Option(
-        False, "--resume", help="Continue from OUT.checkpoint (same options) after an interruption."
-    ),
+    resume: bool = resume_option(
+        "Continue from OUT.checkpoint (same options; --threads may differ) after an "
+        "interruption; a finished OUT with the same options is kept as it is."),
+    restart: bool = restart_option(),
+    force: bool = force_option(),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
     task_cpus: float = task_cpus_option(),
@@ -163,8 +166,9 @@ def train_agent_command(
         device=device,
     )
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
-    result = train_agent(cfg, out, resume=resume, backend=runner,
-                         log_dir=log_dir_of(out, tensorboard, no_tensorboard), wandb=wandb)
+    result = train_agent(cfg, out, on_existing=on_existing(resume, restart, force),
+                         backend=runner, log_dir=log_dir_of(out, tensorboard, no_tensorboard),
+                         wandb=wandb)
     final = result.rewards[:, -1]
     spread = f" ± {final.std():.3f} over {len(final)} seeds" if len(final) > 1 else ""
     minutes = ", ".join(f"seed {s}: {w / 60:.1f} min" for s, w in result.wall_s.items())

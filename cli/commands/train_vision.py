@@ -25,6 +25,7 @@ from retinakit_cli.log_options import (
     tensorboard_option,
     wandb_option,
 )
+from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 
 if TYPE_CHECKING:
     from retinakit.vision.train import TrainVisionConfig
@@ -84,12 +85,13 @@ def train_vision_command(
     cache_max_mb: float = typer.Option(
         1024, help="Keep the images in memory when they take at most this many MiB; else stream."
     ),
-    resume: bool = typer.Option(
-        False, "--resume", help="Continue an interrupted run (OUT.partial) from its last "
-        "checkpoint, with the weights an uninterrupted run would have; --epochs and --min-lr "
-        "may differ from its start (to train on, or to stop once converged). A finished OUT "
-        "that stopped at its --epochs trains on to a larger --epochs (replaced at the end)."
-    ),
+    resume: bool = resume_option(
+        "Continue an interrupted run (OUT.partial) from its last checkpoint, with the weights "
+        "an uninterrupted run would have; --epochs and --min-lr may differ from its start (to "
+        "train on, or to stop once converged). A finished OUT that stopped at its --epochs "
+        "trains on to a larger --epochs (replaced at the end)."),
+    restart: bool = restart_option(),
+    force: bool = force_option(),
     checkpoint_minutes: float = typer.Option(
         10.0, help="Also checkpoint within an epoch this often (0: at epoch ends only), so a "
         "kill loses at most this much; Ctrl-C saves at the next batch, then stops."
@@ -185,10 +187,11 @@ def train_vision_command(
                          _parse_list(seeds, "--seeds", int))
     runs = [replace(run, log_dir=str(_run_log_dir(run, len(runs), tensorboard, no_tensorboard)
                                      or ""), wandb=wandb or "") for run in runs]
+    mode = on_existing(resume, restart, force)
     if len(runs) == 1 and not runner.is_ray:
-        results = [train_vision(runs[0], resume=resume, backend=runner)]
+        results = [train_vision(runs[0], on_existing=mode, backend=runner)]
     else:
-        results = train_vision_sweep(runs, resume=resume, backend=runner)
+        results = train_vision_sweep(runs, on_existing=mode, backend=runner)
     for result in results:
         ended = " (converged: below --min-lr)" if result.converged else ""
         out_console.print(

@@ -54,7 +54,7 @@ from retinakit.agent.artifact import (
 )
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
-from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.artifacts import ArtifactWriter, OnExisting, parent_record
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.integrity import require_finite
@@ -430,7 +430,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
     agent = load(cfg.agent, seed=cfg.agent_seed, snapshot=cfg.snapshot)
     locator, vision_model, _ = _agent_env_options(agent, cfg)
     for group in cfg.groups:  # files that do not load or fit fail before any episode runs
-        check_objects(cfg.scene_config(group).object_spec, cfg.object_scale)
+        scene = cfg.scene_config(group)
+        check_objects(scene.object_spec, cfg.object_scale, view=scene)
     records: list[EpisodeRecord] = []
     group_of: list[int] = []
     video = None
@@ -512,7 +513,7 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
 
 def write_agent_evaluation(
     cfg: EvaluateAgentConfig, result: AgentEvaluation, out: str | Path,
-    backend: Backend | None = None,
+    backend: Backend | None = None, on_existing: OnExisting | str = OnExisting.REFUSE,
 ) -> Path:
     """Write the ``evaluation`` artifact of an agent (layout in the module docstring);
     ``backend``: the one that ran it, recorded in the config."""
@@ -521,7 +522,7 @@ def write_agent_evaluation(
         parents.append(parent_record(cfg.vision))
     config = with_backend(config_to_dict(cfg), backend)
     with ArtifactWriter(out, "evaluation", config=config, seed=cfg.seed,
-                        parents=parents) as writer:
+                        parents=parents, on_existing=on_existing) as writer:
         fh = writer.file
         fh.attrs["subject"] = "agent"
         fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)

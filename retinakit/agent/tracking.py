@@ -40,7 +40,7 @@ import numpy as np
 from retinakit.agent.artifact import load
 from retinakit.agent.evaluate import DEFAULT_EVAL_SEED
 from retinakit.agent.states import LOCATORS, load_vision_model, make_state_env
-from retinakit.artifacts import ArtifactWriter, parent_record
+from retinakit.artifacts import ArtifactWriter, OnExisting, parent_record
 from retinakit.config import require
 from retinakit.integrity import require_finite
 from retinakit.sim.motion import MOTIONS
@@ -370,12 +370,15 @@ def write_tracking_video(frames: list[VideoFrame], tr: dict[str, np.ndarray], pa
     return write_video(frames, path, fps=fps, retina=retina)
 
 
-def write_tracking(cfg: TrackConfig, result: TrackResult, out: str | Path) -> Path:
-    """Write the ``evaluation`` artifact of a tracking run (layout in the module docstring)."""
+def write_tracking(cfg: TrackConfig, result: TrackResult, out: str | Path,
+                   on_existing: OnExisting | str = OnExisting.REFUSE) -> Path:
+    """Write the ``evaluation`` artifact of a tracking run (layout in the module docstring);
+    an existing ``out`` is refused unless ``on_existing`` is ``force``."""
     parents = [parent_record(cfg.agent)]
     if cfg.vision is not None:
         parents.append(parent_record(cfg.vision))
-    with ArtifactWriter(out, "evaluation", config=cfg, seed=cfg.seed, parents=parents) as writer:
+    with ArtifactWriter(out, "evaluation", config=cfg, seed=cfg.seed, parents=parents,
+                        on_existing=on_existing) as writer:
         fh = writer.file
         fh.attrs["subject"] = "tracking"
         fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,7 +46,16 @@ from retinakit.agent.states import (
     needs_images,
     normalise_mask,
 )
-from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record
+from retinakit.artifacts import (
+    ArtifactWriter,
+    OnExisting,
+    differences_text,
+    finished_run,
+    guard_output,
+    on_existing_of,
+    open_artifact,
+    parent_record,
+)
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
@@ -459,6 +469,29 @@ def _find_checkpoint(folder: Path) -> Path | None:
     return None
 
 
+def _checkpoint_holds(ckpt_root: Path) -> str:
+    """What an interrupted run's checkpoint folder holds, for a message: "holds seed 0 at step
+    1,500 of 3,000; seed 1 finished"."""
+    try:
+        total = json.loads((ckpt_root / "config.json").read_text()).get("steps")
+    except (OSError, ValueError):
+        total = None
+    seeds = []
+    for folder in sorted(ckpt_root.glob("seed_*")):
+        found = _find_checkpoint(folder)
+        if found is None or folder.name.endswith(".old"):
+            continue
+        try:
+            state = json.loads((found / "state.json").read_text())
+        except (OSError, ValueError):
+            continue
+        of = f" of {total:,}" if isinstance(total, int) else ""
+        seeds.append(f"{folder.name.replace('_', ' ')} "
+                     + ("finished" if state.get("finished")
+                        else f"at step {int(state.get('steps_done', 0)):,}{of}"))
+    return "holds " + ("; ".join(seeds) if seeds else "no checkpoint yet")
+
+
 # --------------------------------------------------------------------------------------------
 # Training
 # --------------------------------------------------------------------------------------------
@@ -480,6 +513,12 @@ def _train_seed(
     folder = ckpt_root / f"seed_{seed}"
     found = _find_checkpoint(folder) if resume else None
     state = json.loads((found / "state.json").read_text()) if found is not None else {}
+    if found is not None:
+        done = int(state.get("steps_done", 0))
+        print(f"seed {seed}: " + (f"finished already in {found} ({done:,} steps)"
+                                  if state.get("finished") else
+                                  f"resuming {found} at step {done:,} of {config.steps:,}"),
+              file=sys.stderr, flush=True)
     if found is not None and state.get("finished"):
         return SeedRun(
             seed,
@@ -637,6 +676,17 @@ def _train_seed(
     )
 
 
+def _result_of(out: Path) -> TrainAgentResult:
+    """The result of a finished run, read back from its artifact (``--resume`` on it)."""
+    with open_artifact(out, "agent") as fh:
+        steps = np.asarray(fh["curve/steps"][()])
+        rewards = np.asarray(fh["curve/rewards"][()])
+        wall = {int(name.split("_", 1)[1]): float(group.attrs.get("wall_s", 0.0))
+                for name, group in fh["agents"].items()}
+    png = curve_plot_path(out)
+    return TrainAgentResult(out, png if png.exists() else None, steps, rewards, wall)
+
+
 def _curve_arrays(runs: list[SeedRun]) -> tuple[np.ndarray, np.ndarray]:
     steps = np.asarray(runs[0].curve_steps, dtype=np.int64)
     for run in runs[1:]:
@@ -709,6 +759,7 @@ def train_agent(
     out: str | Path,
     *,
     resume: bool = False,
+    on_existing: OnExisting | str | None = None,
     show_progress: bool = True,
     plot: bool = True,
     backend: Backend | None = None,
@@ -718,6 +769,11 @@ def train_agent(
     """Train one agent (DDPG, TD3 or SAC: ``config.algo``) per seed and write the ``agent``
     artifact ``out`` (and its PNG).
 
+    An interrupted run keeps its checkpoints in ``<out>.checkpoint``: ``resume=True`` (or
+    ``on_existing="resume"``) continues them, and returns a finished ``out`` of the same options
+    as it is; otherwise an existing ``out`` or checkpoint folder is refused unless
+    ``on_existing`` says ``restart`` or ``force`` (:class:`~retinakit.artifacts.OnExisting`).
+
     ``backend`` ray: one seed per task (a Ray worker each), each seed with its own checkpoint
     folder ``<out>.checkpoint/seed_<s>`` (on storage every worker sees); otherwise the seeds
     run one after another here. ``log_dir``: TensorBoard event files, one folder per seed
@@ -725,10 +781,17 @@ def train_agent(
     """
     config.validate()
     log_dir = Path(log_dir).resolve() if log_dir is not None else None
-    out = Path(out)
-    if resume and not checkpoint_dir(out).exists() and out.is_file():
-        _refuse_inference_only(out)
+    mode = on_existing_of(on_existing, resume=resume)
     backend = prepare(backend)
+    out = Path(out)
+    ckpt_root = checkpoint_dir(out)
+    if mode is OnExisting.RESUME and not ckpt_root.exists() and out.is_file():
+        _refuse_inference_only(out)
+        if finished_run(out, "agent", with_backend(stored_config(config), backend),
+                        RUNTIME_FIELDS):
+            return _result_of(out)
+    # before any work: a refusal costs nothing
+    guard_output(out, mode, resumable=True, partial=ckpt_root, partial_holds=_checkpoint_holds)
     vision_model = None
     parents = []
     if config.vision is not None:
@@ -746,15 +809,14 @@ def train_agent(
     )
     probe.close()
 
-    ckpt_root = checkpoint_dir(out)
     config_json = json.dumps(stored_config(config), sort_keys=True)
-    if resume and (ckpt_root / "config.json").exists():
-        if _results_config(json.loads((ckpt_root / "config.json").read_text())) != _results_config(
-            json.loads(config_json)
-        ):
+    if mode is OnExisting.RESUME and (ckpt_root / "config.json").exists():
+        started = json.loads((ckpt_root / "config.json").read_text())
+        if _results_config(started) != _results_config(json.loads(config_json)):
             raise ConfigError(
-                f"{ckpt_root}: was started with a different configuration; rerun with the same "
-                "options, or without --resume to start again"
+                f"{ckpt_root}: was started with other options "
+                f"({differences_text(started, json.loads(config_json), RUNTIME_FIELDS)}): "
+                "rerun with those, or --restart to discard it"
             )
     elif ckpt_root.exists():
         shutil.rmtree(ckpt_root)
@@ -777,13 +839,14 @@ def train_agent(
         else:
             for seed in config.seeds:
                 runs.append(
-                    _train_seed(config, seed, vision_model, ckpt_root, resume, show_progress,
-                                log_dir, wandb))
+                    _train_seed(config, seed, vision_model, ckpt_root,
+                                mode is OnExisting.RESUME, show_progress, log_dir, wandb))
     steps, rewards = _curve_arrays(runs)
 
     with ArtifactWriter(
         out, "agent", config=with_backend(stored_config(config), backend),
         seed=config.seeds[0], parents=parents,
+        on_existing=OnExisting.FORCE,  # what exists was judged before the training
     ) as writer:
         fh = writer.file
         fh.attrs.update(

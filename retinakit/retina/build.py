@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from retinakit.artifacts import OnExisting, guard_output
 from retinakit.config import require
 from retinakit.retina.cortical import CorticalRules
 from retinakit.retina.receptive_fields import FieldRules
@@ -58,9 +59,12 @@ def shipped_name(nodes: int, seed: int, iterations: int) -> str | None:
     return None
 
 
-def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tuple[Path, Retina]:
+def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True,
+                 on_existing: OnExisting | str = OnExisting.REFUSE) -> tuple[Path, Retina]:
     """Build a retina (shipped tessellation when nodes/seed/iterations match, else a freshly
-    generated SSNN) and write it; returns the path and the retina."""
+    generated SSNN) and write it; returns the path and the retina. An existing ``config.out``
+    is refused (before the build) unless ``on_existing`` is ``force``."""
+    guard_output(config.out, on_existing)
     require(config.width >= 8 and config.height >= 8,
             f"--width/--height must be >= 8, found {config.width}x{config.height}")
     fixation = None
@@ -85,7 +89,7 @@ def build_retina(config: RetinaBuildConfig, *, show_progress: bool = True) -> tu
     retina = Retina.build(points, (config.width, config.height), fixation,
                           rules=FieldRules(lens_width=config.lens_width),
                           cortical=CorticalRules(scale=config.scale), source=source, seed=seed)
-    return retina.save(config.out), retina
+    return retina.save(config.out, on_existing=on_existing), retina
 
 
 @dataclass(frozen=True)
@@ -107,10 +111,13 @@ class RetinaImportConfig:
     scale: float = 1.0
 
 
-def import_retina(config: RetinaImportConfig) -> tuple[Path, Retina]:
-    """Build a retina from a RetinaVision file and write it."""
+def import_retina(config: RetinaImportConfig, *,
+                  on_existing: OnExisting | str = OnExisting.REFUSE) -> tuple[Path, Retina]:
+    """Build a retina from a RetinaVision file and write it (an existing ``config.out`` is
+    refused unless ``on_existing`` is ``force``)."""
     from retinakit.retina.interop import import_retinavision
 
+    guard_output(config.out, on_existing)
     require(config.width >= 8 and config.height >= 8,
             f"--width/--height must be >= 8, found {config.width}x{config.height}")
     if config.fixation_x is not None or config.fixation_y is not None:
@@ -124,4 +131,4 @@ def import_retina(config: RetinaImportConfig) -> tuple[Path, Retina]:
     retina = Retina.build(table, (config.width, config.height), fixation,
                           cortical=CorticalRules(scale=config.scale),
                           source=f"retinavision:{path.name}")
-    return retina.save(config.out), retina
+    return retina.save(config.out, on_existing=on_existing), retina

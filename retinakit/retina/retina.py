@@ -42,7 +42,13 @@ import numpy as np
 import scipy.sparse as sp
 import torch
 
-from retinakit.artifacts import ArtifactWriter, open_artifact, read_info, require_dataset
+from retinakit.artifacts import (
+    ArtifactWriter,
+    OnExisting,
+    open_artifact,
+    read_info,
+    require_dataset,
+)
 from retinakit.config import config_from_dict, require
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.integrity import read_verified
@@ -645,11 +651,13 @@ class Retina:
 
     # ---------------------------------------------------------------- persistence
 
-    def save(self, path: str | os.PathLike, *, parents: list[dict] | None = None) -> Path:
-        """Write the ``retina`` artifact (see the module docstring); returns its path."""
+    def save(self, path: str | os.PathLike, *, parents: list[dict] | None = None,
+             on_existing: OnExisting | str = OnExisting.REFUSE) -> Path:
+        """Write the ``retina`` artifact (see the module docstring); returns its path. An
+        existing ``path`` is refused unless ``on_existing`` is ``force``."""
         path = Path(path)
         with ArtifactWriter(path, "retina", config=self.config, seed=self.config.seed,
-                            parents=parents or []) as writer:
+                            parents=parents or [], on_existing=on_existing) as writer:
             self.write_group(writer.file)
         return path
 

@@ -19,7 +19,7 @@ from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.sim.appearance import FACTORS, TABLE_SETS, parse_table
 from retinakit.sim.motion import MOTIONS as OBJECT_MOTIONS
-from retinakit.sim.objects import BLUE, parse_objects
+from retinakit.sim.objects import BLUE, CUBE_HALF, parse_objects
 
 OBSERVATIONS = ("dynamics", "image")
 MOTIONS = ("teleport", "simulate")
@@ -133,6 +133,24 @@ class HandEyeConfig:
         self.randomise = tuple(str(f) for f in self.randomise)
         self.validate()
 
+    def _check_view(self) -> None:
+        """ConfigError when the view, at the object's centre, does not reach the largest offset
+        the clamp lets the object have from the view centre (``action_scale``): the object
+        could then leave the image."""
+        tan = np.tan(np.radians(self.fov_deg) / 2)
+        aspect = self.width / self.height
+        half_h = (self.camera_height - CUBE_HALF) * tan
+        half_w = half_h * aspect
+        ax, ay = self.action_scale
+        if half_h >= ax and half_w >= ay:
+            return
+        lowest = max(ax / tan, ay / (tan * aspect)) + CUBE_HALF
+        raise ConfigError(
+            f"camera_height: {self.camera_height:g} m sees ±{half_h:.2f} x ±{half_w:.2f} m at "
+            f"the object, less than the clamp's largest offset action_scale ±{ax:g} x ±{ay:g} m "
+            f"(the object could leave the {self.width}x{self.height} image): at least "
+            f"{lowest:.3f} m, or a smaller action_scale")
+
     def validate(self) -> None:
         """Raise ConfigError (one line, expected vs found) for an invalid option."""
         require(isinstance(self.width, int) and self.width >= 8,
@@ -169,6 +187,7 @@ class HandEyeConfig:
                 f"camera_height: expected 0.1-0.8 m, found {self.camera_height!r}")
         require(10.0 <= self.fov_deg <= 150.0,
                 f"fov_deg: expected 10-150 degrees, found {self.fov_deg!r}")
+        self._check_view()
         x0, x1, y0, y1 = self.spawn_region if len(self.spawn_region) == 4 else (1, 0, 1, 0)
         require(len(self.spawn_region) == 4 and x0 <= x1 and y0 <= y1,
                 f"spawn_region: expected (x_min, x_max, y_min, y_max), found {self.spawn_region!r}")

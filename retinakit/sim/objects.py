@@ -26,6 +26,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pybullet_data
@@ -47,6 +48,9 @@ RANDOM_TEST_EVERY = 5
 #: Largest extent (m) of an object that fits the view (~0.6 x 1.0 m at the table, the clamp
 #: keeps the centre within 0.26 x 0.40 m of the view centre).
 MAX_EXTENT = 0.30
+#: Fewest pixels an object file may span in the camera image, at the camera's height above the
+#: table (a smaller one is refused: no locator can find it, and its label is noise).
+MIN_PIXELS = 3.0
 #: Members of sets are scaled so their largest extent lies in this range (m).
 SET_EXTENT = (0.02, 0.15)
 #: Primitive sizes (m): every dimension of a primitive lies in this range.
@@ -344,16 +348,61 @@ def remove_object(body: int, client: int) -> None:
     p.removeBody(body, physicsClientId=client)
 
 
-def check_objects(spec: str, scale: float = 1.0) -> ObjectSource:
+def pixels_across(extent: float, view: Any) -> float:
+    """How many image pixels ``extent`` metres span seen from the camera's height above the
+    table (pinhole model: the vertical field of view over the image height; ``view``: a
+    HandEyeConfig, or anything with ``height``, ``fov_deg`` and ``camera_height``)."""
+    focal_px = view.height / 2 / np.tan(np.radians(view.fov_deg) / 2)
+    return float(extent * focal_px / view.camera_height)
+
+
+def check_objects(spec: str, scale: float = 1.0, view: Any = None) -> ObjectSource:
     """Parse a spec and load each single file it names once, in a scratch PyBullet client, so
-    a file that does not load or does not fit the view fails before any work starts."""
+    a file that does not load or does not fit the view fails before any work starts; with
+    ``view`` (the scene's HandEyeConfig) a file smaller than :data:`MIN_PIXELS` in its image
+    fails too, naming the smallest ``scale`` that works. A ``scale`` other than 1 for a spec
+    with no file in it (the cube and the sets are sized by themselves) is refused: it would do
+    nothing."""
     source = parse_objects(spec, scale)
     files = [d for d in source.fixed if d.kind in ("urdf", "mesh")]
+    if not files and scale != 1.0:
+        raise ConfigError(f"--object-scale {scale:g}: scales URDF and mesh files only; "
+                          f"{spec!r} is sized by itself (the cube is 5 cm, members of sets "
+                          f"{SET_EXTENT[0] * 100:g}-{SET_EXTENT[1] * 100:g} cm)")
     if files:
         client = p.connect(p.DIRECT)
         try:
             for draw in files:
                 remove_object(load_object(draw, client), client)
+                if view is not None:
+                    # measured at scale 1: PyBullet pads collision boxes by a few mm, which
+                    # would hide how small a scaled-down object really is
+                    with quiet_output():
+                        body = _create(draw, client, 1.0)
+                    lo, hi = body_aabb(body, client)
+                    remove_object(body, client)
+                    _check_visible(draw, draw.scale * float(np.max(hi - lo)), view)
         finally:
             p.disconnect(physicsClientId=client)
     return source
+
+
+def _check_visible(draw: ObjectDraw, extent: float, view: Any) -> None:
+    """ConfigError when ``draw`` (``extent`` m across at its scale) spans fewer than
+    :data:`MIN_PIXELS` in the camera image, naming the smallest scale that reaches it."""
+    px = pixels_across(extent, view)
+    if px >= MIN_PIXELS:
+        return
+    smallest = draw.scale * MIN_PIXELS / px
+    raise ConfigError(
+        f"object {draw.name!r}: at --object-scale {draw.scale:g} it is {extent * 100:.2g} cm "
+        f"across, {px:.2g} px in the {view.width}x{view.height} image from the camera's "
+        f"{view.camera_height:g} m (at least {MIN_PIXELS:g} px: --object-scale "
+        f"{_round_up(smallest)} or more)")
+
+
+def _round_up(value: float) -> str:
+    """``value`` rounded up to 2 significant digits, as text."""
+    digits = 1 - int(np.floor(np.log10(value)))
+    step = 10.0 ** -digits
+    return f"{np.ceil(value / step - 1e-9) * step:.{max(digits, 0)}f}"

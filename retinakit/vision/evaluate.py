@@ -35,7 +35,14 @@ from typing import Any
 
 import numpy as np
 
-from retinakit.artifacts import ArtifactWriter, open_artifact, parent_record, read_info
+from retinakit.artifacts import (
+    ArtifactWriter,
+    OnExisting,
+    guard_output,
+    open_artifact,
+    parent_record,
+    read_info,
+)
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import require
 from retinakit.errors import ConfigError
@@ -179,13 +186,17 @@ def _describe_batch(item: tuple[int, np.ndarray, int]) -> str:
 
 
 def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
-                    backend: Backend | None = None) -> VisionEvaluation:
+                    backend: Backend | None = None,
+                    on_existing: OnExisting | str = OnExisting.REFUSE) -> VisionEvaluation:
     """Evaluate a vision model on a cortical artifact; write the evaluation artifact and figures.
 
-    Refuses (ConfigError) data whose cortical size or transform differs from the model's.
+    Refuses (ConfigError) data whose cortical size or transform differs from the model's, and
+    (before any work) an existing ``cfg.out`` unless ``on_existing`` is ``force``.
     ``backend``: where the batches are predicted (:mod:`retinakit.backends`; default this
     process; a Ray worker reserves ``backend.num_gpus`` for the model).
     """
+    if cfg.out:
+        guard_output(cfg.out, on_existing)
     backend = prepare(backend)
     require(bool(cfg.model), "model: a vision_model artifact path is required")
     require(bool(cfg.data), "data: a cortical artifact path is required")
@@ -299,12 +310,13 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
             result, Path(cfg.figures), title=f"{model.architecture} ({model.transform})"
         )
     if cfg.out:
-        result.out = write_evaluation(cfg, result, backend)
+        result.out = write_evaluation(cfg, result, backend, on_existing=on_existing)
     return result
 
 
 def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation,
-                     backend: Backend | None = None) -> Path:
+                     backend: Backend | None = None,
+                     on_existing: OnExisting | str = OnExisting.REFUSE) -> Path:
     """Write the ``evaluation`` artifact of a vision model (layout in the module docstring);
     ``backend``: the one that ran it, recorded in the config."""
     out = Path(cfg.out or "eval.h5")
@@ -315,6 +327,7 @@ def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation,
         "evaluation",
         config=config,
         parents=[parent_record(cfg.model), parent_record(cfg.data)],
+        on_existing=on_existing,
     ) as w:
         f = w.file
         f.attrs["subject"] = "vision_model"

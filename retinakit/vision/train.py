@@ -33,11 +33,16 @@ import torch
 from torch import nn
 
 from retinakit.artifacts import (
+    RUN_ONLY_KEYS,
     ArtifactWriter,
+    OnExisting,
     append_rows,
     checkpoint,
     content_digest,
     create_rows,
+    differences_text,
+    guard_output,
+    on_existing_of,
     open_artifact,
     parent_record,
     partial_path_for,
@@ -417,6 +422,7 @@ def train_vision(
     cfg: TrainVisionConfig,
     *,
     resume: bool = False,
+    on_existing: OnExisting | str | None = None,
     show_progress: bool = True,
     epoch_callback: Callable[[int, dict[str, float]], None] | None = None,
     batch_callback: Callable[[int, int], None] | None = None,
@@ -426,17 +432,21 @@ def train_vision(
 
     ``resume=True`` continues ``<out>.partial`` left by an interrupted run with the same options
     (a finished ``out`` is returned as is, or trained on when it stopped at its ``epochs`` and
-    ``cfg.epochs`` is larger). ``epoch_callback(epoch, row)`` is called after each epoch has been
+    ``cfg.epochs`` is larger); ``on_existing`` (:class:`~retinakit.artifacts.OnExisting`) says
+    what happens to an existing ``out`` or partial file otherwise (default: refused, in one
+    line). ``epoch_callback(epoch, row)`` is called after each epoch has been
     checkpointed (``row``: that epoch's history); an exception it raises stops the run and keeps
     the partial file, as a Ctrl-C would; ``batch_callback(epoch, batches)`` likewise after each
     training batch (and its mid-epoch checkpoint, if one was due). ``backend``: the one running
     this run (a sweep's worker), recorded in the config.
     """
     validate_config(cfg)
+    mode = on_existing_of(on_existing, resume=resume)
     out = Path(cfg.out)
-    if resume and out.exists() and not partial_path_for(out).exists():
+    if mode is OnExisting.RESUME and out.exists() and not partial_path_for(out).exists():
         if not _extends_finished(cfg, out):
             return _result_of(out)
+    guard_output(out, mode, resumable=True)  # before any work: a refusal costs nothing
     threads = set_threads(cfg.num_threads)
     device = resolve_device(cfg.device)
     if device.type == "cuda":
@@ -476,9 +486,10 @@ def train_vision(
                 seed=cfg.seed,
                 parents=parents,
                 resumable=True,
-                resume=resume,
+                on_existing=mode,
                 check=_partial_damage,
                 resume_may_change=RUN_LENGTH_FIELDS,
+                announce_resume=False,  # said below, with the epoch and batch
             )
         )
         f = writer.file
@@ -573,7 +584,10 @@ def train_vision(
             scheduler.load_state_dict(state["scheduler"])
             where = (f"in epoch {epochs_done + 1}, after {resumed.images:,} of its images"
                      if resumed is not None else f"after epoch {epochs_done}")
-            console.print(f"resuming {writer.partial_path} {where}")
+            console.print(f"resuming {writer.partial_path} {where} (of {cfg.epochs})")
+        elif writer.resumed:
+            console.print(f"resuming {writer.partial_path} before its first epoch (of "
+                          f"{cfg.epochs})")
         best_val = float(f.attrs["best_val_loss"])
         history = f["history"]
         for name in history:  # rows of an epoch interrupted before its checkpoint
@@ -714,8 +728,10 @@ def _extends_finished(cfg: TrainVisionConfig, out: Path) -> bool:
     # a converged run would stop where it did with any larger --epochs
     converged = info.attrs.get("stop_reason") == "converged"
     if not same_config(info.config, _stored_config(cfg), RUN_LENGTH_FIELDS):
-        require(False, f"{out}: is finished and was made with other options; rerun without "
-                "--resume")
+        differ = differences_text(info.config, _stored_config(cfg),
+                                  (*RUN_ONLY_KEYS, *RUN_LENGTH_FIELDS))
+        require(False, f"{out}: is finished and was made with other options ({differ}): rerun "
+                "with those, or --force to replace it")
     if converged:
         require(cfg.epochs >= done,
                 f"{out}: converged after {done} epochs, more than --epochs {cfg.epochs}")
@@ -866,37 +882,44 @@ def sweep_configs(cfg: TrainVisionConfig, archs: tuple[str, ...],
     return runs
 
 
-def _sweep_task(state: tuple[Backend | None, bool], run: TrainVisionConfig) -> TrainVisionResult:
-    backend, resume = state
-    return train_vision(run, resume=resume, show_progress=False, backend=backend)
+def _sweep_task(state: tuple[Backend | None, OnExisting], run: TrainVisionConfig
+                ) -> TrainVisionResult:
+    backend, mode = state
+    return train_vision(run, on_existing=mode, show_progress=False, backend=backend)
 
 
 def train_vision_sweep(
     runs: list[TrainVisionConfig],
     *,
     resume: bool = False,
+    on_existing: OnExisting | str | None = None,
     show_progress: bool = True,
     backend: Backend | None = None,
 ) -> list[TrainVisionResult]:
     """Train every run of a sweep (:func:`sweep_configs`), one task each on ``backend``
     (a Ray worker reserves ``backend.num_gpus``); results in the order of ``runs``.
 
-    On Ray each run resumes its own partial file, so a worker that dies is retried from its
-    last epoch; without ``resume`` the partial files of earlier runs are removed first.
+    ``on_existing`` (or ``resume``) applies to every run's output, checked for all of them
+    before the first starts. On Ray each run resumes its own partial file, so a worker that dies
+    is retried from its last epoch (under ``force``: from the start).
     """
     backend = prepare(backend)
+    mode = on_existing_of(on_existing, resume=resume)
+    for run in runs:  # every refusal before any run starts
+        if mode is not OnExisting.RESUME:
+            guard_output(run.out, mode, resumable=True)
     if not backend.is_ray:
         results = []
         for run in runs:
-            results.append(train_vision(run, resume=resume, show_progress=show_progress,
+            results.append(train_vision(run, on_existing=mode, show_progress=show_progress,
                                         backend=backend))
         return results
-    if not resume:
-        for run in runs:
-            partial_path_for(run.out).unlink(missing_ok=True)
+    # checked above: a Ray task resumes what its own first try wrote (a worker died)
+    run_mode = OnExisting.FORCE if mode is OnExisting.FORCE else OnExisting.RESUME
     results = []
     tasks = ordered_map(_sweep_task, runs, backend=backend, setup=_sweep_setup,
-                        setup_args=(backend,), describe=lambda r: f"{r.arch} seed {r.seed}")
+                        setup_args=(backend, run_mode),
+                        describe=lambda r: f"{r.arch} seed {r.seed}")
     with progress_bar(len(runs), "train-vision sweep", unit="runs",
                       disable=not show_progress) as bar:
         for result in tasks:
@@ -906,5 +929,5 @@ def train_vision_sweep(
     return results
 
 
-def _sweep_setup(backend: Backend) -> tuple[Backend, bool]:
-    return backend, True
+def _sweep_setup(backend: Backend, mode: OnExisting) -> tuple[Backend, OnExisting]:
+    return backend, mode
