@@ -87,7 +87,9 @@ results-tables: install
 
 # ---------------------------------------------------------------------------------------------
 # Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up
-# where it stopped (long stages also get --resume, which continues their .partial file).
+# where it stopped (long stages also get --resume, which continues their .partial file). A stage
+# refuses to overwrite an existing output unless told: make runs a recipe only when its target is
+# missing or older than its inputs, so the short, non-resumable stages get --force.
 # ---------------------------------------------------------------------------------------------
 demo: install
 	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/demo N=600 WIDTH=320 HEIGHT=200 NODES=8000 \
@@ -131,32 +133,36 @@ PRECISION ?= fp32
 # started for each stage); the heavy stages run there, the artifacts are the same.
 BACKEND ?= local
 BK := --backend $(BACKEND)
+# The resumable stages' flag: --resume finishes an interrupted run (its .partial file, or
+# train-agent's .checkpoint folder); a target that is there but older than its inputs, with no
+# run to finish, is made again (--force: make runs a recipe only for a missing or stale target).
+REBUILD = $(if $(wildcard $@),$(if $(wildcard $@.partial $@.checkpoint),--resume,--force),--resume)
 
 pipeline: $(RUN)/exported/.done
 	@$(RK) zoo list --root $(RUN)/zoo
 
 # LENS: the lens width in px (the paper's 50k retina: ~926 px); empty = DESIGN.md's dist_5 rule.
 $(RUN)/retina.h5:
-	$(RK) retina build --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) \
+	$(RK) retina build --force --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) \
 	    $(if $(LENS),--lens-width $(LENS)) --out $@
 
 ifeq ($(KEEP_IMAGES),1)
 # Small scale: keep the camera images, convert them, and make the plain-downscale baseline too.
 $(RUN)/images.h5:
 	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    $(BK) --out $@ --resume
+	    $(BK) --out $@ $(REBUILD)
 $(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
-	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) $(BK) --out $@ --resume
+	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) $(BK) --out $@ $(REBUILD)
 	$(RK) retina show $(RUN)/retina.h5 --image $< --index 3 --scale $(SCALE) --out $(RUN)/figures/retina.png
 $(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
-	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 $(BK) --out $@ --resume
+	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 $(BK) --out $@ $(REBUILD)
 DOWNSCALED := $(RUN)/downscaled.h5
 else
 # Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly,
 # and the plain-downscale baseline of the same frames beside them (cortical_downscale.h5).
 $(RUN)/cortical.h5: $(RUN)/retina.h5
 	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    $(BK) --retina $< --scale $(SCALE) --also-downscale --out $@ --resume
+	    $(BK) --retina $< --scale $(SCALE) --also-downscale --out $@ $(REBUILD)
 $(RUN)/cortical_downscale.h5: $(RUN)/cortical.h5
 	@test -f $@ || { echo "$@ is written with $<: delete $< and rerun"; exit 1; }
 DOWNSCALED := $(RUN)/cortical_downscale.h5
@@ -165,23 +171,23 @@ BASELINE := $(RUN)/baseline_eval.h5
 
 $(RUN)/vision.h5: $(RUN)/cortical.h5
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
-	    --precision $(PRECISION) $(BK) --out $@ --resume
+	    --precision $(PRECISION) $(BK) --out $@ $(REBUILD)
 $(RUN)/vision_eval.h5: $(RUN)/vision.h5
-	$(RK) evaluate $< --data $(RUN)/cortical.h5 $(BK) --out $@ --figures $(RUN)/figures/vision
+	$(RK) evaluate --force $< --data $(RUN)/cortical.h5 $(BK) --out $@ --figures $(RUN)/figures/vision
 $(RUN)/baseline.h5: $(DOWNSCALED)
 	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
-	    --precision $(PRECISION) $(BK) --out $@ --resume
+	    --precision $(PRECISION) $(BK) --out $@ $(REBUILD)
 $(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
-	$(RK) evaluate $< --data $(DOWNSCALED) $(BK) --out $@ --figures $(RUN)/figures/baseline
+	$(RK) evaluate --force $< --data $(DOWNSCALED) $(BK) --out $@ --figures $(RUN)/figures/baseline
 
 $(RUN)/agent.h5:
 	$(RK) train-agent --state dynamics --steps $(AGENT_STEPS) --seed $(SEED) --eval-every $(EVAL_EVERY) \
-	    --learning-starts $(LEARNING_STARTS) $(BK) --out $@ --resume
+	    --learning-starts $(LEARNING_STARTS) $(BK) --out $@ $(REBUILD)
 $(RUN)/agent_eval.h5: $(RUN)/agent.h5
-	$(RK) evaluate $< --episodes $(EPISODES) --steps 5 $(BK) --out $@ \
+	$(RK) evaluate --force $< --episodes $(EPISODES) --steps 5 $(BK) --out $@ \
 	    --video $(RUN)/figures/agent_episode.png
 $(RUN)/agent_vision_eval.h5: $(RUN)/agent.h5 $(RUN)/vision.h5
-	$(RK) evaluate $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
+	$(RK) evaluate --force $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
 	    --episodes $(VISION_EPISODES) --steps 5 $(BK) --out $@
 
 # A browser-playable video (H.264) of the run's agent centring the target where the run's own
@@ -230,12 +236,12 @@ ZOO_EPISODES ?= 30
 zoo-reference: install
 	@mkdir -p $(RUN)/zoo_reference
 	@echo "== the zoo's reference models ($(ZOO_EPISODES) episodes x 5 steps; RESULTS.md: 100) =="
-	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --episodes $(ZOO_EPISODES) --steps 5 \
+	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --episodes $(ZOO_EPISODES) --steps 5 \
 	    --out $(RUN)/zoo_reference/oracle.h5
-	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
+	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
 	    --vision $(ZOO)/resnet64_retina/resnet64_retina.h5 --width 320 --height 200 \
 	    --episodes $(ZOO_EPISODES) --steps 5 --out $(RUN)/zoo_reference/cube_only.h5
-	$(RK) evaluate $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
+	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
 	    --vision $(ZOO)/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 --width 320 \
 	    --height 200 --object random-test --fixations 25 --episodes $(ZOO_EPISODES) --steps 5 \
 	    --out $(RUN)/zoo_reference/anyobject_unseen.h5

@@ -17,9 +17,9 @@ $RK collect --n 5000 --seed 3 --width 320 --height 200 --workers 2 --policy $A \
 [ -f $R/mixed_cortical.h5 ] || $RK merge $R/cortical.h5 $R/guided_cortical.h5 --out $R/mixed_cortical.h5
 $RK train-vision $R/mixed_cortical.h5 --arch resnet64 --epochs 55 --lr-patience 10 \
     --precision bf16 --seed 0 --out $R/resnet64_mixed.h5 --resume
-$RK evaluate $R/resnet64_mixed.h5 --data $R/mixed_cortical.h5 --out $R/resnet64_mixed_eval.h5 \
+$RK evaluate --force $R/resnet64_mixed.h5 --data $R/mixed_cortical.h5 --out $R/resnet64_mixed_eval.h5 \
     --figures $R/figures/resnet64_mixed
-$RK evaluate $A --locator vision --vision $R/resnet64_mixed.h5 --width 320 --height 200 \
+$RK evaluate --force $A --locator vision --vision $R/resnet64_mixed.h5 --width 320 --height 200 \
     --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed.h5 \
     --video $R/figures/agent_vision_mixed.png
 # More of the same: 10,000 further guided images (seed 4), all three files merged (the first two
@@ -32,16 +32,16 @@ $RK collect --n 10000 --seed 4 --width 320 --height 200 --workers 2 --policy $A 
 $RK train-vision $R/mixed2_cortical.h5 --arch resnet64 --init-from $R/resnet64_mixed.h5 \
     --epochs 24 --lr 0.001 --lr-patience 3 --precision bf16 --seed 0 \
     --out $R/resnet64_mixed2.h5 --resume
-$RK evaluate $R/resnet64_mixed2.h5 --data $R/mixed2_cortical.h5 \
+$RK evaluate --force $R/resnet64_mixed2.h5 --data $R/mixed2_cortical.h5 \
     --out $R/resnet64_mixed2_eval.h5 --figures $R/figures/resnet64_mixed2
-$RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 --width 320 --height 200 \
+$RK evaluate --force $A --locator vision --vision $R/resnet64_mixed2.h5 --width 320 --height 200 \
     --episodes 100 --steps 5 --out $R/tablev_resnet64_mixed2.h5 \
     --video $R/figures/agent_vision_mixed2.png
 # The generalisation runs of results_tablev.sh again, with this locator.
 E="--width 320 --height 200 --episodes 100 --steps 5"
 for o in duck teddy; do
-    $RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 $E --object $o \
+    $RK evaluate --force $A --locator vision --vision $R/resnet64_mixed2.h5 $E --object $o \
         --out $R/gen_${o}_mixed2.h5
 done
-$RK evaluate $A --locator vision --vision $R/resnet64_mixed2.h5 $E --second-object cube \
+$RK evaluate --force $A --locator vision --vision $R/resnet64_mixed2.h5 $E --second-object cube \
     --out $R/gen_two_cubes_mixed2.h5 --video $R/figures/agent_two_cubes_mixed2.png

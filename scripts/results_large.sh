@@ -13,7 +13,7 @@ A=runs/results/agent_dynamics.h5
 E="--width 320 --height 200 --episodes 100 --steps 5"
 export OMP_WAIT_POLICY=PASSIVE
 mkdir -p $R
-$RK retina build --nodes 8000 --seed 0 --width 320 --height 200 --out $R/retina.h5
+[ -f $R/retina.h5 ] || $RK retina build --nodes 8000 --seed 0 --width 320 --height 200 --out $R/retina.h5
 $RK collect --n 12500 --seed 2 --width 320 --height 200 --workers 2 --out $R/images.h5 --resume
 $RK convert $R/images.h5 --retina $R/retina.h5 --scale 0.35 --out $R/cortical.h5 --resume
 $RK convert $R/images.h5 --retina $R/retina.h5 --scale 0.7 --out $R/cortical_s07.h5 --resume
@@ -28,7 +28,7 @@ for m in resnet64_retina resnet64_downscale resnet64_retina_s07; do
     data=$R/cortical.h5
     [ $m = resnet64_downscale ] && data=$R/downscaled.h5
     [ $m = resnet64_retina_s07 ] && data=$R/cortical_s07.h5
-    $RK evaluate $R/$m.h5 --data $data --out $R/${m}_eval.h5 --figures $R/figures/$m
-    $RK evaluate $A --locator vision --vision $R/$m.h5 $E --out $R/tablev_$m.h5 \
+    $RK evaluate --force $R/$m.h5 --data $data --out $R/${m}_eval.h5 --figures $R/figures/$m
+    $RK evaluate --force $A --locator vision --vision $R/$m.h5 $E --out $R/tablev_$m.h5 \
         --video $R/figures/agent_vision_$m.png
 done
