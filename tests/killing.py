@@ -69,7 +69,8 @@ def run_and_kill(code: str, args: list[str], out: Path, moment: str) -> None:
 
 
 def assert_one_warning_at_most(err: str) -> None:
-    """What resuming a killed stage may print: nothing (it continued), or one warning line
-    (the partial file was damaged and started again)."""
-    lines = [line for line in err.splitlines() if line.strip()]
+    """What resuming a killed stage may print: where it goes on from (it continued), or one
+    warning line (the partial file was damaged and started again)."""
+    lines = [line for line in err.splitlines()
+             if line.strip() and not line.startswith(("resuming ", "seed "))]
     assert not lines or (len(lines) == 1 and "cannot be resumed" in lines[0]), err

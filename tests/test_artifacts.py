@@ -179,7 +179,7 @@ def test_failed_write_keeps_an_existing_artifact(tmp_path: Path) -> None:
     path = tmp_path / "a.h5"
     write_toy(path, seed=1)
     with pytest.raises(RuntimeError):
-        with ArtifactWriter(path, "images", config={}, seed=2):
+        with ArtifactWriter(path, "images", config={}, seed=2, on_existing="force"):
             raise RuntimeError("midway")
     assert read_info(path).seed == 1
 
@@ -274,7 +274,9 @@ def test_intact_partial_resumes_without_warning(tmp_path, capsys):
             checkpoint(w.file, rows_done=2)
             raise KeyboardInterrupt
     writer = _resume_rows(path, {"n": 4})
-    assert writer.resumed and writer.restarted is None and capsys.readouterr().err == ""
+    assert writer.resumed and writer.restarted is None
+    # no warning: only where it goes on from
+    assert capsys.readouterr().err == f"resuming {partial_path_for(path)}: 2 of 4 images done\n"
 
 
 def test_resume_with_other_config_is_refused(tmp_path: Path) -> None:

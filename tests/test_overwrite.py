@@ -137,7 +137,7 @@ def test_non_resumable_stages_refuse_an_existing_output(tmp_path: Path) -> None:
     before = merged.read_bytes()
     proc = subprocess.run(run, capture_output=True, text=True)
     assert proc.returncode == 1
-    assert _error_line(proc) == (f"error: {merged} exists (images, 18 of 9 images, id "
+    assert _error_line(proc) == (f"error: {merged} exists (images, 18 images, id "
                                  f"{read_info(merged).id}): --force replaces it")
     assert merged.read_bytes() == before
     proc = subprocess.run([*run, "--force"], capture_output=True, text=True)
