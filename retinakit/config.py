@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from pathlib import Path
 from typing import Any, TypeVar
 
@@ -56,6 +57,14 @@ def config_from_dict(cls: type[T], data: dict[str, Any]) -> T:
             value = tuple(value)
         kwargs[name] = value
     return cls(**kwargs)
+
+
+def round_up(value: float) -> str:
+    """``value`` (> 0) rounded up to 2 significant digits, as text: the smallest setting a
+    range check names ("--object-scale 0.061 or more") must itself pass."""
+    digits = 1 - int(math.floor(math.log10(value)))
+    step = 10.0 ** -digits
+    return f"{math.ceil(value / step - 1e-9) * step:.{max(digits, 0)}f}"
 
 
 def require(condition: bool, message: str) -> None:

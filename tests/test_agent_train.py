@@ -171,7 +171,9 @@ def train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation: int = 2) 
     monkeypatch.undo()
 
 
-def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch):
+def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch, capsys):
+    from retinakit.errors import ArtifactError
+
     out = tmp_path / "agent.h5"
     cfg = tiny_config()
     train_interrupted_at_evaluation(cfg, out, monkeypatch)  # at step 200
@@ -180,15 +182,29 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch):
     assert state["steps_done"] == 200 and state["curve_steps"] == [0] and not state["finished"]
     assert (folder / "replay_buffer.pkl").exists() and not out.exists()
 
-    with pytest.raises(ConfigError, match="started with other options"):
+    # a run without --resume would throw the checkpoint away: refused, naming what it holds
+    with pytest.raises(ArtifactError, match=r"agent.h5.checkpoint holds seed 0 at step 200 of "
+                                            r"400: --resume finishes it, --restart discards it"):
+        train_agent(cfg, out, show_progress=False)
+    assert (folder / "state.json").read_text() == json.dumps(state)
+    with pytest.raises(ConfigError, match=r"started with other options \(steps: 400 -> 600\)"):
         train_agent(tiny_config(steps=600), out, resume=True, show_progress=False)
+    capsys.readouterr()
     result = train_agent(cfg, out, resume=True, show_progress=False)
+    assert f"seed 0: resuming {folder} at step 200 of 400" in capsys.readouterr().err
     np.testing.assert_array_equal(result.steps, [0, 400])  # 200 was interrupted, 400 is new
     with open_artifact(out, "agent") as fh:
         # one update per step after the 100 warm-up steps; the interrupted step 200 was not
         # stored (SB3 stores a transition after the callbacks) and is not repeated
         assert fh["agents/seed_0"].attrs["updates"] == 99 + 200
     assert not checkpoint_dir(out).exists()
+    # finished: a rerun is refused, --resume keeps it as it is
+    first_id = read_info(out).id
+    with pytest.raises(ArtifactError, match=r"agent.h5 exists \(agent, id [0-9a-f]+\): --force"):
+        train_agent(cfg, out, show_progress=False)
+    again = train_agent(cfg, out, resume=True, show_progress=False)
+    np.testing.assert_array_equal(again.steps, result.steps)
+    assert again.path == out and read_info(out).id == first_id
 
 
 def test_best_snapshot_is_the_agent_at_the_best_curve_point(tmp_path, monkeypatch):

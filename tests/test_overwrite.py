@@ -199,3 +199,15 @@ def test_a_camera_too_low_to_see_the_clamped_object_is_refused() -> None:
                                           r"object.*at least 0.352 m"):
         HandEyeConfig(camera_height=0.2)
     HandEyeConfig(camera_height=0.40)
+
+
+def test_a_cortical_scale_that_squeezes_the_nodes_together_is_refused() -> None:
+    from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+
+    points = generate_ssnn(SSNNConfig(nodes=300, iterations=200, seed=0), show_progress=False)
+    retina = Retina.build(points, image_size=(64, 40))
+    with pytest.raises(ConfigError, match=r"--scale 0.01: the retina's nodes span .* cortical px "
+                                          r"per hemifield \(at least 2 px each way: --scale "
+                                          r"0.12 or more\)"):
+        retina.with_cortical_scale(0.01)
+    assert retina.with_cortical_scale(0.12).cortical_shape[0] > 0  # the scale named works

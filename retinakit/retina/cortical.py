@@ -27,7 +27,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.spatial import cKDTree
 
-from retinakit.config import require
+from retinakit.config import require, round_up
+from retinakit.errors import ConfigError
 from retinakit.retina.receptive_fields import gaussian_kernels
 
 
@@ -94,6 +95,10 @@ def polar_coordinates(x: np.ndarray, y: np.ndarray, alpha: float) -> tuple[np.nd
     return theta, r, right
 
 
+#: Fewest cortical pixels the nodes of a hemifield may span along each axis (rows, columns).
+MIN_CORTICAL_SPAN = 2.0
+
+
 def cortical_map(
     x: np.ndarray, y: np.ndarray, rules: CorticalRules = CorticalRules(),
     active: np.ndarray | None = None,
@@ -136,6 +141,15 @@ def cortical_map(
     width_left = int(np.ceil(rl.max() - rl.min() + 2 * margin))
     col[right] = width_left + (rr - rr.min()) + margin
     width_right = int(np.ceil(rr.max() - rr.min() + 2 * margin))
+    # a scale that squeezes the nodes into a pixel or two leaves a cortex of margins only
+    # (kernels that underflow give NaN weights): refuse it with the smallest that works
+    spans = (float(np.ptp(t)), float(min(np.ptp(rl), np.ptp(rr))))
+    if min(spans) < MIN_CORTICAL_SPAN:
+        smallest = rules.scale * MIN_CORTICAL_SPAN / min(spans)
+        raise ConfigError(
+            f"--scale {rules.scale:g}: the retina's nodes span {spans[0]:.2g} x {spans[1]:.2g} "
+            f"cortical px per hemifield (at least {MIN_CORTICAL_SPAN:g} px each way: --scale "
+            f"{round_up(smallest)} or more)")
     shape = (int(np.ceil(row.max() + margin)), width_left + width_right)
 
     nodes = np.stack([col, row, d5, sigma, width], axis=1)

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import pybullet_data
 
+from retinakit.config import round_up
 from retinakit.errors import ConfigError
 from retinakit.sim._bullet import p, quiet_output
 
@@ -398,11 +399,4 @@ def _check_visible(draw: ObjectDraw, extent: float, view: Any) -> None:
         f"object {draw.name!r}: at --object-scale {draw.scale:g} it is {extent * 100:.2g} cm "
         f"across, {px:.2g} px in the {view.width}x{view.height} image from the camera's "
         f"{view.camera_height:g} m (at least {MIN_PIXELS:g} px: --object-scale "
-        f"{_round_up(smallest)} or more)")
-
-
-def _round_up(value: float) -> str:
-    """``value`` rounded up to 2 significant digits, as text."""
-    digits = 1 - int(np.floor(np.log10(value)))
-    step = 10.0 ** -digits
-    return f"{np.ceil(value / step - 1e-9) * step:.{max(digits, 0)}f}"
+        f"{round_up(smallest)} or more)")
