@@ -198,8 +198,8 @@ $(RUN)/replay.mp4: $(RUN)/agent.h5 $(RUN)/vision.h5
 	    --height $(HEIGHT) --episodes 2 --steps 5 --video $@ --video-episodes 2
 
 $(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_vision_eval.h5 $(BASELINE)
-	$(RK) export $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported
-	$(RK) export $(RUN)/agent.h5 --format onnx --out $(RUN)/exported
+	$(RK) export --force $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported
+	$(RK) export --force $(RUN)/agent.h5 --format onnx --out $(RUN)/exported
 	$(RK) zoo add resnet64_retina $(RUN)/vision.h5 -e $(RUN)/vision_eval.h5 --root $(RUN)/zoo \
 	    --description "ResNet64 on cortical images"
 	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \

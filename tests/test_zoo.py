@@ -291,6 +291,13 @@ def test_export_command_prints_the_difference(vision, tmp_path):
     )
     assert result.exit_code == 0, result.output
     assert "max |difference| to PyTorch" in result.output
+    exported = next(tmp_path.glob("*.onnx"))
+    before = exported.read_bytes()
+    args = ["export", str(vision["model"]), "--format", "onnx", "--out", str(tmp_path)]
+    again = runner.invoke(app, args)  # a second export over the first: refused, untouched
+    assert again.exit_code == 1 and f"{exported} exists" in again.output
+    assert "--force replaces it" in again.output and exported.read_bytes() == before
+    assert runner.invoke(app, [*args, "--force"]).exit_code == 0
 
 
 @pytest.fixture(scope="module")

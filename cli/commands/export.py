@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.output_options import force_option, on_existing
 
 
 @handle_errors
@@ -24,6 +25,7 @@ def export(
         False, "--with-retina", help="Vision models: camera image in (the retina in front)."
     ),
     tolerance: float = typer.Option(1e-4, help="Largest accepted difference to PyTorch."),
+    force: bool = force_option(),
 ) -> None:
     """Export a model for use outside retinakit, and write its model card next to it.
 
@@ -45,7 +47,7 @@ def export(
         with_retina=with_retina,
         tolerance=tolerance,
     )
-    result = export_model(cfg)
+    result = export_model(cfg, on_existing=on_existing(force=force))
     out_console.print(
         f"wrote {result.path} (input {tuple(result.input_shape)} -> output "
         f"{tuple(result.output_shape)}); max |difference| to PyTorch: {result.max_abs_diff:.3g}"

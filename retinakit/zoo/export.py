@@ -22,9 +22,9 @@ import numpy as np
 import torch
 from torch import nn
 
-from retinakit.artifacts import read_info
+from retinakit.artifacts import OnExisting, read_info
 from retinakit.config import require
-from retinakit.errors import ConfigError
+from retinakit.errors import ArtifactError, ConfigError
 from retinakit.integrity import require_finite
 from retinakit.vision.precision import autocast
 from retinakit.zoo.cards import model_card
@@ -233,14 +233,24 @@ def _export_sb3(cfg: ExportConfig, kind: str) -> ExportResult:
     return ExportResult(path, card, diff, in_shape, out_shape, extras=tuple(extras))
 
 
-def export_model(cfg: ExportConfig) -> ExportResult:
-    """Export, check against PyTorch on sample inputs, then write the file and its model card."""
+def export_model(cfg: ExportConfig, *, on_existing: OnExisting | str = OnExisting.REFUSE
+                 ) -> ExportResult:
+    """Export, check against PyTorch on sample inputs, then write the file and its model card.
+    An export that exists already is refused (before any work) unless ``on_existing`` is
+    ``force``."""
     require(
         cfg.format in FORMATS, f"--format must be one of {', '.join(FORMATS)}, found {cfg.format!r}"
     )
     info = read_info(cfg.artifact, ("vision_model", "agent"))
     if cfg.format == "sb3":
         return _export_sb3(cfg, info.kind)
+    out_dir = Path(cfg.out)
+    stem = Path(cfg.artifact).stem + ("_retina" if cfg.with_retina else "")
+    stem += "_features" if info.kind == "vision_model" and cfg.output == "features" else ""
+    target = out_dir / (stem + _SUFFIX[cfg.format])
+    if target.exists() and OnExisting(on_existing) is not OnExisting.FORCE:
+        raise ArtifactError(f"{target} exists (an export of {cfg.artifact}): --force "
+                            "replaces it and its card")
     if info.kind == "agent":
         require(not cfg.with_retina, "--with-retina applies to vision models, not agents")
         module, sample = _agent_module(cfg)
@@ -258,11 +268,7 @@ def export_model(cfg: ExportConfig) -> ExportResult:
             as_trained = module(sample).float().numpy()
         trained_diff = float(np.max(np.abs(as_trained - expected)))
 
-    out_dir = Path(cfg.out)
     out_dir.mkdir(parents=True, exist_ok=True)
-    stem = Path(cfg.artifact).stem + ("_retina" if cfg.with_retina else "")
-    stem += "_features" if info.kind == "vision_model" and cfg.output == "features" else ""
-    target = out_dir / (stem + _SUFFIX[cfg.format])
     # Write next to the target, check, then rename: a failed check leaves nothing behind.
     fd, tmp_name = tempfile.mkstemp(dir=out_dir, suffix=_SUFFIX[cfg.format] + ".partial")
     os.close(fd)
