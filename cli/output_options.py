@@ -21,9 +21,9 @@ def resume_option(what: str = "Finish an interrupted run (OUT.partial) with the 
                         "each that differs (old -> new).")
 
 
-def restart_option() -> Any:
+def restart_option(partial: str = "OUT.partial") -> Any:
     return typer.Option(False, "--restart",
-                        help="Discard the partial file of an earlier run (OUT.partial) and start "
+                        help=f"Discard what an interrupted earlier run left ({partial}) and start "
                              "again (a finished OUT still needs --force).")
 
 

@@ -487,9 +487,10 @@ def progress_text(attrs: Any, config: dict[str, Any] | None = None,
     return ""
 
 
-def _read_progress(path: Path) -> tuple[str | None, str, str | None]:
-    """(kind, progress text, id) of an artifact or partial file; what cannot be read is left
-    out (a damaged partial file still gets a message)."""
+def _read_progress(path: Path, total: int | None = None) -> tuple[str | None, str, str | None]:
+    """(kind, progress text, id) of an artifact or partial file (``total``: its rows when done,
+    where its config does not say); what cannot be read is left out (a damaged partial file
+    still gets a message)."""
     try:
         with h5py.File(path, "r") as fh:
             kind = fh.attrs.get("kind")
@@ -499,17 +500,20 @@ def _read_progress(path: Path) -> tuple[str | None, str, str | None]:
             except (TypeError, ValueError):
                 config = {}
             ident = fh.attrs.get("id")
+            config = config if isinstance(config, dict) else {}
+            if total is not None:
+                config = {**config, "n": total}
             return (None if kind is None else str(kind),
-                    progress_text(fh.attrs, config if isinstance(config, dict) else {},
-                                  None if kind is None else str(kind)),
+                    progress_text(fh.attrs, config, None if kind is None else str(kind)),
                     None if ident is None else str(ident))
     except (OSError, KeyError, RuntimeError):
         return None, "", None
 
 
-def describe_partial(partial: str | os.PathLike) -> str:
-    """What a partial file holds, for a message: "holds 250 of 1000 images"."""
-    _, progress, _ = _read_progress(Path(partial))
+def describe_partial(partial: str | os.PathLike, total: int | None = None) -> str:
+    """What a partial file holds, for a message: "holds 250 of 1000 images" (``total``: the
+    rows of the finished file, where its config does not say, as convert's)."""
+    _, progress, _ = _read_progress(Path(partial), total)
     return f"holds {progress}" if progress else "holds an unfinished run"
 
 
@@ -736,7 +740,8 @@ class ArtifactWriter:
     ``out`` or its partial file exists (:func:`guard_output`): by default the writer refuses,
     naming what is there and the flag that applies. A resumed file is announced on stderr
     ("resuming X: 250 of 1000 images done") unless ``announce_resume=False`` (a stage that says
-    more itself).
+    more itself); ``rows_total``: the rows the finished file will hold, for that line, where the
+    config does not say (``n``).
 
     A partial file that cannot be resumed (it does not open as HDF5, its root attributes are
     unreadable, it was killed before its first :func:`checkpoint`, or ``check(file)`` returns a
@@ -758,6 +763,7 @@ class ArtifactWriter:
         resume_may_change: Iterable[str] = (),
         on_existing: OnExisting | str | None = None,
         announce_resume: bool = True,
+        rows_total: int | None = None,
     ) -> None:
         if kind not in SCHEMA_VERSIONS:
             raise ValueError(f"unknown artifact kind {kind!r}")
@@ -770,6 +776,7 @@ class ArtifactWriter:
         self.on_existing = on_existing_of(on_existing, resume=resume and on_existing is None)
         self.resume = self.on_existing is OnExisting.RESUME
         self.announce_resume = announce_resume
+        self.rows_total = rows_total
         self.check = check
         self.resume_may_change = tuple(resume_may_change)
         self.partial_path = partial_path_for(self.path)
@@ -849,7 +856,9 @@ class ArtifactWriter:
             fh.attrs["config"] = json.dumps(self.config, sort_keys=True)
         _note_resumed_software(fh)
         if self.announce_resume:
-            done = progress_text(fh.attrs, self.config, self.kind)
+            config = self.config if self.rows_total is None else {**self.config,
+                                                                  "n": self.rows_total}
+            done = progress_text(fh.attrs, config, self.kind)
             print(f"resuming {self.partial_path}" + (f": {done} done" if done else ""),
                   file=sys.stderr, flush=True)
         return fh

@@ -21,6 +21,7 @@ same pixel budget without the retina.
 from __future__ import annotations
 
 import contextlib
+import functools
 import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -38,6 +39,7 @@ from retinakit.artifacts import (
     checkpoint,
     compress_row,
     create_rows,
+    describe_partial,
     finished_run,
     guard_output,
     on_existing_of,
@@ -273,8 +275,12 @@ def convert(
         parents.append(parent_record(config.retina))
     if mode is OnExisting.RESUME and finished_run(out, "cortical", stored, parents=parents):
         return out  # finished already: nothing to resume
-    guard_output(out, mode, resumable=True)  # before any work: a refusal costs nothing
     info = read_info(images_path, "images")
+    with open_artifact(images_path, "images") as src:
+        total = require_dataset(src, "images").shape[0]
+    # before any work: a refusal costs nothing
+    guard_output(out, mode, resumable=True,
+                 partial_holds=functools.partial(describe_partial, total=total))
     retina = None
     size = None
     with open_artifact(images_path, "images") as src:
@@ -304,6 +310,7 @@ def convert(
             out, "cortical", config=stored,
             seed=info.seed, parents=parents,
             resumable=True, on_existing=mode, check=lambda f: CorticalRows.check(f, labels),
+            rows_total=n,
         ) as writer:
             f = writer.file
             rows = CorticalRows(f, frame_shape, labels, resumed=writer.resumed)

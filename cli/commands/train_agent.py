@@ -116,7 +116,7 @@ def train_agent_command(
     resume: bool = resume_option(
         "Continue from OUT.checkpoint (same options; --threads may differ) after an "
         "interruption; a finished OUT with the same options is kept as it is."),
-    restart: bool = restart_option(),
+    restart: bool = restart_option("OUT.checkpoint"),
     force: bool = force_option(),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
