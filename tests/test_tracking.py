@@ -153,10 +153,10 @@ def test_track_with_several_fixations_or_a_second_camera(tmp_path):
         config = json.loads(fh.attrs["config"])
         assert config["fixations"] == 9 and config["locator"] == "vision"
         assert fh["stage_ms"][0, :, 1].min() > 0  # the retina ran (on the 9 shifted frames)
-    # a second camera beside the first
+    # a second camera beside the first (replacing the first run's file: --force)
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
                               str(model), "--stereo", "0.075", "--steps", "6", "--acquire-steps",
-                              "2", "--motion", "static", "--out", str(out)])
+                              "2", "--motion", "static", "--out", str(out), "--force"])
     assert res.exit_code == 0, res.output
     with open_artifact(out, "evaluation") as fh:
         assert json.loads(fh.attrs["config"])["stereo"] == 0.075
