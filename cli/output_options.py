@@ -8,11 +8,12 @@ that says what is there and which flag applies (the policy: ``retinakit.artifact
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import typer
 
-from retinakit.artifacts import OnExisting, on_existing_of
+if TYPE_CHECKING:  # retinakit.artifacts loads h5py: not at --help time
+    from retinakit.artifacts import OnExisting
 
 
 def resume_option(what: str = "Finish an interrupted run (OUT.partial) with the same options; "
@@ -35,4 +36,6 @@ def force_option() -> Any:
 
 def on_existing(resume: bool = False, restart: bool = False, force: bool = False) -> OnExisting:
     """The policy of the flags (more than one: a one-line error)."""
+    from retinakit.artifacts import on_existing_of
+
     return on_existing_of(resume=resume, restart=restart, force=force)

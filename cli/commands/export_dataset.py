@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.output_options import force_option
 
 # Defaults are the config dataclass's (one source of truth); it imports nothing heavy.
 from retinakit.dataset_formats.export import FORMATS, DatasetExportConfig  # isort: skip
@@ -29,7 +30,7 @@ def export_dataset_command(
                                  "env step; the simulator has no clock)."),
     crf: int = typer.Option(_D.crf, "--crf",
                             help="LeRobot: the video's x264 rate factor (lower: closer)."),
-    force: bool = typer.Option(False, "--force", help="Replace --out if it exists."),
+    force: bool = force_option(),
 ) -> None:
     """Export every episode of a collected dataset for robot-learning tools.
 

@@ -7,7 +7,6 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
-from retinakit.artifacts import guard_output
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.output_options import force_option, on_existing
 from retinakit_cli.scene_options import (
@@ -81,6 +80,8 @@ def track_command(
         fixations=fixations, saccade=saccade,
         stereo=stereo,
     )
+    from retinakit.artifacts import guard_output
+
     mode = on_existing(force=force)
     if out is not None:
         guard_output(out, mode)  # before the episodes: a refusal costs nothing
