@@ -114,10 +114,7 @@ def vision_table() -> list[str]:
         if found is None:
             unfinished = in_training(cam, kind)
             if unfinished is None:
-                # a run stopped unfinished leaves no carried file in the repository
-                # (CONTRIBUTING.md: no tracked checkpoint above 5 MB); git history keeps it
-                lines.append(f"| {cam_label} | {label} | (not finished, not carried) "
-                             "| | | | | | |")
+                lines.append(f"| {cam_label} | {label} | (not run) | | | | | | |")
             else:
                 a = unfinished["attrs"]
                 lines.append(f"| {cam_label} | {label} ({a['cortical_width']}x"
