@@ -330,7 +330,7 @@ def test_sigkill_then_resume_gives_the_same_weights(blobs, tmp_path, moment, cap
     capsys.readouterr()
     result = train_vision(cfg, resume=True, show_progress=False)
     err = " ".join(capsys.readouterr().err.split())  # unwrapped
-    resumed = f"resuming {partial_path_for(cut)} after epoch 1"
+    resumed = f"resuming {partial_path_for(cut)} after epoch 1 (of 3)"
     if moment == "late":  # killed in epoch 2: the checkpoint of epoch 1 is used
         assert resumed in err
     assert_one_warning_at_most(err.replace(resumed, ""))
