@@ -34,6 +34,7 @@ import math
 import os
 import platform
 import shutil
+import signal
 import subprocess
 import sys
 import uuid
@@ -632,6 +633,32 @@ def finished_run(path: str | os.PathLike, kind: str, config: Any,
     return True
 
 
+#: Tests only: "EVENT:N" makes the process SIGKILL itself the N-th time it reaches
+#: :func:`kill_point` ``(EVENT)`` (tests/kill_harness.py: a kill at a known moment of a stage).
+KILL_AT_ENV = "RETINAKIT_TEST_KILL_AT"
+_kill_counts: dict[str, int] = {}
+
+
+def kill_point(event: str) -> None:
+    """Test-only fault injection: SIGKILL this process here when :data:`KILL_AT_ENV` names
+    ``event`` and this is its N-th arrival; nothing otherwise (one dictionary look-up).
+
+    Events: ``partial-created`` (a new partial file opened, nothing flushed yet),
+    ``checkpoint`` (a block written, its :func:`checkpoint` not yet flushed), ``rename`` (a
+    finished file closed, not yet renamed into place), ``agent-checkpoint`` (train-agent's
+    checkpoint folder moved aside, the new one not yet in its place), ``train-step`` (train-agent:
+    an environment step taken)."""
+    spec = os.environ.get(KILL_AT_ENV)
+    if not spec:
+        return
+    name, _, nth = spec.rpartition(":")
+    if name != event:
+        return
+    _kill_counts[event] = _kill_counts.get(event, 0) + 1
+    if nth.isdigit() and _kill_counts[event] == int(nth):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
 #: Root attribute counting a partial file's checkpoints (see :func:`checkpoint`).
 CHECKPOINTS_ATTR = "checkpoints_done"
 
@@ -640,6 +667,7 @@ def checkpoint(fh: h5py.File, **attrs: Any) -> None:
     """Make what a resumable stage wrote so far durable: set ``attrs`` (e.g. ``rows_done=n``),
     count the checkpoint and flush. Call it once the layout is made and after every block; a
     partial file killed before its first checkpoint is started again on resume."""
+    kill_point("checkpoint")
     for key, value in attrs.items():
         fh.attrs[key] = value
     fh.attrs[CHECKPOINTS_ATTR] = int(fh.attrs.get(CHECKPOINTS_ATTR, 0)) + 1
@@ -803,6 +831,7 @@ class ArtifactWriter:
                 self.file = h5py.File(self.partial_path, "w")
             except OSError as exc:
                 raise ArtifactError(f"{self.path}: cannot write ({exc})") from None
+            kill_point("partial-created")
             self._write_root_attributes(self.file)
             if self.resumable:
                 self.file.attrs[CHECKPOINTS_ATTR] = 0
@@ -890,7 +919,8 @@ class ArtifactWriter:
             if CHECKPOINTS_ATTR in self.file.attrs:  # bookkeeping of the partial file only
                 del self.file.attrs[CHECKPOINTS_ATTR]
             self.file.close()
-            os.replace(self.partial_path, self.path)
+            kill_point("rename")
+            os.replace(self.partial_path, self.path)  # atomic: the partial or the finished file
             return
         try:
             if self.file.id.valid:

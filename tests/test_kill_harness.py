@@ -1,0 +1,162 @@
+"""Faults at any moment (#55): every long stage's command, SIGKILLed at points spread over its
+run (before its first flush, before its first checkpoint, mid-run, at its last block, during
+the final rename, a plain kill half a second in, and a resume killed again), then rerun with
+``--resume`` until it finishes, writes what an uninterrupted run writes, byte for byte (ids,
+clocks and software versions aside). A kill after the first checkpoint must be resumed, not
+started again: the finished file keeps the partial file's id and nothing says "cannot be
+resumed". See tests/kill_harness.py."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from retinakit.artifacts import ArtifactWriter, append_rows, create_rows
+from retinakit.retina import Retina, SSNNConfig, generate_ssnn
+from tests.kill_harness import assert_same_artifact, kill_and_resume, read_id, run_cli
+
+W, H = 64, 40
+#: collect: 24 images in episodes of 4, one block each: checkpoints 1 (the layout) .. 7.
+COLLECT = ["collect", "--n", "24", "--seed", "3", "--width", str(W), "--height", str(H),
+           "--renderer", "tiny", "--episode-length", "4", "--workers", "1"]
+COLLECT_CHECKPOINTS = 7
+
+
+def _restarted(output: str) -> bool:
+    return "cannot be resumed" in output
+
+
+def check_kills(argv, out, tmp_path: Path, reference: Path, ref_folder: Path,
+                points: list[str], resumable_after: int, skip=()) -> None:
+    """Kill ``argv`` at ``points``, resume it, compare with ``reference``; when the (last) kill
+    came at or after checkpoint ``resumable_after``, the resume must have continued the
+    partial file (same id, no restart warning)."""
+    folder = tmp_path / "killed"
+    killed = kill_and_resume(argv, out, folder, points)
+    assert_same_artifact(reference, ref_folder, out(folder), folder, skip)
+    last = points[-1]
+    event, _, nth = last.partition(":")
+    continued = (event == "checkpoint" and int(nth) > resumable_after) or event == "rename"
+    if continued and killed.progress[-1]:
+        assert not _restarted(killed.output), killed.output
+        assert read_id(out(folder)) == killed.progress[-1]["id"]  # the same file, finished
+    if event == "partial-created" or (event == "checkpoint" and int(nth) <= resumable_after):
+        assert killed.progress[-1].get("checkpoints_done", 0) == 0 or \
+            killed.progress[-1].get("unreadable")
+
+
+# --------------------------------------------------------------------------------------------
+# collect
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def collect_reference(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("collect_ref")
+    run = run_cli([*COLLECT, "--out", str(folder / "images.h5")], cwd=folder)
+    assert run.exitcode == 0, run.output
+    return folder / "images.h5", folder
+
+
+def _collect_argv(folder: Path) -> list[str]:
+    return [*COLLECT, "--out", str(folder / "images.h5")]
+
+
+def _collect_out(folder: Path) -> Path:
+    return folder / "images.h5"
+
+
+KILLS = [
+    ["partial-created:1"],
+    ["checkpoint:1"],
+    ["seconds:0.15"],
+    ["checkpoint:3"],
+    ["checkpoint:5", "checkpoint:2"],
+    [f"checkpoint:{COLLECT_CHECKPOINTS}"],
+    ["rename:1"],
+]
+
+
+@pytest.mark.parametrize("points", KILLS, ids=["+".join(p) for p in KILLS])
+def test_collect_killed_anywhere_resumes_to_the_uninterrupted_file(collect_reference, tmp_path,
+                                                                   points):
+    reference, ref_folder = collect_reference
+    check_kills(_collect_argv, _collect_out, tmp_path, reference, ref_folder, points,
+                resumable_after=1)
+
+
+def test_collect_kill_mid_run_keeps_the_checkpointed_rows(tmp_path):
+    """The partial file of a kill at the 3rd checkpoint holds its first block (4 rows); the
+    resume goes on from there."""
+    folder = tmp_path / "killed"
+    killed = kill_and_resume(_collect_argv, _collect_out, folder, ["checkpoint:3"])
+    assert killed.progress[0]["rows_done"] == 4
+    assert not _restarted(killed.output)
+
+
+# --------------------------------------------------------------------------------------------
+# convert
+# --------------------------------------------------------------------------------------------
+
+#: convert: 24 images in batches of 4: checkpoints 1 (the layout) .. 7.
+CONVERT_CHECKPOINTS = 7
+
+
+@pytest.fixture(scope="module")
+def convert_inputs(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("convert_inputs")
+    retina = Retina.build(generate_ssnn(SSNNConfig(nodes=300, iterations=200, seed=0)),
+                          image_size=(W, H)).save(folder / "retina.h5")
+    rng = np.random.default_rng(0)
+    images = folder / "images.h5"
+    with ArtifactWriter(images, "images", config={"n": 24}, seed=0) as w:
+        append_rows(create_rows(w.file, "images", (H, W, 3), "uint8"),
+                    rng.integers(0, 256, (24, H, W, 3), dtype=np.uint8))
+        labels = w.file.create_group("labels")
+        append_rows(create_rows(labels, "target_uv", (2,), "float32"),
+                    rng.uniform(-1, 1, (24, 2)).astype(np.float32))
+        append_rows(create_rows(labels, "episode", (), "int32"), np.arange(24) // 4)
+    return images, retina
+
+
+def _convert_argv(inputs):
+    images, retina = inputs
+
+    def argv(folder: Path) -> list[str]:
+        return ["convert", str(images), "--retina", str(retina), "--batch-size", "4",
+                "--workers", "1", "--out", str(folder / "cortical.h5")]
+
+    return argv
+
+
+def _convert_out(folder: Path) -> Path:
+    return folder / "cortical.h5"
+
+
+@pytest.fixture(scope="module")
+def convert_reference(convert_inputs, tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("convert_ref")
+    run = run_cli(_convert_argv(convert_inputs)(folder), cwd=folder)
+    assert run.exitcode == 0, run.output
+    return _convert_out(folder), folder
+
+
+CONVERT_KILLS = [
+    ["partial-created:1"],
+    ["checkpoint:1"],
+    ["checkpoint:3"],
+    ["checkpoint:5", "checkpoint:2"],
+    [f"checkpoint:{CONVERT_CHECKPOINTS}"],
+    ["rename:1"],
+]
+
+
+@pytest.mark.parametrize("points", CONVERT_KILLS, ids=["+".join(p) for p in CONVERT_KILLS])
+def test_convert_killed_anywhere_resumes_to_the_uninterrupted_file(convert_inputs,
+                                                                   convert_reference, tmp_path,
+                                                                   points):
+    reference, ref_folder = convert_reference
+    check_kills(_convert_argv(convert_inputs), _convert_out, tmp_path, reference, ref_folder,
+                points, resumable_after=1)
