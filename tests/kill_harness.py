@@ -221,3 +221,42 @@ def read_id(path: Path) -> str:
     """An artifact's id (a resumed partial file keeps its id; one started again gets another)."""
     with h5py.File(path, "r") as fh:
         return _plain(fh.attrs["id"])
+
+
+def agent_weights(path: Path) -> dict[str, bytes]:
+    """Every seed's (and best snapshot's) network weights and optimiser state in an ``agent``
+    artifact, by name: what must be the same bits after a kill and resume. (The stored model
+    is an SB3 zip, whose bytes also hold clocks.)"""
+    import torch
+
+    from retinakit.agent.artifact import model_from_bytes
+
+    weights: dict[str, bytes] = {}
+    with h5py.File(path, "r") as fh:
+        models = {}
+        fh.visititems(lambda name, obj: models.__setitem__(name, obj[()])
+                      if isinstance(obj, h5py.Dataset) and name.endswith("/model") else None)
+    for name, data in sorted(models.items()):
+        model = model_from_bytes(data)
+        state = {"policy": model.policy.state_dict(),
+                 "actor_optimizer": model.actor.optimizer.state_dict(),
+                 "critic_optimizer": model.critic.optimizer.state_dict()}
+        flat: dict[str, object] = {}
+
+        def walk(prefix: str, value) -> None:
+            if isinstance(value, dict):
+                for k, v in value.items():
+                    walk(f"{prefix}/{k}", v)
+            elif isinstance(value, (list, tuple)):
+                for i, v in enumerate(value):
+                    walk(f"{prefix}/{i}", v)
+            elif isinstance(value, torch.Tensor):
+                flat[prefix] = value.detach().cpu().numpy().tobytes()
+            else:
+                flat[prefix] = repr(value).encode()
+
+        walk(name, state)
+        weights.update(flat)  # type: ignore[arg-type]
+        weights[f"{name}@num_timesteps"] = str(model.num_timesteps).encode()
+        weights[f"{name}@n_updates"] = str(model._n_updates).encode()
+    return weights

@@ -172,7 +172,9 @@ def train_interrupted_at_evaluation(cfg, out, monkeypatch, evaluation: int = 2) 
 
 
 def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch, capsys):
+    import retinakit.agent.train as train_module
     from retinakit.errors import ArtifactError
+    from tests.kill_harness import agent_weights
 
     out = tmp_path / "agent.h5"
     cfg = tiny_config()
@@ -190,13 +192,18 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch, capsys):
     with pytest.raises(ConfigError, match=r"started with other options \(steps: 400 -> 600\)"):
         train_agent(tiny_config(steps=600), out, resume=True, show_progress=False)
     capsys.readouterr()
+
+    def no_new_model(*args, **kwargs):
+        raise AssertionError("the resume started a new model instead of the checkpoint's")
+
+    monkeypatch.setattr(train_module, "_new_model", no_new_model)
     result = train_agent(cfg, out, resume=True, show_progress=False)
+    monkeypatch.undo()
     assert f"seed 0: resuming {folder} at step 200 of 400" in capsys.readouterr().err
-    np.testing.assert_array_equal(result.steps, [0, 400])  # 200 was interrupted, 400 is new
+    np.testing.assert_array_equal(result.steps, [0, 200, 400])  # 200 was taken on resume
     with open_artifact(out, "agent") as fh:
-        # one update per step after the 100 warm-up steps; the interrupted step 200 was not
-        # stored (SB3 stores a transition after the callbacks) and is not repeated
-        assert fh["agents/seed_0"].attrs["updates"] == 99 + 200
+        # one update per step after the 100 warm-up steps, none lost to the interruption
+        assert fh["agents/seed_0"].attrs["updates"] == 300
     assert not checkpoint_dir(out).exists()
     # finished: a rerun is refused, --resume keeps it as it is
     first_id = read_info(out).id
@@ -205,6 +212,10 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch, capsys):
     again = train_agent(cfg, out, resume=True, show_progress=False)
     np.testing.assert_array_equal(again.steps, result.steps)
     assert again.path == out and read_info(out).id == first_id
+    # the same agent, bit for bit, as a run that was never interrupted
+    whole = train_agent(cfg, tmp_path / "whole.h5", show_progress=False, plot=False)
+    np.testing.assert_array_equal(result.rewards, whole.rewards)
+    assert agent_weights(out) == agent_weights(whole.path)
 
 
 def test_best_snapshot_is_the_agent_at_the_best_curve_point(tmp_path, monkeypatch):

@@ -5,9 +5,12 @@ One run per seed: ``learning_starts`` steps of noise-driven exploration, then on
 step and one gradient step at a time; every ``eval_every`` steps ``eval_episodes`` noiseless
 episodes on a separate environment give one point of the learning curve. A checkpoint (model,
 replay buffer, state statistics, curve, step) is kept in ``<out>.checkpoint/`` at every
-evaluation and on an interruption, so ``resume=True`` continues a run where it stopped (a
-resumed run is not bit-identical to an uninterrupted one: the environments restart their
-episode). Each seed also keeps its best-evaluated snapshot (the agent at its best curve point:
+evaluation, so ``resume=True`` continues a run where it stopped. The run is cut into segments
+at the evaluations, and each segment starts from its checkpoint alone: fresh episodes and
+random streams seeded by the seed and the step (:func:`_start_segment`). So a run killed at any
+moment and resumed trains the same agent, bit for bit, as an uninterrupted one; an
+interruption mid-segment loses that segment's steps (its checkpoint is the one before). Each
+seed also keeps its best-evaluated snapshot (the agent at its best curve point:
 DDPG can fall apart late in training, and the curve's episodes are not Table V's). The result is
 one ``agent`` artifact holding every seed (see :mod:`retinakit.agent.artifact`) and a Fig.
 5/8-style PNG of the curve(s).
@@ -52,6 +55,7 @@ from retinakit.artifacts import (
     differences_text,
     finished_run,
     guard_output,
+    kill_point,
     on_existing_of,
     open_artifact,
     parent_record,
@@ -452,14 +456,33 @@ def _save_checkpoint(
     np.savez(tmp / "normaliser.npz", **stats_of(venv).to_arrays())
     _save_snapshot(tmp, best)
     (tmp / "state.json").write_text(json.dumps(state))
+    _replace_folder(tmp, folder)
+
+
+def _replace_folder(new: Path, folder: Path) -> None:
+    """Put the complete folder ``new`` in ``folder``'s place so that a kill at any moment
+    leaves a whole checkpoint: ``folder``, or (between the two renames) its previous copy
+    ``folder.old``, which :func:`_find_checkpoint` falls back on."""
     old = folder.with_name(folder.name + ".old")
     if folder.exists():
         if old.exists():
             shutil.rmtree(old)
         folder.rename(old)
-    tmp.rename(folder)
+    kill_point("agent-checkpoint")
+    new.rename(folder)
     if old.exists():
         shutil.rmtree(old)
+
+
+def _start_segment(model, seed: int) -> None:
+    """What a segment of training starts from, besides the checkpointed model, replay buffer
+    and statistics: fresh episodes and random streams (NumPy's global one, which draws the
+    action noise and the replay batches, torch's, the action space's and the environments'
+    seeds), all seeded by the seed and the step. So a run resumed from a checkpoint trains on
+    exactly as the uninterrupted run did from that step."""
+    step = int(model.num_timesteps)
+    model.set_random_seed(int(np.random.SeedSequence([seed, step]).generate_state(1)[0]))
+    model._last_obs = None  # learn() resets the environments (seeded above)
 
 
 def _find_checkpoint(folder: Path) -> Path | None:
@@ -546,9 +569,6 @@ def _train_seed(
         model = model_class(config.algo).load(found / "model.zip", env=venv, device=config.device)
         model.load_replay_buffer(found / "replay_buffer.pkl")
         venv.load_stats(NormaliserStats.from_arrays(dict(np.load(found / "normaliser.npz"))))
-        # Start fresh episodes in the new environments (deterministically from the step).
-        venv.seed(seed + int(model.num_timesteps))
-        model._last_obs = None
     else:
         state = {"curve_steps": [], "curve_rewards": [], "wall_s": 0.0}
         model = _new_model(config, venv, seed)
@@ -605,27 +625,18 @@ def _train_seed(
         }
 
     class Monitor(BaseCallback):
-        """Progress bar, periodic evaluation and checkpoints."""
+        """The progress bar."""
 
         def __init__(self, bar) -> None:
             super().__init__()
             self.bar = bar
-            self.next_eval = (int(model.num_timesteps) // config.eval_every + 1) * config.eval_every
 
         def _on_step(self) -> bool:
             self.bar.update(self.num_timesteps)
-            # The last point is taken after learn() returns, on the model that is saved.
-            if self.next_eval <= self.num_timesteps < config.steps:
-                add_point()
-                self.bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
-                _save_checkpoint(folder, model, venv, progress_state(), best)
-                self.next_eval += config.eval_every
+            kill_point("train-step")
             return True
 
     done = int(model.num_timesteps)
-    if not curve_steps:
-        add_point()
-    remaining = config.steps - done
     decay = NoiseDecayCallback(
         config.steps, config.noise_initial, config.noise_final, config.noise_decay_fraction
     )
@@ -633,23 +644,35 @@ def _train_seed(
     with progress_bar(
         config.steps, desc, unit="steps", completed=done, disable=not show_progress
     ) as bar:
-        bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
-        if remaining > 0:
-            try:
+        at_boundary = True  # what the model holds is a whole segment's end (or the start)
+        try:
+            while True:
+                if not curve_steps or curve_steps[-1] != int(model.num_timesteps):
+                    add_point()  # at step 0, at each segment's end, and at the run's end
+                bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
+                if model.num_timesteps >= config.steps:
+                    break
+                if model.num_timesteps > 0:
+                    _save_checkpoint(folder, model, venv, progress_state(), best)
+                end = min(config.steps,
+                          (int(model.num_timesteps) // config.eval_every + 1) * config.eval_every)
+                at_boundary = False
+                _start_segment(model, seed)
                 model.learn(
-                    remaining,
+                    end - int(model.num_timesteps),
                     callback=CallbackList([decay, Monitor(bar)]),
                     reset_num_timesteps=False,
                     log_interval=agent_log_interval(config.episode_steps, config.eval_every),
                 )
-            except KeyboardInterrupt:
+                at_boundary = True
+        except KeyboardInterrupt:
+            # Mid-segment the last checkpoint stays: resuming from it repeats the segment
+            # exactly. At a segment's end (its curve point not yet taken) it is saved.
+            if at_boundary and model.num_timesteps > 0:
                 _save_checkpoint(folder, model, venv, progress_state(), best)
-                if logger is not None:
-                    logger.close()
-                raise
-        if curve_steps[-1] != int(model.num_timesteps):
-            add_point()
-            bar.status(f"eval {curve_rewards[-1]:+.3f} @ {curve_steps[-1]:,}")
+            if logger is not None:
+                logger.close()
+            raise
     model_bytes = model_to_bytes(model)
     stats = stats_of(venv)
     final = progress_state(finished=True)
@@ -662,9 +685,7 @@ def _train_seed(
     np.savez(done_dir / "normaliser.npz", **stats.to_arrays())
     _save_snapshot(done_dir, best)
     (done_dir / "state.json").write_text(json.dumps(final))
-    if folder.exists():
-        shutil.rmtree(folder)
-    done_dir.rename(folder)
+    _replace_folder(done_dir, folder)
     venv.close()
     eval_env.close()
     if logger is not None:
