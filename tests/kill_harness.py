@@ -30,10 +30,14 @@ import numpy as np
 
 from retinakit.artifacts import KILL_AT_ENV, partial_path_for
 
-#: What the forkserver imports once: the CLI and every stage the harness runs.
+#: What the forkserver imports once: the CLI, every stage the harness runs and what they
+#: import on first use (torch's optimisers load torch._dynamo: seconds).
 PRELOAD = ("tests.kill_harness", "retinakit_cli.main", "retinakit.collect",
-           "retinakit.convert", "retinakit.vision.train", "retinakit.agent.train",
-           "retinakit.agent.evaluate", "stable_baselines3", "torch", "pybullet")
+           "retinakit.convert", "retinakit.vision.train", "retinakit.vision.evaluate",
+           "retinakit.agent.train", "retinakit.agent.evaluate", "retinakit.agent.policies",
+           "stable_baselines3", "stable_baselines3.ddpg", "torch", "torch._dynamo",
+           "torch._inductor", "torch.onnx", "pybullet", "matplotlib", "matplotlib.pyplot",
+           "pydantic", "typer._adapters", "cv2")
 #: Root attributes that differ between two runs of the same command (ids, clocks, code).
 VOLATILE_ATTRS = frozenset({"id", "created_utc", "software", "resumed_software",
                             "extended_from"})

@@ -8,6 +8,7 @@ resumed". See tests/kill_harness.py."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,13 @@ import pytest
 
 from retinakit.artifacts import ArtifactWriter, append_rows, create_rows
 from retinakit.retina import Retina, SSNNConfig, generate_ssnn
-from tests.kill_harness import assert_same_artifact, kill_and_resume, read_id, run_cli
+from tests.kill_harness import (
+    agent_weights,
+    assert_same_artifact,
+    kill_and_resume,
+    read_id,
+    run_cli,
+)
 
 W, H = 64, 40
 #: collect: 24 images in episodes of 4, one block each: checkpoints 1 (the layout) .. 7.
@@ -160,3 +167,65 @@ def test_convert_killed_anywhere_resumes_to_the_uninterrupted_file(convert_input
     reference, ref_folder = convert_reference
     check_kills(_convert_argv(convert_inputs), _convert_out, tmp_path, reference, ref_folder,
                 points, resumable_after=1)
+
+
+# --------------------------------------------------------------------------------------------
+# train-agent
+# --------------------------------------------------------------------------------------------
+
+#: train-agent: 120 steps in segments of 30: checkpoint swaps 1-3 at steps 30, 60, 90 and 4
+#: when the seed finishes; then the artifact's rename.
+TRAIN_AGENT = ["train-agent", "--steps", "120", "--eval-every", "30", "--eval-episodes", "1",
+               "--learning-starts", "30", "--buffer-size", "500", "--batch-size", "16",
+               "--threads", "1"]
+
+
+def _agent_argv(folder: Path) -> list[str]:
+    return [*TRAIN_AGENT, "--out", str(folder / "agent.h5")]
+
+
+def _agent_out(folder: Path) -> Path:
+    return folder / "agent.h5"
+
+
+@pytest.fixture(scope="module")
+def agent_reference(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("agent_ref")
+    run = run_cli(_agent_argv(folder), cwd=folder)
+    assert run.exitcode == 0, run.output
+    return _agent_out(folder), folder
+
+
+#: The seed groups' clocks and the SB3 zips (compared by :func:`agent_weights` instead).
+AGENT_SKIP = ("agents/seed_0@wall_s", "agents/seed_0/model", "agents/seed_0/best/model")
+
+AGENT_KILLS = [
+    ["train-step:10"],  # in the warm-up, before any checkpoint
+    ["agent-checkpoint:1"],  # the first checkpoint not yet in place
+    ["train-step:75"],  # mid-segment: the segment is trained again from step 60
+    ["agent-checkpoint:3", "train-step:20"],  # the old copy's fallback (60), killed again
+    ["agent-checkpoint:4"],  # the finished seed's result not yet in place
+    ["rename:1"],  # the artifact written, not yet renamed
+]
+
+
+@pytest.mark.parametrize("points", AGENT_KILLS, ids=["+".join(p) for p in AGENT_KILLS])
+def test_train_agent_killed_anywhere_trains_the_same_agent(agent_reference, tmp_path, points):
+    from retinakit.agent.train import _find_checkpoint, checkpoint_dir
+
+    reference, ref_folder = agent_reference
+    folder = tmp_path / "killed"
+    seen = []
+
+    def out(f: Path) -> Path:
+        found = _find_checkpoint(checkpoint_dir(_agent_out(f)) / "seed_0")
+        seen.append(None if found is None else json.loads((found / "state.json").read_text()))
+        return _agent_out(f)
+
+    kill_and_resume(_agent_argv, out, folder, points)
+    assert_same_artifact(reference, ref_folder, _agent_out(folder), folder, AGENT_SKIP)
+    assert agent_weights(reference) == agent_weights(_agent_out(folder))
+    after_kill = seen[len(points) - 1]  # the checkpoint the last kill left
+    expected = {"train-step:10": None, "agent-checkpoint:1": None, "train-step:75": 60,
+                "train-step:20": 60, "agent-checkpoint:4": 90, "rename:1": 120}[points[-1]]
+    assert (after_kill and after_kill["steps_done"]) == expected
