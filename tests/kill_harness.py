@@ -186,7 +186,9 @@ def artifact_contents(path: Path, folder: Path, skip: Sequence[str] = ()) -> dic
             if (name == "" and key in VOLATILE_ATTRS) or where in skipped:
                 continue
             value = _attr_value(value, folder)
-            contents[where] = value.tobytes() if isinstance(value, np.ndarray) else value
+            if isinstance(value, np.ndarray):  # strings by their text, not their addresses
+                value = repr(value.tolist()) if value.dtype.kind == "O" else value.tobytes()
+            contents[where] = value
 
     def visit(name: str, obj) -> None:
         if name in skipped or any(name.startswith(s + "/") for s in skipped):

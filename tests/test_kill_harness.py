@@ -229,3 +229,62 @@ def test_train_agent_killed_anywhere_trains_the_same_agent(agent_reference, tmp_
     expected = {"train-step:10": None, "agent-checkpoint:1": None, "train-step:75": 60,
                 "train-step:20": 60, "agent-checkpoint:4": 90, "rename:1": 120}[points[-1]]
     assert (after_kill and after_kill["steps_done"]) == expected
+
+
+# --------------------------------------------------------------------------------------------
+# train-vision
+# --------------------------------------------------------------------------------------------
+
+#: train-vision: 3 epochs of a ResNet on 40 blob images: checkpoints 1 (the layout) and 2-4
+#: (each epoch's end).
+TRAIN_VISION = ["--arch", "resnet64", "--epochs", "3", "--batch-size", "8", "--num-threads",
+                "1", "--device", "cpu", "--checkpoint-minutes", "0"]
+
+
+@pytest.fixture(scope="module")
+def vision_data(tmp_path_factory) -> Path:
+    from tests.test_vision_train import write_blob_cortical
+
+    return write_blob_cortical(tmp_path_factory.mktemp("vision_data") / "cortical.h5", n=40,
+                               size=(16, 24))
+
+
+def _vision_argv(data: Path):
+    def argv(folder: Path) -> list[str]:
+        return ["train-vision", str(data), *TRAIN_VISION, "--out", str(folder / "vision.h5")]
+
+    return argv
+
+
+def _vision_out(folder: Path) -> Path:
+    return folder / "vision.h5"
+
+
+@pytest.fixture(scope="module")
+def vision_reference(vision_data, tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("vision_ref")
+    run = run_cli(_vision_argv(vision_data)(folder), cwd=folder)
+    assert run.exitcode == 0, run.output
+    return _vision_out(folder), folder
+
+
+#: Clocks: the seconds of each epoch, and where and how the run ran.
+VISION_SKIP = ("history/seconds",)
+
+VISION_KILLS = [
+    ["partial-created:1"],
+    ["checkpoint:1"],
+    ["seconds:0.3"],
+    ["checkpoint:3"],  # epoch 2 trained, its checkpoint not flushed: resumes after epoch 1
+    ["checkpoint:4", "checkpoint:2"],  # then the resume killed at its epoch 3's
+    ["checkpoint:4"],
+    ["rename:1"],
+]
+
+
+@pytest.mark.parametrize("points", VISION_KILLS, ids=["+".join(p) for p in VISION_KILLS])
+def test_train_vision_killed_anywhere_trains_the_same_network(vision_data, vision_reference,
+                                                              tmp_path, points):
+    reference, ref_folder = vision_reference
+    check_kills(_vision_argv(vision_data), _vision_out, tmp_path, reference, ref_folder, points,
+                resumable_after=1, skip=VISION_SKIP)
