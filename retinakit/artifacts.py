@@ -931,6 +931,25 @@ class ArtifactWriter:
                 self.partial_path.unlink()
 
 
+def finish_rename(path: str | os.PathLike) -> bool:
+    """Finish the rename of a partial file that was killed after :class:`ArtifactWriter` had
+    closed it as complete and before it was renamed into place: it is then moved to ``path``
+    (a stage's resume calls this first, so it finds the finished file). Returns whether it
+    was."""
+    path = Path(path)
+    partial = partial_path_for(path)
+    if not partial.is_file():
+        return False
+    try:
+        with h5py.File(partial, "r") as fh:
+            complete = bool(fh.attrs.get("complete", False))
+    except OSError:
+        return False
+    if complete:
+        os.replace(partial, path)
+    return complete
+
+
 #: Root attribute of an artifact trained on from a finished one: the finished one's id.
 EXTENDED_FROM_ATTR = "extended_from"
 

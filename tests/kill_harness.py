@@ -29,6 +29,9 @@ import h5py
 import numpy as np
 
 from retinakit.artifacts import KILL_AT_ENV, partial_path_for
+from tests.cli_entry import use_checkout_cli
+
+use_checkout_cli()  # before the forkserver's preload imports retinakit_cli: this checkout's
 
 #: What the forkserver imports once: the CLI, every stage the harness runs and what they
 #: import on first use (torch's optimisers load torch._dynamo: seconds).
@@ -62,11 +65,11 @@ def _run_command(argv: list[str], env: dict[str, str], log: str) -> None:
     os.dup2(fd, 2)
     os.environ.pop(KILL_AT_ENV, None)
     os.environ.update(env)
-    from tests.cli_entry import use_checkout_cli
-
     use_checkout_cli()
     from retinakit_cli.main import main
 
+    assert Path(sys.modules["retinakit_cli"].__file__).resolve().parent == \
+        Path(__file__).resolve().parents[1] / "cli", "the CLI of another checkout"
     sys.argv = ["retinakit", *argv]
     main()
 
@@ -247,22 +250,22 @@ def agent_weights(path: Path) -> dict[str, bytes]:
         state = {"policy": model.policy.state_dict(),
                  "actor_optimizer": model.actor.optimizer.state_dict(),
                  "critic_optimizer": model.critic.optimizer.state_dict()}
-        flat: dict[str, object] = {}
+        flat: dict[str, bytes] = {}
 
-        def walk(prefix: str, value) -> None:
+        def walk(prefix: str, value, flat=flat) -> None:
             if isinstance(value, dict):
                 for k, v in value.items():
-                    walk(f"{prefix}/{k}", v)
+                    walk(f"{prefix}/{k}", v, flat)
             elif isinstance(value, (list, tuple)):
                 for i, v in enumerate(value):
-                    walk(f"{prefix}/{i}", v)
+                    walk(f"{prefix}/{i}", v, flat)
             elif isinstance(value, torch.Tensor):
                 flat[prefix] = value.detach().cpu().numpy().tobytes()
             else:
                 flat[prefix] = repr(value).encode()
 
         walk(name, state)
-        weights.update(flat)  # type: ignore[arg-type]
+        weights.update(flat)
         weights[f"{name}@num_timesteps"] = str(model.num_timesteps).encode()
         weights[f"{name}@n_updates"] = str(model._n_updates).encode()
     return weights

@@ -129,6 +129,47 @@ def test_evaluate_by_the_paper_protocol_and_write_the_artifact(agent, tmp_path):
     assert m["locator_error_uv_after_moves"] == pytest.approx(0.0, abs=1e-6)
 
 
+def test_evaluation_written_as_it_goes_resumes_to_the_same_file(agent, tmp_path, monkeypatch):
+    """``evaluate_agent(out=...)`` writes the file ``write_agent_evaluation`` writes; stopped
+    after its first range of episodes, ``resume=True`` runs only the rest (and episode 1 again
+    for the video) and writes the same file."""
+    import retinakit.agent.evaluate as evaluate_module
+    from tests.kill_harness import assert_same_artifact
+
+    cfg = EvaluateAgentConfig(agent=str(agent), episodes=8, steps=3, seed=7,
+                              object="cube,primitives", video=str(tmp_path / "video.png"))
+    whole = evaluate_agent(cfg, show_progress=False)
+    written = write_agent_evaluation(cfg, whole, tmp_path / "whole" / "eval.h5")
+    original, ran = evaluate_module._eval_task, []
+
+    def stop_after_one_range(state, item):
+        if ran:
+            raise KeyboardInterrupt
+        ran.append(item)
+        return original(state, item)
+
+    monkeypatch.setattr(evaluate_module, "_eval_task", stop_after_one_range)
+    out = tmp_path / "cut" / "eval.h5"
+    with pytest.raises(KeyboardInterrupt):
+        evaluate_agent(cfg, show_progress=False, out=out)
+    (tmp_path / "video.png").unlink()
+
+    def count(state, item):
+        ran.append(item)
+        return original(state, item)
+
+    monkeypatch.setattr(evaluate_module, "_eval_task", count)
+    resumed = evaluate_agent(cfg, show_progress=False, out=out, resume=True)
+    assert ran == [(0, 0, 5), (0, 0, 1), (0, 5, 8), (1, 0, 5), (1, 5, 8)]
+    def same(a, b):  # NaN (no successful episode) is NaN
+        return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+    assert same(resumed.metrics, whole.metrics) and (tmp_path / "video.png").exists()
+    assert_same_artifact(written, written.parent, out, out.parent)
+    again = evaluate_agent(cfg, show_progress=False, out=out, resume=True)  # finished: read back
+    assert same(again.metrics, whole.metrics) and ran[-1] == (1, 5, 8)
+
+
 def test_episode_frames_mark_the_truth_and_what_the_locator_saw():
     # 2 frames of 120x90 grey: the truth (red dot) from start_uv then uv; the locator's
     # (u, v) (yellow ring, radius 4) from seen_uv, only when asked for.

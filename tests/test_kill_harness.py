@@ -288,3 +288,56 @@ def test_train_vision_killed_anywhere_trains_the_same_network(vision_data, visio
     reference, ref_folder = vision_reference
     check_kills(_vision_argv(vision_data), _vision_out, tmp_path, reference, ref_folder, points,
                 resumable_after=1, skip=VISION_SKIP)
+
+
+# --------------------------------------------------------------------------------------------
+# evaluate (an agent)
+# --------------------------------------------------------------------------------------------
+
+#: The zoo's dynamics agent.
+ZOO_AGENT = Path(__file__).resolve().parents[1] / "model_cards/ddpg_dynamics/ddpg_dynamics.h5"
+#: evaluate: two groups of 10 episodes, in ranges of 5: checkpoints 1 (the layout) and 2-5
+#: (each range's).
+EVALUATE = ["evaluate", str(ZOO_AGENT), "--episodes", "10", "--steps", "3", "--object",
+            "cube,primitives", "--num-threads", "1"]
+
+
+def _evaluate_argv(folder: Path) -> list[str]:
+    return [*EVALUATE, "--out", str(folder / "eval.h5")]
+
+
+def _evaluate_out(folder: Path) -> Path:
+    return folder / "eval.h5"
+
+
+@pytest.fixture(scope="module")
+def evaluate_reference(tmp_path_factory) -> tuple[Path, Path]:
+    folder = tmp_path_factory.mktemp("evaluate_ref")
+    run = run_cli(_evaluate_argv(folder), cwd=folder)
+    assert run.exitcode == 0, run.output
+    return _evaluate_out(folder), folder
+
+
+EVALUATE_KILLS = [
+    ["partial-created:1"],
+    ["checkpoint:1"],
+    ["checkpoint:3"],  # the second range run, not yet checkpointed
+    ["checkpoint:4", "checkpoint:2"],  # into the second group, then its resume killed again
+    ["checkpoint:5"],
+    ["rename:1"],
+]
+
+
+@pytest.mark.parametrize("points", EVALUATE_KILLS, ids=["+".join(p) for p in EVALUATE_KILLS])
+def test_evaluate_killed_anywhere_resumes_to_the_uninterrupted_file(evaluate_reference,
+                                                                    tmp_path, points):
+    reference, ref_folder = evaluate_reference
+    check_kills(_evaluate_argv, _evaluate_out, tmp_path, reference, ref_folder, points,
+                resumable_after=1)
+
+
+def test_evaluate_kill_keeps_the_finished_ranges(tmp_path):
+    folder = tmp_path / "killed"
+    killed = kill_and_resume(_evaluate_argv, _evaluate_out, folder, ["checkpoint:4"])
+    assert killed.progress[0]["rows_done"] == 10  # the first group's two ranges
+    assert not _restarted(killed.output)

@@ -23,7 +23,7 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
     task_gpus_option,
 )
-from retinakit_cli.output_options import force_option, on_existing
+from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
@@ -103,7 +103,7 @@ def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
 
 
 def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
-    from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent, write_agent_evaluation
+    from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent
 
     if options.get("data") is not None:
         raise ConfigError(
@@ -131,7 +131,9 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         precision=options["precision"] or "",
         fixations=options["fixations"], saccade=options["saccade"], stereo=options["stereo"],
     )
-    result = evaluate_agent(cfg, backend=options["backend"])
+    # with --out the file is written as the episodes finish (resumable), else only measured
+    result = evaluate_agent(cfg, backend=options["backend"], out=options.get("out"),
+                            on_existing=options["on_existing"])
     m = result.metrics
     what = m["locator"] or "features"
     if m.get("fixations", 1) > 1:
@@ -184,9 +186,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
             f"target {two['nearest_target']:.0%}, the second {two['nearest_second']:.0%}, the "
             f"midpoint {two['nearest_midpoint']:.0%} of the episodes")
     if options.get("out") is not None:
-        path = write_agent_evaluation(cfg, result, options["out"], options["backend"],
-                                      on_existing=options["on_existing"])
-        out_console.print(f"wrote {path}")
+        out_console.print(f"wrote {options['out']}")
     if result.video is not None:
         out_console.print(f"wrote {result.video}")
 
@@ -205,6 +205,11 @@ def evaluate(
         None, "--data", help="vision_model: the cortical artifact to test on."
     ),
     out: Path = typer.Option(None, "--out", "-o", help="Write an evaluation artifact here."),
+    resume: bool = resume_option(
+        "agent, with --out: finish an interrupted evaluation (OUT.partial) from the episodes it "
+        "had; a finished OUT with the same options is kept as it is (a vision model's "
+        "evaluation is one pass: rerun it)."),
+    restart: bool = restart_option(),
     force: bool = force_option(),
     figures: Path = typer.Option(None, "--figures", help="Write PNG figures into this folder."),
     batch_size: int = typer.Option(128, help="Images per forward pass."),
@@ -291,9 +296,15 @@ def evaluate(
             f"(expected one of: {', '.join(sorted(EVALUATORS))})"
         )
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus, gpus=task_gpus)
-    mode = on_existing(force=force)
-    if out is not None:
-        guard_output(out, mode)  # before the evaluation: a refusal costs nothing
+    mode = on_existing(resume, restart, force)
+    if kind != "agent" and (resume or restart):
+        raise ConfigError(f"--{'resume' if resume else 'restart'}: only for an agent's evaluation "
+                          "(a vision model's is one pass: rerun it, --force replaces OUT)")
+    if (resume or restart) and out is None:
+        raise ConfigError(f"--{'resume' if resume else 'restart'}: continues or discards the "
+                          "evaluation file of --out; pass --out")
+    if out is not None and kind != "agent":  # before the evaluation: a refusal costs nothing
+        guard_output(out, mode)  # (an agent's evaluation applies it itself, resumably)
     if num_threads < 0:
         raise ConfigError(f"--num-threads: expected 0 (every core) or more, found {num_threads}")
     from retinakit.threads import set_threads

@@ -34,15 +34,22 @@ The ``evaluation`` artifact (schema 1)::
     /final_ee_xy      float32 (N, 2)  end effector (the view centre) after the last step
     /objects_xyz      float32 (N, k, 3)  centres of the target (and second object)
     root attrs: subject ("agent"), metrics (JSON), state, locator, object, groups (JSON)
+
+Written by :func:`evaluate_agent` with ``out``, the partial file keeps every finished range of
+episodes (``/episode_records``, checkpointed after each range, removed when the file is
+finished), so a run killed at any moment goes on with ``resume=True`` from the episodes it had
+and writes the file an uninterrupted run writes.
 """
 
 from __future__ import annotations
 
 import json
+from contextlib import ExitStack
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import h5py
 import numpy as np
 
 from retinakit.agent.artifact import (
@@ -54,7 +61,20 @@ from retinakit.agent.artifact import (
 )
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
-from retinakit.artifacts import ArtifactWriter, OnExisting, parent_record
+from retinakit.artifacts import (
+    ArtifactWriter,
+    OnExisting,
+    append_rows,
+    checkpoint,
+    create_rows,
+    finish_rename,
+    finished_run,
+    guard_output,
+    on_existing_of,
+    parent_record,
+    rows_intact,
+    truncate_rows,
+)
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.integrity import require_finite
@@ -416,38 +436,96 @@ def _describe_episodes(cfg: EvaluateAgentConfig, item: tuple[int, int, int]) -> 
 
 
 def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
-                   backend: Backend | None = None) -> AgentEvaluation:
+                   backend: Backend | None = None, out: str | Path | None = None,
+                   resume: bool = False,
+                   on_existing: OnExisting | str | None = None) -> AgentEvaluation:
     """Run ``cfg.episodes`` noiseless episodes per group and measure them (see the module
     docstring). ``backend``: where the episodes run (:mod:`retinakit.backends`: ranges of
     :data:`EPISODES_PER_TASK` episodes as tasks; default this process); results do not
-    depend on it."""
-    import functools
-
-    from retinakit.progress import progress_bar
-
+    depend on it. ``out``: also write the ``evaluation`` artifact there, each finished range
+    checkpointed into its partial file; ``resume=True`` (``on_existing`` "resume") goes on from
+    the ranges an interrupted run (same options) had finished, and reads a finished ``out``
+    back; ``on_existing``: what else happens to an existing ``out`` (:class:`OnExisting`)."""
     cfg.validate()
     backend = prepare(backend)
     agent = load(cfg.agent, seed=cfg.agent_seed, snapshot=cfg.snapshot)
     locator, vision_model, _ = _agent_env_options(agent, cfg)
     for group in cfg.groups:  # files that do not load or fit fail before any episode runs
-        scene = cfg.scene_config(group)
-        check_objects(scene.object_spec, cfg.object_scale, view=scene)
+        check_objects(cfg.scene_config(group).object_spec, cfg.object_scale)
+    ranges = [(g, first, min(first + EPISODES_PER_TASK, cfg.episodes))
+              for g in range(len(cfg.groups))
+              for first in range(0, cfg.episodes, EPISODES_PER_TASK)]
+    mode = on_existing_of(on_existing, resume=resume)
+    if out is not None:
+        config = with_backend(config_to_dict(cfg), backend)
+        parents = _evaluation_parents(cfg)
+        if mode is OnExisting.RESUME:
+            finish_rename(out)  # killed between its close and its rename: finished
+            if finished_run(out, "evaluation", config, parents=parents):
+                return _read_evaluation(Path(out))
+        guard_output(out, mode, resumable=True)  # before any episode: a refusal costs nothing
+    with ExitStack() as stack:
+        kept = None
+        if out is not None:
+            writer = stack.enter_context(ArtifactWriter(
+                out, "evaluation", config=config, seed=cfg.seed, parents=parents,
+                resumable=True, on_existing=mode, check=_EpisodeRows.check))
+            kept = _EpisodeRows(writer.file, writer.resumed)
+        result = _run_ranges(cfg, agent, locator, vision_model, ranges, backend, kept,
+                             show_progress)
+        if kept is not None:
+            kept.finish(result)
+    return result
+
+
+def _read_evaluation(out: Path) -> AgentEvaluation:
+    """A finished agent evaluation read back (without its episode records)."""
+    with h5py.File(out, "r") as fh:
+        return AgentEvaluation(
+            episode_rewards=fh["episode_rewards"][()], success=fh["success"][()],
+            moves_needed=fh["moves_needed"][()], final_uv=fh["final_uv"][()],
+            final_error_px=fh["final_error_px"][()],
+            metrics=json.loads(fh.attrs["metrics"]), group=fh["group"][()],
+            groups=json.loads(fh.attrs["groups"]))
+
+
+def _run_ranges(cfg: EvaluateAgentConfig, agent: AgentModel, locator: str, vision_model: Any,
+                ranges: list[tuple[int, int, int]], backend: Backend | None,
+                kept: _EpisodeRows | None, show_progress: bool) -> AgentEvaluation:
+    """The episodes of ``ranges`` (those ``kept`` has already, then the others, each kept as it
+    finishes) and their measures."""
+    import functools
+
+    from retinakit.progress import progress_bar
+
     records: list[EpisodeRecord] = []
     group_of: list[int] = []
     video = None
     frames: list[VideoFrame] = []
     image_size = (0, 0)
+    done_ranges = 0
+    if kept is not None:
+        records, group_of, image_size, done_ranges = kept.restore()
+    # frames are not kept: the video's episodes that are done already are run again for them
+    again = min(cfg.video_episodes, sum(1 for g in group_of if g == 0)) if cfg.video else 0
+    if again:
+        state = _eval_setup(cfg, (agent, locator, vision_model))
+        try:
+            shown, _ = _eval_task(state, (0, 0, again))
+        finally:
+            _eval_teardown(state)
+        for i, episode in enumerate(shown):
+            frames += episode_frames(episode, locator != "oracle", index=i)
     total = cfg.episodes * len(cfg.groups)
-    ranges = [(g, first, min(first + EPISODES_PER_TASK, cfg.episodes))
-              for g in range(len(cfg.groups))
-              for first in range(0, cfg.episodes, EPISODES_PER_TASK)]
+    todo = ranges[done_ranges:]
     remote = backend is not None and backend.is_ray
     results = ordered_map(
-        _eval_task, ranges, backend=backend, setup=_eval_setup,
+        _eval_task, todo, backend=backend, setup=_eval_setup,
         setup_args=(cfg,) if remote else (cfg, (agent, locator, vision_model)),
         teardown=_eval_teardown, describe=functools.partial(_describe_episodes, cfg))
-    with progress_bar(total, "evaluate", unit="episodes", disable=not show_progress) as bar:
-        for (g, _, _), (done, size) in zip(ranges, results, strict=True):
+    with progress_bar(total, "evaluate", unit="episodes", completed=len(records),
+                      disable=not show_progress) as bar:
+        for (g, _, _), (done, size) in zip(todo, results, strict=True):
             image_size = size
             for episode in done:
                 records.append(episode)
@@ -455,6 +533,8 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
                 if episode.frames:
                     frames += episode_frames(episode, locator != "oracle",
                                              index=len(records) - 1)
+            if kept is not None:
+                kept.append(done, g, size)
             # One advance per range (its episodes arrive together): advancing once per
             # episode made rich's rate a burst's, ~10^5 episodes/s.
             bar.advance(len(done))
@@ -511,41 +591,157 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
     )
 
 
+def _evaluation_parents(cfg: EvaluateAgentConfig) -> list[dict[str, str]]:
+    parents = [parent_record(cfg.agent)]
+    if cfg.vision is not None:
+        parents.append(parent_record(cfg.vision))
+    return parents
+
+
 def write_agent_evaluation(
     cfg: EvaluateAgentConfig, result: AgentEvaluation, out: str | Path,
     backend: Backend | None = None, on_existing: OnExisting | str = OnExisting.REFUSE,
 ) -> Path:
     """Write the ``evaluation`` artifact of an agent (layout in the module docstring);
-    ``backend``: the one that ran it, recorded in the config."""
-    parents = [parent_record(cfg.agent)]
-    if cfg.vision is not None:
-        parents.append(parent_record(cfg.vision))
+    ``backend``: the one that ran it, recorded in the config. (``evaluate_agent(cfg, out=...)``
+    writes the same file as it goes, resumably.)"""
     config = with_backend(config_to_dict(cfg), backend)
     with ArtifactWriter(out, "evaluation", config=config, seed=cfg.seed,
-                        parents=parents, on_existing=on_existing) as writer:
-        fh = writer.file
-        fh.attrs["subject"] = "agent"
-        fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
-        for key in ("state", "locator", "object"):
-            fh.attrs[key] = str(result.metrics.get(key, ""))
-        fh.create_dataset("episode_rewards", data=result.episode_rewards)
-        fh.create_dataset("success", data=result.success)
-        fh.create_dataset("moves_needed", data=result.moves_needed)
-        fh.create_dataset("final_uv", data=result.final_uv)
-        fh.create_dataset("final_error_px", data=result.final_error_px)
-        fh.create_dataset("step_rewards", data=step_rewards(result.records))
-        fh.create_dataset("step_uv", data=step_uv(result.records))
-        seen = seen_uv(result.records)
-        if seen is not None:
-            fh.create_dataset("seen_uv", data=seen)
-        fh.attrs["groups"] = json.dumps(result.groups)
-        fh.create_dataset("group", data=result.group)
-        names = [str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES]
-                 for r in result.records]
-        fh.create_dataset("objects", data=np.asarray(names, dtype=f"S{OBJECT_NAME_BYTES}"))
-        tables = [str(r.final_info.get("table", "")).encode()[:OBJECT_NAME_BYTES]
-                  for r in result.records]
-        fh.create_dataset("tables", data=np.asarray(tables, dtype=f"S{OBJECT_NAME_BYTES}"))
-        fh.create_dataset("final_ee_xy", data=final_ee_xy(result.records))
-        fh.create_dataset("objects_xyz", data=objects_xyz(result.records))
+                        parents=_evaluation_parents(cfg), on_existing=on_existing) as writer:
+        _write_evaluation(writer.file, result)
     return Path(out)
+
+
+def _write_evaluation(fh: h5py.File, result: AgentEvaluation) -> None:
+    """The datasets and attributes of an agent's ``evaluation`` artifact."""
+    fh.attrs["subject"] = "agent"
+    fh.attrs["metrics"] = json.dumps(result.metrics, sort_keys=True)
+    for key in ("state", "locator", "object"):
+        fh.attrs[key] = str(result.metrics.get(key, ""))
+    fh.create_dataset("episode_rewards", data=result.episode_rewards)
+    fh.create_dataset("success", data=result.success)
+    fh.create_dataset("moves_needed", data=result.moves_needed)
+    fh.create_dataset("final_uv", data=result.final_uv)
+    fh.create_dataset("final_error_px", data=result.final_error_px)
+    fh.create_dataset("step_rewards", data=step_rewards(result.records))
+    fh.create_dataset("step_uv", data=step_uv(result.records))
+    seen = seen_uv(result.records)
+    if seen is not None:
+        fh.create_dataset("seen_uv", data=seen)
+    fh.attrs["groups"] = json.dumps(result.groups)
+    fh.create_dataset("group", data=result.group)
+    names = [str(r.final_info.get("object", "")).encode()[:OBJECT_NAME_BYTES]
+             for r in result.records]
+    fh.create_dataset("objects", data=np.asarray(names, dtype=f"S{OBJECT_NAME_BYTES}"))
+    tables = [str(r.final_info.get("table", "")).encode()[:OBJECT_NAME_BYTES]
+              for r in result.records]
+    fh.create_dataset("tables", data=np.asarray(tables, dtype=f"S{OBJECT_NAME_BYTES}"))
+    fh.create_dataset("final_ee_xy", data=final_ee_xy(result.records))
+    fh.create_dataset("objects_xyz", data=objects_xyz(result.records))
+
+
+#: The partial evaluation file's group of finished episodes.
+RECORDS_GROUP = "episode_records"
+#: Longest object or table name a partial file keeps (fixed-size rows: HDF5's variable-length
+#: strings live in a heap that a kill can leave inconsistent); a longer one is cut there, so
+#: only then a resumed run's ``by_object`` names differ from an uninterrupted run's.
+KEPT_NAME_BYTES = 512
+
+
+class _EpisodeRows:
+    """The finished episodes of a partial evaluation file, one row each, exactly as
+    :func:`run_episode` gave them (what the measures read of them): so a resumed run's
+    measures are an uninterrupted run's. Rows are uncompressed (a checkpointed row never
+    moves); the datasets are made with the first range (their shapes are its episodes')."""
+
+    def __init__(self, fh: h5py.File, resumed: bool) -> None:
+        self.fh = fh
+        self.group = fh.require_group(RECORDS_GROUP)
+        done = int(fh.attrs.get("rows_done", 0)) if resumed else 0
+        for name in self.group:
+            truncate_rows(self.group[name], done)
+        if not resumed:
+            fh.attrs["ranges_done"] = 0
+        checkpoint(fh, rows_done=done)  # the layout (or the rows cut back to) is durable
+
+    @staticmethod
+    def check(fh: h5py.File) -> str | None:
+        """Why a partial file's kept episodes cannot be resumed (see ``rows_intact``)."""
+        done = int(fh.attrs.get("rows_done", 0))
+        if done == 0:
+            return None
+        group = fh.get(RECORDS_GROUP)
+        if group is None:
+            return f"'{RECORDS_GROUP}' is missing"
+        return rows_intact(group, list(group), done)
+
+    @staticmethod
+    def _fields(record: EpisodeRecord, g: int) -> dict[str, np.ndarray]:
+        steps = len(record.rewards)
+        info = record.final_info
+        start = record.start_uv if record.start_uv is not None else (np.nan, np.nan)
+        fields = {
+            "group": np.int32(g),
+            "steps": np.int32(steps),
+            "reward": np.float64(record.reward),
+            "rewards": np.asarray(record.rewards, np.float64),
+            "uv": np.asarray(record.uv, np.float32).reshape(steps, 2),
+            "centred": np.asarray(record.centred, np.uint8),
+            "actions": np.asarray(record.actions, np.float32).reshape(steps, -1),
+            "start_uv": np.asarray(start, np.float32),
+            "has_start_uv": np.uint8(record.start_uv is not None),
+            "object": np.bytes_(str(info.get("object", "")).encode()[:KEPT_NAME_BYTES]),
+            "table": np.bytes_(str(info.get("table", "")).encode()[:KEPT_NAME_BYTES]),
+            "ee_xy": np.asarray(info.get("ee_xy", (np.nan, np.nan)), np.float32).reshape(2),
+            "objects_xyz": np.asarray(info.get("objects_xyz", np.full((1, 3), np.nan)),
+                                      np.float32),
+        }
+        if record.seen_uv:
+            fields["seen_uv"] = np.asarray(record.seen_uv, np.float32)
+        return fields
+
+    def append(self, records: list[EpisodeRecord], g: int, image_size: tuple[int, int]) -> None:
+        """Keep one finished range of group ``g`` and checkpoint it."""
+        rows = [self._fields(r, g) for r in records]
+        for name in rows[0]:
+            values = [row[name] for row in rows]
+            if name not in self.group:
+                dtype = f"S{KEPT_NAME_BYTES}" if name in ("object", "table") else values[0].dtype
+                create_rows(self.group, name, np.shape(values[0]), dtype, compression=None)
+            append_rows(self.group[name], np.asarray(values, dtype=self.group[name].dtype))
+        done = int(self.fh.attrs["rows_done"]) + len(records)
+        checkpoint(self.fh, rows_done=done, ranges_done=int(self.fh.attrs["ranges_done"]) + 1,
+                   image_width=image_size[0], image_height=image_size[1])
+
+    def restore(self) -> tuple[list[EpisodeRecord], list[int], tuple[int, int], int]:
+        """The kept episodes, their groups, the image size and how many ranges they fill."""
+        done = int(self.fh.attrs["rows_done"])
+        if done == 0:
+            return [], [], (0, 0), 0
+        col = {name: self.group[name][:done] for name in self.group}
+        for name in ("object", "table"):
+            col[name] = [bytes(v).decode(errors="replace") for v in col[name]]
+        records = []
+        for i in range(done):
+            steps = int(col["steps"][i])
+            records.append(EpisodeRecord(
+                reward=float(col["reward"][i]),
+                rewards=[float(x) for x in col["rewards"][i][:steps]],
+                uv=list(col["uv"][i][:steps]),
+                centred=[bool(x) for x in col["centred"][i][:steps]],
+                actions=list(col["actions"][i][:steps]),
+                start_uv=col["start_uv"][i] if col["has_start_uv"][i] else None,
+                seen_uv=list(col["seen_uv"][i]) if "seen_uv" in col else [],
+                final_info={"object": col["object"][i], "table": col["table"][i],
+                            "ee_xy": col["ee_xy"][i], "objects_xyz": col["objects_xyz"][i]},
+            ))
+        size = (int(self.fh.attrs["image_width"]), int(self.fh.attrs["image_height"]))
+        return records, [int(g) for g in col["group"]], size, int(self.fh.attrs["ranges_done"])
+
+    def finish(self, result: AgentEvaluation) -> None:
+        """Write the artifact's datasets and drop the kept episodes (and their bookkeeping)."""
+        del self.fh[RECORDS_GROUP]
+        for key in ("rows_done", "ranges_done", "image_width", "image_height"):
+            if key in self.fh.attrs:
+                del self.fh.attrs[key]
+        _write_evaluation(self.fh, result)
