@@ -306,9 +306,15 @@ def test_sigkill_then_resume_gives_the_uninterrupted_file(reference, tmp_path, m
     if moment == "late":
         with h5py.File(partial_path_for(out), "r") as fh:  # the kill left a block on disk
             assert fh.attrs["rows_done"] == 3
+            partial_id = fh.attrs["id"]
     capsys.readouterr()
     collect(CollectConfig(**SMALL), out, resume=True, progress=False)
-    assert_one_warning_at_most(capsys.readouterr().err)
+    err = capsys.readouterr().err
+    if moment == "late":  # resumed, not started again: the rows kept, the same file finished
+        assert "cannot be resumed" not in err, err
+        assert read_info(out).id == partial_id
+    else:  # killed while the layout was made: it may have to start again (one warning)
+        assert_one_warning_at_most(err)
     assert not partial_path_for(out).exists()
     _assert_same(_contents(out), _contents(reference))
 

@@ -168,9 +168,18 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, images_file, retina_
     killed = tmp_path / "killed.h5"
     part_cfg = ConvertConfig(**{**cfg.__dict__, "out": str(killed)})
     run_and_kill(_CHILD, [json.dumps(part_cfg.__dict__)], killed, moment)
+    if moment == "late":  # killed after its first batch of one image was checkpointed
+        with __import__("h5py").File(partial_path_for(killed), "r") as f:
+            assert f.attrs["rows_done"] == 1
+            partial_id = f.attrs["id"]
     capsys.readouterr()
     convert(part_cfg, resume=True, show_progress=False)
-    assert_one_warning_at_most(capsys.readouterr().err)
+    err = capsys.readouterr().err
+    if moment == "late":  # resumed, not started again: the row kept, the same file finished
+        assert "cannot be resumed" not in err, err
+        assert read_info(killed).id == partial_id
+    else:  # killed while the layout was made: it may have to start again (one warning)
+        assert_one_warning_at_most(err)
     with open_artifact(full, "cortical") as a, open_artifact(killed, "cortical") as b:
         for name in ("cortical", *(f"labels/{k}" for k in a["labels"])):
             np.testing.assert_array_equal(a[name][()], b[name][()], err_msg=name)
