@@ -72,10 +72,26 @@ def test_faster_object_lags_further():
     assert errors[0] < errors[1]
 
 
+def assert_tracks_a_moving_object(out: Path, max_px_p95: float, max_cm: float) -> None:
+    """The tracking file of a target that moved (linear, 0.1 m/s) shows it followed: inside
+    the fovea after every step past the first centring, within ``max_px_p95`` pixels (p95) and
+    ``max_cm`` cm (mean) of the view centre. The bounds are about twice what the zoo's agent
+    and locators measured (``threshold`` at 160x100: 0.95 px / 0.6 cm; the cube ResNet, 9
+    fixations: 3.6 px / 1.1 cm; the any-object ResNet with a second camera: 2.2 px / 0.6 cm);
+    a locator that loses the target is off by tens of centimetres (the cube ResNet with
+    ``--stereo``: 124 px, 42 cm)."""
+    with open_artifact(out, "evaluation") as fh:
+        m = json.loads(fh.attrs["metrics"])
+        moved = np.linalg.norm(np.ptp(fh["object_xyz"][0, :, :2], axis=0))
+    assert moved > 0.015  # 4 mm a step
+    assert m["in_fovea"] == 1.0, m
+    assert m["error_px_p95"] < max_px_p95 and m["error_cm_mean"] < max_cm, m
+
+
 def test_track_cli_with_video(tmp_path):
     video, out = tmp_path / "track.mp4", tmp_path / "track.h5"
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "threshold", "--motion",
-                              "linear", "--speed", "0.02", "--steps", "6", "--acquire-steps",
+                              "linear", "--speed", "0.1", "--steps", "6", "--acquire-steps",
                               "1", "--width", "160", "--height", "100", "--video", str(video),
                               "--out", str(out)])
     assert res.exit_code == 0, res.output
@@ -91,6 +107,7 @@ def test_track_cli_with_video(tmp_path):
     with open_artifact(out, "evaluation") as fh:
         assert fh.attrs["locator"] == "threshold" and fh.attrs["motion"] == "linear"
         assert fh["stage_ms"][0, :, 0].min() > 0  # it rendered every step
+    assert_tracks_a_moving_object(out, max_px_p95=2.0, max_cm=1.2)
 
 
 @pytest.mark.parametrize("args,message", [
@@ -143,21 +160,26 @@ def test_timed_vision_locator_gives_what_predict_images_gives():
 
 
 def test_track_with_several_fixations_or_a_second_camera(tmp_path):
-    model = Path(__file__).resolve().parents[1] / "model_cards/resnet64_retina/resnet64_retina.h5"
+    zoo = Path(__file__).resolve().parents[1] / "model_cards"
+    model = zoo / "resnet64_retina/resnet64_retina.h5"
     out = tmp_path / "fix.h5"
+    moving = ["--steps", "6", "--acquire-steps", "2", "--motion", "linear", "--speed", "0.1"]
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
-                              str(model), "--fixations", "9", "--steps", "6", "--acquire-steps",
-                              "2", "--motion", "static", "--out", str(out)])
+                              str(model), "--fixations", "9", *moving, "--out", str(out)])
     assert res.exit_code == 0, res.output
     with open_artifact(out, "evaluation") as fh:
         config = json.loads(fh.attrs["config"])
         assert config["fixations"] == 9 and config["locator"] == "vision"
         assert fh["stage_ms"][0, :, 1].min() > 0  # the retina ran (on the 9 shifted frames)
-    # a second camera beside the first (replacing the first run's file: --force)
+    assert_tracks_a_moving_object(out, max_px_p95=8.0, max_cm=2.5)
+    # a second camera beside the first, for the locator it was made for (the any-object one;
+    # the cube-only ResNet loses the cube on the flattened table)
+    anyobject = zoo / "resnet64_retina_anyobject/resnet64_retina_anyobject.h5"
     res = runner.invoke(app, ["track", str(ZOO_AGENT), "--locator", "vision", "--vision",
-                              str(model), "--stereo", "0.075", "--steps", "6", "--acquire-steps",
-                              "2", "--motion", "static", "--out", str(out), "--force"])
+                              str(anyobject), "--stereo", "0.075", *moving, "--out", str(out),
+                              "--force"])  # replacing the first run's file
     assert res.exit_code == 0, res.output
     with open_artifact(out, "evaluation") as fh:
         assert json.loads(fh.attrs["config"])["stereo"] == 0.075
         assert fh["stage_ms"][0, :, 0].min() > 0 and fh["stage_ms"][0, :, 1].min() > 0
+    assert_tracks_a_moving_object(out, max_px_p95=5.0, max_cm=1.5)
