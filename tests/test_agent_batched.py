@@ -199,7 +199,7 @@ def test_features_agent_resumes_with_its_buffer_and_refuses_other_features(
 
     shutil.copy(visions[64], vision)
     result = train_agent(cfg, out, resume=True, show_progress=False)
-    np.testing.assert_array_equal(result.steps, [0, 120])
+    np.testing.assert_array_equal(result.steps, [0, 60, 120])  # 60's point taken on resume
     agent = load(out)
     assert agent.normaliser.count >= float(stats["count"]) + 60  # kept and continued
 

@@ -61,4 +61,4 @@ def test_resume_may_change_the_thread_count(tmp_path, monkeypatch):
         result = train_agent(tiny_config(torch_threads=2), out, resume=True, show_progress=False)
     finally:
         torch.set_num_threads(before)
-    np.testing.assert_array_equal(result.steps, [0, 400])
+    np.testing.assert_array_equal(result.steps, [0, 200, 400])  # 200's point taken on resume
