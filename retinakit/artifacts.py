@@ -58,7 +58,14 @@ except ImportError:  # pragma: no cover - depends on the platform
 
 from retinakit.config import config_to_dict
 from retinakit.errors import ArtifactError, ConfigError, RetinakitError
-from retinakit.integrity import reading, seal, unseal, with_fletcher32, without_fletcher32
+from retinakit.integrity import (
+    reading,
+    seal,
+    unseal,
+    value_bytes,
+    with_fletcher32,
+    without_fletcher32,
+)
 
 FORMAT = "retinakit"
 
@@ -193,16 +200,8 @@ def content_digest(path: str | os.PathLike) -> str:
                       (ds[i:i + _DIGEST_BLOCK_ROWS] for i in range(0, ds.shape[0],
                                                                    _DIGEST_BLOCK_ROWS)))
             for block in blocks:
-                digest.update(_value_bytes(np.asarray(block)))
+                digest.update(value_bytes(np.asarray(block)))
     return digest.hexdigest()
-
-
-def _value_bytes(values: np.ndarray) -> bytes:
-    """The bytes of an array's values; strings (HDF5 variable-length, read as objects) by their
-    UTF-8 text, not by the addresses an object array holds."""
-    if values.dtype.kind != "O":
-        return np.ascontiguousarray(values).tobytes()
-    return b"\0".join(v if isinstance(v, bytes) else str(v).encode() for v in values.ravel())
 
 
 def parent_record(path: str | os.PathLike) -> dict[str, str]:

@@ -100,16 +100,16 @@ def dataset_sha256(ds: h5py.Dataset) -> str:
     digest = hashlib.sha256(f"{ds.dtype.str}\0{ds.shape}\0".encode())
     if ds.shape == () or ds.size == 0:
         if ds.shape == ():
-            digest.update(_value_bytes(np.asarray(ds[()])))
+            digest.update(value_bytes(np.asarray(ds[()])))
         return digest.hexdigest()
     row_bytes = max(1, ds.size // ds.shape[0] * ds.dtype.itemsize)
     step = max(1, _HASH_BLOCK_BYTES // row_bytes)
     for first in range(0, ds.shape[0], step):
-        digest.update(_value_bytes(np.asarray(ds[first:first + step])))
+        digest.update(value_bytes(np.asarray(ds[first:first + step])))
     return digest.hexdigest()
 
 
-def _value_bytes(values: np.ndarray) -> bytes:
+def value_bytes(values: np.ndarray) -> bytes:
     """The bytes of an array's values; strings (HDF5 variable-length, read as objects) by their
     UTF-8 text, not by the addresses an object array holds."""
     if values.dtype.kind != "O":
@@ -194,7 +194,7 @@ def read_verified(ds: h5py.Dataset) -> Any:
         if isinstance(recorded, bytes):
             recorded = recorded.decode()
         digest = hashlib.sha256(f"{ds.dtype.str}\0{ds.shape}\0".encode())
-        digest.update(_value_bytes(np.asarray(values)))
+        digest.update(value_bytes(np.asarray(values)))
         if digest.hexdigest() != str(recorded):
             raise damaged(ds, "its sha256 differs from the one recorded when it was written")
     return values

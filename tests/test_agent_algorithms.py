@@ -39,13 +39,15 @@ def test_algorithm_trains_checkpoints_resumes_and_loads(algo, tmp_path, monkeypa
     state = json.loads((checkpoint_dir(out) / "seed_0" / "state.json").read_text())
     assert state["steps_done"] == 150 and not state["finished"]
     result = train_agent(cfg, out, resume=True, show_progress=False)
-    np.testing.assert_array_equal(result.steps, [0, 300])
+    # the interrupted evaluation's point is taken on resume (train-agent's segments)
+    np.testing.assert_array_equal(result.steps, [0, 150, 300])
     info = read_info(out, "agent")
     assert info.config["algo"] == algo and algorithm_of(info.config) == algo
     with open_artifact(out, "agent") as fh:
         assert fh.attrs["algorithm"] == algo
-        # SB3 counts TD3's critic updates (the actor every second one); 1 per step after 100
-        assert fh["agents/seed_0"].attrs["updates"] == 49 + 150
+        # SB3 counts TD3's critic updates (the actor every second one); 1 per step after the
+        # 100 warm-up steps, none lost to the interruption at 150
+        assert fh["agents/seed_0"].attrs["updates"] == 50 + 150
     agent = load(out)
     assert agent.algorithm == algo and isinstance(agent.model, {"td3": PaperTD3,
                                                                 "sac": PaperSAC}[algo])

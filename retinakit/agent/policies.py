@@ -164,15 +164,16 @@ class LateActionCritic(ContinuousCritic):
         return self.q_networks[0](features, actions)
 
 
-class PaperPolicy(TD3Policy):
-    """TD3/DDPG policy with the paper's LayerNorm actor and late-action critic.
-
-    Extra keyword arguments (all saved with the model):
+class PaperNetworks:
+    """What the paper's TD3/DDPG and SAC policies share: the late-action critic, the critic's
+    own Adam optimiser, and the extra keyword arguments (all saved with the model):
 
     - ``layer_norm``: LayerNorm after each hidden ReLU (True, as Tables III/IV).
     - ``critic_learning_rate``: the critic's Adam learning rate (1e-3); the actor uses the
       algorithm's ``learning_rate`` (1e-4).
     - ``critic_weight_decay``: L2 decay on the critic only (0.01).
+
+    A mixin: it comes before SB3's policy class in the bases.
     """
 
     def __init__(
@@ -198,15 +199,29 @@ class PaperPolicy(TD3Policy):
             **{**self.optimizer_kwargs, "weight_decay": self.critic_weight_decay},
         )
 
-    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> LayerNormActor:
-        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return LayerNormActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
-
     def make_critic(
         self, features_extractor: BaseFeaturesExtractor | None = None
     ) -> LateActionCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
         return LateActionCritic(**critic_kwargs, layer_norm=self.layer_norm).to(self.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            layer_norm=self.layer_norm,
+            critic_learning_rate=self.critic_learning_rate,
+            critic_weight_decay=self.critic_weight_decay,
+        )
+        return data
+
+
+class PaperPolicy(PaperNetworks, TD3Policy):
+    """TD3/DDPG policy with the paper's LayerNorm actor and late-action critic (the extra
+    keyword arguments: :class:`PaperNetworks`)."""
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> LayerNormActor:
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LayerNormActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
 
     def set_training_mode(self, mode: bool) -> None:
         # SB3 flips the mode twice per environment step (predict, then train); walking every
@@ -227,15 +242,6 @@ class PaperPolicy(TD3Policy):
             cached = all(type(m) in _MODE_FREE_MODULES for m in leaves)
             self.__dict__["_mode_free_cache"] = cached
         return cached
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            layer_norm=self.layer_norm,
-            critic_learning_rate=self.critic_learning_rate,
-            critic_weight_decay=self.critic_weight_decay,
-        )
-        return data
 
 
 def _check_warmup(warmup: str) -> None:
@@ -499,53 +505,16 @@ class LayerNormSACActor(SACActor):
         return data
 
 
-class PaperSACPolicy(SACPolicy):
+class PaperSACPolicy(PaperNetworks, SACPolicy):
     """SAC policy with the paper's networks: :class:`LayerNormSACActor` and the late-action
     critic (:class:`LateActionCritic`, two of them), and the critic's own optimiser (lr 1e-3,
-    L2 0.01) as :class:`PaperPolicy`; the same extra keyword arguments."""
-
-    def __init__(
-        self,
-        *args: Any,
-        layer_norm: bool = True,
-        critic_learning_rate: float = 1e-3,
-        critic_weight_decay: float = 0.01,
-        **kwargs: Any,
-    ):
-        self.layer_norm = layer_norm
-        self.critic_learning_rate = float(critic_learning_rate)
-        self.critic_weight_decay = float(critic_weight_decay)
-        kwargs.setdefault("net_arch", [400, 300])
-        super().__init__(*args, **kwargs)
-
-    def _build(self, lr_schedule) -> None:
-        super()._build(lr_schedule)
-        self.critic.optimizer = self.optimizer_class(
-            self.critic.parameters(),
-            lr=self.critic_learning_rate,
-            **{**self.optimizer_kwargs, "weight_decay": self.critic_weight_decay},
-        )
+    L2 0.01), as :class:`PaperNetworks` gives :class:`PaperPolicy`."""
 
     def make_actor(
         self, features_extractor: BaseFeaturesExtractor | None = None
     ) -> LayerNormSACActor:
         actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
         return LayerNormSACActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
-
-    def make_critic(
-        self, features_extractor: BaseFeaturesExtractor | None = None
-    ) -> LateActionCritic:
-        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return LateActionCritic(**critic_kwargs, layer_norm=self.layer_norm).to(self.device)
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            layer_norm=self.layer_norm,
-            critic_learning_rate=self.critic_learning_rate,
-            critic_weight_decay=self.critic_weight_decay,
-        )
-        return data
 
 
 class PaperSAC(SAC):
