@@ -194,18 +194,29 @@ def test_nan_training_loss_stops_and_keeps_the_partial_file(tmp_path):
 
 
 def test_old_files_without_checksums_load_and_verify(tmp_path):
-    """A shipped zoo model written before checksums: it loads, verify says so and passes."""
+    """A model written before checksums (a zoo file with its checksums taken off): it loads,
+    verify says so and passes."""
+    from retinakit.integrity import unseal
     from retinakit.vision.api import load
 
-    old = ROOT / "model_cards" / "resnet64_downscale" / "resnet64_downscale.h5"
-    with h5py.File(old, "r") as fh:
-        if CHECKSUMS_ATTR in fh.attrs:
-            pytest.skip("the shipped model already carries checksums")
+    old = tmp_path / "old" / "resnet64_downscale.h5"
+    old.parent.mkdir()
+    shutil.copyfile(ROOT / "model_cards" / "resnet64_downscale" / "resnet64_downscale.h5", old)
+    with h5py.File(old, "a") as fh:
+        unseal(fh)
     load(old)
     verdict = verify_file(old)
     assert verdict.status == "no checksums recorded" and not verdict.failed
     checked = run_cli("verify", str(old.parent))
     assert checked.returncode == 0 and "no checksums recorded" in checked.stdout
+
+
+def test_the_shipped_zoo_carries_checksums_and_verifies():
+    checked = run_cli("verify", str(ROOT / "model_cards"))
+    assert checked.returncode == 0, checked.stdout + checked.stderr
+    lines = checked.stdout.strip().splitlines()
+    assert len(lines) == len(list((ROOT / "model_cards").glob("*/*.h5"))) >= 8
+    assert all(": ok (" in line for line in lines), lines
 
 
 def test_precompressed_rows_carry_the_checksum_and_merge_copies_it(tmp_path):
