@@ -310,3 +310,20 @@ def test_nan_agent_losses_stop_the_training():
     PaperDDPG._refuse_nonfinite(training, 0.5, -1.0)
     with pytest.raises(NonFiniteError, match=r"critic nan, actor -1.0 \(updates up to 7\)"):
         PaperDDPG._refuse_nonfinite(training, float("nan"), -1.0)
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_nan_losses_stop_td3_and_sac_which_train_through_sb3(algo):
+    """TD3 and SAC update through SB3's own ``train``: the losses it logged are checked after."""
+    from types import SimpleNamespace
+
+    from retinakit.agent.policies import PaperSAC, PaperTD3, refuse_nonfinite_logged_losses
+
+    cls = {"td3": PaperTD3, "sac": PaperSAC}[algo]
+    assert cls.train is not cls.__mro__[1].train  # its train checks what SB3's logged
+    logged = {"train/critic_loss": 0.25, "train/actor_loss": -1.0}
+    model = SimpleNamespace(_n_updates=5, logger=SimpleNamespace(name_to_value=logged))
+    refuse_nonfinite_logged_losses(model)
+    logged["train/actor_loss"] = float("inf")
+    with pytest.raises(NonFiniteError, match=r"critic 0.25, actor inf \(updates up to 5\)"):
+        refuse_nonfinite_logged_losses(model)

@@ -244,6 +244,23 @@ class PaperPolicy(PaperNetworks, TD3Policy):
         return cached
 
 
+def refuse_nonfinite_losses(model: Any, critic_loss: float, actor_loss: float) -> None:
+    """Stop a training whose losses came out NaN or infinite (NonFiniteError, one line): what
+    follows would train on nothing; its checkpoint keeps the last good state."""
+    if not (np.isfinite(critic_loss) and np.isfinite(actor_loss)):
+        raise NonFiniteError(
+            f"train-agent: the losses came out critic {critic_loss}, actor {actor_loss} "
+            f"(updates up to {model._n_updates}); stopped: its checkpoint keeps the last "
+            "saved state")
+
+
+def refuse_nonfinite_logged_losses(model: Any) -> None:
+    """:func:`refuse_nonfinite_losses` on the losses SB3's own ``train`` logged (TD3, SAC)."""
+    logged = model.logger.name_to_value
+    refuse_nonfinite_losses(model, logged.get("train/critic_loss", 0.0),
+                            logged.get("train/actor_loss", 0.0))
+
+
 def _check_warmup(warmup: str) -> None:
     if warmup not in ("noise", "uniform"):
         raise ValueError(f"warmup must be 'noise' or 'uniform', got {warmup!r}")
@@ -377,13 +394,7 @@ class PaperDDPG(DDPG):
         self.logger.record("train/critic_loss", mean[0])
 
     def _refuse_nonfinite(self, critic_loss: float, actor_loss: float) -> None:
-        """Stop a training whose losses came out NaN or infinite (NonFiniteError, one line):
-        what follows would train on nothing; its checkpoint keeps the last good state."""
-        if not (np.isfinite(critic_loss) and np.isfinite(actor_loss)):
-            raise NonFiniteError(
-                f"train-agent: the losses came out critic {critic_loss}, actor {actor_loss} "
-                f"(updates up to {self._n_updates}); stopped: its checkpoint keeps the last "
-                "saved state")
+        refuse_nonfinite_losses(self, critic_loss, actor_loss)
 
     def _train_autograd(self, gradient_steps: int, batch_size: int = 100) -> None:
         """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
@@ -469,6 +480,10 @@ class PaperTD3(TD3):
         _flush_denormals()
         super().__init__(*args, **kwargs)
 
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        super().train(gradient_steps, batch_size)
+        refuse_nonfinite_logged_losses(self)
+
     def _update_learning_rate(
         self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
     ) -> None:
@@ -529,6 +544,10 @@ class PaperSAC(SAC):
         self.warmup = warmup
         _flush_denormals()
         super().__init__(*args, **kwargs)
+
+    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        super().train(gradient_steps, batch_size)
+        refuse_nonfinite_logged_losses(self)
 
     def _update_learning_rate(
         self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
