@@ -85,7 +85,8 @@ def test_a_resumed_agent_run_logs_each_curve_point_once(tmp_path, monkeypatch):
     monkeypatch.undo()
     result = train_agent(cfg, out, resume=True, show_progress=False, plot=False, log_dir=logs)
     events = read_events(agent_log_dir(logs, 0))
-    assert steps_of(events, "eval/mean_reward") == list(result.steps) == [0, 400]
+    # the evaluation interrupted at 200 is taken on resume, and logged once
+    assert steps_of(events, "eval/mean_reward") == list(result.steps) == [0, 200, 400]
     assert steps_of(events, "rollout/ep_rew_mean") == sorted(set(steps_of(events,
                                                                          "rollout/ep_rew_mean")))
 
