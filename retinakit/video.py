@@ -215,9 +215,14 @@ class VideoWriter:
     """An H.264 (yuv420p) MP4 written frame by frame; a context manager. Every frame must have
     the first one's size."""
 
-    def __init__(self, path: str | os.PathLike, fps: float) -> None:
+    def __init__(self, path: str | os.PathLike, fps: float, *, quality: float | None = QUALITY,
+                 encoder_params: tuple[str, ...] = ()) -> None:
+        """``quality``: imageio-ffmpeg's 0-10 scale, or None to leave the rate to
+        ``encoder_params`` (extra ffmpeg output options, e.g. ``("-crf", "10", "-g", "2")``)."""
         self.path = Path(path)
         self.fps = float(fps)
+        self.quality = quality
+        self.encoder_params = tuple(encoder_params)
         self._writer: Any = None
         self._size: tuple[int, int] | None = None
         self.frames = 0
@@ -242,8 +247,8 @@ class VideoWriter:
             self._size = (w, h)
             self._writer = imageio_ffmpeg.write_frames(
                 str(self.path), (w, h), fps=self.fps, codec="libx264", pix_fmt_out="yuv420p",
-                quality=QUALITY, macro_block_size=2, ffmpeg_log_level="error",
-                output_params=["-movflags", "+faststart"])
+                quality=self.quality, macro_block_size=2, ffmpeg_log_level="error",
+                output_params=["-movflags", "+faststart", *self.encoder_params])
             self._writer.send(None)
         if (w, h) != self._size:
             raise ValueError(f"video frames must all be {self._size}, found {(w, h)}")

@@ -1,6 +1,7 @@
 """A LeRobot dataset folder (format v3.0) from an images or cortical artifact.
 
-Written to LeRobot's documented layout with pyarrow and imageio-ffmpeg (LeRobot itself needs
+Written to LeRobot's documented layout with pyarrow and retinakit's H.264 writer
+(:class:`retinakit.video.VideoWriter`, imageio-ffmpeg) (LeRobot itself needs
 another torch and Python than retinakit's; ``make lerobot-check`` loads the result with
 LeRobot's ``LeRobotDataset`` in an environment of its own)::
 
@@ -126,22 +127,17 @@ def _image_stats(source: Source) -> dict[str, list]:
 
 
 def _write_video(source: Source, path: Path, fps: int, crf: int) -> None:
-    import imageio_ffmpeg
+    from retinakit.video import VideoWriter
 
     h, w, _ = source.frame_shape
     if h % 2 or w % 2:
         raise ConfigError(f"{source.path}: frames are {w}x{h}; H.264 in yuv420p needs an even "
                           "width and height (collect or convert at an even size)")
-    path.parent.mkdir(parents=True, exist_ok=True)
     # -g 2: a keyframe every other frame, as LeRobot encodes, so a reader seeks to any frame
-    writer = imageio_ffmpeg.write_frames(
-        str(path), (w, h), fps=fps, codec="libx264", pix_fmt_in="rgb24", pix_fmt_out="yuv420p",
-        macro_block_size=2, quality=None, ffmpeg_log_level="error",
-        output_params=["-crf", str(crf), "-g", "2", "-preset", "medium"])
-    writer.send(None)
-    for frame in source.iter_frames():
-        writer.send(np.ascontiguousarray(frame))
-    writer.close()
+    with VideoWriter(path, fps, quality=None,
+                     encoder_params=("-crf", str(crf), "-g", "2", "-preset", "medium")) as video:
+        for frame in source.iter_frames():
+            video.add(frame)
 
 
 def _arrow_column(values: np.ndarray, feature: dict[str, Any]):
