@@ -8,7 +8,8 @@ torch, which retinakit's environment cannot hold), so it imports no retinakit::
 It loads EXPORT_DIR with ``LeRobotDataset(repo_id, root=EXPORT_DIR)`` and compares with the
 HDF5 source (read with h5py): the number of frames and episodes, each episode's boundaries,
 every frame's label (u, v), state and index exactly, and every decoded video frame within a few
-grey levels of its source frame (H.264 in yuv420p) and closer to it than to its neighbours.
+grey levels of its source frame (H.264 in yuv420p) and, where the frame before it differs
+clearly, closer to its own frame than to that one.
 Exit 0 and one summary line when all agree; an AssertionError naming what differs otherwise.
 """
 
@@ -47,7 +48,7 @@ def main(export_dir: str, source: str) -> None:
             got = (bounds[i]["dataset_from_index"], bounds[i]["dataset_to_index"])
             assert got == (start, stop), f"episode {i}: rows {got}, expected {(start, stop)}"
         key = next(k for k in dataset.meta.video_keys)
-        errors, neighbour = [], []
+        errors, neighbour, moved = [], [], []
         previous = None
         for i in range(n):
             item = dataset[i]
@@ -62,13 +63,20 @@ def main(export_dir: str, source: str) -> None:
             errors.append(np.abs(frame - src).mean())
             if previous is not None:
                 neighbour.append(np.abs(frame - previous).mean())
+                moved.append(np.abs(src - previous).mean())
             previous = src
     errors = np.array(errors)
     assert errors.max() < MAX_MEAN_ERROR, f"frame {errors.argmax()}: mean error {errors.max()}"
-    assert np.all(errors[1:] < np.array(neighbour)), "a decoded frame is closer to its neighbour"
+    # the order: where a frame differs clearly from the one before it (a move, a new episode),
+    # its decoded frame must be closer to it than to that one
+    clear = np.array(moved) > 2 * MAX_MEAN_ERROR
+    assert clear.sum() >= len(clear) // 2, f"only {clear.sum()} of {len(clear)} frames moved"
+    wrong = np.flatnonzero(clear & (errors[1:] >= np.array(neighbour))) + 1
+    assert len(wrong) == 0, f"decoded frames {wrong[:10].tolist()} are closer to the frame before"
     print(f"lerobot {__import__('lerobot').__version__} read {n} frames in "
           f"{len(starts)} episodes of {root}: labels and boundaries equal, video frames within "
-          f"{errors.max():.2f} grey levels (mean {errors.mean():.2f})")
+          f"{errors.max():.2f} grey levels (mean {errors.mean():.2f}), each of the "
+          f"{clear.sum()} that moved closer to its own frame than to the one before")
 
 
 if __name__ == "__main__":
