@@ -317,10 +317,12 @@ def test_nan_losses_stop_td3_and_sac_which_train_through_sb3(algo):
     """TD3 and SAC update through SB3's own ``train``: the losses it logged are checked after."""
     from types import SimpleNamespace
 
+    from stable_baselines3 import SAC, TD3
+
     from retinakit.agent.policies import PaperSAC, PaperTD3, refuse_nonfinite_logged_losses
 
-    cls = {"td3": PaperTD3, "sac": PaperSAC}[algo]
-    assert cls.train is not cls.__mro__[1].train  # its train checks what SB3's logged
+    cls, sb3 = {"td3": (PaperTD3, TD3), "sac": (PaperSAC, SAC)}[algo]
+    assert cls.train is not sb3.train  # its train checks what SB3's logged
     logged = {"train/critic_loss": 0.25, "train/actor_loss": -1.0}
     model = SimpleNamespace(_n_updates=5, logger=SimpleNamespace(name_to_value=logged))
     refuse_nonfinite_logged_losses(model)

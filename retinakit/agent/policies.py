@@ -469,10 +469,13 @@ class PaperDDPG(DDPG):
         return self.policy.unscale_action(scaled_action), scaled_action
 
 
-class PaperTD3(TD3):
-    """SB3's TD3 (twin critics, target policy smoothing, delayed actor updates) on the paper's
-    networks (:class:`PaperPolicy`, ``n_critics`` 2) and learning rates, with the same
-    noise-drawn warm-up as :class:`PaperDDPG`. Its updates are SB3's own ``TD3.train``."""
+class PaperOffPolicy:
+    """What PaperTD3 and PaperSAC add to SB3's algorithm (a mixin, before it in the bases): the
+    noise-drawn warm-up (``warmup``), the paper's two learning rates, and NaN losses refused
+    after SB3's own ``train``. ``noise_after_warmup``: whether the action noise still applies
+    once the policy acts (TD3: yes; SAC samples its own policy)."""
+
+    noise_after_warmup = True
 
     def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
         _check_warmup(warmup)
@@ -495,7 +498,14 @@ class PaperTD3(TD3):
         warm = noise_warmup_action(self, learning_starts, action_noise, n_envs)
         if warm is not None:
             return warm
-        return super()._sample_action(learning_starts, action_noise, n_envs)
+        noise = action_noise if self.noise_after_warmup else None
+        return super()._sample_action(learning_starts, noise, n_envs)
+
+
+class PaperTD3(PaperOffPolicy, TD3):
+    """SB3's TD3 (twin critics, target policy smoothing, delayed actor updates) on the paper's
+    networks (:class:`PaperPolicy`, ``n_critics`` 2) and learning rates, with the same
+    noise-drawn warm-up as :class:`PaperDDPG`. Its updates are SB3's own ``TD3.train``."""
 
 
 class LayerNormSACActor(SACActor):
@@ -532,35 +542,14 @@ class PaperSACPolicy(PaperNetworks, SACPolicy):
         return LayerNormSACActor(**actor_kwargs, layer_norm=self.layer_norm).to(self.device)
 
 
-class PaperSAC(SAC):
+class PaperSAC(PaperOffPolicy, SAC):
     """SB3's SAC (entropy coefficient learnt, ``ent_coef="auto"``) on :class:`PaperSACPolicy`
     with the paper's learning rates (:func:`paper_learning_rates`) and warm-up: the first
     ``learning_starts`` actions from the noise function, then the stochastic policy's own
     samples, no noise added (the action noise is kept only for the warm-up). Its updates are
     SB3's own ``SAC.train``; evaluation acts deterministically (the squashed mean)."""
 
-    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
-        _check_warmup(warmup)
-        self.warmup = warmup
-        _flush_denormals()
-        super().__init__(*args, **kwargs)
-
-    def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        super().train(gradient_steps, batch_size)
-        refuse_nonfinite_logged_losses(self)
-
-    def _update_learning_rate(
-        self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
-    ) -> None:
-        paper_learning_rates(self)
-
-    def _sample_action(
-        self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
-    ) -> tuple[np.ndarray, np.ndarray]:
-        warm = noise_warmup_action(self, learning_starts, action_noise, n_envs)
-        if warm is not None:
-            return warm
-        return super()._sample_action(learning_starts, None, n_envs)
+    noise_after_warmup = False
 
 
 class SquashedMeanActor(nn.Module):
