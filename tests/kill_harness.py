@@ -35,8 +35,8 @@ use_checkout_cli()  # before the forkserver's preload imports retinakit_cli: thi
 
 #: What the forkserver imports once: the CLI, every stage the harness runs and what they
 #: import on first use (torch's optimisers load torch._dynamo: seconds).
-PRELOAD = ("tests.kill_harness", "retinakit_cli.main", "retinakit.collect",
-           "retinakit.convert", "retinakit.vision.train", "retinakit.vision.evaluate",
+PRELOAD = ("tests.kill_harness", "retinakit_cli.main", "retinakit.data.collect",
+           "retinakit.data.convert", "retinakit.vision.train", "retinakit.vision.evaluate",
            "retinakit.agent.train", "retinakit.agent.evaluate", "retinakit.agent.policies",
            "stable_baselines3", "stable_baselines3.ddpg", "torch", "torch._dynamo",
            "torch._inductor", "torch.onnx", "pybullet", "matplotlib", "matplotlib.pyplot",

@@ -20,8 +20,8 @@ from typer.testing import CliRunner
 from retinakit.agent import EvaluateAgentConfig, evaluate_agent, write_agent_evaluation
 from retinakit.artifacts import partial_path_for, read_info
 from retinakit.backends import FAULT_ENV, RAY_MISSING, Backend, WorkerError, ordered_map
-from retinakit.collect import CollectConfig, collect
-from retinakit.convert import ConvertConfig, convert
+from retinakit.data.collect import CollectConfig, collect
+from retinakit.data.convert import ConvertConfig, convert
 from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
 from retinakit_cli.main import app
 from tests.cli_entry import ROOT
@@ -220,7 +220,7 @@ _DRIVER = """
 import json, sys, time
 from pathlib import Path
 from retinakit.backends import Backend
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 collect(CollectConfig(**json.loads(sys.argv[1])), Path(sys.argv[2]), resume=True,
         progress=False, backend=Backend("ray", address=sys.argv[3], workers=2),
         on_block=lambda done: (print("rows_done", done, flush=True), time.sleep(60)))

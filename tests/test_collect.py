@@ -11,7 +11,7 @@ import pytest
 from typer.testing import CliRunner
 
 from retinakit.artifacts import content_digest, open_artifact, partial_path_for, read_info
-from retinakit.collect import (
+from retinakit.data.collect import (
     BLOCK_SAMPLES,
     CollectConfig,
     collect,
@@ -292,7 +292,7 @@ def test_policy_must_be_a_dynamics_agent(reference: Path, tmp_path: Path) -> Non
 _CHILD = """
 import json, sys, time
 from pathlib import Path
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 config = CollectConfig(**json.loads(sys.argv[1]))
 collect(config, Path(sys.argv[2]), resume=True, progress=False,
         on_block=lambda done: (print("rows_done", done, flush=True), time.sleep(60)))
@@ -320,7 +320,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_file(reference, tmp_path, m
 
 
 def test_generated_table_sets_record_their_families() -> None:
-    from retinakit.collect import scene_record
+    from retinakit.data.collect import scene_record
     from retinakit.sim import HandEyeConfig
     from retinakit.sim.textures import (
         CLUTTERED_FAMILIES,

@@ -15,7 +15,7 @@ from retinakit.artifacts import (
     partial_path_for,
     read_info,
 )
-from retinakit.convert import ConvertConfig, convert
+from retinakit.data.convert import ConvertConfig, convert
 from retinakit.errors import ConfigError
 from retinakit.inspection import describe
 from retinakit.retina import Retina, SSNNConfig, fast, generate_ssnn
@@ -153,7 +153,7 @@ def test_a_resume_that_cannot_take_the_files_path_is_refused(tmp_path, images_fi
 
 _CHILD = """
 import json, sys, time
-from retinakit.convert import ConvertConfig, convert
+from retinakit.data.convert import ConvertConfig, convert
 convert(ConvertConfig(**json.loads(sys.argv[1])), resume=True, show_progress=False,
         on_batch=lambda rows: (print("rows_done", rows, flush=True), time.sleep(60)))
 """
@@ -275,8 +275,8 @@ def test_cli_retina_build_show_and_convert(tmp_path):
 
 def test_collect_with_retina_equals_collect_then_convert(tmp_path):
     """`collect --retina` (the CorticalSink) writes what collect followed by convert writes."""
-    from retinakit.collect import CollectConfig, camera_description, collect
-    from retinakit.convert import CorticalSink
+    from retinakit.data.collect import CollectConfig, camera_description, collect
+    from retinakit.data.convert import CorticalSink
 
     cw, ch = 64, 40
     pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
@@ -318,8 +318,8 @@ def test_collect_with_retina_also_downscale_equals_collect_then_both_converts(tm
     """`collect --retina --also-downscale`: both outputs are what collect + convert (retina)
     and convert --downscale --like give; interrupted after a block, --resume finishes both
     the same."""
-    from retinakit.collect import CollectConfig, camera_description, collect
-    from retinakit.convert import CorticalSink
+    from retinakit.data.collect import CollectConfig, camera_description, collect
+    from retinakit.data.convert import CorticalSink
 
     cw, ch = 64, 40
     pts = generate_ssnn(SSNNConfig(nodes=300, iterations=100, seed=5))
@@ -357,8 +357,8 @@ def test_collect_with_retina_also_downscale_equals_collect_then_both_converts(tm
 
 
 def test_collect_with_retina_of_wrong_size_refused(tmp_path, retina_file):
-    from retinakit.collect import CollectConfig, camera_description
-    from retinakit.convert import CorticalSink
+    from retinakit.data.collect import CollectConfig, camera_description
+    from retinakit.data.convert import CorticalSink
 
     cfg = CollectConfig(n=2, width=W + 2, height=H, renderer="tiny")
     with pytest.raises(ConfigError, match=rf"retina built for {W}x{H} images"):

@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 from retinakit.dataset_formats import DatasetExportConfig, export_dataset
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.sim.reward import centring_reward

@@ -19,7 +19,7 @@ from retinakit.artifacts import (
     partial_path_for,
     read_info,
 )
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 from retinakit.errors import ArtifactError, ConfigError
 from retinakit.sim import HandEyeConfig
 from retinakit.sim.objects import MIN_PIXELS, check_objects, pixels_across

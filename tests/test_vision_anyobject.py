@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 import torch
 
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 
 ZOO = Path(__file__).resolve().parents[1] / "model_cards"
 ANYOBJECT = ZOO / "resnet64_retina_anyobject/resnet64_retina_anyobject.h5"

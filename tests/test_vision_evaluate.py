@@ -15,7 +15,7 @@ from typer.testing import CliRunner
 
 from retinakit.artifacts import open_artifact, read_info
 from retinakit.errors import ConfigError
-from retinakit.merge import merge
+from retinakit.data.merge import merge
 from retinakit.sim.locators import Locator
 from retinakit.vision import (
     EvaluateVisionConfig,

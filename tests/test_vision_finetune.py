@@ -13,7 +13,7 @@ from typer.testing import CliRunner
 
 from retinakit.artifacts import partial_path_for, read_info
 from retinakit.errors import ConfigError
-from retinakit.merge import merge
+from retinakit.data.merge import merge
 from retinakit.vision import EvaluateVisionConfig, evaluate_vision, train_vision
 from retinakit.vision.store import read_weights
 from retinakit_cli.main import app

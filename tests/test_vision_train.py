@@ -79,8 +79,8 @@ def write_blob_cortical(
 def collect_and_convert(folder: Path, n: int = 240, seed: int = 0) -> Path:
     """The real tiny pipeline: `collect` (PyBullet renders, random-noise exploration, episodes of
     5), a 400-node retina, and `convert`. Returns the cortical artifact."""
-    from retinakit.collect import CollectConfig, collect
-    from retinakit.convert import ConvertConfig, convert
+    from retinakit.data.collect import CollectConfig, collect
+    from retinakit.data.convert import ConvertConfig, convert
     from retinakit.retina import Retina, SSNNConfig, generate_ssnn
 
     width, height = TINY_CAMERA

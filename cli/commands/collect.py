@@ -108,7 +108,7 @@ def collect_command(
     tables it never saw. `labels/object` names each row's object.
     """
     # Imported here so `retinakit --help` does not load PyBullet.
-    from retinakit.collect import CollectConfig, collect
+    from retinakit.data.collect import CollectConfig, collect
 
     config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
                            object=object_ or "cube", object_scale=object_scale,
@@ -124,8 +124,8 @@ def collect_command(
     sink = None
     require(retina is not None or not also_downscale, "--also-downscale needs --retina RETINA.h5")
     if retina is not None:
-        from retinakit.collect import camera_description
-        from retinakit.convert import CorticalSink
+        from retinakit.data.collect import camera_description
+        from retinakit.data.convert import CorticalSink
 
         config.validate()
         downscale = out.with_name(f"{out.stem}_downscale{out.suffix or '.h5'}")

@@ -64,7 +64,7 @@ def convert_command(
     the baseline that shows what the retina buys. Interrupted runs continue with --resume.
     --backend ray transforms row ranges on a Ray cluster (the retina sent once); same file.
     """
-    from retinakit.convert import ConvertConfig, convert
+    from retinakit.data.convert import ConvertConfig, convert
 
     cfg = ConvertConfig(
         images=str(images), out=str(out), retina=str(retina) if retina else None,

@@ -25,7 +25,7 @@ def merge_command(
     first move): collect --policy agent.h5 --policy-fraction 1 --retina retina.h5 --out
     guided.h5, then merge cortical.h5 guided.h5 --out mixed.h5.
     """
-    from retinakit.merge import merge
+    from retinakit.data.merge import merge
 
     path = merge([str(p) for p in inputs], out, on_existing=on_existing(force=force))
     out_console.print(f"wrote {path} (merged {len(inputs)} datasets)")

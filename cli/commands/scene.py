@@ -53,7 +53,7 @@ def scene_command(
     check_objects(config.object_spec, object_scale, view=config)
     model_retina = None
     if retina is not None:
-        from retinakit.convert import check_retina_fits
+        from retinakit.data.convert import check_retina_fits
         from retinakit.retina.retina import Retina
 
         if scale <= 0:

@@ -20,7 +20,7 @@ from pathlib import Path
 from statistics import median
 
 from retinakit.backends import Backend, connect
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 
 
 @dataclass

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from retinakit.collect import CollectConfig, collect
+from retinakit.data.collect import CollectConfig, collect
 from retinakit.sim import HandEyeConfig, make_env
 
 

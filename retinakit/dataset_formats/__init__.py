@@ -7,7 +7,7 @@
   ``[minari]`` extra).
 
 Both take the episodes as collected: observations are the frames (and the arm's state), actions
-the moves between them, rewards the env's (since images schema 2, :mod:`retinakit.collect`).
+the moves between them, rewards the env's (since images schema 2, :mod:`retinakit.data.collect`).
 ``retinakit export-dataset`` is the command; :func:`export_dataset` the library call.
 """
 

@@ -28,7 +28,7 @@ depends on the target only, so the replay is exact).
 
 Writing goes through a *sink* (:class:`ImageSink` here): ``kind``, ``open(file, resumed)``,
 ``write_block(file, block)``, ``close(file)`` and optionally ``check(file)``. A sink that turns
-each block into cortical images (``collect --retina``: :class:`retinakit.convert.CorticalSink`)
+each block into cortical images (``collect --retina``: :class:`retinakit.data.convert.CorticalSink`)
 replaces it without touching the loop.
 """
 

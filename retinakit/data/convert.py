@@ -52,7 +52,7 @@ from retinakit.artifacts import (
     truncate_rows,
 )
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
-from retinakit.collect import record_renderer
+from retinakit.data.collect import record_renderer
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
@@ -119,7 +119,7 @@ class CorticalRows:
         else:
             # One image per chunk, each written once, and labels uncompressed (rewritten in
             # place): a kill at any moment leaves the checkpointed rows intact (see
-            # retinakit.collect._LABELS).
+            # retinakit.data.collect._LABELS).
             self.cortical = create_rows(f, "cortical", (hc, wc, 3), "uint8", rows_per_chunk=1)
             group = f.require_group("labels")
             self.labels = {name: create_rows(group, name, shape, dtype, compression=None)
@@ -352,7 +352,7 @@ def convert(
 class CorticalSink:
     """The ``collect --retina`` sink: writes the cortical artifact directly while collecting.
 
-    Follows :class:`retinakit.collect.Sink`. Each block of camera images goes through the
+    Follows :class:`retinakit.data.collect.Sink`. Each block of camera images goes through the
     retina and only the cortical images are kept; labels, ``/camera`` and the root attributes
     are those ``convert`` writes, so ``collect --retina`` gives the same content as ``collect``
     followed by ``convert`` (the config and parents name what was actually run).
@@ -388,7 +388,7 @@ class CorticalSink:
             self.config_extra["also_downscale"] = str(self.downscale_path)
 
     def _labels(self) -> dict[str, tuple[tuple[int, ...], Any]]:
-        from retinakit.collect import _LABELS
+        from retinakit.data.collect import _LABELS
 
         return {name: (shape, dtype) for name, shape, dtype in _LABELS}
 
@@ -424,7 +424,7 @@ class CorticalSink:
             self._downscale_writer = None
 
     def check(self, fh: h5py.File) -> str | None:
-        from retinakit.collect import _LABELS
+        from retinakit.data.collect import _LABELS
 
         return CorticalRows.check(fh, [name for name, _, _ in _LABELS], ("camera/view_matrix",))
 
@@ -460,7 +460,7 @@ class CorticalSink:
                      scale: float) -> None:
         """``/camera`` and the root attributes convert writes (cut back to ``done`` when
         resumed)."""
-        from retinakit.collect import write_camera_group
+        from retinakit.data.collect import write_camera_group
 
         if resumed:
             truncate_rows(fh["camera"]["view_matrix"], done)
