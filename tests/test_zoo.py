@@ -166,6 +166,21 @@ def test_card_holds_the_evaluation_metrics(vision, tmp_path):
     assert f"retinakit train-vision {vision['cortical'].name} --arch" in card  # its data file
 
 
+def test_a_card_names_no_folder_of_the_machine_that_made_it(vision, tmp_path):
+    """The fixture's files live under an absolute temporary folder (its evaluation's protocol
+    records them so): the card cuts every such path to the file's name, and its get-started
+    runs the model as a locator on the cube it was trained on."""
+    from tests.test_zoo_cards import ABSOLUTE, get_started_commands, option
+
+    card = model_card(vision["model"], [vision["evaluation"]], name="tiny")
+    assert str(vision["folder"]) in json.dumps(read_info(vision["evaluation"]).config)
+    assert str(vision["folder"]) not in card and not ABSOLUTE.search(card)
+    assert f'"model": "{vision["model"].name}"' in card
+    evaluate = next(c for c in get_started_commands(card) if c[1] == "evaluate")
+    assert option(evaluate, "--vision") == "models/tiny.h5"
+    assert option(evaluate, "--object") == "cube"
+
+
 def test_card_says_when_a_resume_ran_other_code(vision, tmp_path):
     import json
     import shutil

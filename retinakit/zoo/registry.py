@@ -22,6 +22,7 @@ from retinakit.artifacts import ArtifactInfo, copy_compressed, read_info
 from retinakit.errors import ConfigError
 from retinakit.integrity import seal
 from retinakit.zoo.cards import (
+    card_sections,
     model_card,
     parent_chain,
     parent_summary,
@@ -208,3 +209,29 @@ def add_model(
         + "\n"
     )
     return entry
+
+
+def refresh_card(name: str, root: str | os.PathLike | None = None) -> Path:
+    """Make zoo entry ``name``'s card again with this code, from its checkpoint; returns the
+    card.
+
+    What the checkpoint cannot say again is kept from the card: its "Evaluation" (the
+    evaluation artifacts are not shipped), "Compute" (an inference-only agent keeps one seed's
+    wall time of several), "Training data" where the checkpoint records no summary of a parent
+    (zoo entries added before ``parent_summaries``), and its "Replay" section."""
+    entries = {e.name: e for e in list_models(root)}
+    if name not in entries:
+        raise ConfigError(f"no model {name!r} in the zoo (known: {', '.join(sorted(entries))})")
+    entry = entries[name]
+    card = zoo_dir(root) / entry.card
+    checkpoint = zoo_dir(root) / entry.checkpoint
+    old = card_sections(card.read_text()) if card.exists() else {}
+    info = read_info(checkpoint)
+    recorded = recorded_parent_summaries(info)
+    keep = ["Evaluation", "Compute"]
+    if any(record.get("id") not in recorded for record in info.parents):
+        keep.append("Training data")
+    model_card(checkpoint, name=name, out=card, description=entry.description,
+               kept_sections={k: old[k] for k in keep if k in old})
+    keep_replay_section(card, name, entry.kind)
+    return card
