@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import pickle
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -77,118 +78,187 @@ def test_our_rules_reproduce_retinavision_dist5(shared_reference):
 def test_retina_from_imported_table_samples_by_that_table(shared_reference):
     table = import_retinavision(shared_reference / "8k_loc.pkl")
     retina = Retina.build(shared_reference / "8k_loc.pkl", image_size=(300, 260))
-    np.testing.assert_array_equal(retina.table, table[:, [0, 1, 4, 5, 6]])
+    # sigma, width as the table gives them; centres at the true positions (ecc, angle)
+    np.testing.assert_array_equal(retina.table[:, 2:], table[:, 4:])
+    true = table[:, 2:3] * np.c_[np.cos(table[:, 3]), np.sin(table[:, 3])]
+    np.testing.assert_allclose(retina.table[:, :2], true, rtol=0, atol=1e-8)
+    assert np.abs(retina.table[:, :2] - table[:, :2]).max() <= 0.5
     assert retina.config.source == "retinavision:8k_loc.pkl"
+    assert retina.config.centres == "subpixel"
     img = np.random.default_rng(1).integers(0, 256, (260, 300, 3), dtype=np.uint8)
     idx = np.linspace(0, len(table) - 1, 400).astype(int)
     ref = sample_reference(img, retina.table[idx], retina.fixation)
     np.testing.assert_allclose(retina.sample(img)[idx], ref, rtol=1e-5, atol=1e-3)
+    rounded = Retina.build(shared_reference / "8k_loc.pkl", (300, 260), centres="rounded")
+    np.testing.assert_array_equal(rounded.table, table[:, [0, 1, 4, 5, 6]])
 
 
 # --------------------------------------------------------------------------------------------
-# `retina import` places the table as RetinaVision does
+# `retina import` samples as RetinaVision does: its kernels (retinavision_reference, written
+# from its published algorithm) at its fixation
 # --------------------------------------------------------------------------------------------
 
 
-def retinavision_sample(image: np.ndarray, loc: np.ndarray, fix: tuple[int, int]) -> np.ndarray:
-    """RetinaVision's ``Retina.sample`` (its CPU path, retinavision/retina.py), one node at a
-    time: ``fix`` is its (row, column) fixation, cast to int; the image is NaN-padded by the
-    lens width; each kernel's patch starts at ``int(Y - w/2 + 0.5)``, ``int(X - w/2 + 0.5)``;
-    the kernel is its ``gausskernel`` (a Gaussian of the table's sigma centred on the patch,
-    normalised to sum 1); pixels off the image (NaN) are masked out and the kernel renormalised
-    by the weight left. Nodes entirely off the image give NaN, as there. Returns (N, 3)."""
-    fix = (int(fix[0]), int(fix[1]))
-    width = 2 * int(np.abs(loc[:, :2]).max() + loc[:, 6].max() / 2.0)
-    p = width
-    pic = np.full((image.shape[0] + 2 * p, image.shape[1] + 2 * p, 3), np.nan)
-    pic[p:-p, p:-p] = image
-    xs = loc[:, 0] + fix[1] + p
-    ys = loc[:, 1] + fix[0] + p
-    out = np.zeros((len(loc), 3))
-    for i in range(len(loc)):
-        w = loc[i, 6]
-        y1, y2 = int(ys[i] - w / 2 + 0.5), int(ys[i] + w / 2 + 0.5)
-        x1, x2 = int(xs[i] - w / 2 + 0.5), int(xs[i] + w / 2 + 0.5)
-        extract = pic[y1:y2, x1:x2]
-        k = int(w)
-        shift = (k - 1) / 2.0
-        grid = np.arange(k) - shift
-        coeff = np.exp(-(grid[None, :] ** 2 + grid[:, None] ** 2) / (2 * loc[i, 5] ** 2))
-        coeff /= coeff.sum()
-        kernel = np.dstack((coeff, coeff, coeff))
-        mask = np.where(np.isnan(extract), 0, 1.0)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            f = 1.0 / np.sum(mask * kernel, axis=(0, 1))
-            out[i] = np.sum(np.nan_to_num(extract) * kernel, axis=(0, 1)) * f
-    return out
+def _rv_table(tmp_path, points: np.ndarray) -> tuple[Path, np.ndarray, np.ndarray]:
+    """RetinaVision's node table of ``points`` as its generator makes it, pickled."""
+    from retinakit.retina import retinavision_reference as rv
+
+    loc, offsets = rv.generate(points)
+    path = tmp_path / "rv_loc.pkl"
+    path.write_bytes(pickle.dumps(loc, protocol=2))
+    return path, loc, offsets
 
 
-def retinavision_table(points: np.ndarray) -> np.ndarray:
-    """A RetinaVision-format (N, 7) node table from unit-disk points, as its ``rf_ozimek``
-    writes one: node centres rounded to the kernel grid (``xy_sumitha``: integers for odd
-    widths, half-integers for even ones), then ``[x, y, ecc, angle, dist_5, sigma, width]``."""
-    from retinakit.retina.receptive_fields import node_table
-
-    ours = node_table(points)
-    x, y, d5, sigma, width = ours.T
-    odd = width % 2 == 1
-
-    def snap(v: np.ndarray) -> np.ndarray:
-        r = np.round(v)
-        return np.where(odd, r, r + np.sign(v - r) * 0.5)
-
-    cx, cy = snap(x), snap(y)
-    return np.c_[cx, cy, np.hypot(x, y), np.arctan2(cy, cx), d5, sigma, width]
-
-
-def _import_and_compare(table_file, tmp_path, size: tuple[int, int]) -> dict:
-    """`retinakit retina import` of ``table_file`` for ``size`` (default fixation), and its
-    samples of a textured image against RetinaVision's own sampling at (H // 2, W // 2)."""
+def _import(table_file, tmp_path, size: tuple[int, int], *extra: str) -> Retina:
     from typer.testing import CliRunner
 
     from retinakit_cli.main import app
 
     w, h = size
-    out = tmp_path / "imported.h5"
+    out = tmp_path / f"imported{'_'.join(extra)}.h5"
     result = CliRunner().invoke(app, ["retina", "import", str(table_file), "--width", str(w),
-                                      "--height", str(h), "--out", str(out)])
+                                      "--height", str(h), "--out", str(out), *extra])
     assert result.exit_code == 0, result.output
     assert f"fixation ({w // 2}, {h // 2}): RetinaVision's integer centre" in result.output
     retina = Retina.load(out)
     assert retina.fixation == (w // 2, h // 2)
-    table = import_retinavision(table_file)
-    image = np.random.default_rng(7).integers(0, 256, (h, w, 3), dtype=np.uint8)
-    ref = retinavision_sample(image, table, (h / 2, w / 2))  # RetinaVision's own int() cast
-    ours = retina.sample(image).astype(np.float64)
+    assert f"{retina.config.centres} centres" in result.output
+    return retina
+
+
+def _agrees(retina: Retina, image: np.ndarray, ref: np.ndarray) -> np.ndarray:
+    """Every node that sees the image samples RetinaVision's value (float32 rounding of 0-255
+    sums), on both paths; the rest sample 0 here, NaN there. Returns the mask of the first."""
     on_image = ~np.isnan(ref[:, 0])
-    # the same nodes see the image (the rest sample 0 here, NaN there) ...
     np.testing.assert_array_equal(retina.visible, on_image)
-    assert np.all(ours[~on_image] == 0)
-    # ... and every one of them samples the same value (float32 rounding of 0-255 sums)
-    np.testing.assert_allclose(ours[on_image], ref[on_image], rtol=0, atol=2e-4)
-    return {"retina": retina, "image": image, "ref": ref, "on_image": on_image}
+    for backend in ("auto", "torch"):
+        ours = retina.sample(image, backend=backend).astype(np.float64)
+        assert np.all(ours[~on_image] == 0)
+        np.testing.assert_allclose(ours[on_image], ref[on_image], rtol=0, atol=2e-4)
+    return on_image
 
 
-def test_import_samples_as_retinavision_does(tmp_path):
-    # A RetinaVision-format table made by its own rules from the shipped 8k tessellation
-    # (runs everywhere); the reference tables themselves are checked below when present.
+def test_import_samples_with_retinavision_kernels(tmp_path):
+    # 400 nodes spread over the shipped 8k tessellation (kernels 3-23 px, odd and even) and an
+    # 80 x 64 image the lens overhangs (clipped kernels, nodes wholly off the image).
+    from retinakit.retina import load_tessellation
+    from retinakit.retina import retinavision_reference as rv
+
+    path, loc, offsets = _rv_table(tmp_path, load_tessellation("8k")[::20])
+    assert len(loc) == 400 and {3, 4, 23} <= set(loc[:, 6].astype(int))
+    w, h = 80, 64
+    image = np.random.default_rng(7).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    fix = (h / 2, w / 2)  # RetinaVision's (row, column), cast to int there
+
+    # default: each Gaussian at the node's true position, as RetinaVision's own kernels
+    retina = _import(path, tmp_path, (w, h))
+    assert retina.config.centres == "subpixel"
+    from retinakit.artifacts import read_info
+
+    assert read_info(tmp_path / "imported.h5", "retina").config["centres"] == "subpixel"
+    ref = rv.sample(image, loc, rv.kernels(loc, offsets), fix)
+    on_image = _agrees(retina, image, ref)
+    assert 100 < on_image.sum() < len(loc)
+
+    # --centres rounded: the Gaussians at the table's rounded x, y (RetinaVision's sampling
+    # with kernels of zero offset), exactly the import before #58 ...
+    rounded = _import(path, tmp_path, (w, h), "--centres", "rounded")
+    assert rounded.config.centres == "rounded"
+    ref_rounded = rv.sample(image, loc, rv.kernels(loc, 0 * offsets), fix)
+    _agrees(rounded, image, ref_rounded)
+    old = Retina.build(loc[:, [0, 1, 4, 5, 6]], (w, h), (w // 2, h // 2))
+    assert (old.sampling_matrix != rounded.sampling_matrix).nnz == 0
+    assert old.box == rounded.box
+    # ... which is many grey levels off RetinaVision's kernels on noise
+    assert np.abs(ref_rounded - ref)[on_image].max() > 10
+
+    # The geometric centre (retina build's convention) is half a pixel off from it.
+    centred = Retina.build(loc, image_size=(w, h))
+    assert centred.fixation == (39.5, 31.5)
+    off = np.abs(centred.sample(image)[on_image] - ref[on_image])
+    assert off.max() > 10
+
+
+def test_import_of_a_tessellation_places_kernels_as_its_node_table(tmp_path):
+    # RetinaVision's 50k_tessellation.mat and the table it generates from it give one retina:
+    # the .mat's scaled points are the true positions; --centres rounded rounds them as the
+    # table does.
+    import scipy.io
+
     from retinakit.retina import load_tessellation
 
-    path = tmp_path / "8k_like_loc.pkl"
-    path.write_bytes(pickle.dumps(retinavision_table(load_tessellation("8k")), protocol=2))
-    got = _import_and_compare(path, tmp_path, (64, 40))
-    assert got["on_image"].sum() > 500
-    # The geometric centre (retina build's convention) is half a pixel off from it.
-    centred = Retina.build(import_retinavision(path), image_size=(64, 40))
-    assert centred.fixation == (31.5, 19.5)
-    off = np.abs(centred.sample(got["image"])[got["on_image"]] - got["ref"][got["on_image"]])
-    assert off.max() > 10
+    points = load_tessellation("8k")[::20]
+    path, loc, _ = _rv_table(tmp_path, points)
+    mat = tmp_path / "tess.mat"
+    scipy.io.savemat(mat, {"sorted": points})
+    for centres in ("subpixel", "rounded"):
+        a = Retina.build(path, (80, 64), (40, 32), centres=centres)
+        b = Retina.build(import_retinavision(mat), (80, 64), (40, 32), centres=centres)
+        assert a.config.centres == b.config.centres == centres
+        np.testing.assert_allclose(a.table, b.table, rtol=0, atol=1e-9)
+        assert a.box == b.box
+        np.testing.assert_array_equal(a.sampling_matrix.indices, b.sampling_matrix.indices)
+        np.testing.assert_allclose(a.sampling_matrix.data, b.sampling_matrix.data, atol=1e-7)
+    np.testing.assert_array_equal(
+        Retina.build(mat, (80, 64), (40, 32), centres="rounded").table[:, :2], loc[:, :2])
+
+
+def test_tables_without_subpixel_columns_name_the_rounded_option(tmp_path):
+    from typer.testing import CliRunner
+
+    from retinakit.errors import ConfigError
+    from retinakit.retina import load_tessellation
+    from retinakit_cli.main import app
+
+    path, loc, _ = _rv_table(tmp_path, load_tessellation("8k")[::20])
+    bare = loc.copy()
+    bare[:, 2:4] = 0  # a table without ecc/angle (RetinaVision's older rf_sumitha writes zeros)
+    path.write_bytes(pickle.dumps(bare, protocol=2))
+    args = ["retina", "import", str(path), "--width", "80", "--height", "64",
+            "--out", str(tmp_path / "r.h5")]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 1
+    assert "ecc/angle columns do not give sub-pixel centres" in result.output
+    assert "--centres rounded" in result.output and "Traceback" not in result.output
+    result = CliRunner().invoke(app, [*args, "--centres", "rounded"])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(app, [*args, "--centres", "nearest", "--force"])
+    assert result.exit_code == 1 and "expected one of subpixel, rounded" in result.output
+    with pytest.raises(ConfigError, match="only for RetinaVision"):
+        Retina.build(loc[:, [0, 1, 4, 5, 6]], (80, 64), centres="rounded")
+
+
+def test_reference_generator_reproduces_retinavision_50k_table(shared_reference):
+    # Our rewrite of RetinaVision's generator, run on its 50k tessellation, gives its shipped
+    # node table: the same rounded x, y and widths, and ecc/angle/dist_5/sigma to 1e-12.
+    from retinakit.retina import retinavision_reference as rv
+
+    table = import_retinavision(shared_reference / "ret50k_loc.pkl")
+    loc, offsets = rv.generate(import_retinavision(shared_reference / "50k_tessellation.mat"))
+    np.testing.assert_array_equal(loc[:, [0, 1, 6]], table[:, [0, 1, 6]])
+    np.testing.assert_allclose(loc, table, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rv.offsets_from_table(table), offsets, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("name", ["8k_loc.pkl", "ret50k_loc.pkl"])
 def test_import_of_reference_tables_samples_as_retinavision(shared_reference, tmp_path, name):
-    got = _import_and_compare(shared_reference / name, tmp_path, (48, 30))
-    assert got["on_image"].sum() > 400
+    # The shipped tables, with the kernels RetinaVision generates for them (the sub-pixel
+    # offsets their ecc/angle columns hold), on the nodes a 48 x 30 image shows.
+    from retinakit.retina import retinavision_reference as rv
+
+    w, h = 48, 30
+    table = import_retinavision(shared_reference / name)
+    retina = _import(shared_reference / name, tmp_path, (w, h))
+    near = np.flatnonzero(np.abs(table[:, :2]).max(axis=1) < 40)
+    image = np.random.default_rng(7).integers(0, 256, (h, w, 3), dtype=np.uint8)
+    ref = np.full((len(table), 3), np.nan)
+    got = rv.sample(image, table, rv.kernels(table, rv.offsets_from_table(table), near),
+                    (h / 2, w / 2))
+    ref[near] = got[near]
+    assert retina.visible[near].sum() > 400 and not retina.visible[~near].any()
+    on = ~np.isnan(ref[:, 0])
+    np.testing.assert_array_equal(retina.visible, on)
+    np.testing.assert_allclose(retina.sample(image)[on], ref[on], rtol=0, atol=2e-4)
 
 
 def test_fixation_conventions_are_shown(tmp_path):

@@ -24,10 +24,12 @@ retina_app = typer.Typer(
 def _summary(path: Path, retina) -> None:
     w, h = retina.image_size
     hc, wc = retina.cortical_shape
+    centres = retina.config.centres
     out_console.print(
         f"wrote {path}: {retina.n_nodes:,} nodes for {w}x{h} images, fixation "
         f"{retina.fixation_text}, {retina.nnz:,} weights, "
         f"cortical image {wc}x{hc} (scale {retina.config.cortical_scale:g})"
+        + (f", {centres} centres" if centres else "")
     )
 
 
@@ -88,21 +90,26 @@ def import_(
     fixation_y: float = typer.Option(
         None, help="Fixation row in px (default: RetinaVision's H // 2)."),
     scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
+    centres: str = typer.Option(
+        None, help="Gaussian centres: subpixel (default; each node's true position, as "
+        "RetinaVision's own kernels) or rounded (the table's rounded x, y)."),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
     force: bool = force_option(),
 ) -> None:
     """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
 
-    A node table is used as is (x, y, sigma, width), placed where RetinaVision's
-    Retina.sample places it: at the integer fixation (W // 2, H // 2),
-    (640, 400) for 1280x800, so the import samples as RetinaVision does.
-    (`retina build` fixates at the geometric centre, (639.5, 399.5):
-    half a pixel moves every foveal kernel.)
+    A node table's sigma and width are used as is, each Gaussian centred at
+    its node's sub-pixel position (--centres; recorded in the artifact),
+    placed where RetinaVision's Retina.sample places the table: at the
+    integer fixation (W // 2, H // 2), (640, 400) for 1280x800, so the
+    import samples as RetinaVision does. (`retina build` fixates at the
+    geometric centre, (639.5, 399.5): half a pixel moves every foveal kernel.)
     """
     from retinakit.retina.build import RetinaImportConfig, import_retina
 
+    given = {"centres": centres} if centres is not None else {}
     cfg = RetinaImportConfig(file=str(file), out=str(out), width=width, height=height,
-                             fixation_x=fixation_x, fixation_y=fixation_y, scale=scale)
+                             fixation_x=fixation_x, fixation_y=fixation_y, scale=scale, **given)
     path, retina = import_retina(cfg, on_existing=on_existing(force=force))
     _summary(path, retina)
 

@@ -8,6 +8,7 @@ from pathlib import Path
 from retinakit.artifacts import OnExisting, guard_output
 from retinakit.config import require
 from retinakit.retina.cortical import CorticalRules
+from retinakit.retina.interop import DEFAULT_CENTRES, check_centres
 from retinakit.retina.receptive_fields import FieldRules
 from retinakit.retina.retina import Retina, retinavision_fixation
 from retinakit.retina.tessellation import (
@@ -109,6 +110,12 @@ class RetinaImportConfig:
     fixation_y: float | None = None
     #: Cortical image size factor stored with the retina (convert can override it).
     scale: float = 1.0
+    #: Where each Gaussian is centred (retinakit.retina.interop.CENTRES): "subpixel", at the
+    #: node's true position (a node table's ecc/angle columns), as RetinaVision's generator
+    #: and its shipped coefficients place it; "rounded", at the table's x, y, which
+    #: RetinaVision rounds to the kernel grid (the import before #58). A .mat tessellation's
+    #: scaled points are exact; "rounded" rounds them the same way.
+    centres: str = DEFAULT_CENTRES
 
 
 def import_retina(config: RetinaImportConfig, *,
@@ -126,9 +133,10 @@ def import_retina(config: RetinaImportConfig, *,
         fixation = (config.fixation_x, config.fixation_y)
     else:
         fixation = retinavision_fixation((config.width, config.height))
+    check_centres(config.centres)
     path = Path(config.file)
     table = import_retinavision(path)
     retina = Retina.build(table, (config.width, config.height), fixation,
                           cortical=CorticalRules(scale=config.scale),
-                          source=f"retinavision:{path.name}")
+                          source=f"retinavision:{path.name}", centres=config.centres)
     return retina.save(config.out, on_existing=on_existing), retina

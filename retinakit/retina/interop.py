@@ -6,6 +6,14 @@ N x 7 ``[x, y, ecc, angle, dist_5, sigma, width]`` sorted by eccentricity; the c
 ``sorted``, N x 2 in the unit disk). Pickles can run arbitrary code, so they are read with a
 restricted unpickler that admits only what rebuilding a numpy array needs; anything else is
 refused with an :class:`~retinakit.errors.ArtifactError`.
+
+Kernel centres. RetinaVision's generator (``rf_ozimek``) scales the tessellation to px, writes
+each node's eccentricity and angle from that true position, then rounds x, y to the kernel
+grid (an integer for odd widths, the nearest half-integer on the node's side for even ones) and
+puts the remaining sub-pixel offset into the kernel's coefficients: each Gaussian is centred at
+the node's true position, ``ecc * (cos angle, sin angle)``, inside the w x w patch of the
+rounded one. :func:`retinavision_centres` gives either form (:data:`CENTRES`);
+``retina import`` takes the sub-pixel one by default (:data:`DEFAULT_CENTRES`).
 """
 
 from __future__ import annotations
@@ -18,6 +26,13 @@ from pathlib import Path
 import numpy as np
 
 from retinakit.errors import ArtifactError
+
+#: Where ``retina import`` centres a RetinaVision table's Gaussians: "subpixel" (at each node's
+#: true position, from the table's ecc and angle columns, as RetinaVision's generator and its
+#: shipped coefficients do) or "rounded" (at the table's x, y, rounded to the kernel grid).
+CENTRES = ("subpixel", "rounded")
+#: The default of ``retina import`` and :meth:`Retina.build` for RetinaVision tables.
+DEFAULT_CENTRES = "subpixel"
 
 #: The only globals a pickled numpy array may reference.
 _ALLOWED = {
@@ -108,3 +123,56 @@ def import_retinavision(path: str | os.PathLike) -> np.ndarray:
             raise ArtifactError(f"{path}: expected 'sorted' of shape (N, 2), found {arr.shape}")
         return arr
     raise ArtifactError(f"{path}: unknown RetinaVision file type (expected .pkl or .mat)")
+
+
+def check_centres(centres: str) -> str:
+    """``centres`` if it is one of :data:`CENTRES`, else a one-line ConfigError."""
+    from retinakit.config import require
+
+    require(centres in CENTRES,
+            f"--centres: expected one of {', '.join(CENTRES)}, found {centres!r}")
+    return centres
+
+
+def round_to_kernel_grid(v: np.ndarray, width: np.ndarray) -> np.ndarray:
+    """RetinaVision's rounding of node coordinates ``v`` (px) to the grid of kernels of
+    ``width`` (its ``xy_sumitha``): the nearest integer for odd widths; for even widths the
+    half-integer between the nearest integer and ``v``. The kernel's w x w patch is centred
+    there; ``v`` lies within half a pixel of it."""
+    v = np.asarray(v, dtype=np.float64)
+    r = np.round(v)
+    odd = np.asarray(width).astype(np.int64) % 2 == 1
+    return np.where(odd, r, r + np.sign(v - r) * 0.5)
+
+
+def retinavision_centres(table: np.ndarray, centres: str = DEFAULT_CENTRES, *,
+                         where: str = "node table") -> np.ndarray:
+    """Kernel centres (N, 2) ``[x, y]`` px of a RetinaVision (N, 7) node table.
+
+    "rounded": the table's x, y columns as they are. "subpixel": the true positions
+    ``ecc * (cos angle, sin angle)``, each checked to lie inside the w x w patch of its rounded
+    centre (the patch RetinaVision cuts for that node); a table whose ecc/angle columns do not
+    give such positions (e.g. zeros) is refused in one line naming ``--centres rounded``."""
+    from retinakit.retina.receptive_fields import kernel_origin
+
+    check_centres(centres)
+    table = np.asarray(table, dtype=np.float64)
+    rounded = table[:, :2].copy()
+    if centres == "rounded":
+        return rounded
+    ecc, angle, width = table[:, 2], table[:, 3], table[:, 6]
+    true = np.c_[ecc * np.cos(angle), ecc * np.sin(angle)]
+    off = np.abs(true - rounded).max(axis=1)
+    bad = np.flatnonzero(~(off <= 0.5 + 1e-6))
+    if len(bad):
+        i = int(bad[0])
+        raise ArtifactError(
+            f"{where}: its ecc/angle columns do not give sub-pixel centres within half a pixel "
+            f"of x, y ({len(bad)} nodes, e.g. node {i}: ({true[i, 0]:.3f}, {true[i, 1]:.3f}) vs "
+            f"({rounded[i, 0]:g}, {rounded[i, 1]:g})); import it with --centres rounded")
+    # A true position exactly half a pixel off its rounded centre would start its patch on the
+    # other side (our placement rounds .5 up): keep it inside RetinaVision's patch, 1e-9 px in.
+    for k in range(2):
+        other = kernel_origin(true[:, k], width) != kernel_origin(rounded[:, k], width)
+        true[other, k] -= np.sign(true[other, k] - rounded[other, k]) * 1e-9
+    return true

@@ -23,7 +23,8 @@ The ``retina`` artifact (``Retina.save`` / ``Retina.load``, schema 1) holds:
 - root attributes ``image_width``, ``image_height``, ``fixation_x``, ``fixation_y``,
   ``lens_box`` (JSON [x0, y0, x1, y1], end-exclusive), ``nodes``, ``cortical_height``,
   ``cortical_width``,
-  ``cortical_scale``, ``source``; the config holds every build parameter.
+  ``cortical_scale``, ``source`` (and ``centres`` for an import, see
+  ``RetinaConfig.centres``); the config holds every build parameter.
 """
 
 from __future__ import annotations
@@ -73,6 +74,11 @@ class RetinaConfig:
     source: str = "array"
     #: Seed of the tessellation when known (else None).
     seed: int | None = None
+    #: Where an imported RetinaVision retina centres its Gaussians (``retina import
+    #: --centres``): "subpixel" (each node's true position) or "rounded" (its table's x, y,
+    #: rounded to the kernel grid); None for retinas built from a tessellation (exact
+    #: positions) and for imports made before the option (they were "rounded").
+    centres: str | None = None
     #: Receptive-field rules (ignored for imported node tables, which carry sigma and width).
     min_dist5: float = 1.0
     central_nodes: int = 20
@@ -249,6 +255,7 @@ class Retina:
         cortical: CorticalRules = CorticalRules(),
         source: str | None = None,
         seed: int | None = None,
+        centres: str | None = None,
     ) -> Retina:
         """Build a retina from a tessellation for images of ``image_size = (W, H)``.
 
@@ -259,7 +266,18 @@ class Retina:
         ``fixation``: (column, row) in px, default the geometric image centre
         (:func:`centre_fixation`; RetinaVision's own sampling fixates at
         :func:`retinavision_fixation`, as ``retina import`` does).
+        ``centres`` (:data:`~retinakit.retina.interop.CENTRES`, recorded in the config): for an
+        (N, 7) table, "subpixel" (the default) centres each Gaussian at the node's true
+        position (its ecc and angle columns, as RetinaVision's generator does) and "rounded"
+        at the table's x, y; for (N, 2) points, "rounded" rounds the scaled positions to the
+        kernel grid as RetinaVision's tables are (None or "subpixel": exact positions).
         """
+        from retinakit.retina.interop import (
+            DEFAULT_CENTRES,
+            check_centres,
+            retinavision_centres,
+            round_to_kernel_grid,
+        )
         from retinakit.retina.tessellation import load_tessellation
 
         if isinstance(tessellation, (str, os.PathLike)):
@@ -277,11 +295,19 @@ class Retina:
         require(arr.ndim == 2 and arr.shape[1] in (2, 5, 7) and len(arr) >= 8,
                 "tessellation: expected (N, 2) points, an (N, 5) node table or an (N, 7) "
                 f"RetinaVision table with N >= 8, found shape {arr.shape}")
+        if centres is not None:
+            check_centres(centres)
         if arr.shape[1] == 2:
             table = node_table(arr, rules)
+            if centres == "rounded":
+                table[:, :2] = round_to_kernel_grid(table[:, :2], table[:, 4:5])
         elif arr.shape[1] == 7:
+            centres = centres or DEFAULT_CENTRES
             table = arr[:, [0, 1, 4, 5, 6]].copy()
+            table[:, :2] = retinavision_centres(arr, centres, where=source or "node table")
         else:
+            require(centres is None, "centres: only for RetinaVision (N, 7) tables and (N, 2) "
+                    f"points, found an (N, 5) node table and centres={centres!r}")
             table = arr.copy()
         require(bool(np.all(table[:, 3] > 0)) and bool(np.all(table[:, 4] >= 1)),
                 "node table: sigma must be > 0 and width >= 1 for every node")
@@ -292,7 +318,7 @@ class Retina:
         config = RetinaConfig(
             image_width=w, image_height=h,
             fixation_x=float(fixation[0]), fixation_y=float(fixation[1]),
-            source=source or "array", seed=seed,
+            source=source or "array", seed=seed, centres=centres,
             min_dist5=rules.min_dist5, central_nodes=rules.central_nodes,
             sigma_factor=rules.sigma_factor, width_factor=rules.width_factor,
             min_width=rules.min_width, lens_width=rules.lens_width,
@@ -736,6 +762,7 @@ class Retina:
             "nodes": self.n_nodes, "nnz": self.nnz,
             "cortical_height": hc, "cortical_width": wc,
             "cortical_scale": float(self.config.cortical_scale), "source": self.config.source,
+            **({"centres": self.config.centres} if self.config.centres else {}),
         }
 
     @classmethod
