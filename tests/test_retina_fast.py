@@ -277,6 +277,52 @@ def test_bench_retina_command_times_both_paths(tmp_path):
         assert "image->cortical, 1 thread, batch 8: native" in res.output
 
 
+@native
+def test_native_path_runs_subpixel_imports_as_retinavision_kernels():
+    # `retina import`'s sub-pixel kernels (off-centre Gaussians in their patches) are dense
+    # rectangles too: the native path takes them and computes RetinaVision's values.
+    from retinakit.retina import retinavision_reference as rv
+    from retinakit.retina.tessellation import load_tessellation
+
+    loc, offsets = rv.generate(load_tessellation("8k")[::20])
+    images = frames(3, seed=5, h=64, w=80)
+    ref = rv.sample(images[1], loc, rv.kernels(loc, offsets), (32, 40))
+    for centres in ("subpixel", "rounded"):
+        retina = Retina.build(loc, (80, 64), (40, 32), centres=centres)
+        assert retina.path(3) == ("native" if fast.isa() == "avx512" else "native-scalar")
+        for new, old in both(retina, images):
+            np.testing.assert_allclose(new, old, **TOL)
+        on = ~np.isnan(ref[:, 0])
+        got = retina.sample(images, backend="native")[1][on]
+        if centres == "subpixel":
+            np.testing.assert_allclose(got, ref[on], rtol=0, atol=2e-4)
+        else:
+            assert np.abs(got - ref[on]).max() > 10
+
+
+def test_bench_retina_times_subpixel_and_rounded_imports_side_by_side(tmp_path):
+    import pickle
+
+    from retinakit.retina import retinavision_reference as rv
+    from retinakit.retina.tessellation import load_tessellation
+
+    table = tmp_path / "rv_loc.pkl"
+    table.write_bytes(pickle.dumps(rv.generate(load_tessellation("8k")[::20])[0], protocol=2))
+    out = tmp_path / "retina.json"
+    res = CliRunner().invoke(app, ["bench", "retina", "--retinavision", str(table), "--width",
+                                   "64", "--height", "40", "--repeats", "1", "--json", str(out)])
+    assert res.exit_code == 0, res.output
+    figures = json.loads(out.read_text())
+    assert figures["centres"] == ["subpixel", "rounded"]
+    assert figures["options"]["retinavision"] == str(table) and figures["nodes"] == 400
+    paths = ["torch", "native"] if fast.available() else ["torch"]
+    one_thread = [r for r in figures["rows"] if r["device"] == "cpu" and r["threads"] == 1]
+    assert [(r["batch"], r["centres"], r["path"]) for r in one_thread] == [
+        (b, c, p) for b in (1, 8) for c in ("subpixel", "rounded") for p in paths]
+    assert all(r["to_cortical_ms"] > 0 for r in one_thread)
+    assert "centres" in res.output and "rounded" in res.output
+
+
 #: Where one value in 10^5 that rounds differently shows: 60 noise images of 160x100 through a
 #: 2,000-node retina at scale 0.7 (793,800 uint8 values; the two paths differ in 1 here).
 BIG_W, BIG_H, BIG_N, BIG_NODES = 160, 100, 60, 2000

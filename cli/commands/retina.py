@@ -169,6 +169,9 @@ def bench_retina_command(
     scale: float = typer.Option(0.7, help="Cortical scale (0.7 = the paper's training size)."),
     repeats: int = typer.Option(5, min=1, help="Timed runs per figure (median reported)."),
     lens_width: float = typer.Option(None, help="Lens width in px (926: the paper's lens)."),
+    retinavision: Path = typer.Option(
+        None, help="Time the retinas `retina import` makes of this RetinaVision node table "
+        "(.pkl), sub-pixel and rounded centres side by side, instead of --tessellation."),
     json_out: Path = bench_json_option(),
 ) -> None:
     """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
@@ -181,11 +184,12 @@ def bench_retina_command(
     from retinakit.benchmarks.retina import bench_retina
 
     as_json = str(json_out) == "-"
+    rv_table = str(retinavision) if retinavision else None
     options = {"tessellation": tessellation, "width": width, "height": height, "scale": scale,
-               "repeats": repeats, "lens_width": lens_width}
+               "repeats": repeats, "lens_width": lens_width, "retinavision": rv_table}
     machine = machine_state()
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
-                       lens_width=lens_width,
+                       lens_width=lens_width, retinavision=rv_table,
                        log=None if as_json else (lambda m: out_console.print(m, style="dim")))
     figures = {**asdict(res), "speedup": res.speedup(),
                "native_speedup": {str(b): _finite(res.native_speedup(b)) for b in (1, 8)},
@@ -201,12 +205,14 @@ def bench_retina_command(
         f"{res.nnz:,} weights; {res.cpu_count} CPUs; native kernels: {res.native or 'not built'}"
     ), title_justify="left")
     # ms per frame: sample, image -> cortical (wall), image -> cortical (CPU time, 1 thread)
-    for col in ("device", "threads", "batch", "path", "sample", "cortical", "cortical CPU",
-                "frames/s"):
+    placements = res.retinavision is not None
+    for col in ("device", "threads", "batch", "path", *(("centres",) if placements else ()),
+                "sample", "cortical", "cortical CPU", "frames/s"):
         table.add_column(col)
     for r in res.rows:
         cpu = r.get("to_cortical_cpu_ms")
         table.add_row(r["device"], str(r["threads"] or "-"), str(r["batch"]), r["path"],
+                      *((str(r.get("centres")),) if placements else ()),
                       f"{r['sample_ms']:.2f}", f"{r['to_cortical_ms']:.2f}",
                       "-" if cpu is None else f"{cpu:.2f}", f"{1e3 / r['to_cortical_ms']:,.0f}")
     out_console.print(table)

@@ -11,6 +11,10 @@ Everything is timed in the same run and the same way: one untimed warm-up of eac
 load hits both), the median reported. One-thread rows also give the median CPU time of the
 calling thread (``*_cpu_ms``), which another process on the same cores inflates much less than
 the wall time. Input frames are random uint8 (the content does not change the work done).
+
+With ``retinavision=`` (a RetinaVision node table, ``bench retina --retinavision``) it times
+the retinas ``retina import`` makes of it, one per kernel placement (``centres``: sub-pixel and
+rounded), side by side in the same rounds; every row names its ``centres``.
 """
 
 from __future__ import annotations
@@ -53,11 +57,18 @@ class RetinaBenchResult:
     native: str | None = None
     lens_width: float | None = None
     repeats: int = 0
+    #: The RetinaVision node table timed instead of a tessellation (else None), and the kernel
+    #: placements timed side by side (rows' "centres"; [None] for a tessellation's retina).
+    retinavision: str | None = None
+    centres: list = field(default_factory=lambda: [None])
 
-    def row(self, path: str, batch: int, threads: int = 1, device: str = "cpu") -> dict | None:
+    def row(self, path: str, batch: int, threads: int = 1, device: str = "cpu",
+            centres: str | None = None) -> dict | None:
+        """The row of these settings (``centres``: default the first placement timed)."""
+        centres = centres or self.centres[0]
         for r in self.rows:
-            if (r["device"], r["threads"], r["batch"], r["path"]) == (
-                    device, threads, batch, path):
+            if (r["device"], r["threads"], r["batch"], r["path"], r.get("centres")) == (
+                    device, threads, batch, path, centres):
                 return r
         return None
 
@@ -116,23 +127,44 @@ def bench_retina(
     reference_nodes: int = 400,
     cuda: bool = True,
     lens_width: float | None = None,
+    retinavision: str | None = None,
     log: Callable[[str], None] | None = None,
 ) -> RetinaBenchResult:
     """Run the retina benchmark; see the module docstring."""
     say = log or (lambda _msg: None)
-    points = load_tessellation(tessellation)
-    t0 = time.perf_counter()
-    retina = Retina.build(points, (width, height), rules=FieldRules(lens_width=lens_width))
-    build_s = time.perf_counter() - t0
-    retina = retina.with_cortical_scale(scale)
-    say(f"built {retina!r} in {build_s:.2f} s")
+    retinas: dict[str | None, Retina] = {}
+    builds: dict[str | None, float] = {}
+    if retinavision is None:
+        points = load_tessellation(tessellation)
+        t0 = time.perf_counter()
+        retinas[None] = Retina.build(points, (width, height),
+                                     rules=FieldRules(lens_width=lens_width))
+        builds[None] = time.perf_counter() - t0
+    else:
+        from retinakit.retina.interop import CENTRES, import_retinavision
+        from retinakit.retina.retina import retinavision_fixation
+
+        table = import_retinavision(retinavision)
+        for centres in CENTRES:  # as `retina import` makes them
+            t0 = time.perf_counter()
+            retinas[centres] = Retina.build(table, (width, height),
+                                            retinavision_fixation((width, height)),
+                                            centres=centres)
+            builds[centres] = time.perf_counter() - t0
+    for key in retinas:
+        retinas[key] = retinas[key].with_cortical_scale(scale)
+        say(f"built {retinas[key]!r}{f' ({key} centres)' if key else ''} in "
+            f"{builds[key]:.2f} s")
+    retina = next(iter(retinas.values()))
     result = RetinaBenchResult(
         nodes=retina.n_nodes, image_width=width, image_height=height,
         cortical_shape=retina.cortical_shape, cortical_scale=scale, nnz=retina.nnz,
-        build_s=build_s, cpu_count=os.cpu_count() or 1, native=fast.isa(),
-        lens_width=lens_width, repeats=repeats,
+        build_s=next(iter(builds.values())), cpu_count=os.cpu_count() or 1, native=fast.isa(),
+        lens_width=lens_width, repeats=repeats, retinavision=retinavision,
+        centres=list(retinas),
     )
-    native = fast.available() and retina._native_plan("kernels") is not None
+    native = fast.available() and all(r._native_plan("kernels") is not None
+                                      for r in retinas.values())
     backends = ("torch", "native") if native else ("torch",)
     if not native:
         say("native path not measured: " + (fast.unavailable_reason()
@@ -150,23 +182,28 @@ def bench_retina(
             for b in batches:
                 batch = torch.from_numpy(frames[:b])
                 fns = {}
-                for be in backends:
-                    fns[("sample", be)] = lambda x=batch, be=be: retina.sample(x, backend=be)
-                    fns[("to_cortical", be)] = (
-                        lambda x=batch, be=be: retina.to_cortical(x, backend=be))
+                for key, ret in retinas.items():
+                    for be in backends:
+                        fns[("sample", be, key)] = (
+                            lambda x=batch, be=be, r=ret: r.sample(x, backend=be))
+                        fns[("to_cortical", be, key)] = (
+                            lambda x=batch, be=be, r=ret: r.to_cortical(x, backend=be))
                 times = _median_times(fns, repeats, _no_sync)
-                for be in backends:
-                    (s_wall, s_cpu), (c_wall, c_cpu) = (times[("sample", be)],
-                                                        times[("to_cortical", be)])
-                    one = threads == 1
-                    result.rows.append({
-                        "device": "cpu", "threads": threads, "batch": b, "path": be,
-                        "sample_ms": s_wall / b * 1e3, "to_cortical_ms": c_wall / b * 1e3,
-                        "sample_cpu_ms": s_cpu / b * 1e3 if one else None,
-                        "to_cortical_cpu_ms": c_cpu / b * 1e3 if one else None,
-                    })
-                    say(f"cpu threads={threads} batch={b} {be}: sample {s_wall / b * 1e3:.2f} "
-                        f"ms, to_cortical {c_wall / b * 1e3:.2f} ms per frame")
+                for key in retinas:
+                    for be in backends:
+                        (s_wall, s_cpu), (c_wall, c_cpu) = (times[("sample", be, key)],
+                                                            times[("to_cortical", be, key)])
+                        one = threads == 1
+                        result.rows.append({
+                            "device": "cpu", "threads": threads, "batch": b, "path": be,
+                            "centres": key,
+                            "sample_ms": s_wall / b * 1e3, "to_cortical_ms": c_wall / b * 1e3,
+                            "sample_cpu_ms": s_cpu / b * 1e3 if one else None,
+                            "to_cortical_cpu_ms": c_cpu / b * 1e3 if one else None,
+                        })
+                        say(f"cpu threads={threads} batch={b} {be}"
+                            f"{f' {key}' if key else ''}: sample {s_wall / b * 1e3:.2f} ms, "
+                            f"to_cortical {c_wall / b * 1e3:.2f} ms per frame")
         torch.set_num_threads(1)
         # Reference loop on an evenly spread subset (centre to periphery), scaled to all nodes;
         # warmed up and timed as the rest.
@@ -183,18 +220,23 @@ def bench_retina(
         cv2.setNumThreads(previous_cv2)
 
     if cuda and torch.cuda.is_available():
-        retina.to("cuda")
+        for ret in retinas.values():
+            ret.to("cuda")
         for b in cuda_batches:
             batch = torch.randint(0, 256, (b, height, width, 3), dtype=torch.uint8,
                                   device="cuda")
-            times = _median_times({"sample": lambda x=batch: retina.sample(x),
-                                   "to_cortical": lambda x=batch: retina.to_cortical(x)},
-                                  repeats, torch.cuda.synchronize)
-            result.rows.append({
-                "device": "cuda", "threads": 0, "batch": b, "path": "torch",
-                "sample_ms": times["sample"][0] / b * 1e3,
-                "to_cortical_ms": times["to_cortical"][0] / b * 1e3,
-                "sample_cpu_ms": None, "to_cortical_cpu_ms": None,
-            })
-        retina.to("cpu")
+            fns = {}
+            for key, ret in retinas.items():
+                fns[("sample", key)] = lambda x=batch, r=ret: r.sample(x)
+                fns[("to_cortical", key)] = lambda x=batch, r=ret: r.to_cortical(x)
+            times = _median_times(fns, repeats, torch.cuda.synchronize)
+            for key in retinas:
+                result.rows.append({
+                    "device": "cuda", "threads": 0, "batch": b, "path": "torch", "centres": key,
+                    "sample_ms": times[("sample", key)][0] / b * 1e3,
+                    "to_cortical_ms": times[("to_cortical", key)][0] / b * 1e3,
+                    "sample_cpu_ms": None, "to_cortical_cpu_ms": None,
+                })
+        for ret in retinas.values():
+            ret.to("cpu")
     return result
