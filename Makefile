@@ -78,12 +78,11 @@ bench-record: install
 	$(RK) bench ray --scaling 1000,10000 --json $(BENCH_OUT)/ray.json
 	$(RK) bench cli --repeats 5 --json $(BENCH_OUT)/cli.json
 
-# Rewrite every table of RESULTS.md from the files the repository ships (results/, zoo cards);
-# tests/test_results_tables.py checks that the committed RESULTS.md is what this gives.
-RESULTS_TABLES := results_tables results_anyobject_tables results_tracking_tables \
-    results_paper_camera_tables results_fig8_tables results_centre_probe_tables
+# Rewrite every table of RESULTS.md (and README.md's summary) from the files the repository
+# ships (results/, zoo cards); tests/test_results_tables.py checks that the committed files are
+# what this gives (`retinakit report --check`).
 results-tables: install
-	cd scripts && for s in $(RESULTS_TABLES); do ../$(PY) $$s.py --write || exit 1; done
+	$(RK) report --write
 
 # ---------------------------------------------------------------------------------------------
 # Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up

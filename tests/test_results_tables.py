@@ -1,5 +1,6 @@
-"""RESULTS.md's tables are what the shipped files give: every tables script, run with --check,
-regenerates its blocks from results/ and finds the committed RESULTS.md byte for byte."""
+"""RESULTS.md's tables and README.md's summary are what the shipped files give: `retinakit
+report --check` regenerates every block from results/ and model_cards/ and finds the committed
+files byte for byte; every table names the experiment file that makes it."""
 
 from __future__ import annotations
 
@@ -9,40 +10,86 @@ from pathlib import Path
 
 import pytest
 
+from retinakit.errors import ConfigError
+from retinakit.report import MODULES, ReportConfig, report, report_blocks
+from retinakit.report.blocks import Block, block_diff, replace_block
+
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPTS = sorted(p.name for p in (ROOT / "scripts").glob("results_*_tables.py")) + [
-    "results_tables.py"]
 
 
-def test_every_tables_script_is_run_by_make_results_tables():
-    makefile = (ROOT / "Makefile").read_text().replace("\\\n", " ")  # join continued lines
-    line = next(x for x in makefile.splitlines() if x.startswith("RESULTS_TABLES :="))
-    assert sorted(f"{name}.py" for name in line.split(":=")[1].split()) == sorted(SCRIPTS)
+def test_every_block_regenerates_from_shipped_files():
+    result = report(ReportConfig(mode="check"))
+    assert result.changed == [], "\n".join(result.diffs)
+    assert len(result.blocks) == len(report_blocks()) >= len(MODULES)
 
 
-@pytest.mark.parametrize("script", SCRIPTS)
-def test_results_tables_regenerate_from_shipped_files(script):
-    res = subprocess.run([sys.executable, script, "--check"], cwd=ROOT / "scripts",
-                         capture_output=True, text=True)
+def test_the_command_checks_them_too():
+    res = subprocess.run([sys.executable, "-m", "retinakit_cli.main", "report", "--check"],
+                         cwd=ROOT, capture_output=True, text=True)
     assert res.returncode == 0, res.stdout + res.stderr
-    assert "up to date" in res.stdout
+    assert "blocks up to date" in res.stdout
+
+
+def test_every_table_names_the_experiment_file_that_makes_it():
+    """Each block that holds a table says which experiments/*.yaml made its artifacts (or, for
+    the benchmarks, the make target), and that file exists."""
+    for block in report_blocks():
+        text = block.text()
+        if "| --- |" not in text:
+            continue
+        if block.name == "bench tables":
+            assert "make bench-record" in text
+            continue
+        if block.name in ("summary", "glance", "algos tables"):
+            continue  # a column per row / its own runs (checked below)
+        named = [w.strip("`*;.") for w in text.split() if w.startswith("experiments/")]
+        assert named, block.name
+        for path in named:
+            assert (ROOT / path).suffix == ".yaml", path
+    summary = next(b for b in report_blocks(["summary"]) if b.name == "summary").text()
+    rows = [r for r in summary.splitlines() if r.startswith("| ") and "---" not in r][1:]
+    assert rows and all("](experiments/" in r for r in rows)
+
+
+def test_results_md_opens_with_the_summary_table():
+    text = (ROOT / "RESULTS.md").read_text()
+    assert text.index("<!-- summary: begin -->") < text.index("## Table V")
+    readme = (ROOT / "README.md").read_text()
+    block = next(b for b in report_blocks(["summary"]) if b.target == "README.md")
+    assert block.text() in readme
 
 
 def test_check_fails_when_a_cell_was_edited_by_hand(tmp_path):
-    """--check compares the block with the file, so an edited number is caught."""
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import results_block
-    finally:
-        sys.path.pop(0)
-    begin, end = "<!-- t tables: begin -->", "<!-- t tables: end -->"
-    results = tmp_path / "RESULTS.md"
-    results.write_text(f"prose\n{begin}\n| a | 0.159 |\n{end}\nmore prose\n")
-    good = lambda: f"{begin}\n| a | 0.159 |\n{end}"  # noqa: E731
-    results_block.main(["--check"], good, begin, end, results=results)
-    with pytest.raises(SystemExit, match="not what the shipped files give"):
-        results_block.main(["--check"], lambda: f"{begin}\n| a | 0.160 |\n{end}", begin, end,
-                           results=results)
-    results_block.main(["--write"], lambda: f"{begin}\n| a | 0.160 |\n{end}", begin, end,
-                       results=results)
-    assert results.read_text() == f"prose\n{begin}\n| a | 0.160 |\n{end}\nmore prose\n"
+    """The check compares the block with the file, so an edited number is caught; a write puts
+    the block back and leaves the prose around it."""
+    block = Block("t tables", lambda: "| a | 0.159 |")
+    path = tmp_path / "RESULTS.md"
+    path.write_text(f"prose\n{block.text()}\nmore prose\n")
+    assert block_diff(path, block.begin, block.end, block.text()) == ""
+    edited = Block("t tables", lambda: "| a | 0.160 |")
+    diff = block_diff(path, block.begin, block.end, edited.text())
+    assert "-| a | 0.159 |" in diff and "+| a | 0.160 |" in diff
+    assert replace_block(path, edited.begin, edited.end, edited.text())
+    assert path.read_text() == f"prose\n{edited.text()}\nmore prose\n"
+    assert not replace_block(path, edited.begin, edited.end, edited.text())
+
+
+def test_a_missing_block_or_section_is_one_error_line(tmp_path):
+    path = tmp_path / "RESULTS.md"
+    path.write_text("no markers here\n")
+    block = Block("t tables", lambda: "x")
+    with pytest.raises(ConfigError, match="no '<!-- t tables: begin -->'"):
+        block_diff(path, block.begin, block.end, block.text())
+    with pytest.raises(ConfigError, match="no section 'tabel5'.*table5"):
+        report(ReportConfig(sections=["tabel5"]))
+    with pytest.raises(ConfigError, match="mode 'rewrite'"):
+        report(ReportConfig(mode="rewrite"))
+
+
+def test_the_algos_section_appears_only_with_its_runs(tmp_path, monkeypatch):
+    """Issue #57's comparison reads results/algos/; until a run is there its block is empty."""
+    from retinakit.report import algos
+
+    monkeypatch.setattr(algos, "RUNS", tmp_path / "algos")
+    assert algos.markdown() == ""
+    assert algos.BLOCKS[0].text() == "<!-- algos tables: begin -->\n<!-- algos tables: end -->"

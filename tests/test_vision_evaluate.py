@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import shutil
 from pathlib import Path
 
 import cv2
@@ -14,8 +13,8 @@ import torch
 from typer.testing import CliRunner
 
 from retinakit.artifacts import open_artifact, read_info
-from retinakit.errors import ConfigError
 from retinakit.data.merge import merge
+from retinakit.errors import ConfigError
 from retinakit.sim.locators import Locator
 from retinakit.vision import (
     EvaluateVisionConfig,
@@ -25,7 +24,6 @@ from retinakit.vision import (
     train_vision,
 )
 from retinakit.vision.evaluate import uv_metrics
-from retinakit.vision.store import checkpoint_slot, read_checkpoint, write_blob
 from retinakit_cli.main import app
 from tests.test_vision_train import tiny_config, write_blob_cortical
 
@@ -221,15 +219,10 @@ def test_evaluate_command(trained, tmp_path):
 
 
 def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, monkeypatch):
-    """The paper-camera block (scripts/results_paper_camera_tables.py) fills its row and draws
-    the eccentricity and learning curves from a real evaluation file alone."""
-    import sys
+    """The paper-camera block (retinakit.report.paper_camera) fills its row and draws the
+    eccentricity and learning curves from a real evaluation file alone."""
+    from retinakit.report import paper_camera as tables
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "scripts"))
-    try:
-        import results_paper_camera_tables as tables
-    finally:
-        sys.path.pop(0)
     data, model = trained
     (tmp_path / "1280x800").mkdir()
     evaluate_vision(EvaluateVisionConfig(model=str(model), data=str(data), device="cpu",
@@ -258,27 +251,9 @@ def test_paper_camera_tables_and_figure_read_an_evaluation(trained, tmp_path, mo
     assert part["n"] == m["n"] and part["mae"] == pytest.approx(m["mae"])
     assert f"| {part['mae']:.4f} / {part['mean_error_px']:.1f} |" in tables.vision_table()[4]
     round2.unlink()
-    # a network still in training shows its carried file (a trained model's file stands in)
-    (tmp_path / "carried").mkdir()
-    carried = tmp_path / "carried" / "1280x800_resnet64_downscale.partial.h5"
-    shutil.copy(model, carried)
-    row = tables.vision_table()[3]
-    assert "| plain downscale, same pixel budget (24x16) |" in row
-    assert "in training: 2 epochs so far, best " in row and "carried/1280x800_resnet64_down" in row
-    assert "lr now 0.01)" in row
-    # a plateau found by its last epoch lowers the next epoch's rate, which the history (each
-    # finished epoch's rate) does not hold: the row reads it from the optimiser's state
-    with h5py.File(carried, "r+") as fh:
-        state = read_checkpoint(fh, 2)
-        state["optimizer"]["param_groups"][0]["lr"] = 0.001
-        write_blob(fh["checkpoint"], checkpoint_slot(2), state)
-        assert fh["history/lr"][-1] == 0.01
-    assert "lr now 0.001)" in tables.vision_table()[3]
     drawn = tables.figure()
     assert (tmp_path / "figure.png").stat().st_size > 10_000
-    # the network in training has its loss curve so far in the figure, named as such
-    assert drawn == ["1280x800, 50k retina: retina",
-                     "1280x800, 50k retina: plain downscale, same pixel budget (in training)"]
+    assert drawn == ["1280x800, 50k retina: retina"]
 
 
 def test_vision_locator_drives_the_environment(tmp_path):

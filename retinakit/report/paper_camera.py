@@ -1,23 +1,25 @@
-"""Print (or write into RESULTS.md) the "paper's camera" tables from the shipped files.
+"""The report of ``experiments/paper_camera.yaml``: the paper's 1280x800 camera through the 50k
+retina against a plain downscale to the same pixel budget (and the same pair at 320x200).
 
-Every number comes from an evaluation artifact in results/paper_camera/ (made by
-scripts/results_paper_camera.sh); none is typed in.
-
-    .venv/bin/python scripts/results_paper_camera_tables.py [--write | --check]
+Every number comes from an evaluation artifact in results/paper_camera/; none is typed in.
 """
 
 from __future__ import annotations
 
-import os
-import sys
-from pathlib import Path
+from retinakit.report.blocks import (
+    FIGURES,
+    ROOT,
+    Block,
+    made_by,
+    plot_validation_loss,
+    read_evaluation,
+    round1_part,
+    saccade_px,
+)
 
-from results_block import main, plot_validation_loss, read_evaluation, round1_part, saccade_px
-
-ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENT = "paper_camera.yaml"
 RESULTS = ROOT / "results" / "paper_camera"
-FIGURE = ROOT / "docs" / "results" / "paper_camera_comparison.png"
-BEGIN, END = "<!-- paper camera tables: begin -->", "<!-- paper camera tables: end -->"
+FIGURE = FIGURES / "paper_camera_comparison.png"
 CAMERAS = (("1280x800", "1280x800, 50k retina"), ("320x200", "320x200, 8k retina"))
 #: The networks of each camera (the script's kinds): the pair, then round 2, each fine-tuned
 #: with more guided images (`kind` + "_more").
@@ -63,48 +65,6 @@ def training(m: dict) -> str:
     return ", ".join(t for t in (text, ended.get(m.get("stop_reason", ""), ""), hours) if t)
 
 
-def in_training(cam: str, kind: str) -> dict | None:
-    """The carried partial file of a network still in training (its ``id``, ``attrs``,
-    ``history`` so far and ``lr_now``, the learning rate its next epoch trains at), or None
-    where there is none."""
-    import h5py
-
-    from retinakit.vision.store import read_checkpoint
-
-    # kept between machines by `results_paper_camera.sh carry`
-    path = RESULTS / "carried" / f"{cam}_resnet64_{kind}.partial.h5"
-    if not path.exists():
-        return None
-    with h5py.File(path, "r") as fh:
-        history = {k: fh["history"][k][()].tolist() for k in fh["history"]}
-        done = len(history["epoch"])
-        # the history holds each epoch's rate; a plateau found by the last one lowers the next
-        # epoch's, which only the optimiser's state after that epoch knows
-        lr_now = (read_checkpoint(fh, done)["optimizer"]["param_groups"][0]["lr"] if done
-                  else None)
-        return {"id": str(fh.attrs["id"]), "path": os.path.relpath(path, ROOT),
-                "attrs": {k: fh.attrs[k] for k in ("n_train", "n_test", "cortical_width",
-                                                   "cortical_height", "best_epoch")
-                          if k in fh.attrs},
-                "history": history, "lr_now": lr_now}
-
-
-def training_so_far(found: dict) -> str:
-    """A training row's cells from its carried file: how far it got, its validation loss by
-    epoch, the learning rate it trains at now, its wall time so far."""
-    h, a = found["history"], found["attrs"]
-    n = len(h["epoch"])
-    # three significant figures: at the last rate the epochs differ in the third
-    losses = " ".join(f"{v:.3g}" for v in h["val_loss"])
-    progress = (f"in training: {n} epoch{'s' * (n != 1)} so far, best {a['best_epoch']} "
-                f"(validation MSE {losses}; "
-                f"lr now {found['lr_now']:g}), {sum(h['seconds']) / 3600:.1f} h; carried in "
-                f"`{found['path']}`" if n else f"in training: within its first epoch; carried "
-                f"in `{found['path']}`")
-    return (f"{a['n_train'] + a['n_test']:,} ({a['n_test']:,}) | | | | | {progress} "
-            f"| `{found['id']}` |")
-
-
 def vision_table() -> list[str]:
     lines = ["| camera | input | images (held out) | mean abs (u, v) error | mean error (px) "
              "| within 0.2 of the centre: error (u, v) / px (images) "
@@ -112,13 +72,7 @@ def vision_table() -> list[str]:
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (cam, kind), (cam_label, label, found) in zip(PAIRS, evaluations(), strict=True):
         if found is None:
-            unfinished = in_training(cam, kind)
-            if unfinished is None:
-                lines.append(f"| {cam_label} | {label} | (not run) | | | | | | |")
-            else:
-                a = unfinished["attrs"]
-                lines.append(f"| {cam_label} | {label} ({a['cortical_width']}x"
-                             f"{a['cortical_height']}) | {training_so_far(unfinished)}")
+            lines.append(f"| {cam_label} | {label} | (not run) | | | | | | |")
             continue
         m = found["metrics"]
         uv, px, n = near_centre(found["eccentricity"])
@@ -218,15 +172,14 @@ def markdown() -> str:
     drawn = any(e for *_, e in evaluations())  # figure() draws it from the same files
     alt = "error by eccentricity and learning curves"
     picture = [f"![{alt}]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
-    return "\n".join([BEGIN, "", *vision_table(), "", *picture, *tablev(), *fixations_table(),
-                      "", END])
+    return "\n".join([made_by(EXPERIMENT), "", *vision_table(), "", *picture, *tablev(),
+                      *fixations_table()])
 
 
 def figure() -> list[str]:
     """Left: mean (u, v) error against the target's distance from the image centre; right:
     each network's validation loss by epoch, a dot where its learning rate dropped (so "both
-    converged" can be seen), a fine-tuned network's epochs after its first round's, and a
-    network still in training its carried epochs so far (thin, "in training"). Retina solid,
+    converged" can be seen), a fine-tuned network's epochs after its first round's. Retina solid,
     plain downscale of the same frames dashed, one colour per camera and round. Returns the
     legend's labels (none: nothing evaluated yet, no figure)."""
     everything = [(pair, cam, label, e)
@@ -269,13 +222,6 @@ def figure() -> list[str]:
         history = evaluation.get("history")
         if history and history.get("epoch"):
             plot_validation_loss(loss_ax, after_first_round(cam, kind, history), **style)
-    for (cam, kind), cam_label, label, evaluation in everything:
-        carried = None if evaluation else in_training(cam, kind)
-        if carried and carried["history"]["epoch"]:
-            # a comparison under way can be read before its evaluation: its loss so far
-            plot_validation_loss(loss_ax, after_first_round(cam, kind, carried["history"]),
-                                 linewidth=0.9,
-                                 **style_of(cam, kind, f"{cam_label}: {label} (in training)"))
     ecc_ax.axvline(0.2, color="grey", linewidth=0.8, linestyle=":")
     ecc_ax.set_xlabel("target's distance |(u, v)| from the image centre")
     ecc_ax.set_ylabel("mean Euclidean (u, v) error, held-out episodes")
@@ -283,10 +229,6 @@ def figure() -> list[str]:
                      fontsize=10)
     ecc_ax.set_ylim(bottom=0)
     handles, labels = ecc_ax.get_legend_handles_labels()
-    for handle, text in zip(*loss_ax.get_legend_handles_labels(), strict=True):
-        if text not in labels:  # the networks in training have a loss curve only
-            handles.append(handle)
-            labels.append(text)
     # below both (up to eight networks); long handles, so that a dashed line reads as dashed
     fig.legend(handles, labels, loc="outside lower center", ncols=2, fontsize=8, handlelength=4)
     loss_ax.set_yscale("log")
@@ -300,5 +242,4 @@ def figure() -> list[str]:
     return labels
 
 
-if __name__ == "__main__":
-    main(sys.argv[1:], markdown, BEGIN, END, figure)
+BLOCKS = (Block("paper camera tables", markdown, figure),)

@@ -1,24 +1,19 @@
-"""Print (or write into RESULTS.md) the "Tracking a moving object" tables from shipped files.
+"""The report of ``experiments/tracking.yaml``: the zoo's agent following a moving object.
 
-Every number comes from an evaluation artifact in results/tracking/ or its bench_loop.json (made
-by scripts/results_tracking.sh); none is typed in.
-
-    .venv/bin/python scripts/results_tracking_tables.py            # print the markdown
-    .venv/bin/python scripts/results_tracking_tables.py --write    # replace it in RESULTS.md
+Every number comes from an evaluation artifact in results/tracking/ or its bench_loop.json
+(``retinakit bench loop --json``); none is typed in.
 """
 
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
 
 import h5py
-from results_block import main
 
-ROOT = Path(__file__).resolve().parents[1]
+from retinakit.report.blocks import ROOT, Block, made_by
+
+EXPERIMENT = "tracking.yaml"
 RESULTS = ROOT / "results" / "tracking"
-BEGIN, END = "<!-- tracking tables: begin -->", "<!-- tracking tables: end -->"
 SPEEDS_CM = (1, 2, 5, 10)
 LOCATORS = (("oracle", "oracle (exact)"),
             ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"))
@@ -136,12 +131,11 @@ def loop_table() -> list[str]:
 
 
 def markdown() -> str:
-    return "\n".join([BEGIN, "", "Tracking error against the object's speed:", "",
+    return "\n".join([made_by(EXPERIMENT, "the loop's timing: `retinakit bench loop --json`"),
+                      "", "Tracking error against the object's speed:", "",
                       *speed_table(), "", "The issue's tracking target:", "", *target_table(),
                       "", "Unseen objects (random-test) at 5 cm/s, held at 25 Hz:", "",
-                      *anyobject_table(), "", "Loop latency and rate:", "", *loop_table(), "",
-                      END])
+                      *anyobject_table(), "", "Loop latency and rate:", "", *loop_table()])
 
 
-if __name__ == "__main__":
-    main(sys.argv[1:], markdown, BEGIN, END)
+BLOCKS = (Block("tracking tables", markdown),)

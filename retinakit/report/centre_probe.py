@@ -1,24 +1,20 @@
-"""Print (or write into RESULTS.md) the "centre of an object" tables from the shipped probe.
+"""Part of the report of ``experiments/any_object.yaml``: where "the centre of an object" is.
 
-Every number comes from results/anyobject/centre_probe.json (made by
-scripts/anyobject_centre_probe.py); none is typed in.
-
-    .venv/bin/python scripts/results_centre_probe_tables.py [--write | --check]
+Every number comes from results/anyobject/centre_probe.json, a probe of the any-object
+experiment's evaluations (its script is in the git history: scripts/anyobject_centre_probe.py);
+none is typed in.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
-from results_block import main
-
+from retinakit.report.blocks import ROOT, Block, made_by
 from retinakit.sim.config import HandEyeConfig
 
-ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENT = "any_object.yaml"
 PROBE = ROOT / "results" / "anyobject" / "centre_probe.json"
-BEGIN, END = "<!-- centre probe tables: begin -->", "<!-- centre probe tables: end -->"
 #: The agent's "centred": |u| and |v| below this, quoted in the header.
 CENTRED_TOLERANCE = HandEyeConfig().centred_tolerance
 
@@ -55,10 +51,11 @@ def locator_near_centre(probe: dict) -> list[str]:
 
 
 def markdown() -> str:
+    if not PROBE.exists():
+        return ""
     probe = json.loads(PROBE.read_text())
-    return "\n".join([BEGIN, "", *centroid_gap(probe), "", *locator_near_centre(probe), "",
-                      END])
+    return "\n".join([made_by(EXPERIMENT, "the probe `results/anyobject/centre_probe.json`"), "",
+                      *centroid_gap(probe), "", *locator_near_centre(probe)])
 
 
-if __name__ == "__main__":
-    main(sys.argv[1:], markdown, BEGIN, END)
+BLOCKS = (Block("centre probe tables", markdown),)

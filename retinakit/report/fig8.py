@@ -1,29 +1,31 @@
-"""Print (or write into RESULTS.md) the Fig. 8 table and figure from the shipped files.
+"""The report of ``experiments/fig8.yaml``: DDPG on ResNet features, its table and figure.
 
-scripts/results_fig8.sh trains the agents into runs/ (4 MB each, not shipped) and calls
-``--extract AGENT.h5`` after each: the learning curves, per-seed wall times and update counts
-go into results/fig8/training_NAME.json (shipped), beside the Table V evaluations
+The experiment trains the agents (4 MB each, not shipped); :func:`extract` writes each one's
+training record (the learning curves, per-seed wall times and update counts) into
+results/fig8/training_NAME.json (shipped), beside the Table V evaluations
 results/fig8/tablev_NAME.h5. Every number printed comes from those files.
-
-    .venv/bin/python scripts/results_fig8_tables.py [--write | --check]
-    .venv/bin/python scripts/results_fig8_tables.py --extract runs/results/fig8/NAME.h5 [OUT_DIR]
 """
 
 from __future__ import annotations
 
 import json
 import statistics
-import sys
 from pathlib import Path
 
-from results_block import main, plot_validation_loss, read_evaluation
+from retinakit.report.blocks import (
+    FIGURES,
+    ROOT,
+    Block,
+    made_by,
+    plot_validation_loss,
+    read_evaluation,
+)
 
-ROOT = Path(__file__).resolve().parents[1]
+EXPERIMENT = "fig8.yaml"
 RESULTS = ROOT / "results" / "fig8"
-FIGURE = ROOT / "docs" / "results" / "fig8_curves.png"
+FIGURE = FIGURES / "fig8_curves.png"
 #: The ResNet128 trainings drawn side by side: batch norm's lag at lr 0.01, and --precise-bn.
-TRAINING_FIGURE = ROOT / "docs" / "results" / "fig8_resnet128_training.png"
-BEGIN, END = "<!-- fig8 tables: begin -->", "<!-- fig8 tables: end -->"
+TRAINING_FIGURE = FIGURES / "fig8_resnet128_training.png"
 #: (run name, label) in the order of the paper's Fig. 8 legend, then the extra states.
 RUNS = (
     ("dynamics", "low state (u, v, x, y)"),
@@ -158,8 +160,8 @@ NETWORKS = (
     ("ResNet64 (zoo `resnet64_retina`)", "zoo/vision_resnet64_retina.h5",
      "anyobject/cube_only/objects.h5", "cube"),
     ("ResNet128 (zoo `resnet128_retina`): the ResNet64's data, fp32, batch norm's statistics "
-     "re-estimated from 100 training batches before each validation (`--precise-bn 100`; "
-     "`scripts/results_resnet128.sh`)", "zoo/vision_resnet128_retina.h5",
+     "re-estimated from 100 training batches before each validation (`--precise-bn 100`)",
+     "zoo/vision_resnet128_retina.h5",
      "zoo/tablev_resnet128_retina.h5", None),
     ("ResNet128 on the same data, fp32, without `--precise-bn`, 20 epochs (the zoo's earlier "
      "`resnet128_retina`)", "resnet128/fp32_vision_test.h5", "resnet128/fp32_tablev.h5", None),
@@ -255,8 +257,8 @@ def networks() -> list[str]:
     return lines
 
 
-#: scripts/batchnorm_lag.py's measurement on the zoo's earlier ResNet128 (the networks table's
-#: reason for a run with ``--precise-bn``).
+#: A probe's measurement on the zoo's earlier ResNet128 (the networks table's reason for a run
+#: with ``--precise-bn``; its script is in the git history: scripts/batchnorm_lag.py).
 BATCHNORM_LAG = ROOT / "results" / "batchnorm_lag" / "resnet128_lr0.01.json"
 
 
@@ -302,8 +304,8 @@ def markdown() -> str:
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
     if training_histories():  # training_figure() draws it from the same files
         picture += [f"![ResNet128 training]({TRAINING_FIGURE.relative_to(ROOT)})", ""]
-    return "\n".join([BEGIN, "", *table(), "", *best_snapshots(), *targets(), "", *networks(), "",
-                      *findings(), *batchnorm_lag(), *picture, END])
+    return "\n".join(["", made_by(EXPERIMENT), "", *table(), "", *best_snapshots(), *targets(),
+                      "", *networks(), "", *findings(), *batchnorm_lag(), *picture])
 
 
 def training_figure() -> None:
@@ -370,8 +372,4 @@ def figure() -> None:
     print(f"wrote {FIGURE}")
 
 
-if __name__ == "__main__":
-    if sys.argv[1:2] == ["--extract"]:
-        extract(Path(sys.argv[2]), Path(sys.argv[3]) if len(sys.argv) > 3 else RESULTS)
-    else:
-        main(sys.argv[1:], markdown, BEGIN, END, figure)
+BLOCKS = (Block("fig8 tables", markdown, figure),)

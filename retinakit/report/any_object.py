@@ -1,44 +1,29 @@
-"""Print (or write into RESULTS.md) the "Any object" tables from the shipped evaluation artifacts.
+"""The report of ``experiments/any_object.yaml``: the domain-randomised locator and its
+generalisation benchmark (unseen shapes, tables, colours; two objects in view; image tests).
 
-Every number comes from an artifact in results/anyobject/ (made by scripts/results_anyobject.sh
-and scripts/results_anyobject_eval.sh); none is typed in.
-
-    .venv/bin/python scripts/results_anyobject_tables.py            # print the markdown
-    .venv/bin/python scripts/results_anyobject_tables.py --write    # replace it in RESULTS.md,
-                                                                    # and draw the figure
+Every number comes from an artifact in results/anyobject/; none is typed in. The locators of
+the earlier rounds (``LOCATORS``) are the steps that led to the zoo's model; their evaluations
+are shipped as they were made.
 """
 
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import h5py
-from results_block import main
 
-ROOT = Path(__file__).resolve().parents[1]
+from retinakit.report.blocks import FIGURES, ROOT, Block, evaluation_metrics, made_by
+
+EXPERIMENT = "any_object.yaml"
 RESULTS = ROOT / "results" / "anyobject"
-BEGIN, END = "<!-- anyobject tables: begin -->", "<!-- anyobject tables: end -->"
-FIGURE = ROOT / "docs" / "results" / "anyobject_centred.png"
+FIGURE = FIGURES / "anyobject_centred.png"
+#: The locators of the comparison: the two baselines, then the zoo's any-object model as its
+#: card says to use it (the earlier rounds that led to it are in the git history of RESULTS.md).
 LOCATORS = (
     ("oracle", "oracle (exact)"),
     ("cube_only", "cube-only ResNet64 (zoo `resnet64_retina`)"),
-    ("anyobject", "any-object ResNet64-coord, round 1 (65k images)"),
-    ("anyobject_procedural_ft",
-     "any-object ResNet64-coord, round 2 (130k, generated tables)"),
-    ("anyobject_spatial",
-     "any-object ResNet64-coord-spatial, round 3 (round 2's convolutions, soft-argmax head)"),
-    ("anyobject_spatial_ft", "round 3 + 2 epochs at lr 0.001"),
-    ("anyobject_votes", "round 3 + offset votes (ResNet64-coord-spatial-offset)"),
-    ("anyobject_centre", "votes + 12k guided images under the default light, 1 epoch"),
-    ("anyobject_votes_fix9", "the votes model, 9 fixations per frame (`--fixations 9`)"),
-    ("anyobject_textured", "votes + 40k images on generated textures (`--table textured`), "
-                           "9 fixations (zoo `resnet64_retina_anyobject`)"),
-    ("anyobject_cluttered", "round 5 + 40k images on cluttered tables (`--table cluttered`), "
-                            "9 fixations"),
-    ("anyobject_context", "round 5 fine-tuned into context scores (ResNet64-coord-spatial-"
-                          "offset-context) on round 6's images, 9 fixations"),
+    ("anyobject_textured", "zoo `resnet64_retina_anyobject`, 9 fixations per frame"),
     ("anyobject_textured_fix25", "zoo `resnet64_retina_anyobject`, 25 fixations per frame "
                                  "(`--fixations 25`)"),
     ("anyobject_stereo", "zoo `resnet64_retina_anyobject`, 25 fixations, a second camera "
@@ -46,8 +31,7 @@ LOCATORS = (
 )
 #: Locators that are another locator's network used differently (the image tests, made from
 #: cortical images with one fixation, are that network's).
-SAME_NETWORK = {"anyobject_votes_fix9": "anyobject_votes",
-                "anyobject_textured_fix25": "anyobject_textured",
+SAME_NETWORK = {"anyobject_textured_fix25": "anyobject_textured",
                 "anyobject_stereo": "anyobject_textured"}
 #: (label, file, group) rows of the Table V comparison; group: entry of a comma-list run.
 ROWS = (
@@ -79,16 +63,7 @@ def read(path: Path) -> tuple[dict, str]:
         return json.loads(fh.attrs["metrics"]), str(fh.attrs["id"])
 
 
-def group_metrics(path: Path, group: str | None) -> dict | None:
-    if not path.exists():
-        return None
-    m, _ = read(path)
-    if group is None:
-        return m
-    for row in m.get("by_group", []):
-        if row["object"] == group:
-            return row
-    return m if m.get("object") == group else None
+group_metrics = evaluation_metrics
 
 
 def cell(m: dict | None) -> str:
@@ -174,30 +149,22 @@ def vision() -> list[str]:
     return lines
 
 
-#: The shipped training histories (scripts/results_anyobject_histories.py), in table order.
+#: The training histories of the zoo model's chain of trainings (each from the one before), in
+#: their order: the weights are left out, the config and the loss by epoch kept.
 HISTORIES = (
-    ("ResNet64 (the paper's), from scratch, lr 0.01", "resnet64_scratch"),
-    ("ResNet64 from the cube-only locator, lr 0.001", "resnet64_from_cube_lr0.001"),
-    ("**ResNet64-coord**, from scratch, lr 0.01", "resnet64_coord_scratch"),
-    ("**ResNet64-coord** fine-tuned on 20,000 more guided images, lr 0.001",
-     "resnet64_coord_finetuned"),
-    ("**ResNet64-coord** fine-tuned on 65,000 more with generated tables (`--table "
-     "procedural`), lr 0.01", "resnet64_coord_procedural"),
+    ("**ResNet64-coord** (CoordConv: the pixel's column and row as two more input channels), "
+     "from scratch, lr 0.01", "resnet64_coord_scratch"),
+    ("fine-tuned on 20,000 more guided images, lr 0.001", "resnet64_coord_finetuned"),
+    ("fine-tuned on 65,000 more with generated tables (`--table procedural`), lr 0.01",
+     "resnet64_coord_procedural"),
     ("... then 2 epochs at lr 0.001", "resnet64_coord_procedural_ft"),
     ("**ResNet64-coord-spatial** (soft-argmax head) from those convolutions, same images, "
      "lr 0.01", "resnet64_coord_spatial"),
     ("... then 2 epochs at lr 0.001", "resnet64_coord_spatial_ft"),
     ("... then offset votes (**ResNet64-coord-spatial-offset**), lr 0.002",
      "resnet64_coord_spatial_offset"),
-    ("... then 1 epoch with 12,000 more guided images under the default light, lr 0.001",
-     "resnet64_coord_spatial_offset_centre"),
-    ("... or (from the votes model) with 40,000 more on a generated texture every episode "
-     "(`--table textured`), lr 0.002", "resnet64_coord_spatial_offset_textured"),
-    ("... then 40,000 more on cluttered tables (`--table cluttered`: object-sized shapes strewn "
-     "over half of them), lr 0.002", "resnet64_coord_spatial_offset_cluttered"),
-    ("... or (from round 5's) context scores (**ResNet64-coord-spatial-offset-context**: every "
-     "cell's score also sees the image's pooled features) on the same 222,000, lr 0.002",
-     "resnet64_coord_spatial_offset_context"),
+    ("... then 40,000 more on a generated texture every episode (`--table textured`), lr 0.002: "
+     "the zoo's `resnet64_retina_anyobject`", "resnet64_coord_spatial_offset_textured"),
 )
 
 
@@ -223,20 +190,11 @@ def histories() -> list[str]:
     return lines
 
 
-#: The any-object locators measured against the issue's targets: (results folder, label).
+#: The locators measured against the issue's targets: (results folder, label).
 TARGET_LOCATORS = (
-    ("anyobject", "round 1 (65k images)"),
-    ("anyobject_procedural", "round 2 at lr 0.01 (8 epochs)"),
-    ("anyobject_procedural_ft", "round 2, then 2 epochs at lr 0.001"),
-    ("anyobject_spatial", "round 3: soft-argmax head"),
-    ("anyobject_spatial_ft", "round 3, then 2 epochs at lr 0.001"),
-    ("anyobject_votes", "round 3 + offset votes"),
-    ("anyobject_centre", "votes + 12k default-light guided images"),
-    ("anyobject_votes_fix9", "votes, 9 fixations per frame"),
-    ("anyobject_textured", "votes + 40k textured-table images, 9 fixations"),
-    ("anyobject_cluttered", "round 5 + 40k cluttered-table images, 9 fixations"),
-    ("anyobject_context", "round 7: context scores, 9 fixations"),
-    ("anyobject_textured_fix25", "zoo model (round 5), 25 fixations per frame"),
+    ("cube_only", "cube-only ResNet64"),
+    ("anyobject_textured", "zoo model, 9 fixations"),
+    ("anyobject_textured_fix25", "zoo model, 25 fixations per frame"),
     ("anyobject_stereo", "zoo model, 25 fixations, stereo"),
 )
 
@@ -286,8 +244,9 @@ def targets() -> list[str]:
 
 
 def stereo_probe() -> list[str]:
-    """How the stereo locator's settings were chosen (scripts/anyobject_stereo_probe.py), on
-    trained shapes and training tables."""
+    """How the stereo locator's settings were chosen (a probe of the stereo evaluation, its
+    script in the git history: scripts/anyobject_stereo_probe.py), on trained shapes and
+    training tables."""
     path = RESULTS / "stereo_probe.json"
     if not path.exists():
         return []
@@ -309,15 +268,13 @@ def stereo_probe() -> list[str]:
 def markdown() -> str:
     by_texture = tables_by_texture()
     probe = stereo_probe()
-    return "\n".join([BEGIN, "", *targets(), "", *histories(), "", *tablev(), "",
+    return "\n".join([made_by(EXPERIMENT), "", *targets(), "", *histories(), "", *tablev(), "",
                       *(by_texture + [""] if by_texture else []), *(probe + [""] if probe else []),
-                      *two_objects(), "", *vision(), "", END])
+                      *two_objects(), "", *vision()])
 
 
-#: The locators the figure draws: the table's, less round 3's intermediate steps.
-FIGURE_LOCATORS = tuple((name, label) for name, label in LOCATORS
-                        if name not in ("anyobject_spatial", "anyobject_spatial_ft")
-                        and (RESULTS / name).is_dir())  # with closed-loop evaluations
+#: The locators the figure draws: the table's, those with closed-loop evaluations.
+FIGURE_LOCATORS = tuple((name, label) for name, label in LOCATORS if (RESULTS / name).is_dir())
 
 
 def figure() -> None:
@@ -356,5 +313,6 @@ def figure() -> None:
     print(f"wrote {FIGURE}")
 
 
-if __name__ == "__main__":
-    main(sys.argv[1:], markdown, BEGIN, END, figure)
+from retinakit.report import centre_probe  # noqa: E402 - the section's second block
+
+BLOCKS = (Block("anyobject tables", markdown, figure), *centre_probe.BLOCKS)

@@ -1,0 +1,52 @@
+"""``retinakit report``: RESULTS.md's tables and README.md's summary from the shipped files."""
+
+from __future__ import annotations
+
+import typer
+
+from retinakit_cli.app import err_console, handle_errors, out_console
+
+
+@handle_errors
+def report(
+    write: bool = typer.Option(False, "--write",
+                               help="Write the blocks into RESULTS.md and README.md, and draw "
+                                    "their figures into docs/results/."),
+    check: bool = typer.Option(False, "--check",
+                               help="Exit 1 (with a diff) where a committed block is not what "
+                                    "the shipped files give."),
+    sections: list[str] = typer.Option(
+        [], "--section", help="Only this report module (repeatable): summary, table5, fig8, "
+                              "paper_camera, any_object, tracking, algos, bench.",
+        show_default=False),
+) -> None:
+    """Print RESULTS.md's generated tables (and README.md's summary table) from the artifacts in
+    results/ and model_cards/; nothing is typed in.
+
+    Each block names the experiment file (experiments/*.yaml) whose artifacts it reads; the
+    prose around the blocks is hand-written.
+
+    Example: retinakit report --check"""
+    from retinakit.errors import ConfigError
+    from retinakit.report import ReportConfig
+    from retinakit.report import report as run_report
+
+    if write and check:
+        raise ConfigError("report: --write or --check, not both")
+    mode = "write" if write else "check" if check else "print"
+    result = run_report(ReportConfig(mode=mode, sections=list(sections)))
+    if mode == "check":
+        for diff in result.diffs:
+            out_console.print(diff)
+        if result.changed:
+            err_console.print(f"not what the shipped files give: {', '.join(result.changed)}; "
+                              "run `retinakit report --write`")
+            raise typer.Exit(1)
+        out_console.print(f"{len(result.blocks)} blocks up to date")
+    elif mode == "write":
+        out_console.print(f"wrote {len(result.changed)} of {len(result.blocks)} blocks"
+                          + (f": {', '.join(result.changed)}" if result.changed else ""))
+
+
+def register(app: typer.Typer) -> None:
+    app.command("report")(report)

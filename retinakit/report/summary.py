@@ -1,0 +1,120 @@
+"""The one summary table that opens RESULTS.md and stands in README.md: each claim, the paper's
+figure, retinakit's, and the experiment file that regenerates it.
+
+Every retinakit cell is read from the same shipped files as the experiment's own section (the
+report modules' readers); the paper's numbers come from results/paper.json.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+
+from retinakit.report import any_object, fig8, paper_camera, table5, tracking
+from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation
+
+
+def _paper(state: str) -> dict:
+    rows = json.loads((RESULTS / "paper.json").read_text())["table_v"]
+    return next(r for r in rows if r["state"] == state)
+
+
+def _run(name: str, group: str | None = None) -> dict | None:
+    return evaluation_metrics(RESULTS / name, group)
+
+
+def _episodes(m: dict | None) -> str:
+    """An agent evaluation's cell: reward and share of episodes centred."""
+    if m is None:
+        return "(not run)"
+    return f"{m['mean_reward']:.3f} ± {m['std_reward']:.3f}, {m['success_rate']:.0%} centred"
+
+
+def _paper_reward(state: str) -> str:
+    row = _paper(state)
+    return f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}"
+
+
+def _link(experiment: str) -> str:
+    return f"[`{experiment}`](experiments/{experiment})"
+
+
+def _table5_dynamics() -> tuple[str, str, str, str]:
+    oracle = _run("anyobject/oracle/objects.h5", "cube")
+    threshold = _run("zoo/tablev_threshold.h5")
+    return ("DDPG on the low state (u, v, x, y) centres the cube (Table V, 100 episodes x 5 "
+            "steps)", _paper_reward("dynamics"),
+            f"{_episodes(oracle)} (oracle); {_episodes(threshold)} (the paper's colour "
+            "threshold)", table5.EXPERIMENT)
+
+
+def _table5_vision() -> tuple[str, str, str, str]:
+    cube = _run("anyobject/cube_only/objects.h5", "cube")
+    vision = _run("zoo/vision_resnet64_retina.h5")
+    error = "" if vision is None else (f"; off by {vision['mean_error_px']:.1f} px on "
+                                       f"{vision['n']:,} new images")
+    return ("A ResNet64 on cortical images steers the agent as well (Table V; here a 320x200 "
+            "camera and an 8k retina)", _paper_reward("ResNet64 with retina"),
+            f"{_episodes(cube)} (zoo `resnet64_retina`){error}", table5.EXPERIMENT)
+
+
+def _paper_camera() -> tuple[str, str, str, str]:
+    cells = []
+    for kind, label in (("cortical", "retina (zoo `resnet64_retina50k`)"),
+                        ("downscale", "plain downscale, same pixel budget")):
+        m = _run(f"{paper_camera.RESULTS.name}/1280x800/tablev_{kind}_more.h5")
+        cells.append(f"{label}: {_episodes(m)}")
+    return ("At the paper's camera (1280x800, 50k retina): the retina against a plain downscale "
+            "of the same frames (Table V)",
+            f"{_paper_reward('ResNet64 with retina')} (the retina; no downscale row)",
+            "; ".join(cells), paper_camera.EXPERIMENT)
+
+
+def _fig8() -> tuple[str, str, str, str]:
+    features = _run("fig8/tablev_features_resnet64_retina.h5")
+    low = _run("fig8/tablev_dynamics.h5")
+    return ("DDPG learns from ResNet features + (x, y) (Fig. 8, 100k steps)",
+            "all three states learn; the low state slightly ahead",
+            f"ResNet64 features: {_episodes(features)}; the low state, same seeds: "
+            f"{_episodes(low)}", fig8.EXPERIMENT)
+
+
+def _any_object() -> tuple[str, str, str, str]:
+    cells = []
+    for label, group in (("unseen `random_urdfs`", "random-test"), ("duck", "duck"),
+                         ("teddy", "teddy")):
+        a = _run(f"anyobject/{table5.ANYOBJECT_ZOO}/objects.h5", group)
+        c = _run("anyobject/cube_only/objects.h5", group)
+        if a and c:
+            cells.append(f"{label} {a['success_rate']:.0%} (cube-only {c['success_rate']:.0%})")
+    return ("A locator trained by domain randomisation centres objects it never saw (the "
+            "paper's section V)", "proposed, not measured",
+            ("episodes centred: " + ", ".join(cells)) if cells else "(not run)",
+            any_object.EXPERIMENT)
+
+
+def _tracking() -> tuple[str, str, str, str]:
+    found = read_evaluation(tracking.RESULTS / "cube_only_5cm.h5")
+    if found is None:
+        return ("The loop tracks a moving cube", "", "(not run)", tracking.EXPERIMENT)
+    t = found["metrics"]
+    return (f"The loop tracks a cube circling at {t['speed_m_s'] * 100:g} cm/s",
+            f"a loop of ~{t['paper_rate_hz']:g} Hz",
+            f"{t['rate_hz']:g} Hz with the zoo's ResNet64: {t['error_px_mean']:.1f} px mean "
+            f"error, {t['in_fovea']:.0%} of steps in the fovea", tracking.EXPERIMENT)
+
+
+#: The claims, in the order of RESULTS.md's sections.
+CLAIMS: tuple[Callable[[], tuple[str, str, str, str]], ...] = (
+    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking)
+
+
+def markdown() -> str:
+    lines = ["| claim | paper | retinakit | experiment |", "| --- | --- | --- | --- |"]
+    for claim in CLAIMS:
+        what, paper, ours, experiment = claim()
+        lines.append(f"| {what} | {paper} | {ours} | {_link(experiment)} |")
+    return "\n".join(lines)
+
+
+BLOCKS = (Block("summary", markdown), Block("glance", markdown, target="README.md"))
