@@ -245,26 +245,23 @@ zoo-reference: install
 	    --height 200 --object random-test --fixations 25 --episodes $(ZOO_EPISODES) --steps 5 \
 	    --out $(RUN)/zoo_reference/anyobject_unseen.h5
 
-# The runs behind RESULTS.md's tables, from the zoo's shipped models and new data (about eight
-# hours on this 2-core CPU; every script skips what it has finished), then the tables themselves.
-# The zoo's cube-only models were trained by scripts/results_vision.sh, results_stage2.sh,
-# results_longer.sh, results_large.sh and results_guided.sh (round 1; `make zoo-models`).
+# The runs behind RESULTS.md's tables, one experiment file each (experiments/*.yaml; days on
+# this 2-core CPU: each run does only what is missing or stale, and resumes what was cut
+# short), then the tables themselves. `retinakit run experiments/X.yaml --dry-run` shows a plan.
+EXPERIMENTS := table5 fig8 paper_camera any_object tracking
 results: install
-	scripts/results_zoo.sh
-	scripts/results_anyobject.sh
-	scripts/results_anyobject_procedural.sh
-	scripts/results_tracking.sh
-	$(MAKE) --no-print-directory results-tables
+	for e in $(EXPERIMENTS); do $(RK) run experiments/$$e.yaml $(BK) || exit 1; done
+	$(RK) report --write
 
+# The zoo's models (model_cards/): the card stages of the experiments that make them, with
+# everything they need (`--only` runs a stage and what it needs that is missing or stale).
 zoo-models: install
-	scripts/results_vision.sh
-	$(RK) train-agent --state dynamics --locator oracle --steps 100000 --seed 0 \
-	    --out runs/results/agent_dynamics.h5 --resume
-	scripts/results_stage2.sh
-	scripts/results_tablev.sh
-	scripts/results_longer.sh
-	scripts/results_large.sh
-	scripts/results_guided.sh
+	$(RK) run experiments/table5.yaml $(BK) --only ddpg_dynamics --only resnet64_retina \
+	    --only resnet128_retina --only resnet64_downscale
+	$(RK) run experiments/fig8.yaml $(BK) --only ddpg_resnet64_features \
+	    --only ddpg_resnet128_features
+	$(RK) run experiments/paper_camera.yaml $(BK) --only resnet64_retina50k
+	$(RK) run experiments/any_object.yaml $(BK) --only resnet64_retina_anyobject
 
 clean:
 	rm -rf $(RUNS) .pytest_cache .ruff_cache build dist *.egg-info

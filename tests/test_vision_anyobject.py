@@ -27,7 +27,7 @@ from retinakit.data.collect import CollectConfig, collect
 ZOO = Path(__file__).resolve().parents[1] / "model_cards"
 ANYOBJECT = ZOO / "resnet64_retina_anyobject/resnet64_retina_anyobject.h5"
 CUBE_ONLY = ZOO / "resnet64_retina/resnet64_retina.h5"
-#: The test scenes, with the seeds of results_anyobject.sh's held-out test sets.
+#: The test scenes, with the seeds of experiments/any_object.yaml's held-out test sets.
 SCENES = {
     "objects": dict(seed=30, object="random-test"),
     "tables": dict(seed=31, object="random-test", table="test",

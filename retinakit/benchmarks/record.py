@@ -4,7 +4,8 @@ measured in.
 Benchmark figures on a shared machine mean little without that state (this project's machine
 varies ~2.5x between sessions), so every record carries the machine (CPUs, load average when the
 bench started), the software versions and the command's options; RESULTS.md's benchmark tables
-are printed from these files (``scripts/results_bench_tables.py``), never typed in.
+are printed from these files (``retinakit report``: :mod:`retinakit.report.bench`), never typed
+in.
 """
 
 from __future__ import annotations

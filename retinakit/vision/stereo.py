@@ -24,8 +24,9 @@ object too low for the disparity, or one in the strip the second view does not c
 frame is left as it was.
 
 The settings (:data:`DEFAULT_STEREO`, :data:`TABLE_BLUR`, ...) were chosen on shapes and
-tables the zoo's any-object locator trained on (``scripts/anyobject_stereo_probe.py``). The
-cost is one more render per frame and its comparison.
+tables the zoo's any-object locator trained on (a probe, in the git history as
+``scripts/anyobject_stereo_probe.py``). The cost is one more render per frame and its
+comparison.
 """
 
 from __future__ import annotations

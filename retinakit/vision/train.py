@@ -173,9 +173,9 @@ class TrainVisionConfig:
     averages lag the weights, so the validation loss (which picks the best epoch and drops the
     learning rate) can be many times what the weights give: the zoo's ResNet128 trained on at
     lr 0.01 scored 0.0095-0.13 on held-out images with its running averages and 0.0031-0.0058
-    with re-estimated ones (results/batchnorm_lag/, scripts/batchnorm_lag.py). Training itself
-    is unchanged (it normalises by each batch's own statistics). Stored only when used, so runs
-    from before the option resume as they were."""
+    with re-estimated ones (results/batchnorm_lag/; the probe is in the git history as
+    scripts/batchnorm_lag.py). Training itself is unchanged (it normalises by each batch's own
+    statistics). Stored only when used, so runs from before the option resume as they were."""
     precision: str = "fp32"
     """"fp32", or "bf16": mixed precision (bfloat16 autocast, fp32 master weights); ~2x faster
     training on CPUs with AMX/AVX512-BF16 and on recent GPUs, several times slower on CPUs
