@@ -25,11 +25,24 @@ kernels RetinaVision itself would produce:
    weight left (NaN where nothing is left).
 
 Per-node Python loops: slow (seconds for 50k nodes), for tests and measurements only.
+
+:func:`measure_agreement` gives the figures of ``docs/design.md`` (#58): RetinaVision's 50k
+retina regenerated from its tessellation, against ``retina import`` of its node table with
+each ``--centres``, on a photograph and a noise image::
+
+    python -m retinakit.retina.retinavision_reference --reference ../shared/reference/retinavision \
+        --out results/retinavision/agreement.json
 """
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
+import os
+import tempfile
+import time
+from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -122,3 +135,108 @@ def sample(image: np.ndarray, loc: np.ndarray, coeffs: dict[int, np.ndarray],
         if left > 0:
             out[i] = (np.nan_to_num(patch) * c[:, :, None]).sum(axis=(0, 1)) / left
     return out
+
+
+# ------------------------------------------------------------------------------------------
+# The agreement figures (#58)
+# ------------------------------------------------------------------------------------------
+
+
+def photograph(width: int, height: int) -> np.ndarray:
+    """matplotlib's sample photograph ``grace_hopper.jpg`` (512 x 600), RGB uint8, resized
+    (bilinear) to (height, width)."""
+    import cv2
+    import matplotlib
+
+    path = Path(matplotlib.get_data_path()) / "sample_data" / "grace_hopper.jpg"
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise FileNotFoundError(f"{path}: cannot read matplotlib's sample photograph")
+    return cv2.resize(bgr, (width, height), interpolation=cv2.INTER_LINEAR)[:, :, ::-1].copy()
+
+
+def compare(ours: np.ndarray, ref: np.ndarray) -> dict:
+    """Pearson r and the largest and mean |difference| (grey levels) over the node values
+    (all channels) of the nodes to which RetinaVision gives a value."""
+    on = ~np.isnan(ref[:, 0])
+    a, b = ours[on].astype(np.float64).ravel(), ref[on].ravel()
+    diff = np.abs(a - b)
+    r = float(np.corrcoef(a, b)[0, 1])
+    return {"r": r, "one_minus_r": 1.0 - r, "max_abs": float(diff.max()),
+            "mean_abs": float(diff.mean()), "nodes": int(on.sum())}
+
+
+def measure_agreement(reference: str | os.PathLike, width: int = 1280, height: int = 800,
+                      log=print) -> dict:
+    """RetinaVision's retina regenerated from ``reference``'s ``50k_tessellation.mat``
+    (checked against its ``ret50k_loc.pkl``) samples a photograph and uniform noise at its
+    fixation; ``retina import`` of ``ret50k_loc.pkl`` with each ``--centres`` samples them too
+    (both retina paths): :func:`compare` of each. One thread; ~1 min at 1280 x 800."""
+    import torch
+
+    from retinakit.retina.build import RetinaImportConfig, import_retina
+    from retinakit.retina.interop import CENTRES, import_retinavision
+
+    torch.set_num_threads(1)
+    reference = Path(reference)
+    table_file = reference / "ret50k_loc.pkl"
+    table = import_retinavision(table_file)
+    t0 = time.perf_counter()
+    loc, offsets = generate(import_retinavision(reference / "50k_tessellation.mat"))
+    coeffs = kernels(loc, offsets)
+    same_table = {"xy_width_identical": bool(np.array_equal(loc[:, [0, 1, 6]],
+                                                            table[:, [0, 1, 6]])),
+                  "max_abs_other_columns": float(np.abs(loc - table).max())}
+    log(f"regenerated RetinaVision's 50k retina in {time.perf_counter() - t0:.1f} s; against "
+        f"ret50k_loc.pkl: {same_table}")
+    images = {"photograph": photograph(width, height),
+              "noise": np.random.default_rng(0).integers(0, 256, (height, width, 3),
+                                                         dtype=np.uint8)}
+    fixation = (height / 2, width / 2)  # RetinaVision's (row, column), cast to int there
+    refs = {name: sample(image, loc, coeffs, fixation) for name, image in images.items()}
+    figures: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for centres in CENTRES:
+            out = os.path.join(tmp, f"{centres}.h5")
+            _, retina = import_retina(RetinaImportConfig(
+                file=str(table_file), out=out, width=width, height=height, centres=centres))
+            figures[centres] = {}
+            for name, image in images.items():
+                for path in ("native", "torch"):
+                    if path == "native" and retina.path(3) == "torch":
+                        continue  # no native path here
+                    got = retina.sample(image, backend="auto" if path == "native" else "torch")
+                    figures[centres][f"{name}_{path}"] = compare(got, refs[name])
+    return {"image_size": [width, height], "table": table_file.name, "nodes": len(table),
+            "fixation_xy": [width // 2, height // 2],
+            "regenerated_vs_shipped_table": same_table,
+            "photograph": "matplotlib sample_data/grace_hopper.jpg, bilinear resize",
+            "noise": "uniform uint8 RGB, numpy default_rng(0)", "figures": figures,
+            "load_average": list(os.getloadavg()), "cpu_count": os.cpu_count(),
+            "date": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+
+
+def main(argv=None) -> None:
+    parser = argparse.ArgumentParser(
+        prog="python -m retinakit.retina.retinavision_reference",
+        description="RetinaVision's own 50k kernels against `retina import` (#58).")
+    parser.add_argument("--reference", type=Path, required=True,
+                        help="folder with ret50k_loc.pkl and 50k_tessellation.mat")
+    parser.add_argument("--width", type=int, default=1280)
+    parser.add_argument("--height", type=int, default=800)
+    parser.add_argument("--out", type=Path, default=None, help="JSON to write")
+    args = parser.parse_args(argv)
+    record = measure_agreement(args.reference, args.width, args.height)
+    print(f"{'centres':10} {'image_path':18} {'r':>12} {'max |d|':>10} {'mean |d|':>10}")
+    for centres, rows in record["figures"].items():
+        for key, f in rows.items():
+            print(f"{centres:10} {key:18} {f['r']:12.9f} {f['max_abs']:10.2e} "
+                  f"{f['mean_abs']:10.2e}")
+    if args.out:
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        args.out.write_text(json.dumps(record, indent=1) + "\n")
+        print(f"wrote {args.out}")
+
+
+if __name__ == "__main__":
+    main()
