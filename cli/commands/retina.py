@@ -185,8 +185,11 @@ def bench_retina_command(
 
     as_json = str(json_out) == "-"
     rv_table = str(retinavision) if retinavision else None
-    options = {"tessellation": tessellation, "width": width, "height": height, "scale": scale,
-               "repeats": repeats, "lens_width": lens_width, "retinavision": rv_table}
+    require(rv_table is None or lens_width is None,
+            "--lens-width scales a tessellation; a --retinavision table is used as is")
+    options = {"tessellation": None if rv_table else tessellation, "width": width,
+               "height": height, "scale": scale, "repeats": repeats, "lens_width": lens_width,
+               "retinavision": rv_table}
     machine = machine_state()
     res = bench_retina(tessellation, width, height, scale=scale, repeats=repeats,
                        lens_width=lens_width, retinavision=rv_table,

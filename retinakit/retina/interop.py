@@ -140,7 +140,7 @@ def round_to_kernel_grid(v: np.ndarray, width: np.ndarray) -> np.ndarray:
     half-integer between the nearest integer and ``v``. The kernel's w x w patch is centred
     there; ``v`` lies within half a pixel of it."""
     v = np.asarray(v, dtype=np.float64)
-    r = np.round(v)
+    r = np.sign(v) * np.floor(np.abs(v) + 0.5)  # its (Python 2) round: halves away from zero
     odd = np.asarray(width).astype(np.int64) % 2 == 1
     return np.where(odd, r, r + np.sign(v - r) * 0.5)
 
