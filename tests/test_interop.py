@@ -277,3 +277,13 @@ def test_fixation_conventions_are_shown(tmp_path):
     assert (attrs["fixation_x"], attrs["fixation_y"]) == (31.5, 19.5)
     assert attrs["fixation_rule"] == "the geometric centre ((W - 1) / 2, (H - 1) / 2)"
     assert built.fixation_text == "(31.5, 19.5): the geometric centre ((W - 1) / 2, (H - 1) / 2)"
+
+
+def test_rounding_to_the_kernel_grid_is_retinavisions():
+    from retinakit.retina import retinavision_reference as rv
+    from retinakit.retina.interop import round_to_kernel_grid
+
+    v = np.array([0.5, -0.5, 1.5, -2.5, 0.2, -0.7, 3.49, 2.51, 7.0])
+    for width in (3, 4, 5, 16):
+        want = [rv.grid_centre(x, width) for x in v]
+        np.testing.assert_array_equal(round_to_kernel_grid(v, np.full(len(v), width)), want)
