@@ -1,0 +1,57 @@
+"""``retinakit run EXP.yaml``: an experiment file's stages, only those missing or stale."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import typer
+
+from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.backend_options import ray_address_option
+
+
+@handle_errors
+def run_command(
+    experiment: Path = typer.Argument(..., help="An experiment file (experiments/*.yaml), or "
+                                      "the config.yaml a run left in its out_dir."),
+    params: list[str] = typer.Option(
+        None, "-p", "--param", help="Override a value, OmegaConf dotted key=value "
+        "(repeatable): -p params.n=100, -p stages.vision.config.epochs=2.", show_default=False),
+    only: list[str] = typer.Option(
+        None, "--only", help="Run only this stage (repeatable) and what it needs that is "
+        "missing or stale.", show_default=False),
+    dry_run: bool = typer.Option(False, "--dry-run",
+                                 help="Print the plan (each stage: run or skip, and why)."),
+    backend: str = typer.Option("local", "--backend", help="local (one stage after another) "
+                                "or ray (independent stages at once, a Ray task each)."),
+    ray_address: str = ray_address_option(),
+) -> None:
+    """Run an experiment: the plan of its stages over artifacts, doing only what is missing or
+    stale.
+
+    A stage is stale when the config or a parent's id its artifact records is not what the file
+    gives now; an interrupted stage resumes its partial file, a stale one is replaced. The
+    resolved experiment goes to OUT_DIR/config.yaml: `retinakit run OUT_DIR/config.yaml`
+    repeats the run. Example: `retinakit run experiments/demo.yaml -p
+    stages.vision.config.epochs=2 --dry-run`.
+    """
+    from retinakit.experiments import build_plan, decide, load_experiment, run_plan
+
+    exp = load_experiment(experiment, params or [])
+    plan = build_plan(exp)
+    steps = decide(plan, only or [])
+    if dry_run:
+        width = max(len(s.instance.name) for s in steps)
+        out_console.print(f"plan of {experiment} ({len(steps)} stages, out_dir {exp.out_dir}):")
+        for step in steps:
+            verb = "run " if step.run else "skip"
+            out_console.print(f"  {verb}  {step.instance.name:<{width}}  {step.reason}")
+        return
+    ran = run_plan(plan, steps, backend=backend, ray_address=ray_address)
+    skipped = len(steps) - len(ran)
+    out_console.print(f"{exp.name}: {len(ran)} stages run, {skipped} up to date or skipped; "
+                      f"artifacts in {exp.out_dir}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("run")(run_command)
