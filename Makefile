@@ -11,7 +11,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install docs lerobot-check test lint demo paper pipeline replay zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
+.PHONY: install docs lerobot-check test lint demo paper replay zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -85,125 +85,57 @@ results-tables: install
 	$(RK) report --write
 
 # ---------------------------------------------------------------------------------------------
-# Pipelines. One recipe, two scales. Each stage is a file target, so an interrupted run picks up
-# where it stopped (long stages also get --resume, which continues their .partial file). A stage
-# refuses to overwrite an existing output unless told: make runs a recipe only when its target is
-# missing or older than its inputs, so the short, non-resumable stages get --force.
+# Pipelines: experiment files (experiments/*.yaml) that `retinakit run` plans over the artifacts'
+# own lineage. It runs only what is missing or stale (an artifact records another config, or
+# other parents, than the file gives now) and resumes what an interruption left, so a stopped
+# `make demo` or `make paper` continues where it was when run again. `retinakit run
+# experiments/demo.yaml --dry-run` prints the plan; runs/demo/config.yaml is what ran.
 # ---------------------------------------------------------------------------------------------
+# local (one stage after another) or ray (independent stages at once, a Ray task each:
+# RAY_ADDRESS=auto or HOST:PORT, else a Ray instance started for the run); same artifacts.
+BACKEND ?= local
+BK := --backend $(BACKEND)
+RUN_EXP = $(RK) run $(BK)
+# A setting given on make's command line, as a -p override of the experiment's params.
+param = $(if $(filter command line,$(origin $(1))),-p params.$(2)=$($(1)))
+
+# The whole pipeline at a tiny scale, then the zoo's reference models beside the demo's (the
+# demo's are toys; ZOO_EPISODES episodes x 5 steps each, RESULTS.md: 100), then a replay video.
+ZOO_EPISODES ?= 30
 demo: install
-	$(MAKE) --no-print-directory pipeline RUN=$(RUNS)/demo N=600 WIDTH=320 HEIGHT=200 NODES=8000 \
-	    SCALE=0.35 EPOCHS=4 AGENT_STEPS=3000 EVAL_EVERY=1000 LEARNING_STARTS=500 EPISODES=100 \
-	    VISION_EPISODES=20 KEEP_IMAGES=1
-	$(MAKE) --no-print-directory zoo-reference RUN=$(RUNS)/demo
-	$(MAKE) --no-print-directory replay RUN=$(RUNS)/demo WIDTH=320 HEIGHT=200
+	$(RUN_EXP) experiments/demo.yaml -p out_dir=$(RUNS)/demo $(call param,ZOO_EPISODES,zoo_episodes)
+	@$(RK) zoo list --root $(RUNS)/demo/zoo
+	@echo "== the zoo's reference models: zoo_* above ($(ZOO_EPISODES) episodes x 5 steps; RESULTS.md: 100) =="
 	@echo "demo artifacts, figures and cards: $(RUNS)/demo"
 	@echo "its video: $(RUNS)/demo/replay.mp4; its training curves: tensorboard --logdir $(RUNS)/demo"
 
-# `make paper N=... EPOCHS=...`: any of its settings can be given on the command line.
-paper_arg = $(if $(filter command line,$(origin $(1))),$($(1)),$(2))
+# Parts of the demo: the zoo's reference models only, or the replay video (and what it needs).
+zoo-reference: install
+	$(RUN_EXP) experiments/demo.yaml -p out_dir=$(RUNS)/demo --only zoo_oracle \
+	    --only zoo_cube_only --only zoo_anyobject_unseen
+replay: install
+	$(RUN_EXP) experiments/demo.yaml -p out_dir=$(RUNS)/demo --only replay
+
+# `make paper N=... EPOCHS=...`: any of its params can be given on the command line (RUN: the
+# out_dir). PRECISION=bf16: mixed precision, ~2x faster on CPUs with AMX/AVX512-BF16 and GPUs;
+# MIN_LR=1e-4: a ResNet stops at the plateau that would take its learning rate below it.
+PAPER_RUN = $(if $(filter command line,$(origin RUN)),$(RUN),$(RUNS)/paper)
+PAPER_PARAMS = $(call param,N,n) $(call param,SCALE,scale) $(call param,EPOCHS,epochs) \
+    $(call param,AGENT_STEPS,agent_steps) $(call param,EVAL_EVERY,eval_every) \
+    $(call param,LEARNING_STARTS,learning_starts) $(call param,EPISODES,episodes) \
+    $(call param,VISION_EPISODES,vision_episodes) $(call param,MIN_LR,min_lr) \
+    $(call param,PRECISION,precision) $(call param,ARCH,arch) $(call param,SEED,seed)
 paper: install
-	$(MAKE) --no-print-directory pipeline RUN=$(call paper_arg,RUN,$(RUNS)/paper) \
-	    N=$(call paper_arg,N,100000) WIDTH=1280 HEIGHT=800 NODES=50000 LENS=926 \
-	    SCALE=$(call paper_arg,SCALE,0.7) EPOCHS=$(call paper_arg,EPOCHS,50) \
-	    AGENT_STEPS=$(call paper_arg,AGENT_STEPS,100000) \
-	    EVAL_EVERY=$(call paper_arg,EVAL_EVERY,5000) \
-	    LEARNING_STARTS=$(call paper_arg,LEARNING_STARTS,2000) \
-	    EPISODES=$(call paper_arg,EPISODES,100) \
-	    VISION_EPISODES=$(call paper_arg,VISION_EPISODES,100) KEEP_IMAGES=0
-	@echo "paper-scale artifacts, figures and cards: $(call paper_arg,RUN,$(RUNS)/paper)"
+	$(RUN_EXP) experiments/paper.yaml -p out_dir=$(PAPER_RUN) $(PAPER_PARAMS)
+	@$(RK) zoo list --root $(PAPER_RUN)/zoo
+	@echo "paper-scale artifacts, figures and cards: $(PAPER_RUN)"
 
 # The paper's pipeline at 1280x800 with the 50k retina, every stage, at a toy size (about two
-# minutes here; CI runs it): collect --retina --also-downscale, both ResNets, the agent, Table V
-# with the vision locator, export and the zoo.
+# minutes here; CI runs it): collect through the retina with the downscale beside it, both
+# ResNets, the agent, Table V with the vision locator, export and the zoo.
 paper-smoke: install
 	$(MAKE) --no-print-directory paper RUN=$(RUNS)/paper_smoke N=30 EPOCHS=1 AGENT_STEPS=300 \
 	    EVAL_EVERY=150 LEARNING_STARTS=100 EPISODES=5 VISION_EPISODES=3
-
-RUN ?= $(RUNS)/demo
-SEED ?= 0
-WORKERS ?= 2
-ARCH ?= resnet64
-# Stop a ResNet's training once converged: at the plateau that would take its learning rate below
-# MIN_LR (0: every epoch; e.g. 1e-4 after two drops from 0.01). EPOCHS stays the upper bound.
-MIN_LR ?= 0
-# fp32 (the paper's), or bf16: mixed precision, ~2x faster on CPUs with AMX/AVX512-BF16 and GPUs.
-PRECISION ?= fp32
-# local (this machine's processes) or ray (a Ray cluster: RAY_ADDRESS=auto or HOST:PORT, else one
-# started for each stage); the heavy stages run there, the artifacts are the same.
-BACKEND ?= local
-BK := --backend $(BACKEND)
-# The resumable stages' flag: --resume finishes an interrupted run (its .partial file, or
-# train-agent's .checkpoint folder); a target that is there but older than its inputs, with no
-# run to finish, is made again (--force: make runs a recipe only for a missing or stale target).
-REBUILD = $(if $(wildcard $@),$(if $(wildcard $@.partial $@.checkpoint),--resume,--force),--resume)
-
-pipeline: $(RUN)/exported/.done
-	@$(RK) zoo list --root $(RUN)/zoo
-
-# LENS: the lens width in px (the paper's 50k retina: ~926 px); empty = DESIGN.md's dist_5 rule.
-$(RUN)/retina.h5:
-	$(RK) retina build --force --nodes $(NODES) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) \
-	    $(if $(LENS),--lens-width $(LENS)) --out $@
-
-ifeq ($(KEEP_IMAGES),1)
-# Small scale: keep the camera images, convert them, and make the plain-downscale baseline too.
-$(RUN)/images.h5:
-	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    $(BK) --out $@ $(REBUILD)
-$(RUN)/cortical.h5: $(RUN)/images.h5 $(RUN)/retina.h5
-	$(RK) convert $< --retina $(RUN)/retina.h5 --scale $(SCALE) $(BK) --out $@ $(REBUILD)
-	$(RK) retina show $(RUN)/retina.h5 --image $< --index 3 --scale $(SCALE) --out $(RUN)/figures/retina.png
-$(RUN)/downscaled.h5: $(RUN)/images.h5 $(RUN)/cortical.h5
-	$(RK) convert $< --downscale --like $(RUN)/cortical.h5 $(BK) --out $@ $(REBUILD)
-DOWNSCALED := $(RUN)/downscaled.h5
-else
-# Paper scale: 100k full-size frames are ~300 GB raw, so collect writes cortical images directly,
-# and the plain-downscale baseline of the same frames beside them (cortical_downscale.h5).
-$(RUN)/cortical.h5: $(RUN)/retina.h5
-	$(RK) collect --n $(N) --seed $(SEED) --width $(WIDTH) --height $(HEIGHT) --workers $(WORKERS) \
-	    $(BK) --retina $< --scale $(SCALE) --also-downscale --out $@ $(REBUILD)
-$(RUN)/cortical_downscale.h5: $(RUN)/cortical.h5
-	@test -f $@ || { echo "$@ is written with $<: delete $< and rerun"; exit 1; }
-DOWNSCALED := $(RUN)/cortical_downscale.h5
-endif
-BASELINE := $(RUN)/baseline_eval.h5
-
-$(RUN)/vision.h5: $(RUN)/cortical.h5
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
-	    --precision $(PRECISION) $(BK) --out $@ $(REBUILD)
-$(RUN)/vision_eval.h5: $(RUN)/vision.h5
-	$(RK) evaluate --force $< --data $(RUN)/cortical.h5 $(BK) --out $@ --figures $(RUN)/figures/vision
-$(RUN)/baseline.h5: $(DOWNSCALED)
-	$(RK) train-vision $< --arch $(ARCH) --epochs $(EPOCHS) --min-lr $(MIN_LR) --seed $(SEED) \
-	    --precision $(PRECISION) $(BK) --out $@ $(REBUILD)
-$(RUN)/baseline_eval.h5: $(RUN)/baseline.h5
-	$(RK) evaluate --force $< --data $(DOWNSCALED) $(BK) --out $@ --figures $(RUN)/figures/baseline
-
-$(RUN)/agent.h5:
-	$(RK) train-agent --state dynamics --steps $(AGENT_STEPS) --seed $(SEED) --eval-every $(EVAL_EVERY) \
-	    --learning-starts $(LEARNING_STARTS) $(BK) --out $@ $(REBUILD)
-$(RUN)/agent_eval.h5: $(RUN)/agent.h5
-	$(RK) evaluate --force $< --episodes $(EPISODES) --steps 5 $(BK) --out $@ \
-	    --video $(RUN)/figures/agent_episode.png
-$(RUN)/agent_vision_eval.h5: $(RUN)/agent.h5 $(RUN)/vision.h5
-	$(RK) evaluate --force $< --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) --height $(HEIGHT) \
-	    --episodes $(VISION_EPISODES) --steps 5 $(BK) --out $@
-
-# A browser-playable video (H.264) of the run's agent centring the target where the run's own
-# retina and ResNet locate it: camera, cortical and back-projected images, step by step.
-replay: $(RUN)/replay.mp4
-$(RUN)/replay.mp4: $(RUN)/agent.h5 $(RUN)/vision.h5
-	$(RK) evaluate $(RUN)/agent.h5 --locator vision --vision $(RUN)/vision.h5 --width $(WIDTH) \
-	    --height $(HEIGHT) --episodes 2 --steps 5 --video $@ --video-episodes 2
-
-$(RUN)/exported/.done: $(RUN)/vision_eval.h5 $(RUN)/agent_eval.h5 $(RUN)/agent_vision_eval.h5 $(BASELINE)
-	$(RK) export --force $(RUN)/vision.h5 --format torchscript --out $(RUN)/exported
-	$(RK) export --force $(RUN)/agent.h5 --format onnx --out $(RUN)/exported
-	$(RK) zoo add resnet64_retina $(RUN)/vision.h5 -e $(RUN)/vision_eval.h5 --root $(RUN)/zoo \
-	    --description "ResNet64 on cortical images"
-	$(RK) zoo add ddpg_dynamics $(RUN)/agent.h5 -e $(RUN)/agent_eval.h5 -e $(RUN)/agent_vision_eval.h5 \
-	    --root $(RUN)/zoo --description "DDPG on [u, v, x, y]"
-	touch $@
 
 # The docs site into site/ (mkdocs.yml; --strict: a broken link or a missing page fails it). The
 # CLI reference is generated from the Typer app as it builds. CI runs it.
@@ -225,25 +157,6 @@ lerobot-check: install
 	    --height 40 --renderer tiny --out $(LEROBOT_SOURCE)
 	$(RK) export-dataset $(LEROBOT_SOURCE) --format lerobot --out $(LEROBOT_CHECK)/lerobot --force
 	$(LEROBOT_VENV)/bin/python tests/lerobot_reader_check.py $(LEROBOT_CHECK)/lerobot $(LEROBOT_SOURCE)
-
-# The demo's models are tiny (minutes of training); the zoo's are the real results. Run the zoo's
-# dynamics agent by the paper's protocol (fewer episodes) with the oracle, the cube-only locator,
-# and the any-object locator on shapes it never saw (25 fixations per frame, as RESULTS.md has it),
-# so a newcomer sees both side by side.
-ZOO := model_cards
-ZOO_EPISODES ?= 30
-zoo-reference: install
-	@mkdir -p $(RUN)/zoo_reference
-	@echo "== the zoo's reference models ($(ZOO_EPISODES) episodes x 5 steps; RESULTS.md: 100) =="
-	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --episodes $(ZOO_EPISODES) --steps 5 \
-	    --out $(RUN)/zoo_reference/oracle.h5
-	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
-	    --vision $(ZOO)/resnet64_retina/resnet64_retina.h5 --width 320 --height 200 \
-	    --episodes $(ZOO_EPISODES) --steps 5 --out $(RUN)/zoo_reference/cube_only.h5
-	$(RK) evaluate --force $(ZOO)/ddpg_dynamics/ddpg_dynamics.h5 --locator vision \
-	    --vision $(ZOO)/resnet64_retina_anyobject/resnet64_retina_anyobject.h5 --width 320 \
-	    --height 200 --object random-test --fixations 25 --episodes $(ZOO_EPISODES) --steps 5 \
-	    --out $(RUN)/zoo_reference/anyobject_unseen.h5
 
 # The runs behind RESULTS.md's tables, one experiment file each (experiments/*.yaml; days on
 # this 2-core CPU: each run does only what is missing or stale, and resumes what was cut

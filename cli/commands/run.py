@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.table import Table
 
 from retinakit_cli.app import handle_errors, out_console
 from retinakit_cli.backend_options import ray_address_option
@@ -36,6 +37,7 @@ def run_command(
     stages.vision.config.epochs=2 --dry-run`.
     """
     from retinakit.experiments import build_plan, decide, load_experiment, run_plan
+    from retinakit.experiments.runner import results
 
     exp = load_experiment(experiment, params or [])
     plan = build_plan(exp)
@@ -48,6 +50,14 @@ def run_command(
             out_console.print(f"  {verb}  {step.instance.name:<{width}}  {step.reason}")
         return
     ran = run_plan(plan, steps, backend=backend, ray_address=ray_address)
+    rows = results(plan)
+    if rows:
+        table = Table(title=f"{exp.name}: evaluations", title_justify="left", show_header=False)
+        table.add_column(style="bold")
+        table.add_column()
+        for name, text in rows:
+            table.add_row(name, text)
+        out_console.print(table)
     skipped = len(steps) - len(ran)
     out_console.print(f"{exp.name}: {len(ran)} stages run, {skipped} up to date or skipped; "
                       f"artifacts in {exp.out_dir}")

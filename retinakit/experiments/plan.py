@@ -297,10 +297,15 @@ class _Idents:
     def __call__(self, path: Path, artifact: bool) -> str | None:
         path = Path(path)
         if path not in self._seen:
-            try:
-                self._seen[path] = read_info(path).id if artifact else file_sha256(path)
-            except (RetinakitError, OSError):
-                self._seen[path] = None
+            ident = None
+            if artifact or path.suffix == ".h5":  # e.g. a figure's image: a PNG or images.h5
+                try:
+                    ident = read_info(path).id
+                except (RetinakitError, OSError):
+                    ident = None
+            if ident is None and not artifact and path.is_file():
+                ident = file_sha256(path)
+            self._seen[path] = ident
         return self._seen[path]
 
 
@@ -408,7 +413,7 @@ def decide(plan: Plan, only: Sequence[str] = ()) -> list[Step]:
     exp = plan.experiment
     for name in only:
         if name not in exp.stages:
-            raise ConfigError(f"--only: {did_you_mean('stage', name, exp.stages)}")
+            raise ConfigError(f"{exp.path}: --only: {did_you_mean('stage', name, exp.stages)}")
     wanted: set[str] | None = None
     if only:
         wanted = set()

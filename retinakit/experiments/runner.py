@@ -11,6 +11,7 @@ written beside the run first, as ``<out_dir>/config.yaml``.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -225,6 +226,45 @@ def run_plan(plan: Plan, steps: Sequence[Step], *, backend: str = "local",
     return ran
 
 
+#: The headline metrics of an evaluation, by its subject's kind, for the table after a run.
+HEADLINES = {
+    "agent": (("mean_reward", "std_reward", "reward {:.3f} ± {:.3f}"),
+              ("success_rate", None, "centred {:.0%}"),
+              ("final_error_px_mean", None, "final error {:.1f} px")),
+    "vision_model": (("mean_error_px", None, "mean error {:.2f} px"),
+                     ("median_error_px", None, "median {:.2f} px"), ("mse", None, "MSE {:.5f}")),
+}
+
+
+def results(plan: Plan) -> list[tuple[str, str]]:
+    """(stage, headline metrics) of every evaluation the plan's stages have written, in plan
+    order: what a run shows at its end (Table V's reward, a locator's pixel error)."""
+    import h5py
+
+    from retinakit.artifacts import read_info
+
+    rows = []
+    for inst in plan.instances.values():
+        if not inst.kind.writes_artifact or not inst.out.is_file():
+            continue
+        try:
+            if read_info(inst.out).kind != "evaluation":
+                continue
+            with h5py.File(inst.out, "r") as fh:
+                metrics = json.loads(fh.attrs.get("metrics", "{}"))
+        except (RetinakitError, OSError, ValueError):
+            continue
+        kind = "vision_model" if "mean_error_px" in metrics else "agent"
+        parts = []
+        for key, std, text in HEADLINES[kind]:
+            if isinstance(metrics.get(key), (int, float)):
+                values = [metrics[key]] + ([metrics.get(std, 0.0)] if std else [])
+                parts.append(text.format(*values))
+        if parts:
+            rows.append((inst.name, ", ".join(parts)))
+    return rows
+
+
 def check_reference(plan: Plan) -> None:  # pragma: no cover - convenience for recipes' tests
     """Raise a one-line error naming the first instance whose config is not what its
     ``reference`` artifact records."""
@@ -237,4 +277,5 @@ def check_reference(plan: Plan) -> None:  # pragma: no cover - convenience for r
                                  f"{inst.spec.reference}: {'; '.join(changes)}")
 
 
-__all__ = ["KINDS", "PlanView", "check_reference", "run_plan", "run_step", "write_resolved"]
+__all__ = ["KINDS", "PlanView", "check_reference", "results", "run_plan", "run_step",
+           "write_resolved"]

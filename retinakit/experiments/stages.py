@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from retinakit.agent.evaluate import EvaluateAgentConfig
+from retinakit.agent.tracking import TrackConfig
 from retinakit.agent.train import TrainAgentConfig
 from retinakit.artifacts import OnExisting, partial_path_for
 from retinakit.backends import Backend
@@ -247,6 +248,13 @@ def _run_evaluate_agent(call: StageCall) -> None:
                    on_existing=call.on_existing)
 
 
+def _run_track(call: StageCall) -> None:
+    from retinakit.agent.tracking import track, write_tracking
+
+    result = track(call.config)
+    write_tracking(call.config, result, call.out, on_existing=OnExisting.FORCE)
+
+
 def _run_export(call: StageCall) -> None:
     from retinakit.zoo.export import export_model
 
@@ -316,6 +324,10 @@ for _kind in (
               "an agent by the paper's Table V protocol (retinakit evaluate AGENT)",
               {"agent": Slot("agent", required=True), "vision": Slot("vision")},
               resumable=True, side_outputs=("video",), not_compared=_HOW),
+    StageKind("track", TrackConfig, _run_track,
+              "an agent following a moving object in closed loop (retinakit track)",
+              {"agent": Slot("agent", required=True), "vision": Slot("vision")},
+              side_outputs=("video",), not_compared=(*_HOW, "threads")),
     StageKind("export", ExportConfig, _run_export,
               "TorchScript / ONNX / SB3 export with its card (retinakit export)",
               {"artifact": Slot("artifact", required=True)}, out_field="out", suffix="",
