@@ -1,6 +1,8 @@
 # The docs site: `make docs` builds it into site/ (mkdocs build --strict: a broken link or a
 # missing page fails the build; .ci/run runs it). The CLI reference is generated from the Typer
-# app at build time (docs/hooks/cli_reference.py), the API reference by mkdocstrings.
+# app at build time (docs/hooks/cli_reference.py), the artifact pages, the zoo and the results
+# page from the code and the repository (docs/hooks/repo_pages.py), the API reference by
+# mkdocstrings.
 site_name: retinakit
 site_description: Software-retina hand-eye coordination - datasets, retina, ResNets, DDPG agents
 docs_dir: docs
@@ -23,8 +25,10 @@ plugins:
             members_order: source
 hooks:
   - docs/hooks/cli_reference.py
+  - docs/hooks/repo_pages.py
 markdown_extensions:
   - admonition
+  - attr_list
   - tables
   - toc:
       permalink: true
@@ -37,10 +41,25 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tutorials:
+      - Reproduce Table V: tutorials/reproduce-table-v.md
+      - Use a Glasgow retina file: tutorials/glasgow-retina.md
+      - Scale out with Ray: tutorials/ray.md
+      - Long runs on a small machine: tutorials/long-runs.md
+      - Track a moving object: tutorials/tracking.md
       - Datasets for LeRobot and Minari: tutorials/export-dataset.md
   - Concepts:
+      - The retina: concepts/retina.md
+      - Artifacts:
+          - concepts/artifacts/index.md
+          - images: concepts/artifacts/images.md
+          - cortical: concepts/artifacts/cortical.md
+          - retina: concepts/artifacts/retina.md
+          - vision_model: concepts/artifacts/vision_model.md
+          - agent: concepts/artifacts/agent.md
+          - evaluation: concepts/artifacts/evaluation.md
+      - The zoo: concepts/zoo.md
       - Design: design.md
-      - Artifacts: concepts/artifacts.md
+  - Results: results.md
   - Reference:
       - CLI: reference/cli.md
       - API: reference/api.md

@@ -1,6 +1,6 @@
 """The one place that writes and reads retinakit's versioned HDF5 artifacts.
 
-Every artifact is an HDF5 file whose root attributes follow one contract (see DESIGN.md):
+Every artifact is an HDF5 file whose root attributes follow one contract (see docs/design.md):
 ``format`` ("retinakit"), ``kind``, ``schema_version``, ``id``, ``created_utc``, ``config``
 (JSON), ``software`` (JSON), ``parents`` (JSON list of ``{kind, id, path, sha256}``) and ``seed``.
 

@@ -12,17 +12,19 @@ from tests.cli_entry import use_checkout_cli
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 use_checkout_cli()  # `import retinakit_cli` loads this checkout's cli/ (see tests/cli_entry.py)
 
-#: The shared reference data (RetinaVision tables), present beside the project on dev machines.
-SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+#: A folder of RetinaVision's data files (ret50k_loc.pkl, 8k_loc.pkl, 50k_tessellation.mat,
+#: 8k_cort_leftloc.pkl): not shipped (no licence is stated); the tests that compare against them
+#: run where this variable names such a folder, and skip elsewhere.
+RETINAVISION_DATA = "RETINAKIT_RETINAVISION_DATA"
 
 
 @pytest.fixture
 def shared_reference() -> Path:
-    """Path of ../shared/reference/retinavision, or skip when ../shared is absent."""
-    path = SHARED / "reference" / "retinavision"
-    if not path.is_dir():
-        pytest.skip("../shared/reference/retinavision is not present")
-    return path
+    """The folder $RETINAKIT_RETINAVISION_DATA names, or skip when it is unset or absent."""
+    folder = os.environ.get(RETINAVISION_DATA)
+    if not folder or not Path(folder).is_dir():
+        pytest.skip(f"RetinaVision's data: set {RETINAVISION_DATA} to a folder that holds it")
+    return Path(folder)
 
 
 def start_local_ray(ray) -> None:

@@ -82,7 +82,7 @@ TRAIN_LOCATORS = ("oracle", "threshold")
 
 @dataclass
 class TrainAgentConfig:
-    """Options of :func:`train_agent` (defaults: the paper's, DESIGN.md "Agent")."""
+    """Options of :func:`train_agent` (defaults: the paper's, docs/design.md "Agent")."""
 
     #: "dynamics" ([u, v, x, y] from a locator), "features" (ResNet features + x, y) or
     #: "features+uv" (ResNet features + the ResNet's (u, v) + x, y).

@@ -34,7 +34,7 @@ from retinakit.retina.receptive_fields import gaussian_kernels
 
 @dataclass(frozen=True)
 class CorticalRules:
-    """Parameters of the cortical mapping (defaults: DESIGN.md / Ozimek's RetinaVision)."""
+    """Parameters of the cortical mapping (defaults: docs/design.md / Ozimek's RetinaVision)."""
 
     #: Shift of each hemifield's polar centre away from the vertical meridian, in px.
     alpha: float = 15.0

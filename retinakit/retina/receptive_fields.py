@@ -1,6 +1,6 @@
 """Gaussian receptive fields: from a tessellation to a node table and a sparse sampling matrix.
 
-Rules (DESIGN.md, after Ozimek et al.): ``dist_5`` is the mean distance of a node to its 5
+Rules (docs/design.md, after Ozimek et al.): ``dist_5`` is the mean distance of a node to its 5
 nearest neighbours; the tessellation is scaled so that the smallest ``dist_5`` among the ~20
 most central nodes is 1 px; ``sigma = 0.5 * dist_5``; kernel width
 ``max(3, ceil(2.4 * dist_5))``; each Gaussian is normalised to sum 1, and near the image edge
@@ -31,7 +31,7 @@ NODE_COLUMNS = ("x", "y", "dist_5", "sigma", "width")
 
 @dataclass(frozen=True)
 class FieldRules:
-    """How receptive fields follow from a tessellation (defaults: DESIGN.md)."""
+    """How receptive fields follow from a tessellation (defaults: docs/design.md)."""
 
     #: Smallest dist_5 (px) among the most central nodes after scaling.
     min_dist5: float = 1.0

@@ -39,7 +39,7 @@ SHIPPED = {"50k": "ssnn_50000_seed0.npy", "8k": "ssnn_8000_seed0.npy"}
 
 @dataclass(frozen=True)
 class SSNNConfig:
-    """Parameters of the SSNN tessellation generator (defaults: DESIGN.md / Balasuriya)."""
+    """Parameters of the SSNN tessellation generator (defaults: docs/design.md / Balasuriya)."""
 
     #: Number of nodes.
     nodes: int = 50000
