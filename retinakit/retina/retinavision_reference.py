@@ -30,7 +30,7 @@ Per-node Python loops: slow (seconds for 50k nodes), for tests and measurements 
 retina regenerated from its tessellation, against ``retina import`` of its node table with
 each ``--centres``, on a photograph and a noise image::
 
-    python -m retinakit.retina.retinavision_reference --reference ../shared/reference/retinavision \
+    python -m retinakit.retina.retinavision_reference --reference "$RETINAKIT_RETINAVISION_DATA" \
         --out results/retinavision/agreement.json
 """
 
