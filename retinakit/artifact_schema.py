@@ -136,6 +136,10 @@ _RETINA_ATTRIBUTES: tuple[Entry, ...] = (
     Entry("cortical_scale", "the cortical image size factor stored with it", "float"),
     Entry("source", 'where the nodes came from: "shipped:50k", a file, "retinavision:8k_loc.pkl"',
           "str"),
+    Entry("centres", 'where an import centres its Gaussians (`retina import --centres`): '
+          '"subpixel" (each node\'s true position, as RetinaVision\'s own kernels) or "rounded" '
+          "(the node table's x, y, rounded to the kernel grid)", "str",
+          when="retinas imported since the option (#58)"),
 )
 
 _VISION_DATASETS: tuple[Entry, ...] = (

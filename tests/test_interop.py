@@ -156,6 +156,9 @@ def test_import_samples_with_retinavision_kernels(tmp_path):
     from retinakit.artifacts import read_info
 
     assert read_info(tmp_path / "imported.h5", "retina").config["centres"] == "subpixel"
+    from tests.test_artifact_schema import check
+
+    check(tmp_path / "imported.h5")  # its `centres` attribute is in the retina's schema
     ref = rv.sample(image, loc, rv.kernels(loc, offsets), fix)
     on_image = _agrees(retina, image, ref)
     assert 100 < on_image.sum() < len(loc)
