@@ -94,7 +94,7 @@ def zoo_page() -> tuple[str, list[tuple[str, Path]]]:
     for m in index:
         metrics = ", ".join(f"{k} {_metric(v)}" for k, v in m["metrics"].items()
                             if not k.endswith("_std"))
-        first = m["description"].split(";")[0].split(". ")[0]
+        first = re.split(r"(?<!Fig)\. ", m["description"].split(";")[0])[0]
         lines.append(f"| [`{m['name']}`](#{m['name']}) | {m['kind']} | {_cell(first)} | "
                      f"{metrics} |")
     for m in index:
