@@ -12,7 +12,8 @@ OBJECT_HELP = (
     "relative to pybullet_data, e.g. sphere_small.urdf); a set drawn from per episode: "
     "primitives (boxes, cylinders, spheres, capsules of 2-12 cm), random-train / random-test "
     "(pybullet_data's random_urdfs split 80/20 by index), random (all), mesh-objects (duck, "
-    "teddy), train (primitives + random-train); or a comma list of these."
+    "teddy), train (primitives + random-train), awkward-train / awkward-test (L-, T-shapes, "
+    "arms / mugs, U-shapes, pybullet_data's mug); or a comma list of these."
 )
 TABLE_HELP = (
     "The table top: default (pybullet_data's wood), train, procedural, textured, cluttered or "
@@ -31,6 +32,16 @@ def object_option(default: str | None = "cube") -> Any:
 def object_scale_option() -> Any:
     return typer.Option(1.0, "--object-scale",
                         help="Uniform scale of a URDF or mesh file given to --object.")
+
+
+def label_centre_option() -> Any:
+    """``--label-centre``: which point of an object its label, reward and "centred" follow."""
+    return typer.Option(
+        "core", "--label-centre",
+        help="The object's centre (labels, reward, centred): core (the middle of its body seen "
+             "from above, thin handles and arms left out), box (its bounding box's centre: the "
+             "label before issue #58), silhouette, hull or inscribed; see "
+             "docs/concepts/object-centre.md. Alike for the cube and primitives.")
 
 
 def colour_option() -> Any:

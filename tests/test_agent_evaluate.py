@@ -468,3 +468,26 @@ def test_cli_evaluate_agent(agent, tmp_path):
     assert res.exit_code == 1 and "--data: only used for vision models" in res.output
     res = runner.invoke(app, ["evaluate", "--help"])
     assert res.exit_code == 0 and "--locator" in res.output and "Table V" in res.output
+
+
+def test_the_benchmark_reports_every_shape_family_and_the_worst(agent, tmp_path):
+    cfg = EvaluateAgentConfig(agent=str(agent), object="cube,awkward-test", episodes=6, steps=1)
+    result = evaluate_agent(cfg, show_progress=False)
+    m = result.metrics
+    families = [r["family"] for r in m["by_family"]]
+    assert families[0] == "cube" and set(families[1:]) <= {"handle", "ushape", "mug"}
+    assert len(families) > 2 and sum(r["episodes"] for r in m["by_family"]) == 12
+    worst = min(m["by_family"], key=lambda r: (r["success_rate"], r["mean_reward"]))
+    assert m["worst_family"] == worst
+    assert m["family_mean"]["success_rate"] == pytest.approx(
+        np.mean([r["success_rate"] for r in m["by_family"]]))
+    # an evaluation resumed from its kept episodes reports the same families
+    out = tmp_path / "families.h5"
+    evaluate_agent(cfg, show_progress=False, out=out)
+    with open_artifact(out, "evaluation") as fh:
+        assert json.loads(fh.attrs["metrics"])["by_family"] == m["by_family"]
+        assert json.loads(fh.attrs["config"])["label_centre"] == "core"
+    res = runner.invoke(app, ["evaluate", str(agent), "--object", "cube,awkward-test",
+                              "--episodes", "6", "--steps", "1", "--label-centre", "box"])
+    assert res.exit_code == 0, res.output
+    assert "by shape family (worst: " in res.output and "mean over families" in res.output

@@ -19,6 +19,7 @@ from retinakit_cli.backend_options import (
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 from retinakit_cli.scene_options import (
     colour_option,
+    label_centre_option,
     object_option,
     object_scale_option,
     parse_colour_option,
@@ -46,6 +47,7 @@ def collect_command(
                                  help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
     object_: str = object_option(None),
     object_scale: float = object_scale_option(),
+    label_centre: str = label_centre_option(),
     colour: str = colour_option(),
     randomise: str = typer.Option(
         None, "--randomise",
@@ -112,7 +114,7 @@ def collect_command(
 
     config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
                            object=object_ or "cube", object_scale=object_scale,
-                           colour=parse_colour_option(colour),
+                           label_centre=label_centre, colour=parse_colour_option(colour),
                            randomise=parse_factors(randomise), table=table,
                            episode_length=episode_length, arm_mesh=arm_mesh,
                            noise_sigma=noise_sigma,

@@ -28,6 +28,7 @@ from retinakit_cli.scene_options import (
     OBJECT_HELP,
     colour_option,
     fixations_option,
+    label_centre_option,
     object_scale_option,
     parse_colour_option,
     parse_factors,
@@ -121,7 +122,8 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         vision=None if options.get("vision") is None else str(options["vision"]),
         episodes=options["episodes"], steps=options["steps"],
         object=",".join(objects) or "cube", second_object=options["second_object"],
-        object_scale=options["object_scale"], colour=parse_colour_option(options["colour"]),
+        object_scale=options["object_scale"], label_centre=options["label_centre"],
+        colour=parse_colour_option(options["colour"]),
         table=options["table"], randomise=parse_factors(options["randomise"]),
         seed=options["seed"],
         agent_seed=options["agent_seed"], snapshot=options["snapshot"],
@@ -167,6 +169,18 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
                            f"{row['success_rate']:.0%}", f"{row['mean_moves_needed']:.2f}",
                            f"{row['final_error_px_mean']:.1f}")
         out_console.print(groups)
+    if len(m.get("by_family", [])) > 1:
+        families = Table(title="by shape family (worst: "
+                         f"{m['worst_family']['family']}, {m['worst_family']['success_rate']:.0%}"
+                         f" centred; mean over families {m['family_mean']['success_rate']:.0%})",
+                         title_justify="left")
+        for col in ("family", "episodes", "reward (Table V)", "centred"):
+            families.add_column(col, justify="right")
+        for row in m["by_family"]:
+            families.add_row(row["family"], str(row["episodes"]),
+                             f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                             f"{row['success_rate']:.0%}")
+        out_console.print(families)
     if options.get("by_object"):
         objects = Table(title="by target object", title_justify="left")
         for col in ("object", "episodes", "reward (Table V)", "centred"):
@@ -239,6 +253,7 @@ def evaluate(
                                    help="agent: a set (e.g. random-test, mesh-objects), added to "
                                         "--object's entries."),
     object_scale: float = object_scale_option(),
+    label_centre: str = label_centre_option(),
     colour: str = colour_option(),
     table_: str = table_option(),
     randomise: str = typer.Option(None, "--randomise",
@@ -334,6 +349,7 @@ def evaluate(
             "object": object_,
             "object_set": object_set,
             "object_scale": object_scale,
+            "label_centre": label_centre,
             "colour": colour,
             "table": table_,
             "randomise": randomise,

@@ -11,7 +11,11 @@ other tables or a second object test how it generalises.
 The generalisation benchmark: ``object`` may be a comma list (``cube,duck,teddy,random-test``);
 each entry is a *group* of ``episodes`` episodes (the same seeds for every group), reported on
 its own (``metrics["by_group"]``) and together; ``metrics["by_object"]`` has every distinct
-target (the members of a set) with its episodes, reward and success rate, and where the table
+target (the members of a set) with its episodes, reward and success rate,
+``metrics["by_family"]`` the same per shape family (the cube, each primitive shape, each
+procedural family such as ell or handle, random-train / random-test, each named file) with
+``metrics["worst_family"]`` (the family centred least often) and ``metrics["family_mean"]``
+(the mean of the families' success rates, each family weighing alike), and where the table
 top is drawn from a set (``table="test"``) ``metrics["by_table"]`` (and each group's) has every
 table top the same way. With a second
 object, where the final view centre is (the paper: the agent "centred roughly in the middle"
@@ -78,6 +82,7 @@ from retinakit.artifacts import (
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.integrity import require_finite
+from retinakit.sim.centre import DEFAULT_LABEL_CENTRE
 from retinakit.sim.objects import check_objects
 from retinakit.video import VideoFrame, check_video_path, locator_retina, write_video
 
@@ -114,6 +119,8 @@ class EvaluateAgentConfig:
     object_scale: float = 1.0
     colour: tuple[float, float, float] | None = None
     table: str = "default"
+    #: Which point of the target its reward and "centred" follow (``retinakit.sim.centre``).
+    label_centre: str = DEFAULT_LABEL_CENTRE
     randomise: tuple[str, ...] = ()
     #: Episode i uses seed + i.
     seed: int = DEFAULT_EVAL_SEED
@@ -174,7 +181,7 @@ class EvaluateAgentConfig:
     def scene_extra(self) -> dict[str, Any]:
         """HandEyeConfig fields of the scene beyond the objects."""
         return {"object_scale": self.object_scale, "colour": self.colour, "table": self.table,
-                "randomise": self.randomise}
+                "randomise": self.randomise, "label_centre": self.label_centre}
 
     def scene_config(self, group: str):
         """The environment's config for one group (raises ConfigError for a bad option)."""
@@ -274,6 +281,19 @@ def by_object(records: list[EpisodeRecord], key: str = "object") -> list[dict[st
                      "std_reward": float(rewards.std()),
                      "success_rate": float(np.mean([r.success for r in mine]))})
     return rows
+
+
+def by_family(records: list[EpisodeRecord]) -> dict[str, Any]:
+    """The benchmark's per-shape-family report: ``by_family`` (rows as :func:`by_object`, keyed
+    by ``family``), ``worst_family`` (the row centred least often; ties: the lower reward) and
+    ``family_mean`` (the mean success rate and reward over families, each family weighing
+    alike, so a family drawn rarely counts as much as a common one)."""
+    rows = by_object(records, key="family")
+    worst = min(rows, key=lambda r: (r["success_rate"], r["mean_reward"]))
+    return {"by_family": rows, "worst_family": worst,
+            "family_mean": {"success_rate": float(np.mean([r["success_rate"] for r in rows])),
+                            "mean_reward": float(np.mean([r["mean_reward"] for r in rows])),
+                            "families": len(rows)}}
 
 
 def by_table(records: list[EpisodeRecord]) -> dict[str, list[dict[str, Any]]]:
@@ -569,6 +589,7 @@ def _run_ranges(cfg: EvaluateAgentConfig, agent: AgentModel, locator: str, visio
             metrics["by_group"].append({"object": group, **summarise(mine, image_size),
                                         **by_table(mine)})
     metrics["by_object"] = by_object(records)
+    metrics.update(by_family(records))
     metrics.update(by_table(records))
     two = two_object_measures(records)
     if two:
@@ -691,6 +712,7 @@ class _EpisodeRows:
             "start_uv": np.asarray(start, np.float32),
             "has_start_uv": np.uint8(record.start_uv is not None),
             "object": np.bytes_(str(info.get("object", "")).encode()[:KEPT_NAME_BYTES]),
+            "family": np.bytes_(str(info.get("family", "")).encode()[:KEPT_NAME_BYTES]),
             "table": np.bytes_(str(info.get("table", "")).encode()[:KEPT_NAME_BYTES]),
             "ee_xy": np.asarray(info.get("ee_xy", (np.nan, np.nan)), np.float32).reshape(2),
             "objects_xyz": np.asarray(info.get("objects_xyz", np.full((1, 3), np.nan)),
@@ -706,7 +728,8 @@ class _EpisodeRows:
         for name in rows[0]:
             values = [row[name] for row in rows]
             if name not in self.group:
-                dtype = f"S{KEPT_NAME_BYTES}" if name in ("object", "table") else values[0].dtype
+                dtype = (f"S{KEPT_NAME_BYTES}" if name in ("object", "table", "family")
+                         else values[0].dtype)
                 create_rows(self.group, name, np.shape(values[0]), dtype, compression=None)
             append_rows(self.group[name], np.asarray(values, dtype=self.group[name].dtype))
         done = int(self.fh.attrs["rows_done"]) + len(records)
@@ -719,7 +742,9 @@ class _EpisodeRows:
         if done == 0:
             return [], [], (0, 0), 0
         col = {name: self.group[name][:done] for name in self.group}
-        for name in ("object", "table"):
+        if "family" not in col:  # kept before families were: named by their objects
+            col["family"] = col["object"]
+        for name in ("object", "table", "family"):
             col[name] = [bytes(v).decode(errors="replace") for v in col[name]]
         records = []
         for i in range(done):
@@ -733,6 +758,7 @@ class _EpisodeRows:
                 start_uv=col["start_uv"][i] if col["has_start_uv"][i] else None,
                 seen_uv=list(col["seen_uv"][i]) if "seen_uv" in col else [],
                 final_info={"object": col["object"][i], "table": col["table"][i],
+                            "family": col["family"][i],
                             "ee_xy": col["ee_xy"][i], "objects_xyz": col["objects_xyz"][i]},
             ))
         size = (int(self.fh.attrs["image_width"]), int(self.fh.attrs["image_height"]))

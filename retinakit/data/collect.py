@@ -62,6 +62,7 @@ from retinakit.backends import Backend, ordered_map, prepare, with_backend
 from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError, RetinakitError
 from retinakit.progress import progress_bar, terminate_as_interrupt
+from retinakit.sim.centre import DEFAULT_LABEL_CENTRE
 from retinakit.sim.config import ARM_MESHES, RENDERERS
 from retinakit.sim.objects import check_objects
 from retinakit.sim.reward import centring_reward
@@ -86,6 +87,9 @@ class CollectConfig:
     object: str = "cube"
     #: Uniform scale of a URDF or mesh file named by ``object``.
     object_scale: float = 1.0
+    #: Which point of the object the labels follow (``retinakit.sim.centre``); recorded, so a
+    #: dataset keeps its meaning (one that records none used "box").
+    label_centre: str = DEFAULT_LABEL_CENTRE
     #: RGB colour (0-1) of the target; None: its own (the cube and primitives are blue).
     colour: tuple[float, float, float] | None = None
     #: Domain randomisation factors drawn per episode (objects, colours, table, light, camera;
@@ -338,6 +342,7 @@ def sim_config(config: CollectConfig):
     return HandEyeConfig(
         width=config.width, height=config.height, observation="dynamics", locator="oracle",
         renderer=config.renderer, object=config.object, object_scale=config.object_scale,
+        label_centre=config.label_centre,
         colour=config.colour, randomise=config.randomise, table=config.table,
         arm_mesh=config.arm_mesh, max_episode_steps=config.episode_length,
     )

@@ -18,6 +18,7 @@ import numpy as np
 from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.sim.appearance import FACTORS, TABLE_SETS, parse_table
+from retinakit.sim.centre import DEFAULT_LABEL_CENTRE, LABEL_CENTRES
 from retinakit.sim.motion import MOTIONS as OBJECT_MOTIONS
 from retinakit.sim.objects import BLUE, CUBE_HALF, parse_objects
 
@@ -58,6 +59,13 @@ class HandEyeConfig:
     #: Uniform scale of a URDF or mesh file named by ``object`` (members of sets are scaled
     #: to 2-15 cm by themselves).
     object_scale: float = 1.0
+    #: Which point of an object is its centre (the label, the reward, "centred", the clamp;
+    #: ``centre.py``): "core" (the middle of its body seen from above, thin handles and arms
+    #: left out; always over the object), "box" (its bounding box's centre: the label before
+    #: issue #58, and what artifacts that record no label_centre meant), "silhouette" (the
+    #: centroid of its top-down silhouette), "hull" (its convex hull's) or "inscribed" (the
+    #: centre of the largest circle inside the silhouette). The cube and primitives: all alike.
+    label_centre: str = DEFAULT_LABEL_CENTRE
     #: RGB colour (0-1) of the target; None keeps the object's own colours (the cube and the
     #: primitives are blue). Colour thresholding is only promised for the blue cube.
     colour: tuple[float, float, float] | None = None
@@ -193,6 +201,9 @@ class HandEyeConfig:
                 f"spawn_region: expected (x_min, x_max, y_min, y_max), found {self.spawn_region!r}")
         require(len(self.reach) == 2 and 0 <= self.reach[0] < self.reach[1],
                 f"reach: expected (min, max) with 0 <= min < max, found {self.reach!r}")
+        require(self.label_centre in LABEL_CENTRES,
+                f"label_centre: expected one of {', '.join(LABEL_CENTRES)}, "
+                f"found {self.label_centre!r}")
         require(self.centred_tolerance > 0,
                 f"centred_tolerance: expected > 0, found {self.centred_tolerance!r}")
         require(isinstance(self.ik_iterations, int) and self.ik_iterations >= 1,

@@ -43,7 +43,8 @@ class HandEyeEnv(gym.Env):
     effector); "image" -> {"image": uint8 (H, W, 3), "ee_xy": float32 (2,)}.
     ``info``: "oracle_uv", "object_xyz", "ee_xy", "centred", "in_view", "renderer",
     "ik_error" (metres between the reached and the requested position), "target_xy" (the
-    clamped request), "step", "object" (what the target is this episode), "table" (the table
+    clamped request), "step", "object" (what the target is this episode), "family" (its shape
+    family, ``ObjectDraw.family_name``), "table" (the table
     top's label), "objects_xyz" (centres of the target and the second object, float32 (k, 3)).
 
     A moving target (``object_motion``, ``motion.py``) moves ``object_speed * dt`` along its
@@ -195,6 +196,7 @@ class HandEyeEnv(gym.Env):
             "ik_error": float(self._ik_error),
             "step": self._steps,
             "object": self.scene.target_name,
+            "family": self.scene.target_family,
             "table": self.scene.look.table.label,
             "objects_xyz": self.scene.centres.astype(np.float32),
         }

@@ -10,8 +10,12 @@ An *object spec* is a string (``HandEyeConfig.object``, ``collect --object``, ``
   cylinders, spheres and capsules of 2-12 cm, random proportions, made procedurally),
   ``random-train`` / ``random-test`` (pybullet_data's 1000 ``random_urdfs``, split once by
   index: :func:`random_urdf_split`), ``random`` (all 1000), ``mesh-objects`` (duck, teddy:
-  test-only, never trained on) and ``train`` (primitives + random-train: the pool the
-  any-object locator is trained on);
+  test-only, never trained on), ``train`` (primitives + random-train: the pool the
+  any-object locator is trained on), and the awkward shapes (issue #58: objects whose box
+  centre is not their middle): ``awkward-train`` (procedural L-shapes ``ell``, T-shapes
+  ``tee``, bodies with a long arm ``arm``) and ``awkward-test`` (never trained on: procedural
+  mugs ``handle`` and U-shapes ``ushape``, and pybullet_data's mug, :data:`AWKWARD_TEST_FILES`),
+  each family also a set of its own;
 - a comma list of any of these (``primitives,cube``): each episode draws one entry uniformly,
   then a member of it.
 
@@ -58,6 +62,13 @@ SET_EXTENT = (0.02, 0.15)
 PRIMITIVE_SIZE = (0.02, 0.12)
 PRIMITIVE_SHAPES = ("box", "cylinder", "sphere", "capsule")
 MESH_SUFFIXES = (".obj", ".stl")
+#: Procedural shapes made of parts (boxes, cylinders), by family: those a locator may train on,
+#: and those held back for testing (a fix must generalise to them, not fit them).
+AWKWARD_TRAIN = ("ell", "tee", "arm")
+AWKWARD_TEST = ("handle", "ushape")
+#: pybullet_data models of awkward shape held back for testing (never trained on): a mug (a
+#: body with a handle). No pybullet_data model with a handle is in any training set.
+AWKWARD_TEST_FILES = ("objects/mug.urdf",)
 
 #: The named sets: name -> what it holds.
 SETS = {
@@ -70,6 +81,15 @@ SETS = {
     "random": f"all {N_RANDOM_URDFS} pybullet_data random_urdfs",
     "mesh-objects": "duck and teddy (test only, never trained on)",
     "train": "primitives + random-train (the any-object locator's training pool)",
+    "awkward-train": "procedural L-shapes (ell), T-shapes (tee) and bodies with a long arm "
+                     "(arm), 2-19 cm",
+    "awkward-test": "procedural mugs (handle), U-shapes (ushape) and pybullet_data's "
+                    f"{', '.join(AWKWARD_TEST_FILES)} (test only, never trained on)",
+    "ell": "procedural L-shapes: two bars of one thickness meeting at a corner",
+    "tee": "procedural T-shapes: a bar and a stem from its middle",
+    "arm": "procedural bodies with a long arm: a flat cylinder with a thin bar out of its side",
+    "handle": "procedural mugs: a cylinder with a handle (test only, never trained on)",
+    "ushape": "procedural U-shapes: a bar with two prongs (test only, never trained on)",
 }
 BUILTINS = ("cube", "duck", "teddy")
 
@@ -101,7 +121,7 @@ class ObjectDraw:
 
     #: What it is, for labels and tables: "cube", "duck", a file, or "box 0.050x0.031x0.080".
     name: str
-    #: "cube", "urdf", "mesh" or "primitive".
+    #: "cube", "urdf", "mesh", "primitive" or "compound" (procedural, made of parts).
     kind: str
     #: The file (urdf, mesh), resolved.
     path: str = ""
@@ -117,6 +137,21 @@ class ObjectDraw:
     default_colour: tuple[float, float, float] | None = None
     #: A member of a set: scaled into SET_EXTENT rather than refused when out of it.
     fit_to_set: bool = False
+    #: kind "compound": its parts, each (shape, dims, (x, y, z) offset in the body frame, m),
+    #: shape "box" (dims: x, y, z sides) or "cylinder" (dims: diameter, length along z).
+    parts: tuple[tuple[str, tuple[float, ...], tuple[float, float, float]], ...] = ()
+    #: The shape family it belongs to, for per-family reports; "": derived (:attr:`family_name`).
+    family: str = ""
+
+    @property
+    def family_name(self) -> str:
+        """The shape family: the cube, a primitive's shape, a compound's family, the random_urdfs
+        split it was drawn from, or a file's name without its suffix (duck, teddy, mug)."""
+        if self.family:
+            return self.family
+        if self.kind == "primitive":
+            return self.shape
+        return self.kind if self.kind == "cube" else Path(self.name).stem
 
 
 def resolve_file(spec: str) -> Path | None:
@@ -206,10 +241,20 @@ def draw_from_set(name: str, rng: np.random.Generator) -> ObjectDraw:
         return draw_primitive(rng)
     if name == "mesh-objects":
         return _fixed(("duck", "teddy")[int(rng.integers(2))], 1.0)
+    if name in ("awkward-train", "awkward-test"):
+        members = (AWKWARD_TRAIN if name == "awkward-train"
+                   else (*AWKWARD_TEST, *AWKWARD_TEST_FILES))
+        name = members[int(rng.integers(len(members)))]
+        if name in AWKWARD_TEST_FILES:
+            return ObjectDraw(name, "urdf", str(resolve_file(name)), fit_to_set=True,
+                              family=Path(name).stem)
+    if name in COMPOUND_FAMILIES:
+        return draw_compound(name, rng)
     split = {"random-train": "train", "random-test": "test", "random": "all"}[name]
     indices = random_urdf_split(split)
     rel = random_urdf(indices[int(rng.integers(len(indices)))])
-    return ObjectDraw(rel, "urdf", str(resolve_file(rel)), fit_to_set=True)
+    family = "random-test" if split == "test" else "random-train" if split == "train" else "random"
+    return ObjectDraw(rel, "urdf", str(resolve_file(rel)), fit_to_set=True, family=family)
 
 
 def draw_primitive(rng: np.random.Generator) -> ObjectDraw:
@@ -232,7 +277,82 @@ def draw_primitive(rng: np.random.Generator) -> ObjectDraw:
                       roll=np.pi / 2 if lying else 0.0, default_colour=BLUE)
 
 
+def _box(sides, at) -> tuple[str, tuple[float, ...], tuple[float, float, float]]:
+    return ("box", tuple(float(v) for v in sides), tuple(float(v) for v in at))
+
+
+def _compound_parts(family: str, rng: np.random.Generator) -> tuple:
+    """The parts of one member of a compound family (sizes in metres, drawn from ``rng``)."""
+    u = rng.uniform
+    if family == "ell":  # two bars of thickness t, outer corner at the origin
+        t, a, h = u(0.015, 0.035), u(0.06, 0.13), u(0.02, 0.05)
+        b = u(min(max(0.05, 2 * t), a), a)
+        return (_box((a, t, h), (a / 2, t / 2, 0)),
+                _box((t, b - t, h), (t / 2, t + (b - t) / 2, 0)))
+    if family == "tee":  # a bar along y, a stem along x from its middle
+        t, a, h = u(0.015, 0.035), u(0.07, 0.14), u(0.02, 0.05)
+        s, w = u(0.04, 0.10), u(0.012, max(t, 0.012))
+        return (_box((t, a, h), (0, 0, 0)), _box((s, w, h), (t / 2 + s / 2, 0, 0)))
+    if family == "arm":  # a flat cylinder with a thin bar out of its side, flush on top
+        d, h = u(0.04, 0.09), u(0.02, 0.05)
+        length, w, k = u(0.05, 0.10), u(0.008, 0.018), u(0.006, 0.015)
+        k = min(k, h)
+        return (("cylinder", (float(d), float(h)), (0.0, 0.0, 0.0)),
+                _box((length + d / 4, w, k), (d / 4 + length / 2 + d / 8, 0, h / 2 - k / 2)))
+    if family == "handle":  # a mug: a cylinder, a handle of two spokes and an upright bar
+        d, h = u(0.04, 0.08), u(0.05, 0.10)
+        reach, k, g = u(0.015, 0.035), u(0.005, 0.010), u(0.4, 0.8) * h
+        spoke = reach + d / 4
+        x_spoke = d / 4 + spoke / 2
+        return (("cylinder", (float(d), float(h)), (0.0, 0.0, 0.0)),
+                _box((k, k, g), (d / 2 + reach - k / 2, 0, 0)),
+                _box((spoke, k, k), (x_spoke, 0, g / 2 - k / 2)),
+                _box((spoke, k, k), (x_spoke, 0, -(g / 2 - k / 2))))
+    if family == "ushape":  # a bar along y and two prongs along x from its ends
+        t, a, h = u(0.015, 0.03), u(0.07, 0.13), u(0.02, 0.05)
+        s = u(0.04, 0.10)
+        return (_box((t, a, h), (0, 0, 0)),
+                _box((s, t, h), (t / 2 + s / 2, a / 2 - t / 2, 0)),
+                _box((s, t, h), (t / 2 + s / 2, -(a / 2 - t / 2), 0)))
+    raise ValueError(f"family: expected one of {', '.join(COMPOUND_FAMILIES)}, found {family!r}")
+
+
+#: The procedural families made of parts.
+COMPOUND_FAMILIES = (*AWKWARD_TRAIN, *AWKWARD_TEST)
+
+
+def draw_compound(family: str, rng: np.random.Generator) -> ObjectDraw:
+    """A member of a compound family (``ell``, ``tee``, ``arm``, ``handle``, ``ushape``), blue
+    unless a colour is set or drawn."""
+    parts = _compound_parts(family, rng)
+    size = "x".join(f"{d:.3f}" for d in parts[0][1])
+    return ObjectDraw(f"{family} {size}", "compound", parts=parts, default_colour=BLUE,
+                      family=family)
+
+
 # ------------------------------------------------------------------------------- loading
+def _compound_shapes(draw: ObjectDraw, client: int) -> tuple[int, int]:
+    c = {"physicsClientId": client}
+    types, halves, radii, lengths, frames = [], [], [], [], []
+    for shape, dims, at in draw.parts:
+        if shape == "box":
+            types.append(p.GEOM_BOX)
+            halves.append([d / 2 for d in dims])
+            radii.append(0.0)
+            lengths.append(0.0)
+        else:
+            types.append(p.GEOM_CYLINDER)
+            halves.append([0.0, 0.0, 0.0])
+            radii.append(dims[0] / 2)
+            lengths.append(dims[1])
+        frames.append(list(at))
+    collision = p.createCollisionShapeArray(types, radii=radii, halfExtents=halves,
+                                            lengths=lengths, collisionFramePositions=frames, **c)
+    visual = p.createVisualShapeArray(types, radii=radii, halfExtents=halves, lengths=lengths,
+                                      visualFramePositions=frames, **c)
+    return collision, visual
+
+
 def _primitive_shapes(draw: ObjectDraw, client: int) -> tuple[int, int]:
     c = {"physicsClientId": client}
     if draw.shape == "box":
@@ -263,8 +383,9 @@ def _create(draw: ObjectDraw, client: int, scale: float) -> int:
                                  p.createVisualShape(p.GEOM_BOX, halfExtents=half,
                                                      rgbaColor=[*BLUE, 1], **c),
                                  [0, 0, -1], **c)
-    if draw.kind == "primitive":
-        collision, visual = _primitive_shapes(draw, client)
+    if draw.kind in ("primitive", "compound"):
+        shapes = _primitive_shapes if draw.kind == "primitive" else _compound_shapes
+        collision, visual = shapes(draw, client)
         return p.createMultiBody(0.0, collision, visual, [0, 0, -1], **c)
     if draw.kind == "mesh":
         mesh = [scale] * 3

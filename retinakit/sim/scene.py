@@ -22,6 +22,7 @@ import pybullet_data
 
 from retinakit.sim._bullet import p
 from retinakit.sim.appearance import Look, TableLook
+from retinakit.sim.centre import centre_offset
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.objects import (
     ObjectDraw,
@@ -171,7 +172,8 @@ class Scene:
             p.changeVisualShape(body, link, rgbaColor=[*colour, 1.0], **c)
 
     def _place(self, index: int, xy: np.ndarray, yaw: float) -> None:
-        """Put an object on the table top at (x, y) and record its centre (AABB centre)."""
+        """Put an object on the table top at (x, y) (its box centre) and record its centre by
+        the configured label convention (``label_centre``, ``centre.py``)."""
         c = {"physicsClientId": self.client}
         body = self.objects[index]
         draw = self.draws[index]
@@ -191,6 +193,7 @@ class Scene:
             p.resetBasePositionAndOrientation(body, base.tolist(), orn, **c)
             lo, hi = body_aabb(body, self.client)
             self.centres[index] = (lo + hi) / 2
+            self.centres[index][:2] += centre_offset(draw, orn, self.config.label_centre)
 
     def spawn(self, rng: np.random.Generator) -> None:
         """Draw and place the objects uniformly in the spawn region (the second one >= 0.12 m
@@ -260,6 +263,11 @@ class Scene:
     def target_centre(self) -> np.ndarray:
         """World position of the target object's centre."""
         return self.centres[0]
+
+    @property
+    def target_family(self) -> str:
+        """The target's shape family this episode (``ObjectDraw.family_name``)."""
+        return self.draws[0].family_name if self.draws[0] is not None else ""
 
     @property
     def target_name(self) -> str:
