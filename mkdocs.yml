@@ -59,6 +59,7 @@ nav:
           - evaluation: concepts/artifacts/evaluation.md
       - The zoo: concepts/zoo.md
       - Design: design.md
+      - The object's centre: concepts/object-centre.md
   - Results: results.md
   - Reference:
       - CLI: reference/cli.md

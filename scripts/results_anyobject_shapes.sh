@@ -12,7 +12,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 RK=${RK:-.venv/bin/retinakit}
 R=${R:-runs/shapes}
-N=${N:-24000}
+N=${N:-10000}
 EPOCHS=${EPOCHS:-2}
 EPISODES=${EPISODES:-40}
 A=model_cards/ddpg_dynamics/ddpg_dynamics.h5
@@ -23,10 +23,18 @@ stage=${1:-all}
 if [ "$stage" = all ] || [ "$stage" = data ]; then
     [ -f $R/retina.h5 ] || $RK retina build --nodes 8000 --seed 0 --width 320 --height 200 \
         --out $R/retina.h5
-    $RK collect --n "$N" --seed 5800 --width 320 --height 200 --retina $R/retina.h5 --scale 0.35 \
-        --object primitives,random-train,awkward-train --label-centre core \
-        --randomise objects,colours,table,light,camera --table procedural \
-        --policy $A --policy-fraction 0.5 --policy-noise 0.1 --out $R/shapes_cortical.h5 --resume
+    # two halves (seeds 5800, 5801) that can run side by side, merged
+    for part in 0 1; do
+        $RK collect --n $((N / 2)) --seed $((5800 + part)) --width 320 --height 200 \
+            --retina $R/retina.h5 --scale 0.35 --object primitives,random-train,awkward-train \
+            --label-centre core --randomise objects,colours,table,light,camera \
+            --table procedural --policy $A --policy-fraction 0.5 --policy-noise 0.1 \
+            --out $R/shapes${part}_cortical.h5 --resume &
+        [ -n "${PARALLEL:-}" ] || wait
+    done
+    wait
+    [ -f $R/shapes_cortical.h5 ] || $RK merge $R/shapes0_cortical.h5 $R/shapes1_cortical.h5 \
+        --out $R/shapes_cortical.h5
 fi
 if [ "$stage" = all ] || [ "$stage" = train ]; then
     $RK train-vision $R/shapes_cortical.h5 --arch resnet64_coord_spatial_offset --init-from $Z \
