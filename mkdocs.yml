@@ -49,6 +49,8 @@ nav:
       - Datasets for LeRobot and Minari: tutorials/export-dataset.md
   - Concepts:
       - The retina: concepts/retina.md
+      - Objects, tables and randomisation: concepts/scenes.md
+      - Locators and agents: concepts/models.md
       - Artifacts:
           - concepts/artifacts/index.md
           - images: concepts/artifacts/images.md

@@ -7,7 +7,9 @@ cannot drift from what they describe.
 - ``concepts/zoo.md``: every model of ``model_cards/`` (its index ``zoo.json`` and each card's
   "How to get started"), with its replay strip;
 - ``results.md``: RESULTS.md, its images taken from ``docs/`` and links to other repository
-  files left as plain text (the site holds only ``docs/``).
+  files left as plain text (the site holds only ``docs/``);
+
+and, in any page, the tables it marks with ``<!-- NAME -->`` (:func:`on_page_markdown`).
 """
 
 from __future__ import annotations
@@ -144,6 +146,25 @@ def on_files(files, config):  # noqa: ARG001 - mkdocs hook signature
     return files
 
 
+def _sets_table(sets: dict[str, str], head: str) -> str:
+    lines = [f"| {head} | what it holds |", "| --- | --- |"]
+    return "\n".join(lines + [f"| `{name}` | {_cell(what)} |" for name, what in sets.items()])
+
+
 def on_page_markdown(markdown, page, config, files):  # noqa: ARG001 - mkdocs hook signature
-    """The artifacts index page's table of common attributes, from the schema."""
-    return markdown.replace("<!-- common attributes -->", common_attributes_table())
+    """Tables a page marks (``<!-- NAME -->``) filled from the code: the common attributes of
+    artifacts, the object and table-top sets, the randomisation factors."""
+    from retinakit.sim.appearance import FACTORS, TABLE_SETS
+    from retinakit.sim.objects import BUILTINS, SETS
+
+    tables = {
+        "<!-- common attributes -->": common_attributes_table,
+        "<!-- object sets -->": lambda: _sets_table(SETS, "set"),
+        "<!-- table sets -->": lambda: _sets_table(TABLE_SETS, "set"),
+        "<!-- builtin objects -->": lambda: ", ".join(f"`{b}`" for b in BUILTINS),
+        "<!-- randomise factors -->": lambda: ",".join(FACTORS),
+    }
+    for marker, make in tables.items():
+        if marker in markdown:
+            markdown = markdown.replace(marker, make())
+    return markdown
