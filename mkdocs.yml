@@ -60,6 +60,7 @@ nav:
           - agent: concepts/artifacts/agent.md
           - evaluation: concepts/artifacts/evaluation.md
       - The zoo: concepts/zoo.md
+      - Experiments: concepts/experiments.md
       - Design: design.md
       - The object's centre: concepts/object-centre.md
   - Results: results.md

@@ -28,3 +28,12 @@ def test_experiment_file_validates_without_running(path, monkeypatch, tmp_path):
     steps = decide(plan)  # reads nothing but what is in out_dir: all missing
     assert all(s.run and s.reason == "missing" for s in steps)
     assert not (tmp_path / "run").exists()  # nothing was written
+
+
+def test_the_docs_example_validates(tmp_path):
+    page = (ROOT / "docs" / "concepts" / "experiments.md").read_text()
+    example = page.split("```yaml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "tiny.yaml"
+    path.write_text(example)
+    plan = build_plan(load_experiment(path, [f"out_dir={tmp_path / 'run'}"]))
+    assert "agent_eval[eval_seed=8]" in plan.instances
