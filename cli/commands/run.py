@@ -13,28 +13,23 @@ from retinakit_cli.backend_options import ray_address_option
 
 @handle_errors
 def run_command(
-    experiment: Path = typer.Argument(..., help="An experiment file (experiments/*.yaml), or "
-                                      "the config.yaml a run left in its out_dir."),
+    experiment: Path = typer.Argument(..., help="experiments/X.yaml, or a run's config.yaml."),
     params: list[str] = typer.Option(
-        None, "-p", "--param", help="Override a value, OmegaConf dotted key=value "
-        "(repeatable): -p params.n=100, -p stages.vision.config.epochs=2.", show_default=False),
+        None, "-p", "--param", help="Set a value: -p params.n=100, -p "
+        "stages.vision.config.epochs=2 (repeatable).", show_default=False),
     only: list[str] = typer.Option(
         None, "--only", help="Run only this stage (repeatable) and what it needs that is "
         "missing or stale.", show_default=False),
     dry_run: bool = typer.Option(False, "--dry-run",
                                  help="Print the plan (each stage: run or skip, and why)."),
-    backend: str = typer.Option("local", "--backend", help="local (one stage after another) "
-                                "or ray (independent stages at once, a Ray task each)."),
+    backend: str = typer.Option("local", "--backend",
+                                help="local, or ray: ready stages at once, a Ray task each."),
     ray_address: str = ray_address_option(),
 ) -> None:
-    """Run an experiment: the plan of its stages over artifacts, doing only what is missing or
-    stale.
+    """Run an experiment's stages that are missing or stale (their artifact records another
+    config or parent than the file gives); interrupted ones resume.
 
-    A stage is stale when the config or a parent's id its artifact records is not what the file
-    gives now; an interrupted stage resumes its partial file, a stale one is replaced. The
-    resolved experiment goes to OUT_DIR/config.yaml: `retinakit run OUT_DIR/config.yaml`
-    repeats the run. Example: `retinakit run experiments/demo.yaml -p
-    stages.vision.config.epochs=2 --dry-run`.
+    It also writes OUT_DIR/config.yaml: `retinakit run OUT_DIR/config.yaml` repeats the run.
     """
     from retinakit.experiments import build_plan, decide, load_experiment, run_plan
     from retinakit.experiments.runner import results

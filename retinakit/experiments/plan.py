@@ -389,6 +389,9 @@ def _decide_one(plan: Plan, inst: Instance, runs: set[str], idents: _Idents) -> 
             return Step(inst, True, "interrupted: resume its partial run", OnExisting.RESUME)
         return Step(inst, True, "missing", fresh)
     redo = OnExisting.RESUME if kind.resumable and partial.exists() else OnExisting.FORCE
+    ran = [d for d in inst.deps if d in runs]
+    if ran:  # its inputs will be new files (some may not be there now): nothing to compare
+        return Step(inst, True, f"parent {ran[0]} runs", redo)
     if kind.writes_artifact:
         reason = _artifact_reason(inst, idents)
     else:
@@ -397,10 +400,6 @@ def _decide_one(plan: Plan, inst: Instance, runs: set[str], idents: _Idents) -> 
         missing = [p for p in inst.side_outputs() if not p.exists()]
         if missing:
             reason = f"missing {missing[0]}"
-    if reason is None:
-        ran = [d for d in inst.deps if d in runs]
-        if ran:
-            reason = f"parent {ran[0]} runs"
     if reason is None:
         return Step(inst, False, "up to date")
     return Step(inst, True, reason, redo)
