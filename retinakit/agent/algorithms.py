@@ -67,15 +67,25 @@ def policy_class(algo: str) -> type:
 
 
 def new_model(
-    algo: str, venv: Any, *, update_mode: str, policy_kwargs: dict[str, Any], **kwargs: Any
+    algo: str, venv: Any, *, update_mode: str, policy_kwargs: dict[str, Any],
+    grad_clip: float | None = None, target_policy_noise: float | None = None,
+    target_noise_clip: float = 0.5, **kwargs: Any
 ) -> Any:
     """A fresh model of ``algo`` on ``venv``. ``update_mode`` (DDPG's gradient step) applies to
-    DDPG only; ``kwargs`` are the SB3 arguments every algorithm shares (learning_rate,
-    buffer_size, action_noise, seed, ...)."""
+    DDPG only; ``grad_clip`` (None: none) to every algorithm; ``target_policy_noise`` (None:
+    the algorithm's own, DDPG none, TD3 SB3's 0.2) and ``target_noise_clip`` to DDPG and TD3;
+    ``kwargs`` are the SB3 arguments every algorithm shares (learning_rate, buffer_size,
+    action_noise, seed, ...)."""
     cls = model_class(algo)
     if algo == "ddpg":
         kwargs["update_mode"] = update_mode
-    return cls(policy_class(algo), venv, policy_kwargs=policy_kwargs, **kwargs)
+    if target_policy_noise is not None:
+        require(algo != "sac", "--target-policy-noise: DDPG and TD3 only (SAC's critic "
+                "targets sample its own policy)")
+        kwargs.update(target_policy_noise=float(target_policy_noise),
+                      target_noise_clip=float(target_noise_clip))
+    return cls(policy_class(algo), venv, policy_kwargs=policy_kwargs, grad_clip=grad_clip,
+               **kwargs)
 
 
 def deterministic_actor(model: Any) -> Any:

@@ -18,6 +18,11 @@ Layout (schema version 2)::
     /curve/steps    int64 (E,)      steps at which the agent was evaluated
     /curve/rewards  float32 (S, E)  mean noiseless episode reward per seed and evaluation
     /curve/mean, /curve/std  float32 (E,)  over seeds
+    /diagnostics/seed_<S>/steps  int64 (N,)  the training's diagnostics, one row per logging
+                    interval (about every 1000 steps): /diagnostics/seed_<S>/<name> float32
+                    (N,) for each of :data:`retinakit.agent.diagnostics.COLUMNS` (NaN where
+                    nothing was measured, e.g. before the first update); absent in artifacts
+                    of older retinakits (:func:`read_diagnostics`)
     /vision_model   feature states: the vision_model artifact the features came from, whole
                     (its root attributes on the group, its training checkpoint left out), so
                     the agent runs with no other file (:func:`agent_vision_path`)
@@ -322,6 +327,52 @@ def read_curve(path: str | os.PathLike) -> dict[str, np.ndarray]:
             name: read_verified(require_dataset(fh, f"curve/{name}"))
             for name in ("steps", "rewards", "mean", "std")
         }
+
+
+def write_diagnostics(fh: h5py.File, seed: int, history: dict[str, list]) -> None:
+    """Store one seed's diagnostics history (``steps`` and one list per column) under
+    ``/diagnostics/seed_<seed>``."""
+    from retinakit.agent.diagnostics import CLAMP, COLUMNS
+
+    group = fh.require_group("diagnostics").create_group(f"seed_{seed}")
+    group.create_dataset("steps", data=np.asarray(history.get("steps", []), dtype=np.int64))
+    n = len(history.get("steps", []))
+    for name in COLUMNS:
+        values = history.get(name, [np.nan] * n)
+        group.create_dataset(name, data=np.asarray(values, dtype=np.float32))
+    group.attrs["clamp"] = CLAMP
+
+
+def read_diagnostics(path: str | os.PathLike, seed: int | None = None) -> dict[str, Any]:
+    """One seed's (default: the primary one's) training diagnostics from an agent artifact:
+    ``steps`` and one array per column (:data:`retinakit.agent.diagnostics.COLUMNS`), with
+    ``seed``, that seed's learning curve (``curve_steps``, ``curve_rewards``) and the step of
+    its best snapshot (``best_step``, None where not kept). ArtifactError for an artifact
+    without them (an older retinakit's) or an unknown seed."""
+    from retinakit.agent.diagnostics import COLUMNS
+
+    with open_artifact(path, "agent") as fh:
+        seeds = agent_seeds(fh)
+        chosen = int(fh.attrs.get("primary_seed", seeds[0] if seeds else 0)) if seed is None \
+            else int(seed)
+        if chosen not in seeds:
+            raise ArtifactError(f"{path}: no seed {chosen} (expected one of "
+                                f"{', '.join(map(str, seeds))})")
+        group = fh.get(f"diagnostics/seed_{chosen}")
+        if group is None:
+            raise ArtifactError(f"{path}: no training diagnostics (trained by a retinakit "
+                                "before they were recorded)")
+        out: dict[str, Any] = {"steps": read_verified(group["steps"]).astype(np.int64)}
+        for name in COLUMNS:
+            out[name] = (read_verified(group[name]).astype(np.float64) if name in group
+                         else np.full(len(out["steps"]), np.nan))
+        out["seed"] = chosen
+        out["curve_steps"] = read_verified(require_dataset(fh, "curve/steps"))
+        out["curve_rewards"] = read_verified(require_dataset(fh, "curve/rewards"))[
+            seeds.index(chosen)]
+        best = fh.get(f"agents/seed_{chosen}/best")
+        out["best_step"] = int(best.attrs["step"]) if best is not None else None
+    return out
 
 
 #: Groups of a vision model not carried into a features agent (the ResNet's training state).

@@ -19,8 +19,15 @@ maths with none of it:
 - the soft target update is one ``torch._foreach_lerp_`` over cached parameter lists.
 
 The order of the maths is SB3's: critic step first, then the actor's loss through the updated
-critic, then both target updates. ``tests/test_agent_fast_update.py`` checks that one step
-gives the stock update's weights within float tolerance.
+critic, then both target updates. Two options of SB3's TD3 family, off by default (the paper's
+DDPG): target policy smoothing (``target_noise``: Gaussian noise clipped at ``noise_clip``
+added to the target actor's action, drawn from torch's generator as ``TD3.train`` draws it) and
+gradient-norm clipping (``grad_clip``: each network's flat gradient scaled as
+``clip_grad_norm_`` scales it, before Adam). Each step also returns its diagnostics row
+(:func:`retinakit.agent.diagnostics.update_row`: losses, Q on the batch, the actor's actions,
+the gradient norms before clipping), computed from what the step holds anyway.
+``tests/test_agent_fast_update.py`` checks that one step gives the stock update's weights
+within float tolerance, with the options off and on.
 """
 
 from __future__ import annotations
@@ -423,10 +430,15 @@ class FusedDDPGStep:
         rewards: th.Tensor,
         gamma: float,
         out: list[th.Tensor] | None,
-    ) -> tuple[th.Tensor, th.Tensor]:
-        """The critic's loss and its gradient (flat), written into ``out`` when given."""
+        target_noise: th.Tensor | None = None,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """The critic's loss, its gradient (flat; written into ``out`` when given) and Q(s, a)
+        of the batch. ``target_noise``: target policy smoothing's noise (already clipped),
+        added to the target actor's action (then clamped to [-1, 1])."""
         # y = r + gamma * (1 - done) * Q'(s', mu'(s')), then the MSE of Q(s, a) against y.
         next_action = _forward(self.actor_target, next_obs, None)
+        if target_noise is not None:
+            next_action = (next_action + target_noise).clamp(-1, 1)
         next_q = self._critic(self.qt_state, self.qt_joint, next_obs, next_action, None, None)
         target_q = rewards + (1.0 - dones) * gamma * next_q
         cache_s: list = []
@@ -446,12 +458,12 @@ class FusedDDPGStep:
             self.q_state, cache_s, grad_hidden, None, None if out is None else out[:n]
         )
         if out is not None:
-            return critic_loss, self.critic_flat.grad
-        return critic_loss, th.cat([g.reshape(-1) for g in state + joint])
+            return critic_loss, self.critic_flat.grad, q
+        return critic_loss, th.cat([g.reshape(-1) for g in state + joint]), q
 
     def actor_grads(self, obs: th.Tensor, out: list[th.Tensor] | None):
-        """The actor's loss -Q(s, mu(s)) and its gradient (flat), through the current critic
-        with only the action differentiated there."""
+        """The actor's loss -Q(s, mu(s)), its gradient (flat), through the current critic
+        with only the action differentiated there, and the action mu(s)."""
         batch = obs.shape[0]
         cache_a: list = []
         action = _forward(self.actor, obs, cache_a)
@@ -466,26 +478,29 @@ class FusedDDPGStep:
             grad = grad.mm(cols)
         _, grads = _backward(self.actor, cache_a, grad, None, out)
         if out is not None:
-            return actor_loss, self.actor_flat.grad
-        return actor_loss, th.cat([g.reshape(-1) for g in grads])
+            return actor_loss, self.actor_flat.grad, action
+        return actor_loss, th.cat([g.reshape(-1) for g in grads]), action
 
     def compile(self) -> None:
         """Run the two gradient computations through ``torch.compile`` (Adam and the soft
         updates stay eager: in-place updates of the optimiser's state do not compile)."""
         self._critic_compiled = th.compile(
-            lambda *args: self.critic_grads(*args, None), dynamic=False, fullgraph=True
+            lambda *args: self.critic_grads(*args[:6], None, *args[6:]), dynamic=False,
+            fullgraph=True,
         )
         self._actor_compiled = th.compile(
             lambda obs: self.actor_grads(obs, None), dynamic=False, fullgraph=True
         )
 
-    def _run(self, compiled_name: str, eager, args: tuple, out: list[th.Tensor]):
+    def _run(self, compiled_name: str, eager, args: tuple, out: list[th.Tensor],
+             extra: tuple = ()):
         """The compiled gradient function where there is one (falling back to the eager one,
-        with a warning, if compiling fails), else the eager one writing into ``out``."""
+        with a warning, if compiling fails), else the eager one writing into ``out``
+        (``extra``: arguments after ``out``)."""
         compiled = getattr(self, compiled_name, None)
         if compiled is not None:
             try:
-                return compiled(*args)
+                return compiled(*args, *extra)
             except Exception as exc:  # no C++ compiler, an unsupported op, ...
                 import warnings
 
@@ -494,7 +509,7 @@ class FusedDDPGStep:
                     stacklevel=3,
                 )
                 self._critic_compiled = self._actor_compiled = None
-        return eager(*args, out)
+        return eager(*args, out, *extra)
 
     @th.no_grad()
     def step(
@@ -506,19 +521,39 @@ class FusedDDPGStep:
         rewards: th.Tensor,
         gamma: float,
         tau: float,
-    ) -> tuple[th.Tensor, th.Tensor]:
-        """One DDPG update on one batch; returns (critic loss, actor loss) as 0-d tensors."""
+        *,
+        grad_clip: float | None = None,
+        target_noise: float = 0.0,
+        noise_clip: float = 0.5,
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """One DDPG update on one batch; returns (critic loss, actor loss) as 0-d tensors and
+        the step's diagnostics row (:func:`retinakit.agent.diagnostics.update_row`).
+        ``grad_clip``: clip each network's gradient to this global norm; ``target_noise``
+        (> 0): target policy smoothing with this std, clipped at +-``noise_clip``."""
+        from retinakit.agent.diagnostics import clip_coefficient, update_row
+
+        noise = None
+        if target_noise > 0:
+            # as TD3.train draws it: the same shape from torch's generator, the same numbers
+            noise = th.empty_like(actions).normal_(0, target_noise).clamp(-noise_clip, noise_clip)
         # Critic first, as SB3 does; then the actor through the updated critic.
-        critic_loss, grad = self._run(
+        critic_loss, grad, q = self._run(
             "_critic_compiled",
             self.critic_grads,
             (obs, actions, next_obs, dones, rewards, gamma),
             self.critic_flat.grads,
+            () if noise is None else (noise,),
         )
+        critic_norm = th.linalg.vector_norm(grad)
+        if grad_clip is not None:
+            grad.mul_(clip_coefficient(critic_norm, grad_clip))
         self.critic_adam.step(grad)
-        actor_loss, grad = self._run(
+        actor_loss, grad, action = self._run(
             "_actor_compiled", self.actor_grads, (obs,), self.actor_flat.grads
         )
+        actor_norm = th.linalg.vector_norm(grad)
+        if grad_clip is not None:
+            grad.mul_(clip_coefficient(actor_norm, grad_clip))
         self.actor_adam.step(grad)
 
         # Soft target updates: theta' <- (1 - tau) theta' + tau theta, one op per network.
@@ -527,4 +562,5 @@ class FusedDDPGStep:
             [self.critic_flat.flat, self.actor_flat.flat],
             tau,
         )
-        return critic_loss, actor_loss
+        return critic_loss, actor_loss, update_row(critic_loss, actor_loss, q, action,
+                                                   critic_norm, actor_norm)

@@ -40,6 +40,14 @@ from stable_baselines3.td3 import TD3
 from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
 
+from retinakit.agent.diagnostics import (
+    UNSAVED,
+    clip_coefficient,
+    grad_norm,
+    recorder_of,
+    sb3_update,
+    update_row,
+)
 from retinakit.agent.fast_update import UPDATE_MODES, FusedDDPGStep, UnsupportedNetwork
 from retinakit.errors import NonFiniteError
 
@@ -319,10 +327,18 @@ class PaperDDPG(DDPG):
       eager; compiling takes ~10-60 s on first use); ``"autograd"`` the step
       written out with autograd below; ``"sb3"`` SB3's own ``TD3.train`` (the reference the
       others are tested and benchmarked against).
+    - Options off by default (the paper's DDPG has neither), the same in every ``update_mode``:
+      ``target_policy_noise`` (> 0: TD3's target policy smoothing, Gaussian noise of that std
+      clipped at +-``target_noise_clip`` on the target actor's action; SB3's own attribute
+      names) and ``grad_clip`` (each network's gradient clipped to that global L2 norm before
+      Adam, as ``clip_grad_norm_`` and SB3's ``max_grad_norm`` of PPO/A2C do).
+    - Every update records its diagnostics (:mod:`retinakit.agent.diagnostics`).
     """
 
     def __init__(
-        self, *args: Any, warmup: str = "noise", update_mode: str = "fused", **kwargs: Any
+        self, *args: Any, warmup: str = "noise", update_mode: str = "fused",
+        target_policy_noise: float = 0.0, target_noise_clip: float = 0.5,
+        grad_clip: float | None = None, **kwargs: Any
     ):
         _check_warmup(warmup)
         if update_mode not in UPDATE_MODES:
@@ -332,6 +348,10 @@ class PaperDDPG(DDPG):
         self._fused: FusedDDPGStep | None | bool = None
         _flush_denormals()
         super().__init__(*args, **kwargs)
+        # after DDPG's __init__, which sets TD3's smoothing off (what TD3.train then reads)
+        self.target_policy_noise = float(target_policy_noise)
+        self.target_noise_clip = float(target_noise_clip)
+        self.grad_clip = None if grad_clip is None else float(grad_clip)
 
     def _update_learning_rate(
         self, optimizers: list[th.optim.Optimizer] | th.optim.Optimizer
@@ -339,7 +359,7 @@ class PaperDDPG(DDPG):
         paper_learning_rates(self)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_fused"]
+        return [*super()._excluded_save_params(), "_fused", *UNSAVED]
 
     def fused_step(self) -> FusedDDPGStep | None:
         """The hand-fused step of this model's networks (None where they are not the paper's)."""
@@ -360,7 +380,8 @@ class PaperDDPG(DDPG):
         """``gradient_steps`` DDPG updates in the model's ``update_mode``."""
         mode = getattr(self, "update_mode", "fused")
         if mode == "sb3":
-            TD3.train(self, gradient_steps, batch_size)
+            with sb3_update(self, gradient_steps):
+                TD3.train(self, gradient_steps, batch_size)
             return
         fused = self.fused_step() if mode in ("fused", "compiled") else None
         if fused is not None and fused.supports(self.replay_buffer):
@@ -382,11 +403,17 @@ class PaperDDPG(DDPG):
             normalise_obs = env.normalize_obs
         if env is not None and env.norm_reward:
             normalise_reward = env.normalize_reward
+        options = dict(grad_clip=getattr(self, "grad_clip", None),
+                       target_noise=float(getattr(self, "target_policy_noise", 0.0)),
+                       noise_clip=float(getattr(self, "target_noise_clip", 0.5)))
+        recorder = recorder_of(self)
         losses = []
         for _ in range(gradient_steps):
             self._n_updates += 1
             batch = fused.sample(self.replay_buffer, batch_size, normalise_obs, normalise_reward)
-            losses.append(th.stack(fused.step(*batch, self.gamma, self.tau)))
+            critic_loss, actor_loss, row = fused.step(*batch, self.gamma, self.tau, **options)
+            losses.append(th.stack((critic_loss, actor_loss)))
+            recorder.add_row(row)
         mean = th.stack(losses).mean(0).tolist()
         self._refuse_nonfinite(mean[0], mean[1])
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
@@ -399,14 +426,20 @@ class PaperDDPG(DDPG):
     def _train_autograd(self, gradient_steps: int, batch_size: int = 100) -> None:
         """DDPG updates (Lillicrap et al.), one minibatch per gradient step.
 
-        Same maths as SB3's TD3.train with DDPG's settings (one critic, no target smoothing,
-        actor updated every step), written out so it reads like the paper, and leaner: the
-        critic's weights are frozen while the actor's loss is back-propagated through it, and
-        the soft target updates are one fused ``lerp`` per network.
+        Same maths as SB3's TD3.train with DDPG's settings (one critic, no target smoothing
+        unless ``target_policy_noise``, actor updated every step), written out so it reads like
+        the paper, and leaner: the critic's weights are frozen while the actor's loss is
+        back-propagated through it, and the soft target updates are one fused ``lerp`` per
+        network.
         """
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         critic_params = list(self.critic.parameters())
+        actor_params = list(self.actor.parameters())
+        smoothing = float(getattr(self, "target_policy_noise", 0.0))
+        noise_clip = float(getattr(self, "target_noise_clip", 0.5))
+        clip = getattr(self, "grad_clip", None)
+        recorder = recorder_of(self)
         critic_losses, actor_losses = [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
@@ -416,27 +449,34 @@ class PaperDDPG(DDPG):
             # Critic: regress Q(s, a) on y = r + gamma * (1 - done) * Q'(s', mu'(s')).
             with th.no_grad():
                 next_action = self.actor_target(batch.next_observations)
+                if smoothing > 0:  # TD3's target policy smoothing, its draw as TD3.train's
+                    noise = batch.actions.clone().data.normal_(0, smoothing)
+                    noise = noise.clamp(-noise_clip, noise_clip)
+                    next_action = (next_action + noise).clamp(-1, 1)
                 next_q = self.critic_target.q1_forward(batch.next_observations, next_action)
                 target_q = batch.rewards + (1.0 - batch.dones) * discount * next_q
             current_q = self.critic(batch.observations, batch.actions)
             critic_loss = sum(F.mse_loss(q, target_q) for q in current_q)
             self.critic.optimizer.zero_grad(set_to_none=True)
             critic_loss.backward()  # type: ignore[union-attr]
+            critic_norm = self._clip_grads(critic_params, clip)
             self.critic.optimizer.step()
             critic_losses.append(float(critic_loss.detach()))  # type: ignore[union-attr]
 
             # Actor: ascend Q(s, mu(s)); the critic only passes the gradient on.
             for param in critic_params:
                 param.requires_grad_(False)
-            actor_loss = -self.critic.q1_forward(
-                batch.observations, self.actor(batch.observations)
-            ).mean()
+            action = self.actor(batch.observations)
+            actor_loss = -self.critic.q1_forward(batch.observations, action).mean()
             self.actor.optimizer.zero_grad(set_to_none=True)
             actor_loss.backward()
+            actor_norm = self._clip_grads(actor_params, clip)
             self.actor.optimizer.step()
             for param in critic_params:
                 param.requires_grad_(True)
             actor_losses.append(float(actor_loss.detach()))
+            recorder.add_row(update_row(critic_loss, actor_loss, current_q[0], action,
+                                        critic_norm, actor_norm))
 
             # Soft target updates: theta' <- (1 - tau) theta' + tau theta.
             with th.no_grad():
@@ -449,6 +489,16 @@ class PaperDDPG(DDPG):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/actor_loss", float(np.mean(actor_losses)))
         self.logger.record("train/critic_loss", float(np.mean(critic_losses)))
+
+    @staticmethod
+    def _clip_grads(params: list[th.Tensor], clip: float | None) -> th.Tensor:
+        """The gradients' global norm; scaled down to ``clip`` where given (as
+        ``clip_grad_norm_``)."""
+        grads = [p.grad for p in params if p.grad is not None]
+        norm = grad_norm(grads)
+        if clip is not None:
+            th._foreach_mul_(grads, clip_coefficient(norm, float(clip)))
+        return norm
 
     def _sample_action(
         self, learning_starts: int, action_noise: ActionNoise | None = None, n_envs: int = 1
@@ -472,19 +522,27 @@ class PaperDDPG(DDPG):
 class PaperOffPolicy:
     """What PaperTD3 and PaperSAC add to SB3's algorithm (a mixin, before it in the bases): the
     noise-drawn warm-up (``warmup``), the paper's two learning rates, and NaN losses refused
-    after SB3's own ``train``. ``noise_after_warmup``: whether the action noise still applies
-    once the policy acts (TD3: yes; SAC samples its own policy)."""
+    after SB3's own ``train``; ``grad_clip`` (each network's gradient clipped to that global
+    norm before Adam, through a hook: :func:`~retinakit.agent.diagnostics.install_sb3_probes`)
+    and the diagnostics of every update. ``noise_after_warmup``: whether the action noise still
+    applies once the policy acts (TD3: yes; SAC samples its own policy)."""
 
     noise_after_warmup = True
 
-    def __init__(self, *args: Any, warmup: str = "noise", **kwargs: Any):
+    def __init__(self, *args: Any, warmup: str = "noise", grad_clip: float | None = None,
+                 **kwargs: Any):
         _check_warmup(warmup)
         self.warmup = warmup
+        self.grad_clip = None if grad_clip is None else float(grad_clip)
         _flush_denormals()
         super().__init__(*args, **kwargs)
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), *UNSAVED]
+
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        super().train(gradient_steps, batch_size)
+        with sb3_update(self, gradient_steps):
+            super().train(gradient_steps, batch_size)
         refuse_nonfinite_logged_losses(self)
 
     def _update_learning_rate(

@@ -35,7 +35,19 @@ from retinakit.agent.algorithms import (
     model_class,
     new_model,
 )
-from retinakit.agent.artifact import embed_vision_model, model_to_bytes, write_seed_group
+from retinakit.agent.artifact import (
+    embed_vision_model,
+    model_to_bytes,
+    write_diagnostics,
+    write_seed_group,
+)
+from retinakit.agent.diagnostics import (
+    append_row,
+    interval_row,
+    new_history,
+    record_row,
+    recorder_of,
+)
 from retinakit.agent.episodes import episodes_summary
 from retinakit.agent.fast_update import UPDATE_MODES
 from retinakit.agent.noise import NoiseDecayCallback, ScaledNormalNoise
@@ -65,6 +77,7 @@ from retinakit.config import config_to_dict, require
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
 from retinakit.run_log import (
+    AGENT_LOG_EVERY_STEPS,
     agent_log_dir,
     agent_log_interval,
     agent_logger,
@@ -119,6 +132,14 @@ class TrainAgentConfig:
     tau: float = 0.001
     #: Discount factor.
     gamma: float = 0.99
+    #: Clip the actor's and the critic's loss gradient each to this global L2 norm before
+    #: Adam (``clip_grad_norm_``; SB3's ``max_grad_norm`` of PPO/A2C); None: none (the paper).
+    grad_clip: float | None = None
+    #: TD3's target policy smoothing: Gaussian noise of this std, clipped at
+    #: +-target_noise_clip, on the target actor's action in the critic's target (DDPG, TD3);
+    #: None: the algorithm's own (DDPG: none, the paper; TD3: SB3's 0.2).
+    target_policy_noise: float | None = None
+    target_noise_clip: float = 0.5
     #: Replay buffer capacity (transitions).
     buffer_size: int = 100_000
     #: Minibatch size.
@@ -214,6 +235,17 @@ class TrainAgentConfig:
         )
         require(0 < self.tau <= 1, f"tau: expected (0, 1], found {self.tau}")
         require(0 <= self.gamma <= 1, f"gamma: expected [0, 1], found {self.gamma}")
+        require(self.actor_lr > 0, f"--actor-lr: expected > 0, found {self.actor_lr}")
+        require(self.grad_clip is None or self.grad_clip > 0,
+                f"--grad-clip: expected a norm > 0 (leave it out for none), found "
+                f"{self.grad_clip}")
+        require(self.target_policy_noise is None or self.target_policy_noise >= 0,
+                f"--target-policy-noise: expected a std >= 0, found {self.target_policy_noise}")
+        require(self.target_policy_noise is None or self.algo != "sac",
+                "--target-policy-noise: DDPG and TD3 only (SAC's critic targets sample its "
+                "own policy)")
+        require(self.target_noise_clip > 0,
+                f"target_noise_clip: expected > 0, found {self.target_noise_clip}")
         require(self.noise_sigma >= 0, f"noise_sigma: expected >= 0, found {self.noise_sigma}")
         require(
             0 < self.noise_decay_fraction <= 1,
@@ -270,6 +302,9 @@ class SeedRun:
     #: The agent at its best curve point; None only when a run resumed from a checkpoint of an
     #: older retinakit (no snapshot kept) never beat that checkpoint's best point afterwards.
     best: Snapshot | None = None
+    #: The training's diagnostics, one row per logging interval (``steps`` and one list per
+    #: column of :data:`retinakit.agent.diagnostics.COLUMNS`).
+    diagnostics: dict[str, list] = field(default_factory=dict)
 
 
 @dataclass
@@ -289,15 +324,20 @@ class TrainAgentResult:
 
 #: Config fields that do not change what a run computes: --resume may change them.
 RUNTIME_FIELDS = ("torch_threads",)
+#: Fields stored only when they differ from their default (a config without one means its
+#: default), so the paper's runs store the config they did before these options existed.
+STORED_IF_SET = ("algo", "grad_clip", "target_policy_noise", "target_noise_clip")
 
 
 def stored_config(config: TrainAgentConfig) -> dict[str, Any]:
-    """The config as checkpoints and the artifact store it: ``algo`` left out when it is
-    "ddpg" (a config without it means ddpg), so DDPG's files are as before and older partial
-    files stay resumable."""
+    """The config as checkpoints and the artifact store it: :data:`STORED_IF_SET` fields left
+    out at their defaults (``algo`` "ddpg", no clipping, no smoothing), so DDPG's files are as
+    before and older partial files stay resumable."""
     data = config_to_dict(config)
-    if data.get("algo") == DEFAULT_ALGORITHM:
-        del data["algo"]
+    defaults = TrainAgentConfig.__dataclass_fields__
+    for name in STORED_IF_SET:
+        if name in data and data[name] == defaults[name].default:
+            del data[name]
     return data
 
 
@@ -407,6 +447,9 @@ def _new_model(config: TrainAgentConfig, venv: MaskedVecNormalize, seed: int):
         action_noise=noise,
         warmup=config.warmup,
         update_mode=config.update,
+        grad_clip=config.grad_clip,
+        target_policy_noise=config.target_policy_noise,
+        target_noise_clip=config.target_noise_clip,
         seed=seed,
         device=config.device,
         policy_kwargs=dict(
@@ -483,6 +526,14 @@ def _start_segment(model, seed: int) -> None:
     step = int(model.num_timesteps)
     model.set_random_seed(int(np.random.SeedSequence([seed, step]).generate_state(1)[0]))
     model._last_obs = None  # learn() resets the environments (seeded above)
+    # the update after the last segment's end is in no row: a resumed run has not got it
+    recorder_of(model).clear()
+
+
+def diagnostics_every(eval_every: int) -> int:
+    """Environment steps between two rows of the training diagnostics (and at every curve
+    point): SB3's logging interval, or the evaluation period where that is shorter."""
+    return max(1, min(AGENT_LOG_EVERY_STEPS, int(eval_every)))
 
 
 def _find_checkpoint(folder: Path) -> Path | None:
@@ -552,6 +603,7 @@ def _train_seed(
             state["wall_s"],
             state["updates"],
             _load_snapshot(found, state),
+            state.get("diagnostics", {}),
         )
     venv = _make_vec_env(config, vision_model)
     eval_env = _make_eval_env(config, vision_model)
@@ -574,6 +626,10 @@ def _train_seed(
         model = _new_model(config, venv, seed)
     curve_steps: list[int] = list(state["curve_steps"])
     curve_rewards: list[float] = list(state["curve_rewards"])
+    # a checkpoint of an older retinakit has no diagnostics: the rows start where it resumes
+    history = state.get("diagnostics") or new_history()
+    every = diagnostics_every(config.eval_every)
+    features = (~normalise_mask(config.state, obs_dim) if is_features(config.state) else None)
     best = _load_snapshot(found, state) if found is not None else None
     # A checkpoint without a snapshot (an older retinakit): only a point better than every
     # earlier one may become the snapshot, so that it is always the curve's best.
@@ -622,6 +678,7 @@ def _train_seed(
             "wall_s": wall_before + time.perf_counter() - started,
             "updates": int(model._n_updates),
             "obs_dim": obs_dim,
+            "diagnostics": history,
         }
 
     class Monitor(BaseCallback):
@@ -634,6 +691,24 @@ def _train_seed(
         def _on_step(self) -> bool:
             self.bar.update(self.num_timesteps)
             kill_point("train-step")
+            return True
+
+    class Diagnostics(BaseCallback):
+        """One row of the training diagnostics every ``every`` steps and at the segment's end
+        (into the history and SB3's logger: TensorBoard's ``train/*``)."""
+
+        def __init__(self, end: int) -> None:
+            super().__init__()
+            self.end = end
+            self.last = int(model.num_timesteps)
+
+        def _on_step(self) -> bool:
+            step = int(self.num_timesteps)
+            if step // every > self.last // every or step >= self.end:
+                row = interval_row(model, venv, step - self.last, features)
+                append_row(history, step, row)
+                record_row(model.logger, row)
+                self.last = step
             return True
 
     done = int(model.num_timesteps)
@@ -660,7 +735,7 @@ def _train_seed(
                 _start_segment(model, seed)
                 model.learn(
                     end - int(model.num_timesteps),
-                    callback=CallbackList([decay, Monitor(bar)]),
+                    callback=CallbackList([decay, Monitor(bar), Diagnostics(end)]),
                     reset_num_timesteps=False,
                     log_interval=agent_log_interval(config.episode_steps, config.eval_every),
                 )
@@ -693,7 +768,7 @@ def _train_seed(
         finish_wandb(wandb_run)
     return SeedRun(
         seed, model_bytes, stats, curve_steps, curve_rewards, final["wall_s"], final["updates"],
-        best,
+        best, history,
     )
 
 
@@ -911,6 +986,9 @@ def train_agent(
         curve.create_dataset("mean", data=rewards.mean(axis=0).astype(np.float32))
         curve.create_dataset("std", data=rewards.std(axis=0).astype(np.float32))
         curve.attrs["eval_episodes"] = config.eval_episodes
+        for run in runs:
+            if run.diagnostics.get("steps"):
+                write_diagnostics(fh, run.seed, run.diagnostics)
         if is_features(config.state) and config.vision is not None:
             embed_vision_model(fh, config.vision)
     shutil.rmtree(ckpt_root, ignore_errors=True)
