@@ -110,6 +110,39 @@ def test_fused_step_gives_the_stock_sb3_update(filled, steps):
             assert not torch.equal(fused[net], snap["policy"][net]), net
 
 
+@pytest.mark.parametrize("steps", [1, 3])
+def test_clipping_and_target_smoothing_give_the_same_update_in_every_mode(filled, steps):
+    """grad_clip and target_policy_noise (off in the paper's DDPG): the fused and autograd
+    steps give SB3's TD3.train's weights with them on, its noise drawn the same way, and the
+    same diagnostics."""
+    from retinakit.agent.diagnostics import recorder_of
+
+    model, snap = filled
+    recorder_of(model).clear()
+    plain = _after_steps(model, "fused", snap, steps)
+    recorder_of(model).clear()
+    # clip well below the norms measured here (critic ~3, actor ~0.1): both are clipped
+    model.grad_clip, model.target_policy_noise, model.target_noise_clip = 0.02, 0.2, 0.3
+    try:
+        got, rows = {}, {}
+        for mode in ("sb3", "fused", "autograd"):
+            torch.manual_seed(5)  # the smoothing noise comes from torch's generator
+            got[mode] = _after_steps(model, mode, snap, steps)
+            rows[mode] = recorder_of(model).take()
+    finally:
+        model.grad_clip, model.target_policy_noise, model.target_noise_clip = None, 0.0, 0.5
+    _assert_close(got["fused"], got["sb3"], snap["policy"])
+    _assert_close(got["autograd"], got["sb3"])
+    # the options changed the update
+    assert not torch.equal(got["fused"]["actor.mu.0.weight"], plain["actor.mu.0.weight"])
+    for mode in ("fused", "autograd"):
+        for key, value in rows["sb3"].items():
+            assert rows[mode][key] == pytest.approx(value, rel=1e-4, abs=1e-6), (mode, key)
+    row = rows["fused"]
+    assert row["critic_grad_norm"] > 0.02 and row["actor_grad_norm"] > 0.02  # before clipping
+    assert 0 <= row["action_clamp_fraction"] <= 1 and row["q_max"] >= row["q_mean"]
+
+
 def test_first_update_creates_the_optimiser_state_like_sb3():
     models = []
     for mode in ("sb3", "fused"):  # one after the other: each seeds NumPy's global generator

@@ -11,6 +11,8 @@ import torch
 from typer.testing import CliRunner
 
 from retinakit.agent import TrainAgentConfig, load, make_state_env, mean_episode_reward, read_curve
+from retinakit.agent.artifact import read_diagnostics
+from retinakit.agent.diagnostics import COLUMNS
 from retinakit.agent.train import EVAL_SEED, checkpoint_dir, curve_plot_path, train_agent
 from retinakit.artifacts import (
     ArtifactWriter,
@@ -216,6 +218,11 @@ def test_resume_continues_from_the_checkpoint(tmp_path, monkeypatch, capsys):
     whole = train_agent(cfg, tmp_path / "whole.h5", show_progress=False, plot=False)
     np.testing.assert_array_equal(result.rewards, whole.rewards)
     assert agent_weights(out) == agent_weights(whole.path)
+    # and the same training diagnostics, row for row
+    resumed, uninterrupted = read_diagnostics(out), read_diagnostics(whole.path)
+    np.testing.assert_array_equal(resumed["steps"], [200, 400])
+    for name in COLUMNS:
+        np.testing.assert_array_equal(resumed[name], uninterrupted[name], err_msg=name)
 
 
 def test_best_snapshot_is_the_agent_at_the_best_curve_point(tmp_path, monkeypatch):
@@ -286,6 +293,11 @@ def test_feature_state_trains_end_to_end(tiny_vision, tmp_path, monkeypatch):
     mask = agent.normaliser.mask
     assert mask[-2:].all() and not mask[:-2].any()  # only (x, y) standardised
     assert agent.normaliser.count > 200
+    # the features as the agent saw them (the ResNet's eval-mode batch norm) in every row
+    diagnostics = read_diagnostics(out)
+    np.testing.assert_array_equal(diagnostics["steps"], [100, 200])
+    assert np.isfinite(diagnostics["features_mean"]).all()
+    assert (diagnostics["features_std"] > 0).all()
     env = make_state_env(
         "features", "oracle", _load_vision(tiny_vision), width=TINY[0], height=TINY[1]
     )

@@ -8,6 +8,7 @@ from pathlib import Path
 import typer
 from rich.table import Table
 
+from retinakit.config import require
 from retinakit_cli.app import handle_errors, out_console
 
 
@@ -19,15 +20,48 @@ def _fmt_bytes(n: int) -> str:
     return str(n)
 
 
+def parse_steps(text: str | None) -> tuple[int | None, int | None]:
+    """``--steps 80000:100000`` (either end may be left out: ``80000:``) as (first, last)."""
+    if not text:
+        return None, None
+    first, sep, last = text.partition(":")
+    try:
+        ends = tuple(int(x.replace("_", "")) if x.strip() else None for x in (first, last))
+    except ValueError:
+        ends = ()
+    require(bool(sep) and len(ends) == 2,
+            f"--steps: expected FIRST:LAST environment steps such as 80000:100000, found "
+            f"{text!r}")
+    return ends  # type: ignore[return-value]
+
+
 @handle_errors
 def inspect(
     file: Path = typer.Argument(..., help="An artifact (.h5) written by any retinakit stage."),
     as_json: bool = typer.Option(False, "--json", help="Print the description as JSON."),
+    diagnostics: Path = typer.Option(
+        None, "--diagnostics", help="An agent: draw its training diagnostics (Q, losses, "
+        "actions at the clamp, gradient norms, normaliser, features) under its learning curve "
+        "into this PNG."),
+    steps: str = typer.Option(
+        None, "--steps", help="With --diagnostics: the step range, FIRST:LAST (e.g. "
+        "80000:100000; either end may be left out)."),
+    seed: int = typer.Option(None, "--seed", help="With --diagnostics: which seed (default: "
+                             "the primary one)."),
 ) -> None:
     """Show an artifact's kind, schema, id, config, parents and datasets.
 
     A run's OUT.partial can be looked at while the run goes on (epochs_done, history and the
-    rest as its last checkpoint left them)."""
+    rest as its last checkpoint left them). For an agent, --diagnostics draws what its training
+    recorded (docs/design.md, "Training diagnostics")."""
+    require(diagnostics is not None or (steps is None and seed is None),
+            "--steps/--seed: only with --diagnostics PNG")
+    if diagnostics is not None:
+        from retinakit.agent.diagnostics import plot_diagnostics
+
+        png = plot_diagnostics(file, diagnostics, seed=seed, steps=parse_steps(steps))
+        out_console.print(f"wrote {png}")
+        return
     from retinakit.inspection import describe
 
     info = describe(file)

@@ -107,6 +107,14 @@ def train_agent_command(
         help="features states: standardise the ResNet features by their running mean/std too "
         "(the paper: only x, y; for networks whose features are not centred, e.g. ResNet128).",
     ),
+    actor_lr: float = typer.Option(
+        None, "--actor-lr", help="The actor's Adam learning rate (default: the paper's 1e-4)."),
+    grad_clip: float = typer.Option(
+        None, "--grad-clip", metavar="NORM", help="Clip the actor's and the critic's gradient "
+        "each to this global L2 norm before Adam (default: none, the paper)."),
+    target_policy_noise: float = typer.Option(
+        None, "--target-policy-noise", metavar="SIGMA", help="TD3's target policy smoothing: "
+        "noise of this std (clipped at 0.5) on the target action (default: DDPG none, TD3 0.2)."),
     torch_threads: int = typer.Option(
         0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set; 1 "
         "beside another job). The fused update gives the same agent on any count; --resume may "
@@ -134,7 +142,9 @@ def train_agent_command(
     state (features: x, y only, unless --standardise-features). Every --eval-every steps,
     --eval-episodes noiseless episodes give a point of the learning curve (saved in the
     artifact and plotted to OUT_curve.png); each seed's agent at its best point is kept beside
-    its final one (`retinakit evaluate OUT --snapshot best`). --algo td3 or sac trains SB3's
+    its final one (`retinakit evaluate OUT --snapshot best`, SB3 EvalCallback's best_model);
+    the training's diagnostics (Q, losses, actions at the clamp, gradient norms) are kept too:
+    `retinakit inspect OUT --diagnostics d.png`. --algo td3 or sac trains SB3's
     TD3 or SAC on the same networks, rates and state statistics instead.
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
@@ -143,6 +153,9 @@ def train_agent_command(
     """
     from retinakit.agent.train import TrainAgentConfig, train_agent
 
+    # options left out keep the config's defaults (the paper's)
+    given = {k: v for k, v in (("actor_lr", actor_lr), ("grad_clip", grad_clip),
+                               ("target_policy_noise", target_policy_noise)) if v is not None}
     cfg = TrainAgentConfig(
         state=state,
         locator=locator,
@@ -164,6 +177,7 @@ def train_agent_command(
         standardise_features=standardise_features,
         torch_threads=torch_threads,
         device=device,
+        **given,
     )
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
     result = train_agent(cfg, out, on_existing=on_existing(resume, restart, force),

@@ -11,7 +11,10 @@ random streams seeded by the seed and the step (:func:`_start_segment`). So a ru
 moment and resumed trains the same agent, bit for bit, as an uninterrupted one; an
 interruption mid-segment loses that segment's steps (its checkpoint is the one before). Each
 seed also keeps its best-evaluated snapshot (the agent at its best curve point:
-DDPG can fall apart late in training, and the curve's episodes are not Table V's). The result is
+DDPG can fall apart late in training, and the curve's episodes are not Table V's), as SB3's
+``EvalCallback`` keeps ``best_model`` (replaced when a noiseless evaluation's mean reward beats
+every earlier one), with its state statistics. Every logging interval adds a row of training
+diagnostics (:mod:`retinakit.agent.diagnostics`) to the seed's history. The result is
 one ``agent`` artifact holding every seed (see :mod:`retinakit.agent.artifact`) and a Fig.
 5/8-style PNG of the curve(s).
 """
