@@ -137,3 +137,22 @@ def test_the_picture_and_its_cli(trained, tmp_path):
     assert "Traceback" not in res.output and not (tmp_path / "x.png").exists()
     res = runner.invoke(app, ["inspect", str(out), "--steps", "200:400"])
     assert res.exit_code != 0 and "--steps/--seed: only with --diagnostics" in res.output
+
+
+def test_the_recorder_reduces_an_interval_by_means_and_maxima():
+    from retinakit.agent.diagnostics import CLAMP, UpdateRecorder, update_row
+
+    recorder = UpdateRecorder()
+    assert all(np.isnan(v) for v in recorder.take().values())  # nothing recorded: NaN
+    for norm in (1.0, 3.0):
+        recorder.add_row(update_row(
+            torch.tensor(0.5), torch.tensor(-2.0), torch.tensor([[1.0], [3.0]]),
+            torch.tensor([[CLAMP, 0.0], [-1.0, 0.5]]), torch.tensor(norm), torch.tensor(0.1)))
+    recorder.add("q_mean", 8.0)  # a single value, as SB3's hooks add them
+    row = recorder.take()
+    assert row["critic_loss"] == 0.5 and row["actor_loss"] == -2.0
+    assert row["q_mean"] == pytest.approx((2 + 2 + 8) / 3) and row["q_max"] == 3.0
+    assert row["action_clamp_fraction"] == 0.5  # |a| >= CLAMP: 2 of 4 components
+    assert row["action_abs_mean"] == pytest.approx((CLAMP + 0 + 1 + 0.5) / 4)
+    assert row["critic_grad_norm"] == 2.0 and row["critic_grad_norm_max"] == 3.0
+    assert np.isnan(recorder.take()["q_mean"])  # taken: cleared

@@ -32,6 +32,7 @@ across states). The paths that fill the recorder: the hand-fused step
 from __future__ import annotations
 
 import math
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -89,6 +90,11 @@ def clip_coefficient(norm: th.Tensor, max_norm: float) -> th.Tensor:
     return th.clamp(max_norm / (norm + 1e-6), max=1.0)
 
 
+#: An interval's statistics cover at most its newest this many updates (a model trained by
+#: ``learn`` alone, never asked for a row, keeps no more than these).
+MAX_UPDATES = 20_000
+
+
 class UpdateRecorder:
     """The gradient steps' statistics since the last :meth:`take`: whole rows
     (:func:`update_row`) or single values (:meth:`add`, from SB3's hooks)."""
@@ -98,8 +104,9 @@ class UpdateRecorder:
 
     def clear(self) -> None:
         """Forget what was recorded (a segment of training starts: see ``train.py``)."""
-        self._rows: list[th.Tensor] = []
-        self._values: dict[str, list[float]] = {k: [] for k in UPDATE_STATS}
+        self._rows: deque[th.Tensor] = deque(maxlen=MAX_UPDATES)
+        self._values: dict[str, deque[float]] = {k: deque(maxlen=MAX_UPDATES)
+                                                 for k in UPDATE_STATS}
 
     def add_row(self, row: th.Tensor) -> None:
         self._rows.append(row)
@@ -111,7 +118,7 @@ class UpdateRecorder:
         """The interval's reduced values (NaN where nothing was recorded), and clear."""
         columns = {k: list(v) for k, v in self._values.items()}
         if self._rows:
-            stacked = th.stack(self._rows).double().cpu().numpy()
+            stacked = th.stack(list(self._rows)).double().cpu().numpy()
             for i, key in enumerate(UPDATE_STATS):
                 columns[key] = list(stacked[:, i]) + columns[key]
         out: dict[str, float] = {}
