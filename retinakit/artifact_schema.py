@@ -275,6 +275,15 @@ _SCHEMAS: tuple[KindSchema, ...] = (
                "float32", "(S, E)"),
          Entry("curve/mean", "over seeds", "float32", "(E,)"),
          Entry("curve/std", "over seeds", "float32", "(E,)"),
+         Entry("diagnostics/seed_<S>/steps", "the training's diagnostics, one row per logging "
+               "interval (about every 1000 steps and at each curve point): its step",
+               "int64", "(N,)", when="files of recent retinakits"),
+         Entry("diagnostics/seed_<S>/<name>", "one column of them (retinakit/agent/"
+               "diagnostics.py COLUMNS: q_mean, q_max, critic_loss, actor_loss, "
+               "action_abs_mean, action_clamp_fraction, *_grad_norm(_max), obs_mean_abs, "
+               "obs_std, obs_clip_fraction, features_mean, features_std; NaN: not measured; "
+               "`retinakit inspect AGENT --diagnostics PNG` draws them)", "float32", "(N,)",
+               when="files of recent retinakits"),
          Entry("checkpoint/*", "what `--resume` continues from", "", when="interrupted runs"),
          Entry("vision_model/*", "the vision_model the features come from, whole (its root "
                "attributes on the group)", "", when="features states")),
