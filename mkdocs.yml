@@ -61,8 +61,8 @@ nav:
           - evaluation: concepts/artifacts/evaluation.md
       - The zoo: concepts/zoo.md
       - Experiments: concepts/experiments.md
-      - Design: design.md
       - The object's centre: concepts/object-centre.md
+      - Design: design.md
   - Results: results.md
   - Reference:
       - CLI: reference/cli.md
