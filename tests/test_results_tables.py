@@ -45,10 +45,13 @@ def test_every_table_names_the_experiment_file_that_makes_it():
         named = [w.strip("`*;.") for w in text.split() if w.startswith("experiments/")]
         assert named, block.name
         for path in named:
-            assert (ROOT / path).suffix == ".yaml", path
+            assert (ROOT / path).suffix == ".yaml" and (ROOT / path).is_file(), path
     summary = next(b for b in report_blocks(["summary"]) if b.name == "summary").text()
     rows = [r for r in summary.splitlines() if r.startswith("| ") and "---" not in r][1:]
     assert rows and all("](experiments/" in r for r in rows)
+    for row in rows:
+        path = row.split("](", 1)[1].split(")", 1)[0]
+        assert (ROOT / path).is_file(), path
 
 
 def test_results_md_opens_with_the_summary_table():

@@ -41,15 +41,12 @@ RUNS = (
      "agent: zoo `ddpg_resnet128_features`)"),
     ("features_std_resnet128_retina",
      "the same features standardised (`--standardise-features`) + (x, y)"),
-    ("features_resnet128_round1",
-     "ResNet128 features + (x, y), the first round's ResNet128 (the zoo's first "
-     "`ddpg_resnet128_features`)"),
 )
 #: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
 PAPER_STATES = {name for name, _ in RUNS[:3]}
 #: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
 TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina", "features_resnet128_fp32",
-               "features_std_resnet128_retina", "features_resnet128_round1")
+               "features_std_resnet128_retina")
 #: The issue's targets for the features rows (Table V at 100k steps).
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
 
@@ -165,13 +162,6 @@ NETWORKS = (
      "zoo/tablev_resnet128_retina.h5", None),
     ("ResNet128 on the same data, fp32, without `--precise-bn`, 20 epochs (the zoo's earlier "
      "`resnet128_retina`)", "resnet128/fp32_vision_test.h5", "resnet128/fp32_tablev.h5", None),
-    ("That ResNet128 trained on from its epoch 20 at lr 1e-4 (not in the zoo)",
-     "resnet128_converged/vision_test.h5", "resnet128_converged/tablev.h5", None),
-    ("ResNet128 on the same data, bf16, without `--precise-bn` (the same script on a Xeon; "
-     "its model was not kept)",
-     "resnet128/vision_test.h5", "resnet128/tablev.h5", None),
-    ("ResNet128, the first round's (inside the zoo's first `ddpg_resnet128_features`)",
-     "resnet128/round1_vision_test.h5", "resnet128/round1_tablev.h5", None),
 )
 
 
@@ -181,7 +171,6 @@ NETWORK_OF = {
     "features_resnet128_retina": "zoo/vision_resnet128_retina.h5",
     "features_resnet128_fp32": "resnet128/fp32_vision_test.h5",
     "features_std_resnet128_retina": "resnet128/fp32_vision_test.h5",
-    "features_resnet128_round1": "resnet128/round1_vision_test.h5",
 }
 #: The findings ignore the curves' first points (exploration before the first updates).
 SETTLED_FROM = 10_000
@@ -285,7 +274,6 @@ def batchnorm_lag() -> list[str]:
 TRAINING_CURVES = (
     ("zoo `resnet128_retina`: `--precise-bn 100`", "zoo/vision_resnet128_retina.h5"),
     ("earlier zoo ResNet128: batch norm's running averages", "resnet128/fp32_vision_test.h5"),
-    ("the earlier one trained on at lr 1e-4", "resnet128_converged/vision_test.h5"),
 )
 
 

@@ -1,0 +1,170 @@
+# Fig. 8 of the paper: DDPG on the low state and on ResNet features (+ the arm's (x, y)), 100k
+# steps, three seeds per state (the same seeds for exploration noise, cube spawns and initial
+# weights: the paper's fairness rule), then Table V (100 episodes x 5 steps) of each state's
+# primary seed; one seed each of the mixed state features+uv, of the any-object ResNet's
+# features and of the earlier ResNet128's features standardised.
+#
+# Makes the zoo's ddpg_resnet64_features and ddpg_resnet128_features, and results/fig8/ (RESULTS.md
+# "Fig. 8"). The agents (4 MB each) are not shipped: results/fig8/training_NAME.json holds each
+# one's training record (config, seeds, curves, wall times), written from the agent by
+# retinakit.report.fig8.extract, and each training stage names that record (or the zoo model)
+# as its reference. A features agent carries its ResNet inside its file.
+#
+# The ResNets are table5.yaml's zoo models (files below), except the earlier ResNet128 (fp32,
+# batch norm's running averages, 20 epochs): it is carried inside the zoo's
+# ddpg_resnet128_features, not shipped on its own, so the stages that make it (the cube data
+# of table5.yaml again, the same seeds) are here; its config is the one recorded in
+# model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5:/vision_model (not a
+# `reference`: the planner reads root artifacts only).
+name: fig8
+description: >
+  DDPG on the low state and on the 64- and 128-d features of the zoo's cube-only ResNets,
+  100k steps, three seeds each, with Table V of each state's primary seed.
+out_dir: runs/fig8
+params:
+  width: 320
+  height: 200
+  scale: 0.35
+  agent: model_cards/ddpg_dynamics/ddpg_dynamics.h5
+  resnet64: model_cards/resnet64_retina/resnet64_retina.h5
+  resnet128: model_cards/resnet128_retina/resnet128_retina.h5
+  anyobject: model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
+stages:
+  # --- the low state, and the features of each ResNet ---
+  dynamics:
+    run: train-agent
+    config: &train {state: dynamics, locator: oracle, steps: 100000, seeds: [0, 1, 2],
+                    eval_every: 5000, eval_episodes: 20, learning_starts: 2000}
+    reference: results/fig8/training_dynamics.json
+  features_resnet64_retina:
+    run: train-agent
+    inputs: {vision: "${params.resnet64}"}
+    config: &features {<<: *train, state: features, width: "${params.width}",
+                       height: "${params.height}"}
+    reference: model_cards/ddpg_resnet64_features/ddpg_resnet64_features.h5
+  features_resnet128_retina:
+    run: train-agent
+    description: the zoo's ResNet128 (trained with --precise-bn)
+    inputs: {vision: "${params.resnet128}"}
+    config: *features
+    reference: results/fig8/training_features_resnet128_retina.json
+  features_uv_resnet64_retina:
+    run: train-agent
+    description: the mixed state the paper suggests, ResNet64 features + its (u, v) + (x, y)
+    inputs: {vision: "${params.resnet64}"}
+    config: {<<: *features, state: features+uv, seeds: [0]}
+    reference: results/fig8/training_features_uv_resnet64_retina.json
+  features_resnet64_retina_anyobject:
+    run: train-agent
+    inputs: {vision: "${params.anyobject}"}
+    config: {<<: *features, seeds: [0]}
+    reference: results/fig8/training_features_resnet64_retina_anyobject.json
+
+  # --- the earlier ResNet128 and its agents (the zoo's ddpg_resnet128_features) ---
+  retina:
+    run: retina-build
+    config: {nodes: 8000, seed: 0, width: "${params.width}", height: "${params.height}"}
+  random:
+    run: collect
+    inputs: {retina: retina}
+    config: &capture {n: 12500, seed: 2, width: "${params.width}", height: "${params.height}",
+                      workers: 2, scale: "${params.scale}"}
+  guided:
+    run: collect
+    inputs: {retina: retina, policy: "${params.agent}"}
+    config: {<<: *capture, n: 5000, seed: 3, policy_fraction: 1.0, policy_noise_sigma: 0.05}
+  guided2:
+    run: collect
+    inputs: {retina: retina, policy: "${params.agent}"}
+    config: {<<: *capture, n: 10000, seed: 4, policy_fraction: 1.0, policy_noise_sigma: 0.05}
+  cube:
+    run: merge
+    inputs: {inputs: [random, guided, guided2]}
+  resnet128_fp32:
+    run: train-vision
+    inputs: {data: cube}
+    config: {arch: resnet128, epochs: 20, lr: 0.01, lr_patience: 3, precision: fp32, seed: 0}
+  features_resnet128_fp32:
+    run: train-agent
+    inputs: {vision: resnet128_fp32}
+    config: *features
+    reference: model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5
+  features_std_resnet128_retina:
+    run: train-agent
+    description: the same features standardised by their running mean and std
+    inputs: {vision: resnet128_fp32}
+    config: {<<: *features, seeds: [0], standardise_features: true}
+    reference: results/fig8/training_features_std_resnet128_retina.json
+  # that network on Fig. 4's test set (table5.yaml's, the same seeds) and as the dynamics
+  # agent's locator
+  test_images:
+    run: collect
+    config: {n: 2000, seed: 60, width: "${params.width}", height: "${params.height}", workers: 2}
+  test_cortical:
+    run: convert
+    inputs: {images: test_images, retina: retina}
+    config: {scale: "${params.scale}"}
+  resnet128_fp32_test:
+    run: evaluate-vision
+    inputs: {model: resnet128_fp32, data: test_cortical}
+    reference: results/resnet128/fp32_vision_test.h5
+  resnet128_fp32_tablev:
+    run: evaluate-agent
+    inputs: {agent: "${params.agent}", vision: resnet128_fp32}
+    config: &tablev {episodes: 100, steps: 5, seed: 2000000, width: "${params.width}",
+                     height: "${params.height}", locator: vision}
+    reference: results/resnet128/fp32_tablev.h5
+
+  # --- Table V of each run's primary seed (its final agent) ---
+  tablev_dynamics:
+    run: evaluate-agent
+    inputs: {agent: dynamics}
+    config: &own {<<: *tablev, locator: null}
+    reference: results/fig8/tablev_dynamics.h5
+  tablev_features_resnet64_retina:
+    run: evaluate-agent
+    inputs: {agent: features_resnet64_retina}
+    config: *own
+    reference: results/fig8/tablev_features_resnet64_retina.h5
+  tablev_features_resnet128_retina:
+    run: evaluate-agent
+    inputs: {agent: features_resnet128_retina}
+    config: *own
+    reference: results/fig8/tablev_features_resnet128_retina.h5
+  tablev_features_uv_resnet64_retina:
+    run: evaluate-agent
+    inputs: {agent: features_uv_resnet64_retina}
+    config: *own
+    reference: results/fig8/tablev_features_uv_resnet64_retina.h5
+  tablev_features_resnet64_retina_anyobject:
+    run: evaluate-agent
+    inputs: {agent: features_resnet64_retina_anyobject}
+    config: *own
+    reference: results/fig8/tablev_features_resnet64_retina_anyobject.h5
+  tablev_features_resnet128_fp32:
+    run: evaluate-agent
+    inputs: {agent: features_resnet128_fp32}
+    config: *own
+    reference: results/fig8/tablev_features_resnet128_fp32.h5
+  tablev_features_std_resnet128_retina:
+    run: evaluate-agent
+    inputs: {agent: features_std_resnet128_retina}
+    config: *own
+    reference: results/fig8/tablev_features_std_resnet128_retina.h5
+
+  # --- the zoo entries ---
+  ddpg_resnet64_features:
+    run: card
+    inputs: {artifact: features_resnet64_retina, evaluations: [tablev_features_resnet64_retina]}
+    config:
+      description: >-
+        DDPG on the 64-d features of the zoo's resnet64_retina + (x, y), 100k steps (Fig. 8;
+        seeds 0, 1, 2, Table V of seed 0)
+  ddpg_resnet128_features:
+    run: card
+    inputs: {artifact: features_resnet128_fp32, evaluations: [tablev_features_resnet128_fp32]}
+    config:
+      description: >-
+        DDPG on the 128-d features of the zoo's earlier resnet128_retina (fp32, trained without
+        --precise-bn; the network is carried inside this file) + (x, y), 100k steps (Fig. 8;
+        seeds 0, 1, 2, Table V of seed 0)
