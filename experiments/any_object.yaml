@@ -18,6 +18,9 @@ description: >
   camera height), tested on shapes, tables and colours it never saw.
 out_dir: runs/any_object
 params:
+  # the label convention every shipped artifact was made with (collect, evaluate: the object's
+  # bounding-box centre; none recorded means that, retinakit.sim.centre)
+  label_centre: box
   width: 320
   height: 200
   scale: 0.35
@@ -59,7 +62,8 @@ stages:
     run: collect
     inputs: {retina: retina}
     config: &capture {n: 30000, seed: 10, width: "${params.width}", height: "${params.height}",
-                      workers: 2, scale: "${params.scale}", randomise: "${params.randomise}"}
+                      workers: 2, scale: "${params.scale}", randomise: "${params.randomise}",
+                      label_centre: "${params.label_centre}"}
   guided:
     run: collect
     inputs: {retina: retina, policy: "${params.agent}"}
@@ -176,7 +180,7 @@ stages:
              height: "${params.height}", workers: 2, scale: "${params.scale}",
              object: "${params.tests.${grid.test}.object}",
              randomise: "${params.tests.${grid.test}.randomise}",
-             table: "${params.tests.${grid.test}.table}"}
+             table: "${params.tests.${grid.test}.table}", label_centre: "${params.label_centre}"}
   vision_cube_only:
     run: evaluate-vision
     grid: [test]
@@ -202,7 +206,8 @@ stages:
     inputs: {agent: "${params.agent}"}
     config: &episodes {locator: oracle, episodes: 100, steps: 5, seed: 2000000,
                        width: "${params.width}", height: "${params.height}",
-                       object: "cube,primitives,random-train,random-test,duck,teddy"}
+                       object: "cube,primitives,random-train,random-test,duck,teddy",
+                       label_centre: "${params.label_centre}"}
     reference: results/anyobject/oracle/objects.h5
   # the cube-only locator (table5.yaml's zoo resnet64_retina), one look per frame
   cube_only_objects:

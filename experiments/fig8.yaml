@@ -22,6 +22,9 @@ description: >
   100k steps, three seeds each, with Table V of each state's primary seed.
 out_dir: runs/fig8
 params:
+  # the label convention every shipped artifact was made with (collect, evaluate: the object's
+  # bounding-box centre; none recorded means that, retinakit.sim.centre)
+  label_centre: box
   width: 320
   height: 200
   scale: 0.35
@@ -68,7 +71,7 @@ stages:
     run: collect
     inputs: {retina: retina}
     config: &capture {n: 12500, seed: 2, width: "${params.width}", height: "${params.height}",
-                      workers: 2, scale: "${params.scale}"}
+                      workers: 2, scale: "${params.scale}", label_centre: "${params.label_centre}"}
   guided:
     run: collect
     inputs: {retina: retina, policy: "${params.agent}"}
@@ -99,7 +102,8 @@ stages:
   # agent's locator
   test_images:
     run: collect
-    config: {n: 2000, seed: 60, width: "${params.width}", height: "${params.height}", workers: 2}
+    config: {n: 2000, seed: 60, width: "${params.width}", height: "${params.height}", workers: 2,
+             label_centre: "${params.label_centre}"}
   test_cortical:
     run: convert
     inputs: {images: test_images, retina: retina}
@@ -112,7 +116,7 @@ stages:
     run: evaluate-agent
     inputs: {agent: "${params.agent}", vision: resnet128_fp32}
     config: &tablev {episodes: 100, steps: 5, seed: 2000000, width: "${params.width}",
-                     height: "${params.height}", locator: vision}
+                     height: "${params.height}", locator: vision, label_centre: "${params.label_centre}"}
     reference: results/resnet128/fp32_tablev.h5
 
   # --- Table V of each run's primary seed (its final agent) ---

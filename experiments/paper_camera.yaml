@@ -22,6 +22,9 @@ description: >
   320x200 with the 8k retina; Table V with each, and with several looks per frame.
 out_dir: runs/paper_camera
 params:
+  # the label convention every shipped artifact was made with (collect, evaluate: the object's
+  # bounding-box centre; none recorded means that, retinakit.sim.centre)
+  label_centre: box
   agent: model_cards/ddpg_dynamics/ddpg_dynamics.h5
   # every network: ResNet64, SGD from lr 0.01, / 10 after 3 epochs without progress, until
   # the plateau at 1e-4 (50 epochs at most); round 2 from the round-1 weights at lr 0.001
@@ -43,19 +46,19 @@ stages:
     out: 1280x800/random.h5
     inputs: {retina: c1280_retina}
     config: {n: 14000, seed: 30, width: 1280, height: 800, workers: 2, scale: 0.2,
-             also_downscale: true}
+             also_downscale: true, label_centre: "${params.label_centre}"}
   c1280_guided:
     run: collect
     out: 1280x800/guided.h5
     inputs: {retina: c1280_retina, policy: "${params.agent}"}
     config: {n: 6000, seed: 31, width: 1280, height: 800, workers: 2, scale: 0.2,
-             also_downscale: true, policy_fraction: 1.0}
+             also_downscale: true, policy_fraction: 1.0, label_centre: "${params.label_centre}"}
   c1280_guided_more:
     run: collect
     out: 1280x800/guided_more.h5
     inputs: {retina: c1280_retina, policy: "${params.agent}"}
     config: {n: 9000, seed: 32, width: 1280, height: 800, workers: 2, scale: 0.2,
-             also_downscale: true, policy_fraction: 1.0}
+             also_downscale: true, policy_fraction: 1.0, label_centre: "${params.label_centre}"}
   c1280_all_cortical:
     run: merge
     out: 1280x800/all_cortical.h5
@@ -77,7 +80,7 @@ stages:
     out: 1280x800/tablev_cortical.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical}
     config: &c1280_tablev {locator: vision, episodes: 100, steps: 5, seed: 2000000, width: 1280,
-                         height: 800}
+                         height: 800, label_centre: "${params.label_centre}"}
     reference: results/paper_camera/1280x800/tablev_cortical.h5
   c1280_more_cortical:
     run: merge
@@ -197,19 +200,19 @@ stages:
     out: 320x200/random.h5
     inputs: {retina: c320_retina}
     config: {n: 14000, seed: 30, width: 320, height: 200, workers: 2, scale: 0.35,
-             also_downscale: true}
+             also_downscale: true, label_centre: "${params.label_centre}"}
   c320_guided:
     run: collect
     out: 320x200/guided.h5
     inputs: {retina: c320_retina, policy: "${params.agent}"}
     config: {n: 6000, seed: 31, width: 320, height: 200, workers: 2, scale: 0.35,
-             also_downscale: true, policy_fraction: 1.0}
+             also_downscale: true, policy_fraction: 1.0, label_centre: "${params.label_centre}"}
   c320_guided_more:
     run: collect
     out: 320x200/guided_more.h5
     inputs: {retina: c320_retina, policy: "${params.agent}"}
     config: {n: 9000, seed: 32, width: 320, height: 200, workers: 2, scale: 0.35,
-             also_downscale: true, policy_fraction: 1.0}
+             also_downscale: true, policy_fraction: 1.0, label_centre: "${params.label_centre}"}
   c320_all_cortical:
     run: merge
     out: 320x200/all_cortical.h5
@@ -231,7 +234,7 @@ stages:
     out: 320x200/tablev_cortical.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: &c320_tablev {locator: vision, episodes: 100, steps: 5, seed: 2000000, width: 320,
-                         height: 200}
+                         height: 200, label_centre: "${params.label_centre}"}
     reference: results/paper_camera/320x200/tablev_cortical.h5
   c320_more_cortical:
     run: merge

@@ -16,6 +16,9 @@ description: >
   test set) at a 320x200 camera with the shipped 8k retina, cortex x0.35.
 out_dir: runs/table5
 params:
+  # the label convention every shipped artifact was made with (collect, evaluate: the object's
+  # bounding-box centre; none recorded means that, retinakit.sim.centre)
+  label_centre: box
   width: 320
   height: 200
   scale: 0.35
@@ -50,19 +53,21 @@ stages:
     description: 12,500 random-exploration images of the blue cube, straight to cortical images
     inputs: {retina: retina}
     config: {n: 12500, seed: 2, width: "${params.width}", height: "${params.height}",
-             workers: 2, scale: "${params.scale}"}
+             workers: 2, scale: "${params.scale}", label_centre: "${params.label_centre}"}
   guided:
     run: collect
     description: 5,000 images of episodes the agent guides (its action + noise 0.05)
     inputs: {retina: retina, policy: agent_dynamics}
     config: {n: 5000, seed: 3, width: "${params.width}", height: "${params.height}", workers: 2,
-             scale: "${params.scale}", policy_fraction: 1.0, policy_noise_sigma: 0.05}
+             scale: "${params.scale}", policy_fraction: 1.0, policy_noise_sigma: 0.05,
+             label_centre: "${params.label_centre}"}
   guided2:
     run: collect
     description: 10,000 more guided images
     inputs: {retina: retina, policy: agent_dynamics}
     config: {n: 10000, seed: 4, width: "${params.width}", height: "${params.height}", workers: 2,
-             scale: "${params.scale}", policy_fraction: 1.0, policy_noise_sigma: 0.05}
+             scale: "${params.scale}", policy_fraction: 1.0, policy_noise_sigma: 0.05,
+             label_centre: "${params.label_centre}"}
   mixed:
     run: merge
     inputs: {inputs: [random, guided]}
@@ -94,7 +99,8 @@ stages:
   # --- the plain-downscale baseline: the first round's 3,000 images, 10 epochs ---
   round1_images:
     run: collect
-    config: {n: 3000, seed: 1, width: "${params.width}", height: "${params.height}", workers: 1}
+    config: {n: 3000, seed: 1, width: "${params.width}", height: "${params.height}", workers: 1,
+             label_centre: "${params.label_centre}"}
   round1_cortical:
     run: convert
     inputs: {images: round1_images, retina: retina}
@@ -114,7 +120,8 @@ stages:
   test_images:
     run: collect
     description: 2,000 random-exploration images of the blue cube from 400 new episodes
-    config: {n: 2000, seed: 60, width: "${params.width}", height: "${params.height}", workers: 2}
+    config: {n: 2000, seed: 60, width: "${params.width}", height: "${params.height}", workers: 2,
+             label_centre: "${params.label_centre}"}
   test_cortical:
     run: convert
     inputs: {images: test_images, retina: retina}
@@ -152,7 +159,7 @@ stages:
     description: the paper's colour threshold as the locator
     inputs: {agent: agent_dynamics}
     config: &tablev {locator: threshold, episodes: 100, steps: 5, seed: 2000000,
-                     width: "${params.width}", height: "${params.height}"}
+                     width: "${params.width}", height: "${params.height}", label_centre: "${params.label_centre}"}
     reference: results/zoo/tablev_threshold.h5
   tablev_resnet128_retina:
     run: evaluate-agent

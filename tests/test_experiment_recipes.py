@@ -20,17 +20,22 @@ import pytest
 from retinakit.artifacts import RUN_ONLY_KEYS, read_info
 from retinakit.experiments import build_plan, load_experiment
 from retinakit.experiments.plan import Instance, compared_config, config_changes
+from retinakit.sim.centre import LEGACY_LABEL_CENTRE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The experiments behind RESULTS.md and the zoo.
 RECIPES = ("table5", "fig8", "paper_camera", "any_object", "tracking")
 
-#: Shipped artifacts made by older code, where a setting the experiment declares was not
-#: recorded (the option did not exist yet): (reference, field) -> why the declared value is
-#: what that code did. Each is said in its experiment file too.
-OLDER_CODE = {
-    ("model_cards/ddpg_dynamics/ddpg_dynamics.h5", "update"):
-        "trained before train-agent had --update, by SB3's own DDPG update (update: sb3)",
+#: What the code did before an option existed, where that is not the option's default today:
+#: an artifact that records no such key was made so, and its stage must say so (each is said
+#: in its experiment file too). Every other option an artifact does not record is one whose
+#: default is the behaviour from before it (CONTRIBUTING: an option's "off" value is left out
+#: of the stored config).
+UNRECORDED = {
+    # the label of an object's centre before issue #58: its bounding box's
+    "label_centre": LEGACY_LABEL_CENTRE,
+    # train-agent before its --update option (ddpg_dynamics): SB3's own DDPG update
+    "update": "sb3",
 }
 #: Files the report reads that no stage kind makes (no config recorded): what makes them.
 NOT_STAGES = {
@@ -85,7 +90,6 @@ def plans():
 def test_each_stage_declares_the_config_its_shipped_artifact_records(name, plans):
     _, _, refs = plans[name]
     assert refs, f"{name}: no stage names the shipped artifact it made"
-    used_older = set()
     for inst, ref in refs:
         assert (ROOT / ref).is_file(), f"{name}: {inst.name}: reference {ref}: no such file"
         recorded, _ = _recorded(ref)
@@ -94,17 +98,14 @@ def test_each_stage_declares_the_config_its_shipped_artifact_records(name, plans
         fields = {f.name for f in dataclasses.fields(inst.kind.config)}
         stale = sorted(set(recorded) - fields - set(RUN_ONLY_KEYS))
         assert stale == [], f"{name}: {ref} records {stale}, not {inst.kind.config.__name__} fields"
-        # a setting the artifact does not record (newer than it) is the stage's default,
-        # the behaviour of the code before it, unless said otherwise
-        defaults = _defaults(inst.kind.config)
+        # a setting the artifact does not record (newer than it) is what the code did before
+        # the option existed
+        defaults = {**_defaults(inst.kind.config), **UNRECORDED}
         for key, value in compared_config(inst).items():
-            if key in recorded or defaults.get(key) == value:
-                continue
-            assert (ref, key) in OLDER_CODE, (
-                f"{name}: {inst.name} sets {key}={value!r}, which {ref} does not record")
-            used_older.add((ref, key))
-    stale_notes = {k for k in OLDER_CODE if k[0] in {r for _, r in refs}} - used_older
-    assert not stale_notes, f"OLDER_CODE entries no longer needed: {stale_notes}"
+            if key not in recorded:
+                assert value == defaults.get(key), (
+                    f"{name}: {inst.name} sets {key}={value!r}; {ref} records no {key}, so it "
+                    f"was made with {defaults.get(key)!r}")
 
 
 def _defaults(cls: type) -> dict[str, Any]:
