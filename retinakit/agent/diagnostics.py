@@ -343,15 +343,8 @@ def plot_diagnostics(path: str | Path, out: str | Path, *, seed: int | None = No
                              dpi=100, sharex=True)
     ax = axes[0]
     ax.plot(csteps[ckeep], np.asarray(table["curve_rewards"])[ckeep], "o-", ms=3, lw=1.2,
-            color="k", label="noiseless evaluation")
-    best = table["best_step"] if snapshot_marks else None
-    if best is not None and lo <= best <= hi:
-        for a in axes:
-            a.axvline(best, color="tab:green", lw=0.8, ls="--")
-        ax.text(best, ax.get_ylim()[1], " best snapshot", color="tab:green", fontsize=7,
-                va="top")
-    ax.set_ylabel("reward", fontsize=8)
-    ax.set_title(f"{Path(path).name}, seed {seed}", fontsize=9)
+            color="k", label="noiseless evaluation (the curve)")
+    ax.set_title(f"{Path(path).name}, seed {seed}: learning curve", fontsize=8, loc="left")
     for ax, (title, cols, log) in zip(axes[1:], panels, strict=True):
         for col in cols:
             values = table[col][keep]
@@ -360,11 +353,15 @@ def plot_diagnostics(path: str | Path, out: str | Path, *, seed: int | None = No
                 ax.plot(at[keep], values, ls, lw=1.0, label=col)
         if log:
             ax.set_yscale("log")
-        ax.set_ylabel(title, fontsize=7)
-        ax.legend(fontsize=6, loc="best", ncol=2)
-    for a in axes:
+        ax.set_title(title, fontsize=8, loc="left")
+    best = table["best_step"] if snapshot_marks else None
+    for i, a in enumerate(axes):
+        if best is not None and lo <= best <= hi:
+            a.axvline(best, color="tab:purple", lw=0.8, ls="--",
+                      label="best snapshot" if i == 0 else None)
         a.grid(alpha=0.3)
         a.tick_params(labelsize=7)
+        a.legend(fontsize=6, loc="best", ncol=2)
     axes[-1].set_xlabel("environment steps", fontsize=8)
     fig.tight_layout()
     out = Path(out)
