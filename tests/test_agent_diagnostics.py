@@ -156,3 +156,37 @@ def test_the_recorder_reduces_an_interval_by_means_and_maxima():
     assert row["action_abs_mean"] == pytest.approx((CLAMP + 0 + 1 + 0.5) / 4)
     assert row["critic_grad_norm"] == 2.0 and row["critic_grad_norm_max"] == 3.0
     assert np.isnan(recorder.take()["q_mean"])  # taken: cleared
+
+
+@pytest.mark.parametrize("algo", ["td3", "sac"])
+def test_sb3s_own_updates_report_the_same_diagnostics(algo, tmp_path):
+    """TD3 and SAC train with SB3's own ``train``: hooks give the same rows (SAC's action is
+    its squashed mean), and --grad-clip applies there too."""
+    out = tmp_path / f"{algo}.h5"
+    train_agent(tiny_config(steps=200, algo=algo, grad_clip=1.0), out, show_progress=False,
+                plot=False)
+    table = read_diagnostics(out)
+    np.testing.assert_array_equal(table["steps"], [200])
+    for name in COLUMNS:
+        assert np.isfinite(table[name]).all() != name.startswith("features_"), name
+    assert 0 <= table["action_clamp_fraction"][0] <= 1 and table["q_max"][0] >= table["q_mean"][0]
+    assert read_info(out, "agent").config["grad_clip"] == 1.0
+    assert load(out).model.grad_clip == 1.0
+    # the gradients Adam takes are clipped to the norm: seen by a hook after the probes'
+    from retinakit.agent.diagnostics import grad_norm, install_sb3_probes
+    from retinakit.agent.train import _make_vec_env, _new_model
+
+    cfg = tiny_config(algo=algo, grad_clip=1e-3)
+    model = _new_model(cfg, _make_vec_env(cfg, None), 0)
+    install_sb3_probes(model)
+    seen: dict[str, list[float]] = {"actor": [], "critic": []}
+    for name in seen:
+        def after_the_probe(optimizer, args, kwargs, name=name):
+            grads = [p.grad for g in optimizer.param_groups for p in g["params"]
+                     if p.grad is not None]
+            seen[name].append(float(grad_norm(grads)))
+        getattr(model, name).optimizer.register_step_pre_hook(after_the_probe)
+    model.learn(cfg.learning_starts + 10)
+    model.env.close()
+    for name, norms in seen.items():
+        assert len(norms) >= 5 and max(norms) <= 1e-3 * (1 + 1e-4), (name, norms)
