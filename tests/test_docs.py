@@ -70,6 +70,15 @@ def test_links_resolve_inside_the_repository(path):
             assert resolved.exists(), f"{path}: {target} is missing"
 
 
+@pytest.mark.parametrize("path", [*OUTSIDE_THE_SITE, *sorted(
+    str(p.relative_to(ROOT)) for p in (ROOT / "docs").rglob("*.md"))])
+def test_the_scripts_and_experiments_a_page_names_exist(path):
+    """A page that says `scripts/x.py` or `experiments/x.yaml` names a file of the checkout."""
+    text = GENERATED.sub("", (ROOT / path).read_text())
+    named = set(re.findall(r"(?:scripts|experiments)/[a-z0-9_][\w-]*\.(?:py|sh|yaml)", text))
+    assert not [n for n in named if not (ROOT / n).exists()], (path, named)
+
+
 def test_no_project_file_points_outside_the_repository():
     """No tracked text file refers to a folder beside the checkout (``../shared``) or to the
     machine's own folders."""
