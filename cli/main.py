@@ -25,6 +25,7 @@ COMMAND_ORDER = [
     "merge",
     "retina",
     "train_vision",
+    "finetune_locator",
     "train_agent",
     "evaluate",
     "export",

@@ -433,10 +433,10 @@ def test_bad_options_get_one_line_errors(agent, tiny_vision):
         evaluate_agent(EvaluateAgentConfig(agent=str(agent), locator="sonar"))
     with pytest.raises(ConfigError, match="--video: expected a .mp4 or .png"):
         evaluate_agent(EvaluateAgentConfig(agent=str(agent), video="x.gif"))
+    # without --width/--height the camera takes the locator's size; another is refused
     with pytest.raises(ConfigError, match="expects 64x40 camera images .* renders 1280x800"):
-        evaluate_agent(
-            EvaluateAgentConfig(agent=str(agent), locator="vision", vision=str(tiny_vision))
-        )
+        evaluate_agent(EvaluateAgentConfig(agent=str(agent), locator="vision",
+                                           vision=str(tiny_vision), width=1280, height=800))
 
 
 def test_cli_evaluate_agent(agent, tmp_path):

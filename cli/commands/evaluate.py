@@ -117,11 +117,15 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
             raise ConfigError(f"--object-set: expected one of {', '.join(SETS)}, "
                               f"found {options['object_set']!r}")
     objects = [o for o in (options["object"], options["object_set"]) if o]
+    if not objects:  # the object it was trained on: the cube, or a features agent's own
+        from retinakit.artifacts import read_info
+
+        objects = [str(read_info(agent).config.get("object") or "cube")]
     cfg = EvaluateAgentConfig(
         agent=str(agent), locator=options["locator"],
         vision=None if options.get("vision") is None else str(options["vision"]),
         episodes=options["episodes"], steps=options["steps"],
-        object=",".join(objects) or "cube", second_object=options["second_object"],
+        object=",".join(objects), second_object=options["second_object"],
         object_scale=options["object_scale"], label_centre=options["label_centre"],
         colour=parse_colour_option(options["colour"]),
         table=options["table"], randomise=parse_factors(options["randomise"]),
@@ -203,6 +207,35 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         out_console.print(f"wrote {options['out']}")
     if result.video is not None:
         out_console.print(f"wrote {result.video}")
+    if options.get("baselines"):
+        _print_baselines(cfg, result, options["backend"])
+
+
+def _print_baselines(cfg: Any, result: Any, backend: Any) -> None:
+    """The baselines of ``retinakit.agent.evaluate.baseline_configs`` run on the same episodes,
+    one table with the evaluation's own row first."""
+    from retinakit.agent.evaluate import baseline_configs, evaluate_agent
+
+    m = result.metrics
+    size = (m["image_width"], m["image_height"])
+    rows = [("this evaluation", m)]
+    for name, baseline in baseline_configs(cfg, size).items():
+        rows.append((name, evaluate_agent(baseline, backend=backend).metrics))
+    table = Table(title=f"baselines on the same {m['episodes']} episodes", title_justify="left")
+    for col in ("run", "(u, v) from", "reward (Table V)", "centred", "final px"):
+        table.add_column(col, justify="right")
+    for name, row in rows:
+        what = row["locator"] or "features"
+        if row.get("fixations", 1) > 1:
+            what += f" x{row['fixations']}"
+        table.add_row(name, what,
+                      f"{row['mean_reward']:.3f} ± {row['std_reward']:.3f}",
+                      f"{row['success_rate']:.0%}", f"{row['final_error_px_mean']:.1f}")
+    out_console.print(table)
+    meaning = {"oracle": "the agent given the label's (u, v), the ceiling a locator can reach",
+               "zoo locator": "the zoo's ddpg_dynamics on resnet64_retina_anyobject (25 "
+                              "fixations), what one gets without training"}
+    out_console.print("; ".join(f"{name}: {meaning[name]}" for name, _ in rows[1:]))
 
 
 #: Artifact kind -> evaluator(artifact path, options of the command).
@@ -247,7 +280,8 @@ def evaluate(
     steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
     object_: str = typer.Option(
         None, "--object", help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry "
-        "(the same seeds each), with a table per entry and all together. Default: cube.",
+        "(the same seeds each), with a table per entry and all together. Default: the agent's "
+        "training object (the cube for the paper's agents).",
         show_default=False),
     object_set: str = typer.Option(None, "--object-set",
                                    help="agent: a set (e.g. random-test, mesh-objects), added to "
@@ -268,8 +302,13 @@ def evaluate(
     snapshot: str = typer.Option("final", "--snapshot",
                                  help="agent: that seed's agent at the end of training (final, "
                                       "what Table V reports) or at its best curve point (best)."),
-    width: int = typer.Option(None, "--width", help="agent: camera width (default: as trained)."),
-    height: int = typer.Option(None, "--height", help="agent: camera height (as trained)."),
+    width: int = typer.Option(None, "--width", help="agent: camera width (default: the vision "
+                              "locator's, else as trained)."),
+    height: int = typer.Option(None, "--height", help="agent: camera height (likewise)."),
+    baselines: bool = typer.Option(
+        False, "--baselines", help="agent: also run the same episodes with the oracle's (u, v) "
+        "(the ceiling) and with the zoo's dynamics agent on its any-object locator (no "
+        "training), and print the three side by side."),
     by_object_: bool = typer.Option(False, "--by-object",
                                     help="agent: also a table of every target object (the "
                                          "members of a set), as the artifact records them."),
@@ -315,6 +354,9 @@ def evaluate(
     if kind != "agent" and (resume or restart):
         raise ConfigError(f"--{'resume' if resume else 'restart'}: only for an agent's evaluation "
                           "(a vision model's is one pass: rerun it, --force replaces OUT)")
+    if baselines and kind != "agent":
+        raise ConfigError("--baselines: only for an agent's evaluation (the oracle and the zoo's "
+                          "locator run the same episodes)")
     if (resume or restart) and out is None:
         raise ConfigError(f"--{'resume' if resume else 'restart'}: continues or discards the "
                           "evaluation file of --out; pass --out")
@@ -362,6 +404,7 @@ def evaluate(
             "video": video,
             "video_episodes": video_episodes,
             "by_object": by_object_,
+            "baselines": baselines,
         },
     )
 

@@ -24,6 +24,7 @@ from retinakit_cli.log_options import (
     wandb_option,
 )
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
+from retinakit_cli.scene_options import object_scale_option, parse_factors, table_option
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -54,6 +55,16 @@ def train_agent_command(
     vision: Path = typer.Option(
         None, "--vision", help="features: the vision_model artifact (retina + ResNet)."
     ),
+    object_: str = typer.Option(
+        "cube", "--object", help="The training object (any evaluate --object spec: a mesh or "
+        "URDF file, a set). A features agent learns from the images and centres what it was "
+        "trained on: train it on your object. A dynamics agent sees only (u, v, x, y), whatever "
+        "the object: reuse it with your object's locator (evaluate --locator vision)."),
+    object_scale: float = object_scale_option(),
+    randomise: str = typer.Option(
+        None, "--randomise", help="Factors drawn per episode (objects, colours, table, light, "
+        "camera; see collect --help), e.g. those the features' vision model was trained on."),
+    table: str = table_option(),
     algo: str = typer.Option(
         "ddpg", "--algo", help="ddpg (the paper's), td3 or sac: SB3's TD3 / SAC on the same "
         "networks and learning rates (SAC evaluated deterministically)."
@@ -74,9 +85,10 @@ def train_agent_command(
         5, "--episode-steps", help="Steps per episode (the paper: 5)."
     ),
     width: int = typer.Option(
-        None, "--width", help="Camera image width (default: the environment's, 1280)."
+        None, "--width", help="Camera image width (default: the --vision model's, else the "
+        "environment's, 1280)."
     ),
-    height: int = typer.Option(None, "--height", help="Camera image height (default: 800)."),
+    height: int = typer.Option(None, "--height", help="Camera image height (likewise; 800)."),
     learning_starts: int = typer.Option(
         2000, "--learning-starts", help="Steps of noise-driven exploration before updates."
     ),
@@ -134,7 +146,7 @@ def train_agent_command(
     no_tensorboard: bool = no_tensorboard_option(),
     wandb: str = wandb_option(),
 ) -> None:
-    """Train a DDPG agent to centre the camera over the cube (the paper's III.C and IV).
+    """Train a DDPG agent to centre the camera over the object (the paper's III.C and IV: the cube).
 
     Actor/critic of Tables III/IV (LayerNorm; the action joins the critic at layer 2), Adam
     1e-4/1e-3, L2 0.01 on the critic, tau 0.001, gamma 0.99, buffer 100k, batch 128, Gaussian
@@ -159,6 +171,10 @@ def train_agent_command(
     cfg = TrainAgentConfig(
         state=state,
         locator=locator,
+        object=object_,
+        object_scale=object_scale,
+        randomise=parse_factors(randomise),
+        table=table,
         vision=None if vision is None else str(vision),
         algo=algo,
         steps=steps,

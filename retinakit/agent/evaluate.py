@@ -64,7 +64,13 @@ from retinakit.agent.artifact import (
     load,
 )
 from retinakit.agent.episodes import EpisodeRecord, run_episode
-from retinakit.agent.states import LOCATORS, is_features, load_vision_model, make_state_env
+from retinakit.agent.states import (
+    LOCATORS,
+    is_features,
+    load_vision_model,
+    make_state_env,
+    vision_image_size,
+)
 from retinakit.artifacts import (
     ArtifactWriter,
     OnExisting,
@@ -390,12 +396,25 @@ def episode_frames(episode: EpisodeRecord, show_seen: bool, index: int = 0) -> l
             for i, f in enumerate(episode.frames)]
 
 
+def camera_size(agent: AgentModel, cfg: EvaluateAgentConfig, locator: str,
+                vision_model: Any) -> tuple[int | None, int | None]:
+    """The camera's (width, height): as given, else a vision locator's training size (a
+    dynamics agent does not depend on it: the zoo's was trained at 1280x800, its locators at
+    320x200), else the agent's training size (None: the environment's default)."""
+    trained = vision_image_size(vision_model) if locator == "vision" else None
+    if trained is not None:
+        own: tuple[int | None, int | None] = trained
+    else:
+        own = (int(agent.attrs.get("image_width") or 0) or None,
+               int(agent.attrs.get("image_height") or 0) or None)
+    return cfg.width or own[0], cfg.height or own[1]
+
+
 def _open_env(agent: AgentModel, cfg: EvaluateAgentConfig, group: str, locator: str,
               vision_model: Any):
     from retinakit.vision.fixations import locator_options
 
-    width = cfg.width or int(agent.attrs.get("image_width") or 0) or None
-    height = cfg.height or int(agent.attrs.get("image_height") or 0) or None
+    width, height = camera_size(agent, cfg, locator, vision_model)
     env = make_state_env(
         agent.state, locator, vision_model, width=width, height=height,
         episode_steps=cfg.steps, obj=group, second_object=cfg.second_object,
@@ -610,6 +629,49 @@ def _run_ranges(cfg: EvaluateAgentConfig, agent: AgentModel, locator: str, visio
         group=groups,
         groups=cfg.groups,
     )
+
+
+#: The zoo models the baselines run (:func:`baseline_configs`): the dynamics agent, and the
+#: any-object locator with the fixations its card asks for.
+BASELINE_AGENT = "ddpg_dynamics"
+BASELINE_LOCATOR = "resnet64_retina_anyobject"
+BASELINE_FIXATIONS = 25
+
+
+def baseline_configs(cfg: EvaluateAgentConfig, image_size: tuple[int, int],
+                     zoo: str | Path | None = None) -> dict[str, EvaluateAgentConfig]:
+    """What a reader compares an evaluation with, on the same episodes (seeds, objects, table,
+    factors): ``"oracle"``, a dynamics agent given the oracle's (u, v) (the agent itself, or
+    for a features agent the zoo's dynamics agent): what a perfect locator reaches, the ceiling
+    the agent and the label convention set; ``"zoo locator"``, the zoo's dynamics agent on the
+    zoo's any-object locator (25 fixations): what one gets without training anything. A
+    baseline that is the evaluation itself is left out. ``image_size``: the evaluation's camera
+    (the oracle's run keeps it, so its pixel errors compare)."""
+    from dataclasses import replace
+
+    from retinakit.zoo.registry import model_file
+
+    agent = load(cfg.agent, seed=cfg.agent_seed, snapshot=cfg.snapshot)
+    locator = None if is_features(agent.state) else (cfg.locator or agent.locator or "oracle")
+    zoo_agent = str(model_file(BASELINE_AGENT, "baseline agent", zoo))
+    zoo_locator = str(model_file(BASELINE_LOCATOR, "baseline locator", zoo))
+    plain = dict(video=None, video_episodes=1, fixations=1, stereo=0.0, precision="")
+    found = {}
+    if locator != "oracle":
+        oracle_agent = cfg.agent if locator is not None else zoo_agent
+        found["oracle"] = replace(
+            cfg, agent=oracle_agent, locator="oracle", vision=None,
+            width=image_size[0], height=image_size[1], **plain,
+            **({} if locator is not None else dict(agent_seed=None, snapshot="final")))
+    same = (locator == "vision" and cfg.vision is not None
+            and Path(cfg.vision).resolve() == Path(zoo_locator).resolve()
+            and Path(cfg.agent).resolve() == Path(zoo_agent).resolve())
+    if not same:
+        found["zoo locator"] = replace(
+            cfg, agent=zoo_agent, agent_seed=None, snapshot="final", locator="vision",
+            vision=zoo_locator, width=None, height=None,
+            **{**plain, "fixations": BASELINE_FIXATIONS})
+    return found
 
 
 def _evaluation_parents(cfg: EvaluateAgentConfig) -> list[dict[str, str]]:

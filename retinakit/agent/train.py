@@ -63,6 +63,7 @@ from retinakit.agent.states import (
     make_state_env,
     needs_images,
     normalise_mask,
+    vision_image_size,
 )
 from retinakit.artifacts import (
     ArtifactWriter,
@@ -89,6 +90,7 @@ from retinakit.run_log import (
     start_wandb,
     success_monitor,
 )
+from retinakit.sim.objects import check_objects
 from retinakit.threads import set_threads
 
 #: Evaluation episodes use these seeds (plus 0, 1, ...), the same for every seed and period.
@@ -120,8 +122,18 @@ class TrainAgentConfig:
     #: Camera image size; None: the environment's default (1280 x 800).
     width: int | None = None
     height: int | None = None
-    #: Training object (cube as the paper).
+    #: Training object (cube as the paper): any object spec (``retinakit.sim.objects``: a
+    #: file, a set, a comma list). A features agent learns from the images, so it centres what
+    #: it was trained on; a dynamics agent sees only (u, v, x, y), whatever the object.
     object: str = "cube"
+    #: Uniform scale of a URDF or mesh file named by ``object``.
+    object_scale: float = 1.0
+    #: Domain randomisation, the factors drawn per episode (objects, colours, table, light,
+    #: camera; ``retinakit.sim.appearance``). Empty: the paper's scene.
+    randomise: tuple[str, ...] = ()
+    #: The table top (``HandEyeConfig.table``): default, a set (train, procedural, ...), a
+    #: texture, an image file or R,G,B.
+    table: str = "default"
     #: The algorithm: "ddpg" (the paper's), "td3" or "sac" (SB3's, on the same networks;
     #: retinakit/agent/algorithms.py). Stored only when not "ddpg".
     algo: str = DEFAULT_ALGORITHM
@@ -189,6 +201,9 @@ class TrainAgentConfig:
     def __post_init__(self) -> None:
         self.seeds = tuple(int(s) for s in self.seeds)
         self.hidden = tuple(int(h) for h in self.hidden)
+        if isinstance(self.randomise, str):
+            self.randomise = tuple(f for f in self.randomise.split(",") if f)
+        self.randomise = tuple(str(f) for f in self.randomise)
         self.validate()
 
     def validate(self) -> None:
@@ -279,6 +294,10 @@ class TrainAgentConfig:
             self.torch_threads >= 0,
             f"--threads: expected 0 (every core) or more, found {self.torch_threads}",
         )
+        from retinakit.sim import HandEyeConfig
+
+        # the scene options, one line each (files are loaded once when training starts)
+        HandEyeConfig(object=self.object, **scene_options(self))
 
 
 @dataclass
@@ -332,15 +351,30 @@ RUNTIME_FIELDS = ("torch_threads",)
 STORED_IF_SET = ("algo", "grad_clip", "target_policy_noise", "target_noise_clip")
 
 
+#: Scene options stored only when they differ from these (the scene before they existed),
+#: so older checkpoints stay resumable.
+SCENE_DEFAULTS: dict[str, Any] = {"object_scale": 1.0, "randomise": [], "table": "default"}
+
+
+def scene_options(config: TrainAgentConfig) -> dict[str, Any]:
+    """The HandEyeConfig fields of the training scene beyond the object."""
+    return {"object_scale": config.object_scale, "randomise": tuple(config.randomise),
+            "table": config.table}
+
+
 def stored_config(config: TrainAgentConfig) -> dict[str, Any]:
     """The config as checkpoints and the artifact store it: :data:`STORED_IF_SET` fields left
-    out at their defaults (``algo`` "ddpg", no clipping, no smoothing), so DDPG's files are as
-    before and older partial files stay resumable."""
+    out at their defaults (``algo`` "ddpg", no clipping, no smoothing) and the scene options at
+    the paper's scene (:data:`SCENE_DEFAULTS`), so DDPG's files are as before and older partial
+    files stay resumable."""
     data = config_to_dict(config)
     defaults = TrainAgentConfig.__dataclass_fields__
     for name in STORED_IF_SET:
         if name in data and data[name] == defaults[name].default:
             del data[name]
+    for key, off in SCENE_DEFAULTS.items():
+        if data.get(key) == off:
+            del data[key]
     return data
 
 
@@ -372,7 +406,19 @@ def _env_kwargs(config: TrainAgentConfig) -> dict[str, Any]:
         height=config.height,
         episode_steps=config.episode_steps,
         obj=config.object,
+        extra=scene_options(config),
     )
+
+
+def _with_vision_camera(config: TrainAgentConfig, vision_model: Any) -> TrainAgentConfig:
+    """``config`` with the camera size the vision model was trained at where none was given
+    (a features state reads the model's retina, made for that size)."""
+    from dataclasses import replace
+
+    size = vision_image_size(vision_model)
+    if size is None or (config.width is not None and config.height is not None):
+        return config
+    return replace(config, width=config.width or size[0], height=config.height or size[1])
 
 
 def _env_factory(config: TrainAgentConfig, vision_model: Any):
@@ -879,6 +925,10 @@ def train_agent(
     (:mod:`retinakit.run_log`; None: none); ``wandb``: a Weights & Biases project mirroring them.
     """
     config.validate()
+    vision_model = None
+    if config.vision is not None:
+        vision_model = load_vision_model(config.vision)
+        config = _with_vision_camera(config, vision_model)
     log_dir = Path(log_dir).resolve() if log_dir is not None else None
     mode = on_existing_of(on_existing, resume=resume)
     backend = prepare(backend)
@@ -891,11 +941,10 @@ def train_agent(
             return _result_of(out)
     # before any work: a refusal costs nothing
     guard_output(out, mode, resumable=True, partial=ckpt_root, partial_holds=_checkpoint_holds)
-    vision_model = None
     parents = []
     if config.vision is not None:
-        vision_model = load_vision_model(config.vision)
         parents.append(parent_record(config.vision))
+    check_objects(config.object, config.object_scale)  # a file that does not load fails here
     # Fail on a bad environment/vision combination before any training.
     probe = make_state_env(config.state, config.locator, vision_model, **_env_kwargs(config))
     obs_dim = int(np.prod(probe.observation_space.shape))

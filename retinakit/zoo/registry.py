@@ -70,6 +70,21 @@ def list_models(root: str | os.PathLike | None = None) -> list[ZooEntry]:
     return [ZooEntry(**entry) for entry in json.loads(index.read_text())["models"]]
 
 
+def model_file(spec: str | os.PathLike, what: str = "model",
+               root: str | os.PathLike | None = None) -> Path:
+    """A model file: ``spec`` itself when it is a file, else the checkpoint of the zoo model of
+    that name; ConfigError (one line, naming ``what`` and the zoo's models) for neither."""
+    path = Path(spec).expanduser()
+    if path.is_file():
+        return path
+    entries = {e.name: e for e in list_models(root)}
+    if str(spec) not in entries:
+        known = ", ".join(sorted(entries)) or "none"
+        raise ConfigError(f"{what} {str(spec)!r}: no such file, and not a zoo model (known: "
+                          f"{known})")
+    return zoo_dir(root) / entries[str(spec)].checkpoint
+
+
 def get_model(
     name: str, out: str | os.PathLike, root: str | os.PathLike | None = None
 ) -> list[Path]:
