@@ -3,7 +3,7 @@
 #   make demo    the whole pipeline at a tiny scale (minutes on 2 CPU cores), into runs/demo
 #   make paper   the paper's scale (100k images, 50k retina, 100k agent steps), into runs/paper;
 #                resumable: rerun it after an interruption and it continues where it stopped;
-#                BACKEND=ray runs the heavy stages on a Ray cluster (RAY_ADDRESS says which)
+#                BACKEND=ray runs its independent stages at once on a Ray cluster (RAY_ADDRESS)
 #   make test    the test suite          make bench   every benchmark          make lint
 VENV ?= .venv
 PY := $(VENV)/bin/python

@@ -138,6 +138,10 @@ def test_its_config_yaml_repeats_the_run_and_one_change_reruns_only_what_depends
     assert res.exit_code == 0, res.output
     assert "config changed: epochs: 1 -> 2" in res.output
     assert "parent vision runs" in res.output and _ids(out) == before  # dry: nothing ran
+    res = runner.invoke(app, ["run", str(out / "config.yaml"), *change, "--dry-run",
+                              "--only", "agent_eval"])
+    lines = {line.split()[1]: line.split()[0] for line in res.output.splitlines()[1:]}
+    assert lines["vision"] == "skip" and lines["agent_eval[eval_seed=7]"] == "skip"
     res = runner.invoke(app, ["run", str(out / "config.yaml"), *change])
     assert res.exit_code == 0, res.output
     after = _ids(out)

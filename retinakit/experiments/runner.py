@@ -265,17 +265,4 @@ def results(plan: Plan) -> list[tuple[str, str]]:
     return rows
 
 
-def check_reference(plan: Plan) -> None:  # pragma: no cover - convenience for recipes' tests
-    """Raise a one-line error naming the first instance whose config is not what its
-    ``reference`` artifact records."""
-    from retinakit.experiments.plan import reference_changes
-
-    for inst in plan.instances.values():
-        changes = reference_changes(inst)
-        if changes:
-            raise RetinakitError(f"{plan.experiment.path}: stages.{inst.spec.name}: differs from "
-                                 f"{inst.spec.reference}: {'; '.join(changes)}")
-
-
-__all__ = ["KINDS", "PlanView", "check_reference", "results", "run_plan", "run_step",
-           "write_resolved"]
+__all__ = ["KINDS", "PlanView", "results", "run_plan", "run_step", "write_resolved"]

@@ -66,10 +66,6 @@ class Experiment:
     stages: dict[str, StageSpec] = field(default_factory=dict)
     grid: dict[str, list[Any]] = field(default_factory=dict)
 
-    def where(self, key: str) -> str:
-        """The prefix of a message about ``key``: ``file: key:``."""
-        return f"{self.path}: {key}:"
-
 
 def _load_yaml(path: Path) -> Any:
     import yaml
