@@ -73,6 +73,7 @@ stages:
     inputs: {inputs: [random, guided]}
   resnet64_coord:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_scratch.h5
     inputs: {data: data1}
     config: &train {arch: resnet64_coord, epochs: 30, lr: 0.01, lr_patience: 4,
                     precision: bf16, seed: 0}
@@ -87,6 +88,7 @@ stages:
     inputs: {inputs: [data1, guided2]}
   resnet64_coord_finetuned:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_finetuned.h5
     inputs: {data: data2, init_from: resnet64_coord}
     config: {<<: *train, epochs: 10, lr: 0.001, lr_patience: 3}
     reference: results/anyobject/histories/resnet64_coord_finetuned.h5
@@ -110,11 +112,13 @@ stages:
     inputs: {inputs: [data2, proc_random, proc_guided, proc_guided2]}
   resnet64_coord_procedural:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_procedural.h5
     inputs: {data: data3, init_from: resnet64_coord_finetuned}
     config: {<<: *train, epochs: 8, lr: 0.01, lr_patience: 2, cache_max_mb: 2048}
     reference: results/anyobject/histories/resnet64_coord_procedural.h5
   resnet64_coord_procedural_ft:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_procedural_ft.h5
     inputs: {data: data3, init_from: resnet64_coord_procedural}
     config: {<<: *train, epochs: 2, lr: 0.001, lr_patience: 2, cache_max_mb: 2048}
     reference: results/anyobject/histories/resnet64_coord_procedural_ft.h5
@@ -122,18 +126,21 @@ stages:
   # --- round 3: a spatial soft-argmax head on those convolutions, then offset votes ---
   resnet64_coord_spatial:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_spatial.h5
     inputs: {data: data3, init_from: resnet64_coord_procedural_ft}
     config: {<<: *train, arch: resnet64_coord_spatial, epochs: 5, lr: 0.01, lr_patience: 0,
              cache_max_mb: 2048}
     reference: results/anyobject/histories/resnet64_coord_spatial.h5
   resnet64_coord_spatial_ft:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_spatial_ft.h5
     inputs: {data: data3, init_from: resnet64_coord_spatial}
     config: {<<: *train, arch: resnet64_coord_spatial, epochs: 2, lr: 0.001, lr_patience: 2,
              cache_max_mb: 2048}
     reference: results/anyobject/histories/resnet64_coord_spatial_ft.h5
   votes:
     run: train-vision
+    out: results/anyobject/histories/resnet64_coord_spatial_offset.h5
     inputs: {data: data3, init_from: resnet64_coord_spatial_ft}
     config: {<<: *train, arch: resnet64_coord_spatial_offset, epochs: 2, lr: 0.002,
              lr_patience: 2, cache_max_mb: 2048}
@@ -184,25 +191,25 @@ stages:
   vision_cube_only:
     run: evaluate-vision
     grid: [test]
-    out: "vision/cube_only_${grid.test}.h5"
+    out: "results/anyobject/vision/cube_only_${grid.test}.h5"
     inputs: {model: model_cards/resnet64_retina/resnet64_retina.h5, data: test_set}
     reference: "results/anyobject/vision/cube_only_${grid.test}.h5"
   vision_anyobject:
     run: evaluate-vision
     grid: [test]
-    out: "vision/anyobject_textured_${grid.test}.h5"
+    out: "results/anyobject/vision/anyobject_textured_${grid.test}.h5"
     inputs: {model: anyobject, data: test_set}
     reference: "results/anyobject/vision/anyobject_textured_${grid.test}.h5"
   vision_heldout:
     run: evaluate-vision
-    out: vision/anyobject_textured_heldout.h5
+    out: results/anyobject/vision/anyobject_textured_heldout.h5
     inputs: {model: anyobject, data: data5}
     reference: results/anyobject/vision/anyobject_textured_heldout.h5
 
   # --- the benchmark: the zoo's dynamics agent steered by each locator ---
   oracle:
     run: evaluate-agent
-    out: oracle/objects.h5
+    out: results/anyobject/oracle/objects.h5
     inputs: {agent: "${params.agent}"}
     config: &episodes {locator: oracle, episodes: 100, steps: 5, seed: 2000000,
                        width: "${params.width}", height: "${params.height}",
@@ -214,14 +221,14 @@ stages:
     run: evaluate-agent
     description: shapes trained on (primitives, random-train) or not (random-test, duck,
       teddy) and the paper's cube, each in its own colours on the default table
-    out: cube_only/objects.h5
+    out: results/anyobject/cube_only/objects.h5
     inputs: &cube_only {agent: "${params.agent}", vision: "${params.cube_only}"}
     config: &vision {<<: *episodes, locator: vision}
     reference: results/anyobject/cube_only/objects.h5
   cube_only_tables:
     run: evaluate-agent
     description: table textures never trained on (the shipped test textures)
-    out: cube_only/tables.h5
+    out: results/anyobject/cube_only/tables.h5
     inputs: *cube_only
     config: &tables {<<: *vision, object: "cube,random-test", table: test}
     reference: results/anyobject/cube_only/tables.h5
@@ -229,20 +236,20 @@ stages:
     run: evaluate-agent
     description: cubes of other colours
     grid: [colour]
-    out: "cube_only/cube_${grid.colour}.h5"
+    out: "results/anyobject/cube_only/cube_${grid.colour}.h5"
     inputs: *cube_only
     config: &cubes {<<: *vision, object: cube, colour: "${params.colours.${grid.colour}}"}
     reference: "results/anyobject/cube_only/cube_${grid.colour}.h5"
   cube_only_two_cubes:
     run: evaluate-agent
     description: a second (red) cube in view
-    out: cube_only/two_cubes.h5
+    out: results/anyobject/cube_only/two_cubes.h5
     inputs: *cube_only
     config: &two_cubes {<<: *vision, object: cube, second_object: cube}
     reference: results/anyobject/cube_only/two_cubes.h5
   cube_only_two_objects:
     run: evaluate-agent
-    out: cube_only/two_objects.h5
+    out: results/anyobject/cube_only/two_objects.h5
     inputs: *cube_only
     config: &two_objects {<<: *vision, object: random-test, second_object: random-test}
     reference: results/anyobject/cube_only/two_objects.h5
@@ -252,7 +259,7 @@ stages:
   objects:
     run: evaluate-agent
     grid: [looks]
-    out: "${grid.looks}/objects.h5"
+    out: "results/anyobject/${grid.looks}/objects.h5"
     inputs: &anyobject {agent: "${params.agent}", vision: anyobject}
     config: {<<: *vision, fixations: "${params.looks.${grid.looks}.fixations}",
              stereo: "${params.looks.${grid.looks}.stereo}"}
@@ -260,7 +267,7 @@ stages:
   tables:
     run: evaluate-agent
     grid: [looks]
-    out: "${grid.looks}/tables.h5"
+    out: "results/anyobject/${grid.looks}/tables.h5"
     inputs: *anyobject
     config: {<<: *tables, fixations: "${params.looks.${grid.looks}.fixations}",
              stereo: "${params.looks.${grid.looks}.stereo}"}
@@ -268,7 +275,7 @@ stages:
   cubes:
     run: evaluate-agent
     grid: [looks, colour]
-    out: "${grid.looks}/cube_${grid.colour}.h5"
+    out: "results/anyobject/${grid.looks}/cube_${grid.colour}.h5"
     inputs: *anyobject
     config: {<<: *cubes, fixations: "${params.looks.${grid.looks}.fixations}",
              stereo: "${params.looks.${grid.looks}.stereo}"}
@@ -276,7 +283,7 @@ stages:
   two_cubes:
     run: evaluate-agent
     grid: [looks]
-    out: "${grid.looks}/two_cubes.h5"
+    out: "results/anyobject/${grid.looks}/two_cubes.h5"
     inputs: *anyobject
     config: {<<: *two_cubes, fixations: "${params.looks.${grid.looks}.fixations}",
              stereo: "${params.looks.${grid.looks}.stereo}"}
@@ -284,7 +291,7 @@ stages:
   two_objects:
     run: evaluate-agent
     grid: [looks]
-    out: "${grid.looks}/two_objects.h5"
+    out: "results/anyobject/${grid.looks}/two_objects.h5"
     inputs: *anyobject
     config: {<<: *two_objects, fixations: "${params.looks.${grid.looks}.fixations}",
              stereo: "${params.looks.${grid.looks}.stereo}"}
@@ -308,3 +315,15 @@ stages:
         costs a third), and on tables with object-like patterns (flecks, stripes) with a second
         wrist camera (--stereo 0.075: the table smoothed flat around what stands up from it; one
         more render per frame)
+
+  # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
+  # shipped path under out_dir) and the shipped files for the rest: into report.md
+  # (-p stages.report.config.mode=write puts them into RESULTS.md and draws the figures)
+  report:
+    run: report
+    inputs:
+      after: [vision_cube_only, vision_anyobject, vision_heldout, oracle,
+                     cube_only_objects, cube_only_tables, cube_only_cubes,
+                     cube_only_two_cubes, cube_only_two_objects, objects, tables, cubes,
+                     two_cubes, two_objects]
+    config: {sections: [any_object], mode: print, from_run: "${out_dir}"}

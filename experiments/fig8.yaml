@@ -36,6 +36,7 @@ stages:
   # --- the low state, and the features of each ResNet ---
   dynamics:
     run: train-agent
+    out: results/fig8/training_dynamics.json
     config: &train {state: dynamics, locator: oracle, steps: 100000, seeds: [0, 1, 2],
                     eval_every: 5000, eval_episodes: 20, learning_starts: 2000}
     reference: results/fig8/training_dynamics.json
@@ -47,18 +48,21 @@ stages:
     reference: model_cards/ddpg_resnet64_features/ddpg_resnet64_features.h5
   features_resnet128_retina:
     run: train-agent
+    out: results/fig8/training_features_resnet128_retina.json
     description: the zoo's ResNet128 (trained with --precise-bn)
     inputs: {vision: "${params.resnet128}"}
     config: *features
     reference: results/fig8/training_features_resnet128_retina.json
   features_uv_resnet64_retina:
     run: train-agent
+    out: results/fig8/training_features_uv_resnet64_retina.json
     description: the mixed state the paper suggests, ResNet64 features + its (u, v) + (x, y)
     inputs: {vision: "${params.resnet64}"}
     config: {<<: *features, state: features+uv, seeds: [0]}
     reference: results/fig8/training_features_uv_resnet64_retina.json
   features_resnet64_retina_anyobject:
     run: train-agent
+    out: results/fig8/training_features_resnet64_retina_anyobject.json
     inputs: {vision: "${params.anyobject}"}
     config: {<<: *features, seeds: [0]}
     reference: results/fig8/training_features_resnet64_retina_anyobject.json
@@ -94,6 +98,7 @@ stages:
     reference: model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5
   features_std_resnet128_retina:
     run: train-agent
+    out: results/fig8/training_features_std_resnet128_retina.json
     description: the same features standardised by their running mean and std
     inputs: {vision: resnet128_fp32}
     config: {<<: *features, seeds: [0], standardise_features: true}
@@ -110,10 +115,12 @@ stages:
     config: {scale: "${params.scale}"}
   resnet128_fp32_test:
     run: evaluate-vision
+    out: results/resnet128/fp32_vision_test.h5
     inputs: {model: resnet128_fp32, data: test_cortical}
     reference: results/resnet128/fp32_vision_test.h5
   resnet128_fp32_tablev:
     run: evaluate-agent
+    out: results/resnet128/fp32_tablev.h5
     inputs: {agent: "${params.agent}", vision: resnet128_fp32}
     config: &tablev {episodes: 100, steps: 5, seed: 2000000, width: "${params.width}",
                      height: "${params.height}", locator: vision, label_centre: "${params.label_centre}"}
@@ -122,36 +129,43 @@ stages:
   # --- Table V of each run's primary seed (its final agent) ---
   tablev_dynamics:
     run: evaluate-agent
+    out: results/fig8/tablev_dynamics.h5
     inputs: {agent: dynamics}
     config: &own {<<: *tablev, locator: null}
     reference: results/fig8/tablev_dynamics.h5
   tablev_features_resnet64_retina:
     run: evaluate-agent
+    out: results/fig8/tablev_features_resnet64_retina.h5
     inputs: {agent: features_resnet64_retina}
     config: *own
     reference: results/fig8/tablev_features_resnet64_retina.h5
   tablev_features_resnet128_retina:
     run: evaluate-agent
+    out: results/fig8/tablev_features_resnet128_retina.h5
     inputs: {agent: features_resnet128_retina}
     config: *own
     reference: results/fig8/tablev_features_resnet128_retina.h5
   tablev_features_uv_resnet64_retina:
     run: evaluate-agent
+    out: results/fig8/tablev_features_uv_resnet64_retina.h5
     inputs: {agent: features_uv_resnet64_retina}
     config: *own
     reference: results/fig8/tablev_features_uv_resnet64_retina.h5
   tablev_features_resnet64_retina_anyobject:
     run: evaluate-agent
+    out: results/fig8/tablev_features_resnet64_retina_anyobject.h5
     inputs: {agent: features_resnet64_retina_anyobject}
     config: *own
     reference: results/fig8/tablev_features_resnet64_retina_anyobject.h5
   tablev_features_resnet128_fp32:
     run: evaluate-agent
+    out: results/fig8/tablev_features_resnet128_fp32.h5
     inputs: {agent: features_resnet128_fp32}
     config: *own
     reference: results/fig8/tablev_features_resnet128_fp32.h5
   tablev_features_std_resnet128_retina:
     run: evaluate-agent
+    out: results/fig8/tablev_features_std_resnet128_retina.h5
     inputs: {agent: features_std_resnet128_retina}
     config: *own
     reference: results/fig8/tablev_features_std_resnet128_retina.h5
@@ -172,3 +186,16 @@ stages:
         DDPG on the 128-d features of the zoo's earlier resnet128_retina (fp32, trained without
         --precise-bn; the network is carried inside this file) + (x, y), 100k steps (Fig. 8;
         seeds 0, 1, 2, Table V of seed 0)
+
+  # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
+  # shipped path under out_dir) and the shipped files for the rest: into report.md
+  # (-p stages.report.config.mode=write puts them into RESULTS.md and draws the figures)
+  report:
+    run: report
+    inputs:
+      after: [tablev_dynamics, tablev_features_resnet64_retina,
+                     tablev_features_resnet128_retina, tablev_features_uv_resnet64_retina,
+                     tablev_features_resnet64_retina_anyobject, tablev_features_resnet128_fp32,
+                     tablev_features_std_resnet128_retina, resnet128_fp32_test,
+                     resnet128_fp32_tablev]
+    config: {sections: [fig8], mode: print, from_run: "${out_dir}"}

@@ -71,13 +71,13 @@ stages:
                          min_lr: 0.0001, precision: fp32, seed: 0}
   c1280_vision_cortical:
     run: evaluate-vision
-    out: 1280x800/vision_cortical.h5
+    out: results/paper_camera/1280x800/vision_cortical.h5
     inputs: {model: c1280_resnet64_cortical, data: c1280_all_cortical}
     config: {figures: figures/1280x800/cortical}
     reference: results/paper_camera/1280x800/vision_cortical.h5
   c1280_tablev_cortical:
     run: evaluate-agent
-    out: 1280x800/tablev_cortical.h5
+    out: results/paper_camera/1280x800/tablev_cortical.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical}
     config: &c1280_tablev {locator: vision, episodes: 100, steps: 5, seed: 2000000, width: 1280,
                          height: 800, label_centre: "${params.label_centre}"}
@@ -94,13 +94,13 @@ stages:
     reference: model_cards/resnet64_retina50k/resnet64_retina50k.h5
   c1280_vision_cortical_more:
     run: evaluate-vision
-    out: 1280x800/vision_cortical_more.h5
+    out: results/paper_camera/1280x800/vision_cortical_more.h5
     inputs: {model: c1280_resnet64_cortical_more, data: c1280_more_cortical}
     config: {figures: figures/1280x800/cortical_more}
     reference: results/paper_camera/1280x800/vision_cortical_more.h5
   c1280_tablev_cortical_more:
     run: evaluate-agent
-    out: 1280x800/tablev_cortical_more.h5
+    out: results/paper_camera/1280x800/tablev_cortical_more.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: *c1280_tablev
     reference: results/paper_camera/1280x800/tablev_cortical_more.h5
@@ -115,13 +115,13 @@ stages:
     config: *c1280_cortical
   c1280_vision_downscale:
     run: evaluate-vision
-    out: 1280x800/vision_downscale.h5
+    out: results/paper_camera/1280x800/vision_downscale.h5
     inputs: {model: c1280_resnet64_downscale, data: c1280_all_downscale}
     config: {figures: figures/1280x800/downscale}
     reference: results/paper_camera/1280x800/vision_downscale.h5
   c1280_tablev_downscale:
     run: evaluate-agent
-    out: 1280x800/tablev_downscale.h5
+    out: results/paper_camera/1280x800/tablev_downscale.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_downscale}
     config: *c1280_tablev
     reference: results/paper_camera/1280x800/tablev_downscale.h5
@@ -136,13 +136,13 @@ stages:
     config: {<<: *c1280_cortical, lr: 0.001}
   c1280_vision_downscale_more:
     run: evaluate-vision
-    out: 1280x800/vision_downscale_more.h5
+    out: results/paper_camera/1280x800/vision_downscale_more.h5
     inputs: {model: c1280_resnet64_downscale_more, data: c1280_more_downscale}
     config: {figures: figures/1280x800/downscale_more}
     reference: results/paper_camera/1280x800/vision_downscale_more.h5
   c1280_tablev_downscale_more:
     run: evaluate-agent
-    out: 1280x800/tablev_downscale_more.h5
+    out: results/paper_camera/1280x800/tablev_downscale_more.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_downscale_more}
     config: *c1280_tablev
     reference: results/paper_camera/1280x800/tablev_downscale_more.h5
@@ -150,14 +150,14 @@ stages:
   # (c1280_resnet64_cortical_more) on 50 episodes of other seeds, a single look and each grid
   c1280_centre:
     run: evaluate-agent
-    out: 1280x800/fixations/tablev_cortical_more_f1_centre.h5
+    out: results/paper_camera/1280x800/fixations/tablev_cortical_more_f1_centre.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: &c1280_tune {<<: *c1280_tablev, episodes: 50, seed: 5000000}
     reference: results/paper_camera/1280x800/fixations/tablev_cortical_more_f1_centre.h5
   c1280_grids:
     run: evaluate-agent
     grid: [looks, saccade]
-    out: "1280x800/fixations/tablev_cortical_more_f${grid.looks}_s${grid.saccade}.h5"
+    out: "results/paper_camera/1280x800/fixations/tablev_cortical_more_f${grid.looks}_s${grid.saccade}.h5"
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: {<<: *c1280_tune, fixations: "${grid.looks}",
              saccade: "${params.saccades.${grid.saccade}}"}
@@ -166,25 +166,25 @@ stages:
   # and on a second sample of 100 new episodes beside the single look
   c1280_tablev_cortical_more_looks:
     run: evaluate-agent
-    out: 1280x800/tablev_cortical_more_looks.h5
+    out: results/paper_camera/1280x800/tablev_cortical_more_looks.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: &c1280_best {<<: *c1280_tablev, fixations: 25, saccade: 0.0125}
     reference: results/paper_camera/1280x800/tablev_cortical_more_looks.h5
   c1280_tablev_downscale_more_looks:
     run: evaluate-agent
-    out: 1280x800/tablev_downscale_more_looks.h5
+    out: results/paper_camera/1280x800/tablev_downscale_more_looks.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_downscale_more}
     config: *c1280_best
     reference: results/paper_camera/1280x800/tablev_downscale_more_looks.h5
   c1280_centre_second:
     run: evaluate-agent
-    out: 1280x800/fixations/tablev_cortical_more_f1_centre_second.h5
+    out: results/paper_camera/1280x800/fixations/tablev_cortical_more_f1_centre_second.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: {<<: *c1280_tablev, seed: 7000000}
     reference: results/paper_camera/1280x800/fixations/tablev_cortical_more_f1_centre_second.h5
   c1280_best_second:
     run: evaluate-agent
-    out: 1280x800/fixations/tablev_cortical_more_f25_s0125_second.h5
+    out: results/paper_camera/1280x800/fixations/tablev_cortical_more_f25_s0125_second.h5
     inputs: {agent: "${params.agent}", vision: c1280_resnet64_cortical_more}
     config: {<<: *c1280_best, seed: 7000000}
     reference: results/paper_camera/1280x800/fixations/tablev_cortical_more_f25_s0125_second.h5
@@ -225,13 +225,13 @@ stages:
                          min_lr: 0.0001, precision: fp32, seed: 0}
   c320_vision_cortical:
     run: evaluate-vision
-    out: 320x200/vision_cortical.h5
+    out: results/paper_camera/320x200/vision_cortical.h5
     inputs: {model: c320_resnet64_cortical, data: c320_all_cortical}
     config: {figures: figures/320x200/cortical}
     reference: results/paper_camera/320x200/vision_cortical.h5
   c320_tablev_cortical:
     run: evaluate-agent
-    out: 320x200/tablev_cortical.h5
+    out: results/paper_camera/320x200/tablev_cortical.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: &c320_tablev {locator: vision, episodes: 100, steps: 5, seed: 2000000, width: 320,
                          height: 200, label_centre: "${params.label_centre}"}
@@ -266,13 +266,13 @@ stages:
     config: *c320_cortical
   c320_vision_downscale:
     run: evaluate-vision
-    out: 320x200/vision_downscale.h5
+    out: results/paper_camera/320x200/vision_downscale.h5
     inputs: {model: c320_resnet64_downscale, data: c320_all_downscale}
     config: {figures: figures/320x200/downscale}
     reference: results/paper_camera/320x200/vision_downscale.h5
   c320_tablev_downscale:
     run: evaluate-agent
-    out: 320x200/tablev_downscale.h5
+    out: results/paper_camera/320x200/tablev_downscale.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_downscale}
     config: *c320_tablev
     reference: results/paper_camera/320x200/tablev_downscale.h5
@@ -287,13 +287,13 @@ stages:
     config: {<<: *c320_cortical, lr: 0.001}
   c320_vision_downscale_more:
     run: evaluate-vision
-    out: 320x200/vision_downscale_more.h5
+    out: results/paper_camera/320x200/vision_downscale_more.h5
     inputs: {model: c320_resnet64_downscale_more, data: c320_more_downscale}
     config: {figures: figures/320x200/downscale_more}
     reference: results/paper_camera/320x200/vision_downscale_more.h5
   c320_tablev_downscale_more:
     run: evaluate-agent
-    out: 320x200/tablev_downscale_more.h5
+    out: results/paper_camera/320x200/tablev_downscale_more.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_downscale_more}
     config: *c320_tablev
     reference: results/paper_camera/320x200/tablev_downscale_more.h5
@@ -301,14 +301,14 @@ stages:
   # (c320_resnet64_cortical) on 50 episodes of other seeds, a single look and each grid
   c320_centre:
     run: evaluate-agent
-    out: 320x200/fixations/tablev_cortical_f1_centre.h5
+    out: results/paper_camera/320x200/fixations/tablev_cortical_f1_centre.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: &c320_tune {<<: *c320_tablev, episodes: 50, seed: 5000000}
     reference: results/paper_camera/320x200/fixations/tablev_cortical_f1_centre.h5
   c320_grids:
     run: evaluate-agent
     grid: [looks, saccade]
-    out: "320x200/fixations/tablev_cortical_f${grid.looks}_s${grid.saccade}.h5"
+    out: "results/paper_camera/320x200/fixations/tablev_cortical_f${grid.looks}_s${grid.saccade}.h5"
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: {<<: *c320_tune, fixations: "${grid.looks}",
              saccade: "${params.saccades.${grid.saccade}}"}
@@ -317,25 +317,25 @@ stages:
   # and on a second sample of 100 new episodes beside the single look
   c320_tablev_cortical_looks:
     run: evaluate-agent
-    out: 320x200/tablev_cortical_looks.h5
+    out: results/paper_camera/320x200/tablev_cortical_looks.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: &c320_best {<<: *c320_tablev, fixations: 9, saccade: 0.025}
     reference: results/paper_camera/320x200/tablev_cortical_looks.h5
   c320_tablev_downscale_looks:
     run: evaluate-agent
-    out: 320x200/tablev_downscale_looks.h5
+    out: results/paper_camera/320x200/tablev_downscale_looks.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_downscale}
     config: *c320_best
     reference: results/paper_camera/320x200/tablev_downscale_looks.h5
   c320_centre_second:
     run: evaluate-agent
-    out: 320x200/fixations/tablev_cortical_f1_centre_second.h5
+    out: results/paper_camera/320x200/fixations/tablev_cortical_f1_centre_second.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: {<<: *c320_tablev, seed: 7000000}
     reference: results/paper_camera/320x200/fixations/tablev_cortical_f1_centre_second.h5
   c320_best_second:
     run: evaluate-agent
-    out: 320x200/fixations/tablev_cortical_f9_s025_second.h5
+    out: results/paper_camera/320x200/fixations/tablev_cortical_f9_s025_second.h5
     inputs: {agent: "${params.agent}", vision: c320_resnet64_cortical}
     config: {<<: *c320_best, seed: 7000000}
     reference: results/paper_camera/320x200/fixations/tablev_cortical_f9_s025_second.h5
@@ -353,3 +353,23 @@ stages:
         locator, use it with 25 looks per frame (evaluate --locator vision --fixations 25
         --saccade 0.0125: 25 retina passes and one batched forward per frame): the agent ends
         nearer the cube
+
+  # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
+  # shipped path under out_dir) and the shipped files for the rest: into report.md
+  # (-p stages.report.config.mode=write puts them into RESULTS.md and draws the figures)
+  report:
+    run: report
+    inputs:
+      after: [c1280_vision_cortical, c1280_tablev_cortical,
+                     c1280_vision_cortical_more, c1280_tablev_cortical_more,
+                     c1280_vision_downscale, c1280_tablev_downscale,
+                     c1280_vision_downscale_more, c1280_tablev_downscale_more, c1280_centre,
+                     c1280_grids, c1280_tablev_cortical_more_looks,
+                     c1280_tablev_downscale_more_looks, c1280_centre_second,
+                     c1280_best_second, c320_vision_cortical, c320_tablev_cortical,
+                     c320_vision_cortical_more, c320_tablev_cortical_more,
+                     c320_vision_downscale, c320_tablev_downscale, c320_vision_downscale_more,
+                     c320_tablev_downscale_more, c320_centre, c320_grids,
+                     c320_tablev_cortical_looks, c320_tablev_downscale_looks,
+                     c320_centre_second, c320_best_second]
+    config: {sections: [paper_camera], mode: print, from_run: "${out_dir}"}

@@ -132,21 +132,25 @@ stages:
     config: {transform: downscale}
   vision_resnet64_retina:
     run: evaluate-vision
+    out: results/zoo/vision_resnet64_retina.h5
     inputs: {model: resnet64, data: test_cortical}
     config: {figures: figures/resnet64_retina}
     reference: results/zoo/vision_resnet64_retina.h5
   vision_resnet128_retina:
     run: evaluate-vision
+    out: results/zoo/vision_resnet128_retina.h5
     inputs: {model: resnet128, data: test_cortical}
     config: {figures: figures/resnet128_retina}
     reference: results/zoo/vision_resnet128_retina.h5
   vision_resnet64_downscale:
     run: evaluate-vision
+    out: results/zoo/vision_resnet64_downscale.h5
     inputs: {model: downscale, data: test_downscale}
     config: {figures: figures/resnet64_downscale}
     reference: results/zoo/vision_resnet64_downscale.h5
   vision_resnet64_retina_anyobject:
     run: evaluate-vision
+    out: results/zoo/vision_resnet64_retina_anyobject.h5
     description: the any-object locator (any_object.yaml makes it) on the same cube images
     inputs: {model: model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5,
              data: test_cortical}
@@ -156,6 +160,7 @@ stages:
   # --- Table V: the dynamics agent with each locator, the paper's protocol ---
   tablev_threshold:
     run: evaluate-agent
+    out: results/zoo/tablev_threshold.h5
     description: the paper's colour threshold as the locator
     inputs: {agent: agent_dynamics}
     config: &tablev {locator: threshold, episodes: 100, steps: 5, seed: 2000000,
@@ -163,11 +168,13 @@ stages:
     reference: results/zoo/tablev_threshold.h5
   tablev_resnet128_retina:
     run: evaluate-agent
+    out: results/zoo/tablev_resnet128_retina.h5
     inputs: {agent: agent_dynamics, vision: resnet128}
     config: {<<: *tablev, locator: vision}
     reference: results/zoo/tablev_resnet128_retina.h5
   tablev_resnet64_downscale:
     run: evaluate-agent
+    out: results/zoo/tablev_resnet64_downscale.h5
     inputs: {agent: agent_dynamics, vision: downscale}
     config: {<<: *tablev, locator: vision}
     reference: results/zoo/tablev_resnet64_downscale.h5
@@ -199,3 +206,14 @@ stages:
                                                 tablev_resnet64_downscale]}
     config:
       description: ResNet64 on camera images downscaled to the cortical pixel budget (baseline)
+
+  # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
+  # shipped path under out_dir) and the shipped files for the rest: into report.md
+  # (-p stages.report.config.mode=write puts them into RESULTS.md and draws the figures)
+  report:
+    run: report
+    inputs:
+      after: [vision_resnet64_retina, vision_resnet128_retina, vision_resnet64_downscale,
+                     vision_resnet64_retina_anyobject, tablev_threshold, tablev_resnet128_retina,
+                     tablev_resnet64_downscale]
+    config: {sections: [table5], mode: print, from_run: "${out_dir}"}

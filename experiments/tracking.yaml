@@ -23,14 +23,14 @@ stages:
   # --- a static cube: the agent's own centring error, the floor of every row ---
   oracle_static:
     run: track
-    out: oracle_static.h5
+    out: results/tracking/oracle_static.h5
     inputs: {agent: "${params.agent}"}
     config: &loop {locator: oracle, motion: static, rate: 25.0, episodes: 3, steps: 200,
                    width: 320, height: 200, seed: 2000000, radius: 0.05, acquire_steps: 5}
     reference: results/tracking/oracle_static.h5
   cube_only_static:
     run: track
-    out: cube_only_static.h5
+    out: results/tracking/cube_only_static.h5
     inputs: &cube_only {agent: "${params.agent}", vision: "${params.cube_only}"}
     config: &vision {<<: *loop, locator: vision}
     reference: results/tracking/cube_only_static.h5
@@ -39,14 +39,14 @@ stages:
   oracle_circle:
     run: track
     grid: [cm]
-    out: "oracle_${grid.cm}cm.h5"
+    out: "results/tracking/oracle_${grid.cm}cm.h5"
     inputs: {agent: "${params.agent}"}
     config: {<<: *loop, motion: circle, speed: "${params.speeds.${grid.cm}}"}
     reference: "results/tracking/oracle_${grid.cm}cm.h5"
   cube_only_circle:
     run: track
     grid: [cm]
-    out: "cube_only_${grid.cm}cm.h5"
+    out: "results/tracking/cube_only_${grid.cm}cm.h5"
     inputs: *cube_only
     config: {<<: *vision, motion: circle, speed: "${params.speeds.${grid.cm}}"}
     reference: "results/tracking/cube_only_${grid.cm}cm.h5"
@@ -55,7 +55,7 @@ stages:
   oracle_1hz:
     run: track
     grid: [cm]
-    out: "oracle_${grid.cm}cm_1hz.h5"
+    out: "results/tracking/oracle_${grid.cm}cm_1hz.h5"
     inputs: {agent: "${params.agent}"}
     config: {<<: *loop, motion: circle, speed: "${params.speeds.${grid.cm}}", rate: null,
              dt: 1.0}
@@ -63,7 +63,7 @@ stages:
   cube_only_1hz:
     run: track
     grid: [cm]
-    out: "cube_only_${grid.cm}cm_1hz.h5"
+    out: "results/tracking/cube_only_${grid.cm}cm_1hz.h5"
     inputs: *cube_only
     config: {<<: *vision, motion: circle, speed: "${params.speeds.${grid.cm}}", rate: null,
              dt: 1.0}
@@ -72,7 +72,7 @@ stages:
   # --- the loop as fast as it runs, with a video ---
   cube_only_5cm_fast:
     run: track
-    out: cube_only_5cm_fast.h5
+    out: results/tracking/cube_only_5cm_fast.h5
     inputs: *cube_only
     config: {<<: *vision, motion: circle, speed: 0.05, rate: null, video: cube_only_5cm.mp4}
     reference: results/tracking/cube_only_5cm_fast.h5
@@ -80,26 +80,38 @@ stages:
   # --- unseen shapes (random-test) at 5 cm/s, 25 Hz ---
   oracle_random_test:
     run: track
-    out: oracle_random_test_5cm.h5
+    out: results/tracking/oracle_random_test_5cm.h5
     inputs: {agent: "${params.agent}"}
     config: &unseen {<<: *loop, motion: circle, speed: 0.05, object: random-test}
     reference: results/tracking/oracle_random_test_5cm.h5
   cube_only_random_test:
     run: track
-    out: cube_only_random_test_5cm.h5
+    out: results/tracking/cube_only_random_test_5cm.h5
     inputs: *cube_only
     config: &unseen_vision {<<: *unseen, locator: vision}
     reference: results/tracking/cube_only_random_test_5cm.h5
   anyobject_random_test:
     run: track
-    out: anyobject_random_test_5cm.h5
+    out: results/tracking/anyobject_random_test_5cm.h5
     inputs: &anyobject {agent: "${params.agent}", vision: "${params.anyobject}"}
     config: *unseen_vision
     reference: results/tracking/anyobject_random_test_5cm.h5
   anyobject_stereo_random_test:
     run: track
     description: with a second wrist camera (evaluate --stereo 0.075)
-    out: anyobject_stereo_random_test_5cm.h5
+    out: results/tracking/anyobject_stereo_random_test_5cm.h5
     inputs: *anyobject
     config: {<<: *unseen_vision, stereo: 0.075}
     reference: results/tracking/anyobject_stereo_random_test_5cm.h5
+
+  # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
+  # shipped path under out_dir) and the shipped files for the rest: into report.md
+  # (-p stages.report.config.mode=write puts them into RESULTS.md and draws the figures)
+  report:
+    run: report
+    inputs:
+      after: [oracle_static, cube_only_static, oracle_circle, cube_only_circle,
+                     oracle_1hz, cube_only_1hz, cube_only_5cm_fast, oracle_random_test,
+                     cube_only_random_test, anyobject_random_test,
+                     anyobject_stereo_random_test]
+    config: {sections: [tracking], mode: print, from_run: "${out_dir}"}

@@ -96,3 +96,45 @@ def test_the_algos_section_appears_only_with_its_runs(tmp_path, monkeypatch):
     monkeypatch.setattr(algos, "RUNS", tmp_path / "algos")
     assert algos.markdown() == ""
     assert algos.BLOCKS[0].text() == "<!-- algos tables: begin -->\n<!-- algos tables: end -->"
+
+
+def test_a_report_stage_reads_the_artifacts_its_run_made(tmp_path, monkeypatch):
+    """An experiment's report stage prints its section from the artifacts the run made, each
+    at its shipped path under out_dir, and from the shipped files for the rest; RESULTS.md is
+    left alone under mode print, and a second run with nothing changed does nothing."""
+    import json
+    import shutil
+
+    import h5py
+
+    from retinakit.experiments import build_plan, decide, load_experiment, run_plan
+
+    monkeypatch.chdir(ROOT)
+    run = tmp_path / "run"
+    made = run / "results" / "zoo" / "tablev_threshold.h5"
+    made.parent.mkdir(parents=True)
+    shutil.copy(ROOT / "results" / "zoo" / "tablev_threshold.h5", made)
+    with h5py.File(made, "r+") as fh:  # this run's threshold row scores otherwise
+        metrics = json.loads(fh.attrs["metrics"])
+        metrics["mean_reward"] = -0.5
+        fh.attrs["metrics"] = json.dumps(metrics)
+    path = tmp_path / "tiny.yaml"
+    path.write_text(f"""name: tiny
+description: the Table V section from one evaluation of this run
+out_dir: {run}
+stages:
+  report:
+    run: report
+    inputs: {{after: [{made}]}}
+    config: {{sections: [table5], mode: print, from_run: "${{out_dir}}"}}
+""")
+    before = (ROOT / "RESULTS.md").read_text()
+    plan = build_plan(load_experiment(path))
+    assert [s.instance.name for s in run_plan(plan, decide(plan))] == ["report"]
+    text = (run / "report.md").read_text()
+    threshold = next(r for r in text.splitlines() if r.startswith("| dynamics (colour"))
+    assert "| -0.500 ± " in threshold
+    oracle = next(r for r in text.splitlines() if r.startswith("| dynamics (oracle"))
+    assert oracle in before  # not made by this run: the shipped file's row
+    assert (ROOT / "RESULTS.md").read_text() == before
+    assert run_plan(plan, decide(plan)) == []

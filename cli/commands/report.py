@@ -10,21 +10,21 @@ from retinakit_cli.app import err_console, handle_errors, out_console
 @handle_errors
 def report(
     write: bool = typer.Option(False, "--write",
-                               help="Write the blocks into RESULTS.md and README.md, and draw "
-                                    "their figures into docs/results/."),
+                               help="Write them into RESULTS.md, README.md, docs/results/."),
     check: bool = typer.Option(False, "--check",
-                               help="Exit 1 (with a diff) where a committed block is not what "
-                                    "the shipped files give."),
+                               help="Exit 1 (and diff) where those files differ."),
     sections: list[str] = typer.Option(
-        [], "--section", help="Only this report module (repeatable): summary, table5, fig8, "
+        [], "--section", help="Only this module (repeatable): summary, table5, fig8, "
                               "paper_camera, any_object, tracking, algos, bench.",
         show_default=False),
+    from_run: str = typer.Option(
+        "", "--from-run", help="An experiment's out_dir: the artifacts it made, not the "
+                               "shipped ones.",
+        show_default=False),
 ) -> None:
-    """Print RESULTS.md's generated tables (and README.md's summary table) from the artifacts in
-    results/ and model_cards/; nothing is typed in.
+    """Print RESULTS.md's tables and README.md's summary from results/ and model_cards/.
 
-    Each block names the experiment file (experiments/*.yaml) whose artifacts it reads; the
-    prose around the blocks is hand-written.
+    Each block names the experiment file that makes its artifacts; nothing is typed in.
 
     Example: retinakit report --check"""
     from retinakit.errors import ConfigError
@@ -34,7 +34,7 @@ def report(
     if write and check:
         raise ConfigError("report: --write or --check, not both")
     mode = "write" if write else "check" if check else "print"
-    result = run_report(ReportConfig(mode=mode, sections=list(sections)))
+    result = run_report(ReportConfig(mode=mode, sections=list(sections), from_run=from_run))
     if mode == "check":
         for diff in result.diffs:
             out_console.print(diff)

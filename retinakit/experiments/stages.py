@@ -24,6 +24,7 @@ from retinakit.backends import Backend
 from retinakit.config import require
 from retinakit.data.collect import CollectConfig
 from retinakit.data.convert import ConvertConfig
+from retinakit.report import ReportConfig
 from retinakit.retina.build import RetinaBuildConfig, RetinaImportConfig
 from retinakit.vision.evaluate import EvaluateVisionConfig
 from retinakit.vision.train import TrainVisionConfig
@@ -270,6 +271,12 @@ def _run_card(call: StageCall) -> None:
               with_training_state=cfg.with_training_state)
 
 
+def _run_report(call: StageCall) -> None:
+    from retinakit.report import run_report_stage
+
+    run_report_stage(call.config, call.out)
+
+
 #: Fields of the training and evaluation configs that choose the hardware, not the result.
 _HOW = ("device", "num_threads", "torch_threads", "workers", "batch_size_eval")
 
@@ -337,5 +344,9 @@ for _kind in (
               {"artifact": Slot(required=True), "evaluations": Slot(many=True),
                "retina": Slot()}, suffix="", writes_artifact=False,
               product=lambda cfg, out: out / cfg.name),
+    StageKind("report", ReportConfig, _run_report,
+              "RESULTS.md's tables from the shipped files (retinakit report); out: the "
+              "section's blocks as they give them",
+              {"after": Slot(many=True)}, suffix=".md", writes_artifact=False),
 ):
     register(_kind)

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import h5py
 
-from retinakit.report.blocks import FIGURES, ROOT, Block, evaluation_metrics, made_by
+from retinakit.report.blocks import FIGURES, ROOT, Block, evaluation_metrics, made_by, source
 
 EXPERIMENT = "any_object.yaml"
 RESULTS = ROOT / "results" / "anyobject"
@@ -59,7 +59,7 @@ VISION_SETS = (
 
 
 def read(path: Path) -> tuple[dict, str]:
-    with h5py.File(path, "r") as fh:
+    with h5py.File(source(path), "r") as fh:
         return json.loads(fh.attrs["metrics"]), str(fh.attrs["id"])
 
 
@@ -74,7 +74,7 @@ def cell(m: dict | None) -> str:
 
 def tablev() -> list[str]:
     # the locators with closed-loop evaluations (a network tested on images only has none)
-    shown = [(name, label) for name, label in LOCATORS if (RESULTS / name).is_dir()]
+    shown = [(name, label) for name, label in LOCATORS if source(RESULTS / name).is_dir()]
     lines = ["| target (100 episodes x 5 steps, same seeds) | "
              + " | ".join(label for _, label in shown) + " |",
              "| --- |" + " --- |" * len(shown)]
@@ -123,7 +123,7 @@ def two_objects() -> list[str]:
                         ("two_objects.h5", "two random-test objects")):
         for name, locator in LOCATORS[1:]:
             path = RESULTS / name / file
-            if not path.exists():
+            if not source(path).exists():
                 continue
             m, _ = read(path)
             t = m["two_objects"]
@@ -141,7 +141,7 @@ def vision() -> list[str]:
     for label, stem in VISION_SETS:
         for name, locator in LOCATORS[1:]:
             path = RESULTS / "vision" / f"{name}_{stem}.h5"
-            if not path.exists():
+            if not source(path).exists():
                 continue
             m, ident = read(path)
             lines.append(f"| {label} | {locator} | {m['n']} | {m['mae']:.4f} | "
@@ -173,9 +173,9 @@ def histories() -> list[str]:
              "predicting the mean | best | stopped |", "| --- | --- | --- | --- | --- | --- |"]
     for label, name in HISTORIES:
         path = RESULTS / "histories" / f"{name}.h5"
-        if not path.exists():
+        if not source(path).exists():
             continue
-        with h5py.File(path, "r") as fh:
+        with h5py.File(source(path), "r") as fh:
             val = fh["history/val_loss"][:]
             lr = fh["history/lr"][:]
             stopped = bool(fh.attrs.get("stopped", False))
@@ -202,7 +202,7 @@ TARGET_LOCATORS = (
 def targets() -> list[str]:
     """The issue's targets against what each any-object locator measured (100 x 5 protocol)."""
     present = [(name, label) for name, label in TARGET_LOCATORS
-               if (RESULTS / name / "objects.h5").exists()] or list(TARGET_LOCATORS[:1])
+               if source(RESULTS / name / "objects.h5").exists()] or list(TARGET_LOCATORS[:1])
     lines = ["| target (any-object locator) | wanted | " + " | ".join(
         f"{label}: measured, met" for _, label in present) + " |",
         "| --- | --- |" + " --- |" * len(present)]
@@ -236,7 +236,7 @@ def targets() -> list[str]:
     cells = []
     for name, _ in present:
         path = RESULTS / "vision" / f"{SAME_NETWORK.get(name, name)}_test_random_test.h5"
-        m = read(path)[0] if path.exists() else None
+        m = read(path)[0] if source(path).exists() else None
         cells.append(verdict(None if m is None else f"{m['mae']:.4f} ({m['n']} images)",
                              None if m is None else m["mae"] <= 0.03))
     row("held-out random-test images: mean abs (u, v) error", "<= 0.03", cells)
@@ -248,9 +248,9 @@ def stereo_probe() -> list[str]:
     script in the git history: scripts/anyobject_stereo_probe.py), on trained shapes and
     training tables."""
     path = RESULTS / "stereo_probe.json"
-    if not path.exists():
+    if not source(path).exists():
         return []
-    probe = json.loads(path.read_text())
+    probe = json.loads(source(path).read_text())
     ways = list(next(iter(probe["tables"].values()))["first"])
     lines = [f"| random-train, {probe['episodes']} frames of each kind, {probe['fixations']} "
              "fixations | " + " | ".join(ways) + " |", "| --- |" + " --- |" * len(ways)]
@@ -273,8 +273,9 @@ def markdown() -> str:
                       *two_objects(), "", *vision()])
 
 
-#: The locators the figure draws: the table's, those with closed-loop evaluations.
-FIGURE_LOCATORS = tuple((name, label) for name, label in LOCATORS if (RESULTS / name).is_dir())
+def figure_locators() -> list[tuple[str, str]]:
+    """The locators the figure draws: the table's, those with closed-loop evaluations."""
+    return [(name, label) for name, label in LOCATORS if source(RESULTS / name).is_dir()]
 
 
 def figure() -> None:
@@ -288,13 +289,14 @@ def figure() -> None:
     labels = [label.replace("**", "") for label, _, _ in ROWS]
     fig, axes = plt.subplots(1, 2, figsize=(12, 7), sharey=True, layout="constrained")
     y = np.arange(len(ROWS))
-    height = 0.8 / len(FIGURE_LOCATORS)
-    for k, (name, locator) in enumerate(FIGURE_LOCATORS):
+    drawn = figure_locators()
+    height = 0.8 / len(drawn)
+    for k, (name, locator) in enumerate(drawn):
         found = [group_metrics(RESULTS / name / file, group) for _, file, group in ROWS]
         centred = [np.nan if m is None else 100 * m["success_rate"] for m in found]
         reward = [np.nan if m is None else m["mean_reward"] for m in found]
         spread = [0 if m is None else m["std_reward"] for m in found]
-        offset = y + (k - (len(FIGURE_LOCATORS) - 1) / 2) * height
+        offset = y + (k - (len(drawn) - 1) / 2) * height
         axes[0].barh(offset, centred, height, label=locator.replace("`", ""))
         axes[1].barh(offset, reward, height, xerr=spread, error_kw={"lw": 0.6})
     axes[0].set_xlabel("episodes centred (%)")

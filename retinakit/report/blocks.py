@@ -13,7 +13,8 @@ from __future__ import annotations
 import difflib
 import json
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,45 @@ RESULTS = ROOT / "results"
 RESULTS_MD = ROOT / "RESULTS.md"
 README_MD = ROOT / "README.md"
 FIGURES = ROOT / "docs" / "results"
+#: While :func:`reading_run` holds: a run's out_dir whose ``results/`` mirrors the shipped
+#: layout (an experiment's stages write each artifact at its reference's path there).
+_RUN_ROOT: Path | None = None
+
+
+def source(path: str | Path) -> Path:
+    """The file the report reads for the shipped ``path``: under :func:`reading_run`, the
+    run's own file at the same place where it made one, else the shipped file."""
+    path = Path(path)
+    if _RUN_ROOT is not None:
+        try:
+            inside = path.resolve().relative_to(ROOT)
+        except ValueError:
+            return path
+        made = _RUN_ROOT / inside
+        if made.exists():
+            return made
+    return path
+
+
+def source_glob(folder: Path, pattern: str) -> list[Path]:
+    """The files matching ``pattern`` in the shipped ``folder`` and, under
+    :func:`reading_run`, in the run's copy of it (each name once, the run's preferred)."""
+    names = {p.name for p in folder.glob(pattern)}
+    if _RUN_ROOT is not None:
+        names |= {p.name for p in source(folder).glob(pattern)}
+    return [source(folder / name) for name in sorted(names)]
+
+
+@contextmanager
+def reading_run(root: str | Path | None) -> Iterator[None]:
+    """Read a run's artifacts where it made them (``root``: its out_dir; None: the shipped
+    files only), the shipped files for the rest."""
+    global _RUN_ROOT
+    before, _RUN_ROOT = _RUN_ROOT, None if root is None else Path(root).resolve()
+    try:
+        yield
+    finally:
+        _RUN_ROOT = before
 
 
 @dataclass(frozen=True)
@@ -126,6 +166,7 @@ def read_evaluation(path: Path, eccentricity: bool = False,
     not run."""
     import h5py
 
+    path = source(path)
     if not path.exists():
         return None
     with h5py.File(path, "r") as fh:

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from retinakit.report.blocks import ROOT, Block, made_by
+from retinakit.report.blocks import ROOT, Block, made_by, source
 from retinakit.sim.config import HandEyeConfig
 
 EXPERIMENT = "any_object.yaml"
@@ -51,9 +51,10 @@ def locator_near_centre(probe: dict) -> list[str]:
 
 
 def markdown() -> str:
-    if not PROBE.exists():
+    path = source(PROBE)
+    if not path.exists():
         return ""
-    probe = json.loads(PROBE.read_text())
+    probe = json.loads(path.read_text())
     return "\n".join([made_by(EXPERIMENT, "the probe `results/anyobject/centre_probe.json`"), "",
                       *centroid_gap(probe), "", *locator_near_centre(probe)])
 

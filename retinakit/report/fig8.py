@@ -19,6 +19,7 @@ from retinakit.report.blocks import (
     made_by,
     plot_validation_loss,
     read_evaluation,
+    source,
 )
 
 EXPERIMENT = "fig8.yaml"
@@ -72,6 +73,7 @@ def extract(agent_path: Path, out_dir: Path = RESULTS) -> Path:
 
 def training(name: str) -> dict | None:
     path = RESULTS / f"training_{name}.json"
+    path = source(path)
     return json.loads(path.read_text()) if path.exists() else None
 
 
@@ -254,9 +256,10 @@ BATCHNORM_LAG = ROOT / "results" / "batchnorm_lag" / "resnet128_lr0.01.json"
 def batchnorm_lag() -> list[str]:
     """Held-out MSE of the zoo's earlier ResNet128 trained on at lr 0.01: with batch norm's running
     averages (what validation used), re-estimated statistics and each batch's own."""
-    if not BATCHNORM_LAG.exists():
+    path = source(BATCHNORM_LAG)
+    if not path.exists():
         return []
-    found = json.loads(BATCHNORM_LAG.read_text())
+    found = json.loads(path.read_text())
     c = found["config"]
     lines = [f"| the zoo's earlier ResNet128 after N more batches at lr {c['lr']:g} | train loss | "
              f"held-out MSE ({c['held_out']:,} images): batch norm's running averages | "

@@ -15,6 +15,7 @@ from retinakit.report.blocks import (
     read_evaluation,
     round1_part,
     saccade_px,
+    source_glob,
 )
 
 EXPERIMENT = "paper_camera.yaml"
@@ -136,8 +137,8 @@ def fixations_table() -> list[str]:
     fixations), or no table at all."""
     lines = []
     for cam, cam_label in CAMERAS:
-        found = [e for e in map(read_evaluation, sorted((RESULTS / cam / "fixations").glob(
-            "tablev_*.h5"))) if e]
+        found = [e for e in map(read_evaluation,
+                                source_glob(RESULTS / cam / "fixations", "tablev_*.h5")) if e]
         found.sort(key=lambda e: (e["config"]["seed"], e["config"]["fixations"],
                                   e["config"]["saccade"]))
         for e in found:

@@ -11,11 +11,11 @@ import json
 from collections.abc import Callable
 
 from retinakit.report import any_object, fig8, paper_camera, table5, tracking
-from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation
+from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation, source
 
 
 def _paper(state: str) -> dict:
-    rows = json.loads((RESULTS / "paper.json").read_text())["table_v"]
+    rows = json.loads(source(RESULTS / "paper.json").read_text())["table_v"]
     return next(r for r in rows if r["state"] == state)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from retinakit.report.blocks import RESULTS, Block, entry, made_by, read_evaluation
+from retinakit.report.blocks import RESULTS, Block, entry, made_by, read_evaluation, source
 
 EXPERIMENT = "table5.yaml"
 
@@ -53,7 +53,7 @@ def read(path: Path) -> tuple[dict, dict, str] | None:
 def table_v() -> list[str]:
     lines = ["| state vector (100 episodes x 5 steps, the same seeds) | episode reward | centred "
              "| moves | final error | evaluation |", "| --- | --- | --- | --- | --- | --- |"]
-    paper = json.loads((RESULTS / "paper.json").read_text())
+    paper = json.loads(source(RESULTS / "paper.json").read_text())
     for row in paper["table_v"]:
         lines.append(f"| paper: {row['state']} | {row['mean_reward']:.3f} ± "
                      f"{row['std_reward']:.3f} | | | | `results/paper.json` |")

@@ -10,7 +10,7 @@ import json
 
 import h5py
 
-from retinakit.report.blocks import ROOT, Block, made_by
+from retinakit.report.blocks import ROOT, Block, made_by, source
 
 EXPERIMENT = "tracking.yaml"
 RESULTS = ROOT / "results" / "tracking"
@@ -23,6 +23,7 @@ TARGET_PX, TARGET_FOVEA = 8.0, 0.8
 
 def read(name: str) -> tuple[dict, dict] | None:
     path = RESULTS / name
+    path = source(path)
     if not path.exists():
         return None
     with h5py.File(path, "r") as fh:
@@ -111,6 +112,7 @@ def anyobject_table() -> list[str]:
 
 def loop_table() -> list[str]:
     path = RESULTS / "bench_loop.json"
+    path = source(path)
     if not path.exists():
         return []
     bench = json.loads(path.read_text())
