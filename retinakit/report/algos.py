@@ -12,6 +12,7 @@ run, its RESULTS.md block is empty.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -44,11 +45,11 @@ def _tablev(path: Path) -> str:
 
 def _row(label: str, steps: np.ndarray, rewards: np.ndarray, final: str, best: str,
          wall: str) -> str:
-    settled = steps >= SETTLED_FROM
-    points = rewards[:, settled]
+    points = rewards[:, steps >= SETTLED_FROM]
+    spread = (f"{points.min():.3f} .. {points.max():.3f} (median {np.median(points):.3f})"
+              if points.size else f"- (shorter than {SETTLED_FROM:,} steps)")
     return (f"| {label} | {final} | {best} | {rewards[:, -1].mean():.3f} | "
-            f"{rewards.max(axis=1).mean():.3f} | {points.min():.3f} .. {points.max():.3f} "
-            f"(median {np.median(points):.3f}) | {wall} |")
+            f"{rewards.max(axis=1).mean():.3f} | {spread} | {wall} |")
 
 
 def agent_files(runs: Path | None = None) -> list[Path]:
@@ -103,7 +104,7 @@ def markdown() -> str:
         "protocol, final and best snapshot.", "",
         "*Made by `train-agent --algo` runs copied into `results/algos/` (issue #57); this block "
         "is written by `retinakit report`.*", "",
-        *lines, "", f"![DDPG, TD3, SAC]({FIGURE.relative_to(ROOT)})"])
+        *lines, "", f"![DDPG, TD3, SAC]({os.path.relpath(FIGURE, ROOT)})"])
 
 
 def figure() -> None:
