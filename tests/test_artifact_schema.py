@@ -53,7 +53,7 @@ def shipped() -> list[Path]:
     shipped evaluation of each subject."""
     files = sorted((ROOT / "model_cards").glob("*/*.h5"))
     files += [ROOT / "results/tracking/anyobject_random_test_5cm.h5",
-              ROOT / "results/anyobject/anyobject/objects.h5"]
+              ROOT / "results/anyobject/anyobject_textured/objects.h5"]
     return [p for p in files if p.exists()]
 
 
