@@ -12,6 +12,8 @@
 # Not stages (no stage kind makes them; their scripts are in the git history): the probes
 # results/anyobject/centre_probe.json (scripts/anyobject_centre_probe.py) and stereo_probe.json
 # (scripts/anyobject_stereo_probe.py), and the pictures in docs/results/anyobject*.
+# A stage that made a shipped file (its `reference`) writes its artifact at that file's path
+# under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: any_object
 description: >
   A ResNet64 locator trained on domain-randomised scenes (objects, colours, table tops, light,

@@ -16,6 +16,8 @@
 # of table5.yaml again, the same seeds) are here; its config is the one recorded in
 # model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5:/vision_model (not a
 # `reference`: the planner reads root artifacts only).
+# A stage that made a shipped file (its `reference`) writes its artifact at that file's path
+# under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: fig8
 description: >
   DDPG on the low state and on the 64- and 128-d features of the zoo's cube-only ResNets,
@@ -123,7 +125,8 @@ stages:
     out: results/resnet128/fp32_tablev.h5
     inputs: {agent: "${params.agent}", vision: resnet128_fp32}
     config: &tablev {episodes: 100, steps: 5, seed: 2000000, width: "${params.width}",
-                     height: "${params.height}", locator: vision, label_centre: "${params.label_centre}"}
+                     height: "${params.height}", locator: vision,
+                     label_centre: "${params.label_centre}"}
     reference: results/resnet128/fp32_tablev.h5
 
   # --- Table V of each run's primary seed (its final agent) ---

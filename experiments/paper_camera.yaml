@@ -15,6 +15,8 @@
 # (c1280_tablev_downscale_more_looks) were run from that training's partial file at its best
 # epoch, which is the converged run's best epoch (with one look it gives its Table V row bit
 # for bit); the 320x200 retina's round 2 was not finished (its stages have no reference).
+# A stage that made a shipped file (its `reference`) writes its artifact at that file's path
+# under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: paper_camera
 description: >
   ResNet64 on the 50k retina's cortical images of a 1280x800 camera against a plain downscale

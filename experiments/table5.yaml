@@ -10,6 +10,8 @@
 # Every stage with a `reference` made that shipped file: tests/test_experiment_recipes.py
 # checks that the config below is the one it records, field by field. Where the shipped models
 # were made in rounds (the first round's images, then guided ones), the stages are those rounds.
+# A stage that made a shipped file (its `reference`) writes its artifact at that file's path
+# under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: table5
 description: >
   Table V (the low-state agent with each locator) and Fig. 4 (each locator's error on one fresh
@@ -164,7 +166,8 @@ stages:
     description: the paper's colour threshold as the locator
     inputs: {agent: agent_dynamics}
     config: &tablev {locator: threshold, episodes: 100, steps: 5, seed: 2000000,
-                     width: "${params.width}", height: "${params.height}", label_centre: "${params.label_centre}"}
+                     width: "${params.width}", height: "${params.height}",
+                     label_centre: "${params.label_centre}"}
     reference: results/zoo/tablev_threshold.h5
   tablev_resnet128_retina:
     run: evaluate-agent

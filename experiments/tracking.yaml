@@ -7,6 +7,8 @@
 # Makes results/tracking/ (RESULTS.md "Tracking a moving object"). The loop's timing table
 # (results/tracking/bench_loop.json) is `retinakit bench loop --steps 60 --json ...`, not a
 # stage (no stage kind runs a benchmark).
+# A stage that made a shipped file (its `reference`) writes its artifact at that file's path
+# under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: tracking
 description: >
   The zoo's agent following a cube on a 5 cm circle at 1-10 cm/s, at 25 Hz and at the paper's
