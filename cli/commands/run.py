@@ -5,9 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
-from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.app import err_console, handle_errors, out_console
 from retinakit_cli.backend_options import ray_address_option
 
 
@@ -44,7 +45,12 @@ def run_command(
             verb = "run " if step.run else "skip"
             out_console.print(f"  {verb}  {step.instance.name:<{width}}  {step.reason}")
         return
-    ran = run_plan(plan, steps, backend=backend, ray_address=ray_address)
+    try:
+        ran = run_plan(plan, steps, backend=backend, ray_address=ray_address)
+    except KeyboardInterrupt:  # the stages keep their partial files: the same command goes on
+        err_console.print(f"[yellow]interrupted:[/] what was written is kept; `retinakit run "
+                          f"{escape(str(experiment))}` goes on from there", markup=True)
+        raise typer.Exit(130) from None
     rows = results(plan)
     if rows:
         table = Table(title=f"{exp.name}: evaluations", title_justify="left", show_header=False)
