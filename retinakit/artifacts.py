@@ -917,7 +917,10 @@ class ArtifactWriter:
             seal(self.file)  # the datasets' checksums, as they end (retinakit.integrity)
             if CHECKPOINTS_ATTR in self.file.attrs:  # bookkeeping of the partial file only
                 del self.file.attrs[CHECKPOINTS_ATTR]
+            unused = self.resumable and _mostly_unused(self.file)
             self.file.close()
+            if unused:
+                compact_file(self.partial_path)
             kill_point("rename")
             os.replace(self.partial_path, self.path)  # atomic: the partial or the finished file
             return
@@ -928,6 +931,36 @@ class ArtifactWriter:
         finally:
             if not self.resumable and self.partial_path.exists():
                 self.partial_path.unlink()
+
+
+#: A resumable file's finished form is rewritten without its free space (the rows it kept
+#: while running and deleted at the end, e.g. an evaluation's per-episode records) when HDF5,
+#: which never shrinks a file, holds at least this much of it unused.
+COMPACT_MIN_FREE_BYTES = 64 * 1024
+
+
+def _mostly_unused(fh: h5py.File) -> bool:
+    """Whether the open file is at least :data:`COMPACT_MIN_FREE_BYTES` and twice larger than
+    what its datasets store (HDF5 does not track space freed in an earlier session)."""
+    stored: list[int] = []
+    fh.visititems(lambda _, obj: stored.append(obj.id.get_storage_size())
+                  if isinstance(obj, h5py.Dataset) else None)
+    size = fh.id.get_filesize()
+    return size - sum(stored) > COMPACT_MIN_FREE_BYTES and size > 2 * sum(stored)
+
+
+def compact_file(path: str | os.PathLike) -> None:
+    """Rewrite the HDF5 file ``path`` in place without its free space: every object copied as it
+    is (filters, chunks, checksums and attributes kept, so its contents and id do not change),
+    through a sibling file that replaces it atomically."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".compact")
+    with h5py.File(path, "r") as src, h5py.File(tmp, "w") as dst:
+        for key, value in src.attrs.items():
+            dst.attrs[key] = value
+        for name in src:
+            src.copy(src[name], dst, name)
+    os.replace(tmp, path)
 
 
 def finish_rename(path: str | os.PathLike) -> bool:

@@ -166,6 +166,8 @@ def test_evaluation_written_as_it_goes_resumes_to_the_same_file(agent, tmp_path,
 
     assert same(resumed.metrics, whole.metrics) and (tmp_path / "video.png").exists()
     assert_same_artifact(written, written.parent, out, out.parent)
+    # the per-episode rows it kept while running are gone from the file, not left as free space
+    assert out.stat().st_size < 2 * written.stat().st_size
     again = evaluate_agent(cfg, show_progress=False, out=out, resume=True)  # finished: read back
     assert same(again.metrics, whole.metrics) and ran[-1] == (1, 5, 8)
 
