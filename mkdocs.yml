@@ -41,6 +41,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tutorials:
+      - Your own object: tutorials/own-object.md
       - Reproduce Table V: tutorials/reproduce-table-v.md
       - Use a Glasgow retina file: tutorials/glasgow-retina.md
       - Scale out with Ray: tutorials/ray.md
