@@ -5,6 +5,7 @@ then run again (the same contents as the uninterrupted run), and the Ray fan-out
 from __future__ import annotations
 
 import json
+import textwrap
 from pathlib import Path
 
 import pytest
@@ -151,3 +152,22 @@ def test_its_config_yaml_repeats_the_run_and_one_change_reruns_only_what_depends
     # the resolved file now holds the change: run again, nothing to do
     res = runner.invoke(app, ["run", str(out / "config.yaml")])
     assert "0 stages run" in res.output and _ids(out) == after
+
+
+def test_a_partial_run_of_other_options_is_started_again(tmp_path):
+    exp = tmp_path / "images.yaml"
+    exp.write_text(textwrap.dedent("""
+        description: images only
+        stages:
+          images:
+            run: collect
+            config: {n: 12, width: 64, height: 40, renderer: tiny, episode_length: 3}
+        """))
+    argv = ["run", str(exp), "-p", f"out_dir={tmp_path / 'run'}"]
+    run = run_cli([*argv, "-p", "stages.images.config.seed=1"], kill_at="checkpoint:3",
+                  cwd=tmp_path)
+    assert run.exitcode == -9 and (tmp_path / "run" / "images.h5.partial").exists()
+    run = run_cli([*argv, "-p", "stages.images.config.seed=2"], cwd=tmp_path)
+    assert run.exitcode == 0, run.output
+    assert "started with other options; starting again" in run.output
+    assert read_info(tmp_path / "run" / "images.h5").config["seed"] == 2

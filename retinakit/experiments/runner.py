@@ -53,11 +53,12 @@ def run_step(step: Step, backend: Backend = LOCAL) -> None:
     inst = step.instance
     try:
         _call(step, step.on_existing, backend)
-    except ConfigError as exc:
+    except ConfigError:
         if step.on_existing is not OnExisting.RESUME or not inst.kind.partial(inst.out).exists():
             raise
-        print(f"{inst.name}: its interrupted run cannot be continued ({exc}); starting again",
-              file=sys.stderr, flush=True)
+        # (a ConfigError of another cause comes back from the new start, in its own words)
+        print(f"{inst.name}: its interrupted run was started with other options; starting "
+              "again", file=sys.stderr, flush=True)
         _call(step, OnExisting.FORCE if inst.out.exists() else OnExisting.RESTART, backend)
 
 
