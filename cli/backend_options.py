@@ -11,10 +11,11 @@ from rich.markup import escape
 
 from retinakit.backends import Backend
 from retinakit.config import require
+from retinakit_cli.panels import RUNTIME_PANEL
 
 
 def backend_option() -> Any:
-    return typer.Option(
+    return _option(
         "local", "--backend",
         # escape(): help is rich markup, where "[ray]" would read as a tag and vanish.
         help=escape("Where the work runs: local (this machine's processes) or ray (a Ray "
@@ -23,7 +24,7 @@ def backend_option() -> Any:
 
 
 def ray_address_option() -> Any:
-    return typer.Option(
+    return _option(
         None, "--ray-address",
         help="With --backend ray: auto (the cluster `ray start` made on this machine), "
              "HOST:PORT or ray://HOST:PORT. Default: RAY_ADDRESS, else a Ray instance started "
@@ -31,12 +32,12 @@ def ray_address_option() -> Any:
 
 
 def task_cpus_option(default: float = 1.0) -> Any:
-    return typer.Option(default, "--task-cpus",
+    return _option(default, "--task-cpus",
                         help="With --backend ray: CPUs reserved per worker.")
 
 
 def task_gpus_option(default: float = 0.0) -> Any:
-    return typer.Option(default, "--task-gpus",
+    return _option(default, "--task-gpus",
                         help="With --backend ray: GPUs reserved per worker (vision work).")
 
 
@@ -49,3 +50,10 @@ def make_backend(name: str, address: str | None, *, workers: int | None = None,
                       num_gpus=gpus)
     backend.validate()
     return backend
+
+
+def _option(*args, **kwargs):
+    """typer.Option in this file's help panel."""
+    kwargs.setdefault("rich_help_panel", RUNTIME_PANEL)
+    return typer.Option(*args, **kwargs)
+

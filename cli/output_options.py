@@ -12,24 +12,26 @@ from typing import TYPE_CHECKING, Any
 
 import typer
 
+from retinakit_cli.panels import OUTPUT_PANEL
+
 if TYPE_CHECKING:  # retinakit.artifacts loads h5py: not at --help time
     from retinakit.artifacts import OnExisting
 
 
 def resume_option(what: str = "Finish an interrupted run (OUT.partial) with the same options; "
                               "a finished OUT with the same options is kept as it is.") -> Any:
-    return typer.Option(False, "--resume", help=what + " A changed option is refused, naming "
+    return _option(False, "--resume", help=what + " A changed option is refused, naming "
                         "each that differs (old -> new).")
 
 
 def restart_option(partial: str = "OUT.partial") -> Any:
-    return typer.Option(False, "--restart",
+    return _option(False, "--restart",
                         help=f"Discard what an interrupted earlier run left ({partial}) and start "
                              "again (a finished OUT still needs --force).")
 
 
 def force_option() -> Any:
-    return typer.Option(False, "--force",
+    return _option(False, "--force",
                         help="Replace OUT when it exists (it stays in place until the new one is "
                              "complete). Without it, an existing OUT is refused.")
 
@@ -39,3 +41,10 @@ def on_existing(resume: bool = False, restart: bool = False, force: bool = False
     from retinakit.artifacts import on_existing_of
 
     return on_existing_of(resume=resume, restart=restart, force=force)
+
+
+def _option(*args, **kwargs):
+    """typer.Option in this file's help panel."""
+    kwargs.setdefault("rich_help_panel", OUTPUT_PANEL)
+    return typer.Option(*args, **kwargs)
+

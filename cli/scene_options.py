@@ -7,6 +7,9 @@ from typing import Any
 
 import typer
 
+from retinakit_cli.panels import LOCATOR_PANEL, SCENE_PANEL
+from retinakit_cli.stage_options import field_option
+
 OBJECT_HELP = (
     "The target: cube (the paper's blue cube), duck, teddy; a URDF or OBJ/STL file (a path, or "
     "relative to pybullet_data, e.g. sphere_small.urdf); a set drawn from per episode: "
@@ -25,32 +28,40 @@ TABLE_HELP = (
 )
 
 
-def object_option(default: str | None = "cube") -> Any:
-    return typer.Option(default, "--object", help=OBJECT_HELP, show_default=default is not None)
+#: The environment's config: the defaults of a scene option whose command names no other.
+_ENV = "retinakit.sim.config:HandEyeConfig"
+_AGENT_EVAL = "retinakit.agent.evaluate:EvaluateAgentConfig"
 
 
-def object_scale_option() -> Any:
-    return typer.Option(1.0, "--object-scale",
+def object_option(default: str | None = "cube", panel: str = SCENE_PANEL) -> Any:
+    # None: unset leaves the stage config's own default (which the help names)
+    return typer.Option(default, "--object", help=OBJECT_HELP, show_default=default is not None,
+                        rich_help_panel=panel)
+
+
+def object_scale_option(ref: str = _ENV, panel: str = SCENE_PANEL) -> Any:
+    return field_option(ref, "object_scale", "--object-scale", rich_help_panel=panel,
                         help="Uniform scale of a URDF or mesh file given to --object.")
 
 
-def label_centre_option() -> Any:
+def label_centre_option(ref: str = _ENV, panel: str = SCENE_PANEL) -> Any:
     """``--label-centre``: which point of an object its label, reward and "centred" follow."""
-    return typer.Option(
-        "core", "--label-centre",
+    return field_option(
+        ref, "label_centre", "--label-centre", rich_help_panel=panel,
         help="The object's centre (labels, reward, centred): core (the middle of its body seen "
              "from above, thin handles and arms left out), box (its bounding box's centre: the "
              "label before issue #58), silhouette, hull or inscribed; see "
              "docs/concepts/object-centre.md. Alike for the cube and primitives.")
 
 
-def colour_option() -> Any:
-    return typer.Option(None, "--colour", help="The target's colour R,G,B (0-1 or 0-255); "
-                        "default: its own (the cube and primitives are blue).")
+def colour_option(panel: str = SCENE_PANEL) -> Any:
+    return typer.Option(None, "--colour", rich_help_panel=panel,
+                        help="The target's colour R,G,B (0-1 or 0-255); default: its own (the "
+                             "cube and primitives are blue).")
 
 
-def table_option() -> Any:
-    return typer.Option("default", "--table", help=TABLE_HELP)
+def table_option(ref: str = _ENV, panel: str = SCENE_PANEL) -> Any:
+    return field_option(ref, "table", "--table", help=TABLE_HELP, rich_help_panel=panel)
 
 
 def parse_colour_option(text: str | None) -> tuple[float, float, float] | None:
@@ -67,26 +78,29 @@ def parse_factors(text: str | None) -> tuple[str, ...]:
     return tuple(f.strip() for f in (text or "").split(",") if f.strip())
 
 
-def fixations_option() -> Any:
+def fixations_option(ref: str = _AGENT_EVAL, panel: str = LOCATOR_PANEL) -> Any:
     """``--fixations``: looks per frame of a vision locator (retinakit.vision.fixations)."""
-    return typer.Option(
-        1, "--fixations", help="--locator vision: look at every frame from this many fixations "
+    return field_option(
+        ref, "fixations", "--fixations", rich_help_panel=panel,
+        help="--locator vision: look at every frame from this many fixations "
         "(1, or a k x k grid: 9, 25) and average the (u, v) each gives, moved back by its shift "
         "(small eye movements: the object falls on other retinal cells each time).")
 
 
-def stereo_option() -> Any:
+def stereo_option(ref: str = _AGENT_EVAL, panel: str = LOCATOR_PANEL) -> Any:
     """``--stereo``: a second camera beside the first (retinakit.vision.stereo)."""
-    return typer.Option(
-        0.0, "--stereo", help="--locator vision: render a second view beside the camera, the "
+    return field_option(
+        ref, "stereo", "--stereo", rich_help_panel=panel,
+        help="--locator vision: render a second view beside the camera, the "
         "table this fraction of the image width apart in the two (0.075: 24 px at 320 wide, an "
         "8.6 cm baseline), and show the network the frame with the table flattened around what "
         "stands up from it (what does not move with the table). 0: one camera.")
 
 
-def saccade_option() -> Any:
+def saccade_option(ref: str = _AGENT_EVAL, panel: str = LOCATOR_PANEL) -> Any:
     """``--saccade``: spacing of the ``--fixations`` grid."""
-    return typer.Option(0.05, "--saccade", help="Spacing of the --fixations grid, a fraction "
+    return field_option(ref, "saccade", "--saccade", rich_help_panel=panel,
+                        help="Spacing of the --fixations grid, a fraction "
                         "of the image height (0.05: 10 px at 320x200, chosen for the any-object "
                         "locator; at 1280x800 the 50k retina's resnet64_retina50k does best "
                         "with 0.0125, 10 px: RESULTS.md, the paper's camera).")

@@ -24,8 +24,9 @@ from rich.text import Text
 #: lines are never hard-wrapped (soft_wrap: a terminal wraps them itself), so a path in one can
 #: be copied from a log whole, and they are not read as rich markup (a "[cube]" in a path stays).
 console = Console(stderr=True, soft_wrap=True, markup=False)
-#: Where stderr is not a terminal (a log file, nohup, a batch job) rich draws a bar only when it
-#: ends, so a long stage writes one plain progress line this often instead (seconds).
+#: Where stderr is not a terminal (a log file, nohup, a batch job) no bar is drawn (rich would
+#: draw it once, at the end, cut to 80 columns): a long stage writes one plain progress line
+#: this often instead (seconds), and one when it ends.
 LOG_EVERY_S = 60.0
 
 
@@ -36,12 +37,13 @@ class ProgressBar:
     Off a terminal it writes a plain line every :data:`LOG_EVERY_S` seconds instead.
     """
 
-    def __init__(self, progress: Progress, task_id: int, unit: str) -> None:
+    def __init__(self, progress: Progress, task_id: int, unit: str, log: bool = False) -> None:
         self._progress = progress
         self._task = task_id
         self.unit = unit
-        self._log = not progress.disable and not progress.console.is_terminal
+        self._log = log
         self._logged_at = time.monotonic()
+        self._logged: float | None = None  # the count the last line showed
 
     def advance(self, n: float = 1) -> None:
         self._progress.advance(self._task, n)
@@ -54,19 +56,25 @@ class ProgressBar:
     def status(self, text: str) -> None:
         self._progress.update(self._task, status=text)
 
-    def _log_line(self) -> None:
+    def _log_line(self, final: bool = False) -> None:
         """One line for a log: description, count, percent, rate, elapsed, ETA and status."""
-        if not self._log or time.monotonic() - self._logged_at < LOG_EVERY_S:
+        if not self._log or (not final and time.monotonic() - self._logged_at < LOG_EVERY_S):
             return
-        self._logged_at = time.monotonic()
         task = self._progress.tasks[self._task]
+        if final and self._logged == task.completed:
+            return  # its last line said it already
+        self._logged_at, self._logged = time.monotonic(), task.completed
         parts = [f"{task.description}: {task.completed:,.0f}"]
         if task.total:
             parts[0] += f"/{task.total:,.0f} ({task.percentage:.0f}%)"
-        if task.speed:
-            parts.append(f"{task.speed:,.1f} {self.unit}/s")
+        speed = task.speed
+        if final or not speed:  # at the end: the run's mean rate (as the bar's _Rate shows)
+            done = task.completed - task.fields.get("resumed_from", 0)
+            speed = done / task.elapsed if final and task.elapsed else speed
+        if speed:
+            parts.append(f"{speed:,.1f} {self.unit}/s")
         parts.append(f"elapsed {_clock(task.elapsed)}")
-        if task.time_remaining is not None:
+        if task.time_remaining is not None and not final:
             parts.append(f"eta {_clock(task.time_remaining)}")
         if task.fields.get("status"):
             parts.append(str(task.fields["status"]))
@@ -116,12 +124,15 @@ def progress_bar(
         TextColumn("{task.fields[status]}", markup=False),
         console=console,
         transient=False,
-        disable=disable,
+        # off a terminal the bar is not drawn; the tasks still count (plain lines instead)
+        disable=disable or not console.is_terminal,
     )
     with progress:
         task_id = progress.add_task(description, total=total, completed=completed, status="",
                                     resumed_from=completed)
-        yield ProgressBar(progress, task_id, unit)
+        bar = ProgressBar(progress, task_id, unit, log=not disable and not console.is_terminal)
+        yield bar
+        bar._log_line(final=True)
 
 
 class Interrupted(KeyboardInterrupt):

@@ -49,7 +49,8 @@ def test_lines_come_at_most_every_log_interval(monkeypatch):
     with progress.progress_bar(100, "convert") as bar:
         for _ in range(100):
             bar.advance()
-    assert not [line for line in out.getvalue().splitlines() if line.startswith("convert: ")]
+    lines = [line for line in out.getvalue().splitlines() if line.startswith("convert: ")]
+    assert [line.split(",")[0] for line in lines] == ["convert: 100/100 (100%)"]  # the end's
 
 
 def test_a_first_signal_asks_for_a_stop_a_second_interrupts_at_once(monkeypatch):

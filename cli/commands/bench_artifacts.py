@@ -8,6 +8,7 @@ import typer
 from rich.table import Table
 
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.stage_options import register_stage
 
 
 @handle_errors
@@ -18,7 +19,10 @@ def bench_artifacts(
     images: Path = typer.Option(None, help="Use the first frames of this images artifact instead."),
     json_out: Path = bench_json_option(),
 ) -> None:
-    """Write/read images per second and compression ratio of gzip levels and lzf."""
+    """Write/read images per second and compression ratio of gzip levels and lzf.
+
+    Example: `retinakit bench artifacts --json -`
+    """
     from retinakit.benchmarks.artifacts import (
         DEFAULT_SETTINGS,
         bench_compression,
@@ -48,4 +52,4 @@ def bench_artifacts(
 
 
 def register(app: typer.Typer) -> None:
-    bench_app.command("artifacts")(bench_artifacts)
+    register_stage(bench_app, "artifacts", bench_artifacts)

@@ -8,6 +8,7 @@ import typer
 from rich.table import Table
 
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
+from retinakit_cli.stage_options import register_stage
 
 
 def help_commands(command: object = None, path: tuple[str, ...] = ()) -> list[list[str]]:
@@ -39,7 +40,10 @@ def bench_cli(
     json_out: Path = bench_json_option(),
 ) -> None:
     """Start-up seconds of `retinakit --help` and of every `retinakit CMD --help`, each in a
-    fresh Python process, beside the eager start-up of before as the baseline."""
+    fresh Python process, beside the eager start-up of before as the baseline.
+
+    Example: `retinakit bench cli --repeats 3 --no-baseline`
+    """
     import retinakit_cli
     from retinakit.benchmarks.cli import BASELINE_IMPORTS
     from retinakit.benchmarks.cli import bench_cli as run
@@ -75,4 +79,4 @@ def bench_cli(
 
 
 def register(app: typer.Typer) -> None:
-    bench_app.command("cli")(bench_cli)
+    register_stage(bench_app, "cli", bench_cli, common=("repeats", "command"))

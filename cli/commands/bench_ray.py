@@ -10,6 +10,7 @@ from rich.table import Table
 from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.backend_options import ray_address_option
+from retinakit_cli.stage_options import register_stage
 
 
 @handle_errors
@@ -32,6 +33,8 @@ def bench_ray(
 ) -> None:
     """Collect images/s with local worker processes and with as many Ray workers, in the same
     run (warmed up, alternating rounds), and their ratio; optionally the Ray rate for growing n.
+
+    Example: `retinakit bench ray --n 60 --workers 2 --width 320 --height 200`
     """
     from retinakit.benchmarks.backends import bench_backends
     from retinakit.benchmarks.record import machine_state
@@ -69,4 +72,4 @@ def bench_ray(
 
 
 def register(app: typer.Typer) -> None:
-    bench_app.command("ray")(bench_ray)
+    register_stage(bench_app, "ray", bench_ray, common=("n", "width", "height", "workers"))

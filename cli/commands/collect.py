@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import typer
 from rich.table import Table
@@ -17,6 +18,7 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
 )
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
+from retinakit_cli.panels import OUTPUT_PANEL, RUNTIME_PANEL, SCENE_PANEL
 from retinakit_cli.scene_options import (
     colour_option,
     label_centre_option,
@@ -26,64 +28,88 @@ from retinakit_cli.scene_options import (
     parse_factors,
     table_option,
 )
+from retinakit_cli.stage_options import (
+    config_option,
+    field_option,
+    given,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+    retina_layer,
+)
+
+_C = "retinakit.data.collect:CollectConfig"
+_CONVERT = "retinakit.data.convert:ConvertConfig"
+EXPLORE_PANEL = "Exploration"
 
 
 @handle_errors
 def collect_command(
-    n: int = typer.Option(1000, "--n", help="Number of samples (images) to collect."),
-    seed: int = typer.Option(0, "--seed", help="Seed: same seed and n, same file contents."),
+    ctx: typer.Context,
+    n: int = field_option(_C, "n", "--n", help="Number of samples (images) to collect."),
     out: Path = typer.Option(Path("images.h5"), "--out", "-o",
                              help="Output images artifact (.h5)."),
-    width: int = typer.Option(1280, "--width", help="Image width, pixels."),
-    height: int = typer.Option(800, "--height", help="Image height, pixels."),
-    workers: int = typer.Option(None, "--workers", "-w",
+    width: int = field_option(_C, "width", "--width", help="Image width, pixels."),
+    height: int = field_option(_C, "height", "--height", help="Image height, pixels."),
+    retina: Path = typer.Option(None, "--retina", show_default=False,
+                                help="Write cortical images through this retina (or vision "
+                                     "model), at its image size unless given."),
+    scale: float = field_option(_CONVERT, "scale", "--scale",
+                                help="With --retina: cortical image size factor."),
+    seed: int = field_option(_C, "seed", "--seed",
+                             help="Seed: same seed and n, same file contents."),
+    like: Path = like_option("camera size, scene and (with --retina) cortical scale"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    object_: str = object_option(None),
+    workers: int = typer.Option(None, "--workers", "-w", rich_help_panel=RUNTIME_PANEL,
                                 help="Worker processes (one PyBullet client each; default 1, "
                                      "with --backend ray one per free CPU of the cluster); the "
                                      "contents do not depend on it.", show_default=False),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
     task_cpus: float = task_cpus_option(),
-    renderer: str = typer.Option("auto", "--renderer",
+    renderer: str = field_option(_C, "renderer", "--renderer", rich_help_panel=RUNTIME_PANEL,
                                  help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
-    object_: str = object_option(None),
-    object_scale: float = object_scale_option(),
-    label_centre: str = label_centre_option(),
+    object_scale: float = object_scale_option(_C),
+    label_centre: str = label_centre_option(_C),
     colour: str = colour_option(),
     randomise: str = typer.Option(
-        None, "--randomise",
+        None, "--randomise", rich_help_panel=SCENE_PANEL,
         help="Domain randomisation, the factors drawn per episode (comma list): objects (the "
              "target from --object's set, default the train pool), colours (any hue, or the "
              "object's own), table (from --table's set, default train), light (direction and "
              "intensity), camera (height jitter of ±2 cm). Labels stay the target's (u, v)."),
-    table: str = table_option(),
-    episode_length: int = typer.Option(10, "--episode-length",
+    table: str = table_option(_C),
+    episode_length: int = field_option(_C, "episode_length", "--episode-length",
+                                       rich_help_panel=EXPLORE_PANEL,
                                        help="Samples per episode: the reset plus noisy moves."),
-    arm_mesh: str = typer.Option("collision", "--arm-mesh",
+    arm_mesh: str = field_option(_C, "arm_mesh", "--arm-mesh", rich_help_panel=SCENE_PANEL,
                                  help="Arm meshes drawn: collision (low-poly; the camera sees "
                                       "the arm only by its shadow; ~35% faster) or visual."),
-    noise_sigma: float = typer.Option(0.2, "--noise-sigma",
+    noise_sigma: float = field_option(_C, "noise_sigma", "--noise-sigma",
+                                      rich_help_panel=EXPLORE_PANEL,
                                       help="Sigma of the random-exploration action noise (the "
                                            "agent's 0.2; actions are in [-1, 1])."),
-    policy: Path = typer.Option(None, "--policy",
+    policy: Path = field_option(_C, "policy", "--policy", rich_help_panel=EXPLORE_PANEL,
                                 help="A dynamics agent (agent.h5) that guides a fraction of the "
                                      "episodes: its action plus --policy-noise. Fills the "
                                      "near-centre states an agent visits, which random "
                                      "exploration rarely reaches."),
-    policy_fraction: float = typer.Option(0.5, "--policy-fraction",
+    policy_fraction: float = field_option(_C, "policy_fraction", "--policy-fraction",
+                                          rich_help_panel=EXPLORE_PANEL,
                                           help="With --policy: fraction of guided episodes."),
-    policy_noise: float = typer.Option(0.05, "--policy-noise",
+    policy_noise: float = field_option(_C, "policy_noise_sigma", "--policy-noise",
+                                       rich_help_panel=EXPLORE_PANEL,
                                        help="With --policy: sigma of the noise on its actions."),
     resume: bool = resume_option(),
     restart: bool = restart_option(),
     force: bool = force_option(),
-    retina: Path = typer.Option(None, "--retina",
-                                help="Write a cortical artifact directly through this retina "
-                                     "(no full-size images kept)."),
-    scale: float = typer.Option(0.7, "--scale",
-                                help="With --retina: cortical image size factor (0.7: the "
-                                     "paper's 30% downscale)."),
     also_downscale: bool = typer.Option(
-        False, "--also-downscale",
+        False, "--also-downscale", rich_help_panel=OUTPUT_PANEL,
         help="With --retina: also write the plain-downscale baseline of the same frames at the "
              "cortical image's pixel size, to OUT_downscale.h5 (what `convert --downscale "
              "--like OUT` gives from kept images): the retina-vs-downscale comparison without "
@@ -91,6 +117,8 @@ def collect_command(
 ) -> None:
     """Collect camera images and labels by random-noise exploration of the hand-eye scene.
 
+    Example: `retinakit collect --n 200 --like model_cards/resnet64_retina/resnet64_retina.h5`
+    \f
     Writes an `images` artifact: /images (N, H, W, 3) uint8, /labels (target_uv, ee_xy,
     object_xyz, episode, step, guided, object) and /camera. With --policy AGENT.h5 a fraction of the
     episodes follow that agent (plus noise) instead: data for a vision model that an agent
@@ -98,6 +126,11 @@ def collect_command(
     same command with --resume to finish it. With --retina RETINA.h5 it writes the `cortical`
     artifact instead (same content as collect followed by convert), for datasets too large to
     keep at full size; --also-downscale adds the plain-downscale baseline of the same frames.
+
+    --like ARTIFACT (a zoo model, or any artifact) takes the camera size and the scene of the
+    data it was made from (what the artifact records), and with --retina its cortical scale;
+    flags override it. Data for the zoo's 8k models: `--like
+    model_cards/resnet64_retina/resnet64_retina.h5` gives 320x200 (and x0.35 with --retina).
 
     With --backend ray the episodes run on a Ray cluster (one simulator per worker
     process; --ray-address auto joins the cluster `ray start --head` made): the same file, rows
@@ -112,15 +145,31 @@ def collect_command(
     # Imported here so `retinakit --help` does not load PyBullet.
     from retinakit.data.collect import CollectConfig, collect
 
-    config = CollectConfig(n=n, seed=seed, width=width, height=height, renderer=renderer,
-                           object=object_ or "cube", object_scale=object_scale,
-                           label_centre=label_centre, colour=parse_colour_option(colour),
-                           randomise=parse_factors(randomise), table=table,
-                           episode_length=episode_length, arm_mesh=arm_mesh,
-                           noise_sigma=noise_sigma,
-                           policy=None if policy is None else str(policy),
-                           policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
-                           workers=1 if workers is None else workers)
+    taken = {**retina_layer(retina), **like_layer(like)}
+    flags = dict(n=n, seed=seed, width=width, height=height, renderer=renderer,
+                 object=object_, object_scale=object_scale, label_centre=label_centre,
+                 colour=parse_colour_option(colour), randomise=parse_factors(randomise),
+                 table=table, episode_length=episode_length, arm_mesh=arm_mesh,
+                 noise_sigma=noise_sigma, policy=None if policy is None else str(policy),
+                 policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,
+                 workers=1 if workers is None else workers)
+    # an experiment's collect stage: a retina input, and its scale and also_downscale
+    extras: dict[str, Any] = {"retina": None, "scale": None, "also_downscale": None}
+    config_, out = resolve_config(ctx, CollectConfig, "collect", flags, config_file=config,
+                                  like=taken, out=out, extras=extras,
+                                  params={"policy_noise_sigma": "policy_noise",
+                                          "object": "object_"})
+    if retina is None and extras["retina"] is not None:
+        retina = Path(str(extras["retina"]))
+    if not given(ctx, "scale"):
+        scale = next((v for v in (extras["scale"], taken.get("scale") if retina else None)
+                      if v is not None), scale)
+    if not given(ctx, "also_downscale") and extras["also_downscale"] is not None:
+        also_downscale = bool(extras["also_downscale"])
+    if print_config:
+        cortical = {"scale": scale, "also_downscale": also_downscale} if retina else {}
+        print_stage("collect", config_, out, extra=cortical, inputs={"retina": retina})
+        return
     mode = on_existing(resume, restart, force)
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
     sink = None
@@ -129,19 +178,20 @@ def collect_command(
         from retinakit.data.collect import camera_description
         from retinakit.data.convert import CorticalSink
 
-        config.validate()
+        config_.validate()
         downscale = out.with_name(f"{out.stem}_downscale{out.suffix or '.h5'}")
-        sink = CorticalSink(config, camera_description(config), retina, scale,
+        sink = CorticalSink(config_, camera_description(config_), retina, scale,
                             also_downscale=downscale if also_downscale else None)
-    path = collect(config, out, on_existing=mode, sink=sink, backend=runner)
+    path = collect(config_, out, on_existing=mode, sink=sink, backend=runner)
+    w, h = config_.width, config_.height
     if sink is None:
-        out_console.print(f"wrote {path} ({n} images {width}x{height})")
+        out_console.print(f"wrote {path} ({config_.n} images {w}x{h})")
     else:
         hc, wc = sink.retina.cortical_shape
-        out_console.print(f"wrote {path} ({n} cortical images {wc}x{hc} from {width}x{height})")
+        out_console.print(f"wrote {path} ({config_.n} cortical images {wc}x{hc} from {w}x{h})")
         if sink.downscale_path is not None:
-            out_console.print(f"wrote {sink.downscale_path} ({n} downscaled images {wc}x{hc}, "
-                              "the same frames)")
+            out_console.print(f"wrote {sink.downscale_path} ({config_.n} downscaled images "
+                              f"{wc}x{hc}, the same frames)")
 
 
 @handle_errors
@@ -154,7 +204,10 @@ def bench_env(
     height: int = typer.Option(800, "--height", help="Image height, pixels."),
     json_out: Path = bench_json_option(),
 ) -> None:
-    """Environment steps/s (no render; image mode per renderer) and collect images/s."""
+    """Environment steps/s (no render; image mode per renderer) and collect images/s.
+
+    Example: `retinakit bench env --steps 500 --width 320 --height 200`
+    """
     from retinakit.benchmarks.env import bench_env as run
     from retinakit.benchmarks.record import machine_state
 
@@ -175,5 +228,5 @@ def bench_env(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("collect")(collect_command)
-    bench_app.command("env")(bench_env)
+    register_stage(app, "collect", collect_command)
+    register_stage(bench_app, "env", bench_env, common=("steps", "collect_n", "width", "height"))

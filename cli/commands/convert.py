@@ -15,6 +15,20 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
 )
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
+from retinakit_cli.stage_options import (
+    RUNTIME_PANEL,
+    config_option,
+    field_option,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+    retina_layer,
+)
+
+_C = "retinakit.data.convert:ConvertConfig"
 
 
 def _parse_size(text: str | None) -> tuple[int, int] | None:
@@ -28,37 +42,40 @@ def _parse_size(text: str | None) -> tuple[int, int] | None:
 
 @handle_errors
 def convert_command(
-    images: Path = typer.Argument(..., help="The images artifact (from `retinakit collect`)."),
-    retina: Path = typer.Option(
-        None, "--retina", help="The retina artifact (retinakit retina build)."
-    ),
-    out: Path = typer.Option(
-        Path("cortical.h5"), "--out", "-o", help="Cortical artifact to write."
-    ),
-    scale: float = typer.Option(
-        0.7, help="Cortical image size factor (0.7: the paper's 30% downscale)."
-    ),
+    ctx: typer.Context,
+    images: Path = typer.Argument(None, help="The images artifact (from `retinakit collect`).",
+                                  show_default=False),
+    retina: Path = field_option(_C, "retina", "--retina", show_default=False,
+                                help="A retina artifact, or a vision model (its own retina)."),
+    out: Path = typer.Option(Path("cortical.h5"), "--out", "-o",
+                             help="Cortical artifact to write."),
+    scale: float = field_option(_C, "scale", "--scale",
+                                help="Cortical image size factor (0.7: the paper's 30% "
+                                     "downscale; the zoo's 8k models: 0.35)."),
+    like: Path = like_option("retina and cortical scale (with --downscale: the cortical size)"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
     downscale: bool = typer.Option(
-        False, "--downscale", help="Baseline: resize the images (INTER_AREA) instead of the retina."
-    ),
-    like: Path = typer.Option(
-        None, "--like", help="With --downscale: match this cortical artifact's size."
-    ),
+        False, "--downscale", help="Baseline: plain resizing (INTER_AREA) to --size or --like's "
+        "cortical size."),
     size: str = typer.Option(None, "--size", help="With --downscale: target size WxH."),
-    batch_size: int = typer.Option(8, min=1, help="Images per batch (memory ~ batch x image)."),
-    device: str = typer.Option("cpu", help="cpu or cuda for the retina transform."),
+    batch_size: int = field_option(_C, "batch_size", "--batch-size", min=1,
+                                   rich_help_panel=RUNTIME_PANEL),
+    device: str = field_option(_C, "device", "--device", rich_help_panel=RUNTIME_PANEL),
     resume: bool = resume_option(),
     restart: bool = restart_option(),
     force: bool = force_option(),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
-    workers: int = typer.Option(None, "--workers", "-w",
+    workers: int = typer.Option(None, "--workers", "-w", rich_help_panel=RUNTIME_PANEL,
                                 help="With --backend ray: workers (default: one per free CPU).",
                                 show_default=False),
     task_cpus: float = task_cpus_option(),
 ) -> None:
     """Convert an images artifact into a cortical artifact, streamed in batches.
 
+    Example: `retinakit convert images.h5 --like model_cards/resnet64_retina/resnet64_retina.h5`
+    \f
     With --retina: every image through the retina (labels copied; parents: images + retina).
     With --downscale --like CORTICAL.h5 (or --size WxH): the same pixel budget by plain resizing,
     the baseline that shows what the retina buys. Interrupted runs continue with --resume.
@@ -66,16 +83,28 @@ def convert_command(
     """
     from retinakit.data.convert import ConvertConfig, convert
 
-    cfg = ConvertConfig(
-        images=str(images), out=str(out), retina=str(retina) if retina else None,
-        transform="downscale" if downscale else "retina", scale=scale,
-        size=_parse_size(size), like=str(like) if like else None, batch_size=batch_size,
-        device=device,
-    )
+    taken = {**retina_layer(retina), **like_layer(like)}  # --retina MODEL: its scale too
+    if downscale:  # the cortical size of what it is like, not its retina
+        from retinakit.artifacts import read_info
+
+        cortical = like is not None and read_info(like).kind == "cortical"
+        taken = {"like": str(like)} if cortical else {"size": taken.get("size")}
+        taken = {k: v for k, v in taken.items() if v is not None}
+    else:
+        taken.pop("size", None)
+    flags = dict(images=None if images is None else str(images), out=str(out),
+                 retina=str(retina) if retina else None,
+                 transform="downscale" if downscale else "retina", scale=scale,
+                 size=_parse_size(size), batch_size=batch_size, device=device)
+    cfg, _ = resolve_config(ctx, ConvertConfig, "convert", flags, config_file=config,
+                            like=taken, params={"transform": "downscale"})
+    if print_config:
+        print_stage("convert", cfg)
+        return
     runner = make_backend(backend, ray_address, workers=workers, cpus=task_cpus)
     path = convert(cfg, on_existing=on_existing(resume, restart, force), backend=runner)
     out_console.print(f"wrote {path}")
 
 
 def register(app: typer.Typer) -> None:
-    app.command("convert")(convert_command)
+    register_stage(app, "convert", convert_command)

@@ -36,24 +36,37 @@ from retinakit_cli.scene_options import (
     stereo_option,
     table_option,
 )
+from retinakit_cli.stage_options import (
+    LOCATOR_PANEL,
+    RUNTIME_PANEL,
+    SCENE_PANEL,
+    config_option,
+    field_option,
+    file_mapping,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+)
 
 
 def _evaluate_vision_model(model: Path, options: dict[str, Any]) -> None:
     from retinakit.vision.evaluate import EvaluateVisionConfig, evaluate_vision
 
-    if options.get("data") is None:
-        raise ConfigError("--data: a cortical artifact is required to evaluate a vision model")
-    cfg = EvaluateVisionConfig(
-        model=str(model),
-        data=str(options["data"]),
+    flags = dict(
+        model=str(model), data="" if options.get("data") is None else str(options["data"]),
         out=None if options.get("out") is None else str(options["out"]),
         figures=None if options.get("figures") is None else str(options["figures"]),
-        batch_size=options["batch_size"],
-        limit=options["limit"],
-        device=options["device"],
-        num_threads=options["num_threads"],
-        precision=options["precision"] or "",
+        batch_size=options["batch_size"], limit=options["limit"], device=options["device"],
+        num_threads=options["num_threads"], precision=options["precision"] or "",
     )
+    cfg = options["resolve"](EvaluateVisionConfig, "evaluate-vision", flags)
+    if cfg is None:
+        return  # --print-config
+    if not cfg.data:
+        raise ConfigError("--data: a cortical artifact is required to evaluate a vision model")
     result = evaluate_vision(cfg, backend=options["backend"], on_existing=options["on_existing"])
     m = result.metrics
     table = Table(
@@ -121,7 +134,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         from retinakit.artifacts import read_info
 
         objects = [str(read_info(agent).config.get("object") or "cube")]
-    cfg = EvaluateAgentConfig(
+    flags = dict(
         agent=str(agent), locator=options["locator"],
         vision=None if options.get("vision") is None else str(options["vision"]),
         episodes=options["episodes"], steps=options["steps"],
@@ -129,14 +142,22 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         object_scale=options["object_scale"], label_centre=options["label_centre"],
         colour=parse_colour_option(options["colour"]),
         table=options["table"], randomise=parse_factors(options["randomise"]),
-        seed=options["seed"],
-        agent_seed=options["agent_seed"], snapshot=options["snapshot"],
+        seed=options["seed"], agent_seed=options["agent_seed"], snapshot=options["snapshot"],
         width=options["width"], height=options["height"],
         video=None if options.get("video") is None else str(options["video"]),
-        video_episodes=options.get("video_episodes", 1),
-        precision=options["precision"] or "",
+        video_episodes=options.get("video_episodes", 1), precision=options["precision"] or "",
         fixations=options["fixations"], saccade=options["saccade"], stereo=options["stereo"],
     )
+    taken = options["like"]
+    if taken.get("locator") == "vision" and options["locator"] not in (None, "vision"):
+        taken = {k: v for k, v in taken.items() if k not in ("locator", "vision")}
+    if options["object"] is None and options["object_set"] is None:
+        taken = {"object": flags["object"], **taken}  # below --like, --config and the flags
+    cfg = options["resolve"](EvaluateAgentConfig, "evaluate-agent", flags, taken,
+                             {"object": "object_set" if options["object"] is None
+                              else "object_"})
+    if cfg is None:
+        return  # --print-config
     # with --out the file is written as the episodes finish (resumable), else only measured
     result = evaluate_agent(cfg, backend=options["backend"], out=options.get("out"),
                             on_existing=options["on_existing"])
@@ -245,84 +266,111 @@ EVALUATORS: dict[str, Callable[[Path, dict[str, Any]], None]] = {
 }
 
 
+_V = "retinakit.vision.evaluate:EvaluateVisionConfig"
+_A = "retinakit.agent.evaluate:EvaluateAgentConfig"
+VISION_PANEL = "Vision models"
+EPISODES_PANEL = "Agents: episodes and video"
+
+
 @handle_errors
 def evaluate(
-    artifact: Path = typer.Argument(..., help="A trained artifact: vision_model or agent."),
+    ctx: typer.Context,
+    artifact: Path = typer.Argument(None, help="A trained artifact: vision_model or agent.",
+                                    show_default=False),
     data: Path = typer.Option(
         None, "--data", help="vision_model: the cortical artifact to test on."
     ),
-    out: Path = typer.Option(None, "--out", "-o", help="Write an evaluation artifact here."),
+    out: Path = field_option(_V, "out", "--out", "-o",
+                             help="Write an evaluation artifact here."),
+    episodes: int = field_option(_A, "episodes", "--episodes",
+                                 help="agent: episodes (the paper: 100)."),
+    locator: str = field_option(_A, "locator", "--locator", show_default=False,
+                                help="agent: oracle, threshold or vision (default: as trained)."),
+    vision: Path = field_option(_A, "vision", "--vision", show_default=False,
+                                help="agent: the vision_model for --locator vision."),
+    like: Path = like_option("camera size, scene and vision locator"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    object_: str = typer.Option(
+        None, "--object", rich_help_panel=SCENE_PANEL, show_default=False,
+        help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry (the same seeds "
+        "each), with a table per entry and all together. Default: the agent's training object "
+        "(the cube for the paper's agents)."),
+    object_set: str = typer.Option(None, "--object-set", rich_help_panel=SCENE_PANEL,
+                                   help="agent: a set (e.g. random-test, mesh-objects), added to "
+                                        "--object's entries."),
+    object_scale: float = object_scale_option(_A),
+    label_centre: str = label_centre_option(_A),
+    colour: str = colour_option(),
+    table_: str = table_option(_A),
+    randomise: str = typer.Option(None, "--randomise", rich_help_panel=SCENE_PANEL,
+                                  help="agent: factors drawn per episode (colours, table, light, "
+                                       "camera; see collect --help)."),
+    second_object: str = field_option(
+        _A, "second_object", "--second-object", rich_help_panel=SCENE_PANEL,
+        help="agent: a second object in view (any --object spec); reports where the final view "
+        "centre is: at the target, the second object or between."),
+    width: int = field_option(_A, "width", "--width", rich_help_panel=SCENE_PANEL,
+                              show_default=False, help="agent: camera width (default: the "
+                              "vision locator's, else as trained)."),
+    height: int = field_option(_A, "height", "--height", rich_help_panel=SCENE_PANEL,
+                               show_default=False, help="agent: camera height (likewise)."),
+    fixations: int = fixations_option(_A),
+    saccade: float = saccade_option(_A),
+    stereo: float = stereo_option(_A),
+    precision: str = field_option(
+        _V, "precision", "--precision", rich_help_panel=LOCATOR_PANEL, show_default=False,
+        help="the vision model's numerics, fp32 or bf16 (default: those it was trained in; a "
+        "bf16-trained ResNet is off by ~0.01 more in fp32)."),
+    steps: int = field_option(_A, "steps", "--steps", rich_help_panel=EPISODES_PANEL,
+                              help="agent: steps per episode (the paper: 5)."),
+    seed: int = field_option(_A, "seed", "--seed", rich_help_panel=EPISODES_PANEL,
+                             help="agent: episode i uses seed + i."),
+    agent_seed: int = field_option(_A, "agent_seed", "--agent-seed",
+                                   rich_help_panel=EPISODES_PANEL, show_default=False,
+                                   help="agent: which trained seed (default: the first)."),
+    snapshot: str = field_option(_A, "snapshot", "--snapshot", rich_help_panel=EPISODES_PANEL,
+                                 help="agent: that seed's agent at the end of training (final, "
+                                      "what Table V reports) or at its best curve point (best)."),
+    baselines: bool = typer.Option(
+        False, "--baselines", rich_help_panel=EPISODES_PANEL,
+        help="agent: also run the same episodes with the oracle's (u, v) (the ceiling) and with "
+        "the zoo's dynamics agent on its any-object locator (no training), and print the three "
+        "side by side."),
+    by_object_: bool = typer.Option(False, "--by-object", rich_help_panel=EPISODES_PANEL,
+                                    help="agent: also a table of every target object (the "
+                                         "members of a set), as the artifact records them."),
+    video: Path = field_option(_A, "video", "--video", rich_help_panel=EPISODES_PANEL,
+                               help="agent: a browser-playable video (.mp4, H.264) or image "
+                                    "strip (.png) of the first episodes: the camera view (the "
+                                    "cross is the fixation, the red dot the target, the yellow "
+                                    "ring where the locator saw it) beside the cortical and "
+                                    "back-projected images, with each step's reward."),
+    video_episodes: int = field_option(_A, "video_episodes", "--video-episodes",
+                                       rich_help_panel=EPISODES_PANEL,
+                                       help="agent: episodes the --video shows."),
+    figures: Path = field_option(_V, "figures", "--figures", rich_help_panel=VISION_PANEL,
+                                 help="Write PNG figures into this folder."),
+    batch_size: int = field_option(_V, "batch_size", "--batch-size",
+                                   rich_help_panel=VISION_PANEL,
+                                   help="Images per forward pass."),
+    limit: int = field_option(_V, "limit", "--limit", rich_help_panel=VISION_PANEL,
+                              help="Evaluate the first N test items only (0: all)."),
     resume: bool = resume_option(
         "agent, with --out: finish an interrupted evaluation (OUT.partial) from the episodes it "
         "had; a finished OUT with the same options is kept as it is (a vision model's "
         "evaluation is one pass: rerun it)."),
     restart: bool = restart_option(),
     force: bool = force_option(),
-    figures: Path = typer.Option(None, "--figures", help="Write PNG figures into this folder."),
-    batch_size: int = typer.Option(128, help="Images per forward pass."),
-    limit: int = typer.Option(0, help="Evaluate the first N test items only (0: all)."),
-    device: str = typer.Option("auto", help="auto (CUDA when available), cpu or cuda."),
-    num_threads: int = typer.Option(
-        0, help="CPU threads for torch (0: every core, or OMP_NUM_THREADS where set; 1 beside "
+    device: str = field_option(_V, "device", "--device", rich_help_panel=RUNTIME_PANEL,
+                               help="auto (CUDA when available), cpu or cuda."),
+    num_threads: int = field_option(
+        _V, "num_threads", "--num-threads", rich_help_panel=RUNTIME_PANEL,
+        help="CPU threads for torch (0: every core, or OMP_NUM_THREADS where set; 1 beside "
         "another job on a small machine)."),
-    precision: str = typer.Option(
-        None, "--precision", help="the vision model's numerics, fp32 or bf16 (default: those it "
-        "was trained in; a bf16-trained ResNet is off by ~0.01 more in fp32).", show_default=False,
-    ),
-    locator: str = typer.Option(None, "--locator", help="agent: oracle, threshold or vision "
-                                "(default: as trained)."),
-    vision: Path = typer.Option(None, "--vision",
-                                help="agent: the vision_model for --locator vision."),
-    fixations: int = fixations_option(),
-    saccade: float = saccade_option(),
-    stereo: float = stereo_option(),
-    episodes: int = typer.Option(100, "--episodes", help="agent: episodes (the paper: 100)."),
-    steps: int = typer.Option(5, "--steps", help="agent: steps per episode (the paper: 5)."),
-    object_: str = typer.Option(
-        None, "--object", help=f"agent: {OBJECT_HELP} A comma list is evaluated entry by entry "
-        "(the same seeds each), with a table per entry and all together. Default: the agent's "
-        "training object (the cube for the paper's agents).",
-        show_default=False),
-    object_set: str = typer.Option(None, "--object-set",
-                                   help="agent: a set (e.g. random-test, mesh-objects), added to "
-                                        "--object's entries."),
-    object_scale: float = object_scale_option(),
-    label_centre: str = label_centre_option(),
-    colour: str = colour_option(),
-    table_: str = table_option(),
-    randomise: str = typer.Option(None, "--randomise",
-                                  help="agent: factors drawn per episode (colours, table, light, "
-                                       "camera; see collect --help)."),
-    second_object: str = typer.Option(
-        None, "--second-object", help="agent: a second object in view (any --object spec); "
-        "reports where the final view centre is: at the target, the second object or between."),
-    seed: int = typer.Option(2_000_000, "--seed", help="agent: episode i uses seed + i."),
-    agent_seed: int = typer.Option(None, "--agent-seed",
-                                   help="agent: which trained seed (default: the first)."),
-    snapshot: str = typer.Option("final", "--snapshot",
-                                 help="agent: that seed's agent at the end of training (final, "
-                                      "what Table V reports) or at its best curve point (best)."),
-    width: int = typer.Option(None, "--width", help="agent: camera width (default: the vision "
-                              "locator's, else as trained)."),
-    height: int = typer.Option(None, "--height", help="agent: camera height (likewise)."),
-    baselines: bool = typer.Option(
-        False, "--baselines", help="agent: also run the same episodes with the oracle's (u, v) "
-        "(the ceiling) and with the zoo's dynamics agent on its any-object locator (no "
-        "training), and print the three side by side."),
-    by_object_: bool = typer.Option(False, "--by-object",
-                                    help="agent: also a table of every target object (the "
-                                         "members of a set), as the artifact records them."),
-    video: Path = typer.Option(None, "--video",
-                               help="agent: a browser-playable video (.mp4, H.264) or image "
-                                    "strip (.png) of the first episodes: the camera view (the "
-                                    "cross is the fixation, the red dot the target, the yellow "
-                                    "ring where the locator saw it) beside the cortical and "
-                                    "back-projected images, with each step's reward."),
-    video_episodes: int = typer.Option(1, "--video-episodes",
-                                       help="agent: episodes the --video shows."),
     backend: str = backend_option(),
     ray_address: str = ray_address_option(),
-    workers: int = typer.Option(None, "--workers", "-w",
+    workers: int = typer.Option(None, "--workers", "-w", rich_help_panel=RUNTIME_PANEL,
                                 help="With --backend ray: workers (default: one per free CPU, "
                                      "or GPU with --task-gpus).", show_default=False),
     task_cpus: float = task_cpus_option(),
@@ -330,6 +378,8 @@ def evaluate(
 ) -> None:
     """Evaluate a trained artifact; what is measured depends on its kind.
 
+    Example: `retinakit evaluate model_cards/ddpg_dynamics/ddpg_dynamics.h5 --episodes 20`
+    \f
     vision_model: test-split MSE, mean absolute (u, v) error, error in camera pixels, error by
     eccentricity, loss-curve and error-scatter figures (the split recorded in the model is used
     when --data is its training dataset; the whole file otherwise).
@@ -338,11 +388,22 @@ def evaluate(
     episodes of --steps steps, plus the success rate (centred within 0.05 at the end), the moves
     needed and the final pixel error; --locator vision runs a dynamics agent on a ResNet's (u, v).
 
+    --config FILE.yaml takes an evaluate-vision or evaluate-agent stage block (or the fields of
+    its config: model or agent, data, episodes, ...); --like MODEL takes a vision model's camera
+    size and makes it the locator (--locator vision --vision MODEL).
+
     --backend ray runs the episode ranges (agent) or batches (vision model) on a Ray cluster;
     the results are the same.
     """
     from retinakit.artifacts import guard_output, read_info
 
+    if artifact is None and config is not None:  # the file names it (model: or agent:)
+        file_fields = file_mapping(config)
+        found = file_fields.get("agent") or file_fields.get("model")
+        artifact = None if not found else Path(str(found))
+    if artifact is None:
+        raise ConfigError("evaluate: missing ARTIFACT (give it on the command line, or as "
+                          "agent: or model: in --config)")
     kind = read_info(artifact).kind
     if kind not in EVALUATORS:
         raise ConfigError(
@@ -360,16 +421,31 @@ def evaluate(
     if (resume or restart) and out is None:
         raise ConfigError(f"--{'resume' if resume else 'restart'}: continues or discards the "
                           "evaluation file of --out; pass --out")
-    if out is not None and kind != "agent":  # before the evaluation: a refusal costs nothing
-        guard_output(out, mode)  # (an agent's evaluation applies it itself, resumably)
+    if out is not None and kind != "agent" and not print_config:
+        guard_output(out, mode)  # before the evaluation: a refusal costs nothing
+        # (an agent's evaluation applies it itself, resumably)
     if num_threads < 0:
         raise ConfigError(f"--num-threads: expected 0 (every core) or more, found {num_threads}")
     from retinakit.threads import set_threads
 
     set_threads(num_threads)
+
+    def resolve(cls: type, stage: str, flags: dict[str, Any], taken: dict[str, Any] | None = None,
+                params: dict[str, str] | None = None) -> Any:
+        """The evaluator's config from the flags, --like and --config (None: printed)."""
+        cfg, _ = resolve_config(ctx, cls, stage, flags, config_file=config, like=taken,
+                                params={"table": "table_", "model": "artifact",
+                                        "agent": "artifact", **(params or {})})
+        if print_config:
+            print_stage(stage, cfg)
+            return None
+        return cfg
+
     EVALUATORS[kind](
         artifact,
         {
+            "resolve": resolve,
+            "like": like_layer(like),
             "backend": runner,
             "num_threads": num_threads,
             "data": data,
@@ -410,4 +486,4 @@ def evaluate(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("evaluate")(evaluate)
+    register_stage(app, "evaluate", evaluate)

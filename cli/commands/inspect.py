@@ -10,6 +10,7 @@ from rich.table import Table
 
 from retinakit.config import require
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.stage_options import register_stage
 
 
 def _fmt_bytes(n: int) -> str:
@@ -51,9 +52,12 @@ def inspect(
 ) -> None:
     """Show an artifact's kind, schema, id, config, parents and datasets.
 
+    Example: `retinakit inspect model_cards/resnet64_retina/resnet64_retina.h5`
+    \f
     A run's OUT.partial can be looked at while the run goes on (epochs_done, history and the
     rest as its last checkpoint left them). For an agent, --diagnostics draws what its training
-    recorded (docs/design.md, "Training diagnostics")."""
+    recorded (docs/design.md, "Training diagnostics").
+    """
     require(diagnostics is not None or (steps is None and seed is None),
             "--steps/--seed: only with --diagnostics PNG")
     if diagnostics is not None:
@@ -138,4 +142,4 @@ def inspect(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("inspect")(inspect)
+    register_stage(app, "inspect", inspect, common=("file", "as_json"), panel="Agents: diagnostics")

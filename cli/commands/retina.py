@@ -11,6 +11,18 @@ from rich.table import Table
 from retinakit.config import require
 from retinakit_cli.app import bench_app, bench_json_option, handle_errors, out_console, save_bench
 from retinakit_cli.output_options import force_option, on_existing
+from retinakit_cli.stage_options import (
+    config_option,
+    field_option,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+)
+
+LENS_PANEL = "Tessellation and fixation"
 
 retina_app = typer.Typer(
     help=(
@@ -33,88 +45,136 @@ def _summary(path: Path, retina) -> None:
     )
 
 
-@retina_app.command("build")
+_BUILD = "retinakit.retina.build:RetinaBuildConfig"
+_IMPORT = "retinakit.retina.build:RetinaImportConfig"
+
+
 @handle_errors
 def build(
-    nodes: int = typer.Option(50000, help="Number of receptive fields (the paper: 50000)."),
-    seed: int = typer.Option(0, help="Tessellation seed."),
-    iterations: int = typer.Option(20000, help="SSNN iterations if it has to be generated."),
-    width: int = typer.Option(1280, help="Width in px of the images to sample."),
-    height: int = typer.Option(800, help="Height in px of the images to sample."),
-    fixation_x: float = typer.Option(
-        None, help="Fixation column in px (default: the geometric centre (W - 1) / 2)."),
-    fixation_y: float = typer.Option(
-        None, help="Fixation row in px (default: the geometric centre (H - 1) / 2)."),
-    scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
-    tessellation: Path = typer.Option(
-        None, help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."
-    ),
-    lens_width: float = typer.Option(
-        None, help="Scale the lens to this width in px (926: the paper's 50k lens) instead of "
-        "the smallest central dist_5 = 1 px rule."
-    ),
+    ctx: typer.Context,
+    nodes: int = field_option(_BUILD, "nodes", "--nodes",
+                              help="Number of receptive fields (the paper: 50000; the zoo's "
+                                   "8k models: 8000)."),
+    width: int = field_option(_BUILD, "width", "--width",
+                              help="Width in px of the images to sample."),
+    height: int = field_option(_BUILD, "height", "--height",
+                               help="Height in px of the images to sample."),
+    scale: float = field_option(_BUILD, "scale", "--scale",
+                                help="Cortical image size factor stored with the retina."),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+    like: Path = like_option("image size, node count, lens and cortical scale"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    seed: int = field_option(_BUILD, "seed", "--seed", rich_help_panel=LENS_PANEL,
+                             help="Tessellation seed."),
+    iterations: int = field_option(_BUILD, "iterations", "--iterations",
+                                   rich_help_panel=LENS_PANEL,
+                                   help="SSNN iterations if it has to be generated."),
+    fixation_x: float = field_option(
+        _BUILD, "fixation_x", "--fixation-x", rich_help_panel=LENS_PANEL,
+        help="Fixation column in px (default: the geometric centre (W - 1) / 2)."),
+    fixation_y: float = field_option(
+        _BUILD, "fixation_y", "--fixation-y", rich_help_panel=LENS_PANEL,
+        help="Fixation row in px (default: the geometric centre (H - 1) / 2)."),
+    tessellation: Path = field_option(
+        _BUILD, "tessellation", "--tessellation", rich_help_panel=LENS_PANEL,
+        help="Use this tessellation file (.npy/.npz/.mat) instead of the SSNN."),
+    lens_width: float = field_option(
+        _BUILD, "lens_width", "--lens-width", rich_help_panel=LENS_PANEL,
+        help="Scale the lens to this width in px (926: the paper's 50k lens) instead of "
+        "the smallest central dist_5 = 1 px rule."),
     force: bool = force_option(),
 ) -> None:
     """Build a retina artifact for an image size.
 
+    Example: `retinakit retina build --nodes 8000 --width 320 --height 200 --scale 0.35`
+    \f
     Uses the shipped tessellation (datasets/tessellations/) when --nodes/--seed/--iterations
     match one (50000 or 8000 nodes, seed 0, 20000 iterations); otherwise generates the SSNN
-    (deterministic by seed; 50k nodes take ~15-30 min).
+    (deterministic by seed; 50k nodes take ~15-30 min). --like a zoo model builds the retina it
+    carries again (its node count, image size, lens and cortical scale); `convert --retina
+    MODEL` uses the carried one directly.
 
-    Fixation: the geometric image centre ((W - 1) / 2, (H - 1) / 2),
-    (639.5, 399.5) for 1280x800: the lens is symmetric about the image.
-    (`retina import` uses RetinaVision's integer centre (W // 2, H // 2).)
+    Fixation: the geometric image centre ((W - 1) / 2, (H - 1) / 2), (639.5, 399.5) for
+    1280x800: the lens is symmetric about the image. (`retina import` uses RetinaVision's
+    integer centre (W // 2, H // 2).)
     """
     from retinakit.retina.build import RetinaBuildConfig, build_retina
 
-    cfg = RetinaBuildConfig(
-        out=str(out), nodes=nodes, seed=seed, iterations=iterations, width=width,
-        height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
-        tessellation=str(tessellation) if tessellation else None, lens_width=lens_width,
-    )
+    taken = like_layer(like, "width", "height", "nodes", "retina_seed", "lens_width", "scale")
+    if "retina_seed" in taken:
+        taken["seed"] = taken.pop("retina_seed")
+    flags = dict(out=str(out), nodes=nodes, seed=seed, iterations=iterations, width=width,
+                 height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
+                 tessellation=str(tessellation) if tessellation else None,
+                 lens_width=lens_width)
+    cfg, _ = resolve_config(ctx, RetinaBuildConfig, "retina-build", flags, config_file=config,
+                            like=taken)
+    if print_config:
+        print_stage("retina-build", cfg)
+        return
     path, retina = build_retina(cfg, on_existing=on_existing(force=force))
     _summary(path, retina)
 
 
-@retina_app.command("import")
+register_stage(retina_app, "build", build)
+
+
 @handle_errors
 def import_(
+    ctx: typer.Context,
     file: Path = typer.Argument(
-        ..., help="RetinaVision ret50k_loc.pkl / 8k_loc.pkl (node table) or 50k_tessellation.mat."
-    ),
-    width: int = typer.Option(1280, help="Width in px of the images to sample."),
-    height: int = typer.Option(800, help="Height in px of the images to sample."),
-    fixation_x: float = typer.Option(
-        None, help="Fixation column in px (default: RetinaVision's W // 2)."),
-    fixation_y: float = typer.Option(
-        None, help="Fixation row in px (default: RetinaVision's H // 2)."),
-    scale: float = typer.Option(1.0, help="Cortical image size factor stored with the retina."),
-    centres: str = typer.Option(
-        None, help="Gaussian centres: subpixel (default; each node's true position, as "
-        "RetinaVision's own kernels) or rounded (the table's rounded x, y)."),
+        None, show_default=False,
+        help="RetinaVision ret50k_loc.pkl / 8k_loc.pkl (node table) or 50k_tessellation.mat."),
+    width: int = field_option(_IMPORT, "width", "--width",
+                              help="Width in px of the images to sample."),
+    height: int = field_option(_IMPORT, "height", "--height",
+                               help="Height in px of the images to sample."),
+    scale: float = field_option(_IMPORT, "scale", "--scale",
+                                help="Cortical image size factor stored with the retina."),
     out: Path = typer.Option(Path("retina.h5"), "--out", "-o", help="Retina artifact to write."),
+    like: Path = like_option("image size and cortical scale"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    fixation_x: float = field_option(
+        _IMPORT, "fixation_x", "--fixation-x", rich_help_panel=LENS_PANEL,
+        help="Fixation column in px (default: RetinaVision's W // 2)."),
+    fixation_y: float = field_option(
+        _IMPORT, "fixation_y", "--fixation-y", rich_help_panel=LENS_PANEL,
+        help="Fixation row in px (default: RetinaVision's H // 2)."),
+    centres: str = field_option(
+        _IMPORT, "centres", "--centres", rich_help_panel=LENS_PANEL,
+        help="Gaussian centres: subpixel (each node's true position, as RetinaVision's own "
+        "kernels) or rounded (the table's rounded x, y)."),
     force: bool = force_option(),
 ) -> None:
     """Build a retina from RetinaVision data (pickles read with a numpy-arrays-only unpickler).
 
-    A node table's sigma and width are used as is, each Gaussian centred at
-    its node's sub-pixel position (--centres; recorded in the artifact),
-    placed where RetinaVision's Retina.sample places the table: at the
-    integer fixation (W // 2, H // 2), (640, 400) for 1280x800, so the
-    import samples as RetinaVision does. (`retina build` fixates at the
-    geometric centre, (639.5, 399.5): half a pixel moves every foveal kernel.)
+    Example: `retinakit retina import ret50k_loc.pkl --width 1280 --height 800 --out r.h5`
+    \f
+    A node table's sigma and width are used as is, each Gaussian centred at its node's sub-pixel
+    position (--centres; recorded in the artifact), placed where RetinaVision's Retina.sample
+    places the table: at the integer fixation (W // 2, H // 2), (640, 400) for 1280x800, so the
+    import samples as RetinaVision does. (`retina build` fixates at the geometric centre,
+    (639.5, 399.5): half a pixel moves every foveal kernel.)
     """
     from retinakit.retina.build import RetinaImportConfig, import_retina
 
-    given = {"centres": centres} if centres is not None else {}
-    cfg = RetinaImportConfig(file=str(file), out=str(out), width=width, height=height,
-                             fixation_x=fixation_x, fixation_y=fixation_y, scale=scale, **given)
+    flags = dict(file=None if file is None else str(file), out=str(out), width=width,
+                 height=height, fixation_x=fixation_x, fixation_y=fixation_y, scale=scale,
+                 centres=centres)
+    cfg, _ = resolve_config(ctx, RetinaImportConfig, "retina-import", flags, config_file=config,
+                            like=like_layer(like, "width", "height", "scale"))
+    if print_config:
+        print_stage("retina-import", cfg)
+        return
     path, retina = import_retina(cfg, on_existing=on_existing(force=force))
     _summary(path, retina)
 
 
-@retina_app.command("show")
+register_stage(retina_app, "import", import_)
+
+
 @handle_errors
 def show(
     retina_file: Path = typer.Argument(..., help="A retina artifact."),
@@ -126,6 +186,8 @@ def show(
 ) -> None:
     """Draw the paper's Fig. 2 and a Fig. 1-style tessellation into one PNG.
 
+    Example: `retinakit retina show retina.h5 --image photo.png --out fig2.png`
+    \f
     Panels: the tessellation with receptive fields; C the input with the fixation and the lens;
     B the backprojected retinal image; A the cortical image.
     """
@@ -140,7 +202,6 @@ def show(
     out_console.print(f"wrote {path}")
 
 
-@retina_app.command("tessellate")
 @handle_errors
 def tessellate(
     nodes: int = typer.Option(50000, help="Number of nodes."),
@@ -148,7 +209,10 @@ def tessellate(
     iterations: int = typer.Option(20000, help="SSNN iterations."),
     out: Path = typer.Option(..., "--out", "-o", help="The .npy file to write (float32 N x 2)."),
 ) -> None:
-    """Generate an SSNN tessellation (Balasuriya) and save it as .npy, with a progress bar."""
+    """Generate an SSNN tessellation (Balasuriya) and save it as .npy, with a progress bar.
+
+    Example: `retinakit retina tessellate --nodes 8000 --out nodes.npy`
+    """
     from retinakit.retina.tessellation import SSNNConfig, generate_ssnn, save_tessellation
 
     points = generate_ssnn(SSNNConfig(nodes=nodes, iterations=iterations, seed=seed),
@@ -176,6 +240,8 @@ def bench_retina_command(
 ) -> None:
     """Retina speed: build time, sample and image->cortical ms/frame, speed-up over the loop.
 
+    Example: `retinakit bench retina --tessellation 8k --width 320 --height 200`
+    \f
     For the 50k retina on RGB 1280x800: batch 1 and 8, one CPU thread and all threads (and
     CUDA when present), the torch path and the native one side by side, and the per-node
     reference loop, all timed in the same run and the same way (warm-up, median).
@@ -233,6 +299,11 @@ def bench_retina_command(
     )
 
 
+register_stage(retina_app, "show", show)
+register_stage(retina_app, "tessellate", tessellate)
+
+
 def register(app: typer.Typer) -> None:
     app.add_typer(retina_app, name="retina")
-    bench_app.command("retina")(bench_retina_command)
+    register_stage(bench_app, "retina", bench_retina_command,
+                   common=("tessellation", "width", "height", "scale"))

@@ -10,6 +10,7 @@ from rich.table import Table
 
 from retinakit_cli.app import err_console, handle_errors, out_console
 from retinakit_cli.backend_options import ray_address_option
+from retinakit_cli.stage_options import register_stage
 
 
 @handle_errors
@@ -30,6 +31,8 @@ def run_command(
     """Run an experiment's stages that are missing or stale (their artifact records another
     config or parent than the file gives); interrupted ones resume.
 
+    Example: `retinakit run experiments/demo.yaml --dry-run`
+    \f
     It also writes OUT_DIR/config.yaml: `retinakit run OUT_DIR/config.yaml` repeats the run.
     """
     from retinakit.experiments import build_plan, decide, load_experiment, run_plan
@@ -65,4 +68,4 @@ def run_command(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("run")(run_command)
+    register_stage(app, "run", run_command)

@@ -15,6 +15,24 @@ from retinakit_cli.scene_options import (
     saccade_option,
     stereo_option,
 )
+from retinakit_cli.stage_options import (
+    LOCATOR_PANEL,
+    OUTPUT_PANEL,
+    RUNTIME_PANEL,
+    SCENE_PANEL,
+    config_option,
+    field_option,
+    file_mapping,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+)
+
+_C = "retinakit.agent.tracking:TrackConfig"
+LOOP_PANEL = "The loop and the target"
 
 
 def _latency_table(title: str, latency: dict) -> Table:
@@ -28,58 +46,90 @@ def _latency_table(title: str, latency: dict) -> Table:
 
 @handle_errors
 def track_command(
-    agent: Path = typer.Argument(..., help="A dynamics agent artifact."),
-    locator: str = typer.Option(None, "--locator",
+    ctx: typer.Context,
+    agent: Path = typer.Argument(None, help="A dynamics agent artifact.", show_default=False),
+    locator: str = field_option(_C, "locator", "--locator", show_default=False,
                                 help="oracle, threshold or vision (default: as trained)."),
-    vision: Path = typer.Option(None, "--vision", help="The vision_model for --locator vision."),
-    fixations: int = fixations_option(),
-    saccade: float = saccade_option(),
-    stereo: float = stereo_option(),
-    motion: str = typer.Option("circle", "--motion",
+    vision: Path = field_option(_C, "vision", "--vision",
+                                help="The vision_model for --locator vision."),
+    motion: str = field_option(_C, "motion", "--motion",
                                help="How the target moves: static, linear (bouncing in the "
                                     "spawn region), circle or random-walk."),
-    speed: float = typer.Option(0.05, "--speed", help="The target's speed, m/s."),
-    steps: int = typer.Option(200, "--steps", help="Control steps per episode."),
-    episodes: int = typer.Option(1, "--episodes", help="Episodes (episode i uses seed + i)."),
-    object_: str = object_option(),
-    rate: float = typer.Option(None, "--rate", help="Hold the loop at HZ steps per second "
-                               "(default: as fast as it can).", show_default=False),
-    dt: float = typer.Option(None, "--dt", help="World time between two steps, s (default: "
-                             "1 / --rate, or 0.04 s, the 25 Hz target's period).",
-                             show_default=False),
-    radius: float = typer.Option(0.05, "--radius", help="Radius of the circle path, m."),
-    seed: int = typer.Option(2_000_000, "--seed", help="Episode i uses seed + i."),
-    width: int = typer.Option(None, "--width", help="Camera width (default: the vision "
-                              "model's, else the agent's)."),
-    height: int = typer.Option(None, "--height", help="Camera height."),
-    precision: str = typer.Option(None, "--precision", help="The vision model's numerics, "
-                                  "fp32 or bf16 (default: those it was trained in).",
-                                  show_default=False),
-    threads: int = typer.Option(1, "--threads", help="CPU threads for torch."),
-    acquire_steps: int = typer.Option(5, "--acquire-steps", help="First steps (the first "
-                                      "centring) left out of the tracking metrics."),
-    video: Path = typer.Option(None, "--video", help="A browser-playable .mp4 (H.264) of the "
-                               "first episodes: the camera view with the target and fixation "
-                               "marked, the cortical and back-projected images, and the error "
-                               "over time."),
-    video_episodes: int = typer.Option(1, "--video-episodes", help="Episodes the --video shows."),
+    speed: float = field_option(_C, "speed", "--speed", help="The target's speed, m/s."),
+    steps: int = field_option(_C, "steps", "--steps", help="Control steps per episode."),
     out: Path = typer.Option(None, "--out", "-o", help="Write the evaluation artifact here."),
+    like: Path = like_option("camera size and vision locator"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    episodes: int = field_option(_C, "episodes", "--episodes", rich_help_panel=LOOP_PANEL,
+                                 help="Episodes (episode i uses seed + i)."),
+    object_: str = object_option(None),
+    rate: float = field_option(_C, "rate", "--rate", rich_help_panel=LOOP_PANEL,
+                               show_default=False, help="Hold the loop at HZ steps per second "
+                               "(default: as fast as it can)."),
+    dt: float = field_option(_C, "dt", "--dt", rich_help_panel=LOOP_PANEL, show_default=False,
+                             help="World time between two steps, s (default: 1 / --rate, or "
+                             "0.04 s, the 25 Hz target's period)."),
+    radius: float = field_option(_C, "radius", "--radius", rich_help_panel=LOOP_PANEL,
+                                 help="Radius of the circle path, m."),
+    seed: int = field_option(_C, "seed", "--seed", rich_help_panel=LOOP_PANEL,
+                             help="Episode i uses seed + i."),
+    acquire_steps: int = field_option(_C, "acquire_steps", "--acquire-steps",
+                                      rich_help_panel=LOOP_PANEL,
+                                      help="First steps (the first centring) left out of the "
+                                           "tracking metrics."),
+    width: int = field_option(_C, "width", "--width", rich_help_panel=SCENE_PANEL,
+                              help="Camera width (default: the vision model's, else the "
+                                   "agent's)."),
+    height: int = field_option(_C, "height", "--height", rich_help_panel=SCENE_PANEL,
+                               help="Camera height."),
+    fixations: int = fixations_option(_C),
+    saccade: float = saccade_option(_C),
+    stereo: float = stereo_option(_C),
+    precision: str = field_option(_C, "precision", "--precision", rich_help_panel=LOCATOR_PANEL,
+                                  show_default=False, help="The vision model's numerics, fp32 "
+                                  "or bf16 (default: those it was trained in)."),
+    threads: int = field_option(_C, "threads", "--threads", rich_help_panel=RUNTIME_PANEL,
+                                help="CPU threads for torch."),
+    video: Path = field_option(_C, "video", "--video", rich_help_panel=OUTPUT_PANEL,
+                               help="A browser-playable .mp4 (H.264) of the first episodes: the "
+                               "camera view with the target and fixation marked, the cortical "
+                               "and back-projected images, and the error over time."),
+    video_episodes: int = field_option(_C, "video_episodes", "--video-episodes",
+                                       rich_help_panel=OUTPUT_PANEL,
+                                       help="Episodes the --video shows."),
     force: bool = force_option(),
 ) -> None:
     """Track a moving object: a dynamics agent centres the camera on a target that moves
-    between steps; per-step traces, tracking error, time in the fovea, loop rate and the latency
-    of each stage (render, retina, network, policy, IK)."""
+    between steps.
+
+    Example: `retinakit track model_cards/ddpg_dynamics/ddpg_dynamics.h5 --motion circle`
+    \f
+    Per-step traces, tracking error, time in the fovea, loop rate and the latency of each stage
+    (render, retina, network, policy, IK). --like MODEL tracks with that vision model as the
+    locator (--locator vision --vision MODEL) at its camera size.
+    """
     from retinakit.agent.tracking import TrackConfig, track, write_tracking
 
-    cfg = TrackConfig(
-        agent=str(agent), locator=locator, vision=None if vision is None else str(vision),
-        motion=motion, speed=speed, steps=steps, episodes=episodes, object=object_ or "cube",
-        rate=rate, dt=dt, radius=radius, seed=seed, width=width, height=height,
-        precision=precision or "", threads=threads, acquire_steps=acquire_steps,
-        video=None if video is None else str(video), video_episodes=video_episodes,
-        fixations=fixations, saccade=saccade,
-        stereo=stereo,
+    if agent is None and config is not None:  # the file names it (agent:)
+        named = file_mapping(config).get("agent")
+        agent = None if not named else Path(str(named))
+    flags = dict(
+        agent=None if agent is None else str(agent), locator=locator,
+        vision=None if vision is None else str(vision), motion=motion, speed=speed,
+        steps=steps, episodes=episodes, object=object_, rate=rate, dt=dt, radius=radius,
+        seed=seed, width=width, height=height, precision=precision or "", threads=threads,
+        acquire_steps=acquire_steps, video=None if video is None else str(video),
+        video_episodes=video_episodes, fixations=fixations, saccade=saccade, stereo=stereo,
     )
+    taken = like_layer(like)
+    if locator not in (None, "vision"):
+        taken = {k: v for k, v in taken.items() if k not in ("locator", "vision")}
+    cfg, out = resolve_config(ctx, TrackConfig, "track", flags, config_file=config, like=taken,
+                              out=out, params={"object": "object_"})
+    if print_config:
+        print_stage("track", cfg, out)
+        return
     from retinakit.artifacts import guard_output
 
     mode = on_existing(force=force)
@@ -122,7 +172,10 @@ def bench_loop(
     json_out: Path = bench_json_option(),
 ) -> None:
     """Per-stage latency and loop rate of the closed loop (render, retina, network, policy,
-    IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina."""
+    IK) at 320x200 with the 8k retina and at 1280x800 with the 50k retina.
+
+    Example: `retinakit bench loop --steps 20 --no-full-size`
+    """
     from retinakit.benchmarks.loop import bench_loop as run
     from retinakit.benchmarks.record import machine_state
 
@@ -148,5 +201,5 @@ def bench_loop(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("track")(track_command)
-    bench_app.command("loop")(bench_loop)
+    register_stage(app, "track", track_command)
+    register_stage(bench_app, "loop", bench_loop)

@@ -25,6 +25,24 @@ from retinakit_cli.log_options import (
 )
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
 from retinakit_cli.scene_options import object_scale_option, parse_factors, table_option
+from retinakit_cli.stage_options import (
+    RUNTIME_PANEL,
+    SCENE_PANEL,
+    TRAINING_PANEL,
+    chosen,
+    config_option,
+    field_default,
+    field_option,
+    given,
+    like_layer,
+    like_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+)
+
+_C = "retinakit.agent.train:TrainAgentConfig"
 
 
 def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
@@ -43,96 +61,103 @@ def parse_seeds(text: str | None, seed: int) -> tuple[int, ...]:
 
 @handle_errors
 def train_agent_command(
-    state: str = typer.Option(
-        "dynamics",
-        "--state",
-        help="dynamics (u, v, x, y), features (ResNet features + x, y) or features+uv "
-        "(features + the ResNet's (u, v) + x, y).",
-    ),
-    locator: str = typer.Option(
-        "oracle", "--locator", help="dynamics: where (u, v) comes from: oracle or threshold."
-    ),
-    vision: Path = typer.Option(
-        None, "--vision", help="features: the vision_model artifact (retina + ResNet)."
-    ),
-    object_: str = typer.Option(
-        "cube", "--object", help="The training object (any evaluate --object spec: a mesh or "
-        "URDF file, a set). A features agent learns from the images and centres what it was "
-        "trained on: train it on your object. A dynamics agent sees only (u, v, x, y), whatever "
-        "the object: reuse it with your object's locator (evaluate --locator vision)."),
-    object_scale: float = object_scale_option(),
-    randomise: str = typer.Option(
-        None, "--randomise", help="Factors drawn per episode (objects, colours, table, light, "
-        "camera; see collect --help), e.g. those the features' vision model was trained on."),
-    table: str = table_option(),
-    algo: str = typer.Option(
-        "ddpg", "--algo", help="ddpg (the paper's), td3 or sac: SB3's TD3 / SAC on the same "
-        "networks and learning rates (SAC evaluated deterministically)."
-    ),
-    steps: int = typer.Option(
-        100_000, "--steps", help="Environment steps per seed (the paper: 100k)."
-    ),
-    seed: int = typer.Option(0, "--seed", help="Seed of one run."),
+    ctx: typer.Context,
+    state: str = field_option(
+        _C, "state", "--state",
+        help="dynamics (u, v, x, y), features (ResNet features + x, y) or features+uv."),
+    vision: Path = field_option(_C, "vision", "--vision", show_default=False,
+                                help="features: the vision_model artifact (retina + ResNet)."),
+    steps: int = field_option(_C, "steps", "--steps",
+                              help="Environment steps per seed (the paper: 100k)."),
+    seed: int = typer.Option(field_default(_C, "seeds")[0], "--seed", help="Seed of one run."),
     seeds: str = typer.Option(
         None, "--seeds", help="Several seeds, e.g. 0,1,2: a mean ± std curve."
     ),
     out: Path = typer.Option(Path("agent.h5"), "--out", "-o", help="The agent artifact to write."),
-    eval_every: int = typer.Option(5000, "--eval-every", help="Evaluate every N steps."),
-    eval_episodes: int = typer.Option(
-        20, "--eval-episodes", help="Noiseless episodes per evaluation."
-    ),
-    episode_steps: int = typer.Option(
-        5, "--episode-steps", help="Steps per episode (the paper: 5)."
-    ),
-    width: int = typer.Option(
-        None, "--width", help="Camera image width (default: the --vision model's, else the "
-        "environment's, 1280)."
-    ),
-    height: int = typer.Option(None, "--height", help="Camera image height (likewise; 800)."),
-    learning_starts: int = typer.Option(
-        2000, "--learning-starts", help="Steps of noise-driven exploration before updates."
-    ),
-    buffer_size: int = typer.Option(100_000, "--buffer-size", help="Replay buffer capacity."),
-    batch_size: int = typer.Option(128, "--batch-size", help="Minibatch size."),
-    n_envs: int = typer.Option(
-        1,
-        "--envs",
-        "--n-envs",
-        help="Parallel training environments (rendering ones in subprocesses; features states: "
-        "one retina + ResNet pass per step for all).",
-    ),
-    gradient_steps: int = typer.Option(
-        1,
-        "--gradient-steps",
+    like: Path = like_option("camera size (and, for features states, the vision model)"),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
+    object_: str = field_option(
+        _C, "object", "--object", rich_help_panel=SCENE_PANEL,
+        help="The training object (any evaluate --object spec: a mesh or URDF file, a set). A "
+        "features agent learns from the images and centres what it was trained on: train it on "
+        "your object. A dynamics agent sees only (u, v, x, y), whatever the object: reuse it "
+        "with your object's locator (evaluate --locator vision)."),
+    object_scale: float = object_scale_option(_C),
+    randomise: str = typer.Option(
+        None, "--randomise", rich_help_panel=SCENE_PANEL,
+        help="Factors drawn per episode (objects, colours, table, light, camera; see collect "
+        "--help), e.g. those the features' vision model was trained on."),
+    table: str = table_option(_C),
+    locator: str = field_option(
+        _C, "locator", "--locator", rich_help_panel=TRAINING_PANEL,
+        help="dynamics: where (u, v) comes from: oracle or threshold."),
+    algo: str = field_option(
+        _C, "algo", "--algo", rich_help_panel=TRAINING_PANEL,
+        help="ddpg (the paper's), td3 or sac: SB3's TD3 / SAC on the same "
+        "networks and learning rates (SAC evaluated deterministically)."),
+    eval_every: int = field_option(_C, "eval_every", "--eval-every",
+                                   rich_help_panel=TRAINING_PANEL,
+                                   help="Evaluate every N steps."),
+    eval_episodes: int = field_option(_C, "eval_episodes", "--eval-episodes",
+                                      rich_help_panel=TRAINING_PANEL,
+                                      help="Noiseless episodes per evaluation."),
+    episode_steps: int = field_option(_C, "episode_steps", "--episode-steps",
+                                      rich_help_panel=TRAINING_PANEL),
+    learning_starts: int = field_option(
+        _C, "learning_starts", "--learning-starts", rich_help_panel=TRAINING_PANEL,
+        help="Steps of noise-driven exploration before updates."),
+    buffer_size: int = field_option(_C, "buffer_size", "--buffer-size",
+                                    rich_help_panel=TRAINING_PANEL),
+    batch_size: int = field_option(_C, "batch_size", "--batch-size",
+                                   rich_help_panel=TRAINING_PANEL),
+    gradient_steps: int = field_option(
+        _C, "gradient_steps", "--gradient-steps", rich_help_panel=TRAINING_PANEL,
         help="Updates per vector step (-1: one per transition stored, i.e. --envs of them, as "
         "one environment trains; 1: one per vector step, N times fewer with --envs N).",
     ),
-    update: str = typer.Option(
-        "fused",
-        "--update",
+    update: str = field_option(
+        _C, "update", "--update", rich_help_panel=TRAINING_PANEL,
         help="DDPG's gradient step: fused (hand-fused, fast), compiled (fused + torch.compile), "
         "autograd, or sb3 (SB3's TD3.train). TD3 and SAC always take SB3's.",
     ),
-    standardise_features: bool = typer.Option(
-        False,
-        "--standardise-features",
+    standardise_features: bool = field_option(
+        _C, "standardise_features", "--standardise-features", rich_help_panel=TRAINING_PANEL,
         help="features states: standardise the ResNet features by their running mean/std too "
         "(the paper: only x, y; for networks whose features are not centred, e.g. ResNet128).",
     ),
-    actor_lr: float = typer.Option(
-        None, "--actor-lr", help="The actor's Adam learning rate (default: the paper's 1e-4)."),
-    grad_clip: float = typer.Option(
-        None, "--grad-clip", metavar="NORM", help="Clip the actor's and the critic's gradient "
-        "each to this global L2 norm before Adam (default: none, the paper)."),
-    target_policy_noise: float = typer.Option(
-        None, "--target-policy-noise", metavar="SIGMA", help="TD3's target policy smoothing: "
-        "noise of this std (clipped at 0.5) on the target action (default: DDPG none, TD3 0.2)."),
-    torch_threads: int = typer.Option(
-        0, "--threads", help="torch threads (0: every core, or OMP_NUM_THREADS where set; 1 "
+    actor_lr: float = field_option(
+        _C, "actor_lr", "--actor-lr", rich_help_panel=TRAINING_PANEL,
+        help="The actor's Adam learning rate (the paper's 1e-4)."),
+    grad_clip: float = field_option(
+        _C, "grad_clip", "--grad-clip", metavar="NORM", rich_help_panel=TRAINING_PANEL,
+        help="Clip the actor's and the critic's gradient each to this global L2 norm before "
+        "Adam (default: none, the paper)."),
+    target_policy_noise: float = field_option(
+        _C, "target_policy_noise", "--target-policy-noise", metavar="SIGMA",
+        rich_help_panel=TRAINING_PANEL,
+        help="TD3's target policy smoothing: noise of this std (clipped at 0.5) on the target "
+        "action (default: DDPG none, TD3 0.2)."),
+    width: int = field_option(
+        _C, "width", "--width", rich_help_panel=SCENE_PANEL, show_default=False,
+        help="Camera image width (default: the --vision model's, else the environment's, "
+        "1280)."),
+    height: int = field_option(_C, "height", "--height", rich_help_panel=SCENE_PANEL,
+                               show_default=False,
+                               help="Camera image height (likewise; 800)."),
+    n_envs: int = field_option(
+        _C, "n_envs", "--envs", "--n-envs", rich_help_panel=RUNTIME_PANEL,
+        help="Parallel training environments (rendering ones in subprocesses; features states: "
+        "one retina + ResNet pass per step for all).",
+    ),
+    torch_threads: int = field_option(
+        _C, "torch_threads", "--threads", rich_help_panel=RUNTIME_PANEL,
+        help="torch threads (0: every core, or OMP_NUM_THREADS where set; 1 "
         "beside another job). The fused update gives the same agent on any count; --resume may "
         "change it."
     ),
-    device: str = typer.Option("cpu", "--device", help="torch device of the networks."),
+    device: str = field_option(_C, "device", "--device", rich_help_panel=RUNTIME_PANEL,
+                               help="torch device of the networks."),
     resume: bool = resume_option(
         "Continue from OUT.checkpoint (same options; --threads may differ) after an "
         "interruption; a finished OUT with the same options is kept as it is."),
@@ -148,6 +173,8 @@ def train_agent_command(
 ) -> None:
     """Train a DDPG agent to centre the camera over the object (the paper's III.C and IV: the cube).
 
+    Example: `retinakit train-agent --steps 3000 --eval-every 1000 --out agent.h5`
+    \f
     Actor/critic of Tables III/IV (LayerNorm; the action joins the critic at layer 2), Adam
     1e-4/1e-3, L2 0.01 on the critic, tau 0.001, gamma 0.99, buffer 100k, batch 128, Gaussian
     noise sigma 0.2 scaled 1.0 -> 0.02 over the first 3/4 of training, a running mean/std of the
@@ -158,6 +185,11 @@ def train_agent_command(
     the training's diagnostics (Q, losses, actions at the clamp, gradient norms) are kept too:
     `retinakit inspect OUT --diagnostics d.png`. --algo td3 or sac trains SB3's
     TD3 or SAC on the same networks, rates and state statistics instead.
+
+    A features agent on a zoo model: `--state features --like
+    model_cards/resnet64_retina/resnet64_retina.h5` takes the model as --vision and its camera
+    size (320x200).
+
     Checkpoints go to OUT.checkpoint/; Ctrl-C or a kill keeps them for --resume. With
     --backend ray and --seeds, every seed trains at once on a Ray worker of its own (each with
     its own checkpoint folder, OUT.checkpoint/seed_S, on storage the workers share).
@@ -165,36 +197,27 @@ def train_agent_command(
     """
     from retinakit.agent.train import TrainAgentConfig, train_agent
 
-    # options left out keep the config's defaults (the paper's)
-    given = {k: v for k, v in (("actor_lr", actor_lr), ("grad_clip", grad_clip),
-                               ("target_policy_noise", target_policy_noise)) if v is not None}
-    cfg = TrainAgentConfig(
-        state=state,
-        locator=locator,
-        object=object_,
-        object_scale=object_scale,
-        randomise=parse_factors(randomise),
-        table=table,
-        vision=None if vision is None else str(vision),
-        algo=algo,
-        steps=steps,
-        seeds=parse_seeds(seeds, seed),
-        eval_every=eval_every,
-        eval_episodes=eval_episodes,
-        episode_steps=episode_steps,
-        width=width,
-        height=height,
-        learning_starts=learning_starts,
-        buffer_size=buffer_size,
-        batch_size=batch_size,
-        n_envs=n_envs,
-        gradient_steps=gradient_steps,
-        update=update,
-        standardise_features=standardise_features,
-        torch_threads=torch_threads,
-        device=device,
-        **given,
-    )
+    taken = like_layer(like)
+    taken.pop("locator", None)  # agents train on the oracle or threshold locator
+    if chosen(ctx, "state", state, config, "train-agent") == "dynamics":
+        taken.pop("vision", None)  # --like MODEL: its features, for a features agent only
+    flags = dict(state=state, locator=locator, object=object_, object_scale=object_scale,
+                 randomise=parse_factors(randomise), table=table,
+                 vision=None if vision is None else str(vision),
+                 algo=algo, steps=steps, seeds=parse_seeds(seeds, seed), eval_every=eval_every,
+                 eval_episodes=eval_episodes, episode_steps=episode_steps, width=width,
+                 height=height, learning_starts=learning_starts, buffer_size=buffer_size,
+                 batch_size=batch_size, n_envs=n_envs, gradient_steps=gradient_steps,
+                 update=update, standardise_features=standardise_features,
+                 torch_threads=torch_threads, device=device, actor_lr=actor_lr,
+                 grad_clip=grad_clip, target_policy_noise=target_policy_noise)
+    cfg, out = resolve_config(ctx, TrainAgentConfig, "train-agent", flags, config_file=config,
+                              like=taken, out=out,
+                              params={"seeds": "seeds" if given(ctx, "seeds") else "seed",
+                                      "object": "object_"})
+    if print_config:
+        print_stage("train-agent", cfg, out)
+        return
     runner = make_backend(backend, ray_address, cpus=task_cpus, gpus=task_gpus)
     result = train_agent(cfg, out, on_existing=on_existing(resume, restart, force),
                          backend=runner, log_dir=log_dir_of(out, tensorboard, no_tensorboard),
@@ -248,6 +271,8 @@ def bench_agent_command(
 ) -> None:
     """Environment steps/s, updates/s and training steps/s per state, and minutes per 100k steps.
 
+    Example: `retinakit bench agent --states oracle,threshold --threads 1`
+    \f
     The updates are timed twice in the same run, in alternating rounds: SB3's own update
     (TD3.train, DDPG settings) and retinakit's (--update) on the same networks and buffer.
     """
@@ -337,5 +362,6 @@ def bench_agent_command(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("train-agent")(train_agent_command)
-    bench_app.command("agent")(bench_agent_command)
+    register_stage(app, "train-agent", train_agent_command)
+    register_stage(bench_app, "agent", bench_agent_command,
+                   common=("vision", "states", "torch_threads", "n_envs"))

@@ -7,6 +7,7 @@ from pathlib import Path
 import typer
 
 from retinakit_cli.app import err_console, handle_errors, out_console
+from retinakit_cli.stage_options import register_stage
 
 
 @handle_errors
@@ -17,11 +18,12 @@ def verify(
 ) -> None:
     """Check each artifact's datasets against the checksums recorded when it was written.
 
+    Example: `retinakit verify model_cards/ runs/collect/images.h5`
+    \f
     One line per file (ok / damaged: the datasets / no checksums recorded); exit 1 on any
     damage. Files written before retinakit checksummed artifacts pass unless a dataset does not
     even read.
-
-    Example: retinakit verify model_cards/ runs/collect/images.h5"""
+    """
     from retinakit.integrity import verify_paths  # h5py: imported by the command only
 
     verdicts = verify_paths(list(paths))
@@ -34,4 +36,4 @@ def verify(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("verify")(verify)
+    register_stage(app, "verify", verify)

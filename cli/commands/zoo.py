@@ -12,6 +12,7 @@ from rich.text import Text
 
 from retinakit.zoo.replay import REPLAY_EPISODES
 from retinakit_cli.app import handle_errors, out_console
+from retinakit_cli.stage_options import register_stage
 
 zoo_app = typer.Typer(
     help="The model zoo: list, fetch, add and push (Hugging Face model folders) reference models.",
@@ -29,7 +30,6 @@ def _fmt_metrics(metrics: dict, sep: str = ", ") -> str:
     return sep.join(parts)
 
 
-@zoo_app.command("list")
 @handle_errors
 def zoo_list(
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
@@ -37,7 +37,10 @@ def zoo_list(
         False, "--json", help="Print the entries as JSON (name, kind, description, checkpoint, "
         "card, artifact_id, metrics; checkpoint and card as paths)."),
 ) -> None:
-    """Show the zoo's models with their headline metrics."""
+    """Show the zoo's models with their headline metrics.
+
+    Example: `retinakit zoo list`
+    """
     from retinakit.zoo.registry import list_models, zoo_dir
 
     entries = list_models(root)
@@ -66,7 +69,6 @@ def zoo_list(
         out_console.print(table)
 
 
-@zoo_app.command("get")
 @handle_errors
 def zoo_get(
     name: str = typer.Argument(..., help="A name from `retinakit zoo list`, a folder written by "
@@ -80,9 +82,12 @@ def zoo_get(
     """Copy a zoo model into a folder: OUT/NAME.h5 (self-contained: a vision model carries its
     retina) and its card OUT/NAME.md.
 
+    Example: `retinakit zoo get resnet64_retina --out models/`
+    \f
     NAME may also be a folder `zoo push` wrote, or a Hub repo id at --revision (downloaded
     through huggingface_hub when a hub is reachable); the checkpoint's sha256 is checked
-    against its card's. With no network the shipped zoo works as ever."""
+    against its card's. With no network the shipped zoo works as ever.
+    """
     from retinakit.zoo.hub import fetch_model
     from retinakit.zoo.registry import get_model, list_models
 
@@ -95,7 +100,6 @@ def zoo_get(
         out_console.print(f"wrote {path}")
 
 
-@zoo_app.command("push")
 @handle_errors
 def zoo_push(
     model: str = typer.Argument(..., help="A name from `retinakit zoo list`, or a vision_model "
@@ -112,7 +116,10 @@ def zoo_push(
     """Write a model as a Hugging Face model repository folder: README.md (the card, with
     model-index metadata), results.json, config.yml, model.safetensors, the retinakit
     checkpoint and, where the zoo entry has one, replay.mp4. Upload it with `hf upload`; `zoo
-    get FOLDER` (or the repo id, --revision) loads it back."""
+    get FOLDER` (or the repo id, --revision) loads it back.
+
+    Example: `retinakit zoo push resnet64_retina --to hub/resnet64_retina`
+    """
     from retinakit.zoo.hub import push_model
 
     result = push_model(model, to, root=root, evaluations=evaluation or [],
@@ -121,7 +128,6 @@ def zoo_push(
         out_console.print(f"wrote {path}")
 
 
-@zoo_app.command("add")
 @handle_errors
 def zoo_add(
     name: str = typer.Argument(..., help="Name of the zoo entry."),
@@ -142,8 +148,11 @@ def zoo_add(
 ) -> None:
     """Add (or replace) a model in the zoo, with a card generated from its artifacts.
 
+    Example: `retinakit zoo add my_locator vision.h5 --evaluation eval.h5 --description 'my object'`
+    \f
     A vision model on cortical images carries its retina into the zoo, so `zoo get` gives a
-    file that runs on camera images by itself."""
+    file that runs on camera images by itself.
+    """
     from retinakit.zoo.registry import add_model
 
     entry = add_model(name, artifact, evaluation or [], description, root, retina,
@@ -151,7 +160,6 @@ def zoo_add(
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 
 
-@zoo_app.command("replay")
 @handle_errors
 def zoo_replay(
     names: list[str] = typer.Argument(None, help="Zoo entries (default: every one).",
@@ -163,7 +171,10 @@ def zoo_replay(
     """Write each entry's replay.mp4 (H.264: camera, cortical and back-projected images, step
     by step) and replay.png (its first episode as a strip) beside its card, and the card's
     Replay section. An agent replays itself; a vision model locates the target for the zoo's
-    dynamics agent."""
+    dynamics agent.
+
+    Example: `retinakit zoo replay ddpg_dynamics --episodes 2`
+    """
     from retinakit.zoo.registry import list_models
     from retinakit.zoo.replay import write_replay
 
@@ -171,6 +182,13 @@ def zoo_replay(
         replay = write_replay(name, root, episodes=episodes, show_progress=True)
         out_console.print(f"wrote {replay.video} and {replay.strip} (mean episode reward "
                           f"{replay.mean_reward:+.3f}); updated {replay.card}")
+
+
+register_stage(zoo_app, "list", zoo_list)
+register_stage(zoo_app, "get", zoo_get, common=("name", "out"))
+register_stage(zoo_app, "push", zoo_push, common=("model", "to", "evaluation"))
+register_stage(zoo_app, "add", zoo_add, common=("evaluation", "description"))
+register_stage(zoo_app, "replay", zoo_replay)
 
 
 def register(app: typer.Typer) -> None:

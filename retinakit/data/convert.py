@@ -52,8 +52,8 @@ from retinakit.artifacts import (
     truncate_rows,
 )
 from retinakit.backends import Backend, ordered_map, prepare, with_backend
-from retinakit.data.collect import record_renderer
 from retinakit.config import config_to_dict, require
+from retinakit.data.collect import record_renderer
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
 
@@ -185,8 +185,9 @@ def check_retina_fits(
     if (rw, rh) != (width, height):
         raise ConfigError(
             f"{retina_path}: retina built for {rw}x{rh} images, but {images_path} holds "
-            f"{width}x{height} images; build one with `retinakit retina build --width {width} "
-            f"--height {height}`"
+            f"{width}x{height} images; collect with --width {rw} --height {rh} (or --like "
+            f"{retina_path}), or build a retina for these with `retinakit retina build --width "
+            f"{width} --height {height}`"
         )
 
 
@@ -272,7 +273,9 @@ def convert(
     stored = with_backend(config_to_dict(config), backend)
     parents = [parent_record(images_path)]
     if config.transform == "retina" and config.retina is not None:
-        parents.append(parent_record(config.retina))
+        from retinakit.retina.retina import retina_parent_record
+
+        parents.append(retina_parent_record(config.retina))
     if mode is OnExisting.RESUME and finished_run(out, "cortical", stored, parents=parents):
         return out  # finished already: nothing to resume
     info = read_info(images_path, "images")
@@ -377,7 +380,9 @@ class CorticalSink:
                           f"--width/--height ({config.width}x{config.height})")
         self.retina = loaded.with_cortical_scale(scale).to(device)
         self.scale = float(scale)
-        self.parents = [parent_record(self.retina_path)]
+        from retinakit.retina.retina import retina_parent_record
+
+        self.parents = [retina_parent_record(self.retina_path)]
         self.config_extra = {"transform": "retina", "retina": str(self.retina_path),
                              "scale": self.scale}
         self.rows: CorticalRows | None = None

@@ -767,8 +767,19 @@ class Retina:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Retina:
-        """Read a ``retina`` artifact written by :meth:`save` (validated; exact round trip)."""
+        """Read a ``retina`` artifact written by :meth:`save` (validated; exact round trip), or
+        the retina a vision model carries (``convert --retina MODEL``: its own retina)."""
         path = Path(path)
+        if read_info(path).kind == "vision_model":
+            from retinakit.vision.store import read_retina
+
+            with open_artifact(path, "vision_model") as fh:
+                carried = read_retina(fh)
+            if carried is None:
+                raise ArtifactError(f"{path}: a vision model that carries no retina (a "
+                                    "downscale model, or one not from the zoo); pass its "
+                                    "retina artifact")
+            return carried
         info = read_info(path, "retina")
         with open_artifact(path, "retina") as f:
             return cls.read_group(f, info.config)
@@ -795,3 +806,20 @@ class Retina:
         matrix, coverage = matrix_from_nodes(cnodes, cshape, np.diff(sampling.indptr) > 0)
         cortex = CorticalMap(cnodes, hemifield, cshape, matrix, coverage)
         return cls(table, config_from_dict(RetinaConfig, config), sampling, box, cortex)
+
+
+def retina_parent_record(path: str | os.PathLike) -> dict[str, str]:
+    """The ``parents`` entry of the retina at ``path`` (:meth:`Retina.load`'s file): a retina
+    artifact's own record, or for a vision model that carries its retina a record of kind
+    ``retina`` with the carried retina's id (so a model trained on the data it converts is
+    known to share the zoo model's retina) and the model's path and sha256."""
+    from retinakit.artifacts import parent_record
+
+    record = parent_record(path)
+    if record["kind"] == "vision_model":
+        with open_artifact(path, "vision_model") as fh:
+            if "retina" in fh:
+                record.update(kind="retina", id=str(fh["retina"].attrs["retina_id"]),
+                              carried_by="vision_model")
+    return record
+

@@ -221,7 +221,7 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
             raise ConfigError(
                 f"{cfg.data}: cortical images are {meta.height}x{meta.width} but the model "
                 f"{cfg.model} was trained on {model.cortical_shape[0]}x{model.cortical_shape[1]}; "
-                "evaluate on data converted with the same retina and scale"
+                f"{fitting_data_hint(cfg.model, meta)}"
             )
         if meta.transform != model.transform:
             raise ConfigError(
@@ -405,3 +405,25 @@ def write_figures(result: VisionEvaluation, folder: Path, title: str = "") -> li
     fig.savefig(paths[-1], dpi=120)
     plt.close(fig)
     return paths
+
+
+def fitting_data_hint(model_path: str, meta: Any) -> str:
+    """What to convert (or collect) so that the data fits the model: the setting that differs,
+    with the value that would fit, e.g. "convert with --scale 0.35 (or --like MODEL)"."""
+    from retinakit.artifacts import read_info
+
+    attrs = read_info(model_path).attrs
+    want = (attrs.get("image_width"), attrs.get("image_height"))
+    have = (meta.image_width, meta.image_height)
+    hints = []
+    if None not in want and tuple(map(int, have)) != tuple(map(int, want)):
+        hints.append(f"collect at --width {want[0]} --height {want[1]}")
+    scale = attrs.get("cortical_scale")
+    if attrs.get("transform") == "retina" and scale:
+        hints.append(f"convert with --scale {float(scale):g}")
+    elif attrs.get("cortical_width"):
+        hints.append(f"convert --downscale --size {attrs['cortical_width']}x"
+                     f"{attrs['cortical_height']}")
+    todo = " and ".join(hints) or "convert with the same retina and scale"
+    return f"{todo} (or --like {model_path})"
+

@@ -189,12 +189,13 @@ def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
         raise ConfigError(
             f"--init-from {init.path}: was trained on {init.geometry[0]} images "
             f"{init.geometry[1]}x{init.geometry[2]} (scale {init.geometry[3]:g}), the data is "
-            f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with the same retina "
-            "and scale"
+            f"{mine[0]} {mine[1]}x{mine[2]} (scale {mine[3]:g}); convert with --scale "
+            f"{init.geometry[3]:g} (or --like {init.path})"
         )
     require(parent_id(meta.parents, "retina") == init.retina_id
             or same_retina(init.path, meta),
-            f"--init-from {init.path}: was trained on images of another retina than the data's")
+            f"--init-from {init.path}: was trained on images of another retina than the data's "
+            f"(convert with its retina: --like {init.path} where the model carries it)")
 
 
 #: Names of the head's weights (vision/models.py): what another head does not share.

@@ -96,6 +96,12 @@ def write_retina(fh: h5py.File, retina_path: str | os.PathLike, *,
     retina is carried whole."""
     from retinakit.retina.retina import Retina
 
+    if read_info(retina_path).kind == "vision_model":  # data converted with a model's retina
+        with h5py.File(retina_path, "r") as src:
+            if "retina" in fh:
+                del fh["retina"]
+            src.copy(src["retina"], fh, "retina")
+        return
     info = read_info(retina_path, "retina")
     retina = Retina.load(retina_path)
     if "retina" in fh:
