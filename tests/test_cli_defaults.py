@@ -53,6 +53,7 @@ DIFFERENT_FORM = {
     ("evaluate", "precision"): "default None: the model's own (the field's '' )",
     ("track", "precision"): "default None: the model's own (the field's '')",
     ("track", "object_"): "default None: --object unset leaves TrackConfig's",
+    ("train-agent", "randomise"): "a comma list, parsed into the tuple",
     ("train-agent", "seeds"): "a comma list, parsed into the tuple with --seed",
     ("train-vision", "init_from"): "a path or none (the field's '')",
     ("train-vision", "wandb"): "a project or none (the field's ''), shared with train-agent",

@@ -2,15 +2,24 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import typer
 
+from retinakit.config import require
 from retinakit.finetune import FinetuneLocatorConfig
 from retinakit_cli.app import handle_errors, out_console
 from retinakit_cli.log_options import log_dir_of
 from retinakit_cli.output_options import on_existing, resume_option
 from retinakit_cli.scene_options import parse_colour_option, parse_factors
+from retinakit_cli.stage_options import (
+    config_option,
+    print_config_option,
+    print_stage,
+    register_stage,
+    resolve_config,
+)
 
 _D = FinetuneLocatorConfig()  # the defaults: one source, the config dataclass
 
@@ -21,14 +30,17 @@ TRAINING = "Training"
 
 @handle_errors
 def finetune_locator_command(
-    mesh: str = typer.Argument(..., help="Your object: an .obj, .stl or .urdf file (a path, or "
-                               "relative to pybullet_data)."),
+    ctx: typer.Context,
+    mesh: str = typer.Argument(None, help="Your object: an .obj, .stl or .urdf file (a path, or "
+                               "relative to pybullet_data).", show_default=False),
     out: Path = typer.Option(Path(_D.out), "--out", "-o", help="The vision_model to write "
                              "(the retina and images go to OUT_work/)."),
     images: int = typer.Option(_D.images, "--images", help="Images to collect (a fifth held "
                                "out)."),
     epochs: int = typer.Option(_D.epochs, "--epochs", help="Passes over them."),
     resume: bool = resume_option("Go on after an interruption (finished stages are kept)."),
+    config: Path = config_option(),
+    print_config: bool = print_config_option(),
     randomise: str = typer.Option(",".join(_D.randomise), "--randomise", help="Factors drawn per "
                                   "episode (colours, table, light, camera; '' none); the yaw "
                                   "always is.", rich_help_panel=SCENE),
@@ -68,22 +80,30 @@ def finetune_locator_command(
 ) -> None:
     """Fine-tune the zoo's any-object locator on your own object.
 
+    Example: `retinakit finetune-locator my_object.obj --out my_locator.h5`
+    \f
     Collects --images cortical images of MESH through the starting model's
     retina, at its camera size and scale (part of the episodes guided by a
     dynamics agent), then trains that model on for --epochs. Evaluate it with
     the zoo's dynamics agent: `retinakit evaluate ddpg_dynamics.h5 --locator
     vision --vision OUT --fixations 25 --object MESH --baselines`.
-
-    Example: retinakit finetune-locator my_object.obj --out my_locator.h5
     """
     from retinakit.finetune import finetune_locator
 
-    cfg = FinetuneLocatorConfig(
-        object=mesh, out=str(out), base=base, images=images, epochs=epochs, lr=lr,
+    flags = dict(
+        object=mesh or "", out=str(out), base=base, images=images, epochs=epochs, lr=lr,
         randomise=parse_factors(randomise), table=table, object_scale=object_scale,
         colour=parse_colour_option(colour), label_centre=label_centre, policy=policy,
-        policy_fraction=policy_fraction, seed=seed, workers=workers, num_threads=num_threads,
-        log_dir=str(log_dir_of(out, tensorboard, no_tensorboard) or ""))
+        policy_fraction=policy_fraction, seed=seed, workers=workers, num_threads=num_threads)
+    cfg, _ = resolve_config(ctx, FinetuneLocatorConfig, "finetune-locator", flags,
+                            config_file=config, params={"object": "mesh"})
+    if print_config:
+        print_stage("finetune-locator", cfg)
+        return
+    require(bool(cfg.object), "finetune-locator: missing MESH (give it on the command line, or "
+                              "as object: in --config)")
+    log_dir = log_dir_of(Path(cfg.out), tensorboard, no_tensorboard)
+    cfg = replace(cfg, log_dir=str(log_dir or ""))
     result = finetune_locator(cfg, on_existing=on_existing(resume, restart, force))
     s = result.settings
     out_console.print(
@@ -96,4 +116,4 @@ def finetune_locator_command(
 
 
 def register(app: typer.Typer) -> None:
-    app.command("finetune-locator")(finetune_locator_command)
+    register_stage(app, "finetune-locator", finetune_locator_command)

@@ -41,8 +41,8 @@ def scene_command(
     width: int = field_option(_C, "width", "--width", help="Camera width, pixels."),
     height: int = field_option(_C, "height", "--height", help="Camera height, pixels."),
     retina: Path = typer.Option(None, "--retina", show_default=False,
-                                help="Also draw the cortical images through this retina (or "
-                                     "vision model), at its image size unless given."),
+                                help="Also draw them through this retina (or vision model), "
+                                     "at its image size unless given."),
     scale: float = field_option(_CONVERT, "scale", "--scale",
                                 help="With --retina: cortical image scale."),
     out: Path = typer.Option(Path("scenes.png"), "--out", "-o", help="PNG to write."),
@@ -62,7 +62,7 @@ def scene_command(
     seed: int = typer.Option(0, "--seed", rich_help_panel=SCENE_PANEL,
                              help="Episode i uses seed + i (as evaluate does)."),
 ) -> None:
-    """Draw the first view of N episodes as one PNG (with --retina their cortical images).
+    """A PNG of N episodes' first views (with --retina, their cortical images too).
 
     Example: `retinakit scene --like model_cards/resnet64_retina/resnet64_retina.h5`
     \f
