@@ -96,7 +96,10 @@ def dataclass_fields(ref: str) -> dict[str, tuple[Any, str]]:
             value = keywords.get("default") or keywords.get("default_factory")
             if isinstance(value, ast.Name) and value.id in ("tuple", "list", "dict"):
                 value = ast.Call(func=value, args=[], keywords=[])
-        default = _MISSING if value is None else _literal(value, source)
+        try:
+            default = _MISSING if value is None else _literal(value, source)
+        except (ValueError, TypeError, KeyError, IndexError, SyntaxError):
+            default = _Unreadable(ast.unparse(value))  # an error only where an option needs it
         doc: list[str] = []
         row = start + node.lineno - 2  # the line above the field, in the file
         while row > start and lines[row].strip().startswith("#:"):
@@ -110,9 +113,20 @@ def dataclass_fields(ref: str) -> dict[str, tuple[Any, str]]:
     return fields
 
 
+class _Unreadable:
+    """A default :func:`dataclass_fields` cannot read without running code (a factory)."""
+
+    def __init__(self, text: str) -> None:
+        self.text = text
+
+
 def field_default(ref: str, name: str) -> Any:
     """The default of field ``name`` of the dataclass ``ref`` (see :func:`dataclass_fields`)."""
-    return dataclass_fields(ref)[name][0]
+    default = dataclass_fields(ref)[name][0]
+    if isinstance(default, _Unreadable):
+        raise ValueError(f"{ref}.{name}: its default ({default.text}) is not a literal, so an "
+                         "option cannot show it without importing the stage module")
+    return default
 
 
 def field_option(ref: str, name: str, *decls: str, help: str | None = None,
@@ -120,10 +134,12 @@ def field_option(ref: str, name: str, *decls: str, help: str | None = None,
     """A Typer option whose default is field ``name``'s of the dataclass ``ref`` and whose help
     is its ``#:`` comment unless ``help`` is given. The option records which field it is
     (``config_field``), for tests/test_cli_defaults.py."""
-    default, doc = dataclass_fields(ref)[name]
+    doc = dataclass_fields(ref)[name][1]
+    default = field_default(ref, name)
+    as_path = kwargs.pop("path", False)  # a str field the command takes as a Path
     if default is _MISSING:
         default = None
-    if isinstance(default, str) and kwargs.pop("path", False):
+    if as_path and isinstance(default, str):
         default = Path(default)
     info = typer.Option(default, *decls, help=doc if help is None else help, **kwargs)
     info.config_field = (ref, name)  # type: ignore[attr-defined]
