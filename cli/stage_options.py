@@ -319,7 +319,7 @@ def resolve_config(ctx: typer.Context, cls: type, kind: str, flags: dict[str, An
 
         shown = ", ".join(f"{k} {v}" for k, v in taken.items() if k not in explicit)
         source = ctx.params.get("like") or ctx.params.get("retina")
-        if shown:
+        if shown and source is not None:  # (a command's own lower layer is not news)
             err_console.print(f"from {source}: {shown}")
     origin = str(config_file) if config_file is not None else "the command line"
     config = load_config(cls, base, taken, file_layer, explicit, origin=origin)
