@@ -157,3 +157,9 @@ def test_collect_records_the_label_and_old_artifacts_mean_box(tmp_path):
     assert label_centre_of(config) == "silhouette"
     del config["label_centre"]  # as written before the option existed
     assert label_centre_of(config) == "box"
+
+
+def test_an_object_drawn_as_nothing_keeps_its_box_centre():
+    # pybullet_data's random_urdfs/168 (a training member) has NaN vertices: nothing renders
+    draw = parse_objects("random_urdfs/168/168.urdf").draw(np.random.default_rng(0))
+    assert all(not v.any() for v in centre_offsets(draw, [0, 0, 0, 1]).values())

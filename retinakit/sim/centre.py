@@ -215,6 +215,8 @@ def centre_offsets(draw, orientation, pixels: int = SILHOUETTE_PIXELS) -> dict[s
         return {name: np.zeros(2) for name in LABEL_CENTRES}
     silhouette, box = silhouette_of(draw, orientation, pixels)
     offsets = {"box": np.zeros(2)}
+    if not silhouette.mask.any():  # nothing drawn (random_urdfs/168's vertices are NaN)
+        return {name: np.zeros(2) for name in LABEL_CENTRES}
     for name, rc in mask_centres(silhouette.mask).items():
         offsets[name] = silhouette.world(rc) - box
     return offsets
