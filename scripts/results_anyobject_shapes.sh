@@ -47,13 +47,13 @@ if [ "$stage" = all ] || [ "$stage" = eval ]; then
     # episode seeds in every group; by_family in each artifact's metrics. Two artifacts per
     # model (the trained-on kinds, and the awkward ones), which can run side by side;
     # scripts/results_anyobject_shapes_tables.py pools them by family.
-    GROUPS="a:cube,primitives,random-test,duck,teddy b:awkward-train,handle,ushape,objects/mug.urdf"
+    PARTS="a:cube,primitives,random-test,duck,teddy b:awkward-train,handle,ushape,objects/mug.urdf"
     E="--locator vision --fixations 25 --width 320 --height 200 --episodes $EPISODES --steps 5"
     # The fine-tuned model on its label, the zoo's model on the label it was trained on (box),
     # then the zoo's model judged by the new label (what the label alone changes).
     for m in ${MODELS:-core:$R/resnet64cso_anyobject_core.h5:core zoo_box:$Z:box zoo_core:$Z:core}; do
         IFS=: read -r name model label <<< "$m"
-        for g in $GROUPS; do
+        for g in $PARTS; do
             $RK evaluate $A $E --vision "$model" --object "${g#*:}" --label-centre "$label" \
                 --out "$R/eval_${name}_${g%%:*}.h5" --resume &
             [ -n "${PARALLEL:-}" ] || wait
