@@ -53,8 +53,6 @@ def test_readme_keeps_its_generated_blocks():
 
 #: Files outside the docs site (mkdocs build --strict checks the links of docs/ pages).
 OUTSIDE_THE_SITE = ["README.md", "CONTRIBUTING.md"]
-#: Docs pages other work adds to the site (README links to them ahead of time).
-PAGES_ON_THEIR_WAY = {"docs/tutorials/own-object.md"}
 
 
 @pytest.mark.parametrize("path", OUTSIDE_THE_SITE)
@@ -66,8 +64,7 @@ def test_links_resolve_inside_the_repository(path):
             continue  # a URL
         resolved = ((ROOT / path).parent / target).resolve()
         assert resolved.is_relative_to(ROOT), f"{path}: {target} leaves the repository"
-        if str(resolved.relative_to(ROOT)) not in PAGES_ON_THEIR_WAY:
-            assert resolved.exists(), f"{path}: {target} is missing"
+        assert resolved.exists(), f"{path}: {target} is missing"
 
 
 @pytest.mark.parametrize("path", [*OUTSIDE_THE_SITE, *sorted(
