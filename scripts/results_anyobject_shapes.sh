@@ -37,7 +37,9 @@ if [ "$stage" = all ] || [ "$stage" = data ]; then
         --out $R/shapes_cortical.h5
 fi
 if [ "$stage" = all ] || [ "$stage" = train ]; then
-    $RK train-vision $R/shapes_cortical.h5 --arch resnet64_coord_spatial_offset --init-from $Z \
+    # The measured model (docs/concepts/object-centre.md) was trained on the first half alone
+    # (the second was stopped for time); TRAIN_DATA=$R/shapes_cortical.h5 trains on both.
+    $RK train-vision "${TRAIN_DATA:-$R/shapes0_cortical.h5}" --arch resnet64_coord_spatial_offset --init-from $Z \
         --epochs "$EPOCHS" --lr 0.002 --lr-patience 2 --precision bf16 --num-threads 1 \
         --cache-max-mb 2048 --seed 0 --checkpoint-minutes 5 --no-tensorboard \
         --out $R/resnet64cso_anyobject_core.h5 --resume
