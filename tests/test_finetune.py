@@ -115,6 +115,14 @@ def test_a_vision_locator_sets_the_camera_size(tuned):
                                              vision=str(result.path), episodes=1, object=MESH),
                          show_progress=False)
     assert (run.metrics["image_width"], run.metrics["image_height"]) == (320, 200)
+    # a camera it was not made for is refused before the evaluation file is begun
+    out = Path(result.path).with_name("refused_eval.h5")
+    with pytest.raises(ConfigError, match="expects 320x200 camera images"):
+        evaluate_agent(EvaluateAgentConfig(agent=str(AGENT), locator="vision",
+                                           vision=str(result.path), episodes=1, object=MESH,
+                                           width=640, height=400), out=out)
+    assert not out.exists() and not out.with_name(out.name + ".partial").exists()
+    assert not list(out.parent.glob("refused_eval*"))
 
 
 def test_train_agent_scene_options_are_stored_only_off_the_papers_scene():

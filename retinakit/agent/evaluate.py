@@ -66,6 +66,8 @@ from retinakit.agent.artifact import (
 from retinakit.agent.episodes import EpisodeRecord, run_episode
 from retinakit.agent.states import (
     LOCATORS,
+    check_vision_matches,
+    env_config,
     is_features,
     load_vision_model,
     make_state_env,
@@ -491,6 +493,11 @@ def evaluate_agent(cfg: EvaluateAgentConfig, *, show_progress: bool = True,
     locator, vision_model, _ = _agent_env_options(agent, cfg)
     for group in cfg.groups:  # files that do not load or fit fail before any episode runs
         check_objects(cfg.scene_config(group).object_spec, cfg.object_scale)
+    if vision_model is not None:  # a camera the locator was not made for: before any file
+        width, height = camera_size(agent, cfg, locator, vision_model)
+        view = env_config(agent.state, locator, width=width, height=height,
+                          episode_steps=cfg.steps, obj=cfg.groups[0], extra=cfg.scene_extra())
+        check_vision_matches(vision_model, view.width, view.height, "--vision")
     ranges = [(g, first, min(first + EPISODES_PER_TASK, cfg.episodes))
               for g in range(len(cfg.groups))
               for first in range(0, cfg.episodes, EPISODES_PER_TASK)]
