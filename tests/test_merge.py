@@ -12,8 +12,8 @@ from typer.testing import CliRunner
 
 from retinakit.artifacts import read_info
 from retinakit.data.collect import CollectConfig, collect
-from retinakit.errors import ConfigError
 from retinakit.data.merge import merge
+from retinakit.errors import ConfigError
 from retinakit.vision import EvaluateVisionConfig, evaluate_vision, train_vision
 from retinakit_cli.main import app
 from tests.test_vision_train import tiny_config, write_blob_cortical

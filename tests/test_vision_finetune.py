@@ -12,8 +12,8 @@ import torch
 from typer.testing import CliRunner
 
 from retinakit.artifacts import partial_path_for, read_info
-from retinakit.errors import ConfigError
 from retinakit.data.merge import merge
+from retinakit.errors import ConfigError
 from retinakit.vision import EvaluateVisionConfig, evaluate_vision, train_vision
 from retinakit.vision.store import read_weights
 from retinakit_cli.main import app
