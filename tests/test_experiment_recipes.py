@@ -24,7 +24,7 @@ from retinakit.sim.centre import LEGACY_LABEL_CENTRE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The experiments behind RESULTS.md and the zoo.
-RECIPES = ("table5", "fig8", "paper_camera", "any_object", "tracking")
+RECIPES = ("table5", "fig8", "paper_camera", "any_object", "tracking", "algos")
 
 #: What the code did before an option existed, where that is not the option's default today:
 #: an artifact that records no such key was made so, and its stage must say so (each is said

@@ -91,28 +91,33 @@ def test_a_missing_block_or_section_is_one_error_line(tmp_path):
 
 def test_the_algos_section_appears_only_with_its_runs(tmp_path, monkeypatch):
     """Issue #57's comparison reads results/algos/: until a run is there its block is empty;
-    with a (tiny) TD3 agent and its Table V evaluation there, the section has its row beside
-    DDPG's shipped seeds, and its figure is drawn."""
+    with (tiny) DDPG and TD3 runs' training records and Table V evaluations there, the section
+    has their rows and TD3's verdict against DDPG's spread, and its figure is drawn."""
     from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent
     from retinakit.agent.train import TrainAgentConfig, train_agent
-    from retinakit.report import algos
+    from retinakit.report import algos, fig8
 
     runs = tmp_path / "algos"
     monkeypatch.setattr(algos, "RUNS", runs)
     monkeypatch.setattr(algos, "FIGURE", tmp_path / "algos_curves.png")
     assert algos.markdown() == ""
     assert algos.BLOCKS[0].text() == "<!-- algos tables: begin -->\n<!-- algos tables: end -->"
-    agent = runs / "td3_seed0.h5"
-    train_agent(TrainAgentConfig(algo="td3", steps=40, seeds=(0,), eval_every=20,
-                                 eval_episodes=1, learning_starts=10, torch_threads=1), agent)
-    evaluate_agent(EvaluateAgentConfig(agent=str(agent), episodes=2), show_progress=False,
-                   out=runs / "tablev_td3_seed0.h5")
+    for algo in ("ddpg", "td3"):
+        agent = tmp_path / "agents" / f"{algo}_seed0.h5"
+        train_agent(TrainAgentConfig(algo=algo, steps=40, seeds=(0,), eval_every=20,
+                                     eval_episodes=1, learning_starts=10, torch_threads=1), agent)
+        fig8.extract(agent, runs)
+        evaluate_agent(EvaluateAgentConfig(agent=str(agent), episodes=2), show_progress=False,
+                       out=runs / f"tablev_{algo}_seed0.h5")
     text = algos.markdown()
     assert text.startswith("## TD3, SAC and DDPG")
     row = next(r for r in text.splitlines() if r.startswith("| td3_seed0 |"))
     assert "(not evaluated)" in row  # its best snapshot was not evaluated; its final agent was
     assert row.count("`") == 2
-    assert sum(r.startswith("| ddpg seed") for r in text.splitlines()) == 3
+    verdict = next(r for r in text.splitlines() if r.startswith("| td3 | final | 1 |"))
+    assert "within or better" in verdict or "worse" in verdict
+    assert any(r.startswith("| ddpg | final | 1 |") and "(the reference)" in r
+               for r in text.splitlines())
     algos.figure()
     assert (tmp_path / "algos_curves.png").stat().st_size > 10_000
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from retinakit.report import any_object, fig8, paper_camera, table5, tracking
+from retinakit.report import algos, any_object, fig8, paper_camera, table5, tracking
 from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation, source
 
 
@@ -104,9 +104,26 @@ def _tracking() -> tuple[str, str, str, str]:
             f"error, {t['in_fovea']:.0%} of steps in the fovea", tracking.EXPERIMENT)
 
 
+def _algorithms() -> tuple[str, str, str, str]:
+    what = "TD3 and SAC (SB3's own) on the paper's networks, against DDPG (low state, 3 seeds)"
+    if not algos.record_files():
+        return what, "DDPG only", "(not run)", algos.EXPERIMENT
+    _, _, _, tablev = algos.curves()
+    cells = []
+    for algo in ("ddpg", "td3", "sac"):
+        metrics = tablev.get(algo, {}).get("final", [])
+        if metrics:
+            rewards = [m["mean_reward"] for m in metrics]
+            centred = min(m["success_rate"] for m in metrics)
+            rate = "100%" if centred == 1.0 else f"≥ {centred:.0%}"
+            cells.append(f"{algo.upper()} {sum(rewards) / len(rewards):.3f} ({rate} centred)")
+    return (what, "DDPG only", "Table V reward, final agents, mean over seeds: "
+            + ", ".join(cells), algos.EXPERIMENT)
+
+
 #: The claims, in the order of RESULTS.md's sections.
 CLAIMS: tuple[Callable[[], tuple[str, str, str, str]], ...] = (
-    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking)
+    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking, _algorithms)
 
 
 def markdown() -> str:
