@@ -43,3 +43,11 @@ def test_gitignore_covers_partials_and_run_folders():
     if out.returncode not in (0, 1):
         pytest.skip("not a git checkout")
     assert out.stdout.split() == probes
+
+
+def test_scripts_holds_maintainer_tools_only():
+    """Experiments are YAML files in experiments/ (retinakit run), reports are retinakit report:
+    scripts/ keeps at most six maintainer tools (#54)."""
+    tools = sorted(p.name for p in (ROOT / "scripts").iterdir() if p.is_file())
+    assert len(tools) <= 6, tools
+    assert not [name for name in tools if name.startswith("results_")], tools

@@ -10,7 +10,7 @@ edge, below 0 off the object; median and smallest), its distance to the largest 
 circle's centre (over R) and how far it lies from the box centre (cm). Writes the JSON and the
 figure of one member of each family with every convention's point:
 
-    python scripts/object_centre_conventions.py --out results/anyobject/centre_conventions.json \
+    python -m retinakit.sim.centre_study --out results/anyobject/centre_conventions.json \
         --figure docs/concepts/object-centre.png
 """
 
@@ -18,16 +18,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(ROOT))
+from retinakit.sim._bullet import p
+from retinakit.sim.centre import LABEL_CENTRES, mask_centres, silhouette_of
 
-from retinakit.sim._bullet import p  # noqa: E402
-from retinakit.sim.centre import LABEL_CENTRES, mask_centres, silhouette_of  # noqa: E402
+ROOT = Path(__file__).resolve().parents[2]
 from retinakit.sim.objects import (  # noqa: E402
     COMPOUND_FAMILIES,
     ObjectDraw,

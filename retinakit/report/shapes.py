@@ -1,8 +1,8 @@
-"""The per-family table of the awkward-shapes benchmark (scripts/results_anyobject_shapes.sh):
+"""The per-family table of the awkward-shapes benchmark (experiments/shapes.yaml):
 each evaluation artifact's by_family rows (several artifacts of one model are pooled: their
 groups differ), one column per model, the worst family and the mean over families below.
 
-    python scripts/results_anyobject_shapes_tables.py "core=runs/shapes/eval_core_a.h5,\
+    python -m retinakit.report.shapes "core=runs/shapes/eval_core_a.h5,\
 runs/shapes/eval_core_b.h5" "zoo (box)=runs/shapes/eval_zoo_box.h5"
 """
 
