@@ -8,8 +8,8 @@
 # Makes results/algos/ (RESULTS.md "TD3, SAC and DDPG on the low state", issue #57). The agents
 # (11 MB each, with their training state) are not shipped: results/algos/training_NAME.json
 # holds each one's training record (config, seed, curve, wall time), written from the agent by
-# retinakit.report.fig8.extract, and each training stage names that record as its reference.
-# Each run took 10-16 min on one thread of this 2-core machine (the records' wall times).
+# retinakit.report.fig8.extract, and each training stage names that record as its reference; a
+# run writes the agent itself (results/algos/NAME.h5 under out_dir), which its report reads.
 # A stage that made a shipped file (its `reference`) writes its artifact at that file's path
 # under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: algos
@@ -27,7 +27,7 @@ stages:
   agent:
     run: train-agent
     grid: [algo, seed]
-    out: "results/algos/training_${grid.algo}_seed${grid.seed}.json"
+    out: "results/algos/${grid.algo}_seed${grid.seed}.h5"
     config: {state: dynamics, locator: oracle, algo: "${grid.algo}", seeds: ["${grid.seed}"],
              steps: 100000, eval_every: 5000, eval_episodes: 20, learning_starts: 2000,
              torch_threads: 1}

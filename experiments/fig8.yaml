@@ -8,7 +8,8 @@
 # "Fig. 8"). The agents (4 MB each) are not shipped: results/fig8/training_NAME.json holds each
 # one's training record (config, seeds, curves, wall times), written from the agent by
 # retinakit.report.fig8.extract, and each training stage names that record (or the zoo model)
-# as its reference. A features agent carries its ResNet inside its file.
+# as its reference; a run writes the agent itself (results/fig8/NAME.h5 under out_dir), which
+# its report reads. A features agent carries its ResNet inside its file.
 #
 # The ResNets are table5.yaml's zoo models (files below), except the earlier ResNet128 (fp32,
 # batch norm's running averages, 20 epochs): it is carried inside the zoo's
@@ -38,7 +39,7 @@ stages:
   # --- the low state, and the features of each ResNet ---
   dynamics:
     run: train-agent
-    out: results/fig8/training_dynamics.json
+    out: results/fig8/dynamics.h5
     config: &train {state: dynamics, locator: oracle, steps: 100000, seeds: [0, 1, 2],
                     eval_every: 5000, eval_episodes: 20, learning_starts: 2000}
     reference: results/fig8/training_dynamics.json
@@ -50,21 +51,21 @@ stages:
     reference: model_cards/ddpg_resnet64_features/ddpg_resnet64_features.h5
   features_resnet128_retina:
     run: train-agent
-    out: results/fig8/training_features_resnet128_retina.json
+    out: results/fig8/features_resnet128_retina.h5
     description: the zoo's ResNet128 (trained with --precise-bn)
     inputs: {vision: "${params.resnet128}"}
     config: *features
     reference: results/fig8/training_features_resnet128_retina.json
   features_uv_resnet64_retina:
     run: train-agent
-    out: results/fig8/training_features_uv_resnet64_retina.json
+    out: results/fig8/features_uv_resnet64_retina.h5
     description: the mixed state the paper suggests, ResNet64 features + its (u, v) + (x, y)
     inputs: {vision: "${params.resnet64}"}
     config: {<<: *features, state: features+uv, seeds: [0]}
     reference: results/fig8/training_features_uv_resnet64_retina.json
   features_resnet64_retina_anyobject:
     run: train-agent
-    out: results/fig8/training_features_resnet64_retina_anyobject.json
+    out: results/fig8/features_resnet64_retina_anyobject.h5
     inputs: {vision: "${params.anyobject}"}
     config: {<<: *features, seeds: [0]}
     reference: results/fig8/training_features_resnet64_retina_anyobject.json
@@ -100,7 +101,7 @@ stages:
     reference: model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5
   features_std_resnet128_retina:
     run: train-agent
-    out: results/fig8/training_features_std_resnet128_retina.json
+    out: results/fig8/features_std_resnet128_retina.h5
     description: the same features standardised by their running mean and std
     inputs: {vision: resnet128_fp32}
     config: {<<: *features, seeds: [0], standardise_features: true}

@@ -91,8 +91,9 @@ def test_a_missing_block_or_section_is_one_error_line(tmp_path):
 
 def test_the_algos_section_appears_only_with_its_runs(tmp_path, monkeypatch):
     """Issue #57's comparison reads results/algos/: until a run is there its block is empty;
-    with (tiny) DDPG and TD3 runs' training records and Table V evaluations there, the section
-    has their rows and TD3's verdict against DDPG's spread, and its figure is drawn."""
+    with (tiny) DDPG and TD3 runs (an agent, a training record) and Table V evaluations there,
+    the section has their rows and TD3's verdict against DDPG's spread, and its figure is
+    drawn."""
     from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent
     from retinakit.agent.train import TrainAgentConfig, train_agent
     from retinakit.report import algos, fig8
@@ -102,11 +103,12 @@ def test_the_algos_section_appears_only_with_its_runs(tmp_path, monkeypatch):
     monkeypatch.setattr(algos, "FIGURE", tmp_path / "algos_curves.png")
     assert algos.markdown() == ""
     assert algos.BLOCKS[0].text() == "<!-- algos tables: begin -->\n<!-- algos tables: end -->"
-    for algo in ("ddpg", "td3"):
-        agent = tmp_path / "agents" / f"{algo}_seed0.h5"
+    for algo in ("ddpg", "td3"):  # DDPG's agent where a run trains it, TD3's record as shipped
+        agent = (runs if algo == "ddpg" else tmp_path / "agents") / f"{algo}_seed0.h5"
         train_agent(TrainAgentConfig(algo=algo, steps=40, seeds=(0,), eval_every=20,
                                      eval_episodes=1, learning_starts=10, torch_threads=1), agent)
-        fig8.extract(agent, runs)
+        if algo == "td3":
+            fig8.extract(agent, runs)
         evaluate_agent(EvaluateAgentConfig(agent=str(agent), episodes=2), show_progress=False,
                        out=runs / f"tablev_{algo}_seed0.h5")
     text = algos.markdown()

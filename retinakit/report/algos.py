@@ -12,13 +12,12 @@ docs/results/algos_curves.png. Until results/algos/ holds a run, its RESULTS.md 
 
 from __future__ import annotations
 
-import json
 import os
 from pathlib import Path
 
 import numpy as np
 
-from retinakit.report.blocks import FIGURES, ROOT, Block, read_evaluation, source, source_glob
+from retinakit.report.blocks import FIGURES, ROOT, Block, read_evaluation, source_glob
 
 RUNS = ROOT / "results" / "algos"
 EXPERIMENT = "algos.yaml"
@@ -29,8 +28,11 @@ REFERENCE = "ddpg"
 
 
 def _record(path: Path) -> tuple[np.ndarray, np.ndarray, float]:
-    """A training record's curve steps, its one seed's rewards (1 x points) and wall time (s)."""
-    run = json.loads(source(path).read_text())
+    """A training record's curve steps, its one seed's rewards (1 x points) and wall time (s)
+    (the run's own agent where the run being reported trained it)."""
+    from retinakit.report.fig8 import read_training
+
+    run = read_training(path)
     (seed,) = run["seeds"].values()
     return (np.asarray(run["curve"]["steps"]), np.asarray(run["curve"]["rewards"]),
             float(seed["wall_s"]))
@@ -58,7 +60,10 @@ def record_files(runs: Path | None = None) -> list[Path]:
     """The training records of the comparison (``training_ALGO_seedS.json`` in :data:`RUNS`
     unless ``runs``)."""
     runs = RUNS if runs is None else runs
-    return source_glob(runs, "training_*_seed*.json")
+    agents = {f"training_{p.stem}.json" for p in source_glob(runs, "*_seed*.h5")
+              if not p.name.startswith("tablev")}
+    records = {p.name for p in source_glob(runs, "training_*_seed*.json")}
+    return [runs / name for name in sorted(agents | records)]
 
 
 def _name(record: Path) -> str:

@@ -52,29 +52,42 @@ TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina", "feature
 TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
 
 
-def extract(agent_path: Path, out_dir: Path = RESULTS) -> Path:
-    """Write the training record of one agent artifact (curve, seeds, wall times) as JSON."""
+def training_record(agent_path: Path) -> dict:
+    """The training record of one agent artifact (curve, seeds, wall times), as shipped."""
     import h5py
 
     with h5py.File(agent_path, "r") as fh:
         seeds = {name: {k: float(v) for k, v in fh["agents"][name].attrs.items()}
                  for name in fh["agents"]}
-        record = {
+        return {
             "agent": agent_path.name, "id": str(fh.attrs["id"]), "state": str(fh.attrs["state"]),
             "config": json.loads(fh.attrs["config"]), "seeds": seeds,
             "curve": {k: fh["curve"][k][()].tolist() for k in ("steps", "rewards", "mean", "std")},
         }
+
+
+def extract(agent_path: Path, out_dir: Path = RESULTS) -> Path:
+    """Write the training record of one agent artifact as ``out_dir/training_STEM.json``."""
     out = out_dir / f"training_{agent_path.stem}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(record, indent=1) + "\n")
+    out.write_text(json.dumps(training_record(agent_path), indent=1) + "\n")
     print(f"wrote {out}")
     return out
 
 
-def training(name: str) -> dict | None:
-    path = RESULTS / f"training_{name}.json"
-    path = source(path)
+def read_training(record: Path) -> dict | None:
+    """The training record shipped as ``record`` (``DIR/training_STEM.json``), or, where the
+    run being reported trained that agent (``DIR/STEM.h5`` under its out_dir: the agents are
+    not shipped), the record of the run's own agent."""
+    agent = source(record.parent / (record.stem.removeprefix("training_") + ".h5"))
+    if agent.exists():
+        return training_record(agent)
+    path = source(record)
     return json.loads(path.read_text()) if path.exists() else None
+
+
+def training(name: str) -> dict | None:
+    return read_training(RESULTS / f"training_{name}.json")
 
 
 def table() -> list[str]:
