@@ -11,7 +11,7 @@ RK := $(VENV)/bin/retinakit
 RUNS ?= runs
 STAMP := $(VENV)/.installed
 
-.PHONY: install docs lerobot-check test lint demo paper replay zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
+.PHONY: install docs lerobot-check test test-integration lint demo paper replay zoo-reference paper-smoke results results-tables zoo-models bench bench-record clean
 
 install: $(STAMP)
 
@@ -33,7 +33,12 @@ $(STAMP): pyproject.toml setup.py retinakit/retina/_fastretina.c
 # tests share one local cluster and stay in one process.
 TEST_WORKERS ?= 2
 test: install
-	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m "not integration"
+
+# The end-to-end checks (a tutorial's every command, an experiment killed and run again, Ray
+# fan-out of an experiment): the second step of .ci/run.
+test-integration: install
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m integration
 
 lint: install
 	$(VENV)/bin/ruff check retinakit cli tests scripts

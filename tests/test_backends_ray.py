@@ -27,6 +27,8 @@ from retinakit_cli.main import app
 from tests.cli_entry import ROOT
 from tests.killing import run_and_kill
 
+pytestmark = pytest.mark.integration  # make test-integration (.ci/run's second step)
+
 #: Tiny images; 8 samples in episodes of 3 (the last one partial): 3 blocks.
 SMALL = {"n": 8, "seed": 5, "width": 64, "height": 40, "renderer": "tiny", "episode_length": 3}
 IMAGE_ROWS = ("images", "labels/target_uv", "labels/ee_xy", "labels/object_xyz",

@@ -5,9 +5,13 @@ from __future__ import annotations
 
 import textwrap
 
+import pytest
+
 from retinakit.artifacts import read_info
 from retinakit.experiments import build_plan, decide, load_experiment, run_plan
 from tests.kill_harness import assert_same_artifact
+
+pytestmark = pytest.mark.integration  # make test-integration (.ci/run's second step)
 
 #: Two independent stages (the retina, the images), then one that reads both.
 EXPERIMENT = """

@@ -167,6 +167,7 @@ def test_wandb_needs_tensorboard_logs():
         start_wandb("proj", None, "run", {})
 
 
+@pytest.mark.integration
 @pytest.mark.skipif(importlib.util.find_spec("wandb") is None, reason="wandb is not installed")
 def test_wandb_offline_mirrors_a_vision_run(tmp_path, monkeypatch):
     monkeypatch.setenv("WANDB_MODE", "offline")

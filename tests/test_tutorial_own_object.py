@@ -23,6 +23,8 @@ import pytest
 from retinakit.artifacts import read_info
 from tests.cli_entry import COMMAND, ROOT
 
+pytestmark = pytest.mark.integration  # make test-integration (.ci/run's second step)
+
 PAGE = ROOT / "docs" / "tutorials" / "own-object.md"
 MESH = "objects/mug.obj"
 TEST_MESH = "toys/prism.obj"
