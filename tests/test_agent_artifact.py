@@ -93,3 +93,29 @@ def test_the_shipped_zoo_is_small_and_its_agents_inference_only():
         with h5py.File(path, "r") as fh:
             assert not has_training_state(fh), path
         load(path)
+
+
+def test_a_best_snapshot_copy_acts_as_that_snapshot_and_says_so(agent, tmp_path):
+    """`zoo add --snapshot best` (SB3 EvalCallback's best_model): the zoo copy's agent is the
+    primary seed's best snapshot, loaded by default, and the file, the evaluation's record and
+    the zoo entry's description say which step it is from."""
+    entry = add_model("ddpg_best", agent, root=tmp_path, description="a test agent.",
+                      snapshot="best")
+    copy = tmp_path / entry.checkpoint
+    best, final = load(agent, snapshot="best"), load(agent)
+    states = np.random.default_rng(2).normal(0.0, 2.0, (100, 4)).astype(np.float32)
+    np.testing.assert_array_equal(load(copy).predict(states)[0], best.predict(states)[0])
+    np.testing.assert_array_equal(load(copy, snapshot="best").predict(states)[0],
+                                  best.predict(states)[0])
+    np.testing.assert_array_equal(load(copy).normaliser.mean, best.normaliser.mean)
+    assert load(copy).attrs["snapshot"] == "best" and final.attrs["snapshot"] == "final"
+    with h5py.File(agent, "r") as fh:
+        step = int(fh["agents/seed_3/best"].attrs["step"])
+    with h5py.File(copy, "r") as fh:
+        assert fh.attrs["snapshot"] == "best" and list(fh["agents"]) == ["seed_3"]
+        assert int(fh["agents/seed_3"].attrs["snapshot_step"]) == step
+        assert "best" not in fh["agents/seed_3"]
+    assert entry.description.startswith("a test agent. Its agent: seed 3's best snapshot "
+                                         f"({step:,} steps")
+    with pytest.raises(ConfigError, match="inference-only copy only"):
+        add_model("x", agent, root=tmp_path, snapshot="best", with_training_state=True)

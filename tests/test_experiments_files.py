@@ -4,10 +4,12 @@ Files other helpers add are covered as they land."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import pytest
 
+from retinakit.errors import ConfigError
 from retinakit.experiments import build_plan, decide, load_experiment
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -37,3 +39,40 @@ def test_the_docs_example_validates(tmp_path):
     path.write_text(example)
     plan = build_plan(load_experiment(path, [f"out_dir={tmp_path / 'run'}"]))
     assert "agent_eval[eval_seed=8]" in plan.instances
+
+
+PINNED = """
+out_dir: {out}
+grid:
+  seed: [0, 1, 2]
+stages:
+  agent:
+    run: train-agent
+    grid: [seed]
+    config: {{seeds: ["${{grid.seed}}"], steps: 300}}
+  tablev:
+    run: evaluate-agent
+    grid: [seed]
+    inputs: {{agent: agent}}
+  card:
+    run: card
+    inputs: {{artifact: "agent[seed=1]", evaluations: ["tablev[seed=1]"]}}
+"""
+
+
+def test_an_input_can_name_one_instance_of_a_gridded_stage(tmp_path):
+    path = tmp_path / "pinned.yaml"
+    path.write_text(PINNED.format(out=tmp_path / "run"))
+    plan = build_plan(load_experiment(path))
+    card = plan.instances["card"]
+    one = plan.instances["agent[seed=1]"]
+    assert card.inputs["artifact"] == one.out
+    assert card.inputs["evaluations"] == [plan.instances["tablev[seed=1]"].out]
+    assert sorted(card.deps) == ["agent[seed=1]", "tablev[seed=1]"]
+    for bad, message in (("agent[seed=7]", "no instance of 'agent'"),
+                         ("agent[algo=sac]", "does not expand over 'algo'"),
+                         ("agent[seed]", "expected stage[axis=value")):
+        path.write_text(PINNED.format(out=tmp_path / "run").replace('"agent[seed=1]"',
+                                                                    f'"{bad}"'))
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            build_plan(load_experiment(path))

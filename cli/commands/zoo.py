@@ -145,6 +145,11 @@ def zoo_add(
         help="agent: keep every seed's whole SB3 model (critic, targets, optimisers); by "
              "default the zoo copy is inference-only (the primary seed's actor and normaliser, "
              "and a features agent's vision model)."),
+    snapshot: str = typer.Option(
+        "final", "--snapshot",
+        help="agent: the zoo copy's agent: the primary seed's agent at the end of training "
+             "(final) or its best snapshot (best: its best noiseless evaluation in training, "
+             "SB3 EvalCallback's best_model; the card says which)."),
 ) -> None:
     """Add (or replace) a model in the zoo, with a card generated from its artifacts.
 
@@ -156,7 +161,7 @@ def zoo_add(
     from retinakit.zoo.registry import add_model
 
     entry = add_model(name, artifact, evaluation or [], description, root, retina,
-                      with_training_state=with_training_state)
+                      with_training_state=with_training_state, snapshot=snapshot)
     out_console.print(f"added {entry.name} ({entry.kind}) -> {entry.checkpoint}, {entry.card}")
 
 

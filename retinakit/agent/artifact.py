@@ -266,7 +266,9 @@ def load(
             raise ArtifactError(
                 f"{path}: no agent for seed {chosen} (expected one of {', '.join(map(str, seeds))})"
             )
-        if snapshot == "best":
+        if snapshot == "best" and fh.attrs.get("snapshot") == "best":
+            pass  # a copy of the best snapshot (slim_copy(snapshot="best")): the seed's agent
+        elif snapshot == "best":
             if f"{name}/best" not in fh:
                 raise ArtifactError(
                     f"{path}: seed {chosen} has no best snapshot (trained by an older retinakit)")
@@ -297,7 +299,8 @@ def load(
         attrs.update(
             {f"seed_{k}": (v.item() if hasattr(v, "item") else v) for k, v in group.attrs.items()}
         )
-        attrs["snapshot"] = snapshot
+        # a copy of the best snapshot acts as it whatever was asked
+        attrs["snapshot"] = "best" if fh.attrs.get("snapshot") == "best" else snapshot
     algorithm = str(attrs.get("algorithm", algorithm_of(info.config)))
     if model is None:
         model = model_from_bytes(model_bytes, device=device, algorithm=algorithm)
@@ -420,15 +423,23 @@ def agent_vision_path(path: str | os.PathLike, cache: str | os.PathLike | None =
 
 
 def slim_copy(
-    src: str | os.PathLike, dst: str | os.PathLike, seeds: list[int] | None = None
+    src: str | os.PathLike, dst: str | os.PathLike, seeds: list[int] | None = None,
+    snapshot: str = "final",
 ) -> None:
     """Write an inference-only copy of the agent artifact ``src`` to ``dst``: for each of
     ``seeds`` (default: the primary seed) its actor and normaliser (and its best snapshot's,
     where recorded), the learning curves and, for feature states, the vision model; no critic,
     targets or optimisers. Same id and root attributes (the same trained agent), schema 2 and
-    ``training_state`` False; a copy of a copy is the same file."""
+    ``training_state`` False; a copy of a copy is the same file.
+
+    ``snapshot="best"``: each kept seed's agent *is* its best snapshot (the agent at its best
+    noiseless evaluation during training: SB3 EvalCallback's ``best_model``), so what loads the
+    copy by default acts as that snapshot; the file says so (root ``snapshot`` "best", the seed's
+    ``snapshot_step`` and ``eval_reward``)."""
     from retinakit.artifacts import SCHEMA_VERSIONS
 
+    if snapshot not in SNAPSHOTS:
+        raise ArtifactError(f"snapshot: expected one of {', '.join(SNAPSHOTS)}, got {snapshot!r}")
     src, dst = Path(src), Path(dst)
     tmp = dst.with_name(dst.name + ".partial")
     with open_artifact(src, "agent") as fin, h5py.File(tmp, "w") as fout:
@@ -437,6 +448,8 @@ def slim_copy(
             fout.attrs[key] = value
         fout.attrs["schema_version"] = SCHEMA_VERSIONS["agent"]
         fout.attrs["training_state"] = False
+        if snapshot == "best":
+            fout.attrs["snapshot"] = "best"
         for name in fin:
             if name not in ("agents", "checkpoint", "replay_buffer"):
                 copy_compressed(fin[name], fout, name)
@@ -444,12 +457,21 @@ def slim_copy(
             group = fin.get(f"agents/seed_{seed}")
             if group is None:
                 raise ArtifactError(f"{src}: no agent for seed {seed}")
-            for sub in (group, group.get("best")):
+            pairs = [(group, group.name), (group.get("best"), f"{group.name}/best")]
+            if snapshot == "best":
+                best = group.get("best")
+                if best is None:
+                    raise ArtifactError(f"{src}: seed {seed} has no best snapshot (trained by "
+                                        "an older retinakit)")
+                pairs = [(best, group.name)]  # the seed's agent is its best snapshot
+            for sub, target in pairs:
                 if sub is None:
                     continue
-                out = fout.require_group(sub.name)
+                out = fout.require_group(target)
                 for key, value in sub.attrs.items():
                     out.attrs[key] = value
+                if snapshot == "best":
+                    out.attrs["snapshot_step"] = int(sub.attrs["step"])
                 sub.copy(sub["normaliser"], out, name="normaliser")
                 if "actor" in sub:
                     sub.copy(sub["actor"], out, name="actor")

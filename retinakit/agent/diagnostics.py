@@ -317,15 +317,26 @@ def plot_diagnostics(path: str | Path, out: str | Path, *, seed: int | None = No
     """Draw an agent artifact's learning curve and diagnostics (one seed) between
     ``steps`` = (first, last) environment steps (None: the run's start or end) into the PNG
     ``out``; the best curve point is marked. Returns ``out``."""
+    from retinakit.agent.artifact import read_diagnostics
+
+    table = read_diagnostics(path, seed)
+    return plot_diagnostics_table(table, out, title=f"{Path(path).name}, seed {table['seed']}",
+                                  steps=steps, snapshot_marks=snapshot_marks, source=path)
+
+
+def plot_diagnostics_table(table: dict[str, Any], out: str | Path, *, title: str,
+                           steps: tuple[int | None, int | None] = (None, None),
+                           snapshot_marks: bool = True, source: str | Path = "") -> Path:
+    """:func:`plot_diagnostics` of a table :func:`~retinakit.agent.artifact.read_diagnostics`
+    returns (or one read back from a shipped training record: lists, None for NaN)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from retinakit.agent.artifact import read_diagnostics
-
-    table = read_diagnostics(path, seed)
-    seed = table["seed"]
+    path = source or title
+    table = {k: (np.asarray([np.nan if x is None else x for x in v], dtype=np.float64)
+                 if isinstance(v, list) and k != "steps" else v) for k, v in table.items()}
     lo = -math.inf if steps[0] is None else steps[0]
     hi = math.inf if steps[1] is None else steps[1]
     at = np.asarray(table["steps"])
@@ -344,7 +355,7 @@ def plot_diagnostics(path: str | Path, out: str | Path, *, seed: int | None = No
     ax = axes[0]
     ax.plot(csteps[ckeep], np.asarray(table["curve_rewards"])[ckeep], "o-", ms=3, lw=1.2,
             color="k", label="noiseless evaluation (the curve)")
-    ax.set_title(f"{Path(path).name}, seed {seed}: learning curve", fontsize=8, loc="left")
+    ax.set_title(f"{title}: learning curve", fontsize=8, loc="left")
     for ax, (title, cols, log) in zip(axes[1:], panels, strict=True):
         for col in cols:
             values = table[col][keep]

@@ -601,7 +601,7 @@ def _run_ranges(cfg: EvaluateAgentConfig, agent: AgentModel, locator: str, visio
         table=cfg.table,
         randomise=",".join(cfg.randomise),
         agent_seed=agent.seed,
-        snapshot=cfg.snapshot,
+        snapshot=agent.attrs.get("snapshot", cfg.snapshot),  # a best copy says so
         # the training step the evaluated agent is from (the best snapshot's, or the last)
         snapshot_step=int(agent.attrs.get("seed_step", agent.attrs.get("seed_steps", 0))),
         fixations=cfg.fixations if locator == "vision" else 1,

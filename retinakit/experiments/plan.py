@@ -122,11 +122,26 @@ def _grid_points(exp: Experiment, spec: StageSpec) -> list[dict[str, Any]]:
     return [dict(zip(spec.grid, point, strict=True)) for point in itertools.product(*axes)]
 
 
+def _split_ref(ref: str) -> tuple[str, dict[str, str], str]:
+    """An input's reference: ``stage``, ``stage:extra`` or ``stage[axis=value,...]`` (one
+    instance of a gridded stage, optionally ``:extra``) as (stage, pinned axes, extra)."""
+    head, _, output = ref.partition(":")
+    name, bracket, rest = head.partition("[")
+    pins: dict[str, str] = {}
+    if bracket:
+        for pair in rest.removesuffix("]").split(","):
+            axis, eq, value = pair.partition("=")
+            if not eq:
+                raise ConfigError(f"{ref}: expected stage[axis=value,...]")
+            pins[axis.strip()] = value.strip()
+    return name, pins, output
+
+
 def _stage_refs(exp: Experiment, spec: StageSpec, inputs: dict[str, Any]) -> set[str]:
     refs = set()
     for value in inputs.values():
         for ref in value if isinstance(value, list) else [value]:
-            name = str(ref).partition(":")[0]
+            name = _split_ref(str(ref))[0]
             if name in exp.stages:
                 refs.add(name)
     return refs
@@ -166,18 +181,30 @@ def _input_files(exp: Experiment, inst_name: str, spec: StageSpec, slot: str, va
     deps: list[str] = []
     for ref in value if isinstance(value, list) else [value]:
         ref = str(ref)
-        name, colon, output = ref.partition(":")
+        name, pins, output = _split_ref(ref)
+        colon = bool(output)
         if name in exp.stages:
             producer = exp.stages[name]
-            free = [a for a in producer.grid if a not in values]
+            for axis in pins:
+                if axis not in producer.grid:
+                    raise ConfigError(f"{exp.path}: {key}: {ref}: stage {name!r} does not "
+                                      f"expand over {axis!r} (its grid: "
+                                      f"{', '.join(producer.grid) or 'none'})")
+            free = [a for a in producer.grid if a not in values and a not in pins]
             if free and not kind_slot.many:
                 raise ConfigError(
                     f"{exp.path}: {key}: stage {name!r} expands over {', '.join(free)}, which "
                     f"{spec.name!r} does not: add {free[0]!r} to {spec.name}'s grid (this input "
                     "takes one file)")
-            for inst in built[name]:
-                if any(inst.grid[a] != values[a] for a in producer.grid if a in values):
-                    continue
+            chosen = [inst for inst in built[name]
+                      if all(str(inst.grid[a]) == v for a, v in pins.items())
+                      and not any(inst.grid[a] != values[a] for a in producer.grid
+                                  if a in values and a not in pins)]
+            if pins and not chosen:
+                axes = ", ".join(f"{a}={exp.grid[a]}" for a in producer.grid)
+                raise ConfigError(f"{exp.path}: {key}: {ref}: no instance of {name!r} there "
+                                  f"(its grid: {axes})")
+            for inst in chosen:
                 if colon:
                     if output not in inst.extra:
                         writes = ", ".join(inst.extra) or "no other file"

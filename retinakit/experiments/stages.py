@@ -133,6 +133,9 @@ class ZooCardConfig:
     description: str = ""
     #: agent: keep every seed's whole SB3 model (default: the inference-only copy).
     with_training_state: bool = False
+    #: agent: the copy's agent, the primary seed's final one or its best snapshot (the agent
+    #: at its best noiseless evaluation in training: SB3 EvalCallback's best_model).
+    snapshot: str = "final"
 
 
 @dataclass
@@ -268,7 +271,7 @@ def _run_card(call: StageCall) -> None:
     cfg = call.config
     add_model(cfg.name, call.inputs["artifact"], list(call.inputs.get("evaluations") or []),
               cfg.description, call.out, call.inputs.get("retina"),
-              with_training_state=cfg.with_training_state)
+              with_training_state=cfg.with_training_state, snapshot=cfg.snapshot)
 
 
 def _run_report(call: StageCall) -> None:

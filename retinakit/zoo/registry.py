@@ -19,6 +19,7 @@ from typing import Any
 import h5py
 
 from retinakit.artifacts import ArtifactInfo, copy_compressed, read_info
+from retinakit.config import require
 from retinakit.errors import ConfigError
 from retinakit.integrity import seal
 from retinakit.zoo.cards import (
@@ -167,6 +168,18 @@ def _record_parent_summaries(info: ArtifactInfo, checkpoint: Path) -> None:
         fh.attrs["parent_summaries"] = json.dumps(summaries)
 
 
+def _best_snapshot_note(checkpoint: Path, description: str) -> str:
+    """``description`` and a sentence saying which snapshot the zoo copy's agent is."""
+    with h5py.File(checkpoint, "r") as fh:
+        seed = int(fh.attrs.get("primary_seed", 0))
+        group = fh[f"agents/seed_{seed}"]
+        step, reward = int(group.attrs["snapshot_step"]), float(group.attrs["eval_reward"])
+    note = (f"Its agent: seed {seed}'s best snapshot ({step:,} steps, noiseless evaluation "
+            f"{reward:.3f}; SB3 EvalCallback's best_model), not the agent at the end of "
+            "training.")
+    return f"{description.rstrip()} {note}".strip()
+
+
 def add_model(
     name: str,
     artifact: str | os.PathLike,
@@ -175,11 +188,14 @@ def add_model(
     root: str | os.PathLike | None = None,
     retina: str | os.PathLike | None = None,
     with_training_state: bool = False,
+    snapshot: str = "final",
 ) -> ZooEntry:
     """Put a model into the zoo: slim checkpoint, generated card, index entry (replacing one).
 
     An agent is copied inference-only (:func:`retinakit.agent.artifact.slim_copy`: what acting
     needs, a few MB) unless ``with_training_state`` (every seed's whole SB3 model).
+    ``snapshot="best"``: the copy's agent is the primary seed's best noiseless-evaluation
+    snapshot (SB3 EvalCallback's ``best_model``), and the description says so.
 
     A vision model on retina images carries its retina into the zoo (``retina``: the retina
     artifact to carry when the recorded one is not available, e.g. rebuilt with ``retinakit
@@ -189,10 +205,14 @@ def add_model(
     folder = zoo_dir(root) / name
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint = folder / f"{name}.h5"
+    require(snapshot == "final" or (info.kind == "agent" and not with_training_state),
+            "snapshot best: an agent's inference-only copy only (not with --with-training-state)")
     if info.kind == "agent" and not with_training_state:
         from retinakit.agent.artifact import slim_copy
 
-        slim_copy(artifact, checkpoint)
+        slim_copy(artifact, checkpoint, snapshot=snapshot)
+        if snapshot == "best":
+            description = _best_snapshot_note(checkpoint, description)
     else:
         _slim_copy(artifact, checkpoint)
     if info.kind == "vision_model":
