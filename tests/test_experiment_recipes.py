@@ -8,7 +8,6 @@ aside)."""
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import json
 from pathlib import Path
@@ -19,7 +18,7 @@ import pytest
 
 from retinakit.artifacts import RUN_ONLY_KEYS, read_info
 from retinakit.experiments import build_plan, load_experiment
-from retinakit.experiments.plan import Instance, compared_config, config_changes
+from retinakit.experiments.plan import compared_config, config_changes
 from retinakit.sim.centre import LEGACY_LABEL_CENTRE
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -47,16 +46,6 @@ NOT_STAGES = {
 }
 
 
-def _resolved_reference(inst: Instance, exp: Any) -> str | None:
-    """The stage's ``reference`` with this instance's grid values interpolated."""
-    from omegaconf import OmegaConf
-
-    conf = copy.deepcopy(exp.conf)
-    if inst.grid:
-        conf.grid = {**exp.grid, **inst.grid}
-    return OmegaConf.select(conf, f"stages.{inst.spec.name}.reference")
-
-
 def _recorded(path: str) -> tuple[dict[str, Any], str]:
     """(config, id) an artifact records; a results/fig8 training record (JSON) keeps the
     agent's config and id (retinakit.report.fig8.extract)."""
@@ -79,7 +68,8 @@ def plans():
         for name in RECIPES:
             exp = load_experiment(Path("experiments") / f"{name}.yaml")
             plan = build_plan(exp)
-            refs = [(inst, _resolved_reference(inst, exp)) for inst in plan.instances.values()]
+            # the planner's own resolution of each stage's reference (grid values filled in)
+            refs = [(inst, inst.reference) for inst in plan.instances.values()]
             found[name] = (exp, plan, [(i, r) for i, r in refs if r])
         return found
     finally:
