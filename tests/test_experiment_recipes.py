@@ -23,7 +23,7 @@ from retinakit.sim.centre import LEGACY_LABEL_CENTRE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The experiments behind RESULTS.md and the zoo.
-RECIPES = ("table5", "fig8", "paper_camera", "any_object", "tracking", "algos")
+RECIPES = ("table5", "fig8", "paper_camera", "why_retina", "any_object", "tracking", "algos")
 
 #: What the code did before an option existed, where that is not the option's default today:
 #: an artifact that records no such key was made so, and its stage must say so (each is said
@@ -43,6 +43,8 @@ NOT_STAGES = {
     "results/anyobject/stereo_probe.json": "a probe (git: scripts/anyobject_stereo_probe.py)",
     "results/batchnorm_lag/resnet128_lr0.01.json": "a probe (git: scripts/batchnorm_lag.py)",
     "results/tracking/bench_loop.json": "retinakit bench loop --steps 60 --json",
+    "results/why_retina/costs.json": "python -m retinakit.report.why_retina costs",
+    "results/why_retina/examples.h5": "python -m retinakit.report.why_retina examples",
 }
 
 
@@ -163,7 +165,7 @@ def test_every_artifact_the_report_reads_is_made_by_an_experiment(plans, monkeyp
     monkeypatch.setattr(h5py.File, "__init__", h5_init)
     monkeypatch.setattr(Path, "read_text", text)
     report(ReportConfig(mode="print", sections=["summary", "table5", "fig8", "paper_camera",
-                                                 "any_object", "tracking"]))
+                                                 "why_retina", "any_object", "tracking"]))
     monkeypatch.undo()
     read.discard("model_cards/zoo.json")
     assert len(read) > 100

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from retinakit.report import algos, any_object, fig8, paper_camera, table5, tracking
+from retinakit.report import algos, any_object, fig8, paper_camera, table5, tracking, why_retina
 from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation, source
 
 
@@ -70,6 +70,22 @@ def _paper_camera() -> tuple[str, str, str, str]:
             "; ".join(cells), paper_camera.EXPERIMENT)
 
 
+def _why_retina() -> tuple[str, str, str, str]:
+    cells = []
+    for task in why_retina.TASKS:
+        parts = []
+        for kind, _ in why_retina.FRONT_ENDS:
+            m = _run(f"{why_retina.RESULTS.name}/{task}/tablev_{kind}.h5")
+            if m is not None:
+                parts.append(f"{kind} {m['mean_reward']:.3f} ({m['success_rate']:.0%})")
+        if parts:
+            cells.append(f"{task}: " + ", ".join(parts))
+    return ("Where the retina beats a plain downscale and a centre crop at the same pixel budget "
+            "(small cubes, look-alikes, clutter; 320x200, 8k retina; Table V reward, centred)",
+            "motivated, not measured",
+            "; ".join(cells) if cells else "(not run)", why_retina.EXPERIMENT)
+
+
 def _fig8() -> tuple[str, str, str, str]:
     features = _run("fig8/tablev_features_resnet64_retina.h5")
     low = _run("fig8/tablev_dynamics.h5")
@@ -123,7 +139,8 @@ def _algorithms() -> tuple[str, str, str, str]:
 
 #: The claims, in the order of RESULTS.md's sections.
 CLAIMS: tuple[Callable[[], tuple[str, str, str, str]], ...] = (
-    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking, _algorithms)
+    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _why_retina, _any_object, _tracking,
+    _algorithms)
 
 
 def markdown() -> str:
