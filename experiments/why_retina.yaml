@@ -34,8 +34,7 @@ params:
   # each task's collect seed (distinct data per task)
   seeds: {small: 6000, lookalike: 6100, clutter: 6200}
 grid:
-  # the shipped run: the tasks whose every stage ran (the others: -p "grid.task=[clutter]")
-  task: [small]
+  task: [small, lookalike, clutter]
 stages:
   retina:
     run: retina-build
@@ -140,6 +139,7 @@ stages:
     out: "results/why_retina/${grid.task}/tablev_retina_looks.h5"
     inputs: {agent: "${params.agent}", vision: net_retina}
     config: {<<: *tablev, fixations: 9, saccade: 0.025}
+    reference: "results/why_retina/${grid.task}/tablev_retina_looks.h5"
   # --- the section's tables (RESULTS.md "Why a retina") from this run's artifacts
   report:
     run: report

@@ -32,6 +32,9 @@ EXAMPLES = RESULTS / "examples.h5"
 TASKS = ("small", "lookalike", "clutter")
 FRONT_ENDS = (("retina", "retina (cortical image)"), ("downscale", "plain downscale"),
               ("crop", "centre crop (full resolution)"))
+#: A locator within this fraction of the error of answering the image centre has not learned
+#: where the target is (the verdict says so rather than rank it).
+LEARNED = 0.8
 #: Bins of the target's distance |(u, v)| from the image centre, and of the small cube's side.
 ECCENTRICITY_EDGES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5)
 SIZE_EDGES_CM = (1.2, 1.6, 2.0, 2.5, 3.0)
@@ -175,14 +178,22 @@ def verdict() -> list[str]:
     rewards = {(t, k): f for t, k, _, f in tablev_rows() if f is not None}
     labels = dict(FRONT_ENDS)
     for task in TASKS:
-        errs = {}
+        errs, centre = {}, None
         for kind, _ in FRONT_ENDS:
             found = read_evaluation(RESULTS / task / f"vision_{kind}.h5")
             if found is not None:
                 errs[kind] = found["metrics"]["mean_error_uv"]
+                rows = vision_rows(task, kind)
+                centre = float(np.linalg.norm(rows["targets"], axis=1).mean())
         if not errs:
             continue
         best = min(errs, key=errs.get)
+        if centre is not None and errs[best] > LEARNED * centre:
+            lines.append(f"- **{task}**: no front end learned it at this budget: the best "
+                         f"locator's error ({errs[best]:.4f}, the {labels[best]}) is more than "
+                         f"{LEARNED:.0%} of answering the image centre ({centre:.4f}), so "
+                         "neither the locators nor Table V rank the front ends here.")
+            continue
         text = f"- **{task}**: the best locator is the {labels[best]} ({errs[best]:.4f})"
         if best != "retina" and "retina" in errs:
             text += f"; the retina's is {errs['retina'] / errs[best]:.2f}x its error"
