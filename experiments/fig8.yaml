@@ -1,22 +1,28 @@
 # Fig. 8 of the paper: DDPG on the low state and on ResNet features (+ the arm's (x, y)), 100k
-# steps, three seeds per state (the same seeds for exploration noise, cube spawns and initial
-# weights: the paper's fairness rule), then Table V (100 episodes x 5 steps) of each state's
-# primary seed; one seed each of the mixed state features+uv, of the any-object ResNet's
-# features and of the earlier ResNet128's features standardised.
+# steps, three seeds per state (the same seeds 0, 1, 2 for exploration noise, cube spawns and
+# initial weights: the paper's fairness rule), then Table V (100 episodes x 5 steps) of every
+# seed's final agent and of its best snapshot (its agent at its best noiseless evaluation during
+# training, which train-agent keeps: SB3 EvalCallback's best_model); one seed each of the mixed
+# state features+uv, of the any-object ResNet's features and of the earlier ResNet128's
+# features, plain and standardised.
 #
-# Makes the zoo's ddpg_resnet64_features and ddpg_resnet128_features, and results/fig8/ (RESULTS.md
-# "Fig. 8"). The agents (4 MB each) are not shipped: results/fig8/training_NAME.json holds each
-# one's training record (config, seeds, curves, wall times), written from the agent by
-# retinakit.report.fig8.extract, and each training stage names that record (or the zoo model)
-# as its reference; a run writes the agent itself (results/fig8/NAME.h5 under out_dir), which
-# its report reads. A features agent carries its ResNet inside its file.
+# The low state's three seeds are experiments/algos.yaml's DDPG runs (the same configuration,
+# one seed per run, results/algos/): `retinakit run experiments/algos.yaml` reruns them; this
+# file's report reads them from there.
+#
+# Makes the zoo's ddpg_resnet64_features and ddpg_resnet128_features (the latter: its run's
+# seed 0 at its best snapshot, `snapshot: best`), and results/fig8/ (RESULTS.md "Fig. 8"). The agents
+# (6-12 MB each) are not shipped: results/fig8/training_NAME.json holds each one's training
+# record (config, seeds, curves, wall times and the training diagnostics: Q, losses, actions at
+# the clamp, gradient norms, normaliser and features statistics), written from the agent by
+# retinakit.report.fig8.extract, and each training stage names that record as its reference; a
+# run writes the agent itself (results/fig8/NAME.h5 under out_dir), which its report reads. A
+# features agent carries its ResNet inside its file.
 #
 # The ResNets are table5.yaml's zoo models (files below), except the earlier ResNet128 (fp32,
-# batch norm's running averages, 20 epochs): it is carried inside the zoo's
-# ddpg_resnet128_features, not shipped on its own, so the stages that make it (the cube data
-# of table5.yaml again, the same seeds) are here; its config is the one recorded in
-# model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5:/vision_model (not a
-# `reference`: the planner reads root artifacts only).
+# batch norm's running averages, 20 epochs): its stages (the cube data of table5.yaml again,
+# the same seeds) are here (its config: the one the zoo's ddpg_resnet128_features.h5 recorded
+# under /vision_model until issue #58 replaced that agent; see git history).
 # A stage that made a shipped file (its `reference`) writes its artifact at that file's path
 # under out_dir, so the last stage (report) prints the RESULTS.md section from this run.
 name: fig8
@@ -35,19 +41,17 @@ params:
   resnet64: model_cards/resnet64_retina/resnet64_retina.h5
   resnet128: model_cards/resnet128_retina/resnet128_retina.h5
   anyobject: model_cards/resnet64_retina_anyobject/resnet64_retina_anyobject.h5
+grid:
+  seed: [0, 1, 2]
 stages:
-  # --- the low state, and the features of each ResNet ---
-  dynamics:
-    run: train-agent
-    out: results/fig8/dynamics.h5
-    config: &train {state: dynamics, locator: oracle, steps: 100000, seeds: [0, 1, 2],
-                    eval_every: 5000, eval_episodes: 20, learning_starts: 2000}
-    reference: results/fig8/training_dynamics.json
+  # --- the features of each ResNet (the low state: algos.yaml's DDPG runs) ---
   features_resnet64_retina:
     run: train-agent
+    out: results/fig8/features_resnet64_retina.h5
     inputs: {vision: "${params.resnet64}"}
-    config: &features {<<: *train, state: features, width: "${params.width}",
-                       height: "${params.height}"}
+    config: &features {state: features, locator: oracle, steps: 100000, seeds: [0, 1, 2],
+                       eval_every: 5000, eval_episodes: 20, learning_starts: 2000,
+                       width: "${params.width}", height: "${params.height}"}
     reference: model_cards/ddpg_resnet64_features/ddpg_resnet64_features.h5
   features_resnet128_retina:
     run: train-agent
@@ -55,7 +59,7 @@ stages:
     description: the zoo's ResNet128 (trained with --precise-bn)
     inputs: {vision: "${params.resnet128}"}
     config: *features
-    reference: results/fig8/training_features_resnet128_retina.json
+    reference: model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5
   features_uv_resnet64_retina:
     run: train-agent
     out: results/fig8/features_uv_resnet64_retina.h5
@@ -98,7 +102,7 @@ stages:
     run: train-agent
     inputs: {vision: resnet128_fp32}
     config: *features
-    reference: model_cards/ddpg_resnet128_features/ddpg_resnet128_features.h5
+    reference: results/fig8/training_features_resnet128_fp32.json
   features_std_resnet128_retina:
     run: train-agent
     out: results/fig8/features_std_resnet128_retina.h5
@@ -130,51 +134,57 @@ stages:
                      label_centre: "${params.label_centre}"}
     reference: results/resnet128/fp32_tablev.h5
 
-  # --- Table V of each run's primary seed (its final agent) ---
-  tablev_dynamics:
+  # --- Table V of every seed of the paper's features states: its final agent, its best
+  # snapshot ---
+  tablev_features_resnet128_retina:
     run: evaluate-agent
-    out: results/fig8/tablev_dynamics.h5
-    inputs: {agent: dynamics}
-    config: &own {<<: *tablev, locator: null}
-    reference: results/fig8/tablev_dynamics.h5
+    grid: [seed]
+    out: "results/fig8/tablev_features_resnet128_retina_seed${grid.seed}.h5"
+    inputs: {agent: features_resnet128_retina}
+    config: &own {<<: *tablev, locator: null, agent_seed: "${grid.seed}"}
+    reference: "results/fig8/tablev_features_resnet128_retina_seed${grid.seed}.h5"
+  tablev_best_features_resnet128_retina:
+    run: evaluate-agent
+    grid: [seed]
+    out: "results/fig8/tablev_best_features_resnet128_retina_seed${grid.seed}.h5"
+    inputs: {agent: features_resnet128_retina}
+    config: {<<: *own, snapshot: best}
+    reference: "results/fig8/tablev_best_features_resnet128_retina_seed${grid.seed}.h5"
+
+  # --- Table V of the other states' primary seed (its final agent) ---
+  # (ResNet64: the run before issue #58's; its rerun on every seed replaces these)
   tablev_features_resnet64_retina:
     run: evaluate-agent
     out: results/fig8/tablev_features_resnet64_retina.h5
     inputs: {agent: features_resnet64_retina}
-    config: *own
+    config: &primary {<<: *tablev, locator: null}
     reference: results/fig8/tablev_features_resnet64_retina.h5
-  tablev_features_resnet128_retina:
-    run: evaluate-agent
-    out: results/fig8/tablev_features_resnet128_retina.h5
-    inputs: {agent: features_resnet128_retina}
-    config: *own
-    reference: results/fig8/tablev_features_resnet128_retina.h5
   tablev_features_uv_resnet64_retina:
     run: evaluate-agent
     out: results/fig8/tablev_features_uv_resnet64_retina.h5
     inputs: {agent: features_uv_resnet64_retina}
-    config: *own
+    config: *primary
     reference: results/fig8/tablev_features_uv_resnet64_retina.h5
   tablev_features_resnet64_retina_anyobject:
     run: evaluate-agent
     out: results/fig8/tablev_features_resnet64_retina_anyobject.h5
     inputs: {agent: features_resnet64_retina_anyobject}
-    config: *own
+    config: *primary
     reference: results/fig8/tablev_features_resnet64_retina_anyobject.h5
   tablev_features_resnet128_fp32:
     run: evaluate-agent
     out: results/fig8/tablev_features_resnet128_fp32.h5
     inputs: {agent: features_resnet128_fp32}
-    config: *own
+    config: *primary
     reference: results/fig8/tablev_features_resnet128_fp32.h5
   tablev_features_std_resnet128_retina:
     run: evaluate-agent
     out: results/fig8/tablev_features_std_resnet128_retina.h5
     inputs: {agent: features_std_resnet128_retina}
-    config: *own
+    config: *primary
     reference: results/fig8/tablev_features_std_resnet128_retina.h5
 
-  # --- the zoo entries ---
+  # --- the zoo entries: seed 0 of each run at its best snapshot ---
   ddpg_resnet64_features:
     run: card
     inputs: {artifact: features_resnet64_retina, evaluations: [tablev_features_resnet64_retina]}
@@ -184,12 +194,14 @@ stages:
         seeds 0, 1, 2, Table V of seed 0)
   ddpg_resnet128_features:
     run: card
-    inputs: {artifact: features_resnet128_fp32, evaluations: [tablev_features_resnet128_fp32]}
+    inputs: {artifact: features_resnet128_retina,
+             evaluations: ["tablev_best_features_resnet128_retina[seed=0]"]}
     config:
+      snapshot: best
       description: >-
-        DDPG on the 128-d features of the zoo's earlier resnet128_retina (fp32, trained without
-        --precise-bn; the network is carried inside this file) + (x, y), 100k steps (Fig. 8;
-        seeds 0, 1, 2, Table V of seed 0)
+        DDPG on the 128-d features of the zoo's resnet128_retina (trained with --precise-bn;
+        the network is carried inside this file) + (x, y), 100k steps (Fig. 8; seeds 0, 1, 2:
+        RESULTS.md has every seed's Table V)
 
   # --- the section's tables in RESULTS.md, from the artifacts this run made (each at its
   # shipped path under out_dir) and the shipped files for the rest: into report.md
@@ -197,9 +209,9 @@ stages:
   report:
     run: report
     inputs:
-      after: [tablev_dynamics, tablev_features_resnet64_retina,
-                     tablev_features_resnet128_retina, tablev_features_uv_resnet64_retina,
-                     tablev_features_resnet64_retina_anyobject, tablev_features_resnet128_fp32,
-                     tablev_features_std_resnet128_retina, resnet128_fp32_test,
-                     resnet128_fp32_tablev]
+      after: [tablev_features_resnet64_retina,
+              tablev_features_resnet128_retina, tablev_best_features_resnet128_retina,
+              tablev_features_uv_resnet64_retina, tablev_features_resnet64_retina_anyobject,
+              tablev_features_resnet128_fp32, tablev_features_std_resnet128_retina,
+              resnet128_fp32_test, resnet128_fp32_tablev]
     config: {sections: [fig8], mode: print, from_run: "${out_dir}"}

@@ -115,7 +115,8 @@ def test_a_best_snapshot_copy_acts_as_that_snapshot_and_says_so(agent, tmp_path)
         assert fh.attrs["snapshot"] == "best" and list(fh["agents"]) == ["seed_3"]
         assert int(fh["agents/seed_3"].attrs["snapshot_step"]) == step
         assert "best" not in fh["agents/seed_3"]
-    assert entry.description.startswith("a test agent. Its agent: seed 3's best snapshot "
-                                         f"({step:,} steps")
+    assert entry.description == "a test agent."
+    card = (tmp_path / entry.card).read_text()
+    assert f"a test agent. Its agent: seed 3's best snapshot ({step:,} steps" in card
     with pytest.raises(ConfigError, match="inference-only copy only"):
         add_model("x", agent, root=tmp_path, snapshot="best", with_training_state=True)

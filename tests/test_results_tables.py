@@ -164,3 +164,52 @@ stages:
     assert oracle in before  # not made by this run: the shipped file's row
     assert (ROOT / "RESULTS.md").read_text() == before
     assert run_plan(plan, decide(plan)) == []
+
+
+def test_fig8_on_every_seed_reads_each_seeds_table_v_and_the_diagnostics(tmp_path, monkeypatch):
+    """Issue #58's Fig. 8 block: a 3-seed training record (with the diagnostics train-agent
+    keeps) and Table V of every seed's final agent and best snapshot give the per-seed table,
+    the targets and, for a seed counted as collapsed, its diagnostics at its best point against
+    the end, and the diagnostics picture is drawn from the shipped record alone."""
+    import json
+    import shutil
+
+    from retinakit.agent.evaluate import EvaluateAgentConfig, evaluate_agent
+    from retinakit.agent.train import TrainAgentConfig, train_agent
+    from retinakit.report import fig8, fig8_seeds
+
+    fig8_dir, algos_dir = tmp_path / "fig8", tmp_path / "algos"
+    monkeypatch.setattr(fig8_seeds, "FIG8", fig8_dir)
+    monkeypatch.setattr(fig8_seeds, "ALGOS", algos_dir)
+    monkeypatch.setattr(fig8_seeds, "COLLAPSE_FIGURE", tmp_path / "collapse.png")
+    monkeypatch.setattr(fig8_seeds, "SETTLED_FROM", 0)
+    assert fig8_seeds.state_run("features_resnet128_retina") is None
+    assert "(not run on seeds 0, 1, 2)" in "\n".join(fig8_seeds.table())
+    agent = tmp_path / "agents" / "features_resnet128_retina.h5"
+    train_agent(TrainAgentConfig(steps=40, seeds=(0, 1, 2), eval_every=20, eval_episodes=1,
+                                 learning_starts=10, torch_threads=1), agent)
+    record = json.loads(fig8.extract(agent, fig8_dir).read_text())
+    assert set(record["diagnostics"]) == {"seed_0", "seed_1", "seed_2"}
+    assert record["diagnostics"]["seed_0"]["steps"] and "q_mean" in record["diagnostics"]["seed_0"]
+    algos_dir.mkdir()
+    for i, seed in enumerate(fig8_seeds.SEEDS):
+        for kind in ("final", "best"):
+            out = fig8_seeds._evaluation_path("features_resnet128_retina", kind, seed)
+            evaluate_agent(EvaluateAgentConfig(agent=str(agent), episodes=1, agent_seed=seed,
+                                               snapshot=kind), show_progress=False, out=out)
+            shutil.copy(out, fig8_seeds._evaluation_path("dynamics", kind, seed))
+        one = {**record, "seeds": {f"seed_{seed}": record["seeds"][f"seed_{seed}"]},
+               "curve": {**record["curve"], "rewards": [record["curve"]["rewards"][i]]},
+               "diagnostics": {f"seed_{seed}": record["diagnostics"][f"seed_{seed}"]}}
+        (algos_dir / f"training_ddpg_seed{seed}.json").write_text(json.dumps(one))
+    rows = fig8_seeds.table()
+    best = next(r for r in rows if "ResNet128" in r and "best snapshot (at" in r)
+    assert best.count("%") == 4 and " ± " in best  # three seeds, and the mean over them
+    measured = [r for r in fig8_seeds.targets() if "ResNet128" in r]
+    assert len(measured) == 2 and all("against" in r and "(seed " in r for r in measured)
+    monkeypatch.setattr(fig8_seeds, "COLLAPSE_DROP", -1e9)  # every seed counts as collapsed
+    text = "\n".join(fig8_seeds.findings())
+    assert text.count("(**collapse**)") == 6 and "Q(s, a)" in text and "->" in text
+    fig8_seeds.figure()
+    assert (tmp_path / "collapse.png").stat().st_size > 10_000
+    assert "not run" not in fig8_seeds.summary_cell("features_resnet128_retina", "best")

@@ -12,6 +12,7 @@ import json
 import statistics
 from pathlib import Path
 
+from retinakit.report import fig8_seeds
 from retinakit.report.blocks import (
     FIGURES,
     ROOT,
@@ -27,29 +28,22 @@ RESULTS = ROOT / "results" / "fig8"
 FIGURE = FIGURES / "fig8_curves.png"
 #: The ResNet128 trainings drawn side by side: batch norm's lag at lr 0.01, and --precise-bn.
 TRAINING_FIGURE = FIGURES / "fig8_resnet128_training.png"
-#: (run name, label) in the order of the paper's Fig. 8 legend, then the extra states.
+#: (run name, label) of the states beyond the paper's three (those: :mod:`.fig8_seeds`, on
+#: every seed), each one run once (its primary seed's Table V); and the ResNet64 features run
+#: from before issue #58 (its primary seed's Table V) until its rerun is evaluated on every seed.
 RUNS = (
-    ("dynamics", "low state (u, v, x, y)"),
-    ("features_resnet64_retina", "ResNet64 features + (x, y) (zoo `resnet64_retina`; the "
+    ("features_resnet64_retina", "ResNet64 features + (x, y), the run before issue #58 (the "
      "agent: zoo `ddpg_resnet64_features`)"),
-    ("features_resnet128_retina", "ResNet128 features + (x, y) (zoo `resnet128_retina`, "
-     "trained with `--precise-bn`)"),
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
     ("features_resnet128_fp32",
-     "ResNet128 features + (x, y), the zoo's earlier ResNet128 (without `--precise-bn`; the "
-     "agent: zoo `ddpg_resnet128_features`)"),
+     "ResNet128 features + (x, y), the zoo's earlier ResNet128 (without `--precise-bn`)"),
     ("features_std_resnet128_retina",
      "the same features standardised (`--standardise-features`) + (x, y)"),
 )
-#: The paper's three states: always in the tables ("(not run)" until they are); the rest once run.
-PAPER_STATES = {name for name, _ in RUNS[:3]}
-#: The runs measured against the issue's features targets (its ResNet64 and ResNet128 rows).
-TARGET_RUNS = ("features_resnet64_retina", "features_resnet128_retina", "features_resnet128_fp32",
-               "features_std_resnet128_retina")
-#: The issue's targets for the features rows (Table V at 100k steps).
-TARGET_REWARD, TARGET_CENTRED, TARGET_OF_LOW = -0.20, 0.95, 0.15
+#: The runs measured against the issue's features targets (the earlier ResNet128's).
+TARGET_RUNS = ("features_resnet128_fp32", "features_std_resnet128_retina")
 
 
 def training_record(agent_path: Path) -> dict:
@@ -59,11 +53,30 @@ def training_record(agent_path: Path) -> dict:
     with h5py.File(agent_path, "r") as fh:
         seeds = {name: {k: float(v) for k, v in fh["agents"][name].attrs.items()}
                  for name in fh["agents"]}
-        return {
+        record = {
             "agent": agent_path.name, "id": str(fh.attrs["id"]), "state": str(fh.attrs["state"]),
             "config": json.loads(fh.attrs["config"]), "seeds": seeds,
             "curve": {k: fh["curve"][k][()].tolist() for k in ("steps", "rewards", "mean", "std")},
         }
+        has_diagnostics = "diagnostics" in fh
+    if has_diagnostics:
+        record["diagnostics"] = {name: _diagnostics_of(agent_path, name) for name in seeds}
+    return record
+
+
+def _diagnostics_of(agent_path: Path, seed_name: str) -> dict:
+    """One seed's training diagnostics as JSON lists (5 significant digits, None for NaN)."""
+    import math
+
+    from retinakit.agent.artifact import read_diagnostics
+    from retinakit.agent.diagnostics import COLUMNS
+
+    table = read_diagnostics(agent_path, int(seed_name.removeprefix("seed_")))
+    out: dict = {"steps": [int(x) for x in table["steps"]], "best_step": table["best_step"]}
+    for column in COLUMNS:
+        out[column] = [None if not math.isfinite(x) else float(f"{x:.5g}")
+                       for x in table[column]]
+    return out
 
 
 def extract(agent_path: Path, out_dir: Path = RESULTS) -> Path:
@@ -91,15 +104,13 @@ def training(name: str) -> dict | None:
 
 
 def table() -> list[str]:
-    lines = ["| state (Table V of the primary seed, 100 episodes x 5 steps) | seeds | steps "
+    lines = ["| more states (Table V of the primary seed, 100 episodes x 5 steps) | seeds | steps "
              "| episode reward | centred | final error | last curve point, mean ± std over seeds "
              "| wall time per seed | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for name, label in RUNS:
         run, ev = training(name), read_evaluation(RESULTS / f"tablev_{name}.h5")
         if run is None or ev is None:
-            if name in PAPER_STATES:
-                lines.append(f"| {label} | (not run) | | | | | | | |")
             continue
         m, seeds = ev["metrics"], run["seeds"]
         walls = ", ".join(f"{s['wall_s'] / 60:.1f}" for s in seeds.values())
@@ -115,36 +126,34 @@ def table() -> list[str]:
 
 
 def targets() -> list[str]:
-    low = read_evaluation(RESULTS / "tablev_dynamics.h5")
-    lines = ["| target (issue #14) | wanted | measured | met |", "| --- | --- | --- | --- |"]
+    """The earlier ResNet128's runs against issue #58's targets: the low state's reference is
+    its mean over seeds (:mod:`.fig8_seeds`), the same kind of agent."""
+    low = fig8_seeds.state_run("dynamics")
+    lines = ["| the earlier ResNet128's runs: target (issue #58) | wanted | measured | met |",
+             "| --- | --- | --- | --- |"]
     for name, label in RUNS:
         if name not in TARGET_RUNS:
             continue
-        ev = read_evaluation(RESULTS / f"tablev_{name}.h5")
-        if (ev is None or low is None) and name not in PAPER_STATES:
-            continue
-        if ev is None or low is None:
-            lines.append(f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, "
-                         f"within {TARGET_OF_LOW:.0%} of the low state | (not run) | |")
-            continue
-        lines.append(_target_row(label, ev["metrics"], low["metrics"]))
-        best = read_evaluation(RESULTS / f"tablev_best_{name}.h5")
-        if best is not None:
-            step = best["metrics"]["snapshot_step"]
-            lines.append(_target_row(f"{label}: its best snapshot ({step:,} steps)",
-                                     best["metrics"], low["metrics"]))
-    return lines
+        for prefix, kind in (("tablev_", "final"), ("tablev_best_", "best")):
+            ev = read_evaluation(RESULTS / f"{prefix}{name}.h5")
+            over = None if low is None else fig8_seeds._over_seeds(low["tablev"][kind])
+            if ev is None or over is None:
+                continue
+            row = label if kind == "final" else (
+                f"{label}: its best snapshot ({ev['metrics']['snapshot_step']:,} steps)")
+            lines.append(_target_row(row, ev["metrics"], float(over[0].mean())))
+    return lines if len(lines) > 2 else []
 
 
-def _target_row(label: str, m: dict, lm: dict) -> str:
-    """One row of the targets table: Table V metrics ``m`` against the low state's ``lm``."""
-    gap = (lm["mean_reward"] - m["mean_reward"]) / abs(lm["mean_reward"])
-    ok = (m["mean_reward"] >= TARGET_REWARD and m["success_rate"] >= TARGET_CENTRED
-          and gap <= TARGET_OF_LOW)
-    return (f"| {label} | >= {TARGET_REWARD}, >= {TARGET_CENTRED:.0%} centred, within "
-            f"{TARGET_OF_LOW:.0%} of the low state | {m['mean_reward']:.3f}, "
-            f"{m['success_rate']:.0%}, {gap:+.0%} against {lm['mean_reward']:.3f} "
-            f"| {'yes' if ok else '**no**'} |")
+def _target_row(label: str, m: dict, low_reward: float) -> str:
+    """One row of the targets table: Table V metrics ``m`` against the low state's mean reward."""
+    reward, centred, of_low = (fig8_seeds.TARGET_REWARD, fig8_seeds.TARGET_CENTRED,
+                               fig8_seeds.TARGET_OF_LOW)
+    gap = (low_reward - m["mean_reward"]) / abs(low_reward)
+    ok = m["mean_reward"] >= reward and m["success_rate"] >= centred and gap <= of_low
+    return (f"| {label} | >= {reward}, >= {centred:.0%} centred, within {of_low:.0%} of the low "
+            f"state | {m['mean_reward']:.3f}, {m['success_rate']:.0%}, {gap:+.0%} against "
+            f"{low_reward:.3f} | {'yes' if ok else '**no**'} |")
 
 
 def best_snapshots() -> list[str]:
@@ -183,7 +192,6 @@ NETWORKS = (
 #: The network behind each features run: its Fig. 4 test evaluation in :data:`NETWORKS`.
 NETWORK_OF = {
     "features_resnet64_retina": "zoo/vision_resnet64_retina.h5",
-    "features_resnet128_retina": "zoo/vision_resnet128_retina.h5",
     "features_resnet128_fp32": "resnet128/fp32_vision_test.h5",
     "features_std_resnet128_retina": "resnet128/fp32_vision_test.h5",
 }
@@ -304,12 +312,14 @@ def training_histories() -> list[tuple[str, dict]]:
 
 
 def markdown() -> str:
-    drawn = any(training(name) for name, _ in RUNS)  # figure() draws it from the same files
+    # figure() draws it from the same files
+    drawn = fig8_seeds.curves() or any(training(name) for name, _ in RUNS)
     picture = [f"![Fig. 8]({FIGURE.relative_to(ROOT)})", ""] if drawn else []
     if training_histories():  # training_figure() draws it from the same files
         picture += [f"![ResNet128 training]({TRAINING_FIGURE.relative_to(ROOT)})", ""]
-    return "\n".join(["", made_by(EXPERIMENT), "", *table(), "", *best_snapshots(), *targets(),
-                      "", *networks(), "", *findings(), *batchnorm_lag(), *picture])
+    return "\n".join(["", made_by(EXPERIMENT), "", *fig8_seeds.markdown(), *table(), "",
+                      *best_snapshots(), *targets(), "", *networks(), "", *findings(),
+                      *batchnorm_lag(), *picture])
 
 
 def training_figure() -> None:
@@ -346,7 +356,9 @@ def figure() -> None:
     """Fig. 8: mean noiseless episode reward against steps, ± std over seeds, per state; and
     :func:`training_figure`."""
     training_figure()
-    if not any(training(name) for name, _ in RUNS):
+    fig8_seeds.figure()
+    paper = fig8_seeds.curves()
+    if not paper and not any(training(name) for name, _ in RUNS):
         return  # nothing trained yet
     import matplotlib
 
@@ -355,13 +367,15 @@ def figure() -> None:
     import numpy as np
 
     fig, ax = plt.subplots(figsize=(8, 4.5), layout="constrained")
+    drawn = [(label, steps, rewards.mean(axis=0), rewards.std(axis=0), len(rewards))
+             for label, steps, rewards in paper]
     for name, label in RUNS:
         run = training(name)
-        if run is None:
-            continue
-        steps = np.asarray(run["curve"]["steps"])
-        mean, std = np.asarray(run["curve"]["mean"]), np.asarray(run["curve"]["std"])
-        n = len(run["seeds"])
+        if run is not None:
+            drawn.append((label, np.asarray(run["curve"]["steps"]),
+                          np.asarray(run["curve"]["mean"]), np.asarray(run["curve"]["std"]),
+                          len(run["seeds"])))
+    for label, steps, mean, std, n in drawn:
         seeds = f"{n} seeds" if n > 1 else "one seed"
         (line,) = ax.plot(steps, mean, label=f"{label.replace('`', '')} ({seeds})")
         if n > 1:

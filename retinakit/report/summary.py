@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from retinakit.report import algos, any_object, fig8, paper_camera, table5, tracking, why_retina
+from retinakit.report import algos, any_object, fig8, fig8_seeds, paper_camera, table5, tracking
 from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation, source
 
 
@@ -70,29 +70,18 @@ def _paper_camera() -> tuple[str, str, str, str]:
             "; ".join(cells), paper_camera.EXPERIMENT)
 
 
-def _why_retina() -> tuple[str, str, str, str]:
-    cells = []
-    for task in why_retina.TASKS:
-        parts = []
-        for kind, _ in why_retina.FRONT_ENDS:
-            m = _run(f"{why_retina.RESULTS.name}/{task}/tablev_{kind}.h5")
-            if m is not None:
-                parts.append(f"{kind} {m['mean_reward']:.3f} ({m['success_rate']:.0%})")
-        if parts:
-            cells.append(f"{task}: " + ", ".join(parts))
-    return ("Where the retina beats a plain downscale and a centre crop at the same pixel budget "
-            "(small cubes, look-alikes, clutter; 320x200, 8k retina; Table V reward, centred)",
-            "motivated, not measured",
-            "; ".join(cells) if cells else "(not run)", why_retina.EXPERIMENT)
-
-
 def _fig8() -> tuple[str, str, str, str]:
-    features = _run("fig8/tablev_features_resnet64_retina.h5")
-    low = _run("fig8/tablev_dynamics.h5")
-    return ("DDPG learns from ResNet features + (x, y) (Fig. 8, 100k steps)",
-            "all three states learn; the low state slightly ahead",
-            f"ResNet64 features: {_episodes(features)}; the low state, same seeds: "
-            f"{_episodes(low)}", fig8.EXPERIMENT)
+    cells = []
+    for name, label in (("features_resnet64_retina", "ResNet64 features"),
+                        ("features_resnet128_retina", "ResNet128 features"),
+                        ("dynamics", "the low state, the same seeds")):
+        if fig8_seeds.state_run(name) is not None:
+            cells.append(f"{label}: {fig8_seeds.summary_cell(name, 'best')}")
+        elif (earlier := _run(f"fig8/tablev_{name}.h5")) is not None:  # one seed, final agent
+            cells.append(f"{label} (seed 0's final agent): {_episodes(earlier)}")
+    return ("DDPG learns from ResNet features + (x, y) (Fig. 8, 100k steps; Table V of each "
+            "seed's best snapshot)", "all three states learn; the low state slightly ahead",
+            "; ".join(cells), fig8.EXPERIMENT)
 
 
 def _any_object() -> tuple[str, str, str, str]:
@@ -139,8 +128,7 @@ def _algorithms() -> tuple[str, str, str, str]:
 
 #: The claims, in the order of RESULTS.md's sections.
 CLAIMS: tuple[Callable[[], tuple[str, str, str, str]], ...] = (
-    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _why_retina, _any_object, _tracking,
-    _algorithms)
+    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking, _algorithms)
 
 
 def markdown() -> str:

@@ -177,7 +177,10 @@ def _best_snapshot_note(checkpoint: Path, description: str) -> str:
     note = (f"Its agent: seed {seed}'s best snapshot ({step:,} steps, noiseless evaluation "
             f"{reward:.3f}; SB3 EvalCallback's best_model), not the agent at the end of "
             "training.")
-    return f"{description.rstrip()} {note}".strip()
+    text = description.rstrip()
+    if text and not text.endswith("."):
+        text += "."
+    return f"{text} {note}".strip()
 
 
 def add_model(
@@ -195,7 +198,7 @@ def add_model(
     An agent is copied inference-only (:func:`retinakit.agent.artifact.slim_copy`: what acting
     needs, a few MB) unless ``with_training_state`` (every seed's whole SB3 model).
     ``snapshot="best"``: the copy's agent is the primary seed's best noiseless-evaluation
-    snapshot (SB3 EvalCallback's ``best_model``), and the description says so.
+    snapshot (SB3 EvalCallback's ``best_model``), and the card says so after the description.
 
     A vision model on retina images carries its retina into the zoo (``retina``: the retina
     artifact to carry when the recorded one is not available, e.g. rebuilt with ``retinakit
@@ -205,6 +208,7 @@ def add_model(
     folder = zoo_dir(root) / name
     folder.mkdir(parents=True, exist_ok=True)
     checkpoint = folder / f"{name}.h5"
+    card_text = description  # the card's opening: the description, and which snapshot
     require(snapshot == "final" or (info.kind == "agent" and not with_training_state),
             "snapshot best: an agent's inference-only copy only (not with --with-training-state)")
     if info.kind == "agent" and not with_training_state:
@@ -212,7 +216,7 @@ def add_model(
 
         slim_copy(artifact, checkpoint, snapshot=snapshot)
         if snapshot == "best":
-            description = _best_snapshot_note(checkpoint, description)
+            card_text = _best_snapshot_note(checkpoint, description)
     else:
         _slim_copy(artifact, checkpoint)
     if info.kind == "vision_model":
@@ -222,7 +226,7 @@ def add_model(
         seal(fh)
     card = folder / "README.md"
     evals = [Path(p) for p in evaluations]
-    model_card(artifact, evals, name=name, out=card, description=description)
+    model_card(artifact, evals, name=name, out=card, description=card_text)
     keep_replay_section(card, name, info.kind)
     entry = ZooEntry(
         name=name,
@@ -266,7 +270,10 @@ def refresh_card(name: str, root: str | os.PathLike | None = None) -> Path:
     keep = ["Evaluation", "Compute"]
     if any(record.get("id") not in recorded for record in info.parents):
         keep.append("Training data")
-    model_card(checkpoint, name=name, out=card, description=entry.description,
+    with h5py.File(checkpoint, "r") as fh:
+        best = fh.attrs.get("snapshot") == "best"
+    text = _best_snapshot_note(checkpoint, entry.description) if best else entry.description
+    model_card(checkpoint, name=name, out=card, description=text,
                kept_sections={k: old[k] for k in keep if k in old})
     keep_replay_section(card, name, entry.kind)
     return card
