@@ -301,6 +301,9 @@ _SCHEMAS: tuple[KindSchema, ...] = (
                when="files of recent retinakits"),
          Entry("training_state", "False in an inference-only file", "bool",
                when="inference-only files"),
+         Entry("snapshot", '"best": each seed\'s agent is its best snapshot (its group\'s '
+               "attributes step, snapshot_step, eval_reward; `zoo add --snapshot best`)", "str",
+               when="best-snapshot copies"),
          Entry("parent_summaries", "what a zoo card shows of each parent", "JSON",
                when="zoo copies")),
         "the vision model, for features states; none otherwise",
