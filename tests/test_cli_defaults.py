@@ -33,6 +33,7 @@ STAGES = {
     "export": ["retinakit.zoo.export:ExportConfig"],
     "export-dataset": ["retinakit.dataset_formats.export:DatasetExportConfig"],
     "scene": ["retinakit.sim.config:HandEyeConfig"],
+    "zoo add": ["retinakit.experiments.stages:ZooCardConfig"],
 }
 
 #: Options named like a config field whose command-line form differs from the field's type

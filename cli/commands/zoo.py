@@ -12,7 +12,10 @@ from rich.text import Text
 
 from retinakit.zoo.replay import REPLAY_EPISODES
 from retinakit_cli.app import handle_errors, out_console
-from retinakit_cli.stage_options import register_stage
+from retinakit_cli.stage_options import field_option, register_stage
+
+#: zoo add's settings (a card stage's config).
+_CARD = "retinakit.experiments.stages:ZooCardConfig"
 
 zoo_app = typer.Typer(
     help="The model zoo: list, fetch, add and push (Hugging Face model folders) reference models.",
@@ -135,18 +138,19 @@ def zoo_add(
     evaluation: list[Path] = typer.Option(
         None, "--evaluation", "-e", help="Evaluation artifacts (repeatable)."
     ),
-    description: str = typer.Option("", help="One line describing the model."),
+    description: str = field_option(_CARD, "description", "--description",
+                                    help="One line describing the model."),
     root: Path = typer.Option(None, help="Zoo folder (default: the shipped model_cards/)."),
     retina: Path = typer.Option(None, "--retina",
                                 help="vision_model: the retina to carry into the zoo when the "
                                      "recorded one is not available."),
-    with_training_state: bool = typer.Option(
-        False, "--with-training-state",
+    with_training_state: bool = field_option(
+        _CARD, "with_training_state", "--with-training-state",
         help="agent: keep every seed's whole SB3 model (critic, targets, optimisers); by "
              "default the zoo copy is inference-only (the primary seed's actor and normaliser, "
              "and a features agent's vision model)."),
-    snapshot: str = typer.Option(
-        "final", "--snapshot",
+    snapshot: str = field_option(
+        _CARD, "snapshot", "--snapshot",
         help="agent: the zoo copy's agent: the primary seed's agent at the end of training "
              "(final) or its best snapshot (best: its best noiseless evaluation in training, "
              "SB3 EvalCallback's best_model; the card says which)."),
