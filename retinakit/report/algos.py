@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from retinakit.report.blocks import FIGURES, ROOT, Block, read_evaluation, source_glob
+from retinakit.report.fig8_seeds import over_seeds
 
 RUNS = ROOT / "results" / "algos"
 EXPERIMENT = "algos.yaml"
@@ -98,11 +99,6 @@ def curves(runs: Path | None = None) -> tuple[list[str], dict[str, list[np.ndarr
     return lines, by_algo, steps_of, tablev
 
 
-def _over_seeds(metrics: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    return (np.array([m["mean_reward"] for m in metrics]),
-            np.array([m["success_rate"] for m in metrics]))
-
-
 def verdict(tablev: dict[str, dict]) -> list[str]:
     """Each algorithm's Table V over its seeds (mean ± std of the seeds' rewards, their
     centred rates) against the reference's: "within DDPG's spread or better" when its mean
@@ -115,13 +111,13 @@ def verdict(tablev: dict[str, dict]) -> list[str]:
             metrics = tablev[algo][which]
             if not metrics:
                 continue
-            rewards, centred = _over_seeds(metrics)
+            rewards, centred = over_seeds(metrics)
             text = f"{rewards.mean():.3f} ± {rewards.std():.3f}"
             rates = ", ".join(f"{c:.0%}" for c in centred)
             if algo == REFERENCE or not ref.get(which):
                 against = "(the reference)" if algo == REFERENCE else "-"
             else:
-                ref_rewards, _ = _over_seeds(ref[which])
+                ref_rewards, _ = over_seeds(ref[which])
                 floor = ref_rewards.mean() - ref_rewards.std()
                 against = (f"{'within or better' if rewards.mean() >= floor else 'worse'} "
                            f"(DDPG {ref_rewards.mean():.3f} ± {ref_rewards.std():.3f}; "
@@ -158,7 +154,7 @@ def _observations(tablev: dict[str, dict], by_algo: dict[str, list[np.ndarray]],
     out.append(f"- Every agent centres: {min(centred):.0%} of episodes or more, final agents "
                "and best snapshots alike; the algorithms differ in how close they end (the "
                "reward), not in whether they centre.")
-    ref = _over_seeds(tablev[REFERENCE]["final"])[0].mean()
+    ref = over_seeds(tablev[REFERENCE]["final"])[0].mean()
     for algo in sorted(by_algo, key=lambda a: (a != REFERENCE, a)):
         mean = np.asarray(by_algo[algo]).mean(axis=0)
         peak = int(np.argmax(mean))
@@ -166,8 +162,8 @@ def _observations(tablev: dict[str, dict], by_algo: dict[str, list[np.ndarray]],
                    f"({int(steps_of[algo][peak]):,} steps) and ends at {mean[-1]:.3f}: "
                    f"{mean[peak] - mean[-1]:.3f} lost late in training.")
     for algo in sorted(a for a in tablev if a != REFERENCE):
-        final = _over_seeds(tablev[algo]["final"])[0] if tablev[algo]["final"] else None
-        best = _over_seeds(tablev[algo]["best"])[0] if tablev[algo]["best"] else None
+        final = over_seeds(tablev[algo]["final"])[0] if tablev[algo]["final"] else None
+        best = over_seeds(tablev[algo]["best"])[0] if tablev[algo]["best"] else None
         if final is None or best is None:
             continue
         late = np.asarray(by_algo[algo])[:, steps_of[algo] >= 50_000]

@@ -136,7 +136,7 @@ def targets() -> list[str]:
             continue
         for prefix, kind in (("tablev_", "final"), ("tablev_best_", "best")):
             ev = read_evaluation(RESULTS / f"{prefix}{name}.h5")
-            over = None if low is None else fig8_seeds._over_seeds(low["tablev"][kind])
+            over = None if low is None else fig8_seeds.over_seeds(low["tablev"][kind])
             if ev is None or over is None:
                 continue
             row = label if kind == "final" else (

@@ -94,7 +94,9 @@ def _cell(m: dict | None) -> str:
     return "-" if m is None else f"{m['mean_reward']:.3f}, {m['success_rate']:.0%}"
 
 
-def _over_seeds(metrics: list[dict | None]) -> tuple[np.ndarray, np.ndarray] | None:
+def over_seeds(metrics: list[dict | None]) -> tuple[np.ndarray, np.ndarray] | None:
+    """The Table V rewards and centred rates of a list of seeds' metrics (None where one is
+    missing)."""
     if any(m is None for m in metrics):
         return None
     return (np.array([m["mean_reward"] for m in metrics]),
@@ -117,7 +119,7 @@ def table() -> list[str]:
         for kind, kind_label in KINDS:
             metrics = run["tablev"][kind]
             cells = " | ".join(_cell(m) for m in metrics)
-            over = _over_seeds(metrics)
+            over = over_seeds(metrics)
             mean = ("-" if over is None else
                     f"{over[0].mean():.3f} ± {over[0].std():.3f} | {over[1].mean():.0%}")
             if over is None:
@@ -139,8 +141,8 @@ def targets() -> list[str]:
     for name, label in STATES[1:]:
         run = state_run(name)
         for kind, kind_label in KINDS:
-            over = None if run is None else _over_seeds(run["tablev"][kind])
-            low_over = None if low is None else _over_seeds(low["tablev"][kind])
+            over = None if run is None else over_seeds(run["tablev"][kind])
+            low_over = None if low is None else over_seeds(low["tablev"][kind])
             if over is None or low_over is None:
                 lines.append(f"| {label} | {kind_label} | (not measured) | | |")
                 continue
@@ -269,7 +271,7 @@ def markdown() -> list[str]:
 def summary_cell(name: str, kind: str) -> str:
     """Table V of a state over :data:`SEEDS` (one ``kind`` of agent) in a few words."""
     run = state_run(name)
-    over = None if run is None else _over_seeds(run["tablev"][kind])
+    over = None if run is None else over_seeds(run["tablev"][kind])
     if over is None:
         return "(not run on every seed)"
     return (f"{over[0].mean():.3f} ± {over[0].std():.3f} over {len(SEEDS)} seeds, "
