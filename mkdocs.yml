@@ -63,6 +63,7 @@ nav:
       - The zoo: concepts/zoo.md
       - Experiments: concepts/experiments.md
       - The object's centre: concepts/object-centre.md
+      - Why a retina: concepts/why-retina.md
       - Design: design.md
   - Results: results.md
   - Reference:

@@ -44,6 +44,15 @@ def object_scale_option(ref: str = _ENV, panel: str = SCENE_PANEL) -> Any:
                         help="Uniform scale of a URDF or mesh file given to --object.")
 
 
+def task_option(ref: str, panel: str = SCENE_PANEL) -> Any:
+    """``--task``: a task variant of the scene (``retinakit.sim.tasks``)."""
+    return field_option(
+        ref, "task", "--task", rich_help_panel=panel,
+        help="A task variant (its preset of scene options, retinakit.sim.tasks): paper, small "
+             "(1.2-3 cm cubes), lookalike (3 look-alike cubes, the target told apart by a fine "
+             "checker mark), clutter (cluttered textured tables).")
+
+
 def label_centre_option(ref: str = _ENV, panel: str = SCENE_PANEL) -> Any:
     """``--label-centre``: which point of an object its label, reward and "centred" follow."""
     return field_option(

@@ -171,7 +171,7 @@ _VISION_ATTRIBUTES: tuple[Entry, ...] = (
     Entry("architecture", 'the network, e.g. "resnet64", "resnet64_coord_spatial_offset"', "str"),
     Entry("feature_dim", "the length of its feature vector", "int"),
     Entry("n_parameters", "trainable parameters", "int"),
-    Entry("transform", '"retina" or "downscale": what made its input images', "str"),
+    Entry("transform", '"retina", "downscale" or "crop": what made its input images', "str"),
     Entry("cortical_height", "the input image height", "int"),
     Entry("cortical_width", "the input image width", "int"),
     Entry("cortical_scale", "the cortical scale of its data", "float"),
@@ -219,7 +219,8 @@ _SCHEMAS: tuple[KindSchema, ...] = (
         "N rows, Hc x Wc cortical images",
         (Entry("cortical", "the cortical (or downscaled) images, RGB", "uint8", "(N, Hc, Wc, 3)"),
          _CAMERA_GROUP, *_LABELS),
-        (Entry("transform", '"retina" or "downscale"', "str"),
+        (Entry("transform", '"retina", "downscale" or "crop" (the frame\'s centre window)',
+               "str"),
          Entry("cortical_height", "Hc", "int"),
          Entry("cortical_width", "Wc", "int"),
          Entry("cortical_scale", "the cortical size factor", "float"),
@@ -322,6 +323,8 @@ _SCHEMAS: tuple[KindSchema, ...] = (
                when='subject "vision_model"'),
          Entry("eccentricity/*", "edges, count, mean_error_uv, mean_error_px per bin of the "
                "target's |(u, v)|", "", when='subject "vision_model"'),
+         Entry("objects", "each test row's labels/object (what the target was)", "bytes",
+               "(N,)", when='subject "vision_model", data with labels/object'),
          Entry("history/*", "the model's training history (epoch, lr, train_loss, val_loss, "
                "seconds)", "float64", when='subject "vision_model"'),
          Entry("episode_rewards", "one reward per episode", "float32", "(N,)",

@@ -10,6 +10,11 @@ import pytest
 from tests.cli_entry import use_checkout_cli
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+# A test that asks torch for 2 threads (tests/test_threads.py) shares the 2 cores with the other
+# xdist worker: OpenMP's spinning waits then burn a core each for every descheduled thread
+# (test_threads.py: 46 s of CPU instead of 6 with other work beside it). Threads that sleep
+# while they wait compute the same bits (this and subprocesses: read when torch loads).
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 use_checkout_cli()  # `import retinakit_cli` loads this checkout's cli/ (see tests/cli_entry.py)
 
 #: A folder of RetinaVision's data files (ret50k_loc.pkl, 8k_loc.pkl, 50k_tessellation.mat,

@@ -1,4 +1,4 @@
-"""retinakit convert: images -> cortical artifacts (retina and downscale), resume, refusals."""
+"""retinakit convert: images -> cortical artifacts (retina, downscale, crop), resume, refusals."""
 
 from __future__ import annotations
 
@@ -225,6 +225,33 @@ def test_downscale_baseline_like_cortical(tmp_path, images_file, retina_file):
                                   transform="downscale", size=(20, 10)), show_progress=False)
     with open_artifact(sized) as f:
         assert f["cortical"].shape == (N, 10, 20, 3)
+
+
+def test_centre_crop_front_end_same_budget_as_cortical(tmp_path, images_file, retina_file):
+    """convert --crop --like CORTICAL: the frame's centre window at full resolution, pixel
+    for pixel, with the cortical image's shape (the same pixel budget); too large a window is
+    refused in one line."""
+    from retinakit.data.convert import plain_frames
+    from retinakit.vision.data import CorticalData
+
+    cort = convert(ConvertConfig(images=str(images_file), retina=str(retina_file),
+                                 out=str(tmp_path / "c.h5")), show_progress=False)
+    crop = convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "k.h5"),
+                                 transform="crop", like=str(cort)), show_progress=False)
+    with open_artifact(crop) as f, open_artifact(cort) as c, open_artifact(images_file) as src:
+        assert f.attrs["transform"] == "crop"
+        assert f["cortical"].shape == c["cortical"].shape  # the same pixel budget
+        hc, wc = c["cortical"].shape[1:3]
+        assert hc * wc < H * W
+        y0, x0 = (H - hc) // 2, (W - wc) // 2
+        np.testing.assert_array_equal(f["cortical"][3], src["images"][3][y0:y0 + hc, x0:x0 + wc])
+    with CorticalData(str(crop)) as data:  # a training reads it as any cortical artifact
+        assert data.meta.transform == "crop"
+    frames = np.arange(2 * 6 * 8 * 3, dtype=np.uint8).reshape(2, 6, 8, 3)
+    np.testing.assert_array_equal(plain_frames(frames, "crop", (4, 2)), frames[:, 2:4, 2:6])
+    with pytest.raises(ConfigError, match="does not fit"):
+        convert(ConvertConfig(images=str(images_file), out=str(tmp_path / "x.h5"),
+                              transform="crop", size=(W + 2, H)), show_progress=False)
 
 
 def test_bad_options_refused(tmp_path, images_file, retina_file):

@@ -8,7 +8,6 @@ aside)."""
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import json
 from pathlib import Path
@@ -19,12 +18,12 @@ import pytest
 
 from retinakit.artifacts import RUN_ONLY_KEYS, read_info
 from retinakit.experiments import build_plan, load_experiment
-from retinakit.experiments.plan import Instance, compared_config, config_changes
+from retinakit.experiments.plan import compared_config, config_changes
 from retinakit.sim.centre import LEGACY_LABEL_CENTRE
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The experiments behind RESULTS.md and the zoo.
-RECIPES = ("table5", "fig8", "paper_camera", "any_object", "tracking", "algos")
+RECIPES = ("table5", "fig8", "paper_camera", "why_retina", "any_object", "tracking", "algos")
 
 #: What the code did before an option existed, where that is not the option's default today:
 #: an artifact that records no such key was made so, and its stage must say so (each is said
@@ -44,17 +43,9 @@ NOT_STAGES = {
     "results/anyobject/stereo_probe.json": "a probe (git: scripts/anyobject_stereo_probe.py)",
     "results/batchnorm_lag/resnet128_lr0.01.json": "a probe (git: scripts/batchnorm_lag.py)",
     "results/tracking/bench_loop.json": "retinakit bench loop --steps 60 --json",
+    "results/why_retina/costs.json": "python -m retinakit.report.why_retina costs",
+    "results/why_retina/examples.h5": "python -m retinakit.report.why_retina examples",
 }
-
-
-def _resolved_reference(inst: Instance, exp: Any) -> str | None:
-    """The stage's ``reference`` with this instance's grid values interpolated."""
-    from omegaconf import OmegaConf
-
-    conf = copy.deepcopy(exp.conf)
-    if inst.grid:
-        conf.grid = {**exp.grid, **inst.grid}
-    return OmegaConf.select(conf, f"stages.{inst.spec.name}.reference")
 
 
 def _recorded(path: str) -> tuple[dict[str, Any], str]:
@@ -79,7 +70,8 @@ def plans():
         for name in RECIPES:
             exp = load_experiment(Path("experiments") / f"{name}.yaml")
             plan = build_plan(exp)
-            refs = [(inst, _resolved_reference(inst, exp)) for inst in plan.instances.values()]
+            # the planner's own resolution of each stage's reference (grid values filled in)
+            refs = [(inst, inst.reference) for inst in plan.instances.values()]
             found[name] = (exp, plan, [(i, r) for i, r in refs if r])
         return found
     finally:
@@ -173,7 +165,7 @@ def test_every_artifact_the_report_reads_is_made_by_an_experiment(plans, monkeyp
     monkeypatch.setattr(h5py.File, "__init__", h5_init)
     monkeypatch.setattr(Path, "read_text", text)
     report(ReportConfig(mode="print", sections=["summary", "table5", "fig8", "paper_camera",
-                                                 "any_object", "tracking"]))
+                                                 "why_retina", "any_object", "tracking"]))
     monkeypatch.undo()
     read.discard("model_cards/zoo.json")
     assert len(read) > 100

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -62,27 +63,51 @@ SB3_ALONE = textwrap.dedent(
 )
 
 
-def run_sb3_alone(algo: str, folder: Path, name: str, out: Path) -> dict:
+ALGOS = ("ddpg", "td3", "sac")
+
+
+def run_sb3_alone(runs: list[tuple[str, Path, str, Path]]) -> list[dict]:
+    """SB3_ALONE for each (algo, folder, name, out), one after another in one fresh
+    interpreter (each in a namespace of its own, as a process of its own would give it)."""
+    script = "import sys\n" + "".join(
+        f"sys.argv = ['sb3_alone', {algo!r}, {str(folder)!r}, {name!r}, {str(out)!r}]\n"
+        f"exec(compile(SB3_ALONE, 'sb3_alone', 'exec'), {{'__name__': '__main__'}})\n"
+        for algo, folder, name, out in runs)
     env = {**os.environ, "PYTHONPATH": str(ROOT), "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(
-        [sys.executable, "-c", SB3_ALONE, algo, str(folder), name, str(out)],
-        capture_output=True, text=True, env=env, cwd=folder, timeout=300,
+        [sys.executable, "-c", f"SB3_ALONE = {SB3_ALONE!r}\n{script}"],
+        capture_output=True, text=True, env=env, cwd=runs[0][1], timeout=300,
     )
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return dict(np.load(out))
+    return [dict(np.load(out)) for *_, out in runs]
 
 
-@pytest.mark.parametrize("algo", ["ddpg", "td3", "sac"])
-def test_sb3_export_runs_under_sb3_alone_with_retinakits_actions(algo, tmp_path):
-    agent_path = train_agent(tiny_config(algo=algo, steps=300, eval_every=300),
-                             tmp_path / "agent.h5", show_progress=False, plot=False).path
-    folder = tmp_path / "exported"
-    result = export_model(ExportConfig(artifact=str(agent_path), format="sb3", out=str(folder)))
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    """Per algorithm: a tiny trained agent, its SB3 export, and what SB3 alone made of it (one
+    fresh interpreter runs the three: an interpreter's start is most of such a check)."""
+    found = {}
+    for algo in ALGOS:
+        folder = tmp_path_factory.mktemp(f"sb3_{algo}")
+        agent_path = train_agent(tiny_config(algo=algo, steps=300, eval_every=300),
+                                 folder / "agent.h5", show_progress=False, plot=False).path
+        result = export_model(ExportConfig(artifact=str(agent_path), format="sb3",
+                                           out=str(folder / "exported")))
+        found[algo] = (agent_path, result)
+    runs = [(algo, result.path.parent, "agent", agent_path.parent / "sb3.npz")
+            for algo, (agent_path, result) in found.items()]
+    got = run_sb3_alone(runs)
+    return {algo: (*found[algo], g) for algo, g in zip(ALGOS, got, strict=True)}
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_sb3_export_runs_under_sb3_alone_with_retinakits_actions(algo, exported):
+    agent_path, result, got = exported[algo]
+    folder = agent_path.parent / "exported"
     assert result.path == folder / "agent.zip" and result.max_abs_diff <= 1e-5
     assert [p.name for p in result.extras] == ["vecnormalize.pkl", "env_kwargs.json"]
     assert result.card.exists()
     assert json.loads((folder / "env_kwargs.json").read_text())["observation"] == "dynamics"
-    got = run_sb3_alone(algo, folder, "agent", tmp_path / "sb3.npz")
     assert str(got["policy"]) == ("PaperSACPolicy" if algo == "sac" else "PaperPolicy")
     agent = load(agent_path)
     expected = agent.predict(got["raw"])[0]
@@ -91,9 +116,8 @@ def test_sb3_export_runs_under_sb3_alone_with_retinakits_actions(algo, tmp_path)
     assert len({tuple(np.round(s, 5)) for s in got["raw"]}) > 1
 
 
-def test_sb3_export_of_a_features_agent_is_refused(tmp_path):
-    agent_path = train_agent(tiny_config(steps=100, eval_every=100), tmp_path / "a.h5",
-                             show_progress=False, plot=False).path
+def test_sb3_export_of_a_features_agent_is_refused(exported, tmp_path):
+    agent_path = Path(shutil.copy(exported["ddpg"][0], tmp_path / "a.h5"))
     with h5py.File(agent_path, "a") as fh:  # as a features agent records itself
         fh.attrs["state"] = "features"
     with pytest.raises(ConfigError, match="--format sb3 exports dynamics agents"):
@@ -102,9 +126,8 @@ def test_sb3_export_of_a_features_agent_is_refused(tmp_path):
     assert not (tmp_path / "x" / "a.zip").exists()
 
 
-def test_cli_export_sb3(tmp_path):
-    agent_path = train_agent(tiny_config(algo="td3", steps=100, eval_every=100),
-                             tmp_path / "a.h5", show_progress=False, plot=False).path
+def test_cli_export_sb3(exported, tmp_path):
+    agent_path = shutil.copy(exported["td3"][0], tmp_path / "a.h5")
     res = runner.invoke(app, ["export", str(agent_path), "--format", "sb3", "--out",
                               str(tmp_path / "e")])
     assert res.exit_code == 0, res.output

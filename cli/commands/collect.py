@@ -27,6 +27,7 @@ from retinakit_cli.scene_options import (
     parse_colour_option,
     parse_factors,
     table_option,
+    task_option,
 )
 from retinakit_cli.stage_options import (
     config_option,
@@ -76,6 +77,7 @@ def collect_command(
                                  help="egl, tiny or auto (EGL with a TinyRenderer fallback)."),
     object_scale: float = object_scale_option(_C),
     label_centre: str = label_centre_option(_C),
+    task: str = task_option(_C),
     colour: str = colour_option(),
     randomise: str = typer.Option(
         None, "--randomise", rich_help_panel=SCENE_PANEL,
@@ -148,7 +150,7 @@ def collect_command(
     taken = {**retina_layer(retina), **like_layer(like)}
     flags = dict(n=n, seed=seed, width=width, height=height, renderer=renderer,
                  object=object_, object_scale=object_scale, label_centre=label_centre,
-                 colour=parse_colour_option(colour), randomise=parse_factors(randomise),
+                 task=task, colour=parse_colour_option(colour), randomise=parse_factors(randomise),
                  table=table, episode_length=episode_length, arm_mesh=arm_mesh,
                  noise_sigma=noise_sigma, policy=None if policy is None else str(policy),
                  policy_fraction=policy_fraction, policy_noise_sigma=policy_noise,

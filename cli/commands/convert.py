@@ -15,6 +15,7 @@ from retinakit_cli.backend_options import (
     task_cpus_option,
 )
 from retinakit_cli.output_options import force_option, on_existing, restart_option, resume_option
+from retinakit_cli.panels import BASELINE_PANEL
 from retinakit_cli.stage_options import (
     RUNTIME_PANEL,
     config_option,
@@ -56,9 +57,13 @@ def convert_command(
     config: Path = config_option(),
     print_config: bool = print_config_option(),
     downscale: bool = typer.Option(
-        False, "--downscale", help="Baseline: plain resizing (INTER_AREA) to --size or --like's "
-        "cortical size."),
-    size: str = typer.Option(None, "--size", help="With --downscale: target size WxH."),
+        False, "--downscale", rich_help_panel=BASELINE_PANEL,
+        help="Plain resizing (INTER_AREA) to --size or --like's cortical size."),
+    crop: bool = typer.Option(
+        False, "--crop", rich_help_panel=BASELINE_PANEL,
+        help="The frame's centre window of that size at full resolution (the fovea alone)."),
+    size: str = typer.Option(None, "--size", rich_help_panel=BASELINE_PANEL,
+                             help="With --downscale or --crop: size WxH."),
     batch_size: int = field_option(_C, "batch_size", "--batch-size", min=1,
                                    rich_help_panel=RUNTIME_PANEL),
     device: str = field_option(_C, "device", "--device", rich_help_panel=RUNTIME_PANEL),
@@ -78,13 +83,16 @@ def convert_command(
     \f
     With --retina: every image through the retina (labels copied; parents: images + retina).
     With --downscale --like CORTICAL.h5 (or --size WxH): the same pixel budget by plain resizing,
-    the baseline that shows what the retina buys. Interrupted runs continue with --resume.
+    the baseline that shows what the retina buys; --crop: the same budget as the centre window at
+    full resolution (the fovea alone). Interrupted runs continue with --resume.
     --backend ray transforms row ranges on a Ray cluster (the retina sent once); same file.
     """
     from retinakit.data.convert import ConvertConfig, convert
 
+    require(not (downscale and crop), "--downscale and --crop: give one front end, not both")
+    plain = "downscale" if downscale else "crop" if crop else None
     taken = {**retina_layer(retina), **like_layer(like)}  # --retina MODEL: its scale too
-    if downscale:  # the cortical size of what it is like, not its retina
+    if plain:  # the cortical size of what it is like, not its retina
         from retinakit.artifacts import read_info
 
         cortical = like is not None and read_info(like).kind == "cortical"
@@ -94,10 +102,10 @@ def convert_command(
         taken.pop("size", None)
     flags = dict(images=None if images is None else str(images), out=str(out),
                  retina=str(retina) if retina else None,
-                 transform="downscale" if downscale else "retina", scale=scale,
+                 transform=plain or "retina", scale=scale,
                  size=_parse_size(size), batch_size=batch_size, device=device)
     cfg, _ = resolve_config(ctx, ConvertConfig, "convert", flags, config_file=config,
-                            like=taken, params={"transform": "downscale"})
+                            like=taken, params={"transform": "crop" if crop else "downscale"})
     if print_config:
         print_stage("convert", cfg)
         return

@@ -35,6 +35,7 @@ from retinakit_cli.scene_options import (
     saccade_option,
     stereo_option,
     table_option,
+    task_option,
 )
 from retinakit_cli.stage_options import (
     LOCATOR_PANEL,
@@ -140,6 +141,7 @@ def _evaluate_agent(agent: Path, options: dict[str, Any]) -> None:
         episodes=options["episodes"], steps=options["steps"],
         object=",".join(objects), second_object=options["second_object"],
         object_scale=options["object_scale"], label_centre=options["label_centre"],
+        task=options["task"],
         colour=parse_colour_option(options["colour"]),
         table=options["table"], randomise=parse_factors(options["randomise"]),
         seed=options["seed"], agent_seed=options["agent_seed"], snapshot=options["snapshot"],
@@ -301,6 +303,7 @@ def evaluate(
                                         "--object's entries."),
     object_scale: float = object_scale_option(_A),
     label_centre: str = label_centre_option(_A),
+    task: str = task_option(_A),
     colour: str = colour_option(),
     table_: str = table_option(_A),
     randomise: str = typer.Option(None, "--randomise", rich_help_panel=SCENE_PANEL,
@@ -468,6 +471,7 @@ def evaluate(
             "object_set": object_set,
             "object_scale": object_scale,
             "label_centre": label_centre,
+            "task": task,
             "colour": colour,
             "table": table_,
             "randomise": randomise,

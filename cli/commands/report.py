@@ -15,7 +15,7 @@ def report(
                                help="Exit 1 (and diff) where those files differ."),
     sections: list[str] = typer.Option(
         [], "--section", help="Only this module (repeatable): summary, table5, fig8, "
-                              "paper_camera, any_object, tracking, algos, bench.",
+                              "paper_camera, why_retina, any_object, tracking, algos, bench.",
         show_default=False),
     from_run: str = typer.Option(
         "", "--from-run", help="An experiment's out_dir: the artifacts it made, not the "

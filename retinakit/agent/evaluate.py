@@ -127,6 +127,9 @@ class EvaluateAgentConfig:
     object_scale: float = 1.0
     colour: tuple[float, float, float] | None = None
     table: str = "default"
+    #: A task variant (``retinakit.sim.tasks``: paper, small, lookalike, clutter): its preset
+    #: of scene options over these.
+    task: str = "paper"
     #: Which point of the target its reward and "centred" follow (``retinakit.sim.centre``).
     label_centre: str = DEFAULT_LABEL_CENTRE
     randomise: tuple[str, ...] = ()
@@ -187,9 +190,12 @@ class EvaluateAgentConfig:
         return [part.strip() for part in self.object.split(",") if part.strip()] or [""]
 
     def scene_extra(self) -> dict[str, Any]:
-        """HandEyeConfig fields of the scene beyond the objects."""
-        return {"object_scale": self.object_scale, "colour": self.colour, "table": self.table,
-                "randomise": self.randomise, "label_centre": self.label_centre}
+        """HandEyeConfig fields of the scene beyond the objects (``task``'s preset included)."""
+        from retinakit.sim.tasks import task_fields
+
+        return task_fields(self.task, {
+            "object_scale": self.object_scale, "colour": self.colour, "table": self.table,
+            "randomise": self.randomise, "label_centre": self.label_centre})
 
     def scene_config(self, group: str):
         """The environment's config for one group (raises ConfigError for a bad option)."""

@@ -87,6 +87,9 @@ class CollectConfig:
     object: str = "cube"
     #: Uniform scale of a URDF or mesh file named by ``object``.
     object_scale: float = 1.0
+    #: A task variant (``retinakit.sim.tasks``: paper, small, lookalike, clutter): its preset
+    #: of scene options over these.
+    task: str = "paper"
     #: Which point of the object the labels follow (``retinakit.sim.centre``); recorded, so a
     #: dataset keeps its meaning (one that records none used "box").
     label_centre: str = DEFAULT_LABEL_CENTRE
@@ -335,17 +338,17 @@ def load_policy(config: CollectConfig) -> Any:
 
 def sim_config(config: CollectConfig):
     """The environment's config for a collect run (validates the scene options)."""
-    from retinakit.sim import HandEyeConfig
+    from retinakit.sim import HandEyeConfig, task_config
 
     # "dynamics" + oracle: steps never render; samples are rendered with render_camera(), so
     # replaying the start of an episode (a block that begins mid-episode) costs no frames.
-    return HandEyeConfig(
+    return task_config(HandEyeConfig(
         width=config.width, height=config.height, observation="dynamics", locator="oracle",
         renderer=config.renderer, object=config.object, object_scale=config.object_scale,
         label_centre=config.label_centre,
         colour=config.colour, randomise=config.randomise, table=config.table,
         arm_mesh=config.arm_mesh, max_episode_steps=config.episode_length,
-    )
+    ), config.task)
 
 
 def scene_record(sim) -> dict[str, Any]:

@@ -12,10 +12,12 @@ partial file and
 ``resume=True`` continues from ``rows_done`` (each batch is a
 :func:`~retinakit.artifacts.checkpoint`; a partial file damaged by a kill starts again).
 
-The ``downscale`` baseline writes the same kind of artifact with ``transform="downscale"``:
-the camera images resized with ``cv2.INTER_AREA`` to the pixel size of a cortical image (given
-as ``size`` or taken from a cortical artifact, ``like``), so a network can be trained on the
-same pixel budget without the retina.
+The plain front ends (:data:`PLAIN_TRANSFORMS`, :func:`plain_frames`) write the same kind of
+artifact at the pixel size of a cortical image (given as ``size`` or taken from a cortical
+artifact, ``like``), so a network can be trained on the same pixel budget without the retina:
+``transform="downscale"``, the whole frame resized with ``cv2.INTER_AREA``; ``"crop"``, the
+window of that size at the frame's centre at full resolution (the fovea alone: all the detail,
+a small part of the view).
 """
 
 from __future__ import annotations
@@ -57,6 +59,31 @@ from retinakit.data.collect import record_renderer
 from retinakit.errors import ConfigError
 from retinakit.progress import progress_bar, terminate_as_interrupt
 
+#: The front ends that turn a camera frame into a network's input image.
+TRANSFORMS = ("retina", "downscale", "crop")
+#: Those without a retina, at a cortical image's pixel size (:func:`plain_frames`).
+PLAIN_TRANSFORMS = ("downscale", "crop")
+
+
+def plain_frames(images: np.ndarray, transform: str, size: tuple[int, int]) -> np.ndarray:
+    """Camera frames uint8 (B, H, W, 3) -> (B, h, w, 3) by a plain front end, ``size`` = (w, h):
+    "downscale" resizes the whole frame (``cv2.INTER_AREA``: each output pixel the mean of the
+    input pixels it covers); "crop" keeps the w x h window at the frame's centre, pixel for
+    pixel (offset ((W - w) // 2, (H - h) // 2)). The one implementation: convert, collect's
+    companion files and a model's camera transform (``vision.api``) all call it."""
+    w, h = size
+    if transform == "crop":
+        height, width = images.shape[1:3]
+        require(w <= width and h <= height,
+                f"crop: a {w}x{h} window does not fit {width}x{height} frames")
+        x0, y0 = (width - w) // 2, (height - h) // 2
+        return np.ascontiguousarray(images[:, y0:y0 + h, x0:x0 + w])
+    require(transform == "downscale",
+            f"transform must be one of {', '.join(PLAIN_TRANSFORMS)}, found {transform!r}")
+    import cv2
+
+    return np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images])
+
 
 @dataclass(frozen=True)
 class ConvertConfig:
@@ -66,15 +93,16 @@ class ConvertConfig:
     images: str
     #: Where the ``cortical`` artifact is written.
     out: str
-    #: The ``retina`` artifact (transform "retina"); None for the downscale baseline.
+    #: The ``retina`` artifact (transform "retina"); None for the plain front ends.
     retina: str | None = None
-    #: "retina" or "downscale".
+    #: "retina", "downscale" (the whole frame resized) or "crop" (the frame's centre at full
+    #: resolution), the last two at ``size`` (:func:`plain_frames`).
     transform: str = "retina"
     #: Cortical image size factor (0.7 = the paper's 30 % downscale), rendered directly.
     scale: float = 0.7
-    #: Downscale target (width, height); None = the cortical size of ``like``.
+    #: Downscale or crop size (width, height); None = the cortical size of ``like``.
     size: tuple[int, int] | None = None
-    #: A cortical artifact whose image size the downscale baseline matches.
+    #: A cortical artifact whose image size the downscale or crop matches.
     like: str | None = None
     #: Images per batch (memory ~ batch x image size).
     batch_size: int = 8
@@ -100,13 +128,16 @@ class CorticalRows:
         size: tuple[int, int] | None = None,
         resumed: bool = False,
         retina_path: str | None = None,
+        plain: str = "downscale",
     ) -> None:
         """``frame_shape``: (Hc, Wc) of the output; ``labels``: name -> (row shape, dtype).
-        Exactly one of ``retina`` (a Retina) and ``size`` (downscale (W, H)) is given;
-        ``retina_path``: the retina's path the rows are made by (:func:`retina_path_of`)."""
+        Exactly one of ``retina`` (a Retina) and ``size`` ((W, H) of the plain front end
+        ``plain``, :func:`plain_frames`) is given; ``retina_path``: the retina's path the rows
+        are made by (:func:`retina_path_of`)."""
         self.f = f
         self.retina = retina
         self.size = size
+        self.plain = plain
         self.retina_path = retina_path
         hc, wc = frame_shape
         if resumed:
@@ -134,10 +165,7 @@ class CorticalRows:
         """(B, H, W, 3) uint8 camera images -> (B, Hc, Wc, 3) uint8."""
         if self.retina is not None:
             return cortical_bytes(self.retina, images, self.retina_path)
-        import cv2
-
-        w, h = self.size
-        return np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images])
+        return plain_frames(images, self.plain, self.size)
 
     def append(self, images: np.ndarray, labels: dict[str, np.ndarray]) -> int:
         """Transform and append a batch with its labels; flush; returns rows_done."""
@@ -171,7 +199,7 @@ def _downscale_size(config: ConvertConfig) -> tuple[int, int]:
         require(w >= 1 and h >= 1, f"--size must be positive, found {w}x{h}")
         return w, h
     require(config.like is not None,
-            "downscale needs --size WxH or --like CORTICAL.h5 (found neither)")
+            f"{config.transform} needs --size WxH or --like CORTICAL.h5 (found neither)")
     with open_artifact(config.like, "cortical") as f:
         _, hc, wc, _ = require_dataset(f, "cortical").shape
     return int(wc), int(hc)
@@ -216,27 +244,22 @@ def cortical_bytes(retina: Any, images: np.ndarray, path: str | None) -> np.ndar
 
 
 def convert_setup(retina: Any, size: tuple[int, int] | None, device: str,
-                  path: str | None = None) -> Any:
+                  path: str | None = None, plain: str = "downscale") -> Any:
     """A worker's transform (the retina on its device and the path it must take, or the
-    downscale size)."""
+    plain front end and its size)."""
     if retina is not None:
         retina = retina.to(device)
-    return retina, size, path
+    return retina, size, path, plain
 
 
 def convert_task(state: Any, item: tuple[int, int, np.ndarray]) -> list[bytes]:
     """One row range: its camera images transformed and compressed (one chunk a row). The
     path is checked in every task, not in the setup: a local pool whose initializer raises
     would start new workers for ever."""
-    retina, size, path = state
+    retina, size, path, plain = state
     _, _, images = item
-    if retina is not None:
-        out = cortical_bytes(retina, images, path)
-    else:
-        import cv2
-
-        w, h = size
-        out = np.stack([cv2.resize(im, (w, h), interpolation=cv2.INTER_AREA) for im in images])
+    out = cortical_bytes(retina, images, path) if retina is not None else plain_frames(
+        images, plain, size)
     return [compress_row(row, checksum=True) for row in out]
 
 
@@ -264,8 +287,8 @@ def convert(
     """
     mode = on_existing_of(on_existing, resume=resume)
     backend = prepare(backend)
-    require(config.transform in ("retina", "downscale"),
-            f"transform must be 'retina' or 'downscale', found {config.transform!r}")
+    require(config.transform in TRANSFORMS,
+            f"transform must be one of {', '.join(TRANSFORMS)}, found {config.transform!r}")
     require(config.batch_size >= 1, f"batch_size must be >= 1, found {config.batch_size}")
     images_path = Path(config.images)
     out = Path(config.out)
@@ -302,6 +325,9 @@ def convert(
         else:
             size = _downscale_size(config)
             frame_shape = (size[1], size[0])
+            require(config.transform != "crop" or (size[0] <= w and size[1] <= h),
+                    f"crop: a {size[0]}x{size[1]} window does not fit {images_path}'s {w}x{h} "
+                    f"frames")
         label_group = src["labels"] if "labels" in src else {}
         labels = {name: (ds.shape[1:], ds.dtype) for name, ds in label_group.items()
                   if isinstance(ds, h5py.Dataset)}
@@ -338,7 +364,8 @@ def convert(
             # read lazily: only the batches in flight are in memory
             items = ((first, last, read_rows(images, first, last)) for first, last in ranges)
             results = ordered_map(convert_task, items, backend=backend, setup=convert_setup,
-                                  setup_args=(retina, size, config.device, path),
+                                  setup_args=(retina, size, config.device, path,
+                                              config.transform),
                                   describe=_describe_rows)
             with progress_bar(n, f"convert ({config.transform})", unit="img", completed=start,
                               disable=not show_progress) as bar:

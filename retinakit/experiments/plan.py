@@ -55,6 +55,8 @@ class Instance:
     deps: list[str] = field(default_factory=list)
     #: named files it writes besides ``out`` (``stage:name`` in an input)
     extra: dict[str, Path] = field(default_factory=dict)
+    #: the shipped artifact it made (the stage's ``reference``, grid values filled in)
+    reference: str | None = None
 
     @property
     def kind(self) -> StageKind:
@@ -100,21 +102,33 @@ def _default_out(spec: StageSpec, values: dict[str, Any]) -> str:
     return f"{spec.name}{tail}{spec.kind.suffix}"
 
 
-def _resolve_node(exp: Experiment, spec: StageSpec, values: dict[str, Any]) -> dict[str, Any]:
-    """The stage's node with every interpolation resolved, ``${grid.AXIS}`` being this
-    instance's value."""
-    from omegaconf import OmegaConf
-    from omegaconf.errors import OmegaConfBaseException
+class _Resolver:
+    """Each stage's node with every interpolation resolved, ``${grid.AXIS}`` being one
+    instance's value. Nodes without grid values resolve against the file itself (resolving
+    does not change it); gridded ones against one copy of it, its ``grid`` swapped per point:
+    a copy of the whole file per instance was most of a large plan's building time."""
 
-    conf = copy.deepcopy(exp.conf)
-    if values:
-        conf.grid = {**{k: v for k, v in exp.grid.items()}, **values}
-    try:
-        node = OmegaConf.to_container(conf.stages[spec.name], resolve=True)
-    except OmegaConfBaseException as exc:
-        key = getattr(exc, "full_key", None) or f"stages.{spec.name}"
-        raise ConfigError(f"{exp.path}: {key}: {str(exc).splitlines()[0]}") from None
-    return node
+    def __init__(self, exp: Experiment) -> None:
+        self.exp = exp
+        self._gridded: Any = None
+
+    def __call__(self, spec: StageSpec, values: dict[str, Any]) -> dict[str, Any]:
+        from omegaconf import OmegaConf
+        from omegaconf.errors import OmegaConfBaseException
+
+        exp = self.exp
+        conf = exp.conf
+        if values:
+            if self._gridded is None:
+                self._gridded = copy.deepcopy(exp.conf)
+            conf = self._gridded
+            conf.grid = {**exp.grid, **values}
+        try:
+            node = OmegaConf.to_container(conf.stages[spec.name], resolve=True)
+        except OmegaConfBaseException as exc:
+            key = getattr(exc, "full_key", None) or f"stages.{spec.name}"
+            raise ConfigError(f"{exp.path}: {key}: {str(exc).splitlines()[0]}") from None
+        return node
 
 
 def _grid_points(exp: Experiment, spec: StageSpec) -> list[dict[str, Any]]:
@@ -232,9 +246,10 @@ def build_plan(exp: Experiment) -> Plan:
     """Resolve and check every stage of ``exp`` and order them (nothing is read or run)."""
     nodes: dict[str, list[tuple[dict[str, Any], dict[str, Any]]]] = {}
     deps: dict[str, set[str]] = {}
+    resolve = _Resolver(exp)
     for name, spec in exp.stages.items():
         points = _grid_points(exp, spec)
-        nodes[name] = [(values, _resolve_node(exp, spec, values)) for values in points]
+        nodes[name] = [(values, resolve(spec, values)) for values in points]
         deps[name] = set()
         for _, node in nodes[name]:
             deps[name] |= _stage_refs(exp, spec, node.get("inputs") or {})
@@ -267,7 +282,9 @@ def build_plan(exp: Experiment) -> Plan:
             cfg = load_config(spec.kind.config, config,
                               origin=f"{exp.path}: stages.{name}.config")
             extra = spec.kind.extra_outputs(cfg, out) if spec.kind.extra_outputs else {}
-            inst = Instance(inst_name, spec, values, cfg, out, inputs, inst_deps, extra)
+            reference = node.get("reference")
+            inst = Instance(inst_name, spec, values, cfg, out, inputs, inst_deps, extra,
+                            None if reference is None else str(reference))
             if spec.kind.writes_artifact:
                 for path in [out, *extra.values()]:
                     if path in outs:
@@ -306,9 +323,9 @@ def config_changes(recorded: dict[str, Any], inst: Instance) -> list[str]:
 def reference_changes(inst: Instance) -> list[str]:
     """How the instance's config differs from what its ``reference`` artifact records (a
     recipe must declare what the shipped artifact was made with)."""
-    if inst.spec.reference is None:
+    if inst.reference is None:
         return []
-    return config_changes(read_info(inst.spec.reference).config, inst)
+    return config_changes(read_info(inst.reference).config, inst)
 
 
 def lineage_path(plan: Plan, inst: Instance) -> Path:

@@ -1,7 +1,8 @@
 """``retinakit report``: RESULTS.md's tables (and README.md's summary) from the shipped files.
 
 One module per experiment file in ``experiments/`` (:mod:`table5`, :mod:`fig8`,
-:mod:`paper_camera`, :mod:`any_object` with :mod:`centre_probe`, :mod:`tracking`), plus
+:mod:`paper_camera`, :mod:`why_retina`, :mod:`any_object` with :mod:`centre_probe`,
+:mod:`tracking`), plus
 :mod:`summary` (the table that opens RESULTS.md and stands in README.md), :mod:`bench` (the
 ``make bench-record`` records) and :mod:`algos` (issue #57's TD3/SAC/DDPG comparison, shown once
 results/algos/ holds runs); :mod:`blocks` holds what they share. Each reads the artifacts its
@@ -21,8 +22,8 @@ from pathlib import Path
 from retinakit.errors import ConfigError
 
 #: The report's modules, in the order their blocks are written.
-MODULES = ("summary", "table5", "fig8", "paper_camera", "any_object", "tracking", "algos",
-           "bench")
+MODULES = ("summary", "table5", "fig8", "paper_camera", "why_retina", "any_object", "tracking",
+           "algos", "bench")
 MODES = ("print", "write", "check")
 
 

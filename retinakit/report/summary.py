@@ -10,7 +10,16 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
-from retinakit.report import algos, any_object, fig8, fig8_seeds, paper_camera, table5, tracking
+from retinakit.report import (
+    algos,
+    any_object,
+    fig8,
+    fig8_seeds,
+    paper_camera,
+    table5,
+    tracking,
+    why_retina,
+)
 from retinakit.report.blocks import RESULTS, Block, evaluation_metrics, read_evaluation, source
 
 
@@ -68,6 +77,22 @@ def _paper_camera() -> tuple[str, str, str, str]:
             "of the same frames (Table V)",
             f"{_paper_reward('ResNet64 with retina')} (the retina; no downscale row)",
             "; ".join(cells), paper_camera.EXPERIMENT)
+
+
+def _why_retina() -> tuple[str, str, str, str]:
+    cells = []
+    for task in why_retina.TASKS:
+        parts = []
+        for kind, _ in why_retina.FRONT_ENDS:
+            m = _run(f"{why_retina.RESULTS.name}/{task}/tablev_{kind}.h5")
+            if m is not None:
+                parts.append(f"{kind} {m['mean_reward']:.3f} ({m['success_rate']:.0%})")
+        if parts:
+            cells.append(f"{task}: " + ", ".join(parts))
+    return ("Where the retina beats a plain downscale and a centre crop at the same pixel budget "
+            "(small cubes, look-alikes, clutter; 320x200, 8k retina; Table V reward, centred)",
+            "motivated, not measured",
+            "; ".join(cells) if cells else "(not run)", why_retina.EXPERIMENT)
 
 
 def _fig8() -> tuple[str, str, str, str]:
@@ -128,7 +153,8 @@ def _algorithms() -> tuple[str, str, str, str]:
 
 #: The claims, in the order of RESULTS.md's sections.
 CLAIMS: tuple[Callable[[], tuple[str, str, str, str]], ...] = (
-    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _any_object, _tracking, _algorithms)
+    _table5_dynamics, _table5_vision, _fig8, _paper_camera, _why_retina, _any_object, _tracking,
+    _algorithms)
 
 
 def markdown() -> str:

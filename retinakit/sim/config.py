@@ -27,6 +27,8 @@ MOTIONS = ("teleport", "simulate")
 RENDERERS = ("auto", "egl", "tiny")
 LOCATORS = ("oracle", "threshold")
 ARM_MESHES = ("collision", "visual")
+#: Most look-alike distractors: the spawn region holds about four objects 0.12 m apart.
+MAX_DISTRACTORS = 3
 
 
 @dataclass
@@ -66,6 +68,14 @@ class HandEyeConfig:
     #: centroid of its top-down silhouette), "hull" (its convex hull's) or "inscribed" (the
     #: centre of the largest circle inside the silhouette). The cube and primitives: all alike.
     label_centre: str = DEFAULT_LABEL_CENTRE
+    #: The cube's side drawn per episode, log-uniform in (smallest, largest) metres; None: the
+    #: paper's 5 cm cube. Only for ``object="cube"`` (the small-target task, ``tasks.py``).
+    cube_sizes: tuple[float, float] | None = None
+    #: Look-alike distractors: copies of the target (same object, same colour) placed beside it.
+    #: With any, the target carries a fine checker mark on its top and each distractor a plain
+    #: grey mark of the same mean colour (``scene.py``), so only fine detail tells them apart;
+    #: the label, the reward and the clamp follow the target (the look-alike task).
+    distractors: int = 0
     #: RGB colour (0-1) of the target; None keeps the object's own colours (the cube and the
     #: primitives are blue). Colour thresholding is only promised for the blue cube.
     colour: tuple[float, float, float] | None = None
@@ -134,6 +144,8 @@ class HandEyeConfig:
         self.reach = tuple(float(a) for a in self.reach)  # type: ignore[assignment]
         if self.colour is not None:
             self.colour = tuple(float(c) for c in self.colour)  # type: ignore[assignment]
+        if self.cube_sizes is not None:
+            self.cube_sizes = tuple(float(c) for c in self.cube_sizes)  # type: ignore
         if self.second_colour is not None:
             self.second_colour = tuple(float(c) for c in self.second_colour)  # type: ignore
         if isinstance(self.randomise, str):
@@ -183,6 +195,15 @@ class HandEyeConfig:
         if self.second_object is not None:
             parse_objects(self.second_object, self.object_scale)
         parse_table(self.table)
+        if self.cube_sizes is not None:
+            lo, hi = self.cube_sizes if len(self.cube_sizes) == 2 else (0.0, -1.0)
+            require(0.002 <= lo <= hi <= 0.15,
+                    f"cube_sizes: expected (smallest, largest) sides in 0.002-0.15 m, "
+                    f"found {self.cube_sizes!r}")
+            require(self.object_spec == "cube",
+                    f"cube_sizes: sizes the cube only, but object is {self.object_spec!r}")
+        require(isinstance(self.distractors, int) and 0 <= self.distractors <= MAX_DISTRACTORS,
+                f"distractors: expected an integer 0-{MAX_DISTRACTORS}, found {self.distractors!r}")
         for name in ("colour", "second_colour"):
             value = getattr(self, name)
             require(value is None or (len(value) == 3 and all(0.0 <= c <= 1.0 for c in value)),

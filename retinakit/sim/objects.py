@@ -378,7 +378,7 @@ def _create(draw: ObjectDraw, client: int, scale: float) -> int:
     c = {"physicsClientId": client}
     # Mass 0 and a fixed base: objects never move, so teleport and simulate see the same scene.
     if draw.kind == "cube":
-        half = [CUBE_HALF] * 3
+        half = [CUBE_HALF * scale] * 3  # scale: a cube of another side (cube_sizes)
         return p.createMultiBody(0.0, p.createCollisionShape(p.GEOM_BOX, halfExtents=half, **c),
                                  p.createVisualShape(p.GEOM_BOX, halfExtents=half,
                                                      rgbaColor=[*BLUE, 1], **c),

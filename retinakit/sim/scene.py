@@ -25,6 +25,8 @@ from retinakit.sim.appearance import Look, TableLook
 from retinakit.sim.centre import centre_offset
 from retinakit.sim.config import HandEyeConfig
 from retinakit.sim.objects import (
+    BLUE,
+    CUBE_HALF,
     ObjectDraw,
     ObjectSource,
     body_aabb,
@@ -56,6 +58,14 @@ CLOTH_LIFT = 2e-3
 #: Where unused cloths wait: below the table, beyond the far plane.
 CLOTH_HIDDEN = [0.0, 0.0, -10.0]
 PANDA_URDF = "franka_panda/panda.urdf"
+#: The look-alike task's marks (``_make_marks``): a checker of MARK_CELLS x MARK_CELLS cells
+#: over MARK_FRACTION of the object's width (a 5 cm cube: 1 cm cells, ~3 px at 320x200, under
+#: one pixel of a 76x42 downscale), its two colours and their mean for the distractors' mark.
+MARK_CELLS = 3
+MARK_FRACTION = 0.6
+MARK_LIGHT = (0.95, 0.95, 0.95)
+MARK_DARK = (0.05, 0.05, 0.05)
+MARK_HALF_THICKNESS = 5e-4
 
 
 def arm_urdf(arm_mesh: str) -> str:
@@ -103,6 +113,13 @@ class Scene:
         if config.second_object is not None:
             self.sources.append(parse_objects(config.second_object, config.object_scale))
             self.colours.append(config.second_colour_or_default)
+        #: Index of the first look-alike distractor (``config.distractors`` of them follow).
+        self.first_distractor = len(self.sources)
+        for _ in range(config.distractors):
+            self.sources.append(parse_objects(config.object_spec, config.object_scale))
+            self.colours.append(config.colour)
+        #: The mark bodies on each object's top (look-alike task), made with the object.
+        self.marks: list[list[int]] = [[] for _ in self.sources]
         self.objects: list[int] = [-1] * len(self.sources)
         self.draws: list[ObjectDraw | None] = [None] * len(self.sources)
         #: Each object's own link colours, restored when a look keeps them.
@@ -137,8 +154,9 @@ class Scene:
         poses = [p.getBasePositionAndOrientation(b, **c) if b >= 0 else None
                  for b in self.objects]
         for body in (self.table, self.arm, *self._cloths.values(),
-                     *[b for b in self.objects if b >= 0]):
+                     *[b for b in self.objects if b >= 0], *sum(self.marks, [])):
             p.removeBody(body, **c)
+        self.marks = [[] for _ in self.marks]
         self._cloths, self._cloth_shown = {}, None
         self.objects = [-1] * len(self.objects)  # ids are reused: never remove these again
         self._load_world()
@@ -149,6 +167,7 @@ class Scene:
                 continue
             self._load(i, draw)
             p.resetBasePositionAndOrientation(self.objects[i], *poses[i], **c)
+            self._place_marks(i)
         self.apply_look(self.look)
 
     # ------------------------------------------------------------------ objects
@@ -159,6 +178,56 @@ class Scene:
         self.objects[index] = body
         self.draws[index] = draw
         self._own_rgba[index] = own_colours(draw, body, self.client)
+        self._make_marks(index)
+
+    def _make_marks(self, index: int) -> None:
+        """The look-alike task's marks (``config.distractors`` > 0): the target gets a
+        ``MARK_CELLS`` x ``MARK_CELLS`` black-and-white checker, each distractor a plain grey
+        square of the checker's mean colour, both ``MARK_FRACTION`` of the object's width.
+        Visual-only bodies (no collision, no mass), placed by :meth:`_place_marks`."""
+        c = {"physicsClientId": self.client}
+        for body in self.marks[index]:
+            p.removeBody(body, **c)
+        self.marks[index] = []
+        if not self.config.distractors or 0 < index < self.first_distractor:
+            return
+        lo, hi = body_aabb(self.objects[index], self.client)
+        side = MARK_FRACTION * float(min(hi[0] - lo[0], hi[1] - lo[1]))
+        if index == 0:
+            cell = side / MARK_CELLS
+            colours = [MARK_LIGHT if (i + j) % 2 == 0 else MARK_DARK
+                       for i in range(MARK_CELLS) for j in range(MARK_CELLS)]
+            halves = [[cell / 2, cell / 2, MARK_HALF_THICKNESS]] * len(colours)
+        else:
+            light = (MARK_CELLS * MARK_CELLS + 1) // 2 / (MARK_CELLS * MARK_CELLS)
+            grey = tuple(light * a + (1 - light) * b  # the checker's mean: 5 light cells of 9
+                         for a, b in zip(MARK_LIGHT, MARK_DARK, strict=True))
+            colours, halves = [grey], [[side / 2, side / 2, MARK_HALF_THICKNESS]]
+        for colour, half in zip(colours, halves, strict=True):
+            visual = p.createVisualShape(p.GEOM_BOX, halfExtents=half,
+                                         rgbaColor=[*colour, 1.0], **c)
+            self.marks[index].append(p.createMultiBody(0.0, -1, visual, [0, 0, -1], **c))
+
+    def _place_marks(self, index: int) -> None:
+        """Lay an object's marks on its top face, turned with the object's yaw."""
+        if not self.marks[index]:
+            return
+        c = {"physicsClientId": self.client}
+        body = self.objects[index]
+        lo, hi = body_aabb(body, self.client)
+        _, orn = p.getBasePositionAndOrientation(body, **c)
+        yaw = p.getEulerFromQuaternion(orn)[2]
+        rot = np.array([[np.cos(yaw), -np.sin(yaw)], [np.sin(yaw), np.cos(yaw)]])
+        centre = self.centres[index][:2]
+        z = float(hi[2]) + MARK_HALF_THICKNESS
+        flat = p.getQuaternionFromEuler([0.0, 0.0, yaw])
+        n = MARK_CELLS if len(self.marks[index]) > 1 else 1
+        side = MARK_FRACTION * float(min(hi[0] - lo[0], hi[1] - lo[1])) if n > 1 else 0.0
+        for k, mark in enumerate(self.marks[index]):
+            i, j = divmod(k, n)
+            offset = (np.array([i, j]) - (n - 1) / 2) * (side / n) if n > 1 else np.zeros(2)
+            xy = centre + rot @ offset
+            p.resetBasePositionAndOrientation(mark, [xy[0], xy[1], z], flat, **c)
 
     def _colour(self, index: int, colour: tuple[float, float, float] | None) -> None:
         """Paint every link of an object, or restore its own colours (None)."""
@@ -194,14 +263,18 @@ class Scene:
             lo, hi = body_aabb(body, self.client)
             self.centres[index] = (lo + hi) / 2
             self.centres[index][:2] += centre_offset(draw, orn, self.config.label_centre)
+        self._place_marks(index)
 
     def spawn(self, rng: np.random.Generator) -> None:
         """Draw and place the objects uniformly in the spawn region (the second one >= 0.12 m
         from the target). A single object is loaded once; a set draws a member per episode."""
         x0, x1, y0, y1 = self.config.spawn_region
         placed: list[np.ndarray] = []
+        sized = self._draw_cube(rng)
         for i, source in enumerate(self.sources):
-            if self.objects[i] < 0 or source.is_set:
+            if sized is not None and (i == 0 or i >= self.first_distractor):
+                self._load(i, sized)  # the look-alikes are the target's size too
+            elif self.objects[i] < 0 or source.is_set:
                 self._load(i, source.draw(rng))
             for _ in range(100):
                 xy = np.array([rng.uniform(x0, x1), rng.uniform(y0, y1)])
@@ -210,6 +283,16 @@ class Scene:
             yaw = float(rng.uniform(-np.pi, np.pi)) if self.config.random_yaw else 0.0
             self._place(i, xy, yaw)
             placed.append(xy)
+
+    def _draw_cube(self, rng: np.random.Generator) -> ObjectDraw | None:
+        """The episode's cube when ``cube_sizes`` draws its side (log-uniform), else None;
+        named "cube <side in m>" so a dataset's labels/object say how large it was."""
+        if self.config.cube_sizes is None:
+            return None
+        lo, hi = self.config.cube_sizes
+        side = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
+        return ObjectDraw(f"cube {side:.4f}", "cube", scale=side / (2 * CUBE_HALF),
+                          default_colour=BLUE, family="cube")
 
     def move_target_to(self, xy: np.ndarray) -> None:
         """Slide the target over the table top to centre (x, y), keeping its height and
@@ -221,6 +304,7 @@ class Scene:
         moved = [position[0] + delta[0], position[1] + delta[1], position[2]]
         p.resetBasePositionAndOrientation(body, moved, orientation, **c)
         self.centres[0][:2] += delta
+        self._place_marks(0)
 
     # ------------------------------------------------------------------ the look
     def apply_look(self, look: Look) -> None:

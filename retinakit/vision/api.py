@@ -6,8 +6,9 @@
   (uint8, ``(B, Hc, Wc, 3)`` or one ``(Hc, Wc, 3)``), as stored in a ``cortical`` artifact;
 - ``predict_images(images)`` / ``features_images(images)``: from camera images (uint8
   ``(B, H, W, 3)``), first turned into cortical images the way the training data was made: through
-  the retina recorded among the artifact's parents (transform "retina") or by an area resize to the
-  cortical size (transform "downscale").
+  the retina recorded among the artifact's parents (transform "retina"), by an area resize to the
+  cortical size (transform "downscale") or as the centre window of that size at full resolution
+  (transform "crop"; ``retinakit.data.convert.plain_frames``).
 
 The retina is the one the model carries (``/retina``: zoo copies are self-contained), else the
 retina artifact recorded among its parents (at its recorded path, or beside the model);
@@ -177,15 +178,13 @@ class VisionModel:
 def camera_transform(model: VisionModel) -> Callable[[np.ndarray], np.ndarray]:
     """The camera image -> cortical image function the model's training data was made with."""
     height, width = model.cortical_shape
-    if model.transform == "downscale":
-        import cv2
+    if model.transform != "retina":  # a plain front end: downscale or crop
+        from retinakit.data.convert import plain_frames
 
-        def downscale(images: np.ndarray) -> np.ndarray:
-            return np.stack(
-                [cv2.resize(img, (width, height), interpolation=cv2.INTER_AREA) for img in images]
-            )
+        def plain(images: np.ndarray) -> np.ndarray:
+            return plain_frames(images, model.transform, (width, height))
 
-        return downscale
+        return plain
     return _retina_transform(model)
 
 

@@ -65,9 +65,9 @@ def read_cortical_meta(fh: h5py.File) -> CorticalMeta:
             f"found {targets.shape}"
         )
     transform = str(info.attrs.get("transform", "retina"))
-    if transform not in ("retina", "downscale"):
+    if transform not in ("retina", "downscale", "crop"):
         raise ArtifactError(
-            f"{fh.filename}: attribute 'transform' must be 'retina' or 'downscale', "
+            f"{fh.filename}: attribute 'transform' must be 'retina', 'downscale' or 'crop', "
             f"found {transform!r}"
         )
     n_rows = images.shape[0]

@@ -19,7 +19,9 @@ include training images): evaluate on the merged file, whose ``by_source`` cover
 
 The ``evaluation`` artifact holds them as the JSON attribute ``metrics`` (and one attribute per
 scalar), ``/predictions`` and ``/targets`` (N, 2) float32, ``/index`` (rows of the data file) and
-``/eccentricity/{edges, count, mean_error_uv, mean_error_px}`` and the model's training
+``/eccentricity/{edges, count, mean_error_uv, mean_error_px}``, ``/objects`` (each row's
+``labels/object``, where the data has them: what the target was, e.g. "cube 0.0150" for a cube
+of another size) and the model's training
 ``/history/{epoch, lr, train_loss, val_loss, seconds}`` (so its learning curve can be drawn
 from the evaluation alone); attribute ``subject`` is "vision_model". Figures (with
 ``figures``): ``loss_curve.png`` (train/validation loss per epoch, like the paper's Fig. 4),
@@ -96,6 +98,8 @@ class VisionEvaluation:
     targets: np.ndarray
     index: np.ndarray
     eccentricity: dict[str, list[float]]
+    #: Each evaluated row's ``labels/object`` (bytes), or None where the data has none.
+    objects: np.ndarray | None = None
     history: dict[str, list[float]] = field(default_factory=dict)
     out: Path | None = None
     figures: list[Path] = field(default_factory=list)
@@ -165,6 +169,14 @@ def _source_labels(path: str, index: np.ndarray) -> tuple[np.ndarray | None, lis
             return None, []
         source = np.asarray(fh["labels/source"][:])[index]
     return source, [str(p) for p in read_info(path).config.get("inputs", [])]
+
+
+def _object_labels(path: str, index: np.ndarray) -> np.ndarray | None:
+    """``labels/object`` of ``index`` (what each row's target was), or None without them."""
+    with open_artifact(path, "cortical") as fh:
+        if "labels/object" not in fh:
+            return None
+        return np.asarray(fh["labels/object"][:])[index]
 
 
 def _predict_setup(cfg: EvaluateVisionConfig, model: Any = None) -> Any:
@@ -279,6 +291,7 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
     require_finite([metrics[k] for k in ("mse", "mae", "mean_error_uv")],
                    f"{cfg.model}: its evaluation on {cfg.data} (mse, mae, mean_error_uv)")
     source, inputs = _source_labels(cfg.data, index)
+    objects = _object_labels(cfg.data, index)
     if source is not None:
         metrics["by_source"] = metrics_by_source(pred, target, source, inputs, image_size)
     metrics.update(
@@ -304,6 +317,7 @@ def evaluate_vision(cfg: EvaluateVisionConfig, *, show_progress: bool = True,
         index=index,
         eccentricity=table,
         history=history,
+        objects=objects,
     )
     if cfg.figures:
         result.figures = write_figures(
@@ -338,6 +352,8 @@ def write_evaluation(cfg: EvaluateVisionConfig, result: VisionEvaluation,
         f.create_dataset("predictions", data=result.predictions)
         f.create_dataset("targets", data=result.targets)
         f.create_dataset("index", data=result.index.astype(np.int64))
+        if result.objects is not None:
+            f.create_dataset("objects", data=result.objects)
         g = f.create_group("eccentricity")
         for key, values in result.eccentricity.items():
             g.create_dataset(key, data=np.asarray(values))

@@ -180,12 +180,17 @@ def load_init_model(path: str | os.PathLike) -> InitModel:
 
 def check_compatible(init: InitModel, arch: str, meta: CorticalMeta) -> None:
     """ConfigError unless ``init`` has architecture ``arch`` and was trained on images like
-    ``meta``'s (same transform, cortical size, scale and retina)."""
+    ``meta``'s (same transform, cortical size, scale and retina; a plain front end, downscale
+    or crop, may start from the other's network: both are camera pixels, no retina)."""
+    from retinakit.data.convert import PLAIN_TRANSFORMS
+
     require(same_trunk(init.architecture, arch),
             f"--init-from {init.path}: is a {init.architecture}, not a {arch} (pass --arch "
             f"{init.architecture})")
     mine = (meta.transform, meta.height, meta.width, meta.cortical_scale)
-    if mine[:3] != init.geometry[:3] or not np.isclose(mine[3], init.geometry[3]):
+    plain = {mine[0], init.geometry[0]} <= set(PLAIN_TRANSFORMS)
+    if ((mine[0] != init.geometry[0] and not plain) or mine[1:3] != init.geometry[1:3]
+            or not np.isclose(mine[3], init.geometry[3])):
         raise ConfigError(
             f"--init-from {init.path}: was trained on {init.geometry[0]} images "
             f"{init.geometry[1]}x{init.geometry[2]} (scale {init.geometry[3]:g}), the data is "

@@ -5,7 +5,8 @@ of camera pixels, so putting the camera image's own coordinates through the reti
 cortical pixel the (weighted) mean image position it sees: ``u`` and ``v`` images (pixel centres,
 the camera's convention, ``sim/camera.py``) in, two cortical images out. A third image says which
 cortical pixels any node covers (1) and which are the empty corners (0). A "downscale" cortex is
-a resized image: its pixels' positions are their centres.
+a resized image: its pixels' positions are their centres; a "crop" the frame's centre window:
+those of the camera pixels it keeps.
 """
 
 from __future__ import annotations
@@ -75,6 +76,12 @@ def cortical_positions(meta: CorticalMeta) -> np.ndarray:
     if meta.transform == "downscale":
         u, v = pixel_positions(meta.height, meta.width)
         return np.stack([u, v, np.ones_like(u)]).astype(np.float32)
+    if meta.transform == "crop":  # the frame's centre window (convert.plain_frames' offset)
+        u, v = pixel_positions(meta.image_height, meta.image_width)
+        y0, x0 = (meta.image_height - meta.height) // 2, (meta.image_width - meta.width) // 2
+        window = (slice(y0, y0 + meta.height), slice(x0, x0 + meta.width))
+        return np.stack([u[window], v[window], np.ones((meta.height, meta.width))]).astype(
+            np.float32)
     out = retina_positions(data_retina(meta))
     if out.shape[1:] != (meta.height, meta.width):
         raise ConfigError(
