@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
+import numpy as np
+
 from retinakit.report import (
     algos,
     any_object,
@@ -83,12 +85,16 @@ def _why_retina() -> tuple[str, str, str, str]:
     cells = []
     for task in why_retina.TASKS:
         parts = []
+        seeds = 1
         for kind, _ in why_retina.FRONT_ENDS:
-            m = _run(f"{why_retina.RESULTS.name}/{task}/tablev_{kind}.h5")
-            if m is not None:
-                parts.append(f"{kind} {m['mean_reward']:.3f} ({m['success_rate']:.0%})")
+            found = list(why_retina.seed_metrics(task, "tablev", kind).values())
+            if found:  # the mean over the locator's seeds run (seed 0 alone where only it)
+                seeds = len(found)
+                parts.append(f"{kind} {np.mean([m['mean_reward'] for m in found]):.3f} "
+                             f"({np.mean([m['success_rate'] for m in found]):.0%})")
         if parts:
-            cells.append(f"{task}: " + ", ".join(parts))
+            over = f" (mean of {seeds} locator seeds)" if seeds > 1 else ""
+            cells.append(f"{task}{over}: " + ", ".join(parts))
     return ("Where the retina beats a plain downscale and a centre crop at the same pixel budget "
             "(small cubes, look-alikes, clutter; 320x200, 8k retina; Table V reward, centred)",
             "motivated, not measured",

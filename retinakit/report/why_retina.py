@@ -6,8 +6,10 @@ Every number comes from a shipped file in results/why_retina/: each task's visio
 (``vision_<front end>.h5``: predictions, targets and each row's ``objects``, from which the
 error by eccentricity and by cube size are drawn) and Table V evaluations
 (``tablev_<front end>.h5``, with ``objects_xyz`` and ``final_ee_xy``: whether the agent ended
-over the target or over a look-alike), and ``costs.json``, the cost per frame of each front end
-measured by ``python -m retinakit.report.why_retina costs`` (with the machine's load).
+over the target or over a look-alike), the same at the locator's other seeds
+(``vision_<front end>_seed<s>.h5``, ``tablev_<front end>_seed<s>.h5``), and ``costs.json``,
+the cost per frame of each front end measured by ``python -m retinakit.report.why_retina
+costs`` (with the machine's load).
 """
 
 from __future__ import annotations
@@ -32,12 +34,33 @@ EXAMPLES = RESULTS / "examples.h5"
 TASKS = ("small", "lookalike", "clutter")
 FRONT_ENDS = (("retina", "retina (cortical image)"), ("downscale", "plain downscale"),
               ("crop", "centre crop (full resolution)"))
+#: The locator's seeds (train-vision's seed: the held-out episodes and the batches' order; every
+#: seed starts from the same zoo locator). Seed 0's files are the plain stages' own
+#: (``vision_retina.h5``), the others' the ``*_seed`` stages' (``vision_retina_seed1.h5``).
+SEEDS = (0, 1, 2)
 #: A locator within this fraction of the error of answering the image centre has not learned
 #: where the target is (the verdict says so rather than rank it).
 LEARNED = 0.8
 #: Bins of the target's distance |(u, v)| from the image centre, and of the small cube's side.
 ECCENTRICITY_EDGES = (0.0, 0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5)
 SIZE_EDGES_CM = (1.2, 1.6, 2.0, 2.5, 3.0)
+
+
+def seed_file(task: str, stage: str, kind: str, seed: int = 0) -> Path:
+    """The shipped file of ``stage`` ("vision" or "tablev") for one task, front end and
+    locator seed."""
+    return RESULTS / task / f"{stage}_{kind}{'' if seed == 0 else f'_seed{seed}'}.h5"
+
+
+def seed_metrics(task: str, stage: str, kind: str) -> dict[int, dict]:
+    """Each locator seed's evaluation metrics that were run, by seed."""
+    found = {s: read_evaluation(seed_file(task, stage, kind, s)) for s in SEEDS}
+    return {s: f["metrics"] for s, f in found.items() if f is not None}
+
+
+def spread(values: list[float]) -> str:
+    """Mean ± standard deviation over seeds (numpy's, ddof 0, as the Fig. 8 seeds' table)."""
+    return f"{np.mean(values):.4f} ± {np.std(values):.4f}"
 
 
 def _h5(path: Path, *names: str) -> dict[str, np.ndarray] | None:
@@ -90,7 +113,8 @@ def on_target(task: str, kind: str) -> float | None:
 
 
 def vision_table() -> list[str]:
-    lines = ["| task | front end (42x76 pixels each) | held-out images | mean error (u, v) "
+    lines = ["| task | front end (42x76 pixels each), locator seed 0 | held-out images "
+             "| mean error (u, v) "
              "| mean error (px) | answering the image centre instead | within 0.2 of the centre "
              "(images) | beyond 0.5 (images) | training | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -115,6 +139,37 @@ def vision_table() -> list[str]:
     return lines
 
 
+def seeds_table() -> list[str]:
+    """Every task and front end at each locator seed: its error on its held-out episodes and
+    its Table V, with the mean ± std over the seeds run."""
+    head = " | ".join(f"seed {s}" for s in SEEDS)
+    lines = [f"| task | front end | locator error (u, v): {head} | mean ± std over seeds "
+             f"| Table V reward (centred): {head} | reward, mean ± std over seeds "
+             "| centred, mean over seeds |",
+             "| --- | --- | " + " | ".join("---" for _ in SEEDS) + " | --- | "
+             + " | ".join("---" for _ in SEEDS) + " | --- | --- |"]
+    for task in TASKS:
+        for kind, label in FRONT_ENDS:
+            vision, tv = seed_metrics(task, "vision", kind), seed_metrics(task, "tablev", kind)
+            if not vision and not tv:
+                continue
+            err = " | ".join(f"{vision[s]['mean_error_uv']:.4f}" if s in vision else "-"
+                             for s in SEEDS)
+            rew = " | ".join(f"{tv[s]['mean_reward']:.3f} ({tv[s]['success_rate']:.0%})"
+                             if s in tv else "-" for s in SEEDS)
+            many = "(one seed)"
+            err_over = (spread([m["mean_error_uv"] for m in vision.values()])
+                        if len(vision) > 1 else many)
+            rewards = [m["mean_reward"] for m in tv.values()]
+            rew_over = (f"{np.mean(rewards):.3f} ± {np.std(rewards):.3f}" if len(tv) > 1
+                        else many)
+            centred = (f"{np.mean([m['success_rate'] for m in tv.values()]):.0%}"
+                       if len(tv) > 1 else many)
+            lines.append(f"| {task} | {label} | {err} | {err_over} | {rew} | {rew_over} "
+                         f"| {centred} |")
+    return lines
+
+
 def tablev_rows() -> list[tuple[str, str, str, dict | None]]:
     """(task, kind, label, evaluation or None) of every Table V row, the retina's looks
     after its single look."""
@@ -134,7 +189,8 @@ def tablev_rows() -> list[tuple[str, str, str, dict | None]]:
 
 
 def tablev() -> list[str]:
-    lines = ["| task | the zoo's dynamics agent steered by ResNet64 on | episodes | episode reward "
+    lines = ["| task | the zoo's dynamics agent steered by ResNet64 (locator seed 0) on | episodes "
+             "| episode reward "
              "| centred | final error | ended over the target, not a look-alike | evaluation |",
              "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for task, kind, label, found in tablev_rows():
@@ -171,43 +227,82 @@ def costs_table() -> list[str]:
     return lines
 
 
+def _seeds_said(values: dict[str, dict[int, float]], kind: str) -> str:
+    n = len(values[kind])
+    return "seed 0" if n == 1 else f"mean of {n} seeds"
+
+
+def _apart(a: dict[int, float], b: dict[int, float], lower: bool = True) -> str:
+    """How front end ``a``'s values over the locator's seeds stand against ``b``'s (``lower``:
+    lower is better): every seed apart (the ranges do not overlap), or, the ranges overlapping,
+    how many seeds it is ahead at, seed by seed (at one seed every front end is judged on the
+    same held-out episodes and the same Table V episodes); "" where either has one seed."""
+    if len(a) < 2 or len(b) < 2:
+        return ""
+    if max(a.values()) < min(b.values()) or max(b.values()) < min(a.values()):
+        return "every seed apart"
+    both = sorted(set(a) & set(b))
+    ahead = sum((a[s] < b[s]) == lower for s in both)
+    if ahead == len(both):
+        return (f"the ranges over seeds overlap, but it is ahead at each of the {len(both)} "
+                "seeds, judged at each on the same episodes")
+    return f"within the seeds' spread: the ranges overlap, ahead at {ahead} of {len(both)} seeds"
+
+
 def verdict() -> list[str]:
     """Per task: the front end with the lowest locator error and the one with the best
-    Table V reward, and the retina's place beside them (from the same files as the tables)."""
+    Table V reward, each a mean over the locator's seeds run, and whether the margin is larger
+    than the seeds' spread (from the same files as the tables)."""
     lines = []
-    rewards = {(t, k): f for t, k, _, f in tablev_rows() if f is not None}
     labels = dict(FRONT_ENDS)
     for task in TASKS:
-        errs, centre = {}, None
-        for kind, _ in FRONT_ENDS:
-            found = read_evaluation(RESULTS / task / f"vision_{kind}.h5")
-            if found is not None:
-                errs[kind] = found["metrics"]["mean_error_uv"]
-                rows = vision_rows(task, kind)
-                centre = float(np.linalg.norm(rows["targets"], axis=1).mean())
+        errs = {k: {s: m["mean_error_uv"] for s, m in seed_metrics(task, "vision", k).items()}
+                for k, _ in FRONT_ENDS}
+        errs = {k: v for k, v in errs.items() if v}
         if not errs:
             continue
-        best = min(errs, key=errs.get)
-        if centre is not None and errs[best] > LEARNED * centre:
+        rows = next(vision_rows(task, k) for k in errs)
+        centre = float(np.linalg.norm(rows["targets"], axis=1).mean())
+        mean = {k: float(np.mean(list(v.values()))) for k, v in errs.items()}
+        best = min(mean, key=mean.get)
+        if mean[best] > LEARNED * centre:
             lines.append(f"- **{task}**: no front end learned it at this budget: the best "
-                         f"locator's error ({errs[best]:.4f}, the {labels[best]}) is more than "
-                         f"{LEARNED:.0%} of answering the image centre ({centre:.4f}), so "
-                         "neither the locators nor Table V rank the front ends here.")
+                         f"locator's error ({mean[best]:.4f}, the {labels[best]}, "
+                         f"{_seeds_said(errs, best)}) is more than {LEARNED:.0%} of answering "
+                         f"the image centre ({centre:.4f}), so neither the locators nor Table V "
+                         "rank the front ends here.")
             continue
-        text = f"- **{task}**: the best locator is the {labels[best]} ({errs[best]:.4f})"
-        if best != "retina" and "retina" in errs:
-            text += f"; the retina's is {errs['retina'] / errs[best]:.2f}x its error"
-        elif len(errs) > 1:
-            second = min((k for k in errs if k != "retina"), key=errs.get)
-            text += (f", {errs[second] / errs['retina']:.2f}x better than the "
-                     f"{labels[second]}")
-        mine = {k: rewards[task, k]["metrics"]["mean_reward"] for t, k in rewards if t == task}
-        if mine:
-            top = max(mine, key=mine.get)
-            name = labels.get(top, "retina with its looks")
-            text += f"; Table V is best with the {name} ({mine[top]:.3f})"
-            if top != "retina" and "retina" in mine:
-                text += f", the retina's single look {mine['retina']:.3f}"
+        text = (f"- **{task}**: the best locator is the {labels[best]} ({mean[best]:.4f}, "
+                f"{_seeds_said(errs, best)})")
+        others = [k for k in mean if k != best]
+        if others:
+            second = min(others, key=mean.get)
+            apart = _apart(errs[best], errs[second])
+            text += (f", {mean[second] / mean[best]:.2f}x better than the {labels[second]} "
+                     f"({mean[second]:.4f}{'; ' + apart if apart else ''})")
+        rewards = {k: {s: m["mean_reward"] for s, m in seed_metrics(task, "tablev", k).items()}
+                   for k, _ in FRONT_ENDS}
+        rewards = {k: v for k, v in rewards.items() if v}
+        if rewards:
+            plain = {k: float(np.mean(list(v.values()))) for k, v in rewards.items()}
+            top = max(plain, key=plain.get)
+            text += (f"; Table V is best with the {labels[top]} ({plain[top]:.3f}, "
+                     f"{_seeds_said(rewards, top)})")
+            rest = [k for k in plain if k != top]
+            if rest:
+                runner = max(rest, key=plain.get)
+                apart = _apart(rewards[top], rewards[runner], lower=False)
+                text += (f", ahead of the {labels[runner]} ({plain[runner]:.3f}"
+                         f"{'; ' + apart if apart else ''})")
+            looks = seed_metrics(task, "tablev", "retina_looks")
+            single = seed_metrics(task, "tablev", "retina").get(0)
+            if 0 in looks and single is not None:
+                # the standard error of the difference of two means over their episodes
+                se = np.hypot(*(m["std_reward"] / np.sqrt(m["episodes"])
+                                for m in (looks[0], single)))
+                text += (f"; the retina's 9 looks (seed 0) {looks[0]['mean_reward']:.3f} "
+                         f"against its single look's {single['mean_reward']:.3f} at seed 0 "
+                         f"(the difference's standard error over the episodes: {se:.3f})")
         lines.append(text + ".")
     return lines
 
@@ -237,7 +332,7 @@ def markdown() -> str:
                "frame (the corners around the two half-fields no node covers): the downscale and "
                "the crop spend every pixel on the scene.", ""] if empty is not None else [])
     return "\n".join([made_by(EXPERIMENT), "", *vision_table(), "", *picture, *tablev(), "",
-                      *costs_table(), "", *budget, *verdict()])
+                      *seeds_table(), "", *costs_table(), "", *budget, *verdict()])
 
 
 def figure() -> list[str]:
