@@ -10,8 +10,8 @@
 # one seed per run, results/algos/): `retinakit run experiments/algos.yaml` reruns them; this
 # file's report reads them from there.
 #
-# Makes the zoo's ddpg_resnet64_features and ddpg_resnet128_features (the latter: its run's
-# seed 0 at its best snapshot, `snapshot: best`), and results/fig8/ (RESULTS.md "Fig. 8"). The agents
+# Makes the zoo's ddpg_resnet64_features and ddpg_resnet128_features (each: its run's seed 0 at
+# its best snapshot, `snapshot: best`), and results/fig8/ (RESULTS.md "Fig. 8"). The agents
 # (6-12 MB each) are not shipped: results/fig8/training_NAME.json holds each one's training
 # record (config, seeds, curves, wall times and the training diagnostics: Q, losses, actions at
 # the clamp, gradient norms, normaliser and features statistics), written from the agent by
@@ -136,12 +136,26 @@ stages:
 
   # --- Table V of every seed of the paper's features states: its final agent, its best
   # snapshot ---
+  tablev_features_resnet64_retina:
+    run: evaluate-agent
+    grid: [seed]
+    out: "results/fig8/tablev_features_resnet64_retina_seed${grid.seed}.h5"
+    inputs: {agent: features_resnet64_retina}
+    config: &own {<<: *tablev, locator: null, agent_seed: "${grid.seed}"}
+    reference: "results/fig8/tablev_features_resnet64_retina_seed${grid.seed}.h5"
+  tablev_best_features_resnet64_retina:
+    run: evaluate-agent
+    grid: [seed]
+    out: "results/fig8/tablev_best_features_resnet64_retina_seed${grid.seed}.h5"
+    inputs: {agent: features_resnet64_retina}
+    config: {<<: *own, snapshot: best}
+    reference: "results/fig8/tablev_best_features_resnet64_retina_seed${grid.seed}.h5"
   tablev_features_resnet128_retina:
     run: evaluate-agent
     grid: [seed]
     out: "results/fig8/tablev_features_resnet128_retina_seed${grid.seed}.h5"
     inputs: {agent: features_resnet128_retina}
-    config: &own {<<: *tablev, locator: null, agent_seed: "${grid.seed}"}
+    config: *own
     reference: "results/fig8/tablev_features_resnet128_retina_seed${grid.seed}.h5"
   tablev_best_features_resnet128_retina:
     run: evaluate-agent
@@ -152,18 +166,11 @@ stages:
     reference: "results/fig8/tablev_best_features_resnet128_retina_seed${grid.seed}.h5"
 
   # --- Table V of the other states' primary seed (its final agent) ---
-  # (ResNet64: the run before issue #58's; its rerun on every seed replaces these)
-  tablev_features_resnet64_retina:
-    run: evaluate-agent
-    out: results/fig8/tablev_features_resnet64_retina.h5
-    inputs: {agent: features_resnet64_retina}
-    config: &primary {<<: *tablev, locator: null}
-    reference: results/fig8/tablev_features_resnet64_retina.h5
   tablev_features_uv_resnet64_retina:
     run: evaluate-agent
     out: results/fig8/tablev_features_uv_resnet64_retina.h5
     inputs: {agent: features_uv_resnet64_retina}
-    config: *primary
+    config: &primary {<<: *tablev, locator: null}
     reference: results/fig8/tablev_features_uv_resnet64_retina.h5
   tablev_features_resnet64_retina_anyobject:
     run: evaluate-agent
@@ -187,11 +194,13 @@ stages:
   # --- the zoo entries: seed 0 of each run at its best snapshot ---
   ddpg_resnet64_features:
     run: card
-    inputs: {artifact: features_resnet64_retina, evaluations: [tablev_features_resnet64_retina]}
+    inputs: {artifact: features_resnet64_retina,
+             evaluations: ["tablev_best_features_resnet64_retina[seed=0]"]}
     config:
+      snapshot: best
       description: >-
         DDPG on the 64-d features of the zoo's resnet64_retina + (x, y), 100k steps (Fig. 8;
-        seeds 0, 1, 2, Table V of seed 0)
+        seeds 0, 1, 2: RESULTS.md has every seed's Table V)
   ddpg_resnet128_features:
     run: card
     inputs: {artifact: features_resnet128_retina,
@@ -209,7 +218,7 @@ stages:
   report:
     run: report
     inputs:
-      after: [tablev_features_resnet64_retina,
+      after: [tablev_features_resnet64_retina, tablev_best_features_resnet64_retina,
               tablev_features_resnet128_retina, tablev_best_features_resnet128_retina,
               tablev_features_uv_resnet64_retina, tablev_features_resnet64_retina_anyobject,
               tablev_features_resnet128_fp32, tablev_features_std_resnet128_retina,

@@ -29,11 +29,8 @@ FIGURE = FIGURES / "fig8_curves.png"
 #: The ResNet128 trainings drawn side by side: batch norm's lag at lr 0.01, and --precise-bn.
 TRAINING_FIGURE = FIGURES / "fig8_resnet128_training.png"
 #: (run name, label) of the states beyond the paper's three (those: :mod:`.fig8_seeds`, on
-#: every seed), each one run once (its primary seed's Table V); and the ResNet64 features run
-#: from before issue #58 (its primary seed's Table V) until its rerun is evaluated on every seed.
+#: every seed), each one run once (its primary seed's Table V).
 RUNS = (
-    ("features_resnet64_retina", "ResNet64 features + (x, y), the run before issue #58 (the "
-     "agent: zoo `ddpg_resnet64_features`)"),
     ("features_uv_resnet64_retina", "ResNet64 features + its (u, v) + (x, y)"),
     ("features_resnet64_retina_anyobject",
      "any-object ResNet64-coord features + (x, y) (zoo `resnet64_retina_anyobject`)"),
@@ -191,7 +188,6 @@ NETWORKS = (
 
 #: The network behind each features run: its Fig. 4 test evaluation in :data:`NETWORKS`.
 NETWORK_OF = {
-    "features_resnet64_retina": "zoo/vision_resnet64_retina.h5",
     "features_resnet128_fp32": "resnet128/fp32_vision_test.h5",
     "features_std_resnet128_retina": "resnet128/fp32_vision_test.h5",
 }
