@@ -9,11 +9,11 @@
 #
 # Sized to a 2-core CPU shared with other training runs: 320x200 frames, 1,000 images per task
 # (half the episodes guided by the agent), each network fine-tuned 4 epochs from its front end's
-# locator of the paper's task, Table V at the paper's 100 episodes per row; the locator's seeds
-# 1 and 2 (the *_seed stages: grid.seed) on the tasks in grid.seeds_task only (the CPU's budget;
-# -p "grid.seeds_task=[small,lookalike,clutter]" for all). The 1280x800 camera with the 50k
-# retina (cortex 54x104 at x0.2) would want ~16x the rendering per frame and the paper camera's
-# 20k images per task: hours per network here, minutes on a GPU. Two files are not stages:
+# locator of the paper's task, Table V at the paper's 100 episodes per row, the locator's seeds
+# 0, 1, 2 (seed 0: the plain stages; 1 and 2: the *_seed stages over grid.seed). The 1280x800
+# camera with the 50k retina (cortex 54x104 at x0.2) would want ~16x the rendering per frame
+# and the paper camera's 20k images per task: hours per network here, minutes on a GPU. Two
+# files are not stages:
 # `python -m retinakit.report.why_retina costs runs/why_retina` measures the cost per frame
 # (results/why_retina/costs.json) and `... examples runs/why_retina` keeps one frame of each
 # task through each front end (results/why_retina/examples.h5). The report stage prints
@@ -37,10 +37,8 @@ params:
 grid:
   task: [small, lookalike, clutter]
   # the locator's seeds beyond seed 0 (the stages above are seed 0: train-vision's seed draws the
-  # held-out episodes and the batches' order; every seed starts from the same zoo locator), and
-  # the tasks that have them (the CPU's budget)
+  # held-out episodes and the batches' order; every seed starts from the same zoo locator)
   seed: [1, 2]
-  seeds_task: [small]
 stages:
   retina:
     run: retina-build
@@ -150,64 +148,64 @@ stages:
   # Table V (the retina's 9 looks at seed 0 only)
   net_retina_seed:
     run: train-vision
-    grid: [seeds_task, seed]
-    out: "${grid.seeds_task}/net_retina_seed${grid.seed}.h5"
-    inputs: {data: "retina_data[task=${grid.seeds_task}]", init_from: "${params.zoo_retina}"}
+    grid: [task, seed]
+    out: "${grid.task}/net_retina_seed${grid.seed}.h5"
+    inputs: {data: retina_data, init_from: "${params.zoo_retina}"}
     config: &seednet {<<: *net, seed: "${grid.seed}"}
   net_downscale_seed:
     run: train-vision
-    grid: [seeds_task, seed]
-    out: "${grid.seeds_task}/net_downscale_seed${grid.seed}.h5"
-    inputs: {data: "downscale_data[task=${grid.seeds_task}]", init_from: "${params.zoo_downscale}"}
+    grid: [task, seed]
+    out: "${grid.task}/net_downscale_seed${grid.seed}.h5"
+    inputs: {data: downscale_data, init_from: "${params.zoo_downscale}"}
     config: *seednet
   net_crop_seed:
     run: train-vision
-    grid: [seeds_task, seed]
-    out: "${grid.seeds_task}/net_crop_seed${grid.seed}.h5"
-    inputs: {data: "crop_data[task=${grid.seeds_task}]", init_from: "${params.zoo_downscale}"}
+    grid: [task, seed]
+    out: "${grid.task}/net_crop_seed${grid.seed}.h5"
+    inputs: {data: crop_data, init_from: "${params.zoo_downscale}"}
     config: *seednet
   vision_retina_seed:
     run: evaluate-vision
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/vision_retina_seed${grid.seed}.h5"
-    inputs: {model: net_retina_seed, data: "retina_data[task=${grid.seeds_task}]"}
-    config: {figures: "figures/${grid.seeds_task}/retina_seed${grid.seed}", num_threads: 1}
-    reference: "results/why_retina/${grid.seeds_task}/vision_retina_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/vision_retina_seed${grid.seed}.h5"
+    inputs: {model: net_retina_seed, data: retina_data}
+    config: {figures: "figures/${grid.task}/retina_seed${grid.seed}", num_threads: 1}
+    reference: "results/why_retina/${grid.task}/vision_retina_seed${grid.seed}.h5"
   vision_downscale_seed:
     run: evaluate-vision
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/vision_downscale_seed${grid.seed}.h5"
-    inputs: {model: net_downscale_seed, data: "downscale_data[task=${grid.seeds_task}]"}
-    config: {figures: "figures/${grid.seeds_task}/downscale_seed${grid.seed}", num_threads: 1}
-    reference: "results/why_retina/${grid.seeds_task}/vision_downscale_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/vision_downscale_seed${grid.seed}.h5"
+    inputs: {model: net_downscale_seed, data: downscale_data}
+    config: {figures: "figures/${grid.task}/downscale_seed${grid.seed}", num_threads: 1}
+    reference: "results/why_retina/${grid.task}/vision_downscale_seed${grid.seed}.h5"
   vision_crop_seed:
     run: evaluate-vision
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/vision_crop_seed${grid.seed}.h5"
-    inputs: {model: net_crop_seed, data: "crop_data[task=${grid.seeds_task}]"}
-    config: {figures: "figures/${grid.seeds_task}/crop_seed${grid.seed}", num_threads: 1}
-    reference: "results/why_retina/${grid.seeds_task}/vision_crop_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/vision_crop_seed${grid.seed}.h5"
+    inputs: {model: net_crop_seed, data: crop_data}
+    config: {figures: "figures/${grid.task}/crop_seed${grid.seed}", num_threads: 1}
+    reference: "results/why_retina/${grid.task}/vision_crop_seed${grid.seed}.h5"
   tablev_retina_seed:
     run: evaluate-agent
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/tablev_retina_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/tablev_retina_seed${grid.seed}.h5"
     inputs: {agent: "${params.agent}", vision: net_retina_seed}
-    config: &seedtablev {<<: *tablev, task: "${grid.seeds_task}"}
-    reference: "results/why_retina/${grid.seeds_task}/tablev_retina_seed${grid.seed}.h5"
+    config: *tablev
+    reference: "results/why_retina/${grid.task}/tablev_retina_seed${grid.seed}.h5"
   tablev_downscale_seed:
     run: evaluate-agent
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/tablev_downscale_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/tablev_downscale_seed${grid.seed}.h5"
     inputs: {agent: "${params.agent}", vision: net_downscale_seed}
-    config: *seedtablev
-    reference: "results/why_retina/${grid.seeds_task}/tablev_downscale_seed${grid.seed}.h5"
+    config: *tablev
+    reference: "results/why_retina/${grid.task}/tablev_downscale_seed${grid.seed}.h5"
   tablev_crop_seed:
     run: evaluate-agent
-    grid: [seeds_task, seed]
-    out: "results/why_retina/${grid.seeds_task}/tablev_crop_seed${grid.seed}.h5"
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/tablev_crop_seed${grid.seed}.h5"
     inputs: {agent: "${params.agent}", vision: net_crop_seed}
-    config: *seedtablev
-    reference: "results/why_retina/${grid.seeds_task}/tablev_crop_seed${grid.seed}.h5"
+    config: *tablev
+    reference: "results/why_retina/${grid.task}/tablev_crop_seed${grid.seed}.h5"
   # --- the section's tables (RESULTS.md "Why a retina") from this run's artifacts
   report:
     run: report

@@ -13,8 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_each_seeds_file_is_the_one_its_stage_writes(monkeypatch):
     monkeypatch.chdir(ROOT)  # inputs name repository files (model_cards/...) from the root
-    exp = load_experiment(Path("experiments") / "why_retina.yaml",
-                          ["grid.seeds_task=[small,lookalike,clutter]"])
+    exp = load_experiment(Path("experiments") / "why_retina.yaml")
     plan = build_plan(exp)
     checked = 0
     for inst in plan.instances.values():
@@ -22,9 +21,8 @@ def test_each_seeds_file_is_the_one_its_stage_writes(monkeypatch):
         kind = kind.removesuffix("_seed")
         if stage not in ("vision", "tablev") or not inst.reference:
             continue
-        task = inst.grid.get("task", inst.grid.get("seeds_task"))
-        seed = inst.grid.get("seed", 0)
-        expected = why_retina.seed_file(task, stage, kind, seed).relative_to(ROOT)
+        expected = why_retina.seed_file(inst.grid["task"], stage, kind,
+                                        inst.grid.get("seed", 0)).relative_to(ROOT)
         assert inst.reference == str(expected), inst.name
         checked += 1
     # seed 0's vision and Table V (3 front ends, the retina's looks) and two more seeds

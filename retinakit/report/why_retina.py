@@ -58,6 +58,12 @@ def seed_metrics(task: str, stage: str, kind: str) -> dict[int, dict]:
     return {s: f["metrics"] for s, f in found.items() if f is not None}
 
 
+def _centre_error(task: str, kind: str, seed: int) -> float:
+    """The mean error of answering the image centre on one seed's held-out episodes."""
+    targets = _h5(seed_file(task, "vision", kind, seed), "targets")["targets"]
+    return float(np.linalg.norm(targets, axis=1).mean())
+
+
 def spread(values: list[float]) -> str:
     """Mean ± standard deviation over seeds (numpy's, ddof 0, as the Fig. 8 seeds' table)."""
     return f"{np.mean(values):.4f} ± {np.std(values):.4f}"
@@ -144,9 +150,10 @@ def seeds_table() -> list[str]:
     its Table V, with the mean ± std over the seeds run."""
     head = " | ".join(f"seed {s}" for s in SEEDS)
     lines = [f"| task | front end | locator error (u, v): {head} | mean ± std over seeds "
+             "| answering the image centre instead (mean over seeds) "
              f"| Table V reward (centred): {head} | reward, mean ± std over seeds "
              "| centred, mean over seeds |",
-             "| --- | --- | " + " | ".join("---" for _ in SEEDS) + " | --- | "
+             "| --- | --- | " + " | ".join("---" for _ in SEEDS) + " | --- | --- | "
              + " | ".join("---" for _ in SEEDS) + " | --- | --- |"]
     for task in TASKS:
         for kind, label in FRONT_ENDS:
@@ -160,13 +167,15 @@ def seeds_table() -> list[str]:
             many = "(one seed)"
             err_over = (spread([m["mean_error_uv"] for m in vision.values()])
                         if len(vision) > 1 else many)
+            centre_cell = (f"{np.mean([_centre_error(task, kind, s) for s in vision]):.4f}"
+                           if vision else "")
             rewards = [m["mean_reward"] for m in tv.values()]
             rew_over = (f"{np.mean(rewards):.3f} ± {np.std(rewards):.3f}" if len(tv) > 1
                         else many)
             centred = (f"{np.mean([m['success_rate'] for m in tv.values()]):.0%}"
                        if len(tv) > 1 else many)
-            lines.append(f"| {task} | {label} | {err} | {err_over} | {rew} | {rew_over} "
-                         f"| {centred} |")
+            lines.append(f"| {task} | {label} | {err} | {err_over} | {centre_cell} | {rew} "
+                         f"| {rew_over} | {centred} |")
     return lines
 
 
@@ -261,10 +270,10 @@ def verdict() -> list[str]:
         errs = {k: v for k, v in errs.items() if v}
         if not errs:
             continue
-        rows = next(vision_rows(task, k) for k in errs)
-        centre = float(np.linalg.norm(rows["targets"], axis=1).mean())
         mean = {k: float(np.mean(list(v.values()))) for k, v in errs.items()}
         best = min(mean, key=mean.get)
+        # answering the image centre, on the same seeds' held-out episodes (each seed its own)
+        centre = float(np.mean([_centre_error(task, best, s) for s in errs[best]]))
         if mean[best] > LEARNED * centre:
             lines.append(f"- **{task}**: no front end learned it at this budget: the best "
                          f"locator's error ({mean[best]:.4f}, the {labels[best]}, "
@@ -273,7 +282,8 @@ def verdict() -> list[str]:
                          "rank the front ends here.")
             continue
         text = (f"- **{task}**: the best locator is the {labels[best]} ({mean[best]:.4f}, "
-                f"{_seeds_said(errs, best)})")
+                f"{_seeds_said(errs, best)}; {mean[best] / centre:.2f} of answering the image "
+                "centre)")
         others = [k for k in mean if k != best]
         if others:
             second = min(others, key=mean.get)
