@@ -145,7 +145,7 @@ stages:
     config: {<<: *tablev, fixations: 9, saccade: 0.025}
     reference: "results/why_retina/${grid.task}/tablev_retina_looks.h5"
   # --- the same networks at the locator's other seeds (grid.seed), their locator error and
-  # Table V (the retina's 9 looks at seed 0 only)
+  # Table V (the retina's 9 looks too)
   net_retina_seed:
     run: train-vision
     grid: [task, seed]
@@ -206,11 +206,19 @@ stages:
     inputs: {agent: "${params.agent}", vision: net_crop_seed}
     config: *tablev
     reference: "results/why_retina/${grid.task}/tablev_crop_seed${grid.seed}.h5"
+  tablev_retina_looks_seed:
+    run: evaluate-agent
+    grid: [task, seed]
+    out: "results/why_retina/${grid.task}/tablev_retina_looks_seed${grid.seed}.h5"
+    inputs: {agent: "${params.agent}", vision: net_retina_seed}
+    config: {<<: *tablev, fixations: 9, saccade: 0.025}
+    reference: "results/why_retina/${grid.task}/tablev_retina_looks_seed${grid.seed}.h5"
   # --- the section's tables (RESULTS.md "Why a retina") from this run's artifacts
   report:
     run: report
     inputs:
       after: [vision_retina, vision_downscale, vision_crop, tablev_retina, tablev_downscale,
               tablev_crop, tablev_retina_looks, vision_retina_seed, vision_downscale_seed,
-              vision_crop_seed, tablev_retina_seed, tablev_downscale_seed, tablev_crop_seed]
+              vision_crop_seed, tablev_retina_seed, tablev_downscale_seed, tablev_crop_seed,
+              tablev_retina_looks_seed]
     config: {sections: [why_retina], mode: print, from_run: "${out_dir}"}

@@ -25,8 +25,8 @@ def test_each_seeds_file_is_the_one_its_stage_writes(monkeypatch):
                                         inst.grid.get("seed", 0)).relative_to(ROOT)
         assert inst.reference == str(expected), inst.name
         checked += 1
-    # seed 0's vision and Table V (3 front ends, the retina's looks) and two more seeds
-    assert checked == 3 * (3 + 4) + 3 * 2 * (3 + 3)
+    # each task's vision and Table V (3 front ends and the retina's looks) at 3 seeds
+    assert checked == 3 * 3 * (3 + 4)
 
 
 def test_a_margin_is_apart_only_when_the_seeds_ranges_do_not_overlap():

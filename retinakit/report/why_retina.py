@@ -155,18 +155,22 @@ def seeds_table() -> list[str]:
              "| centred, mean over seeds |",
              "| --- | --- | " + " | ".join("---" for _ in SEEDS) + " | --- | --- | "
              + " | ".join("---" for _ in SEEDS) + " | --- | --- |"]
+    kinds = [*FRONT_ENDS]
+    kinds.insert(1, ("retina_looks", "retina, 9 looks per frame (its locator: the row above)"))
     for task in TASKS:
-        for kind, label in FRONT_ENDS:
-            vision, tv = seed_metrics(task, "vision", kind), seed_metrics(task, "tablev", kind)
+        for kind, label in kinds:
+            # the 9 looks are the retina's own network: their locator error is its row's
+            vision = {} if kind == "retina_looks" else seed_metrics(task, "vision", kind)
+            tv = seed_metrics(task, "tablev", kind)
             if not vision and not tv:
                 continue
-            err = " | ".join(f"{vision[s]['mean_error_uv']:.4f}" if s in vision else "-"
+            err = " | ".join(f"{vision[s]['mean_error_uv']:.4f}" if s in vision else ""
                              for s in SEEDS)
             rew = " | ".join(f"{tv[s]['mean_reward']:.3f} ({tv[s]['success_rate']:.0%})"
                              if s in tv else "-" for s in SEEDS)
             many = "(one seed)"
             err_over = (spread([m["mean_error_uv"] for m in vision.values()])
-                        if len(vision) > 1 else many)
+                        if len(vision) > 1 else many if vision else "")
             centre_cell = (f"{np.mean([_centre_error(task, kind, s) for s in vision]):.4f}"
                            if vision else "")
             rewards = [m["mean_reward"] for m in tv.values()]
@@ -304,15 +308,21 @@ def verdict() -> list[str]:
                 apart = _apart(rewards[top], rewards[runner], lower=False)
                 text += (f", ahead of the {labels[runner]} ({plain[runner]:.3f}"
                          f"{'; ' + apart if apart else ''})")
-            looks = seed_metrics(task, "tablev", "retina_looks")
-            single = seed_metrics(task, "tablev", "retina").get(0)
-            if 0 in looks and single is not None:
-                # the standard error of the difference of two means over their episodes
-                se = np.hypot(*(m["std_reward"] / np.sqrt(m["episodes"])
-                                for m in (looks[0], single)))
-                text += (f"; the retina's 9 looks (seed 0) {looks[0]['mean_reward']:.3f} "
-                         f"against its single look's {single['mean_reward']:.3f} at seed 0 "
-                         f"(the difference's standard error over the episodes: {se:.3f})")
+            looks = {s: m["mean_reward"]
+                     for s, m in seed_metrics(task, "tablev", "retina_looks").items()}
+            single = {s: v for s, v in rewards.get("retina", {}).items() if s in looks}
+            if single:
+                text += (f"; the retina's 9 looks {np.mean(list(looks.values())):.3f} against "
+                         f"its single look's {np.mean(list(single.values())):.3f} "
+                         f"({_seeds_said({'r': looks}, 'r')}")
+                apart = _apart(looks, single, lower=False)
+                if apart:
+                    text += f"; {apart}"
+                else:  # one seed: the difference's standard error over its episodes
+                    one = [seed_metrics(task, "tablev", k)[0] for k in ("retina_looks", "retina")]
+                    se = np.hypot(*(m["std_reward"] / np.sqrt(m["episodes"]) for m in one))
+                    text += f"; the difference's standard error over the episodes: {se:.3f}"
+                text += ")"
         lines.append(text + ".")
     return lines
 
