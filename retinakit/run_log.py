@@ -23,6 +23,7 @@ A resumed run appends to the same folder and purges what was logged after its ch
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +69,19 @@ def summary_writer(folder: str | os.PathLike, purge_step: int | None = None):
         raise ConfigError(f"TensorBoard logs need the tensorboard package ({err}): "
                           "pip install tensorboard, or pass --no-tensorboard") from None
     Path(folder).mkdir(parents=True, exist_ok=True)
+    _wait_past_earlier_event_files(Path(folder))
     return SummaryWriter(log_dir=str(folder), purge_step=purge_step)
+
+
+def _wait_past_earlier_event_files(folder: Path) -> None:
+    """TensorBoard reads a folder's event files in name order, and a name starts with the second
+    the file was made (``events.out.tfevents.<s>.<host>.<pid>.<n>``): a resumed run's file made
+    in the same second as an earlier one would be ordered by the pid and a counter compared as
+    text (".10" before ".9"), its steps read before the earlier ones. Start in a later second."""
+    made = [int(fields[3]) for p in folder.glob("events.out.tfevents.*")
+            if len(fields := p.name.split(".")) > 3 and fields[3].isdigit()]
+    if made:
+        time.sleep(max(0.0, max(made) + 1 - time.time()))
 
 
 def start_wandb(project: str | None, log_dir: Path | None, name: str,

@@ -176,6 +176,7 @@ def test_features_uv_agent_trains_and_evaluates(visions, tmp_path):
     assert "\n" not in str(err.value)
 
 
+@pytest.mark.integration  # parallel image environments started four times: make test-integration
 def test_features_agent_resumes_with_its_buffer_and_refuses_other_features(
     visions, tmp_path, monkeypatch
 ):

@@ -98,16 +98,24 @@ def test_fused_step_gives_the_stock_sb3_update(filled, steps):
     autograd = _after_steps(model, "autograd", snap, steps)
     _assert_close(fused, stock, snap["policy"])
     _assert_close(autograd, stock)
-    if steps == 3:  # torch.compile of the same step (compiling takes a while: once)
-        model._fused = None
-        compiled = _after_steps(model, "compiled", snap, steps)
-        assert model.fused_step()._critic_compiled is not None  # it did compile
-        _assert_close(compiled, stock)
-        model._fused = None
     # Actor, critic and both targets moved, and by the same amounts.
     for key in ("actor.mu.3.weight", "critic.qf0.joint_net.0.weight"):
         for net in (key, key.replace(key.split(".")[0], key.split(".")[0] + "_target")):
             assert not torch.equal(fused[net], snap["policy"][net]), net
+
+
+@pytest.mark.integration  # compiling: ~30 s of a core on a fresh machine (make test-integration)
+def test_compiled_fused_step_gives_the_stock_sb3_update(filled):
+    """torch.compile of the same step gives SB3's weights too."""
+    model, snap = filled
+    stock = _after_steps(model, "sb3", snap, 3)
+    model._fused = None
+    try:
+        compiled = _after_steps(model, "compiled", snap, 3)
+        assert model.fused_step()._critic_compiled is not None  # it did compile
+    finally:
+        model._fused = None
+    _assert_close(compiled, stock)
 
 
 @pytest.mark.parametrize("steps", [1, 3])

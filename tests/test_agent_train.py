@@ -109,6 +109,7 @@ def tiny_vision(tmp_path_factory) -> Path:
     return build_tiny_vision(tmp_path_factory.mktemp("agent_vision"))
 
 
+@pytest.mark.integration  # an agent trained until it learns: make test-integration
 def test_short_dynamics_training_beats_a_random_policy(tmp_path):
     cfg = TrainAgentConfig(
         steps=2000,
@@ -268,6 +269,7 @@ def test_several_seeds_give_a_mean_and_std_curve(tmp_path):
     assert curve_plot_path(out).stat().st_size > 0
 
 
+@pytest.mark.integration  # an agent trained until it learns: make test-integration
 def test_feature_state_trains_end_to_end(tiny_vision, tmp_path, monkeypatch):
     import shutil
 

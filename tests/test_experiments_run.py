@@ -107,6 +107,7 @@ def test_runs_end_to_end_from_its_yaml(tiny):
     assert "reward" in output and "mean error" in output  # the evaluations, at the end
 
 
+@pytest.mark.integration  # a whole experiment killed and rerun many times: make test-integration
 def test_sigkill_at_any_moment_then_run_again_gives_the_uninterrupted_contents(tiny, tmp_path):
     exp, reference, _ = tiny
     out = tmp_path / "run"

@@ -27,6 +27,9 @@ from tests.test_agent_train import tiny_config
 torch.set_num_threads(1)
 runner = CliRunner()
 ROOT = Path(__file__).resolve().parents[1]
+# Three agents trained, then SB3 in a fresh interpreter of its own (a reader environment):
+# an end-to-end check, run beside the others by make test-integration (.ci/run's second step).
+pytestmark = pytest.mark.integration
 
 #: Run in a fresh interpreter where importing retinakit's agent code fails: SB3, gymnasium and
 #: the environment's registration (retinakit.sim) only. It runs a few steps of the registered

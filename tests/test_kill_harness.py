@@ -24,6 +24,10 @@ from tests.kill_harness import (
     run_cli,
 )
 
+# Dozens of CLI processes killed and resumed: a minute of a core, so it runs beside the other
+# end-to-end checks rather than in `make test`.
+pytestmark = pytest.mark.integration  # make test-integration (.ci/run's second step)
+
 W, H = 64, 40
 #: collect: 24 images in episodes of 4, one block each: checkpoints 1 (the layout) .. 7.
 COLLECT = ["collect", "--n", "24", "--seed", "3", "--width", str(W), "--height", str(H),

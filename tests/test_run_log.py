@@ -4,6 +4,7 @@ back with TensorBoard's own EventAccumulator (keys and steps), and the --wandb o
 from __future__ import annotations
 
 import importlib.util
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,13 @@ import retinakit.agent.train as train_module
 from retinakit.agent.train import train_agent
 from retinakit.errors import ConfigError
 from retinakit.progress import Interrupted
-from retinakit.run_log import agent_log_dir, default_log_dir, resolve_log_dir, start_wandb
+from retinakit.run_log import (
+    agent_log_dir,
+    default_log_dir,
+    resolve_log_dir,
+    start_wandb,
+    summary_writer,
+)
 from retinakit.vision import train_vision
 from retinakit_cli.main import app
 from tests.test_agent_train import tiny_config as tiny_agent_config
@@ -137,6 +144,16 @@ def test_a_resumed_vision_run_logs_every_epoch_once(tmp_path):
     assert steps_of(events, "val/mse") == [n_train, 2 * n_train, 3 * n_train]
     loss_steps = steps_of(events, "train/loss")
     assert loss_steps == sorted(set(loss_steps))
+
+
+def test_a_resumed_runs_event_file_is_read_after_the_earlier_ones(tmp_path):
+    """TensorBoard reads a folder's event files in name order: a file made in the same second as
+    an earlier one (here one whose other fields sort last) must still come after it."""
+    earlier = f"events.out.tfevents.{int(time.time()):010d}.{'z' * 8}.99999.9"
+    (tmp_path / earlier).write_bytes(b"")
+    summary_writer(tmp_path).close()
+    names = sorted(p.name for p in tmp_path.glob("events.out.tfevents.*"))
+    assert len(names) == 2 and names[0] == earlier
 
 
 def test_cli_options_choose_the_folder_or_none(tmp_path):
