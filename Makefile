@@ -37,8 +37,8 @@ test: install
 
 # The end-to-end checks (a tutorial's every command, an experiment killed and run again, every
 # long stage SIGKILLed anywhere and resumed, the SB3 export loaded by SB3 alone, torch.compile of
-# the fused update, agents trained until they learn, Ray fan-out of an experiment): the second
-# step of .ci/run.
+# the fused update, agents and networks trained until they learn, Ray fan-out of an
+# experiment): the second step of .ci/run.
 test-integration: install
 	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile -m integration
 

@@ -159,6 +159,7 @@ convert(ConvertConfig(**json.loads(sys.argv[1])), resume=True, show_progress=Fal
 """
 
 
+@pytest.mark.integration  # killed and resumed in a subprocess: make test-integration
 @pytest.mark.parametrize("moment", ["early", "late"])
 def test_sigkill_then_resume_equals_uninterrupted(tmp_path, images_file, retina_file, moment,
                                                   capsys):

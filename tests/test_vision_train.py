@@ -316,6 +316,7 @@ train_vision(TrainVisionConfig(**json.loads(sys.argv[1])), resume=True, show_pro
 """
 
 
+@pytest.mark.integration  # killed and resumed in a subprocess: make test-integration
 @pytest.mark.parametrize("moment", ["early", "late"])
 def test_sigkill_then_resume_gives_the_same_weights(blobs, tmp_path, moment, capsys):
     from dataclasses import asdict
@@ -338,6 +339,7 @@ def test_sigkill_then_resume_gives_the_same_weights(blobs, tmp_path, moment, cap
     assert_same_training(full, cut)
 
 
+@pytest.mark.integration  # a network trained until it learns: make test-integration
 def test_tiny_real_training_lowers_the_validation_loss(real_cortical, tmp_path):
     with open_artifact(real_cortical, "cortical") as f:
         assert f.attrs["transform"] == "retina" and f["cortical"].shape[1:] == (28, 49, 3)
@@ -613,6 +615,7 @@ train_vision(TrainVisionConfig(**json.loads(sys.argv[1])), show_progress=False,
 """
 
 
+@pytest.mark.integration  # killed and resumed in a subprocess: make test-integration
 def test_sigkill_mid_epoch_then_resume_gives_the_same_weights(blobs, tmp_path):
     from dataclasses import asdict
 
